@@ -1,0 +1,65 @@
+"""The ``pgmj`` command line: ``pgmj tasks | train | compare | video | validate | study``.
+
+Each command lives in its own module, which provides ``add_arguments(parser)``
+and ``run(args) -> int``. Errors that come from bad input (ValueError,
+FileNotFoundError, FileExistsError) are printed as one sentence with exit
+status 2; set PGMJ_DEBUG=1 to see the traceback instead.
+"""
+
+import argparse
+import importlib
+import importlib.util
+import os
+import sys
+
+# (command, module, one-line help)
+COMMANDS = (
+    ("tasks", "pgmj.tasks.rollout", "roll out every task with a random policy and print a table"),
+    ("train", "pgmj.train", "train one agent on one task (or a Gymnasium id)"),
+    ("compare", "pgmj.compare", "train several agents over several seeds and compare episodes-to-solve"),
+    ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
+    ("validate", "pgmj.validate", "check the MJCF models and the videos against the analytic references"),
+    ("study", "pgmj.study", "run the whole comparison study and write a report"),
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pgmj", description=__doc__.splitlines()[0])
+    from pgmj import __version__
+
+    parser.add_argument("--version", action="version", version=f"pgmj {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    subparsers.required = True
+    for name, module_name, help_text in COMMANDS:
+        if importlib.util.find_spec(module_name) is None:
+            continue
+        module = importlib.import_module(module_name)
+        sub = subparsers.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(sub)
+        sub.set_defaults(_run=module.run, _prog=sub.prog)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as error:
+        if os.environ.get("PGMJ_DEBUG"):
+            raise
+        print(f"{args._prog}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{args._prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""What every pgmj domain shares: a lean control loop, action checks, blow-up detection.
+
+`Environment` is a `dm_control.rl.control.Environment` whose `step` does the
+same work with less per-step overhead: no context managers, no spec building,
+the physics stepped by `mujoco.mj_step` on the raw structs. It also differs in
+two places where dm_control's loop is wrong for pgmj's tasks:
+
+- A task that terminates on the last step of the time limit ends with
+  discount 0 (Gymnasium: ``terminated``), not discount 1.
+- A physics blow-up (a non-finite state, or a MuJoCo instability warning) ends
+  the episode with discount 0, reward 0 and the last finite observation, and
+  issues a `PhysicsBlowupWarning`. It never yields a NaN observation.
+"""
+
+import math
+import numbers
+import warnings
+
+import dm_env
+import mujoco
+import numpy as np
+from dm_control.rl import control
+from dm_env import specs
+
+# The MuJoCo warnings that mean the state can no longer be trusted.
+_INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                         mujoco.mjtWarning.mjWARN_BADQPOS)
+
+
+class PhysicsBlowupWarning(RuntimeWarning):
+    """The simulation produced a non-finite or unstable state; the episode was ended."""
+
+
+def check_discrete_action(action, spec: specs.DiscreteArray) -> int:
+    """Returns `action` as an int in [0, spec.num_values), or raises ValueError."""
+    if isinstance(action, numbers.Integral):
+        value = int(action)
+    else:
+        array = np.asarray(action)
+        if array.shape not in ((), (1,)) or not np.issubdtype(array.dtype, np.number):
+            raise ValueError(f"action must be a single integer in [0, {spec.num_values - 1}], "
+                             f"got {action!r} of shape {array.shape}")
+        scalar = array.reshape(()).item()
+        if not (isinstance(scalar, numbers.Integral) or
+                (isinstance(scalar, float) and math.isfinite(scalar) and scalar.is_integer())):
+            raise ValueError(f"action must be an integer in [0, {spec.num_values - 1}], got {scalar!r}")
+        value = int(scalar)
+    if not 0 <= value < spec.num_values:
+        raise ValueError(f"action must be an integer in [0, {spec.num_values - 1}], got {value}")
+    return value
+
+
+def check_bounded_action(action, spec: specs.BoundedArray) -> np.ndarray:
+    """Returns `action` as a float64 array of `spec.shape` within bounds, or raises ValueError."""
+    try:
+        array = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be a numeric array of shape {spec.shape}, got {action!r}") from None
+    if array.shape != spec.shape:
+        raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"action must be finite, got {array.tolist()}")
+    if np.any(array < spec.minimum) or np.any(array > spec.maximum):
+        raise ValueError(f"action {array.tolist()} is outside the bounds "
+                         f"[{np.asarray(spec.minimum).tolist()}, {np.asarray(spec.maximum).tolist()}]")
+    return array
+
+
+class Environment(control.Environment):
+    """dm_control's Environment with a lean `step` and blow-up detection (see the module doc)."""
+
+    def __init__(self, physics, task, **kwargs):
+        kwargs.setdefault("legacy_step", False)  # plain mj_step: keeps RK4 exact
+        super().__init__(physics, task, **kwargs)
+        self._bind_raw()
+
+    def _bind_raw(self):
+        self._model_ptr = self._physics.model.ptr
+        self._data_ptr = self._physics.data.ptr
+        self._warning_numbers = self._data_ptr.warning.number
+        self._last_observation = None
+
+    def reset(self):
+        if self._physics.data.ptr is not self._data_ptr:
+            self._bind_raw()
+        timestep = super().reset()
+        self._last_observation = timestep.observation
+        return timestep
+
+    def _unstable(self, warnings_before) -> bool:
+        data = self._data_ptr
+        if any(self._warning_numbers[w] > warnings_before[w] for w in _INSTABILITY_WARNINGS):
+            return True
+        return not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
+
+    def step(self, action):
+        if self._reset_next_step:
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        warnings_before = self._warning_numbers.copy()
+        mujoco.mj_step(self._model_ptr, self._data_ptr, self._n_sub_steps)
+        self._step_count += 1
+        if self._unstable(warnings_before):
+            warnings.warn(f"physics blow-up at t={self._data_ptr.time:.3f} s: the state is not finite "
+                          f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
+                          stacklevel=2)
+            self._reset_next_step = True
+            return dm_env.TimeStep(dm_env.StepType.LAST, 0.0, 0.0, self._last_observation)
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        self._last_observation = observation
+        discount = task.get_termination(physics)
+        if discount is None and self._step_count >= self._step_limit:
+            discount = 1.0
+        if discount is None:
+            return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
+        self._reset_next_step = True
+        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)

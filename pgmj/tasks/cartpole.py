@@ -1,0 +1,238 @@
+"""Domain ``cartpole``: Gym's CartPole system as an MJCF model (``models/cartpole.xml``).
+
+The physical constants live in the XML; `GYM` holds the task constants that
+Gym's ``cartpole.py`` defines (thresholds, push force, start range) and the
+physical constants that the analytic reference (`pgmj.validate.cartpole`)
+integrates, with a test tying the two homes together.
+
+Tasks: ``balance`` (Gym CartPole-v1), ``balance_v0`` (CartPole-v0, 200 steps),
+``balance_continuous`` (a force in [-10, 10] N), ``swingup``.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from dm_control.mujoco import engine
+from dm_control.suite import base
+from dm_control.utils import containers, rewards
+from dm_env import specs
+
+from pgmj.tasks import base as pgmj_base
+from pgmj.tasks import model_path
+
+SUITE = containers.TaggedTasks()
+
+
+@dataclasses.dataclass(frozen=True)
+class GymCartPole:
+    """Constants of Gymnasium 1.4's classic_control/cartpole.py (shared/REFERENCE.md)."""
+
+    gravity: float = 9.8  # m/s^2
+    masscart: float = 1.0  # kg
+    masspole: float = 0.1  # kg
+    length: float = 0.5  # m, the pole's half-length
+    force_mag: float = 10.0  # N
+    tau: float = 0.02  # s, the control period
+    theta_threshold: float = 12 * 2 * math.pi / 360  # rad, 0.2095
+    x_threshold: float = 2.4  # m
+    start_range: float = 0.05  # every state uniform in +-start_range
+
+
+GYM = GymCartPole()
+CONTROL_TIMESTEP = GYM.tau
+BALANCE_V1_STEPS = 500
+BALANCE_V0_STEPS = 200
+SWINGUP_STEPS = 1000  # 20 s: several swings are needed with a 10 N push
+
+
+class Physics(engine.Physics):
+    """Named readings of the cart-pole. θ > 0 when the pole leans toward +x."""
+
+    def _reload_from_data(self, data):
+        super()._reload_from_data(data)
+        self._qpos = self.data.ptr.qpos
+        self._qvel = self.data.ptr.qvel
+        self._ctrl = self.data.ptr.ctrl
+
+    def cart_position(self) -> float:
+        return float(self._qpos[0])
+
+    def cart_velocity(self) -> float:
+        return float(self._qvel[0])
+
+    def pole_angle(self) -> float:
+        return float(self._qpos[1])
+
+    def pole_angular_velocity(self) -> float:
+        return float(self._qvel[1])
+
+    def pole_angle_cosine(self) -> float:
+        return math.cos(self._qpos[1])
+
+    def gym_state(self) -> np.ndarray:
+        """(x, ẋ, θ, θ̇) in Gym's order and signs, float64."""
+        qpos, qvel = self._qpos, self._qvel
+        return np.array((qpos[0], qvel[0], qpos[1], qvel[1]))
+
+    def set_gym_state(self, state):
+        """Sets (x, ẋ, θ, θ̇), Gym's order. `set_state` takes MuJoCo's (x, θ, ẋ, θ̇)."""
+        x, x_dot, theta, theta_dot = state
+        self.set_state(np.array((x, theta, x_dot, theta_dot)))
+
+    def push(self, force: float):
+        """The horizontal force on the cart, in newtons."""
+        self._ctrl[0] = force
+
+
+def _physics() -> Physics:
+    return Physics.from_xml_path(str(model_path("cartpole.xml")))
+
+
+class Balance(base.Task):
+    """Keep the pole upright: Gym CartPole's semantics.
+
+    | Observation ``state`` | index | min    | max   | unit  |
+    |-----------------------|-------|--------|-------|-------|
+    | cart position x       | 0     | -inf   | inf   | m     |
+    | cart velocity ẋ       | 1     | -inf   | inf   | m/s   |
+    | pole angle θ          | 2     | -inf   | inf   | rad   |
+    | pole angular vel. θ̇   | 3     | -inf   | inf   | rad/s |
+
+    | Action (discrete)     | DiscreteArray(2): 0 pushes the cart left (−x) with 10 N, 1 right (+x) |
+    | Action (continuous)   | BoundedArray (1,), the force in [−10, 10] N, +x positive             |
+
+    | Reward      | +1 every step, the terminating step included                              |
+    | Start       | x, ẋ, θ, θ̇ each uniform in [−0.05, 0.05]                                   |
+    | Termination | discount 0 when abs(θ) > theta_threshold (12°) or abs(x) > x_threshold (2.4 m) |
+    | Truncation  | discount 1 at the time limit: 500 steps (balance), 200 (balance_v0)       |
+
+    The paper's text says 15°: pass ``theta_threshold=math.radians(15)``.
+    """
+
+    def __init__(self, continuous=False, theta_threshold=GYM.theta_threshold,
+                 x_threshold=GYM.x_threshold, force_mag=GYM.force_mag, random=None):
+        for name, value in (("theta_threshold", theta_threshold), ("x_threshold", x_threshold),
+                            ("force_mag", force_mag)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        self._continuous = continuous
+        self.theta_threshold = float(theta_threshold)
+        self.x_threshold = float(x_threshold)
+        self.force_mag = float(force_mag)
+        if continuous:
+            self._action_spec = specs.BoundedArray((1,), np.float64, -self.force_mag, self.force_mag,
+                                                   name="force")
+        else:
+            self._action_spec = specs.DiscreteArray(2, name="push")
+        self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
+        super().__init__(random=random)
+
+    def action_spec(self, physics):
+        return self._action_spec
+
+    def observation_spec(self, physics):
+        return self._observation_spec
+
+    def initialize_episode(self, physics):
+        physics.set_gym_state(self.random.uniform(-GYM.start_range, GYM.start_range, size=4))
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        if self._continuous:
+            physics.push(pgmj_base.check_bounded_action(action, self._action_spec)[0])
+        else:
+            push = pgmj_base.check_discrete_action(action, self._action_spec)
+            physics.push(self.force_mag if push == 1 else -self.force_mag)
+
+    def get_observation(self, physics):
+        return {"state": physics.gym_state()}
+
+    def get_reward(self, physics):
+        return 1.0
+
+    def get_termination(self, physics):
+        if abs(physics.pole_angle()) > self.theta_threshold or abs(physics.cart_position()) > self.x_threshold:
+            return 0.0
+        return None
+
+
+class Swingup(base.Task):
+    """Swing the pole up from hanging down and hold it, dm_control-suite style.
+
+    | Observation ``state`` | (x, ẋ, θ, θ̇) as in `Balance`; θ = ±π is hanging down        |
+    | Action                | BoundedArray (1,), the force in [−10, 10] N                  |
+    | Reward                | in [0, 1]: upright · centred · small control · small velocity |
+    | Start                 | θ = π + U(−0.05, 0.05); x, ẋ, θ̇ each U(−0.05, 0.05)          |
+    | Termination           | none                                                         |
+    | Truncation            | discount 1 after 1000 steps (20 s)                            |
+
+    The reward's factors, each in [0, 1]: upright = (cos θ + 1)/2; centred =
+    (1 + tolerance(x, margin 2 m))/2; small control = (4 + tolerance(F/10,
+    margin 1, quadratic))/5; small velocity = (1 + tolerance(θ̇, margin 5))/2.
+    """
+
+    def __init__(self, random=None):
+        self._action_spec = specs.BoundedArray((1,), np.float64, -GYM.force_mag, GYM.force_mag, name="force")
+        self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
+        super().__init__(random=random)
+
+    def action_spec(self, physics):
+        return self._action_spec
+
+    def observation_spec(self, physics):
+        return self._observation_spec
+
+    def initialize_episode(self, physics):
+        state = self.random.uniform(-GYM.start_range, GYM.start_range, size=4)
+        state[2] += math.pi
+        physics.set_gym_state(state)
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        physics.push(pgmj_base.check_bounded_action(action, self._action_spec)[0])
+
+    def get_observation(self, physics):
+        return {"state": physics.gym_state()}
+
+    def get_reward(self, physics):
+        upright = (physics.pole_angle_cosine() + 1) / 2
+        centred = (1 + rewards.tolerance(physics.cart_position(), margin=2)) / 2
+        control = physics.control()[0] / GYM.force_mag
+        small_control = (4 + rewards.tolerance(control, margin=1, value_at_margin=0, sigmoid="quadratic")) / 5
+        small_velocity = (1 + rewards.tolerance(physics.pole_angular_velocity(), margin=5)) / 2
+        return float(upright * centred * small_control * small_velocity)
+
+
+def _environment(task, steps, environment_kwargs):
+    return pgmj_base.Environment(_physics(), task, time_limit=steps * CONTROL_TIMESTEP,
+                                 control_timestep=CONTROL_TIMESTEP, **(environment_kwargs or {}))
+
+
+@SUITE.add("gym")
+def balance(time_limit=BALANCE_V1_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None, **task_kwargs):
+    """Gym CartPole-v1: discrete push, 500 steps."""
+    return _environment(Balance(random=random, **task_kwargs), round(time_limit / CONTROL_TIMESTEP),
+                        environment_kwargs)
+
+
+@SUITE.add("gym", "paper")
+def balance_v0(time_limit=BALANCE_V0_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None,
+               **task_kwargs):
+    """Gym CartPole-v0: discrete push, 200 steps (the paper's actor-critic setting)."""
+    return _environment(Balance(random=random, **task_kwargs), round(time_limit / CONTROL_TIMESTEP),
+                        environment_kwargs)
+
+
+@SUITE.add("gym")
+def balance_continuous(time_limit=BALANCE_V1_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None,
+                       **task_kwargs):
+    """CartPole-v1 with a continuous force in [-10, 10] N, for Gaussian policies."""
+    return _environment(Balance(continuous=True, random=random, **task_kwargs),
+                        round(time_limit / CONTROL_TIMESTEP), environment_kwargs)
+
+
+@SUITE.add()
+def swingup(time_limit=SWINGUP_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None):
+    """Swing up from hanging down; shaped reward in [0, 1]; 1000 steps."""
+    return _environment(Swingup(random=random), round(time_limit / CONTROL_TIMESTEP), environment_kwargs)
