@@ -5,13 +5,14 @@
     of 0.1 kg and 1.0 m (half-length l = 0.5 m) on a frictionless hinge, whose
     inertia about its centre is the thin rod's, m(2l)^2/12 = 0.008333 kg m^2,
     set explicitly so the visual capsule does not change it.
-  Integration: RK4 at the control period, 0.02 s, one physics step per action.
+  Integration: RK4 at 0.01 s, two physics steps per 0.02 s action: RK4 at 0.02 s
+    gives 5e-6 rad against the fine solution over 50 steps, 0.01 s gives 3e-7.
   Degrees of freedom: slider x, then hinge theta (theta > 0 leans toward +x).
   Nothing collides (contype 0): Gym's system has no contacts, the track is drawn only.
 -->
 <mujoco model="pgmj_cartpole">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.02" integrator="RK4" gravity="0 0 -9.8">
+  <option timestep="0.01" integrator="RK4" gravity="0 0 -9.8">
     <flag contact="disable"/>
   </option>
   <visual>

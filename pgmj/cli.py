@@ -29,25 +29,35 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="pgmj", description=__doc__.splitlines()[0])
+DESCRIPTION = ("pgmj: policy-gradient agents (REINFORCE, actor-critic) on MuJoCo models of the cart-pole "
+               "and the F1TENTH car, validated against the analytic equations they replace.")
+
+
+def build_parser(argv=()) -> argparse.ArgumentParser:
+    """The parser; only the chosen command's module is imported (torch is slow to import)."""
+    parser = _Parser(prog="pgmj", description=DESCRIPTION)
     from pgmj import __version__
 
     parser.add_argument("--version", action="version", version=f"pgmj {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     subparsers.required = True
+    names = [name for name, _, _ in COMMANDS]
+    chosen = next((arg for arg in argv if not arg.startswith("-")), None)
     for name, module_name, help_text in COMMANDS:
         if importlib.util.find_spec(module_name) is None:
             continue
-        module = importlib.import_module(module_name)
         sub = subparsers.add_parser(name, help=help_text, description=help_text)
+        if chosen in names and name != chosen:
+            continue
+        module = importlib.import_module(module_name)
         module.add_arguments(sub)
         sub.set_defaults(_run=module.run, _prog=sub.prog)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)

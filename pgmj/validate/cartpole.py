@@ -1,0 +1,174 @@
+"""The MJCF cart-pole against Gym's CartPole equations (shared/REFERENCE.md).
+
+The reference is the analytic system integrated finely (our own RK4 at 1e-4 s,
+zero-order hold on the force over each 0.02 s control period), not Gym's own
+0.02 s explicit Euler, which is itself inexact; `gym_euler_rollout` gives that
+one so its error can be measured too.
+
+    pgmj validate cartpole [--starts 200] [--steps 50] [--episodes 500] [--seed 0]
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from pgmj.tasks import cartpole
+
+GYM = cartpole.GYM
+FINE_DT = 1e-4  # s, the reference's RK4 step
+EPISODE_STEPS = 200  # random pushes topple the pole in ~10-60 steps
+
+
+def gym_state_derivative(state, force, c=GYM):
+    """d/dt (x, ẋ, θ, θ̇) by Gym's equations, for a batch of states (..., 4) and forces (...)."""
+    _, x_dot, theta, theta_dot = np.moveaxis(state, -1, 0)
+    total_mass = c.masscart + c.masspole
+    polemass_length = c.masspole * c.length
+    sin, cos = np.sin(theta), np.cos(theta)
+    temp = (force + polemass_length * theta_dot**2 * sin) / total_mass
+    theta_acc = (c.gravity * sin - cos * temp) / (c.length * (4.0 / 3.0 - c.masspole * cos**2 / total_mass))
+    x_acc = temp - polemass_length * theta_acc * cos / total_mass
+    return np.stack((x_dot, x_acc, theta_dot, theta_acc), axis=-1)
+
+
+def rk4_rollout(start, forces, dt=FINE_DT, tau=GYM.tau):
+    """States at each control instant: (batch, steps + 1, 4), forces (batch, steps) held over tau."""
+    substeps = round(tau / dt)
+    if not math.isclose(substeps * dt, tau, rel_tol=1e-9):
+        raise ValueError(f"the fine step {dt} must divide the control period {tau}")
+    state = np.array(start, dtype=np.float64)
+    forces = np.asarray(forces, dtype=np.float64)
+    states = [state]
+    for k in range(forces.shape[-1]):
+        force = forces[..., k]
+        for _ in range(substeps):
+            k1 = gym_state_derivative(state, force)
+            k2 = gym_state_derivative(state + 0.5 * dt * k1, force)
+            k3 = gym_state_derivative(state + 0.5 * dt * k2, force)
+            k4 = gym_state_derivative(state + dt * k3, force)
+            state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        states.append(state)
+    return np.stack(states, axis=-2)
+
+
+def gym_euler_rollout(start, forces, tau=GYM.tau):
+    """Gym's own integrator: explicit Euler at tau, positions updated with the old velocities."""
+    state = np.array(start, dtype=np.float64)
+    states = [state]
+    for k in range(np.shape(forces)[-1]):
+        state = state + tau * gym_state_derivative(state, np.asarray(forces)[..., k])
+        states.append(state)
+    return np.stack(states, axis=-2)
+
+
+def mujoco_rollout(start, forces):
+    """The MJCF model driven by the same forces: (batch, steps + 1, 4) in Gym's order."""
+    env = cartpole.balance_continuous()
+    physics = env.physics
+    substeps = env._n_sub_steps
+    start, forces = np.atleast_2d(start), np.atleast_2d(forces)
+    out = np.empty((len(start), forces.shape[1] + 1, 4))
+    for i, (state, row) in enumerate(zip(start, forces)):
+        with physics.reset_context():
+            physics.set_gym_state(state)
+        out[i, 0] = physics.gym_state()
+        for k, force in enumerate(row):
+            physics.push(force)
+            physics.step(substeps)
+            out[i, k + 1] = physics.gym_state()
+    return out
+
+
+def _random_problem(starts, steps, seed):
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-GYM.start_range, GYM.start_range, size=(starts, 4))
+    forces = GYM.force_mag * np.where(rng.random((starts, steps)) < 0.5, -1.0, 1.0)
+    return start, forces
+
+
+def _terminated(states, c=GYM):
+    return (np.abs(states[..., 2]) > c.theta_threshold) | (np.abs(states[..., 0]) > c.x_threshold)
+
+
+def _termination_steps(states):
+    """Index of the first control step (1-based) at which the episode ends; 0 if it never does."""
+    done = _terminated(states[:, 1:])
+    return np.where(done.any(axis=1), done.argmax(axis=1) + 1, 0)
+
+
+@dataclasses.dataclass
+class CartPoleReport:
+    starts: int
+    steps: int
+    max_abs_dx_mujoco: float  # m
+    max_abs_dtheta_mujoco: float  # rad
+    max_abs_dx_gym_euler: float
+    max_abs_dtheta_gym_euler: float
+    max_abs_dtheta_gym_euler_upright: float  # while the reference pole is within the 12° threshold
+    episodes: int
+    termination_agreement_mujoco: float  # fraction of episodes ending on the same step
+    termination_agreement_gym_euler: float
+    mean_abs_termination_shift_gym_euler: float  # steps
+
+
+def validate(starts=200, steps=50, episodes=500, seed=0) -> CartPoleReport:
+    """Trajectory errors over `steps` from random starts/pushes, and termination agreement."""
+    start, forces = _random_problem(starts, steps, seed)
+    reference = rk4_rollout(start, forces)
+    mj = mujoco_rollout(start, forces)
+    euler = gym_euler_rollout(start, forces)
+
+    # Random-policy episodes, long enough for (nearly) every one to end.
+    ep_start, ep_forces = _random_problem(episodes, EPISODE_STEPS, seed + 1)
+    ref_end = _termination_steps(rk4_rollout(ep_start, ep_forces))
+    mj_end = _termination_steps(mujoco_rollout(ep_start, ep_forces))
+    euler_end = _termination_steps(gym_euler_rollout(ep_start, ep_forces))
+    return CartPoleReport(
+        starts=starts, steps=steps,
+        max_abs_dx_mujoco=float(np.abs(mj[..., 0] - reference[..., 0]).max()),
+        max_abs_dtheta_mujoco=float(np.abs(mj[..., 2] - reference[..., 2]).max()),
+        max_abs_dx_gym_euler=float(np.abs(euler[..., 0] - reference[..., 0]).max()),
+        max_abs_dtheta_gym_euler=float(np.abs(euler[..., 2] - reference[..., 2]).max()),
+        max_abs_dtheta_gym_euler_upright=float(np.abs(euler[..., 2] - reference[..., 2])[
+            np.cumsum(_terminated(reference), axis=1) == 0].max()),
+        episodes=episodes,
+        termination_agreement_mujoco=float(np.mean(mj_end == ref_end)),
+        termination_agreement_gym_euler=float(np.mean(euler_end == ref_end)),
+        mean_abs_termination_shift_gym_euler=float(np.mean(np.abs(euler_end - ref_end))),
+    )
+
+
+def format_report(report: CartPoleReport) -> str:
+    r = report
+    return "\n".join([
+        f"Cart-pole vs Gym's equations (RK4 at {FINE_DT:g} s), {r.starts} random starts x {r.steps} steps,"
+        f" {r.episodes} random-policy episodes",
+        "",
+        "| integrator                 | max abs dx (m) | max abs dtheta (rad) | same termination step |",
+        "|----------------------------|----------------|----------------------|-----------------------|",
+        f"| MuJoCo (the MJCF model)    | {r.max_abs_dx_mujoco:14.3e} | {r.max_abs_dtheta_mujoco:20.3e} |"
+        f" {100 * r.termination_agreement_mujoco:20.1f}% |",
+        f"| Gym's Euler at 0.02 s      | {r.max_abs_dx_gym_euler:14.3e} | {r.max_abs_dtheta_gym_euler:20.3e} |"
+        f" {100 * r.termination_agreement_gym_euler:20.1f}% |",
+        "",
+        f"While the pole is still up (abs(theta) <= 12°), Gym's Euler is off by up to"
+        f" {r.max_abs_dtheta_gym_euler_upright:.3e} rad.",
+        f"Gym's Euler ends an episode {r.mean_abs_termination_shift_gym_euler:.2f} steps away from the fine"
+        " solution on average.",
+    ])
+
+
+def add_arguments(parser):
+    parser.add_argument("--starts", type=int, default=200, help="random starts for the trajectory errors")
+    parser.add_argument("--steps", type=int, default=50, help="control steps per trajectory")
+    parser.add_argument("--episodes", type=int, default=500, help="random-policy episodes for termination")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args):
+    for name in ("starts", "steps", "episodes"):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name} must be a positive integer, got {getattr(args, name)}")
+    print(format_report(validate(args.starts, args.steps, args.episodes, args.seed)))
+    return 0
