@@ -1,24 +1,395 @@
-"""Offscreen rendering: choice of the GL backend.
+"""Offscreen rendering: the GL backend, a reusable renderer, the bicycle ghost.
 
 dm_control reads ``MUJOCO_GL`` once, when ``dm_control._render`` is first
-imported, so the choice must be made before anything imports it.
+imported, and ``mujoco`` reads it when it is imported, so the backend must be
+chosen before either is imported: `choose_gl_backend` runs at the top of this
+module (and ``pgmj/__init__`` calls it before importing anything else).
+
+Backends, in order: a ``MUJOCO_GL`` the user set is used as it is (and
+``MUJOCO_EGL_DEVICE_ID`` is passed through to MuJoCo's EGL device choice);
+otherwise, on a headless Linux machine, EGL (a GPU, or Mesa's llvmpipe on the
+CPU), then OSMesa (Debian's libosmesa6). When neither works, rendering is
+disabled and `Renderer` raises `RenderingUnavailableError`, one sentence that
+names MUJOCO_GL and the packages to install; everything that does not render
+keeps working.
+
+`Renderer` keeps one GL context, one MuJoCo render context and one scene for
+all its frames, and has two presets: ``fast`` drops shadows, reflections, the
+skybox, haze and multisampling; ``quality`` keeps the model's settings.
 """
 
+import ctypes
+import ctypes.util
 import os
 import sys
 
+_EGL_PLATFORM_DEVICE_EXT = 0x313F
+_OSMESA_LIBRARIES = ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")
+# Why the automatic choice fell back or failed; None when it did not.
+_BACKEND_PROBLEM = None
+
+
+def _egl_problem() -> str | None:
+    """Initialises an EGL display on a device as MuJoCo does; returns why it failed, or None."""
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return "libEGL.so.1 is not installed"
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    query_address = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+    display_address = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
+    if not (query_address and display_address):
+        return "the EGL driver lacks the device extensions (EGL_EXT_device_enumeration, EGL_EXT_platform_device)"
+    query_devices = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
+                                     ctypes.POINTER(ctypes.c_int))(query_address)
+    get_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p)(display_address)
+    devices, count = (ctypes.c_void_p * 16)(), ctypes.c_int(0)
+    if not query_devices(16, devices, ctypes.byref(count)) or count.value == 0:
+        return "EGL found no device (neither a GPU nor Mesa's llvmpipe; is libgl1-mesa-dri installed?)"
+    index = int(os.environ.get("MUJOCO_EGL_DEVICE_ID", "0") or 0)
+    if not 0 <= index < count.value:
+        return f"MUJOCO_EGL_DEVICE_ID={index} but EGL has {count.value} device(s)"
+    display = get_display(_EGL_PLATFORM_DEVICE_EXT, devices[index], None)
+    egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
+    major, minor = ctypes.c_int(), ctypes.c_int()
+    if not display or not egl.eglInitialize(display, ctypes.byref(major), ctypes.byref(minor)):
+        return "eglInitialize failed on the EGL device"
+    return None
+
+
+def _osmesa_problem() -> str | None:
+    for name in _OSMESA_LIBRARIES + tuple(filter(None, [ctypes.util.find_library("OSMesa")])):
+        try:
+            ctypes.CDLL(name).OSMesaCreateContextExt  # noqa: B018  (the symbol must exist)
+            return None
+        except (OSError, AttributeError):
+            continue
+    return "libOSMesa is not installed (Debian/Ubuntu: apt-get install libosmesa6)"
+
 
 def choose_gl_backend() -> str | None:
-    """Default ``MUJOCO_GL`` to ``egl`` on a headless Linux machine.
+    """Chooses ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM``) before dm_control or mujoco is imported.
 
-    A value the user set is respected. Returns the backend in force, or None
-    when the platform's own default (GLFW with a display) applies.
+    A ``MUJOCO_GL`` the user set is respected. Otherwise, on headless Linux:
+    ``egl`` when an EGL device initialises, else ``osmesa`` (with a message on
+    stderr), else ``disabled`` (and `Renderer` raises one clear error). Returns
+    the backend in force, or None when the platform's own default (GLFW with a
+    display) applies. Calling it again changes nothing.
     """
+    global _BACKEND_PROBLEM
     if "MUJOCO_GL" in os.environ:
-        return os.environ["MUJOCO_GL"]
+        backend = os.environ["MUJOCO_GL"]
+        if backend.lower() in ("egl", "osmesa"):
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend.lower())
+        return backend
     headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if sys.platform.startswith("linux") and headless:
-        os.environ["MUJOCO_GL"] = "egl"
-        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-        return "egl"
-    return None
+    if not (sys.platform.startswith("linux") and headless):
+        return None
+    egl_problem = _egl_problem()
+    if egl_problem is None:
+        backend = "egl"
+    else:
+        osmesa_problem = _osmesa_problem()
+        if osmesa_problem is None:
+            backend = "osmesa"
+            _BACKEND_PROBLEM = f"EGL is unavailable ({egl_problem}); using OSMesa, software rendering"
+            print(f"pgmj: {_BACKEND_PROBLEM}. For EGL install libegl1 and libgl1-mesa-dri "
+                  "(or a GPU driver), or set MUJOCO_GL.", file=sys.stderr)
+        else:
+            backend = "disabled"
+            _BACKEND_PROBLEM = f"EGL: {egl_problem}; OSMesa: {osmesa_problem}"
+    os.environ["MUJOCO_GL"] = backend
+    if backend != "disabled":
+        os.environ["PYOPENGL_PLATFORM"] = backend
+    return backend
+
+
+choose_gl_backend()
+
+import atexit  # noqa: E402
+import dataclasses  # noqa: E402
+import weakref  # noqa: E402
+
+import mujoco  # noqa: E402  (after the backend choice: mujoco reads MUJOCO_GL at import)
+import numpy as np  # noqa: E402
+
+
+class RenderingUnavailableError(RuntimeError):
+    """No offscreen OpenGL backend works on this machine."""
+
+
+def unavailable_message(detail: str) -> str:
+    return (f"offscreen rendering is unavailable with MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} ({detail}); "
+            "install EGL (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri) or OSMesa "
+            "(apt-get install libosmesa6 and set MUJOCO_GL=osmesa)")
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderPreset:
+    """What a frame costs: each effect below is one more pass, or 4x the pixels, on llvmpipe."""
+
+    shadows: bool
+    reflections: bool
+    skybox: bool
+    haze: bool
+    multisamples: int | None  # None: the model's <quality offsamples> (MuJoCo's default 4)
+
+
+PRESETS = {
+    "fast": RenderPreset(shadows=False, reflections=False, skybox=False, haze=False, multisamples=0),
+    "quality": RenderPreset(shadows=True, reflections=True, skybox=True, haze=True, multisamples=None),
+}
+
+# Every live Renderer, freed at exit before any EGL display is terminated.
+_LIVE_RENDERERS = weakref.WeakSet()
+_EXIT_HOOK_REGISTERED = False
+
+
+def _free_renderers_at_exit():
+    for renderer in list(_LIVE_RENDERERS):
+        renderer.close()
+
+
+def _order_exit_hooks():
+    """Frees pgmj's renderers first at exit, and never lets MuJoCo terminate the display early.
+
+    dm_control's EGL module terminates its display in an atexit hook it
+    registers at import, after its contexts are freed. mujoco.egl registers a
+    second termination of the same display (Mesa returns one display per
+    device) when its first context is made, which then runs *before*
+    dm_control frees its contexts: each of them prints an EGL_BAD_DISPLAY
+    traceback at exit. pgmj drops mujoco.egl's hook (dm_control's, or the end of
+    the process, releases the display) and frees its own renderers first.
+    """
+    global _EXIT_HOOK_REGISTERED
+    egl_module = sys.modules.get("mujoco.egl")
+    if egl_module is not None and hasattr(egl_module, "_terminate_display"):
+        atexit.unregister(egl_module._terminate_display)
+    if not _EXIT_HOOK_REGISTERED:
+        atexit.register(_free_renderers_at_exit)  # registered last: runs first
+        _EXIT_HOOK_REGISTERED = True
+
+
+def _gl_context(width: int, height: int):
+    if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
+        raise RenderingUnavailableError(unavailable_message(_BACKEND_PROBLEM or "rendering is disabled"))
+    try:
+        context = mujoco.GLContext(width, height)
+    except Exception as error:  # ImportError, RuntimeError, GLError: all mean the same to the user
+        raise RenderingUnavailableError(unavailable_message(f"{type(error).__name__}: {error}")) from None
+    return context
+
+
+class Renderer:
+    """Renders frames of one MjModel offscreen, reusing one context and one scene.
+
+        with Renderer(physics.model.ptr, 320, 240, preset="fast") as renderer:
+            frame = renderer.render(physics.data.ptr, camera="fixed")  # (240, 320, 3) uint8
+
+    Args:
+      model: a `mujoco.MjModel` (dm_control's ``physics.model.ptr``).
+      width, height: the frame size in pixels.
+      preset: ``"fast"`` or ``"quality"`` (see `PRESETS`).
+      max_extra_geoms: room in the scene for decorations (the bicycle ghost).
+    Raises:
+      ValueError: a bad size or preset. RenderingUnavailableError: no GL backend works.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, preset: str = "fast",
+                 max_extra_geoms: int = 1000):
+        if preset not in PRESETS:
+            raise ValueError(f"unknown render preset {preset!r}; valid presets: {', '.join(PRESETS)}")
+        if not (isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))
+                and 16 <= width <= 8192 and 16 <= height <= 8192):
+            raise ValueError(f"width and height must be integers in [16, 8192], got {width!r} x {height!r}")
+        self.model, self.width, self.height = model, int(width), int(height)
+        self.preset = PRESETS[preset]
+        self._gl = None
+        self._context = None
+        # The render context reads the framebuffer size and multisampling from a
+        # model; a copy keeps the caller's model untouched.
+        context_model = _copy_model(model)
+        context_model.vis.global_.offwidth = max(context_model.vis.global_.offwidth, self.width)
+        context_model.vis.global_.offheight = max(context_model.vis.global_.offheight, self.height)
+        if self.preset.multisamples is not None:
+            context_model.vis.quality.offsamples = self.preset.multisamples
+        self._gl = _gl_context(self.width, self.height)
+        self._gl.make_current()
+        _order_exit_hooks()
+        _LIVE_RENDERERS.add(self)
+        self._context = mujoco.MjrContext(context_model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self.scene = mujoco.MjvScene(model, maxgeom=model.ngeom + max_extra_geoms)
+        flags = self.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.preset.shadows
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.preset.reflections
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.preset.skybox
+        flags[mujoco.mjtRndFlag.mjRND_HAZE] = self.preset.haze
+        self.option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
+
+    def camera_id(self, camera) -> int:
+        """A camera name or id -> id; -1 is MuJoCo's free camera."""
+        if isinstance(camera, str):
+            camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+            if camera_id < 0:
+                names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
+                raise ValueError(f"the model has no camera {camera!r}; its cameras: {', '.join(names) or 'none'}")
+            return camera_id
+        camera_id = int(camera)
+        if not -1 <= camera_id < self.model.ncam:
+            raise ValueError(f"camera id must be in [-1, {self.model.ncam - 1}], got {camera_id}")
+        return camera_id
+
+    def render(self, data: mujoco.MjData, camera=-1, decorate=None, text=None, out=None) -> np.ndarray:
+        """One RGB frame, (height, width, 3) uint8, row 0 at the top.
+
+        Args:
+          data: the state to draw (kinematics must be current, as after mj_step).
+          camera: a camera name or id; -1 is the free camera.
+          decorate: optional ``decorate(scene)``, called after the scene is
+            built from `data` and before it is drawn, to add geoms.
+          text: optional (left column, right column) drawn at the top left.
+          out: optional array to write into (a new one otherwise).
+        """
+        if self._context is None:
+            raise RuntimeError("this Renderer was closed")
+        camera_id = self.camera_id(camera)
+        if camera_id == -1:
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            mujoco.mjv_defaultFreeCamera(self.model, self._camera)
+        else:
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self._camera.fixedcamid = camera_id
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.model, data, self.option, None, self._camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        if decorate is not None:
+            decorate(self.scene)
+        mujoco.mjr_render(self._viewport, self.scene, self._context)
+        if text is not None:
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
+                               text[0], text[1], self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
+        if out is None:
+            out = np.empty_like(self._pixels)
+        np.copyto(out, self._pixels[::-1])  # OpenGL's row 0 is the bottom
+        return out
+
+    def close(self):
+        """Frees the GL resources; safe to call twice (and called at exit)."""
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+        _LIVE_RENDERERS.discard(self)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the GL library may be gone already
+            pass
+
+
+def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    import copy
+    return copy.copy(model)
+
+
+# ---------------------------------------------------------------- decorations
+
+
+def _add_geom(scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    geom = scene.geoms[scene.ngeom]
+    scene.ngeom += 1
+    return geom
+
+
+def add_path(scene: mujoco.MjvScene, points: np.ndarray, rgba, width_px: float = 3.0, max_segments: int = 400):
+    """Draws a polyline through (N, 3) world points as MuJoCo line geoms."""
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 2:
+        return
+    stride = max(1, int(np.ceil((len(points) - 1) / max_segments)))
+    points = np.concatenate([points[::stride], points[-1:]])
+    identity = np.eye(3).ravel()
+    for start, end in zip(points[:-1], points[1:]):
+        geom = _add_geom(scene)
+        if geom is None:
+            return
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), identity,
+                            np.asarray(rgba, dtype=np.float32))
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width_px, start, end)
+        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+def add_box(scene: mujoco.MjvScene, centre, yaw: float, half_sizes, rgba):
+    """Draws a box at `centre`, turned by `yaw` about z (a translucent rgba for a ghost)."""
+    geom = _add_geom(scene)
+    if geom is None:
+        return
+    c, s = np.cos(yaw), np.sin(yaw)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_BOX, np.asarray(half_sizes, dtype=np.float64),
+                        np.asarray(centre, dtype=np.float64), rotation.ravel(), np.asarray(rgba, dtype=np.float32))
+    geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+
+
+@dataclasses.dataclass
+class BicycleGhost:
+    """The kinematic bicycle's prediction drawn into a car's scene.
+
+    `predicted` holds the bicycle's rear-axle poses (x, y, θ), one a frame, for
+    the inputs the MuJoCo car received. Each frame draws the predicted path so
+    far (a line), the car's own path so far (a second line), and a translucent
+    box, the ghost car, at the predicted pose.
+
+    Attributes:
+      predicted: (N, 3) bicycle poses (x, y, θ), one a frame.
+      body_offset: the body box's centre ahead of the rear axle (m) and its height.
+      body_half_sizes: the body box's half sizes (m).
+    """
+
+    predicted: np.ndarray
+    body_offset: tuple = (0.1651, 0.0, 0.094)
+    body_half_sizes: tuple = (0.29, 0.155, 0.03)
+    ghost_rgba: tuple = (0.3, 0.8, 1.0, 0.35)
+    path_rgba: tuple = (0.3, 0.8, 1.0, 1.0)
+    actual_rgba: tuple = (1.0, 0.35, 0.2, 1.0)
+    height: float = 0.01
+
+    def __post_init__(self):
+        self.predicted = np.asarray(self.predicted, dtype=np.float64)
+        self._actual = []
+
+    def decorator(self, frame: int, actual_pose):
+        """Returns ``decorate(scene)`` for frame `frame`, the car's pose (x, y, θ) recorded."""
+        self._actual.append(np.asarray(actual_pose, dtype=np.float64)[:2])
+
+        def decorate(scene):
+            upto = min(frame, len(self.predicted) - 1)
+            predicted = self.predicted[:upto + 1]
+            z = np.full((len(predicted), 1), self.height)
+            add_path(scene, np.hstack([predicted[:, :2], z]), self.path_rgba)
+            actual = np.array(self._actual)
+            add_path(scene, np.hstack([actual, np.full((len(actual), 1), self.height)]), self.actual_rgba)
+            x, y, theta = predicted[-1]
+            dx, dy, dz = self.body_offset
+            centre = (x + dx * np.cos(theta) - dy * np.sin(theta), y + dx * np.sin(theta) + dy * np.cos(theta), dz)
+            add_box(scene, centre, theta, self.body_half_sizes, self.ghost_rgba)
+
+        return decorate
