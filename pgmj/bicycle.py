@@ -1,0 +1,162 @@
+"""Reference models of the car: the seed's kinematic bicycle and the dynamic single-track model.
+
+Both are numpy-vectorised over a batch of states, integrated with RK4 at a
+chosen dt from a time series of inputs (a, φ), and see the car's input limits
+(`limit_accel`, `limit_steer_rate`, |φ| ≤ steer_max) through the same
+functions the MJCF task uses.
+
+Kinematic bicycle (seed, rear-axle origin), state (x, y, θ, s):
+    ẋ = s·cos θ,  ẏ = s·sin θ,  θ̇ = s·tan φ / L,  ṡ = a.
+
+Single-track "ST" model (CommonRoad vehicle models; f1tenth_gym's
+``vehicle_dynamics_st``), state (x, y, δ, v, ψ, ψ̇, β) with (x, y) the CoG, β
+the slip angle at the CoG, linear tyres with normalised cornering stiffness
+C_Sf, C_Sr scaled by μ and the axle loads (with load transfer by a·h). Below
+|v| = 0.5 m/s it switches to the kinematic model, as f1tenth_gym does (β̇ = 0
+there). Its steering-rate input is the car's rate-limited servo toward φ.
+"""
+
+import numpy as np
+
+from pgmj.vehicle import F1TENTH, VehicleParameters
+
+G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
+KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1tenth_gym)
+
+
+def limit_accel(speed, accel, p: VehicleParameters = F1TENTH):
+    """The acceleration the car applies: |a| ≤ a_max, a_max·v_switch/v above v_switch
+    (CommonRoad's power limit), and none beyond the speed limits."""
+    speed, accel = np.asarray(speed, float), np.asarray(accel, float)
+    upper = np.where(speed > p.v_switch, p.accel_max * p.v_switch / np.maximum(speed, p.v_switch), p.accel_max)
+    a = np.clip(accel, -p.accel_max, upper)
+    a = np.where((speed >= p.speed_max) & (a > 0), 0.0, a)
+    return np.where((speed <= p.speed_min) & (a < 0), 0.0, a)
+
+
+def limit_steer_rate(steer, dt, steer0=0.0, p: VehicleParameters = F1TENTH):
+    """The steering reference the car follows for a commanded series ``steer`` (T, ...):
+    clipped to ±steer_max and moving at most steer_rate_max·dt a step, from steer0."""
+    steer = np.clip(np.asarray(steer, float), -p.steer_max, p.steer_max)
+    out = np.empty_like(steer)
+    current = np.broadcast_to(np.asarray(steer0, float), steer.shape[1:]).copy()
+    step = p.steer_rate_max * dt
+    for k in range(steer.shape[0]):
+        current = current + np.clip(steer[k] - current, -step, step)
+        out[k] = current
+    return out
+
+
+def kinematic_derivative(state, accel, steer, p: VehicleParameters = F1TENTH):
+    """Seed eq.: (ẋ, ẏ, θ̇, ṡ) = (s cos θ, s sin θ, s tan φ / L, a); state (..., 4)."""
+    x, y, theta, s = np.moveaxis(state, -1, 0)
+    return np.stack([s * np.cos(theta), s * np.sin(theta), s * np.tan(steer) / p.wheelbase,
+                     np.broadcast_to(accel, s.shape)], axis=-1)
+
+
+def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1TENTH):
+    """f1tenth_gym's ``vehicle_dynamics_st``; state (..., 7) = (x, y, δ, v, ψ, ψ̇, β)."""
+    x, y, delta, v, psi, r, beta = np.moveaxis(state, -1, 0)
+    lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
+    L = lf + lr
+    kinematic = np.abs(v) < KINEMATIC_SWITCH
+    vd = np.where(kinematic, 1.0, v)  # any non-zero value: the dynamic branch is discarded there
+    load_f = G * lr - accel * h
+    load_r = G * lf + accel * h
+    r_dot_dyn = (-mu * m / (vd * I * L) * (lf ** 2 * p.C_Sf * load_f + lr ** 2 * p.C_Sr * load_r) * r
+                 + mu * m / (I * L) * (lr * p.C_Sr * load_r - lf * p.C_Sf * load_f) * beta
+                 + mu * m / (I * L) * lf * p.C_Sf * load_f * delta)
+    beta_dot_dyn = ((mu / (vd ** 2 * L) * (p.C_Sr * load_r * lr - p.C_Sf * load_f * lf) - 1) * r
+                    - mu / (vd * L) * (p.C_Sr * load_r + p.C_Sf * load_f) * beta
+                    + mu / (vd * L) * p.C_Sf * load_f * delta)
+    # kinematic branch (f1tenth_gym): (x, y) move along ψ, ψ̇ follows d/dt(v tan δ / L), β̇ = 0
+    r_dot_kin = accel / L * np.tan(delta) + v / (L * np.cos(delta) ** 2) * steer_rate
+    heading = np.where(kinematic, psi, psi + beta)
+    yaw_rate = np.where(kinematic, v * np.tan(delta) / L, r)
+    return np.stack([v * np.cos(heading), v * np.sin(heading),
+                     np.broadcast_to(steer_rate, v.shape), np.broadcast_to(accel, v.shape),
+                     yaw_rate,
+                     np.where(kinematic, r_dot_kin, r_dot_dyn),
+                     np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
+
+
+def rk4_step(derivative, state, dt, *inputs):
+    """One classical Runge-Kutta step with the inputs held over the step."""
+    k1 = derivative(state, *inputs)
+    k2 = derivative(state + 0.5 * dt * k1, *inputs)
+    k3 = derivative(state + 0.5 * dt * k2, *inputs)
+    k4 = derivative(state + dt * k3, *inputs)
+    return state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _series(values, batch_shape):
+    """An input series (T,) or (T, ...batch) broadcast to (T, ...batch)."""
+    values = np.asarray(values, float)
+    if values.ndim == 0:
+        raise ValueError("an input series needs a time axis: pass an array of shape (T,) or (T, ...batch)")
+    if values.ndim == 1:
+        values = values.reshape(values.shape + (1,) * len(batch_shape))
+    return np.broadcast_to(values, (values.shape[0],) + tuple(batch_shape))
+
+
+def simulate_kinematic(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, steer0=None):
+    """Rolls the kinematic bicycle from state0 (..., 4) = (x, y, θ, s) through the input
+    series accel, steer of shape (T,) or (T, ...batch). φ passes through the car's
+    rate limit from steer0 (default: the first command, i.e. no initial transient).
+    Returns the states (T + 1, ...batch, 4)."""
+    state = np.array(state0, dtype=float)
+    accel, steer = _series(accel, state.shape[:-1]), _series(steer, state.shape[:-1])
+    steps = accel.shape[0]
+    steer_ref = limit_steer_rate(steer, dt, steer[0] if steer0 is None else steer0, p)
+    out = np.empty((steps + 1,) + state.shape)
+    out[0] = state
+    L = p.wheelbase
+    x, y, theta, s = (state[..., i].copy() for i in range(4))
+    for k in range(steps):
+        a = limit_accel(s, accel[k], p)
+        w = np.tan(steer_ref[k]) / L
+        # RK4 of the seed eq. written out: s is linear in time over the step, so is θ̇
+        s2, s4 = s + 0.5 * dt * a, s + dt * a
+        t2 = theta + 0.5 * dt * s * w
+        t3 = theta + 0.5 * dt * s2 * w
+        t4 = theta + dt * s2 * w
+        x = x + dt / 6 * (s * np.cos(theta) + 2 * s2 * np.cos(t2) + 2 * s2 * np.cos(t3) + s4 * np.cos(t4))
+        y = y + dt / 6 * (s * np.sin(theta) + 2 * s2 * np.sin(t2) + 2 * s2 * np.sin(t3) + s4 * np.sin(t4))
+        theta = theta + dt / 6 * w * (s + 4 * s2 + s4)
+        s = s4
+        out[k + 1, ..., 0], out[k + 1, ..., 1], out[k + 1, ..., 2], out[k + 1, ..., 3] = x, y, theta, s
+    return out
+
+
+def single_track_from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
+    """ST state for a car at rear-axle (x, y, θ) and speed s, rolling without slip."""
+    pose_speed = np.asarray(pose_speed, float)
+    x, y, theta, s = np.moveaxis(pose_speed, -1, 0)
+    steer = np.broadcast_to(steer, s.shape)
+    beta = np.arctan(p.lr * np.tan(steer) / p.wheelbase)
+    return np.stack([x + p.lr * np.cos(theta), y + p.lr * np.sin(theta), steer, s, theta,
+                     s * np.tan(steer) / p.wheelbase, beta], axis=-1)
+
+
+def rear_axle_from_single_track(state, p: VehicleParameters = F1TENTH):
+    """Rear-axle (x, y, θ) of ST states (..., 7): the CoG less lr along the heading ψ."""
+    x, y, psi = state[..., 0], state[..., 1], state[..., 4]
+    return np.stack([x - p.lr * np.cos(psi), y - p.lr * np.sin(psi), psi], axis=-1)
+
+
+def simulate_single_track(state0, accel, steer, dt, p: VehicleParameters = F1TENTH):
+    """Rolls the ST model from ST state0 (..., 7) through (accel, steer) series (T, ...).
+    The steering rate is the car's servo: toward φ at up to steer_rate_max, reaching it
+    within a step when it can. Returns the states (T + 1, ...batch, 7)."""
+    state = np.array(state0, dtype=float)
+    accel = _series(accel, state.shape[:-1])
+    steer = np.clip(_series(steer, state.shape[:-1]), -p.steer_max, p.steer_max)
+    steps = accel.shape[0]
+    out = np.empty((steps + 1,) + state.shape)
+    out[0] = state
+    for k in range(steps):
+        rate = np.clip((steer[k] - state[..., 2]) / dt, -p.steer_rate_max, p.steer_rate_max)
+        a = limit_accel(state[..., 3], accel[k], p)
+        state = rk4_step(lambda q, sv, acc: single_track_derivative(q, sv, acc, p), state, dt, rate, a)
+        out[k + 1] = state
+    return out

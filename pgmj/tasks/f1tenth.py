@@ -1,0 +1,424 @@
+"""Domain ``f1tenth``: the F1TENTH car as a four-wheeled MJCF model (``models/f1tenth.xml``).
+
+The car's numbers live in `pgmj.vehicle.F1TENTH`, from which the XML is
+generated. Tasks: ``drive`` (free driving by the bicycle model's inputs, for
+scripted manoeuvres and validation), ``lane`` and ``lane_continuous`` (keep a
+lane at constant speed: the car's analogue of cart-pole balance).
+
+How the bicycle inputs (a, φ) drive the car, each control step of dt:
+
+- Steering: the reference φ_ref moves toward the command at ≤ 3.2 rad/s
+  (`pgmj.bicycle.limit_steer_rate`'s rule); the two front-wheel position servos
+  get its Ackermann angles. The reported ``steer`` is the φ recovered from
+  the actual wheel angles (`pgmj.vehicle.bicycle_angle`).
+- Drive (all-wheel, open differentials): a = `pgmj.bicycle.limit_accel(s_ref, a)`
+  goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
+  s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
+  servo (its mid-step value, so the servo does not lead the feed-forward).
+
+Lane action convention (one home: `LANE_STEER_BY_ACTION`): action 0 steers full
+left (φ = +0.4189 rad), action 1 full right. This mirrors cart-pole's 0 = push
+toward −x, 1 = toward +x in the sense the paper's analogy needs: the action
+that raises the pole angle θ (0) is the one that raises the heading error
+e_ψ, and a stabilising cart-pole policy, whose gains on (x, ẋ, θ, θ̇) all
+choose action 1 when positive, reads the lane state (e_y, ė_y, e_ψ, ė_ψ)
+with identity signs (`CARTPOLE_STATE_SIGNS`): being left of the lane, drifting
+left, heading left or turning left all call for action 1 (steer right).
+For ``lane_continuous`` the action is φ itself (left positive); cart-pole's
+force +x corresponds to φ < 0 (`CARTPOLE_FORCE_SIGN_OF_STEER` = −1).
+"""
+
+import math
+
+import numpy as np
+from dm_control.mujoco import engine
+from dm_control.suite import base
+from dm_control.utils import containers
+from dm_env import specs
+
+from pgmj import bicycle, vehicle
+from pgmj.tasks import base as pgmj_base
+from pgmj.tasks import model_path
+
+SUITE = containers.TaggedTasks()
+
+CAR = vehicle.F1TENTH
+DRIVE_CONTROL_TIMESTEP = 0.01  # s: 100 Hz, f1tenth_gym's step
+LANE_CONTROL_TIMESTEP = 0.02   # s: 50 Hz, as cart-pole
+LANE_STEPS = 500
+DRIVE_TIME_LIMIT = 20.0        # s
+
+# action index -> bicycle steering angle φ (rad, left positive); see the module doc
+LANE_STEER_BY_ACTION = (CAR.steer_max, -CAR.steer_max)
+# (e_y, ė_y, e_ψ, ė_ψ) * CARTPOLE_STATE_SIGNS reads as cart-pole's (x, ẋ, θ, θ̇)
+CARTPOLE_STATE_SIGNS = np.array([1.0, 1.0, 1.0, 1.0])
+CARTPOLE_FORCE_SIGN_OF_STEER = -1.0
+
+
+def cartpole_state_from_lane_state(state):
+    """The lane state (e_y, ė_y, e_ψ, ė_ψ) as cart-pole's (x, ẋ, θ, θ̇) (see the module doc)."""
+    return np.asarray(state, dtype=np.float64) * CARTPOLE_STATE_SIGNS
+
+
+class Physics(engine.Physics):
+    """Named readings and commands of the car. Angles in rad, left (counter-clockwise) positive."""
+
+    def _reload_from_data(self, data):
+        super()._reload_from_data(data)
+        model, raw = self.model, self.data.ptr
+        self._qpos, self._qvel, self._ctrl = raw.qpos, raw.qvel, raw.ctrl
+        jnt = lambda name: model.name2id(name, "joint")
+        self._steer_qpos = [int(model.jnt_qposadr[jnt(f"steer_front_{s}")]) for s in ("left", "right")]
+        self._spin_qvel = [int(model.jnt_dofadr[jnt(f"spin_{w}")]) for w in CAR.wheel_positions()]
+        self._steer_qvel = [int(model.jnt_dofadr[jnt(f"steer_front_{s}")]) for s in ("left", "right")]
+        act = lambda name: model.name2id(name, "actuator")
+        self._act_steer = (act("steer_left"), act("steer_right"))
+        self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+
+    # --- readings (from qpos/qvel, so none lags the last substep) -------
+    def rear_axle_pose(self) -> np.ndarray:
+        """(x, y, θ): the rear-axle centre (the free joint's origin) and the chassis heading."""
+        return np.array((self._qpos[0], self._qpos[1], self.heading()))
+
+    def heading(self) -> float:
+        """θ: the yaw of the chassis quaternion (w, x, y, z)."""
+        w, x, y, z = self._qpos[3:7]
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+    def rear_axle_velocity(self) -> np.ndarray:
+        """World-frame (ẋ, ẏ) of the rear-axle centre."""
+        return np.array(self._qvel[0:2])
+
+    def speed(self) -> float:
+        """s: the rear axle's velocity along the heading (m/s)."""
+        theta = self.heading()
+        return float(self._qvel[0] * math.cos(theta) + self._qvel[1] * math.sin(theta))
+
+    def yaw_rate(self) -> float:
+        """θ̇ in the world frame: the third row of the chassis rotation times the body-frame ω."""
+        w, x, y, z = self._qpos[3:7]
+        wx, wy, wz = self._qvel[3:6]
+        return float(2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz)
+
+    def wheel_angles(self) -> tuple:
+        """(δ_left, δ_right), the front wheels' steering angles."""
+        return float(self._qpos[self._steer_qpos[0]]), float(self._qpos[self._steer_qpos[1]])
+
+    def steer_angle(self) -> float:
+        """The bicycle angle φ implied by the actual wheel angles."""
+        return float(vehicle.bicycle_angle(*self.wheel_angles(), CAR))
+
+    # --- commands -------------------------------------------------------
+    def command(self, steer_ref: float, accel: float, speed_ref: float):
+        dl, dr = vehicle.ackermann_angles(steer_ref, CAR)
+        ctrl = self._ctrl
+        ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
+        ctrl[self._act_accel] = accel
+        ctrl[self._act_speed] = speed_ref
+
+    def place(self, x, y, theta, speed, steer):
+        """Puts the car at rear-axle pose (x, y, θ), rolling at `speed` with wheels at the
+        Ackermann angles of `steer`, its yaw rate the bicycle's s·tan φ / L."""
+        self._qpos[0:3] = (x, y, CAR.wheel_radius)
+        self._qpos[3:7] = (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+        self._qvel[:] = 0.0
+        self._qvel[0:2] = (speed * math.cos(theta), speed * math.sin(theta))
+        yaw_rate = speed * math.tan(steer) / CAR.wheelbase
+        self._qvel[5] = yaw_rate
+        dl, dr = vehicle.ackermann_angles(steer, CAR)
+        self._qpos[self._steer_qpos[0]], self._qpos[self._steer_qpos[1]] = dl, dr
+        # each wheel rolls at its own speed about the turning centre
+        for dof, (wx, wy), delta in zip(self._spin_qvel, CAR.wheel_positions().values(), (0, 0, dl, dr)):
+            vx, vy = speed - yaw_rate * wy, yaw_rate * wx
+            self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
+        self.command(steer, 0.0, speed)
+
+
+class Track:
+    """A closed lane centreline, sampled densely: arc length, heading, curvature,
+    and the Frenet errors of a pose. Left of the centreline is e_y > 0."""
+
+    def __init__(self, centreline, half_width):
+        points = np.asarray(centreline, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 8 or not np.isfinite(points).all():
+            raise ValueError(f"centreline must be a finite (N, 2) array of N >= 8 points, got shape {points.shape}")
+        if not (math.isfinite(half_width) and half_width > 0):
+            raise ValueError(f"lane_half_width must be a positive number, got {half_width!r}")
+        self.points = points
+        self.half_width = float(half_width)
+        seg = np.roll(points, -1, axis=0) - points
+        self.seg_length = np.hypot(seg[:, 0], seg[:, 1])
+        if np.any(self.seg_length <= 0):
+            raise ValueError("centreline has repeated consecutive points")
+        self.tangent = seg / self.seg_length[:, None]
+        self.heading = np.arctan2(self.tangent[:, 1], self.tangent[:, 0])
+        turn = np.angle(np.exp(1j * (np.roll(self.heading, -1) - self.heading)))
+        self.curvature = turn / (0.5 * (self.seg_length + np.roll(self.seg_length, -1)))  # at segment ends
+        self.length = float(self.seg_length.sum())
+        self.arc = np.concatenate(([0.0], np.cumsum(self.seg_length)[:-1]))
+
+    def frenet(self, xy, velocity, yaw_rate, theta):
+        """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ."""
+        d = xy - self.points
+        i = int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
+        # the nearer of the two segments meeting at point i
+        best = None
+        for j in (i - 1, i):
+            j %= len(self.points)
+            along = float(np.clip(d[j] @ self.tangent[j], 0.0, self.seg_length[j]))
+            offset = d[j] - along * self.tangent[j]
+            dist = offset @ offset
+            if best is None or dist < best[0]:
+                best = (dist, j, along)
+        _, j, along = best
+        t = self.tangent[j]
+        n = np.array((-t[1], t[0]))
+        e_y = float(d[j] @ n)
+        # curvature blended along the segment from its start to its end
+        k0, k1 = self.curvature[j - 1], self.curvature[j]
+        kappa = k0 + (k1 - k0) * along / self.seg_length[j]
+        heading = self.heading[j] + (along / self.seg_length[j] - 0.5) * self.seg_length[j] * kappa
+        e_psi = math.remainder(theta - heading, 2 * math.pi)
+        e_y_dot = float(velocity @ n)
+        s_dot = float(velocity @ t) / (1.0 - kappa * e_y)
+        return np.array((e_y, e_y_dot, e_psi, yaw_rate - kappa * s_dot)), float(self.arc[j] + along), kappa
+
+    def pose_at(self, arc):
+        """(x, y, heading, curvature) of the centreline at arc length `arc`."""
+        arc = arc % self.length
+        j = int(np.searchsorted(self.arc, arc, side="right") - 1)
+        along = arc - self.arc[j]
+        x, y = self.points[j] + along * self.tangent[j]
+        return float(x), float(y), float(self.heading[j]), float(self.curvature[j])
+
+
+def peanut_centreline(radius=4.0, pinch=0.35, samples=720):
+    """The default lane: the polar curve r = R(1 + b cos 2t), a loop that turns left at
+    its lobes and right at its waist when b > 0.2 (radii ≈ 0.66R and 0.56R at b = 0.35)."""
+    if not (math.isfinite(radius) and radius > 0 and 0 <= pinch < 1):
+        raise ValueError(f"track_radius must be positive and track_pinch in [0, 1), got {radius!r}, {pinch!r}")
+    t = np.linspace(0.0, 2 * math.pi, samples, endpoint=False)
+    r = radius * (1 + pinch * np.cos(2 * t))
+    return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
+
+
+def _track_geoms(track: Track, segments=120) -> str:
+    """Visual-only MJCF boxes drawing the lane edges and a dashed centreline."""
+    geoms = []
+    n = len(track.points)
+    idx = np.linspace(0, n, segments, endpoint=False).astype(int)
+    for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
+        for k, i in enumerate(idx):
+            if side == 0 and k % 2:
+                continue
+            j = idx[(k + 1) % len(idx)]
+            ni = np.array((-track.tangent[i, 1], track.tangent[i, 0]))
+            nj = np.array((-track.tangent[j, 1], track.tangent[j, 0]))
+            a = track.points[i] + side * track.half_width * ni
+            b = track.points[j] + side * track.half_width * nj
+            mid, vec = (a + b) / 2, b - a
+            half_len = np.hypot(*vec) / 2
+            yaw = math.atan2(vec[1], vec[0])
+            geoms.append(f'    <geom type="box" pos="{mid[0]:.4f} {mid[1]:.4f} 0.001" size="{half_len:.4f} 0.02 0.001" '
+                         f'euler="0 0 {yaw:.5f}" contype="0" conaffinity="0" material="{material}"/>')
+    return "\n".join(geoms)
+
+
+def _physics(track: Track = None) -> Physics:
+    path = model_path("f1tenth.xml")
+    if track is None:
+        return Physics.from_xml_path(str(path))
+    xml = path.read_text().replace('    <body name="chassis"', _track_geoms(track) + '\n    <body name="chassis"', 1)
+    return Physics.from_xml_string(xml)
+
+
+class _Car(base.Task):
+    """What the car tasks share: the bicycle inputs (a, φ) applied as the module doc says."""
+
+    control_timestep = DRIVE_CONTROL_TIMESTEP
+
+    def _reset_references(self, speed, steer):
+        self._speed_ref, self._steer_ref = float(speed), float(steer)
+
+    def _apply(self, physics, accel, steer):
+        dt = self.control_timestep
+        step = CAR.steer_rate_max * dt
+        self._steer_ref += min(max(steer - self._steer_ref, -step), step)
+        accel = float(bicycle.limit_accel(self._speed_ref, accel, CAR))
+        new_speed = min(max(self._speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
+        accel = (new_speed - self._speed_ref) / dt
+        physics.command(self._steer_ref, accel, 0.5 * (self._speed_ref + new_speed))
+        self._speed_ref = new_speed
+
+
+class Drive(_Car):
+    """Drive by the kinematic bicycle's inputs; for scripted manoeuvres and validation.
+
+    | Observation | shape | unit         | meaning                                          |
+    |-------------|-------|--------------|--------------------------------------------------|
+    | ``pose``    | (3,)  | m, m, rad    | rear-axle centre (x, y) and heading θ            |
+    | ``speed``   | (1,)  | m/s          | s, the rear axle's velocity along the heading    |
+    | ``steer``   | (1,)  | rad          | φ recovered from the actual front-wheel angles  |
+
+    | Action | shape | bounds                                  | meaning                                    |
+    |--------|-------|-----------------------------------------|--------------------------------------------|
+    | (a, φ) | (2,)  | [−9.51, 9.51] m/s², [−0.4189, 0.4189] rad | bicycle acceleration and steering angle (left +) |
+
+    | Reward      | 0 every step (no objective)                                   |
+    | Start       | rear axle at ``initial_pose`` (x, y, θ), at ``initial_speed`` with ``initial_steer``; default all 0 |
+    | Termination | none (a physics blow-up ends the episode with discount 0)     |
+    | Truncation  | at ``time_limit`` (default 20 s); control at 100 Hz           |
+    """
+
+    def __init__(self, initial_pose=(0.0, 0.0, 0.0), initial_speed=0.0, initial_steer=0.0, random=None):
+        pose = np.asarray(initial_pose, dtype=np.float64)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            raise ValueError(f"initial_pose must be three finite numbers (x, y, θ), got {initial_pose!r}")
+        if not CAR.speed_min <= initial_speed <= CAR.speed_max:
+            raise ValueError(f"initial_speed must be in [{CAR.speed_min}, {CAR.speed_max}] m/s, got {initial_speed!r}")
+        if not abs(initial_steer) <= CAR.steer_max:
+            raise ValueError(f"initial_steer must be within ±{CAR.steer_max} rad, got {initial_steer!r}")
+        self._initial = (*pose.tolist(), float(initial_speed), float(initial_steer))
+        self._action_spec = specs.BoundedArray((2,), np.float64, [-CAR.accel_max, -CAR.steer_max],
+                                               [CAR.accel_max, CAR.steer_max], name="accel_steer")
+        self._observation_spec = {"pose": specs.Array((3,), np.float64, name="pose"),
+                                  "speed": specs.Array((1,), np.float64, name="speed"),
+                                  "steer": specs.Array((1,), np.float64, name="steer")}
+        super().__init__(random=random)
+
+    def action_spec(self, physics):
+        return self._action_spec
+
+    def observation_spec(self, physics):
+        return self._observation_spec
+
+    def initialize_episode(self, physics):
+        physics.place(*self._initial)
+        self._reset_references(self._initial[3], self._initial[4])
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        accel, steer = pgmj_base.check_bounded_action(action, self._action_spec)
+        self._apply(physics, accel, steer)
+
+    def get_observation(self, physics):
+        return {"pose": physics.rear_axle_pose(), "speed": np.array((physics.speed(),)),
+                "steer": np.array((physics.steer_angle(),))}
+
+    def get_reward(self, physics):
+        return 0.0
+
+
+class Lane(_Car):
+    """Keep the lane at constant speed: the car's analogue of cart-pole balance.
+
+    | Observation ``state`` | index | unit  | meaning                                                   |
+    |-----------------------|-------|-------|-----------------------------------------------------------|
+    | e_y                   | 0     | m     | rear-axle offset from the centreline, left positive      |
+    | ė_y                   | 1     | m/s   | its rate (rear-axle velocity along the lane normal)      |
+    | e_ψ                   | 2     | rad   | heading minus the centreline's heading, in (−π, π]       |
+    | ė_ψ                   | 3     | rad/s | yaw rate minus curvature × speed along the centreline    |
+
+    | Action (``lane``)            | DiscreteArray(2): 0 steers full left (φ = +0.4189 rad), 1 full right (`LANE_STEER_BY_ACTION`) |
+    | Action (``lane_continuous``) | BoundedArray (1,): φ in [−0.4189, 0.4189] rad, left positive |
+
+    | Reward      | +1 every step, the terminating step included                                   |
+    | Start       | on the centreline at arc length ``start_arc``, e_y and e_ψ each U(−0.05, 0.05) (m, rad), at ``speed``, steered to the lane's curvature |
+    | Termination | discount 0 when abs(e_y) > ``lane_half_width`` (0.4 m) or abs(e_ψ) > ``heading_limit`` (0.5 rad) |
+    | Truncation  | discount 1 after 500 steps at 50 Hz (10 s)                                     |
+
+    The speed (default 2 m/s) is held by the drive servo (a = 0). Geometry:
+    ``track_radius`` and ``track_pinch`` shape the default loop
+    (`peanut_centreline`), or ``centreline`` gives any closed (N, 2) polyline.
+    """
+
+    control_timestep = LANE_CONTROL_TIMESTEP
+
+    def __init__(self, continuous=False, speed=2.0, lane_half_width=0.4, heading_limit=0.5,
+                 track_radius=4.0, track_pinch=0.35, centreline=None, start_arc=0.0,
+                 start_range=0.05, random=None):
+        if not (math.isfinite(speed) and 0 < speed <= CAR.speed_max):
+            raise ValueError(f"speed must be in (0, {CAR.speed_max}] m/s, got {speed!r}")
+        if not (math.isfinite(heading_limit) and 0 < heading_limit <= math.pi):
+            raise ValueError(f"heading_limit must be in (0, π] rad, got {heading_limit!r}")
+        if centreline is None:
+            centreline = peanut_centreline(track_radius, track_pinch)
+        self.track = Track(centreline, lane_half_width)
+        self.speed = float(speed)
+        self.heading_limit = float(heading_limit)
+        self.start_arc = float(start_arc)
+        self.start_range = float(start_range)
+        self._continuous = continuous
+        if continuous:
+            self._action_spec = specs.BoundedArray((1,), np.float64, -CAR.steer_max, CAR.steer_max, name="steer")
+        else:
+            self._action_spec = specs.DiscreteArray(2, name="steer_left_right")
+        self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
+        self._state = np.zeros(4)
+        super().__init__(random=random)
+
+    def action_spec(self, physics):
+        return self._action_spec
+
+    def observation_spec(self, physics):
+        return self._observation_spec
+
+    def initialize_episode(self, physics):
+        x, y, heading, kappa = self.track.pose_at(self.start_arc)
+        e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)
+        steer = float(np.clip(math.atan(CAR.wheelbase * kappa), -CAR.steer_max, CAR.steer_max))
+        physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading + e_psi,
+                      self.speed, steer)
+        self._reset_references(self.speed, steer)
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        if self._continuous:
+            steer = pgmj_base.check_bounded_action(action, self._action_spec)[0]
+        else:
+            steer = LANE_STEER_BY_ACTION[pgmj_base.check_discrete_action(action, self._action_spec)]
+        self._apply(physics, 0.0, steer)
+
+    def lane_state(self, physics):
+        pose = physics.rear_axle_pose()
+        state, _, _ = self.track.frenet(pose[:2], physics.rear_axle_velocity(), physics.yaw_rate(), pose[2])
+        return state
+
+    def get_observation(self, physics):
+        self._state = self.lane_state(physics)
+        return {"state": self._state}
+
+    def get_reward(self, physics):
+        return 1.0
+
+    def get_termination(self, physics):
+        e_y, _, e_psi, _ = self.lane_state(physics)
+        if abs(e_y) > self.track.half_width or abs(e_psi) > self.heading_limit:
+            return 0.0
+        return None
+
+
+def _environment(physics, task, time_limit, environment_kwargs):
+    return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
+                                 **(environment_kwargs or {}))
+
+
+@SUITE.add("validation")
+def drive(time_limit=DRIVE_TIME_LIMIT, random=None, environment_kwargs=None, **task_kwargs):
+    """Drive by (a, φ); observations pose, speed, steer; no termination."""
+    return _environment(_physics(), Drive(random=random, **task_kwargs), time_limit, environment_kwargs)
+
+
+@SUITE.add("analogy")
+def lane(time_limit=LANE_STEPS * LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None, **task_kwargs):
+    """Keep the lane at 2 m/s with full-left / full-right steering; 500 steps at 50 Hz."""
+    task = Lane(random=random, **task_kwargs)
+    return _environment(_physics(task.track), task, time_limit, environment_kwargs)
+
+
+@SUITE.add("analogy")
+def lane_continuous(time_limit=LANE_STEPS * LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None,
+                    **task_kwargs):
+    """`lane` with a continuous steering angle φ in [−0.4189, 0.4189] rad."""
+    task = Lane(continuous=True, random=random, **task_kwargs)
+    return _environment(_physics(task.track), task, time_limit, environment_kwargs)

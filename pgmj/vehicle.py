@@ -1,0 +1,233 @@
+"""The F1TENTH car as one parameter table, and the MJCF generated from it.
+
+Every number of the car lives in `VehicleParameters`. `F1TENTH` holds
+f1tenth_gym's defaults (../shared/REFERENCE.md); the fields marked *chosen*
+are not in the reference and are modelling choices of pgmj. A different car is
+a different table:
+
+    write_mjcf(dataclasses.replace(F1TENTH, mass=5.0), "models/my_car.xml")
+
+``python -m pgmj.vehicle`` regenerates ``models/f1tenth.xml``; a test checks
+that the committed file is up to date.
+
+Model structure (all angles in radians, ``<compiler angle="radian"/>``):
+
+- ``chassis``: a free body whose frame is the rear-axle centre at wheel-centre
+  height, x forward, y left. Its inertial gives the total mass, CoG (lr ahead
+  of the rear axle, h above the ground) and yaw inertia once the wheels are
+  added. Site ``rear_axle`` is the bicycle model's reference point.
+- Four wheels on spin hinges; the front two also on steering hinges (kingpin
+  through the wheel centre, so a point contact exerts no scrub torque). The
+  collision geom is a sphere of the wheel radius (one contact point straight
+  under the hub); a cylinder is drawn. Wheels collide with the floor only.
+- Steering: two position servos, one per front wheel, whose targets are the
+  Ackermann angles of the bicycle angle φ (`ackermann_angles`).
+- Drive: all-wheel drive through open differentials, modelled by fixed
+  tendons (equal torque on the coupled wheels, free wheel speeds).
+  ``drive_accel``: a motor on the four-wheel tendon whose control is the
+  bicycle's acceleration a in m/s² (gear = effective mass × wheel radius, so
+  the tyres' total longitudinal force is m_eff·a). ``drive_speed``: a velocity
+  servo on the rear-axle tendon whose control is the reference speed in m/s
+  (the integral of a), which removes the drift of the feed-forward.
+"""
+
+import dataclasses
+import math
+import pathlib
+import sys
+
+
+@dataclasses.dataclass(frozen=True)
+class VehicleParameters:
+    # f1tenth_gym defaults (REFERENCE.md, "F1TENTH vehicle parameters")
+    mu: float = 1.0489                 # tyre-road friction
+    C_Sf: float = 4.718                # normalised cornering stiffness, front (1/rad); ST model only
+    C_Sr: float = 5.4562               # normalised cornering stiffness, rear (1/rad); ST model only
+    lf: float = 0.15875                # CoG to front axle (m)
+    lr: float = 0.17145                # CoG to rear axle (m)
+    h: float = 0.074                   # CoG height (m)
+    mass: float = 3.74                 # total mass (kg)
+    yaw_inertia: float = 0.04712       # total yaw inertia about the CoG (kg m²)
+    steer_max: float = 0.4189          # bicycle steering limit |φ| (rad)
+    steer_rate_max: float = 3.2        # steering rate limit (rad/s)
+    v_switch: float = 7.319            # ST model's power-limit speed (m/s); ST model only
+    accel_max: float = 9.51            # |a| limit (m/s²)
+    speed_min: float = -5.0            # m/s
+    speed_max: float = 20.0            # m/s
+    body_width: float = 0.31           # m
+    body_length: float = 0.58          # m
+    wheel_radius: float = 0.05         # m (REFERENCE: "about 0.05 m")
+    # chosen (not in REFERENCE.md)
+    track_width: float = 0.27          # wheel-centre to wheel-centre (m): body width less one wheel width
+    wheel_width: float = 0.04          # m
+    wheel_mass: float = 0.08           # kg per wheel, part of `mass`
+    body_height: float = 0.04          # drawn box height (m)
+    roll_inertia: float = 0.012        # chassis, about x through the CoG (kg m²)
+    pitch_inertia: float = 0.04        # chassis, about y through the CoG (kg m²)
+    steer_kp: float = 20.0             # steering servo stiffness (N m / rad)
+    steer_kv: float = 0.12             # steering servo damping (N m s / rad), about critical
+    steer_armature: float = 1e-4       # steering hinge reflected inertia (kg m²)
+    speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
+    timestep: float = 0.001            # s
+    impratio: float = 10.0             # friction-to-normal impedance ratio (stiffer friction)
+    noslip_iterations: int = 4         # MuJoCo's no-slip solver: tyres roll without creep
+    contact_solref: tuple = (0.004, 1.0)
+    contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+    @property
+    def wheelbase(self) -> float:
+        return self.lf + self.lr
+
+    @property
+    def wheel_spin_inertia(self) -> float:
+        return 0.5 * self.wheel_mass * self.wheel_radius ** 2
+
+    @property
+    def effective_mass(self) -> float:
+        """Mass seen by the drive: m + Σ I_spin / R² (four wheels)."""
+        return self.mass + 4 * self.wheel_spin_inertia / self.wheel_radius ** 2
+
+    def wheel_positions(self):
+        """name -> (x, y) in the chassis frame (rear-axle centre origin)."""
+        L, half = self.wheelbase, self.track_width / 2
+        return {"rear_left": (0.0, half), "rear_right": (0.0, -half),
+                "front_left": (L, half), "front_right": (L, -half)}
+
+
+F1TENTH = VehicleParameters()
+
+
+def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
+    """(δ_left, δ_right) for the bicycle angle φ (left positive).
+
+    REFERENCE: tan δ_in = L/(ρ − W/2), tan δ_out = L/(ρ + W/2), ρ = L/tan φ;
+    with signed ρ this is tan δ_left = tan φ / (1 − k tan φ),
+    tan δ_right = tan φ / (1 + k tan φ), k = W / (2L). Works on arrays.
+    """
+    import numpy as np
+    k = params.track_width / (2 * params.wheelbase)
+    t = np.tan(phi)
+    return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
+
+
+def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):
+    """The bicycle angle φ recovered from the two wheel angles: the mean of
+    the φ each wheel implies through the inverse of `ackermann_angles`."""
+    import numpy as np
+    k = params.track_width / (2 * params.wheelbase)
+    tl, tr = np.tan(delta_left), np.tan(delta_right)
+    return 0.5 * (np.arctan(tl / (1 + k * tl)) + np.arctan(tr / (1 - k * tr)))
+
+
+def max_wheel_angle(params: VehicleParameters = F1TENTH) -> float:
+    """The inner wheel's angle at full lock."""
+    return float(max(abs(a) for a in ackermann_angles(params.steer_max, params)))
+
+
+def _f(x) -> str:
+    return " ".join(f"{v:.6g}" for v in x) if isinstance(x, (tuple, list)) else f"{x:.6g}"
+
+
+def chassis_inertial(p: VehicleParameters):
+    """Chassis mass, CoG position and diagonal inertia such that chassis plus wheels
+    have the table's total mass, CoG (lr ahead of the rear axle, h above ground)
+    and yaw inertia."""
+    m_c = p.mass - 4 * p.wheel_mass
+    cog = (p.lr, 0.0, p.h - p.wheel_radius)
+    # yaw inertia the wheels contribute about the CoG: parallel axis + own
+    wheel_own_yaw = p.wheel_mass * (3 * p.wheel_radius ** 2 + p.wheel_width ** 2) / 12
+    wheels = sum(p.wheel_mass * ((x - p.lr) ** 2 + y ** 2) + wheel_own_yaw
+                 for x, y in p.wheel_positions().values())
+    # the chassis CoG sits a little off the total CoG: shift it so the total is right
+    cx = (p.mass * p.lr - 4 * p.wheel_mass * (sum(x for x, _ in p.wheel_positions().values()) / 4)) / m_c
+    cz = (p.mass * (p.h - p.wheel_radius)) / m_c  # wheels sit at z = 0
+    izz = p.yaw_inertia - wheels - m_c * (cx - p.lr) ** 2
+    if izz <= 0:
+        raise ValueError(f"the wheels alone exceed the yaw inertia {p.yaw_inertia} kg m²; lighten them")
+    return m_c, (cx, 0.0, cz), (p.roll_inertia, p.pitch_inertia, izz)
+
+
+def mjcf(p: VehicleParameters = F1TENTH) -> str:
+    """The MJCF text of the car on a floor, with a chase and a top-down camera."""
+    m_c, cog, inertia = chassis_inertial(p)
+    L, R = p.wheelbase, p.wheel_radius
+    spin_i = p.wheel_spin_inertia
+    side_i = p.wheel_mass * (3 * R ** 2 + p.wheel_width ** 2) / 12
+    steer_range = max_wheel_angle(p) + 0.05
+    contact = (f'solref="{_f(p.contact_solref)}" solimp="{_f(p.contact_solimp)}" '
+               f'friction="{_f(p.mu)} 0 0" condim="3"')
+    wheels = []
+    for name, (x, y) in p.wheel_positions().items():
+        steer = (f'\n        <joint name="steer_{name}" type="hinge" axis="0 0 1" range="{_f((-steer_range, steer_range))}" '
+                 f'armature="{_f(p.steer_armature)}"/>') if name.startswith("front") else ""
+        wheels.append(f"""      <body name="wheel_{name}" pos="{_f((x, y, 0.0))}">{steer}
+        <joint name="spin_{name}" type="hinge" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f((side_i, spin_i, side_i))}"/>
+        <geom name="tyre_{name}" type="sphere" size="{_f(R)}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
+        <geom name="wheel_{name}" type="cylinder" size="{_f((R, p.wheel_width / 2))}" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
+        <geom name="hub_{name}" type="box" size="{_f((0.6 * R, p.wheel_width / 2 + 0.002, 0.12 * R))}" contype="0" conaffinity="0" material="hub"/>
+      </body>""")
+    wheels = "\n".join(wheels)
+    rear, front = "spin_rear_left spin_rear_right".split(), "spin_front_left spin_front_right".split()
+    all_wheels = "\n".join(f'      <joint joint="{j}" coef="0.25"/>' for j in rear + front)
+    rear_axle = "\n".join(f'      <joint joint="{j}" coef="0.5"/>' for j in rear)
+    steer_servo = "\n".join(
+        f'    <position name="steer_{side}" joint="steer_front_{side}" kp="{_f(p.steer_kp)}" kv="{_f(p.steer_kv)}" '
+        f'ctrlrange="{_f((-steer_range, steer_range))}"/>' for side in ("left", "right"))
+    body_z = p.h - R
+    return f"""<!-- Generated by pgmj/vehicle.py from its parameter table; edit the table, not this file. -->
+<mujoco model="f1tenth">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{_f(p.timestep)}" integrator="implicitfast" cone="elliptic" impratio="{_f(p.impratio)}" noslip_iterations="{p.noslip_iterations}"/>
+  <visual>
+    <global offwidth="1280" offheight="720"/>
+    <quality shadowsize="2048"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".32 .33 .35" rgb2=".28 .29 .31" width="512" height="512" mark="edge" markrgb=".4 .4 .42"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <material name="body" rgba=".85 .15 .1 1"/>
+    <material name="tyre" rgba=".08 .08 .08 1"/>
+    <material name="hub" rgba=".7 .7 .7 1"/>
+    <material name="track_edge" rgba=".95 .95 .95 1"/>
+    <material name="track_centre" rgba=".95 .8 .1 1"/>
+  </asset>
+  <worldbody>
+    <light name="sun" pos="0 0 20" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" {contact}/>
+    <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
+    <body name="chassis" pos="0 0 {_f(R)}">
+      <freejoint name="chassis"/>
+      <inertial pos="{_f(cog)}" mass="{_f(m_c)}" diaginertia="{_f(inertia)}"/>
+      <geom name="body" type="box" pos="{_f((L / 2, 0.0, body_z))}" size="{_f((p.body_length / 2, p.body_width / 2 - p.wheel_width - 0.005, p.body_height / 2))}" contype="2" conaffinity="0" material="body"/>
+      <site name="rear_axle" pos="0 0 0" size="0.01" rgba="0 1 0 1"/>
+      <camera name="chase" pos="-1.2 0 0.55" xyaxes="0 -1 0 0.4 0 1"/>
+{wheels}
+    </body>
+  </worldbody>
+  <tendon>
+    <fixed name="all_wheel_spin">
+{all_wheels}
+    </fixed>
+    <fixed name="rear_axle_spin">
+{rear_axle}
+    </fixed>
+  </tendon>
+  <actuator>
+{steer_servo}
+    <motor name="drive_accel" tendon="all_wheel_spin" gear="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
+    <velocity name="drive_speed" tendon="rear_axle_spin" gear="{_f(R)}" kv="{_f(p.speed_kv)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def write_mjcf(params: VehicleParameters = F1TENTH, path=None) -> pathlib.Path:
+    """Writes `mjcf(params)` to `path` (default: models/f1tenth.xml of this checkout)."""
+    path = pathlib.Path(path) if path else pathlib.Path(__file__).resolve().parent.parent / "models" / "f1tenth.xml"
+    path.write_text(mjcf(params))
+    return path
+
+
+if __name__ == "__main__":
+    print(write_mjcf(F1TENTH, sys.argv[1] if len(sys.argv) > 1 else None))
