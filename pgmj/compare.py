@@ -1,0 +1,221 @@
+"""``pgmj compare``: several agents over several seeds, episodes-to-solve table and learning curves.
+
+    pgmj compare --task cartpole/balance_v0 --agents reinforce,actor-critic,linear-reinforce --seeds 10 --out runs/cmp
+
+Each (agent, seed) is one `pgmj.train` run in ``OUT/AGENT-PRESET/seedS``, run in
+parallel processes (spawn); running the same command again resumes unfinished
+runs and reuses finished ones. An agent may name its preset: ``actor-critic:paper``.
+It writes ``OUT/table.csv``, ``OUT/table.md`` and ``OUT/curves.png``.
+
+The table's statistics count an unsolved seed as "never" (+∞): the median is
+a number only when at least half the seeds solved, so a failure cannot make an
+agent look faster.
+"""
+
+import concurrent.futures
+import csv
+import io
+import json
+import math
+import multiprocessing
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pgmj.train import (HYPER_PARAMETERS, TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes,
+                        atomic_write_text, train)
+
+TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "median_episodes_to_solve", "iqr_low", "iqr_high",
+                 "solved", "seeds", "median_wall_time_to_solve", "median_wall_time")
+
+
+def parse_agents(text: str) -> list[tuple[str, str]]:
+    """'reinforce,actor-critic:paper' -> [('reinforce', 'default'), ('actor-critic', 'paper')]."""
+    pairs = []
+    for item in text.split(","):
+        agent, _, preset = item.strip().partition(":")
+        pairs.append((agent, preset or "default"))
+    return pairs
+
+
+def _train_job(config_fields: dict, folder: str) -> dict:
+    return train(TrainConfig(**config_fields), folder, progress=False)
+
+
+def run_seeds(configs_and_folders, workers: int = 2, log=print) -> list[dict]:
+    """Runs (TrainConfig, folder) jobs in `workers` spawned processes; returns their summaries in order."""
+    import dataclasses
+
+    jobs = [(dataclasses.asdict(config), str(folder)) for config, folder in configs_and_folders]
+    if workers <= 1:
+        return [_train_job(*job) for job in jobs]
+    context = multiprocessing.get_context("spawn")
+    summaries = [None] * len(jobs)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(_train_job, *job): index for index, job in enumerate(jobs)}
+        for future in concurrent.futures.as_completed(futures):
+            index = futures[future]
+            summaries[index] = summary = future.result()
+            if log:
+                solved = summary["episodes_to_solve"] if summary["solved"] else "not solved"
+                log(f"  {jobs[index][1]}: {solved} ({summary['wall_time']:.1f} s)")
+    return summaries
+
+
+def read_run(folder) -> dict:
+    """A run folder's config and summary."""
+    folder = Path(folder)
+    config = json.loads((folder / "config.json").read_text())["config"]
+    summary_path = folder / "summary.json"
+    if not summary_path.is_file():
+        raise FileNotFoundError(f"{folder} has not finished (no summary.json)")
+    return {"config": config, "summary": json.loads(summary_path.read_text()), "folder": str(folder)}
+
+
+def _quantile(values, q):
+    finite = np.array(values, dtype=float)
+    value = float(np.quantile(finite, q, method="linear")) if len(finite) else math.inf
+    return value
+
+
+def summarise(run_folders) -> list[dict]:
+    """One table row per (agent, preset, task, criterion) over the given run folders."""
+    groups = {}
+    for folder in run_folders:
+        run = read_run(folder)
+        config = run["config"]
+        key = (config["agent"], config["preset"], config["task"], config["criterion"])
+        groups.setdefault(key, []).append(run["summary"])
+    rows = []
+    for (agent, preset, task, criterion), summaries in groups.items():
+        episodes = [s["episodes_to_solve"] if s["solved"] else math.inf for s in summaries]
+        solved_walls = [s["wall_time_to_solve"] for s in summaries if s["solved"]]
+        rows.append({
+            "agent": agent, "preset": preset, "task": task, "criterion": criterion,
+            "median_episodes_to_solve": _quantile(episodes, 0.5), "iqr_low": _quantile(episodes, 0.25),
+            "iqr_high": _quantile(episodes, 0.75), "solved": sum(s["solved"] for s in summaries),
+            "seeds": len(summaries),
+            "median_wall_time_to_solve": float(np.median(solved_walls)) if solved_walls else math.inf,
+            "median_wall_time": float(np.median([s["wall_time"] for s in summaries])),
+        })
+    return rows
+
+
+def _format(value):
+    if isinstance(value, float):
+        return "never" if math.isinf(value) else f"{value:.1f}" if value != int(value) else f"{int(value)}"
+    return str(value)
+
+
+def write_table(rows, stem) -> tuple[Path, Path]:
+    """`stem`.csv and `stem`.md, each written atomically."""
+    stem = Path(stem)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, TABLE_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    atomic_write_text(csv_path, buffer.getvalue())
+    lines = ["| agent | preset | task | criterion | median episodes to solve | IQR | solved | median wall-clock to solve (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| {row['agent']} | {row['preset']} | {row['task']} | {row['criterion']} | "
+                     f"{_format(row['median_episodes_to_solve'])} | {_format(row['iqr_low'])}–{_format(row['iqr_high'])} | "
+                     f"{row['solved']}/{row['seeds']} | {_format(row['median_wall_time_to_solve'])} |")
+    atomic_write_text(md_path, "\n".join(lines) + "\n")
+    return csv_path, md_path
+
+
+def _metric_column(folder, metric: str) -> np.ndarray:
+    with open(Path(folder) / "metrics.csv", newline="") as file:
+        return np.array([float(row[metric]) for row in csv.DictReader(file)])
+
+
+def plot_learning_curves(curves: dict, png, metric: str = "running_reward", title: str | None = None) -> Path:
+    """`curves` maps a label to run folders; draws mean ± 95% CI over seeds per episode to `png` (Agg).
+
+    Runs that stopped early (--until-solved) leave the mean; at each episode the
+    mean is over the seeds still running, and the line ends where fewer than two remain.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot
+
+    figure, axes = pyplot.subplots(figsize=(7, 4.2), dpi=120)
+    for label, folders in curves.items():
+        series = [_metric_column(folder, metric) for folder in folders]
+        length = max(len(s) for s in series)
+        table = np.full((len(series), length), np.nan)
+        for i, s in enumerate(series):
+            table[i, :len(s)] = s
+        count = np.sum(~np.isnan(table), axis=0)
+        keep = count >= min(2, len(series))
+        mean = np.nanmean(table[:, keep], axis=0)
+        std = np.nanstd(table[:, keep], axis=0, ddof=1) if len(series) > 1 else np.zeros(keep.sum())
+        half_width = 1.96 * std / np.sqrt(count[keep])
+        episodes = np.arange(1, length + 1)[keep]
+        axes.plot(episodes, mean, label=f"{label} (n={len(series)})")
+        axes.fill_between(episodes, mean - half_width, mean + half_width, alpha=0.25)
+    axes.set_xlabel("episode")
+    axes.set_ylabel(metric)
+    if metric == "running_reward":
+        axes.axhline(195, color="grey", lw=0.8, ls="--")
+    axes.set_title(title or f"{metric}: mean ± 95% CI over seeds")
+    axes.legend(loc="lower right", fontsize=8)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    pyplot.close(figure)
+    png = Path(png)
+    atomic_write_bytes(png, buffer.getvalue())
+    return png
+
+
+def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: str = "paper",
+            until_solved: bool = False, workers: int = 2, overrides: dict | None = None, first_seed: int = 0,
+            log=print) -> list[dict]:
+    """Trains every (agent, preset) over `seeds` seeds in `out`, writes the table and curves, returns the rows."""
+    out = Path(out)
+    if seeds <= 0:
+        raise ValueError(f"seeds must be a positive integer, got {seeds}")
+    if workers <= 0:
+        raise ValueError(f"workers must be a positive integer, got {workers}")
+    jobs, groups = [], {}
+    for agent, preset in agents:  # build every config first: bad input fails before anything is written
+        for seed in range(first_seed, first_seed + seeds):
+            config = TrainConfig(task=task, agent=agent, preset=preset, seed=seed, episodes=episodes,
+                                 criterion=criterion, until_solved=until_solved, **(overrides or {}))
+            folder = out / f"{config.agent}-{config.preset}" / f"seed{seed}"
+            jobs.append((config, folder))
+            groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    run_seeds(jobs, workers=workers, log=log)
+    rows = summarise([folder for _, folder in jobs])
+    write_table(rows, out / "table")
+    plot_learning_curves(groups, out / "curves.png", title=f"{task}: running reward, mean ± 95% CI")
+    return rows
+
+
+def add_arguments(parser):
+    parser.add_argument("--task", "--env", dest="task", default="cartpole/balance_v0")
+    parser.add_argument("--agents", default="reinforce,actor-critic,linear-reinforce",
+                        help="comma-separated agents, each optionally AGENT:PRESET")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--criterion", default="paper")
+    parser.add_argument("--until-solved", action="store_true")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--out", required=True)
+    add_hyper_parameter_arguments(parser)
+
+
+def run(args) -> int:
+    overrides = {name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name) is not None}
+    rows = compare(args.task, parse_agents(args.agents), args.seeds, args.out, episodes=args.episodes,
+                   criterion=args.criterion, until_solved=args.until_solved, workers=args.workers,
+                   overrides=overrides, first_seed=args.first_seed)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    return 0
