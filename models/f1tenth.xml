@@ -70,8 +70,8 @@
     </fixed>
   </tendon>
   <actuator>
-    <position name="steer_left" joint="steer_front_left" kp="20" kv="0.12" ctrlrange="-0.548492 0.548492"/>
-    <position name="steer_right" joint="steer_front_right" kp="20" kv="0.12" ctrlrange="-0.548492 0.548492"/>
+    <position name="steer_left" joint="steer_front_left" kp="80" kv="0.23" ctrlrange="-0.548492 0.548492"/>
+    <position name="steer_right" joint="steer_front_right" kp="80" kv="0.23" ctrlrange="-0.548492 0.548492"/>
     <motor name="drive_accel" tendon="all_wheel_spin" gear="0.195" ctrlrange="-9.51 9.51"/>
     <velocity name="drive_speed" tendon="rear_axle_spin" gear="0.05" kv="200" ctrlrange="-5 20"/>
   </actuator>

@@ -64,8 +64,8 @@ class VehicleParameters:
     body_height: float = 0.04          # drawn box height (m)
     roll_inertia: float = 0.012        # chassis, about x through the CoG (kg m²)
     pitch_inertia: float = 0.04        # chassis, about y through the CoG (kg m²)
-    steer_kp: float = 20.0             # steering servo stiffness (N m / rad)
-    steer_kv: float = 0.12             # steering servo damping (N m s / rad), about critical
+    steer_kp: float = 80.0             # steering servo stiffness (N m / rad)
+    steer_kv: float = 0.23             # steering servo damping (N m s / rad), about critical
     steer_armature: float = 1e-4       # steering hinge reflected inertia (kg m²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
     timestep: float = 0.001            # s

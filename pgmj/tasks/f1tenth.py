@@ -267,10 +267,16 @@ class Drive(_Car):
     | Reward      | 0 every step (no objective)                                   |
     | Start       | rear axle at ``initial_pose`` (x, y, θ), at ``initial_speed`` with ``initial_steer``; default all 0 |
     | Termination | none (a physics blow-up ends the episode with discount 0)     |
-    | Truncation  | at ``time_limit`` (default 20 s); control at 100 Hz           |
+    | Truncation  | at ``time_limit`` (default 20 s); control at 100 Hz (``control_timestep``) |
     """
 
-    def __init__(self, initial_pose=(0.0, 0.0, 0.0), initial_speed=0.0, initial_steer=0.0, random=None):
+    def __init__(self, initial_pose=(0.0, 0.0, 0.0), initial_speed=0.0, initial_steer=0.0,
+                 control_timestep=DRIVE_CONTROL_TIMESTEP, random=None):
+        steps = control_timestep / CAR.timestep
+        if not (control_timestep > 0 and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1):
+            raise ValueError(f"control_timestep must be a positive multiple of the physics step "
+                             f"{CAR.timestep} s, got {control_timestep!r}")
+        self.control_timestep = float(control_timestep)
         pose = np.asarray(initial_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise ValueError(f"initial_pose must be three finite numbers (x, y, θ), got {initial_pose!r}")
