@@ -109,8 +109,8 @@ class ActorCritic(nn.Module):
         value_loss = self._critic_loss(values, returns)
         entropy_term = reduce(entropy, config.loss_reduction)
         self._step(policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_term)
-        return {"policy_loss": policy_loss.item(), "value_loss": value_loss.item(),
-                "entropy": entropy.mean().item()}
+        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
+                "entropy": entropy.mean().detach().item()}
 
     def _update_gae(self, batch: Batch) -> dict:
         config = self.config
@@ -135,5 +135,5 @@ class ActorCritic(nn.Module):
             entropy = self.head.entropy(distribution)
             entropy_term = reduce(entropy, config.loss_reduction)
             self._step(policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_term)
-        return {"policy_loss": policy_loss.item(), "value_loss": value_loss.item(),
-                "entropy": entropy.mean().item()}
+        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
+                "entropy": entropy.mean().detach().item()}

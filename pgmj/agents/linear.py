@@ -62,4 +62,4 @@ class LinearReinforce(nn.Module):
         self.optimizer.zero_grad()
         policy_loss.backward()
         self.optimizer.step()
-        return {"policy_loss": policy_loss.item(), "entropy": float(distribution.entropy().mean())}
+        return {"policy_loss": policy_loss.detach().item(), "entropy": distribution.entropy().mean().detach().item()}

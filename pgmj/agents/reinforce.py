@@ -88,5 +88,5 @@ class Reinforce(nn.Module):
         if config.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(self.parameters(), config.max_grad_norm)
         self.optimizer.step()
-        return {"policy_loss": policy_loss.item(), "value_loss": value_loss.item(),
-                "entropy": entropy.mean().item()}
+        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
+                "entropy": entropy.mean().detach().item()}

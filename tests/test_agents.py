@@ -1,0 +1,138 @@
+"""The agents' maths: score functions against their analytic forms, returns, GAE, policy heads."""
+
+import numpy as np
+import pytest
+import torch
+from dm_env import specs
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from torch.distributions import Categorical, Normal
+
+from pgmj.agents import AGENTS, agent_class, make_agent
+from pgmj.agents.actor_critic import gae_advantages
+from pgmj.agents.linear import LinearReinforce, linear_sigmoid_score
+from pgmj.agents.policies import (Batch, CategoricalHead, GaussianHead, make_head, observation_vector,
+                                  spec_from_dict, spec_to_dict)
+from pgmj.agents.reinforce import discounted_returns
+from pgmj.train import TrainConfig
+
+finite = st.floats(-3, 3, allow_nan=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(theta=st.lists(finite, min_size=4, max_size=4), state=st.lists(finite, min_size=4, max_size=4),
+       action=st.sampled_from([0.0, 1.0]))
+def test_linear_sigmoid_autograd_score_equals_a_minus_pi_times_s(theta, state, action):
+    agent = LinearReinforce(TrainConfig(agent="linear-reinforce"), 4, specs.DiscreteArray(2))
+    with torch.no_grad():
+        agent.theta.copy_(torch.tensor(theta))
+    s = torch.tensor(state)
+    agent.distribution(s).log_prob(torch.tensor(action)).backward()
+    expected = linear_sigmoid_score(torch.tensor(theta), s, action)
+    torch.testing.assert_close(agent.theta.grad, expected, atol=1e-5, rtol=1e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(state=st.lists(finite, min_size=3, max_size=3), action=st.integers(0, 2), seed=st.integers(0, 1000))
+def test_softmax_linear_score_equals_phi_minus_its_expectation(state, action, seed):
+    # Logits θ_bᵀs, i.e. φ(s, a) = e_a ⊗ s: ∇_θ log π(a|s) = φ(s, a) − Σ_b π(b|s) φ(s, b).
+    torch.manual_seed(seed)
+    head = CategoricalHead(3, specs.DiscreteArray(3))
+    s = torch.tensor(state)
+    distribution = head(s)
+    distribution.log_prob(torch.tensor(action)).backward()
+    pi = distribution.probs.detach()
+    phi = torch.zeros(3, 3)
+    phi[action] = s
+    expected = phi - pi[:, None] * s[None, :]
+    torch.testing.assert_close(head.logits.weight.grad, expected, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(head.logits.bias.grad, torch.eye(3)[action] - pi, atol=1e-5, rtol=1e-4)
+
+
+def test_discounted_returns_on_hand_computed_cases():
+    torch.testing.assert_close(discounted_returns([1, 1, 1], 0.5), torch.tensor([1.75, 1.5, 1.0]))
+    torch.testing.assert_close(discounted_returns([0, 0, 2], 0.9), torch.tensor([1.62, 1.8, 2.0]))
+    torch.testing.assert_close(discounted_returns([1, 1], 0.5, bootstrap=4.0), torch.tensor([2.5, 3.0]))
+    torch.testing.assert_close(discounted_returns([1, 2, 3], 1.0), torch.tensor([6.0, 5.0, 3.0]))
+    torch.testing.assert_close(discounted_returns([1, 2, 3], 0.0), torch.tensor([1.0, 2.0, 3.0]))
+
+
+def test_gae_with_lambda_one_is_the_return_minus_the_value_and_with_zero_the_td_error():
+    rewards, values = torch.tensor([1.0, 0.5, 2.0]), torch.tensor([0.3, -0.2, 0.7])
+    gamma, bootstrap = 0.9, 1.5
+    mc = discounted_returns(rewards, gamma, bootstrap=bootstrap)
+    torch.testing.assert_close(gae_advantages(rewards, values, bootstrap, gamma, 1.0), mc - values)
+    next_values = torch.tensor([-0.2, 0.7, bootstrap])
+    torch.testing.assert_close(gae_advantages(rewards, values, bootstrap, gamma, 0.0),
+                               rewards + gamma * next_values - values)
+
+
+def test_head_is_categorical_for_discrete_and_gaussian_for_bounded_specs():
+    assert isinstance(make_head(8, specs.DiscreteArray(2))(torch.zeros(8)), Categorical)
+    gaussian = make_head(8, specs.BoundedArray((1,), np.float64, -10, 10))
+    assert isinstance(gaussian, GaussianHead) and isinstance(gaussian(torch.zeros(8)), Normal)
+    assert any(name == "log_std" for name, _ in gaussian.named_parameters())
+
+
+def test_gaussian_actions_respect_the_bounds_and_greedy_is_the_mean():
+    spec = specs.BoundedArray((1,), np.float64, -0.4189, 0.4189)
+    head = GaussianHead(4, spec, initial_std=5.0)
+    torch.manual_seed(0)
+    for _ in range(200):
+        action = head.to_env_action(head(torch.randn(4)).sample())
+        assert action.dtype == np.float64 and action.shape == (1,)
+        assert spec.minimum <= action[0] <= spec.maximum
+    with torch.no_grad():
+        head.mean.weight.zero_()
+        head.mean.bias.fill_(0.5)
+    np.testing.assert_allclose(head.to_env_action(head.greedy(head(torch.zeros(4)))), [0.5 * 0.4189])
+
+
+def test_gaussian_log_prob_gradient_reaches_log_std():
+    head = GaussianHead(2, specs.BoundedArray((1,), np.float64, -10, 10))
+    distribution = head(torch.ones(2))
+    head.log_prob(distribution, torch.tensor([0.3])).backward()
+    assert head.log_std.grad is not None and torch.all(head.log_std.grad != 0)
+
+
+def test_observation_vector_concatenates_arrays_in_key_order():
+    observation = {"pose": np.array([1.0, 2.0, 3.0]), "speed": np.float64(4.0), "steer": np.array([[5.0]])}
+    np.testing.assert_array_equal(observation_vector(observation), np.arange(1, 6, dtype=np.float32))
+
+
+def test_action_spec_round_trips_through_its_description():
+    for spec in (specs.DiscreteArray(3), specs.BoundedArray((1,), np.float64, -10, 10)):
+        again = spec_from_dict(spec_to_dict(spec))
+        assert type(again) is type(spec) and again.shape == spec.shape
+
+
+def test_registry_names_and_unknown_agent():
+    assert set(AGENTS) == {"reinforce", "actor-critic", "linear-reinforce"}
+    with pytest.raises(ValueError, match="unknown agent"):
+        agent_class("dqn")
+
+
+def test_linear_reinforce_rejects_a_continuous_task():
+    with pytest.raises(ValueError, match="two discrete actions"):
+        LinearReinforce(TrainConfig(agent="linear-reinforce"), 4, specs.BoundedArray((1,), np.float64, -1, 1))
+
+
+@pytest.mark.parametrize("agent,preset", [("reinforce", "tuned"), ("reinforce", "paper"), ("actor-critic", "paper"),
+                                          ("actor-critic", "tuned"), ("linear-reinforce", "paper")])
+def test_one_update_on_a_fake_episode_changes_the_policy_and_reports_finite_losses(agent, preset):
+    torch.manual_seed(0)
+    config = TrainConfig(agent=agent, preset=preset)
+    model = make_agent(config, 4, specs.DiscreteArray(2))
+    observations = np.random.default_rng(0).normal(size=(30, 4)).astype(np.float32)
+    actions = [model.act(o)[1] for o in observations]
+    before = [p.detach().clone() for p in model.parameters()]
+    losses = model.update(Batch(observations, actions, np.ones(30), observations[-1], 0.0, True))
+    assert set(losses) == set(model.LOSS_NAMES) and all(np.isfinite(v) for v in losses.values())
+    assert any(not torch.equal(b, p) for b, p in zip(before, model.parameters()))
+
+
+def test_actor_critic_presets_differ_as_documented():
+    paper, tuned = TrainConfig(preset="paper"), TrainConfig()
+    assert (paper.hidden, paper.lr, paper.gamma, paper.shared_trunk, paper.advantage, paper.critic_loss,
+            paper.update_every, paper.normalise_returns) == (128, 0.01, 0.99, True, "mc", "huber", 0, True)
+    assert tuned.preset == "tuned" and not tuned.shared_trunk and tuned.advantage == "gae" and tuned.update_every > 0

@@ -1,0 +1,209 @@
+"""pgmj train: determinism, exact resume after SIGKILL, policies, bad input, a short training run."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pgmj import cli
+from pgmj.tasks import load
+from pgmj.train import TrainConfig, criterion_met, load_policy, parse_criterion, train
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def metrics_without_wall_time(folder):
+    with open(Path(folder) / "metrics.csv", newline="") as file:
+        rows = list(csv.DictReader(file))
+    for row in rows:
+        del row["wall_time"]
+    return rows
+
+
+def identity_wrapper(env):
+    """An env_wrapper for the tests (``test_train:identity_wrapper``)."""
+    return env
+
+
+def test_same_seed_gives_bit_identical_metrics(tmp_path):
+    config = TrainConfig(episodes=15, seed=3)
+    train(config, tmp_path / "a", progress=False)
+    train(config, tmp_path / "b", progress=False)
+    first, second = metrics_without_wall_time(tmp_path / "a"), metrics_without_wall_time(tmp_path / "b")
+    assert len(first) == 15 and first == second
+    train(TrainConfig(episodes=15, seed=4), tmp_path / "c", progress=False)
+    assert metrics_without_wall_time(tmp_path / "c") != first
+
+
+def test_sigkill_mid_run_then_resume_writes_the_same_metrics_as_an_uninterrupted_run(tmp_path):
+    args = ["--task", "cartpole/balance_v0", "--agent", "actor-critic", "--preset", "paper", "--seed", "1",
+            "--episodes", "60", "--checkpoint-every", "5", "--no-progress"]
+    killed = tmp_path / "killed"
+    process = subprocess.Popen([sys.executable, "-m", "pgmj.cli", "train", *args, "--out", str(killed)], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (killed / "checkpoint.pt").exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert process.returncode == -signal.SIGKILL, "the run ended before it could be killed"
+    checkpoint = torch.load(killed / "checkpoint.pt", weights_only=True)
+    assert not checkpoint["finished"] and len(checkpoint["metrics"]) < 60
+    resumed = subprocess.run([sys.executable, "-m", "pgmj.cli", "train", "--resume", str(killed), "--no-progress"],
+                             cwd=REPO, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    straight = tmp_path / "straight"
+    assert cli.main(["train", *args, "--out", str(straight)]) == 0
+    assert metrics_without_wall_time(killed) == metrics_without_wall_time(straight)
+    assert len(metrics_without_wall_time(straight)) == 60
+
+
+def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_path):
+    summary = train(TrainConfig(episodes=12, checkpoint_every=4), tmp_path / "run", progress=False)
+    metrics_time = (tmp_path / "run" / "metrics.csv").stat().st_mtime_ns
+    again = train(TrainConfig(episodes=12, checkpoint_every=4), tmp_path / "run", progress=False)
+    assert again == summary and (tmp_path / "run" / "metrics.csv").stat().st_mtime_ns == metrics_time
+    assert summary["episodes"] == 12 and set(summary) >= {"episodes_to_solve", "solved", "episodes", "wall_time",
+                                                          "final_mean100", "final_running_reward"}
+
+
+def test_short_training_reaches_running_reward_100_within_the_measured_bound(tmp_path):
+    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s); the bound leaves headroom.
+    start = time.monotonic()
+    summary = train(TrainConfig(seed=0, episodes=80, criterion="running_reward>100", until_solved=True),
+                    tmp_path / "run", progress=False)
+    assert summary["solved"] and summary["episodes_to_solve"] <= 80
+    assert time.monotonic() - start < 60
+
+
+def test_load_policy_acts_validly_on_discrete_and_continuous_tasks(tmp_path):
+    for task in ("cartpole/balance_v0", "cartpole/balance_continuous"):
+        folder = tmp_path / task.replace("/", "_")
+        train(TrainConfig(task=task, episodes=3), folder, progress=False)
+        domain, name = task.split("/")
+        env = load(domain, name, task_kwargs={"random": 0})
+        spec = env.action_spec()
+        for path in (folder, folder / "policy.pt", folder / "checkpoint.pt"):
+            policy = load_policy(path)
+            assert policy.task == task and policy.config["agent"] == "actor-critic"
+            timestep = env.reset()
+            for greedy in (True, False):
+                action = policy.act(timestep.observation, greedy=greedy)
+                if name == "balance_continuous":
+                    assert action.dtype == np.float64 and action.shape == (1,)
+                    assert spec.minimum <= action[0] <= spec.maximum
+                else:
+                    assert isinstance(action, int) and 0 <= action < spec.num_values
+                env.step(action)
+
+
+@pytest.mark.parametrize("name", ["policy.pt", "checkpoint.pt"])
+def test_truncated_or_corrupt_files_give_one_clear_sentence(tmp_path, name):
+    folder = tmp_path / "run"
+    train(TrainConfig(episodes=2), folder, progress=False)
+    data = (folder / name).read_bytes()
+    (folder / name).write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="corrupt or truncated") as error:
+        load_policy(folder / name)
+    assert "\n" not in str(error.value)
+    (folder / name).write_bytes(b"not a torch file at all")
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        load_policy(folder / name)
+
+
+def test_resume_with_a_truncated_checkpoint_is_a_one_line_cli_error(tmp_path, capsys):
+    folder = tmp_path / "run"
+    train(TrainConfig(episodes=20, checkpoint_every=5), folder, progress=False)
+    state = torch.load(folder / "checkpoint.pt", weights_only=True)
+    state["finished"] = False
+    torch.save(state, folder / "checkpoint.pt")
+    data = (folder / "checkpoint.pt").read_bytes()
+    (folder / "checkpoint.pt").write_bytes(data[:100])
+    assert cli.main(["train", "--resume", str(folder)]) == 2
+    message = capsys.readouterr().err.strip()
+    assert "corrupt or truncated" in message and len(message.splitlines()) == 1
+
+
+@pytest.mark.parametrize("bad", [["--agent", "dqn"], ["--task", "cartpole/juggle"], ["--task", "gym:NoSuchEnv-v9"],
+                                 ["--episodes", "0"], ["--episodes", "-3"], ["--lr", "nan"], ["--lr", "0"],
+                                 ["--lr", "-0.1"], ["--criterion", "fastest"], ["--preset", "nonsense"]])
+def test_bad_input_is_one_clear_error_and_writes_nothing(tmp_path, capsys, bad):
+    out = tmp_path / "run"
+    defaults = [] if "--episodes" in bad else ["--episodes", "5"]
+    assert cli.main(["train", "--no-progress", "--out", str(out), *defaults, *bad]) == 2
+    message = capsys.readouterr().err.strip().splitlines()
+    assert len(message) == 1 and "error" in message[0]
+    assert not out.exists()
+
+
+def test_an_output_folder_holding_a_different_run_is_refused_and_left_untouched(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["train", "--episodes", "3", "--no-progress", "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert cli.main(["train", "--episodes", "3", "--seed", "7", "--no-progress", "--out", str(out)]) == 2
+    assert "different run" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    stranger = tmp_path / "stranger"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError):
+        train(TrainConfig(episodes=3), stranger, progress=False)
+    assert sorted(p.name for p in stranger.iterdir()) == ["notes.txt"]
+
+
+def test_run_folder_holds_config_metrics_checkpoint_and_policy(tmp_path):
+    train(TrainConfig(episodes=4), tmp_path / "run", progress=False)
+    names = {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "summary.json"} <= names
+    stored = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert stored["config"]["lr"] == TrainConfig().lr and "torch" in stored["versions"]
+    header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert header[:6] == ["episode", "return", "length", "running_reward", "mean100", "wall_time"]
+    assert {"policy_loss", "value_loss", "entropy"} <= set(header)
+
+
+def test_criteria_live_in_one_place():
+    paper, gym = parse_criterion("paper"), parse_criterion("gym")
+    assert criterion_met(paper, 195.01, 0, 1) and not criterion_met(paper, 195.0, 0, 1)
+    assert criterion_met(gym, 0, 475.0, 100) and not criterion_met(gym, 0, 500.0, 99)
+    assert parse_criterion("none") is None and parse_criterion("mean100>=300") == ("mean100", ">=", 300.0)
+
+
+def test_gymnasium_ids_train_too(tmp_path):
+    for task in ("gym:CartPole-v1", "gym:pgmj/CartPole-v0"):
+        summary = train(TrainConfig(task=task, episodes=3), tmp_path / task.replace("/", "_").replace(":", "_"),
+                        progress=False)
+        assert summary["episodes"] == 3
+
+
+def test_init_from_copies_weights_and_env_wrapper_is_applied(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    source = tmp_path / "source"
+    train(TrainConfig(episodes=3, seed=5), source, progress=False)
+    target = tmp_path / "target"
+    train(TrainConfig(episodes=1, seed=6, init_from=str(source), env_wrapper="test_train:identity_wrapper",
+                      checkpoint_every=1), target, progress=False)
+    source_weights = torch.load(source / "policy.pt", weights_only=True)["agent"]
+    # One episode of updates moves the weights a little from the source, far less than a fresh init would.
+    train(TrainConfig(episodes=1, seed=6), tmp_path / "fresh", progress=False)
+    fresh = torch.load(tmp_path / "fresh" / "policy.pt", weights_only=True)["agent"]
+    target_weights = torch.load(target / "policy.pt", weights_only=True)["agent"]
+    key = "actor_trunk.0.weight"
+    assert (target_weights[key] - source_weights[key]).abs().mean() < (fresh[key] - source_weights[key]).abs().mean()
+    with pytest.raises(ValueError, match="cannot import env_wrapper"):
+        train(TrainConfig(episodes=1, env_wrapper="no_such_module:f"), tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+def test_default_actor_critic_solves_balance_v0_under_the_paper_criterion_within_190_episodes(tmp_path):
+    summary = train(TrainConfig(seed=0, episodes=400, until_solved=True), tmp_path / "run", progress=False)
+    assert summary["solved"] and summary["episodes_to_solve"] <= 190
