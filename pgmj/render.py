@@ -181,6 +181,20 @@ def _gl_context(width: int, height: int):
     return context
 
 
+def camera_id(model: mujoco.MjModel, camera) -> int:
+    """A camera name or id -> its id in `model`; -1 is MuJoCo's free camera. Raises ValueError."""
+    if isinstance(camera, str):
+        found = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if found < 0:
+            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+            raise ValueError(f"the model has no camera {camera!r}; its cameras: {', '.join(names) or 'none'}")
+        return found
+    found = int(camera)
+    if not -1 <= found < model.ncam:
+        raise ValueError(f"camera id must be in [-1, {model.ncam - 1}], got {found}")
+    return found
+
+
 class Renderer:
     """Renders frames of one MjModel offscreen, reusing one context and one scene.
 
@@ -232,17 +246,7 @@ class Renderer:
         self._pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
 
     def camera_id(self, camera) -> int:
-        """A camera name or id -> id; -1 is MuJoCo's free camera."""
-        if isinstance(camera, str):
-            camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-            if camera_id < 0:
-                names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
-                raise ValueError(f"the model has no camera {camera!r}; its cameras: {', '.join(names) or 'none'}")
-            return camera_id
-        camera_id = int(camera)
-        if not -1 <= camera_id < self.model.ncam:
-            raise ValueError(f"camera id must be in [-1, {self.model.ncam - 1}], got {camera_id}")
-        return camera_id
+        return camera_id(self.model, camera)
 
     def render(self, data: mujoco.MjData, camera=-1, decorate=None, text=None, out=None) -> np.ndarray:
         """One RGB frame, (height, width, 3) uint8, row 0 at the top.

@@ -1,0 +1,468 @@
+"""``pgmj video``: export a video of a policy, headless, as MP4 (H.264) or GIF.
+
+    pgmj video --task cartpole/balance --policy scripted --out videos/cartpole.mp4
+    pgmj video --task f1tenth/drive --policy scripted --camera top_down --out videos/eight.gif
+    pgmj video --task cartpole/balance_v0 --policy runs/ac0 --episodes 3 --out videos/ac0.mp4
+
+An export first rolls the episodes out, recording the state of every control
+step, then renders the recorded states with one reused `pgmj.render.Renderer`
+and streams the frames to the encoder. The file is written under a temporary
+name beside the final one and renamed into place only when complete, so a
+killed export never leaves a half-written file under the final name.
+
+Playback is real time: fps = 1 / control period unless ``--fps`` is given
+(a GIF keeps real time by keeping every k-th frame, since GIF viewers do not
+play faster than 50 frames/s). Car videos draw the kinematic bicycle's
+prediction for the same inputs into the scene (`pgmj.render.BicycleGhost`).
+
+Scripted policies (``--policy scripted``): `CartPoleLQR` (LQR on Gym's
+linearised equations; bang-bang for the discrete push) for the balance
+tasks, `CartPoleSwingup` (energy pumping, then the LQR) for swingup,
+`FigureEight` for f1tenth/drive and `LaneKeeper` for the lane tasks.
+"""
+
+import dataclasses
+import math
+import os
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pgmj import render  # chooses the GL backend before dm_control is imported
+
+import mujoco  # noqa: E402
+
+from pgmj import tasks  # noqa: E402
+
+DEFAULT_CAMERAS = {"cartpole": "fixed", "f1tenth": "top_down"}
+GIF_MAX_FPS = 50.0
+
+
+# ------------------------------------------------------------------ scripted policies
+
+
+class CartPoleLQR:
+    """Discrete-time LQR on Gym's equations linearised about the upright, (x, ẋ, θ, θ̇).
+
+    Linearised (REFERENCE.md, Gym's cartpole.py at θ = 0, M = m_c + m_p):
+        θ̈ = (g θ − F/M) / (l (4/3 − m_p/M)),   ẍ = F/M − m_p l θ̈ / M.
+    A discrete push (two actions) takes the sign of the LQR force, a
+    continuous one its value clipped to ±force_mag.
+    """
+
+    def __init__(self, action_spec, q=(1.0, 1.0, 10.0, 1.0), r=0.1):
+        import scipy.linalg
+        from pgmj.tasks.cartpole import GYM
+        m_p, M, l, g = GYM.masspole, GYM.masscart + GYM.masspole, GYM.length, GYM.gravity
+        denominator = l * (4.0 / 3.0 - m_p / M)
+        theta_acc = np.array([0.0, 0.0, g / denominator, 0.0])  # θ̈ per state
+        theta_acc_force = -1.0 / (M * denominator)               # θ̈ per newton
+        a = np.zeros((4, 4))
+        a[0, 1] = a[2, 3] = 1.0
+        a[3] = theta_acc
+        a[1] = -m_p * l * theta_acc / M
+        b = np.array([0.0, 1.0 / M - m_p * l * theta_acc_force / M, 0.0, theta_acc_force])
+        # zero-order hold over the control period
+        block = np.zeros((5, 5))
+        block[:4, :4], block[:4, 4] = a * GYM.tau, b * GYM.tau
+        discrete = scipy.linalg.expm(block)
+        ad, bd = discrete[:4, :4], discrete[:4, 4:5]
+        p = scipy.linalg.solve_discrete_are(ad, bd, np.diag(q), np.array([[r]]))
+        self.gain = np.linalg.solve(bd.T @ p @ bd + r, bd.T @ p @ ad).ravel()
+        self.force_mag = GYM.force_mag
+        self.discrete = hasattr(action_spec, "num_values")
+
+    def force(self, state) -> float:
+        return float(-self.gain @ np.asarray(state, dtype=np.float64))
+
+    def act(self, observation, greedy=True):
+        force = self.force(observation["state"])
+        if self.discrete:
+            return 1 if force > 0 else 0
+        return np.array([np.clip(force, -self.force_mag, self.force_mag)])
+
+
+class CartPoleSwingup:
+    """Energy pumping (Åström & Furuta) until the pole is near the top, then `CartPoleLQR`.
+
+    The pole's energy relative to the upright, E = m_p g l (cos θ − 1) + ½ J θ̇²
+    (J = 4/3 m_p l², the rod about its end), is driven to 0 by pushing the cart
+    along −sign(θ̇ cos θ)(E − 0); a spring on x keeps the cart on the track.
+    """
+
+    def __init__(self, action_spec, pump_gain=30.0, capture_angle=0.35):
+        from pgmj.tasks.cartpole import GYM
+        self.lqr = CartPoleLQR(action_spec)
+        self.gym, self.pump_gain, self.capture_angle = GYM, pump_gain, capture_angle
+
+    def act(self, observation, greedy=True):
+        x, x_dot, theta, theta_dot = observation["state"]
+        theta = math.remainder(theta, 2 * math.pi)
+        gym = self.gym
+        if abs(theta) < self.capture_angle:
+            force = self.lqr.force((x, x_dot, theta, theta_dot))
+        else:
+            energy = (gym.masspole * gym.gravity * gym.length * (math.cos(theta) - 1)
+                      + 0.5 * (4.0 / 3.0) * gym.masspole * gym.length ** 2 * theta_dot ** 2)
+            force = (self.pump_gain * energy * np.sign(theta_dot * math.cos(theta))
+                     - 2.0 * x - 1.0 * x_dot)
+        return np.array([np.clip(force, -gym.force_mag, gym.force_mag)])
+
+
+class FigureEight:
+    """A figure of eight for f1tenth/drive: a left circle, then a right circle, of radius R.
+
+    Steering is open loop by time, φ = ±atan(L / R) (seed eq.: ρ = L / tan φ);
+    the acceleration holds the speed, a = k (v − s), so a car starting at rest
+    first accelerates straight for `run_up` seconds. The lateral acceleration
+    on the circles is v² / R (1.5 m/s² by default, inside the kinematic regime).
+    """
+
+    def __init__(self, action_spec, radius=1.5, speed=1.5, run_up=1.0, control_timestep=0.01, speed_gain=4.0):
+        from pgmj.tasks.f1tenth import CAR
+        self.steer = math.atan(CAR.wheelbase / radius)
+        if self.steer > CAR.steer_max:
+            raise ValueError(f"a radius of {radius} m needs more than the car's {CAR.steer_max} rad of steering")
+        self.speed, self.run_up, self.dt, self.speed_gain = speed, run_up, control_timestep, speed_gain
+        self.circle_time = 2 * math.pi * radius / speed
+        self.accel_max = CAR.accel_max
+        self.step = 0
+
+    def reset(self):
+        self.step = 0
+
+    def steer_at(self, t: float) -> float:
+        if t < self.run_up:
+            return 0.0
+        phase = ((t - self.run_up) // self.circle_time) % 2
+        return self.steer if phase == 0 else -self.steer
+
+    def act(self, observation, greedy=True):
+        t = self.step * self.dt
+        self.step += 1
+        speed = float(np.asarray(observation["speed"]).ravel()[0])
+        accel = float(np.clip(self.speed_gain * (self.speed - speed), -self.accel_max, self.accel_max))
+        return np.array([accel, self.steer_at(t)])
+
+
+class LaneKeeper:
+    """A linear state feedback on the lane state (e_y, ė_y, e_ψ, ė_ψ): steer right when it is positive.
+
+    With `pgmj.tasks.f1tenth`'s conventions a positive lane state means left of
+    the lane or turning left; discrete action 1 steers right, and the
+    continuous φ is −gain·state, clipped to the steering limit.
+    """
+
+    def __init__(self, action_spec, gain=(2.0, 0.6, 2.5, 0.3)):
+        from pgmj.tasks.f1tenth import CAR
+        self.gain = np.asarray(gain)
+        self.discrete = hasattr(action_spec, "num_values")
+        self.steer_max = CAR.steer_max
+
+    def act(self, observation, greedy=True):
+        u = float(self.gain @ observation["state"])
+        if self.discrete:
+            return 1 if u > 0 else 0
+        return np.array([np.clip(-u, -self.steer_max, self.steer_max)])
+
+
+def scripted_policy(domain: str, task: str, action_spec, control_timestep: float):
+    if domain == "cartpole":
+        return CartPoleSwingup(action_spec) if task == "swingup" else CartPoleLQR(action_spec)
+    if domain == "f1tenth" and task == "drive":
+        return FigureEight(action_spec, control_timestep=control_timestep)
+    if domain == "f1tenth":
+        return LaneKeeper(action_spec)
+    raise ValueError(f"there is no scripted policy for {domain}/{task}")
+
+
+# ------------------------------------------------------------------ recording
+
+
+@dataclasses.dataclass
+class Episode:
+    """One episode's recorded states, a row for the reset and one for every step.
+
+    qpos: (T+1, nq). returns: (T+1,) the return so far. car_inputs: (T, 2)
+    the (a, φ) the car received, or None. car_start: (x, y, θ, s, φ) at the reset.
+    truth: (T+1, ...) what the simulator says each frame shows: the car's
+    rear-axle pose (x, y, θ), or the cart-pole's (x, θ).
+    """
+
+    qpos: np.ndarray
+    returns: np.ndarray
+    truth: np.ndarray
+    car_inputs: np.ndarray | None = None
+    car_start: np.ndarray | None = None
+
+    @property
+    def frames(self) -> int:
+        return len(self.qpos)
+
+
+def car_inputs_of(task, action) -> tuple:
+    """The bicycle inputs (a, φ) that an f1tenth task applies for `action`."""
+    from pgmj.tasks.f1tenth import Drive, LANE_STEER_BY_ACTION
+    if isinstance(task, Drive):
+        accel, steer = np.asarray(action, dtype=np.float64)
+        return float(accel), float(steer)
+    if getattr(task, "_continuous", False):
+        return 0.0, float(np.asarray(action, dtype=np.float64).ravel()[0])
+    return 0.0, float(LANE_STEER_BY_ACTION[int(action)])
+
+
+def _truth(domain, physics):
+    if domain == "f1tenth":
+        return physics.rear_axle_pose()
+    return np.array((physics.cart_position(), physics.pole_angle()))
+
+
+def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Episode:
+    """Rolls one episode out with `policy.act(observation)`, recording every frame's state."""
+    physics = env.physics
+    timestep = env.reset()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    qpos, returns, truth, inputs = [physics.data.qpos.copy()], [0.0], [_truth(domain, physics)], []
+    start = None
+    if domain == "f1tenth":
+        start = np.array((*physics.rear_axle_pose(), physics.speed(), physics.steer_angle()))
+    total, steps = 0.0, 0
+    while not timestep.last() and (max_steps is None or steps < max_steps):
+        action = policy.act(timestep.observation, greedy=True)
+        if domain == "f1tenth":
+            inputs.append(car_inputs_of(env.task, action))
+        timestep = env.step(action)
+        total += float(timestep.reward or 0.0)
+        steps += 1
+        qpos.append(physics.data.qpos.copy())
+        returns.append(total)
+        truth.append(_truth(domain, physics))
+    return Episode(np.array(qpos), np.array(returns), np.array(truth),
+                   np.array(inputs).reshape(-1, 2) if domain == "f1tenth" else None, start)
+
+
+def bicycle_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
+    """The kinematic bicycle's rear-axle poses (T+1, 3) for the episode's inputs, from its start."""
+    from pgmj import bicycle
+    x, y, theta, speed, steer = episode.car_start
+    if len(episode.car_inputs) == 0:
+        return np.array([[x, y, theta]])
+    states = bicycle.simulate_kinematic(np.array((x, y, theta, speed)), episode.car_inputs[:, 0],
+                                        episode.car_inputs[:, 1], control_timestep, steer0=steer)
+    return states[:, :3]
+
+
+# ------------------------------------------------------------------ writing
+
+
+class AtomicVideoWriter:
+    """Streams frames to MP4 (H.264, imageio-ffmpeg) or GIF, chosen by the file's extension.
+
+    Frames go to a temporary file beside `path`; `close()` renames it into
+    place. An exception, Ctrl-C or SIGTERM removes the temporary file instead.
+    """
+
+    def __init__(self, path, fps: float, quality: float = 8.0):
+        import imageio.v2 as imageio
+        self.path = Path(path)
+        suffix = self.path.suffix.lower()
+        if suffix not in (".mp4", ".gif"):
+            raise ValueError(f"the output must end in .mp4 or .gif, got {str(path)!r}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be a positive number, got {fps!r}")
+        if not self.path.parent.is_dir():
+            raise FileNotFoundError(f"the output folder {str(self.path.parent)!r} does not exist")
+        self.temporary = self.path.with_name(f".{self.path.stem}.partial-{os.getpid()}{self.path.suffix}")
+        self.fps = float(fps)
+        if suffix == ".mp4":
+            self._writer = imageio.get_writer(self.temporary, format="FFMPEG", mode="I", fps=self.fps,
+                                              codec="libx264", quality=quality, pixelformat="yuv420p",
+                                              macro_block_size=2, ffmpeg_log_level="error")
+        else:
+            self._writer = imageio.get_writer(self.temporary, format="GIF", mode="I",
+                                              duration=1000.0 / self.fps, loop=0)
+        self.frames = 0
+
+    def append(self, frame: np.ndarray):
+        self._writer.append_data(frame)
+        self.frames += 1
+
+    def close(self):
+        self._writer.close()
+        os.replace(self.temporary, self.path)
+
+    def abort(self):
+        try:
+            self._writer.close()
+        finally:
+            self.temporary.unlink(missing_ok=True)
+
+    def __enter__(self):
+        self._previous_sigterm = None
+        try:
+            self._previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+        except ValueError:  # not the main thread: SIGTERM keeps its handler
+            pass
+        return self
+
+    def __exit__(self, exc_type, exc_value, traceback):
+        try:
+            if exc_type is None:
+                self.close()
+            else:
+                self.abort()
+        finally:
+            if self._previous_sigterm is not None:
+                signal.signal(signal.SIGTERM, self._previous_sigterm)
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+# ------------------------------------------------------------------ rendering recorded states
+
+
+class StateRenderer:
+    """Draws recorded qpos rows of one model through a reused `render.Renderer`."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, preset: str = "fast"):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.renderer = render.Renderer(model, width, height, preset)
+
+    def frame(self, qpos, camera, decorate=None, text=None) -> np.ndarray:
+        self.data.qpos[:] = qpos
+        mujoco.mj_forward(self.model, self.data)
+        return self.renderer.render(self.data, camera, decorate=decorate, text=text)
+
+    def close(self):
+        self.renderer.close()
+
+
+def _overlay_text(episode_index, episodes, step, ret):
+    left = "episode\nstep\nreturn" if episodes > 1 else "step\nreturn"
+    right = (f"{episode_index + 1}/{episodes}\n" if episodes > 1 else "") + f"{step}\n{ret:.1f}"
+    return left, right
+
+
+def write_episodes(path, model, episodes, camera, width, height, fps, control_timestep, preset="fast",
+                   overlay=True, ghost=True, frame_stride=1, quality=8.0, progress=True) -> dict:
+    """Renders recorded episodes into one video file (atomically). Returns what it wrote."""
+    from tqdm import tqdm
+    total = sum(len(range(0, e.frames, frame_stride)) for e in episodes)
+    state_renderer = StateRenderer(model, width, height, preset)
+    try:
+        camera_id = state_renderer.renderer.camera_id(camera)
+        with AtomicVideoWriter(path, fps, quality) as writer, \
+                tqdm(total=total, unit="frame", desc=Path(path).name, disable=not progress, leave=False) as bar:
+            for index, episode in enumerate(episodes):
+                bicycle_ghost = None
+                if ghost and episode.car_inputs is not None:
+                    bicycle_ghost = render.BicycleGhost(bicycle_prediction(episode, control_timestep))
+                for step in range(episode.frames):
+                    decorate = bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None
+                    if step % frame_stride:
+                        continue
+                    text = _overlay_text(index, len(episodes), step, episode.returns[step]) if overlay else None
+                    writer.append(state_renderer.frame(episode.qpos[step], camera_id, decorate, text))
+                    bar.update()
+        return {"path": str(path), "frames": writer.frames, "fps": fps, "width": width, "height": height,
+                "returns": [float(e.returns[-1]) for e in episodes]}
+    finally:
+        state_renderer.close()
+
+
+def load_task_policy(task_name: str | None, policy: str, seed: int):
+    """(domain, task, env, policy object) for `--task` and `--policy` (a run folder or ``scripted``)."""
+    if policy == "scripted":
+        if task_name is None:
+            raise ValueError("--task is needed with --policy scripted")
+        domain, task = tasks.parse_task(task_name)
+        env = tasks.load(domain, task, task_kwargs={"random": seed})
+        return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep())
+    from pgmj.train import load_policy
+    run = Path(policy)
+    if not run.exists():
+        raise FileNotFoundError(f"--policy {policy!r} is neither 'scripted' nor an existing run folder")
+    trained = load_policy(run)
+    if task_name is not None and task_name != trained.task:
+        raise ValueError(f"the run {policy!r} was trained on {trained.task!r}, not {task_name!r}")
+    if trained.task.startswith("gym:"):
+        raise ValueError(f"the run {policy!r} trained on the Gymnasium id {trained.task!r}; "
+                         "pgmj video renders pgmj's own tasks (domain/task)")
+    domain, task = tasks.parse_task(trained.task)
+    env = tasks.load(domain, task, task_kwargs={"random": seed})
+    return domain, task, env, trained
+
+
+def export_video(task: str | None, out, policy: str = "scripted", episodes: int = 1, camera=None,
+                 width: int = 640, height: int = 480, fps: float | None = None, seed: int = 0,
+                 preset: str = "fast", overlay: bool = True, ghost: bool = True, max_steps: int | None = None,
+                 progress: bool = True) -> dict:
+    """Exports `episodes` episodes of `policy` on `task` to `out` (.mp4 or .gif).
+
+    Returns a dict: path, frames, fps, width, height, returns (one per episode).
+    Raises ValueError / FileNotFoundError for bad arguments (one sentence each).
+    """
+    if episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {episodes}")
+    if width % 2 or height % 2:
+        raise ValueError(f"H.264 needs an even width and height, got {width} x {height}")
+    out = Path(out)
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"--out must end in .mp4 or .gif, got {str(out)!r}")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"the output folder {str(out.parent)!r} does not exist")
+    domain, _, env, actor = load_task_policy(task, policy, seed)
+    camera = DEFAULT_CAMERAS[domain] if camera is None else camera
+    render.camera_id(env.physics.model.ptr, camera)
+    control_timestep = env.control_timestep()
+    frame_stride = 1
+    if fps is None:
+        fps = 1.0 / control_timestep
+        if out.suffix.lower() == ".gif" and fps > GIF_MAX_FPS:
+            frame_stride = math.ceil(fps / GIF_MAX_FPS)
+            fps = fps / frame_stride
+    recorded = [record_episode(env, domain, actor, max_steps) for _ in range(episodes)]
+    return write_episodes(out, env.physics.model.ptr, recorded, camera, width, height, fps, control_timestep,
+                          preset=preset, overlay=overlay, ghost=ghost and domain == "f1tenth",
+                          frame_stride=frame_stride, progress=progress)
+
+
+# ------------------------------------------------------------------ command line
+
+
+def add_arguments(parser):
+    parser.add_argument("--task", help="DOMAIN/TASK, e.g. cartpole/balance (default: the run's task)")
+    parser.add_argument("--policy", default="scripted", help="a training run folder, or 'scripted' (default)")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--camera", help="a camera of the model (default: fixed for cartpole, top_down for f1tenth)")
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--fps", type=float, help="frames per second (default: 1 / control period, real time)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--preset", choices=sorted(render.PRESETS), default="fast",
+                        help="fast: no shadows, reflections or multisampling; quality: the model's look")
+    parser.add_argument("--max-steps", type=int, help="stop each episode after this many steps")
+    parser.add_argument("--no-overlay", action="store_true", help="leave out the step and return text")
+    parser.add_argument("--no-ghost", action="store_true", help="leave out the bicycle ghost in car videos")
+    parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
+
+
+def run(args) -> int:
+    try:
+        result = export_video(args.task, args.out, policy=args.policy, episodes=args.episodes, camera=args.camera,
+                              width=args.width, height=args.height, fps=args.fps, seed=args.seed,
+                              preset=args.preset, overlay=not args.no_overlay, ghost=not args.no_ghost,
+                              max_steps=args.max_steps)
+    except render.RenderingUnavailableError as error:
+        print(f"pgmj video: error: {error}", file=sys.stderr)
+        return 2
+    returns = ", ".join(f"{r:.1f}" for r in result["returns"])
+    print(f"wrote {result['path']}: {result['frames']} frames, {result['width']}x{result['height']} "
+          f"at {result['fps']:g} fps; episode returns {returns}")
+    return 0
