@@ -73,10 +73,19 @@ def read_run(folder) -> dict:
     return {"config": config, "summary": json.loads(summary_path.read_text()), "folder": str(folder)}
 
 
-def _quantile(values, q):
-    finite = np.array(values, dtype=float)
-    value = float(np.quantile(finite, q, method="linear")) if len(finite) else math.inf
-    return value
+def _quantile(values, q: float) -> float:
+    """numpy's "linear" quantile, with +∞ (an unsolved seed) allowed: ∞ wherever it takes part."""
+    ordered = sorted(float(v) for v in values)
+    if not ordered:
+        return math.inf
+    position = q * (len(ordered) - 1)
+    low, high = math.floor(position), math.ceil(position)
+    weight = position - low
+    if weight == 0:
+        return ordered[low]
+    if math.isinf(ordered[high]):
+        return math.inf
+    return ordered[low] + weight * (ordered[high] - ordered[low])
 
 
 def summarise(run_folders) -> list[dict]:
