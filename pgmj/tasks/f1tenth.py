@@ -171,13 +171,14 @@ class Track:
             if best is None or dist < best[0]:
                 best = (dist, j, along)
         _, j, along = best
-        t = self.tangent[j]
-        n = np.array((-t[1], t[0]))
-        e_y = float(d[j] @ n)
-        # curvature blended along the segment from its start to its end
+        # heading and curvature blended along the segment (its heading is the chord's, at its middle),
+        # so the errors and their rates are smooth across segment ends
         k0, k1 = self.curvature[j - 1], self.curvature[j]
         kappa = k0 + (k1 - k0) * along / self.seg_length[j]
-        heading = self.heading[j] + (along / self.seg_length[j] - 0.5) * self.seg_length[j] * kappa
+        heading = self.heading[j] + (along - 0.5 * self.seg_length[j]) * kappa
+        t = np.array((math.cos(heading), math.sin(heading)))
+        n = np.array((-t[1], t[0]))
+        e_y = float(d[j] @ np.array((-self.tangent[j, 1], self.tangent[j, 0])))
         e_psi = math.remainder(theta - heading, 2 * math.pi)
         e_y_dot = float(velocity @ n)
         s_dot = float(velocity @ t) / (1.0 - kappa * e_y)
@@ -192,7 +193,7 @@ class Track:
         return float(x), float(y), float(self.heading[j]), float(self.curvature[j])
 
 
-def peanut_centreline(radius=4.0, pinch=0.35, samples=720):
+def peanut_centreline(radius=4.0, pinch=0.35, samples=2000):
     """The default lane: the polar curve r = R(1 + b cos 2t), a loop that turns left at
     its lobes and right at its waist when b > 0.2 (radii ≈ 0.66R and 0.56R at b = 0.35)."""
     if not (math.isfinite(radius) and radius > 0 and 0 <= pinch < 1):

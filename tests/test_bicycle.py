@@ -1,0 +1,116 @@
+"""The reference models: the seed's kinematic bicycle and the single-track (ST) model."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pgmj import bicycle
+from pgmj.vehicle import F1TENTH as P
+
+L = P.wheelbase
+
+
+def test_kinematic_bicycle_drives_the_circle_of_radius_L_over_tan_phi():
+    steps, dt, phi, s = 400, 0.01, 0.3, 2.0
+    states = bicycle.simulate_kinematic([0, 0, 0, s], np.zeros(steps), np.full(steps, phi), dt)
+    rho = L / math.tan(phi)
+    r = np.hypot(states[:, 0], states[:, 1] - rho)
+    print(f"max |r − ρ| = {np.abs(r - rho).max():.2e} m")
+    assert np.abs(r - rho).max() < 1e-9, np.abs(r - rho).max()
+    assert math.isclose(states[-1, 2], s * math.tan(phi) / L * steps * dt, rel_tol=1e-12)
+
+
+def test_kinematic_step_equals_generic_rk4_of_the_seed_equations():
+    rng = np.random.default_rng(0)
+    state = np.c_[rng.normal(size=(16, 3)), rng.uniform(0.5, 5, 16)]
+    a, phi = rng.uniform(-3, 3, 16), rng.uniform(-0.4, 0.4, 16)
+    ours = bicycle.simulate_kinematic(state, a[None], phi[None], 0.05)[1]
+    generic = bicycle.rk4_step(lambda q, acc, st: bicycle.kinematic_derivative(q, acc, st), state, 0.05, a, phi)
+    assert np.abs(ours - generic).max() < 1e-12, np.abs(ours - generic).max()
+
+
+@pytest.mark.parametrize("model", ["kinematic", "single_track"])
+def test_rk4_error_falls_as_dt_to_the_fourth(model):
+    T, phi = 2.0, 0.25
+
+    def final(dt):
+        n = round(T / dt)
+        a = np.full(n, 0.5)
+        steer = np.full(n, phi)
+        if model == "kinematic":
+            return bicycle.simulate_kinematic([0, 0, 0, 2.0], a, steer, dt)[-1, :2]
+        s0 = bicycle.single_track_from_rear_axle([0, 0, 0, 2.0], phi)
+        return bicycle.simulate_single_track(s0, a, steer, dt)[-1, :2]
+
+    ref = final(0.0005)
+    e1, e2 = np.linalg.norm(final(0.02) - ref), np.linalg.norm(final(0.01) - ref)
+    print(f"{model}: error at 0.02 s {e1:.2e}, at 0.01 s {e2:.2e}, ratio {e1 / e2:.1f}")
+    assert 12 < e1 / e2 < 24, (e1, e2)  # 16 for a fourth-order method
+
+
+def test_batch_rollout_equals_one_state_at_a_time():
+    rng = np.random.default_rng(1)
+    starts = np.c_[rng.normal(size=(5, 3)), rng.uniform(0, 4, 5)]
+    a, phi = rng.uniform(-5, 5, (50, 5)), rng.uniform(-0.5, 0.5, (50, 5))
+    batch = bicycle.simulate_kinematic(starts, a, phi, 0.01)
+    for i in range(5):
+        one = bicycle.simulate_kinematic(starts[i], a[:, i], phi[:, i], 0.01)
+        np.testing.assert_allclose(batch[:, i], one, rtol=0, atol=1e-12)
+    st_batch = bicycle.simulate_single_track(bicycle.single_track_from_rear_axle(starts), a, phi, 0.01)
+    st_one = bicycle.simulate_single_track(bicycle.single_track_from_rear_axle(starts[2]), a[:, 2], phi[:, 2], 0.01)
+    np.testing.assert_allclose(st_batch[:, 2], st_one, rtol=0, atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(speed=st.floats(-6, 21), accel=st.floats(-50, 50))
+def test_accel_limits_are_the_cars(speed, accel):
+    a = float(bicycle.limit_accel(speed, accel))
+    assert abs(a) <= P.accel_max
+    if speed > P.v_switch:
+        assert a <= P.accel_max * P.v_switch / speed + 1e-12
+    if speed >= P.speed_max:
+        assert a <= 0
+    if speed <= P.speed_min:
+        assert a >= 0
+
+
+def test_speed_stays_within_limits_and_steering_is_clipped_and_rate_limited():
+    n, dt = 300, 0.01
+    states = bicycle.simulate_kinematic([0, 0, 0, 19.0], np.full(n, 9.51), np.full(n, 1.0), dt)
+    assert states[:, 3].max() <= P.speed_max + 9.51 * dt, states[:, 3].max()
+    ref = bicycle.limit_steer_rate(np.r_[np.zeros(5), np.full(100, 1.0)], dt)
+    assert ref.max() == P.steer_max
+    assert np.abs(np.diff(ref)).max() <= P.steer_rate_max * dt + 1e-12
+
+
+def test_single_track_matches_kinematic_at_low_lateral_acceleration():
+    n, dt, phi = 300, 0.01, 0.1
+    start = np.array([0, 0, 0, 1.0])  # a_y = 0.30 m/s²
+    kin = bicycle.simulate_kinematic(start, np.zeros(n), np.full(n, phi), dt)
+    st_ = bicycle.rear_axle_from_single_track(
+        bicycle.simulate_single_track(bicycle.single_track_from_rear_axle(start, phi), np.zeros(n), np.full(n, phi), dt))
+    err = np.hypot(*(kin[:, :2] - st_[:, :2]).T).max()
+    print(f"ST vs kinematic after 3 m at a_y 0.3 m/s²: {100 * err:.2f} cm")
+    assert err < 0.05, err  # slip angles of a few mrad: a few cm over 3 m
+
+
+def test_single_track_is_kinematic_below_half_a_metre_per_second():
+    state = bicycle.single_track_from_rear_axle([0, 0, 0.3, 0.4], 0.2)
+    f = bicycle.single_track_derivative(state, 0.0, 0.0)
+    assert math.isclose(f[4], 0.4 * math.tan(0.2) / L) and f[6] == 0.0
+    fast = bicycle.single_track_derivative(bicycle.single_track_from_rear_axle([0, 0, 0.3, 0.6], 0.2), 0.0, 0.0)
+    assert fast[6] != 0.0
+
+
+def test_single_track_reproduces_f1tenth_gym_reverse_full_lock_divergence():
+    # f1tenth_gym issue #53: the ST model's yaw rate explodes in reverse at full lock.
+    n = 300
+    start = bicycle.single_track_from_rear_axle([0, 0, 0, -2.0], P.steer_max)
+    with np.errstate(all="ignore"):
+        states = bicycle.simulate_single_track(start, np.zeros(n), np.full(n, P.steer_max), 0.01)
+    peak = np.nanmax(np.abs(states[:, 5]))
+    print(f"ST yaw rate in reverse at full lock reaches {peak:.3g} rad/s")
+    assert not np.isfinite(peak) or peak > 1e3

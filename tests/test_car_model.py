@@ -1,0 +1,104 @@
+"""The MJCF car is generated from one parameter table, and the table matches REFERENCE.md."""
+
+import dataclasses
+import math
+import pathlib
+import re
+
+import mujoco
+import numpy as np
+import pytest
+
+from pgmj import vehicle
+from pgmj.tasks import model_path
+
+P = vehicle.F1TENTH
+REFERENCE_MD = pathlib.Path(__file__).resolve().parents[2] / "shared" / "REFERENCE.md"
+
+# field -> value as REFERENCE.md's "F1TENTH vehicle parameters" and "wheel radius" lines state it
+REFERENCE = {"mu": 1.0489, "C_Sf": 4.718, "C_Sr": 5.4562, "lf": 0.15875, "lr": 0.17145, "h": 0.074,
+             "mass": 3.74, "yaw_inertia": 0.04712, "steer_max": 0.4189, "steer_rate_max": 3.2,
+             "v_switch": 7.319, "accel_max": 9.51, "speed_min": -5.0, "speed_max": 20.0,
+             "body_width": 0.31, "body_length": 0.58, "wheel_radius": 0.05}
+
+
+@pytest.mark.parametrize("field", sorted(REFERENCE))
+def test_parameter_table_value_equals_reference(field):
+    assert getattr(P, field) == REFERENCE[field], f"{field}: table {getattr(P, field)} vs REFERENCE {REFERENCE[field]}"
+
+
+@pytest.mark.skipif(not REFERENCE_MD.is_file(), reason="shared/REFERENCE.md is not beside this checkout")
+def test_reference_md_states_every_reference_value():
+    text = REFERENCE_MD.read_text()
+    numbers = {float(x) for x in re.findall(r"(?<![\w.])[-−]?\d+\.?\d*", text.replace("−", "-"))}
+    missing = [f for f, v in REFERENCE.items() if v not in numbers and -v not in numbers]
+    assert not missing, f"values not found in REFERENCE.md: {missing}"
+    assert math.isclose(P.wheelbase, 0.3302, abs_tol=1e-12), P.wheelbase
+
+
+def test_committed_xml_is_generated_from_the_table():
+    assert model_path("f1tenth.xml").read_text() == vehicle.mjcf(P), \
+        "models/f1tenth.xml is stale: run python -m pgmj.vehicle"
+
+
+def _model(params=P):
+    return mujoco.MjModel.from_xml_string(vehicle.mjcf(params))
+
+
+def test_compiled_car_has_the_tables_mass_cog_and_yaw_inertia():
+    m = _model()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    chassis = m.body("chassis").id
+    total = m.body_subtreemass[chassis]
+    com = d.subtree_com[chassis]
+    # yaw inertia about the CoG: every body's own inertia plus the parallel-axis term
+    izz = 0.0
+    for b in range(1, m.nbody):
+        r = d.xipos[b] - com
+        rot = d.ximat[b].reshape(3, 3)
+        inertia = rot @ np.diag(m.body_inertia[b]) @ rot.T
+        izz += inertia[2, 2] + m.body_mass[b] * (r[0] ** 2 + r[1] ** 2)
+    print(f"mass {total:.5f} kg, CoG x {com[0]:.5f} z {com[2]:.5f} m, I_zz {izz:.6f} kg m²")
+    assert math.isclose(total, P.mass, rel_tol=1e-9), total
+    assert math.isclose(com[0], P.lr, abs_tol=1e-6), com  # the XML keeps 6 digits
+    assert math.isclose(com[2], P.h, abs_tol=1e-6), com
+    assert math.isclose(izz, P.yaw_inertia, rel_tol=1e-6), izz
+
+
+def test_mjcf_lessons_radians_elliptic_condim3_timestep_and_no_wheel_chassis_contact():
+    m = _model()
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert 0.001 <= m.opt.timestep <= 0.002
+    steer = m.joint("steer_front_left")
+    assert math.isclose(steer.range[1], vehicle.max_wheel_angle() + 0.05, rel_tol=1e-6), steer.range  # radians
+    assert steer.range[1] < 1.0
+    wheel = m.geom("tyre_front_left")
+    body = m.geom("body")
+    floor = m.geom("floor")
+    collide = lambda a, b: bool((a.contype & b.conaffinity) or (b.contype & a.conaffinity))
+    assert not collide(wheel, body), "wheels must not collide with the chassis"
+    assert not collide(wheel, m.geom("tyre_rear_left")), "wheels must not collide with each other"
+    assert collide(wheel, floor) and collide(body, floor)
+    assert wheel.condim == 3 and math.isclose(wheel.friction[0], P.mu)
+    assert math.isclose(wheel.size[0], P.wheel_radius)
+
+
+def test_a_different_table_gives_a_different_car():
+    heavy = dataclasses.replace(P, mass=5.0, lf=0.2)
+    m = _model(heavy)
+    assert math.isclose(m.body_subtreemass[m.body("chassis").id], 5.0)
+    assert math.isclose(m.body("wheel_front_left").pos[0], 0.2 + P.lr)
+
+
+@pytest.mark.parametrize("phi", np.linspace(-P.steer_max, P.steer_max, 9))
+def test_ackermann_inner_wheel_steers_more_and_bicycle_angle_inverts_it(phi):
+    left, right = vehicle.ackermann_angles(phi)
+    L, W = P.wheelbase, P.track_width
+    if abs(phi) > 1e-9:
+        rho = L / math.tan(phi)
+        assert math.isclose(math.tan(left), L / (rho - W / 2), rel_tol=1e-9)
+        assert math.isclose(math.tan(right), L / (rho + W / 2), rel_tol=1e-9)
+        inner, outer = (left, right) if phi > 0 else (right, left)
+        assert abs(inner) > abs(outer) > 0
+    assert math.isclose(vehicle.bicycle_angle(left, right), phi, abs_tol=1e-12)
