@@ -1,0 +1,178 @@
+"""``pgmj study``: the comparison study, end to end, written up as ``OUT/report.md``.
+
+    pgmj study [--quick] [--seeds N] [--backend local|ray] [--ray-address ADDR] [--workers W] --out reports/NAME
+
+| section     | what it does                                                                      |
+|-------------|-----------------------------------------------------------------------------------|
+| training    | REINFORCE, actor-critic and the linear baseline on the cart-pole and the car, discrete and continuous, over N seeds (`PLAN`) |
+| validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
+| videos      | the best policy of each system exported to ``videos/``                            |
+| analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
+| transfer    | cart-pole policies zero-shot on the lane; fine-tuning against training from scratch |
+
+Everything lands under ``OUT``: ``runs/`` (one `pgmj.train` run folder per (task,
+agent, seed)), ``sections/`` (each finished section's results as JSON), the
+figures and ``report.md``. Started again with the same ``OUT``, the study
+resumes: finished runs and sections are not redone. A failing run is reported
+in the table and the others go on.
+"""
+
+import argparse
+import contextlib
+import dataclasses
+import importlib
+import io
+import json
+import os
+import time
+from pathlib import Path
+
+from pgmj.study import runner
+
+DISCRETE_AGENTS = ("reinforce", "actor-critic", "linear-reinforce")
+CONTINUOUS_AGENTS = ("reinforce", "actor-critic")  # Gaussian heads; the linear baseline is Bernoulli
+TRANSFER_AGENTS = ("actor-critic", "linear-reinforce")
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """How much the study runs. `episodes` is the cap per run (runs stop once solved)."""
+
+    seeds: int
+    episodes: dict
+    transfer_episodes: int
+    evaluation_episodes: int
+    validation_args: dict
+    video_seconds: float
+
+
+QUICK = Budget(
+    seeds=2,
+    episodes={"cartpole/balance_v0": 300, "cartpole/balance": 150, "cartpole/balance_continuous": 150,
+              "f1tenth/lane": 40, "f1tenth/lane_continuous": 40},
+    transfer_episodes=30, evaluation_episodes=5,
+    validation_args={"cartpole": ["--starts", "50", "--episodes", "100"],
+                     "car": ["--quick", "--fuzz-steps", "5000"],
+                     "video": ["--width", "320", "--height", "240", "--seconds", "4"]},
+    video_seconds=4.0)
+FULL = Budget(
+    seeds=10,
+    episodes={"cartpole/balance_v0": 1000, "cartpole/balance": 1000, "cartpole/balance_continuous": 1000,
+              "f1tenth/lane": 600, "f1tenth/lane_continuous": 600},
+    transfer_episodes=300, evaluation_episodes=20,
+    validation_args={"cartpole": [], "car": [], "video": []},
+    video_seconds=10.0)
+
+# (task, criterion, agents): the paper's setting first, then both systems at 500 steps, Gym's criterion.
+PLAN = (
+    ("cartpole/balance_v0", "paper", DISCRETE_AGENTS),
+    ("cartpole/balance", "gym", DISCRETE_AGENTS),
+    ("cartpole/balance_continuous", "gym", CONTINUOUS_AGENTS),
+    ("f1tenth/lane", "gym", DISCRETE_AGENTS),
+    ("f1tenth/lane_continuous", "gym", CONTINUOUS_AGENTS),
+)
+TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
+
+
+def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
+    return out / "runs" / kind / task.replace("/", "-") / agent / f"seed{seed}"
+
+
+def training_jobs(out, budget, seeds):
+    from pgmj.train import TrainConfig
+
+    jobs = []
+    for task, criterion, agents in PLAN:
+        for agent in agents:
+            for seed in range(seeds):
+                config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
+                                     criterion=criterion, until_solved=True)
+                jobs.append((config, run_folder(out, task, agent, seed)))
+    return jobs
+
+
+def transfer_jobs(out, budget, seeds):
+    """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole."""
+    from pgmj.study.transfer import WRAPPERS
+    from pgmj.train import TrainConfig
+
+    jobs = []
+    for agent in TRANSFER_AGENTS:
+        for seed in range(seeds):
+            source = run_folder(out, TRANSFER_SOURCE, agent, seed)
+            if not (source / "policy.pt").is_file():
+                continue  # its source run failed; reported there
+            for kind, init_from in (("finetune", str(source)), ("scratch", None)):
+                config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
+                                     episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
+                                     env_wrapper=WRAPPERS["limits"], init_from=init_from)
+                jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
+    return jobs
+
+
+class Sections:
+    """Each section's result cached as ``OUT/sections/NAME.json``: done once, reused on resume."""
+
+    def __init__(self, out: Path):
+        self.folder = out / "sections"
+        self.folder.mkdir(parents=True, exist_ok=True)
+
+    def get(self, name, compute):
+        path = self.folder / f"{name}.json"
+        if path.is_file():
+            return json.loads(path.read_text())
+        result = compute()
+        from pgmj.train import atomic_write_text
+
+        atomic_write_text(path, json.dumps(result, indent=2, default=str) + "\n")
+        return result
+
+
+def run_check(name, argv) -> dict:
+    """Runs ``pgmj validate NAME ARGV`` in this process; returns its exit status and printed text."""
+    module = importlib.import_module(f"pgmj.validate.{name}")
+    parser = argparse.ArgumentParser(prog=f"pgmj validate {name}")
+    module.add_arguments(parser)
+    buffer = io.StringIO()
+    start = time.perf_counter()
+    try:
+        with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+            status = module.run(parser.parse_args(argv))
+        error = None
+    except SystemExit as exc:  # a bad argument: argparse has written why into the buffer
+        status, error = exc.code if isinstance(exc.code, int) else 2, "bad arguments"
+    except Exception as exc:  # noqa: BLE001  (a failed check is reported, not fatal)
+        status, error = 1, f"{type(exc).__name__}: {exc}"
+    return {"status": int(status or 0), "output": buffer.getvalue(), "error": error,
+            "seconds": time.perf_counter() - start, "argv": argv}
+
+
+def add_arguments(parser):
+    parser.add_argument("--quick", action="store_true", help="a small budget that finishes in ≤ 10 minutes on 2 CPUs")
+    parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 2 quick, 10 full)")
+    parser.add_argument("--backend", choices=runner.BACKENDS, default="local")
+    parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="parallel runs (local processes, or CPUs of a local Ray instance)")
+    parser.add_argument("--videos", default="videos", help="folder for the exported videos (default videos/)")
+    parser.add_argument("--out", required=True, help="the study's folder, e.g. reports/quick")
+
+
+def run(args) -> int:
+    from pgmj.study import study
+
+    budget = QUICK if args.quick else FULL
+    seeds = budget.seeds if args.seeds is None else args.seeds
+    if seeds <= 0:
+        raise ValueError(f"--seeds must be a positive integer, got {seeds}")
+    if args.workers <= 0:
+        raise ValueError(f"--workers must be a positive integer, got {args.workers}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {str(out)!r} exists and is not a folder")
+    videos = Path(args.videos)
+    report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,
+                             quick=args.quick)
+    print(f"wrote {report}")
+    return 0
+

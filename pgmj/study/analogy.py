@@ -1,0 +1,306 @@
+"""The paper's analogy, measured: the pole's angle θ against the car's heading error e_ψ.
+
+Both MJCF models are linearised through MuJoCo (`mujoco.mjd_transitionFD`,
+centred differences) and set beside the analytic linearisations they replace:
+
+| system   | MuJoCo linearisation about                     | analytic reference                              |
+|----------|------------------------------------------------|-------------------------------------------------|
+| pole     | upright at rest, no force                       | Gym's equations about θ = 0 (REFERENCE.md)       |
+| car      | straight driving at the lane speed, φ = 0      | kinematic bicycle in path coordinates:           |
+|          |                                                | ė_y = v·sin e_ψ ≈ v·e_ψ, ė_ψ = v·tan φ / L ≈ (v/L)·φ |
+
+Discrete maps are per control step (0.02 s for both tasks). Continuous
+eigenvalues are log(λ_d)/τ. The car's full MuJoCo state (free chassis, four
+spinning wheels, two steering hinges) is reduced to lane coordinates by
+consistent perturbations: an e_ψ perturbation turns the chassis and its
+velocity together (no sideslip), so each column of the reduced matrix is
+the full map applied to a physically meaningful state.
+"""
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from pgmj.tasks import cartpole, f1tenth
+
+GYM = cartpole.GYM
+CAR = f1tenth.CAR
+TAU = cartpole.CONTROL_TIMESTEP  # both tasks act at 50 Hz
+GYM_ORDER = [0, 2, 1, 3]  # MuJoCo's (x, θ, ẋ, θ̇) -> Gym's (x, ẋ, θ, θ̇)
+
+
+def _expm(matrix):
+    """Matrix exponential by scaling and squaring of a Taylor series (small, well-scaled matrices)."""
+    norm = np.abs(matrix).sum(axis=1).max()
+    squarings = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0 else 0
+    scaled = matrix / 2**squarings
+    result, term = np.eye(len(matrix)), np.eye(len(matrix))
+    for k in range(1, 20):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def discretise(a, b, tau=TAU):
+    """Zero-order-hold discretisation of ẋ = A x + B u over tau."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    e = _expm(block * tau)
+    return e[:n, :n], e[:n, n:]
+
+
+def continuous_eigenvalues(a_discrete, tau=TAU):
+    return np.log(np.linalg.eigvals(a_discrete).astype(complex)) / tau
+
+
+def _per_control_step(a, b, substeps):
+    """The map over `substeps` physics steps with the control held: A^n and Σ A^k B."""
+    a_n, b_n = np.eye(len(a)), np.zeros_like(b)
+    for _ in range(substeps):
+        a_n, b_n = a @ a_n, a @ b_n + b
+    return a_n, b_n
+
+
+def _transition_fd(physics):
+    model, data = physics.model.ptr, physics.data.ptr
+    n = 2 * model.nv + model.na
+    a, b = np.zeros((n, n)), np.zeros((n, model.nu))
+    mujoco.mjd_transitionFD(model, data, 1e-6, True, a, b, None, None)
+    return a, b
+
+
+# --- the pole ---------------------------------------------------------------
+
+def gym_linearisation(c=GYM):
+    """Continuous A, B of Gym's equations about upright, state (x, ẋ, θ, θ̇), input F in N."""
+    total = c.masscart + c.masspole
+    d = c.length * (4.0 / 3.0 - c.masspole / total)
+    a = np.zeros((4, 4))
+    a[0, 1] = a[2, 3] = 1.0
+    a[3, 2] = c.gravity / d
+    a[1, 2] = -c.masspole * c.length * c.gravity / (total * d)
+    b = np.array([[0.0], [1 / total + c.masspole * c.length / (total**2 * d)], [0.0], [-1 / (total * d)]])
+    return a, b
+
+
+FD_TIMESTEP = 1e-4  # s: mjd_transitionFD does not support RK4, so it differentiates fine Euler steps
+
+
+def mujoco_cartpole_linearisation():
+    """Discrete A, B per control step of the MJCF cart-pole about upright, Gym's state order.
+
+    The model's RK4 is not supported by `mjd_transitionFD`, so a copy of the model is
+    differentiated with semi-implicit Euler at 1e-4 s and the map composed over 0.02 s.
+    """
+    env = cartpole.balance_continuous()
+    physics = env.physics
+    physics.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    physics.model.opt.timestep = FD_TIMESTEP
+    with physics.reset_context():
+        physics.set_gym_state(np.zeros(4))
+    a, b = _transition_fd(physics)
+    a, b = _per_control_step(a, b, round(TAU / FD_TIMESTEP))
+    return a[np.ix_(GYM_ORDER, GYM_ORDER)], b[GYM_ORDER]
+
+
+# --- the car ----------------------------------------------------------------
+
+def bicycle_lane_linearisation(speed, wheelbase=CAR.wheelbase):
+    """Continuous A, B of the kinematic bicycle in path coordinates, state (e_y, e_ψ), input φ."""
+    a = np.array([[0.0, speed], [0.0, 0.0]])
+    b = np.array([[0.0], [speed / wheelbase]])
+    return a, b
+
+
+def _settled_straight_car(speed):
+    """The drive task's car rolling straight along +x at `speed`, settled for 0.5 s."""
+    env = f1tenth.drive(initial_speed=speed)
+    env.reset()
+    for _ in range(int(0.5 / env.control_timestep())):
+        env.step(np.zeros(2))
+    return env
+
+
+def mujoco_lane_linearisation(speed=2.0):
+    """Discrete maps per control step of the MJCF car about straight driving, in lane coordinates.
+
+    Returns (a4, b4, a2, b2, full_eigenvalues): the 4-state map on (e_y, ė_y, e_ψ, ė_ψ), the
+    2-state map on (e_y, e_ψ), both with input φ, and the continuous eigenvalues of the full state.
+    """
+    env = _settled_straight_car(speed)
+    physics = env.physics
+    nv = physics.model.nv
+    theta = physics.heading()
+    a, b = _transition_fd(physics)
+    steer = [physics.model.name2id(name, "actuator") for name in ("steer_left", "steer_right")]
+    b_phi = b[:, steer].sum(axis=1, keepdims=True)  # both Ackermann angles move 1:1 with φ at φ = 0
+    a_n, b_n = _per_control_step(a, b_phi, round(TAU / physics.timestep()))
+    full_eigenvalues = continuous_eigenvalues(a_n)
+
+    # Lane coordinates of a full tangent-space state (dq: 0..nv-1, dv: nv..2nv-1), at heading θ.
+    normal = np.array((-math.sin(theta), math.cos(theta)))
+    v = physics.speed()
+    c = np.zeros((4, 2 * nv))
+    c[0, 0:2] = normal                 # e_y
+    c[1, nv:nv + 2] = normal           # ė_y (world-frame linear velocity of the free joint)
+    c[2, 5] = 1.0                      # e_ψ (rotation about the body z, vertical here)
+    c[3, nv + 5] = 1.0                 # ė_ψ (body-frame angular velocity about z)
+    r = np.zeros((2 * nv, 4))          # consistent perturbations, one column per lane coordinate
+    r[0:2, 0] = normal
+    r[nv:nv + 2, 1] = normal
+    r[5, 2] = 1.0
+    r[nv:nv + 2, 2] = v * normal       # the velocity turns with the chassis
+    r[nv + 5, 3] = 1.0
+    a4, b4 = c @ a_n @ r, c @ b_n
+    keep = [0, 2]
+    a2, b2 = a4[np.ix_(keep, keep)], b4[keep]
+    return a4, b4, a2, b2, full_eigenvalues
+
+
+# --- impulses -----------------------------------------------------------------
+
+def impulse_responses(duration=2.0, speed=2.0):
+    """θ(t) after one control step of +10 N from upright rest, and e_ψ(t) after one control step
+    of full right steer (the mirrored action, `LANE_STEER_BY_ACTION[1]`) from straight driving."""
+    steps = round(duration / TAU)
+    env = cartpole.balance_continuous()
+    physics = env.physics
+    with physics.reset_context():
+        physics.set_gym_state(np.zeros(4))
+    theta = [0.0]
+    for k in range(steps):
+        physics.push(GYM.force_mag if k == 0 else 0.0)
+        physics.step(env._n_sub_steps)
+        theta.append(physics.pole_angle())
+
+    car = _settled_straight_car(speed)
+    p = car.physics
+    x0, y0, psi0 = p.rear_axle_pose()
+    per_step = round(TAU / car.control_timestep())
+    psi, e_y = [0.0], [0.0]
+    for k in range(steps):
+        steer = f1tenth.LANE_STEER_BY_ACTION[1] if k == 0 else 0.0
+        for _ in range(per_step):
+            car.step(np.array((0.0, steer)))
+        x, y, heading = p.rear_axle_pose()
+        psi.append(math.remainder(heading - psi0, 2 * math.pi))
+        e_y.append(-(x - x0) * math.sin(psi0) + (y - y0) * math.cos(psi0))
+    t = np.arange(steps + 1) * TAU
+    return t, np.array(theta), np.array(psi), np.array(e_y)
+
+
+@dataclasses.dataclass
+class Analogy:
+    speed: float
+    pole_a_mujoco: np.ndarray
+    pole_b_mujoco: np.ndarray
+    pole_a_gym: np.ndarray
+    pole_b_gym: np.ndarray
+    pole_eig_mujoco: np.ndarray  # continuous, rad/s
+    pole_eig_gym: np.ndarray
+    car_a4: np.ndarray
+    car_b4: np.ndarray
+    car_a2_mujoco: np.ndarray
+    car_b2_mujoco: np.ndarray
+    car_a2_bicycle: np.ndarray
+    car_b2_bicycle: np.ndarray
+    car_eig_lane_mujoco: np.ndarray
+    car_eig_full_mujoco: np.ndarray
+    impulse: tuple
+
+
+def measure(speed=2.0) -> Analogy:
+    pole_a, pole_b = mujoco_cartpole_linearisation()
+    gym_a_c, gym_b_c = gym_linearisation()
+    gym_a, gym_b = discretise(gym_a_c, gym_b_c)
+    a4, b4, a2, b2, full = mujoco_lane_linearisation(speed)
+    bic_a, bic_b = discretise(*bicycle_lane_linearisation(speed))
+    return Analogy(speed, pole_a, pole_b, gym_a, gym_b, continuous_eigenvalues(pole_a),
+                   np.linalg.eigvals(gym_a_c).astype(complex), a4, b4, a2, b2, bic_a, bic_b,
+                   continuous_eigenvalues(a2), full, impulse_responses(speed=speed))
+
+
+def _matrix(m, digits=4):
+    return "<br>".join("[" + ", ".join(f"{v: .{digits}f}" for v in row) + "]" for row in np.atleast_2d(m))
+
+
+def _eigs(values):
+    values = sorted(values, key=lambda z: -z.real)
+    return ", ".join(f"{z.real:+.3f}" + (f"{z.imag:+.3f}j" if abs(z.imag) > 1e-6 else "") for z in values)
+
+
+def _first_crossing(t, values, limit):
+    above = np.nonzero(values > limit)[0]
+    return f"{t[above[0]]:.2f} s" if len(above) else f"more than {t[-1]:.0f} s"
+
+
+def format_analogy(an: Analogy) -> str:
+    t, theta, psi, e_y = an.impulse
+    unstable = max(z.real for z in an.pole_eig_mujoco)
+    doubling = math.log(2) / unstable
+    full = an.car_eig_full_mujoco
+    marginal = sum(abs(z.real) < 0.05 for z in full)
+    i1 = int(round(1.0 / TAU))
+    lines = [
+        f"Linearisations per control step (τ = {TAU} s); the car at {an.speed} m/s.",
+        "",
+        "| system | model | A (discrete) | B | continuous eigenvalues (1/s) |",
+        "|---|---|---|---|---|",
+        f"| pole (x, ẋ, θ, θ̇), F [N] | MuJoCo | {_matrix(an.pole_a_mujoco)} | {_matrix(an.pole_b_mujoco.T)} |"
+        f" {_eigs(an.pole_eig_mujoco)} |",
+        f"| | Gym's equations | {_matrix(an.pole_a_gym)} | {_matrix(an.pole_b_gym.T)} | {_eigs(an.pole_eig_gym)} |",
+        f"| car (e_y, e_ψ), φ [rad] | MuJoCo | {_matrix(an.car_a2_mujoco)} | {_matrix(an.car_b2_mujoco.T)} |"
+        f" {_eigs(an.car_eig_lane_mujoco)} |",
+        f"| | kinematic bicycle | {_matrix(an.car_a2_bicycle)} | {_matrix(an.car_b2_bicycle.T)} | +0.000, +0.000 |",
+        f"| car (e_y, ė_y, e_ψ, ė_ψ), φ | MuJoCo | {_matrix(an.car_a4)} | {_matrix(an.car_b4.T)} |"
+        f" {_eigs(continuous_eigenvalues(an.car_a4))} |",
+        "",
+        f"The car's full MuJoCo state has {len(full)} linear modes: largest real part {max(z.real for z in full):+.3f}"
+        f" 1/s, {marginal} within ±0.05 1/s of marginal, the slowest decaying of the rest at"
+        f" {sorted(z.real for z in full if abs(z.real) >= 0.05)[-1] if len(full) > marginal else float('nan'):+.2f} 1/s.",
+        "",
+        "What is similar and what is not:",
+        f"- The pole is unstable: an eigenvalue of {unstable:+.3f} 1/s (Gym: {max(an.pole_eig_gym.real):+.3f}),"
+        f" so a tilt doubles every {doubling * 1000:.0f} ms. The car's lane dynamics are marginal: both"
+        f" (e_y, e_ψ) eigenvalues are {_eigs(an.car_eig_lane_mujoco)} 1/s, a double integrator from φ to e_y.",
+        f"- After the same one-step impulse (0.02 s of full action), the pole passed the 12° limit after"
+        f" {_first_crossing(t, np.abs(theta), GYM.theta_threshold)} and kept falling;"
+        f" the car's heading error settled at {abs(psi[i1]):.4f} rad and was {abs(psi[-1]):.4f} rad"
+        f" after {t[-1]:.0f} s, while its offset e_y drifted linearly to {abs(e_y[-1]):.3f} m.",
+        f"- Sign: the cart-pole action that raises θ (push −x) mirrors the steer that raises e_ψ (full left)."
+        f" Per control step a −1 N push adds {-an.pole_b_mujoco[3, 0]:.4f} rad/s to θ̇; +1 rad of φ adds"
+        f" {an.car_b2_mujoco[1, 0]:.4f} rad to e_ψ in MuJoCo against {an.car_b2_bicycle[1, 0]:.4f} in the"
+        " kinematic bicycle, which has no steering servo: the MJCF wheels reach the commanded angle only"
+        " during the step.",
+        "- So the analogy holds for the sign structure and the observation layout, not for the dynamics:"
+        " the pole must be caught before it falls; the car's heading stays wherever it is put, and only the"
+        " offset integrates it.",
+    ]
+    return "\n".join(lines)
+
+
+def plot_impulse(an: Analogy, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, theta, psi, e_y = an.impulse
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(t, theta / GYM.theta_threshold, label="pole θ / 12° (cart-pole, +10 N for 0.02 s)")
+    ax.plot(t, -psi / 0.5, label="car −e_ψ / 0.5 rad (full right steer for 0.02 s)")
+    ax.plot(t, -e_y / 0.4, "--", label="car −e_y / 0.4 m")
+    ax.axhline(-1, color="grey", lw=0.5)
+    ax.axhline(1, color="grey", lw=0.5)
+    ax.set_ylim(-3, 3)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("response / termination limit")
+    ax.set_title("The same impulse: the pole falls, the car's heading holds")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

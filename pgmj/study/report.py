@@ -1,0 +1,158 @@
+"""``report.md``: the study's numbers as tables, with its figures beside it."""
+
+import math
+from pathlib import Path
+
+# The seed paper's figures and the public references (shared/REFERENCE.md).
+PAPER_EPISODES = {("cartpole/balance_v0", "actor-critic"): "≈190 (paper); 322 (Keras log); 268 median (torch replica)",
+                  ("cartpole/balance_v0", "reinforce"): "≈500 (paper, CartPole-v1)",
+                  ("cartpole/balance", "actor-critic"): "930 (PyTorch example, 1 seed)",
+                  ("cartpole/balance", "reinforce"): "< 1000 (PyTorch example)"}
+
+
+def _n(value, digits=1):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if isinstance(value, float) and math.isinf(value):
+        return "never"
+    if isinstance(value, float) and value == int(value):
+        return str(int(value))
+    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+
+def _ci(pair):
+    mean, half = pair
+    return f"{_n(mean)} ± {_n(half)}"
+
+
+def _training(part):
+    lines = ["## Episodes to solve",
+             "",
+             "Each run stops when its criterion is met: `paper` is running_reward > 195 (EMA α = 0.05 from 0)"
+             " on 200-step episodes; `gym` is a mean over the last 100 episodes ≥ 475 on 500-step episodes."
+             " An unsolved seed counts as never, so a median is a number only when half the seeds solved."
+             " Final return: mean over the last 10 episodes of each run, mean ± 95% CI over seeds.",
+             "",
+             "| task | agent (preset) | criterion | median episodes to solve | IQR | solved | median wall-clock to solve (s) | final return | reference |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for row in part["rows"]:
+        reference = PAPER_EPISODES.get((row["task"], row["agent"]), "")
+        lines.append(f"| {row['task']} | {row['agent']} ({row['preset']}) | {row['criterion']} |"
+                     f" {_n(row['median_episodes_to_solve'])} | {_n(row['iqr_low'])}–{_n(row['iqr_high'])} |"
+                     f" {row['solved']}/{row['seeds']} | {_n(row['median_wall_time_to_solve'])} |"
+                     f" {_n(row['final_return'])} ± {_n(row['final_return_ci'])} | {reference} |")
+    for failure in part["failures"]:
+        lines.append(f"| FAILED: {failure['folder']} | | | | | | | {failure['error']} | |")
+    lines.append("")
+    for task, figure in part["figures"].items():
+        lines += [f"![learning curves on {task}]({figure})", ""]
+    return lines
+
+
+def _validation(part):
+    lines = ["## Validation: the models against their references", ""]
+    for name, check in part.items():
+        verdict = "passed its checks" if check["status"] == 0 else f"exit status {check['status']}"
+        lines += [f"### `pgmj validate {name} {' '.join(check['argv'])}` ({verdict}, {check['seconds']:.0f} s)", ""]
+        if check.get("error"):
+            lines += [f"Failed: {check['error']}", ""]
+        output = check["output"].strip()
+        if output:
+            lines += [output, ""]
+        for figure in check.get("figures", []):
+            lines += [f"![{Path(figure).stem}]({figure})", ""]
+    return lines
+
+
+def _videos(part):
+    lines = ["## Videos of the best policies", ""]
+    for video in part:
+        if "error" in video:
+            lines.append(f"- {video['task']}: not made ({video['error']})")
+        else:
+            returns = ", ".join(_n(r) for r in video["returns"])
+            lines.append(f"- {video['task']}: `{video['path']}` from `{video['run']}` ({video['frames']} frames,"
+                         f" {video['width']}×{video['height']} at {video['fps']:g} fps; return {returns})")
+    return lines + [""]
+
+
+def _analogy(part):
+    return ["## The analogy, measured", "", part["text"], "", f"![impulse responses]({part['figure']})", ""]
+
+
+def _transfer(zero_shot, part):
+    lines = ["## Transfer from cart-pole to car", "",
+             "The lane state (e_y, ė_y, e_ψ, ė_ψ) is shown to a cart-pole policy as (x, ẋ, θ, θ̇), scaled so that"
+             " the termination limits coincide (`limits`: ×6 on e_y and ė_y, ×0.419 on e_ψ and ė_ψ) or unscaled"
+             " (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
+             "",
+             "### Zero-shot (greedy), mean return ± 95% CI over seeds",
+             "",
+             "| source → target | agent | scale | seeds | return on the car | the policy's own final return |",
+             "|---|---|---|---|---|---|"]
+    for row in zero_shot:
+        lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row['scale']} | {row['seeds']} |"
+                     f" {_n(row['return'])} ± {_n(row['ci'])} | {_n(row['source_return'])} |")
+    lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
+              "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | median episodes to solve (gym) | solved |",
+              "|---|---|---|---|---|---|---|"]
+    for row in part["rows"]:
+        lines.append(f"| {row['agent']} | {row['start']} | {row['seeds']} | {_ci(row['first10'])} |"
+                     f" {_ci(row['last10'])} | {_n(row['median_episodes_to_solve'])} | {row['solved']}/{row['seeds']} |")
+    for failure in part["failures"]:
+        lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | |")
+    lines += ["", verdict(part["rows"]), ""]
+    if part["figure"]:
+        lines += [f"![transfer curves]({part['figure']})", ""]
+    return lines
+
+
+def verdict(rows) -> str:
+    """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
+    sentences = []
+    by_agent = {}
+    for row in rows:
+        by_agent.setdefault(row["agent"], {})[row["start"]] = row
+    for agent, pair in by_agent.items():
+        if set(pair) != {"finetune", "scratch"}:
+            continue
+        for window in ("first10", "last10"):
+            (ft, ft_ci), (sc, sc_ci) = pair["finetune"][window], pair["scratch"][window]
+            if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
+                outcome = "cannot be judged (too few seeds for a CI)"
+            elif ft - ft_ci > sc + sc_ci:
+                outcome = "helps"
+            elif ft + ft_ci < sc - sc_ci:
+                outcome = "hurts"
+            else:
+                outcome = "makes no significant difference"
+            label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
+            sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
+                             f" ({ft:.1f} vs {sc:.1f} from scratch).")
+    return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
+
+
+def write(out: Path, meta: dict, parts: dict) -> Path:
+    from pgmj.train import atomic_write_text
+
+    budget = meta["budget"]
+    machine = meta["machine"]
+    versions = ", ".join(f"{k} {v}" for k, v in machine["versions"].items())
+    lines = [f"# pgmj study{' (quick)' if meta['quick'] else ''}", "",
+             f"{meta['date']}; {meta['seeds']} seeds per (task, agent); backend {meta['backend']} with"
+             f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
+             f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs, Python"
+             f" {machine['python']}. Versions: {versions}.", "",
+             f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
+             f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
+    lines += _training(parts["training"])
+    lines += _analogy(parts["analogy"])
+    lines += _transfer(parts["zero-shot"], parts["transfer"])
+    lines += _validation(parts["validation"])
+    lines += _videos(parts["videos"])
+    path = out / "report.md"
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+__all__ = ["write", "verdict"]

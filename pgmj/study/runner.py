@@ -1,0 +1,94 @@
+"""Where the study's training runs execute: local processes or Ray tasks.
+
+Each job is one (TrainConfig, folder) pair, run by `pgmj.train.train`, which
+resumes a folder that holds the same run and returns at once for a finished
+one. A job that raises is reported as failed; the others go on.
+
+| backend | how                                                                                  |
+|---------|--------------------------------------------------------------------------------------|
+| local   | a spawn-context process pool of ``workers`` processes on this machine               |
+| ray     | one Ray task per job (1 CPU each); ``ray.init(address=...)`` from ``--ray-address`` or RAY_ADDRESS, else a local Ray instance of ``workers`` CPUs |
+
+Runs are deterministic per seed on CPU, so both backends give the same metrics.
+"""
+
+import concurrent.futures
+import dataclasses
+import multiprocessing
+import os
+
+from tqdm import tqdm
+
+BACKENDS = ("local", "ray")
+
+
+def run_job(config_fields: dict, folder: str) -> dict:
+    """One training run; never raises (a failure is returned, so it cannot lose the others)."""
+    from pgmj.train import TrainConfig, train
+
+    try:
+        summary = train(TrainConfig(**config_fields), folder, progress=False)
+        return {"folder": folder, "ok": True, "summary": summary}
+    except Exception as error:  # noqa: BLE001  (reported in the study's table)
+        return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
+
+
+def _describe(result) -> str:
+    if not result["ok"]:
+        return f"{result['folder']}: FAILED ({result['error']})"
+    summary = result["summary"]
+    solved = f"solved at {summary['episodes_to_solve']}" if summary["solved"] else "not solved"
+    return f"{result['folder']}: {solved}, {summary['episodes']} episodes, {summary['wall_time']:.1f} s"
+
+
+def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs") -> list[dict]:
+    """Runs [(TrainConfig, folder)]; returns their results in order, with a progress bar over them."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    payload = [(dataclasses.asdict(config), str(folder)) for config, folder in jobs]
+    results = [None] * len(payload)
+    bar = tqdm(total=len(payload), desc=description, unit="run", dynamic_ncols=True)
+
+    def done(index, result):
+        results[index] = result
+        bar.update(1)
+        bar.write("  " + _describe(result))
+
+    if backend == "ray":
+        _run_on_ray(payload, workers, ray_address, done)
+    elif workers <= 1 or len(payload) <= 1:
+        for index, job in enumerate(payload):
+            done(index, run_job(*job))
+    else:
+        context = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = {pool.submit(run_job, *job): index for index, job in enumerate(payload)}
+            for future in concurrent.futures.as_completed(futures):
+                done(futures[future], future.result())
+    bar.close()
+    return results
+
+
+def connect_ray(workers=2, ray_address=None):
+    """`ray.init` at --ray-address, else RAY_ADDRESS, else a local instance of `workers` CPUs."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--backend ray needs Ray: pip install 'pgmj[ray]'") from None
+    address = ray_address or os.environ.get("RAY_ADDRESS")
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    return ray
+
+
+def _run_on_ray(payload, workers, ray_address, done):
+    ray = connect_ray(workers, ray_address)
+    remote = ray.remote(num_cpus=1)(run_job)
+    pending = {remote.remote(*job): index for index, job in enumerate(payload)}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            done(pending.pop(ref), ray.get(ref))

@@ -1,0 +1,218 @@
+"""The study's sections, run in order and cached (see `pgmj.study`)."""
+
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pgmj.study import (PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, Sections, report, run_check,
+                        run_folder, runner, training_jobs, transfer_jobs)
+
+
+def mean_ci(values):
+    """Mean and the half-width of its 95% confidence interval (normal approximation) over seeds."""
+    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if len(values) == 0:
+        return math.nan, math.nan
+    if len(values) == 1:
+        return float(values[0]), math.nan
+    return float(values.mean()), float(1.96 * values.std(ddof=1) / math.sqrt(len(values)))
+
+
+def _returns(folder):
+    import csv
+
+    with open(Path(folder) / "metrics.csv", newline="") as file:
+        return [float(row["return"]) for row in csv.DictReader(file)]
+
+
+def training_table(results):
+    """compare.summarise's rows for the runs that finished, with the final-return CI and failures."""
+    from pgmj.compare import read_run, summarise
+
+    ok = [r["folder"] for r in results if r["ok"]]
+    with np.errstate(invalid="ignore"):  # quantiles of all-unsolved (+inf) groups
+        rows = summarise(ok) if ok else []
+    for row in rows:
+        finals = [np.mean(_returns(f)[-10:]) for f in ok
+                  if read_run(f)["config"]["task"] == row["task"] and read_run(f)["config"]["agent"] == row["agent"]]
+        row["final_return"], row["final_return_ci"] = mean_ci(finals)
+    failures = [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
+    return rows, failures
+
+
+def training_section(out, budget, seeds, backend, workers, ray_address):
+    results = runner.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
+                              description="training")
+    rows, failures = training_table(results)
+    figures = {}
+    from pgmj.compare import plot_learning_curves
+
+    for task, criterion, agents in PLAN:
+        curves = {agent: [run_folder(out, task, agent, s) for s in range(seeds)
+                          if (run_folder(out, task, agent, s) / "metrics.csv").is_file()] for agent in agents}
+        curves = {k: v for k, v in curves.items() if v}
+        if not curves:
+            continue
+        metric = "running_reward" if criterion == "paper" else "mean100"
+        png = out / f"curves-{task.replace('/', '-')}.png"
+        plot_learning_curves(curves, png, metric=metric, title=f"{task}: {metric}, mean ± 95% CI over seeds")
+        figures[task] = png.name
+    return {"rows": rows, "failures": failures, "figures": figures}
+
+
+def validation_section(out, budget):
+    checks = {}
+    for name, argv in budget.validation_args.items():
+        folder = out / "validation" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        extra = ["--out", str(folder)] if name in ("car", "video") else []
+        tqdm.write(f"validate {name} ...")
+        result = run_check(name, argv + extra)
+        result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
+        checks[name] = result
+        tqdm.write(f"  validate {name}: exit {result['status']} in {result['seconds']:.0f} s")
+    return checks
+
+
+def best_run(out, task, agents, seeds):
+    """The finished run of `task` with the highest mean return over its last 10 episodes."""
+    best, best_score = None, -math.inf
+    for agent in agents:
+        for seed in range(seeds):
+            folder = run_folder(out, task, agent, seed)
+            if (folder / "policy.pt").is_file() and (folder / "metrics.csv").is_file():
+                score = float(np.mean(_returns(folder)[-10:]))
+                if score > best_score:
+                    best, best_score = folder, score
+    return best, best_score
+
+
+def videos_section(out, budget, seeds, videos: Path, quick):
+    from pgmj.video import export_video
+
+    videos.mkdir(parents=True, exist_ok=True)
+    width, height = (320, 240) if quick else (640, 480)
+    made = []
+    for task, agents in (("cartpole/balance", ("reinforce", "actor-critic", "linear-reinforce")),
+                         ("f1tenth/lane", ("reinforce", "actor-critic", "linear-reinforce"))):
+        folder, score = best_run(out, task, agents, seeds)
+        if folder is None:
+            made.append({"task": task, "error": "no finished run to film"})
+            continue
+        path = videos / f"{out.name}-{task.replace('/', '-')}-best.mp4"
+        try:
+            result = export_video(None, path, policy=str(folder), width=width, height=height,
+                                  max_steps=round(budget.video_seconds / 0.02), progress=True)
+            made.append({"task": task, "run": str(folder), "score": score, **result})
+        except Exception as error:  # noqa: BLE001  (reported)
+            made.append({"task": task, "run": str(folder), "error": f"{type(error).__name__}: {error}"})
+    return made
+
+
+def analogy_section(out):
+    from pgmj.study import analogy
+
+    measured = analogy.measure()
+    analogy.plot_impulse(measured, out / "analogy-impulse.png")
+    return {"text": analogy.format_analogy(measured), "figure": "analogy-impulse.png",
+            "pole_eigenvalues": [str(complex(z)) for z in measured.pole_eig_mujoco],
+            "car_lane_eigenvalues": [str(complex(z)) for z in measured.car_eig_lane_mujoco]}
+
+
+def zero_shot_section(out, budget, seeds):
+    from pgmj.study.transfer import evaluate
+    from pgmj.train import load_policy
+
+    rows = []
+    sources = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in ("reinforce", "actor-critic", "linear-reinforce")]
+    sources += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in ("reinforce", "actor-critic")]
+    for source, target, agent in tqdm(sources, desc="zero-shot", unit="agent"):
+        for scale in ("limits", "identity"):
+            means, own = [], []
+            for seed in range(seeds):
+                folder = run_folder(out, source, agent, seed)
+                if not (folder / "policy.pt").is_file():
+                    continue
+                policy = load_policy(folder)
+                means.append(float(np.mean(evaluate(policy, target, budget.evaluation_episodes, seed=1000 + seed,
+                                                    scale=scale))))
+                own.append(float(np.mean(_returns(folder)[-10:])))
+            mean, ci = mean_ci(means)
+            rows.append({"source": source, "target": target, "agent": agent, "scale": scale, "seeds": len(means),
+                         "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
+    return rows
+
+
+def transfer_section(out, budget, seeds, backend, workers, ray_address):
+    from pgmj.compare import plot_learning_curves
+
+    results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
+                              description="transfer")
+    rows = []
+    curves = {}
+    for agent in TRANSFER_AGENTS:
+        for kind in ("finetune", "scratch"):
+            folders = [run_folder(out, TRANSFER_TARGET, agent, s, kind) for s in range(seeds)]
+            done = [f for f in folders if any(r["ok"] and r["folder"] == str(f) for r in results)]
+            if not done:
+                continue
+            curves[f"{agent} {kind}"] = done
+            first = [np.mean(_returns(f)[:10]) for f in done]
+            last = [np.mean(_returns(f)[-10:]) for f in done]
+            solved = []
+            from pgmj.compare import read_run
+
+            for f in done:
+                s = read_run(f)["summary"]
+                solved.append(s["episodes_to_solve"] if s["solved"] else math.inf)
+            rows.append({"agent": agent, "start": kind, "seeds": len(done),
+                         "first10": mean_ci(first), "last10": mean_ci(last),
+                         "median_episodes_to_solve": float(np.median(solved)),
+                         "solved": int(sum(math.isfinite(v) for v in solved))})
+    figure = None
+    if curves:
+        plot_learning_curves(curves, out / "transfer-curves.png", metric="mean100",
+                             title=f"{TRANSFER_TARGET} seen as a cart-pole: fine-tuned vs scratch")
+        figure = "transfer-curves.png"
+    failures = [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
+    return {"rows": rows, "figure": figure, "failures": failures}
+
+
+def machine():
+    from pgmj.train import versions
+
+    return {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "versions": versions()}
+
+
+def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    if backend == "ray":
+        runner.connect_ray(workers, ray_address)  # fail fast, before any section runs
+    sections = Sections(out)
+    start = time.perf_counter()
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "transfer", "report"]
+    parts = {}
+
+    def section(name, compute):
+        tqdm.write(f"[study {steps.index(name) + 1}/{len(steps)}] {name} ({(time.perf_counter() - start) / 60:.1f} min"
+                   " so far)")
+        parts[name] = compute()
+
+    section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address))
+    section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
+    section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget)))
+    section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
+    section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds)))
+    section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address))
+    wall = time.perf_counter() - start
+    meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
+            "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+    tqdm.write(f"[study {len(steps)}/{len(steps)}] report ({wall / 60:.1f} min)")
+    return report.write(out, meta, parts)

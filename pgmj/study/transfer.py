@@ -1,0 +1,118 @@
+"""Transfer from cart-pole to car: the lane task seen through a cart-pole policy's eyes.
+
+The mapping (`CartPoleView`), with one home for each part:
+
+| cart-pole         | car (``f1tenth/lane``)       | scale (default: the termination limits) |
+|-------------------|------------------------------|-----------------------------------------|
+| x [m]             | e_y [m], left positive       | x_threshold / lane_half_width = 2.4/0.4 |
+| ẋ [m/s]           | ė_y [m/s]                    | the same as e_y                         |
+| θ [rad]           | e_ψ [rad], left positive     | theta_threshold / heading_limit = 0.2094/0.5 |
+| θ̇ [rad/s]         | ė_ψ [rad/s]                  | the same as e_ψ                         |
+| action 0, push −x | action 0, full left steer    | (`f1tenth.LANE_STEER_BY_ACTION`)         |
+| action 1, push +x | action 1, full right steer   |                                         |
+| force F in ±10 N  | φ = −F/10 · 0.4189 rad        | (`f1tenth.CARTPOLE_FORCE_SIGN_OF_STEER`) |
+
+The signs are `f1tenth.CARTPOLE_STATE_SIGNS` (identity): the state that calls
+for a push toward +x calls for a steer to the right. With ``scale="identity"``
+the lane state is passed unscaled.
+
+Zero-shot: a policy trained on ``cartpole/balance`` acts on the view. Fine-tuning
+trains from its weights on the view (``TrainConfig.init_from``); the scratch
+baseline trains on the same view from random weights, so that both see the
+same inputs and only the initial weights differ.
+"""
+
+import dm_env
+import numpy as np
+from dm_env import specs
+
+from pgmj.tasks import cartpole, f1tenth
+
+SCALES = {
+    "limits": np.array([cartpole.GYM.x_threshold / 0.4, cartpole.GYM.x_threshold / 0.4,
+                        cartpole.GYM.theta_threshold / 0.5, cartpole.GYM.theta_threshold / 0.5]),
+    "identity": np.ones(4),
+}
+
+
+class CartPoleView(dm_env.Environment):
+    """A lane environment whose observations and actions are cart-pole's (see the module doc)."""
+
+    def __init__(self, env, scale="limits"):
+        self._env = env
+        task = env.task
+        if scale not in SCALES:
+            raise ValueError(f"unknown transfer scale {scale!r}; valid: {', '.join(SCALES)}")
+        scales = SCALES[scale].copy()
+        if scale == "limits":  # the lane's own limits, in case task_kwargs changed them
+            scales[:2] = cartpole.GYM.x_threshold / task.track.half_width
+            scales[2:] = cartpole.GYM.theta_threshold / task.heading_limit
+        self._scale = scales * f1tenth.CARTPOLE_STATE_SIGNS
+        lane_spec = env.action_spec()
+        self._continuous = not isinstance(lane_spec, specs.DiscreteArray)
+        if self._continuous:
+            force = cartpole.GYM.force_mag
+            self._action_spec = specs.BoundedArray((1,), np.float64, -force, force, name="force")
+            self._steer_per_newton = f1tenth.CARTPOLE_FORCE_SIGN_OF_STEER * f1tenth.CAR.steer_max / force
+        else:
+            self._action_spec = lane_spec
+
+    @property
+    def task(self):
+        return self._env.task
+
+    @property
+    def physics(self):
+        return self._env.physics
+
+    def control_timestep(self):
+        return self._env.control_timestep()
+
+    def _view(self, timestep):
+        observation = {"state": timestep.observation["state"] * self._scale}
+        return timestep._replace(observation=observation)
+
+    def reset(self):
+        return self._view(self._env.reset())
+
+    def step(self, action):
+        if self._continuous:
+            from pgmj.tasks.base import check_bounded_action
+
+            force = check_bounded_action(action, self._action_spec)
+            action = np.clip(force * self._steer_per_newton, -f1tenth.CAR.steer_max, f1tenth.CAR.steer_max)
+        return self._view(self._env.step(action))
+
+    def action_spec(self):
+        return self._action_spec
+
+    def observation_spec(self):
+        return self._env.observation_spec()
+
+
+def as_cartpole(env):
+    """`TrainConfig.env_wrapper` entry point: the default (limits-scaled) view."""
+    return CartPoleView(env, "limits")
+
+
+def as_cartpole_unscaled(env):
+    return CartPoleView(env, "identity")
+
+
+WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study.transfer:as_cartpole_unscaled"}
+
+
+def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True):
+    """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list."""
+    from pgmj.tasks import load, parse_task
+
+    env = CartPoleView(load(*parse_task(task), task_kwargs={"random": seed}), scale)
+    returns = []
+    for _ in range(episodes):
+        timestep = env.reset()
+        total = 0.0
+        while not timestep.last():
+            timestep = env.step(policy.act(timestep.observation, greedy=greedy))
+            total += timestep.reward
+        returns.append(total)
+    return returns
