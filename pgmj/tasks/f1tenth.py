@@ -203,7 +203,7 @@ def peanut_centreline(radius=4.0, pinch=0.35, samples=2000):
     return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
 
 
-def _track_geoms(track: Track, segments=120) -> str:
+def _track_geoms(track: Track, segments=72) -> str:
     """Visual-only MJCF boxes drawing the lane edges and a dashed centreline."""
     geoms = []
     n = len(track.points)
@@ -399,7 +399,7 @@ class Lane(_Car):
         return 1.0
 
     def get_termination(self, physics):
-        e_y, _, e_psi, _ = self.lane_state(physics)
+        e_y, _, e_psi, _ = self._state  # get_observation ran just before, on this physics state
         if abs(e_y) > self.track.half_width or abs(e_psi) > self.heading_limit:
             return 0.0
         return None

@@ -1,0 +1,133 @@
+"""Car speed: the f1tenth tasks against real time, and the bicycle models on a batch.
+
+    python scripts/bench_car.py [--steps 20000] [--batch 1024] [--horizon 500] [--repeats 3]
+
+Single process, single thread (the machine's other cores are not used). Each
+row gives a rate and its ratio to the goal measured against in the same run:
+
+- ``f1tenth/drive`` control steps/s at 100 Hz, random actions held 0.5 s;
+  real-time factor = steps/s × 0.01 s (goal ≥ 30×, f1tenth_gym's claim).
+  The reference row is raw ``mujoco.mj_step`` on models/f1tenth.xml with the
+  same substeps, i.e. the physics alone.
+- the lane tasks (50 Hz) with the bang-bang feedback of the tests.
+- the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
+  the single-track model on the same batch.
+Best of --repeats.
+"""
+
+import argparse
+import time
+
+import pgmj  # noqa: F401  (chooses the GL backend before dm_control is imported)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pgmj import bicycle  # noqa: E402
+from pgmj.tasks import f1tenth, load, model_path  # noqa: E402
+
+DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
+
+
+def best_of(repeats, fn):
+    return min(fn() for _ in range(repeats))
+
+
+def drive_seconds(steps, actions):
+    env = load("f1tenth", "drive", task_kwargs={"time_limit": 60.0})
+    env.reset()
+    start = time.perf_counter()
+    for i in range(steps):
+        if env.step(actions[i // 50 % len(actions)]).last():
+            env.reset()
+    return time.perf_counter() - start
+
+
+def raw_seconds(steps, actions):
+    model = mujoco.MjModel.from_xml_path(str(model_path("f1tenth.xml")))
+    data = mujoco.MjData(model)
+    substeps = round(DRIVE_DT / model.opt.timestep)
+    start = time.perf_counter()
+    for i in range(steps):
+        a, phi = actions[i // 50 % len(actions)]
+        data.ctrl[:] = (phi, phi, a, 1.0)
+        mujoco.mj_step(model, data, substeps)
+    return time.perf_counter() - start
+
+
+def lane_seconds(task, steps):
+    env = load("f1tenth", task, task_kwargs={"random": 0})
+    ts = env.reset()
+    start = time.perf_counter()
+    for _ in range(steps):
+        e_y, e_y_dot, e_psi, e_psi_dot = ts.observation["state"]
+        u = 0.5 * e_y + 0.3 * e_y_dot + 1.0 * e_psi + 0.1 * e_psi_dot
+        ts = env.step(int(u > 0) if task == "lane" else [float(np.clip(-u, -0.4189, 0.4189))])
+        if ts.last():
+            ts = env.reset()
+    return time.perf_counter() - start
+
+
+def kinematic_seconds(batch, horizon):
+    rng = np.random.default_rng(0)
+    start_states = np.c_[np.zeros((batch, 3)), rng.uniform(0, 5, batch)]
+    a, phi = rng.uniform(-3, 3, (horizon, batch)), rng.uniform(-0.4, 0.4, (horizon, batch))
+    start = time.perf_counter()
+    bicycle.simulate_kinematic(start_states, a, phi, 0.01)
+    return time.perf_counter() - start
+
+
+def single_track_seconds(batch, horizon):
+    rng = np.random.default_rng(0)
+    start_states = bicycle.single_track_from_rear_axle(np.c_[np.zeros((batch, 3)), rng.uniform(1, 5, batch)])
+    a, phi = rng.uniform(-3, 3, (horizon, batch)), rng.uniform(-0.4, 0.4, (horizon, batch))
+    start = time.perf_counter()
+    bicycle.simulate_single_track(start_states, a, phi, 0.01)
+    return time.perf_counter() - start
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--horizon", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    rng = np.random.default_rng(0)
+    actions = np.c_[rng.uniform(-9.51, 9.51, 200), rng.uniform(-0.4189, 0.4189, 200)]
+
+    raw = args.steps / best_of(args.repeats, lambda: raw_seconds(args.steps, actions))
+    drive = args.steps / best_of(args.repeats, lambda: drive_seconds(args.steps, actions))
+    lane_steps = args.steps // 2
+    lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
+    lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
+    states = args.batch * args.horizon
+    kin = states / best_of(args.repeats, lambda: kinematic_seconds(args.batch, args.horizon))
+    st = states / best_of(args.repeats, lambda: single_track_seconds(args.batch, args.horizon))
+
+    lane_dt = f1tenth.LANE_CONTROL_TIMESTEP
+    rows = [
+        ("raw mj_step x10 on f1tenth.xml (physics only)", f"{raw:,.0f} steps/s", f"{raw * DRIVE_DT:.1f}x real time",
+         "reference"),
+        ("f1tenth/drive, 100 Hz", f"{drive:,.0f} steps/s", f"{drive * DRIVE_DT:.1f}x real time",
+         f"{drive * DRIVE_DT / 30:.2f} of goal 30x; {drive / raw:.2f} of raw"),
+        ("f1tenth/lane, 50 Hz", f"{lane:,.0f} steps/s", f"{lane * lane_dt:.1f}x real time",
+         f"{lane * lane_dt / 30:.2f} of 30x"),
+        ("f1tenth/lane_continuous, 50 Hz", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",
+         f"{lane_c * lane_dt / 30:.2f} of 30x"),
+        (f"kinematic bicycle, batch {args.batch}, RK4", f"{kin:,.0f} state-steps/s", "",
+         f"{kin / 1e6:.2f} of goal 1e6"),
+        (f"single-track model, batch {args.batch}, RK4", f"{st:,.0f} state-steps/s", "",
+         f"{st / kin:.2f} of kinematic"),
+    ]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    header = ("benchmark", "rate", "real time", "ratio")
+    widths = [max(w, len(h)) for w, h in zip(widths, header)]
+    print("| " + " | ".join(h.ljust(w) for h, w in zip(header, widths)) + " |")
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in rows:
+        print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |")
+
+
+if __name__ == "__main__":
+    main()
