@@ -59,7 +59,7 @@ PRESETS = {
         "tuned": dict(lr=0.01, baseline="value", critic_lr=0.01, loss_reduction="mean", value_coef=1.0),
     },
     "linear-reinforce": {
-        "paper": dict(lr=0.01, normalise_returns=True, loss_reduction="sum"),
+        "paper": dict(lr=0.1, normalise_returns=True, loss_reduction="sum"),  # lr measured: 0.01 too slow, 1.0 unstable
     },
 }
 DEFAULT_PRESET = {"actor-critic": "tuned", "reinforce": "tuned", "linear-reinforce": "paper"}
