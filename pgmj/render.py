@@ -15,7 +15,9 @@ keeps working.
 
 `Renderer` keeps one GL context, one MuJoCo render context and one scene for
 all its frames, and has two presets: ``fast`` drops shadows, reflections, the
-skybox, haze and multisampling; ``quality`` keeps the model's settings.
+skybox, haze and multisampling; ``antialiased`` is ``fast`` with 4x
+multisampling (for measurement-grade frames, see `pgmj.validate.video`);
+``quality`` keeps the model's settings.
 """
 
 import ctypes
@@ -108,6 +110,7 @@ def choose_gl_backend() -> str | None:
 choose_gl_backend()
 
 import atexit  # noqa: E402
+import contextlib  # noqa: E402
 import dataclasses  # noqa: E402
 import weakref  # noqa: E402
 
@@ -138,6 +141,8 @@ class RenderPreset:
 
 PRESETS = {
     "fast": RenderPreset(shadows=False, reflections=False, skybox=False, haze=False, multisamples=0),
+    # fast plus 4x multisampling: edges keep their sub-pixel coverage, which the video check measures by
+    "antialiased": RenderPreset(shadows=False, reflections=False, skybox=False, haze=False, multisamples=4),
     "quality": RenderPreset(shadows=True, reflections=True, skybox=True, haze=True, multisamples=None),
 }
 
@@ -171,11 +176,50 @@ def _order_exit_hooks():
         _EXIT_HOOK_REGISTERED = True
 
 
+def _gl_context_class():
+    """MuJoCo's GLContext class for the backend in force.
+
+    Chosen from MUJOCO_GL now rather than taken from ``mujoco.GLContext``,
+    which mujoco fixed when it was imported: a script that imported mujoco
+    before pgmj would otherwise get GLFW on a headless machine.
+    """
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        GLContext = mujoco.GLContext
+    return GLContext
+
+
+@contextlib.contextmanager
+def _current_egl_context_kept():
+    """Restores the thread's current EGL context after the block.
+
+    mujoco.egl's GLContext calls eglReleaseThread when it is made, which
+    unbinds a dm_control context that is current on this thread; dm_control
+    believes it still is and would then draw with no context (black frames).
+    """
+    if os.environ.get("MUJOCO_GL", "").lower() != "egl":
+        yield
+        return
+    from mujoco.egl import egl_ext as EGL
+    binding = (EGL.eglGetCurrentDisplay(), EGL.eglGetCurrentSurface(EGL.EGL_DRAW),
+               EGL.eglGetCurrentSurface(EGL.EGL_READ), EGL.eglGetCurrentContext())
+    try:
+        yield
+    finally:
+        if binding[3]:
+            EGL.eglMakeCurrent(*binding)
+
+
 def _gl_context(width: int, height: int):
     if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
         raise RenderingUnavailableError(unavailable_message(_BACKEND_PROBLEM or "rendering is disabled"))
     try:
-        context = mujoco.GLContext(width, height)
+        with _current_egl_context_kept():
+            context = _gl_context_class()(width, height)
     except Exception as error:  # ImportError, RuntimeError, GLError: all mean the same to the user
         raise RenderingUnavailableError(unavailable_message(f"{type(error).__name__}: {error}")) from None
     return context
@@ -229,11 +273,12 @@ class Renderer:
         if self.preset.multisamples is not None:
             context_model.vis.quality.offsamples = self.preset.multisamples
         self._gl = _gl_context(self.width, self.height)
-        self._gl.make_current()
         _order_exit_hooks()
         _LIVE_RENDERERS.add(self)
-        self._context = mujoco.MjrContext(context_model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        font_scale = mujoco.mjtFontScale.mjFONTSCALE_150 if self.height >= 360 else mujoco.mjtFontScale.mjFONTSCALE_100
+        with self._gl.as_current():
+            self._context = mujoco.MjrContext(context_model, font_scale)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self.scene = mujoco.MjvScene(model, maxgeom=model.ngeom + max_extra_geoms)
         flags = self.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.preset.shadows
@@ -268,16 +313,18 @@ class Renderer:
         else:
             self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
             self._camera.fixedcamid = camera_id
-        self._gl.make_current()
         mujoco.mjv_updateScene(self.model, data, self.option, None, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL, self.scene)
         if decorate is not None:
             decorate(self.scene)
-        mujoco.mjr_render(self._viewport, self.scene, self._context)
-        if text is not None:
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
-                               text[0], text[1], self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
+        # as_current restores whatever context was current: dm_control tracks its own
+        # current context per thread and would otherwise draw into this one.
+        with self._gl.as_current():
+            mujoco.mjr_render(self._viewport, self.scene, self._context)
+            if text is not None:
+                mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._viewport,
+                                   text[0], text[1], self._context)
+            mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
         if out is None:
             out = np.empty_like(self._pixels)
         np.copyto(out, self._pixels[::-1])  # OpenGL's row 0 is the bottom
@@ -286,11 +333,12 @@ class Renderer:
     def close(self):
         """Frees the GL resources; safe to call twice (and called at exit)."""
         if self._context is not None:
-            self._gl.make_current()
-            self._context.free()
+            with self._gl.as_current():
+                self._context.free()
             self._context = None
         if self._gl is not None:
-            self._gl.free()
+            with _current_egl_context_kept():
+                self._gl.free()
             self._gl = None
         _LIVE_RENDERERS.discard(self)
 

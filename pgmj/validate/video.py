@@ -217,7 +217,7 @@ def _distance_travelled(poses: np.ndarray) -> float:
     return float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
 
 
-def check_car_video(width: int = 640, height: int = 480, preset: str = "fast", seconds: float | None = None,
+def check_car_video(width: int = 640, height: int = 480, preset: str = "antialiased", seconds: float | None = None,
                     radius: float = 1.5, speed: float = 1.5, out_dir=None, keep_video: bool = True,
                     progress: bool = False) -> dict:
     """Renders a figure of eight to MP4, measures the car in the decoded frames, returns the errors.
@@ -258,7 +258,7 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "fast", s
     return result
 
 
-def check_cartpole_video(width: int = 640, height: int = 480, preset: str = "fast", steps: int = 150,
+def check_cartpole_video(width: int = 640, height: int = 480, preset: str = "antialiased", steps: int = 150,
                          initial_angle: float = 0.2, out_dir=None, keep_video: bool = True,
                          progress: bool = False) -> dict:
     """Renders the LQR catching the pole from `initial_angle` to MP4; returns the pole-angle errors (deg)."""
@@ -354,7 +354,8 @@ def table(car_results, cartpole_results) -> str:
 def add_arguments(parser):
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--presets", default="fast,quality", help="comma-separated render presets")
+    parser.add_argument("--presets", default="fast,antialiased",
+                        help="comma-separated render presets (quality adds shadows: slow on a CPU)")
     parser.add_argument("--seconds", type=float, help="car manoeuvre length (default: one full figure of eight)")
     parser.add_argument("--out", default="reports/video_check", help="folder for the table, PNG, JSON and videos")
 
