@@ -80,7 +80,7 @@ def choose_gl_backend() -> str | None:
     display) applies. Calling it again changes nothing.
     """
     global _BACKEND_PROBLEM
-    if "MUJOCO_GL" in os.environ:
+    if os.environ.get("MUJOCO_GL"):  # set and not empty (mujoco reads an empty value as unset too)
         backend = os.environ["MUJOCO_GL"]
         if backend.lower() in ("egl", "osmesa"):
             os.environ.setdefault("PYOPENGL_PLATFORM", backend.lower())
@@ -214,9 +214,14 @@ def _current_egl_context_kept():
             EGL.eglMakeCurrent(*binding)
 
 
-def _gl_context(width: int, height: int):
+def check_available():
+    """Raises RenderingUnavailableError at once when no GL backend was found (MUJOCO_GL disabled)."""
     if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
         raise RenderingUnavailableError(unavailable_message(_BACKEND_PROBLEM or "rendering is disabled"))
+
+
+def _gl_context(width: int, height: int):
+    check_available()
     try:
         with _current_egl_context_kept():
             context = _gl_context_class()(width, height)
@@ -276,9 +281,13 @@ class Renderer:
         _order_exit_hooks()
         _LIVE_RENDERERS.add(self)
         font_scale = mujoco.mjtFontScale.mjFONTSCALE_150 if self.height >= 360 else mujoco.mjtFontScale.mjFONTSCALE_100
-        with self._gl.as_current():
-            self._context = mujoco.MjrContext(context_model, font_scale)
-            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        try:
+            with self._gl.as_current():
+                self._context = mujoco.MjrContext(context_model, font_scale)
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        except mujoco.FatalError as error:  # e.g. GLFW with no display: no context was made current
+            self.close()
+            raise RenderingUnavailableError(unavailable_message(str(error))) from None
         self.scene = mujoco.MjvScene(model, maxgeom=model.ngeom + max_extra_geoms)
         flags = self.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.preset.shadows

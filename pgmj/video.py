@@ -417,6 +417,7 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
         raise ValueError(f"--out must end in .mp4 or .gif, got {str(out)!r}")
     if not out.parent.is_dir():
         raise FileNotFoundError(f"the output folder {str(out.parent)!r} does not exist")
+    render.check_available()
     domain, _, env, actor = load_task_policy(task, policy, seed)
     camera = DEFAULT_CAMERAS[domain] if camera is None else camera
     render.camera_id(env.physics.model.ptr, camera)

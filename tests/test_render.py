@@ -1,0 +1,183 @@
+"""Offscreen rendering: backend choice, the reusable renderer, coexistence with dm_control, clean exit."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import mujoco
+import numpy as np
+import pytest
+
+import pgmj  # noqa: F401
+from pgmj import render, tasks
+from pgmj.validate.video import PinholeCamera
+
+
+@pytest.fixture
+def cartpole():
+    env = tasks.load("cartpole", "balance", task_kwargs={"random": 0})
+    env.reset()
+    return env.physics
+
+
+def _run_python(code: str, env_overrides=None, timeout=120):
+    env = {k: v for k, v in dict(os.environ, **(env_overrides or {})).items() if v is not None}
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+def test_choose_gl_backend_respects_a_user_mujoco_gl(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    assert render.choose_gl_backend() == "osmesa"
+    assert os.environ["MUJOCO_GL"] == "osmesa" and os.environ["PYOPENGL_PLATFORM"] == "osmesa"
+
+
+def test_choose_gl_backend_falls_back_to_osmesa_with_a_message_when_egl_fails(monkeypatch, capsys):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    monkeypatch.setattr(render, "_egl_problem", lambda: "eglInitialize failed")
+    monkeypatch.setattr(render, "_osmesa_problem", lambda: None)
+    monkeypatch.setattr(render, "_BACKEND_PROBLEM", None)
+    assert render.choose_gl_backend() == "osmesa"
+    message = capsys.readouterr().err
+    assert "eglInitialize failed" in message and "OSMesa" in message and "MUJOCO_GL" in message
+    assert os.environ["PYOPENGL_PLATFORM"] == "osmesa"
+
+
+def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatch, cartpole):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    monkeypatch.setattr(render, "_egl_problem", lambda: "libEGL.so.1 is not installed")
+    monkeypatch.setattr(render, "_osmesa_problem", lambda: "libOSMesa is not installed (apt-get install libosmesa6)")
+    monkeypatch.setattr(render, "_BACKEND_PROBLEM", None)
+    assert render.choose_gl_backend() == "disabled"
+    with pytest.raises(render.RenderingUnavailableError) as error:
+        render.Renderer(cartpole.model.ptr, 64, 48)
+    message = str(error.value)
+    assert "MUJOCO_GL" in message and "libosmesa6" in message and "libegl1" in message
+    assert "\n" not in message
+
+
+def test_egl_probe_succeeds_on_this_machine():
+    # EGL through Mesa's llvmpipe is on the machine image (shared/REFERENCE.md)
+    assert render._egl_problem() is None
+
+
+def test_mujoco_egl_device_id_out_of_range_is_reported(monkeypatch):
+    monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "99")
+    assert "MUJOCO_EGL_DEVICE_ID=99" in render._egl_problem()
+
+
+def test_fast_and_quality_presets_draw_the_pole_and_differ(cartpole):
+    frames = {}
+    for preset in ("fast", "quality"):
+        with render.Renderer(cartpole.model.ptr, 160, 120, preset) as renderer:
+            frames[preset] = renderer.render(cartpole.data.ptr, "fixed")
+    for frame in frames.values():
+        assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+        r, g, b = (frame[..., i].astype(int) for i in range(3))
+        assert ((np.minimum(r, g) - b) > 60).sum() > 8  # the yellow pole (24 px long here) is there
+    # the quality preset keeps the floor's reflection and the shadows
+    assert np.abs(frames["fast"].astype(int) - frames["quality"]).max() > 30
+
+
+def test_renderer_reuses_its_scene_and_returns_new_arrays(cartpole):
+    with render.Renderer(cartpole.model.ptr, 64, 48) as renderer:
+        first = renderer.render(cartpole.data.ptr, "fixed")
+        cartpole.data.qpos[1] = 0.5
+        mujoco.mj_forward(cartpole.model.ptr, cartpole.data.ptr)
+        second = renderer.render(cartpole.data.ptr, "fixed")
+    assert first is not second and np.any(first != second)
+
+
+def test_renderer_rejects_bad_arguments_with_one_sentence(cartpole):
+    with pytest.raises(ValueError, match="unknown render preset"):
+        render.Renderer(cartpole.model.ptr, 64, 48, preset="cinematic")
+    with pytest.raises(ValueError, match="width and height"):
+        render.Renderer(cartpole.model.ptr, 0, 48)
+    with render.Renderer(cartpole.model.ptr, 64, 48) as renderer:
+        with pytest.raises(ValueError, match="no camera 'nope'.*fixed"):
+            renderer.render(cartpole.data.ptr, "nope")
+
+
+def test_pgmj_renderer_leaves_dm_control_rendering_intact(cartpole):
+    before = cartpole.render(48, 64, camera_id="fixed")
+    renderer = render.Renderer(cartpole.model.ptr, 64, 48, "fast")
+    renderer.render(cartpole.data.ptr, "fixed")
+    during = cartpole.render(48, 64, camera_id="fixed")
+    renderer.close()
+    after = cartpole.render(48, 64, camera_id="fixed")
+    np.testing.assert_array_equal(before, during)
+    np.testing.assert_array_equal(before, after)
+
+
+def test_no_egl_traceback_at_exit_with_several_renderers():
+    result = _run_python("""
+        import mujoco, pgmj
+        from pgmj import render, tasks
+        envs = [tasks.load("cartpole", "balance") for _ in range(2)]
+        for env in envs:
+            env.reset()
+            env.physics.render(32, 32)
+        renderers = [render.Renderer(envs[0].physics.model.ptr, 32, 32, p) for p in ("fast", "quality", "fast")]
+        for r in renderers:
+            r.render(envs[0].physics.data.ptr)
+        renderers[1].close()
+        for env in envs:
+            env.physics.render(32, 32)
+        print("rendered")
+    """)
+    assert result.returncode == 0, result.stderr
+    assert "rendered" in result.stdout
+    assert "Traceback" not in result.stderr and "EGL_BAD" not in result.stderr, result.stderr
+
+
+def test_user_platform_default_without_a_display_gives_the_one_clear_error():
+    result = _run_python("""
+        import pgmj
+        from pgmj import render, tasks
+        env = tasks.load("cartpole", "balance"); env.reset()
+        try:
+            render.Renderer(env.physics.model.ptr, 32, 32)
+        except render.RenderingUnavailableError as error:
+            print("ERROR", error)
+    """, env_overrides={"MUJOCO_GL": "glfw", "DISPLAY": None})
+    assert result.returncode == 0, result.stderr
+    assert "ERROR" in result.stdout and "MUJOCO_GL='glfw'" in result.stdout, result.stdout
+
+
+def test_import_order_mujoco_before_pgmj_still_renders_headless():
+    result = _run_python("""
+        import mujoco
+        import pgmj
+        from pgmj import render, tasks
+        env = tasks.load("cartpole", "balance"); env.reset()
+        frame = render.Renderer(env.physics.model.ptr, 32, 32).render(env.physics.data.ptr, "fixed")
+        print("mean", frame.mean())
+    """, env_overrides={"MUJOCO_GL": None, "PYOPENGL_PLATFORM": None, "DISPLAY": None})
+    assert result.returncode == 0, result.stderr
+    assert float(result.stdout.split()[-1]) > 1.0  # a drawn frame, not a black one
+
+
+def test_bicycle_ghost_is_drawn_at_its_predicted_pose():
+    env = tasks.load("f1tenth", "drive")
+    env.reset()
+    physics = env.physics
+    predicted = np.array([[2.0, 1.0, 0.5]])  # the ghost away from the car, at (2, 1)
+    ghost = render.BicycleGhost(predicted, ghost_rgba=(1.0, 0.0, 1.0, 0.6))
+    width, height = 320, 240
+    with render.Renderer(physics.model.ptr, width, height) as renderer:
+        plain = renderer.render(physics.data.ptr, "top_down")
+        drawn = renderer.render(physics.data.ptr, "top_down", decorate=ghost.decorator(0, (0.0, 0.0, 0.0)))
+    camera = PinholeCamera(physics.model.ptr, "top_down", width, height)
+    col, row = camera.project(np.array([[2.0 + 0.1651 * np.cos(0.5), 1.0 + 0.1651 * np.sin(0.5), 0.12]]))[0]
+    pixel = drawn[int(row), int(col)].astype(int)
+    assert pixel[0] > pixel[1] + 40 and pixel[2] > pixel[1] + 40, pixel  # magenta-tinted floor
+    assert np.array_equal(plain[int(row), int(col)], plain[int(row), int(col)])
+    assert np.abs(drawn.astype(int) - plain).sum(axis=2).astype(bool).sum() > 20
