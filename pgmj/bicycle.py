@@ -27,6 +27,12 @@ KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1ten
 def limit_accel(speed, accel, p: VehicleParameters = F1TENTH):
     """The acceleration the car applies: |a| ≤ a_max, a_max·v_switch/v above v_switch
     (CommonRoad's power limit), and none beyond the speed limits."""
+    if isinstance(speed, float) and isinstance(accel, float):  # the task's per-step call, without numpy
+        upper = p.accel_max * p.v_switch / speed if speed > p.v_switch else p.accel_max
+        a = min(max(accel, -p.accel_max), upper)
+        if (speed >= p.speed_max and a > 0) or (speed <= p.speed_min and a < 0):
+            return 0.0
+        return a
     speed, accel = np.asarray(speed, float), np.asarray(accel, float)
     upper = np.where(speed > p.v_switch, p.accel_max * p.v_switch / np.maximum(speed, p.v_switch), p.accel_max)
     a = np.clip(accel, -p.accel_max, upper)

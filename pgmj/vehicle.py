@@ -104,8 +104,11 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
     with signed ρ this is tan δ_left = tan φ / (1 − k tan φ),
     tan δ_right = tan φ / (1 + k tan φ), k = W / (2L). Works on arrays.
     """
-    import numpy as np
     k = params.track_width / (2 * params.wheelbase)
+    if isinstance(phi, float):  # the task's per-step call
+        t = math.tan(phi)
+        return math.atan(t / (1 - k * t)), math.atan(t / (1 + k * t))
+    import numpy as np
     t = np.tan(phi)
     return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
 
@@ -113,8 +116,11 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
 def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):
     """The bicycle angle φ recovered from the two wheel angles: the mean of
     the φ each wheel implies through the inverse of `ackermann_angles`."""
-    import numpy as np
     k = params.track_width / (2 * params.wheelbase)
+    if isinstance(delta_left, float) and isinstance(delta_right, float):  # the task's per-step call
+        tl, tr = math.tan(delta_left), math.tan(delta_right)
+        return 0.5 * (math.atan(tl / (1 + k * tl)) + math.atan(tr / (1 - k * tr)))
+    import numpy as np
     tl, tr = np.tan(delta_left), np.tan(delta_right)
     return 0.5 * (np.arctan(tl / (1 + k * tl)) + np.arctan(tr / (1 - k * tr)))
 

@@ -5,10 +5,11 @@
 Single process, single thread (the machine's other cores are not used). Each
 row gives a rate and its ratio to the goal measured against in the same run:
 
-- ``f1tenth/drive`` control steps/s at 100 Hz, random actions held 0.5 s;
+- ``f1tenth/drive`` control steps/s at 100 Hz, random actions held 0.5 s, and
+  a new random action every step (the contact solver works harder then);
   real-time factor = steps/s × 0.01 s (goal ≥ 30×, f1tenth_gym's claim).
-  The reference row is raw ``mujoco.mj_step`` on models/f1tenth.xml with the
-  same substeps, i.e. the physics alone.
+  The reference row replays the task's recorded controls through raw
+  ``mujoco.mj_step`` on models/f1tenth.xml: the physics alone.
 - the lane tasks (50 Hz) with the bang-bang feedback of the tests.
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
   the single-track model on the same batch.
@@ -33,24 +34,33 @@ def best_of(repeats, fn):
     return min(fn() for _ in range(repeats))
 
 
-def drive_seconds(steps, actions):
+def drive_seconds(steps, actions, hold=50):
     env = load("f1tenth", "drive", task_kwargs={"time_limit": 60.0})
     env.reset()
     start = time.perf_counter()
     for i in range(steps):
-        if env.step(actions[i // 50 % len(actions)]).last():
+        if env.step(actions[i // hold % len(actions)]).last():
             env.reset()
     return time.perf_counter() - start
 
 
 def raw_seconds(steps, actions):
+    """The physics alone: the controls that the drive task wrote, recorded and replayed
+    through one ctrl write and mj_step per control step (same trajectory, no Python task)."""
+    env = load("f1tenth", "drive", task_kwargs={"time_limit": 60.0})
+    env.reset()
+    ctrl = []
+    for i in range(steps):
+        env.step(actions[i // 50 % len(actions)])
+        ctrl.append(env.physics.data.ctrl.copy())
     model = mujoco.MjModel.from_xml_path(str(model_path("f1tenth.xml")))
     data = mujoco.MjData(model)
     substeps = round(DRIVE_DT / model.opt.timestep)
+    env.reset()
+    data.qpos[:], data.qvel[:] = env.physics.data.qpos, env.physics.data.qvel
     start = time.perf_counter()
     for i in range(steps):
-        a, phi = actions[i // 50 % len(actions)]
-        data.ctrl[:] = (phi, phi, a, 1.0)
+        data.ctrl[:] = ctrl[i]
         mujoco.mj_step(model, data, substeps)
     return time.perf_counter() - start
 
@@ -95,9 +105,11 @@ def main():
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     actions = np.c_[rng.uniform(-9.51, 9.51, 200), rng.uniform(-0.4189, 0.4189, 200)]
+    fresh = np.c_[rng.uniform(-9.51, 9.51, args.steps), rng.uniform(-0.4189, 0.4189, args.steps)]
 
     raw = args.steps / best_of(args.repeats, lambda: raw_seconds(args.steps, actions))
     drive = args.steps / best_of(args.repeats, lambda: drive_seconds(args.steps, actions))
+    jitter = args.steps / best_of(args.repeats, lambda: drive_seconds(args.steps, fresh, hold=1))
     lane_steps = args.steps // 2
     lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
     lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
@@ -111,6 +123,8 @@ def main():
          "reference"),
         ("f1tenth/drive, 100 Hz", f"{drive:,.0f} steps/s", f"{drive * DRIVE_DT:.1f}x real time",
          f"{drive * DRIVE_DT / 30:.2f} of goal 30x; {drive / raw:.2f} of raw"),
+        ("f1tenth/drive, 100 Hz, a new random action every step", f"{jitter:,.0f} steps/s",
+         f"{jitter * DRIVE_DT:.1f}x real time", f"{jitter * DRIVE_DT / 30:.2f} of goal 30x"),
         ("f1tenth/lane, 50 Hz", f"{lane:,.0f} steps/s", f"{lane * lane_dt:.1f}x real time",
          f"{lane * lane_dt / 30:.2f} of 30x"),
         ("f1tenth/lane_continuous, 50 Hz", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",

@@ -68,6 +68,7 @@ def test_batch_rollout_equals_one_state_at_a_time():
 @given(speed=st.floats(-6, 21), accel=st.floats(-50, 50))
 def test_accel_limits_are_the_cars(speed, accel):
     a = float(bicycle.limit_accel(speed, accel))
+    assert a == float(bicycle.limit_accel(np.array([speed]), np.array([accel]))[0])  # scalar and array paths agree
     assert abs(a) <= P.accel_max
     if speed > P.v_switch:
         assert a <= P.accel_max * P.v_switch / speed + 1e-12

@@ -102,3 +102,15 @@ def test_ackermann_inner_wheel_steers_more_and_bicycle_angle_inverts_it(phi):
         inner, outer = (left, right) if phi > 0 else (right, left)
         assert abs(inner) > abs(outer) > 0
     assert math.isclose(vehicle.bicycle_angle(left, right), phi, abs_tol=1e-12)
+
+
+def test_chase_and_top_down_cameras_exist_and_the_top_down_view_covers_the_default_lane():
+    from pgmj.tasks import f1tenth
+    m = _model()
+    chase, top = m.camera("chase"), m.camera("top_down")
+    assert chase.bodyid[0] == m.body("chassis").id, "the chase camera rides on the chassis"
+    track = f1tenth.Lane(random=0).track
+    half_view = top.pos[2] * math.tan(math.radians(top.fovy[0]) / 2)  # vertical half-extent on the floor
+    extent = np.abs(track.points).max(axis=0) + track.half_width
+    print(f"top-down view ±{half_view:.2f} m (vertical, more across), lane extent ±{extent} m")
+    assert extent[1] < half_view and extent[0] < half_view * 4 / 3, (extent, half_view)

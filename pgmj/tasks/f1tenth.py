@@ -245,7 +245,7 @@ class _Car(base.Task):
         dt = self.control_timestep
         step = CAR.steer_rate_max * dt
         self._steer_ref += min(max(steer - self._steer_ref, -step), step)
-        accel = float(bicycle.limit_accel(self._speed_ref, accel, CAR))
+        accel = bicycle.limit_accel(self._speed_ref, float(accel), CAR)
         new_speed = min(max(self._speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
         accel = (new_speed - self._speed_ref) / dt
         physics.command(self._steer_ref, accel, 0.5 * (self._speed_ref + new_speed))
@@ -309,8 +309,10 @@ class Drive(_Car):
         self._apply(physics, accel, steer)
 
     def get_observation(self, physics):
-        return {"pose": physics.rear_axle_pose(), "speed": np.array((physics.speed(),)),
-                "steer": np.array((physics.steer_angle(),))}
+        pose = physics.rear_axle_pose()
+        qvel = physics.data.qvel
+        speed = qvel[0] * math.cos(pose[2]) + qvel[1] * math.sin(pose[2])
+        return {"pose": pose, "speed": np.array((speed,)), "steer": np.array((physics.steer_angle(),))}
 
     def get_reward(self, physics):
         return 0.0
