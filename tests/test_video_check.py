@@ -1,0 +1,106 @@
+"""The video check: poses measured in decoded MP4 frames against MuJoCo's truth and the kinematic bicycle."""
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+import pgmj  # noqa: F401
+from pgmj import cli, render
+from pgmj.validate import video as video_check
+from pgmj.validate.car import KINEMATIC_REGIME_AY
+
+
+def test_pinhole_camera_round_trips_and_matches_mujoco_drawing():
+    model, markers = video_check.marked_car_model()
+    camera = video_check.PinholeCamera(model, "top_down", 320, 240)
+    points = np.array([[0.0, 0.0, markers.height], [3.0, -2.0, markers.height], [-5.0, 4.0, markers.height]])
+    pixels = camera.project(points)
+    np.testing.assert_allclose(pixels[0], (160.0, 120.0), atol=1e-9)  # straight below the camera
+    back = camera.to_plane(pixels[:, 0], pixels[:, 1], 2, markers.height)
+    np.testing.assert_allclose(back, points, atol=1e-9)
+    # +x is to the right and +y up in the image of this camera (xyaxes="1 0 0 0 1 0")
+    assert pixels[1, 0] > 160 and pixels[1, 1] > 120
+
+
+def test_marker_plates_add_no_mass_no_collision_and_no_degree_of_freedom():
+    from pgmj import tasks
+    model, markers = video_check.marked_car_model()
+    plain = tasks.load("f1tenth", "drive").physics.model.ptr
+    assert (model.nq, model.nv, model.nbody) == (plain.nq, plain.nv, plain.nbody)
+    np.testing.assert_allclose(model.body_mass, plain.body_mass)
+    np.testing.assert_allclose(model.body_inertia, plain.body_inertia)
+    for name in ("marker_rear", "marker_front"):
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        assert model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0
+    assert markers.rear_centre < 0.3302 / 2 < markers.front_centre
+
+
+def test_extraction_finds_a_synthetic_pose_rendered_by_mujoco():
+    # one frame drawn at a known pose, not encoded: the geometry alone
+    model, markers = video_check.marked_car_model()
+    data = mujoco.MjData(model)
+    x, y, theta = 2.5, -1.2, 0.7
+    data.qpos[0:3] = (x, y, 0.05)
+    data.qpos[3:7] = (math.cos(theta / 2), 0, 0, math.sin(theta / 2))
+    mujoco.mj_forward(model, data)
+    with render.Renderer(model, 640, 480, "antialiased") as renderer:
+        frame = renderer.render(data, "top_down")
+    pose = video_check.extract_car_poses(frame[None], video_check.PinholeCamera(model, "top_down", 640, 480),
+                                         markers)[0]
+    assert math.hypot(pose[0] - x, pose[1] - y) < 0.005
+    assert abs(math.degrees(pose[2] - theta)) < 0.5
+
+
+def test_extraction_reports_nan_when_the_car_is_out_of_view():
+    model, markers = video_check.marked_car_model()
+    blank = np.full((1, 48, 64, 3), 80, dtype=np.uint8)
+    pose = video_check.extract_car_poses(blank, video_check.PinholeCamera(model, "top_down", 64, 48), markers)
+    assert np.isnan(pose).all()
+
+
+def test_car_video_at_320x240_matches_truth_and_the_bicycle(tmp_path):
+    result = video_check.check_car_video(320, 240, "antialiased", seconds=3.0, out_dir=tmp_path)
+    assert result["lateral_accel"] <= KINEMATIC_REGIME_AY
+    truth, bicycle = result["vs_truth"], result["vs_bicycle"]
+    assert truth["frames_seen"] == truth["frames"] == 301
+    # 5.5 cm a pixel here: the errors are a fraction of a pixel
+    assert truth["position_rms_m"] < 0.02 and truth["heading_rms_deg"] < 2.0
+    assert bicycle["position_rms_per_metre"] < 0.005 and bicycle["heading_rms_deg"] < 2.0
+    assert (tmp_path / "car_check_320x240_antialiased.mp4").stat().st_size > 10_000
+
+
+def test_cartpole_video_pole_angle_within_1_degree_at_320x240(tmp_path):
+    result = video_check.check_cartpole_video(320, 240, "antialiased", steps=60, out_dir=tmp_path)
+    assert result["frames_seen"] == result["frames"] == 61
+    assert result["angle_range_deg"][1] > 10  # starts at 0.2 rad: the check covers a real swing
+    assert result["angle_rms_deg"] < 1.0
+
+
+def test_validate_video_command_writes_the_table_png_and_json(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert cli.main(["validate", "video", "--width", "160", "--height", "120", "--seconds", "0.5",
+                     "--presets", "fast", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| car pose" in printed and "| cart-pole θ" in printed
+    assert (out / "video_check.md").read_text().count("\n") == 4
+    assert (out / "car_paths_160x120_fast.png").stat().st_size > 5_000
+    summary = json.loads((out / "video_check.json").read_text())
+    assert {"vs_truth", "vs_bicycle"} <= set(summary[0]) and "angle_rms_deg" in summary[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["antialiased", "quality"])
+def test_must_show_640x480_car_within_1cm_1deg_of_truth_and_bicycle_tolerances(tmp_path, preset):
+    result = video_check.check_car_video(640, 480, preset, out_dir=tmp_path)
+    truth, bicycle = result["vs_truth"], result["vs_bicycle"]
+    assert truth["position_rms_m"] <= 0.01 and truth["heading_rms_deg"] <= 1.0
+    assert bicycle["position_rms_per_metre"] <= 0.005 and bicycle["heading_rms_deg"] <= 0.5
+
+
+@pytest.mark.slow
+def test_must_show_640x480_cartpole_within_1_degree(tmp_path):
+    result = video_check.check_cartpole_video(640, 480, "antialiased", out_dir=tmp_path)
+    assert result["angle_rms_deg"] <= 1.0 and result["angle_max_deg"] <= 1.0
