@@ -29,6 +29,15 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   the tyres' total longitudinal force is m_eff·a). ``drive_speed``: a velocity
   servo on the rear-axle tendon whose control is the reference speed in m/s
   (the integral of a), which removes the drift of the feed-forward.
+- Tyres: Coulomb friction μ at one point contact (condim 3, elliptic cone,
+  impratio 10) with MuJoCo's no-slip solver, so a tyre rolls without creep
+  until its friction cone saturates, then slides. There is no cornering
+  stiffness: the single-track model's linear tyre (C_Sf, C_Sr) is a reference,
+  not part of this car, which is why the car follows the kinematic bicycle up
+  to the friction limit (see `pgmj.validate.car`).
+- No suspension: a rigid chassis on four stiff contacts. In violent slides
+  the inner wheels chatter, and random inputs at speed can trip the car over
+  (the sphere tyres then still touch the floor); the state stays finite.
 """
 
 import dataclasses

@@ -399,7 +399,12 @@ def report(out: pathlib.Path, quick=False, fuzz_steps=100_000, seed=0) -> int:
     fig.tight_layout()
     fig.savefig(out / "circles.png", dpi=120)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, (ax, ax_r) = plt.subplots(1, 2, figsize=(11, 4))
+    ax_r.plot(pad["speed_ref"], pad["radius"], label="car")
+    ax_r.plot(pad["speed_ref"], pad["radius_kinematic"], "k--", label="kinematic bicycle")
+    ax_r.plot(pad["speed_ref"], pad["radius_single_track"], "C1-.", label="single-track (ST)")
+    ax_r.set(xlabel="reference speed (m/s)", ylabel="rear-axle path radius (m)", ylim=(0, 3), title="Skid pad radius")
+    ax_r.legend()
     ax.plot(pad["speed_ref"], pad["lateral_accel"], label="car CoM a_y")
     ax.axhline(mu_g, c="r", ls=":", label="μg")
     ax.plot(pad["speed_ref"], pad["speed_ref"] ** 2 / (CAR.wheelbase / math.tan(CAR.steer_max)), "k--", lw=0.8,
