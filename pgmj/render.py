@@ -156,6 +156,26 @@ def _free_renderers_at_exit():
         renderer.close()
 
 
+def _free_dm_control_contexts_before_thread_shutdown():
+    """Frees dm_control's live GL contexts while their render threads still run.
+
+    dm_control renders on an offloading thread and frees its contexts in
+    atexit hooks, which run after Python has shut its thread pools down:
+    each context then prints "cannot schedule new futures after shutdown"
+    (seen with OSMesa). Freeing them first makes dm_control's hooks no-ops.
+    """
+    base = sys.modules.get("dm_control._render.base")
+    if base is None:
+        return
+    import gc
+    for obj in gc.get_objects():
+        if isinstance(obj, base.ContextBase) and not obj.terminated:
+            try:
+                obj._free_unconditionally()
+            except Exception:  # exit: whatever is left is released with the process
+                pass
+
+
 def _order_exit_hooks():
     """Frees pgmj's renderers first at exit, and never lets MuJoCo terminate the display early.
 
@@ -173,6 +193,10 @@ def _order_exit_hooks():
         atexit.unregister(egl_module._terminate_display)
     if not _EXIT_HOOK_REGISTERED:
         atexit.register(_free_renderers_at_exit)  # registered last: runs first
+        import concurrent.futures.thread  # noqa: F401  (its shutdown hook must be registered before ours)
+        import threading
+        if hasattr(threading, "_register_atexit"):  # runs before thread pools stop, in reverse order
+            threading._register_atexit(_free_dm_control_contexts_before_thread_shutdown)
         _EXIT_HOOK_REGISTERED = True
 
 

@@ -30,7 +30,7 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   servo on the rear-axle tendon whose control is the reference speed in m/s
   (the integral of a), which removes the drift of the feed-forward.
 - Tyres: Coulomb friction μ at one point contact (condim 3, elliptic cone,
-  impratio 10) with MuJoCo's no-slip solver, so a tyre rolls without creep
+  impratio 1) with MuJoCo's no-slip solver, so a tyre rolls without creep
   until its friction cone saturates, then slides. There is no cornering
   stiffness: the single-track model's linear tyre (C_Sf, C_Sr) is a reference,
   not part of this car, which is why the car follows the kinematic bicycle up
@@ -78,7 +78,7 @@ class VehicleParameters:
     steer_armature: float = 1e-4       # steering hinge reflected inertia (kg m²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
     timestep: float = 0.001            # s
-    impratio: float = 10.0             # friction-to-normal impedance ratio (stiffer friction)
+    impratio: float = 1.0              # friction-to-normal impedance ratio; the no-slip solver makes rolling exact, and 10 costs ~1.5x solver time for no measured gain
     noslip_iterations: int = 4         # MuJoCo's no-slip solver: tyres roll without creep
     contact_solref: tuple = (0.004, 1.0)
     contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)

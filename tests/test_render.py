@@ -181,3 +181,22 @@ def test_bicycle_ghost_is_drawn_at_its_predicted_pose():
     assert pixel[0] > pixel[1] + 40 and pixel[2] > pixel[1] + 40, pixel  # magenta-tinted floor
     assert np.array_equal(plain[int(row), int(col)], plain[int(row), int(col)])
     assert np.abs(drawn.astype(int) - plain).sum(axis=2).astype(bool).sum() > 20
+
+
+def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_back_to_osmesa(tmp_path):
+    # libglvnd with no vendor file finds no EGL device: a machine without EGL, for real
+    out = tmp_path / "x.mp4"
+    result = subprocess.run([sys.executable, "-m", "pgmj.cli", "video", "--task", "cartpole/balance",
+                             "--width", "32", "--height", "32", "--max-steps", "2", "--out", str(out)],
+                            capture_output=True, text=True, timeout=120,
+                            env={k: v for k, v in dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent.json")
+                                 .items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")})
+    if render._osmesa_problem() is None:  # libosmesa6 installed: the fallback renders, and says so
+        assert result.returncode == 0, result.stderr
+        assert "using OSMesa" in result.stderr and out.is_file()
+    else:
+        assert result.returncode == 2
+        lines = [line for line in result.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1, result.stderr
+        assert "MUJOCO_GL" in lines[0] and "libosmesa6" in lines[0] and "libegl1" in lines[0]
+        assert not out.exists()

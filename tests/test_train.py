@@ -207,3 +207,16 @@ def test_init_from_copies_weights_and_env_wrapper_is_applied(tmp_path, monkeypat
 def test_default_actor_critic_solves_balance_v0_under_the_paper_criterion_within_190_episodes(tmp_path):
     summary = train(TrainConfig(seed=0, episodes=400, until_solved=True), tmp_path / "run", progress=False)
     assert summary["solved"] and summary["episodes_to_solve"] <= 190
+
+
+@pytest.mark.parametrize("task", ["f1tenth/lane", "f1tenth/lane_continuous"])
+def test_agents_train_unchanged_on_the_car_tasks(tmp_path, task):
+    from pgmj.tasks import ALL_TASKS
+
+    if tuple(task.split("/")) not in ALL_TASKS:
+        pytest.skip(f"{task} is not built yet")
+    for agent in ("actor-critic", "reinforce"):
+        train(TrainConfig(task=task, agent=agent, episodes=2), tmp_path / agent, progress=False)
+        policy = load_policy(tmp_path / agent)
+        env = load(*task.split("/"), task_kwargs={"random": 0})
+        env.step(policy.act(env.reset().observation))
