@@ -193,11 +193,17 @@ def _order_exit_hooks():
         atexit.unregister(egl_module._terminate_display)
     if not _EXIT_HOOK_REGISTERED:
         atexit.register(_free_renderers_at_exit)  # registered last: runs first
-        import concurrent.futures.thread  # noqa: F401  (its shutdown hook must be registered before ours)
-        import threading
-        if hasattr(threading, "_register_atexit"):  # runs before thread pools stop, in reverse order
-            threading._register_atexit(_free_dm_control_contexts_before_thread_shutdown)
         _EXIT_HOOK_REGISTERED = True
+
+
+def _register_thread_shutdown_hook():
+    import concurrent.futures.thread  # noqa: F401  (its shutdown hook must be registered before ours)
+    import threading
+    if hasattr(threading, "_register_atexit"):  # these run before thread pools stop, last registered first
+        threading._register_atexit(_free_dm_control_contexts_before_thread_shutdown)
+
+
+_register_thread_shutdown_hook()
 
 
 def _gl_context_class():

@@ -200,3 +200,20 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
         assert len(lines) == 1, result.stderr
         assert "MUJOCO_GL" in lines[0] and "libosmesa6" in lines[0] and "libegl1" in lines[0]
         assert not out.exists()
+
+
+@pytest.mark.skipif(render._osmesa_problem() is not None, reason="libosmesa6 is not installed")
+def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
+    result = _run_python("""
+        import pgmj
+        from pgmj import render, tasks
+        envs = [tasks.load("cartpole", "balance") for _ in range(2)]
+        for env in envs:
+            env.reset()
+            env.physics.render(32, 32)
+        frame = render.Renderer(envs[0].physics.model.ptr, 64, 48).render(envs[0].physics.data.ptr, "fixed")
+        print("mean", frame.mean())
+    """, env_overrides={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": None})
+    assert result.returncode == 0, result.stderr
+    assert float(result.stdout.split()[-1]) > 1.0
+    assert "Traceback" not in result.stderr, result.stderr
