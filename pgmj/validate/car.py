@@ -54,7 +54,7 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
                         initial_steer=initial_steer, control_timestep=control_timestep)
     physics = env.physics
     chassis = physics.model.name2id("chassis", "body")
-    out = {k: [] for k in ("pose", "speed", "steer", "yaw_rate", "com", "wheels", "friction_use")}
+    out = {k: [] for k in ("pose", "speed", "steer", "yaw_rate", "com", "wheels", "friction_use", "upright")}
     force = np.zeros(6)
 
     def record():
@@ -64,6 +64,7 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
         out["yaw_rate"].append(physics.yaw_rate())
         out["com"].append(physics.data.subtree_com[chassis].copy())
         out["wheels"].append(physics.wheel_angles())
+        out["upright"].append(physics.data.xmat[chassis][8])  # cosine of the chassis tilt
         # the largest tangential / (μ · normal) force over the tyre contacts: ≤ 1 inside the cone
         use = 0.0
         for i in range(physics.data.ncon):
@@ -208,6 +209,7 @@ class ManoeuvreError:
     kinematic_heading_deg: float
     single_track_cm_per_m: float
     single_track_heading_deg: float
+    rolled_over: bool = False   # the chassis tilted past 45° (a slide that tripped the car)
 
 
 def _errors(pose, ref, distance):
@@ -226,7 +228,8 @@ def manoeuvre(name, level):
     distance = float(np.sum(np.hypot(*np.diff(run["pose"][:, :2], axis=0).T)))
     peak = float(np.max(np.abs(lateral_acceleration(run["com"], DT))))
     return ManoeuvreError(name, level, distance, peak, *_errors(run["pose"], kin, distance),
-                          *_errors(run["pose"], st_pose, distance))
+                          *_errors(run["pose"], st_pose, distance),
+                          rolled_over=bool(run["upright"].min() < math.cos(math.pi / 4)))
 
 
 def manoeuvre_table(names=MANOEUVRES, levels=MANOEUVRE_LEVELS, accel_levels=(0.5, 1.0, 2.0, 4.0, 8.0)):
@@ -366,10 +369,11 @@ def report(out: pathlib.Path, quick=False, fuzz_steps=100_000, seed=0) -> int:
     table = manoeuvre_table(levels=levels, accel_levels=(1.0, 4.0) if quick else (0.5, 1.0, 2.0, 4.0, 8.0))
     print("Open-loop manoeuvres: rear-axle path of the car vs each reference driven by the same (a, φ)\n"
           f"(goal where peak a_y ≤ {KINEMATIC_REGIME_AY} m/s²: kinematic ≤ 0.5 cm/m RMS and ≤ 0.5° heading)\n")
-    _table(["manoeuvre", "level", "dist m", "peak a_y", "kin cm/m", "kin head °", "ST cm/m", "ST head °", "closer"],
+    _table(["manoeuvre", "level", "dist m", "peak a_y", "kin cm/m", "kin head °", "ST cm/m", "ST head °", "closer", "rolled"],
            [(m.name, m.level, f"{m.distance:.1f}", f"{m.peak_lateral_accel:.2f}", f"{m.kinematic_cm_per_m:.3f}",
              f"{m.kinematic_heading_deg:.3f}", f"{m.single_track_cm_per_m:.3f}", f"{m.single_track_heading_deg:.3f}",
-             "kin" if m.kinematic_cm_per_m <= m.single_track_cm_per_m else "ST") for m in table])
+             "kin" if m.kinematic_cm_per_m <= m.single_track_cm_per_m else "ST", "yes" if m.rolled_over else "")
+            for m in table])
     for m in table:
         if m.peak_lateral_accel <= KINEMATIC_REGIME_AY and (m.kinematic_cm_per_m > 0.5 or m.kinematic_heading_deg > 0.5):
             failures.append(f"{m.name} at {m.level}: {m.kinematic_cm_per_m:.3f} cm/m, {m.kinematic_heading_deg:.3f}°")
