@@ -446,8 +446,8 @@ class BicycleGhost:
 
     `predicted` holds the bicycle's rear-axle poses (x, y, θ), one a frame, for
     the inputs the MuJoCo car received. Each frame draws the predicted path so
-    far (a line), the car's own path so far (a second line), and a translucent
-    box, the ghost car, at the predicted pose.
+    far (a narrow cyan line), the car's own path so far (a wide orange line
+    underneath), and a translucent box, the ghost car, at the predicted pose.
 
     Attributes:
       predicted: (N, 3) bicycle poses (x, y, θ), one a frame.
@@ -474,10 +474,11 @@ class BicycleGhost:
         def decorate(scene):
             upto = min(frame, len(self.predicted) - 1)
             predicted = self.predicted[:upto + 1]
-            z = np.full((len(predicted), 1), self.height)
-            add_path(scene, np.hstack([predicted[:, :2], z]), self.path_rgba)
+            # the car's path wide underneath, the bicycle's narrow on top: both show where they agree
             actual = np.array(self._actual)
-            add_path(scene, np.hstack([actual, np.full((len(actual), 1), self.height)]), self.actual_rgba)
+            add_path(scene, np.hstack([actual, np.full((len(actual), 1), self.height)]), self.actual_rgba, 5.0)
+            z = np.full((len(predicted), 1), 2 * self.height)
+            add_path(scene, np.hstack([predicted[:, :2], z]), self.path_rgba, 2.0)
             x, y, theta = predicted[-1]
             dx, dy, dz = self.body_offset
             centre = (x + dx * np.cos(theta) - dy * np.sin(theta), y + dx * np.sin(theta) + dy * np.cos(theta), dz)

@@ -213,6 +213,26 @@ def pose_errors(measured: np.ndarray, reference: np.ndarray) -> dict:
             "frames_seen": int(seen.sum()), "frames": int(len(seen))}
 
 
+TRACK_WINDOW = 9  # frames: 0.09 s at 100 Hz, over which the car turns at most 0.09 rad
+
+
+def tracked(poses: np.ndarray, window: int = TRACK_WINDOW) -> np.ndarray:
+    """The measured poses smoothed over time by a local quadratic fit (Savitzky-Golay) of x, y and unwrapped θ.
+
+    A per-frame measurement is noisy at a fraction of a pixel (4:2:0 chroma has
+    half the pixels); a tracker averages it over neighbouring frames. The
+    check reports the raw per-frame errors first and these beside them.
+    """
+    from scipy.signal import savgol_filter
+    if len(poses) < window or not np.isfinite(poses).all():
+        return poses.copy()
+    smooth = poses.copy()
+    smooth[:, 2] = np.unwrap(smooth[:, 2])
+    smooth = savgol_filter(smooth, window, 2, axis=0)
+    smooth[:, 2] = _wrap(smooth[:, 2])
+    return smooth
+
+
 def _distance_travelled(poses: np.ndarray) -> float:
     return float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
 
@@ -226,6 +246,7 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     of `radius` (lateral acceleration speed²/radius) for `seconds` (default: one
     full eight). Returns a dict with ``vs_truth`` and ``vs_bicycle`` (each from
     `pose_errors`, the latter also ``position_rms_per_metre``), ``truth_vs_bicycle``,
+    ``tracked_vs_truth``, ``tracked_vs_bicycle`` (the same for `tracked` poses),
     ``lateral_accel``, ``distance_m``, ``video``, and the three paths (lists).
     """
     env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": speed})
@@ -247,10 +268,14 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     vs_bicycle["position_rms_per_metre"] = vs_bicycle["position_rms_m"] / distance
     truth_vs_bicycle = pose_errors(episode.truth, predicted)
     truth_vs_bicycle["position_rms_per_metre"] = truth_vs_bicycle["position_rms_m"] / distance
-    result = {"width": width, "height": height, "preset": preset, "video": str(path),
+    smooth = tracked(measured)
+    tracked_vs_bicycle = pose_errors(smooth, predicted)
+    tracked_vs_bicycle["position_rms_per_metre"] = tracked_vs_bicycle["position_rms_m"] / distance
+    result = {"width": width, "height": height, "preset": preset, "video": str(path), "control_timestep": dt,
               "lateral_accel": speed ** 2 / radius, "distance_m": distance,
               "vs_truth": pose_errors(measured, episode.truth), "vs_bicycle": vs_bicycle,
-              "truth_vs_bicycle": truth_vs_bicycle,
+              "truth_vs_bicycle": truth_vs_bicycle, "tracked_vs_truth": pose_errors(smooth, episode.truth),
+              "tracked_vs_bicycle": tracked_vs_bicycle,
               "paths": {"truth": episode.truth.tolist(), "video": measured.tolist(), "bicycle": predicted.tolist()}}
     if not keep_video:
         path.unlink()
@@ -314,39 +339,57 @@ def plot_car_paths(result: dict, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     paths = {name: np.array(value) for name, value in result["paths"].items()}
-    figure, axes = plt.subplots(figsize=(7, 6))
+    figure, (axes, errors) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw={"width_ratios": [1, 1.4]})
     axes.plot(*paths["truth"][:, :2].T, color="black", lw=2.5, label="MuJoCo (truth)")
     axes.plot(*paths["bicycle"][:, :2].T, color="tab:blue", lw=1.2, ls="--", label="kinematic bicycle")
     axes.plot(*paths["video"][::4, :2].T, ".", color="tab:red", ms=2.5, label="measured in the video")
     axes.set_aspect("equal")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
-    t, b = result["vs_truth"], result["vs_bicycle"]
-    axes.set_title(f"{result['width']}x{result['height']} {result['preset']}: video vs truth "
-                   f"{100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.2f}°; "
-                   f"vs bicycle {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.2f}°",
-                   fontsize=8)
     axes.legend(loc="best", fontsize=8)
+    time = np.arange(len(paths["truth"])) * result.get("control_timestep", 0.01)
+    for name, reference, colour in (("video − truth", paths["truth"], "tab:red"),
+                                    ("video − bicycle", paths["bicycle"], "tab:blue"),
+                                    ("truth − bicycle", None, "black")):
+        measured = paths["video"] if reference is not None else paths["truth"]
+        reference = reference if reference is not None else paths["bicycle"]
+        errors.plot(time, 100 * np.hypot(*(measured[:, :2] - reference[:, :2]).T), color=colour, lw=0.8,
+                    label=f"{name}: position (cm)")
+        errors.plot(time, np.degrees(_wrap(measured[:, 2] - reference[:, 2])), color=colour, lw=0.6, ls=":",
+                    label=f"{name}: heading (°)")
+    errors.set_xlabel("time (s)")
+    errors.legend(loc="upper left", fontsize=7, ncol=2)
+    t, b = result["vs_truth"], result["vs_bicycle"]
+    figure.suptitle(f"{result['width']}x{result['height']} {result['preset']}: video vs truth "
+                    f"{100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.2f}° RMS; "
+                    f"vs bicycle {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.2f}° RMS",
+                    fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
 
 
 def table(car_results, cartpole_results) -> str:
-    lines = ["| check | size | preset | vs MuJoCo truth | vs kinematic bicycle | frames |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| check | size | preset | vs MuJoCo truth (RMS; max) | vs kinematic bicycle (RMS; max) "
+             "| tracked, 9 frames: vs truth; vs bicycle (RMS; max) | frames |",
+             "|---|---|---|---|---|---|---|"]
     for r in car_results:
-        t, b = r["vs_truth"], r["vs_bicycle"]
+        t, b, tb = r["vs_truth"], r["vs_bicycle"], r["truth_vs_bicycle"]
+        st, sb = r["tracked_vs_truth"], r["tracked_vs_bicycle"]
         lines.append(f"| car pose (a_y {r['lateral_accel']:.2f} m/s², {r['distance_m']:.1f} m) "
                      f"| {r['width']}x{r['height']} | {r['preset']} "
-                     f"| {100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.3f}° RMS "
-                     f"| {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.3f}° RMS "
-                     f"(truth itself: {100 * r['truth_vs_bicycle']['position_rms_per_metre']:.3f} cm/m, "
-                     f"{r['truth_vs_bicycle']['heading_rms_deg']:.3f}°) | {t['frames_seen']}/{t['frames']} |")
+                     f"| {100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.2f}°; "
+                     f"{100 * t['position_max_m']:.2f} cm, {t['heading_max_deg']:.2f}° "
+                     f"| {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.2f}°; "
+                     f"{b['heading_max_deg']:.2f}° (truth itself: {100 * tb['position_rms_per_metre']:.3f} cm/m, "
+                     f"{tb['heading_rms_deg']:.2f}°; {tb['heading_max_deg']:.2f}°) "
+                     f"| {100 * st['position_rms_m']:.2f} cm, {st['heading_rms_deg']:.2f}°; {st['heading_max_deg']:.2f}°; "
+                     f"{100 * sb['position_rms_per_metre']:.3f} cm/m, {sb['heading_rms_deg']:.2f}°; "
+                     f"{sb['heading_max_deg']:.2f}° | {t['frames_seen']}/{t['frames']} |")
     for r in cartpole_results:
         lines.append(f"| cart-pole θ (range {r['angle_range_deg'][0]:.1f}..{r['angle_range_deg'][1]:.1f}°) "
                      f"| {r['width']}x{r['height']} | {r['preset']} "
-                     f"| {r['angle_rms_deg']:.3f}° RMS, {r['angle_max_deg']:.3f}° max | – "
+                     f"| {r['angle_rms_deg']:.3f}°; {r['angle_max_deg']:.3f}° | – | – "
                      f"| {r['frames_seen']}/{r['frames']} |")
     return "\n".join(lines)
 
