@@ -141,11 +141,21 @@ def _metric_column(folder, metric: str) -> np.ndarray:
         return np.array([float(row[metric]) for row in csv.DictReader(file)])
 
 
+def _stopped_at_criterion(folder) -> bool:
+    try:
+        run = read_run(folder)
+    except (FileNotFoundError, ValueError, KeyError):
+        return False
+    return bool(run["config"].get("until_solved")) and bool(run["summary"].get("solved"))
+
+
 def plot_learning_curves(curves: dict, png, metric: str = "running_reward", title: str | None = None) -> Path:
     """`curves` maps a label to run folders; draws mean ± 95% CI over seeds per episode to `png` (Agg).
 
-    Runs that stopped early (--until-solved) leave the mean; at each episode the
-    mean is over the seeds still running, and the line ends where fewer than two remain.
+    A run that stopped at its criterion (--until-solved) is held at its last value
+    afterwards, so that the seeds that solved first do not drop out of the mean;
+    any other shorter run leaves the mean where it ends, and the line ends where
+    fewer than two seeds remain.
     """
     import matplotlib
 
@@ -157,8 +167,10 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
         series = [_metric_column(folder, metric) for folder in folders]
         length = max(len(s) for s in series)
         table = np.full((len(series), length), np.nan)
-        for i, s in enumerate(series):
+        for i, (folder, s) in enumerate(zip(folders, series)):
             table[i, :len(s)] = s
+            if len(s) and _stopped_at_criterion(folder):
+                table[i, len(s):] = s[-1]
         count = np.sum(~np.isnan(table), axis=0)
         keep = count >= min(2, len(series))
         mean = np.nanmean(table[:, keep], axis=0)
