@@ -410,6 +410,12 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     """
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"--max-steps must be at least 1, got {max_steps}")
+    if fps is not None and not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"--fps must be a positive number, got {fps}")
+    if preset not in render.PRESETS:
+        raise ValueError(f"unknown render preset {preset!r}; valid presets: {', '.join(render.PRESETS)}")
     if width % 2 or height % 2:
         raise ValueError(f"H.264 needs an even width and height, got {width} x {height}")
     out = Path(out)
@@ -447,7 +453,8 @@ def add_arguments(parser):
     parser.add_argument("--fps", type=float, help="frames per second (default: 1 / control period, real time)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--preset", choices=sorted(render.PRESETS), default="fast",
-                        help="fast: no shadows, reflections or multisampling; quality: the model's look")
+                        help="fast (default): no shadows, reflections or multisampling; antialiased: fast with "
+                             "4x multisampling; quality: the model's look (shadows, reflections)")
     parser.add_argument("--max-steps", type=int, help="stop each episode after this many steps")
     parser.add_argument("--no-overlay", action="store_true", help="leave out the step and return text")
     parser.add_argument("--no-ghost", action="store_true", help="leave out the bicycle ghost in car videos")

@@ -71,6 +71,8 @@ def test_overlay_draws_text_and_can_be_left_out(tmp_path):
     (["--task", "cartpole/balance", "--camera", "nope", "--out", "{tmp}/x.mp4"], "no camera 'nope'"),
     (["--task", "cartpole/balance", "--out", "{tmp}/missing/x.mp4"], "does not exist"),
     (["--policy", "{tmp}/no_run", "--out", "{tmp}/x.mp4"], "neither 'scripted' nor an existing run"),
+    (["--task", "cartpole/balance", "--fps", "0", "--out", "{tmp}/x.mp4"], "--fps must be a positive number"),
+    (["--task", "cartpole/balance", "--max-steps", "0", "--out", "{tmp}/x.mp4"], "--max-steps must be at least 1"),
 ])
 def test_bad_input_fails_with_one_sentence_and_no_file(tmp_path, capsys, argv, message):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
