@@ -473,6 +473,17 @@ class BicycleGhost:
         self.predicted = np.asarray(self.predicted, dtype=np.float64)
         self._actual = []
 
+    @classmethod
+    def for_model(cls, model: mujoco.MjModel, predicted, body_geom: str = "body", **kwargs):
+        """A ghost shaped like the model's body box (its geom `body_geom` on the chassis)."""
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, body_geom)
+        if geom < 0:
+            return cls(predicted, **kwargs)
+        body = model.geom_bodyid[geom]
+        # the chassis frame sits at the wheel radius above the floor: the body's world height is its own z plus that
+        offset = model.geom_pos[geom] + np.array([0.0, 0.0, model.body_pos[body][2]])
+        return cls(predicted, body_offset=tuple(offset), body_half_sizes=tuple(model.geom_size[geom] * 1.02), **kwargs)
+
     def decorator(self, frame: int, actual_pose):
         """Returns ``decorate(scene)`` for frame `frame`, the car's pose (x, y, θ) recorded."""
         self._actual.append(np.asarray(actual_pose, dtype=np.float64)[:2])

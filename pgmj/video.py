@@ -362,7 +362,7 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
             for index, episode in enumerate(episodes):
                 bicycle_ghost = None
                 if ghost and episode.car_inputs is not None:
-                    bicycle_ghost = render.BicycleGhost(bicycle_prediction(episode, control_timestep))
+                    bicycle_ghost = render.BicycleGhost.for_model(model, bicycle_prediction(episode, control_timestep))
                 for step in range(episode.frames):
                     decorate = bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None
                     if step % frame_stride:
