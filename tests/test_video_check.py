@@ -63,7 +63,7 @@ def test_extraction_reports_nan_when_the_car_is_out_of_view():
 
 def test_car_video_at_320x240_matches_truth_and_the_bicycle(tmp_path):
     result = video_check.check_car_video(320, 240, "antialiased", seconds=3.0, out_dir=tmp_path)
-    assert result["lateral_accel"] <= KINEMATIC_REGIME_AY
+    assert result["lateral_accel"] <= KINEMATIC_REGIME_AY and result["peak_lateral_accel"] <= KINEMATIC_REGIME_AY
     truth, bicycle = result["vs_truth"], result["vs_bicycle"]
     assert truth["frames_seen"] == truth["frames"] == 301
     # 5.5 cm a pixel here: the errors are a fraction of a pixel

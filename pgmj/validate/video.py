@@ -271,8 +271,12 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     smooth = tracked(measured)
     tracked_vs_bicycle = pose_errors(smooth, predicted)
     tracked_vs_bicycle["position_rms_per_metre"] = tracked_vs_bicycle["position_rms_m"] / distance
+    # the lateral acceleration the car had, s·θ̇ from MuJoCo's path (central differences)
+    step_length = np.hypot(*np.gradient(episode.truth[:, :2], axis=0).T)
+    yaw_step = np.gradient(np.unwrap(episode.truth[:, 2]))
+    peak_lateral_accel = float(np.max(np.abs(step_length * yaw_step)) / dt ** 2)
     result = {"width": width, "height": height, "preset": preset, "video": str(path), "control_timestep": dt,
-              "lateral_accel": speed ** 2 / radius, "distance_m": distance,
+              "lateral_accel": speed ** 2 / radius, "peak_lateral_accel": peak_lateral_accel, "distance_m": distance,
               "vs_truth": pose_errors(measured, episode.truth), "vs_bicycle": vs_bicycle,
               "truth_vs_bicycle": truth_vs_bicycle, "tracked_vs_truth": pose_errors(smooth, episode.truth),
               "tracked_vs_bicycle": tracked_vs_bicycle,
@@ -376,7 +380,8 @@ def table(car_results, cartpole_results) -> str:
     for r in car_results:
         t, b, tb = r["vs_truth"], r["vs_bicycle"], r["truth_vs_bicycle"]
         st, sb = r["tracked_vs_truth"], r["tracked_vs_bicycle"]
-        lines.append(f"| car pose (a_y {r['lateral_accel']:.2f} m/s², {r['distance_m']:.1f} m) "
+        lines.append(f"| car pose (a_y {r['lateral_accel']:.2f} m/s² nominal, {r['peak_lateral_accel']:.2f} peak; "
+                     f"{r['distance_m']:.1f} m) "
                      f"| {r['width']}x{r['height']} | {r['preset']} "
                      f"| {100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.2f}°; "
                      f"{100 * t['position_max_m']:.2f} cm, {t['heading_max_deg']:.2f}° "
