@@ -46,8 +46,7 @@ GIF_MAX_FPS = 50.0
 class CartPoleLQR:
     """Discrete-time LQR on Gym's equations linearised about the upright, (x, ẋ, θ, θ̇).
 
-    Linearised (REFERENCE.md, Gym's cartpole.py at θ = 0, M = m_c + m_p):
-        θ̈ = (g θ − F/M) / (l (4/3 − m_p/M)),   ẍ = F/M − m_p l θ̈ / M.
+    Linearised by `pgmj.validate.cartpole.gym_linearisation`, held over the control period.
     A discrete push (two actions) takes the sign of the LQR force, a
     continuous one its value clipped to ±force_mag.
     """
@@ -55,20 +54,8 @@ class CartPoleLQR:
     def __init__(self, action_spec, q=(1.0, 1.0, 10.0, 1.0), r=0.1):
         import scipy.linalg
         from pgmj.tasks.cartpole import GYM
-        m_p, M, l, g = GYM.masspole, GYM.masscart + GYM.masspole, GYM.length, GYM.gravity
-        denominator = l * (4.0 / 3.0 - m_p / M)
-        theta_acc = np.array([0.0, 0.0, g / denominator, 0.0])  # θ̈ per state
-        theta_acc_force = -1.0 / (M * denominator)               # θ̈ per newton
-        a = np.zeros((4, 4))
-        a[0, 1] = a[2, 3] = 1.0
-        a[3] = theta_acc
-        a[1] = -m_p * l * theta_acc / M
-        b = np.array([0.0, 1.0 / M - m_p * l * theta_acc_force / M, 0.0, theta_acc_force])
-        # zero-order hold over the control period
-        block = np.zeros((5, 5))
-        block[:4, :4], block[:4, 4] = a * GYM.tau, b * GYM.tau
-        discrete = scipy.linalg.expm(block)
-        ad, bd = discrete[:4, :4], discrete[:4, 4:5]
+        from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
+        ad, bd = zero_order_hold(*gym_linearisation(GYM), GYM.tau)
         p = scipy.linalg.solve_discrete_are(ad, bd, np.diag(q), np.array([[r]]))
         self.gain = np.linalg.solve(bd.T @ p @ bd + r, bd.T @ p @ ad).ravel()
         self.force_mag = GYM.force_mag

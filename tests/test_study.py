@@ -52,13 +52,6 @@ def test_same_impulse_pole_falls_car_heading_holds(measured):
     assert abs(e_y[-1]) > abs(e_y[len(e_y) // 2])
 
 
-def test_expm_matches_series_on_a_rotation():
-    angle = 0.7
-    rotation = analogy._expm(np.array([[0.0, -angle], [angle, 0.0]]))
-    np.testing.assert_allclose(rotation, [[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]],
-                               atol=1e-12)
-
-
 def test_cartpole_view_scales_the_lane_state_and_maps_force_to_steer():
     env = load("f1tenth", "lane_continuous", task_kwargs={"random": 0})
     view = transfer.CartPoleView(env)

@@ -24,34 +24,12 @@ import mujoco
 import numpy as np
 
 from pgmj.tasks import cartpole, f1tenth
+from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
 TAU = cartpole.CONTROL_TIMESTEP  # both tasks act at 50 Hz
 GYM_ORDER = [0, 2, 1, 3]  # MuJoCo's (x, θ, ẋ, θ̇) -> Gym's (x, ẋ, θ, θ̇)
-
-
-def _expm(matrix):
-    """Matrix exponential by scaling and squaring of a Taylor series (small, well-scaled matrices)."""
-    norm = np.abs(matrix).sum(axis=1).max()
-    squarings = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0 else 0
-    scaled = matrix / 2**squarings
-    result, term = np.eye(len(matrix)), np.eye(len(matrix))
-    for k in range(1, 20):
-        term = term @ scaled / k
-        result = result + term
-    for _ in range(squarings):
-        result = result @ result
-    return result
-
-
-def discretise(a, b, tau=TAU):
-    """Zero-order-hold discretisation of ẋ = A x + B u over tau."""
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a, b
-    e = _expm(block * tau)
-    return e[:n, :n], e[:n, n:]
 
 
 def continuous_eigenvalues(a_discrete, tau=TAU):
@@ -75,18 +53,6 @@ def _transition_fd(physics):
 
 
 # --- the pole ---------------------------------------------------------------
-
-def gym_linearisation(c=GYM):
-    """Continuous A, B of Gym's equations about upright, state (x, ẋ, θ, θ̇), input F in N."""
-    total = c.masscart + c.masspole
-    d = c.length * (4.0 / 3.0 - c.masspole / total)
-    a = np.zeros((4, 4))
-    a[0, 1] = a[2, 3] = 1.0
-    a[3, 2] = c.gravity / d
-    a[1, 2] = -c.masspole * c.length * c.gravity / (total * d)
-    b = np.array([[0.0], [1 / total + c.masspole * c.length / (total**2 * d)], [0.0], [-1 / (total * d)]])
-    return a, b
-
 
 FD_TIMESTEP = 1e-4  # s: mjd_transitionFD does not support RK4, so it differentiates fine Euler steps
 
@@ -217,9 +183,9 @@ class Analogy:
 def measure(speed=2.0) -> Analogy:
     pole_a, pole_b = mujoco_cartpole_linearisation()
     gym_a_c, gym_b_c = gym_linearisation()
-    gym_a, gym_b = discretise(gym_a_c, gym_b_c)
+    gym_a, gym_b = zero_order_hold(gym_a_c, gym_b_c, TAU)
     a4, b4, a2, b2, full = mujoco_lane_linearisation(speed)
-    bic_a, bic_b = discretise(*bicycle_lane_linearisation(speed))
+    bic_a, bic_b = zero_order_hold(*bicycle_lane_linearisation(speed), TAU)
     return Analogy(speed, pole_a, pole_b, gym_a, gym_b, continuous_eigenvalues(pole_a),
                    np.linalg.eigvals(gym_a_c).astype(complex), a4, b4, a2, b2, bic_a, bic_b,
                    continuous_eigenvalues(a2), full, impulse_responses(speed=speed))

@@ -32,6 +32,32 @@ def gym_state_derivative(state, force, c=GYM):
     return np.stack((x_dot, x_acc, theta_dot, theta_acc), axis=-1)
 
 
+def gym_linearisation(c=GYM):
+    """Continuous A, B of Gym's equations about upright at rest: state (x, ẋ, θ, θ̇), input F in N.
+
+    With M = m_c + m_p and D = l (4/3 − m_p/M): θ̈ = (g θ − F/M) / D, ẍ = F/M − m_p l θ̈ / M.
+    """
+    total = c.masscart + c.masspole
+    d = c.length * (4.0 / 3.0 - c.masspole / total)
+    a = np.zeros((4, 4))
+    a[0, 1] = a[2, 3] = 1.0
+    a[3, 2] = c.gravity / d
+    a[1, 2] = -c.masspole * c.length * c.gravity / (total * d)
+    b = np.array([[0.0], [1 / total + c.masspole * c.length / (total**2 * d)], [0.0], [-1 / (total * d)]])
+    return a, b
+
+
+def zero_order_hold(a, b, tau=GYM.tau):
+    """The discrete map of ẋ = A x + B u with u held over tau: (A_d, B_d)."""
+    import scipy.linalg
+
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    e = scipy.linalg.expm(block * tau)
+    return e[:n, :n], e[:n, n:]
+
+
 def rk4_rollout(start, forces, dt=FINE_DT, tau=GYM.tau):
     """States at each control instant: (batch, steps + 1, 4), forces (batch, steps) held over tau."""
     substeps = round(tau / dt)
