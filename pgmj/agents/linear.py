@@ -43,7 +43,7 @@ class LinearReinforce(nn.Module):
         self.optimizer = torch.optim.SGD([self.theta], lr=config.lr)
 
     def distribution(self, observations: torch.Tensor) -> Bernoulli:
-        return Bernoulli(logits=observations @ self.theta)
+        return Bernoulli(logits=observations @ self.theta, validate_args=False)
 
     @torch.no_grad()
     def act(self, observation: np.ndarray, greedy: bool = False):

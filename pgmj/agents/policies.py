@@ -70,7 +70,7 @@ class CategoricalHead(nn.Module):
         self.logits = nn.Linear(in_features, self.num_values)
 
     def forward(self, features: torch.Tensor) -> Categorical:
-        return Categorical(logits=self.logits(features))
+        return Categorical(logits=self.logits(features), validate_args=False)
 
     def greedy(self, distribution: Categorical) -> torch.Tensor:
         return distribution.logits.argmax(-1)
@@ -106,7 +106,7 @@ class GaussianHead(nn.Module):
 
     def forward(self, features: torch.Tensor) -> Normal:
         mean = self.mean(features)
-        return Normal(mean, self.log_std.exp().expand_as(mean))
+        return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
     def greedy(self, distribution: Normal) -> torch.Tensor:
         return distribution.mean
