@@ -19,11 +19,9 @@ e.g. ``gym:CartPole-v1`` for Gym's analytic original, ``gym:pgmj/CartPole-v1``).
 
 import csv
 import dataclasses
-import importlib
 import io
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -32,7 +30,12 @@ import torch
 from tqdm import tqdm
 
 from pgmj.agents import AGENTS, make_agent
-from pgmj.agents.policies import Batch, observation_size, observation_vector, spec_from_dict, spec_to_dict
+from pgmj.agents.policies import Batch, observation_vector, spec_from_dict, spec_to_dict
+from pgmj.environments import episode_seed, make_environment
+from pgmj.files import atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
+
+__all__ = ["TrainConfig", "train", "load_policy", "Policy", "make_environment", "atomic_write_bytes",
+           "atomic_write_text", "atomic_torch_save", "load_pgmj_file", "versions"]
 
 # ---------------------------------------------------------------------------------------------------------------------
 # Hyper-parameters and presets
@@ -204,148 +207,6 @@ def criterion_met(criterion, running_reward: float, mean100: float, episodes: in
         return False  # Gym's criterion is over 100 consecutive episodes
     value = running_reward if statistic == "running_reward" else mean100
     return value > threshold if comparison == ">" else value >= threshold
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Environments: dm_control tasks and Gymnasium ids behind one small interface
-# ---------------------------------------------------------------------------------------------------------------------
-
-def episode_seed(seed: int, episode: int) -> int:
-    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
-
-
-def _find_task(env):
-    """The dm_control Task inside `env` (through wrappers), to reseed its RandomState."""
-    for _ in range(8):
-        task = getattr(env, "task", None) or getattr(env, "_task", None)
-        if task is not None and hasattr(task, "random"):
-            return task
-        env = next((getattr(env, n) for n in ("_env", "env", "_environment", "environment") if hasattr(env, n)), None)
-        if env is None:
-            return None
-    return None
-
-
-class DmEnvironment:
-    def __init__(self, env):
-        self.env = env
-        self.action_spec = env.action_spec()
-        self.observation_size = observation_size(env.observation_spec())
-        self._task = _find_task(env)
-
-    def reset(self, seed: int) -> np.ndarray:
-        if self._task is not None:
-            self._task.random.seed(seed)
-        return observation_vector(self.env.reset().observation)
-
-    def step(self, action):
-        timestep = self.env.step(action)
-        return observation_vector(timestep.observation), float(timestep.reward), float(timestep.discount), timestep.last()
-
-
-class GymEnvironment:
-    def __init__(self, gym_id: str):
-        import gymnasium
-        from dm_env import specs
-
-        import pgmj.envs  # noqa: F401
-
-        self.env = gymnasium.make(gym_id)
-        self._space = self.env.observation_space
-        self.observation_size = int(gymnasium.spaces.flatdim(self._space))
-        space = self.env.action_space
-        if isinstance(space, gymnasium.spaces.Discrete):
-            self.action_spec = specs.DiscreteArray(int(space.n))
-        elif isinstance(space, gymnasium.spaces.Box):
-            self.action_spec = specs.BoundedArray(space.shape, np.float64, space.low.astype(np.float64),
-                                                  space.high.astype(np.float64))
-        else:
-            raise ValueError(f"{gym_id}: pgmj's agents need a Discrete or Box action space, got {space}")
-        self._flatten = gymnasium.spaces.flatten
-
-    def _vector(self, observation):
-        return np.asarray(self._flatten(self._space, observation), dtype=np.float32).ravel()
-
-    def reset(self, seed: int) -> np.ndarray:
-        observation, _ = self.env.reset(seed=seed % 2**31)
-        return self._vector(observation)
-
-    def step(self, action):
-        if isinstance(action, np.ndarray):
-            action = action.astype(self.env.action_space.dtype)
-        observation, reward, terminated, truncated, _ = self.env.step(action)
-        return self._vector(observation), float(reward), 0.0 if terminated else 1.0, bool(terminated or truncated)
-
-
-def import_function(dotted: str):
-    module_name, _, function_name = dotted.partition(":")
-    try:
-        function = getattr(importlib.import_module(module_name), function_name)
-    except (ImportError, AttributeError) as error:
-        raise ValueError(f"cannot import env_wrapper {dotted!r}: {error}") from None
-    return function
-
-
-def make_environment(config: TrainConfig, seed: int = 0):
-    if config.task.startswith("gym:"):
-        if config.env_wrapper is not None:
-            raise ValueError("env_wrapper wraps dm_control tasks; it cannot be used with a gym: task")
-        return GymEnvironment(config.task[4:])
-    from pgmj.tasks import load, parse_task
-
-    env = load(*parse_task(config.task), task_kwargs={"random": seed})
-    if config.env_wrapper is not None:
-        env = import_function(config.env_wrapper)(env)
-    return DmEnvironment(env)
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Files: atomic writes, weights_only loading
-# ---------------------------------------------------------------------------------------------------------------------
-
-def atomic_write_bytes(path: Path, data: bytes):
-    tmp = Path(f"{path}.tmp")
-    with open(tmp, "wb") as file:
-        file.write(data)
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path: Path, text: str):
-    atomic_write_bytes(path, text.encode())
-
-
-def atomic_torch_save(obj, path: Path):
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
-
-
-def load_pgmj_file(path, expected_format: str) -> dict:
-    """torch.load(weights_only=True) with one clear sentence for a missing, truncated or foreign file."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} does not exist")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for bad files
-        raise ValueError(f"{path} is corrupt or truncated and cannot be loaded ({type(error).__name__})") from None
-    if not isinstance(obj, dict) or obj.get("format") not in expected_format.split("|"):
-        raise ValueError(f"{path} is not a pgmj {expected_format.replace('pgmj-', '')} file")
-    return obj
-
-
-def versions() -> dict:
-    import dm_control
-    import gymnasium
-    import mujoco
-
-    import pgmj
-
-    return {"pgmj": pgmj.__version__, "torch": torch.__version__, "mujoco": mujoco.__version__,
-            "dm_control": getattr(dm_control, "__version__", "unknown"), "gymnasium": gymnasium.__version__,
-            "numpy": np.__version__}
 
 
 # ---------------------------------------------------------------------------------------------------------------------

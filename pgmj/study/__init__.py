@@ -122,7 +122,7 @@ class Sections:
         if path.is_file():
             return json.loads(path.read_text())
         result = compute()
-        from pgmj.train import atomic_write_text
+        from pgmj.files import atomic_write_text
 
         atomic_write_text(path, json.dumps(result, indent=2, default=str) + "\n")
         return result

@@ -133,7 +133,7 @@ def verdict(rows) -> str:
 
 
 def write(out: Path, meta: dict, parts: dict) -> Path:
-    from pgmj.train import atomic_write_text
+    from pgmj.files import atomic_write_text
 
     budget = meta["budget"]
     machine = meta["machine"]

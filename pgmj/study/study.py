@@ -184,7 +184,7 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address):
 
 
 def machine():
-    from pgmj.train import versions
+    from pgmj.files import versions
 
     return {"platform": platform.platform(), "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),

@@ -1,0 +1,106 @@
+"""Environments behind one small interface for the training loop: dm_control tasks and Gymnasium ids.
+
+| task string        | made by                                  | adapter          |
+|--------------------|------------------------------------------|------------------|
+| ``domain/task``    | `pgmj.tasks.load` (+ an optional wrapper) | `DmEnvironment`  |
+| ``gym:ID``         | `gymnasium.make`                          | `GymEnvironment` |
+
+Both give ``reset(seed) -> observation vector`` and ``step(action) ->
+(observation vector, reward, discount, last)``, with the task's action spec.
+"""
+
+import importlib
+
+import numpy as np
+
+from pgmj.agents.policies import observation_size, observation_vector
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def _find_task(env):
+    """The dm_control Task inside `env` (through wrappers), to reseed its RandomState."""
+    for _ in range(8):
+        task = getattr(env, "task", None) or getattr(env, "_task", None)
+        if task is not None and hasattr(task, "random"):
+            return task
+        env = next((getattr(env, n) for n in ("_env", "env", "_environment", "environment") if hasattr(env, n)), None)
+        if env is None:
+            return None
+    return None
+
+
+class DmEnvironment:
+    def __init__(self, env):
+        self.env = env
+        self.action_spec = env.action_spec()
+        self.observation_size = observation_size(env.observation_spec())
+        self._task = _find_task(env)
+
+    def reset(self, seed: int) -> np.ndarray:
+        if self._task is not None:
+            self._task.random.seed(seed)
+        return observation_vector(self.env.reset().observation)
+
+    def step(self, action):
+        timestep = self.env.step(action)
+        return observation_vector(timestep.observation), float(timestep.reward), float(timestep.discount), timestep.last()
+
+
+class GymEnvironment:
+    def __init__(self, gym_id: str):
+        import gymnasium
+        from dm_env import specs
+
+        import pgmj.envs  # noqa: F401
+
+        self.env = gymnasium.make(gym_id)
+        self._space = self.env.observation_space
+        self.observation_size = int(gymnasium.spaces.flatdim(self._space))
+        space = self.env.action_space
+        if isinstance(space, gymnasium.spaces.Discrete):
+            self.action_spec = specs.DiscreteArray(int(space.n))
+        elif isinstance(space, gymnasium.spaces.Box):
+            self.action_spec = specs.BoundedArray(space.shape, np.float64, space.low.astype(np.float64),
+                                                  space.high.astype(np.float64))
+        else:
+            raise ValueError(f"{gym_id}: pgmj's agents need a Discrete or Box action space, got {space}")
+        self._flatten = gymnasium.spaces.flatten
+
+    def _vector(self, observation):
+        return np.asarray(self._flatten(self._space, observation), dtype=np.float32).ravel()
+
+    def reset(self, seed: int) -> np.ndarray:
+        observation, _ = self.env.reset(seed=seed % 2**31)
+        return self._vector(observation)
+
+    def step(self, action):
+        if isinstance(action, np.ndarray):
+            action = action.astype(self.env.action_space.dtype)
+        observation, reward, terminated, truncated, _ = self.env.step(action)
+        return self._vector(observation), float(reward), 0.0 if terminated else 1.0, bool(terminated or truncated)
+
+
+def import_function(dotted: str):
+    module_name, _, function_name = dotted.partition(":")
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"cannot import env_wrapper {dotted!r}: {error}") from None
+    return function
+
+
+def make_environment(config, seed: int = 0):
+    """The environment of a `pgmj.train.TrainConfig` (its task and env_wrapper), seeded."""
+    if config.task.startswith("gym:"):
+        if config.env_wrapper is not None:
+            raise ValueError("env_wrapper wraps dm_control tasks; it cannot be used with a gym: task")
+        return GymEnvironment(config.task[4:])
+    from pgmj.tasks import load, parse_task
+
+    env = load(*parse_task(config.task), task_kwargs={"random": seed})
+    if config.env_wrapper is not None:
+        env = import_function(config.env_wrapper)(env)
+    return DmEnvironment(env)
