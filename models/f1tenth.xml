@@ -19,6 +19,7 @@
     <light name="sun" pos="0 0 20" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" solref="0.004 1" solimp="0.95 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3"/>
     <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
+    <camera name="top_down_close" pos="0 0 6.2" xyaxes="0 -1 0 1 0 0"/>
     <body name="chassis" pos="0 0 0.05">
       <freejoint name="chassis"/>
       <inertial pos="0.172044 0 0.0262456" mass="3.42" diaginertia="0.012 0.04 0.0323087"/>

@@ -163,7 +163,9 @@ def chassis_inertial(p: VehicleParameters):
 
 
 def mjcf(p: VehicleParameters = F1TENTH) -> str:
-    """The MJCF text of the car on a floor, with a chase and a top-down camera."""
+    """The MJCF text of the car on a floor, with a chase camera and two top-down ones: ``top_down``
+    (16 m up, the whole default lane) and ``top_down_close`` (6.2 m up over the test area of the
+    video check's figure of eight, x in ±2.5 m and y in ±3.3 m, about 1 cm a pixel at 640×480)."""
     m_c, cog, inertia = chassis_inertial(p)
     L, R = p.wheelbase, p.wheel_radius
     spin_i = p.wheel_spin_inertia
@@ -211,6 +213,7 @@ def mjcf(p: VehicleParameters = F1TENTH) -> str:
     <light name="sun" pos="0 0 20" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" {contact}/>
     <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
+    <camera name="top_down_close" pos="0 0 6.2" xyaxes="0 -1 0 1 0 0"/>
     <body name="chassis" pos="0 0 {_f(R)}">
       <freejoint name="chassis"/>
       <inertial pos="{_f(cog)}" mass="{_f(m_c)}" diaginertia="{_f(inertia)}"/>

@@ -5,7 +5,7 @@ The check treats a video as a camera recording. It renders an episode through
 what the frames show by image processing alone, with the camera's intrinsics
 (fovy, frame size) and pose taken from the model:
 
-- Car (f1tenth/drive, `pgmj.video.FigureEight`, top-down camera ``top_down``):
+- Car (f1tenth/drive, `pgmj.video.FigureEight`, top-down camera ``top_down_close``, `CAR_CAMERA`):
   two flat marker plates on the chassis, blue over the rear half and green over
   the front half of the body's top face (added with `mujoco.MjSpec` at load
   time, see `marked_car_model`: no collision, no mass, emissive, no specular, so
@@ -41,6 +41,7 @@ from pgmj import tasks  # noqa: E402
 
 # Marker plates: (name, colour, x range along the chassis, as fractions of the body's top face)
 MARKER_THICKNESS = 0.002  # m
+CAR_CAMERA = "top_down_close"  # 6.2 m over the figure of eight: ~1 cm a pixel at 640×480
 REAR_RGBA = (0.0, 0.0, 1.0, 1.0)
 FRONT_RGBA = (0.0, 1.0, 0.0, 1.0)
 
@@ -147,8 +148,8 @@ def _weighted_centroid(weight: np.ndarray, min_weight=0.12, seed_weight=0.5, mar
     strong = np.nonzero(weight > seed_weight)
     if len(strong[0]) == 0:
         return None
-    r0, r1 = max(strong[0].min() - margin, 0), strong[0].max() + margin + 1
-    c0, c1 = max(strong[1].min() - margin, 0), strong[1].max() + margin + 1
+    r0, r1 = max(strong[0].min() - margin, 0), min(strong[0].max() + margin + 1, weight.shape[0])
+    c0, c1 = max(strong[1].min() - margin, 0), min(strong[1].max() + margin + 1, weight.shape[1])
     w = weight[r0:r1, c0:c1]
     w = np.where(w > min_weight, np.minimum(w, 1.0), 0.0)
     rows, cols = np.mgrid[r0:r1, c0:c1]
@@ -257,9 +258,9 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     model, markers = marked_car_model()
     out_dir = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="pgmj-video-check-"))
     path = out_dir / f"car_check_{width}x{height}_{preset}.mp4"
-    video.write_episodes(path, model, [episode], "top_down", width, height, 1.0 / dt, dt, preset=preset,
+    video.write_episodes(path, model, [episode], CAR_CAMERA, width, height, 1.0 / dt, dt, preset=preset,
                          overlay=False, ghost=False, progress=progress)
-    measured = extract_car_poses(decode_frames(path), PinholeCamera(model, "top_down", width, height), markers)
+    measured = extract_car_poses(decode_frames(path), PinholeCamera(model, CAR_CAMERA, width, height), markers)
     if len(measured) != episode.frames:
         raise RuntimeError(f"decoded {len(measured)} frames from {path}, rendered {episode.frames}")
     predicted = video.bicycle_prediction(episode, dt)
