@@ -53,7 +53,7 @@ QUICK = Budget(
     transfer_episodes=30, evaluation_episodes=5,
     validation_args={"cartpole": ["--starts", "50", "--episodes", "100"],
                      "car": ["--quick", "--fuzz-steps", "5000"],
-                     "video": ["--width", "320", "--height", "240", "--seconds", "4"]},
+                     "video": ["--width", "640", "--height", "480", "--presets", "antialiased", "--seconds", "4"]},
     video_seconds=4.0)
 FULL = Budget(
     seeds=10,
