@@ -298,8 +298,11 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
     return False
 
 
-def train(config: TrainConfig, out, progress: bool = True) -> dict:
-    """Trains (or resumes) the run `config` in folder `out`; returns its summary."""
+def train(config: TrainConfig, out, progress: bool = True, position: int | None = None) -> dict:
+    """Trains (or resumes) the run `config` in folder `out`; returns its summary.
+
+    `position` puts the progress bar on that terminal line (one per parallel
+    worker) and clears it when the run ends."""
     out = Path(out)
     torch.set_num_threads(1)
     existing = _prepare_folder(config, out)
@@ -350,7 +353,9 @@ def train(config: TrainConfig, out, progress: bool = True) -> dict:
 
     returns = [row[1] for row in rows]
     clock = time.perf_counter()
-    bar = tqdm(total=config.episodes, initial=start, disable=not progress, unit="ep", dynamic_ncols=True)
+    bar = tqdm(total=config.episodes, initial=start, disable=not progress, unit="ep", dynamic_ncols=True,
+               position=position, leave=position is None,
+               desc=None if position is None else f"{config.agent} {config.task} s{config.seed}")
     finished = solved_at is not None and config.until_solved
     episode = start
     while not finished and episode < config.episodes:

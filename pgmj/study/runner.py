@@ -22,12 +22,18 @@ from tqdm import tqdm
 BACKENDS = ("local", "ray")
 
 
-def run_job(config_fields: dict, folder: str) -> dict:
+def _bar_position():
+    """A terminal line per pool worker (1, 2, ...) below the study's own bar; None in the main process."""
+    identity = multiprocessing.current_process()._identity
+    return (identity[-1] - 1) % max(1, os.cpu_count() or 1) + 1 if identity else None
+
+
+def run_job(config_fields: dict, folder: str, progress: bool = True) -> dict:
     """One training run; never raises (a failure is returned, so it cannot lose the others)."""
     from pgmj.train import TrainConfig, train
 
     try:
-        summary = train(TrainConfig(**config_fields), folder, progress=False)
+        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_bar_position())
         return {"folder": folder, "ok": True, "summary": summary}
     except Exception as error:  # noqa: BLE001  (reported in the study's table)
         return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
@@ -61,7 +67,10 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
             done(index, run_job(*job))
     else:
         context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
+        tqdm.set_lock(lock)
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                                    initializer=tqdm.set_lock, initargs=(lock,)) as pool:
             futures = {pool.submit(run_job, *job): index for index, job in enumerate(payload)}
             for future in concurrent.futures.as_completed(futures):
                 done(futures[future], future.result())
@@ -87,7 +96,7 @@ def connect_ray(workers=2, ray_address=None):
 def _run_on_ray(payload, workers, ray_address, done):
     ray = connect_ray(workers, ray_address)
     remote = ray.remote(num_cpus=1)(run_job)
-    pending = {remote.remote(*job): index for index, job in enumerate(payload)}
+    pending = {remote.remote(*job, progress=False): index for index, job in enumerate(payload)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
