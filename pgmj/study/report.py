@@ -93,7 +93,18 @@ def _transfer(zero_shot, part):
     for row in zero_shot:
         lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row['scale']} | {row['seeds']} |"
                      f" {_n(row['return'])} ± {_n(row['ci'])} | {_n(row['source_return'])} |")
+    full = [row for row in zero_shot if row["scale"] == "limits" and row["seeds"]]
+    kept = [row for row in full if row["return"] >= 475]
+    if full:
+        lines += ["", f"Zero-shot, with the limits scaling, {len(kept)} of {len(full)} cart-pole agents kept the lane"
+                  " (mean return ≥ 475 of 500) without a single episode on the car. The lane's dynamics are"
+                  " marginal where the pole's are unstable (see the analogy), so a policy that catches the pole,"
+                  " acting with the right sign on all four states, has more than the car needs."
+                  if kept else f"Zero-shot, with the limits scaling, none of {len(full)} cart-pole agents kept the"
+                  " lane (mean return ≥ 475 of 500)."]
     lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
+              "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
+              " returns: 100 means solved from the first episode on.", "",
               "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | median episodes to solve (gym) | solved |",
               "|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
