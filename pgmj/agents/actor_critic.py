@@ -28,7 +28,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, normalise, reduce
-from pgmj.agents.reinforce import discounted_returns
+from pgmj.agents.reinforce import discounted_cumsum, episode_returns
 
 
 def gae_advantages(rewards: torch.Tensor, values: torch.Tensor, bootstrap_value: float,
@@ -36,12 +36,7 @@ def gae_advantages(rewards: torch.Tensor, values: torch.Tensor, bootstrap_value:
     """A_t = Σ_k (γλ)^k δ_{t+k}, δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t); V(s_T) = bootstrap_value."""
     next_values = torch.cat([values[1:], torch.tensor([bootstrap_value], dtype=values.dtype)])
     deltas = rewards + gamma * next_values - values
-    advantages = torch.empty_like(deltas)
-    running = 0.0
-    for t in range(len(deltas) - 1, -1, -1):
-        running = float(deltas[t]) + gamma * lam * running
-        advantages[t] = running
-    return advantages
+    return torch.from_numpy(discounted_cumsum(deltas.numpy(), gamma * lam).astype(np.float32))
 
 
 class ActorCritic(nn.Module):
@@ -74,9 +69,7 @@ class ActorCritic(nn.Module):
 
     @torch.no_grad()
     def act(self, observation: np.ndarray, greedy: bool = False):
-        distribution = self.distribution(torch.as_tensor(observation))
-        action = self.head.greedy(distribution) if greedy else distribution.sample()
-        return self.head.to_env_action(action), action
+        return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
 
     def _critic_loss(self, values, targets):
         if self.config.critic_loss == "huber":
@@ -98,9 +91,7 @@ class ActorCritic(nn.Module):
     def _update_monte_carlo(self, batch: Batch) -> dict:
         """The Keras example: normalised Monte-Carlo returns, one step per episode."""
         config = self.config
-        returns = discounted_returns(batch.rewards, config.gamma)
-        if config.normalise_returns:
-            returns = normalise(returns)
+        returns = episode_returns(batch.rewards, config)
         distribution = self.distribution(batch.observations)
         log_probs = self.head.log_prob(distribution, batch.actions)
         entropy = self.head.entropy(distribution)

@@ -17,8 +17,8 @@ from dm_env import specs
 from torch import nn
 from torch.distributions import Bernoulli
 
-from pgmj.agents.policies import Batch, normalise, reduce
-from pgmj.agents.reinforce import discounted_returns
+from pgmj.agents.policies import Batch, reduce
+from pgmj.agents.reinforce import episode_returns
 
 
 def linear_sigmoid_score(theta: torch.Tensor, state: torch.Tensor, action: float) -> torch.Tensor:
@@ -53,9 +53,7 @@ class LinearReinforce(nn.Module):
 
     def update(self, batch: Batch) -> dict:
         config = self.config
-        returns = discounted_returns(batch.rewards, config.gamma)
-        if config.normalise_returns:
-            returns = normalise(returns)
+        returns = episode_returns(batch.rewards, config)
         distribution = self.distribution(batch.observations)
         log_probs = distribution.log_prob(batch.actions)
         policy_loss = -reduce(log_probs * returns, config.loss_reduction)

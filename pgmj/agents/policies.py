@@ -59,7 +59,14 @@ def spec_from_dict(description: dict):
                               np.reshape(description["maximum"], shape))
 
 
-class CategoricalHead(nn.Module):
+class _Head(nn.Module):
+    def act(self, distribution, greedy: bool):
+        """(the action for the environment, the action as the score function sees it)."""
+        action = self.greedy(distribution) if greedy else distribution.sample()
+        return self.to_env_action(action), action
+
+
+class CategoricalHead(_Head):
     """π(a|s) = softmax(W h(s) + b)_a for a DiscreteArray spec."""
 
     discrete = True
@@ -85,7 +92,7 @@ class CategoricalHead(nn.Module):
         return distribution.entropy()
 
 
-class GaussianHead(nn.Module):
+class GaussianHead(_Head):
     """π(u|s) = N(μ(s), diag σ²) with a learned log-std, mapped onto a BoundedArray's box."""
 
     discrete = False

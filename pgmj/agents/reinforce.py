@@ -15,21 +15,32 @@ forward pass at update time (acting uses a no-grad forward per step).
 """
 
 import numpy as np
+import scipy.signal
 import torch
 from torch import nn
 
 from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, normalise, reduce
 
 
+def discounted_cumsum(values, discount: float, initial: float = 0.0) -> np.ndarray:
+    """y_t = x_t + discount · y_{t+1}, with y_T = initial, in float64 (one pass of `scipy.signal.lfilter`)."""
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) == 0:
+        return values
+    reversed_sum, _ = scipy.signal.lfilter([1.0], [1.0, -discount], values[::-1], zi=[discount * initial])
+    return reversed_sum[::-1]
+
+
 def discounted_returns(rewards, gamma: float, bootstrap: float = 0.0) -> torch.Tensor:
     """G_t = r_{t+1} + γ G_{t+1}, with G_T = bootstrap (0 for Monte-Carlo returns)."""
-    rewards = torch.as_tensor(np.asarray(rewards, dtype=np.float32))
-    returns = torch.empty_like(rewards)
-    running = float(bootstrap)
-    for t in range(len(rewards) - 1, -1, -1):
-        running = float(rewards[t]) + gamma * running
-        returns[t] = running
-    return returns
+    rewards = np.asarray(rewards, dtype=np.float32)
+    return torch.from_numpy(discounted_cumsum(rewards, gamma, bootstrap).astype(np.float32))
+
+
+def episode_returns(rewards, config) -> torch.Tensor:
+    """The Monte-Carlo targets of every Monte-Carlo agent: G_t, normalised per episode if configured."""
+    returns = discounted_returns(rewards, config.gamma)
+    return normalise(returns) if config.normalise_returns else returns
 
 
 class Reinforce(nn.Module):
@@ -58,15 +69,11 @@ class Reinforce(nn.Module):
 
     @torch.no_grad()
     def act(self, observation: np.ndarray, greedy: bool = False):
-        distribution = self.distribution(torch.as_tensor(observation))
-        action = self.head.greedy(distribution) if greedy else distribution.sample()
-        return self.head.to_env_action(action), action
+        return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
 
     def update(self, batch: Batch) -> dict:
         config = self.config
-        returns = discounted_returns(batch.rewards, config.gamma)
-        if config.normalise_returns:
-            returns = normalise(returns)
+        returns = episode_returns(batch.rewards, config)
         distribution = self.distribution(batch.observations)
         log_probs = self.head.log_prob(distribution, batch.actions)
         entropy = self.head.entropy(distribution)
