@@ -20,6 +20,7 @@ import dm_env
 import mujoco
 import numpy as np
 from dm_control.rl import control
+from dm_control.suite import base as suite_base
 from dm_env import specs
 
 # The MuJoCo warnings that mean the state can no longer be trusted.
@@ -66,6 +67,31 @@ def check_bounded_action(action, spec: specs.BoundedArray) -> np.ndarray:
     return array
 
 
+def check_action(action, spec):
+    """`check_discrete_action` or `check_bounded_action`, whichever `spec` calls for."""
+    if isinstance(spec, specs.DiscreteArray):
+        return check_discrete_action(action, spec)
+    return check_bounded_action(action, spec)
+
+
+class Task(suite_base.Task):
+    """A dm_control suite Task whose specs are fixed when it is made.
+
+    Subclasses set ``_action_spec`` and ``_observation_spec`` in ``__init__``
+    and read their actions through `checked_action`, so a bad action raises a
+    ValueError before the physics is touched.
+    """
+
+    def action_spec(self, physics):
+        return self._action_spec
+
+    def observation_spec(self, physics):
+        return self._observation_spec
+
+    def checked_action(self, action):
+        return check_action(action, self._action_spec)
+
+
 class Environment(control.Environment):
     """dm_control's Environment with a lean `step` and blow-up detection (see the module doc)."""
 
@@ -79,29 +105,37 @@ class Environment(control.Environment):
         self._data_ptr = self._physics.data.ptr
         self._warning_numbers = self._data_ptr.warning.number
         self._last_observation = None
+        self._instabilities = self._instability_count()
+
+    def _instability_count(self) -> int:
+        # MuJoCo's warning counters only grow between resets, so one running total is enough.
+        numbers = self._warning_numbers
+        return int(sum(numbers[w] for w in _INSTABILITY_WARNINGS))
 
     def reset(self):
         if self._physics.data.ptr is not self._data_ptr:
             self._bind_raw()
         timestep = super().reset()
         self._last_observation = timestep.observation
+        self._instabilities = self._instability_count()
         return timestep
 
-    def _unstable(self, warnings_before) -> bool:
-        data = self._data_ptr
-        if any(self._warning_numbers[w] > warnings_before[w] for w in _INSTABILITY_WARNINGS):
+    def _unstable(self) -> bool:
+        count = self._instability_count()
+        if count > self._instabilities:
+            self._instabilities = count
             return True
-        return not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
+        data = self._data_ptr
+        return not math.isfinite(data.qpos.sum() + data.qvel.sum())  # a sum is finite iff every term is
 
     def step(self, action):
         if self._reset_next_step:
             return self.reset()
         task, physics = self._task, self._physics
         task.before_step(action, physics)
-        warnings_before = self._warning_numbers.copy()
         mujoco.mj_step(self._model_ptr, self._data_ptr, self._n_sub_steps)
         self._step_count += 1
-        if self._unstable(warnings_before):
+        if self._unstable():
             warnings.warn(f"physics blow-up at t={self._data_ptr.time:.3f} s: the state is not finite "
                           f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
                           stacklevel=2)

@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 from dm_control.mujoco import engine
-from dm_control.suite import base
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
@@ -89,7 +88,7 @@ def _physics() -> Physics:
     return Physics.from_xml_path(str(model_path("cartpole.xml")))
 
 
-class Balance(base.Task):
+class Balance(pgmj_base.Task):
     """Keep the pole upright: Gym CartPole's semantics.
 
     | Observation ``state`` | index | min    | max   | unit  |
@@ -128,21 +127,15 @@ class Balance(base.Task):
         self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
         super().__init__(random=random)
 
-    def action_spec(self, physics):
-        return self._action_spec
-
-    def observation_spec(self, physics):
-        return self._observation_spec
-
     def initialize_episode(self, physics):
         physics.set_gym_state(self.random.uniform(-GYM.start_range, GYM.start_range, size=4))
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
         if self._continuous:
-            physics.push(pgmj_base.check_bounded_action(action, self._action_spec)[0])
+            physics.push(self.checked_action(action)[0])
         else:
-            push = pgmj_base.check_discrete_action(action, self._action_spec)
+            push = self.checked_action(action)
             physics.push(self.force_mag if push == 1 else -self.force_mag)
 
     def get_observation(self, physics):
@@ -157,7 +150,7 @@ class Balance(base.Task):
         return None
 
 
-class Swingup(base.Task):
+class Swingup(pgmj_base.Task):
     """Swing the pole up from hanging down and hold it, dm_control-suite style.
 
     | Observation ``state`` | (x, ẋ, θ, θ̇) as in `Balance`; θ = ±π is hanging down        |
@@ -177,12 +170,6 @@ class Swingup(base.Task):
         self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
         super().__init__(random=random)
 
-    def action_spec(self, physics):
-        return self._action_spec
-
-    def observation_spec(self, physics):
-        return self._observation_spec
-
     def initialize_episode(self, physics):
         state = self.random.uniform(-GYM.start_range, GYM.start_range, size=4)
         state[2] += math.pi
@@ -190,7 +177,7 @@ class Swingup(base.Task):
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
-        physics.push(pgmj_base.check_bounded_action(action, self._action_spec)[0])
+        physics.push(self.checked_action(action)[0])
 
     def get_observation(self, physics):
         return {"state": physics.gym_state()}

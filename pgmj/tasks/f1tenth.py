@@ -32,7 +32,6 @@ import math
 
 import numpy as np
 from dm_control.mujoco import engine
-from dm_control.suite import base
 from dm_control.utils import containers
 from dm_env import specs
 
@@ -233,7 +232,7 @@ def _physics(track: Track = None) -> Physics:
     return Physics.from_xml_string(xml)
 
 
-class _Car(base.Task):
+class _Car(pgmj_base.Task):
     """What the car tasks share: the bicycle inputs (a, φ) applied as the module doc says."""
 
     control_timestep = DRIVE_CONTROL_TIMESTEP
@@ -293,19 +292,13 @@ class Drive(_Car):
                                   "steer": specs.Array((1,), np.float64, name="steer")}
         super().__init__(random=random)
 
-    def action_spec(self, physics):
-        return self._action_spec
-
-    def observation_spec(self, physics):
-        return self._observation_spec
-
     def initialize_episode(self, physics):
         physics.place(*self._initial)
         self._reset_references(self._initial[3], self._initial[4])
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
-        accel, steer = pgmj_base.check_bounded_action(action, self._action_spec)
+        accel, steer = self.checked_action(action)
         self._apply(physics, accel, steer)
 
     def get_observation(self, physics):
@@ -366,12 +359,6 @@ class Lane(_Car):
         self._state = np.zeros(4)
         super().__init__(random=random)
 
-    def action_spec(self, physics):
-        return self._action_spec
-
-    def observation_spec(self, physics):
-        return self._observation_spec
-
     def initialize_episode(self, physics):
         x, y, heading, kappa = self.track.pose_at(self.start_arc)
         e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)
@@ -383,9 +370,9 @@ class Lane(_Car):
 
     def before_step(self, action, physics):
         if self._continuous:
-            steer = pgmj_base.check_bounded_action(action, self._action_spec)[0]
+            steer = self.checked_action(action)[0]
         else:
-            steer = LANE_STEER_BY_ACTION[pgmj_base.check_discrete_action(action, self._action_spec)]
+            steer = LANE_STEER_BY_ACTION[self.checked_action(action)]
         self._apply(physics, 0.0, steer)
 
     def lane_state(self, physics):
