@@ -57,7 +57,8 @@ def test_cartpole_view_scales_the_lane_state_and_maps_force_to_steer():
     view = transfer.CartPoleView(env)
     timestep = view.reset()
     lane_state = env.task.lane_state(env.physics)
-    np.testing.assert_allclose(timestep.observation["state"], lane_state * transfer.SCALES["limits"], rtol=1e-9)
+    limits = np.array([cartpole.GYM.x_threshold / 0.4] * 2 + [cartpole.GYM.theta_threshold / 0.5] * 2)
+    np.testing.assert_allclose(timestep.observation["state"], lane_state * limits, rtol=1e-9)
     assert view.action_spec().maximum == cartpole.GYM.force_mag
     assert view._steer_per_newton * cartpole.GYM.force_mag == pytest.approx(-f1tenth.CAR.steer_max)
     with pytest.raises(ValueError):

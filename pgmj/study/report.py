@@ -81,10 +81,14 @@ def _analogy(part):
 
 
 def _transfer(zero_shot, part):
+    from pgmj.study.transfer import state_scale
+    from pgmj.tasks.f1tenth import Lane
+
+    scale = state_scale(Lane(random=0), "limits")
     lines = ["## Transfer from cart-pole to car", "",
              "The lane state (e_y, ė_y, e_ψ, ė_ψ) is shown to a cart-pole policy as (x, ẋ, θ, θ̇), scaled so that"
-             " the termination limits coincide (`limits`: ×6 on e_y and ė_y, ×0.419 on e_ψ and ė_ψ) or unscaled"
-             " (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
+             f" the termination limits coincide (`limits`: ×{scale[0]:.3g} on e_y and ė_y, ×{scale[2]:.3g} on e_ψ"
+             " and ė_ψ) or unscaled (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
              "",
              "### Zero-shot (greedy), mean return ± 95% CI over seeds",
              "",

@@ -22,10 +22,16 @@ from tqdm import tqdm
 BACKENDS = ("local", "ray")
 
 
-def _bar_position():
-    """A terminal line per pool worker (1, 2, ...) below the study's own bar; None in the main process."""
-    identity = multiprocessing.current_process()._identity
-    return (identity[-1] - 1) % max(1, os.cpu_count() or 1) + 1 if identity else None
+_BAR_POSITION = None  # a pool worker's terminal line for its run's progress bar; None in the main process
+
+
+def _init_worker(lock, workers_started):
+    """Pool initializer: share tqdm's lock and take the next free terminal line (1, 2, ...)."""
+    global _BAR_POSITION
+    tqdm.set_lock(lock)
+    with workers_started.get_lock():
+        workers_started.value += 1
+        _BAR_POSITION = workers_started.value
 
 
 def run_job(config_fields: dict, folder: str, progress: bool = True) -> dict:
@@ -33,7 +39,7 @@ def run_job(config_fields: dict, folder: str, progress: bool = True) -> dict:
     from pgmj.train import TrainConfig, train
 
     try:
-        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_bar_position())
+        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION)
         return {"folder": folder, "ok": True, "summary": summary}
     except Exception as error:  # noqa: BLE001  (reported in the study's table)
         return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
@@ -69,8 +75,8 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         context = multiprocessing.get_context("spawn")
         lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
         tqdm.set_lock(lock)
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                                    initializer=tqdm.set_lock, initargs=(lock,)) as pool:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
+                                                    initargs=(lock, context.Value("i", 0))) as pool:
             futures = {pool.submit(run_job, *job): index for index, job in enumerate(payload)}
             for future in concurrent.futures.as_completed(futures):
                 done(futures[future], future.result())

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pgmj.study import (PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, Sections, report, run_check,
-                        run_folder, runner, training_jobs, transfer_jobs)
+from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
+                        Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
 
 def mean_ci(values):
@@ -30,19 +30,28 @@ def _returns(folder):
         return [float(row["return"]) for row in csv.DictReader(file)]
 
 
+def final_return(folder) -> float:
+    """A run's final return: the mean over its last 10 episodes."""
+    return float(np.mean(_returns(folder)[-10:]))
+
+
+def _failures(results):
+    return [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
+
+
 def training_table(results):
     """compare.summarise's rows for the runs that finished, with the final-return CI and failures."""
-    from pgmj.compare import read_run, summarise
+    from pgmj.compare import summarise
 
-    ok = [r["folder"] for r in results if r["ok"]]
+    ok = [r for r in results if r["ok"]]
     with np.errstate(invalid="ignore"):  # quantiles of all-unsolved (+inf) groups
-        rows = summarise(ok) if ok else []
+        rows = summarise([r["folder"] for r in ok]) if ok else []
+    finals = {}
+    for r in ok:
+        finals.setdefault((r["summary"]["task"], r["summary"]["agent"]), []).append(final_return(r["folder"]))
     for row in rows:
-        finals = [np.mean(_returns(f)[-10:]) for f in ok
-                  if read_run(f)["config"]["task"] == row["task"] and read_run(f)["config"]["agent"] == row["agent"]]
-        row["final_return"], row["final_return_ci"] = mean_ci(finals)
-    failures = [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
-    return rows, failures
+        row["final_return"], row["final_return_ci"] = mean_ci(finals[(row["task"], row["agent"])])
+    return rows, _failures(results)
 
 
 def training_section(out, budget, seeds, backend, workers, ray_address):
@@ -86,28 +95,29 @@ def best_run(out, task, agents, seeds):
         for seed in range(seeds):
             folder = run_folder(out, task, agent, seed)
             if (folder / "policy.pt").is_file() and (folder / "metrics.csv").is_file():
-                score = float(np.mean(_returns(folder)[-10:]))
+                score = final_return(folder)
                 if score > best_score:
                     best, best_score = folder, score
     return best, best_score
 
 
 def videos_section(out, budget, seeds, videos: Path, quick):
+    from pgmj.tasks import cartpole, f1tenth
     from pgmj.video import export_video
 
     videos.mkdir(parents=True, exist_ok=True)
     width, height = (320, 240) if quick else (640, 480)
     made = []
-    for task, agents in (("cartpole/balance", ("reinforce", "actor-critic", "linear-reinforce")),
-                         ("f1tenth/lane", ("reinforce", "actor-critic", "linear-reinforce"))):
-        folder, score = best_run(out, task, agents, seeds)
+    for task, control_timestep in (("cartpole/balance", cartpole.CONTROL_TIMESTEP),
+                                   ("f1tenth/lane", f1tenth.LANE_CONTROL_TIMESTEP)):
+        folder, score = best_run(out, task, DISCRETE_AGENTS, seeds)
         if folder is None:
             made.append({"task": task, "error": "no finished run to film"})
             continue
         path = videos / f"{out.name}-{task.replace('/', '-')}-best.mp4"
         try:
             result = export_video(None, path, policy=str(folder), width=width, height=height,
-                                  max_steps=round(budget.video_seconds / 0.02), progress=True)
+                                  max_steps=round(budget.video_seconds / control_timestep), progress=True)
             made.append({"task": task, "run": str(folder), "score": score, **result})
         except Exception as error:  # noqa: BLE001  (reported)
             made.append({"task": task, "run": str(folder), "error": f"{type(error).__name__}: {error}"})
@@ -125,51 +135,50 @@ def analogy_section(out):
 
 
 def zero_shot_section(out, budget, seeds):
-    from pgmj.study.transfer import evaluate
+    """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales."""
+    from pgmj.study.transfer import SCALES, evaluate
     from pgmj.train import load_policy
 
+    pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
+    pairs += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in CONTINUOUS_AGENTS]
     rows = []
-    sources = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in ("reinforce", "actor-critic", "linear-reinforce")]
-    sources += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in ("reinforce", "actor-critic")]
-    for source, target, agent in tqdm(sources, desc="zero-shot", unit="agent"):
-        for scale in ("limits", "identity"):
-            means, own = [], []
-            for seed in range(seeds):
-                folder = run_folder(out, source, agent, seed)
-                if not (folder / "policy.pt").is_file():
-                    continue
-                policy = load_policy(folder)
-                means.append(float(np.mean(evaluate(policy, target, budget.evaluation_episodes, seed=1000 + seed,
-                                                    scale=scale))))
-                own.append(float(np.mean(_returns(folder)[-10:])))
-            mean, ci = mean_ci(means)
-            rows.append({"source": source, "target": target, "agent": agent, "scale": scale, "seeds": len(means),
-                         "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
+    for source, target, agent in tqdm(pairs, desc="zero-shot", unit="agent"):
+        car_returns, own = {scale: [] for scale in SCALES}, []
+        for seed in range(seeds):
+            folder = run_folder(out, source, agent, seed)
+            if not (folder / "policy.pt").is_file():
+                continue
+            policy = load_policy(folder)
+            own.append(final_return(folder))
+            for scale in SCALES:
+                car_returns[scale].append(float(np.mean(
+                    evaluate(policy, target, budget.evaluation_episodes, seed=1000 + seed, scale=scale))))
+        for scale in SCALES:
+            mean, ci = mean_ci(car_returns[scale])
+            rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
+                         "seeds": len(car_returns[scale]), "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
     return rows
 
 
 def transfer_section(out, budget, seeds, backend, workers, ray_address):
-    from pgmj.compare import plot_learning_curves
+    from pgmj.compare import plot_learning_curves, read_run
 
     results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
                               description="transfer")
     rows = []
     curves = {}
+    finished = {r["folder"] for r in results if r["ok"]}
     for agent in TRANSFER_AGENTS:
         for kind in ("finetune", "scratch"):
             folders = [run_folder(out, TRANSFER_TARGET, agent, s, kind) for s in range(seeds)]
-            done = [f for f in folders if any(r["ok"] and r["folder"] == str(f) for r in results)]
+            done = [f for f in folders if str(f) in finished]
             if not done:
                 continue
             curves[f"{agent} {kind}"] = done
             first = [np.mean(_returns(f)[:10]) for f in done]
-            last = [np.mean(_returns(f)[-10:]) for f in done]
-            solved = []
-            from pgmj.compare import read_run
-
-            for f in done:
-                s = read_run(f)["summary"]
-                solved.append(s["episodes_to_solve"] if s["solved"] else math.inf)
+            last = [final_return(f) for f in done]
+            solved = [summary["episodes_to_solve"] if summary["solved"] else math.inf
+                      for summary in (read_run(f)["summary"] for f in done)]
             rows.append({"agent": agent, "start": kind, "seeds": len(done),
                          "first10": mean_ci(first), "last10": mean_ci(last),
                          "median_episodes_to_solve": float(np.median(solved)),
@@ -179,8 +188,7 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address):
         plot_learning_curves(curves, out / "transfer-curves.png", metric="mean100",
                              title=f"{TRANSFER_TARGET} seen as a cart-pole: fine-tuned vs scratch")
         figure = "transfer-curves.png"
-    failures = [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
-    return {"rows": rows, "figure": figure, "failures": failures}
+    return {"rows": rows, "figure": figure, "failures": _failures(results)}
 
 
 def machine():

@@ -27,12 +27,27 @@ import numpy as np
 from dm_env import specs
 
 from pgmj.tasks import cartpole, f1tenth
+from pgmj.tasks.base import check_bounded_action
 
-SCALES = {
-    "limits": np.array([cartpole.GYM.x_threshold / 0.4, cartpole.GYM.x_threshold / 0.4,
-                        cartpole.GYM.theta_threshold / 0.5, cartpole.GYM.theta_threshold / 0.5]),
-    "identity": np.ones(4),
-}
+SCALES = ("limits", "identity")
+
+
+def state_scale(task, scale="limits") -> np.ndarray:
+    """The factors on (e_y, ė_y, e_ψ, ė_ψ) that make them read as (x, ẋ, θ, θ̇), signs included.
+
+    ``limits``: x_threshold / lane_half_width on the offsets, theta_threshold /
+    heading_limit on the angles, so that both tasks end at the same reading.
+    ``identity``: the lane state unscaled.
+    """
+    if scale not in SCALES:
+        raise ValueError(f"unknown transfer scale {scale!r}; valid: {', '.join(SCALES)}")
+    if scale == "identity":
+        factors = np.ones(4)
+    else:
+        offset = cartpole.GYM.x_threshold / task.track.half_width
+        angle = cartpole.GYM.theta_threshold / task.heading_limit
+        factors = np.array((offset, offset, angle, angle))
+    return factors * f1tenth.CARTPOLE_STATE_SIGNS
 
 
 class CartPoleView(dm_env.Environment):
@@ -40,14 +55,7 @@ class CartPoleView(dm_env.Environment):
 
     def __init__(self, env, scale="limits"):
         self._env = env
-        task = env.task
-        if scale not in SCALES:
-            raise ValueError(f"unknown transfer scale {scale!r}; valid: {', '.join(SCALES)}")
-        scales = SCALES[scale].copy()
-        if scale == "limits":  # the lane's own limits, in case task_kwargs changed them
-            scales[:2] = cartpole.GYM.x_threshold / task.track.half_width
-            scales[2:] = cartpole.GYM.theta_threshold / task.heading_limit
-        self._scale = scales * f1tenth.CARTPOLE_STATE_SIGNS
+        self._scale = state_scale(env.task, scale)
         lane_spec = env.action_spec()
         self._continuous = not isinstance(lane_spec, specs.DiscreteArray)
         if self._continuous:
@@ -77,8 +85,6 @@ class CartPoleView(dm_env.Environment):
 
     def step(self, action):
         if self._continuous:
-            from pgmj.tasks.base import check_bounded_action
-
             force = check_bounded_action(action, self._action_spec)
             action = np.clip(force * self._steer_per_newton, -f1tenth.CAR.steer_max, f1tenth.CAR.steer_max)
         return self._view(self._env.step(action))
