@@ -78,19 +78,14 @@ def test_thresholds_are_task_kwargs():
         tasks.load("cartpole", "balance", task_kwargs={"theta_threshold": -1.0})
 
 
-@pytest.mark.parametrize("action", [2, -1, float("nan"), float("inf"), 0.5, np.array([0, 1]), "left", None])
-def test_bad_discrete_action_raises_before_physics(action):
-    env = tasks.load("cartpole", "balance", task_kwargs={"random": 0})
-    env.reset()
-    before = env.physics.get_state().copy()
-    with pytest.raises(ValueError):
-        env.step(action)
-    np.testing.assert_array_equal(env.physics.get_state(), before)
+BAD_ACTIONS = [("balance", a) for a in (2, -1, float("nan"), float("inf"), 0.5, np.array([0, 1]), "left", None)]
+BAD_ACTIONS += [("balance_continuous", a) for a in ([11.0], [-10.5], [float("nan")], [float("inf")], [1.0, 2.0], 3.0,
+                                                     ["x"])]
 
 
-@pytest.mark.parametrize("action", [[11.0], [-10.5], [float("nan")], [float("inf")], [1.0, 2.0], 3.0, ["x"]])
-def test_bad_continuous_action_raises_before_physics(action):
-    env = tasks.load("cartpole", "balance_continuous", task_kwargs={"random": 0})
+@pytest.mark.parametrize("task,action", BAD_ACTIONS)
+def test_bad_action_raises_before_physics(task, action):
+    env = tasks.load("cartpole", task, task_kwargs={"random": 0})
     env.reset()
     before = env.physics.get_state().copy()
     with pytest.raises(ValueError):
