@@ -1,0 +1,45 @@
+"""The goal table every check uses: PASS/FAIL per goal, exit 1 on any failure."""
+
+import math
+
+import pytest
+
+from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge, to_json
+
+
+GOALS = (Goal("err", "max error", "<=", 1e-6, "rad"), Goal("share", "same step", ">=", 1.0))
+
+
+def test_passing_and_failing_goals():
+    assert exit_status(judge(GOALS, {"err": 3e-7, "share": 1.0})) == 0
+    assert exit_status(judge(GOALS, {"err": 2e-6, "share": 1.0})) == 1
+    assert exit_status(judge(GOALS, {"err": 3e-7, "share": 0.99})) == 1
+
+
+@pytest.mark.parametrize("bad", [None, math.nan, math.inf])
+def test_missing_or_non_finite_figures_fail(bad):
+    measured = {"share": 1.0}
+    if bad is not None:
+        measured["err"] = bad
+    verdicts = judge(GOALS, measured)
+    assert [v.word for v in verdicts] == ["FAIL", "PASS"]
+    assert exit_status(verdicts) == 1
+
+
+def test_no_goal_is_no_check():
+    assert exit_status([]) == 1
+
+
+def test_table_and_json():
+    verdicts = judge(GOALS, {"err": 2e-6, "share": 1.0})
+    table = format_verdicts(verdicts, "Cart-pole")
+    assert "| max error | 2e-06 rad | <= 1e-06 rad | FAIL |" in table
+    assert "1 of 2 goals PASS, 1 FAIL" in table
+    assert [row["passed"] for row in to_json(verdicts)] == [False, True]
+
+
+def test_bad_goal_declarations():
+    with pytest.raises(ValueError, match="sense"):
+        Goal("x", "x", "<", 1.0)
+    with pytest.raises(ValueError, match="unique"):
+        judge((GOALS[0], GOALS[0]), {})
