@@ -1,15 +1,24 @@
 """pgmj: policy-gradient agents on MuJoCo models of the cart-pole and the F1TENTH car.
 
-Importing pgmj chooses a headless GL backend when none was chosen (see
-`pgmj.render.choose_gl_backend`) and registers the Gymnasium ids ``pgmj/...``.
+Importing pgmj registers the Gymnasium ids ``pgmj/...`` (`pgmj.envs`: a dict
+entry each, nothing is built) and does nothing else: no GL probe, no change to
+``os.environ``, no MuJoCo, dm_control or torch. `load` and `ALL_TASKS` import
+the dm_control domains on first use; the headless GL backend is chosen at the
+first render (`pgmj.render.ensure_gl_backend`).
+
+Without ``import pgmj``, Gymnasium's module prefix loads the ids:
+``gymnasium.make("pgmj:pgmj/CartPole-v1")``.
 """
 
-from pgmj.render import choose_gl_backend
-
-choose_gl_backend()
-
-from pgmj import envs  # noqa: E402  (registers the Gymnasium ids)
-from pgmj.tasks import ALL_TASKS, load  # noqa: E402
+from pgmj import envs
 
 __version__ = "0.1.0"
 __all__ = ["ALL_TASKS", "load", "envs", "__version__"]
+
+
+def __getattr__(name):
+    if name in ("ALL_TASKS", "load"):
+        from pgmj import tasks
+
+        return getattr(tasks, name)
+    raise AttributeError(f"module 'pgmj' has no attribute {name!r}")

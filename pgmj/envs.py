@@ -1,6 +1,12 @@
 """Gymnasium ids ``pgmj/...``, made from the dm_control tasks with Shimmy.
 
-Registered on ``import pgmj``:
+Registered on ``import pgmj`` (cheap: gymnasium's registry gets one entry an
+id; dm_control and MuJoCo are imported only when an env is made), or by
+Gymnasium's module prefix without it: ``gymnasium.make("pgmj:pgmj/CartPole-v1")``.
+Gymnasium ≥ 1.0 has no plugin entry points (its ``gymnasium.envs`` entry-point
+loader was removed in 1.0), so there is no way to register on Gymnasium's own
+import.
+
 
 | id                            | task                         | max steps | reward threshold |
 |-------------------------------|------------------------------|-----------|------------------|
@@ -21,7 +27,6 @@ limit is the dm_control task's own, so no TimeLimit wrapper is added.
 """
 
 import gymnasium
-from gymnasium.wrappers import FlattenObservation
 
 # id -> (domain, task, max_episode_steps, reward_threshold)
 GYM_IDS = {
@@ -37,6 +42,7 @@ GYM_IDS = {
 
 def make_dm_env(domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
     """Entry point: the Shimmy-wrapped dm_control task, flattened when it has one observation."""
+    from gymnasium.wrappers import FlattenObservation
     from shimmy import DmControlCompatibilityV0
 
     from pgmj.tasks import load

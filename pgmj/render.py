@@ -1,9 +1,9 @@
 """Offscreen rendering: the GL backend, a reusable renderer, the bicycle ghost.
 
-dm_control reads ``MUJOCO_GL`` once, when ``dm_control._render`` is first
-imported, and ``mujoco`` reads it when it is imported, so the backend must be
-chosen before either is imported: `choose_gl_backend` runs at the top of this
-module (and ``pgmj/__init__`` calls it before importing anything else).
+Importing this module does no work. The GL backend is chosen at the first
+render by `pgmj.gl_backend.ensure_gl_backend` (called by `Renderer` and by the
+tasks' ``physics.render``); `Renderer` then picks MuJoCo's GLContext class from
+``MUJOCO_GL``.
 
 Backends, in order: a ``MUJOCO_GL`` the user set is used as it is (and
 ``MUJOCO_EGL_DEVICE_ID`` is passed through to MuJoCo's EGL device choice);
@@ -20,102 +20,17 @@ multisampling (for measurement-grade frames, see `pgmj.validate.video`);
 ``quality`` keeps the model's settings.
 """
 
-import ctypes
-import ctypes.util
+import atexit
+import contextlib
+import dataclasses
 import os
 import sys
+import weakref
 
-_EGL_PLATFORM_DEVICE_EXT = 0x313F
-_OSMESA_LIBRARIES = ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")
-# Why the automatic choice fell back or failed; None when it did not.
-_BACKEND_PROBLEM = None
+import mujoco
+import numpy as np
 
-
-def _egl_problem() -> str | None:
-    """Initialises an EGL display on a device as MuJoCo does; returns why it failed, or None."""
-    try:
-        egl = ctypes.CDLL("libEGL.so.1")
-    except OSError:
-        return "libEGL.so.1 is not installed"
-    egl.eglGetProcAddress.restype = ctypes.c_void_p
-    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-    query_address = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
-    display_address = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
-    if not (query_address and display_address):
-        return "the EGL driver lacks the device extensions (EGL_EXT_device_enumeration, EGL_EXT_platform_device)"
-    query_devices = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
-                                     ctypes.POINTER(ctypes.c_int))(query_address)
-    get_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p)(display_address)
-    devices, count = (ctypes.c_void_p * 16)(), ctypes.c_int(0)
-    if not query_devices(16, devices, ctypes.byref(count)) or count.value == 0:
-        return "EGL found no device (neither a GPU nor Mesa's llvmpipe; is libgl1-mesa-dri installed?)"
-    index = int(os.environ.get("MUJOCO_EGL_DEVICE_ID", "0") or 0)
-    if not 0 <= index < count.value:
-        return f"MUJOCO_EGL_DEVICE_ID={index} but EGL has {count.value} device(s)"
-    display = get_display(_EGL_PLATFORM_DEVICE_EXT, devices[index], None)
-    egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
-    major, minor = ctypes.c_int(), ctypes.c_int()
-    if not display or not egl.eglInitialize(display, ctypes.byref(major), ctypes.byref(minor)):
-        return "eglInitialize failed on the EGL device"
-    return None
-
-
-def _osmesa_problem() -> str | None:
-    for name in _OSMESA_LIBRARIES + tuple(filter(None, [ctypes.util.find_library("OSMesa")])):
-        try:
-            ctypes.CDLL(name).OSMesaCreateContextExt  # noqa: B018  (the symbol must exist)
-            return None
-        except (OSError, AttributeError):
-            continue
-    return "libOSMesa is not installed (Debian/Ubuntu: apt-get install libosmesa6)"
-
-
-def choose_gl_backend() -> str | None:
-    """Chooses ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM``) before dm_control or mujoco is imported.
-
-    A ``MUJOCO_GL`` the user set is respected. Otherwise, on headless Linux:
-    ``egl`` when an EGL device initialises, else ``osmesa`` (with a message on
-    stderr), else ``disabled`` (and `Renderer` raises one clear error). Returns
-    the backend in force, or None when the platform's own default (GLFW with a
-    display) applies. Calling it again changes nothing.
-    """
-    global _BACKEND_PROBLEM
-    if os.environ.get("MUJOCO_GL"):  # set and not empty (mujoco reads an empty value as unset too)
-        backend = os.environ["MUJOCO_GL"]
-        if backend.lower() in ("egl", "osmesa"):
-            os.environ.setdefault("PYOPENGL_PLATFORM", backend.lower())
-        return backend
-    headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if not (sys.platform.startswith("linux") and headless):
-        return None
-    egl_problem = _egl_problem()
-    if egl_problem is None:
-        backend = "egl"
-    else:
-        osmesa_problem = _osmesa_problem()
-        if osmesa_problem is None:
-            backend = "osmesa"
-            _BACKEND_PROBLEM = f"EGL is unavailable ({egl_problem}); using OSMesa, software rendering"
-            print(f"pgmj: {_BACKEND_PROBLEM}. For EGL install libegl1 and libgl1-mesa-dri "
-                  "(or a GPU driver), or set MUJOCO_GL.", file=sys.stderr)
-        else:
-            backend = "disabled"
-            _BACKEND_PROBLEM = f"EGL: {egl_problem}; OSMesa: {osmesa_problem}"
-    os.environ["MUJOCO_GL"] = backend
-    if backend != "disabled":
-        os.environ["PYOPENGL_PLATFORM"] = backend
-    return backend
-
-
-choose_gl_backend()
-
-import atexit  # noqa: E402
-import contextlib  # noqa: E402
-import dataclasses  # noqa: E402
-import weakref  # noqa: E402
-
-import mujoco  # noqa: E402  (after the backend choice: mujoco reads MUJOCO_GL at import)
-import numpy as np  # noqa: E402
+from pgmj import gl_backend
 
 
 class RenderingUnavailableError(RuntimeError):
@@ -209,7 +124,7 @@ def _register_thread_shutdown_hook():
         threading._register_atexit(_free_dm_control_contexts_before_thread_shutdown)
 
 
-_register_thread_shutdown_hook()
+gl_backend._ON_FIRST_ENSURE.append(_register_thread_shutdown_hook)
 
 
 def _gl_context_class():
@@ -253,10 +168,11 @@ def _current_egl_context_kept():
 def check_available():
     """Raises RenderingUnavailableError at once when no GL backend was found (MUJOCO_GL disabled)."""
     if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
-        raise RenderingUnavailableError(unavailable_message(_BACKEND_PROBLEM or "rendering is disabled"))
+        raise RenderingUnavailableError(unavailable_message(gl_backend._BACKEND_PROBLEM or "rendering is disabled"))
 
 
 def _gl_context(width: int, height: int):
+    gl_backend.ensure_gl_backend()
     check_available()
     try:
         with _current_egl_context_kept():

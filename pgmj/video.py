@@ -30,11 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj import render  # chooses the GL backend before dm_control is imported
+import mujoco
 
-import mujoco  # noqa: E402
-
-from pgmj import tasks  # noqa: E402
+from pgmj import render, tasks
 
 DEFAULT_CAMERAS = {"cartpole": "fixed", "f1tenth": "top_down"}
 GIF_MAX_FPS = 50.0

@@ -10,8 +10,20 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401
-from pgmj import render, tasks
+from pgmj import gl_backend, render, tasks
 from pgmj.validate.video import PinholeCamera
+
+
+@pytest.fixture(autouse=True)
+def gl_environment_restored():
+    """The backend tests change MUJOCO_GL and PYOPENGL_PLATFORM; monkeypatch.delenv of an unset name restores nothing."""
+    saved = {name: os.environ.get(name) for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    yield
+    for name, value in saved.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 @pytest.fixture
@@ -30,7 +42,7 @@ def _run_python(code: str, env_overrides=None, timeout=120):
 def test_choose_gl_backend_respects_a_user_mujoco_gl(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "osmesa")
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    assert render.choose_gl_backend() == "osmesa"
+    assert gl_backend.choose_gl_backend() == "osmesa"
     assert os.environ["MUJOCO_GL"] == "osmesa" and os.environ["PYOPENGL_PLATFORM"] == "osmesa"
 
 
@@ -39,10 +51,10 @@ def test_choose_gl_backend_falls_back_to_osmesa_with_a_message_when_egl_fails(mo
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(render, "_egl_problem", lambda: "eglInitialize failed")
-    monkeypatch.setattr(render, "_osmesa_problem", lambda: None)
-    monkeypatch.setattr(render, "_BACKEND_PROBLEM", None)
-    assert render.choose_gl_backend() == "osmesa"
+    monkeypatch.setattr(gl_backend, "_egl_problem", lambda: "eglInitialize failed")
+    monkeypatch.setattr(gl_backend, "_osmesa_problem", lambda: None)
+    monkeypatch.setattr(gl_backend, "_BACKEND_PROBLEM", None)
+    assert gl_backend.choose_gl_backend() == "osmesa"
     message = capsys.readouterr().err
     assert "eglInitialize failed" in message and "OSMesa" in message and "MUJOCO_GL" in message
     assert os.environ["PYOPENGL_PLATFORM"] == "osmesa"
@@ -53,10 +65,10 @@ def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatc
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(render, "_egl_problem", lambda: "libEGL.so.1 is not installed")
-    monkeypatch.setattr(render, "_osmesa_problem", lambda: "libOSMesa is not installed (apt-get install libosmesa6)")
-    monkeypatch.setattr(render, "_BACKEND_PROBLEM", None)
-    assert render.choose_gl_backend() == "disabled"
+    monkeypatch.setattr(gl_backend, "_egl_problem", lambda: "libEGL.so.1 is not installed")
+    monkeypatch.setattr(gl_backend, "_osmesa_problem", lambda: "libOSMesa is not installed (apt-get install libosmesa6)")
+    monkeypatch.setattr(gl_backend, "_BACKEND_PROBLEM", None)
+    assert gl_backend.choose_gl_backend() == "disabled"
     with pytest.raises(render.RenderingUnavailableError) as error:
         render.Renderer(cartpole.model.ptr, 64, 48)
     message = str(error.value)
@@ -66,12 +78,12 @@ def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatc
 
 def test_egl_probe_succeeds_on_this_machine():
     # EGL through Mesa's llvmpipe is on the machine image (shared/REFERENCE.md)
-    assert render._egl_problem() is None
+    assert gl_backend._egl_problem() is None
 
 
 def test_mujoco_egl_device_id_out_of_range_is_reported(monkeypatch):
     monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "99")
-    assert "MUJOCO_EGL_DEVICE_ID=99" in render._egl_problem()
+    assert "MUJOCO_EGL_DEVICE_ID=99" in gl_backend._egl_problem()
 
 
 def test_fast_and_quality_presets_draw_the_pole_and_differ(cartpole):
@@ -191,7 +203,7 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
                             capture_output=True, text=True, timeout=120,
                             env={k: v for k, v in dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent.json")
                                  .items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")})
-    if render._osmesa_problem() is None:  # libosmesa6 installed: the fallback renders, and says so
+    if gl_backend._osmesa_problem() is None:  # libosmesa6 installed: the fallback renders, and says so
         assert result.returncode == 0, result.stderr
         assert "using OSMesa" in result.stderr and out.is_file()
     else:
@@ -202,7 +214,7 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
         assert not out.exists()
 
 
-@pytest.mark.skipif(render._osmesa_problem() is not None, reason="libosmesa6 is not installed")
+@pytest.mark.skipif(gl_backend._osmesa_problem() is not None, reason="libosmesa6 is not installed")
 def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
     result = _run_python("""
         import pgmj

@@ -16,16 +16,29 @@ import math
 import numbers
 import warnings
 
-import dm_env
-import mujoco
-import numpy as np
-from dm_control.rl import control
-from dm_control.suite import base as suite_base
-from dm_env import specs
+from pgmj import gl_backend
+
+gl_backend.prefer_headless()  # before dm_control and mujoco read MUJOCO_GL (no probe)
+
+import dm_env  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from dm_control.mujoco import engine  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+from dm_control.suite import base as suite_base  # noqa: E402
+from dm_env import specs  # noqa: E402
 
 # The MuJoCo warnings that mean the state can no longer be trusted.
 _INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS)
+
+
+class Physics(engine.Physics):
+    """dm_control's Physics, choosing the headless GL backend at its first render (not at import)."""
+
+    def render(self, *args, **kwargs):
+        gl_backend.ensure_gl_backend()
+        return super().render(*args, **kwargs)
 
 
 class PhysicsBlowupWarning(RuntimeWarning):

@@ -13,7 +13,6 @@ import dataclasses
 import math
 
 import numpy as np
-from dm_control.mujoco import engine
 from dm_control.utils import containers, rewards
 from dm_env import specs
 
@@ -45,7 +44,7 @@ BALANCE_V0_STEPS = 200
 SWINGUP_STEPS = 1000  # 20 s: several swings are needed with a 10 N push
 
 
-class Physics(engine.Physics):
+class Physics(pgmj_base.Physics):
     """Named readings of the cart-pole. θ > 0 when the pole leans toward +x."""
 
     def _reload_from_data(self, data):

@@ -59,7 +59,7 @@ def cartpole_state_from_lane_state(state):
     return np.asarray(state, dtype=np.float64) * CARTPOLE_STATE_SIGNS
 
 
-class Physics(engine.Physics):
+class Physics(pgmj_base.Physics):
     """Named readings and commands of the car. Angles in rad, left (counter-clockwise) positive."""
 
     def _reload_from_data(self, data):
