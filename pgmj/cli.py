@@ -8,7 +8,6 @@ status 2; set PGMJ_DEBUG=1 to see the traceback instead.
 
 import argparse
 import importlib
-import importlib.util
 import os
 import sys
 
@@ -20,6 +19,7 @@ COMMANDS = (
     ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
     ("validate", "pgmj.validate", "check the MJCF models and the videos against the analytic references"),
     ("study", "pgmj.study", "run the whole comparison study and write a report"),
+    ("doctor", "pgmj.doctor", "check this machine: the GL backend, what is missing, versions, torch threads, Ray"),
 )
 
 
@@ -34,7 +34,10 @@ DESCRIPTION = ("pgmj: policy-gradient agents (REINFORCE, actor-critic) on MuJoCo
 
 
 def build_parser(argv=()) -> argparse.ArgumentParser:
-    """The parser; only the chosen command's module is imported (torch is slow to import)."""
+    """The parser; only the chosen command's module is imported (torch is slow to import).
+
+    With no command chosen (``pgmj --help``, a bad command), no command module is imported.
+    """
     parser = _Parser(prog="pgmj", description=DESCRIPTION)
     from pgmj import __version__
 
@@ -44,10 +47,8 @@ def build_parser(argv=()) -> argparse.ArgumentParser:
     names = [name for name, _, _ in COMMANDS]
     chosen = next((arg for arg in argv if not arg.startswith("-")), None)
     for name, module_name, help_text in COMMANDS:
-        if importlib.util.find_spec(module_name) is None:
-            continue
         sub = subparsers.add_parser(name, help=help_text, description=help_text)
-        if chosen in names and name != chosen:
+        if name != chosen:
             continue
         module = importlib.import_module(module_name)
         module.add_arguments(sub)

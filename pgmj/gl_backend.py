@@ -33,7 +33,7 @@ _PROVISIONAL = False
 _ON_FIRST_ENSURE = []
 
 
-def _egl_problem() -> str | None:
+def egl_problem() -> str | None:
     """Initialises an EGL display on a device as MuJoCo does; returns why it failed, or None."""
     try:
         egl = ctypes.CDLL("libEGL.so.1")
@@ -62,7 +62,7 @@ def _egl_problem() -> str | None:
     return None
 
 
-def _osmesa_problem() -> str | None:
+def osmesa_problem() -> str | None:
     for name in _OSMESA_LIBRARIES + tuple(filter(None, [ctypes.util.find_library("OSMesa")])):
         try:
             ctypes.CDLL(name).OSMesaCreateContextExt  # noqa: B018  (the symbol must exist)
@@ -92,19 +92,19 @@ def choose_gl_backend() -> str | None:
         return backend
     if not _headless_linux():
         return None
-    egl_problem = _egl_problem()
-    if egl_problem is None:
+    egl_failure = egl_problem()
+    if egl_failure is None:
         backend = "egl"
     else:
-        osmesa_problem = _osmesa_problem()
-        if osmesa_problem is None:
+        osmesa_failure = osmesa_problem()
+        if osmesa_failure is None:
             backend = "osmesa"
-            _BACKEND_PROBLEM = f"EGL is unavailable ({egl_problem}); using OSMesa, software rendering"
+            _BACKEND_PROBLEM = f"EGL is unavailable ({egl_failure}); using OSMesa, software rendering"
             print(f"pgmj: {_BACKEND_PROBLEM}. For EGL install libegl1 and libgl1-mesa-dri "
                   "(or a GPU driver), or set MUJOCO_GL.", file=sys.stderr)
         else:
             backend = "disabled"
-            _BACKEND_PROBLEM = f"EGL: {egl_problem}; OSMesa: {osmesa_problem}"
+            _BACKEND_PROBLEM = f"EGL: {egl_failure}; OSMesa: {osmesa_failure}"
     os.environ["MUJOCO_GL"] = backend
     if backend != "disabled":
         os.environ["PYOPENGL_PLATFORM"] = backend
@@ -144,7 +144,7 @@ def prefer_headless():
     choice at the first render and corrects it (OSMesa, or disabled).
     """
     global _PROVISIONAL
-    if os.environ.get("MUJOCO_GL") or "dm_control._render" in sys.modules or "mujoco" in sys.modules:
+    if os.environ.get("MUJOCO_GL") or "dm_control._render" in sys.modules:
         return
     if _headless_linux():
         os.environ["MUJOCO_GL"] = PROVISIONAL_BACKEND

@@ -51,8 +51,8 @@ def test_choose_gl_backend_falls_back_to_osmesa_with_a_message_when_egl_fails(mo
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(gl_backend, "_egl_problem", lambda: "eglInitialize failed")
-    monkeypatch.setattr(gl_backend, "_osmesa_problem", lambda: None)
+    monkeypatch.setattr(gl_backend, "egl_problem", lambda: "eglInitialize failed")
+    monkeypatch.setattr(gl_backend, "osmesa_problem", lambda: None)
     monkeypatch.setattr(gl_backend, "_BACKEND_PROBLEM", None)
     assert gl_backend.choose_gl_backend() == "osmesa"
     message = capsys.readouterr().err
@@ -65,8 +65,8 @@ def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatc
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(gl_backend, "_egl_problem", lambda: "libEGL.so.1 is not installed")
-    monkeypatch.setattr(gl_backend, "_osmesa_problem", lambda: "libOSMesa is not installed (apt-get install libosmesa6)")
+    monkeypatch.setattr(gl_backend, "egl_problem", lambda: "libEGL.so.1 is not installed")
+    monkeypatch.setattr(gl_backend, "osmesa_problem", lambda: "libOSMesa is not installed (apt-get install libosmesa6)")
     monkeypatch.setattr(gl_backend, "_BACKEND_PROBLEM", None)
     assert gl_backend.choose_gl_backend() == "disabled"
     with pytest.raises(render.RenderingUnavailableError) as error:
@@ -78,12 +78,12 @@ def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatc
 
 def test_egl_probe_succeeds_on_this_machine():
     # EGL through Mesa's llvmpipe is on the machine image (shared/REFERENCE.md)
-    assert gl_backend._egl_problem() is None
+    assert gl_backend.egl_problem() is None
 
 
 def test_mujoco_egl_device_id_out_of_range_is_reported(monkeypatch):
     monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "99")
-    assert "MUJOCO_EGL_DEVICE_ID=99" in gl_backend._egl_problem()
+    assert "MUJOCO_EGL_DEVICE_ID=99" in gl_backend.egl_problem()
 
 
 def test_fast_and_quality_presets_draw_the_pole_and_differ(cartpole):
@@ -203,7 +203,7 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
                             capture_output=True, text=True, timeout=120,
                             env={k: v for k, v in dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent.json")
                                  .items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")})
-    if gl_backend._osmesa_problem() is None:  # libosmesa6 installed: the fallback renders, and says so
+    if gl_backend.osmesa_problem() is None:  # libosmesa6 installed: the fallback renders, and says so
         assert result.returncode == 0, result.stderr
         assert "using OSMesa" in result.stderr and out.is_file()
     else:
@@ -214,7 +214,7 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
         assert not out.exists()
 
 
-@pytest.mark.skipif(gl_backend._osmesa_problem() is not None, reason="libosmesa6 is not installed")
+@pytest.mark.skipif(gl_backend.osmesa_problem() is not None, reason="libosmesa6 is not installed")
 def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
     result = _run_python("""
         import pgmj

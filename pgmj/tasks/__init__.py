@@ -10,6 +10,10 @@ import importlib
 import importlib.resources
 import pathlib
 
+from pgmj import gl_backend
+
+gl_backend.prefer_headless()  # before any domain imports dm_control, which reads MUJOCO_GL once (no probe)
+
 DOMAINS = ("cartpole", "f1tenth")
 
 
