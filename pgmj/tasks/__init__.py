@@ -8,6 +8,7 @@ Each domain is one module here (``cartpole.py``, ``f1tenth.py``) with a
 
 import importlib
 import importlib.resources
+import importlib.util
 import pathlib
 
 from pgmj import gl_backend
