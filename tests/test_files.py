@@ -1,0 +1,76 @@
+"""Run files: atomic writes under unique temp names, the folder fsynced, and a run folder's lock."""
+
+import os
+import stat
+import subprocess
+import sys
+import textwrap
+import threading
+
+import pytest
+
+from pgmj import files
+
+
+def test_atomic_write_replaces_whole_files_and_leaves_no_temp(tmp_path):
+    target = tmp_path / "config.json"
+    files.atomic_write_text(target, "first")
+    files.atomic_write_text(target, "second")
+    assert target.read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json"]
+    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~files._umask()
+
+
+def test_concurrent_writers_use_distinct_temp_names(tmp_path):
+    target = tmp_path / "metrics.csv"
+    payloads = [str(i) * 100_000 for i in range(8)]
+    threads = [threading.Thread(target=files.atomic_write_text, args=(target, text)) for text in payloads]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert target.read_text() in payloads  # one whole payload, never a mix
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.csv"]
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temp(tmp_path, monkeypatch):
+    target = tmp_path / "policy.pt"
+    files.atomic_write_bytes(target, b"old")
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        files.atomic_write_bytes(target, b"new")
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["policy.pt"]
+
+
+def test_the_folder_is_fsynced_after_the_rename(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(os.path.realpath(f"/proc/self/fd/{fd}")),
+                                                 real_fsync(fd)))
+    files.atomic_write_text(tmp_path / "a.txt", "x")
+    assert synced[-1] == os.path.realpath(tmp_path)
+
+
+def test_a_second_process_is_refused_the_run_folder(tmp_path):
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys, time
+        from pgmj.files import RunLock
+        with RunLock({str(tmp_path)!r}):
+            print("locked", flush=True)
+            time.sleep(30)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(FileExistsError, match=f"another process \\(pid {holder.pid}\\)"):
+            with files.RunLock(tmp_path):
+                pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with files.RunLock(tmp_path):  # a dead holder's flock is gone with it
+        pass
