@@ -86,6 +86,20 @@ def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1T
                      np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
 
 
+def steady_state_yaw_rate(speed, steer, p: VehicleParameters = F1TENTH):
+    """The ST model's linear steady state with the car's exact steering geometry:
+    r = v·tan φ / (L + K·v²/g), K = `VehicleParameters.understeer_gradient` (rad/g).
+    (ST's own small-angle form has φ for tan φ.) Works on arrays."""
+    speed = np.asarray(speed, float)
+    return speed * np.tan(steer) / (p.wheelbase + p.understeer_gradient() * speed ** 2 / G)
+
+
+def steady_state_rear_sideslip(lateral_accel, p: VehicleParameters = F1TENTH):
+    """|β_r| = (|a_y|/g)/(μ·C_Sr): the rear axle's slip angle in the linear range (rad); its
+    velocity points outward of its heading (β_r has the sign opposite to the yaw rate's)."""
+    return np.abs(np.asarray(lateral_accel, float)) / G / (p.mu * p.C_Sr)
+
+
 def rk4_step(derivative, state, dt, *inputs):
     """One classical Runge-Kutta step with the inputs held over the step."""
     k1 = derivative(state, *inputs)

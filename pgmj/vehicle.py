@@ -29,12 +29,23 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   the tyres' total longitudinal force is m_eff·a). ``drive_speed``: a velocity
   servo on the rear-axle tendon whose control is the reference speed in m/s
   (the integral of a), which removes the drift of the feed-forward.
-- Tyres: Coulomb friction μ at one point contact (condim 3, elliptic cone,
-  impratio 1) with MuJoCo's no-slip solver, so a tyre rolls without creep
-  until its friction cone saturates, then slides. There is no cornering
-  stiffness: the single-track model's linear tyre (C_Sf, C_Sr) is a reference,
-  not part of this car, which is why the car follows the kinematic bicycle up
-  to the friction limit (see `pgmj.validate.car`).
+- Tyres, two models (`TYRES`; ``mjcf(p, tyre)``, ``models/f1tenth.xml`` is
+  "rigid", ``models/f1tenth_slip.xml`` is "slip"):
+  - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone,
+    impratio 1) with MuJoCo's no-slip solver, so a tyre rolls without creep
+    until its friction cone saturates, then slides. No cornering stiffness:
+    this car follows the kinematic bicycle up to the friction limit.
+  - "slip": the same contact, and each wheel also on a compliant vertical
+    hinge ``slip_<wheel>`` whose axis is ``tyre_trail`` t ahead of the
+    contact, with a spring k = C_α·t (`slip_hinge_stiffness`; C_α = μ·C_S·F_z,
+    half an axle's, at static load). The contact rolls without slip along the
+    wheel, so a lateral force F turns the wheel by α = F·t/k = F/C_α away
+    from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
+    linear ST tyre. It saturates where the contact does, at μ·F_z (the hinge
+    stops at ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its
+    angle relaxes over a length t (5 ms at 2 m/s). In reverse it leads
+    and is unstable, so it runs against its stops at ±0.2 rad (finite, but
+    a reversing car scrubs). Longitudinal slip stays rigid.
 - No suspension: a rigid chassis on four stiff contacts. In violent slides
   the inner wheels chatter, and random inputs at speed can trip the car over
   (the sphere tyres then still touch the floor); the state stays finite.
@@ -82,6 +93,10 @@ class VehicleParameters:
     noslip_iterations: int = 4         # MuJoCo's no-slip solver: tyres roll without creep
     contact_solref: tuple = (0.004, 1.0)
     contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
+    gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
+    # the slip tyre (chosen; see `slip_hinge_stiffness`)
+    tyre_trail: float = 0.01           # m: the compliant hinge's axis this far ahead of the contact
+    tyre_slip_range: float = 0.2       # rad: the hinge's stop, about where μ·F_z saturates it (1/C_S)
 
     @property
     def wheelbase(self) -> float:
@@ -95,6 +110,26 @@ class VehicleParameters:
     def effective_mass(self) -> float:
         """Mass seen by the drive: m + Σ I_spin / R² (four wheels)."""
         return self.mass + 4 * self.wheel_spin_inertia / self.wheel_radius ** 2
+
+    def axle_loads(self):
+        """Static (F_zf, F_zr) in N: m·g·lr/L and m·g·lf/L."""
+        w = self.mass * self.gravity / self.wheelbase
+        return w * self.lr, w * self.lf
+
+    def cornering_stiffness(self):
+        """(C_αf, C_αr) per axle in N/rad: C_α = μ·C_S·F_z, f1tenth_gym's ST tyre at static load."""
+        f, r = self.axle_loads()
+        return self.mu * self.C_Sf * f, self.mu * self.C_Sr * r
+
+    def understeer_gradient(self) -> float:
+        """K = 1/(μ·C_Sf) − 1/(μ·C_Sr), rad per g of lateral acceleration."""
+        return 1 / (self.mu * self.C_Sf) - 1 / (self.mu * self.C_Sr)
+
+    def slip_hinge_stiffness(self, wheel: str) -> float:
+        """k = C_α·t of one wheel's compliant hinge (N m/rad), half its axle's C_α: a lateral force F
+        at the contact, a trail t behind the hinge, turns the wheel by α = F·t/k = F/C_α."""
+        front, rear = self.cornering_stiffness()
+        return 0.5 * (front if wheel.startswith("front") else rear) * self.tyre_trail
 
     def wheel_positions(self):
         """name -> (x, y) in the chassis frame (rear-axle centre origin)."""
@@ -162,8 +197,19 @@ def chassis_inertial(p: VehicleParameters):
     return m_c, (cx, 0.0, cz), (p.roll_inertia, p.pitch_inertia, izz)
 
 
-def mjcf(p: VehicleParameters = F1TENTH) -> str:
-    """The MJCF text of the car on a floor, with a chase camera and two top-down ones: ``top_down``
+TYRES = ("slip", "rigid")
+
+
+def model_filename(tyre: str) -> str:
+    """models/ file of the car with `tyre`: f1tenth.xml (rigid) or f1tenth_slip.xml."""
+    if tyre not in TYRES:
+        raise ValueError(f"tyre must be one of {', '.join(TYRES)}, got {tyre!r}")
+    return "f1tenth.xml" if tyre == "rigid" else "f1tenth_slip.xml"
+
+
+def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
+    """The MJCF text of the car on a floor (tyre "rigid": Coulomb point contacts only; "slip": each
+    wheel also on a compliant vertical hinge, see the module doc), with a chase camera and two top-down ones: ``top_down``
     (16 m up, the whole default lane) and ``top_down_close`` (6.2 m up over the test area of the
     video check's figure of eight, x in ±2.5 m and y in ±3.3 m, about 1 cm a pixel at 640×480)."""
     m_c, cog, inertia = chassis_inertial(p)
@@ -173,10 +219,15 @@ def mjcf(p: VehicleParameters = F1TENTH) -> str:
     steer_range = max_wheel_angle(p) + 0.05
     contact = (f'solref="{_f(p.contact_solref)}" solimp="{_f(p.contact_solimp)}" '
                f'friction="{_f(p.mu)} 0 0" condim="3"')
+    model_filename(tyre)
     wheels = []
     for name, (x, y) in p.wheel_positions().items():
         steer = (f'\n        <joint name="steer_{name}" type="hinge" axis="0 0 1" range="{_f((-steer_range, steer_range))}" '
                  f'armature="{_f(p.steer_armature)}"/>') if name.startswith("front") else ""
+        if tyre == "slip":
+            steer += (f'\n        <joint name="slip_{name}" type="hinge" axis="0 0 1" pos="{_f(p.tyre_trail)} 0 0" '
+                      f'stiffness="{_f(p.slip_hinge_stiffness(name))}" '
+                      f'range="{_f((-p.tyre_slip_range, p.tyre_slip_range))}"/>')
         wheels.append(f"""      <body name="wheel_{name}" pos="{_f((x, y, 0.0))}">{steer}
         <joint name="spin_{name}" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f((side_i, spin_i, side_i))}"/>
@@ -240,12 +291,14 @@ def mjcf(p: VehicleParameters = F1TENTH) -> str:
 """
 
 
-def write_mjcf(params: VehicleParameters = F1TENTH, path=None) -> pathlib.Path:
-    """Writes `mjcf(params)` to `path` (default: models/f1tenth.xml of this checkout)."""
-    path = pathlib.Path(path) if path else pathlib.Path(__file__).resolve().parent.parent / "models" / "f1tenth.xml"
-    path.write_text(mjcf(params))
+def write_mjcf(params: VehicleParameters = F1TENTH, path=None, tyre: str = "rigid") -> pathlib.Path:
+    """Writes `mjcf(params, tyre)` to `path` (default: models/`model_filename(tyre)` of this checkout)."""
+    path = pathlib.Path(path) if path else (pathlib.Path(__file__).resolve().parent.parent / "models"
+                                            / model_filename(tyre))
+    path.write_text(mjcf(params, tyre))
     return path
 
 
 if __name__ == "__main__":
-    print(write_mjcf(F1TENTH, sys.argv[1] if len(sys.argv) > 1 else None))
+    for tyre in TYRES:
+        print(write_mjcf(F1TENTH, tyre=tyre))

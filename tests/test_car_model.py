@@ -36,13 +36,28 @@ def test_reference_md_states_every_reference_value():
     assert math.isclose(P.wheelbase, 0.3302, abs_tol=1e-12), P.wheelbase
 
 
-def test_committed_xml_is_generated_from_the_table():
-    assert model_path("f1tenth.xml").read_text() == vehicle.mjcf(P), \
-        "models/f1tenth.xml is stale: run python -m pgmj.vehicle"
+@pytest.mark.parametrize("tyre", vehicle.TYRES)
+def test_committed_xml_is_generated_from_the_table(tyre):
+    assert model_path(vehicle.model_filename(tyre)).read_text() == vehicle.mjcf(P, tyre), \
+        f"models/{vehicle.model_filename(tyre)} is stale: run python -m pgmj.vehicle"
 
 
-def _model(params=P):
-    return mujoco.MjModel.from_xml_string(vehicle.mjcf(params))
+def test_slip_hinge_springs_are_cornering_stiffness_times_trail_from_reference_axle_figures():
+    # REFERENCE.md "Tyres with slip": C_αf ≈ 94.3 N/rad, C_αr ≈ 101.0 N/rad per axle, half a wheel
+    front, rear = P.cornering_stiffness()
+    assert math.isclose(front, 94.3, rel_tol=1e-3) and math.isclose(rear, 101.0, rel_tol=1e-3), (front, rear)
+    assert math.isclose(P.understeer_gradient(), 0.0273, rel_tol=2e-3), P.understeer_gradient()
+    m = _model(P, "slip")
+    for wheel, axle in (("front_left", 94.3), ("front_right", 94.3), ("rear_left", 101.0), ("rear_right", 101.0)):
+        joint = m.joint(f"slip_{wheel}")
+        assert math.isclose(m.jnt_stiffness[joint.id], 0.5 * axle * P.tyre_trail, rel_tol=1e-3), wheel
+        np.testing.assert_allclose(joint.pos, (P.tyre_trail, 0, 0))
+        np.testing.assert_allclose(joint.range, (-P.tyre_slip_range, P.tyre_slip_range))
+    assert not any(_model(P).joint(j).name.startswith("slip_") for j in range(_model(P).njnt))
+
+
+def _model(params=P, tyre="rigid"):
+    return mujoco.MjModel.from_xml_string(vehicle.mjcf(params, tyre))
 
 
 def test_compiled_car_has_the_tables_mass_cog_and_yaw_inertia():

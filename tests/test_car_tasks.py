@@ -70,8 +70,9 @@ def test_lane_action_0_steers_left_and_raises_e_psi_like_the_pole_angle():
     assert rises[0] > 0.05 and rises[1] < -0.05, rises
 
 
-def test_lane_state_is_float64_and_its_rates_match_finite_differences():
-    env = load("f1tenth", "lane_continuous", task_kwargs={"random": 3})
+@pytest.mark.parametrize("tyre, e_y_tolerance", [("rigid", 0.005), ("slip", 0.008)])
+def test_lane_state_is_float64_and_its_rates_match_finite_differences(tyre, e_y_tolerance):
+    env = load("f1tenth", "lane_continuous", task_kwargs={"random": 3, "tyre": tyre})
     ts = env.reset()
     states = [ts.observation["state"]]
     for k in range(40):
@@ -87,8 +88,9 @@ def test_lane_state_is_float64_and_its_rates_match_finite_differences():
     err = np.abs(fd - s[1:-1, [1, 3]]).max(axis=0)
     print("max |finite difference − rate| for (e_y, e_ψ):", err)
     # central differences over 40 ms miss the yaw-acceleration kicks of each 20 ms steering step:
-    # ~0.04 rad/s on rates of ~1 rad/s (at 1 ms the yaw-rate reading matches to < 0.003)
-    assert err[0] < 0.005 and err[1] < 0.06, err
+    # ~0.04 rad/s on rates of ~1 rad/s (at 1 ms the yaw-rate reading matches to < 0.003); the slip
+    # tyre's lateral velocity has dynamics of its own (measured 0.0055 m/s against 0.004 rigid)
+    assert err[0] < e_y_tolerance and err[1] < 0.06, err
 
 
 def test_lane_terminates_with_discount_0_on_leaving_the_lane():
@@ -154,3 +156,25 @@ def test_gymnasium_check_env_passes(gym_id):
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     env.close()
+
+
+@pytest.mark.parametrize("task", ["drive", "lane", "lane_continuous"])
+def test_every_car_task_defaults_to_the_slip_tyre_and_rejects_an_unknown_one(task):
+    env = load("f1tenth", task, task_kwargs={"random": 0})
+    names = [env.physics.model.joint(j).name for j in range(env.physics.model.njnt)]
+    assert {"slip_front_left", "slip_front_right", "slip_rear_left", "slip_rear_right"} <= set(names)
+    rigid = load("f1tenth", task, task_kwargs={"random": 0, "tyre": "rigid"})
+    assert not any(rigid.physics.model.joint(j).name.startswith("slip_") for j in range(rigid.physics.model.njnt))
+    with pytest.raises(ValueError, match="tyre"):
+        load("f1tenth", task, task_kwargs={"tyre": "soft"})
+
+
+def test_gymnasium_lane_id_runs_the_slip_car_by_default_and_takes_the_tyre():
+    env = gymnasium.make("pgmj/F1TenthLane-v0")
+    names = [env.unwrapped.physics.model.joint(j).name for j in range(env.unwrapped.physics.model.njnt)]
+    env.close()
+    assert "slip_rear_left" in names
+    rigid = gymnasium.make("pgmj/F1TenthLane-v0", tyre="rigid")
+    names = [rigid.unwrapped.physics.model.joint(j).name for j in range(rigid.unwrapped.physics.model.njnt)]
+    rigid.close()
+    assert "slip_rear_left" not in names

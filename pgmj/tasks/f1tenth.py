@@ -1,7 +1,10 @@
 """Domain ``f1tenth``: the F1TENTH car as a four-wheeled MJCF model (``models/f1tenth.xml``).
 
 The car's numbers live in `pgmj.vehicle.F1TENTH`, from which the XML is
-generated. Tasks: ``drive`` (free driving by the bicycle model's inputs, for
+generated. Every task takes ``tyre``: ``"slip"`` (the default,
+``models/f1tenth_slip.xml``: cornering stiffness C_α = μ·C_S·F_z per axle,
+saturating at μ·F_z) or ``"rigid"`` (``models/f1tenth.xml``: Coulomb contacts
+that roll without slip until they slide). Tasks: ``drive`` (free driving by the bicycle model's inputs, for
 scripted manoeuvres and validation), ``lane`` and ``lane_continuous`` (keep a
 lane at constant speed: the car's analogue of cart-pole balance).
 
@@ -46,6 +49,7 @@ DRIVE_CONTROL_TIMESTEP = 0.01  # s: 100 Hz, f1tenth_gym's step
 LANE_CONTROL_TIMESTEP = 0.02   # s: 50 Hz, as cart-pole
 LANE_STEPS = 500
 DRIVE_TIME_LIMIT = 20.0        # s
+DEFAULT_TYRE = "slip"          # every car task's ``tyre`` (`pgmj.vehicle.TYRES`): "slip" or "rigid"
 
 # action index -> bicycle steering angle φ (rad, left positive); see the module doc
 LANE_STEER_BY_ACTION = (CAR.steer_max, -CAR.steer_max)
@@ -224,8 +228,8 @@ def _track_geoms(track: Track, segments=72) -> str:
     return "\n".join(geoms)
 
 
-def _physics(track: Track = None) -> Physics:
-    path = model_path("f1tenth.xml")
+def _physics(track: Track = None, tyre: str = "slip") -> Physics:
+    path = model_path(vehicle.model_filename(tyre))
     if track is None:
         return Physics.from_xml_path(str(path))
     xml = path.read_text().replace('    <body name="chassis"', _track_geoms(track) + '\n    <body name="chassis"', 1)
@@ -400,21 +404,24 @@ def _environment(physics, task, time_limit, environment_kwargs):
 
 
 @SUITE.add("validation")
-def drive(time_limit=DRIVE_TIME_LIMIT, random=None, environment_kwargs=None, **task_kwargs):
+def drive(time_limit=DRIVE_TIME_LIMIT, random=None, environment_kwargs=None, tyre=DEFAULT_TYRE, **task_kwargs):
     """Drive by (a, φ); observations pose, speed, steer; no termination."""
-    return _environment(_physics(), Drive(random=random, **task_kwargs), time_limit, environment_kwargs)
+    return _environment(_physics(None, tyre), Drive(random=random, **task_kwargs), time_limit, environment_kwargs)
 
 
 @SUITE.add("analogy")
-def lane(time_limit=LANE_STEPS * LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None, **task_kwargs):
+def lane(time_limit=LANE_STEPS * LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None, tyre=DEFAULT_TYRE,
+         **task_kwargs):
     """Keep the lane at 2 m/s with full-left / full-right steering; 500 steps at 50 Hz."""
+    vehicle.model_filename(tyre)  # an unknown tyre fails before the task is built
     task = Lane(random=random, **task_kwargs)
-    return _environment(_physics(task.track), task, time_limit, environment_kwargs)
+    return _environment(_physics(task.track, tyre), task, time_limit, environment_kwargs)
 
 
 @SUITE.add("analogy")
 def lane_continuous(time_limit=LANE_STEPS * LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None,
-                    **task_kwargs):
+                    tyre=DEFAULT_TYRE, **task_kwargs):
     """`lane` with a continuous steering angle φ in [−0.4189, 0.4189] rad."""
+    vehicle.model_filename(tyre)
     task = Lane(continuous=True, random=random, **task_kwargs)
-    return _environment(_physics(task.track), task, time_limit, environment_kwargs)
+    return _environment(_physics(task.track, tyre), task, time_limit, environment_kwargs)
