@@ -115,3 +115,31 @@ def test_single_track_reproduces_f1tenth_gym_reverse_full_lock_divergence():
     peak = np.nanmax(np.abs(states[:, 5]))
     print(f"ST yaw rate in reverse at full lock reaches {peak:.3g} rad/s")
     assert not np.isfinite(peak) or peak > 1e3
+
+
+@pytest.mark.parametrize("speed, phi", [(2.0, 0.05), (3.0, 0.03), (4.0, -0.02)])
+def test_linear_steady_state_equals_a_long_single_track_integration_at_small_steer(speed, phi):
+    n, dt = 1000, 0.01  # 10 s: the yaw modes (≈ −27 and −55 1/s at 2 m/s) have long died out
+    start = bicycle.single_track_from_rear_axle([0, 0, 0, speed], phi)
+    final = bicycle.simulate_single_track(start, np.zeros(n), np.full(n, phi), dt)[-1]
+    v, r, beta = final[3], final[5], final[6]
+    K, g = P.understeer_gradient(), bicycle.G
+    # ST's own small-angle form (φ for tan φ) holds to the integration's precision ...
+    assert math.isclose(r, speed * phi / (L + K * speed ** 2 / g), rel_tol=1e-6), r
+    # ... and the exact-geometry form differs by tan φ / φ − 1 (0.08 % at φ = 0.05)
+    exact = float(bicycle.steady_state_yaw_rate(speed, phi))
+    assert math.isclose(r, exact, rel_tol=1.01 * (math.tan(abs(phi)) / abs(phi) - 1)), (r, exact)
+    # rear axle: lateral velocity v sin β − lr·r along the heading's normal, outward of the turn
+    beta_rear = math.atan2(v * math.sin(beta) - P.lr * r, v * math.cos(beta))
+    expected = float(bicycle.steady_state_rear_sideslip(v * r))
+    print(f"v {speed} φ {phi}: r {r:.6f} (exact form {exact:.6f}), β_r {math.degrees(beta_rear):+.4f}° "
+          f"(formula {math.degrees(expected):.4f}°)")
+    assert math.copysign(1, beta_rear) == -math.copysign(1, r)
+    assert math.isclose(abs(beta_rear), expected, rel_tol=2e-3), (beta_rear, expected)
+
+
+def test_understeer_gradient_is_0p0273_rad_per_g_and_slows_the_yaw_gain_3p3pct_at_2_m_s():
+    # REFERENCE.md "Tyres with slip": K ≈ 0.0273 rad/g; ST's yaw gain at 2 m/s 3.3 % below kinematic
+    assert math.isclose(P.understeer_gradient(), 0.0273, abs_tol=5e-5)
+    ratio = float(bicycle.steady_state_yaw_rate(2.0, 0.1)) / (2.0 * math.tan(0.1) / L)
+    assert math.isclose(1 - ratio, 0.033, abs_tol=5e-4), 1 - ratio

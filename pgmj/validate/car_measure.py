@@ -1,0 +1,379 @@
+"""The runs behind `pgmj validate car`: the MJCF car driven open loop, beside the bicycle models.
+
+Every function takes ``tyre`` ("slip" or "rigid", `pgmj.vehicle.TYRES`) and ``xml`` (an MJCF
+text to drive instead of the committed model: a deliberately broken copy, for the tests).
+The car's controller always commands the table's car (`pgmj.tasks.f1tenth.CAR`).
+"""
+
+import dataclasses
+import math
+import warnings
+
+import mujoco
+import numpy as np
+
+from pgmj import bicycle
+from pgmj.tasks import base as pgmj_base
+from pgmj.tasks import f1tenth
+
+CAR = f1tenth.CAR
+G = bicycle.G
+DT = f1tenth.DRIVE_CONTROL_TIMESTEP
+SMOOTHING = 0.2   # s: manoeuvre peaks and path radii are averaged over this window
+PLATEAU = 1.0     # s: the skid pad's plateau is the highest a_y held over this window
+
+
+# --- running the car ------------------------------------------------------
+
+def _env(tyre, xml, time_limit, **task_kwargs):
+    if xml is None:
+        return f1tenth.drive(time_limit=time_limit, tyre=tyre, **task_kwargs)
+    physics = f1tenth.Physics.from_xml_string(xml)
+    return f1tenth._environment(physics, f1tenth.Drive(**task_kwargs), time_limit, None)
+
+
+def rear_sideslip(physics) -> float:
+    """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +)."""
+    theta = physics.heading()
+    vx, vy = physics.rear_axle_velocity()
+    return math.atan2(-vx * math.sin(theta) + vy * math.cos(theta), vx * math.cos(theta) + vy * math.sin(theta))
+
+
+def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_timestep=DT, tyre="slip", xml=None):
+    """Drives the MJCF car through input series (a_k, φ_k), one per control step.
+    Returns arrays over the T + 1 instants: pose (x, y, θ), speed, steer (actual φ),
+    yaw_rate, rear_sideslip, com (the car's centre of mass), wheels, friction_use, upright, time.
+    A physics blow-up raises `pgmj.tasks.base.PhysicsBlowupWarning`."""
+    accel, steer = np.asarray(accel, float), np.asarray(steer, float)
+    steps = len(accel)
+    env = _env(tyre, xml, (steps + 0.5) * control_timestep, initial_speed=initial_speed,
+               initial_steer=initial_steer, control_timestep=control_timestep)
+    physics = env.physics
+    chassis = physics.model.name2id("chassis", "body")
+    out = {k: [] for k in ("pose", "speed", "steer", "yaw_rate", "rear_sideslip", "com", "wheels",
+                           "friction_use", "upright")}
+    force = np.zeros(6)
+
+    def record():
+        out["pose"].append(physics.rear_axle_pose())
+        out["speed"].append(physics.speed())
+        out["steer"].append(physics.steer_angle())
+        out["yaw_rate"].append(physics.yaw_rate())
+        out["rear_sideslip"].append(rear_sideslip(physics))
+        out["com"].append(physics.data.subtree_com[chassis].copy())
+        out["wheels"].append(physics.wheel_angles())
+        out["upright"].append(physics.data.xmat[chassis][8])  # cosine of the chassis tilt
+        # the largest tangential / (μ · normal) force over the tyre contacts: ≤ 1 inside the cone
+        use = 0.0
+        for i in range(physics.data.ncon):
+            mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, i, force)
+            if force[0] > 1e-9:
+                use = max(use, math.hypot(force[1], force[2]) / (physics.data.contact[i].friction[0] * force[0]))
+        out["friction_use"].append(use)
+
+    env.reset()
+    record()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", pgmj_base.PhysicsBlowupWarning)
+        for k in range(steps):
+            env.step((accel[k], steer[k]))
+            record()
+    result = {k: np.array(v) for k, v in out.items()}
+    result["time"] = np.arange(steps + 1) * control_timestep
+    return result
+
+
+def _smooth(values, window):
+    """Centred moving average over `window` samples; the ends average over what there is."""
+    n = max(1, int(round(window)))
+    if n == 1:
+        return values
+    kernel = np.ones(n)
+    return np.convolve(values, kernel, mode="same") / np.convolve(np.ones(len(values)), kernel, mode="same")
+
+
+def lateral_acceleration(positions, dt, window=SMOOTHING):
+    """Lateral acceleration (v × a)_z / |v| of a planar path sampled every dt, averaged over window."""
+    v = np.gradient(positions[:, :2], dt, axis=0)
+    a = np.gradient(v, dt, axis=0)
+    speed = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)
+    return _smooth((v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / speed, window / dt)
+
+
+def path_radius(positions, dt, window=SMOOTHING):
+    """Radius of curvature |v|³/|v × a| of a planar path, averaged over window."""
+    v = np.gradient(positions[:, :2], dt, axis=0)
+    a = np.gradient(v, dt, axis=0)
+    cross = np.abs(_smooth(v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0], window / dt))
+    return _smooth(np.hypot(v[:, 0], v[:, 1]), window / dt) ** 3 / np.maximum(cross, 1e-12)
+
+
+def fit_circle(points):
+    """(centre, radius) of the least-squares circle through points (N, 2) (Kåsa's fit)."""
+    A = np.c_[2 * points, np.ones(len(points))]
+    b = (points ** 2).sum(axis=1)
+    (cx, cy, c), *_ = np.linalg.lstsq(A, b, rcond=None)
+    return np.array((cx, cy)), float(math.sqrt(c + cx * cx + cy * cy))
+
+
+# --- steady circles -------------------------------------------------------
+
+@dataclasses.dataclass
+class Circle:
+    speed: float
+    steer: float
+    lateral_accel: float      # s² tan φ / L, the kinematic bicycle's
+    radius: float             # fitted to the rear-axle path
+    radius_bicycle: float     # L / tan φ
+    yaw_rate: float
+    yaw_rate_bicycle: float   # s tan φ / L
+    yaw_rate_single_track: float       # the ST linear steady state, `bicycle.steady_state_yaw_rate`
+    rear_sideslip: float               # β_r of the car (rad)
+    rear_sideslip_single_track: float  # −sign(r)·`bicycle.steady_state_rear_sideslip`(s·r_ST)
+
+    @property
+    def radius_error(self):
+        return self.radius / self.radius_bicycle - 1
+
+    @property
+    def yaw_rate_error(self):
+        return self.yaw_rate / self.yaw_rate_bicycle - 1
+
+    @property
+    def single_track_lateral_accel(self):
+        return self.speed * self.yaw_rate_single_track
+
+    @property
+    def yaw_rate_error_single_track(self):
+        return self.yaw_rate / self.yaw_rate_single_track - 1
+
+    @property
+    def sideslip_allowance_used(self):
+        """|β_r − β_r,ST| / max(10 % of |β_r,ST|, 0.1°): ≤ 1 meets the issue's goal."""
+        allowance = max(0.1 * abs(self.rear_sideslip_single_track), math.radians(0.1))
+        return abs(self.rear_sideslip - self.rear_sideslip_single_track) / allowance
+
+
+def steady_circle(speed, steer, arc=1.5, settle=0.5, tyre="slip", xml=None):
+    """Drives a steady circle from the rolling (kinematic) state and fits the path after `settle` s
+    over an arc of `arc` rad of the bicycle's circle."""
+    L = CAR.wheelbase
+    rho, omega = L / math.tan(steer), speed * math.tan(steer) / L
+    steps = int(round((settle + arc / abs(omega)) / DT))
+    run = drive_rollout(np.zeros(steps), np.full(steps, steer), initial_speed=speed, initial_steer=steer,
+                        tyre=tyre, xml=xml)
+    keep = run["time"] >= settle
+    _, radius = fit_circle(run["pose"][keep, :2])
+    r_st = float(bicycle.steady_state_yaw_rate(speed, steer))
+    beta_st = -math.copysign(float(bicycle.steady_state_rear_sideslip(speed * r_st)), r_st)
+    return Circle(speed, steer, speed ** 2 / rho, radius, rho, float(np.mean(run["yaw_rate"][keep])), omega,
+                  r_st, float(np.mean(run["rear_sideslip"][keep])), beta_st)
+
+
+def circle_grid(speeds, steers, tyre="slip", xml=None, max_single_track_ay=math.inf):
+    """Steady circles over speeds × steers, those whose ST steady-state a_y ≤ max_single_track_ay."""
+    return [steady_circle(s, phi, tyre=tyre, xml=xml) for s in speeds for phi in steers
+            if abs(s * bicycle.steady_state_yaw_rate(s, phi)) <= max_single_track_ay]
+
+
+def understeer_sweep(speed=3.0, steers=tuple(np.linspace(0.02, 0.14, 7)), tyre="slip", xml=None):
+    """A constant-speed steer sweep of steady circles. Returns (K, circles): K the slope of
+    tan φ − L·r/s against a_y/g = s·r/g (rad per g), the measured understeer gradient."""
+    circles = [steady_circle(speed, phi, tyre=tyre, xml=xml) for phi in steers]
+    ay_g = np.array([c.speed * c.yaw_rate / G for c in circles])
+    excess = np.array([math.tan(c.steer) - CAR.wheelbase * c.yaw_rate / c.speed for c in circles])
+    slope, _ = np.polyfit(ay_g, excess, 1)
+    return float(slope), circles
+
+
+# --- skid pad ---------------------------------------------------------------
+
+def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None):
+    """Full lock, speed rising at `accel`. Returns the run, the CoM lateral acceleration over
+    SMOOTHING and over PLATEAU, the plateau (the highest PLATEAU-window a_y: breakaway) with its
+    time, the sliding range after it, and the rear-axle path radius of the car and of the
+    kinematic bicycle. (No ST column: full lock is outside its small-angle form.)"""
+    steps = int(round((speed_to - speed_from) / accel / DT))
+    a, phi = np.full(steps, accel), np.full(steps, CAR.steer_max)
+    run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, tyre=tyre, xml=xml)
+    kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, DT)
+    held = lateral_acceleration(run["com"], DT, PLATEAU)
+    half = int(round(PLATEAU / DT / 2))
+    inside = slice(half, len(held) - half)  # windows wholly inside the run
+    i = half + int(np.argmax(held[inside]))
+    after = held[i + 2 * half: len(held) - half]
+    radius = path_radius(run["pose"], DT)
+    return {"time": run["time"], "speed_ref": speed_from + accel * run["time"], "speed": run["speed"],
+            "lateral_accel": lateral_acceleration(run["com"], DT), "lateral_accel_held": held,
+            "plateau": float(held[i]), "plateau_time": float(run["time"][i]),
+            "sliding_range": (float(after.min()), float(after.max())) if len(after) else (math.nan, math.nan),
+            "radius": radius, "radius_kinematic": path_radius(kin, DT),
+            "final_radius_ratio": float(np.median(radius[-half:]) / (CAR.wheelbase / math.tan(CAR.steer_max))),
+            "run": run}
+
+
+# --- open-loop manoeuvres ---------------------------------------------------
+
+MANOEUVRES = ("step_steer", "sine_steer", "slalom", "accelerate_brake")
+
+
+def manoeuvre_inputs(name, level, amplitude=None, dt=DT):
+    """(initial speed, accel series, steer series) of a manoeuvre at severity `level`
+    (a speed in m/s, or for accelerate_brake an acceleration in m/s²); `amplitude` overrides
+    the steer amplitude (step 0.3, sine 0.25, slalom 0.2 rad)."""
+    def t(duration):
+        return np.arange(int(round(duration / dt))) * dt
+    if name == "step_steer":
+        time = t(3.5)
+        return level, np.zeros_like(time), np.where(time >= 0.3, 0.3 if amplitude is None else amplitude, 0.0)
+    if name == "sine_steer":
+        time = t(4.0)
+        return level, np.zeros_like(time), (0.25 if amplitude is None else amplitude) * np.sin(math.pi * time)
+    if name == "slalom":
+        time = t(4.8)
+        a = 0.2 if amplitude is None else amplitude
+        return level, np.zeros_like(time), np.where((time // 0.6) % 2 == 0, a, -a)
+    if name == "accelerate_brake":
+        time = t(3.5)
+        accel = np.where(time < 1.5, level, np.where(time < 2.0, 0.0, -level))
+        return 0.5, accel, np.full_like(time, 0.15)
+    raise ValueError(f"unknown manoeuvre {name!r}; valid: {', '.join(MANOEUVRES)}")
+
+
+@dataclasses.dataclass
+class ManoeuvreError:
+    name: str
+    level: float
+    distance: float             # m travelled by the car's rear axle
+    peak_lateral_accel: float   # m/s², the car's CoM, sustained over SMOOTHING
+    max_steer: float            # rad, the largest |φ| commanded
+    kinematic_cm_per_m: float   # RMS position error / distance, in cm per m
+    kinematic_heading_deg: float
+    single_track_cm_per_m: float
+    single_track_heading_deg: float
+    rolled_over: bool = False   # the chassis tilted past 45° (a slide that tripped the car)
+    yaw_rise_time: float = math.nan               # s, 10–90 % of the final yaw rate (step steer only)
+    yaw_rise_time_single_track: float = math.nan
+
+    def single_track_valid(self, max_ay, max_steer):
+        """ST is a reference only below the friction limit and where its small-angle form holds."""
+        return self.peak_lateral_accel <= max_ay and self.max_steer <= max_steer
+
+
+def _errors(pose, ref, distance):
+    d = np.hypot(*(pose[:, :2] - ref[:, :2]).T)
+    heading = np.abs(np.angle(np.exp(1j * (pose[:, 2] - ref[:, 2]))))
+    return 100 * math.sqrt(np.mean(d ** 2)) / max(distance, 1e-9), math.degrees(heading.max())
+
+
+def rise_time(time, yaw_rate, start, final_window=0.3):
+    """10–90 % rise time (s) of a step response after `start`, its final value the mean of
+    the last `final_window` s; the crossings interpolated between samples."""
+    final = float(np.mean(yaw_rate[time >= time[-1] - final_window]))
+    y, t = yaw_rate[time >= start] / final, time[time >= start]
+
+    def crossing(level):
+        k = int(np.argmax(y >= level))
+        return t[k - 1] + (level - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]) if k else t[0]
+    return float(crossing(0.9) - crossing(0.1))
+
+
+def manoeuvre(name, level, amplitude=None, dt=DT, tyre="slip", xml=None):
+    speed, accel, steer = manoeuvre_inputs(name, level, amplitude, dt)
+    run = drive_rollout(accel, steer, initial_speed=speed, initial_steer=steer[0], control_timestep=dt,
+                        tyre=tyre, xml=xml)
+    start = np.array((0.0, 0.0, 0.0, speed))
+    kin = bicycle.simulate_kinematic(start, accel, steer, dt)
+    st = bicycle.simulate_single_track(bicycle.single_track_from_rear_axle(start, steer[0]), accel, steer, dt)
+    st_pose = bicycle.rear_axle_from_single_track(st)
+    distance = float(np.sum(np.hypot(*np.diff(run["pose"][:, :2], axis=0).T)))
+    peak = float(np.max(np.abs(lateral_acceleration(run["com"], dt))))
+    rises = (math.nan, math.nan)
+    if name == "step_steer":
+        rises = (rise_time(run["time"], run["yaw_rate"], 0.3), rise_time(run["time"], st[:, 5], 0.3))
+    return ManoeuvreError(name, level, distance, peak, float(np.abs(steer).max()),
+                          *_errors(run["pose"], kin, distance), *_errors(run["pose"], st_pose, distance),
+                          rolled_over=bool(run["upright"].min() < math.cos(math.pi / 4)),
+                          yaw_rise_time=rises[0], yaw_rise_time_single_track=rises[1])
+
+
+def manoeuvre_table(names=MANOEUVRES, levels=(0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0),
+                    accel_levels=(0.5, 1.0, 2.0, 4.0, 8.0), tyre="slip", xml=None):
+    return [manoeuvre(n, lv, tyre=tyre, xml=xml)
+            for n in names for lv in (accel_levels if n == "accelerate_brake" else levels)]
+
+
+# (name, speed m/s, steer amplitude rad): issue 13's transients against ST, at 1 ms control steps
+TRANSIENTS = (("step_steer", 2.0, 0.1), ("step_steer", 3.0, 0.1), ("step_steer", 2.0, 0.2),
+              ("sine_steer", 2.0, 0.15), ("sine_steer", 3.0, 0.1))
+
+
+def transients(cases=TRANSIENTS, tyre="slip", xml=None):
+    return [manoeuvre(name, speed, amplitude, dt=CAR.timestep, tyre=tyre, xml=xml) for name, speed, amplitude in cases]
+
+
+# --- steering servo ---------------------------------------------------------
+
+@dataclasses.dataclass
+class ServoStep:
+    steer_from: float
+    steer_to: float
+    rate_limit_time: float   # |Δφ| / 3.2 rad/s
+    settle_time: float       # last time |φ − target| ≥ 1°, and each wheel off its Ackermann angle by ≥ 1°
+
+    @property
+    def excess(self):
+        return self.settle_time - self.rate_limit_time
+
+
+def servo_step(steer_from, steer_to, speed=2.0, duration=0.5, tolerance=math.radians(1.0), tyre="slip", xml=None):
+    dt = CAR.timestep
+    steps = int(round(duration / dt))
+    run = drive_rollout(np.zeros(steps), np.full(steps, steer_to), initial_speed=speed,
+                        initial_steer=steer_from, control_timestep=dt, tyre=tyre, xml=xml)
+    left, right = f1tenth.vehicle.ackermann_angles(steer_to, CAR)
+    off = ((np.abs(run["steer"] - steer_to) >= tolerance) | (np.abs(run["wheels"][:, 0] - left) >= tolerance)
+           | (np.abs(run["wheels"][:, 1] - right) >= tolerance))
+    last_off = run["time"][np.nonzero(off)[0][-1] + 1] if off.any() else 0.0
+    if off[-1]:
+        last_off = math.inf
+    return ServoStep(steer_from, steer_to, abs(steer_to - steer_from) / CAR.steer_rate_max, float(last_off))
+
+
+SERVO_STEPS = ((0.0, 0.05), (0.0, 0.2), (0.0, CAR.steer_max), (-CAR.steer_max, CAR.steer_max),
+               (CAR.steer_max, 0.0))
+
+
+# --- fuzz -------------------------------------------------------------------
+
+def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
+    """Random actions held for random spells (1–100 steps), a quarter of the spells reverse at
+    full lock. Returns counts of non-finite observations and blow-ups, and the extremes seen."""
+    rng = np.random.default_rng(seed)
+    env = _env(tyre, xml, episode_steps * DT)
+    spec = env.action_spec()
+    non_finite = blowups = done = 0
+    max_speed = max_yaw_rate = 0.0
+    while done < steps:
+        env.reset()
+        for _ in range(min(episode_steps, steps - done)):
+            if done % 50 == 0 or rng.random() < 0.02:
+                if rng.random() < 0.25:
+                    action = np.array((-CAR.accel_max, rng.choice((-1, 1)) * CAR.steer_max))
+                else:
+                    action = rng.uniform(spec.minimum, spec.maximum)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", pgmj_base.PhysicsBlowupWarning)
+                ts = env.step(action)
+            done += 1
+            blowups += sum(issubclass(w.category, pgmj_base.PhysicsBlowupWarning) for w in caught)
+            obs = np.concatenate([np.ravel(v) for v in ts.observation.values()])
+            state = np.concatenate((env.physics.data.qpos, env.physics.data.qvel))
+            if not (np.isfinite(obs).all() and np.isfinite(state).all()):
+                non_finite += 1
+            max_speed = max(max_speed, abs(float(ts.observation["speed"][0])))
+            max_yaw_rate = max(max_yaw_rate, abs(env.physics.yaw_rate()))
+            if ts.last():
+                break
+    return {"steps": done, "non_finite": non_finite, "blowups": blowups, "max_speed": max_speed,
+            "max_yaw_rate": max_yaw_rate}
