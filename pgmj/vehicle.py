@@ -43,7 +43,7 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
     linear ST tyre. It saturates where the contact does, at μ·F_z (the hinge
     stops at ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its
-    angle relaxes over a length t (5 ms at 2 m/s). In reverse it leads
+    angle relaxes over a length t (2.5 ms at 2 m/s). In reverse it leads
     and is unstable, so it runs against its stops at ±0.2 rad (finite, but
     a reversing car scrubs). Longitudinal slip stays rigid.
 - No suspension: a rigid chassis on four stiff contacts. In violent slides
@@ -95,7 +95,7 @@ class VehicleParameters:
     contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
-    tyre_trail: float = 0.01           # m: the compliant hinge's axis this far ahead of the contact
+    tyre_trail: float = 0.005          # m: the compliant hinge's axis this far ahead of the contact (its relaxation length)
     tyre_slip_range: float = 0.2       # rad: the hinge's stop, about where μ·F_z saturates it (1/C_S)
 
     @property
@@ -178,14 +178,32 @@ def _f(x) -> str:
     return " ".join(f"{v:.6g}" for v in x) if isinstance(x, (tuple, list)) else f"{x:.6g}"
 
 
-def chassis_inertial(p: VehicleParameters):
+TYRE_BODY_INERTIA = 1e-6  # kg m², each axis: the slip tyre's wheel body (its spin inertia is the spin joint's armature)
+
+
+def wheel_body_inertia(p: VehicleParameters, tyre: str = "rigid"):
+    """(side, spin, side) diagonal inertia of a wheel body, and its spin joint's armature.
+
+    Rigid: a disc's inertia on the body. Slip: the body that swings on the compliant hinge
+    carries the wheel's mass but almost no inertia, and the spin inertia moves to the spin
+    joint's armature. A disc's own yaw inertia (6e-5 kg m²) on the hinge spring k = C_α·t
+    would lag the steering by ~12 ms (√(k/I) = 83 rad/s), a transient slip angle of the
+    wrong sign at every steering step that ST does not have."""
+    spin_i = p.wheel_spin_inertia
+    if tyre == "slip":
+        return (TYRE_BODY_INERTIA,) * 3, spin_i
+    side_i = p.wheel_mass * (3 * p.wheel_radius ** 2 + p.wheel_width ** 2) / 12
+    return (side_i, spin_i, side_i), 0.0
+
+
+def chassis_inertial(p: VehicleParameters, tyre: str = "rigid"):
     """Chassis mass, CoG position and diagonal inertia such that chassis plus wheels
     have the table's total mass, CoG (lr ahead of the rear axle, h above ground)
     and yaw inertia."""
     m_c = p.mass - 4 * p.wheel_mass
     cog = (p.lr, 0.0, p.h - p.wheel_radius)
     # yaw inertia the wheels contribute about the CoG: parallel axis + own
-    wheel_own_yaw = p.wheel_mass * (3 * p.wheel_radius ** 2 + p.wheel_width ** 2) / 12
+    wheel_own_yaw = wheel_body_inertia(p, tyre)[0][2]
     wheels = sum(p.wheel_mass * ((x - p.lr) ** 2 + y ** 2) + wheel_own_yaw
                  for x, y in p.wheel_positions().values())
     # the chassis CoG sits a little off the total CoG: shift it so the total is right
@@ -212,14 +230,14 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     wheel also on a compliant vertical hinge, see the module doc), with a chase camera and two top-down ones: ``top_down``
     (16 m up, the whole default lane) and ``top_down_close`` (6.2 m up over the test area of the
     video check's figure of eight, x in ±2.5 m and y in ±3.3 m, about 1 cm a pixel at 640×480)."""
-    m_c, cog, inertia = chassis_inertial(p)
+    m_c, cog, inertia = chassis_inertial(p, tyre)
     L, R = p.wheelbase, p.wheel_radius
-    spin_i = p.wheel_spin_inertia
-    side_i = p.wheel_mass * (3 * R ** 2 + p.wheel_width ** 2) / 12
+    wheel_inertia, spin_armature = wheel_body_inertia(p, tyre)
     steer_range = max_wheel_angle(p) + 0.05
     contact = (f'solref="{_f(p.contact_solref)}" solimp="{_f(p.contact_solimp)}" '
                f'friction="{_f(p.mu)} 0 0" condim="3"')
     model_filename(tyre)
+    armature = f' armature="{_f(spin_armature)}"' if spin_armature else ""
     wheels = []
     for name, (x, y) in p.wheel_positions().items():
         steer = (f'\n        <joint name="steer_{name}" type="hinge" axis="0 0 1" range="{_f((-steer_range, steer_range))}" '
@@ -229,8 +247,8 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
                       f'stiffness="{_f(p.slip_hinge_stiffness(name))}" '
                       f'range="{_f((-p.tyre_slip_range, p.tyre_slip_range))}"/>')
         wheels.append(f"""      <body name="wheel_{name}" pos="{_f((x, y, 0.0))}">{steer}
-        <joint name="spin_{name}" type="hinge" axis="0 1 0"/>
-        <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f((side_i, spin_i, side_i))}"/>
+        <joint name="spin_{name}" type="hinge" axis="0 1 0"{armature}/>
+        <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f(wheel_inertia)}"/>
         <geom name="tyre_{name}" type="sphere" size="{_f(R)}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
         <geom name="wheel_{name}" type="cylinder" size="{_f((R, p.wheel_width / 2))}" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_{name}" type="box" size="{_f((0.6 * R, p.wheel_width / 2 + 0.002, 0.12 * R))}" contype="0" conaffinity="0" material="hub"/>

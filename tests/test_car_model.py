@@ -60,8 +60,9 @@ def _model(params=P, tyre="rigid"):
     return mujoco.MjModel.from_xml_string(vehicle.mjcf(params, tyre))
 
 
-def test_compiled_car_has_the_tables_mass_cog_and_yaw_inertia():
-    m = _model()
+@pytest.mark.parametrize("tyre", vehicle.TYRES)
+def test_compiled_car_has_the_tables_mass_cog_and_yaw_inertia(tyre):
+    m = _model(P, tyre)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     chassis = m.body("chassis").id
