@@ -9,8 +9,10 @@ row gives a rate and its ratio to the goal measured against in the same run:
   a new random action every step (the contact solver works harder then);
   real-time factor = steps/s × 0.01 s (goal ≥ 30×, f1tenth_gym's claim).
   The reference row replays the task's recorded controls through raw
-  ``mujoco.mj_step`` on models/f1tenth.xml: the physics alone.
-- the lane tasks (50 Hz) with the bang-bang feedback of the tests.
+  ``mujoco.mj_step`` on the same model (models/f1tenth_slip.xml): the physics alone.
+- the lane tasks (50 Hz) with the bang-bang feedback of the tests, on the slip car (the
+  default) and on the rigid car, in the same run: the slip car's real-time factor on
+  ``lane`` against the rigid car's (issue 13's goal ≥ 0.8).
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
   the single-track model on the same batch.
 Best of --repeats.
@@ -24,7 +26,7 @@ import pgmj  # noqa: F401  (chooses the GL backend before dm_control is imported
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pgmj import bicycle  # noqa: E402
+from pgmj import bicycle, vehicle  # noqa: E402
 from pgmj.tasks import f1tenth, load, model_path  # noqa: E402
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
@@ -53,7 +55,7 @@ def raw_seconds(steps, actions):
     for i in range(steps):
         env.step(actions[i // 50 % len(actions)])
         ctrl.append(env.physics.data.ctrl.copy())
-    model = mujoco.MjModel.from_xml_path(str(model_path("f1tenth.xml")))
+    model = mujoco.MjModel.from_xml_path(str(model_path(vehicle.model_filename(f1tenth.DEFAULT_TYRE))))
     data = mujoco.MjData(model)
     substeps = round(DRIVE_DT / model.opt.timestep)
     env.reset()
@@ -65,8 +67,8 @@ def raw_seconds(steps, actions):
     return time.perf_counter() - start
 
 
-def lane_seconds(task, steps):
-    env = load("f1tenth", task, task_kwargs={"random": 0})
+def lane_seconds(task, steps, tyre=f1tenth.DEFAULT_TYRE):
+    env = load("f1tenth", task, task_kwargs={"random": 0, "tyre": tyre})
     ts = env.reset()
     start = time.perf_counter()
     for _ in range(steps):
@@ -112,6 +114,7 @@ def main():
     jitter = args.steps / best_of(args.repeats, lambda: drive_seconds(args.steps, fresh, hold=1))
     lane_steps = args.steps // 2
     lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
+    lane_rigid = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps, "rigid"))
     lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
     states = args.batch * args.horizon
     kin = states / best_of(args.repeats, lambda: kinematic_seconds(args.batch, args.horizon))
@@ -119,15 +122,17 @@ def main():
 
     lane_dt = f1tenth.LANE_CONTROL_TIMESTEP
     rows = [
-        ("raw mj_step x10 on f1tenth.xml (physics only)", f"{raw:,.0f} steps/s", f"{raw * DRIVE_DT:.1f}x real time",
+        ("raw mj_step x10 on f1tenth_slip.xml (physics only)", f"{raw:,.0f} steps/s", f"{raw * DRIVE_DT:.1f}x real time",
          "reference"),
-        ("f1tenth/drive, 100 Hz", f"{drive:,.0f} steps/s", f"{drive * DRIVE_DT:.1f}x real time",
+        ("f1tenth/drive, 100 Hz, slip tyre", f"{drive:,.0f} steps/s", f"{drive * DRIVE_DT:.1f}x real time",
          f"{drive * DRIVE_DT / 30:.2f} of goal 30x; {drive / raw:.2f} of raw"),
         ("f1tenth/drive, 100 Hz, a new random action every step", f"{jitter:,.0f} steps/s",
          f"{jitter * DRIVE_DT:.1f}x real time", f"{jitter * DRIVE_DT / 30:.2f} of goal 30x"),
-        ("f1tenth/lane, 50 Hz", f"{lane:,.0f} steps/s", f"{lane * lane_dt:.1f}x real time",
-         f"{lane * lane_dt / 30:.2f} of 30x"),
-        ("f1tenth/lane_continuous, 50 Hz", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",
+        ("f1tenth/lane, 50 Hz, slip tyre", f"{lane:,.0f} steps/s", f"{lane * lane_dt:.1f}x real time",
+         f"{lane * lane_dt / 30:.2f} of 30x; {lane / lane_rigid:.2f} of rigid (goal >= 0.8)"),
+        ("f1tenth/lane, 50 Hz, rigid tyre", f"{lane_rigid:,.0f} steps/s", f"{lane_rigid * lane_dt:.1f}x real time",
+         "reference for the slip tyre"),
+        ("f1tenth/lane_continuous, 50 Hz, slip tyre", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",
          f"{lane_c * lane_dt / 30:.2f} of 30x"),
         (f"kinematic bicycle, batch {args.batch}, RK4", f"{kin:,.0f} state-steps/s", "",
          f"{kin / 1e6:.2f} of goal 1e6"),

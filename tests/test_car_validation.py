@@ -1,93 +1,162 @@
-"""The MJCF car against the bicycle models: the issue's "Must show" figures, measured."""
+"""The MJCF car against the bicycle models: the goals of `pgmj.validate.car`, measured, for both tyres."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from pgmj import vehicle
 from pgmj.validate import car
+from pgmj.validate.goals import exit_status, judge
 
 CAR = car.CAR
 MU_G = CAR.mu * car.G
 
 
+def _verdicts(figures):
+    goals = [g for g in car.GOALS if g.key in figures]
+    verdicts = judge(goals, figures)
+    for v in verdicts:
+        print(f"{v.goal.key}: {v.measured:.4g} {v.goal.criterion} {v.word}")
+    return verdicts
+
+
+# --- rigid tyre: the kinematic bicycle up to the friction limit (issue 4's figures) -------------
+
 @pytest.fixture(scope="module")
-def grid():
-    return car.circle_grid()
+def rigid_circles():
+    return car.measure_circles("rigid")
 
 
-def test_mjcf_car_turning_radius_matches_bicycle_within_0p2pct_where_a_y_le_2(grid):
+def test_rigid_car_turning_radius_and_yaw_rate_match_the_kinematic_bicycle_where_a_y_le_2(rigid_circles):
+    grid, figures = rigid_circles
     regime = [c for c in grid if c.lateral_accel <= car.KINEMATIC_REGIME_AY]
-    for c in grid:
-        print(f"s {c.speed:3.1f} φ {c.steer:.4f} a_y {c.lateral_accel:6.2f}: radius {100 * c.radius_error:+.4f} %, "
-              f"yaw rate {100 * c.yaw_rate_error:+.4f} %")
     assert {c.steer for c in regime} == set(car.GRID_STEERS), "every φ up to the limit must be in the regime"
-    worst = max(abs(c.radius_error) for c in regime)
-    worst_yaw = max(abs(c.yaw_rate_error) for c in regime)
-    assert worst <= 0.002, f"worst radius error {100 * worst:.4f} % > 0.2 %"
-    assert worst_yaw <= 0.002, f"worst yaw-rate error {100 * worst_yaw:.4f} % > 0.2 %"
+    assert exit_status(_verdicts(figures)) == 0
+    # measured 0.0002 % (radius) and 0.014 % (yaw rate): ten times that
+    assert figures["rigid.circle_radius_error"] <= 0.002, figures
+    assert figures["rigid.circle_yaw_rate_error"] <= 0.15, figures
+
+
+@pytest.fixture(scope="module", params=vehicle.TYRES)
+def pad(request):
+    return request.param, car.skid_pad(tyre=request.param)
+
+
+def test_skid_pad_plateau_over_1s_stays_at_or_below_mu_g_and_the_car_then_slides(pad):
+    tyre, pad = pad
+    lo, hi = pad["sliding_range"]
+    saturated = float(np.mean(pad["run"]["friction_use"][pad["time"] > pad["plateau_time"]] >= 0.999))
+    print(f"{tyre}: plateau {pad['plateau'] / MU_G:.4f} μg at t = {pad['plateau_time']:.2f} s, sliding "
+          f"{lo / MU_G:.3f}–{hi / MU_G:.3f} μg, saturated {saturated:.2f}, |R/ρ − 1| {pad['slide_departure']:.2f}, final radius "
+          f"{pad['final_radius_ratio']:.2f}× L/tan φ, max friction use {pad['run']['friction_use'].max():.5f}")
+    assert pad["plateau"] <= MU_G
+    assert pad["run"]["friction_use"].max() <= 1.001, "a contact exceeded its friction cone"
+    assert saturated >= 0.4 and hi <= pad["plateau"]
+    assert pad["slide_departure"] >= 0.2, pad["slide_departure"]
+    # measured plateaus: rigid 0.942 μg (REFERENCE.md: 0.94–0.95), slip 0.75 μg (the rear, which also
+    # drives, saturates first and the car spins out)
+    expected = {"rigid": 0.942, "slip": 0.75}[tyre]
+    assert abs(pad["plateau"] / MU_G - expected) <= 0.03, pad["plateau"] / MU_G
+    if tyre == "rigid":  # the front slides wide: the path radius grows
+        assert pad["final_radius_ratio"] > 1.5
+    else:  # the rear slides out: sideslip far past the linear tyre's 1/C_Sr
+        assert np.abs(pad["run"]["rear_sideslip"][-100:]).min() > 1 / CAR.C_Sr
 
 
 @pytest.fixture(scope="module")
-def pad():
-    return car.skid_pad()
+def rigid_manoeuvres():
+    return car.manoeuvre_table(tyre="rigid")
 
 
-def test_skid_pad_sustained_lateral_acceleration_never_exceeds_mu_g_by_5pct(pad):
-    peak = pad["lateral_accel"].max()
-    use = pad["run"]["friction_use"].max()
-    print(f"skid pad: peak sustained a_y {peak:.2f} m/s² = {peak / MU_G:.3f} μg; max contact friction use {use:.5f}")
-    assert peak <= 1.05 * MU_G, f"peak a_y {peak:.2f} m/s² = {peak / MU_G:.3f} μg"
-    assert use <= 1.001, f"a contact used {use:.4f} of μ·N"
-    assert peak >= 0.9 * MU_G, f"the car never reached the friction limit: {peak / MU_G:.3f} μg"
-
-
-def test_skid_pad_radius_grows_past_the_limit_and_single_track_is_closer_there(pad):
-    late = pad["speed_ref"] >= 4.0
-    early = pad["speed_ref"] <= 2.0
-    r, kin, st = pad["radius"], pad["radius_kinematic"], pad["radius_single_track"]
-    print(f"radius at s_ref ≤ 2: car {np.median(r[early]):.3f} kin {np.median(kin[early]):.3f} "
-          f"ST {np.median(st[early]):.3f}; at s_ref ≥ 4: car {np.median(r[late]):.3f} "
-          f"kin {np.median(kin[late]):.3f} ST {np.median(st[late]):.3f} m")
-    assert np.median(np.abs(r[early] / kin[early] - 1)) < 0.002
-    assert np.median(r[late]) > 1.5 * np.median(kin[late])
-    assert np.median(np.abs(r[late] - st[late])) < np.median(np.abs(r[late] - kin[late]))
-
-
-@pytest.fixture(scope="module")
-def manoeuvres():
-    return car.manoeuvre_table()
-
-
-def test_open_loop_manoeuvres_follow_the_kinematic_bicycle_in_the_kinematic_regime(manoeuvres):
-    regime = [m for m in manoeuvres if m.peak_lateral_accel <= car.KINEMATIC_REGIME_AY]
-    for m in manoeuvres:
-        print(f"{m.name:16s} {m.level:4.1f} peak a_y {m.peak_lateral_accel:6.2f}: kinematic "
-              f"{m.kinematic_cm_per_m:7.3f} cm/m {m.kinematic_heading_deg:7.3f}°, single-track "
-              f"{m.single_track_cm_per_m:7.3f} cm/m {m.single_track_heading_deg:7.3f}°")
+def test_rigid_open_loop_manoeuvres_follow_the_kinematic_bicycle_in_the_kinematic_regime(rigid_manoeuvres):
+    regime = [m for m in rigid_manoeuvres if m.peak_lateral_accel <= car.KINEMATIC_REGIME_AY]
+    for m in rigid_manoeuvres:
+        print(f"{m.name:16s} {m.level:4.1f} peak a_y {m.peak_lateral_accel:6.2f}: KS "
+              f"{m.kinematic_cm_per_m:7.3f} cm/m {m.kinematic_heading_deg:7.3f}°")
     assert {m.name for m in regime} == set(car.MANOEUVRES)
     worst_pos = max(m.kinematic_cm_per_m for m in regime)
     worst_head = max(m.kinematic_heading_deg for m in regime)
-    assert worst_pos <= 0.5, f"worst RMS position error {worst_pos:.3f} cm/m"
-    assert worst_head <= 0.5, f"worst heading error {worst_head:.3f}°"
+    assert worst_pos <= 0.5, f"worst RMS position error {worst_pos:.3f} cm/m"   # measured 0.21
+    assert worst_head <= 0.5, f"worst heading error {worst_head:.3f}°"           # measured 0.28
+    assert car.ks_limit(rigid_manoeuvres) >= 0.5  # Polack et al.'s 0.5 μg
 
 
 def test_servo_settles_within_1deg_at_most_50ms_after_the_rate_limit():
-    for a, b in car.SERVO_STEPS:
-        s = car.servo_step(a, b)
-        print(f"{a:+.4f} -> {b:+.4f}: rate limit {1e3 * s.rate_limit_time:.1f} ms, settled {1e3 * s.settle_time:.1f} ms")
-        assert s.excess <= 0.05, f"{a} -> {b}: settled {1e3 * s.excess:.1f} ms after the rate limit"
+    for tyre in vehicle.TYRES:
+        for a, b in car.SERVO_STEPS:
+            s = car.servo_step(a, b, tyre=tyre)
+            print(f"{tyre} {a:+.4f} -> {b:+.4f}: rate limit {1e3 * s.rate_limit_time:.1f} ms, "
+                  f"settled {1e3 * s.settle_time:.1f} ms")
+            assert s.excess <= 0.005, f"{a} -> {b}: settled {1e3 * s.excess:.1f} ms after the rate limit"  # measured < 0
 
 
-def test_fuzzed_random_actions_never_give_a_non_finite_state_short():
-    result = car.fuzz(steps=20_000, seed=1)
+@pytest.mark.parametrize("tyre", vehicle.TYRES)
+def test_fuzzed_random_actions_never_give_a_non_finite_state_short(tyre):
+    result = car.fuzz(steps=20_000, seed=1, tyre=tyre)
     print(result)
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
 
 
 @pytest.mark.slow
-def test_fuzzed_random_actions_never_give_a_non_finite_state_1e5_steps():
-    result = car.fuzz(steps=100_000, seed=0)
+@pytest.mark.parametrize("tyre", vehicle.TYRES)
+def test_fuzzed_random_actions_never_give_a_non_finite_state_1e5_steps(tyre):
+    result = car.fuzz(steps=100_000, seed=0, tyre=tyre)
     print(result)
     assert result["steps"] == 100_000
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
+
+
+# --- slip tyre: f1tenth_gym's single-track model in its linear range ---------------------------
+
+@pytest.fixture(scope="module")
+def slip_circles():
+    return car.measure_circles("slip")
+
+
+def test_slip_car_steady_circles_match_the_single_track_steady_state(slip_circles):
+    grid, figures = slip_circles
+    assert all(c.single_track_lateral_accel <= car.ST_MAX_AY and c.steer <= 0.25 for c in grid)
+    assert len(grid) >= 20 and max(c.single_track_lateral_accel for c in grid) > 3.5
+    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 0.91 %), sideslip ≤ 1 (0.62)
+    # the slip is real: 1.02° of rear sideslip per m/s² (REFERENCE.md), not the rigid car's creep
+    for c in grid:
+        assert math.copysign(1, c.rear_sideslip) == -math.copysign(1, c.yaw_rate)
+
+
+def test_slip_car_understeer_gradient_within_10pct_of_0p0273_rad_per_g():
+    K, sweep = car.understeer_sweep()
+    print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s")
+    assert abs(K / 0.0273 - 1) <= 0.10, K  # measured 0.0288 (+5 %)
+    rigid, _ = car.understeer_sweep(tyre="rigid")
+    assert abs(rigid) < 0.002, rigid  # the rigid car is neutral: no cornering stiffness
+
+
+def test_slip_car_transients_follow_the_single_track_model_path_heading_and_rise_time():
+    runs, figures = car.measure_transients()
+    for m in runs:
+        print(f"{m.name} {m.level} φ {m.max_steer}: peak a_y {m.peak_lateral_accel:.2f}, ST "
+              f"{m.single_track_cm_per_m:.3f} cm/m {m.single_track_heading_deg:.3f}°, rise "
+              f"{1e3 * m.yaw_rise_time:.1f} vs ST {1e3 * m.yaw_rise_time_single_track:.1f} ms, KS {m.kinematic_cm_per_m:.3f}")
+    assert exit_status(_verdicts(figures)) == 0
+    # and the kinematic bicycle is visibly off on the same runs: the slip matters
+    assert min(m.kinematic_cm_per_m for m in runs if m.name == "step_steer") > 5 * figures["slip.transient_path"]
+
+
+def test_a_car_with_a_10pct_longer_wheelbase_fails_the_car_check():
+    longer = dataclasses.replace(CAR, lf=CAR.lf + 0.1 * CAR.wheelbase)  # a copy: models/ is not touched
+    for tyre in vehicle.TYRES:
+        _, figures = car.measure_circles(tyre, quick=True, xml=vehicle.mjcf(longer, tyre))
+        verdicts = _verdicts(figures)
+        assert exit_status(verdicts) == 1, f"{tyre}: the longer car passed"
+    _, figures = car.measure_transients(xml=vehicle.mjcf(longer, "slip"), cases=car.TRANSIENTS[:1])
+    assert exit_status(_verdicts(figures)) == 1
+
+
+def test_every_goal_of_the_check_has_a_tyre_and_the_table_is_what_the_check_judges():
+    keys = [g.key for g in car.GOALS]
+    assert len(set(keys)) == len(keys)
+    assert all(k.split(".")[0] in vehicle.TYRES for k in keys)
+    assert car.goals_for("slip") and car.goals_for("rigid")
+    assert set(car.goals_for("slip")) | set(car.goals_for("rigid")) == set(car.GOALS)

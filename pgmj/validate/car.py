@@ -15,8 +15,9 @@ with its measured figure and PASS or FAIL (`pgmj.validate.goals`) and exits 1 if
   at 1 ms control steps) vs an ST integration, path (RMS per metre) and heading, and the
   yaw-rate 10–90 % rise time of the step steers.
 - Both: the skid pad (full lock, speed rising 0.25 m/s²): the plateau is the highest lateral
-  acceleration held over a 1 s window (breakaway), with the sliding range after it, and the
-  share of the time after breakaway with a tyre at its friction limit; the steering servo;
+  acceleration held over a 1 s window (breakaway), with the sliding range after it; the car
+  slides out if its path radius R then leaves the full-lock circle ρ = L/tan φ (rigid: the
+  front slides wide; slip: the rear, which also drives, lets go and the car spins); the steering servo;
   a fuzz of random actions.
 - ST is compared only where it is valid: peak a_y ≤ `ST_MAX_AY` (below the friction limit:
   f1tenth_gym's ST has no friction cap) and |φ| ≤ `ST_MAX_STEER` (its small-angle form; at
@@ -48,7 +49,7 @@ UNDERSTEER_GRADIENT = CAR.understeer_gradient()  # 0.0273 rad/g
 
 GRID_SPEEDS = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0)
 GRID_STEERS = (0.02, 0.05, 0.1, 0.2, 0.3, CAR.steer_max)
-SLIP_GRID_STEERS = (0.02, 0.05, 0.1, 0.2, 0.25)
+SLIP_GRID_STEERS = (0.02, 0.05, 0.1, 0.15, 0.2, 0.25)
 MANOEUVRE_LEVELS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
 
 
@@ -79,7 +80,8 @@ GOALS = (
          "<=", 1.0, "°"),
     Goal("slip.rise_time", "slip: step steer, worst |yaw-rate 10–90 % rise time / ST's − 1|", "<=", 20.0, "%"),
 ) + _both("skid_plateau", "skid pad plateau (1 s window, at breakaway)", "<=", 1.0, "μg") \
-  + _both("skid_saturated", "skid pad, share of the time after breakaway with a tyre at μ·N", ">=", 0.5) \
+  + _both("skid_slide", "skid pad, slides out: median |R/(L/tan φ) − 1| of the path from 0.5 s after breakaway",
+          ">=", 0.2) \
   + _both("servo_excess", "steering servo, worst settling beyond the rate limit", "<=", 50.0, "ms") \
   + _both("fuzz_non_finite", "fuzz (reverse at full lock included), non-finite states", "==", 0.0) \
   + _both("fuzz_blowups", "fuzz, physics blow-ups", "==", 0.0)
@@ -171,13 +173,15 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
 
     pad = skid_pad(tyre=tyre, xml=xml)
     figures[f"{tyre}.skid_plateau"] = pad["plateau"] / mu_g
+    figures[f"{tyre}.skid_slide"] = pad["slide_departure"]
     after = pad["time"] > pad["plateau_time"]
-    figures[f"{tyre}.skid_saturated"] = float(np.mean(pad["run"]["friction_use"][after] >= 0.999))
+    saturated = float(np.mean(pad["run"]["friction_use"][after] >= 0.999))
     lo, hi = pad["sliding_range"]
     print(f"Skid pad (full lock, +0.25 m/s²): plateau {pad['plateau']:.2f} m/s² = {pad['plateau'] / mu_g:.3f} μg "
           f"(1 s window, breakaway at t = {pad['plateau_time']:.2f} s, s = {np.interp(pad['plateau_time'], pad['time'], pad['speed']):.2f} m/s); "
           f"sliding after it {lo / mu_g:.3f}–{hi / mu_g:.3f} μg; final path radius {pad['final_radius_ratio']:.2f}× L/tan φ; "
-          f"a tyre at μ·N {100 * figures[f'{tyre}.skid_saturated']:.0f} % of the time after breakaway. "
+          f"then |R/ρ − 1| = {pad['slide_departure']:.2f} (median); a tyre at μ·N {100 * saturated:.0f} % of the time "
+          "after breakaway. "
           "(No ST column: full lock is outside its small-angle form, and ST has no friction cap.)\n")
     rows = []
     for s in np.arange(1.0, 5.01, 0.5):

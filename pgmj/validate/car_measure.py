@@ -191,7 +191,7 @@ def understeer_sweep(speed=3.0, steers=tuple(np.linspace(0.02, 0.14, 7)), tyre="
 def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None):
     """Full lock, speed rising at `accel`. Returns the run, the CoM lateral acceleration over
     SMOOTHING and over PLATEAU, the plateau (the highest PLATEAU-window a_y: breakaway) with its
-    time, the sliding range after it, and the rear-axle path radius of the car and of the
+    time, the sliding range after it, how far the path then leaves the full-lock circle, and the rear-axle path radius of the car and of the
     kinematic bicycle. (No ST column: full lock is outside its small-angle form.)"""
     steps = int(round((speed_to - speed_from) / accel / DT))
     a, phi = np.full(steps, accel), np.full(steps, CAR.steer_max)
@@ -209,6 +209,9 @@ def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None):
             "sliding_range": (float(after.min()), float(after.max())) if len(after) else (math.nan, math.nan),
             "radius": radius, "radius_kinematic": path_radius(kin, DT),
             "final_radius_ratio": float(np.median(radius[-half:]) / (CAR.wheelbase / math.tan(CAR.steer_max))),
+            # the slide: the median |R/ρ − 1| of the path radius R from 0.5 s after breakaway on, ρ = L/tan φ
+            "slide_departure": float(np.median(np.abs(
+                radius[run["time"] > run["time"][i] + 0.5] / (CAR.wheelbase / math.tan(CAR.steer_max)) - 1))),
             "run": run}
 
 
