@@ -100,6 +100,26 @@ def steady_state_rear_sideslip(lateral_accel, p: VehicleParameters = F1TENTH):
     return np.abs(np.asarray(lateral_accel, float)) / G / (p.mu * p.C_Sr)
 
 
+def linear_single_track(speed, p: VehicleParameters = F1TENTH):
+    """The ST model linearised about straight driving at `speed` (> 0), in lane coordinates of the
+    rear axle: state (e_y, e_ψ, v_y, r) with v_y the rear axle's lateral velocity in the body frame
+    (v_y/v = β_r) and r the yaw rate; input φ. Continuous (A, B). Linear tyres at static load:
+    F_f = C_αf·(φ − (v_y + L·r)/v), F_r = −C_αr·v_y/v (`VehicleParameters.cornering_stiffness`);
+    m·(v̇_y + lr·ṙ + v·r) = F_f + F_r, I·ṙ = lf·F_f − lr·F_r, ė_y = v·e_ψ + v_y, ė_ψ = r."""
+    v, m, I, lf, lr, L = speed, p.mass, p.yaw_inertia, p.lf, p.lr, p.wheelbase
+    cf, cr = p.cornering_stiffness()
+    # forces as rows over (v_y, r) and φ
+    f_f, f_r = np.array([-cf / v, -cf * L / v]), np.array([-cr / v, 0.0])
+    r_dot = (lf * f_f - lr * f_r) / I
+    vy_dot = (f_f + f_r) / m - np.array([0.0, v]) - lr * r_dot
+    b_r, b_vy = lf * cf / I, cf / m - lr * lf * cf / I
+    a = np.array([[0.0, v, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [0.0, 0.0, *vy_dot],
+                  [0.0, 0.0, *r_dot]])
+    return a, np.array([[0.0], [0.0], [b_vy], [b_r]])
+
+
 def rk4_step(derivative, state, dt, *inputs):
     """One classical Runge-Kutta step with the inputs held over the step."""
     k1 = derivative(state, *inputs)

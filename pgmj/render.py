@@ -448,29 +448,36 @@ def add_box(scene: mujoco.MjvScene, centre, yaw: float, half_sizes, rgba):
 
 @dataclasses.dataclass
 class BicycleGhost:
-    """The kinematic bicycle's prediction drawn into a car's scene.
+    """A reference model's prediction drawn into a car's scene.
 
-    `predicted` holds the bicycle's rear-axle poses (x, y, θ), one a frame, for
-    the inputs the MuJoCo car received. Each frame draws the predicted path so
-    far (a narrow cyan line), the car's own path so far (a wide orange line
-    underneath), and a translucent box, the ghost car, at the predicted pose.
+    `predicted` holds the reference's rear-axle poses (x, y, θ), one a frame, for
+    the inputs the MuJoCo car received (`pgmj.video` passes the single-track
+    model's). Each frame draws the predicted path so far (a narrow cyan line),
+    the car's own path so far (a wide orange line underneath), a translucent
+    box, the ghost car, at the predicted pose, and, when `kinematic` is given,
+    the kinematic bicycle's path so far as a thin magenta line.
 
     Attributes:
-      predicted: (N, 3) bicycle poses (x, y, θ), one a frame.
+      predicted: (N, 3) reference poses (x, y, θ), one a frame.
+      kinematic: (N, 3) kinematic-bicycle poses, drawn as a line only, or None.
       body_offset: the body box's centre ahead of the rear axle (m) and its height.
       body_half_sizes: the body box's half sizes (m).
     """
 
     predicted: np.ndarray
+    kinematic: np.ndarray | None = None
     body_offset: tuple = (0.1651, 0.0, 0.094)
     body_half_sizes: tuple = (0.29, 0.155, 0.03)
     ghost_rgba: tuple = (0.3, 0.8, 1.0, 0.35)
     path_rgba: tuple = (0.3, 0.8, 1.0, 1.0)
     actual_rgba: tuple = (1.0, 0.35, 0.2, 1.0)
+    kinematic_rgba: tuple = (0.9, 0.2, 0.9, 1.0)
     height: float = 0.01
 
     def __post_init__(self):
         self.predicted = np.asarray(self.predicted, dtype=np.float64)
+        if self.kinematic is not None:
+            self.kinematic = np.asarray(self.kinematic, dtype=np.float64)
         self._actual = []
 
     @classmethod
@@ -491,14 +498,21 @@ class BicycleGhost:
         def decorate(scene):
             upto = min(frame, len(self.predicted) - 1)
             predicted = self.predicted[:upto + 1]
-            # the car's path wide underneath, the bicycle's narrow on top: both show where they agree
-            actual = np.array(self._actual)
-            add_path(scene, np.hstack([actual, np.full((len(actual), 1), self.height)]), self.actual_rgba, 5.0)
-            z = np.full((len(predicted), 1), 2 * self.height)
-            add_path(scene, np.hstack([predicted[:, :2], z]), self.path_rgba, 2.0)
+            # the ghost box first, so that a full scene drops path segments, never the ghost
             x, y, theta = predicted[-1]
             dx, dy, dz = self.body_offset
             centre = (x + dx * np.cos(theta) - dy * np.sin(theta), y + dx * np.sin(theta) + dy * np.cos(theta), dz)
             add_box(scene, centre, theta, self.body_half_sizes, self.ghost_rgba)
+            # the car's path wide underneath, the prediction narrow on top: both show where they agree;
+            # three paths of at most 300 segments fit the renderer's 1000 extra geoms
+            actual = np.array(self._actual)
+            add_path(scene, np.hstack([actual, np.full((len(actual), 1), self.height)]), self.actual_rgba, 5.0,
+                     max_segments=300)
+            z = np.full((len(predicted), 1), 2 * self.height)
+            add_path(scene, np.hstack([predicted[:, :2], z]), self.path_rgba, 2.0, max_segments=300)
+            if self.kinematic is not None:
+                kinematic = self.kinematic[:min(frame, len(self.kinematic) - 1) + 1, :2]
+                add_path(scene, np.hstack([kinematic, np.full((len(kinematic), 1), 3 * self.height)]),
+                         self.kinematic_rgba, 1.5, max_segments=300)
 
         return decorate

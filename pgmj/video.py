@@ -231,6 +231,19 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
                    np.array(inputs).reshape(-1, 2) if domain == "f1tenth" else None, start)
 
 
+def single_track_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
+    """The single-track (ST) model's rear-axle poses (T+1, 3) for the episode's inputs, from its start
+    (rolling without slip at the start's speed and steer)."""
+    from pgmj import bicycle
+    x, y, theta, speed, steer = episode.car_start
+    start = bicycle.single_track_from_rear_axle(np.array((x, y, theta, speed)), steer)
+    if len(episode.car_inputs) == 0:
+        return bicycle.rear_axle_from_single_track(start[None])
+    states = bicycle.simulate_single_track(start, episode.car_inputs[:, 0], episode.car_inputs[:, 1],
+                                           control_timestep)
+    return bicycle.rear_axle_from_single_track(states)
+
+
 def bicycle_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
     """The kinematic bicycle's rear-axle poses (T+1, 3) for the episode's inputs, from its start."""
     from pgmj import bicycle
@@ -349,7 +362,9 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
             for index, episode in enumerate(episodes):
                 bicycle_ghost = None
                 if ghost and episode.car_inputs is not None:
-                    bicycle_ghost = render.BicycleGhost.for_model(model, bicycle_prediction(episode, control_timestep))
+                    bicycle_ghost = render.BicycleGhost.for_model(
+                        model, single_track_prediction(episode, control_timestep),
+                        kinematic=bicycle_prediction(episode, control_timestep))
                 for step in range(episode.frames):
                     decorate = bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None
                     if step % frame_stride:
@@ -363,13 +378,22 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
         state_renderer.close()
 
 
-def load_task_policy(task_name: str | None, policy: str, seed: int):
+def _car_kwargs(domain: str, tyre: str | None) -> dict:
+    """The ``tyre`` task keyword for a car task (None: the task's default); an error for another domain."""
+    if tyre is None:
+        return {}
+    if domain != "f1tenth":
+        raise ValueError(f"--tyre applies to the f1tenth tasks, not to {domain}")
+    return {"tyre": tyre}
+
+
+def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | None = None):
     """(domain, task, env, policy object) for `--task` and `--policy` (a run folder or ``scripted``)."""
     if policy == "scripted":
         if task_name is None:
             raise ValueError("--task is needed with --policy scripted")
         domain, task = tasks.parse_task(task_name)
-        env = tasks.load(domain, task, task_kwargs={"random": seed})
+        env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
         return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep())
     from pgmj.train import load_policy
     run = Path(policy)
@@ -382,14 +406,14 @@ def load_task_policy(task_name: str | None, policy: str, seed: int):
         raise ValueError(f"the run {policy!r} trained on the Gymnasium id {trained.task!r}; "
                          "pgmj video renders pgmj's own tasks (domain/task)")
     domain, task = tasks.parse_task(trained.task)
-    env = tasks.load(domain, task, task_kwargs={"random": seed})
+    env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
     return domain, task, env, trained
 
 
 def export_video(task: str | None, out, policy: str = "scripted", episodes: int = 1, camera=None,
                  width: int = 640, height: int = 480, fps: float | None = None, seed: int = 0,
                  preset: str = "fast", overlay: bool = True, ghost: bool = True, max_steps: int | None = None,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, tyre: str | None = None) -> dict:
     """Exports `episodes` episodes of `policy` on `task` to `out` (.mp4 or .gif).
 
     Returns a dict: path, frames, fps, width, height, returns (one per episode).
@@ -411,7 +435,7 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     if not out.parent.is_dir():
         raise FileNotFoundError(f"the output folder {str(out.parent)!r} does not exist")
     render.check_available()
-    domain, _, env, actor = load_task_policy(task, policy, seed)
+    domain, _, env, actor = load_task_policy(task, policy, seed, tyre)
     camera = DEFAULT_CAMERAS[domain] if camera is None else camera
     render.camera_id(env.physics.model.ptr, camera)
     control_timestep = env.control_timestep()
@@ -444,7 +468,10 @@ def add_arguments(parser):
                              "4x multisampling; quality: the model's look (shadows, reflections)")
     parser.add_argument("--max-steps", type=int, help="stop each episode after this many steps")
     parser.add_argument("--no-overlay", action="store_true", help="leave out the step and return text")
-    parser.add_argument("--no-ghost", action="store_true", help="leave out the bicycle ghost in car videos")
+    parser.add_argument("--no-ghost", action="store_true",
+                        help="leave out the ghost in car videos (the single-track model's car, the kinematic path as a line)")
+    parser.add_argument("--tyre", choices=("slip", "rigid"),
+                        help="the car's tyre, for f1tenth tasks (default: the task's, slip)")
     parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
 
 
@@ -453,7 +480,7 @@ def run(args) -> int:
         result = export_video(args.task, args.out, policy=args.policy, episodes=args.episodes, camera=args.camera,
                               width=args.width, height=args.height, fps=args.fps, seed=args.seed,
                               preset=args.preset, overlay=not args.no_overlay, ghost=not args.no_ghost,
-                              max_steps=args.max_steps)
+                              max_steps=args.max_steps, tyre=args.tyre)
     except render.RenderingUnavailableError as error:
         print(f"pgmj video: error: {error}", file=sys.stderr)
         return 2

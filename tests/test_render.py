@@ -217,3 +217,30 @@ def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
     assert result.returncode == 0, result.stderr
     assert float(result.stdout.split()[-1]) > 1.0
     assert "Traceback" not in result.stderr, result.stderr
+
+
+def test_ghost_draws_the_kinematic_path_as_a_line_beside_the_single_track_ghost_and_keeps_the_box_when_full():
+    import mujoco
+    env = tasks.load("f1tenth", "drive")
+    model = env.physics.model.ptr
+    n = 2000
+    t = np.linspace(0, 1, n)
+    single_track = np.c_[t, 0.1 * t, np.zeros(n)]
+    kinematic = np.c_[t, 0.2 * t, np.zeros(n)]
+
+    def drawn(ghost, room):
+        scene = mujoco.MjvScene(model, maxgeom=room)
+        for frame in range(n):
+            decorate = ghost.decorator(frame, single_track[frame])
+        decorate(scene)
+        return scene
+
+    alone = drawn(render.BicycleGhost(single_track), 2000)
+    both = drawn(render.BicycleGhost(single_track, kinematic=kinematic), 2000)
+    line = mujoco.mjtGeom.mjGEOM_LINE
+    kinematic_rgba = np.array(render.BicycleGhost.kinematic_rgba, dtype=np.float32)
+    lines = [g for g in both.geoms[:both.ngeom] if g.type == line and np.allclose(g.rgba, kinematic_rgba)]
+    assert both.ngeom - alone.ngeom == len(lines) and 250 < len(lines) <= 300  # the KS path, at most 300 segments
+    # a scene with room for only a few decorations still holds the ghost car (drawn first)
+    tight = drawn(render.BicycleGhost(single_track, kinematic=kinematic), 3)
+    assert tight.geoms[0].type == mujoco.mjtGeom.mjGEOM_BOX

@@ -117,7 +117,7 @@ def test_scripted_swingup_reaches_and_holds_the_top():
 
 def test_figure_eight_drives_left_then_right_within_the_kinematic_regime():
     from pgmj.validate.car import KINEMATIC_REGIME_AY
-    env = tasks.load("f1tenth", "drive")
+    env = tasks.load("f1tenth", "drive", task_kwargs={"tyre": "rigid"})  # open loop: the slip car understeers
     policy = video.FigureEight(env.action_spec(), control_timestep=env.control_timestep())
     assert policy.speed ** 2 / 1.5 <= KINEMATIC_REGIME_AY
     steps = round((policy.run_up + 2 * policy.circle_time) / env.control_timestep())
@@ -137,13 +137,18 @@ def test_lane_keeper_keeps_the_lane():
         assert episode.returns[-1] == 500.0, task
 
 
-def test_bicycle_prediction_replays_the_recorded_inputs():
-    env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": 1.5})
+@pytest.mark.parametrize("tyre, prediction, tolerance", [("rigid", "bicycle_prediction", 0.03),
+                                                          ("slip", "single_track_prediction", 0.07)])
+def test_reference_prediction_replays_the_recorded_inputs(tyre, prediction, tolerance):
+    env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": 1.5, "tyre": tyre})
     policy = video.FigureEight(env.action_spec(), run_up=0.0, control_timestep=0.01)
     episode = video.record_episode(env, "f1tenth", policy, max_steps=200)
-    predicted = video.bicycle_prediction(episode, 0.01)
+    predicted = getattr(video, prediction)(episode, 0.01)
     assert predicted.shape == (201, 3)
-    assert np.hypot(*(predicted[-1, :2] - episode.truth[-1, :2])) < 0.05
+    # measured 1.4 cm (rigid vs KS) and 3.5 cm (slip vs ST, whose small-angle yaw rate is 1.6 % low at φ = 0.22)
+    error = np.hypot(*(predicted[-1, :2] - episode.truth[-1, :2]))
+    print(f"{tyre}: {prediction} ends {100 * error:.2f} cm from the car after 3 m")
+    assert error < tolerance
 
 
 def test_policy_from_a_training_run(tmp_path, capsys):

@@ -11,6 +11,7 @@ import pgmj  # noqa: F401
 from pgmj import cli, render
 from pgmj.validate import video as video_check
 from pgmj.validate.car import KINEMATIC_REGIME_AY
+from pgmj.validate.goals import exit_status, format_verdicts, judge
 
 
 def test_pinhole_camera_round_trips_and_matches_mujoco_drawing():
@@ -61,15 +62,35 @@ def test_extraction_reports_nan_when_the_car_is_out_of_view():
     assert np.isnan(pose).all()
 
 
-def test_car_video_at_320x240_matches_truth_and_the_bicycle(tmp_path):
-    result = video_check.check_car_video(320, 240, "antialiased", seconds=3.0, out_dir=tmp_path)
+@pytest.mark.parametrize("tyre", ["rigid", "slip"])
+def test_car_video_at_320x240_matches_truth_and_its_reference_model(tmp_path, tyre):
+    result = video_check.check_car_video(320, 240, "antialiased", seconds=3.0, out_dir=tmp_path, tyre=tyre)
     assert result["lateral_accel"] <= KINEMATIC_REGIME_AY and result["peak_lateral_accel"] <= KINEMATIC_REGIME_AY
-    truth, bicycle = result["vs_truth"], result["vs_bicycle"]
+    truth = result["vs_truth"]
     assert truth["frames_seen"] == truth["frames"] == 301
-    # 5.5 cm a pixel here: the errors are a fraction of a pixel
-    assert truth["position_rms_m"] < 0.02 and truth["heading_rms_deg"] < 2.0
-    assert bicycle["position_rms_per_metre"] < 0.005 and bicycle["heading_rms_deg"] < 2.0
-    assert (tmp_path / "car_check_320x240_antialiased.mp4").stat().st_size > 10_000
+    # about 2 cm a pixel here: the errors are a fraction of a pixel
+    assert truth["position_rms_m"] < 0.01 and truth["heading_rms_deg"] < 1.0
+    kinematic, single_track = result["vs_bicycle"], result["vs_single_track"]
+    print(f"{tyre}: vs truth {100 * truth['position_rms_m']:.2f} cm; KS {100 * kinematic['position_rms_per_metre']:.3f} "
+          f"cm/m; ST {100 * single_track['position_rms_per_metre']:.3f} cm/m")
+    if tyre == "rigid":  # the rigid car is the kinematic bicycle
+        assert kinematic["position_rms_per_metre"] < 0.005 and kinematic["heading_rms_deg"] < 2.0
+    else:  # the slip car is the single-track model, and the kinematic one drifts (measured 0.70 cm/m and
+        # 1.2° against ST: the eight steers φ = 0.22 rad, where ST's small-angle yaw rate is 1.6 % low)
+        assert single_track["position_rms_per_metre"] < 0.01 and single_track["heading_rms_deg"] < 2.0
+        assert kinematic["position_rms_per_metre"] > 2 * single_track["position_rms_per_metre"]
+    assert (tmp_path / f"car_check_{tyre}_320x240_antialiased_1.5.mp4").stat().st_size > 10_000
+
+
+def test_frames_shifted_by_3_pixels_fail_the_video_goals(tmp_path):
+    goals = [g for g in video_check.GOALS if g.key.startswith("eight_1.5.")]
+    verdicts = {}
+    for shift in (0, 3):
+        result = video_check.check_car_video(320, 240, "fast", seconds=1.0, out_dir=tmp_path, shift_px=shift)
+        verdicts[shift] = judge(goals, video_check.figures([result], None))
+        print(shift, format_verdicts(verdicts[shift]))
+    assert exit_status(verdicts[0]) == 0, "the unshifted video must pass"
+    assert exit_status(verdicts[3]) == 1, "a 3 px shift (6 cm here) must fail"
 
 
 def test_cartpole_video_pole_angle_within_1_degree_at_320x240(tmp_path):
@@ -79,25 +100,29 @@ def test_cartpole_video_pole_angle_within_1_degree_at_320x240(tmp_path):
     assert result["angle_rms_deg"] < 1.0
 
 
-def test_validate_video_command_writes_the_table_png_and_json(tmp_path, capsys):
+def test_validate_video_command_prints_the_goals_and_writes_the_table_png_and_json(tmp_path, capsys):
     out = tmp_path / "report"
-    assert cli.main(["validate", "video", "--width", "160", "--height", "120", "--seconds", "0.5",
+    assert cli.main(["validate", "video", "--width", "320", "--height", "240", "--seconds", "0.5",
                      "--presets", "fast", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "| car pose" in printed and "| cart-pole θ" in printed
-    assert (out / "video_check.md").read_text().count("\n") == 4
-    assert (out / "car_paths_160x120_fast.png").stat().st_size > 5_000
+    assert printed.count("| car pose, slip tyre") == 2 and "| cart-pole θ" in printed
+    assert "5 of 5 goals PASS" in printed and "FAIL" not in printed
+    assert (out / "car_paths_slip_320x240_fast_3.5.png").stat().st_size > 5_000
     summary = json.loads((out / "video_check.json").read_text())
-    assert {"vs_truth", "vs_bicycle"} <= set(summary[0]) and "angle_rms_deg" in summary[1]
+    assert {"vs_truth", "vs_bicycle", "vs_single_track"} <= set(summary[0]) and "angle_rms_deg" in summary[2]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["antialiased", "quality"])
-def test_must_show_640x480_car_within_1cm_1deg_of_truth_and_bicycle_tolerances(tmp_path, preset):
-    result = video_check.check_car_video(640, 480, preset, out_dir=tmp_path)
-    truth, bicycle = result["vs_truth"], result["vs_bicycle"]
-    assert truth["position_rms_m"] <= 0.01 and truth["heading_rms_deg"] <= 1.0
-    assert bicycle["position_rms_per_metre"] <= 0.005 and bicycle["heading_rms_deg"] <= 0.5
+def test_must_show_640x480_two_figures_of_eight_within_1cm_1deg_of_truth(tmp_path, preset):
+    results = [video_check.check_car_video(640, 480, preset, radius=radius, speed=speed, out_dir=tmp_path)
+               for _, radius, speed in video_check.EIGHTS]
+    goals = [g for g in video_check.GOALS if not g.key.startswith("cartpole")]
+    verdicts = judge(goals, video_check.figures(results, None))
+    print(format_verdicts(verdicts))
+    assert exit_status(verdicts) == 0
+    for r in results:  # the slip car follows ST; at 3.5 m/s² the kinematic model visibly drifts
+        assert r["truth_vs_single_track"]["position_rms_per_metre"] < r["truth_vs_bicycle"]["position_rms_per_metre"]
 
 
 @pytest.mark.slow

@@ -14,7 +14,14 @@ eigenvalues are log(λ_d)/τ. The car's full MuJoCo state (free chassis, four
 spinning wheels, two steering hinges) is reduced to lane coordinates by
 consistent perturbations: an e_ψ perturbation turns the chassis and its
 velocity together (no sideslip), so each column of the reduced matrix is
-the full map applied to a physically meaningful state.
+the full map applied to a physically meaningful state. An ė_y perturbation at a
+fixed heading is a sideslip (rear-axle lateral velocity v_y = ė_y − v·e_ψ), and ė_ψ
+is the yaw rate r: on the slip car (the default tyre) these two states have
+dynamics of their own, which `slip_modes` sets beside the linear single-track
+model (`pgmj.bicycle.linear_single_track`) and the kinematic bicycle (where both
+are algebraic: v_y = 0, r = v·φ/L). `heading_course` measures the difference
+between heading and course (the rear sideslip β_r) at the lane task's
+curvatures.
 """
 
 import dataclasses
@@ -23,6 +30,7 @@ import math
 import mujoco
 import numpy as np
 
+from pgmj import bicycle
 from pgmj.tasks import cartpole, f1tenth
 from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
 
@@ -83,22 +91,22 @@ def bicycle_lane_linearisation(speed, wheelbase=CAR.wheelbase):
     return a, b
 
 
-def _settled_straight_car(speed):
+def _settled_straight_car(speed, tyre=f1tenth.DEFAULT_TYRE):
     """The drive task's car rolling straight along +x at `speed`, settled for 0.5 s."""
-    env = f1tenth.drive(initial_speed=speed)
+    env = f1tenth.drive(initial_speed=speed, tyre=tyre)
     env.reset()
     for _ in range(int(0.5 / env.control_timestep())):
         env.step(np.zeros(2))
     return env
 
 
-def mujoco_lane_linearisation(speed=2.0):
+def mujoco_lane_linearisation(speed=2.0, tyre=f1tenth.DEFAULT_TYRE):
     """Discrete maps per control step of the MJCF car about straight driving, in lane coordinates.
 
     Returns (a4, b4, a2, b2, full_eigenvalues): the 4-state map on (e_y, ė_y, e_ψ, ė_ψ), the
     2-state map on (e_y, e_ψ), both with input φ, and the continuous eigenvalues of the full state.
     """
-    env = _settled_straight_car(speed)
+    env = _settled_straight_car(speed, tyre)
     physics = env.physics
     nv = physics.model.nv
     theta = physics.heading()
@@ -122,10 +130,64 @@ def mujoco_lane_linearisation(speed=2.0):
     r[5, 2] = 1.0
     r[nv:nv + 2, 2] = v * normal       # the velocity turns with the chassis
     r[nv + 5, 3] = 1.0
-    a4, b4 = c @ a_n @ r, c @ b_n
     keep = [0, 2]
-    a2, b2 = a4[np.ix_(keep, keep)], b4[keep]
+    a2, b2 = (c @ a_n @ r)[np.ix_(keep, keep)], (c @ b_n)[keep]
+    # the 4-state map needs c·r = 1: an e_ψ perturbation at a fixed ė_y turns the chassis alone (a sideslip)
+    r[nv:nv + 2, 2] = 0.0
+    a4, b4 = c @ a_n @ r, c @ b_n
     return a4, b4, a2, b2, full_eigenvalues
+
+
+def _lane_from_slip_coordinates(speed):
+    """T with (e_y, ė_y, e_ψ, ė_ψ) = T·(e_y, e_ψ, v_y, r): ė_y = v·e_ψ + v_y, ė_ψ = r (a straight lane)."""
+    return np.array([[1.0, 0.0, 0.0, 0.0], [0.0, speed, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+@dataclasses.dataclass
+class SlipModes:
+    """The car's lane dynamics with yaw rate and sideslip, per model, in (e_y, ė_y, e_ψ, ė_ψ)."""
+    speed: float
+    eig_mujoco_slip: np.ndarray      # continuous, of the discrete 4-state map (1/s)
+    eig_mujoco_rigid: np.ndarray
+    eig_single_track: np.ndarray     # continuous, of `bicycle.linear_single_track`
+    modes_single_track: np.ndarray   # eigenvectors (columns) in (e_y, e_ψ, v_y, r), unit length
+    a4_single_track: np.ndarray      # discrete per control step, lane coordinates
+    b4_single_track: np.ndarray
+
+
+def slip_modes(speed=2.0) -> SlipModes:
+    a_st, b_st = bicycle.linear_single_track(speed, CAR)
+    t = _lane_from_slip_coordinates(speed)
+    a_lane, b_lane = t @ a_st @ np.linalg.inv(t), t @ b_st
+    a4, b4 = zero_order_hold(a_lane, b_lane, TAU)
+    values, vectors = np.linalg.eig(a_st)
+    order = np.argsort(-values.real)
+    eig = {tyre: continuous_eigenvalues(mujoco_lane_linearisation(speed, tyre)[0]) for tyre in ("slip", "rigid")}
+    return SlipModes(speed, eig["slip"], eig["rigid"], values[order], vectors[:, order], a4, b4)
+
+
+@dataclasses.dataclass
+class HeadingCourse:
+    """Heading minus course (the rear axle's sideslip β_r) on a steady circle of the lane's curvature."""
+    radius: float
+    lateral_accel: float       # v²/ρ of the lane
+    beta_mujoco_slip: float    # rad, measured on the slip car
+    beta_mujoco_rigid: float
+    beta_single_track: float   # −(a_y/g)/(μ C_Sr), the ST steady state (KS: 0 by construction)
+
+
+def heading_course(speed=2.0, track=None):
+    """β_r at the lane's typical (median |κ|) and tightest curvature, at the lane speed."""
+    from pgmj.validate.car_measure import steady_circle
+    track = f1tenth.Lane(random=0).track if track is None else track
+    out = []
+    for kappa in (float(np.median(np.abs(track.curvature))), float(np.abs(track.curvature).max())):
+        steer = math.atan(CAR.wheelbase * kappa)
+        circles = {tyre: steady_circle(speed, steer, tyre=tyre) for tyre in ("slip", "rigid")}
+        a_y = speed ** 2 * kappa
+        out.append(HeadingCourse(1 / kappa, a_y, circles["slip"].rear_sideslip, circles["rigid"].rear_sideslip,
+                                 -float(bicycle.steady_state_rear_sideslip(a_y, CAR))))
+    return out
 
 
 # --- impulses -----------------------------------------------------------------
@@ -178,6 +240,8 @@ class Analogy:
     car_eig_lane_mujoco: np.ndarray
     car_eig_full_mujoco: np.ndarray
     impulse: tuple
+    slip: SlipModes = None
+    heading_course: list = None
 
 
 def measure(speed=2.0) -> Analogy:
@@ -188,7 +252,8 @@ def measure(speed=2.0) -> Analogy:
     bic_a, bic_b = zero_order_hold(*bicycle_lane_linearisation(speed), TAU)
     return Analogy(speed, pole_a, pole_b, gym_a, gym_b, continuous_eigenvalues(pole_a),
                    np.linalg.eigvals(gym_a_c).astype(complex), a4, b4, a2, b2, bic_a, bic_b,
-                   continuous_eigenvalues(a2), full, impulse_responses(speed=speed))
+                   continuous_eigenvalues(a2), full, impulse_responses(speed=speed), slip_modes(speed),
+                   heading_course(speed))
 
 
 def _matrix(m, digits=4):
@@ -247,7 +312,47 @@ def format_analogy(an: Analogy) -> str:
         " the pole must be caught before it falls; the car's heading stays wherever it is put, and only the"
         " offset integrates it.",
     ]
+    if an.slip is not None:
+        lines += ["", *_format_slip(an.slip, an.heading_course)]
     return "\n".join(lines)
+
+
+def _format_slip(sm: SlipModes, hc) -> list:
+    names = ("e_y", "e_ψ", "v_y", "r")
+    modes = []
+    for k, value in enumerate(sm.eig_single_track):
+        vector = sm.modes_single_track[:, k].real
+        vector = vector / vector[np.argmax(np.abs(vector))]
+        modes.append(f"| {value.real:+.2f} | " + " | ".join(f"{x:+.3f}" for x in vector) + " |")
+    lines = [
+        f"With yaw rate and sideslip (the car at {sm.speed} m/s, state (e_y, ė_y, e_ψ, ė_ψ); ė_y at a fixed"
+        " heading is the rear axle's sideslip velocity v_y, ė_ψ the yaw rate r):",
+        "",
+        "| model | continuous eigenvalues of the lane map (1/s) |",
+        "|---|---|",
+        f"| MuJoCo, slip tyre | {_eigs(sm.eig_mujoco_slip)} |",
+        f"| single-track model (ST), linear | {_eigs(sm.eig_single_track)} |",
+        f"| MuJoCo, rigid tyre | {_eigs(sm.eig_mujoco_rigid)} |",
+        "| kinematic bicycle (KS) | +0.000, +0.000 (v_y ≡ 0 and r = v·φ/L: no yaw or sideslip dynamics) |",
+        "",
+        "The ST model's modes (eigenvectors over (e_y, e_ψ, v_y, r), largest entry 1):",
+        "",
+        "| eigenvalue (1/s) | " + " | ".join(names) + " |",
+        "|---|---|---|---|---|",
+        *modes,
+        "",
+        "Two modes are the lane's double integrator (marginal, as in the kinematic bicycle); the two yaw–sideslip"
+        " modes are fast and stable, so after a steering step the car's yaw rate settles within"
+        f" ~{3 / abs(sm.eig_single_track[2].real) * 1000:.0f} ms: on the lane's time scale the slip car is"
+        " still the kinematic car, with a heading that differs from its course by the sideslip β_r:",
+        "",
+        "| lane curvature | radius m | a_y m/s² | β_r slip car ° | β_r ST ° | β_r rigid car ° | β_r KS ° |",
+        "|---|---|---|---|---|---|---|",
+        *(f"| {name} | {h.radius:.2f} | {h.lateral_accel:.2f} | {math.degrees(h.beta_mujoco_slip):+.3f} | "
+          f"{math.degrees(h.beta_single_track):+.3f} | {math.degrees(h.beta_mujoco_rigid):+.3f} | 0 |"
+          for name, h in zip(("typical (median)", "tightest"), hc or ())),
+    ]
+    return lines
 
 
 def plot_impulse(an: Analogy, path):

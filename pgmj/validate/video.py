@@ -5,7 +5,8 @@ The check treats a video as a camera recording. It renders an episode through
 what the frames show by image processing alone, with the camera's intrinsics
 (fovy, frame size) and pose taken from the model:
 
-- Car (f1tenth/drive, `pgmj.video.FigureEight`, top-down camera ``top_down_close``, `CAR_CAMERA`):
+- Car (f1tenth/drive, slip tyre by default, `pgmj.video.FigureEight` at `EIGHTS`: nominal a_y 1.5 and
+  3.5 m/s², top-down camera ``top_down_close``, `CAR_CAMERA`):
   two flat marker plates on the chassis, blue over the rear half and green over
   the front half of the body's top face (added with `mujoco.MjSpec` at load
   time, see `marked_car_model`: no collision, no mass, emissive, no specular, so
@@ -14,8 +15,9 @@ what the frames show by image processing alone, with the camera's intrinsics
   grey floor, black tyres and the other plate, so edge pixels weigh by their
   coverage. The α-weighted centroids of the two plates, cast onto the plates'
   plane, give the heading (rear → front) and the rear axle (the plates' known
-  offsets along the heading). Compared with (a) MuJoCo's rear-axle pose and (b)
-  the kinematic bicycle's prediction for the same inputs.
+  offsets along the heading). Compared with (a) MuJoCo's rear-axle pose (the
+  goals: ≤ 1 cm and ≤ 1° RMS, `GOALS`), (b) the kinematic bicycle's (KS) and
+  (c) the single-track model's (ST) predictions for the same inputs.
 - Cart-pole (cartpole/balance_continuous with `pgmj.video.CartPoleLQR`, side
   camera ``fixed``, from θ0 = 0.2 rad): the yellow pole's pixels (yellowness
   min(R, G) − B, excluding the orange cart by G/R), cast onto the pole's
@@ -37,7 +39,9 @@ from pgmj import render, video
 
 import mujoco  # noqa: E402  (after pgmj.render chose the GL backend)
 
-from pgmj import tasks  # noqa: E402
+from pgmj import tasks, vehicle  # noqa: E402
+from pgmj.tasks.f1tenth import DEFAULT_TYRE  # noqa: E402
+from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge  # noqa: E402
 
 # Marker plates: (name, colour, x range along the chassis, as fractions of the body's top face)
 MARKER_THICKNESS = 0.002  # m
@@ -55,15 +59,15 @@ class Markers:
     height: float        # world z of the plates' top faces when the car stands on the floor
 
 
-def marked_car_model():
-    """The f1tenth model with the two marker plates on the chassis; returns (MjModel, Markers).
+def marked_car_model(tyre: str = DEFAULT_TYRE):
+    """The f1tenth model of `tyre` with the two marker plates on the chassis; returns (MjModel, Markers).
 
     The plates cover the body box's top face, split at its middle: a blue rear
     half, a green front half, 2 mm thick, each a little wider than the body so
     the red body does not show around them from above. Generalised coordinates
     are unchanged, so any qpos of the task's model renders on this one.
     """
-    spec = mujoco.MjSpec.from_file(str(tasks.model_path("f1tenth.xml")))
+    spec = mujoco.MjSpec.from_file(str(tasks.model_path(vehicle.model_filename(tyre))))
     plain = spec.compile()
     body_id = mujoco.mj_name2id(plain, mujoco.mjtObj.mjOBJ_GEOM, "body")
     body_pos, body_size = plain.geom_pos[body_id].copy(), plain.geom_size[body_id].copy()
@@ -238,50 +242,64 @@ def _distance_travelled(poses: np.ndarray) -> float:
     return float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
 
 
+# (name, radius m, speed m/s): the figures of eight, nominal a_y = speed²/radius ≈ 1.5 and 3.5 m/s²
+EIGHTS = (("eight_1.5", 1.5, 1.5), ("eight_3.5", 1.5, 2.29))
+
+
+def _per_metre(errors, distance):
+    errors["position_rms_per_metre"] = errors["position_rms_m"] / distance
+    return errors
+
+
 def check_car_video(width: int = 640, height: int = 480, preset: str = "antialiased", seconds: float | None = None,
                     radius: float = 1.5, speed: float = 1.5, out_dir=None, keep_video: bool = True,
-                    progress: bool = False) -> dict:
+                    progress: bool = False, tyre: str = DEFAULT_TYRE, shift_px: int = 0) -> dict:
     """Renders a figure of eight to MP4, measures the car in the decoded frames, returns the errors.
 
-    The car starts at `speed` (no run-up) and drives a left then a right circle
-    of `radius` (lateral acceleration speed²/radius) for `seconds` (default: one
-    full eight). Returns a dict with ``vs_truth`` and ``vs_bicycle`` (each from
-    `pose_errors`, the latter also ``position_rms_per_metre``), ``truth_vs_bicycle``,
+    The car (`tyre`) starts at `speed` (no run-up) and drives a left then a right circle of
+    `radius` (lateral acceleration speed²/radius) for `seconds` (default: one full eight).
+    `shift_px` moves every decoded frame that many pixels right before measuring (a broken
+    video, for the tests). Returns a dict with ``vs_truth``, ``vs_bicycle`` (the kinematic
+    model, KS) and ``vs_single_track`` (ST), each from `pose_errors` (the latter two also
+    ``position_rms_per_metre``), ``truth_vs_bicycle``, ``truth_vs_single_track``,
     ``tracked_vs_truth``, ``tracked_vs_bicycle`` (the same for `tracked` poses),
-    ``lateral_accel``, ``distance_m``, ``video``, and the three paths (lists).
+    ``lateral_accel``, ``peak_lateral_accel``, ``distance_m``, ``video``, and the four paths (lists).
     """
-    env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": speed})
+    env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": speed, "tyre": tyre})
     dt = env.control_timestep()
     policy = video.FigureEight(env.action_spec(), radius=radius, speed=speed, run_up=0.0, control_timestep=dt)
     steps = round((seconds if seconds is not None else 2 * policy.circle_time) / dt)
     episode = video.record_episode(env, "f1tenth", policy, max_steps=steps)
-    model, markers = marked_car_model()
+    model, markers = marked_car_model(tyre)
     out_dir = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="pgmj-video-check-"))
-    path = out_dir / f"car_check_{width}x{height}_{preset}.mp4"
+    path = out_dir / f"car_check_{tyre}_{width}x{height}_{preset}_{speed ** 2 / radius:.1f}.mp4"
     video.write_episodes(path, model, [episode], CAR_CAMERA, width, height, 1.0 / dt, dt, preset=preset,
                          overlay=False, ghost=False, progress=progress)
-    measured = extract_car_poses(decode_frames(path), PinholeCamera(model, CAR_CAMERA, width, height), markers)
+    frames = decode_frames(path)
+    if shift_px:
+        frames = np.roll(frames, shift_px, axis=2)
+    measured = extract_car_poses(frames, PinholeCamera(model, CAR_CAMERA, width, height), markers)
     if len(measured) != episode.frames:
         raise RuntimeError(f"decoded {len(measured)} frames from {path}, rendered {episode.frames}")
     predicted = video.bicycle_prediction(episode, dt)
+    single_track = video.single_track_prediction(episode, dt)
     distance = _distance_travelled(episode.truth)
-    vs_bicycle = pose_errors(measured, predicted)
-    vs_bicycle["position_rms_per_metre"] = vs_bicycle["position_rms_m"] / distance
-    truth_vs_bicycle = pose_errors(episode.truth, predicted)
-    truth_vs_bicycle["position_rms_per_metre"] = truth_vs_bicycle["position_rms_m"] / distance
     smooth = tracked(measured)
-    tracked_vs_bicycle = pose_errors(smooth, predicted)
-    tracked_vs_bicycle["position_rms_per_metre"] = tracked_vs_bicycle["position_rms_m"] / distance
     # the lateral acceleration the car had, s·θ̇ from MuJoCo's path (central differences)
     step_length = np.hypot(*np.gradient(episode.truth[:, :2], axis=0).T)
     yaw_step = np.gradient(np.unwrap(episode.truth[:, 2]))
     peak_lateral_accel = float(np.max(np.abs(step_length * yaw_step)) / dt ** 2)
-    result = {"width": width, "height": height, "preset": preset, "video": str(path), "control_timestep": dt,
-              "lateral_accel": speed ** 2 / radius, "peak_lateral_accel": peak_lateral_accel, "distance_m": distance,
-              "vs_truth": pose_errors(measured, episode.truth), "vs_bicycle": vs_bicycle,
-              "truth_vs_bicycle": truth_vs_bicycle, "tracked_vs_truth": pose_errors(smooth, episode.truth),
-              "tracked_vs_bicycle": tracked_vs_bicycle,
-              "paths": {"truth": episode.truth.tolist(), "video": measured.tolist(), "bicycle": predicted.tolist()}}
+    result = {"tyre": tyre, "width": width, "height": height, "preset": preset, "video": str(path),
+              "control_timestep": dt, "lateral_accel": speed ** 2 / radius, "peak_lateral_accel": peak_lateral_accel,
+              "distance_m": distance, "vs_truth": pose_errors(measured, episode.truth),
+              "vs_bicycle": _per_metre(pose_errors(measured, predicted), distance),
+              "vs_single_track": _per_metre(pose_errors(measured, single_track), distance),
+              "truth_vs_bicycle": _per_metre(pose_errors(episode.truth, predicted), distance),
+              "truth_vs_single_track": _per_metre(pose_errors(episode.truth, single_track), distance),
+              "tracked_vs_truth": pose_errors(smooth, episode.truth),
+              "tracked_vs_bicycle": _per_metre(pose_errors(smooth, predicted), distance),
+              "paths": {"truth": episode.truth.tolist(), "video": measured.tolist(), "bicycle": predicted.tolist(),
+                        "single_track": single_track.tolist()}}
     if not keep_video:
         path.unlink()
         result["video"] = None
@@ -346,7 +364,9 @@ def plot_car_paths(result: dict, path) -> None:
     paths = {name: np.array(value) for name, value in result["paths"].items()}
     figure, (axes, errors) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw={"width_ratios": [1, 1.4]})
     axes.plot(*paths["truth"][:, :2].T, color="black", lw=2.5, label="MuJoCo (truth)")
-    axes.plot(*paths["bicycle"][:, :2].T, color="tab:blue", lw=1.2, ls="--", label="kinematic bicycle")
+    axes.plot(*paths["bicycle"][:, :2].T, color="tab:blue", lw=1.2, ls="--", label="kinematic bicycle (KS)")
+    if "single_track" in paths:
+        axes.plot(*paths["single_track"][:, :2].T, color="tab:green", lw=1.2, ls="-.", label="single-track (ST)")
     axes.plot(*paths["video"][::4, :2].T, ".", color="tab:red", ms=2.5, label="measured in the video")
     axes.set_aspect("equal")
     axes.set_xlabel("x (m)")
@@ -375,13 +395,16 @@ def plot_car_paths(result: dict, path) -> None:
 
 
 def table(car_results, cartpole_results) -> str:
-    lines = ["| check | size | preset | vs MuJoCo truth (RMS; max) | vs kinematic bicycle (RMS; max) "
+    lines = ["| check | size | preset | vs MuJoCo truth (RMS; max) | vs kinematic bicycle KS (RMS; max) "
+             "| vs single-track ST (RMS; truth itself) "
              "| tracked, 9 frames: vs truth; vs bicycle (RMS; max) | frames |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for r in car_results:
         t, b, tb = r["vs_truth"], r["vs_bicycle"], r["truth_vs_bicycle"]
+        s_, ts = r["vs_single_track"], r["truth_vs_single_track"]
         st, sb = r["tracked_vs_truth"], r["tracked_vs_bicycle"]
-        lines.append(f"| car pose (a_y {r['lateral_accel']:.2f} m/s² nominal, {r['peak_lateral_accel']:.2f} peak; "
+        lines.append(f"| car pose, {r['tyre']} tyre (a_y {r['lateral_accel']:.2f} m/s² nominal, "
+                     f"{r['peak_lateral_accel']:.2f} peak; "
                      f"{r['distance_m']:.1f} m) "
                      f"| {r['width']}x{r['height']} | {r['preset']} "
                      f"| {100 * t['position_rms_m']:.2f} cm, {t['heading_rms_deg']:.2f}°; "
@@ -389,18 +412,41 @@ def table(car_results, cartpole_results) -> str:
                      f"| {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.2f}°; "
                      f"{b['heading_max_deg']:.2f}° (truth itself: {100 * tb['position_rms_per_metre']:.3f} cm/m, "
                      f"{tb['heading_rms_deg']:.2f}°; {tb['heading_max_deg']:.2f}°) "
+                     f"| {100 * s_['position_rms_per_metre']:.3f} cm/m, {s_['heading_rms_deg']:.2f}° "
+                     f"(truth itself: {100 * ts['position_rms_per_metre']:.3f} cm/m, {ts['heading_rms_deg']:.2f}°; "
+                     f"{ts['heading_max_deg']:.2f}°) "
                      f"| {100 * st['position_rms_m']:.2f} cm, {st['heading_rms_deg']:.2f}°; {st['heading_max_deg']:.2f}°; "
                      f"{100 * sb['position_rms_per_metre']:.3f} cm/m, {sb['heading_rms_deg']:.2f}°; "
                      f"{sb['heading_max_deg']:.2f}° | {t['frames_seen']}/{t['frames']} |")
     for r in cartpole_results:
         lines.append(f"| cart-pole θ (range {r['angle_range_deg'][0]:.1f}..{r['angle_range_deg'][1]:.1f}°) "
                      f"| {r['width']}x{r['height']} | {r['preset']} "
-                     f"| {r['angle_rms_deg']:.3f}°; {r['angle_max_deg']:.3f}° | – | – "
+                     f"| {r['angle_rms_deg']:.3f}°; {r['angle_max_deg']:.3f}° | – | – | – "
                      f"| {r['frames_seen']}/{r['frames']} |")
     return "\n".join(lines)
 
 
+GOALS = tuple(goal for name, radius, speed in EIGHTS for goal in (
+    Goal(f"{name}.position", f"car, figure of eight at a_y {speed ** 2 / radius:.1f} m/s²: video vs MuJoCo, RMS position",
+         "<=", 1.0, "cm"),
+    Goal(f"{name}.heading", f"car, figure of eight at a_y {speed ** 2 / radius:.1f} m/s²: video vs MuJoCo, RMS heading",
+         "<=", 1.0, "°"))) + (
+    Goal("cartpole.angle", "cart-pole: video vs MuJoCo, RMS pole angle", "<=", 1.0, "°"),)
+
+
+def figures(car_results, cartpole_result) -> dict:
+    """The measured figures keyed as `GOALS`: car results in `EIGHTS` order, then the cart-pole's."""
+    out = {}
+    for (name, _, _), r in zip(EIGHTS, car_results):
+        out[f"{name}.position"] = 100 * r["vs_truth"]["position_rms_m"]
+        out[f"{name}.heading"] = r["vs_truth"]["heading_rms_deg"]
+    if cartpole_result is not None:
+        out["cartpole.angle"] = cartpole_result["angle_rms_deg"]
+    return out
+
+
 def add_arguments(parser):
+    parser.add_argument("--tyre", choices=vehicle.TYRES, default=DEFAULT_TYRE, help="the car's tyre (default slip)")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--presets", default="fast,antialiased",
@@ -417,18 +463,26 @@ def run(args) -> int:
     for preset in presets:
         if preset not in render.PRESETS:
             raise ValueError(f"unknown preset {preset!r}; valid presets: {', '.join(render.PRESETS)}")
+    cars, poles, verdicts = [], [], []
     try:
-        cars = [check_car_video(args.width, args.height, p, args.seconds, out_dir=out) for p in presets]
-        poles = [check_cartpole_video(args.width, args.height, p, out_dir=out) for p in presets]
+        for p in presets:
+            eights = [check_car_video(args.width, args.height, p, args.seconds, radius=radius, speed=speed,
+                                      out_dir=out, tyre=args.tyre) for _, radius, speed in EIGHTS]
+            pole = check_cartpole_video(args.width, args.height, p, out_dir=out)
+            cars += eights
+            poles.append(pole)
+            verdicts.append((p, judge(GOALS, figures(eights, pole))))
     except render.RenderingUnavailableError as error:
         print(f"pgmj validate video: error: {error}", file=sys.stderr)
         return 2
     for r in cars:
-        plot_car_paths(r, out / f"car_paths_{r['width']}x{r['height']}_{r['preset']}.png")
+        plot_car_paths(r, out / f"car_paths_{r['tyre']}_{r['width']}x{r['height']}_{r['preset']}_"
+                                f"{r['lateral_accel']:.1f}.png")
     text = table(cars, poles)
+    text += "".join(f"\n\n{format_verdicts(v, f'Goals, preset {p}, {args.width}x{args.height}')}" for p, v in verdicts)
     (out / "video_check.md").write_text(text + "\n")
     summary = [{k: v for k, v in r.items() if k not in ("paths", "angles")} for r in cars + poles]
     (out / "video_check.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(text)
     print(f"wrote {out / 'video_check.md'}, {out / 'video_check.json'} and the path PNGs in {out}")
-    return 0
+    return exit_status([v for _, vs in verdicts for v in vs])
