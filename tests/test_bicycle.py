@@ -143,3 +143,15 @@ def test_understeer_gradient_is_0p0273_rad_per_g_and_slows_the_yaw_gain_3p3pct_a
     assert math.isclose(P.understeer_gradient(), 0.0273, abs_tol=5e-5)
     ratio = float(bicycle.steady_state_yaw_rate(2.0, 0.1)) / (2.0 * math.tan(0.1) / L)
     assert math.isclose(1 - ratio, 0.033, abs_tol=5e-4), 1 - ratio
+
+
+def test_linear_single_track_has_the_reference_yaw_modes_and_the_steady_state():
+    # REFERENCE.md: at 2 m/s the ST model's yaw modes are about −27.5 and −55 1/s
+    a, b = bicycle.linear_single_track(2.0)
+    eig = np.sort(np.linalg.eigvals(a).real)
+    assert eig[0] == pytest.approx(-55.0, abs=0.5) and eig[1] == pytest.approx(-27.5, abs=0.3)
+    assert np.abs(eig[2:]).max() < 1e-9  # the lane's double integrator
+    # its (v_y, r) steady state is `steady_state_yaw_rate` (small angle) and −`steady_state_rear_sideslip`
+    v_y, r = np.linalg.solve(a[2:, 2:], -b[2:, 0] * 0.05)
+    assert r == pytest.approx(2.0 * 0.05 / (L + P.understeer_gradient() * 4.0 / bicycle.G), rel=1e-9)
+    assert v_y / 2.0 == pytest.approx(-float(bicycle.steady_state_rear_sideslip(2.0 * r)), rel=1e-9)
