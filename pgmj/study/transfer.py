@@ -108,11 +108,13 @@ def as_cartpole_unscaled(env):
 WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study.transfer:as_cartpole_unscaled"}
 
 
-def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True):
-    """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list."""
+def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyre=None):
+    """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list.
+    `tyre` picks the car's tyre (None: the task's default, slip)."""
     from pgmj.tasks import load, parse_task
 
-    env = CartPoleView(load(*parse_task(task), task_kwargs={"random": seed}), scale)
+    kwargs = {"random": seed} if tyre is None else {"random": seed, "tyre": tyre}
+    env = CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale)
     returns = []
     for _ in range(episodes):
         timestep = env.reset()
