@@ -5,10 +5,12 @@ Nothing here runs at import. Two moments matter:
 - `prefer_headless` (no probe, no library loaded): called by `pgmj.tasks`
   just before dm_control is first imported, since dm_control and mujoco read
   ``MUJOCO_GL`` once, at import. On a headless Linux machine where the user
-  set no ``MUJOCO_GL``, it sets ``MUJOCO_GL=disabled`` provisionally, so that
-  dm_control neither tries GLFW (which warns that there is no DISPLAY and
-  keeps a renderer that cannot work) nor probes EGL at import (which fails
-  the import on a machine without EGL).
+  set no ``MUJOCO_GL``, it imports mujoco and ``dm_control._render`` with
+  ``MUJOCO_GL=disabled`` and then removes the variable again: dm_control
+  neither tries GLFW (which warns that there is no DISPLAY and keeps a
+  renderer that cannot work) nor probes EGL at import (which fails the
+  import on a machine without EGL), and ``os.environ`` is left as it was, so
+  child processes choose for themselves.
 - `ensure_gl_backend`, at the first render: probes EGL as MuJoCo will use it,
   falls back to OSMesa (with a message) or to ``disabled`` (then rendering
   raises one sentence naming the packages to install), and points an
@@ -27,8 +29,6 @@ _EGL_PLATFORM_DEVICE_EXT = 0x313F
 _OSMESA_LIBRARIES = ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")
 # Why the automatic choice fell back or failed; None when it did not.
 _BACKEND_PROBLEM = None
-# True while MUJOCO_GL holds prefer_headless's provisional "disabled", not yet probed.
-_PROVISIONAL = False
 # Called once by ensure_gl_backend (pgmj.render registers its exit hooks here).
 _ON_FIRST_ENSURE = []
 
@@ -81,10 +81,7 @@ def choose_gl_backend() -> str | None:
     the backend in force, or None when the platform's own default (GLFW with a
     display) applies. Calling it again changes nothing.
     """
-    global _BACKEND_PROBLEM, _PROVISIONAL
-    if _PROVISIONAL and os.environ.get("MUJOCO_GL") == PROVISIONAL_BACKEND:
-        del os.environ["MUJOCO_GL"]  # pgmj's own provisional choice: probe now
-    _PROVISIONAL = False
+    global _BACKEND_PROBLEM
     if os.environ.get("MUJOCO_GL"):  # set and not empty (mujoco reads an empty value as unset too)
         backend = os.environ["MUJOCO_GL"]
         if backend.lower() in ("egl", "osmesa"):
@@ -134,21 +131,21 @@ def _headless_linux() -> bool:
     return sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-PROVISIONAL_BACKEND = "disabled"
-
-
 def prefer_headless():
-    """Before dm_control's first import: ``MUJOCO_GL=disabled`` on headless Linux when the user chose none.
+    """Before dm_control's first import, on headless Linux with no ``MUJOCO_GL``: dm_control without GLFW.
 
-    No library is loaded and nothing is probed; `ensure_gl_backend` checks the
-    choice at the first render and corrects it (OSMesa, or disabled).
+    Imports mujoco and ``dm_control._render`` while ``MUJOCO_GL=disabled``,
+    then removes the variable: nothing is probed and ``os.environ`` ends as it
+    began. `ensure_gl_backend` chooses the real backend at the first render.
     """
-    global _PROVISIONAL
-    if os.environ.get("MUJOCO_GL") or "dm_control._render" in sys.modules:
+    if os.environ.get("MUJOCO_GL") or "dm_control._render" in sys.modules or not _headless_linux():
         return
-    if _headless_linux():
-        os.environ["MUJOCO_GL"] = PROVISIONAL_BACKEND
-        _PROVISIONAL = True
+    os.environ["MUJOCO_GL"] = "disabled"
+    try:
+        import mujoco  # noqa: F401  (reads MUJOCO_GL at import)
+        import dm_control._render  # noqa: F401  (reads MUJOCO_GL at import)
+    finally:
+        del os.environ["MUJOCO_GL"]
 
 
 def ensure_gl_backend() -> str | None:

@@ -166,13 +166,13 @@ def _current_egl_context_kept():
 
 
 def check_available():
-    """Raises RenderingUnavailableError at once when no GL backend was found (MUJOCO_GL disabled)."""
+    """Chooses the backend if not yet chosen; raises RenderingUnavailableError at once when none works."""
+    gl_backend.ensure_gl_backend()
     if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
         raise RenderingUnavailableError(unavailable_message(gl_backend._BACKEND_PROBLEM or "rendering is disabled"))
 
 
 def _gl_context(width: int, height: int):
-    gl_backend.ensure_gl_backend()
     check_available()
     try:
         with _current_egl_context_kept():
