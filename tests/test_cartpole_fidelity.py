@@ -6,8 +6,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from pgmj import cli
 from pgmj.tasks import cartpole, model_path
 from pgmj.validate import cartpole as reference
+from pgmj.validate.goals import exit_status
 
 
 @pytest.fixture(scope="module")
@@ -17,13 +19,48 @@ def report():
     return result
 
 
-def test_mjcf_trajectories_match_gym_equations_within_1e6_over_50_steps(report):
-    assert report.max_abs_dtheta_mujoco <= 1e-6, f"max |dθ| = {report.max_abs_dtheta_mujoco:.3e} rad"
-    assert report.max_abs_dx_mujoco <= 1e-6, f"max |dx| = {report.max_abs_dx_mujoco:.3e} m"
+def test_every_goal_passes_on_the_shipped_model(report):
+    assert exit_status(reference.verdicts(report)) == 0, [v.word for v in reference.verdicts(report)]
 
 
-def test_mjcf_termination_step_matches_gym_equations_in_95pct_of_random_episodes(report):
-    assert report.termination_agreement_mujoco >= 0.95, report
+def test_mjcf_trajectories_match_gym_equations_within_10x_the_measured_error(report):
+    # Measured with this fixture's problem (100 starts x 50 steps, seed 0): 2.2e-8 m and 3.0e-7 rad.
+    assert report.max_abs_dx_mujoco <= 2.2e-7, f"max |dx| = {report.max_abs_dx_mujoco:.3e} m"
+    assert report.max_abs_dtheta_mujoco <= 3.0e-6, f"max |dθ| = {report.max_abs_dtheta_mujoco:.3e} rad"
+
+
+def test_mjcf_termination_step_matches_gym_equations_in_every_random_episode(report):
+    assert report.termination_agreement_mujoco == 1.0, report  # measured: 200 of 200
+
+
+def test_the_check_fails_a_copy_of_the_model_with_g_9_81(tmp_path, capsys):
+    xml = model_path("cartpole.xml").read_text()
+    assert xml.count('gravity="0 0 -9.8"') == 1
+    broken = tmp_path / "cartpole-g9.81.xml"
+    broken.write_text(xml.replace('gravity="0 0 -9.8"', 'gravity="0 0 -9.81"'))
+    argv = ["validate", "cartpole", "--starts", "20", "--episodes", "20"]
+    assert cli.main([*argv, "--model", str(broken)]) == 1
+    rows = [line for line in capsys.readouterr().out.splitlines() if "MuJoCo vs RK4" in line]
+    assert len(rows) == 2 and all(row.endswith("| FAIL |") for row in rows), rows
+    assert cli.main([*argv, "--model", str(model_path("cartpole.xml"))]) == 0  # the same check, the real model
+    assert "3 of 3 goals PASS" in capsys.readouterr().out
+
+
+def test_a_missing_model_file_is_one_clear_error(tmp_path, capsys):
+    assert cli.main(["validate", "cartpole", "--model", str(tmp_path / "none.xml")]) == 2
+    assert "is not a file" in capsys.readouterr().err
+
+
+def test_gym_constants_are_gymnasiums_own():
+    # An independent source for `GYM`: the constants of Gymnasium's CartPoleEnv itself.
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+
+    gym, c = CartPoleEnv(), cartpole.GYM
+    assert (c.gravity, c.masscart, c.masspole, c.length, c.force_mag, c.tau, c.x_threshold) == (
+        gym.gravity, gym.masscart, gym.masspole, gym.length, gym.force_mag, gym.tau, gym.x_threshold)
+    assert c.theta_threshold == gym.theta_threshold_radians
+    starts = np.array([gym.reset(seed=seed)[0] for seed in range(200)])  # uniform in ±start_range
+    assert np.abs(starts).max() <= c.start_range < np.abs(starts).max() + 1e-3
 
 
 def test_gym_euler_is_measurably_inexact(report):

@@ -43,3 +43,15 @@ def test_bad_goal_declarations():
         Goal("x", "x", "<", 1.0)
     with pytest.raises(ValueError, match="unique"):
         judge((GOALS[0], GOALS[0]), {})
+
+
+def test_recording_collects_the_verdicts_of_every_judge_inside_the_block():
+    from pgmj.validate.goals import from_json, recording
+
+    judge(GOALS, {"err": 1.0})  # outside: not recorded
+    with recording() as verdicts:
+        judge(GOALS, {"err": 3e-7, "share": 1.0})
+        judge(GOALS[:1], {"err": 2e-6})
+    assert [v.word for v in verdicts] == ["PASS", "PASS", "FAIL"]
+    assert [v.word for v in from_json(to_json(verdicts))] == ["PASS", "PASS", "FAIL"]
+    assert format_verdicts(from_json(to_json(verdicts))) == format_verdicts(verdicts)

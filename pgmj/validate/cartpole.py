@@ -5,19 +5,35 @@ zero-order hold on the force over each 0.02 s control period), not Gym's own
 0.02 s explicit Euler, which is itself inexact; `gym_euler_rollout` gives that
 one so its error can be measured too.
 
-    pgmj validate cartpole [--starts 200] [--steps 50] [--episodes 500] [--seed 0]
+    pgmj validate cartpole [--starts 200] [--steps 50] [--episodes 500] [--seed 0] [--model FILE]
+
+It prints the comparison and then `GOALS`, each beside its measured figure with
+PASS or FAIL, and exits 1 if any goal fails. ``--model`` checks another MJCF
+file (e.g. a deliberately broken copy) in place of ``models/cartpole.xml``.
 """
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 
-from pgmj.tasks import cartpole
+from pgmj.tasks import cartpole, model_path
+from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge
 
 GYM = cartpole.GYM
 FINE_DT = 1e-4  # s, the reference's RK4 step
 EPISODE_STEPS = 200  # random pushes topple the pole in ~10-60 steps
+
+# The pass criteria, keyed by `CartPoleReport`'s fields. Measured with the defaults (200 starts x 50 steps,
+# 500 episodes, seed 0): 2.4e-8 m, 3.0e-7 rad, 100%. Gym's own Euler misses these by 3-4 orders of magnitude.
+GOALS = (
+    Goal("max_abs_dx_mujoco", f"MuJoCo vs RK4 at {FINE_DT:g} s: max abs(Δx) over the trajectories", "<=", 1e-6, "m"),
+    Goal("max_abs_dtheta_mujoco", f"MuJoCo vs RK4 at {FINE_DT:g} s: max abs(Δθ) over the trajectories", "<=", 1e-6,
+         "rad"),
+    Goal("termination_agreement_mujoco", "random-policy episodes ending on the same step as RK4 (fraction)", ">=",
+         0.99),
+)
 
 
 def gym_state_derivative(state, force, c=GYM):
@@ -88,11 +104,14 @@ def gym_euler_rollout(start, forces, tau=GYM.tau):
     return np.stack(states, axis=-2)
 
 
-def mujoco_rollout(start, forces):
-    """The MJCF model driven by the same forces: (batch, steps + 1, 4) in Gym's order."""
-    env = cartpole.balance_continuous()
-    physics = env.physics
-    substeps = env._n_sub_steps
+def mujoco_rollout(start, forces, model_file=None):
+    """The MJCF model (``models/cartpole.xml`` or `model_file`) driven by the same forces:
+    (batch, steps + 1, 4) in Gym's order."""
+    physics = cartpole.Physics.from_xml_path(str(model_file or model_path("cartpole.xml")))
+    substeps = round(cartpole.CONTROL_TIMESTEP / physics.timestep())
+    if not math.isclose(substeps * physics.timestep(), cartpole.CONTROL_TIMESTEP, rel_tol=1e-9):
+        raise ValueError(f"the model's timestep {physics.timestep()} s must divide the control period"
+                         f" {cartpole.CONTROL_TIMESTEP} s")
     start, forces = np.atleast_2d(start), np.atleast_2d(forces)
     out = np.empty((len(start), forces.shape[1] + 1, 4))
     for i, (state, row) in enumerate(zip(start, forces)):
@@ -138,17 +157,17 @@ class CartPoleReport:
     mean_abs_termination_shift_gym_euler: float  # steps
 
 
-def validate(starts=200, steps=50, episodes=500, seed=0) -> CartPoleReport:
+def validate(starts=200, steps=50, episodes=500, seed=0, model_file=None) -> CartPoleReport:
     """Trajectory errors over `steps` from random starts/pushes, and termination agreement."""
     start, forces = _random_problem(starts, steps, seed)
     reference = rk4_rollout(start, forces)
-    mj = mujoco_rollout(start, forces)
+    mj = mujoco_rollout(start, forces, model_file)
     euler = gym_euler_rollout(start, forces)
 
     # Random-policy episodes, long enough for (nearly) every one to end.
     ep_start, ep_forces = _random_problem(episodes, EPISODE_STEPS, seed + 1)
     ref_end = _termination_steps(rk4_rollout(ep_start, ep_forces))
-    mj_end = _termination_steps(mujoco_rollout(ep_start, ep_forces))
+    mj_end = _termination_steps(mujoco_rollout(ep_start, ep_forces, model_file))
     euler_end = _termination_steps(gym_euler_rollout(ep_start, ep_forces))
     return CartPoleReport(
         starts=starts, steps=steps,
@@ -190,11 +209,23 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=50, help="control steps per trajectory")
     parser.add_argument("--episodes", type=int, default=500, help="random-policy episodes for termination")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--model", default=None, metavar="FILE",
+                        help="an MJCF cart-pole to check instead of models/cartpole.xml (e.g. a modified copy)")
+
+
+def verdicts(report: CartPoleReport):
+    return judge(GOALS, dataclasses.asdict(report))
 
 
 def run(args):
     for name in ("starts", "steps", "episodes"):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name} must be a positive integer, got {getattr(args, name)}")
-    print(format_report(validate(args.starts, args.steps, args.episodes, args.seed)))
-    return 0
+    if args.model is not None and not Path(args.model).is_file():
+        raise FileNotFoundError(f"--model {args.model!r} is not a file")
+    report = validate(args.starts, args.steps, args.episodes, args.seed, args.model)
+    results = verdicts(report)
+    print(format_report(report))
+    print()
+    print(format_verdicts(results, "Goals (`pgmj.validate.cartpole.GOALS`)"))
+    return exit_status(results)

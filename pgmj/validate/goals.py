@@ -8,8 +8,13 @@ goal passed (a goal with no figure, or a NaN figure, fails):
     GOALS = (Goal("max_dtheta", "max |Δθ| of MuJoCo vs RK4 at 1e-4 s", "<=", 1e-6, "rad"),)
     verdicts = judge(GOALS, {"max_dtheta": 3.0e-7})
     print(format_verdicts(verdicts)); sys.exit(exit_status(verdicts))
+
+Whoever runs a check in-process (the study) collects its verdicts with `recording`,
+without the check knowing: every `judge` inside the block adds its verdicts to the list.
+`from_json` turns the stored dicts back into verdicts for `format_verdicts`.
 """
 
+import contextlib
 import dataclasses
 import math
 
@@ -65,7 +70,24 @@ def judge(goals, measured: dict) -> list[Verdict]:
     keys = [goal.key for goal in goals]
     if len(set(keys)) != len(keys):
         raise ValueError(f"goal keys must be unique: {keys}")
-    return [Verdict(goal, measured.get(goal.key)) for goal in goals]
+    verdicts = [Verdict(goal, measured.get(goal.key)) for goal in goals]
+    for recorded in _RECORDERS:
+        recorded.extend(verdicts)
+    return verdicts
+
+
+_RECORDERS = []  # the lists of the open `recording` blocks
+
+
+@contextlib.contextmanager
+def recording():
+    """``with recording() as verdicts:`` collects the verdicts of every `judge` called inside the block."""
+    verdicts = []
+    _RECORDERS.append(verdicts)
+    try:
+        yield verdicts
+    finally:
+        _RECORDERS.remove(verdicts)
 
 
 def _figure(value) -> str:
@@ -83,7 +105,8 @@ def format_verdicts(verdicts, title: str | None = None) -> str:
     lines += ["| goal | measured | criterion | verdict |", "|---|---|---|---|"]
     for v in verdicts:
         unit = f" {v.goal.unit}" if v.goal.unit and v.measured is not None else ""
-        lines.append(f"| {v.goal.description} | {_figure(v.measured)}{unit} | {v.goal.criterion} | {v.word} |")
+        description = v.goal.description.replace("|", "\\|")  # a bar would end the cell
+        lines.append(f"| {description} | {_figure(v.measured)}{unit} | {v.goal.criterion} | {v.word} |")
     failed = sum(not v.passed for v in verdicts)
     lines += ["", f"{len(verdicts) - failed} of {len(verdicts)} goals PASS" + (f", {failed} FAIL" if failed else "")]
     return "\n".join(lines)
@@ -101,3 +124,9 @@ def to_json(verdicts) -> list[dict]:
              "limit": v.goal.limit, "unit": v.goal.unit,
              "measured": None if v.measured is None else float(v.measured), "passed": v.passed}
             for v in verdicts]
+
+
+def from_json(rows) -> list[Verdict]:
+    """`to_json`'s dicts back as verdicts (the goal rebuilt from the stored key, sense, limit and unit)."""
+    return [Verdict(Goal(row["key"], row["description"], row["sense"], float(row["limit"]), row.get("unit", "")),
+                    row["measured"]) for row in rows]
