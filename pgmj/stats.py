@@ -18,10 +18,10 @@ give the same interval.
 """
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 10_000
@@ -32,7 +32,14 @@ def t_value(n: int, confidence: float = CONFIDENCE) -> float:
     """Student's t quantile for a two-sided `confidence` interval of a mean over n samples (NaN for n < 2)."""
     if n < 2:
         return math.nan
-    return float(scipy_stats.t.ppf(0.5 + confidence / 2, n - 1))
+    return _t_quantile(0.5 + confidence / 2, int(n) - 1)
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(p: float, dof: int) -> float:
+    from scipy import stats as scipy_stats  # imported on first use: scipy.stats is slow to import
+
+    return float(scipy_stats.t.ppf(p, dof))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from pgmj import evaluation
 from pgmj.agents import AGENTS, make_agent
 from pgmj.agents.policies import Batch, observation_vector, spec_from_dict, spec_to_dict
 from pgmj.environments import episode_seed, make_environment
@@ -298,11 +299,14 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
     return False
 
 
-def train(config: TrainConfig, out, progress: bool = True, position: int | None = None) -> dict:
+def train(config: TrainConfig, out, progress: bool = True, position: int | None = None,
+          evaluate_checkpoints: bool = False) -> dict:
     """Trains (or resumes) the run `config` in folder `out`; returns its summary.
 
     `position` puts the progress bar on that terminal line (one per parallel
-    worker) and clears it when the run ends."""
+    worker) and clears it when the run ends. The summary holds the final policy's
+    greedy evaluation (`pgmj.evaluation`); `evaluate_checkpoints` evaluates it at
+    every checkpoint too, into ``evaluation.csv``."""
     out = Path(out)
     torch.set_num_threads(1)
     existing = _prepare_folder(config, out)
@@ -350,6 +354,8 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
                            "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
                            "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
                           out / "checkpoint.pt")
+        if evaluate_checkpoints:
+            evaluation.record_checkpoint(out, config, len(rows))
 
     returns = [row[1] for row in rows]
     clock = time.perf_counter()
@@ -399,6 +405,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     bar.close()
     wall_time = wall_before + time.perf_counter() - clock
     summary = _summary(config, rows, solved_at, rows[-1][5] if rows else wall_time)
+    summary["evaluation"] = evaluation.evaluate_run(out, config)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 

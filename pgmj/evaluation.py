@@ -1,0 +1,121 @@
+"""Greedy evaluation: a trained policy's own return, without exploration, on starts it never trained on.
+
+"Solved" in training is judged on the stochastic policy's returns. Here the policy acts
+greedily (`Policy.act(observation, greedy=True)`: argmax or the Gaussian's mean) for
+`EPISODES` episodes from fixed evaluation starts:
+
+| what                 | value                                                                             |
+|----------------------|-----------------------------------------------------------------------------------|
+| episodes             | 20 (`EPISODES`)                                                                   |
+| start seeds          | `episode_seed(EVALUATION_STREAM, j)`, j = 0, 1, ..., the same for every run, minus any that the run's own training episodes used (so they are disjoint from them) |
+| statistic            | mean return and its Student-t 95% CI (`pgmj.stats.mean_ci`)                        |
+| after training       | ``summary.json["evaluation"]``                                                    |
+| at each checkpoint   | a row of ``evaluation.csv`` (episode, mean, ci, n), when the trainer is asked to   |
+
+Evaluation runs in its own environment and under `torch.no_grad` with the torch RNG
+forked, so it changes nothing in the training run it watches: the same seed still gives
+the same metrics.
+"""
+
+import csv
+import functools
+import io
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pgmj.environments import episode_seed, make_environment
+from pgmj.files import atomic_write_text
+from pgmj.stats import mean_ci
+
+EPISODES = 20
+EVALUATION_STREAM = 2**32 - 1  # the first entropy word of every evaluation start seed
+CSV_NAME = "evaluation.csv"
+CSV_COLUMNS = ("episode", "mean", "ci", "n")
+
+
+GYM_SEED_MODULUS = 2**31  # `GymEnvironment.reset` takes the seed modulo this
+
+
+def training_seeds(seed: int, episodes: int) -> set:
+    """The start seeds of a run's training episodes (`pgmj.train`: episode_seed(seed, i)), modulo 2^31."""
+    return {episode_seed(seed, episode) % GYM_SEED_MODULUS for episode in range(episodes)}
+
+
+def evaluation_seeds(config, episodes: int = EPISODES) -> list[int]:
+    """The first `episodes` seeds of the evaluation stream that the run's training did not use."""
+    return list(_evaluation_seeds(config.seed, config.episodes, episodes))
+
+
+@functools.lru_cache(maxsize=64)
+def _evaluation_seeds(seed: int, budget: int, episodes: int) -> tuple:
+    used, seeds, j = training_seeds(seed, budget), [], 0
+    while len(seeds) < episodes:
+        candidate = episode_seed(EVALUATION_STREAM, j)
+        if candidate % GYM_SEED_MODULUS not in used:
+            seeds.append(candidate)
+        j += 1
+    return tuple(seeds)
+
+
+def greedy_returns(policy, config, seeds) -> list[float]:
+    """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed."""
+    env = make_environment(config, config.seed)
+    returns = []
+    with torch.no_grad(), torch.random.fork_rng(devices=[]):
+        for seed in seeds:
+            observation, total, last = env.reset(seed), 0.0, False
+            while not last:
+                observation, reward, _, last = env.step(policy.act(observation, greedy=True))
+                total += reward
+            returns.append(total)
+    return returns
+
+
+def evaluate(policy, config, episodes: int = EPISODES) -> dict:
+    """Greedy evaluation of `policy` on the run `config`: a JSON-ready dict for summary.json."""
+    seeds = evaluation_seeds(config, episodes)
+    returns = greedy_returns(policy, config, seeds)
+    ci = mean_ci(returns)
+    return {"episodes": episodes, "mean": ci.mean, "ci": ci.half_width if ci.n > 1 else None,
+            "returns": returns, "seeds": seeds}
+
+
+def evaluate_run(folder, config, episodes: int = EPISODES) -> dict:
+    """`evaluate` on the policy saved in run `folder` (``policy.pt``), loaded with the torch RNG forked:
+    building the network draws initial weights, which must not move the training run's RNG."""
+    from pgmj.train import load_policy  # pgmj.train calls this module
+
+    with torch.random.fork_rng(devices=[]):
+        return evaluate(load_policy(folder), config, episodes)
+
+
+def record_checkpoint(folder, config, episode: int, episodes: int = EPISODES) -> dict:
+    """`evaluate_run` at training episode `episode`, written as a row of ``folder/evaluation.csv``.
+
+    Rows from `episode` on are replaced (a resumed run redoes them); the file is rewritten atomically."""
+    result = evaluate_run(folder, config, episodes)
+    rows = [row for row in read_checkpoints(folder) if row["episode"] < episode]
+    rows.append({"episode": episode, "mean": result["mean"], "ci": result["ci"], "n": episodes})
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, CSV_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: ("" if v is None else repr(v) if isinstance(v, float) else v) for k, v in row.items()}
+                     for row in rows)
+    atomic_write_text(Path(folder) / CSV_NAME, buffer.getvalue())
+    return result
+
+
+def read_checkpoints(folder) -> list[dict]:
+    """``evaluation.csv`` as dicts (episode, mean, ci, n); empty if the run has none."""
+    path = Path(folder) / CSV_NAME
+    if not path.is_file():
+        return []
+    with open(path, newline="") as file:
+        return [{"episode": int(row["episode"]), "mean": float(row["mean"]),
+                 "ci": float(row["ci"]) if row["ci"] else np.nan, "n": int(row["n"])}
+                for row in csv.DictReader(file)]
+
+
+__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints", "record_checkpoint"]

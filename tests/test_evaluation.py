@@ -1,0 +1,74 @@
+"""Greedy evaluation after training and at checkpoints: fixed starts disjoint from training, no effect on training."""
+
+import csv
+import json
+import math
+
+import pytest
+
+from pgmj import evaluation
+from pgmj.environments import episode_seed
+from pgmj.train import TrainConfig, load_policy, train
+
+
+def metrics_without_wall_time(folder):
+    with open(folder / "metrics.csv", newline="") as file:
+        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(file)]
+
+
+def test_summary_holds_20_greedy_episodes_from_seeds_disjoint_from_training(tmp_path):
+    config = TrainConfig(episodes=6, seed=2)
+    summary = train(config, tmp_path / "run", progress=False)
+    result = json.loads((tmp_path / "run" / "summary.json").read_text())["evaluation"]
+    assert result == summary["evaluation"]
+    assert result["episodes"] == 20 and len(result["returns"]) == 20 and len(set(result["seeds"])) == 20
+    assert result["mean"] == pytest.approx(sum(result["returns"]) / 20) and result["ci"] > 0
+    training = {episode_seed(config.seed, i) for i in range(config.episodes)}
+    assert not training & set(result["seeds"])
+    assert result["seeds"] == evaluation.evaluation_seeds(TrainConfig(episodes=6, seed=3))  # fixed across runs
+    # the same policy evaluated again gives the same returns: greedy acts are deterministic
+    assert evaluation.evaluate(load_policy(tmp_path / "run"), config)["returns"] == result["returns"]
+
+
+def test_a_colliding_training_seed_is_left_out_of_the_evaluation_seeds(monkeypatch):
+    first = episode_seed(evaluation.EVALUATION_STREAM, 0)
+    monkeypatch.setattr(evaluation, "training_seeds", lambda seed, episodes: {first % evaluation.GYM_SEED_MODULUS})
+    evaluation._evaluation_seeds.cache_clear()
+    try:
+        seeds = evaluation.evaluation_seeds(TrainConfig(episodes=5), 3)
+    finally:
+        evaluation._evaluation_seeds.cache_clear()
+    assert first not in seeds and seeds[0] == episode_seed(evaluation.EVALUATION_STREAM, 1) and len(seeds) == 3
+
+
+def test_the_policy_is_asked_for_greedy_actions_only():
+    calls = []
+
+    class Recording:
+        def act(self, observation, greedy=False):
+            calls.append(greedy)
+            return 1
+
+    returns = evaluation.greedy_returns(Recording(), TrainConfig(task="cartpole/balance_v0"), [1, 2])
+    assert len(returns) == 2 and all(r >= 1 for r in returns) and calls and all(calls)
+
+
+def test_checkpoint_evaluation_leaves_training_unchanged_and_writes_a_row_per_checkpoint(tmp_path):
+    config = TrainConfig(episodes=9, checkpoint_every=3, seed=1)
+    train(config, tmp_path / "plain", progress=False)
+    train(config, tmp_path / "evaluated", progress=False, evaluate_checkpoints=True)
+    assert metrics_without_wall_time(tmp_path / "plain") == metrics_without_wall_time(tmp_path / "evaluated")
+    rows = evaluation.read_checkpoints(tmp_path / "evaluated")
+    assert [row["episode"] for row in rows] == [3, 6, 9] and all(row["n"] == 20 for row in rows)
+    assert all(math.isfinite(row["mean"]) and row["mean"] >= 1 for row in rows)
+    assert not list((tmp_path / "evaluated").glob("*.tmp"))
+    assert not (tmp_path / "plain" / evaluation.CSV_NAME).exists()
+    final = json.loads((tmp_path / "evaluated" / "summary.json").read_text())["evaluation"]
+    assert rows[-1]["mean"] == pytest.approx(final["mean"])
+
+
+def test_a_resumed_run_replaces_the_rows_from_its_checkpoint_on(tmp_path):
+    config = TrainConfig(episodes=6, checkpoint_every=3)
+    train(config, tmp_path / "run", progress=False, evaluate_checkpoints=True)
+    evaluation.record_checkpoint(tmp_path / "run", config, 3, episodes=2)
+    assert [(row["episode"], row["n"]) for row in evaluation.read_checkpoints(tmp_path / "run")] == [(3, 2)]
