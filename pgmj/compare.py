@@ -7,9 +7,11 @@ parallel processes (spawn); running the same command again resumes unfinished
 runs and reuses finished ones. An agent may name its preset: ``actor-critic:paper``.
 It writes ``OUT/table.csv``, ``OUT/table.md`` and ``OUT/curves.png``.
 
-The table's statistics count an unsolved seed as "never" (+∞): the median is
-a number only when at least half the seeds solved, so a failure cannot make an
-agent look faster.
+The table's statistics (`pgmj.stats`): the median of episodes-to-solve with a 95%
+bootstrap interval, an unsolved seed censored at the budget (it reads "> 500": a
+failure cannot make an agent look faster, and nothing is NaN); beside it the
+greedy return (`pgmj.evaluation`, 20 episodes a seed) as mean ± Student-t 95% CI
+over seeds. The curves' bands are Student-t 95% CIs over seeds.
 """
 
 import concurrent.futures
@@ -23,11 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from pgmj.stats import censored_median_ci, mean_ci, mean_ci_columns
 from pgmj.train import (HYPER_PARAMETERS, TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes,
                         atomic_write_text, train)
 
-TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "median_episodes_to_solve", "iqr_low", "iqr_high",
-                 "solved", "seeds", "median_wall_time_to_solve", "median_wall_time")
+TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "budget", "median_episodes_to_solve", "median_ci_low",
+                 "median_ci_high", "solved", "seeds", "greedy_return", "greedy_return_ci", "greedy_seeds",
+                 "median_wall_time_to_solve", "median_wall_time")
 
 
 def parse_agents(text: str) -> list[tuple[str, str]]:
@@ -73,19 +77,14 @@ def read_run(folder) -> dict:
     return {"config": config, "summary": json.loads(summary_path.read_text()), "folder": str(folder)}
 
 
-def _quantile(values, q: float) -> float:
-    """numpy's "linear" quantile, with +∞ (an unsolved seed) allowed: ∞ wherever it takes part."""
-    ordered = sorted(float(v) for v in values)
-    if not ordered:
-        return math.inf
-    position = q * (len(ordered) - 1)
-    low, high = math.floor(position), math.ceil(position)
-    weight = position - low
-    if weight == 0:
-        return ordered[low]
-    if math.isinf(ordered[high]):
-        return math.inf
-    return ordered[low] + weight * (ordered[high] - ordered[low])
+def _budget(run) -> int:
+    """The run's episode cap: an unsolved seed needed more than this."""
+    return int(run["config"].get("episodes") or run["summary"]["episodes"])
+
+
+def greedy_means(summaries) -> list[float]:
+    """Each run's greedy-evaluation mean (`pgmj.evaluation`), for the runs that have one."""
+    return [s["evaluation"]["mean"] for s in summaries if s.get("evaluation") and s["evaluation"].get("mean") is not None]
 
 
 def summarise(run_folders) -> list[dict]:
@@ -95,16 +94,19 @@ def summarise(run_folders) -> list[dict]:
         run = read_run(folder)
         config = run["config"]
         key = (config["agent"], config["preset"], config["task"], config["criterion"])
-        groups.setdefault(key, []).append(run["summary"])
+        groups.setdefault(key, []).append(run)
     rows = []
-    for (agent, preset, task, criterion), summaries in groups.items():
-        episodes = [s["episodes_to_solve"] if s["solved"] else math.inf for s in summaries]
+    for (agent, preset, task, criterion), runs in groups.items():
+        summaries = [run["summary"] for run in runs]
+        budget = max(_budget(run) for run in runs)
+        median = censored_median_ci([s["episodes_to_solve"] if s["solved"] else None for s in summaries], budget)
+        greedy = mean_ci(greedy_means(summaries))
         solved_walls = [s["wall_time_to_solve"] for s in summaries if s["solved"]]
         rows.append({
-            "agent": agent, "preset": preset, "task": task, "criterion": criterion,
-            "median_episodes_to_solve": _quantile(episodes, 0.5), "iqr_low": _quantile(episodes, 0.25),
-            "iqr_high": _quantile(episodes, 0.75), "solved": sum(s["solved"] for s in summaries),
-            "seeds": len(summaries),
+            "agent": agent, "preset": preset, "task": task, "criterion": criterion, "budget": budget,
+            "median_episodes_to_solve": str(median.median), "median_ci_low": str(median.low),
+            "median_ci_high": str(median.high), "solved": median.solved, "seeds": median.n,
+            "greedy_return": greedy.mean, "greedy_return_ci": greedy.half_width, "greedy_seeds": greedy.n,
             "median_wall_time_to_solve": float(np.median(solved_walls)) if solved_walls else math.inf,
             "median_wall_time": float(np.median([s["wall_time"] for s in summaries])),
         })
@@ -113,8 +115,19 @@ def summarise(run_folders) -> list[dict]:
 
 def _format(value):
     if isinstance(value, float):
+        if math.isnan(value):
+            return "–"
         return "never" if math.isinf(value) else f"{value:.1f}" if value != int(value) else f"{int(value)}"
     return str(value)
+
+
+def format_greedy(row) -> str:
+    """The greedy return of a table row: "mean ± CI (n seeds)", "mean (1 seed)", or "–" when none was evaluated."""
+    if not row.get("greedy_seeds"):
+        return "–"
+    if row["greedy_seeds"] == 1 or not math.isfinite(row["greedy_return_ci"]):
+        return f"{row['greedy_return']:.1f} (1 seed)"
+    return f"{row['greedy_return']:.1f} ± {row['greedy_return_ci']:.1f} ({row['greedy_seeds']} seeds)"
 
 
 def write_table(rows, stem) -> tuple[Path, Path]:
@@ -126,12 +139,14 @@ def write_table(rows, stem) -> tuple[Path, Path]:
     writer.writerows(rows)
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
     atomic_write_text(csv_path, buffer.getvalue())
-    lines = ["| agent | preset | task | criterion | median episodes to solve | IQR | solved | median wall-clock to solve (s) |",
+    lines = ["| agent | preset | task | criterion | median episodes to solve [95% CI] | solved |"
+             " greedy return, mean ± 95% CI over seeds | median wall-clock to solve (s) |",
              "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['agent']} | {row['preset']} | {row['task']} | {row['criterion']} | "
-                     f"{_format(row['median_episodes_to_solve'])} | {_format(row['iqr_low'])}–{_format(row['iqr_high'])} | "
-                     f"{row['solved']}/{row['seeds']} | {_format(row['median_wall_time_to_solve'])} |")
+                     f"{row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}] | "
+                     f"{row['solved']}/{row['seeds']} | {format_greedy(row)} | "
+                     f"{_format(row['median_wall_time_to_solve'])} |")
     atomic_write_text(md_path, "\n".join(lines) + "\n")
     return csv_path, md_path
 
@@ -150,7 +165,7 @@ def _stopped_at_criterion(folder) -> bool:
 
 
 def plot_learning_curves(curves: dict, png, metric: str = "running_reward", title: str | None = None) -> Path:
-    """`curves` maps a label to run folders; draws mean ± 95% CI over seeds per episode to `png` (Agg).
+    """`curves` maps a label to run folders; draws mean ± Student-t 95% CI over seeds per episode to `png` (Agg).
 
     A run that stopped at its criterion (--until-solved) is held at its last value
     afterwards, so that the seeds that solved first do not drop out of the mean;
@@ -171,11 +186,9 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
             table[i, :len(s)] = s
             if len(s) and _stopped_at_criterion(folder):
                 table[i, len(s):] = s[-1]
-        count = np.sum(~np.isnan(table), axis=0)
+        mean, half_width, count = mean_ci_columns(table)  # Student-t 95% over the seeds present
         keep = count >= min(2, len(series))
-        mean = np.nanmean(table[:, keep], axis=0)
-        std = np.nanstd(table[:, keep], axis=0, ddof=1) if len(series) > 1 else np.zeros(keep.sum())
-        half_width = 1.96 * std / np.sqrt(count[keep])
+        mean, half_width = mean[keep], half_width[keep]
         episodes = np.arange(1, length + 1)[keep]
         axes.plot(episodes, mean, label=f"{label} (n={len(series)})")
         axes.fill_between(episodes, mean - half_width, mean + half_width, alpha=0.25)

@@ -5,20 +5,25 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pgmj import cli
 from pgmj.compare import parse_agents, plot_learning_curves, summarise, write_table
 
 
-def fake_run(folder: Path, agent, seed, episodes_to_solve, wall=1.0, returns=(10.0, 20.0, 30.0)):
+def fake_run(folder: Path, agent, seed, episodes_to_solve, wall=1.0, returns=(10.0, 20.0, 30.0), budget=300,
+             greedy=None):
     folder.mkdir(parents=True)
-    config = {"agent": agent, "preset": "p", "task": "cartpole/balance_v0", "criterion": "paper", "seed": seed}
+    config = {"agent": agent, "preset": "p", "task": "cartpole/balance_v0", "criterion": "paper", "seed": seed,
+              "episodes": budget}
     (folder / "config.json").write_text(json.dumps({"config": config}))
     solved = episodes_to_solve is not None
-    (folder / "summary.json").write_text(json.dumps({
-        "episodes_to_solve": episodes_to_solve, "solved": solved, "episodes": len(returns), "wall_time": wall,
-        "wall_time_to_solve": wall if solved else None}))
+    summary = {"episodes_to_solve": episodes_to_solve, "solved": solved, "episodes": len(returns), "wall_time": wall,
+               "wall_time_to_solve": wall if solved else None}
+    if greedy is not None:
+        summary["evaluation"] = {"episodes": 20, "mean": greedy, "ci": 1.0}
+    (folder / "summary.json").write_text(json.dumps(summary))
     lines = ["episode,return,length,running_reward,mean100,wall_time"]
     running = 0.0
     for i, value in enumerate(returns, 1):
@@ -28,31 +33,53 @@ def fake_run(folder: Path, agent, seed, episodes_to_solve, wall=1.0, returns=(10
     return folder
 
 
-def test_unsolved_seeds_count_as_never_in_the_median_and_iqr(tmp_path):
+def test_unsolved_seeds_are_censored_at_the_budget_never_nan(tmp_path):
     folders = [fake_run(tmp_path / f"a{i}", "x", i, e) for i, e in enumerate([100, 120, 140, None])]
     (row,) = summarise(folders)
-    assert row["solved"] == 3 and row["seeds"] == 4
-    assert row["median_episodes_to_solve"] == 130 and row["iqr_low"] == 115 and math.isinf(row["iqr_high"])
+    assert row["solved"] == 3 and row["seeds"] == 4 and row["budget"] == 300
+    assert row["median_episodes_to_solve"] == "130" and row["median_ci_low"] == "100"
+    assert row["median_ci_high"] == "> 300"  # resamples with two or more unsolved seeds
     folders = [fake_run(tmp_path / f"b{i}", "y", i, e) for i, e in enumerate([100, None, None])]
     (row,) = summarise(folders)
-    assert math.isinf(row["median_episodes_to_solve"])
+    assert row["median_episodes_to_solve"] == "> 300" and row["median_ci_high"] == "> 300"
 
 
-def test_table_is_written_as_csv_and_markdown(tmp_path):
-    folders = [fake_run(tmp_path / f"r{i}", "actor-critic", i, 100 + 10 * i, wall=2.0 + i) for i in range(3)]
+def test_table_shows_the_median_ci_and_the_greedy_return_beside_it(tmp_path):
+    folders = [fake_run(tmp_path / f"r{i}", "actor-critic", i, 100 + 10 * i, wall=2.0 + i, greedy=400.0 + 50 * i)
+               for i in range(3)]
     csv_path, md_path = write_table(summarise(folders), tmp_path / "table")
     (row,) = list(csv.DictReader(open(csv_path)))
-    assert float(row["median_episodes_to_solve"]) == 110 and row["solved"] == "3"
+    assert row["median_episodes_to_solve"] == "110" and row["solved"] == "3"
     assert float(row["median_wall_time_to_solve"]) == 3.0
-    assert "| actor-critic | p | cartpole/balance_v0 | paper | 110 | 105–115 | 3/3 | 3 |" in md_path.read_text()
+    assert float(row["greedy_return"]) == 450.0
+    assert float(row["greedy_return_ci"]) == pytest.approx(4.303 * 50.0 / math.sqrt(3), rel=1e-3)  # t(2)·s/√n
+    assert ("| actor-critic | p | cartpole/balance_v0 | paper | 110 [100, 120] | 3/3 | 450.0 ± 124.2 (3 seeds) | 3 |"
+            in md_path.read_text())
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_learning_curves_png(tmp_path):
+def test_learning_curves_png_draws_each_agent_with_a_t_band(tmp_path, monkeypatch):
+    import imageio.v3 as iio
+    from matplotlib.axes import Axes
+
+    bands, real_fill = [], Axes.fill_between
+
+    def recording_fill(self, x, low, high, **kwargs):
+        bands.append((x, low, high))
+        return real_fill(self, x, low, high, **kwargs)
+
+    monkeypatch.setattr(Axes, "fill_between", recording_fill)
     groups = {"a": [fake_run(tmp_path / f"a{i}", "a", i, None, returns=(10.0 + i, 20.0, 30.0 + i)) for i in range(3)],
               "b": [fake_run(tmp_path / f"b{i}", "b", i, None, returns=(5.0, 6.0 + i)) for i in range(2)]}
-    png = plot_learning_curves(groups, tmp_path / "curves.png")
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png = plot_learning_curves(groups, tmp_path / "curves.png", metric="return")
+    image = iio.imread(png)
+    assert image.shape[0] >= 400 and image.shape[1] >= 700 and image.shape[2] in (3, 4)
+    assert image[..., :3].std() > 10  # not a blank canvas
+    assert len(bands) == 2
+    x, low, high = bands[0]  # agent a: returns (10, 11, 12), (20, 20, 20), (30, 31, 32) over 3 seeds
+    assert list(x) == [1, 2, 3]
+    t_se = 4.303 * 1.0 / math.sqrt(3)  # t(0.975, 2)·s/√n with s = 1
+    np.testing.assert_allclose((np.asarray(high) - np.asarray(low)) / 2, [t_se, 0.0, t_se], rtol=1e-3)
 
 
 def test_parse_agents_with_presets():
