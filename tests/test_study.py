@@ -1,7 +1,9 @@
 """The study: the analogy's numbers, the transfer mapping, the runners, and a whole tiny study with resume."""
 
 import dataclasses
+import importlib
 import importlib.util
+import json
 import math
 import os
 
@@ -11,6 +13,8 @@ import pytest
 from pgmj.study import Budget, analogy, report, runner, study, transfer
 from pgmj.tasks import cartpole, f1tenth, load
 from pgmj.train import TrainConfig
+from pgmj.validate import CHECKS
+from pgmj.validate.goals import Goal
 
 TINY = Budget(seeds=1,
               episodes={"cartpole/balance_v0": 4, "cartpole/balance": 3, "cartpole/balance_continuous": 3,
@@ -88,23 +92,81 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path):
     assert results[1]["ok"] and results[1]["summary"]["episodes"] == 2
 
 
+def checks_without_goals() -> set:
+    """The checks whose module declares no GOALS yet; the report must call them FAIL, never passed."""
+    return {name for name, _ in CHECKS if not hasattr(importlib.import_module(f"pgmj.validate.{name}"), "GOALS")}
+
+
+def assert_every_check_passed(out):
+    """What the end-to-end study test demands of the validation: every goal of every check PASS."""
+    validation = json.loads((out / "sections" / "validation.json").read_text())
+    text = (out / "report.md").read_text()
+    assert set(validation) == {name for name, _ in CHECKS}
+    for name, check in validation.items():
+        if name in checks_without_goals():
+            assert not report.check_passed(check) and f"`pgmj validate {name}` | FAIL: this check declares no goals" in text
+            continue
+        failed = [v["description"] for v in check["verdicts"] if not v["passed"]]
+        assert report.check_passed(check), f"validate {name}: status {check['status']}, failed goals {failed}"
+        assert f"`pgmj validate {name}` | PASS: " in text
+    assert "| FAIL |" not in text and "passed its checks" not in text
+
+
 def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_path):
     out = tmp_path / "study"
     path = study.run_study(out, TINY, 1, "local", 2, None, tmp_path / "videos", quick=True)
     text = path.read_text()
     for heading in ("## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
                     "### Zero-shot", "### Fine-tuning", "## Validation", "validate car", "validate video",
-                    "## Videos of the best policies", "Machine:", "Versions:"):
+                    "## Videos of the best policies", "Machine:", "Versions:", "greedy return"):
         assert heading in text, heading
-    assert "FAILED" not in text
+    assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
+    assert_every_check_passed(out)
     assert len(list((tmp_path / "videos").glob("*.mp4"))) == 2
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     assert len(metrics) == 13 + 4  # the training plan's runs and the transfer pairs
+    for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, tmp_path / "videos", quick=True)
     assert {p: p.stat().st_mtime_ns for p in metrics} == stamps  # finished runs were not redone
     assert path.stat().st_mtime_ns > 0
+
+
+def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_path, monkeypatch):
+    from pgmj.validate import cartpole as cartpole_check
+
+    budget = dataclasses.replace(TINY, validation_args={"cartpole": TINY.validation_args["cartpole"]})
+    impossible = Goal("max_abs_dx_gym_euler", "injected: Gym's Euler vs RK4 max abs(Δx) of exactly nothing", "<=", 0.0,
+                      "m")
+    monkeypatch.setattr(cartpole_check, "GOALS", (*cartpole_check.GOALS, impossible))
+    validation = study.validation_section(tmp_path, budget)
+    assert study.failed_checks(validation) == ["cartpole"] and validation["cartpole"]["status"] == 1
+    assert [v["passed"] for v in validation["cartpole"]["verdicts"]] == [True, True, True, False]
+    text = "\n".join(report._validation(validation))
+    assert "| injected: Gym's Euler vs RK4 max abs(Δx) of exactly nothing |" in text and text.count("| FAIL |") == 1
+    assert "`pgmj validate cartpole` | FAIL: 1 of 4 goals" in text
+    (tmp_path / "sections").mkdir()
+    (tmp_path / "sections" / "validation.json").write_text(json.dumps({name: validation["cartpole"] for name, _ in CHECKS}))
+    (tmp_path / "report.md").write_text(text)
+    with pytest.raises(AssertionError, match="failed goals"):
+        assert_every_check_passed(tmp_path)
+    monkeypatch.undo()
+    assert study.failed_checks(study.validation_section(tmp_path, budget)) == []  # the real goals pass
+
+
+def test_a_check_without_goals_or_that_crashes_never_passes():
+    ran = {"status": 0, "output": "", "error": None, "seconds": 0.0, "argv": []}
+    assert not report.check_passed({**ran, "verdicts": []})
+    verdicts = [{"key": "k", "description": "d", "sense": "<=", "limit": 1.0, "unit": "", "measured": 0.5,
+                 "passed": True}]
+    assert report.check_passed({**ran, "verdicts": verdicts})
+    assert not report.check_passed({**ran, "verdicts": verdicts, "status": 1})
+    assert not report.check_passed({**ran, "verdicts": verdicts, "error": "RuntimeError: boom"})
+    text = "\n".join(report._validation({"car": {**ran, "verdicts": []}}))
+    assert "FAIL: this check declares no goals" in text and "passed" not in text.replace("PASS", "")
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'pgmj[ray]')")

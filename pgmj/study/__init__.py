@@ -14,7 +14,8 @@ Everything lands under ``OUT``: ``runs/`` (one `pgmj.train` run folder per (task
 agent, seed)), ``sections/`` (each finished section's results as JSON), the
 figures and ``report.md``. Started again with the same ``OUT``, the study
 resumes: finished runs and sections are not redone. A failing run is reported
-in the table and the others go on.
+in the table and the others go on. The command exits 1 when any validation
+check fails a goal (the report is written all the same).
 """
 
 import argparse
@@ -174,5 +175,8 @@ def run(args) -> int:
     report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,
                              quick=args.quick)
     print(f"wrote {report}")
-    return 0
+    failed = study.failed_checks(json.loads((out / "sections" / "validation.json").read_text()))
+    if failed:
+        print(f"validation FAILED: {', '.join(failed)} (see the report's validation section)")
+    return 1 if failed else 0
 

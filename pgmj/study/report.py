@@ -26,39 +26,76 @@ def _ci(pair):
 
 
 def _training(part):
+    from pgmj.compare import format_greedy
+
     lines = ["## Episodes to solve",
              "",
              "Each run stops when its criterion is met: `paper` is running_reward > 195 (EMA α = 0.05 from 0)"
              " on 200-step episodes; `gym` is a mean over the last 100 episodes ≥ 475 on 500-step episodes."
-             " An unsolved seed counts as never, so a median is a number only when half the seeds solved."
-             " Final return: mean over the last 10 episodes of each run, mean ± 95% CI over seeds.",
+             " The median's 95% CI is a bootstrap over seeds; an unsolved seed is censored at the episode cap,"
+             " so a median or an end that takes one in reads \"> N\" (`pgmj.stats`)."
+             " Greedy return: 20 greedy episodes of the final policy from fixed evaluation starts that no"
+             " training episode used (`pgmj.evaluation`; every checkpoint's is in the run's evaluation.csv)."
+             " Final return: mean over the last 10 training episodes. Both: mean ± Student-t 95% CI over seeds.",
              "",
-             "| task | agent (preset) | criterion | median episodes to solve | IQR | solved | median wall-clock to solve (s) | final return | reference |",
+             "| task | agent (preset) | criterion | median episodes to solve [95% CI] | solved | greedy return |"
+             " final return (training) | median wall-clock to solve (s) | reference |",
              "|---|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         reference = PAPER_EPISODES.get((row["task"], row["agent"]), "")
         lines.append(f"| {row['task']} | {row['agent']} ({row['preset']}) | {row['criterion']} |"
-                     f" {_n(row['median_episodes_to_solve'])} | {_n(row['iqr_low'])}–{_n(row['iqr_high'])} |"
-                     f" {row['solved']}/{row['seeds']} | {_n(row['median_wall_time_to_solve'])} |"
-                     f" {_n(row['final_return'])} ± {_n(row['final_return_ci'])} | {reference} |")
+                     f" {row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}] |"
+                     f" {row['solved']}/{row['seeds']} | {format_greedy(row)} |"
+                     f" {_n(row['final_return'])} ± {_n(row['final_return_ci'])} |"
+                     f" {_n(row['median_wall_time_to_solve'])} | {reference} |")
     for failure in part["failures"]:
-        lines.append(f"| FAILED: {failure['folder']} | | | | | | | {failure['error']} | |")
+        lines.append(f"| FAILED: {failure['folder']} | | | | | | {failure['error']} | | |")
     lines.append("")
     for task, figure in part["figures"].items():
         lines += [f"![learning curves on {task}]({figure})", ""]
     return lines
 
 
+def check_passed(check) -> bool:
+    """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.validate.goals`)."""
+    verdicts = check.get("verdicts") or []
+    return check["status"] == 0 and not check.get("error") and bool(verdicts) and all(v["passed"] for v in verdicts)
+
+
+def _check_verdict(check) -> str:
+    verdicts = check.get("verdicts") or []
+    failed = sum(not v["passed"] for v in verdicts)
+    if check.get("error"):
+        return f"FAIL: it did not finish ({check['error']})"
+    if not verdicts:
+        return "FAIL: this check declares no goals, so nothing was judged"
+    if failed:
+        return f"FAIL: {failed} of {len(verdicts)} goals"
+    if check["status"] != 0:
+        return f"FAIL: every goal passed but it exited with status {check['status']}"
+    return f"PASS: {len(verdicts)} of {len(verdicts)} goals"
+
+
 def _validation(part):
-    lines = ["## Validation: the models against their references", ""]
+    from pgmj.validate.goals import format_verdicts, from_json
+
+    lines = ["## Validation: the models against their references", "",
+             "Each check declares its goals in code (`GOALS` in `pgmj.validate.NAME`) and passes only when every"
+             " goal does; the tables below are those verdicts, then the check's own output.", "",
+             "| check | verdict |", "|---|---|"]
+    lines += [f"| `pgmj validate {name}` | {_check_verdict(check)} |" for name, check in part.items()]
+    lines.append("")
     for name, check in part.items():
-        verdict = "passed its checks" if check["status"] == 0 else f"exit status {check['status']}"
-        lines += [f"### `pgmj validate {name} {' '.join(check['argv'])}` ({verdict}, {check['seconds']:.0f} s)", ""]
-        if check.get("error"):
-            lines += [f"Failed: {check['error']}", ""]
+        verdict = "PASS" if check_passed(check) else "FAIL"
+        lines += [f"### `pgmj validate {name} {' '.join(check['argv'])}`: {verdict} ({check['seconds']:.0f} s)", "",
+                  _check_verdict(check) + ".", ""]
         output = check["output"].strip()
+        if check.get("verdicts"):
+            table = format_verdicts(from_json(check["verdicts"]))
+            lines += [table, ""]
+            output = output.replace(table, "(the goal table above)")  # the check printed the same table
         if output:
-            lines += [output, ""]
+            lines += ["<details><summary>the check's output</summary>", "", output, "", "</details>", ""]
         for figure in check.get("figures", []):
             lines += [f"![{Path(figure).stem}]({figure})", ""]
     return lines
@@ -90,7 +127,7 @@ def _transfer(zero_shot, part):
              f" the termination limits coincide (`limits`: ×{scale[0]:.3g} on e_y and ė_y, ×{scale[2]:.3g} on e_ψ"
              " and ė_ψ) or unscaled (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
              "",
-             "### Zero-shot (greedy), mean return ± 95% CI over seeds",
+             "### Zero-shot (greedy), mean return ± Student-t 95% CI over seeds",
              "",
              "| source → target | agent | scale | seeds | return on the car | the policy's own final return |",
              "|---|---|---|---|---|---|"]
@@ -109,13 +146,15 @@ def _transfer(zero_shot, part):
     lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
               "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
               " returns: 100 means solved from the first episode on.", "",
-              "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | median episodes to solve (gym) | solved |",
-              "|---|---|---|---|---|---|---|"]
+              "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | greedy return |"
+              " median episodes to solve (gym) [95% CI] | solved |",
+              "|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         lines.append(f"| {row['agent']} | {row['start']} | {row['seeds']} | {_ci(row['first10'])} |"
-                     f" {_ci(row['last10'])} | {_n(row['median_episodes_to_solve'])} | {row['solved']}/{row['seeds']} |")
+                     f" {_ci(row['last10'])} | {_ci(row.get('greedy', (None, None)))} |"
+                     f" {row['median_episodes_to_solve']} | {row['solved']}/{row['seeds']} |")
     for failure in part["failures"]:
-        lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | |")
+        lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | | |")
     lines += ["", verdict(part["rows"]), ""]
     if part["figure"]:
         lines += [f"![transfer curves]({part['figure']})", ""]
@@ -170,4 +209,4 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     return path
 
 
-__all__ = ["write", "verdict"]
+__all__ = ["check_passed", "write", "verdict"]

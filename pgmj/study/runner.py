@@ -14,6 +14,7 @@ Runs are deterministic per seed on CPU, so both backends give the same metrics.
 
 import concurrent.futures
 import dataclasses
+import functools
 import multiprocessing
 import os
 
@@ -34,12 +35,15 @@ def _init_worker(lock, workers_started):
         _BAR_POSITION = workers_started.value
 
 
-def run_job(config_fields: dict, folder: str, progress: bool = True) -> dict:
-    """One training run; never raises (a failure is returned, so it cannot lose the others)."""
+def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_checkpoints: bool = False) -> dict:
+    """One training run; never raises (a failure is returned, so it cannot lose the others).
+
+    `evaluate_checkpoints`: a greedy evaluation at every checkpoint (`pgmj.evaluation`), as the study does."""
     from pgmj.train import TrainConfig, train
 
     try:
-        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION)
+        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION,
+                        evaluate_checkpoints=evaluate_checkpoints)
         return {"folder": folder, "ok": True, "summary": summary}
     except Exception as error:  # noqa: BLE001  (reported in the study's table)
         return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
@@ -50,13 +54,17 @@ def _describe(result) -> str:
         return f"{result['folder']}: FAILED ({result['error']})"
     summary = result["summary"]
     solved = f"solved at {summary['episodes_to_solve']}" if summary["solved"] else "not solved"
-    return f"{result['folder']}: {solved}, {summary['episodes']} episodes, {summary['wall_time']:.1f} s"
+    greedy = summary.get("evaluation")
+    greedy = f", greedy return {greedy['mean']:.1f}" if greedy and greedy.get("mean") is not None else ""
+    return f"{result['folder']}: {solved}, {summary['episodes']} episodes{greedy}, {summary['wall_time']:.1f} s"
 
 
-def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs") -> list[dict]:
+def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
+             evaluate_checkpoints=False) -> list[dict]:
     """Runs [(TrainConfig, folder)]; returns their results in order, with a progress bar over them."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    job = functools.partial(run_job, evaluate_checkpoints=evaluate_checkpoints)
     payload = [(dataclasses.asdict(config), str(folder)) for config, folder in jobs]
     results = [None] * len(payload)
     bar = tqdm(total=len(payload), desc=description, unit="run", dynamic_ncols=True)
@@ -67,17 +75,17 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         bar.write("  " + _describe(result))
 
     if backend == "ray":
-        _run_on_ray(payload, workers, ray_address, done)
+        _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints)
     elif workers <= 1 or len(payload) <= 1:
-        for index, job in enumerate(payload):
-            done(index, run_job(*job))
+        for index, fields_and_folder in enumerate(payload):
+            done(index, job(*fields_and_folder))
     else:
         context = multiprocessing.get_context("spawn")
         lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
         tqdm.set_lock(lock)
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
                                                     initargs=(lock, context.Value("i", 0))) as pool:
-            futures = {pool.submit(run_job, *job): index for index, job in enumerate(payload)}
+            futures = {pool.submit(job, *fields_and_folder): index for index, fields_and_folder in enumerate(payload)}
             for future in concurrent.futures.as_completed(futures):
                 done(futures[future], future.result())
     bar.close()
@@ -99,10 +107,11 @@ def connect_ray(workers=2, ray_address=None):
     return ray
 
 
-def _run_on_ray(payload, workers, ray_address, done):
+def _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints=False):
     ray = connect_ray(workers, ray_address)
     remote = ray.remote(num_cpus=1)(run_job)
-    pending = {remote.remote(*job, progress=False): index for index, job in enumerate(payload)}
+    pending = {remote.remote(*job, progress=False, evaluate_checkpoints=evaluate_checkpoints): index
+               for index, job in enumerate(payload)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:

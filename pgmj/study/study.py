@@ -9,18 +9,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from pgmj import stats
 from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
 
 def mean_ci(values):
-    """Mean and the half-width of its 95% confidence interval (normal approximation) over seeds."""
-    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if len(values) == 0:
-        return math.nan, math.nan
-    if len(values) == 1:
-        return float(values[0]), math.nan
-    return float(values.mean()), float(1.96 * values.std(ddof=1) / math.sqrt(len(values)))
+    """(mean, half-width of its Student-t 95% CI) over seeds (`pgmj.stats.mean_ci`); NaN half-width for one seed."""
+    ci = stats.mean_ci(values)
+    return ci.mean, ci.half_width
 
 
 def _returns(folder):
@@ -44,8 +41,7 @@ def training_table(results):
     from pgmj.compare import summarise
 
     ok = [r for r in results if r["ok"]]
-    with np.errstate(invalid="ignore"):  # quantiles of all-unsolved (+inf) groups
-        rows = summarise([r["folder"] for r in ok]) if ok else []
+    rows = summarise([r["folder"] for r in ok]) if ok else []
     finals = {}
     for r in ok:
         finals.setdefault((r["summary"]["task"], r["summary"]["agent"]), []).append(final_return(r["folder"]))
@@ -56,7 +52,7 @@ def training_table(results):
 
 def training_section(out, budget, seeds, backend, workers, ray_address):
     results = runner.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="training")
+                              description="training", evaluate_checkpoints=True)
     rows, failures = training_table(results)
     figures = {}
     from pgmj.compare import plot_learning_curves
@@ -69,23 +65,36 @@ def training_section(out, budget, seeds, backend, workers, ray_address):
             continue
         metric = "running_reward" if criterion == "paper" else "mean100"
         png = out / f"curves-{task.replace('/', '-')}.png"
-        plot_learning_curves(curves, png, metric=metric, title=f"{task}: {metric}, mean ± 95% CI over seeds")
+        plot_learning_curves(curves, png, metric=metric, title=f"{task}: {metric}, mean ± t 95% CI over seeds")
         figures[task] = png.name
     return {"rows": rows, "failures": failures, "figures": figures}
 
 
 def validation_section(out, budget):
+    """Each ``pgmj validate`` check in this process, with the verdicts its goal table gave (`goals.recording`)."""
+    from pgmj.validate import goals
+
     checks = {}
     for name, argv in budget.validation_args.items():
         folder = out / "validation" / name
         folder.mkdir(parents=True, exist_ok=True)
         extra = ["--out", str(folder)] if name in ("car", "video") else []
         tqdm.write(f"validate {name} ...")
-        result = run_check(name, argv + extra)
+        with goals.recording() as verdicts:
+            result = run_check(name, argv + extra)
+        result["verdicts"] = goals.to_json(verdicts)
+        result["passed"] = report.check_passed(result)
         result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
         checks[name] = result
-        tqdm.write(f"  validate {name}: exit {result['status']} in {result['seconds']:.0f} s")
+        passed = sum(v.passed for v in verdicts)
+        tqdm.write(f"  validate {name}: {'PASS' if result['passed'] else 'FAIL'} ({passed} of {len(verdicts)} goals"
+                   f" pass, exit {result['status']}) in {result['seconds']:.0f} s")
     return checks
+
+
+def failed_checks(validation) -> list[str]:
+    """The names of the checks in a validation section that did not pass every goal."""
+    return [name for name, check in validation.items() if not report.check_passed(check)]
 
 
 def best_run(out, task, agents, seeds):
@@ -164,7 +173,7 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address):
     from pgmj.compare import plot_learning_curves, read_run
 
     results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="transfer")
+                              description="transfer", evaluate_checkpoints=True)
     rows = []
     curves = {}
     finished = {r["folder"] for r in results if r["ok"]}
@@ -177,12 +186,14 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address):
             curves[f"{agent} {kind}"] = done
             first = [np.mean(_returns(f)[:10]) for f in done]
             last = [final_return(f) for f in done]
-            solved = [summary["episodes_to_solve"] if summary["solved"] else math.inf
-                      for summary in (read_run(f)["summary"] for f in done)]
+            summaries = [read_run(f)["summary"] for f in done]
+            median = stats.censored_median_ci([s["episodes_to_solve"] if s["solved"] else None for s in summaries],
+                                              budget.transfer_episodes)
+            greedy = stats.mean_ci(s["evaluation"]["mean"] for s in summaries if s.get("evaluation"))
             rows.append({"agent": agent, "start": kind, "seeds": len(done),
                          "first10": mean_ci(first), "last10": mean_ci(last),
-                         "median_episodes_to_solve": float(np.median(solved)),
-                         "solved": int(sum(math.isfinite(v) for v in solved))})
+                         "median_episodes_to_solve": str(median), "solved": median.solved,
+                         "greedy": (greedy.mean, greedy.half_width)})
     figure = None
     if curves:
         plot_learning_curves(curves, out / "transfer-curves.png", metric="mean100",
