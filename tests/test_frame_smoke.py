@@ -3,6 +3,7 @@
 import os
 
 import numpy as np
+import pytest
 
 from pgmj import tasks
 
@@ -18,7 +19,7 @@ def test_physics_render_headless_is_not_blank():
 
 def test_egl_is_the_default_without_a_display():
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
-        return
+        pytest.skip("a display is set, so pgmj need not choose EGL")
     import subprocess
     import sys
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}

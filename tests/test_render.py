@@ -177,9 +177,11 @@ def test_bicycle_ghost_is_drawn_at_its_predicted_pose():
         drawn = renderer.render(physics.data.ptr, "top_down", decorate=ghost.decorator(0, (0.0, 0.0, 0.0)))
     camera = PinholeCamera(physics.model.ptr, "top_down", width, height)
     col, row = camera.project(np.array([[2.0 + 0.1651 * np.cos(0.5), 1.0 + 0.1651 * np.sin(0.5), 0.12]]))[0]
-    pixel = drawn[int(row), int(col)].astype(int)
+    pixel, plain_pixel = drawn[int(row), int(col)].astype(int), plain[int(row), int(col)].astype(int)
     assert pixel[0] > pixel[1] + 40 and pixel[2] > pixel[1] + 40, pixel  # magenta-tinted floor
-    assert np.array_equal(plain[int(row), int(col)], plain[int(row), int(col)])
+    # without the ghost the same pixel is plain floor: the tint is the ghost's, drawn where the bicycle predicts
+    assert not (plain_pixel[0] > plain_pixel[1] + 40 and plain_pixel[2] > plain_pixel[1] + 40), plain_pixel
+    assert np.abs(pixel - plain_pixel).sum() > 40, (pixel, plain_pixel)
     assert np.abs(drawn.astype(int) - plain).sum(axis=2).astype(bool).sum() > 20
 
 

@@ -66,21 +66,50 @@ def test_sigkill_mid_run_then_resume_writes_the_same_metrics_as_an_uninterrupted
     assert len(metrics_without_wall_time(straight)) == 60
 
 
-def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_path):
-    summary = train(TrainConfig(episodes=12, checkpoint_every=4), tmp_path / "run", progress=False)
+def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_path, monkeypatch):
+    import pgmj.train
+
+    config = TrainConfig(episodes=12, checkpoint_every=4)
+    summary = train(config, tmp_path / "run", progress=False)
     metrics_time = (tmp_path / "run" / "metrics.csv").stat().st_mtime_ns
-    again = train(TrainConfig(episodes=12, checkpoint_every=4), tmp_path / "run", progress=False)
+    again = train(config, tmp_path / "run", progress=False)
     assert again == summary and (tmp_path / "run" / "metrics.csv").stat().st_mtime_ns == metrics_time
     assert summary["episodes"] == 12 and set(summary) >= {"episodes_to_solve", "solved", "episodes", "wall_time",
                                                           "final_mean100", "final_running_reward"}
 
+    # A partial run: interrupted in episode 10, after the checkpoint of episode 8.
+    real_criterion_met = pgmj.train.criterion_met
+
+    def interrupted_in_episode_10(criterion, running_reward, mean100, episodes):
+        if episodes == 10:
+            raise KeyboardInterrupt
+        return real_criterion_met(criterion, running_reward, mean100, episodes)
+
+    monkeypatch.setattr(pgmj.train, "criterion_met", interrupted_in_episode_10)
+    with pytest.raises(KeyboardInterrupt):
+        train(config, tmp_path / "partial", progress=False)
+    monkeypatch.undo()
+    checkpoint = torch.load(tmp_path / "partial" / "checkpoint.pt", weights_only=True)
+    assert not checkpoint["finished"] and len(checkpoint["metrics"]) == 8
+    assert len(metrics_without_wall_time(tmp_path / "partial")) == 8 and not (tmp_path / "partial" / "summary.json").exists()
+    def wall_times(folder):
+        with open(folder / "metrics.csv", newline="") as file:
+            return [row["wall_time"] for row in csv.DictReader(file)]
+
+    before = wall_times(tmp_path / "partial")
+    resumed = train(config, tmp_path / "partial", progress=False)
+    assert resumed["episodes"] == 12
+    assert wall_times(tmp_path / "partial")[:8] == before  # episodes 1-8 kept from the checkpoint, not retrained
+    assert metrics_without_wall_time(tmp_path / "partial") == metrics_without_wall_time(tmp_path / "run")
+
 
 def test_short_training_reaches_running_reward_100_within_the_measured_bound(tmp_path):
-    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s); the bound leaves headroom.
+    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s). The budget is well past
+    # the bound, so a slower learner shows as a failure rather than as the budget running out.
     start = time.monotonic()
-    summary = train(TrainConfig(seed=0, episodes=80, criterion="running_reward>100", until_solved=True),
+    summary = train(TrainConfig(seed=0, episodes=200, criterion="running_reward>100", until_solved=True),
                     tmp_path / "run", progress=False)
-    assert summary["solved"] and summary["episodes_to_solve"] <= 80
+    assert summary["solved"] and summary["episodes_to_solve"] <= 60, summary["episodes_to_solve"]
     assert time.monotonic() - start < 60
 
 
