@@ -1,4 +1,4 @@
-"""The ``pgmj`` command line: ``pgmj tasks | train | compare | video | validate | study``.
+"""The ``pgmj`` command line: ``pgmj tasks | train | compare | video | validate | study | analogy``.
 
 Each command lives in its own module, which provides ``add_arguments(parser)``
 and ``run(args) -> int``. Errors that come from bad input (ValueError,
@@ -20,6 +20,7 @@ COMMANDS = (
     ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
     ("validate", "pgmj.validate", "check the MJCF models and the videos against the analytic references"),
     ("study", "pgmj.study", "run the whole comparison study and write a report"),
+    ("analogy", "pgmj.analogy", "the pole's and the car's linearisations side by side, tables and impulse plot"),
 )
 
 
