@@ -72,7 +72,7 @@ def test_fine_reference_converges():
     start, forces = reference._random_problem(5, 20, seed=3)
     fine = reference.rk4_rollout(start, forces, dt=1e-4)
     finer = reference.rk4_rollout(start, forces, dt=5e-5)
-    assert np.abs(fine - finer).max() < 1e-10
+    assert np.abs(fine - finer).max() < 2e-13  # measured 1.6e-14: RK4's error at 1e-4 s is at round-off
 
 
 def test_gym_state_derivative_signs():

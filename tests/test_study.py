@@ -34,11 +34,15 @@ def measured():
 
 
 def test_mujoco_pole_linearisation_matches_gyms_equations(measured):
-    np.testing.assert_allclose(measured.pole_a_mujoco, measured.pole_a_gym, atol=2e-4)
-    np.testing.assert_allclose(measured.pole_b_mujoco, measured.pole_b_gym, atol=2e-5)
+    # Measured: max abs error 1.6e-5 in A, 1.5e-6 in B, 6.6e-9 relative in the unstable eigenvalue.
+    np.testing.assert_allclose(measured.pole_a_mujoco, measured.pole_a_gym, atol=1.6e-4)
+    np.testing.assert_allclose(measured.pole_b_mujoco, measured.pole_b_gym, atol=1.5e-5)
     unstable = max(measured.pole_eig_mujoco.real)
-    assert unstable == pytest.approx(max(measured.pole_eig_gym.real), rel=1e-3)
-    assert unstable == pytest.approx(3.972, abs=0.01)
+    assert unstable == pytest.approx(max(measured.pole_eig_gym.real), rel=1e-7)
+    # Independently, by hand: θ̈ = g θ / D about upright, D = l (4/3 − m_p / (m_c + m_p)), so λ = √(g / D).
+    c = cartpole.GYM
+    assert unstable == pytest.approx(math.sqrt(c.gravity / (c.length * (4 / 3 - c.masspole / (c.masscart + c.masspole)))),
+                                     rel=1e-7)
 
 
 def test_car_lane_dynamics_are_marginal_and_match_the_bicycle_drift(measured):
