@@ -1,6 +1,9 @@
 """``pgmj validate cartpole | car | video``: the MJCF models and the videos against their references.
 
-Each check is a module here with ``add_arguments(parser)`` and ``run(args)``:
+Each check is a module here with ``add_arguments(parser)``, ``run(args)`` and its goal table
+``GOALS`` (`pgmj.validate.goals`). ``run`` prints every goal beside its measured figure with
+PASS or FAIL and returns the exit status, which ``pgmj validate`` passes on: 0 only when every
+goal passed, 1 otherwise.
 
 | check    | module                  | reference                                   |
 |----------|-------------------------|---------------------------------------------|
