@@ -84,7 +84,8 @@ def _budget(run) -> int:
 
 def greedy_means(summaries) -> list[float]:
     """Each run's greedy-evaluation mean (`pgmj.evaluation`), for the runs that have one."""
-    return [s["evaluation"]["mean"] for s in summaries if s.get("evaluation") and s["evaluation"].get("mean") is not None]
+    evaluations = [s.get("evaluation") or {} for s in summaries]
+    return [e["mean"] for e in evaluations if e.get("mean") is not None]
 
 
 def summarise(run_folders) -> list[dict]:

@@ -118,4 +118,5 @@ def read_checkpoints(folder) -> list[dict]:
                 for row in csv.DictReader(file)]
 
 
-__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints", "record_checkpoint"]
+__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints",
+           "record_checkpoint"]

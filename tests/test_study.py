@@ -108,7 +108,8 @@ def assert_every_check_passed(out):
     assert set(validation) == {name for name, _ in CHECKS}
     for name, check in validation.items():
         if name in checks_without_goals():
-            assert not report.check_passed(check) and f"`pgmj validate {name}` | FAIL: this check declares no goals" in text
+            assert not report.check_passed(check)
+            assert f"`pgmj validate {name}` | FAIL: this check declares no goals" in text
             continue
         failed = [v["description"] for v in check["verdicts"] if not v["passed"]]
         assert report.check_passed(check), f"validate {name}: status {check['status']}, failed goals {failed}"
@@ -153,7 +154,8 @@ def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_pa
     assert "| injected: Gym's Euler vs RK4 max abs(Δx) of exactly nothing |" in text and text.count("| FAIL |") == 1
     assert "`pgmj validate cartpole` | FAIL: 1 of 4 goals" in text
     (tmp_path / "sections").mkdir()
-    (tmp_path / "sections" / "validation.json").write_text(json.dumps({name: validation["cartpole"] for name, _ in CHECKS}))
+    every_check_as_cartpole = {name: validation["cartpole"] for name, _ in CHECKS}
+    (tmp_path / "sections" / "validation.json").write_text(json.dumps(every_check_as_cartpole))
     (tmp_path / "report.md").write_text(text)
     with pytest.raises(AssertionError, match="failed goals"):
         assert_every_check_passed(tmp_path)

@@ -91,7 +91,8 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
     monkeypatch.undo()
     checkpoint = torch.load(tmp_path / "partial" / "checkpoint.pt", weights_only=True)
     assert not checkpoint["finished"] and len(checkpoint["metrics"]) == 8
-    assert len(metrics_without_wall_time(tmp_path / "partial")) == 8 and not (tmp_path / "partial" / "summary.json").exists()
+    assert len(metrics_without_wall_time(tmp_path / "partial")) == 8
+    assert not (tmp_path / "partial" / "summary.json").exists()
     def wall_times(folder):
         with open(folder / "metrics.csv", newline="") as file:
             return [row["wall_time"] for row in csv.DictReader(file)]
