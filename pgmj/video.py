@@ -414,7 +414,9 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
                  progress: bool = True, tyre: str | None = None) -> dict:
     """Exports `episodes` episodes of `policy` on `task` to `out` (.mp4 or .gif).
 
-    Returns a dict: path, frames, fps, width, height, returns (one per episode).
+    Returns a dict: path, frames, fps, width, height, returns (one per episode, as filmed), and
+    filmed_steps, episode_lengths and episode_returns: the whole episodes, which `max_steps` may
+    have cut short on film.
     Raises ValueError / FileNotFoundError for bad arguments (one sentence each).
     """
     if episodes < 1:
@@ -444,9 +446,18 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
             frame_stride = math.ceil(fps / GIF_MAX_FPS)
             fps = fps / frame_stride
     recorded = [record_episode(env, domain, actor, max_steps) for _ in range(episodes)]
-    return write_episodes(out, env.physics.model.ptr, recorded, camera, width, height, fps, control_timestep,
-                          preset=preset, overlay=overlay, ghost=ghost and domain == "f1tenth",
-                          frame_stride=frame_stride, progress=progress)
+    result = write_episodes(out, env.physics.model.ptr, recorded, camera, width, height, fps, control_timestep,
+                            preset=preset, overlay=overlay, ghost=ghost and domain == "f1tenth",
+                            frame_stride=frame_stride, progress=progress)
+    # The whole episodes, when --max-steps cut the film short: the same seed replays them (no frames).
+    whole = recorded
+    if max_steps is not None:
+        _, _, full_env, full_actor = load_task_policy(task, policy, seed, tyre)
+        whole = [record_episode(full_env, domain, full_actor, None) for _ in range(episodes)]
+    result["filmed_steps"] = [len(episode.returns) - 1 for episode in recorded]
+    result["episode_lengths"] = [len(episode.returns) - 1 for episode in whole]
+    result["episode_returns"] = [float(episode.returns[-1]) for episode in whole]
+    return result
 
 
 # ------------------------------------------------------------------ command line

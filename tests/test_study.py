@@ -6,6 +6,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -119,7 +120,7 @@ def assert_every_check_passed(out):
 
 def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_path):
     out = tmp_path / "study"
-    path = study.run_study(out, TINY, 1, "local", 2, None, tmp_path / "videos", quick=True)
+    path = study.run_study(out, TINY, 1, "local", 2, None, out / "videos", quick=True)
     text = path.read_text()
     for heading in ("## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
                     "### Zero-shot", "### Fine-tuning", "## Validation", "validate car", "validate video",
@@ -127,7 +128,15 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
-    assert len(list((tmp_path / "videos").glob("*.mp4"))) == 2
+    assert len(list((out / "videos").glob("*.mp4"))) == 2
+    # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)
+    links = re.findall(r"^- \[(f1tenth/lane|cartpole/balance): a (\d+)-step episode, return (\d+)\]\((videos/[^)]+)\)"
+                       r" from `runs/[^`]+`: (?:the whole episode|its first \d+ steps)", text, re.M)
+    assert len(links) == 2, text[text.index("## Videos"):]
+    for _, length, total, link in links:
+        assert (out / link).is_file() and int(length) >= int(total) > 0
+    page = (out / "report.html").read_text()
+    assert page.count("<video controls") == 2 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     assert len(metrics) == 13 + 4  # the training plan's runs and the transfer pairs
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
@@ -135,7 +144,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
-    study.run_study(out, TINY, 1, "local", 1, None, tmp_path / "videos", quick=True)
+    study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)
     assert {p: p.stat().st_mtime_ns for p in metrics} == stamps  # finished runs were not redone
     assert path.stat().st_mtime_ns > 0
 

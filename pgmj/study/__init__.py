@@ -6,7 +6,7 @@
 |-------------|-----------------------------------------------------------------------------------|
 | training    | REINFORCE, actor-critic and the linear baseline on the cart-pole and the car, discrete and continuous, over N seeds (`PLAN`) |
 | validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
-| videos      | the best policy of each system exported to ``videos/``                            |
+| videos      | the best policy of each system exported to ``OUT/videos/``                        |
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
 | transfer    | cart-pole policies zero-shot on the lane; fine-tuning against training from scratch |
 
@@ -155,7 +155,7 @@ def add_arguments(parser):
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="parallel runs (local processes, or CPUs of a local Ray instance)")
-    parser.add_argument("--videos", default="videos", help="folder for the exported videos (default videos/)")
+    parser.add_argument("--videos", help="folder for the exported videos (default: OUT/videos, linked from the report)")
     parser.add_argument("--out", required=True, help="the study's folder, e.g. reports/quick")
 
 
@@ -171,7 +171,7 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {str(out)!r} exists and is not a folder")
-    videos = Path(args.videos)
+    videos = out / "videos" if args.videos is None else Path(args.videos)
     report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,
                              quick=args.quick)
     print(f"wrote {report}")

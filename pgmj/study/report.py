@@ -106,10 +106,12 @@ def _videos(part):
     for video in part:
         if "error" in video:
             lines.append(f"- {video['task']}: not made ({video['error']})")
-        else:
-            returns = ", ".join(_n(r) for r in video["returns"])
-            lines.append(f"- {video['task']}: `{video['path']}` from `{video['run']}` ({video['frames']} frames,"
-                         f" {video['width']}×{video['height']} at {video['fps']:g} fps; return {returns})")
+            continue
+        length, total = video["episode_lengths"][0], video["episode_returns"][0]
+        filmed = video["filmed_steps"][0]
+        shown = "the whole episode" if filmed == length else f"its first {filmed} steps"
+        lines.append(f"- [{video['task']}: a {length}-step episode, return {_n(total)}]({video['link']})"
+                     f" from `{video['run']}`: {shown}, {video['width']}×{video['height']} at {video['fps']:g} fps")
     return lines + [""]
 
 

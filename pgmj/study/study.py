@@ -127,7 +127,8 @@ def videos_section(out, budget, seeds, videos: Path, quick):
         try:
             result = export_video(None, path, policy=str(folder), width=width, height=height,
                                   max_steps=round(budget.video_seconds / control_timestep), progress=True)
-            made.append({"task": task, "run": str(folder), "score": score, **result})
+            made.append({"task": task, "run": str(folder.relative_to(out)) if folder.is_relative_to(out) else str(folder),
+                         "score": score, "link": os.path.relpath(path, out), **result})
         except Exception as error:  # noqa: BLE001  (reported)
             made.append({"task": task, "run": str(folder), "error": f"{type(error).__name__}: {error}"})
     return made
@@ -234,4 +235,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
             "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
     tqdm.write(f"[study {len(steps)}/{len(steps)}] report ({wall / 60:.1f} min)")
-    return report.write(out, meta, parts)
+    path = report.write(out, meta, parts)
+    from pgmj.study import html
+
+    html.write(path)  # report.html beside it: the same content, the videos inline
+    return path
