@@ -1,6 +1,6 @@
 """``pgmj compare``: several agents over several seeds, episodes-to-solve table and learning curves.
 
-    pgmj compare --task cartpole/balance_v0 --agents reinforce,actor-critic,linear-reinforce --seeds 10 --out runs/cmp
+    pgmj compare --task cartpole/balance_v0 --agents actor-critic:paper,ppo,linear-reinforce:as-written --seeds 10 --out runs/cmp
 
 Each (agent, seed) is one `pgmj.train` run in ``OUT/AGENT-PRESET/seedS``, run in
 parallel processes (spawn); running the same command again resumes unfinished
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.train import (HYPER_PARAMETERS, TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes,
-                        atomic_write_text, train)
+from pgmj.train import (TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes, atomic_write_text,
+                        hyper_parameters_from_args, train)
 
 TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "median_episodes_to_solve", "iqr_low", "iqr_high",
                  "solved", "seeds", "median_wall_time_to_solve", "median_wall_time")
@@ -207,7 +207,8 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
     for agent, preset in agents:  # build every config first: bad input fails before anything is written
         for seed in range(first_seed, first_seed + seeds):
             config = TrainConfig(task=task, agent=agent, preset=preset, seed=seed, episodes=episodes,
-                                 criterion=criterion, until_solved=until_solved, **(overrides or {}))
+                                 criterion=criterion, until_solved=until_solved,
+                                 hyper_parameters=dict(overrides or {}))
             folder = out / f"{config.agent}-{config.preset}" / f"seed{seed}"
             jobs.append((config, folder))
             groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
@@ -221,8 +222,9 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
 
 def add_arguments(parser):
     parser.add_argument("--task", "--env", dest="task", default="cartpole/balance_v0")
-    parser.add_argument("--agents", default="reinforce,actor-critic,linear-reinforce",
-                        help="comma-separated agents, each optionally AGENT:PRESET")
+    parser.add_argument("--agents", default="reinforce,actor-critic,ppo,linear-reinforce",
+                        help="comma-separated agents, each optionally AGENT:PRESET; a hyper-parameter flag applies "
+                             "to every one of them and must be one each uses (see pgmj train --agent NAME --help)")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=500)
@@ -234,7 +236,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    overrides = {name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name) is not None}
+    overrides = hyper_parameters_from_args(args)
     rows = compare(args.task, parse_agents(args.agents), args.seeds, args.out, episodes=args.episodes,
                    criterion=args.criterion, until_solved=args.until_solved, workers=args.workers,
                    overrides=overrides, first_seed=args.first_seed)

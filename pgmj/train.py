@@ -17,6 +17,7 @@ A task is ``domain/task`` (`pgmj.tasks.load`) or ``gym:ID`` (`gymnasium.make`,
 e.g. ``gym:CartPole-v1`` for Gym's analytic original, ``gym:pgmj/CartPole-v1``).
 """
 
+import argparse
 import csv
 import dataclasses
 import io
@@ -29,8 +30,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from pgmj.agents import AGENTS, make_agent
-from pgmj.agents.policies import Batch, observation_vector, spec_from_dict, spec_to_dict
+from pgmj.agents import AGENTS, agent_class, make_agent, resolve
+from pgmj.agents.hyper import field_help, flag
+from pgmj.agents.policies import Batch, PolicyDiverged, observation_vector, spec_from_dict, spec_to_dict
 from pgmj.environments import episode_seed, make_environment
 from pgmj.files import atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
 
@@ -38,45 +40,21 @@ __all__ = ["TrainConfig", "train", "load_policy", "Policy", "make_environment", 
            "atomic_write_text", "atomic_torch_save", "load_pgmj_file", "versions"]
 
 # ---------------------------------------------------------------------------------------------------------------------
-# Hyper-parameters and presets
+# The run's configuration: the run's own settings and the agent's hyper-parameters
 # ---------------------------------------------------------------------------------------------------------------------
-
-# Every hyper-parameter's value when a preset does not set it.
-BASE = dict(hidden=128, layers=1, activation="relu", shared_trunk=True, lr=0.01, critic_lr=0.01, gamma=0.99,
-            advantage="mc", gae_lambda=0.95, normalise_returns=True, normalise_advantages=False, baseline="none",
-            update_every=0, epochs=1, clip_ratio=0.2, entropy_coef=0.0, value_coef=1.0, critic_loss="huber",
-            loss_reduction="sum", max_grad_norm=0.0)
-
-PRESETS = {
-    "actor-critic": {
-        # shared/REFERENCE.md: the seed's Keras example, exactly.
-        "paper": dict(),
-        # pgmj's own: separate critic, GAE(λ), an update every 20 steps with 4 clipped epochs.
-        "tuned": dict(shared_trunk=False, hidden=64, activation="tanh", lr=3e-3, critic_lr=1e-2,
-                      advantage="gae", gae_lambda=0.95, normalise_advantages=False, update_every=20, epochs=4,
-                      clip_ratio=0.2, critic_loss="mse", loss_reduction="mean", value_coef=1.0, max_grad_norm=0.5),
-    },
-    "reinforce": {
-        # The Keras network with Monte-Carlo returns and no critic.
-        "paper": dict(),
-        "tuned": dict(lr=0.01, baseline="value", critic_lr=0.01, loss_reduction="mean", value_coef=1.0),
-    },
-    "linear-reinforce": {
-        "paper": dict(lr=0.1, normalise_returns=True, loss_reduction="sum"),  # lr measured: 0.01 too slow, 1.0 unstable
-    },
-}
-DEFAULT_PRESET = {"actor-critic": "tuned", "reinforce": "tuned", "linear-reinforce": "paper"}
-
-CHOICES = dict(activation=("relu", "tanh"), advantage=("mc", "gae"), baseline=("none", "running", "value"),
-               critic_loss=("huber", "mse"), loss_reduction=("sum", "mean"))
-
 
 @dataclasses.dataclass
 class TrainConfig:
-    """Everything that defines a run. Hyper-parameters left None come from the (agent, preset) preset."""
+    """Everything that defines a run.
+
+    `agent` is NAME or NAME:PRESET; `hyper_parameters` overrides the preset's
+    values (`pgmj.agents.hyper.resolve` checks them). Once built, it holds every
+    value the agent uses, and only those, and `agent_config` is the agent's own
+    Config dataclass.
+    """
 
     task: str = "cartpole/balance_v0"
-    agent: str = "actor-critic"
+    agent: str = "ppo"
     preset: str = "default"
     seed: int = 0
     episodes: int = 1000
@@ -85,72 +63,48 @@ class TrainConfig:
     checkpoint_every: int = 10
     env_wrapper: str | None = None
     init_from: str | None = None
-    hidden: int | None = None
-    layers: int | None = None
-    activation: str | None = None
-    shared_trunk: bool | None = None
-    lr: float | None = None
-    critic_lr: float | None = None
-    gamma: float | None = None
-    advantage: str | None = None
-    gae_lambda: float | None = None
-    normalise_returns: bool | None = None
-    normalise_advantages: bool | None = None
-    baseline: str | None = None
-    update_every: int | None = None
-    epochs: int | None = None
-    clip_ratio: float | None = None
-    entropy_coef: float | None = None
-    value_coef: float | None = None
-    critic_loss: str | None = None
-    loss_reduction: str | None = None
-    max_grad_norm: float | None = None
+    hyper_parameters: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        if self.agent not in AGENTS:
-            raise ValueError(f"unknown agent {self.agent!r}; valid agents: {', '.join(AGENTS)}")
+        if not isinstance(self.agent, str):
+            raise ValueError(f"an agent is a name, got {self.agent!r}")
+        name, _, preset = self.agent.partition(":")
+        if preset:
+            if self.preset not in ("default", preset):
+                raise ValueError(f"--agent {self.agent} names preset {preset!r} but preset {self.preset!r} was given")
+            self.agent, self.preset = name, preset
+        agent = agent_class(self.agent)
         if self.preset == "default":
-            self.preset = DEFAULT_PRESET[self.agent]
-        if self.preset not in PRESETS[self.agent]:
-            raise ValueError(f"unknown preset {self.preset!r} for agent {self.agent!r}; "
-                             f"valid presets: {', '.join(PRESETS[self.agent])}")
-        values = {**BASE, **PRESETS[self.agent][self.preset]}
-        for name, value in values.items():
-            if getattr(self, name) is None:
-                setattr(self, name, value)
+            self.preset = agent.DEFAULT_PRESET
+        if not isinstance(self.hyper_parameters, dict):
+            raise ValueError(f"hyper_parameters is a mapping of name to value, got {self.hyper_parameters!r}")
+        self.agent_config = resolve(agent, self.preset, self.hyper_parameters)
+        self.hyper_parameters = self.agent_config.used()
         self._check()
 
     def _check(self):
         check_task_name(self.task)
         parse_criterion(self.criterion)
-        for name in ("episodes", "checkpoint_every", "hidden", "layers", "epochs"):
+        for name in ("episodes", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
-        if isinstance(self.update_every, bool) or not isinstance(self.update_every, int) or self.update_every < 0:
-            raise ValueError(f"update_every must be an integer ≥ 0 (0: at each episode's end), got {self.update_every!r}")
-        for name in ("lr", "critic_lr"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        for name in ("gamma", "gae_lambda"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-        for name in ("clip_ratio", "entropy_coef", "value_coef", "max_grad_norm"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number ≥ 0, got {value!r}")
-        for name, choices in CHOICES.items():
-            if getattr(self, name) not in choices:
-                raise ValueError(f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}")
         if self.env_wrapper is not None and ":" not in self.env_wrapper:
             raise ValueError(f"env_wrapper is written 'module:function', got {self.env_wrapper!r}")
 
 
-HYPER_PARAMETERS = tuple(BASE)
+def hyper_parameter_fields() -> dict:
+    """{name: dataclasses.Field} over every agent's Config (one flag a name)."""
+    fields = {}
+    for agent in AGENTS.values():
+        for field in dataclasses.fields(agent.Config):
+            fields.setdefault(field.name, field)
+    return fields
+
+
+HYPER_PARAMETERS = tuple(hyper_parameter_fields())
 
 
 def check_task_name(task: str):
@@ -236,22 +190,46 @@ def _policy_file(path) -> Path:
     return path / "policy.pt" if path.is_dir() else path
 
 
-def _agent_from_file(path):
-    saved = load_pgmj_file(_policy_file(path), "pgmj-policy|pgmj-checkpoint")
-    config = TrainConfig(**saved["config"])
-    action_spec = spec_from_dict(saved["action_spec"])
-    agent = make_agent(config, int(saved["observation_size"]), action_spec)
+POLICY_KEYS = ("agent", "config", "observation_size", "action_spec")
+CHECKPOINT_KEYS = POLICY_KEYS + ("optimizer", "torch_rng", "metrics", "running_reward", "solved_at", "wall_time",
+                                 "finished")
+
+
+def _require_keys(saved: dict, keys, path):
+    missing = [key for key in keys if key not in saved]
+    if missing:
+        raise ValueError(f"{path} lacks {', '.join(missing)}: it is not a complete pgmj file")
+
+
+def _load_agent_state(agent, state, path, what="agent"):
+    """agent.load_state_dict, with one sentence for missing, unexpected or misshapen weights."""
     try:
-        agent.load_state_dict(saved["agent"])
-    except RuntimeError:
-        raise ValueError(f"{path}: the saved weights do not fit a {config.agent} agent") from None
-    return agent, saved
+        agent.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError, KeyError) as error:
+        detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise ValueError(f"{path}: the saved weights do not fit this {what} ({detail.rstrip('.:')})") from None
+
+
+def _agent_from_file(path):
+    path = _policy_file(path)
+    saved = load_pgmj_file(path, "pgmj-policy|pgmj-checkpoint")
+    _require_keys(saved, POLICY_KEYS, path)
+    try:
+        config = TrainConfig(**saved["config"])
+        action_spec = spec_from_dict(saved["action_spec"])
+        observation_size = int(saved["observation_size"])
+    except (TypeError, KeyError, ValueError) as error:
+        raise ValueError(f"{path} holds an invalid run configuration ({error})") from None
+    agent = make_agent(config.agent, config.agent_config, observation_size, action_spec)
+    _load_agent_state(agent, saved["agent"], path, f"{config.agent}:{config.preset} agent")
+    return agent, saved, config
 
 
 def load_policy(path) -> Policy:
     """The policy in a run folder, a policy.pt or a checkpoint.pt."""
-    agent, saved = _agent_from_file(path)
-    return Policy(agent, saved["config"], int(saved["observation_size"]), spec_from_dict(saved["action_spec"]))
+    agent, saved, config = _agent_from_file(path)
+    return Policy(agent, dataclasses.asdict(config), int(saved["observation_size"]),
+                  spec_from_dict(saved["action_spec"]))
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -298,6 +276,27 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
     return False
 
 
+def check_weights_finite(agent):
+    for name, parameter in agent.named_parameters():
+        if not bool(torch.isfinite(parameter).all()):
+            raise PolicyDiverged(f"its weights {name} are not finite after an update")
+
+
+def _restore(agent, checkpoint: dict, path, what: str):
+    """The agent, its optimiser and torch's RNG as the checkpoint saved them; one sentence if they do not fit."""
+    _load_agent_state(agent, checkpoint["agent"], path, what)
+    try:
+        if agent.optimizer is not None:
+            agent.optimizer.load_state_dict(checkpoint["optimizer"])
+        torch.set_rng_state(checkpoint["torch_rng"])
+    except (RuntimeError, TypeError, ValueError, KeyError, AttributeError) as error:
+        raise ValueError(f"{path}: the saved optimiser or random state does not fit this {what} "
+                         f"({type(error).__name__})") from None
+    metrics = checkpoint["metrics"]
+    if not isinstance(metrics, list) or any(not isinstance(row, (list, tuple)) for row in metrics):
+        raise ValueError(f"{path}: its metrics are not a list of rows")
+
+
 def train(config: TrainConfig, out, progress: bool = True, position: int | None = None) -> dict:
     """Trains (or resumes) the run `config` in folder `out`; returns its summary.
 
@@ -309,6 +308,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     checkpoint = None
     if existing and (out / "checkpoint.pt").is_file():
         checkpoint = load_pgmj_file(out / "checkpoint.pt", "pgmj-checkpoint")
+        _require_keys(checkpoint, CHECKPOINT_KEYS, out / "checkpoint.pt")
         if checkpoint["finished"]:
             return json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else \
                 _summary(config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
@@ -316,22 +316,16 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     # Everything that can fail on bad input happens before the first file is written.
     env = make_environment(config, config.seed)
     torch.manual_seed(config.seed)
-    agent = make_agent(config, env.observation_size, env.action_spec)
+    agent = make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec)
     if config.init_from is not None and checkpoint is None:
-        source, _ = _agent_from_file(config.init_from)
-        try:
-            agent.load_state_dict(source.state_dict())
-        except RuntimeError:
-            raise ValueError(f"the weights in {config.init_from} do not fit this {config.agent} agent "
-                             f"(different network shape)") from None
+        source, _, _ = _agent_from_file(config.init_from)
+        _load_agent_state(agent, source.state_dict(), config.init_from, f"{config.agent}:{config.preset} agent")
     criterion = parse_criterion(config.criterion)
     columns = METRIC_COLUMNS + agent.LOSS_NAMES
 
     rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
     if checkpoint is not None:
-        agent.load_state_dict(checkpoint["agent"])
-        agent.optimizer.load_state_dict(checkpoint["optimizer"])
-        torch.set_rng_state(checkpoint["torch_rng"])
+        _restore(agent, checkpoint, out / "checkpoint.pt", f"{config.agent}:{config.preset} agent")
         rows = [list(row) for row in checkpoint["metrics"]]
         running_reward = checkpoint["running_reward"]
         solved_at = checkpoint["solved_at"]
@@ -346,12 +340,14 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
                  "observation_size": env.observation_size, "action_spec": spec_to_dict(env.action_spec)}
         atomic_torch_save({"format": "pgmj-policy", **state}, out / "policy.pt")
         _write_metrics(out / "metrics.csv", columns, rows)
-        atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": agent.optimizer.state_dict(),
+        optimizer = agent.optimizer.state_dict() if agent.optimizer is not None else {}
+        atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": optimizer,
                            "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
                            "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
                           out / "checkpoint.pt")
 
     returns = [row[1] for row in rows]
+    checkpointed = list(rows)  # the rows of the last checkpoint written
     clock = time.perf_counter()
     bar = tqdm(total=config.episodes, initial=start, disable=not progress, unit="ep", dynamic_ncols=True,
                position=position, leave=position is None,
@@ -363,23 +359,30 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
         observation = env.reset(episode_seed(config.seed, episode))
         segment_obs, segment_actions, segment_rewards = [], [], []
         episode_return, length, losses = 0.0, 0, {name: [] for name in agent.LOSS_NAMES}
-        while True:
-            env_action, action = agent.act(observation)
-            next_observation, reward, discount, last = env.step(env_action)
-            segment_obs.append(observation)
-            segment_actions.append(action)
-            segment_rewards.append(reward)
-            episode_return += reward
-            length += 1
-            if last or (agent.update_every and len(segment_rewards) >= agent.update_every):
-                batch = Batch(segment_obs, segment_actions, segment_rewards, next_observation,
-                              discount, last)
-                for name, value in agent.update(batch).items():
-                    losses[name].append(value)
-                segment_obs, segment_actions, segment_rewards = [], [], []
-            if last:
-                break
-            observation = next_observation
+        try:
+            while True:
+                env_action, action = agent.act(observation)
+                next_observation, reward, discount, last = env.step(env_action)
+                segment_obs.append(observation)
+                segment_actions.append(action)
+                segment_rewards.append(reward)
+                episode_return += reward
+                length += 1
+                if last or (agent.update_every and len(segment_rewards) >= agent.update_every):
+                    batch = Batch(segment_obs, segment_actions, segment_rewards, next_observation,
+                                  discount, last)
+                    for name, value in agent.update(batch).items():
+                        losses[name].append(value)
+                    check_weights_finite(agent)
+                    segment_obs, segment_actions, segment_rewards = [], [], []
+                if last:
+                    break
+                observation = next_observation
+        except PolicyDiverged as error:
+            bar.close()
+            kept = f"the last good checkpoint, episode {len(checkpointed)}, is kept" if checkpointed \
+                else "no checkpoint was written"
+            raise PolicyDiverged(f"the policy diverged at episode {episode + 1} ({error}); {kept} in {out}") from None
 
         episode += 1
         returns.append(episode_return)
@@ -396,6 +399,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
         bar.set_postfix(running_reward=f"{running_reward:.1f}", mean100=f"{mean100:.1f}")
         if finished or episode % config.checkpoint_every == 0:
             save(finished, wall_time)
+            checkpointed[:] = rows
     bar.close()
     wall_time = wall_before + time.perf_counter() - clock
     summary = _summary(config, rows, solved_at, rows[-1][5] if rows else wall_time)
@@ -407,29 +411,49 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
 # The command line
 # ---------------------------------------------------------------------------------------------------------------------
 
-def _bool(text: str) -> bool:
-    if text.lower() in ("1", "true", "yes", "on"):
-        return True
-    if text.lower() in ("0", "false", "no", "off"):
-        return False
-    raise ValueError(f"expected true or false, got {text!r}")
+class _AgentHelp(argparse.Action):
+    """-h/--help: shown by `run` once the whole line is parsed, for the --agent given (in any order)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=False, help="show the flags of --agent and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, True)
 
 
-def add_hyper_parameter_arguments(parser):
-    group = parser.add_argument_group("hyper-parameters (default: the preset's)")
-    for name, value in BASE.items():
-        kind = _bool if isinstance(value, bool) else type(value)
-        choices = CHOICES.get(name)
-        group.add_argument("--" + name.replace("_", "-"), type=kind, default=None, choices=choices,
-                           metavar=None if choices else kind.__name__.upper().lstrip("_"))
+def add_hyper_parameter_arguments(parser, agent_name: str | None = None):
+    """The hyper-parameter flags: those of `agent_name`, with each preset's value, or (None) every agent's,
+    hidden from the help, checked against the chosen agent by `TrainConfig`."""
+    if agent_name is None:
+        for name in HYPER_PARAMETERS:
+            parser.add_argument(flag(name), dest=name, default=None, help=argparse.SUPPRESS)
+        return
+    agent = agent_class(agent_name)
+    group = parser.add_argument_group(f"{agent_name} hyper-parameters (default: the preset's; presets "
+                                      f"{', '.join(agent.PRESETS)}, default {agent.DEFAULT_PRESET})")
+    for field in dataclasses.fields(agent.Config):
+        choices = field.metadata["choices"]
+        metavar = "{" + ",".join(choices) + "}" if choices else "BOOL" if field.type is bool else field.type.__name__.upper()
+        group.add_argument(flag(field.name), dest=field.name, default=None, metavar=metavar,
+                           help=field_help(agent, field))
 
 
-def add_arguments(parser):
+def _agent_help_text() -> str:
+    def presets(agent):
+        return [agent.DEFAULT_PRESET] + [p for p in agent.PRESETS if p != agent.DEFAULT_PRESET]
+
+    return "; ".join(f"{name}[:{'|'.join(presets(agent))}]" for name, agent in AGENTS.items())
+
+
+def add_arguments(parser, agent_name: str | None = None):
+    # -h/--help replaced: it lists the chosen agent's flags, which argparse cannot know when it builds the parser.
+    for container in (parser, parser._optionals):
+        container.conflict_handler = "resolve"
+    parser.add_argument("-h", "--help", action=_AgentHelp, dest="show_help")
     parser.add_argument("--task", "--env", dest="task", default=TrainConfig.task,
                         help="domain/task (e.g. cartpole/balance_v0) or gym:ID (e.g. gym:CartPole-v1)")
-    parser.add_argument("--agent", default=TrainConfig.agent, help=f"one of {', '.join(AGENTS)}")
-    parser.add_argument("--preset", default="default",
-                        help="; ".join(f"{a}: {', '.join(p)} (default {DEFAULT_PRESET[a]})" for a, p in PRESETS.items()))
+    parser.add_argument("--agent", default=TrainConfig.agent,
+                        help=f"NAME or NAME:PRESET (the first preset is the default): {_agent_help_text()}")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=TrainConfig.episodes)
     parser.add_argument("--criterion", default="paper", help="paper, gym, none, or e.g. running_reward>195")
@@ -440,15 +464,27 @@ def add_arguments(parser):
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_hyper_parameter_arguments(parser)
+    add_hyper_parameter_arguments(parser, agent_name)
+
+
+def agent_help(prog: str, agent: str) -> str:
+    """`pgmj train --agent NAME --help`: the run's flags and that agent's own."""
+    name = agent.partition(":")[0]
+    agent_class(name)
+    parser = argparse.ArgumentParser(prog=prog, description=f"train one agent; the flags of {name}")
+    add_arguments(parser, name)
+    return parser.format_help()
+
+
+def hyper_parameters_from_args(args) -> dict:
+    return {name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name, None) is not None}
 
 
 def config_from_args(args) -> TrainConfig:
-    fields = {name: getattr(args, name) for name in ("task", "agent", "preset", "seed", "episodes", "criterion",
+    fields = {name: getattr(args, name) for name in ("task", "agent", "seed", "episodes", "criterion",
                                                       "until_solved", "checkpoint_every", "env_wrapper",
                                                       "init_from")}
-    fields.update({name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name) is not None})
-    return TrainConfig(**fields)
+    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args))
 
 
 def load_config(run: Path) -> TrainConfig:
@@ -462,7 +498,13 @@ def load_config(run: Path) -> TrainConfig:
 
 
 def run(args) -> int:
+    if getattr(args, "show_help", False):
+        print(agent_help(getattr(args, "_prog", "pgmj train"), args.agent), end="")
+        return 0
     if args.resume is not None:
+        given = [flag(name) for name in hyper_parameters_from_args(args)]
+        if given:
+            raise ValueError(f"--resume continues a run as it was configured; drop {', '.join(given)}")
         config, out = load_config(Path(args.resume)), Path(args.resume)
     elif args.out is None:
         raise ValueError("give --out DIR for a new run, or --resume DIR")
@@ -471,7 +513,7 @@ def run(args) -> int:
     summary = train(config, out, progress=not args.no_progress)
     solved = (f"solved at episode {summary['episodes_to_solve']} ({config.criterion})" if summary["solved"]
               else f"not solved ({config.criterion})")
-    print(f"{config.agent}/{config.preset} on {config.task}, seed {config.seed}: {solved}; "
+    print(f"{config.agent}:{config.preset} on {config.task}, seed {config.seed}: {solved}; "
           f"{summary['episodes']} episodes, running_reward {summary['final_running_reward']:.1f}, "
           f"mean100 {summary['final_mean100']:.1f}, {summary['wall_time']:.1f} s -> {out}")
     return 0

@@ -1,22 +1,29 @@
-"""pgmj's agents, one algorithm a file, loaded by name.
+"""pgmj's agents, one algorithm a file, loaded by name; ``NAME:PRESET`` picks a preset.
 
-| name               | file              | algorithm                                              |
-|--------------------|-------------------|--------------------------------------------------------|
-| `reinforce`        | reinforce.py      | Monte-Carlo policy gradient, MLP softmax/Gaussian      |
-| `actor-critic`     | actor_critic.py   | advantage actor-critic (the paper's Keras preset, GAE) |
-| `linear-reinforce` | linear.py         | the paper's σ(θᵀs) policy with 4 weights, done right   |
+| name               | file            | algorithm                                                   | presets (default first)   |
+|--------------------|-----------------|-------------------------------------------------------------|---------------------------|
+| `reinforce`        | reinforce.py    | Monte-Carlo policy gradient, MLP softmax/Gaussian policy    | baseline, paper           |
+| `actor-critic`     | actor_critic.py | advantage actor-critic: A2C (GAE, one step a segment); the  | tuned, paper              |
+|                    |                 | seed's Keras example exactly (`paper`)                      |                           |
+| `ppo`              | ppo.py          | proximal policy optimisation, clipped surrogate, GAE        | default                   |
+| `linear-reinforce` | linear.py       | the paper's σ(θᵀs) policy, 4 weights: REINFORCE done right, | right, as-written         |
+|                    |                 | or the seed's numpy listing as written                      |                           |
 
-Every agent is a `torch.nn.Module` built as ``Agent(config, observation_size,
-action_spec)`` with an ``optimizer``, ``update_every`` (steps; 0 = at the end
-of each episode), ``LOSS_NAMES``, ``act(observation, greedy) -> (env_action,
-action_tensor)`` and ``update(batch) -> {loss name: value}``.
+Every agent is a `torch.nn.Module` with class attributes ``Config`` (its
+hyper-parameter dataclass, `pgmj.agents.hyper`), ``PRESETS`` and
+``DEFAULT_PRESET``, built as ``Agent(config, observation_size, action_spec)``
+with an ``optimizer`` (None when it has none), ``update_every`` (steps; 0 = at
+the end of each episode), ``LOSS_NAMES``, ``act(observation, greedy) ->
+(env_action, action_tensor)`` and ``update(batch) -> {loss name: value}``.
 """
 
 from pgmj.agents.actor_critic import ActorCritic
+from pgmj.agents.hyper import resolve
 from pgmj.agents.linear import LinearReinforce
+from pgmj.agents.ppo import PPO
 from pgmj.agents.reinforce import Reinforce
 
-AGENTS = {"reinforce": Reinforce, "actor-critic": ActorCritic, "linear-reinforce": LinearReinforce}
+AGENTS = {agent.name: agent for agent in (Reinforce, ActorCritic, PPO, LinearReinforce)}
 
 
 def agent_class(name: str):
@@ -25,5 +32,9 @@ def agent_class(name: str):
     return AGENTS[name]
 
 
-def make_agent(config, observation_size: int, action_spec):
-    return agent_class(config.agent)(config, observation_size, action_spec)
+def make_agent(name: str, config, observation_size: int, action_spec):
+    """Agent `name` with its Config `config`, for a task's observation size and action spec."""
+    return agent_class(name)(config, observation_size, action_spec)
+
+
+__all__ = ["AGENTS", "agent_class", "make_agent", "resolve"]

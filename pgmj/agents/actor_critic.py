@@ -1,65 +1,114 @@
-"""Advantage actor-critic: the paper's Keras preset and pgmj's faster one.
+"""Advantage actor-critic: the seed's Keras example exactly (`paper`), and A2C (`tuned`).
 
-Preset ``paper`` (the seed's Keras example, exactly): a shared Dense(128, relu)
-trunk with a softmax actor head and a linear value head; Adam, lr 0.01; γ 0.99;
-at the end of each episode
+Preset ``paper``, the Keras listing line by line: one Dense(128, relu) trunk
+shared by a softmax actor head and a linear value head, glorot-uniform kernels
+and zero biases, Keras's Adam (lr 0.01, β 0.9/0.999, ε 1e-7); γ 0.99; at the
+end of each episode one update on
 
-    G_t = Σ_{k≥t} γ^{k−t} r_{k+1},   G ← (G − mean G) / (std G + ε)
-    loss = Σ_t −log π(a_t|s_t)·(G_t − V(s_t)) + Σ_t Huber(V(s_t), G_t)
+    G_t = Σ_{k≥t} γ^{k−t} r_{k+1},   G ← (G − mean G) / (std G + ε_f32)     (population std)
+    loss = Σ_t −log π(a_t|s_t)·(G_t − V(s_t)) + Σ_t Huber_δ=1(V(s_t), G_t)
 
-and one Adam step.
+where V stays on the tape in the actor term (Keras's ``diff = ret - value``), so
+the actor term trains the critic too (`value_in_actor_loss`).
 
-Preset ``tuned`` (pgmj's default): separate actor and critic networks, an
-update every `update_every` steps (so several per episode), GAE(λ) advantages
+Preset ``tuned``, A2C (Mnih et al. 2016, one worker): separate actor and critic
+networks; every `update_every` steps (and at each episode's end) GAE(λ)
+advantages on the segment,
 
-    δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t)     (V(s_T) = 0 only when terminated,
-    A_t = δ_t + γλ A_{t+1}                     the time limit bootstraps)
+    δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t)    (V(s_T) = 0 only when terminated; a time
+    A_t = δ_t + γλ A_{t+1}                    limit or a cut segment bootstraps)
 
-and `epochs` Adam steps per segment on the clipped surrogate
-min(ρ_t A_t, clip(ρ_t, 1 ± ε) A_t), ρ_t = π(a_t|s_t)/π_old(a_t|s_t). With
-epochs = 1, ρ = 1 and the gradient is exactly the advantage actor-critic's
-Σ A_t ∇log π(a_t|s_t). Acting is one no-grad actor forward per step; values and
-log-probabilities of a segment come from one batched forward at update time.
+and one gradient step on −Σ A_t log π(a_t|s_t) + c_V Σ (A_t + V_old(s_t) − V(s_t))²
+with A and its targets held fixed: no ratio, no clipping, no epochs (that is PPO,
+`pgmj.agents.ppo`).
 """
+
+import dataclasses
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, normalise, reduce
-from pgmj.agents.reinforce import discounted_cumsum, episode_returns
+from pgmj.agents.hyper import HyperParameters, hp
+from pgmj.agents.keras import adam, glorot_uniform_
+from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, reduce
+from pgmj.agents.returns import gae_advantages, monte_carlo_targets, normalise
+
+_MC = "with --advantage mc (one update at each episode's end, on its Monte-Carlo returns)"
+_GAE = "with --advantage gae (the advantage is GAE's, with the value held fixed)"
 
 
-def gae_advantages(rewards: torch.Tensor, values: torch.Tensor, bootstrap_value: float,
-                   gamma: float, lam: float) -> torch.Tensor:
-    """A_t = Σ_k (γλ)^k δ_{t+k}, δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t); V(s_T) = bootstrap_value."""
-    next_values = torch.cat([values[1:], torch.tensor([bootstrap_value], dtype=values.dtype)])
-    deltas = rewards + gamma * next_values - values
-    return torch.from_numpy(discounted_cumsum(deltas.numpy(), gamma * lam).astype(np.float32))
+@dataclasses.dataclass
+class Config(HyperParameters):
+    hidden: int = hp(128, "units in each hidden layer")
+    layers: int = hp(1, "hidden layers")
+    activation: str = hp("relu", "hidden activation", choices=("relu", "tanh"))
+    shared_trunk: bool = hp(True, "one trunk under both heads (the Keras model) or an actor and a critic network")
+    init: str = hp("keras", "keras: glorot-uniform kernels, zero biases; torch: nn.Linear's default",
+                   choices=("keras", "torch"))
+    optimizer: str = hp("keras", "Adam as Keras computes it (ε outside the bias correction) or torch's",
+                        choices=("keras", "torch"))
+    lr: float = hp(0.01, "learning rate (the actor's, with separate networks)")
+    critic_lr: float = hp(0.01, "the critic network's learning rate")
+    adam_eps: float = hp(1e-7, "Adam's ε (Keras 1e-7, torch 1e-8)")
+    gamma: float = hp(0.99, "discount γ", bounds="unit")
+    advantage: str = hp("mc", "mc: G_t − V(s_t) at each episode's end; gae: GAE(λ) every --update-every steps",
+                        choices=("mc", "gae"))
+    normalise_returns: bool = hp(True, "normalise G per episode (population std + float32 eps)")
+    value_in_actor_loss: bool = hp(True, "keep V on the tape in −log π·(G − V), as Keras's diff = ret - value")
+    gae_lambda: float = hp(0.95, "GAE λ", bounds="unit")
+    update_every: int = hp(20, "steps per update (and one at each episode's end)")
+    normalise_advantages: bool = hp(False, "normalise each segment's advantages")
+    critic_loss: str = hp("huber", "per-step critic loss: huber (δ = 1) or mse", choices=("huber", "mse"))
+    loss_reduction: str = hp("sum", "sum or mean the per-step terms", choices=("sum", "mean"))
+    value_coef: float = hp(1.0, "weight of the critic loss", bounds="non-negative")
+    entropy_coef: float = hp(0.0, "weight of the entropy bonus", bounds="non-negative")
+    max_grad_norm: float = hp(0.0, "clip the gradient's norm (0: no clipping)", bounds="non-negative")
+
+    def unused(self) -> dict:
+        why = {}
+        if self.shared_trunk:
+            why["critic_lr"] = "with --shared-trunk true (one network, one learning rate)"
+        for name in ("gae_lambda", "update_every", "normalise_advantages") if self.advantage == "mc" else \
+                ("normalise_returns", "value_in_actor_loss"):
+            why[name] = _MC if self.advantage == "mc" else _GAE
+        return why
+
+
+PRESETS = {
+    "paper": Config(),
+    "tuned": Config(shared_trunk=False, hidden=64, activation="tanh", init="torch", optimizer="torch", lr=3e-3,
+                    critic_lr=1e-2, adam_eps=1e-8, advantage="gae", gae_lambda=0.95, update_every=20,
+                    critic_loss="mse", loss_reduction="mean", value_coef=1.0, max_grad_norm=0.5),
+}
+DEFAULT_PRESET = "tuned"
 
 
 class ActorCritic(nn.Module):
     name = "actor-critic"
+    Config, PRESETS, DEFAULT_PRESET = Config, PRESETS, DEFAULT_PRESET
     LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
 
-    def __init__(self, config, observation_size: int, action_spec):
+    def __init__(self, config: Config, observation_size: int, action_spec):
         super().__init__()
         self.config = config
-        self.update_every = int(config.update_every)
+        self.update_every = config.update_every if config.advantage == "gae" else 0
         activation = ACTIVATIONS[config.activation]
         self.actor_trunk = mlp(observation_size, config.hidden, config.layers, activation)
         self.head = make_head(config.hidden, action_spec)
         self.value = nn.Linear(config.hidden, 1)
         if config.shared_trunk:
             self.critic_trunk = self.actor_trunk
-            self.optimizer = torch.optim.Adam(self.parameters(), lr=config.lr)
+            groups = [{"params": list(self.parameters()), "lr": config.lr}]
         else:
             self.critic_trunk = mlp(observation_size, config.hidden, config.layers, activation)
             actor = list(self.actor_trunk.parameters()) + list(self.head.parameters())
             critic = list(self.critic_trunk.parameters()) + list(self.value.parameters())
-            self.optimizer = torch.optim.Adam([{"params": actor, "lr": config.lr},
-                                               {"params": critic, "lr": config.critic_lr}])
+            groups = [{"params": actor, "lr": config.lr}, {"params": critic, "lr": config.critic_lr}]
+        if config.init == "keras":
+            glorot_uniform_(self)
+        self.optimizer = adam(groups, config.optimizer, config.lr, config.adam_eps)
 
     def distribution(self, observations: torch.Tensor):
         return self.head(self.actor_trunk(observations))
@@ -71,60 +120,38 @@ class ActorCritic(nn.Module):
     def act(self, observation: np.ndarray, greedy: bool = False):
         return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
 
-    def _critic_loss(self, values, targets):
-        if self.config.critic_loss == "huber":
-            return reduce(F.huber_loss(values, targets, reduction="none"), self.config.loss_reduction)
-        return reduce((values - targets) ** 2, self.config.loss_reduction)
-
     def update(self, batch: Batch) -> dict:
-        if self.config.advantage == "mc":
-            return self._update_monte_carlo(batch)
-        return self._update_gae(batch)
-
-    def _step(self, loss):
+        loss, terms = self.loss(batch)
         self.optimizer.zero_grad()
         loss.backward()
         if self.config.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(self.parameters(), self.config.max_grad_norm)
         self.optimizer.step()
+        return terms
 
-    def _update_monte_carlo(self, batch: Batch) -> dict:
-        """The Keras example: normalised Monte-Carlo returns, one step per episode."""
+    def loss(self, batch: Batch):
+        """(the loss to descend, {loss name: value}) for one segment."""
         config = self.config
-        returns = episode_returns(batch.rewards, config)
         distribution = self.distribution(batch.observations)
         log_probs = self.head.log_prob(distribution, batch.actions)
         entropy = self.head.entropy(distribution)
         values = self.values(batch.observations)
-        policy_loss = -reduce(log_probs * (returns - values.detach()), config.loss_reduction)
-        value_loss = self._critic_loss(values, returns)
-        entropy_term = reduce(entropy, config.loss_reduction)
-        self._step(policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_term)
-        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                "entropy": entropy.mean().detach().item()}
-
-    def _update_gae(self, batch: Batch) -> dict:
-        config = self.config
-        with torch.no_grad():
-            values = self.values(batch.observations)
-            bootstrap = 0.0
-            if batch.last_discount > 0:
-                bootstrap = float(self.values(batch.next_observation))
-            advantages = gae_advantages(batch.rewards, values, bootstrap, config.gamma, config.gae_lambda)
-            targets = advantages + values
-            old_log_probs = self.head.log_prob(self.distribution(batch.observations), batch.actions)
-        if config.normalise_advantages:
-            advantages = normalise(advantages)
-        for _ in range(config.epochs):
-            distribution = self.distribution(batch.observations)
-            log_probs = self.head.log_prob(distribution, batch.actions)
-            ratio = (log_probs - old_log_probs).exp()
-            surrogate = torch.min(ratio * advantages,
-                                  ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
-            policy_loss = -reduce(surrogate, config.loss_reduction)
-            value_loss = self._critic_loss(self.values(batch.observations), targets)
-            entropy = self.head.entropy(distribution)
-            entropy_term = reduce(entropy, config.loss_reduction)
-            self._step(policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_term)
-        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                "entropy": entropy.mean().detach().item()}
+        if config.advantage == "mc":
+            targets = monte_carlo_targets(batch.rewards, config.gamma, config.normalise_returns)
+            advantages = targets - (values if config.value_in_actor_loss else values.detach())
+        else:
+            with torch.no_grad():
+                bootstrap = float(self.values(batch.next_observation)) if batch.last_discount > 0 else 0.0
+                advantages = gae_advantages(batch.rewards, values.detach(), bootstrap, config.gamma,
+                                            config.gae_lambda)
+                targets = advantages + values.detach()
+                if config.normalise_advantages:
+                    advantages = normalise(advantages)
+        policy_loss = -reduce(log_probs * advantages, config.loss_reduction)
+        per_step = F.huber_loss(values, targets, reduction="none", delta=1.0) if config.critic_loss == "huber" \
+            else (values - targets) ** 2
+        value_loss = reduce(per_step, config.loss_reduction)
+        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * reduce(entropy,
+                                                                                            config.loss_reduction)
+        return loss, {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
+                      "entropy": entropy.mean().detach().item()}

@@ -59,9 +59,19 @@ def spec_from_dict(description: dict):
                               np.reshape(description["maximum"], shape))
 
 
+class PolicyDiverged(ValueError):
+    """The policy's outputs (or weights) are no longer finite numbers."""
+
+
+def check_finite(values: torch.Tensor, what: str):
+    if not bool(torch.isfinite(values).all()):
+        raise PolicyDiverged(f"its {what} are not finite")
+
+
 class _Head(nn.Module):
     def act(self, distribution, greedy: bool):
         """(the action for the environment, the action as the score function sees it)."""
+        check_finite(self.outputs(distribution), "outputs")
         action = self.greedy(distribution) if greedy else distribution.sample()
         return self.to_env_action(action), action
 
@@ -78,6 +88,9 @@ class CategoricalHead(_Head):
 
     def forward(self, features: torch.Tensor) -> Categorical:
         return Categorical(logits=self.logits(features), validate_args=False)
+
+    def outputs(self, distribution: Categorical) -> torch.Tensor:
+        return distribution.logits
 
     def greedy(self, distribution: Categorical) -> torch.Tensor:
         return distribution.logits.argmax(-1)
@@ -114,6 +127,9 @@ class GaussianHead(_Head):
     def forward(self, features: torch.Tensor) -> Normal:
         mean = self.mean(features)
         return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
+
+    def outputs(self, distribution: Normal) -> torch.Tensor:
+        return torch.cat([distribution.mean.reshape(-1), distribution.stddev.reshape(-1)])
 
     def greedy(self, distribution: Normal) -> torch.Tensor:
         return distribution.mean
@@ -172,13 +188,6 @@ class Batch:
 
     def __len__(self):
         return len(self.rewards)
-
-
-def normalise(values: torch.Tensor, eps: float = float(np.finfo(np.float32).eps)) -> torch.Tensor:
-    """(x − mean) / (std + eps), the Keras example's per-episode return normalisation."""
-    if len(values) < 2:
-        return values - values.mean()
-    return (values - values.mean()) / (values.std(unbiased=False) + eps)
 
 
 def reduce(losses: torch.Tensor, how: str) -> torch.Tensor:

@@ -1,55 +1,82 @@
-"""Monte-Carlo policy gradient (REINFORCE, Williams 1992), done right.
+"""Monte-Carlo policy gradient (REINFORCE, Williams 1992) with an MLP policy.
 
-The paper's pseudo-code, with its two defects fixed (actions are sampled, and
-the score function is that of the action taken):
+The paper's pseudo-code, done right (actions sampled, the score function of the
+action taken):
 
     for each episode τ = (s_0, a_0, r_1, ..., s_{T-1}, a_{T-1}, r_T) with a_t ~ π_θ(·|s_t):
-        G_t = Σ_{k≥t} γ^{k−t} r_{k+1}                      (discounted_returns)
-        optionally G_t ← (G_t − mean G) / std G             (normalise_returns)
-        b_t = 0 | running average of returns | V_φ(s_t)    (baseline)
-        θ ← θ + α Σ_t (G_t − b_t) ∇_θ log π_θ(a_t|s_t) + β ∇_θ H[π_θ(·|s_t)]
-        φ ← φ − α_V ∇_φ Σ_t (G_t − V_φ(s_t))²              (baseline "value" only)
+        G_t = Σ_{k≥t} γ^{k−t} r_{k+1}, optionally normalised per episode
+        b_t = 0 | a running average of past returns | V_φ(s_t)                 (--baseline)
+        θ ← θ + α Σ_t (G_t − b_t) ∇_θ log π_θ(a_t|s_t) + β ∇_θ Σ_t H[π_θ(·|s_t)]
+        φ ← φ − α_V ∇_φ c_V Σ_t (G_t − V_φ(s_t))²                             (baseline value)
 
-One update per episode; the episode's log-probabilities come from one batched
-forward pass at update time (acting uses a no-grad forward per step).
+Presets: ``paper``, the Keras example's network and optimiser (Dense(128, relu),
+glorot-uniform, Keras's Adam lr 0.01 ε 1e-7, normalised returns, summed terms)
+with REINFORCE's loss and no critic; ``baseline``, a learned value baseline V_φ
+(a second network), mean-reduced terms, torch's Adam.
 """
 
+import dataclasses
+
 import numpy as np
-import scipy.signal
 import torch
 from torch import nn
 
-from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, normalise, reduce
+from pgmj.agents.hyper import HyperParameters, hp
+from pgmj.agents.keras import adam, glorot_uniform_
+from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, reduce
+from pgmj.agents.returns import monte_carlo_targets
+
+RUNNING_BASELINE_DECAY = 0.9  # b ← 0.9 b + 0.1 mean G
 
 
-def discounted_cumsum(values, discount: float, initial: float = 0.0) -> np.ndarray:
-    """y_t = x_t + discount · y_{t+1}, with y_T = initial, in float64 (one pass of `scipy.signal.lfilter`)."""
-    values = np.asarray(values, dtype=np.float64)
-    if len(values) == 0:
-        return values
-    reversed_sum, _ = scipy.signal.lfilter([1.0], [1.0, -discount], values[::-1], zi=[discount * initial])
-    return reversed_sum[::-1]
+@dataclasses.dataclass
+class Config(HyperParameters):
+    hidden: int = hp(128, "units in each hidden layer")
+    layers: int = hp(1, "hidden layers")
+    activation: str = hp("relu", "hidden activation", choices=("relu", "tanh"))
+    init: str = hp("keras", "keras: glorot-uniform kernels, zero biases; torch: nn.Linear's default",
+                   choices=("keras", "torch"))
+    optimizer: str = hp("keras", "Adam as Keras computes it (ε outside the bias correction) or torch's",
+                        choices=("keras", "torch"))
+    lr: float = hp(0.01, "the policy's learning rate")
+    adam_eps: float = hp(1e-7, "Adam's ε (Keras 1e-7, torch 1e-8)")
+    gamma: float = hp(0.99, "discount γ", bounds="unit")
+    normalise_returns: bool = hp(True, "normalise G per episode (population std + float32 eps)")
+    baseline: str = hp("none", "none, running (average of past returns) or value (a learned V_φ)",
+                       choices=("none", "running", "value"))
+    critic_lr: float = hp(0.01, "the value baseline's learning rate")
+    value_coef: float = hp(1.0, "weight of the value baseline's loss", bounds="non-negative")
+    loss_reduction: str = hp("sum", "sum or mean the per-step terms", choices=("sum", "mean"))
+    entropy_coef: float = hp(0.0, "weight of the entropy bonus", bounds="non-negative")
+    max_grad_norm: float = hp(0.0, "clip the gradient's norm (0: no clipping)", bounds="non-negative")
+
+    def unused(self) -> dict:
+        if self.baseline == "value":
+            return {}
+        return {name: f"with --baseline {self.baseline} (no value network)" for name in ("critic_lr", "value_coef")}
+
+    def check(self):
+        if self.baseline == "running" and self.normalise_returns:
+            raise ValueError("--baseline running does nothing with --normalise-returns true (normalised returns "
+                             "have mean 0 in every episode); give --normalise-returns false")
 
 
-def discounted_returns(rewards, gamma: float, bootstrap: float = 0.0) -> torch.Tensor:
-    """G_t = r_{t+1} + γ G_{t+1}, with G_T = bootstrap (0 for Monte-Carlo returns)."""
-    rewards = np.asarray(rewards, dtype=np.float32)
-    return torch.from_numpy(discounted_cumsum(rewards, gamma, bootstrap).astype(np.float32))
-
-
-def episode_returns(rewards, config) -> torch.Tensor:
-    """The Monte-Carlo targets of every Monte-Carlo agent: G_t, normalised per episode if configured."""
-    returns = discounted_returns(rewards, config.gamma)
-    return normalise(returns) if config.normalise_returns else returns
+PRESETS = {
+    "paper": Config(),
+    "baseline": Config(init="torch", optimizer="torch", adam_eps=1e-8, baseline="value", critic_lr=0.01,
+                       loss_reduction="mean"),
+}
+DEFAULT_PRESET = "baseline"
 
 
 class Reinforce(nn.Module):
     """A softmax (or Gaussian) MLP policy trained by Monte-Carlo policy gradient."""
 
     name = "reinforce"
+    Config, PRESETS, DEFAULT_PRESET = Config, PRESETS, DEFAULT_PRESET
     LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
 
-    def __init__(self, config, observation_size: int, action_spec):
+    def __init__(self, config: Config, observation_size: int, action_spec):
         super().__init__()
         self.config = config
         self.update_every = 0  # Monte-Carlo: update at the end of each episode only
@@ -61,8 +88,11 @@ class Reinforce(nn.Module):
             self.critic = nn.Sequential(mlp(observation_size, config.hidden, config.layers, activation),
                                         nn.Linear(config.hidden, 1))
             groups.append({"params": list(self.critic.parameters()), "lr": config.critic_lr})
-        self.register_buffer("running_baseline", torch.zeros(()))
-        self.optimizer = torch.optim.Adam(groups)
+        if config.baseline == "running":
+            self.register_buffer("running_baseline", torch.zeros(()))
+        if config.init == "keras":
+            glorot_uniform_(self)
+        self.optimizer = adam(groups, config.optimizer, config.lr, config.adam_eps)
 
     def distribution(self, observations: torch.Tensor):
         return self.head(self.trunk(observations))
@@ -71,29 +101,35 @@ class Reinforce(nn.Module):
     def act(self, observation: np.ndarray, greedy: bool = False):
         return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
 
-    def update(self, batch: Batch) -> dict:
+    def loss(self, batch: Batch):
         config = self.config
-        returns = episode_returns(batch.rewards, config)
+        returns = monte_carlo_targets(batch.rewards, config.gamma, config.normalise_returns)
         distribution = self.distribution(batch.observations)
         log_probs = self.head.log_prob(distribution, batch.actions)
         entropy = self.head.entropy(distribution)
-        value_loss = torch.zeros(())
+        value_loss = torch.zeros((), dtype=returns.dtype)
         if config.baseline == "value":
             values = self.critic(batch.observations).squeeze(-1)
             value_loss = reduce((returns - values) ** 2, config.loss_reduction)
             advantages = returns - values.detach()
         elif config.baseline == "running":
             advantages = returns - self.running_baseline
-            self.running_baseline.mul_(0.9).add_(0.1 * returns.mean())
         else:
             advantages = returns
         policy_loss = -reduce(log_probs * advantages, config.loss_reduction)
-        entropy_term = reduce(entropy, config.loss_reduction)
-        loss = policy_loss - config.entropy_coef * entropy_term + config.value_coef * value_loss
+        loss = policy_loss - config.entropy_coef * reduce(entropy, config.loss_reduction) \
+            + config.value_coef * value_loss
+        return loss, {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
+                      "entropy": entropy.mean().detach().item()}
+
+    def update(self, batch: Batch) -> dict:
+        loss, terms = self.loss(batch)
+        if self.config.baseline == "running":
+            returns = monte_carlo_targets(batch.rewards, self.config.gamma, normalise=False)
+            self.running_baseline.mul_(RUNNING_BASELINE_DECAY).add_((1 - RUNNING_BASELINE_DECAY) * returns.mean())
         self.optimizer.zero_grad()
         loss.backward()
-        if config.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.parameters(), config.max_grad_norm)
+        if self.config.max_grad_norm > 0:
+            nn.utils.clip_grad_norm_(self.parameters(), self.config.max_grad_norm)
         self.optimizer.step()
-        return {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                "entropy": entropy.mean().detach().item()}
+        return terms
