@@ -1,19 +1,26 @@
 """Benchmark: episodes and wall-clock to solve, on MuJoCo's cart-pole and on Gym's analytic one.
 
-    python scripts/bench_train.py [--seeds 10] [--workers 2] [--out runs/bench_train] [--issue]
+    python scripts/bench_train.py [--seeds 10] [--workers 2] [--out runs/bench_train]
+    python scripts/bench_train.py --issue [--seeds 10] [--workers 2] [--episodes 2000]
 
-By default it runs the actor-critic `paper` preset (the reference, in the same
-process pool) and pgmj's default over the same seeds with `--workers` processes
-(torch on one thread each), prints the episodes-to-solve and wall-clock table
-with the default/paper ratios, then profiles one seed of the default preset in
-this process: where the time goes (env step, acting forward, updates, the rest).
+By default it runs `actor-critic:paper` (the seed's Keras example, the
+reference, in the same process pool) and `ppo` (pgmj's best) over the same
+seeds with `--workers` processes (torch on one thread each), prints the
+episodes-to-solve and wall-clock table with the ppo/paper ratios, then profiles
+one seed of ppo in this process: where the time goes (env step, acting
+forward, updates, the rest).
 
-``--issue`` also runs every sweep of `ISSUE_SWEEPS`, each on the MuJoCo task and
-on its Gymnasium counterpart where one exists, and prints them side by side
-(an hour or more on 2 cores at 10 seeds).
+``--issue`` prints issue 10's table instead: every agent of `ISSUE_AGENTS` over
+the seeds on MuJoCo's ``cartpole/balance_v0`` and Gym's analytic
+``gym:CartPole-v0`` under the paper criterion, median episodes-to-solve (IQR)
+and solved n/N beside the paper's figures, and `linear-reinforce:as-written`'s
+mean episode length over its first 100 episodes. Its runs live under
+``OUT/issue10`` and are resumed, not redone, when it is started again (about an
+hour on 2 cores at 10 seeds).
 """
 
 import argparse
+import csv
 import shutil
 import sys
 import tempfile
@@ -23,23 +30,31 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj import agents, environments
-from pgmj.compare import compare, run_seeds
+from pgmj import environments
+from pgmj.agents import PPO
+from pgmj.compare import run_seeds, summarise
 from pgmj.train import TrainConfig, train
 
-# (MuJoCo task, its Gymnasium counterpart or None, criterion, agents): the figures issue 3 asks for.
-ISSUE_SWEEPS = (
-    ("cartpole/balance_v0", "gym:CartPole-v0", "paper",
-     ("actor-critic:tuned", "actor-critic:paper", "reinforce:tuned", "reinforce:paper", "linear-reinforce")),
-    ("cartpole/balance", "gym:CartPole-v1", "gym", ("actor-critic:tuned",)),
-    ("cartpole/balance_continuous", None, "paper", ("actor-critic:tuned",)),
-    ("cartpole/balance_continuous", None, "gym", ("actor-critic:tuned",)),
+# Issue 10, section 3: (agent, what the paper or its sources report for it).
+ISSUE_AGENTS = (
+    ("actor-critic:paper", "paper ≈190; Keras example's log 322"),
+    ("reinforce:paper", "paper ≈500 (its Monte-Carlo agent, CartPole-v1)"),
+    ("linear-reinforce:as-written", "paper ≈500; \"hundreds of time steps\" (CartPole-v1)"),
+    ("linear-reinforce:right", ""),
+    ("actor-critic:tuned", "A2C: GAE(0.95), one step every 20 steps"),
+    ("ppo", ""),
 )
+ISSUE_TASKS = ("cartpole/balance_v0", "gym:CartPole-v0")
+# The cheap runs first, so that a cut-short measurement still has whole rows.
+RUN_ORDER = ("ppo", "actor-critic:tuned", "actor-critic:paper", "linear-reinforce:right", "reinforce:paper",
+             "linear-reinforce:as-written")
+ISSUE_CRITERION = "paper"
+FIRST_EPISODES = 100  # linear-reinforce:as-written's mean length is taken over these
 
 
-def sweep(preset, seeds, workers, out, episodes):
-    jobs = [(TrainConfig(task="cartpole/balance_v0", agent="actor-critic", preset=preset, seed=seed,
-                         episodes=episodes, criterion="paper", until_solved=True), out / preset / f"seed{seed}")
+def sweep(agent, seeds, workers, out, episodes):
+    jobs = [(TrainConfig(task="cartpole/balance_v0", agent=agent, seed=seed, episodes=episodes, criterion="paper",
+                         until_solved=True), out / agent.replace(":", "-") / f"seed{seed}")
             for seed in range(seeds)]
     return run_seeds(jobs, workers=workers, log=None)
 
@@ -58,15 +73,16 @@ def profile(seed, episodes):
             return result
         return wrapper
 
-    originals = (environments.DmEnvironment.step, agents.ActorCritic.act, agents.ActorCritic.update)
+    originals = (environments.DmEnvironment.step, PPO.act, PPO.update)
     environments.DmEnvironment.step = timed(originals[0], "env step")
-    agents.ActorCritic.act = timed(originals[1], "act (no-grad forward)")
-    agents.ActorCritic.update = timed(originals[2], "update (batched)")
+    PPO.act = timed(originals[1], "act (no-grad forward)")
+    PPO.update = timed(originals[2], "update (batched)")
     folder = Path(tempfile.mkdtemp(prefix="pgmj_bench_"))
     try:
-        summary = train(TrainConfig(seed=seed, episodes=episodes, until_solved=True), folder / "run", progress=False)
+        summary = train(TrainConfig(agent="ppo", seed=seed, episodes=episodes, until_solved=True), folder / "run",
+                        progress=False)
     finally:
-        environments.DmEnvironment.step, agents.ActorCritic.act, agents.ActorCritic.update = originals
+        environments.DmEnvironment.step, PPO.act, PPO.update = originals
         shutil.rmtree(folder, ignore_errors=True)
     return summary, totals, counts
 
@@ -75,69 +91,112 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="the cap per run (default 1000; 2000 with --issue)")
     parser.add_argument("--out", default="runs/bench_train")
-    parser.add_argument("--issue", action="store_true", help="also run every sweep of ISSUE_SWEEPS")
+    parser.add_argument("--issue", action="store_true", help="issue 10's table (ISSUE_AGENTS on ISSUE_TASKS)")
+    parser.add_argument("--table-only", action="store_true", help="with --issue: print the table of the runs "
+                        "finished so far, run nothing")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(args.out)
-    if out.exists():
-        shutil.rmtree(out)  # a benchmark times fresh runs, never resumed ones
+    if args.issue:
+        issue_table(args.seeds, args.workers, out / "issue10", args.episodes or 2000, only_table=args.table_only)
+        return 0
+    episodes = args.episodes or 1000
+    for stale in (out / "actor-critic-paper", out / "ppo"):
+        shutil.rmtree(stale, ignore_errors=True)  # a benchmark times fresh runs, never resumed ones
 
     rows = {}
-    for preset in ("paper", "tuned"):
+    for agent in ("actor-critic:paper", "ppo"):
         start = time.perf_counter()
-        summaries = sweep(preset, args.seeds, args.workers, out, args.episodes)
+        summaries = sweep(agent, args.seeds, args.workers, out, episodes)
         elapsed = time.perf_counter() - start
-        episodes = [s["episodes_to_solve"] if s["solved"] else np.inf for s in summaries]
+        solved_episodes = [s["episodes_to_solve"] if s["solved"] else np.inf for s in summaries]
         walls = [s["wall_time_to_solve"] if s["solved"] else np.inf for s in summaries]
-        rows[preset] = (float(np.median(episodes)), np.quantile(episodes, 0.25), np.quantile(episodes, 0.75),
-                        sum(s["solved"] for s in summaries), float(np.median(walls)), elapsed)
-    print(f"actor-critic on MuJoCo cartpole/balance_v0, paper criterion (running_reward > 195), "
+        rows[agent] = (float(np.median(solved_episodes)), np.quantile(solved_episodes, 0.25),
+                       np.quantile(solved_episodes, 0.75), sum(s["solved"] for s in summaries),
+                       float(np.median(walls)), elapsed)
+    print(f"MuJoCo cartpole/balance_v0, paper criterion (running_reward > 195), "
           f"{args.seeds} seeds, {args.workers} workers, torch threads 1")
-    print(f"{'preset':8} {'median ep':>10} {'IQR':>13} {'solved':>7} {'median wall to solve (s)':>25} {'sweep (s)':>10}")
-    for preset, (median, low, high, solved, wall, elapsed) in rows.items():
-        print(f"{preset:8} {median:10.1f} {low:6.1f}–{high:<6.1f} {solved:>4}/{args.seeds:<2} {wall:25.2f} {elapsed:10.1f}")
-    paper, tuned = rows["paper"], rows["tuned"]
-    print(f"ratio tuned/paper: episodes {tuned[0] / paper[0]:.2f}, wall to solve {tuned[4] / paper[4]:.2f}")
+    print(f"{'agent':20} {'median ep':>10} {'IQR':>13} {'solved':>7} {'median wall to solve (s)':>25} {'sweep (s)':>10}")
+    for agent, (median, low, high, solved, wall, elapsed) in rows.items():
+        print(f"{agent:20} {median:10.1f} {low:6.1f}–{high:<6.1f} {solved:>4}/{args.seeds:<2} {wall:25.2f} "
+              f"{elapsed:10.1f}")
+    paper, ppo = rows["actor-critic:paper"], rows["ppo"]
+    print(f"ratio ppo/paper: episodes {ppo[0] / paper[0]:.2f}, wall to solve {ppo[4] / paper[4]:.2f}")
 
-    summary, totals, counts = profile(0, args.episodes)
+    summary, totals, counts = profile(0, episodes)
     wall = summary["wall_time"]
-    print(f"\nprofile, default preset, seed 0, one process: {summary['episodes_to_solve']} episodes, {wall:.2f} s")
+    print(f"\nprofile, ppo, seed 0, one process: {summary['episodes_to_solve']} episodes, {wall:.2f} s")
     for key, seconds in totals.items():
         print(f"  {key:24} {seconds:7.2f} s {100 * seconds / wall:5.1f}%  {counts[key]:7d} calls "
               f"{1e6 * seconds / max(counts[key], 1):8.1f} µs/call")
     rest = wall - sum(totals.values())
     print(f"  {'loop, metrics, files':24} {rest:7.2f} s {100 * rest / wall:5.1f}%")
-    if args.issue:
-        issue_table(args.seeds, args.workers, out / "issue", args.episodes)
     return 0
 
 
+def _fmt(value):
+    return "never" if not np.isfinite(value) else f"{value:g}"
+
+
 def _cell(row):
-    fmt = lambda v: "never" if not np.isfinite(v) else f"{v:g}"
-    return (f"{fmt(row['median_episodes_to_solve'])} ({fmt(row['iqr_low'])}–{fmt(row['iqr_high'])}), "
+    return (f"{_fmt(row['median_episodes_to_solve'])} ({_fmt(row['iqr_low'])}–{_fmt(row['iqr_high'])}), "
             f"{row['solved']}/{row['seeds']}")
 
 
-def issue_table(seeds, workers, out, episodes):
-    """Every sweep of ISSUE_SWEEPS: median episodes to solve (IQR), solved n/N; MuJoCo beside Gym."""
-    print(f"\nepisodes to solve, {seeds} seeds, at most {episodes} episodes: median (IQR), solved")
-    print(f"| {'task':28} | {'criterion':9} | {'agent':22} | {'MuJoCo':26} | {'Gym analytic':26} |")
-    print(f"|{'-' * 30}|{'-' * 11}|{'-' * 24}|{'-' * 28}|{'-' * 28}|")
-    for task, gym_task, criterion, agent_names in ISSUE_SWEEPS:
-        pairs = [(name.partition(":")[0], name.partition(":")[2] or "default") for name in agent_names]
-        results = {}
-        for label, which in (("mujoco", task), ("gym", gym_task)):
-            if which is None:
-                continue
-            folder = out / f"{which.replace('/', '-').replace(':', '-')}-{criterion}"
-            rows = compare(which, pairs, seeds, folder, episodes=episodes, criterion=criterion, until_solved=True,
-                           workers=workers, log=None)
-            results[label] = {(row["agent"], row["preset"]): row for row in rows}
-        for key, row in results["mujoco"].items():
-            gym = _cell(results["gym"][key]) if "gym" in results else "–"
-            print(f"| {task:28} | {criterion:9} | {key[0] + ' ' + key[1]:22} | {_cell(row):26} | {gym:26} |")
+def mean_first_lengths(folders, first=FIRST_EPISODES) -> tuple[float, float]:
+    """Mean episode length over each run's first `first` episodes: (mean over seeds, min–max spread as max)."""
+    means = []
+    for folder in folders:
+        with open(Path(folder) / "metrics.csv", newline="") as file:
+            lengths = [float(row["length"]) for row in csv.DictReader(file)][:first]
+        means.append(float(np.mean(lengths)))
+    return float(np.mean(means)), float(np.min(means)), float(np.max(means))
+
+
+def issue_folder(out, task, agent):
+    return out / task.replace("/", "-").replace(":", "-") / agent.replace(":", "-")
+
+
+def issue_table(seeds, workers, out, episodes, only_table=False):
+    """Issue 10, section 3: every agent on MuJoCo beside Gym, paper criterion, with the paper's figures."""
+    jobs = []
+    for agent in RUN_ORDER:
+        for task in ISSUE_TASKS:
+            for seed in range(seeds):
+                config = TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes,
+                                     criterion=ISSUE_CRITERION, until_solved=True)
+                jobs.append((config, issue_folder(out, task, agent) / f"seed{seed}"))
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    if not only_table:
+        run_seeds(jobs, workers=workers, log=print if workers > 1 else None)
+    elapsed = time.perf_counter() - start
+    print(f"\nepisodes to solve under the paper criterion (running_reward > 195, EMA 0.05 from 0), {seeds} seeds, "
+          f"at most {episodes} episodes a run: median (IQR), solved n/N; an unsolved seed counts as never")
+    header = f"| {'agent':28} | {'MuJoCo ' + ISSUE_TASKS[0]:34} | {ISSUE_TASKS[1] + ' (analytic)':34} | reference |"
+    print(header)
+    print("|" + "|".join("-" * (len(part) + 0) for part in header.split("|")[1:-1]) + "|")
+    for agent, reference in ISSUE_AGENTS:
+        cells = []
+        for task in ISSUE_TASKS:
+            folders = [issue_folder(out, task, agent) / f"seed{seed}" for seed in range(seeds)]
+            finished = [f for f in folders if (f / "summary.json").is_file()]
+            cells.append(_cell(summarise(finished)[0]) + ("" if len(finished) == seeds else " (partial)")
+                         if finished else "not run")
+        print(f"| {agent:28} | {cells[0]:34} | {cells[1]:34} | {reference} |")
+    print()
+    for task in ISSUE_TASKS:
+        folders = [issue_folder(out, task, "linear-reinforce:as-written") / f"seed{seed}" for seed in range(seeds)]
+        folders = [f for f in folders if (f / "metrics.csv").is_file()]
+        if not folders:
+            continue
+        mean, low, high = mean_first_lengths(folders)
+        print(f"linear-reinforce:as-written on {task}: mean episode length over its first {FIRST_EPISODES} episodes "
+              f"{mean:.1f} steps (per-seed means {low:.1f}–{high:.1f})")
+    print(f"({elapsed:.0f} s for the runs not already finished)" if not only_table else "")
 
 
 if __name__ == "__main__":

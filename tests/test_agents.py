@@ -9,12 +9,15 @@ from hypothesis import strategies as st
 from torch.distributions import Categorical, Normal
 
 from pgmj.agents import AGENTS, agent_class, make_agent
-from pgmj.agents.actor_critic import gae_advantages
 from pgmj.agents.linear import LinearReinforce, linear_sigmoid_score
 from pgmj.agents.policies import (Batch, CategoricalHead, GaussianHead, make_head, observation_vector,
                                   spec_from_dict, spec_to_dict)
-from pgmj.agents.reinforce import discounted_returns
+from pgmj.agents.returns import discounted_cumsum, discounted_returns, gae_advantages, normalised_returns
 from pgmj.train import TrainConfig
+
+
+def agent_config(name):
+    return TrainConfig(agent=name).agent_config
 
 finite = st.floats(-3, 3, allow_nan=False)
 
@@ -23,7 +26,7 @@ finite = st.floats(-3, 3, allow_nan=False)
 @given(theta=st.lists(finite, min_size=4, max_size=4), state=st.lists(finite, min_size=4, max_size=4),
        action=st.sampled_from([0.0, 1.0]))
 def test_linear_sigmoid_autograd_score_equals_a_minus_pi_times_s(theta, state, action):
-    agent = LinearReinforce(TrainConfig(agent="linear-reinforce"), 4, specs.DiscreteArray(2))
+    agent = LinearReinforce(agent_config("linear-reinforce"), 4, specs.DiscreteArray(2))
     with torch.no_grad():
         agent.theta.copy_(torch.tensor(theta))
     s = torch.tensor(state)
@@ -107,22 +110,24 @@ def test_action_spec_round_trips_through_its_description():
 
 
 def test_registry_names_and_unknown_agent():
-    assert set(AGENTS) == {"reinforce", "actor-critic", "linear-reinforce"}
+    assert set(AGENTS) == {"reinforce", "actor-critic", "ppo", "linear-reinforce"}
     with pytest.raises(ValueError, match="unknown agent"):
         agent_class("dqn")
 
 
 def test_linear_reinforce_rejects_a_continuous_task():
     with pytest.raises(ValueError, match="two discrete actions"):
-        LinearReinforce(TrainConfig(agent="linear-reinforce"), 4, specs.BoundedArray((1,), np.float64, -1, 1))
+        LinearReinforce(agent_config("linear-reinforce"), 4, specs.BoundedArray((1,), np.float64, -1, 1))
 
 
-@pytest.mark.parametrize("agent,preset", [("reinforce", "tuned"), ("reinforce", "paper"), ("actor-critic", "paper"),
-                                          ("actor-critic", "tuned"), ("linear-reinforce", "paper")])
-def test_one_update_on_a_fake_episode_changes_the_policy_and_reports_finite_losses(agent, preset):
+ALL_PRESETS = [f"{name}:{preset}" for name, agent in AGENTS.items() for preset in agent.PRESETS]
+
+
+@pytest.mark.parametrize("name", ALL_PRESETS)
+def test_one_update_on_a_fake_episode_changes_the_policy_and_reports_finite_losses(name):
     torch.manual_seed(0)
-    config = TrainConfig(agent=agent, preset=preset)
-    model = make_agent(config, 4, specs.DiscreteArray(2))
+    config = TrainConfig(agent=name)
+    model = make_agent(config.agent, config.agent_config, 4, specs.DiscreteArray(2))
     observations = np.random.default_rng(0).normal(size=(30, 4)).astype(np.float32)
     actions = [model.act(o)[1] for o in observations]
     before = [p.detach().clone() for p in model.parameters()]
@@ -131,8 +136,36 @@ def test_one_update_on_a_fake_episode_changes_the_policy_and_reports_finite_loss
     assert any(not torch.equal(b, p) for b, p in zip(before, model.parameters()))
 
 
-def test_actor_critic_presets_differ_as_documented():
-    paper, tuned = TrainConfig(preset="paper"), TrainConfig()
-    assert (paper.hidden, paper.lr, paper.gamma, paper.shared_trunk, paper.advantage, paper.critic_loss,
-            paper.update_every, paper.normalise_returns) == (128, 0.01, 0.99, True, "mc", "huber", 0, True)
-    assert tuned.preset == "tuned" and not tuned.shared_trunk and tuned.advantage == "gae" and tuned.update_every > 0
+def test_presets_are_what_their_names_say():
+    paper, a2c, ppo = (TrainConfig(agent=n).agent_config for n in ("actor-critic:paper", "actor-critic", "ppo"))
+    # the Keras listing: shared Dense(128, relu), glorot, Keras's Adam lr 0.01 ε 1e-7, Huber, summed, per episode
+    assert (paper.hidden, paper.activation, paper.shared_trunk, paper.init, paper.optimizer, paper.lr,
+            paper.adam_eps, paper.gamma, paper.advantage, paper.normalise_returns, paper.value_in_actor_loss,
+            paper.critic_loss, paper.loss_reduction, paper.value_coef, paper.entropy_coef, paper.max_grad_norm) == \
+        (128, "relu", True, "keras", "keras", 0.01, 1e-7, 0.99, "mc", True, True, "huber", "sum", 1.0, 0.0, 0.0)
+    assert TrainConfig(agent="actor-critic").preset == "tuned" and a2c.advantage == "gae" and a2c.update_every > 0
+    assert not hasattr(a2c, "epochs") and not hasattr(a2c, "clip_ratio")  # A2C: one step a segment, no clip
+    assert ppo.epochs == 4 and ppo.clip_ratio == 0.2
+    written = TrainConfig(agent="linear-reinforce:as-written").agent_config
+    assert (written.rule, written.lr) == ("as-written", 0.02)
+    assert TrainConfig(agent="linear-reinforce").preset == "right"
+    model = make_agent("actor-critic", paper, 4, specs.DiscreteArray(2))
+    assert model.update_every == 0 and model.critic_trunk is model.actor_trunk
+
+
+def test_linear_as_written_acts_deterministically_and_starts_from_uniform_weights():
+    torch.manual_seed(0)
+    model = make_agent("linear-reinforce", agent_config("linear-reinforce:as-written"), 4, specs.DiscreteArray(2))
+    theta = model.theta.detach().numpy()
+    assert theta.dtype == np.float64 and np.all((0 <= theta) & (theta < 1)) and model.optimizer is None
+    state = np.array([0.1, -0.2, 0.05, 0.3], dtype=np.float32)
+    assert len({model.act(state)[0] for _ in range(20)}) == 1
+    assert model.act(state)[0] == int(1 / (1 + np.exp(-theta @ state.astype(np.float64))) >= 0.5)
+
+
+def test_keras_normalised_returns_use_the_population_std_plus_float32_eps():
+    returns = discounted_cumsum([1.0, 1.0, 1.0, 1.0], 0.99)
+    expected = (returns - returns.mean()) / (returns.std() + np.finfo(np.float32).eps)
+    np.testing.assert_allclose(normalised_returns(torch.tensor([1.0, 1, 1, 1], dtype=torch.float64), 0.99).numpy(),
+                               expected, rtol=0, atol=1e-15)
+    assert float(normalised_returns(torch.tensor([1.0]), 0.99)) == 0.0

@@ -44,7 +44,7 @@ def test_same_seed_gives_bit_identical_metrics(tmp_path):
 
 
 def test_sigkill_mid_run_then_resume_writes_the_same_metrics_as_an_uninterrupted_run(tmp_path):
-    args = ["--task", "cartpole/balance_v0", "--agent", "actor-critic", "--preset", "paper", "--seed", "1",
+    args = ["--task", "cartpole/balance_v0", "--agent", "actor-critic:paper", "--seed", "1",
             "--episodes", "60", "--checkpoint-every", "5", "--no-progress"]
     killed = tmp_path / "killed"
     process = subprocess.Popen([sys.executable, "-m", "pgmj.cli", "train", *args, "--out", str(killed)], cwd=REPO,
@@ -76,7 +76,7 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
 
 
 def test_short_training_reaches_running_reward_100_within_the_measured_bound(tmp_path):
-    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s); the bound leaves headroom.
+    # Measured: seed 0 of the default agent (ppo) crosses 100 at episode 52 (~2.5 s); the bound leaves headroom.
     start = time.monotonic()
     summary = train(TrainConfig(seed=0, episodes=80, criterion="running_reward>100", until_solved=True),
                     tmp_path / "run", progress=False)
@@ -93,7 +93,7 @@ def test_load_policy_acts_validly_on_discrete_and_continuous_tasks(tmp_path):
         spec = env.action_spec()
         for path in (folder, folder / "policy.pt", folder / "checkpoint.pt"):
             policy = load_policy(path)
-            assert policy.task == task and policy.config["agent"] == "actor-critic"
+            assert policy.task == task and policy.config["agent"] == "ppo"
             timestep = env.reset()
             for greedy in (True, False):
                 action = policy.act(timestep.observation, greedy=greedy)
@@ -134,7 +134,8 @@ def test_resume_with_a_truncated_checkpoint_is_a_one_line_cli_error(tmp_path, ca
 
 @pytest.mark.parametrize("bad", [["--agent", "dqn"], ["--task", "cartpole/juggle"], ["--task", "gym:NoSuchEnv-v9"],
                                  ["--episodes", "0"], ["--episodes", "-3"], ["--lr", "nan"], ["--lr", "0"],
-                                 ["--lr", "-0.1"], ["--criterion", "fastest"], ["--preset", "nonsense"]])
+                                 ["--lr", "-0.1"], ["--criterion", "fastest"], ["--agent", "ppo:nonsense"],
+                                 ["--hidden", "1.5"], ["--normalise-advantages", "maybe"]])
 def test_bad_input_is_one_clear_error_and_writes_nothing(tmp_path, capsys, bad):
     out = tmp_path / "run"
     defaults = [] if "--episodes" in bad else ["--episodes", "5"]
@@ -164,7 +165,7 @@ def test_run_folder_holds_config_metrics_checkpoint_and_policy(tmp_path):
     names = {p.name for p in (tmp_path / "run").iterdir()}
     assert {"config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "summary.json"} <= names
     stored = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert stored["config"]["lr"] == TrainConfig().lr and "torch" in stored["versions"]
+    assert stored["config"]["hyper_parameters"]["lr"] == TrainConfig().agent_config.lr and "torch" in stored["versions"]
     header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0].split(",")
     assert header[:6] == ["episode", "return", "length", "running_reward", "mean100", "wall_time"]
     assert {"policy_loss", "value_loss", "entropy"} <= set(header)
@@ -204,7 +205,7 @@ def test_init_from_copies_weights_and_env_wrapper_is_applied(tmp_path, monkeypat
 
 
 @pytest.mark.slow
-def test_default_actor_critic_solves_balance_v0_under_the_paper_criterion_within_190_episodes(tmp_path):
+def test_default_agent_ppo_solves_balance_v0_under_the_paper_criterion_within_190_episodes(tmp_path):
     summary = train(TrainConfig(seed=0, episodes=400, until_solved=True), tmp_path / "run", progress=False)
     assert summary["solved"] and summary["episodes_to_solve"] <= 190
 
@@ -215,8 +216,226 @@ def test_agents_train_unchanged_on_the_car_tasks(tmp_path, task):
 
     if tuple(task.split("/")) not in ALL_TASKS:
         pytest.skip(f"{task} is not built yet")
-    for agent in ("actor-critic", "reinforce"):
+    for agent in ("ppo", "actor-critic", "reinforce"):
         train(TrainConfig(task=task, agent=agent, episodes=2), tmp_path / agent, progress=False)
         policy = load_policy(tmp_path / agent)
         env = load(*task.split("/"), task_kwargs={"random": 0})
         env.step(policy.act(env.reset().observation))
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# Per-agent flags and config.json
+# ---------------------------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bad,named", [
+    (["--agent", "actor-critic:paper", "--update-every", "20"], "--update-every"),  # unbootstrapped segments
+    (["--agent", "actor-critic:paper", "--critic-lr", "0.1"], "--critic-lr"),  # one shared network
+    (["--agent", "actor-critic:paper", "--gae-lambda", "0.9"], "--gae-lambda"),
+    (["--agent", "actor-critic", "--normalise-returns", "false"], "--normalise-returns"),  # A2C: GAE advantages
+    (["--agent", "ppo", "--baseline", "value"], "--baseline"),
+    (["--agent", "ppo", "--init", "keras"], "--init"),
+    (["--agent", "reinforce:paper", "--baseline", "running"], "--baseline"),  # a no-op on normalised returns
+    (["--agent", "reinforce:paper", "--critic-lr", "0.1"], "--critic-lr"),  # no value network
+    (["--agent", "reinforce", "--epochs", "4"], "--epochs"),
+    (["--agent", "linear-reinforce:as-written", "--gamma", "0.9"], "--gamma"),
+    (["--agent", "linear-reinforce", "--hidden", "64"], "--hidden"),
+])
+def test_a_flag_the_agent_does_not_use_is_one_sentence_naming_it_and_writes_nothing(tmp_path, capsys, bad, named):
+    out = tmp_path / "run"
+    assert cli.main(["train", "--no-progress", "--episodes", "3", "--out", str(out), *bad]) == 2
+    message = capsys.readouterr().err.strip().splitlines()
+    assert len(message) == 1 and named in message[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("agent,listed,absent", [
+    ("ppo", ["--clip-ratio", "--epochs", "--gae-lambda"], ["--baseline", "--rule", "--init"]),
+    ("actor-critic:paper", ["--value-in-actor-loss", "--init", "--adam-eps"], ["--epochs", "--baseline"]),
+    ("reinforce", ["--baseline", "--normalise-returns"], ["--clip-ratio", "--gae-lambda"]),
+    ("linear-reinforce", ["--rule", "--lr"], ["--hidden", "--epochs"]),
+])
+def test_train_help_lists_the_chosen_agents_flags_only(capsys, agent, listed, absent):
+    for argv in (["train", "--agent", agent, "--help"], ["train", "--help", "--agent", agent]):
+        assert cli.main(argv) == 0
+        text = capsys.readouterr().out
+        assert all(f in text for f in listed) and not any(f + " " in text for f in absent)
+
+
+@pytest.mark.parametrize("agent,unused", [("actor-critic:paper", {"gae_lambda", "update_every", "critic_lr", "epochs"}),
+                                          ("actor-critic:tuned", {"normalise_returns", "value_in_actor_loss"}),
+                                          ("ppo:default", {"baseline", "normalise_returns", "init"}),
+                                          ("reinforce:paper", {"critic_lr", "value_coef", "epochs"}),
+                                          ("linear-reinforce:as-written", {"gamma", "normalise_returns", "hidden"})])
+def test_config_json_holds_only_what_the_agent_uses(tmp_path, agent, unused):
+    out = tmp_path / "run"
+    train(TrainConfig(agent=agent, episodes=1), out, progress=False)
+    stored = json.loads((out / "config.json").read_text())["config"]
+    assert stored["agent"] + ":" + stored["preset"] == agent
+    assert not unused & set(stored["hyper_parameters"]) and "lr" in stored["hyper_parameters"]
+    assert TrainConfig(**stored) == TrainConfig(agent=agent, episodes=1)  # it round-trips
+
+
+def test_resume_refuses_new_hyper_parameters(tmp_path, capsys):
+    out = tmp_path / "run"
+    train(TrainConfig(episodes=2), out, progress=False)
+    assert cli.main(["train", "--resume", str(out), "--lr", "0.1"]) == 2
+    assert "--lr" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# Exact resume for every agent, discrete and continuous, after a kill in the middle of an update cycle
+# ---------------------------------------------------------------------------------------------------------------------
+
+class Killed(BaseException):
+    """Stands for SIGKILL: nothing after it runs, no handler catches it."""
+
+
+def _optimizer_steps(monkeypatch, kill_at=None):
+    """Counts every optimiser step (torch's Adam and SGD, Keras's Adam); raises Killed at step `kill_at`."""
+    from pgmj.agents.keras import KerasAdam
+
+    count = [0]
+    for cls in (torch.optim.Adam, torch.optim.SGD, KerasAdam):
+        original = cls.step
+
+        def step(self, *args, _original=original, **kwargs):
+            count[0] += 1
+            if count[0] == kill_at:
+                raise Killed
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(cls, "step", step)
+    return count
+
+
+def _updates(monkeypatch, kill_at=None):
+    from pgmj.agents.linear import LinearReinforce
+
+    count, original = [0], LinearReinforce.update
+
+    def update(self, batch):
+        count[0] += 1
+        if count[0] == kill_at:
+            raise Killed
+        return original(self, batch)
+
+    monkeypatch.setattr(LinearReinforce, "update", update)
+    return count
+
+
+RESUME_CASES = [(f"{name}:{preset}", task) for name, agent in __import__("pgmj.agents").agents.AGENTS.items()
+                for preset in agent.PRESETS
+                for task in (("cartpole/balance_v0", "cartpole/balance_continuous") if name != "linear-reinforce"
+                             else ("cartpole/balance_v0",))]
+
+
+@pytest.mark.parametrize("agent,task", RESUME_CASES)
+def test_a_run_killed_mid_update_cycle_resumes_bit_identically(tmp_path, monkeypatch, agent, task):
+    def config(episodes):
+        return TrainConfig(task=task, agent=agent, seed=2, episodes=episodes, checkpoint_every=4)
+
+    counter = _updates if agent == "linear-reinforce:as-written" else _optimizer_steps
+    with monkeypatch.context() as patch:  # how many steps five episodes take
+        steps = counter(patch)
+        train(config(5), tmp_path / "five", progress=False)
+        # the 2nd step of episode 6: inside PPO's epochs, between A2C's segment updates
+        kill_at = steps[0] + 2
+    with monkeypatch.context() as patch:
+        counter(patch, kill_at)
+        with pytest.raises(Killed):
+            train(config(12), tmp_path / "killed", progress=False)
+    checkpoint = torch.load(tmp_path / "killed" / "checkpoint.pt", weights_only=True)
+    assert len(checkpoint["metrics"]) == 4 and not checkpoint["finished"]  # the kill came after episode 4's save
+    train(config(12), tmp_path / "killed", progress=False)
+    train(config(12), tmp_path / "straight", progress=False)
+    assert metrics_without_wall_time(tmp_path / "killed") == metrics_without_wall_time(tmp_path / "straight")
+    killed = torch.load(tmp_path / "killed" / "policy.pt", weights_only=True)["agent"]
+    straight = torch.load(tmp_path / "straight" / "policy.pt", weights_only=True)["agent"]
+    assert killed.keys() == straight.keys() and all(torch.equal(killed[k], straight[k]) for k in killed)
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# Damaged checkpoints and diverging policies: one sentence
+# ---------------------------------------------------------------------------------------------------------------------
+
+def _unfinished_run(folder):
+    train(TrainConfig(episodes=8, checkpoint_every=4), folder, progress=False)
+    state = torch.load(folder / "checkpoint.pt", weights_only=True)
+    state["finished"] = False
+    return state
+
+
+@pytest.mark.parametrize("damage,expected", [
+    (lambda s: s.pop("optimizer"), "lacks optimizer"),
+    (lambda s: s.pop("torch_rng"), "lacks torch_rng"),
+    (lambda s: s["agent"].pop("head.logits.bias"), "do not fit"),
+    (lambda s: s["agent"].__setitem__("extra.weight", torch.zeros(2)), "do not fit"),
+    (lambda s: s["agent"].__setitem__("value.weight", torch.zeros(3, 3)), "do not fit"),
+    (lambda s: s.__setitem__("optimizer", {"state": {}, "param_groups": []}), "optimiser"),
+    (lambda s: s.__setitem__("torch_rng", torch.zeros(3)), "random state"),
+])
+def test_resume_from_a_checkpoint_with_missing_or_wrong_keys_is_one_sentence(tmp_path, capsys, damage, expected):
+    folder = tmp_path / "run"
+    state = _unfinished_run(folder)
+    damage(state)
+    torch.save(state, folder / "checkpoint.pt")
+    with pytest.raises(ValueError, match=expected) as error:
+        train(TrainConfig(episodes=8, checkpoint_every=4), folder, progress=False)
+    assert "\n" not in str(error.value)
+    assert cli.main(["train", "--resume", str(folder), "--no-progress"]) == 2
+    message = capsys.readouterr().err.strip().splitlines()
+    assert len(message) == 1 and expected in message[0]
+
+
+def test_a_policy_file_with_missing_or_wrong_keys_is_one_sentence(tmp_path):
+    folder = tmp_path / "run"
+    train(TrainConfig(episodes=2), folder, progress=False)
+    state = torch.load(folder / "policy.pt", weights_only=True)
+    for damage, expected in ((lambda s: s.pop("action_spec"), "lacks action_spec"),
+                             (lambda s: s["agent"].pop("value.bias"), "do not fit"),
+                             (lambda s: s.__setitem__("config", {"agent": "dqn"}), "invalid run configuration")):
+        broken = {**state, "agent": dict(state["agent"]), "config": dict(state["config"])}
+        damage(broken)
+        torch.save(broken, tmp_path / "policy.pt")
+        with pytest.raises(ValueError, match=expected) as error:
+            load_policy(tmp_path / "policy.pt")
+        assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("how", ["nan weights after an update", "finite weights, overflowing outputs"])
+def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch,
+                                                                                          capsys, how):
+    from pgmj.agents.ppo import PPO
+
+    train(TrainConfig(seed=1, episodes=5), tmp_path / "five", progress=False)
+    steps_in_five_episodes = sum(int(row["length"]) for row in metrics_without_wall_time(tmp_path / "five"))
+    original_act, original_update, acts = PPO.act, PPO.update, [0]
+
+    def act(self, observation, greedy=False):  # episode 6's first action comes from broken weights
+        acts[0] += 1
+        if acts[0] == steps_in_five_episodes + 1:
+            with torch.no_grad():
+                if how.startswith("nan"):
+                    self._break_at_next_update = True
+                else:
+                    self.head.logits.weight.fill_(3e38)  # finite; the logits overflow to inf
+        return original_act(self, observation, greedy)
+
+    def update(self, batch):
+        result = original_update(self, batch)
+        if getattr(self, "_break_at_next_update", False):
+            with torch.no_grad():
+                self.actor_trunk[0].weight.fill_(float("nan"))
+        return result
+
+    monkeypatch.setattr(PPO, "act", act)
+    monkeypatch.setattr(PPO, "update", update)
+    out = tmp_path / "run"
+    assert cli.main(["train", "--seed", "1", "--episodes", "20", "--checkpoint-every", "5", "--no-progress",
+                     "--out", str(out)]) == 2
+    message = capsys.readouterr().err.strip().splitlines()
+    assert len(message) == 1 and "the policy diverged at episode 6" in message[0]
+    checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert len(checkpoint["metrics"]) == 5 and not checkpoint["finished"]
+    assert all(torch.isfinite(w).all() for w in checkpoint["agent"].values())
+    assert len(metrics_without_wall_time(out)) == 5
