@@ -1,13 +1,20 @@
 """``pgmj train``: train one agent on one task, with metrics, checkpoints and exact resume.
 
-    pgmj train --task cartpole/balance_v0 --agent actor-critic --seed 0 --episodes 1000 --out runs/ac0
-    pgmj train --resume runs/ac0
+    pgmj train --task cartpole/balance_v0 --agent ppo --seed 0 --episodes 1000 --out runs/ppo0
+    pgmj train --agent actor-critic:paper --help     # that agent's own flags
+    pgmj train --resume runs/ppo0
 
-A run is a folder: ``config.json`` (the full `TrainConfig` and the package
-versions), ``metrics.csv`` (one row an episode), ``checkpoint.pt`` (model,
-optimiser, torch RNG, episode index, metrics; every `checkpoint_every`
-episodes, written atomically), ``policy.pt`` (the weights, for `load_policy`)
-and ``summary.json``.
+A run is a folder: ``config.json`` (the run's settings, the agent's
+hyper-parameters that it uses and only those, and the package versions),
+``metrics.csv`` (one row an episode), ``checkpoint.pt`` (model, optimiser,
+torch RNG, metrics; every `checkpoint_every` episodes, written atomically),
+``policy.pt`` (the weights, for `load_policy`) and ``summary.json``.
+
+Bad input is one sentence (ValueError) before anything is written: a flag the
+agent does not use, a meaningless combination, a checkpoint with missing or
+misfitting entries. A policy whose outputs or weights stop being finite ends the
+run with "the policy diverged at episode N" (`PolicyDiverged`, a ValueError),
+leaving the last checkpoint written, which was finite, in place.
 
 Determinism: torch is seeded once from `seed`; episode i's start state is drawn
 from a seed derived from (seed, i), so a resumed run replays the same starts.
@@ -36,7 +43,7 @@ from pgmj.agents.policies import Batch, PolicyDiverged, observation_vector, spec
 from pgmj.environments import episode_seed, make_environment
 from pgmj.files import atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
 
-__all__ = ["TrainConfig", "train", "load_policy", "Policy", "make_environment", "atomic_write_bytes",
+__all__ = ["TrainConfig", "train", "load_policy", "Policy", "PolicyDiverged", "make_environment", "atomic_write_bytes",
            "atomic_write_text", "atomic_torch_save", "load_pgmj_file", "versions"]
 
 # ---------------------------------------------------------------------------------------------------------------------

@@ -50,6 +50,9 @@ RUN_ORDER = ("ppo", "actor-critic:tuned", "actor-critic:paper", "linear-reinforc
              "linear-reinforce:as-written")
 ISSUE_CRITERION = "paper"
 FIRST_EPISODES = 100  # linear-reinforce:as-written's mean length is taken over these
+# Per-agent caps where the --issue cap (default 2000) would be waste: the listing as written is not expected to
+# solve, and its figure is the mean length over its first 100 episodes.
+ISSUE_CAPS = {"linear-reinforce:as-written": 500}
 
 
 def sweep(agent, seeds, workers, out, episodes):
@@ -166,7 +169,8 @@ def issue_table(seeds, workers, out, episodes, only_table=False):
     for agent in RUN_ORDER:
         for task in ISSUE_TASKS:
             for seed in range(seeds):
-                config = TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes,
+                cap = min(episodes, ISSUE_CAPS.get(agent, episodes))
+                config = TrainConfig(task=task, agent=agent, seed=seed, episodes=cap,
                                      criterion=ISSUE_CRITERION, until_solved=True)
                 jobs.append((config, issue_folder(out, task, agent) / f"seed{seed}"))
     out.mkdir(parents=True, exist_ok=True)
@@ -175,7 +179,8 @@ def issue_table(seeds, workers, out, episodes, only_table=False):
         run_seeds(jobs, workers=workers, log=print if workers > 1 else None)
     elapsed = time.perf_counter() - start
     print(f"\nepisodes to solve under the paper criterion (running_reward > 195, EMA 0.05 from 0), {seeds} seeds, "
-          f"at most {episodes} episodes a run: median (IQR), solved n/N; an unsolved seed counts as never")
+          f"at most {episodes} episodes a run ({', '.join(f'{a} {c}' for a, c in ISSUE_CAPS.items())}): median (IQR), "
+          f"solved n/N; an unsolved seed counts as never")
     header = f"| {'agent':28} | {'MuJoCo ' + ISSUE_TASKS[0]:34} | {ISSUE_TASKS[1] + ' (analytic)':34} | reference |"
     print(header)
     print("|" + "|".join("-" * (len(part) + 0) for part in header.split("|")[1:-1]) + "|")

@@ -4,7 +4,7 @@
 
 | section     | what it does                                                                      |
 |-------------|-----------------------------------------------------------------------------------|
-| training    | REINFORCE, actor-critic and the linear baseline on the cart-pole and the car, discrete and continuous, over N seeds (`PLAN`) |
+| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`) |
 | validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
 | videos      | the best policy of each system exported to ``videos/``                            |
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
@@ -29,9 +29,11 @@ from pathlib import Path
 
 from pgmj.study import runner
 
-DISCRETE_AGENTS = ("reinforce", "actor-critic", "linear-reinforce")
-CONTINUOUS_AGENTS = ("reinforce", "actor-critic")  # Gaussian heads; the linear baseline is Bernoulli
-TRANSFER_AGENTS = ("actor-critic", "linear-reinforce")
+# Each name says what it runs (pgmj.agents): REINFORCE with a value baseline, A2C, PPO, the linear policy done right.
+DISCRETE_AGENTS = ("reinforce", "actor-critic", "ppo", "linear-reinforce")
+CONTINUOUS_AGENTS = ("reinforce", "actor-critic", "ppo")  # Gaussian heads; the linear baseline is Bernoulli
+PAPER_AGENTS = ("actor-critic:paper", "reinforce:paper", "linear-reinforce:as-written")  # the seed's, as it wrote them
+TRANSFER_AGENTS = ("ppo", "linear-reinforce")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +67,7 @@ FULL = Budget(
 
 # (task, criterion, agents): the paper's setting first, then both systems at 500 steps, Gym's criterion.
 PLAN = (
-    ("cartpole/balance_v0", "paper", DISCRETE_AGENTS),
+    ("cartpole/balance_v0", "paper", PAPER_AGENTS + DISCRETE_AGENTS),
     ("cartpole/balance", "gym", DISCRETE_AGENTS),
     ("cartpole/balance_continuous", "gym", CONTINUOUS_AGENTS),
     ("f1tenth/lane", "gym", DISCRETE_AGENTS),
@@ -75,7 +77,7 @@ TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 
 
 def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
-    return out / "runs" / kind / task.replace("/", "-") / agent / f"seed{seed}"
+    return out / "runs" / kind / task.replace("/", "-") / agent.replace(":", "-") / f"seed{seed}"
 
 
 def training_jobs(out, budget, seeds):

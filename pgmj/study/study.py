@@ -48,9 +48,10 @@ def training_table(results):
         rows = summarise([r["folder"] for r in ok]) if ok else []
     finals = {}
     for r in ok:
-        finals.setdefault((r["summary"]["task"], r["summary"]["agent"]), []).append(final_return(r["folder"]))
+        key = (r["summary"]["task"], r["summary"]["agent"], r["summary"]["preset"])
+        finals.setdefault(key, []).append(final_return(r["folder"]))
     for row in rows:
-        row["final_return"], row["final_return_ci"] = mean_ci(finals[(row["task"], row["agent"])])
+        row["final_return"], row["final_return_ci"] = mean_ci(finals[(row["task"], row["agent"], row["preset"])])
     return rows, _failures(results)
 
 
