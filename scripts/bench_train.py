@@ -45,9 +45,7 @@ ISSUE_AGENTS = (
     ("ppo", ""),
 )
 ISSUE_TASKS = ("cartpole/balance_v0", "gym:CartPole-v0")
-# The cheap runs first, so that a cut-short measurement still has whole rows.
-RUN_ORDER = ("ppo", "actor-critic:tuned", "actor-critic:paper", "linear-reinforce:right", "reinforce:paper",
-             "linear-reinforce:as-written")
+# Runs go seed by seed over every (agent, task), so that a measurement cut short has as many seeds in every cell.
 ISSUE_CRITERION = "paper"
 FIRST_EPISODES = 100  # linear-reinforce:as-written's mean length is taken over these
 # Per-agent caps where the --issue cap (default 2000) would be waste: the listing as written is not expected to
@@ -166,9 +164,9 @@ def issue_folder(out, task, agent):
 def issue_table(seeds, workers, out, episodes, only_table=False):
     """Issue 10, section 3: every agent on MuJoCo beside Gym, paper criterion, with the paper's figures."""
     jobs = []
-    for agent in RUN_ORDER:
-        for task in ISSUE_TASKS:
-            for seed in range(seeds):
+    for seed in range(seeds):
+        for agent, _ in ISSUE_AGENTS:
+            for task in ISSUE_TASKS:
                 cap = min(episodes, ISSUE_CAPS.get(agent, episodes))
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=cap,
                                      criterion=ISSUE_CRITERION, until_solved=True)

@@ -71,8 +71,8 @@ def convert(field: dataclasses.Field, value):
             return float(value)
         return str(value)
     except ValueError:
-        raise ValueError(f"{flag(field.name)} takes {'true or false' if kind is bool else 'an ' + kind.__name__ if kind is int else 'a ' + kind.__name__}, "
-                         f"got {value!r}") from None
+        kinds = {bool: "true or false", int: "an integer", float: "a number"}
+        raise ValueError(f"{flag(field.name)} takes {kinds.get(kind, 'a string')}, got {value!r}") from None
 
 
 def _check_field(field: dataclasses.Field, value):
