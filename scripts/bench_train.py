@@ -32,7 +32,7 @@ import torch
 
 from pgmj import environments
 from pgmj.agents import PPO
-from pgmj.compare import run_seeds, summarise
+from pgmj.compare import read_run, run_seeds, summarise
 from pgmj.train import TrainConfig, train
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
@@ -51,6 +51,7 @@ FIRST_EPISODES = 100  # linear-reinforce:as-written's mean length is taken over 
 # Per-agent caps where the --issue cap (default 2000) would be waste: the listing as written is not expected to
 # solve, and its figure is the mean length over its first 100 episodes.
 ISSUE_CAPS = {"linear-reinforce:as-written": 500}
+KERAS_REFERENCES = (190, 322)  # the paper's figure; the Keras example's own log
 
 
 def sweep(agent, seeds, workers, out, episodes):
@@ -147,13 +148,14 @@ def _cell(row):
             f"{row['solved']}/{row['seeds']}")
 
 
-def mean_first_lengths(folders, first=FIRST_EPISODES) -> tuple[float, float]:
-    """Mean episode length over each run's first `first` episodes: (mean over seeds, min–max spread as max)."""
-    means = []
-    for folder in folders:
-        with open(Path(folder) / "metrics.csv", newline="") as file:
-            lengths = [float(row["length"]) for row in csv.DictReader(file)][:first]
-        means.append(float(np.mean(lengths)))
+def episode_lengths(folder) -> list[float]:
+    with open(Path(folder) / "metrics.csv", newline="") as file:
+        return [float(row["length"]) for row in csv.DictReader(file)]
+
+
+def mean_lengths(folders, which=slice(0, FIRST_EPISODES)) -> tuple[float, float, float]:
+    """Each run's mean episode length over `which` of its episodes: (mean over runs, min, max)."""
+    means = [float(np.mean(episode_lengths(folder)[which])) for folder in folders]
     return float(np.mean(means)), float(np.min(means)), float(np.max(means))
 
 
@@ -187,18 +189,29 @@ def issue_table(seeds, workers, out, episodes, only_table=False):
         for task in ISSUE_TASKS:
             folders = [issue_folder(out, task, agent) / f"seed{seed}" for seed in range(seeds)]
             finished = [f for f in folders if (f / "summary.json").is_file()]
-            cells.append(_cell(summarise(finished)[0]) + ("" if len(finished) == seeds else " (partial)")
+            cells.append(_cell(summarise(finished)[0]) + ("" if len(finished) == seeds else
+                                                           f" ({len(finished)} of {seeds} seeds so far)")
                          if finished else "not run")
         print(f"| {agent:28} | {cells[0]:34} | {cells[1]:34} | {reference} |")
     print()
+    for task in ISSUE_TASKS:  # how often one run of the Keras example would have matched the paper or Keras's log
+        folders = [issue_folder(out, task, "actor-critic:paper") / f"seed{seed}" for seed in range(seeds)]
+        solved = [read_run(f)["summary"]["episodes_to_solve"] for f in folders if (f / "summary.json").is_file()]
+        if solved:
+            within = {bound: sum(e is not None and e <= bound for e in solved) for bound in KERAS_REFERENCES}
+            print(f"actor-critic:paper on {task}: " + ", ".join(f"solved within {bound} episodes in {n}/{len(solved)} "
+                                                              f"seeds" for bound, n in within.items()))
     for task in ISSUE_TASKS:
         folders = [issue_folder(out, task, "linear-reinforce:as-written") / f"seed{seed}" for seed in range(seeds)]
         folders = [f for f in folders if (f / "metrics.csv").is_file()]
         if not folders:
             continue
-        mean, low, high = mean_first_lengths(folders)
-        print(f"linear-reinforce:as-written on {task}: mean episode length over its first {FIRST_EPISODES} episodes "
-              f"{mean:.1f} steps (per-seed means {low:.1f}–{high:.1f})")
+        mean, low, high = mean_lengths(folders)
+        last, last_low, last_high = mean_lengths(folders, slice(-FIRST_EPISODES, None))
+        longest = max(max(episode_lengths(folder)) for folder in folders)
+        print(f"linear-reinforce:as-written on {task}, {len(folders)} seeds: mean episode length over its first "
+              f"{FIRST_EPISODES} episodes {mean:.1f} steps (per-seed means {low:.1f}–{high:.1f}), over its last "
+              f"{FIRST_EPISODES} {last:.1f} ({last_low:.1f}–{last_high:.1f}); longest episode {longest:g}")
     print(f"({elapsed:.0f} s for the runs not already finished)" if not only_table else "")
 
 
