@@ -49,8 +49,10 @@ ISSUE_TASKS = ("cartpole/balance_v0", "gym:CartPole-v0")
 ISSUE_CRITERION = "paper"
 FIRST_EPISODES = 100  # linear-reinforce:as-written's mean length is taken over these
 # Per-agent caps where the --issue cap (default 2000) would be waste: the listing as written is not expected to
-# solve, and its figure is the mean length over its first 100 episodes.
+# solve, and its figure is the mean length over its first 100 episodes. Its runs go on to their cap after solving
+# (episodes-to-solve is the first crossing either way), so that every seed has its first and last 100 episodes.
 ISSUE_CAPS = {"linear-reinforce:as-written": 500}
+RUN_TO_CAP = ("linear-reinforce:as-written",)
 KERAS_REFERENCES = (190, 322)  # the paper's figure; the Keras example's own log
 
 
@@ -171,7 +173,7 @@ def issue_table(seeds, workers, out, episodes, only_table=False):
             for task in ISSUE_TASKS:
                 cap = min(episodes, ISSUE_CAPS.get(agent, episodes))
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=cap,
-                                     criterion=ISSUE_CRITERION, until_solved=True)
+                                     criterion=ISSUE_CRITERION, until_solved=agent not in RUN_TO_CAP)
                 jobs.append((config, issue_folder(out, task, agent) / f"seed{seed}"))
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()

@@ -34,7 +34,7 @@ from pgmj.agents.returns import monte_carlo_targets
 class Config(HyperParameters):
     rule: str = hp("score-function", "score-function: REINFORCE done right; as-written: the seed's numpy listing",
                    choices=("score-function", "as-written"))
-    lr: float = hp(0.1, "SGD step size")  # measured: 0.01 too slow, 1.0 unstable
+    lr: float = hp(0.1, "step size: SGD's, or the listing's lr")  # right: 0.01 measured too slow, 1.0 unstable
     gamma: float = hp(0.99, "discount γ", bounds="unit")
     normalise_returns: bool = hp(True, "normalise G per episode (population std + float32 eps)")
 
