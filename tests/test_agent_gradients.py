@@ -60,7 +60,8 @@ def relative_error(ours, reference):
 
 
 def assert_matches(agent_loss, agent_grads, reference_loss, reference_grads):
-    assert abs(float(agent_loss) - float(reference_loss)) <= TOLERANCE * max(1.0, abs(float(reference_loss)))
+    agent_loss, reference_loss = float(agent_loss.detach()), float(reference_loss.detach())
+    assert abs(agent_loss - reference_loss) <= TOLERANCE * max(1.0, abs(reference_loss))
     for ours, theirs in zip(agent_grads, reference_grads):
         assert ours.shape == theirs.shape
         assert float((ours - theirs).abs().max()) <= TOLERANCE, float((ours - theirs).abs().max())
