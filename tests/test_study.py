@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from pgmj.study import Budget, analogy, report, runner, study, transfer
+from pgmj.study import PLAN, Budget, analogy, report, runner, study, transfer
 from pgmj.tasks import cartpole, f1tenth, load
 from pgmj.train import TrainConfig
 
@@ -99,7 +99,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "FAILED" not in text
     assert len(list((tmp_path / "videos").glob("*.mp4"))) == 2
     metrics = sorted(out.glob("runs/**/metrics.csv"))
-    assert len(metrics) == 13 + 4  # the training plan's runs and the transfer pairs
+    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 4  # the plan's runs, the transfer pairs
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, tmp_path / "videos", quick=True)
