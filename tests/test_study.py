@@ -11,7 +11,7 @@ import re
 import numpy as np
 import pytest
 
-from pgmj.study import Budget, analogy, report, runner, study, transfer
+from pgmj.study import PLAN, Budget, analogy, report, runner, study, transfer
 from pgmj.tasks import cartpole, f1tenth, load
 from pgmj.train import TrainConfig
 from pgmj.validate import CHECKS
@@ -138,7 +138,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     page = (out / "report.html").read_text()
     assert page.count("<video controls") == 2 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
-    assert len(metrics) == 13 + 4  # the training plan's runs and the transfer pairs
+    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 4  # the plan's runs, the transfer pairs
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
