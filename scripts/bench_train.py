@@ -33,6 +33,7 @@ import torch
 from pgmj import environments
 from pgmj.agents import PPO
 from pgmj.compare import read_run, run_seeds, summarise
+from pgmj.stats import censored_median_ci
 from pgmj.train import TrainConfig, train
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
@@ -116,19 +117,19 @@ def main(argv=None):
         start = time.perf_counter()
         summaries = sweep(agent, args.seeds, args.workers, out, episodes)
         elapsed = time.perf_counter() - start
-        solved_episodes = [s["episodes_to_solve"] if s["solved"] else np.inf for s in summaries]
+        median = censored_median_ci([s["episodes_to_solve"] if s["solved"] else None for s in summaries], episodes)
         walls = [s["wall_time_to_solve"] if s["solved"] else np.inf for s in summaries]
-        rows[agent] = (float(np.median(solved_episodes)), np.quantile(solved_episodes, 0.25),
-                       np.quantile(solved_episodes, 0.75), sum(s["solved"] for s in summaries),
-                       float(np.median(walls)), elapsed)
+        rows[agent] = (median, float(np.median(walls)), elapsed)
     print(f"MuJoCo cartpole/balance_v0, paper criterion (running_reward > 195), "
           f"{args.seeds} seeds, {args.workers} workers, torch threads 1")
-    print(f"{'agent':20} {'median ep':>10} {'IQR':>13} {'solved':>7} {'median wall to solve (s)':>25} {'sweep (s)':>10}")
-    for agent, (median, low, high, solved, wall, elapsed) in rows.items():
-        print(f"{agent:20} {median:10.1f} {low:6.1f}–{high:<6.1f} {solved:>4}/{args.seeds:<2} {wall:25.2f} "
-              f"{elapsed:10.1f}")
+    print(f"{'agent':20} {'median episodes [95% CI]':>30} {'solved':>7} {'median wall to solve (s)':>25} "
+          f"{'sweep (s)':>10}")
+    for agent, (median, wall, elapsed) in rows.items():
+        print(f"{agent:20} {str(median):>30} {median.solved:>4}/{args.seeds:<2} {wall:25.2f} {elapsed:10.1f}")
     paper, ppo = rows["actor-critic:paper"], rows["ppo"]
-    print(f"ratio ppo/paper: episodes {ppo[0] / paper[0]:.2f}, wall to solve {ppo[4] / paper[4]:.2f}")
+    if not (paper[0].median.censored or ppo[0].median.censored):
+        print(f"ratio ppo/paper: episodes {ppo[0].median.value / paper[0].median.value:.2f}, "
+              f"wall to solve {ppo[1] / paper[1]:.2f}")
 
     summary, totals, counts = profile(0, episodes)
     wall = summary["wall_time"]
@@ -141,12 +142,9 @@ def main(argv=None):
     return 0
 
 
-def _fmt(value):
-    return "never" if not np.isfinite(value) else f"{value:g}"
-
-
 def _cell(row):
-    return (f"{_fmt(row['median_episodes_to_solve'])} ({_fmt(row['iqr_low'])}–{_fmt(row['iqr_high'])}), "
+    """Median episodes-to-solve [bootstrap 95% CI], unsolved seeds censored at the cap (`pgmj.stats`), solved n/N."""
+    return (f"{row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}], "
             f"{row['solved']}/{row['seeds']}")
 
 
@@ -181,8 +179,8 @@ def issue_table(seeds, workers, out, episodes, only_table=False):
         run_seeds(jobs, workers=workers, log=print if workers > 1 else None)
     elapsed = time.perf_counter() - start
     print(f"\nepisodes to solve under the paper criterion (running_reward > 195, EMA 0.05 from 0), {seeds} seeds, "
-          f"at most {episodes} episodes a run ({', '.join(f'{a} {c}' for a, c in ISSUE_CAPS.items())}): median (IQR), "
-          f"solved n/N; an unsolved seed counts as never")
+          f"at most {episodes} episodes a run ({', '.join(f'{a} {c}' for a, c in ISSUE_CAPS.items())}): median [bootstrap 95% CI], "
+          f"solved n/N; an unsolved seed is censored at its cap (\"> N\")")
     header = f"| {'agent':28} | {'MuJoCo ' + ISSUE_TASKS[0]:34} | {ISSUE_TASKS[1] + ' (analytic)':34} | reference |"
     print(header)
     print("|" + "|".join("-" * (len(part) + 0) for part in header.split("|")[1:-1]) + "|")
