@@ -43,15 +43,17 @@ def parse_agents(text: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def _train_job(config_fields: dict, folder: str) -> dict:
-    return train(TrainConfig(**config_fields), folder, progress=False)
+def _train_job(config_fields: dict, folder: str, tensorboard=None) -> dict:
+    return train(TrainConfig(**config_fields), folder, progress=False, tensorboard=tensorboard)
 
 
-def run_seeds(configs_and_folders, workers: int = 2, log=print) -> list[dict]:
-    """Runs (TrainConfig, folder) jobs in `workers` spawned processes; returns their summaries in order."""
+def run_seeds(configs_and_folders, workers: int = 2, log=print, tensorboard=None) -> list[dict]:
+    """Runs (TrainConfig, folder) jobs in `workers` spawned processes; returns their summaries in order.
+
+    `tensorboard`: a folder for every run's TensorBoard scalars (`pgmj.tensorboard_scalars`)."""
     import dataclasses
 
-    jobs = [(dataclasses.asdict(config), str(folder)) for config, folder in configs_and_folders]
+    jobs = [(dataclasses.asdict(config), str(folder), tensorboard) for config, folder in configs_and_folders]
     if workers <= 1:
         return [_train_job(*job) for job in jobs]
     context = multiprocessing.get_context("spawn")
@@ -210,7 +212,7 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
 
 def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: str = "paper",
             until_solved: bool = False, workers: int = 2, overrides: dict | None = None, first_seed: int = 0,
-            log=print) -> list[dict]:
+            log=print, tensorboard=None) -> list[dict]:
     """Trains every (agent, preset) over `seeds` seeds in `out`, writes the table and curves, returns the rows."""
     out = Path(out)
     if seeds <= 0:
@@ -227,7 +229,11 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
             jobs.append((config, folder))
             groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
     out.mkdir(parents=True, exist_ok=True)
-    run_seeds(jobs, workers=workers, log=log)
+    if tensorboard is not None:
+        from pgmj.tensorboard_scalars import check_available
+
+        check_available()
+    run_seeds(jobs, workers=workers, log=log, tensorboard=tensorboard)
     rows = summarise([folder for _, folder in jobs])
     write_table(rows, out / "table")
     plot_learning_curves(groups, out / "curves.png", title=f"{task}: running reward, mean ± 95% CI")
@@ -246,6 +252,7 @@ def add_arguments(parser):
     parser.add_argument("--until-solved", action="store_true")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--out", required=True)
+    parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
     add_hyper_parameter_arguments(parser)
 
 
@@ -253,6 +260,6 @@ def run(args) -> int:
     overrides = hyper_parameters_from_args(args)
     rows = compare(args.task, parse_agents(args.agents), args.seeds, args.out, episodes=args.episodes,
                    criterion=args.criterion, until_solved=args.until_solved, workers=args.workers,
-                   overrides=overrides, first_seed=args.first_seed)
+                   overrides=overrides, first_seed=args.first_seed, tensorboard=args.tensorboard)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0

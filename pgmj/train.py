@@ -35,14 +35,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from pgmj import evaluation
+from pgmj import evaluation, tensorboard_scalars
 from pgmj.agents import AGENTS, agent_class, make_agent, resolve
 from pgmj.agents.hyper import field_help, flag
 from pgmj.agents.policies import Batch, PolicyDiverged, observation_vector, spec_from_dict, spec_to_dict
 from pgmj.environments import episode_seed, make_environment
-from pgmj.files import atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
+from pgmj.files import RunLock, atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
+from pgmj.progress import progress_bar
 
 __all__ = ["TrainConfig", "train", "load_policy", "Policy", "PolicyDiverged", "make_environment", "atomic_write_bytes",
            "atomic_write_text", "atomic_torch_save", "load_pgmj_file", "versions"]
@@ -279,7 +279,7 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
             raise FileExistsError(f"{out} already holds a different run (config differs in {', '.join(differing)}); "
                                   f"choose another output folder")
         return True
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    if out.exists() and (not out.is_dir() or any(p.name != ".lock" for p in out.iterdir())):
         raise FileExistsError(f"{out} exists and is not an empty folder or a pgmj run; choose another output folder")
     return False
 
@@ -306,13 +306,18 @@ def _restore(agent, checkpoint: dict, path, what: str):
 
 
 def train(config: TrainConfig, out, progress: bool = True, position: int | None = None,
-          evaluate_checkpoints: bool = False) -> dict:
+          evaluate_checkpoints: bool = False, tensorboard=None) -> dict:
     """Trains (or resumes) the run `config` in folder `out`; returns its summary.
 
     `position` puts the progress bar on that terminal line (one per parallel
-    worker) and clears it when the run ends. The summary holds the final policy's
-    greedy evaluation (`pgmj.evaluation`); `evaluate_checkpoints` evaluates it at
-    every checkpoint too, into ``evaluation.csv``."""
+    worker) and clears it when the run ends; when stderr is not a terminal,
+    progress is one line every >= 10 s instead (`pgmj.progress`). The summary
+    holds the final policy's greedy evaluation (`pgmj.evaluation`);
+    `evaluate_checkpoints` evaluates it at every checkpoint too, into
+    ``evaluation.csv``. `tensorboard`, a folder, gets the metrics of every
+    episode as TensorBoard scalars (`pgmj.tensorboard_scalars`). While it
+    writes, the run holds ``out/.lock``: a second process on the same folder
+    is refused with one sentence (FileExistsError)."""
     out = Path(out)
     torch.set_num_threads(1)
     existing = _prepare_folder(config, out)
@@ -334,91 +339,98 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     criterion = parse_criterion(config.criterion)
     columns = METRIC_COLUMNS + agent.LOSS_NAMES
 
-    rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
-    if checkpoint is not None:
-        _restore(agent, checkpoint, out / "checkpoint.pt", f"{config.agent}:{config.preset} agent")
-        rows = [list(row) for row in checkpoint["metrics"]]
-        running_reward = checkpoint["running_reward"]
-        solved_at = checkpoint["solved_at"]
-        start, wall_before = len(rows), checkpoint["wall_time"]
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "config.json", json.dumps(
-            {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
+    run_name = f"{config.task.replace('/', '-').replace(':', '-')}/{config.agent}-{config.preset}/seed{config.seed}"
+    if tensorboard is not None:
+        tensorboard_scalars.check_available()
+    with RunLock(out):
+        rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
+        if checkpoint is not None:
+            _restore(agent, checkpoint, out / "checkpoint.pt", f"{config.agent}:{config.preset} agent")
+            rows = [list(row) for row in checkpoint["metrics"]]
+            running_reward = checkpoint["running_reward"]
+            solved_at = checkpoint["solved_at"]
+            start, wall_before = len(rows), checkpoint["wall_time"]
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out / "config.json", json.dumps(
+                {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
 
-    def save(finished: bool, wall_time: float):
-        state = {"agent": agent.state_dict(), "config": dataclasses.asdict(config),
-                 "observation_size": env.observation_size, "action_spec": spec_to_dict(env.action_spec)}
-        atomic_torch_save({"format": "pgmj-policy", **state}, out / "policy.pt")
-        _write_metrics(out / "metrics.csv", columns, rows)
-        optimizer = agent.optimizer.state_dict() if agent.optimizer is not None else {}
-        atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": optimizer,
-                           "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
-                           "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
-                          out / "checkpoint.pt")
-        if evaluate_checkpoints:
-            evaluation.record_checkpoint(out, config, len(rows))
+        def save(finished: bool, wall_time: float):
+            state = {"agent": agent.state_dict(), "config": dataclasses.asdict(config),
+                     "observation_size": env.observation_size, "action_spec": spec_to_dict(env.action_spec)}
+            atomic_torch_save({"format": "pgmj-policy", **state}, out / "policy.pt")
+            _write_metrics(out / "metrics.csv", columns, rows)
+            optimizer = agent.optimizer.state_dict() if agent.optimizer is not None else {}
+            atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": optimizer,
+                               "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
+                               "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
+                              out / "checkpoint.pt")
+            if evaluate_checkpoints:
+                evaluation.record_checkpoint(out, config, len(rows))
 
-    returns = [row[1] for row in rows]
-    checkpointed = list(rows)  # the rows of the last checkpoint written
-    clock = time.perf_counter()
-    bar = tqdm(total=config.episodes, initial=start, disable=not progress, unit="ep", dynamic_ncols=True,
-               position=position, leave=position is None,
-               desc=None if position is None else f"{config.agent} {config.task} s{config.seed}")
-    finished = solved_at is not None and config.until_solved
-    episode = start
-    while not finished and episode < config.episodes:
-        # Roll out one episode; update every `agent.update_every` steps and at its end.
-        observation = env.reset(episode_seed(config.seed, episode))
-        segment_obs, segment_actions, segment_rewards = [], [], []
-        episode_return, length, losses = 0.0, 0, {name: [] for name in agent.LOSS_NAMES}
-        try:
-            while True:
-                env_action, action = agent.act(observation)
-                next_observation, reward, discount, last = env.step(env_action)
-                segment_obs.append(observation)
-                segment_actions.append(action)
-                segment_rewards.append(reward)
-                episode_return += reward
-                length += 1
-                if last or (agent.update_every and len(segment_rewards) >= agent.update_every):
-                    batch = Batch(segment_obs, segment_actions, segment_rewards, next_observation,
-                                  discount, last)
-                    for name, value in agent.update(batch).items():
-                        losses[name].append(value)
-                    check_weights_finite(agent)
-                    segment_obs, segment_actions, segment_rewards = [], [], []
-                if last:
-                    break
-                observation = next_observation
-        except PolicyDiverged as error:
-            bar.close()
-            kept = f"the last good checkpoint, episode {len(checkpointed)}, is kept" if checkpointed \
-                else "no checkpoint was written"
-            raise PolicyDiverged(f"the policy diverged at episode {episode + 1} ({error}); {kept} in {out}") from None
+        returns = [row[1] for row in rows]
+        checkpointed = list(rows)  # the rows of the last checkpoint written
+        clock = time.perf_counter()
+        bar = progress_bar(total=config.episodes, initial=start, disable=not progress, unit="ep", position=position,
+                           desc=f"{config.agent}:{config.preset} {config.task} s{config.seed}")
+        scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name)
+        finished = solved_at is not None and config.until_solved
+        episode = start
+        while not finished and episode < config.episodes:
+            # Roll out one episode; update every `agent.update_every` steps and at its end.
+            observation = env.reset(episode_seed(config.seed, episode))
+            segment_obs, segment_actions, segment_rewards = [], [], []
+            episode_return, length, losses = 0.0, 0, {name: [] for name in agent.LOSS_NAMES}
+            try:
+                while True:
+                    env_action, action = agent.act(observation)
+                    next_observation, reward, discount, last = env.step(env_action)
+                    segment_obs.append(observation)
+                    segment_actions.append(action)
+                    segment_rewards.append(reward)
+                    episode_return += reward
+                    length += 1
+                    if last or (agent.update_every and len(segment_rewards) >= agent.update_every):
+                        batch = Batch(segment_obs, segment_actions, segment_rewards, next_observation,
+                                      discount, last)
+                        for name, value in agent.update(batch).items():
+                            losses[name].append(value)
+                        check_weights_finite(agent)
+                        segment_obs, segment_actions, segment_rewards = [], [], []
+                    if last:
+                        break
+                    observation = next_observation
+            except PolicyDiverged as error:
+                bar.close()
+                scalars.close()
+                kept = f"the last good checkpoint, episode {len(checkpointed)}, is kept" if checkpointed \
+                    else "no checkpoint was written"
+                raise PolicyDiverged(f"the policy diverged at episode {episode + 1} ({error}); {kept} in {out}") from None
 
-        episode += 1
-        returns.append(episode_return)
-        running_reward = RUNNING_REWARD_ALPHA * episode_return + (1 - RUNNING_REWARD_ALPHA) * running_reward
-        mean100 = float(np.mean(returns[-100:]))
+            episode += 1
+            returns.append(episode_return)
+            running_reward = RUNNING_REWARD_ALPHA * episode_return + (1 - RUNNING_REWARD_ALPHA) * running_reward
+            mean100 = float(np.mean(returns[-100:]))
+            wall_time = wall_before + time.perf_counter() - clock
+            rows.append([episode, episode_return, length, running_reward, mean100, wall_time]
+                        + [float(np.mean(losses[name])) if losses[name] else 0.0 for name in agent.LOSS_NAMES])
+            if solved_at is None and criterion_met(criterion, running_reward, mean100, episode):
+                solved_at = episode
+                finished = config.until_solved
+            finished = finished or episode >= config.episodes
+            bar.update(1)
+            bar.set_postfix(running_reward=f"{running_reward:.1f}", mean100=f"{mean100:.1f}")
+            scalars.write(dict(zip(columns, rows[-1])))
+            if finished or episode % config.checkpoint_every == 0:
+                save(finished, wall_time)
+                checkpointed[:] = rows
+        bar.close()
+        scalars.close()
         wall_time = wall_before + time.perf_counter() - clock
-        rows.append([episode, episode_return, length, running_reward, mean100, wall_time]
-                    + [float(np.mean(losses[name])) if losses[name] else 0.0 for name in agent.LOSS_NAMES])
-        if solved_at is None and criterion_met(criterion, running_reward, mean100, episode):
-            solved_at = episode
-            finished = config.until_solved
-        finished = finished or episode >= config.episodes
-        bar.update(1)
-        bar.set_postfix(running_reward=f"{running_reward:.1f}", mean100=f"{mean100:.1f}")
-        if finished or episode % config.checkpoint_every == 0:
-            save(finished, wall_time)
-            checkpointed[:] = rows
-    bar.close()
-    wall_time = wall_before + time.perf_counter() - clock
-    summary = _summary(config, rows, solved_at, rows[-1][5] if rows else wall_time)
-    summary["evaluation"] = evaluation.evaluate_run(out, config)
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    return summary
+        summary = _summary(config, rows, solved_at, rows[-1][5] if rows else wall_time)
+        summary["evaluation"] = evaluation.evaluate_run(out, config)
+        atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        return summary
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -478,6 +490,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--tensorboard", metavar="DIR",
+                        help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
     add_hyper_parameter_arguments(parser, agent_name)
 
 
@@ -524,7 +538,7 @@ def run(args) -> int:
         raise ValueError("give --out DIR for a new run, or --resume DIR")
     else:
         config, out = config_from_args(args), Path(args.out)
-    summary = train(config, out, progress=not args.no_progress)
+    summary = train(config, out, progress=not args.no_progress, tensorboard=args.tensorboard)
     solved = (f"solved at episode {summary['episodes_to_solve']} ({config.criterion})" if summary["solved"]
               else f"not solved ({config.criterion})")
     print(f"{config.agent}:{config.preset} on {config.task}, seed {config.seed}: {solved}; "

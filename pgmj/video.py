@@ -350,13 +350,14 @@ def _overlay_text(episode_index, episodes, step, ret):
 def write_episodes(path, model, episodes, camera, width, height, fps, control_timestep, preset="fast",
                    overlay=True, ghost=True, frame_stride=1, quality=8.0, progress=True) -> dict:
     """Renders recorded episodes into one video file (atomically). Returns what it wrote."""
-    from tqdm import tqdm
+    from pgmj.progress import progress_bar
+
     total = sum(len(range(0, e.frames, frame_stride)) for e in episodes)
     state_renderer = StateRenderer(model, width, height, preset)
     try:
         camera_id = state_renderer.renderer.camera_id(camera)
         with AtomicVideoWriter(path, fps, quality) as writer, \
-                tqdm(total=total, unit="frame", desc=Path(path).name, disable=not progress, leave=False) as bar:
+                progress_bar(total=total, unit="frame", desc=Path(path).name, disable=not progress, leave=False) as bar:
             for index, episode in enumerate(episodes):
                 bicycle_ghost = None
                 if ghost and episode.car_inputs is not None:

@@ -469,3 +469,64 @@ def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good
     assert len(checkpoint["metrics"]) == 5 and not checkpoint["finished"]
     assert all(torch.isfinite(w).all() for w in checkpoint["agent"].values())
     assert len(metrics_without_wall_time(out)) == 5
+
+
+def _pgmj_train(*args, **kwargs):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "pgmj.cli", "train", *map(str, args)], capture_output=True,
+                          text=True, timeout=300, **kwargs)
+
+
+def test_tensorboard_scalars_have_the_csv_columns(tmp_path):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    result = _pgmj_train("--task", "cartpole/balance", "--agent", "ppo", "--episodes", 3, "--seed", 0,
+                         "--out", tmp_path / "run", "--tensorboard", tmp_path / "tb")
+    assert result.returncode == 0, result.stderr
+    (events_folder,) = [p.parent for p in (tmp_path / "tb").rglob("events.out.tfevents.*")]
+    assert events_folder.relative_to(tmp_path / "tb").as_posix() == "cartpole-balance/ppo-default/seed0"
+    events = EventAccumulator(str(events_folder))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    import csv
+
+    with open(tmp_path / "run" / "metrics.csv") as file:
+        rows = list(csv.DictReader(file))
+    assert {"return", "length", "running_reward", "mean100", "wall_time", "env_steps_per_s"} <= tags
+    assert [s.value for s in events.Scalars("return")] == [float(row["return"]) for row in rows]
+
+
+def test_progress_in_a_log_is_a_few_lines_not_one_per_episode(tmp_path):
+    result = _pgmj_train("--task", "cartpole/balance", "--agent", "ppo", "--episodes", 30, "--seed", 0,
+                         "--out", tmp_path / "run")
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert 1 <= len(lines) <= 3, result.stderr  # 30 episodes in a few seconds: the closing line, maybe one more
+    assert "\r" not in result.stderr
+    assert lines[-1].startswith("ppo:default cartpole/balance s0: 30/30 ep in")
+
+
+def test_a_second_train_on_a_folder_being_written_is_refused(tmp_path):
+    import subprocess
+    import sys
+    import time as clock
+
+    out = tmp_path / "run"
+    first = subprocess.Popen([sys.executable, "-m", "pgmj.cli", "train", "--task", "cartpole/balance",
+                              "--agent", "ppo", "--episodes", "100000", "--out", str(out)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = clock.monotonic() + 120
+        while not (out / "config.json").is_file() and clock.monotonic() < deadline:
+            clock.sleep(0.2)
+        assert (out / "config.json").is_file()
+        second = _pgmj_train("--resume", out)
+        assert second.returncode == 2, second.stderr
+        assert f"being written by another process (pid {first.pid})" in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1
+    finally:
+        first.kill()
+        first.wait()

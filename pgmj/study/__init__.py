@@ -159,6 +159,7 @@ def add_arguments(parser):
                         help="parallel runs (local processes, or CPUs of a local Ray instance)")
     parser.add_argument("--videos", help="folder for the exported videos (default: OUT/videos, linked from the report)")
     parser.add_argument("--out", required=True, help="the study's folder, e.g. reports/quick")
+    parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
 
 
 def run(args) -> int:
@@ -174,8 +175,12 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {str(out)!r} exists and is not a folder")
     videos = out / "videos" if args.videos is None else Path(args.videos)
+    if args.tensorboard is not None:
+        from pgmj.tensorboard_scalars import check_available
+
+        check_available()
     report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,
-                             quick=args.quick)
+                             quick=args.quick, tensorboard=args.tensorboard)
     print(f"wrote {report}")
     failed = study.failed_checks(json.loads((out / "sections" / "validation.json").read_text()))
     if failed:

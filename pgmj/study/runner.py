@@ -20,6 +20,9 @@ import os
 
 from tqdm import tqdm
 
+from pgmj import progress
+from pgmj.progress import progress_bar
+
 BACKENDS = ("local", "ray")
 
 
@@ -35,7 +38,8 @@ def _init_worker(lock, workers_started):
         _BAR_POSITION = workers_started.value
 
 
-def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_checkpoints: bool = False) -> dict:
+def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_checkpoints: bool = False,
+            tensorboard=None) -> dict:
     """One training run; never raises (a failure is returned, so it cannot lose the others).
 
     `evaluate_checkpoints`: a greedy evaluation at every checkpoint (`pgmj.evaluation`), as the study does."""
@@ -43,7 +47,7 @@ def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_ch
 
     try:
         summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION,
-                        evaluate_checkpoints=evaluate_checkpoints)
+                        evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
         return {"folder": folder, "ok": True, "summary": summary}
     except Exception as error:  # noqa: BLE001  (reported in the study's table)
         return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
@@ -60,22 +64,22 @@ def _describe(result) -> str:
 
 
 def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
-             evaluate_checkpoints=False) -> list[dict]:
+             evaluate_checkpoints=False, tensorboard=None) -> list[dict]:
     """Runs [(TrainConfig, folder)]; returns their results in order, with a progress bar over them."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
-    job = functools.partial(run_job, evaluate_checkpoints=evaluate_checkpoints)
+    job = functools.partial(run_job, evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
     payload = [(dataclasses.asdict(config), str(folder)) for config, folder in jobs]
     results = [None] * len(payload)
-    bar = tqdm(total=len(payload), desc=description, unit="run", dynamic_ncols=True)
+    bar = progress_bar(total=len(payload), desc=description, unit="run")
 
     def done(index, result):
         results[index] = result
         bar.update(1)
-        bar.write("  " + _describe(result))
+        progress.write("  " + _describe(result))
 
     if backend == "ray":
-        _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints)
+        _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints, tensorboard)
     elif workers <= 1 or len(payload) <= 1:
         for index, fields_and_folder in enumerate(payload):
             done(index, job(*fields_and_folder))
@@ -107,10 +111,10 @@ def connect_ray(workers=2, ray_address=None):
     return ray
 
 
-def _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints=False):
+def _run_on_ray(payload, workers, ray_address, done, evaluate_checkpoints=False, tensorboard=None):
     ray = connect_ray(workers, ray_address)
     remote = ray.remote(num_cpus=1)(run_job)
-    pending = {remote.remote(*job, progress=False, evaluate_checkpoints=evaluate_checkpoints): index
+    pending = {remote.remote(*job, progress=False, evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard): index
                for index, job in enumerate(payload)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)

@@ -7,9 +7,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from pgmj import stats
+from pgmj import progress, stats
+from pgmj.progress import progress_bar
 from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
@@ -51,9 +51,9 @@ def training_table(results):
     return rows, _failures(results)
 
 
-def training_section(out, budget, seeds, backend, workers, ray_address):
+def training_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
     results = runner.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="training", evaluate_checkpoints=True)
+                              description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
     rows, failures = training_table(results)
     figures = {}
     from pgmj.compare import plot_learning_curves
@@ -80,7 +80,7 @@ def validation_section(out, budget):
         folder = out / "validation" / name
         folder.mkdir(parents=True, exist_ok=True)
         extra = ["--out", str(folder)] if name in ("car", "video") else []
-        tqdm.write(f"validate {name} ...")
+        progress.write(f"validate {name} ...")
         with goals.recording() as verdicts:
             result = run_check(name, argv + extra)
         result["verdicts"] = goals.to_json(verdicts)
@@ -88,7 +88,7 @@ def validation_section(out, budget):
         result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
         checks[name] = result
         passed = sum(v.passed for v in verdicts)
-        tqdm.write(f"  validate {name}: {'PASS' if result['passed'] else 'FAIL'} ({passed} of {len(verdicts)} goals"
+        progress.write(f"  validate {name}: {'PASS' if result['passed'] else 'FAIL'} ({passed} of {len(verdicts)} goals"
                    f" pass, exit {result['status']}) in {result['seconds']:.0f} s")
     return checks
 
@@ -153,7 +153,9 @@ def zero_shot_section(out, budget, seeds):
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
     pairs += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in CONTINUOUS_AGENTS]
     rows = []
-    for source, target, agent in tqdm(pairs, desc="zero-shot", unit="agent"):
+    bar = progress_bar(total=len(pairs), desc="zero-shot", unit="agent")
+    for source, target, agent in pairs:
+        bar.update(1)
         car_returns, own = {scale: [] for scale in SCALES}, []
         for seed in range(seeds):
             folder = run_folder(out, source, agent, seed)
@@ -168,14 +170,15 @@ def zero_shot_section(out, budget, seeds):
             mean, ci = mean_ci(car_returns[scale])
             rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
                          "seeds": len(car_returns[scale]), "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
+    bar.close()
     return rows
 
 
-def transfer_section(out, budget, seeds, backend, workers, ray_address):
+def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
     from pgmj.compare import plot_learning_curves, read_run
 
     results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="transfer", evaluate_checkpoints=True)
+                              description="transfer", evaluate_checkpoints=True, tensorboard=tensorboard)
     rows = []
     curves = {}
     finished = {r["folder"] for r in results if r["ok"]}
@@ -212,7 +215,8 @@ def machine():
             "versions": versions()}
 
 
-def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool) -> Path:
+def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
+              tensorboard=None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if backend == "ray":
         runner.connect_ray(workers, ray_address)  # fail fast, before any section runs
@@ -222,20 +226,20 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     parts = {}
 
     def section(name, compute):
-        tqdm.write(f"[study {steps.index(name) + 1}/{len(steps)}] {name} ({(time.perf_counter() - start) / 60:.1f} min"
+        progress.write(f"[study {steps.index(name) + 1}/{len(steps)}] {name} ({(time.perf_counter() - start) / 60:.1f} min"
                    " so far)")
         parts[name] = compute()
 
-    section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address))
+    section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
     section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget)))
     section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
     section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds)))
-    section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address))
+    section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
             "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
-    tqdm.write(f"[study {len(steps)}/{len(steps)}] report ({wall / 60:.1f} min)")
+    progress.write(f"[study {len(steps)}/{len(steps)}] report ({wall / 60:.1f} min)")
     path = report.write(out, meta, parts)
     from pgmj.study import html
 
