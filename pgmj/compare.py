@@ -120,7 +120,7 @@ def _format(value):
     if isinstance(value, float):
         if math.isnan(value):
             return "–"
-        return "never" if math.isinf(value) else f"{value:.1f}" if value != int(value) else f"{int(value)}"
+        return "none solved" if math.isinf(value) else f"{value:.1f}" if value != int(value) else f"{int(value)}"
     return str(value)
 
 
@@ -143,7 +143,7 @@ def write_table(rows, stem) -> tuple[Path, Path]:
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
     atomic_write_text(csv_path, buffer.getvalue())
     lines = ["| agent | preset | task | criterion | median episodes to solve [95% CI] | solved |"
-             " greedy return, mean ± 95% CI over seeds | median wall-clock to solve (s) |",
+             " greedy return, mean ± 95% CI over seeds | median wall-clock to solve, solved seeds (s) |",
              "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['agent']} | {row['preset']} | {row['task']} | {row['criterion']} | "

@@ -14,7 +14,7 @@ def _n(value, digits=1):
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
     if isinstance(value, float) and math.isinf(value):
-        return "never"
+        return "none solved"
     if isinstance(value, float) and value == int(value):
         return str(int(value))
     return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
@@ -39,7 +39,7 @@ def _training(part):
              " Final return: mean over the last 10 training episodes. Both: mean ± Student-t 95% CI over seeds.",
              "",
              "| task | agent (preset) | criterion | median episodes to solve [95% CI] | solved | greedy return |"
-             " final return (training) | median wall-clock to solve (s) | reference |",
+             " final return (training) | median wall-clock to solve, solved seeds (s) | reference |",
              "|---|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         reference = PAPER_EPISODES.get((row["task"], row["agent"]), "")
