@@ -64,6 +64,7 @@ class TrainConfig:
     env_wrapper: str | None = None
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
+    engine: str = "sequential"  # "lockstep": pgmj.lockstep (seeds batched); a folder without it is sequential
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -91,8 +92,13 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine is one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.env_wrapper is not None and ":" not in self.env_wrapper:
             raise ValueError(f"env_wrapper is written 'module:function', got {self.env_wrapper!r}")
+
+
+ENGINES = ("sequential", "lockstep")
 
 
 def hyper_parameter_fields() -> dict:
@@ -265,6 +271,7 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
             stored = json.loads(config_path.read_text())["config"]
         except (ValueError, KeyError):
             raise ValueError(f"{config_path} is not a pgmj run's config.json") from None
+        stored.setdefault("engine", "sequential")  # folders from before the lockstep engine
         current = dataclasses.asdict(config)
         if stored != current:
             differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
@@ -303,6 +310,13 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     `position` puts the progress bar on that terminal line (one per parallel
     worker) and clears it when the run ends."""
     out = Path(out)
+    if config.engine == "lockstep":  # pgmj.lockstep: the same run files, seeds batched
+        from pgmj.lockstep import train_lanes
+
+        (result,) = train_lanes([(config, out)], progress=progress, position=position)
+        if isinstance(result, Exception):
+            raise result
+        return result
     torch.set_num_threads(1)
     existing = _prepare_folder(config, out)
     checkpoint = None
@@ -464,6 +478,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--sequential", action="store_true",
+                        help="the one-seed loop of pgmj.train (default: the lockstep engine, pgmj.lockstep)")
     add_hyper_parameter_arguments(parser, agent_name)
 
 
@@ -484,7 +500,8 @@ def config_from_args(args) -> TrainConfig:
     fields = {name: getattr(args, name) for name in ("task", "agent", "seed", "episodes", "criterion",
                                                       "until_solved", "checkpoint_every", "env_wrapper",
                                                       "init_from")}
-    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args))
+    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
+                       engine="sequential" if getattr(args, "sequential", False) else "lockstep")
 
 
 def load_config(run: Path) -> TrainConfig:

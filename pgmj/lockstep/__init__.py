@@ -1,0 +1,16 @@
+"""Seeds in lockstep: N seeds of one agent on one task trained in one process, one batched forward a step.
+
+| file          | job                                                                  |
+|---------------|----------------------------------------------------------------------|
+| `engine.py`   | the round loop, the run folders (`pgmj.train`'s files), resume        |
+| `nets.py`     | stacked per-seed weights; numpy acting from each seed's own sampler   |
+| `learners.py` | each agent's loss and optimiser, batched over seeds, padded and masked |
+| `lanes.py`    | the seeds' environments; the cart-pole stepped without dm_control's layers |
+| `groups.py`   | jobs grouped by (agent, task) and split over workers                  |
+
+`pgmj train` and `pgmj compare` use it unless given ``--sequential``.
+"""
+
+from pgmj.lockstep.engine import group_key, train_lanes
+
+__all__ = ["group_key", "train_lanes"]

@@ -1,0 +1,272 @@
+"""The lockstep training loop: N seeds of one agent and task in one process, one round at a time.
+
+A round: every lane (seed) steps its own environment, one batched policy
+forward for all lanes per step, until its next update point (its agent's
+`update_every` steps, or its episode's end); then every lane's segment goes
+into one batched update (`pgmj.lockstep.learners`). So each lane sees exactly
+the sequence of (segment, update) that it would alone: a seed's metrics do
+not depend on which seeds share its batch.
+
+Randomness: lane i's actions are drawn from its own generator, PCG64 seeded
+with (seed, `SAMPLER_STREAM`), T numbers a round (T fixed per agent and task);
+torch is seeded with the seed before the agent is built, as in `pgmj.train`,
+so both engines start from the same weights. The generator's state is in the
+checkpoint, so `--resume` continues exactly.
+
+Run folders, metrics, checkpoints and summaries are those of `pgmj.train`;
+`wall_time` is the group's wall clock (the lanes run together).
+"""
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pgmj.agents import make_agent
+from pgmj.agents.policies import CategoricalHead, PolicyDiverged, spec_to_dict
+from pgmj.environments import episode_seed, make_environment
+from pgmj.files import atomic_torch_save, atomic_write_text, load_pgmj_file, versions
+from pgmj.lockstep.lanes import make_lanes, step_limit
+from pgmj.lockstep.learners import Segments, make_learner
+from pgmj.lockstep.nets import Actor, Stack
+from pgmj import train as sequential
+
+SAMPLER_STREAM = 0x10C5  # lane i's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
+
+
+def group_key(config) -> tuple:
+    """Lanes of one group share the architecture, the update and the task."""
+    return (config.task, config.agent, config.preset, json.dumps(config.hyper_parameters, sort_keys=True),
+            config.env_wrapper)
+
+
+class Lane:
+    """One seed's run: its folder, agent, environment, sampler and metrics (as `pgmj.train.train` keeps them)."""
+
+    def __init__(self, config, out):
+        self.config, self.out = config, Path(out)
+        self.summary = None
+        existing = sequential._prepare_folder(config, self.out)
+        checkpoint = None
+        if existing and (self.out / "checkpoint.pt").is_file():
+            checkpoint = load_pgmj_file(self.out / "checkpoint.pt", "pgmj-checkpoint")
+            sequential._require_keys(checkpoint, sequential.CHECKPOINT_KEYS + ("sampler_rng",),
+                                     self.out / "checkpoint.pt")
+            if checkpoint["finished"]:
+                path = self.out / "summary.json"
+                self.summary = json.loads(path.read_text()) if path.is_file() else sequential._summary(
+                    config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
+                return
+        self.env = make_environment(config, config.seed)
+        torch.manual_seed(config.seed)
+        self.agent = make_agent(config.agent, config.agent_config, self.env.observation_size, self.env.action_spec)
+        what = f"{config.agent}:{config.preset} agent"
+        if config.init_from is not None and checkpoint is None:
+            source, _, _ = sequential._agent_from_file(config.init_from)
+            sequential._load_agent_state(self.agent, source.state_dict(), config.init_from, what)
+        self.criterion = sequential.parse_criterion(config.criterion)
+        self.columns = sequential.METRIC_COLUMNS + self.agent.LOSS_NAMES
+        self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([config.seed, SAMPLER_STREAM])))
+        self.rows, self.running_reward, self.solved_at, self.wall_before = [], 0.0, None, 0.0
+        self.saved_optimizer = None
+        if checkpoint is not None:
+            sequential._load_agent_state(self.agent, checkpoint["agent"], self.out / "checkpoint.pt", what)
+            self.rows = [list(row) for row in checkpoint["metrics"]]
+            self.running_reward, self.solved_at = checkpoint["running_reward"], checkpoint["solved_at"]
+            self.wall_before = checkpoint["wall_time"]
+            self.rng.bit_generator.state = json.loads(checkpoint["sampler_rng"])
+            self.saved_optimizer = checkpoint["optimizer"].get("lockstep")
+        else:
+            self.out.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(self.out / "config.json", json.dumps(
+                {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
+        self.returns = [row[1] for row in self.rows]
+        self.episode = len(self.rows)
+        self.checkpointed = len(self.rows)
+        self.finished = (self.solved_at is not None and config.until_solved) or self.episode >= config.episodes
+
+    def begin_episode(self, lanes, index) -> np.ndarray:
+        self.episode_return, self.length = 0.0, 0
+        self.losses = {name: [] for name in self.agent.LOSS_NAMES}
+        return lanes.reset(index, episode_seed(self.config.seed, self.episode))
+
+    def end_episode(self, wall: float, optimizer_state):
+        config = self.config
+        self.episode += 1
+        self.returns.append(self.episode_return)
+        alpha = sequential.RUNNING_REWARD_ALPHA
+        self.running_reward = alpha * self.episode_return + (1 - alpha) * self.running_reward
+        mean100 = float(np.mean(self.returns[-100:]))
+        wall_time = self.wall_before + wall
+        self.rows.append([self.episode, self.episode_return, self.length, self.running_reward, mean100, wall_time]
+                         + [float(np.mean(self.losses[n])) if self.losses[n] else 0.0 for n in self.agent.LOSS_NAMES])
+        if self.solved_at is None and sequential.criterion_met(self.criterion, self.running_reward, mean100,
+                                                               self.episode):
+            self.solved_at = self.episode
+            self.finished = config.until_solved
+        self.finished = self.finished or self.episode >= config.episodes
+        if self.finished or self.episode % config.checkpoint_every == 0:
+            self.save(wall_time, optimizer_state())
+
+    def save(self, wall_time: float, optimizer_state):
+        config, agent = self.config, self.agent
+        state = {"agent": {k: v.clone() for k, v in agent.state_dict().items()}, "config": dataclasses.asdict(config),
+                 "observation_size": self.env.observation_size, "action_spec": spec_to_dict(self.env.action_spec)}
+        atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
+        sequential._write_metrics(self.out / "metrics.csv", self.columns, self.rows)
+        atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": {"lockstep": optimizer_state},
+                           "torch_rng": torch.get_rng_state(), "metrics": self.rows,
+                           "running_reward": self.running_reward, "solved_at": self.solved_at,
+                           "wall_time": wall_time, "finished": self.finished,
+                           "sampler_rng": json.dumps(self.rng.bit_generator.state)}, self.out / "checkpoint.pt")
+        self.checkpointed = len(self.rows)
+
+    def finish(self) -> dict:
+        rows = self.rows
+        self.summary = sequential._summary(self.config, rows, self.solved_at,
+                                           rows[-1][5] if rows else self.wall_before)
+        atomic_write_text(self.out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
+        return self.summary
+
+    def diverged(self, error) -> PolicyDiverged:
+        kept = f"the last good checkpoint, episode {self.checkpointed}, is kept" if self.checkpointed \
+            else "no checkpoint was written"
+        return PolicyDiverged(f"the policy diverged at episode {self.episode + 1} ({error}); {kept} in {self.out}")
+
+
+def train_lanes(jobs, progress: bool = True, position: int | None = None) -> list:
+    """Trains (or resumes) the runs [(TrainConfig, folder)] of one `group_key` in lockstep.
+
+    Returns, in order, each run's summary, or the exception that stopped that
+    run (a bad folder, a diverged policy); the other runs go on."""
+    torch.set_num_threads(1)
+    keys = {group_key(config) for config, _ in jobs}
+    if len(keys) > 1:
+        raise ValueError("lockstep runs one agent on one task at a time; got several (agent, task) pairs")
+    results, active = [None] * len(jobs), []
+    for index, (config, out) in enumerate(jobs):
+        try:
+            lane = Lane(config, out)
+        except (ValueError, FileExistsError, FileNotFoundError, KeyError) as error:
+            results[index] = error
+            continue
+        if lane.summary is not None:
+            results[index] = lane.summary
+        elif lane.finished:
+            results[index] = lane.finish()
+        else:
+            lane.index = index
+            active.append(lane)
+    if not active:
+        return results
+    first = active[0]
+    T = first.agent.update_every or step_limit(first.env)
+    if not T:
+        raise ValueError(f"lockstep pads each episode to the task's step limit, and {first.config.task} has none; "
+                         "train it with --sequential")
+    discrete = not hasattr(first.agent, "head") or isinstance(first.agent.head, CategoricalHead)
+    size = first.env.observation_size
+
+    stack = Stack([lane.agent for lane in active])
+    learner = make_learner(stack, first.agent)
+    for i, lane in enumerate(active):
+        if lane.saved_optimizer and learner.optimizer is not None and learner.optimizer.state:
+            learner.optimizer.load_lane(i, lane.saved_optimizer)
+    actor = Actor(stack)
+    lanes = make_lanes([lane.env for lane in active])
+    observations = np.stack([lane.begin_episode(lanes, i) for i, lane in enumerate(active)]).astype(np.float32)
+    seeds = [lane.config.seed for lane in active]
+    bar = tqdm(total=sum(lane.config.episodes for lane in active), initial=sum(lane.episode for lane in active),
+               disable=not progress, unit="ep", dynamic_ncols=True, position=position, leave=position is None,
+               desc=f"{first.config.agent} {first.config.task} s{min(seeds)}-{max(seeds)} ×{len(active)}")
+    clock = time.perf_counter()
+
+    def optimizer_state(i):
+        return (lambda: learner.optimizer.lane_state(i)) if learner.optimizer is not None else (lambda: {})
+
+    while active:
+        B = len(active)
+        draw = (lambda rng: rng.random(T)) if actor.noise_shape == () else \
+            (lambda rng: rng.standard_normal((T,) + actor.noise_shape))
+        noise = np.stack([draw(lane.rng) for lane in active])
+        action_shape = () if discrete else actor.noise_shape
+        segment_obs = np.zeros((B, T, size), np.float32)
+        segment_actions = np.zeros((B, T) + action_shape, np.int64 if discrete else np.float32)
+        rewards = np.zeros((B, T), np.float32)
+        lengths = np.zeros(B, np.int64)
+        next_obs = np.zeros((B, size), np.float32)
+        discounts, over = np.ones(B), np.zeros(B, bool)
+        failed = {}
+        stepping, t = list(range(B)), 0
+        while stepping:
+            env_actions, actions, finite = actor.act(observations, noise[:, t])
+            still = []
+            for i in stepping:
+                if not finite[i]:
+                    failed[i] = PolicyDiverged("its outputs are not finite")
+                    continue
+                lane = active[i]
+                segment_obs[i, t] = observations[i]
+                segment_actions[i, t] = actions[i]
+                observation, reward, discount, last = lanes.step(i, env_actions[i])
+                rewards[i, t] = reward
+                lane.episode_return += reward
+                lane.length += 1
+                if last or t + 1 == T:
+                    lengths[i], next_obs[i], discounts[i], over[i] = t + 1, observation, discount, last
+                    if not last:
+                        observations[i] = observation
+                else:
+                    observations[i] = observation
+                    still.append(i)
+            stepping, t = still, t + 1
+        if failed:  # a lane whose policy diverged leaves the batch before the update
+            keep = [i for i in range(B) if i not in failed]
+            for i, error in failed.items():
+                results[active[i].index] = active[i].diverged(error)
+            active = [active[k] for k in keep]
+            if not active:
+                break
+            stack = Stack([lane.agent for lane in active])
+            learner.select(keep, stack)
+            actor, B = Actor(stack), len(active)
+            lanes.select(keep)
+            observations, segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over = (
+                a[keep] for a in (observations, segment_obs, segment_actions, rewards, lengths, next_obs,
+                                  discounts, over))
+        terms = learner.update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts,
+                                        discrete))
+        finite_weights = stack.finite_rows()
+        wall = time.perf_counter() - clock
+        for i, lane in enumerate(active):
+            if not finite_weights[i]:
+                results[lane.index] = lane.diverged("its weights are not finite after an update")
+                lane.finished = True
+                continue
+            for name, value in terms[i].items():
+                lane.losses[name].append(value)
+            if over[i]:
+                lane.end_episode(wall, optimizer_state(i))
+                bar.update(1)
+                if lane.finished:
+                    results[lane.index] = lane.finish()
+                else:
+                    observations[i] = lane.begin_episode(lanes, i)
+        keep = [i for i, lane in enumerate(active) if not lane.finished]
+        if len(keep) < len(active):
+            active = [active[k] for k in keep]
+            if active:
+                stack = Stack([lane.agent for lane in active])
+                learner.select(keep, stack)
+                actor = Actor(stack)
+                lanes.select(keep)
+                observations = observations[keep]
+        if progress:
+            bar.set_postfix(solved=f"{sum(r is not None and isinstance(r, dict) and r['solved'] for r in results)}"
+                                   f"/{len(jobs)}")
+    bar.close()
+    return results

@@ -1,0 +1,104 @@
+"""The lanes' environments, stepped together: one `step(lane, action)` each, the cart-pole's without dm_control's layers.
+
+`Lanes` steps each lane's `pgmj.environments` adapter as the sequential loop
+does. `CartPoleLanes` (every lane a `cartpole/balance*` task, no wrapper) does
+the same physics with fewer Python layers per step: the push written to
+``ctrl``, `mujoco.mj_step` on the raw structs, the observation read from
+qpos/qvel and the termination tested inline, with the task's own thresholds
+and the environment's own blow-up check. Resets go through the task (once an
+episode), so the start states are the task's.
+"""
+
+import warnings
+
+import mujoco
+import numpy as np
+
+from pgmj.environments import DmEnvironment
+from pgmj.tasks.base import PhysicsBlowupWarning
+
+
+def step_limit(env):
+    """The task's episode length in steps, or None when it has no finite one."""
+    inner = getattr(env, "env", None)
+    limit = getattr(inner, "_step_limit", None)
+    if limit is None and getattr(inner, "spec", None) is not None:
+        limit = inner.spec.max_episode_steps
+    return int(limit) if limit is not None and np.isfinite(limit) else None
+
+
+class Lanes:
+    def __init__(self, envs):
+        self.envs = list(envs)
+
+    def select(self, keep):
+        self.envs = [self.envs[k] for k in keep]
+
+    def reset(self, lane: int, seed: int) -> np.ndarray:
+        return self.envs[lane].reset(seed)
+
+    def step(self, lane: int, action):
+        return self.envs[lane].step(action)
+
+
+class CartPoleLanes(Lanes):
+    """`Lanes` for `pgmj.tasks.cartpole.Balance` tasks: the same step in one short function."""
+
+    @staticmethod
+    def fits(envs) -> bool:
+        from pgmj.tasks.cartpole import Balance
+
+        return all(isinstance(e, DmEnvironment) and type(getattr(e.env, "_task", None)) is Balance
+                   and type(e.env).__name__ == "Environment" for e in envs)
+
+    def __init__(self, envs):
+        super().__init__(envs)
+        self._bind()
+
+    def select(self, keep):
+        super().select(keep)
+        counts, last = [self.counts[k] for k in keep], [self.last[k] for k in keep]
+        self._bind(counts, last)
+
+    def _bind(self, counts=None, last=None):
+        self.raw = []
+        for wrapper in self.envs:
+            env = wrapper.env
+            task = env._task
+            self.raw.append((env, env._model_ptr, env._data_ptr, env._n_sub_steps, env._step_limit,
+                             task._continuous, task.force_mag, task.theta_threshold, task.x_threshold))
+        self.counts = counts if counts is not None else [0] * len(self.envs)
+        self.last = last if last is not None else [None] * len(self.envs)
+
+    def reset(self, lane: int, seed: int) -> np.ndarray:
+        observation = self.envs[lane].reset(seed)
+        env = self.envs[lane].env
+        if env._data_ptr is not self.raw[lane][2]:
+            self._bind(self.counts, self.last)
+        self.counts[lane] = 0
+        self.last[lane] = observation
+        return observation
+
+    def step(self, lane: int, action):
+        env, model, data, sub_steps, limit, continuous, force_mag, theta_max, x_max = self.raw[lane]
+        if continuous:
+            force = float(env._task.checked_action(action)[0])
+        else:
+            force = force_mag if action == 1 else -force_mag
+        data.ctrl[0] = force
+        mujoco.mj_step(model, data, sub_steps)
+        self.counts[lane] += 1
+        if env._unstable():
+            warnings.warn(f"physics blow-up at t={data.time:.3f} s: the state is not finite or MuJoCo reported an "
+                          "instability; the episode ends", PhysicsBlowupWarning, stacklevel=2)
+            return self.last[lane], 0.0, 0.0, True
+        qpos, qvel = data.qpos, data.qvel
+        x, theta = qpos[0], qpos[1]
+        observation = self.last[lane] = np.array((x, qvel[0], theta, qvel[1]), np.float32)
+        if abs(theta) > theta_max or abs(x) > x_max:
+            return observation, 1.0, 0.0, True
+        return observation, 1.0, 1.0, self.counts[lane] >= limit
+
+
+def make_lanes(envs) -> Lanes:
+    return CartPoleLanes(envs) if CartPoleLanes.fits(envs) else Lanes(envs)

@@ -1,0 +1,300 @@
+"""Batched updates: every lane's segment in one forward/backward, with masks, then one optimiser step.
+
+Each learner computes exactly its agent's loss (`pgmj.agents.*`), lane by
+lane, on segments padded to a fixed length T (the agent's `update_every`, or
+the task's step limit for Monte-Carlo agents), so that a lane's padded shapes,
+and so its rounding, never depend on the other lanes. The per-lane targets
+(Monte-Carlo returns, GAE) come from the same functions the agents use
+(`pgmj.agents.returns`), one lane at a time. The loss of the batch is the sum
+of the lanes' losses, so each lane's gradient is its own loss's gradient.
+
+| agent              | loss (per lane, masked)                                       | optimiser        |
+|--------------------|---------------------------------------------------------------|------------------|
+| `reinforce`        | −Σ (G − b) log π + c_V Σ (G − V)² − c_H Σ H                   | Adam (Keras's or torch's) |
+| `actor-critic`     | −Σ A log π + c_V Σ ℓ(V, target) − c_H Σ H, A = MC or GAE        | Adam             |
+| `ppo`              | `epochs` steps of the clipped surrogate on fixed GAE targets  | torch Adam       |
+| `linear-reinforce` | right: −Σ G log π(a|s), SGD; as-written: the agent's own numpy loop, lane by lane | — |
+"""
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from pgmj.agents.keras import KerasAdam
+from pgmj.agents.policies import Batch, CategoricalHead
+from pgmj.agents.returns import gae_advantages, monte_carlo_targets, normalise
+from pgmj.agents.reinforce import RUNNING_BASELINE_DECAY
+from pgmj.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
+
+
+class Segments:
+    """One round's segments of B lanes, padded to T steps: observations (B, T, d), actions, rewards (B, T), ..."""
+
+    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, discrete):
+        self.observations = torch.from_numpy(observations)
+        self.actions = torch.from_numpy(actions.astype(np.int64) if discrete else actions)
+        self.rewards = rewards
+        self.lengths = lengths
+        steps = np.arange(rewards.shape[1])
+        self.mask = torch.from_numpy((steps[None, :] < lengths[:, None]).astype(np.float32))
+        self.count = torch.from_numpy(lengths.astype(np.float32))
+        self.next_observations = torch.from_numpy(next_observations)
+        self.last_discounts = last_discounts
+
+    def reduce(self, values, how: str):
+        total = (values * self.mask).sum(1)
+        return total if how == "sum" else total / self.count
+
+    def lane_rewards(self, i):
+        return torch.from_numpy(self.rewards[i, :self.lengths[i]].copy())
+
+    def padded(self, per_lane):
+        """(B, T) from a list of length-L_i tensors, zeros after each."""
+        out = torch.zeros(self.rewards.shape, dtype=torch.float32)
+        for i, values in enumerate(per_lane):
+            out[i, :len(values)] = values
+        return out
+
+    def monte_carlo(self, gamma, normalise_returns):
+        return self.padded([monte_carlo_targets(self.lane_rewards(i), gamma, normalise_returns)
+                            for i in range(len(self.lengths))])
+
+
+class BatchedOptimizer:
+    """The agents' optimiser (torch Adam, Keras's Adam or SGD) on stacked parameters, with per-lane steps."""
+
+    def __init__(self, stack, agent):
+        optimizer = agent.optimizer
+        self.kind = "keras" if isinstance(optimizer, KerasAdam) else "sgd" \
+            if isinstance(optimizer, torch.optim.SGD) else "adam"
+        names = {id(p): name for name, p in agent.named_parameters()}
+        self.entries = [(names[id(p)], group) for group in optimizer.param_groups for p in group["params"]]
+        self.stack = stack
+        self.state = {}
+        if self.kind != "sgd":
+            for name, _ in self.entries:
+                p = stack.params[name]
+                self.state[name] = {"step": np.zeros(len(stack)), "exp_avg": torch.zeros_like(p.detach()),
+                                    "exp_avg_sq": torch.zeros_like(p.detach())}
+
+    def select(self, keep, stack):
+        self.stack = stack
+        for state in self.state.values():
+            state["step"] = state["step"][keep]
+            state["exp_avg"] = state["exp_avg"][keep].clone()
+            state["exp_avg_sq"] = state["exp_avg_sq"][keep].clone()
+
+    def lane_state(self, i) -> dict:
+        return {name: {"step": float(s["step"][i]), "exp_avg": s["exp_avg"][i].clone(),
+                       "exp_avg_sq": s["exp_avg_sq"][i].clone()} for name, s in self.state.items()}
+
+    def load_lane(self, i, saved: dict):
+        for name, s in self.state.items():
+            s["step"][i] = saved[name]["step"]
+            s["exp_avg"][i] = saved[name]["exp_avg"]
+            s["exp_avg_sq"][i] = saved[name]["exp_avg_sq"]
+
+    @torch.no_grad()
+    def step(self):
+        for name, group in self.entries:
+            p = self.stack.params[name]
+            g = p.grad
+            if g is None:
+                continue
+            if self.kind == "sgd":
+                p.sub_(group["lr"] * g)
+                continue
+            shape = (-1,) + (1,) * (p.dim() - 1)
+            beta1, beta2 = group["betas"]
+            state = self.state[name]
+            state["step"] += 1
+            t = state["step"]
+            m, v = state["exp_avg"], state["exp_avg_sq"]
+            if self.kind == "keras":  # pgmj.agents.keras.KerasAdam, lane by lane
+                m.mul_(beta1).add_(g, alpha=1 - beta1)
+                v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
+                step_size = torch.from_numpy(group["lr"] * np.sqrt(1 - beta2 ** t) / (1 - beta1 ** t)).float()
+                p.sub_(step_size.view(shape) * m / v.sqrt().add_(group["eps"]))
+            else:  # torch.optim.Adam's single-tensor update
+                m.lerp_(g, 1 - beta1)
+                v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
+                step_size = torch.from_numpy(group["lr"] / (1 - beta1 ** t)).float()
+                root = torch.from_numpy(np.sqrt(1 - beta2 ** t)).float()
+                denom = (v.sqrt() / root.view(shape)).add_(group["eps"])
+                p.sub_(step_size.view(shape) * m / denom)
+
+
+class Learner:
+    """The shared mechanics: policy terms on stacked weights, one backward, clipping, the step."""
+
+    def __init__(self, stack, agent):
+        self.config = agent.config
+        self.agent = agent
+        self.stack = stack
+        self.optimizer = BatchedOptimizer(stack, agent) if agent.optimizer is not None else None
+        if hasattr(agent, "head"):
+            self.trunk, self.prefix = actor_trunk(agent)
+            self.discrete = isinstance(agent.head, CategoricalHead)
+        else:
+            self.discrete = True
+
+    def select(self, keep, stack):
+        self.stack = stack
+        if self.optimizer is not None:
+            self.optimizer.select(keep, stack)
+
+    def policy_terms(self, observations, actions):
+        """(log π(a|s), H[π(·|s)]), each (B, T)."""
+        params = self.stack.params
+        features = forward(self.trunk, self.prefix, observations, params)
+        if self.discrete:
+            log_probs = torch.log_softmax(linear(features, params["head.logits.weight"], params["head.logits.bias"]), -1)
+            return log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1), -(log_probs.exp() * log_probs).sum(-1)
+        mean = linear(features, params["head.mean.weight"], params["head.mean.bias"])
+        log_std = params["head.log_std"].unsqueeze(1)
+        log_prob = (-((actions - mean) ** 2) / (2 * (2 * log_std).exp()) - log_std - LOG_SQRT_2PI).sum(-1)
+        return log_prob, (0.5 + LOG_SQRT_2PI + log_std).sum(-1).expand_as(log_prob)
+
+    def descend(self, loss):
+        params = self.stack.params
+        for p in params.values():
+            p.grad = None
+        loss.sum().backward()
+        max_norm = getattr(self.config, "max_grad_norm", 0.0)
+        if max_norm > 0:  # torch.nn.utils.clip_grad_norm_, lane by lane
+            grads = [p.grad for p in params.values() if p.grad is not None]
+            total = torch.stack([g.flatten(1).norm(dim=1) for g in grads]).norm(dim=0)
+            coefficient = (max_norm / (total + 1e-6)).clamp(max=1.0)
+            for g in grads:
+                g.mul_(coefficient.view((-1,) + (1,) * (g.dim() - 1)))
+        self.optimizer.step()
+
+    @staticmethod
+    def terms(segments, policy_loss, value_loss, entropy) -> list[dict]:
+        entropies = segments.reduce(entropy.detach(), "mean").tolist()
+        return [{"policy_loss": p, "value_loss": v, "entropy": h}
+                for p, v, h in zip(policy_loss.detach().tolist(), value_loss.detach().tolist(), entropies)]
+
+    def gae(self, segments, values):
+        """Per lane: (advantages, critic targets), padded; `values` (B, T) detached."""
+        config = self.config
+        with torch.no_grad():
+            bootstrap = self.values(segments.next_observations.unsqueeze(1))[:, 0].tolist()
+        advantages = []
+        for i, length in enumerate(segments.lengths):
+            boot = bootstrap[i] if segments.last_discounts[i] > 0 else 0.0
+            advantages.append(gae_advantages(segments.lane_rewards(i), values[i, :length], boot, config.gamma,
+                                             config.gae_lambda))
+        advantages = segments.padded(advantages)
+        targets = advantages + values
+        if config.normalise_advantages:
+            advantages = segments.padded([normalise(a[:n]) for a, n in zip(advantages, segments.lengths)])
+        return advantages, targets
+
+    def critic_loss(self, segments, values, targets):
+        config = self.config
+        per_step = F.huber_loss(values, targets, reduction="none", delta=1.0) if config.critic_loss == "huber" \
+            else (values - targets) ** 2
+        return segments.reduce(per_step, config.loss_reduction)
+
+
+class ReinforceLearner(Learner):
+    def update(self, segments):
+        config = self.config
+        returns = segments.monte_carlo(config.gamma, config.normalise_returns)
+        log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
+        value_loss = torch.zeros(len(segments.lengths))
+        if config.baseline == "value":
+            values = forward(self.agent.critic, "critic.", segments.observations, self.stack.params).squeeze(-1)
+            value_loss = segments.reduce((returns - values) ** 2, config.loss_reduction)
+            advantages = returns - values.detach()
+        elif config.baseline == "running":
+            advantages = returns - torch.stack([agent.running_baseline for agent in self.stack.agents]).unsqueeze(1)
+        else:
+            advantages = returns
+        policy_loss = -segments.reduce(log_probs * advantages, config.loss_reduction)
+        loss = policy_loss - config.entropy_coef * segments.reduce(entropy, config.loss_reduction) \
+            + config.value_coef * value_loss
+        if config.baseline == "running":
+            for i, agent in enumerate(self.stack.agents):
+                raw = monte_carlo_targets(segments.lane_rewards(i), config.gamma, normalise=False)
+                agent.running_baseline.mul_(RUNNING_BASELINE_DECAY).add_((1 - RUNNING_BASELINE_DECAY) * raw.mean())
+        self.descend(loss)
+        return self.terms(segments, policy_loss, value_loss, entropy)
+
+
+class ActorCriticLearner(Learner):
+    def values(self, observations):
+        agent = self.agent
+        prefix = "actor_trunk." if agent.config.shared_trunk else "critic_trunk."
+        features = forward(agent.critic_trunk, prefix, observations, self.stack.params)
+        return linear(features, self.stack.params["value.weight"], self.stack.params["value.bias"]).squeeze(-1)
+
+    def update(self, segments):
+        config = self.config
+        log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
+        values = self.values(segments.observations)
+        if config.advantage == "mc":
+            targets = segments.monte_carlo(config.gamma, config.normalise_returns)
+            advantages = targets - (values if config.value_in_actor_loss else values.detach())
+        else:
+            advantages, targets = self.gae(segments, values.detach())
+        policy_loss = -segments.reduce(log_probs * advantages, config.loss_reduction)
+        value_loss = self.critic_loss(segments, values, targets)
+        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
+            entropy, config.loss_reduction)
+        self.descend(loss)
+        return self.terms(segments, policy_loss, value_loss, entropy)
+
+
+class PPOLearner(ActorCriticLearner):
+    def values(self, observations):
+        features = forward(self.agent.critic_trunk, "critic_trunk.", observations, self.stack.params)
+        return linear(features, self.stack.params["value.weight"], self.stack.params["value.bias"]).squeeze(-1)
+
+    def update(self, segments):
+        config = self.config
+        with torch.no_grad():
+            advantages, targets = self.gae(segments, self.values(segments.observations))
+            old_log_probs, _ = self.policy_terms(segments.observations, segments.actions)
+        for _ in range(config.epochs):
+            log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
+            ratio = (log_probs - old_log_probs).exp()
+            surrogate = torch.min(ratio * advantages,
+                                  ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
+            policy_loss = -segments.reduce(surrogate, config.loss_reduction)
+            value_loss = self.critic_loss(segments, self.values(segments.observations), targets)
+            loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
+                entropy, config.loss_reduction)
+            self.descend(loss)
+        return self.terms(segments, policy_loss, value_loss, entropy)
+
+
+class LinearLearner(Learner):
+    def update(self, segments):
+        config = self.config
+        if self.agent.as_written:  # the listing's numpy loop, lane by lane, on the unpadded episode
+            for i, agent in enumerate(self.stack.agents):
+                n = segments.lengths[i]
+                agent.update(Batch(segments.observations[i, :n].numpy(), segments.actions[i, :n].float(),
+                                   segments.rewards[i, :n], segments.next_observations[i].numpy(),
+                                   segments.last_discounts[i], True))
+            return [{} for _ in self.stack.agents]
+        returns = segments.monte_carlo(config.gamma, config.normalise_returns)
+        theta = self.stack.params["theta"]
+        logits = (segments.observations.to(theta.dtype) * theta.unsqueeze(1)).sum(-1)  # as nets.linear, one output
+        actions = segments.actions.to(logits.dtype)
+        log_probs = -F.binary_cross_entropy_with_logits(logits, actions, reduction="none")
+        entropy = F.binary_cross_entropy_with_logits(logits, torch.sigmoid(logits), reduction="none")
+        policy_loss = -segments.reduce(log_probs * returns, "sum")
+        self.descend(policy_loss)
+        entropies = segments.reduce(entropy.detach(), "mean").tolist()
+        return [{"policy_loss": p, "entropy": h} for p, h in zip(policy_loss.detach().tolist(), entropies)]
+
+
+def make_learner(stack, agent) -> Learner:
+    kind = {"reinforce": ReinforceLearner, "actor-critic": ActorCriticLearner, "ppo": PPOLearner,
+            "linear-reinforce": LinearLearner}.get(agent.name)
+    if kind is None:
+        raise ValueError(f"lockstep has no batched update for {agent.name!r}; use --sequential")
+    return kind(stack, agent)
