@@ -48,6 +48,8 @@ def run_seeds(configs_and_folders, workers: int = 2, log=print) -> list[dict]:
     import dataclasses
 
     jobs = [(dataclasses.asdict(config), str(folder)) for config, folder in configs_and_folders]
+    if any(config.engine == "lockstep" for config, _ in configs_and_folders):
+        return _run_lockstep(configs_and_folders, jobs, workers, log)
     if workers <= 1:
         return [_train_job(*job) for job in jobs]
     context = multiprocessing.get_context("spawn")
@@ -60,6 +62,34 @@ def run_seeds(configs_and_folders, workers: int = 2, log=print) -> list[dict]:
             if log:
                 solved = summary["episodes_to_solve"] if summary["solved"] else "not solved"
                 log(f"  {jobs[index][1]}: {solved} ({summary['wall_time']:.1f} s)")
+    return summaries
+
+
+def _run_lockstep(configs_and_folders, jobs, workers, log) -> list[dict]:
+    """run_seeds for lockstep jobs: each chunk of seeds (`pgmj.lockstep.groups`) in one process."""
+    from pgmj.lockstep.groups import chunks, run_chunk
+
+    pieces = chunks(configs_and_folders, workers)
+    summaries = [None] * len(jobs)
+
+    def collect(piece, results):
+        for index, result in zip(piece, results):
+            if isinstance(result, Exception):
+                raise result
+            summaries[index] = result
+            if log:
+                solved = result["episodes_to_solve"] if result["solved"] else "not solved"
+                log(f"  {jobs[index][1]}: {solved} ({result['wall_time']:.1f} s)")
+
+    if workers <= 1 or len(pieces) <= 1:
+        for piece in pieces:
+            collect(piece, run_chunk([jobs[i] for i in piece]))
+        return summaries
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(run_chunk, [jobs[i] for i in piece]): piece for piece in pieces}
+        for future in concurrent.futures.as_completed(futures):
+            collect(futures[future], future.result())
     return summaries
 
 
@@ -196,7 +226,7 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
 
 def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: str = "paper",
             until_solved: bool = False, workers: int = 2, overrides: dict | None = None, first_seed: int = 0,
-            log=print) -> list[dict]:
+            log=print, engine: str = "sequential") -> list[dict]:
     """Trains every (agent, preset) over `seeds` seeds in `out`, writes the table and curves, returns the rows."""
     out = Path(out)
     if seeds <= 0:
@@ -208,7 +238,7 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
         for seed in range(first_seed, first_seed + seeds):
             config = TrainConfig(task=task, agent=agent, preset=preset, seed=seed, episodes=episodes,
                                  criterion=criterion, until_solved=until_solved,
-                                 hyper_parameters=dict(overrides or {}))
+                                 hyper_parameters=dict(overrides or {}), engine=engine)
             folder = out / f"{config.agent}-{config.preset}" / f"seed{seed}"
             jobs.append((config, folder))
             groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
@@ -230,7 +260,9 @@ def add_arguments(parser):
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--criterion", default="paper")
     parser.add_argument("--until-solved", action="store_true")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
+    parser.add_argument("--sequential", action="store_true",
+                        help="each seed alone in pgmj.train's loop (default: seeds in lockstep, pgmj.lockstep)")
     parser.add_argument("--out", required=True)
     add_hyper_parameter_arguments(parser)
 
@@ -239,6 +271,7 @@ def run(args) -> int:
     overrides = hyper_parameters_from_args(args)
     rows = compare(args.task, parse_agents(args.agents), args.seeds, args.out, episodes=args.episodes,
                    criterion=args.criterion, until_solved=args.until_solved, workers=args.workers,
+                   engine="sequential" if args.sequential else "lockstep",
                    overrides=overrides, first_seed=args.first_seed)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0

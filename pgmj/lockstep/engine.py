@@ -13,8 +13,12 @@ torch is seeded with the seed before the agent is built, as in `pgmj.train`,
 so both engines start from the same weights. The generator's state is in the
 checkpoint, so `--resume` continues exactly.
 
-Run folders, metrics, checkpoints and summaries are those of `pgmj.train`;
-`wall_time` is the group's wall clock (the lanes run together).
+Run folders, metrics, checkpoints and summaries are those of `pgmj.train`,
+with one saving: every `checkpoint_every` episodes only checkpoint.pt is
+written (it holds the weights, the optimiser, the sampler and the metrics, so
+`--resume` and `load_policy` need nothing else); policy.pt and metrics.csv are
+written when the run ends. `wall_time` is the group's wall clock (the lanes
+run together).
 """
 
 import dataclasses
@@ -113,11 +117,13 @@ class Lane:
             self.save(wall_time, optimizer_state())
 
     def save(self, wall_time: float, optimizer_state):
+        """checkpoint.pt (everything `--resume` and `load_policy` need); policy.pt and metrics.csv too at the end."""
         config, agent = self.config, self.agent
         state = {"agent": {k: v.clone() for k, v in agent.state_dict().items()}, "config": dataclasses.asdict(config),
                  "observation_size": self.env.observation_size, "action_spec": spec_to_dict(self.env.action_spec)}
-        atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
-        sequential._write_metrics(self.out / "metrics.csv", self.columns, self.rows)
+        if self.finished:
+            atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
+            sequential._write_metrics(self.out / "metrics.csv", self.columns, self.rows)
         atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": {"lockstep": optimizer_state},
                            "torch_rng": torch.get_rng_state(), "metrics": self.rows,
                            "running_reward": self.running_reward, "solved_at": self.solved_at,

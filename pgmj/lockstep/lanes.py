@@ -9,22 +9,32 @@ and the environment's own blow-up check. Resets go through the task (once an
 episode), so the start states are the task's.
 """
 
+import math
 import warnings
 
 import mujoco
 import numpy as np
 
 from pgmj.environments import DmEnvironment
-from pgmj.tasks.base import PhysicsBlowupWarning
+from pgmj.tasks.base import _INSTABILITY_WARNINGS, PhysicsBlowupWarning
+
+_BADQACC, _BADQVEL, _BADQPOS = (int(w) for w in _INSTABILITY_WARNINGS)  # the environment's blow-up test, inline
 
 
 def step_limit(env):
-    """The task's episode length in steps, or None when it has no finite one."""
+    """The task's episode length in steps (through wrappers), or None when it has no finite one."""
     inner = getattr(env, "env", None)
-    limit = getattr(inner, "_step_limit", None)
-    if limit is None and getattr(inner, "spec", None) is not None:
-        limit = inner.spec.max_episode_steps
-    return int(limit) if limit is not None and np.isfinite(limit) else None
+    for _ in range(8):
+        limit = getattr(inner, "_step_limit", None)
+        if limit is None and getattr(getattr(inner, "spec", None), "max_episode_steps", None) is not None:
+            limit = inner.spec.max_episode_steps
+        if limit is not None:
+            return int(limit) if np.isfinite(limit) else None
+        inner = next((getattr(inner, n) for n in ("_env", "env", "_environment", "environment", "unwrapped")
+                      if getattr(inner, n, inner) is not inner), None)
+        if inner is None:
+            return None
+    return None
 
 
 class Lanes:
@@ -58,7 +68,9 @@ class CartPoleLanes(Lanes):
     def select(self, keep):
         super().select(keep)
         counts, last = [self.counts[k] for k in keep], [self.last[k] for k in keep]
+        instabilities = [self.instabilities[k] for k in keep]
         self._bind(counts, last)
+        self.instabilities = instabilities
 
     def _bind(self, counts=None, last=None):
         self.raw = []
@@ -69,6 +81,7 @@ class CartPoleLanes(Lanes):
                              task._continuous, task.force_mag, task.theta_threshold, task.x_threshold))
         self.counts = counts if counts is not None else [0] * len(self.envs)
         self.last = last if last is not None else [None] * len(self.envs)
+        self.instabilities = [0] * len(self.envs)
 
     def reset(self, lane: int, seed: int) -> np.ndarray:
         observation = self.envs[lane].reset(seed)
@@ -77,6 +90,8 @@ class CartPoleLanes(Lanes):
             self._bind(self.counts, self.last)
         self.counts[lane] = 0
         self.last[lane] = observation
+        numbers = self.raw[lane][2].warning.number
+        self.instabilities[lane] = int(numbers[_BADQACC] + numbers[_BADQVEL] + numbers[_BADQPOS])
         return observation
 
     def step(self, lane: int, action):
@@ -88,13 +103,16 @@ class CartPoleLanes(Lanes):
         data.ctrl[0] = force
         mujoco.mj_step(model, data, sub_steps)
         self.counts[lane] += 1
-        if env._unstable():
+        numbers = data.warning.number
+        instabilities = int(numbers[_BADQACC] + numbers[_BADQVEL] + numbers[_BADQPOS])
+        qpos, qvel = data.qpos, data.qvel
+        x, theta, x_dot, theta_dot = qpos[0], qpos[1], qvel[0], qvel[1]
+        if instabilities > self.instabilities[lane] or not math.isfinite(x + theta + x_dot + theta_dot):
+            self.instabilities[lane] = instabilities
             warnings.warn(f"physics blow-up at t={data.time:.3f} s: the state is not finite or MuJoCo reported an "
                           "instability; the episode ends", PhysicsBlowupWarning, stacklevel=2)
             return self.last[lane], 0.0, 0.0, True
-        qpos, qvel = data.qpos, data.qvel
-        x, theta = qpos[0], qpos[1]
-        observation = self.last[lane] = np.array((x, qvel[0], theta, qvel[1]), np.float32)
+        observation = self.last[lane] = np.array((x, x_dot, theta, theta_dot), np.float32)
         if abs(theta) > theta_max or abs(x) > x_max:
             return observation, 1.0, 0.0, True
         return observation, 1.0, 1.0, self.counts[lane] >= limit

@@ -76,6 +76,9 @@ PLAN = (
 TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 
 
+ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.lockstep)
+
+
 def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
     return out / "runs" / kind / task.replace("/", "-") / agent.replace(":", "-") / f"seed{seed}"
 
@@ -88,7 +91,7 @@ def training_jobs(out, budget, seeds):
         for agent in agents:
             for seed in range(seeds):
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
-                                     criterion=criterion, until_solved=True)
+                                     criterion=criterion, until_solved=True, engine=ENGINE)
                 jobs.append((config, run_folder(out, task, agent, seed)))
     return jobs
 
@@ -107,7 +110,7 @@ def transfer_jobs(out, budget, seeds):
             for kind, init_from in (("finetune", str(source)), ("scratch", None)):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
                                      episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
-                                     env_wrapper=WRAPPERS["limits"], init_from=init_from)
+                                     env_wrapper=WRAPPERS["limits"], init_from=init_from, engine=ENGINE)
                 jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
     return jobs
 
@@ -154,7 +157,7 @@ def add_arguments(parser):
     parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 2 quick, 10 full)")
     parser.add_argument("--backend", choices=runner.BACKENDS, default="local")
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="parallel runs (local processes, or CPUs of a local Ray instance)")
     parser.add_argument("--videos", default="videos", help="folder for the exported videos (default videos/)")
     parser.add_argument("--out", required=True, help="the study's folder, e.g. reports/quick")

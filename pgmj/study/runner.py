@@ -45,6 +45,18 @@ def run_job(config_fields: dict, folder: str, progress: bool = True) -> dict:
         return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
 
 
+def run_chunk_job(payload, progress: bool = True) -> list[dict]:
+    """A lockstep chunk of runs (`pgmj.lockstep.groups`) in one process; each result as `run_job` gives it."""
+    from pgmj.lockstep.groups import run_chunk
+
+    try:
+        results = run_chunk(payload, progress=progress, position=_BAR_POSITION)
+    except Exception as error:  # noqa: BLE001  (every run of the chunk is reported failed)
+        results = [error] * len(payload)
+    return [{"folder": folder, "ok": False, "error": f"{type(r).__name__}: {r}"} if isinstance(r, Exception)
+            else {"folder": folder, "ok": True, "summary": r} for (_, folder), r in zip(payload, results)]
+
+
 def _describe(result) -> str:
     if not result["ok"]:
         return f"{result['folder']}: FAILED ({result['error']})"
@@ -66,20 +78,30 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         bar.update(1)
         bar.write("  " + _describe(result))
 
+    # Lockstep: each chunk of seeds is one task of the pool (or of Ray), and reports each of its runs.
+    from pgmj.lockstep.groups import chunks
+
+    pieces = chunks(jobs, workers)
+    task, items = run_chunk_job, [[payload[i] for i in piece] for piece in pieces]
+
+    def done_chunk(index, results):
+        for member, result in zip(pieces[index], results):
+            done(member, result)
+
     if backend == "ray":
-        _run_on_ray(payload, workers, ray_address, done)
-    elif workers <= 1 or len(payload) <= 1:
-        for index, job in enumerate(payload):
-            done(index, run_job(*job))
+        _run_on_ray(items, workers, ray_address, done_chunk, task)
+    elif workers <= 1 or len(items) <= 1:
+        for index, item in enumerate(items):
+            done_chunk(index, task(item))
     else:
         context = multiprocessing.get_context("spawn")
         lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
         tqdm.set_lock(lock)
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
                                                     initargs=(lock, context.Value("i", 0))) as pool:
-            futures = {pool.submit(run_job, *job): index for index, job in enumerate(payload)}
+            futures = {pool.submit(task, item): index for index, item in enumerate(items)}
             for future in concurrent.futures.as_completed(futures):
-                done(futures[future], future.result())
+                done_chunk(futures[future], future.result())
     bar.close()
     return results
 
@@ -99,10 +121,10 @@ def connect_ray(workers=2, ray_address=None):
     return ray
 
 
-def _run_on_ray(payload, workers, ray_address, done):
+def _run_on_ray(items, workers, ray_address, done, task):
     ray = connect_ray(workers, ray_address)
-    remote = ray.remote(num_cpus=1)(run_job)
-    pending = {remote.remote(*job, progress=False): index for index, job in enumerate(payload)}
+    remote = ray.remote(num_cpus=1)(task)
+    pending = {remote.remote(item, progress=False): index for index, item in enumerate(items)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:

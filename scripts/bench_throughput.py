@@ -1,0 +1,95 @@
+"""Benchmark: training throughput, env steps per second per core, today's sequential loop beside lockstep.
+
+    python scripts/bench_throughput.py [--seeds 5] [--episodes 60] [--repeats 2] [--task cartpole/balance]
+
+For every agent of `AGENTS`, in this one process (torch on one thread, so one
+core), interleaved and best of `--repeats`: the `--seeds` runs trained one
+after another by `pgmj.train` (engine "sequential", today's path), then the
+same runs trained together by `pgmj.lockstep` (engine "lockstep"). Both write
+their run folders and checkpoints as usual (criterion none, `--episodes` each).
+It prints env steps/s for each and the ratio lockstep/sequential.
+"""
+
+import argparse
+import csv
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from pgmj.lockstep import train_lanes
+from pgmj.train import TrainConfig, train
+
+AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
+          "linear-reinforce:right", "linear-reinforce:as-written")
+
+
+def _steps(folders) -> int:
+    total = 0
+    for folder in folders:
+        with open(Path(folder) / "metrics.csv", newline="") as file:
+            total += sum(int(row["length"]) for row in csv.DictReader(file))
+    return total
+
+
+def measure(agent, task, seeds, episodes, engine, root) -> tuple[float, int]:
+    """(env steps/s, env steps) of `seeds` fresh runs of `agent` with `engine`."""
+    folder = Path(tempfile.mkdtemp(dir=root))
+    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none", engine=engine),
+             folder / f"seed{seed}") for seed in range(seeds)]
+    start = time.perf_counter()
+    if engine == "sequential":
+        for config, out in jobs:
+            train(config, out, progress=False)
+    else:
+        for result in train_lanes(jobs, progress=False):
+            if isinstance(result, Exception):
+                raise result
+    elapsed = time.perf_counter() - start
+    steps = _steps(out for _, out in jobs)
+    shutil.rmtree(folder, ignore_errors=True)
+    return steps / elapsed, steps
+
+
+def throughput_table(task="cartpole/balance", seeds=5, episodes=60, repeats=2, agents=AGENTS, print=print) -> list:
+    torch.set_num_threads(1)
+    root = tempfile.mkdtemp(prefix="pgmj_throughput_")
+    measure(agents[0], task, 1, 2, "sequential", root)  # imports and first-call costs, outside the timings
+    measure(agents[0], task, 1, 2, "lockstep", root)
+    rows = []
+    print(f"training throughput on {task}: {seeds} seeds × {episodes} episodes, one process, torch threads 1, "
+          f"best of {repeats}")
+    print(f"| {'agent':28} | {'sequential steps/s':>18} | {'lockstep steps/s':>16} | {'ratio':>6} | "
+          f"{'steps seq / lock':>17} |")
+    print(f"|{'-' * 30}|{'-' * 20}|{'-' * 18}|{'-' * 8}|{'-' * 19}|")
+    for agent in agents:
+        best = {"sequential": (0.0, 0), "lockstep": (0.0, 0)}
+        for _ in range(repeats):
+            for engine in best:
+                rate, steps = measure(agent, task, seeds, episodes, engine, root)
+                best[engine] = max(best[engine], (rate, steps))
+        (old, old_steps), (new, new_steps) = best["sequential"], best["lockstep"]
+        rows.append({"agent": agent, "sequential": old, "lockstep": new, "ratio": new / old})
+        print(f"| {agent:28} | {old:18.0f} | {new:16.0f} | {new / old:6.2f} | {old_steps:>8}/{new_steps:<8} |",
+              flush=True)
+    shutil.rmtree(root, ignore_errors=True)
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="cartpole/balance")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--agents", default=",".join(AGENTS))
+    args = parser.parse_args(argv)
+    throughput_table(args.task, args.seeds, args.episodes, args.repeats, tuple(args.agents.split(",")))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""The lockstep engine: each seed an independent learner, deterministic, resumable, the run files of pgmj.train."""
+
+import csv
+import json
+
+import pytest
+
+from pgmj.lockstep import engine, train_lanes
+from pgmj.lockstep.groups import chunks
+from pgmj.train import TrainConfig, load_policy, train
+
+AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
+          "linear-reinforce:right", "linear-reinforce:as-written")
+
+
+def _config(agent, seed, task="cartpole/balance", episodes=6, **kwargs):
+    return TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none", engine="lockstep",
+                       **kwargs)
+
+
+def _metrics(folder):
+    """metrics.csv without wall_time (the only column allowed to differ)."""
+    with open(folder / "metrics.csv", newline="") as file:
+        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(file)]
+
+
+@pytest.mark.parametrize("agent,task", [(a, "cartpole/balance") for a in AGENTS]
+                         + [("reinforce", "cartpole/balance_continuous"), ("ppo", "cartpole/balance_continuous")])
+def test_lockstep_seed_metrics_bit_identical_alone_and_in_a_batch_of_4(tmp_path, agent, task):
+    batch = train_lanes([(_config(agent, seed, task), tmp_path / f"batch{seed}") for seed in range(4)],
+                        progress=False)
+    alone = train_lanes([(_config(agent, 2, task), tmp_path / "alone")], progress=False)
+    assert all(isinstance(s, dict) for s in batch + alone)
+    assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "batch2")
+    assert _metrics(tmp_path / "batch1") != _metrics(tmp_path / "batch2")  # the seeds are different learners
+
+
+def test_lockstep_same_seed_same_metrics_and_a_loadable_policy(tmp_path):
+    for name in ("a", "b"):
+        train(_config("ppo", 3), tmp_path / name, progress=False)
+    assert _metrics(tmp_path / "a") == _metrics(tmp_path / "b")
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["config"]["engine"] == "lockstep"
+    policy = load_policy(tmp_path / "a")
+    assert policy.act([0.0, 0.0, 0.01, 0.0]) in (0, 1)
+
+
+@pytest.mark.parametrize("agent", ["actor-critic:tuned", "reinforce:paper"])
+def test_lockstep_resume_after_a_kill_continues_exactly(tmp_path, agent, monkeypatch):
+    jobs = lambda root: [(_config(agent, seed, episodes=9, checkpoint_every=3), root / f"s{seed}") for seed in (0, 1)]
+    train_lanes(jobs(tmp_path / "straight"), progress=False)
+
+    original = engine.Lane.end_episode
+
+    def killed_after_five(self, *args):
+        original(self, *args)
+        if self.episode == 5:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(engine.Lane, "end_episode", killed_after_five)
+    with pytest.raises(KeyboardInterrupt):
+        train_lanes(jobs(tmp_path / "killed"), progress=False)
+    monkeypatch.setattr(engine.Lane, "end_episode", original)
+    train_lanes(jobs(tmp_path / "killed"), progress=False)
+    for seed in (0, 1):
+        assert _metrics(tmp_path / "killed" / f"s{seed}") == _metrics(tmp_path / "straight" / f"s{seed}")
+
+
+def test_lockstep_groups_split_seeds_over_the_workers_and_keep_sequential_jobs_alone():
+    jobs = [(_config("ppo", seed), f"p{seed}") for seed in range(10)]
+    assert [len(c) for c in chunks(jobs, 2)] == [5, 5]
+    jobs += [(TrainConfig(task="cartpole/balance", agent="ppo", seed=0), "seq")]
+    assert sorted(len(c) for c in chunks(jobs, 2)) == [1, 10]
+
+
+def test_cli_train_is_lockstep_unless_sequential(tmp_path):
+    from pgmj.cli import main
+
+    for flag, expected in (([], "lockstep"), (["--sequential"], "sequential")):
+        out = tmp_path / expected
+        assert main(["train", "--task", "cartpole/balance", "--agent", "linear-reinforce", "--episodes", "3",
+                     "--no-progress", "--out", str(out)] + flag) == 0
+        assert json.loads((out / "config.json").read_text())["config"]["engine"] == expected
+        assert main(["train", "--resume", str(out), "--no-progress"]) == 0
