@@ -31,6 +31,7 @@ class Segments:
     """One round's segments of B lanes, padded to T steps: observations (B, T, d), actions, rewards (B, T), ..."""
 
     def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, discrete):
+        self.arrays = (observations, actions, rewards, lengths, next_observations, last_discounts, discrete)
         self.observations = torch.from_numpy(observations)
         self.actions = torch.from_numpy(actions.astype(np.int64) if discrete else actions)
         self.rewards = rewards
@@ -40,6 +41,13 @@ class Segments:
         self.count = torch.from_numpy(lengths.astype(np.float32))
         self.next_observations = torch.from_numpy(next_observations)
         self.last_discounts = last_discounts
+
+    def subset(self, lanes, steps: int) -> "Segments":
+        """Lanes `lanes`, padded to `steps` instead of T."""
+        observations, actions, rewards, lengths, next_observations, last_discounts, discrete = self.arrays
+        return Segments(np.ascontiguousarray(observations[lanes, :steps]),
+                        np.ascontiguousarray(actions[lanes, :steps]), np.ascontiguousarray(rewards[lanes, :steps]),
+                        lengths[lanes], next_observations[lanes], last_discounts[lanes], discrete)
 
     def reduce(self, values, how: str):
         total = (values * self.mask).sum(1)
@@ -127,10 +135,16 @@ class BatchedOptimizer:
 class Learner:
     """The shared mechanics: policy terms on stacked weights, one backward, clipping, the step."""
 
+    # Monte-Carlo segments are whole episodes, padded to the step limit; lanes are updated in buckets of
+    # padded length 2^k ≥ their own length (each lane's bucket depends on its episode only), not all at T.
+    MIN_BUCKET = 32
+
     def __init__(self, stack, agent):
         self.config = agent.config
         self.agent = agent
         self.stack = stack
+        self.params, self.lanes = stack.params, list(range(len(stack)))
+        self.bucketed = agent.update_every == 0
         self.optimizer = BatchedOptimizer(stack, agent) if agent.optimizer is not None else None
         if hasattr(agent, "head"):
             self.trunk, self.prefix = actor_trunk(agent)
@@ -140,12 +154,13 @@ class Learner:
 
     def select(self, keep, stack):
         self.stack = stack
+        self.params, self.lanes = stack.params, list(range(len(stack)))
         if self.optimizer is not None:
             self.optimizer.select(keep, stack)
 
     def policy_terms(self, observations, actions):
         """(log π(a|s), H[π(·|s)]), each (B, T)."""
-        params = self.stack.params
+        params = self.params
         features = forward(self.trunk, self.prefix, observations, params)
         if self.discrete:
             log_probs = torch.log_softmax(linear(features, params["head.logits.weight"], params["head.logits.bias"]), -1)
@@ -155,11 +170,36 @@ class Learner:
         log_prob = (-((actions - mean) ** 2) / (2 * (2 * log_std).exp()) - log_std - LOG_SQRT_2PI).sum(-1)
         return log_prob, (0.5 + LOG_SQRT_2PI + log_std).sum(-1).expand_as(log_prob)
 
-    def descend(self, loss):
-        params = self.stack.params
-        for p in params.values():
+    def update(self, segments) -> list[dict]:
+        """One step for every lane on its segment; each lane's {loss name: value}."""
+        if not self.bucketed:
+            loss, terms = self.loss(segments)
+            self.descend(loss)
+            return terms
+        for p in self.stack.params.values():
             p.grad = None
-        loss.sum().backward()
+        terms = [None] * len(segments.lengths)
+        limit = segments.rewards.shape[1]
+        buckets = np.minimum(limit, np.maximum(self.MIN_BUCKET, 2 ** np.ceil(np.log2(segments.lengths)))).astype(int)
+        for steps in np.unique(buckets):
+            lanes = np.flatnonzero(buckets == steps)
+            self.params = {name: p[torch.from_numpy(lanes)] for name, p in self.stack.params.items()}
+            self.lanes = lanes.tolist()
+            loss, bucket_terms = self.loss(segments.subset(lanes, int(steps)))
+            loss.sum().backward()  # each lane's rows get its gradient exactly once (others add exact zeros)
+            for lane, lane_terms in zip(lanes, bucket_terms):
+                terms[lane] = lane_terms
+        self.params, self.lanes = self.stack.params, list(range(len(self.stack)))
+        self.descend(None)
+        return terms
+
+    def descend(self, loss):
+        """Backward (unless `loss` is None: the gradients are in place), clip lane by lane, step."""
+        params = self.stack.params
+        if loss is not None:
+            for p in params.values():
+                p.grad = None
+            loss.sum().backward()
         max_norm = getattr(self.config, "max_grad_norm", 0.0)
         if max_norm > 0:  # torch.nn.utils.clip_grad_norm_, lane by lane
             grads = [p.grad for p in params.values() if p.grad is not None]
@@ -199,38 +239,38 @@ class Learner:
 
 
 class ReinforceLearner(Learner):
-    def update(self, segments):
+    def loss(self, segments):
         config = self.config
         returns = segments.monte_carlo(config.gamma, config.normalise_returns)
         log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
         value_loss = torch.zeros(len(segments.lengths))
         if config.baseline == "value":
-            values = forward(self.agent.critic, "critic.", segments.observations, self.stack.params).squeeze(-1)
+            values = forward(self.agent.critic, "critic.", segments.observations, self.params).squeeze(-1)
             value_loss = segments.reduce((returns - values) ** 2, config.loss_reduction)
             advantages = returns - values.detach()
         elif config.baseline == "running":
-            advantages = returns - torch.stack([agent.running_baseline for agent in self.stack.agents]).unsqueeze(1)
+            advantages = returns - torch.stack([self.stack.agents[i].running_baseline for i in self.lanes]).unsqueeze(1)
         else:
             advantages = returns
         policy_loss = -segments.reduce(log_probs * advantages, config.loss_reduction)
         loss = policy_loss - config.entropy_coef * segments.reduce(entropy, config.loss_reduction) \
             + config.value_coef * value_loss
         if config.baseline == "running":
-            for i, agent in enumerate(self.stack.agents):
-                raw = monte_carlo_targets(segments.lane_rewards(i), config.gamma, normalise=False)
-                agent.running_baseline.mul_(RUNNING_BASELINE_DECAY).add_((1 - RUNNING_BASELINE_DECAY) * raw.mean())
-        self.descend(loss)
-        return self.terms(segments, policy_loss, value_loss, entropy)
+            for k, i in enumerate(self.lanes):
+                raw = monte_carlo_targets(segments.lane_rewards(k), config.gamma, normalise=False)
+                self.stack.agents[i].running_baseline.mul_(RUNNING_BASELINE_DECAY).add_(
+                    (1 - RUNNING_BASELINE_DECAY) * raw.mean())
+        return loss, self.terms(segments, policy_loss, value_loss, entropy)
 
 
 class ActorCriticLearner(Learner):
     def values(self, observations):
         agent = self.agent
         prefix = "actor_trunk." if agent.config.shared_trunk else "critic_trunk."
-        features = forward(agent.critic_trunk, prefix, observations, self.stack.params)
-        return linear(features, self.stack.params["value.weight"], self.stack.params["value.bias"]).squeeze(-1)
+        features = forward(agent.critic_trunk, prefix, observations, self.params)
+        return linear(features, self.params["value.weight"], self.params["value.bias"]).squeeze(-1)
 
-    def update(self, segments):
+    def loss(self, segments):
         config = self.config
         log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
         values = self.values(segments.observations)
@@ -243,14 +283,13 @@ class ActorCriticLearner(Learner):
         value_loss = self.critic_loss(segments, values, targets)
         loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
             entropy, config.loss_reduction)
-        self.descend(loss)
-        return self.terms(segments, policy_loss, value_loss, entropy)
+        return loss, self.terms(segments, policy_loss, value_loss, entropy)
 
 
 class PPOLearner(ActorCriticLearner):
     def values(self, observations):
-        features = forward(self.agent.critic_trunk, "critic_trunk.", observations, self.stack.params)
-        return linear(features, self.stack.params["value.weight"], self.stack.params["value.bias"]).squeeze(-1)
+        features = forward(self.agent.critic_trunk, "critic_trunk.", observations, self.params)
+        return linear(features, self.params["value.weight"], self.params["value.bias"]).squeeze(-1)
 
     def update(self, segments):
         config = self.config
@@ -272,24 +311,26 @@ class PPOLearner(ActorCriticLearner):
 
 class LinearLearner(Learner):
     def update(self, segments):
-        config = self.config
-        if self.agent.as_written:  # the listing's numpy loop, lane by lane, on the unpadded episode
+        if not self.agent.as_written:
+            return super().update(segments)  # the listing's numpy loop, lane by lane, on the unpadded episode
             for i, agent in enumerate(self.stack.agents):
                 n = segments.lengths[i]
                 agent.update(Batch(segments.observations[i, :n].numpy(), segments.actions[i, :n].float(),
                                    segments.rewards[i, :n], segments.next_observations[i].numpy(),
                                    segments.last_discounts[i], True))
-            return [{} for _ in self.stack.agents]
+        return [{} for _ in self.stack.agents]
+
+    def loss(self, segments):
+        config = self.config
         returns = segments.monte_carlo(config.gamma, config.normalise_returns)
-        theta = self.stack.params["theta"]
+        theta = self.params["theta"]
         logits = (segments.observations.to(theta.dtype) * theta.unsqueeze(1)).sum(-1)  # as nets.linear, one output
         actions = segments.actions.to(logits.dtype)
         log_probs = -F.binary_cross_entropy_with_logits(logits, actions, reduction="none")
         entropy = F.binary_cross_entropy_with_logits(logits, torch.sigmoid(logits), reduction="none")
         policy_loss = -segments.reduce(log_probs * returns, "sum")
-        self.descend(policy_loss)
         entropies = segments.reduce(entropy.detach(), "mean").tolist()
-        return [{"policy_loss": p, "entropy": h} for p, h in zip(policy_loss.detach().tolist(), entropies)]
+        return policy_loss, [{"policy_loss": p, "entropy": h} for p, h in zip(policy_loss.detach().tolist(), entropies)]
 
 
 def make_learner(stack, agent) -> Learner:
