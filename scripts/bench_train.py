@@ -2,6 +2,7 @@
 
     python scripts/bench_train.py [--seeds 10] [--workers 2] [--out runs/bench_train]
     python scripts/bench_train.py --issue [--seeds 10] [--workers 2] [--episodes 2000]
+    python scripts/bench_train.py --throughput   # issue 14's table (scripts/bench_throughput.py), also printed last
 
 By default it runs `actor-critic:paper` (the seed's Keras example, the
 reference, in the same process pool) and `ppo` (pgmj's best) over the same
@@ -96,11 +97,19 @@ def main(argv=None):
                         help="the cap per run (default 1000; 2000 with --issue)")
     parser.add_argument("--out", default="runs/bench_train")
     parser.add_argument("--issue", action="store_true", help="issue 10's table (ISSUE_AGENTS on ISSUE_TASKS)")
+    parser.add_argument("--throughput", action="store_true",
+                        help="only issue 14's table: env steps/s, the sequential loop beside lockstep, every agent")
     parser.add_argument("--table-only", action="store_true", help="with --issue: print the table of the runs "
                         "finished so far, run nothing")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(args.out)
+    if args.throughput:  # issue 14: today's sequential path beside lockstep (scripts/bench_throughput.py)
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from bench_throughput import throughput_table
+
+        throughput_table()
+        return 0
     if args.issue:
         issue_table(args.seeds, args.workers, out / "issue10", args.episodes or 2000, only_table=args.table_only)
         return 0
@@ -135,7 +144,8 @@ def main(argv=None):
               f"{1e6 * seconds / max(counts[key], 1):8.1f} µs/call")
     rest = wall - sum(totals.values())
     print(f"  {'loop, metrics, files':24} {rest:7.2f} s {100 * rest / wall:5.1f}%")
-    return 0
+    print()
+    return main(["--throughput"])  # issue 14: the sequential loop beside lockstep
 
 
 def _fmt(value):
