@@ -81,3 +81,32 @@ def test_cli_train_is_lockstep_unless_sequential(tmp_path):
                      "--no-progress", "--out", str(out)] + flag) == 0
         assert json.loads((out / "config.json").read_text())["config"]["engine"] == expected
         assert main(["train", "--resume", str(out), "--no-progress"]) == 0
+
+
+def test_lockstep_linear_as_written_replays_the_sequential_run_exactly(tmp_path):
+    """The listing's policy is deterministic, so both engines must give the same episodes."""
+    for engine_name in ("sequential", "lockstep"):
+        train(TrainConfig(task="cartpole/balance", agent="linear-reinforce:as-written", seed=0, episodes=12,
+                          criterion="none", engine=engine_name), tmp_path / engine_name, progress=False)
+    assert _metrics(tmp_path / "sequential") == _metrics(tmp_path / "lockstep")
+
+
+def test_lockstep_a_diverging_seed_fails_alone_and_the_others_go_on(tmp_path, monkeypatch):
+    from pgmj.agents.policies import PolicyDiverged
+    from pgmj.lockstep import learners
+
+    original, calls = learners.BatchedOptimizer.step, [0]
+
+    def step(self):
+        original(self)
+        calls[0] += 1
+        if calls[0] == 3 and len(self.stack) == 2:
+            next(iter(self.stack.params.values())).detach()[1].fill_(float("nan"))  # seed 1's weights
+
+    monkeypatch.setattr(learners.BatchedOptimizer, "step", step)
+    results = train_lanes([(_config("ppo", seed), tmp_path / f"s{seed}") for seed in (0, 1)], progress=False)
+    assert isinstance(results[1], PolicyDiverged) and "the policy diverged at episode" in str(results[1])
+    assert isinstance(results[0], dict) and results[0]["episodes"] == 6
+    monkeypatch.setattr(learners.BatchedOptimizer, "step", original)
+    train_lanes([(_config("ppo", 0), tmp_path / "alone")], progress=False)
+    assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "s0")

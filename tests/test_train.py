@@ -432,7 +432,7 @@ def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good
     monkeypatch.setattr(PPO, "update", update)
     out = tmp_path / "run"
     assert cli.main(["train", "--seed", "1", "--episodes", "20", "--checkpoint-every", "5", "--no-progress",
-                     "--out", str(out)]) == 2
+                     "--sequential", "--out", str(out)]) == 2  # the patches above are the sequential loop's
     message = capsys.readouterr().err.strip().splitlines()
     assert len(message) == 1 and "the policy diverged at episode 6" in message[0]
     checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)

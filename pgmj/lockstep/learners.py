@@ -312,12 +312,12 @@ class PPOLearner(ActorCriticLearner):
 class LinearLearner(Learner):
     def update(self, segments):
         if not self.agent.as_written:
-            return super().update(segments)  # the listing's numpy loop, lane by lane, on the unpadded episode
-            for i, agent in enumerate(self.stack.agents):
-                n = segments.lengths[i]
-                agent.update(Batch(segments.observations[i, :n].numpy(), segments.actions[i, :n].float(),
-                                   segments.rewards[i, :n], segments.next_observations[i].numpy(),
-                                   segments.last_discounts[i], True))
+            return super().update(segments)
+        for i, agent in enumerate(self.stack.agents):  # the listing's numpy loop, lane by lane, unpadded
+            n = segments.lengths[i]
+            agent.update(Batch(segments.observations[i, :n].numpy(), segments.actions[i, :n].float(),
+                               segments.rewards[i, :n], segments.next_observations[i].numpy(),
+                               segments.last_discounts[i], True))
         return [{} for _ in self.stack.agents]
 
     def loss(self, segments):
