@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from pgmj.environments import DmEnvironment
+from pgmj.tasks.cartpole import GYM
 from pgmj.tasks.base import _INSTABILITY_WARNINGS, PhysicsBlowupWarning
 
 _BADQACC, _BADQVEL, _BADQPOS = (int(w) for w in _INSTABILITY_WARNINGS)  # the environment's blow-up test, inline
@@ -84,10 +85,22 @@ class CartPoleLanes(Lanes):
         self.instabilities = [0] * len(self.envs)
 
     def reset(self, lane: int, seed: int) -> np.ndarray:
-        observation = self.envs[lane].reset(seed)
-        env = self.envs[lane].env
-        if env._data_ptr is not self.raw[lane][2]:
+        """dm_control's reset (mj_resetData, the task's start state, mj_forward without actuation), inline."""
+        env, model, data = self.raw[lane][:3]
+        if env.physics.data.ptr is not data:
+            observation = self.envs[lane].reset(seed)
             self._bind(self.counts, self.last)
+        else:
+            task = env._task
+            task.random.seed(seed)
+            x, x_dot, theta, theta_dot = task.random.uniform(-GYM.start_range, GYM.start_range, size=4)
+            mujoco.mj_resetData(model, data)  # Balance.initialize_episode: set_gym_state
+            data.qpos[:] = (x, theta)
+            data.qvel[:] = (x_dot, theta_dot)
+            model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ACTUATION  # Physics.after_reset
+            mujoco.mj_forward(model, data)
+            model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+            observation = np.array((data.qpos[0], data.qvel[0], data.qpos[1], data.qvel[1]), np.float32)
         self.counts[lane] = 0
         self.last[lane] = observation
         numbers = self.raw[lane][2].warning.number
