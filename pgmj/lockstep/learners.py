@@ -17,12 +17,13 @@ of the lanes' losses, so each lane's gradient is its own loss's gradient.
 """
 
 import numpy as np
+import scipy.signal
 import torch
 from torch.nn import functional as F
 
 from pgmj.agents.keras import KerasAdam
 from pgmj.agents.policies import Batch, CategoricalHead
-from pgmj.agents.returns import gae_advantages, monte_carlo_targets, normalise
+from pgmj.agents.returns import monte_carlo_targets, normalise
 from pgmj.agents.reinforce import RUNNING_BASELINE_DECAY
 from pgmj.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
 
@@ -216,16 +217,22 @@ class Learner:
                 for p, v, h in zip(policy_loss.detach().tolist(), value_loss.detach().tolist(), entropies)]
 
     def gae(self, segments, values):
-        """Per lane: (advantages, critic targets), padded; `values` (B, T) detached."""
+        """Per lane: (advantages, critic targets), padded; `values` (B, T) detached.
+
+        `pgmj.agents.returns.gae_advantages` for every lane at once: the float32 δ_t, then one
+        `scipy.signal.lfilter` pass over each lane's reversed δ (rows are filtered independently)."""
         config = self.config
         with torch.no_grad():
-            bootstrap = self.values(segments.next_observations.unsqueeze(1))[:, 0].tolist()
-        advantages = []
-        for i, length in enumerate(segments.lengths):
-            boot = bootstrap[i] if segments.last_discounts[i] > 0 else 0.0
-            advantages.append(gae_advantages(segments.lane_rewards(i), values[i, :length], boot, config.gamma,
-                                             config.gae_lambda))
-        advantages = segments.padded(advantages)
+            bootstrap = self.values(segments.next_observations.unsqueeze(1))[:, 0]
+        bootstrap = torch.where(torch.from_numpy(segments.last_discounts > 0), bootstrap, torch.zeros(()))
+        lanes, lengths = np.arange(len(segments.lengths)), segments.lengths
+        next_values = torch.cat([values[:, 1:], torch.zeros(len(lanes), 1)], 1)
+        next_values[lanes, lengths - 1] = bootstrap
+        deltas = (torch.from_numpy(segments.rewards) + config.gamma * next_values - values).numpy().astype(np.float64)
+        reverse = np.maximum(lengths[:, None] - 1 - np.arange(deltas.shape[1])[None, :], 0)
+        summed = scipy.signal.lfilter([1.0], [1.0, -config.gamma * config.gae_lambda],
+                                      np.take_along_axis(deltas, reverse, 1), axis=1)
+        advantages = torch.from_numpy(np.take_along_axis(summed, reverse, 1)).float() * segments.mask
         targets = advantages + values
         if config.normalise_advantages:
             advantages = segments.padded([normalise(a[:n]) for a, n in zip(advantages, segments.lengths)])
