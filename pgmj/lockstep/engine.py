@@ -271,8 +271,8 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None) -> lis
                 actor = Actor(stack)
                 lanes.select(keep)
                 observations = observations[keep]
-        if progress:
-            bar.set_postfix(solved=f"{sum(r is not None and isinstance(r, dict) and r['solved'] for r in results)}"
-                                   f"/{len(jobs)}")
+        if progress and over.any():  # refresh=False: tqdm redraws at its own pace, not every round
+            solved = sum(isinstance(r, dict) and r["solved"] for r in results)
+            bar.set_postfix(solved=f"{solved}/{len(jobs)}", refresh=False)
     bar.close()
     return results
