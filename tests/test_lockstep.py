@@ -110,3 +110,57 @@ def test_lockstep_a_diverging_seed_fails_alone_and_the_others_go_on(tmp_path, mo
     monkeypatch.setattr(learners.BatchedOptimizer, "step", original)
     train_lanes([(_config("ppo", 0), tmp_path / "alone")], progress=False)
     assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "s0")
+
+
+@pytest.mark.parametrize("agent_name,task", [(a, "cartpole/balance") for a in AGENTS]
+                         + [("reinforce", "cartpole/balance_continuous"), ("ppo", "cartpole/balance_continuous"),
+                            ("actor-critic", "cartpole/balance_continuous")])
+def test_lockstep_batched_update_equals_the_agents_own_update(agent_name, task):
+    """Three updates on the same segments: the agent's `update` and the lockstep learner give the same weights."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from pgmj.agents import make_agent
+    from pgmj.agents.policies import Batch
+    from pgmj.environments import make_environment
+    from pgmj.lockstep.learners import Segments, make_learner
+    from pgmj.lockstep.nets import Stack
+
+    config = _config(agent_name, 0, task)
+    env = make_environment(config)
+    torch.manual_seed(0)
+    agent = make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec)
+    twin = copy.deepcopy(agent)
+    learner = make_learner(Stack([twin]), twin)
+    rng = np.random.default_rng(0)
+    T = agent.update_every or 500
+    discrete = not hasattr(agent, "head") or agent.head.discrete
+    for length, discount in ((T if agent.update_every else 37, 1.0), (13, 0.0), (9, 1.0)):
+        observations = rng.normal(0, 0.1, (length, env.observation_size)).astype(np.float32)
+        actions = rng.integers(0, 2, length) if discrete else rng.normal(0, 0.5, (length, 1)).astype(np.float32)
+        rewards = np.ones(length, np.float32)
+        next_observation = rng.normal(0, 0.1, env.observation_size).astype(np.float32)
+        action_tensor = torch.as_tensor(actions)
+        if config.agent == "linear-reinforce":
+            action_tensor = action_tensor.float()
+        agent.update(Batch(observations, action_tensor, rewards, next_observation, discount, True))
+        padded = lambda a: np.concatenate([a, np.zeros((T - length,) + a.shape[1:], a.dtype)])[None]
+        learner.update(Segments(padded(observations), padded(np.asarray(actions)), padded(rewards),
+                                np.array([length]), next_observation[None], np.array([discount]), discrete))
+    for (name, mine), (_, theirs) in zip(agent.named_parameters(), twin.named_parameters()):
+        np.testing.assert_allclose(theirs.detach().numpy(), mine.detach().numpy(), rtol=2e-4, atol=2e-6,
+                                   err_msg=name)
+        assert not np.array_equal(theirs.detach().numpy(), make_agent_weights(config, env, name)), name
+
+
+def make_agent_weights(config, env, name):
+    """The weights `name` at initialisation (seed 0), to check that the updates moved them."""
+    import torch
+
+    from pgmj.agents import make_agent
+
+    torch.manual_seed(0)
+    return make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec) \
+        .get_parameter(name).detach().numpy()
