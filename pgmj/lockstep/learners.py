@@ -22,7 +22,8 @@ import torch
 from torch.nn import functional as F
 
 from pgmj.agents.keras import KerasAdam
-from pgmj.agents.policies import Batch, CategoricalHead
+from pgmj.agents.linear import sigmoid_policy
+from pgmj.agents.policies import CategoricalHead
 from pgmj.agents.returns import monte_carlo_targets, normalise
 from pgmj.agents.reinforce import RUNNING_BASELINE_DECAY
 from pgmj.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
@@ -70,7 +71,8 @@ class Segments:
 
 
 class BatchedOptimizer:
-    """The agents' optimiser (torch Adam, Keras's Adam or SGD) on stacked parameters, with per-lane steps."""
+    """The agents' optimiser (torch Adam, Keras's Adam or SGD) on stacked parameters: one step count per lane
+    (every update steps every parameter of a lane), torch's multi-tensor (`_foreach`) ops across parameters."""
 
     def __init__(self, stack, agent):
         optimizer = agent.optimizer
@@ -79,58 +81,71 @@ class BatchedOptimizer:
         names = {id(p): name for name, p in agent.named_parameters()}
         self.entries = [(names[id(p)], group) for group in optimizer.param_groups for p in group["params"]]
         self.stack = stack
+        self.steps = np.zeros(len(stack))
         self.state = {}
         if self.kind != "sgd":
             for name, _ in self.entries:
-                p = stack.params[name]
-                self.state[name] = {"step": np.zeros(len(stack)), "exp_avg": torch.zeros_like(p.detach()),
-                                    "exp_avg_sq": torch.zeros_like(p.detach())}
+                p = stack.params[name].detach()
+                self.state[name] = {"exp_avg": torch.zeros_like(p), "exp_avg_sq": torch.zeros_like(p)}
 
     def select(self, keep, stack):
         self.stack = stack
+        self.steps = self.steps[keep]
         for state in self.state.values():
-            state["step"] = state["step"][keep]
-            state["exp_avg"] = state["exp_avg"][keep].clone()
-            state["exp_avg_sq"] = state["exp_avg_sq"][keep].clone()
+            for key in ("exp_avg", "exp_avg_sq"):
+                state[key] = state[key][keep].clone()
 
     def lane_state(self, i) -> dict:
-        return {name: {"step": float(s["step"][i]), "exp_avg": s["exp_avg"][i].clone(),
-                       "exp_avg_sq": s["exp_avg_sq"][i].clone()} for name, s in self.state.items()}
+        return {"step": float(self.steps[i]), **{name: {key: value[i].clone() for key, value in s.items()}
+                                                 for name, s in self.state.items()}}
 
     def load_lane(self, i, saved: dict):
+        self.steps[i] = saved["step"]
         for name, s in self.state.items():
-            s["step"][i] = saved[name]["step"]
-            s["exp_avg"][i] = saved[name]["exp_avg"]
-            s["exp_avg_sq"][i] = saved[name]["exp_avg_sq"]
+            for key in ("exp_avg", "exp_avg_sq"):
+                s[key][i] = saved[name][key]
 
     @torch.no_grad()
     def step(self):
-        for name, group in self.entries:
-            p = self.stack.params[name]
-            g = p.grad
-            if g is None:
-                continue
-            if self.kind == "sgd":
-                p.sub_(group["lr"] * g)
-                continue
-            shape = (-1,) + (1,) * (p.dim() - 1)
-            beta1, beta2 = group["betas"]
-            state = self.state[name]
-            state["step"] += 1
-            t = state["step"]
-            m, v = state["exp_avg"], state["exp_avg_sq"]
-            if self.kind == "keras":  # pgmj.agents.keras.KerasAdam, lane by lane
-                m.mul_(beta1).add_(g, alpha=1 - beta1)
-                v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-                step_size = torch.from_numpy(group["lr"] * np.sqrt(1 - beta2 ** t) / (1 - beta1 ** t)).float()
-                p.sub_(step_size.view(shape) * m / v.sqrt().add_(group["eps"]))
-            else:  # torch.optim.Adam's single-tensor update
-                m.lerp_(g, 1 - beta1)
-                v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-                step_size = torch.from_numpy(group["lr"] / (1 - beta1 ** t)).float()
-                root = torch.from_numpy(np.sqrt(1 - beta2 ** t)).float()
-                denom = (v.sqrt() / root.view(shape)).add_(group["eps"])
-                p.sub_(step_size.view(shape) * m / denom)
+        entries = [(self.stack.params[name], name, group) for name, group in self.entries
+                   if self.stack.params[name].grad is not None]
+        if not entries:
+            return
+        params = [p for p, _, _ in entries]
+        grads = [p.grad for p in params]
+        if self.kind == "sgd":
+            for p, _, group in entries:
+                p.sub_(group["lr"] * p.grad)
+            return
+        beta1, beta2 = entries[0][2]["betas"]
+        self.steps += 1
+        t = self.steps
+        ms = [self.state[name]["exp_avg"] for _, name, _ in entries]
+        vs = [self.state[name]["exp_avg_sq"] for _, name, _ in entries]
+        shape = lambda p: (-1,) + (1,) * (p.dim() - 1)
+        sizes = {}
+        for _, _, group in entries:  # the per-lane scalars, once per parameter group
+            if id(group) not in sizes:
+                if self.kind == "keras":  # pgmj.agents.keras.KerasAdam
+                    sizes[id(group)] = (torch.from_numpy(group["lr"] * np.sqrt(1 - beta2 ** t) / (1 - beta1 ** t))
+                                        .float(), None)
+                else:  # torch.optim.Adam's single-tensor update
+                    sizes[id(group)] = (torch.from_numpy(group["lr"] / (1 - beta1 ** t)).float(),
+                                        torch.from_numpy(np.sqrt(1 - beta2 ** t)).float())
+        if self.kind == "keras":
+            torch._foreach_mul_(ms, beta1)
+            torch._foreach_add_(ms, grads, alpha=1 - beta1)
+        else:
+            torch._foreach_lerp_(ms, grads, 1 - beta1)
+        torch._foreach_mul_(vs, beta2)
+        torch._foreach_addcmul_(vs, grads, grads, value=1 - beta2)
+        denominators = torch._foreach_sqrt(vs)
+        if self.kind == "adam":
+            torch._foreach_div_(denominators, [sizes[id(g)][1].view(shape(p)) for p, _, g in entries])
+        torch._foreach_add_(denominators, [group["eps"] for _, _, group in entries])
+        updates = torch._foreach_mul(ms, [sizes[id(g)][0].view(shape(p)) for p, _, g in entries])
+        torch._foreach_div_(updates, denominators)
+        torch._foreach_sub_(params, updates)
 
 
 class Learner:
@@ -204,7 +219,7 @@ class Learner:
         max_norm = getattr(self.config, "max_grad_norm", 0.0)
         if max_norm > 0:  # torch.nn.utils.clip_grad_norm_, lane by lane
             grads = [p.grad for p in params.values() if p.grad is not None]
-            total = torch.stack([g.flatten(1).norm(dim=1) for g in grads]).norm(dim=0)
+            total = torch.cat([g.flatten(1) for g in grads], 1).norm(dim=1)
             coefficient = (max_norm / (total + 1e-6)).clamp(max=1.0)
             for g in grads:
                 g.mul_(coefficient.view((-1,) + (1,) * (g.dim() - 1)))
@@ -320,11 +335,16 @@ class LinearLearner(Learner):
     def update(self, segments):
         if not self.agent.as_written:
             return super().update(segments)
-        for i, agent in enumerate(self.stack.agents):  # the listing's numpy loop, lane by lane, unpadded
+        for i, agent in enumerate(self.stack.agents):  # `LinearReinforce._update_as_written`, lane by lane
             n = segments.lengths[i]
-            agent.update(Batch(segments.observations[i, :n].numpy(), segments.actions[i, :n].float(),
-                               segments.rewards[i, :n], segments.next_observations[i].numpy(),
-                               segments.last_discounts[i], True))
+            theta = agent.theta.detach().numpy()  # shares memory with the stacked weights
+            states = segments.observations[i, :n].numpy().astype(np.float64)
+            next_observations = np.vstack([states[1:], segments.next_observations[i].numpy().astype(np.float64)[None]])
+            pis = np.array([sigmoid_policy(theta, state) for state in states])
+            terms = (self.config.lr * (1 - pis))[:, None] * -next_observations * segments.rewards[i, :n, None].astype(
+                np.float64)
+            # the listing's `theta += term` step by step is a running sum: cumulative, in the same order
+            theta[:] = np.cumsum(np.vstack([theta[None], terms]), axis=0)[-1]
         return [{} for _ in self.stack.agents]
 
     def loss(self, segments):
