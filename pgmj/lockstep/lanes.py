@@ -78,8 +78,10 @@ class CartPoleLanes(Lanes):
         for wrapper in self.envs:
             env = wrapper.env
             task = env._task
-            self.raw.append((env, env._model_ptr, env._data_ptr, env._n_sub_steps, env._step_limit,
-                             task._continuous, task.force_mag, task.theta_threshold, task.x_threshold))
+            data = env._data_ptr  # its arrays are views of MuJoCo's memory, read once here
+            self.raw.append((env, env._model_ptr, data, env._n_sub_steps, env._step_limit,
+                             task._continuous, task.force_mag, task.theta_threshold, task.x_threshold,
+                             data.ctrl, data.qpos, data.qvel, data.warning.number))
         self.counts = counts if counts is not None else [0] * len(self.envs)
         self.last = last if last is not None else [None] * len(self.envs)
         self.instabilities = [0] * len(self.envs)
@@ -108,18 +110,18 @@ class CartPoleLanes(Lanes):
         return observation
 
     def step(self, lane: int, action):
-        env, model, data, sub_steps, limit, continuous, force_mag, theta_max, x_max = self.raw[lane]
+        (env, model, data, sub_steps, limit, continuous, force_mag, theta_max, x_max,
+         ctrl, qpos, qvel, numbers) = self.raw[lane]
         if continuous:
             force = float(env._task.checked_action(action)[0])
         else:
             force = force_mag if action == 1 else -force_mag
-        data.ctrl[0] = force
+        ctrl[0] = force
         mujoco.mj_step(model, data, sub_steps)
         self.counts[lane] += 1
-        numbers = data.warning.number
-        instabilities = int(numbers[_BADQACC] + numbers[_BADQVEL] + numbers[_BADQPOS])
-        qpos, qvel = data.qpos, data.qvel
-        x, theta, x_dot, theta_dot = qpos[0], qpos[1], qvel[0], qvel[1]
+        instabilities = int(numbers[_BADQACC]) + int(numbers[_BADQVEL]) + int(numbers[_BADQPOS])
+        x, theta = qpos.tolist()
+        x_dot, theta_dot = qvel.tolist()
         if instabilities > self.instabilities[lane] or not math.isfinite(x + theta + x_dot + theta_dot):
             self.instabilities[lane] = instabilities
             warnings.warn(f"physics blow-up at t={data.time:.3f} s: the state is not finite or MuJoCo reported an "
