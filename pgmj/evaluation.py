@@ -82,20 +82,21 @@ def evaluate(policy, config, episodes: int = EPISODES) -> dict:
             "returns": returns, "seeds": seeds}
 
 
-def evaluate_run(folder, config, episodes: int = EPISODES) -> dict:
-    """`evaluate` on the policy saved in run `folder` (``policy.pt``), loaded with the torch RNG forked:
-    building the network draws initial weights, which must not move the training run's RNG."""
+def evaluate_run(folder, config, episodes: int = EPISODES, source=None) -> dict:
+    """`evaluate` on the policy saved in run `folder` (``policy.pt``, or the file `source`, e.g. its
+    ``checkpoint.pt``), loaded with the torch RNG forked: building the network draws initial
+    weights, which must not move the training run's RNG."""
     from pgmj.train import load_policy  # pgmj.train calls this module
 
     with torch.random.fork_rng(devices=[]):
-        return evaluate(load_policy(folder), config, episodes)
+        return evaluate(load_policy(folder if source is None else source), config, episodes)
 
 
-def record_checkpoint(folder, config, episode: int, episodes: int = EPISODES) -> dict:
+def record_checkpoint(folder, config, episode: int, episodes: int = EPISODES, source=None) -> dict:
     """`evaluate_run` at training episode `episode`, written as a row of ``folder/evaluation.csv``.
 
     Rows from `episode` on are replaced (a resumed run redoes them); the file is rewritten atomically."""
-    result = evaluate_run(folder, config, episodes)
+    result = evaluate_run(folder, config, episodes, source)
     rows = [row for row in read_checkpoints(folder) if row["episode"] < episode]
     rows.append({"episode": episode, "mean": result["mean"], "ci": result["ci"], "n": episodes})
     buffer = io.StringIO()

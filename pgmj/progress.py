@@ -50,7 +50,9 @@ class LogProgress:
         if self.clock() - self._last >= self.interval:
             self._write()
 
-    def set_postfix(self, **values):
+    def set_postfix(self, ordered_dict=None, refresh=True, **values):
+        del refresh  # tqdm's redraw flag: a log line is written on its own schedule
+        values = {**(ordered_dict or {}), **values}
         self.postfix = " ".join(f"{key}={value}" for key, value in values.items())
 
     def set_description(self, desc):

@@ -72,6 +72,7 @@ class TrainConfig:
     env_wrapper: str | None = None
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
+    engine: str = "sequential"  # "lockstep": pgmj.lockstep (seeds batched); a folder without it is sequential
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -99,8 +100,13 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine is one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.env_wrapper is not None and ":" not in self.env_wrapper:
             raise ValueError(f"env_wrapper is written 'module:function', got {self.env_wrapper!r}")
+
+
+ENGINES = ("sequential", "lockstep")
 
 
 def hyper_parameter_fields() -> dict:
@@ -273,6 +279,7 @@ def _prepare_folder(config: TrainConfig, out: Path) -> bool:
             stored = json.loads(config_path.read_text())["config"]
         except (ValueError, KeyError):
             raise ValueError(f"{config_path} is not a pgmj run's config.json") from None
+        stored.setdefault("engine", "sequential")  # folders from before the lockstep engine
         current = dataclasses.asdict(config)
         if stored != current:
             differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
@@ -305,6 +312,11 @@ def _restore(agent, checkpoint: dict, path, what: str):
         raise ValueError(f"{path}: its metrics are not a list of rows")
 
 
+def run_name(config: TrainConfig) -> str:
+    """The run's name under a --tensorboard folder: TASK/AGENT-PRESET/seedN."""
+    return f"{config.task.replace('/', '-').replace(':', '-')}/{config.agent}-{config.preset}/seed{config.seed}"
+
+
 def train(config: TrainConfig, out, progress: bool = True, position: int | None = None,
           evaluate_checkpoints: bool = False, tensorboard=None) -> dict:
     """Trains (or resumes) the run `config` in folder `out`; returns its summary.
@@ -319,6 +331,14 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     writes, the run holds ``out/.lock``: a second process on the same folder
     is refused with one sentence (FileExistsError)."""
     out = Path(out)
+    if config.engine == "lockstep":  # pgmj.lockstep: the same run files, seeds batched
+        from pgmj.lockstep import train_lanes
+
+        (result,) = train_lanes([(config, out)], progress=progress, position=position,
+                                evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
+        if isinstance(result, Exception):
+            raise result
+        return result
     torch.set_num_threads(1)
     existing = _prepare_folder(config, out)
     checkpoint = None
@@ -339,7 +359,6 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     criterion = parse_criterion(config.criterion)
     columns = METRIC_COLUMNS + agent.LOSS_NAMES
 
-    run_name = f"{config.task.replace('/', '-').replace(':', '-')}/{config.agent}-{config.preset}/seed{config.seed}"
     if tensorboard is not None:
         tensorboard_scalars.check_available()
     with RunLock(out):
@@ -373,7 +392,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
         clock = time.perf_counter()
         bar = progress_bar(total=config.episodes, initial=start, disable=not progress, unit="ep", position=position,
                            desc=f"{config.agent}:{config.preset} {config.task} s{config.seed}")
-        scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name)
+        scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
         finished = solved_at is not None and config.until_solved
         episode = start
         while not finished and episode < config.episodes:
@@ -492,6 +511,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--tensorboard", metavar="DIR",
                         help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
+    parser.add_argument("--sequential", action="store_true",
+                        help="the one-seed loop of pgmj.train (default: the lockstep engine, pgmj.lockstep)")
     add_hyper_parameter_arguments(parser, agent_name)
 
 
@@ -512,7 +533,8 @@ def config_from_args(args) -> TrainConfig:
     fields = {name: getattr(args, name) for name in ("task", "agent", "seed", "episodes", "criterion",
                                                       "until_solved", "checkpoint_every", "env_wrapper",
                                                       "init_from")}
-    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args))
+    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
+                       engine="sequential" if getattr(args, "sequential", False) else "lockstep")
 
 
 def load_config(run: Path) -> TrainConfig:
