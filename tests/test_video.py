@@ -1,6 +1,7 @@
 """``pgmj video``: files, real-time fps, atomic writes, scripted policies, trained policies."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -157,7 +158,10 @@ def test_policy_from_a_training_run(tmp_path, capsys):
                  "--out", run) == 0
     out = tmp_path / "trained.mp4"
     assert _pgmj("video", "--policy", run, "--width", 64, "--height", 48, "--max-steps", 10, "--out", out) == 0
-    assert out.is_file() and "11 frames" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    frames = int(re.search(r"(\d+) frames", printed).group(1))
+    steps = int(float(re.search(r"episode returns ([\d.]+)", printed).group(1)))  # +1 a step on the cart-pole
+    assert out.is_file() and frames == min(10, steps) + 1, printed  # the start frame, then one a step
     assert _pgmj("video", "--policy", run, "--task", "cartpole/swingup", "--out", tmp_path / "x.mp4") == 2
     assert "was trained on 'cartpole/balance_v0'" in capsys.readouterr().err
 
