@@ -1,7 +1,7 @@
 """The F1TENTH car as one parameter table, and the MJCF generated from it.
 
 Every number of the car lives in `VehicleParameters`. `F1TENTH` holds
-f1tenth_gym's defaults (../shared/REFERENCE.md); the fields marked *chosen*
+f1tenth_gym's defaults (docs/REFERENCE.md); the fields marked *chosen*
 are not in the reference and are modelling choices of pgmj. A different car is
 a different table:
 
@@ -59,7 +59,7 @@ import sys
 
 @dataclasses.dataclass(frozen=True)
 class VehicleParameters:
-    # f1tenth_gym defaults (REFERENCE.md, "F1TENTH vehicle parameters")
+    # f1tenth_gym defaults (docs/REFERENCE.md, "F1TENTH vehicle parameters")
     mu: float = 1.0489                 # tyre-road friction
     C_Sf: float = 4.718                # normalised cornering stiffness, front (1/rad); ST model only
     C_Sr: float = 5.4562               # normalised cornering stiffness, rear (1/rad); ST model only
@@ -77,7 +77,7 @@ class VehicleParameters:
     body_width: float = 0.31           # m
     body_length: float = 0.58          # m
     wheel_radius: float = 0.05         # m (REFERENCE: "about 0.05 m")
-    # chosen (not in REFERENCE.md)
+    # chosen (not in docs/REFERENCE.md)
     track_width: float = 0.27          # wheel-centre to wheel-centre (m): body width less one wheel width
     wheel_width: float = 0.04          # m
     wheel_mass: float = 0.08           # kg per wheel, part of `mass`

@@ -1,4 +1,4 @@
-"""The MJCF car is generated from one parameter table, and the table matches REFERENCE.md."""
+"""The MJCF car is generated from one parameter table, and the table matches docs/REFERENCE.md."""
 
 import dataclasses
 import math
@@ -13,7 +13,7 @@ from pgmj import vehicle
 from pgmj.tasks import model_path
 
 P = vehicle.F1TENTH
-REFERENCE_MD = pathlib.Path(__file__).resolve().parents[2] / "shared" / "REFERENCE.md"
+REFERENCE_MD = pathlib.Path(__file__).resolve().parents[1] / "docs" / "REFERENCE.md"
 
 # field -> value as REFERENCE.md's "F1TENTH vehicle parameters" and "wheel radius" lines state it
 REFERENCE = {"mu": 1.0489, "C_Sf": 4.718, "C_Sr": 5.4562, "lf": 0.15875, "lr": 0.17145, "h": 0.074,
@@ -27,7 +27,6 @@ def test_parameter_table_value_equals_reference(field):
     assert getattr(P, field) == REFERENCE[field], f"{field}: table {getattr(P, field)} vs REFERENCE {REFERENCE[field]}"
 
 
-@pytest.mark.skipif(not REFERENCE_MD.is_file(), reason="shared/REFERENCE.md is not beside this checkout")
 def test_reference_md_states_every_reference_value():
     text = REFERENCE_MD.read_text()
     numbers = {float(x) for x in re.findall(r"(?<![\w.])[-−]?\d+\.?\d*", text.replace("−", "-"))}

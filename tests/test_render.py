@@ -77,7 +77,7 @@ def test_no_backend_gives_one_error_naming_mujoco_gl_and_the_packages(monkeypatc
 
 
 def test_egl_probe_succeeds_on_this_machine():
-    # EGL through Mesa's llvmpipe is on the machine image (shared/REFERENCE.md)
+    # EGL through Mesa's llvmpipe is on the machine image (docs/REFERENCE.md)
     assert gl_backend.egl_problem() is None
 
 

@@ -5,7 +5,7 @@ centred differences) and set beside the analytic linearisations they replace:
 
 | system   | MuJoCo linearisation about                     | analytic reference                              |
 |----------|------------------------------------------------|-------------------------------------------------|
-| pole     | upright at rest, no force                       | Gym's equations about θ = 0 (REFERENCE.md)       |
+| pole     | upright at rest, no force                       | Gym's equations about θ = 0 (docs/REFERENCE.md)       |
 | car      | straight driving at the lane speed, φ = 0      | kinematic bicycle in path coordinates:           |
 |          |                                                | ė_y = v·sin e_ψ ≈ v·e_ψ, ė_ψ = v·tan φ / L ≈ (v/L)·φ |
 

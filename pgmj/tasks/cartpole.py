@@ -24,7 +24,7 @@ SUITE = containers.TaggedTasks()
 
 @dataclasses.dataclass(frozen=True)
 class GymCartPole:
-    """Constants of Gymnasium 1.4's classic_control/cartpole.py (shared/REFERENCE.md)."""
+    """Constants of Gymnasium 1.4's classic_control/cartpole.py (docs/REFERENCE.md)."""
 
     gravity: float = 9.8  # m/s^2
     masscart: float = 1.0  # kg

@@ -1,4 +1,4 @@
-"""The MJCF cart-pole against Gym's CartPole equations (shared/REFERENCE.md).
+"""The MJCF cart-pole against Gym's CartPole equations (docs/REFERENCE.md).
 
 The reference is the analytic system integrated finely (our own RK4 at 1e-4 s,
 zero-order hold on the force over each 0.02 s control period), not Gym's own
