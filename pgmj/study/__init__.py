@@ -47,17 +47,14 @@ class Budget:
     evaluation_episodes: int
     validation_args: dict
     video_seconds: float
+    plan: tuple | None = None  # (task, criterion, agents) rows; None: `PLAN`
+    checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
+    left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
+
+    def training_plan(self) -> tuple:
+        return PLAN if self.plan is None else self.plan
 
 
-QUICK = Budget(
-    seeds=2,
-    episodes={"cartpole/balance_v0": 300, "cartpole/balance": 150, "cartpole/balance_continuous": 150,
-              "f1tenth/lane": 40, "f1tenth/lane_continuous": 40},
-    transfer_episodes=30, evaluation_episodes=5,
-    validation_args={"cartpole": ["--starts", "50", "--episodes", "100"],
-                     "car": ["--quick", "--fuzz-steps", "5000"],
-                     "video": ["--width", "640", "--height", "480", "--presets", "antialiased", "--seconds", "4"]},
-    video_seconds=4.0)
 FULL = Budget(
     seeds=10,
     episodes={"cartpole/balance_v0": 1000, "cartpole/balance": 1000, "cartpole/balance_continuous": 1000,
@@ -76,6 +73,34 @@ PLAN = (
 )
 TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 
+# The quick plan and caps, from measurements (lockstep, 3 seeds, this 2-core machine; the runs' episodes
+# to solve do not depend on the cap or on the checkpoints, so a cap only cuts an unsolved seed short):
+#   balance_v0 (paper): the slowest solved seed took 425 episodes (actor-critic:paper); cap 650 (~1.5x)
+#   balance (gym):      the slowest solved seed took 373 (reinforce); cap 560
+#   balance_continuous: the slowest solved seed took 412 (actor-critic); cap 620
+#   lane (gym):         every seed solved, the slowest at 208 (actor-critic); cap 310
+#   lane_continuous:    not measured to the end (no seed had solved after ~170 episodes); cap 350
+# linear-reinforce:as-written solved no seed in 600 episodes (greedy return 8.8: it does not learn, by design
+# it is the seed's code as written), so the quick plan leaves it out. A greedy evaluation (20 episodes of up
+# to 500 steps) costs more than 10 training episodes once a policy balances, so the quick budget
+# checkpoints, and evaluates, every 50 episodes instead of 10.
+QUICK_LEFT_OUT = (("cartpole/balance_v0", "linear-reinforce:as-written",
+                   "solved none of 3 seeds in 600 episodes when measured (it does not learn: the seed's code as"
+                   " written); the full study keeps it"),)
+QUICK = Budget(
+    seeds=3,
+    episodes={"cartpole/balance_v0": 650, "cartpole/balance": 560, "cartpole/balance_continuous": 620,
+              "f1tenth/lane": 310, "f1tenth/lane_continuous": 350},
+    transfer_episodes=30, evaluation_episodes=5,
+    validation_args={"cartpole": ["--starts", "50", "--episodes", "100"],
+                     "car": ["--quick", "--fuzz-steps", "5000"],
+                     "video": ["--width", "640", "--height", "480", "--presets", "antialiased", "--seconds", "4"]},
+    video_seconds=4.0,
+    plan=tuple((task, criterion, tuple(a for a in agents if (task, a) not in {(t, x) for t, x, _ in QUICK_LEFT_OUT}))
+               for task, criterion, agents in PLAN),
+    checkpoint_every=50,
+    left_out=QUICK_LEFT_OUT)
+
 
 ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.lockstep)
 
@@ -84,15 +109,19 @@ def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train")
     return out / "runs" / kind / task.replace("/", "-") / agent.replace(":", "-") / f"seed{seed}"
 
 
+def _checkpoints(budget) -> dict:
+    return {} if budget.checkpoint_every is None else {"checkpoint_every": budget.checkpoint_every}
+
+
 def training_jobs(out, budget, seeds):
     from pgmj.train import TrainConfig
 
     jobs = []
-    for task, criterion, agents in PLAN:
+    for task, criterion, agents in budget.training_plan():
         for agent in agents:
             for seed in range(seeds):
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
-                                     criterion=criterion, until_solved=True, engine=ENGINE)
+                                     criterion=criterion, until_solved=True, engine=ENGINE, **_checkpoints(budget))
                 jobs.append((config, run_folder(out, task, agent, seed)))
     return jobs
 
@@ -111,7 +140,8 @@ def transfer_jobs(out, budget, seeds):
             for kind, init_from in (("finetune", str(source)), ("scratch", None)):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
                                      episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
-                                     env_wrapper=WRAPPERS["limits"], init_from=init_from, engine=ENGINE)
+                                     env_wrapper=WRAPPERS["limits"], init_from=init_from, engine=ENGINE,
+                                     **_checkpoints(budget))
                 jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
     return jobs
 
@@ -155,7 +185,7 @@ def run_check(name, argv) -> dict:
 
 def add_arguments(parser):
     parser.add_argument("--quick", action="store_true", help="a small budget that finishes in ≤ 10 minutes on 2 CPUs")
-    parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 2 quick, 10 full)")
+    parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 3 quick, 10 full)")
     parser.add_argument("--backend", choices=runner.BACKENDS, default="local")
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,

@@ -188,6 +188,28 @@ def verdict(rows) -> str:
     return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 
+def _plan(budget, seeds: int, quick: bool) -> list[str]:
+    """What this budget trained (task, criterion, agents), what it left out and why, and which figures its seed
+    count is too small to quote."""
+    plan = budget.plan if getattr(budget, "plan", None) is not None else None
+    lines = []
+    if plan is not None:
+        lines += ["Trained: " + "; ".join(f"`{task}` ({criterion} criterion): {', '.join(agents)}"
+                                           for task, criterion, agents in plan) + "."]
+    for task, agent, why in getattr(budget, "left_out", ()):
+        lines += [f"Left out of this plan: {agent} on `{task}`: {why}."]
+    every = getattr(budget, "checkpoint_every", None)
+    if every is not None:
+        lines += [f"Checkpoints, each with its greedy evaluation, every {every} episodes (evaluation.csv)."]
+    if quick or seeds < 10:
+        lines += [f"Too small-sample to quote: with {seeds} seeds per row, every 95% CI here (the bootstrap CI"
+                  " of the median episodes to solve, the Student-t CIs of the greedy and final returns, the"
+                  " zero-shot and fine-tuning returns) and every transfer mean and verdict rest on"
+                  f" {seeds} runs each; read them as a smoke test of the pipeline, not as results. The solved"
+                  " counts and the per-seed episodes in the run folders are what this budget measures."]
+    return [" ".join(lines), ""] if lines else []
+
+
 def write(out: Path, meta: dict, parts: dict) -> Path:
     from pgmj.files import atomic_write_text
 
@@ -201,6 +223,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
              f" {machine['python']}. Versions: {versions}.", "",
              f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
              f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
+    lines += _plan(budget, meta["seeds"], meta["quick"])
     lines += _training(parts["training"])
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"])

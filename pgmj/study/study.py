@@ -10,7 +10,7 @@ import numpy as np
 
 from pgmj import progress, stats
 from pgmj.progress import progress_bar
-from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, PLAN, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
+from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
 
@@ -58,7 +58,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     figures = {}
     from pgmj.compare import plot_learning_curves
 
-    for task, criterion, agents in PLAN:
+    for task, criterion, agents in budget.training_plan():
         curves = {agent: [run_folder(out, task, agent, s) for s in range(seeds)
                           if (run_folder(out, task, agent, s) / "metrics.csv").is_file()] for agent in agents}
         curves = {k: v for k, v in curves.items() if v}
@@ -150,8 +150,10 @@ def zero_shot_section(out, budget, seeds):
     from pgmj.study.transfer import SCALES, evaluate
     from pgmj.train import load_policy
 
+    planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
     pairs += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in CONTINUOUS_AGENTS]
+    pairs = [pair for pair in pairs if (pair[0], pair[2]) in planned]  # a budget's plan may leave some out
     rows = []
     bar = progress_bar(total=len(pairs), desc="zero-shot", unit="agent")
     for source, target, agent in pairs:
