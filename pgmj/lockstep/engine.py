@@ -139,13 +139,16 @@ class Lane:
                            "sampler_rng": json.dumps(self.rng.bit_generator.state)}, self.out / "checkpoint.pt")
         self.checkpointed = len(self.rows)
         if self.evaluate_checkpoints:
-            evaluation.record_checkpoint(self.out, config, len(self.rows), source=self.out / "checkpoint.pt")
+            result = evaluation.record_checkpoint(self.out, config, len(self.rows), source=self.out / "checkpoint.pt")
+            if self.finished:  # the final policy's: `finish` reuses it rather than play the same episodes again
+                self.final_evaluation = result
 
     def finish(self) -> dict:
         rows = self.rows
         self.summary = sequential._summary(self.config, rows, self.solved_at,
                                            rows[-1][5] if rows else self.wall_before)
-        self.summary["evaluation"] = evaluation.evaluate_run(self.out, self.config)
+        final = getattr(self, "final_evaluation", None)
+        self.summary["evaluation"] = final if final is not None else evaluation.evaluate_run(self.out, self.config)
         atomic_write_text(self.out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
         self.release()
         return self.summary

@@ -79,7 +79,8 @@ TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 #   balance (gym):      the slowest solved seed took 373 (reinforce); cap 560
 #   balance_continuous: the slowest solved seed took 412 (actor-critic); cap 620
 #   lane (gym):         every seed solved, the slowest at 208 (actor-critic); cap 310
-#   lane_continuous:    not measured to the end (no seed had solved after ~170 episodes); cap 350
+#   lane_continuous:    not measured to the end: after ~150-200 episodes a seed, reinforce had solved 1 of 3
+#                       seeds and actor-critic none (the first quick study, stopped); cap 350
 # linear-reinforce:as-written solved no seed in 600 episodes (greedy return 8.8: it does not learn, by design
 # it is the seed's code as written), so the quick plan leaves it out. A greedy evaluation (20 episodes of up
 # to 500 steps) costs more than 10 training episodes once a policy balances, so the quick budget
@@ -184,7 +185,7 @@ def run_check(name, argv) -> dict:
 
 
 def add_arguments(parser):
-    parser.add_argument("--quick", action="store_true", help="a small budget that finishes in ≤ 10 minutes on 2 CPUs")
+    parser.add_argument("--quick", action="store_true", help="a small budget: 3 seeds, the quick plan and caps (README: its measured duration)")
     parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 3 quick, 10 full)")
     parser.add_argument("--backend", choices=runner.BACKENDS, default="local")
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
