@@ -99,7 +99,9 @@ QUICK = Budget(
     video_seconds=4.0,
     plan=tuple((task, criterion, tuple(a for a in agents if (task, a) not in {(t, x) for t, x, _ in QUICK_LEFT_OUT}))
                for task, criterion, agents in PLAN),
-    checkpoint_every=50,
+    # Above every cap: one checkpoint, at the end, so only the final policy gets its greedy evaluation
+    # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
+    checkpoint_every=1000,
     left_out=QUICK_LEFT_OUT)
 
 
