@@ -209,3 +209,19 @@ def test_unknown_backend_is_refused():
 def test_budget_is_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         TINY.seeds = 3
+
+
+def test_paper_figures_stand_beside_the_presets_they_describe():
+    from pgmj.study import report
+
+    agents = {"actor-critic": "paper", "linear-reinforce": "as-written"}
+    for (task, agent, preset), text in report.PAPER_EPISODES.items():
+        if "paper" in text:
+            assert task == "cartpole/balance_v0" and agents.get(agent) == preset, (task, agent, preset)
+    lines = report._training({"rows": [dict(task="cartpole/balance_v0", agent="actor-critic", preset="tuned",
+                                            criterion="paper", median_episodes_to_solve="263", median_ci_low="227",
+                                            median_ci_high="292", solved=10, seeds=10, greedy_seeds=0,
+                                            final_return=200.0, final_return_ci=0.0,
+                                            median_wall_time_to_solve=5.0)],
+                                "failures": [], "figures": {}})
+    assert "190" not in lines[-2]  # A2C's row carries no paper figure

@@ -3,11 +3,13 @@
 import math
 from pathlib import Path
 
-# The seed paper's figures and the public references (shared/REFERENCE.md).
-PAPER_EPISODES = {("cartpole/balance_v0", "actor-critic"): "≈190 (paper); 322 (Keras log); 268 median (torch replica)",
-                  ("cartpole/balance_v0", "reinforce"): "≈500 (paper, CartPole-v1)",
-                  ("cartpole/balance", "actor-critic"): "930 (PyTorch example, 1 seed)",
-                  ("cartpole/balance", "reinforce"): "< 1000 (PyTorch example)"}
+# The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
+# the paper's actor-critic is actor-critic:paper, its Monte-Carlo listing linear-reinforce:as-written.
+PAPER_EPISODES = {("cartpole/balance_v0", "actor-critic", "paper"): "≈190 (paper); 322 (Keras example's log)",
+                  ("cartpole/balance_v0", "linear-reinforce", "as-written"): "≈500 (paper's listing, on CartPole-v1)",
+                  ("cartpole/balance", "actor-critic", "tuned"):
+                      "for scale: 930 (PyTorch's actor_critic.py example, 1 seed)",
+                  ("cartpole/balance", "reinforce", "baseline"): "for scale: < 1000 (PyTorch's reinforce.py example)"}
 
 
 def _n(value, digits=1):
@@ -42,7 +44,7 @@ def _training(part):
              " final return (training) | median wall-clock to solve, solved seeds (s) | reference |",
              "|---|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
-        reference = PAPER_EPISODES.get((row["task"], row["agent"]), "")
+        reference = PAPER_EPISODES.get((row["task"], row["agent"], row["preset"]), "")
         lines.append(f"| {row['task']} | {row['agent']} ({row['preset']}) | {row['criterion']} |"
                      f" {row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}] |"
                      f" {row['solved']}/{row['seeds']} | {format_greedy(row)} |"
