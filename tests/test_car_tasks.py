@@ -178,3 +178,27 @@ def test_gymnasium_lane_id_runs_the_slip_car_by_default_and_takes_the_tyre():
     names = [rigid.unwrapped.physics.model.joint(j).name for j in range(rigid.unwrapped.physics.model.njnt)]
     rigid.close()
     assert "slip_rear_left" not in names
+
+
+def test_windowed_nearest_sample_is_the_whole_lines_nearest():
+    track = f1tenth.Lane(random=0).track
+    rng = np.random.default_rng(0)
+    hint = 0
+    for _ in range(400):  # a walk along the lane, up to 0.4 m off it, with a jump now and then
+        hint_true = (hint + int(rng.integers(0, 6))) % len(track.points)
+        if rng.random() < 0.05:
+            hint_true = int(rng.integers(len(track.points)))
+        normal = np.array((-track.tangent[hint_true, 1], track.tangent[hint_true, 0]))
+        xy = track.points[hint_true] + rng.uniform(-0.4, 0.4) * normal
+        d = xy - track.points
+        assert track.nearest(xy, hint) == int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2)) == track.nearest(xy)
+        hint = track.nearest(xy, hint)
+
+
+def test_the_lane_is_drawn_by_two_visual_meshes_that_touch_nothing():
+    env = load("f1tenth", "lane", task_kwargs={"random": 0})
+    model = env.physics.model
+    for name in ("track_edge", "track_centre"):
+        geom = model.geom(name)
+        assert geom.contype[0] == 0 and geom.conaffinity[0] == 0
+    assert model.ngeom < 20  # not one geom per dash: each costs every physics step

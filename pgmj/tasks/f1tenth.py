@@ -159,15 +159,53 @@ class Track:
         self.curvature = turn / (0.5 * (self.seg_length + np.roll(self.seg_length, -1)))  # at segment ends
         self.length = float(self.seg_length.sum())
         self.arc = np.concatenate(([0.0], np.cumsum(self.seg_length)[:-1]))
+        self.clearance = None  # `_clearance(NEAR_GAP)`, made at the first windowed `nearest`
 
-    def frenet(self, xy, velocity, yaw_rate, theta):
-        """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ."""
+    NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
+
+    def _clearance(self, gap) -> np.ndarray:
+        """For each sample, the distance to the nearest sample at least `gap` samples away along the line."""
+        n = len(self.points)
+        out = np.empty(n)
+        index = np.arange(n)
+        for start in range(0, n, 256):
+            rows = index[start:start + 256]
+            apart = np.abs(rows[:, None] - index[None, :])
+            apart = np.minimum(apart, n - apart)
+            d2 = ((self.points[rows, None, :] - self.points[None, :, :]) ** 2).sum(axis=2)
+            d2[apart < gap] = np.inf
+            out[rows] = np.sqrt(d2.min(axis=1))
+        return out
+
+    def nearest(self, xy, hint=None):
+        """Index of the centreline sample nearest xy (the first, on a tie). With `hint` (the answer for a
+        nearby point, e.g. the last step's) only the samples within 2·NEAR_GAP of it are searched; that
+        answer is kept when it lies within NEAR_GAP of the hint and xy is nearer to it than half its
+        clearance (every sample NEAR_GAP or more away is then farther, by the triangle inequality), and
+        otherwise the whole line is searched. The answer is the whole line's nearest either way."""
+        n, gap = len(self.points), self.NEAR_GAP
+        if hint is not None and 4 * gap + 1 < n:
+            if self.clearance is None:
+                self.clearance = self._clearance(gap)
+            near = np.arange(hint - 2 * gap, hint + 2 * gap + 1) % n
+            d = xy - self.points[near]
+            d2 = d[:, 0] ** 2 + d[:, 1] ** 2
+            k = int(np.argmin(d2))
+            i = int(near[k])
+            if abs(k - 2 * gap) <= gap and 4 * d2[k] < self.clearance[i] ** 2:
+                return i
         d = xy - self.points
-        i = int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
+        return int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
+
+    def frenet(self, xy, velocity, yaw_rate, theta, nearest=None):
+        """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ; also its arc length and
+        the curvature there. `nearest`: `nearest(xy)`, when the caller has it already."""
+        i = self.nearest(xy) if nearest is None else nearest
+        count = len(self.points)
+        d = {j % count: xy - self.points[j % count] for j in (i - 1, i)}
         # the nearer of the two segments meeting at point i
         best = None
-        for j in (i - 1, i):
-            j %= len(self.points)
+        for j in d:
             along = float(np.clip(d[j] @ self.tangent[j], 0.0, self.seg_length[j]))
             offset = d[j] - along * self.tangent[j]
             dist = offset @ offset
@@ -206,11 +244,30 @@ def peanut_centreline(radius=4.0, pinch=0.35, samples=2000):
     return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
 
 
-def _track_geoms(track: Track, segments=72) -> str:
-    """Visual-only MJCF boxes drawing the lane edges and a dashed centreline."""
-    geoms = []
+def _strip_mesh(name, quads) -> str:
+    """One MJCF mesh of thin boxes, each given by its four ground corners (a strip of the lane's paint)."""
+    vertices, faces = [], []
+    for corners in quads:
+        base = len(vertices)
+        for z in (0.0, 0.002):
+            vertices += [(x, y, z) for x, y in corners]
+        # the box's 12 triangles (bottom, top, four sides), corners 0-3 below and 4-7 above
+        for a, b, c in ((0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
+                        (1, 2, 6), (1, 6, 5), (2, 3, 7), (2, 7, 6), (3, 0, 4), (3, 4, 7)):
+            faces.append((base + a, base + b, base + c))
+    vertex = " ".join(f"{v:.4f}" for xyz in vertices for v in xyz)
+    face = " ".join(str(i) for f in faces for i in f)
+    return f'    <mesh name="{name}" vertex="{vertex}" face="{face}" inertia="shell"/>'
+
+
+def _track_meshes(track: Track, segments=72) -> tuple:
+    """The lane's edges and dashed centreline, drawn as two visual-only meshes; returns (asset, worldbody)
+    XML. Two geoms rather than one box per dash: each geom costs MuJoCo's kinematics and broad phase every
+    physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
     n = len(track.points)
     idx = np.linspace(0, n, segments, endpoint=False).astype(int)
+    half_strip = 0.02  # m: half the paint's width
+    strips = {"track_edge": [], "track_centre": []}
     for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
         for k, i in enumerate(idx):
             if side == 0 and k % 2:
@@ -220,19 +277,22 @@ def _track_geoms(track: Track, segments=72) -> str:
             nj = np.array((-track.tangent[j, 1], track.tangent[j, 0]))
             a = track.points[i] + side * track.half_width * ni
             b = track.points[j] + side * track.half_width * nj
-            mid, vec = (a + b) / 2, b - a
-            half_len = np.hypot(*vec) / 2
-            yaw = math.atan2(vec[1], vec[0])
-            geoms.append(f'    <geom type="box" pos="{mid[0]:.4f} {mid[1]:.4f} 0.001" size="{half_len:.4f} 0.02 0.001" '
-                         f'euler="0 0 {yaw:.5f}" contype="0" conaffinity="0" material="{material}"/>')
-    return "\n".join(geoms)
+            along = (b - a) / np.hypot(*(b - a))
+            across = np.array((-along[1], along[0])) * half_strip
+            strips[material].append((a - across, b - across, b + across, a + across))
+    assets = "\n".join(_strip_mesh(material, quads) for material, quads in strips.items())
+    geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
+                      f'conaffinity="0" material="{material}"/>' for material in strips)
+    return assets, geoms
 
 
 def _physics(track: Track = None, tyre: str = "slip") -> Physics:
     path = model_path(vehicle.model_filename(tyre))
     if track is None:
         return Physics.from_xml_path(str(path))
-    xml = path.read_text().replace('    <body name="chassis"', _track_geoms(track) + '\n    <body name="chassis"', 1)
+    assets, geoms = _track_meshes(track)
+    xml = path.read_text().replace("  </asset>", assets + "\n  </asset>", 1)
+    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
     return Physics.from_xml_string(xml)
 
 
@@ -361,6 +421,7 @@ class Lane(_Car):
             self._action_spec = specs.DiscreteArray(2, name="steer_left_right")
         self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
         self._state = np.zeros(4)
+        self._nearest = None
         super().__init__(random=random)
 
     def initialize_episode(self, physics):
@@ -370,6 +431,7 @@ class Lane(_Car):
         physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading + e_psi,
                       self.speed, steer)
         self._reset_references(self.speed, steer)
+        self._nearest = None  # the centreline sample nearest the car, searched near its last value
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
@@ -381,7 +443,9 @@ class Lane(_Car):
 
     def lane_state(self, physics):
         pose = physics.rear_axle_pose()
-        state, _, _ = self.track.frenet(pose[:2], physics.rear_axle_velocity(), physics.yaw_rate(), pose[2])
+        self._nearest = self.track.nearest(pose[:2], self._nearest)
+        state, _, _ = self.track.frenet(pose[:2], physics.rear_axle_velocity(), physics.yaw_rate(), pose[2],
+                                        nearest=self._nearest)
         return state
 
     def get_observation(self, physics):
