@@ -142,11 +142,18 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
+    # the first lines: the commit and command, and each section's time
+    first = text.split("\n")[2]
+    assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
+    timings = json.loads((out / "sections" / "timings.json").read_text())
+    assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)
     assert {p: p.stat().st_mtime_ns for p in metrics} == stamps  # finished runs were not redone
     assert path.stat().st_mtime_ns > 0
+    # the resume keeps the first invocation's section times
+    assert json.loads((out / "sections" / "timings.json").read_text()) == timings
 
 
 def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_path, monkeypatch):

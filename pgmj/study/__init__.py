@@ -59,9 +59,12 @@ FULL = Budget(
     seeds=10,
     episodes={"cartpole/balance_v0": 1000, "cartpole/balance": 1000, "cartpole/balance_continuous": 1000,
               "f1tenth/lane": 600, "f1tenth/lane_continuous": 600},
-    transfer_episodes=300, evaluation_episodes=20,
+    transfer_episodes=200, evaluation_episodes=20,
     validation_args={"cartpole": [], "car": [], "video": []},
-    video_seconds=10.0)
+    video_seconds=10.0,
+    # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
+    # training episodes between checkpoints once a policy balances, and the report reads the final one only
+    checkpoint_every=1000)
 
 # (task, criterion, agents): the paper's setting first, then both systems at 500 steps, Gym's criterion.
 PLAN = (

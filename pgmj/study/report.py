@@ -201,7 +201,9 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     for task, agent, why in getattr(budget, "left_out", ()):
         lines += [f"Left out of this plan: {agent} on `{task}`: {why}."]
     every = getattr(budget, "checkpoint_every", None)
-    if every is not None:
+    if every is not None and every >= max(budget.episodes.values()):
+        lines += ["One checkpoint per run, its last, greedily evaluated (evaluation.csv)."]
+    elif every is not None:
         lines += [f"Checkpoints, each with its greedy evaluation, every {every} episodes (evaluation.csv)."]
     if quick or seeds < 10:
         lines += [f"Too small-sample to quote: with {seeds} seeds per row, every 95% CI here (the bootstrap CI"
@@ -212,14 +214,31 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     return [" ".join(lines), ""] if lines else []
 
 
+def _provenance(meta) -> list[str]:
+    """The report's first lines: the commit and command that made it, and each section's time, recorded by
+    the invocation that first finished it (`pgmj.study.provenance`)."""
+    timings = meta.get("timings") or {}
+    lines = [f"Made by `{meta.get('command', 'pgmj study')}` from commit {meta.get('commit', 'unknown')}."]
+    if timings:
+        total = sum(t["seconds"] for t in timings.values())
+        made = sorted({(t["commit"], t["command"]) for t in timings.values()})
+        lines += [f"Wall time {total / 60:.1f} min in all, by section: "
+                  + ", ".join(f"{name} {t['seconds'] / 60:.1f} min" for name, t in timings.items()) + "."]
+        if made != [(meta.get("commit"), meta.get("command"))]:
+            lines += ["The sections were computed by " + "; ".join(f"`{c}` at commit {h}" for h, c in made)
+                      + " (a resumed study reuses finished runs and sections)."]
+    return [" ".join(lines), ""]
+
+
 def write(out: Path, meta: dict, parts: dict) -> Path:
     from pgmj.files import atomic_write_text
 
     budget = meta["budget"]
     machine = meta["machine"]
     versions = ", ".join(f"{k} {v}" for k, v in machine["versions"].items())
-    lines = [f"# pgmj study{' (quick)' if meta['quick'] else ''}", "",
-             f"{meta['date']}; {meta['seeds']} seeds per (task, agent); backend {meta['backend']} with"
+    lines = [f"# pgmj study{' (quick)' if meta['quick'] else ''}", ""]
+    lines += _provenance(meta)
+    lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent); backend {meta['backend']} with"
              f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
              f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs, Python"
              f" {machine['python']}. Versions: {versions}.", "",

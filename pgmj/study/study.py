@@ -10,6 +10,7 @@ import numpy as np
 
 from pgmj import progress, stats
 from pgmj.progress import progress_bar
+from pgmj.study import provenance
 from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
@@ -227,10 +228,14 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     steps = ["training", "analogy", "validation", "videos", "zero-shot", "transfer", "report"]
     parts = {}
 
+    timings = provenance.Timings(out)
+
     def section(name, compute):
         progress.write(f"[study {steps.index(name) + 1}/{len(steps)}] {name} ({(time.perf_counter() - start) / 60:.1f} min"
                    " so far)")
+        began = time.perf_counter()
         parts[name] = compute()
+        timings.record(name, time.perf_counter() - began)
 
     section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
@@ -240,7 +245,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
-            "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+            "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+            "commit": provenance.commit(), "command": provenance.command(), "timings": timings.records}
     progress.write(f"[study {len(steps)}/{len(steps)}] report ({wall / 60:.1f} min)")
     path = report.write(out, meta, parts)
     from pgmj.study import html

@@ -1,0 +1,58 @@
+"""Where a study's figures came from: the commit, the command and how long each section took.
+
+Each section's time is recorded once, by the first invocation that finished
+it, in ``OUT/sections/timings.json``; a resumed study keeps those records and
+adds only the sections it finishes itself, so that the report's times are the
+work's, not the resume's.
+"""
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def commit() -> str:
+    """The git commit of this pgmj checkout, with " (with uncommitted changes)" when its tree is dirty;
+    "unknown" outside a git checkout (an installed wheel)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no",
+                                "--", "pgmj", "models", "pyproject.toml"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head + (" (with uncommitted changes)" if dirty else "")
+
+
+def command() -> str:
+    """This process's command line, as a user would type it."""
+    name = Path(sys.argv[0]).name
+    program = "pgmj" if name in ("pgmj", "__main__.py", "cli.py") else name
+    return " ".join([program] + [shlex.quote(a) for a in sys.argv[1:]])
+
+
+class Timings:
+    """``OUT/sections/timings.json``: {section: {"seconds", "commit", "command", "date"}}; the first record wins."""
+
+    def __init__(self, out: Path):
+        self.path = Path(out) / "sections" / "timings.json"
+        self.records = json.loads(self.path.read_text()) if self.path.is_file() else {}
+
+    def record(self, section: str, seconds: float):
+        """Keeps `seconds` for `section` unless an earlier invocation already finished it."""
+        if section in self.records:
+            return
+        self.records[section] = {"seconds": float(seconds), "commit": commit(),
+                                 "command": command(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+        from pgmj.files import atomic_write_text
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")
+
+    def total_seconds(self) -> float:
+        return sum(r["seconds"] for r in self.records.values())
