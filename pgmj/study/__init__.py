@@ -57,7 +57,8 @@ class Budget:
 
 FULL = Budget(
     seeds=10,
-    episodes={"cartpole/balance_v0": 1000, "cartpole/balance": 1000, "cartpole/balance_continuous": 1000,
+    episodes={"cartpole/balance_v0": 1000, "gym:CartPole-v0": 1000, "cartpole/balance": 1000,
+              "cartpole/balance_continuous": 1000,
               "f1tenth/lane": 600, "f1tenth/lane_continuous": 600},
     transfer_episodes=200, evaluation_episodes=20,
     validation_args={"cartpole": [], "car": [], "video": []},
@@ -66,9 +67,12 @@ FULL = Budget(
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000)
 
-# (task, criterion, agents): the paper's setting first, then both systems at 500 steps, Gym's criterion.
+# (task, criterion, agents): the paper's setting first, on MuJoCo's cart-pole and on Gym's own (its Euler
+# equations, `gymnasium.make("CartPole-v0")`), then both systems at 500 steps, Gym's criterion.
+GYM_CARTPOLE = "gym:CartPole-v0"
 PLAN = (
     ("cartpole/balance_v0", "paper", PAPER_AGENTS + DISCRETE_AGENTS),
+    (GYM_CARTPOLE, "paper", PAPER_AGENTS + DISCRETE_AGENTS),
     ("cartpole/balance", "gym", DISCRETE_AGENTS),
     ("cartpole/balance_continuous", "gym", CONTINUOUS_AGENTS),
     ("f1tenth/lane", "gym", DISCRETE_AGENTS),
@@ -90,7 +94,9 @@ TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 # checkpoints, and evaluates, every 50 episodes instead of 10.
 QUICK_LEFT_OUT = (("cartpole/balance_v0", "linear-reinforce:as-written",
                    "solved none of 3 seeds in 600 episodes when measured (it does not learn: the seed's code as"
-                   " written); the full study keeps it"),)
+                   " written); the full study keeps it"),) + tuple(
+    (GYM_CARTPOLE, agent, "Gym's own cart-pole, beside MuJoCo's, is the full study's comparison")
+    for agent in PAPER_AGENTS + DISCRETE_AGENTS)
 QUICK = Budget(
     seeds=3,
     episodes={"cartpole/balance_v0": 650, "cartpole/balance": 560, "cartpole/balance_continuous": 620,
@@ -101,7 +107,7 @@ QUICK = Budget(
                      "video": ["--width", "640", "--height", "480", "--presets", "antialiased", "--seconds", "4"]},
     video_seconds=4.0,
     plan=tuple((task, criterion, tuple(a for a in agents if (task, a) not in {(t, x) for t, x, _ in QUICK_LEFT_OUT}))
-               for task, criterion, agents in PLAN),
+               for task, criterion, agents in PLAN if task != GYM_CARTPOLE),
     # Above every cap: one checkpoint, at the end, so only the final policy gets its greedy evaluation
     # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
     checkpoint_every=1000,
@@ -112,7 +118,7 @@ ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pg
 
 
 def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
-    return out / "runs" / kind / task.replace("/", "-") / agent.replace(":", "-") / f"seed{seed}"
+    return out / "runs" / kind / task.replace("/", "-").replace(":", "-") / agent.replace(":", "-") / f"seed{seed}"
 
 
 def _checkpoints(budget) -> dict:

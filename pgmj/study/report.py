@@ -198,8 +198,11 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     if plan is not None:
         lines += ["Trained: " + "; ".join(f"`{task}` ({criterion} criterion): {', '.join(agents)}"
                                            for task, criterion, agents in plan) + "."]
+    left_out = {}
     for task, agent, why in getattr(budget, "left_out", ()):
-        lines += [f"Left out of this plan: {agent} on `{task}`: {why}."]
+        left_out.setdefault((task, why), []).append(agent)
+    for (task, why), agents in left_out.items():
+        lines += [f"Left out of this plan: {', '.join(agents)} on `{task}`: {why}."]
     every = getattr(budget, "checkpoint_every", None)
     if every is not None and every >= max(budget.episodes.values()):
         lines += ["One checkpoint per run, its last, greedily evaluated (evaluation.csv)."]
