@@ -18,7 +18,7 @@ from pgmj.validate import CHECKS
 from pgmj.validate.goals import Goal
 
 TINY = Budget(seeds=1,
-              episodes={"cartpole/balance_v0": 4, "cartpole/balance": 3, "cartpole/balance_continuous": 3,
+              episodes={"cartpole/balance_v0": 4, "gym:CartPole-v0": 4, "cartpole/balance": 3, "cartpole/balance_continuous": 3,
                         "f1tenth/lane": 2, "f1tenth/lane_continuous": 2},
               transfer_episodes=2, evaluation_episodes=1,
               validation_args={"cartpole": ["--starts", "3", "--episodes", "5"],
@@ -81,6 +81,20 @@ def test_a_stabilising_linear_cartpole_law_keeps_the_lane_through_the_view():
     assert min(transfer.evaluate(Linear(), "f1tenth/lane", episodes=2, scale="identity")) == 500
 
 
+def test_findings_statistics():
+    from pgmj.study import findings
+
+    a, b = np.array([100.0, 110, 120, 130, 140]), np.array([200.0, 210, 220, 230, 240])
+    diff, low, high = findings.median_difference(a, b)
+    assert diff == -100 and low <= -100 <= high < 0
+    assert findings.rank_test(a, b) < 0.05 and findings.rank_test(a, a) == 1.0
+    text = ("## Tyre: slip\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.14 μg (Polack ...)\n"
+            "## Tyre: rigid\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.97 μg (Polack ...)\n")
+    paragraph = " ".join(findings.kinematic_domain({"car": {"output": text}}))
+    assert "slip car at 0.14 μg" in paragraph and "rigid car at 0.97 μg" in paragraph
+    assert "On the slip car it stops matching well below Polack's limit" in paragraph
+
+
 def test_verdict_reads_confidence_intervals():
     rows = [{"agent": "a", "start": "finetune", "first10": (400.0, 10.0), "last10": (450.0, 10.0)},
             {"agent": "a", "start": "scratch", "first10": (100.0, 10.0), "last10": (445.0, 10.0)}]
@@ -122,13 +136,16 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     out = tmp_path / "study"
     path = study.run_study(out, TINY, 1, "local", 2, None, out / "videos", quick=True)
     text = path.read_text()
-    for heading in ("## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
+    for heading in ("## Findings", "### The paper's claims", "### MuJoCo against Gym's Euler", "### The analogy",
+                    "### The transfer", "### The kinematic model's domain", "### What would change a verdict",
+                    "## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
                     "### Zero-shot", "### Fine-tuning", "## Validation", "validate car", "validate video",
                     "## Videos of the best policies", "Machine:", "Versions:", "greedy return"):
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
-    assert len(list((out / "videos").glob("*.mp4"))) == 2
+    assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
+    assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)
     links = re.findall(r"^- \[(f1tenth/lane|cartpole/balance): a (\d+)-step episode, return (\d+)\]\((videos/[^)]+)\)"
                        r" from `runs/[^`]+`: (?:the whole episode|its first \d+ steps)", text, re.M)

@@ -260,7 +260,8 @@ def _matrix(m, digits=4):
     return "<br>".join("[" + ", ".join(f"{v: .{digits}f}" for v in row) + "]" for row in np.atleast_2d(m))
 
 
-def _eigs(values):
+def format_eigenvalues(values) -> str:
+    """Eigenvalues, largest real part first, as "+a.aaa, -b.bbb+c.cccj"."""
     values = sorted(values, key=lambda z: -z.real)
     return ", ".join(f"{z.real:+.3f}" + (f"{z.imag:+.3f}j" if abs(z.imag) > 1e-6 else "") for z in values)
 
@@ -283,13 +284,13 @@ def format_analogy(an: Analogy) -> str:
         "| system | model | A (discrete) | B | continuous eigenvalues (1/s) |",
         "|---|---|---|---|---|",
         f"| pole (x, ẋ, θ, θ̇), F [N] | MuJoCo | {_matrix(an.pole_a_mujoco)} | {_matrix(an.pole_b_mujoco.T)} |"
-        f" {_eigs(an.pole_eig_mujoco)} |",
-        f"| | Gym's equations | {_matrix(an.pole_a_gym)} | {_matrix(an.pole_b_gym.T)} | {_eigs(an.pole_eig_gym)} |",
+        f" {format_eigenvalues(an.pole_eig_mujoco)} |",
+        f"| | Gym's equations | {_matrix(an.pole_a_gym)} | {_matrix(an.pole_b_gym.T)} | {format_eigenvalues(an.pole_eig_gym)} |",
         f"| car (e_y, e_ψ), φ [rad] | MuJoCo | {_matrix(an.car_a2_mujoco)} | {_matrix(an.car_b2_mujoco.T)} |"
-        f" {_eigs(an.car_eig_lane_mujoco)} |",
+        f" {format_eigenvalues(an.car_eig_lane_mujoco)} |",
         f"| | kinematic bicycle | {_matrix(an.car_a2_bicycle)} | {_matrix(an.car_b2_bicycle.T)} | +0.000, +0.000 |",
         f"| car (e_y, ė_y, e_ψ, ė_ψ), φ | MuJoCo | {_matrix(an.car_a4)} | {_matrix(an.car_b4.T)} |"
-        f" {_eigs(continuous_eigenvalues(an.car_a4))} |",
+        f" {format_eigenvalues(continuous_eigenvalues(an.car_a4))} |",
         "",
         f"The car's full MuJoCo state has {len(full)} linear modes: largest real part {max(z.real for z in full):+.3f}"
         f" 1/s, {marginal} within ±0.05 1/s of marginal, the slowest decaying of the rest at"
@@ -298,7 +299,7 @@ def format_analogy(an: Analogy) -> str:
         "What is similar and what is not:",
         f"- The pole is unstable: an eigenvalue of {unstable:+.3f} 1/s (Gym: {max(an.pole_eig_gym.real):+.3f}),"
         f" so a tilt doubles every {doubling * 1000:.0f} ms. The car's lane dynamics are marginal: both"
-        f" (e_y, e_ψ) eigenvalues are {_eigs(an.car_eig_lane_mujoco)} 1/s, a double integrator from φ to e_y.",
+        f" (e_y, e_ψ) eigenvalues are {format_eigenvalues(an.car_eig_lane_mujoco)} 1/s, a double integrator from φ to e_y.",
         f"- After the same one-step impulse (0.02 s of full action), the pole passed the 12° limit after"
         f" {_first_crossing(t, np.abs(theta), GYM.theta_threshold)} and kept falling;"
         f" the car's heading error settled at {abs(psi[i1]):.4f} rad and was {abs(psi[-1]):.4f} rad"
@@ -330,9 +331,9 @@ def _format_slip(sm: SlipModes, hc) -> list:
         "",
         "| model | continuous eigenvalues of the lane map (1/s) |",
         "|---|---|",
-        f"| MuJoCo, slip tyre | {_eigs(sm.eig_mujoco_slip)} |",
-        f"| single-track model (ST), linear | {_eigs(sm.eig_single_track)} |",
-        f"| MuJoCo, rigid tyre | {_eigs(sm.eig_mujoco_rigid)} |",
+        f"| MuJoCo, slip tyre | {format_eigenvalues(sm.eig_mujoco_slip)} |",
+        f"| single-track model (ST), linear | {format_eigenvalues(sm.eig_single_track)} |",
+        f"| MuJoCo, rigid tyre | {format_eigenvalues(sm.eig_mujoco_rigid)} |",
         "| kinematic bicycle (KS) | +0.000, +0.000 (v_y ≡ 0 and r = v·φ/L: no yaw or sideslip dynamics) |",
         "",
         "The ST model's modes (eigenvectors over (e_y, e_ψ, v_y, r), largest entry 1):",

@@ -31,9 +31,9 @@ def commit() -> str:
 
 def command() -> str:
     """This process's command line, as a user would type it."""
-    name = Path(sys.argv[0]).name
-    program = "pgmj" if name in ("pgmj", "__main__.py", "cli.py") else name
-    return " ".join([program] + [shlex.quote(a) for a in sys.argv[1:]])
+    first = Path(sys.argv[0])
+    ours = first.name == "pgmj" or first.resolve().parent == Path(__file__).resolve().parents[1]
+    return " ".join(["pgmj" if ours else shlex.quote(sys.argv[0])] + [shlex.quote(a) for a in sys.argv[1:]])
 
 
 class Timings:

@@ -114,6 +114,9 @@ def _videos(part):
         shown = "the whole episode" if filmed == length else f"its first {filmed} steps"
         lines.append(f"- [{video['task']}: a {length}-step episode, return {_n(total)}]({video['link']})"
                      f" from `{video['run']}`: {shown}, {video['width']}×{video['height']} at {video['fps']:g} fps")
+    gifs = [video for video in part if video.get("gif")]
+    if gifs:
+        lines += ["", " ".join(f"![{video['task']}, its first seconds]({video['gif']})" for video in gifs)]
     return lines + [""]
 
 
@@ -248,6 +251,10 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
              f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
              f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
     lines += _plan(budget, meta["seeds"], meta["quick"])
+    from pgmj.study import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS, findings
+
+    lines += findings.section(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
+                              PAPER_AGENTS + DISCRETE_AGENTS)
     lines += _training(parts["training"])
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"])

@@ -10,7 +10,7 @@ import numpy as np
 
 from pgmj import progress, stats
 from pgmj.progress import progress_bar
-from pgmj.study import provenance
+from pgmj.study import gifs, provenance
 from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
@@ -129,8 +129,10 @@ def videos_section(out, budget, seeds, videos: Path, quick):
         try:
             result = export_video(None, path, policy=str(folder), width=width, height=height,
                                   max_steps=round(budget.video_seconds / control_timestep), progress=True)
+            gif = gifs.short_gif(path, path.with_suffix(".gif"))
             made.append({"task": task, "run": str(folder.relative_to(out)) if folder.is_relative_to(out) else str(folder),
-                         "score": score, "link": os.path.relpath(path, out), **result})
+                         "score": score, "link": os.path.relpath(path, out), "gif": os.path.relpath(gif, out),
+                         **result})
         except Exception as error:  # noqa: BLE001  (reported)
             made.append({"task": task, "run": str(folder), "error": f"{type(error).__name__}: {error}"})
     return made
@@ -141,9 +143,19 @@ def analogy_section(out):
 
     measured = analogy.measure()
     analogy.plot_impulse(measured, out / "analogy-impulse.png")
+    unstable = max(z.real for z in measured.pole_eig_mujoco)
+    fast = lambda values: analogy.format_eigenvalues([z for z in values if abs(z.real) >= 0.05])
+    typical = measured.heading_course[0]
     return {"text": analogy.format_analogy(measured), "figure": "analogy-impulse.png",
             "pole_eigenvalues": [str(complex(z)) for z in measured.pole_eig_mujoco],
-            "car_lane_eigenvalues": [str(complex(z)) for z in measured.car_eig_lane_mujoco]}
+            "car_lane_eigenvalues": [str(complex(z)) for z in measured.car_eig_lane_mujoco],
+            # the figures the findings quote
+            "pole_unstable": float(unstable), "pole_doubling_ms": 1000 * math.log(2) / unstable,
+            "lane_eigenvalues": analogy.format_eigenvalues(measured.car_eig_lane_mujoco),
+            "slip_modes": fast(measured.slip.eig_mujoco_slip), "rigid_modes": fast(measured.slip.eig_mujoco_rigid),
+            "single_track_modes": fast(measured.slip.eig_single_track),
+            "beta_slip_deg": math.degrees(typical.beta_mujoco_slip),
+            "beta_rigid_deg": math.degrees(typical.beta_mujoco_rigid), "typical_ay": typical.lateral_accel}
 
 
 def zero_shot_section(out, budget, seeds):
