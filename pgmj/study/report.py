@@ -220,6 +220,36 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     return [" ".join(lines), ""] if lines else []
 
 
+def _run_folders(budget, seeds) -> list[str]:
+    """Where each run lives under OUT, and the `pgmj train` command that remakes it alone (the study's own
+    runs train seeds in lockstep, which gives the same metrics: `pgmj.lockstep`)."""
+    from pgmj.study import TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, run_folder
+    from pgmj.study.transfer import WRAPPERS
+
+    every = budget.checkpoint_every or 10
+    last = seeds - 1
+    lines = ["## Run folders and how to remake them", "",
+             f"The run folders are not part of the published report; `pgmj study --out OUT` remakes them all"
+             f" (and resumes where it stopped). Each holds config.json, metrics.csv, summary.json, policy.pt and"
+             f" evaluation.csv. One run alone, for seed N in 0–{last}:", "",
+             "| runs | command |", "|---|---|"]
+    for task, criterion, agents in budget.training_plan():
+        for agent in agents:
+            folder = run_folder(Path("OUT"), task, agent, 0).parent
+            lines.append(f"| `{folder}/seed0–{last}` | `pgmj train --task {task} --agent {agent} --seed N"
+                         f" --episodes {budget.episodes[task]} --criterion {criterion} --until-solved"
+                         f" --checkpoint-every {every} --out {folder}/seedN` |")
+    for agent in TRANSFER_AGENTS:
+        for kind in ("finetune", "scratch"):
+            folder = run_folder(Path("OUT"), TRANSFER_TARGET, agent, 0, kind).parent
+            source = run_folder(Path("OUT"), TRANSFER_SOURCE, agent, 0).parent
+            init = f" --init-from {source}/seedN" if kind == "finetune" else ""
+            lines.append(f"| `{folder}/seed0–{last}` | `pgmj train --task {TRANSFER_TARGET} --agent {agent} --seed N"
+                         f" --episodes {budget.transfer_episodes} --criterion gym --env-wrapper {WRAPPERS['limits']}"
+                         f"{init} --checkpoint-every {every} --out {folder}/seedN` |")
+    return lines + [""]
+
+
 def _provenance(meta) -> list[str]:
     """The report's first lines: the commit and command that made it, and each section's time, recorded by
     the invocation that first finished it (`pgmj.study.provenance`)."""
@@ -260,6 +290,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _transfer(parts["zero-shot"], parts["transfer"])
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])
+    lines += _run_folders(budget, meta["seeds"])
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
