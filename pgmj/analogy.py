@@ -13,7 +13,7 @@ import math
 import os
 from pathlib import Path
 
-from pgmj.files import atomic_write_text
+from pgmj.training.files import atomic_write_text
 
 FIGURE = "analogy-impulse.png"
 TEXT = "analogy.md"

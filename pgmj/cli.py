@@ -14,10 +14,10 @@ import sys
 # (command, module, one-line help)
 COMMANDS = (
     ("tasks", "pgmj.tasks.rollout", "roll out every task with a random policy and print a table"),
-    ("train", "pgmj.train", "train one agent on one task (or a Gymnasium id)"),
-    ("compare", "pgmj.compare", "train several agents over several seeds and compare episodes-to-solve"),
+    ("train", "pgmj.training.loop", "train one agent on one task (or a Gymnasium id)"),
+    ("compare", "pgmj.training.compare", "train several agents over several seeds and compare episodes-to-solve"),
     ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
-    ("validate", "pgmj.validate", "check the MJCF models and the videos against the analytic references"),
+    ("validate", "pgmj.checks", "check the MJCF models and the videos against the analytic references"),
     ("study", "pgmj.study", "run the whole comparison study and write a report"),
     ("doctor", "pgmj.doctor", "check this machine: the GL backend, what is missing, versions, torch threads, Ray"),
     ("analogy", "pgmj.analogy", "the pole's and the car's linearisations side by side, tables and impulse plot"),

@@ -33,7 +33,8 @@ def _version(distribution: str) -> str:
 
 def render_problem() -> str | None:
     """Renders one cart-pole frame through pgmj's Renderer; returns why it failed, or None."""
-    from pgmj import render, tasks
+    from pgmj import tasks
+    from pgmj.rendering import renderer as render
 
     env = tasks.load("cartpole", "balance", task_kwargs={"random": 0})
     env.reset()
@@ -53,7 +54,7 @@ def add_arguments(parser):
 
 def run(args) -> int:
     del args
-    from pgmj import gl_backend
+    from pgmj.rendering import backend as gl_backend
 
     print(f"pgmj doctor: Python {platform.python_version()} on {platform.platform()}")
     print("\nVersions")

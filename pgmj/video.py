@@ -5,7 +5,7 @@
     pgmj video --task cartpole/balance_v0 --policy runs/ac0 --episodes 3 --out videos/ac0.mp4
 
 An export first rolls the episodes out, recording the state of every control
-step, then renders the recorded states with one reused `pgmj.render.Renderer`
+step, then renders the recorded states with one reused `pgmj.rendering.renderer.Renderer`
 and streams the frames to the encoder. The file is written under a temporary
 name beside the final one and renamed into place only when complete, so a
 killed export never leaves a half-written file under the final name.
@@ -13,7 +13,7 @@ killed export never leaves a half-written file under the final name.
 Playback is real time: fps = 1 / control period unless ``--fps`` is given
 (a GIF keeps real time by keeping every k-th frame, since GIF viewers do not
 play faster than 50 frames/s). Car videos draw the kinematic bicycle's
-prediction for the same inputs into the scene (`pgmj.render.BicycleGhost`).
+prediction for the same inputs into the scene (`pgmj.rendering.renderer.BicycleGhost`).
 
 Scripted policies (``--policy scripted``): `CartPoleLQR` (LQR on Gym's
 linearised equations; bang-bang for the discrete push) for the balance
@@ -32,7 +32,8 @@ import numpy as np
 
 import mujoco
 
-from pgmj import render, tasks
+from pgmj import tasks
+from pgmj.rendering import renderer as render
 
 DEFAULT_CAMERAS = {"cartpole": "fixed", "f1tenth": "top_down"}
 GIF_MAX_FPS = 50.0
@@ -44,7 +45,7 @@ GIF_MAX_FPS = 50.0
 class CartPoleLQR:
     """Discrete-time LQR on Gym's equations linearised about the upright, (x, ẋ, θ, θ̇).
 
-    Linearised by `pgmj.validate.cartpole.gym_linearisation`, held over the control period.
+    Linearised by `pgmj.checks.cartpole.gym_linearisation`, held over the control period.
     A discrete push (two actions) takes the sign of the LQR force, a
     continuous one its value clipped to ±force_mag.
     """
@@ -52,7 +53,7 @@ class CartPoleLQR:
     def __init__(self, action_spec, q=(1.0, 1.0, 10.0, 1.0), r=0.1):
         import scipy.linalg
         from pgmj.tasks.cartpole import GYM
-        from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
+        from pgmj.checks.cartpole import gym_linearisation, zero_order_hold
         ad, bd = zero_order_hold(*gym_linearisation(GYM), GYM.tau)
         p = scipy.linalg.solve_discrete_are(ad, bd, np.diag(q), np.array([[r]]))
         self.gain = np.linalg.solve(bd.T @ p @ bd + r, bd.T @ p @ ad).ravel()
@@ -232,7 +233,7 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
 def single_track_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
     """The single-track (ST) model's rear-axle poses (T+1, 3) for the episode's inputs, from its start
     (rolling without slip at the start's speed and steer)."""
-    from pgmj import bicycle
+    from pgmj.reference import bicycle
     x, y, theta, speed, steer = episode.car_start
     start = bicycle.single_track_from_rear_axle(np.array((x, y, theta, speed)), steer)
     if len(episode.car_inputs) == 0:
@@ -244,7 +245,7 @@ def single_track_prediction(episode: Episode, control_timestep: float) -> np.nda
 
 def bicycle_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
     """The kinematic bicycle's rear-axle poses (T+1, 3) for the episode's inputs, from its start."""
-    from pgmj import bicycle
+    from pgmj.reference import bicycle
     x, y, theta, speed, steer = episode.car_start
     if len(episode.car_inputs) == 0:
         return np.array([[x, y, theta]])
@@ -350,7 +351,7 @@ def _overlay_text(episode_index, episodes, step, ret):
 def write_episodes(path, model, episodes, camera, width, height, fps, control_timestep, preset="fast",
                    overlay=True, ghost=True, frame_stride=1, quality=8.0, progress=True) -> dict:
     """Renders recorded episodes into one video file (atomically). Returns what it wrote."""
-    from pgmj.progress import progress_bar
+    from pgmj.training.progress import progress_bar
 
     total = sum(len(range(0, e.frames, frame_stride)) for e in episodes)
     state_renderer = StateRenderer(model, width, height, preset)
@@ -394,7 +395,7 @@ def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | 
         domain, task = tasks.parse_task(task_name)
         env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
         return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep())
-    from pgmj.train import load_policy
+    from pgmj.training.loop import load_policy
     run = Path(policy)
     if not run.exists():
         raise FileNotFoundError(f"--policy {policy!r} is neither 'scripted' nor an existing run folder")

@@ -26,7 +26,8 @@ import pgmj  # noqa: F401  (chooses the GL backend before dm_control is imported
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pgmj import bicycle, vehicle  # noqa: E402
+from pgmj.reference import bicycle  # noqa: E402
+from pgmj.reference import vehicle
 from pgmj.tasks import f1tenth, load, model_path  # noqa: E402
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP

@@ -6,7 +6,7 @@ For each scene (the cart-pole's side camera ``fixed``; the car's ``top_down``)
 and size (640x480, 320x240) it renders the same recorded states with
 
 - dm_control: ``physics.render(height, width, camera_id)`` after setting qpos;
-- pgmj: `pgmj.render.Renderer` with each preset (``fast``, ``antialiased``,
+- pgmj: `pgmj.rendering.renderer.Renderer` with each preset (``fast``, ``antialiased``,
   ``quality``), one context and scene reused for every frame;
 
 and reports two rates: *render* (frames to numpy arrays) and *export* (the
@@ -27,7 +27,8 @@ import numpy as np
 
 import pgmj  # noqa: F401  (chooses the GL backend first)
 import mujoco
-from pgmj import render, tasks, video
+from pgmj import tasks, video
+from pgmj.rendering import renderer as render
 
 SIZES = ((640, 480), (320, 240))
 PRESETS = ("fast", "antialiased", "quality")

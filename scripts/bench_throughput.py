@@ -4,8 +4,8 @@
 
 For every agent of `AGENTS`, in this one process (torch on one thread, so one
 core), interleaved and best of `--repeats`: the `--seeds` runs trained one
-after another by `pgmj.train` (engine "sequential", today's path), then the
-same runs trained together by `pgmj.lockstep` (engine "lockstep"). Both write
+after another by `pgmj.training.loop` (engine "sequential", today's path), then the
+same runs trained together by `pgmj.training.lockstep` (engine "lockstep"). Both write
 their run folders and checkpoints as usual (criterion none, `--episodes` each).
 It prints env steps/s for each and the ratio lockstep/sequential.
 """
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import torch
 
-from pgmj.lockstep import train_lanes
-from pgmj.train import TrainConfig, train
+from pgmj.training.lockstep import train_lanes
+from pgmj.training.loop import TrainConfig, train
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")

@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj import environments
+from pgmj.training import adapters as environments
 from pgmj.agents import PPO
-from pgmj.compare import read_run, run_seeds, summarise
-from pgmj.stats import censored_median_ci
-from pgmj.train import TrainConfig, train
+from pgmj.training.compare import read_run, run_seeds, summarise
+from pgmj.training.stats import censored_median_ci
+from pgmj.training.loop import TrainConfig, train
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
 ISSUE_AGENTS = (
@@ -153,7 +153,7 @@ def main(argv=None):
 
 
 def _cell(row):
-    """Median episodes-to-solve [bootstrap 95% CI], unsolved seeds censored at the cap (`pgmj.stats`), solved n/N."""
+    """Median episodes-to-solve [bootstrap 95% CI], unsolved seeds censored at the cap (`pgmj.training.stats`), solved n/N."""
     return (f"{row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}], "
             f"{row['solved']}/{row['seeds']}")
 

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="runs/sb3_ppo.zip", help="where to save the model")
     args = parser.parse_args(argv)
     if args.env not in gymnasium.registry:
-        parser.error(f"unknown id {args.env!r}; pgmj's ids: {', '.join(sorted(pgmj.envs.GYM_IDS))}")
+        parser.error(f"unknown id {args.env!r}; pgmj's ids: {', '.join(sorted(pgmj.tasks.gym_ids.GYM_IDS))}")
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.env_util import make_vec_env

@@ -5,6 +5,6 @@ own suite); pgmj.tasks would otherwise come second and dm_control would try GLFW
 and warn that there is no DISPLAY. This is what `pgmj.tasks` does on its import.
 """
 
-from pgmj import gl_backend
+from pgmj.rendering import backend as gl_backend
 
 gl_backend.prefer_headless()

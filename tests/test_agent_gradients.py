@@ -18,7 +18,7 @@ from dm_env import specs
 from pgmj.agents import make_agent
 from pgmj.agents.keras import KerasAdam, glorot_uniform_
 from pgmj.agents.policies import Batch
-from pgmj.train import TrainConfig
+from pgmj.training.loop import TrainConfig
 
 TOLERANCE = 1e-6
 T = 12  # steps in the fixed episode
@@ -329,8 +329,8 @@ def test_linear_as_written_reproduces_the_seed_listings_parameter_trajectory_to_
     import gymnasium
 
     from pgmj.agents.linear import LinearReinforce
-    from pgmj.environments import episode_seed
-    from pgmj.train import train
+    from pgmj.training.adapters import episode_seed
+    from pgmj.training.loop import train
 
     recorded, starts = [], []
     original_init, original_update = LinearReinforce.__init__, LinearReinforce.update

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pgmj import bicycle
+from pgmj.reference import bicycle
 from pgmj.study import analogy
 
 

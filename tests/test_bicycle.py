@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pgmj import bicycle
-from pgmj.vehicle import F1TENTH as P
+from pgmj.reference import bicycle
+from pgmj.reference.vehicle import F1TENTH as P
 
 L = P.wheelbase
 

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pgmj import vehicle
+from pgmj.reference import vehicle
 from pgmj.tasks import model_path
 
 P = vehicle.F1TENTH
@@ -38,7 +38,7 @@ def test_reference_md_states_every_reference_value():
 @pytest.mark.parametrize("tyre", vehicle.TYRES)
 def test_committed_xml_is_generated_from_the_table(tyre):
     assert model_path(vehicle.model_filename(tyre)).read_text() == vehicle.mjcf(P, tyre), \
-        f"models/{vehicle.model_filename(tyre)} is stale: run python -m pgmj.vehicle"
+        f"models/{vehicle.model_filename(tyre)} is stale: run python -m pgmj.reference.vehicle"
 
 
 def test_slip_hinge_springs_are_cornering_stiffness_times_trail_from_reference_axle_figures():

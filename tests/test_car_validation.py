@@ -1,4 +1,4 @@
-"""The MJCF car against the bicycle models: the goals of `pgmj.validate.car`, measured, for both tyres."""
+"""The MJCF car against the bicycle models: the goals of `pgmj.checks.car`, measured, for both tyres."""
 
 import dataclasses
 import math
@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from pgmj import vehicle
-from pgmj.validate import car
-from pgmj.validate.goals import exit_status, judge
+from pgmj.reference import vehicle
+from pgmj.checks import car
+from pgmj.checks.goals import exit_status, judge
 
 CAR = car.CAR
 MU_G = CAR.mu * car.G

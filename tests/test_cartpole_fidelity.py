@@ -8,8 +8,8 @@ import pytest
 
 from pgmj import cli
 from pgmj.tasks import cartpole, model_path
-from pgmj.validate import cartpole as reference
-from pgmj.validate.goals import exit_status
+from pgmj.checks import cartpole as reference
+from pgmj.checks.goals import exit_status
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pgmj import cli
-from pgmj.compare import parse_agents, plot_learning_curves, summarise, write_table
+from pgmj.training.compare import parse_agents, plot_learning_curves, summarise, write_table
 
 
 def fake_run(folder: Path, agent, seed, episodes_to_solve, wall=1.0, returns=(10.0, 20.0, 30.0), budget=300,

@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import pgmj  # noqa: F401  (registers the ids)
-from pgmj.envs import GYM_IDS
+from pgmj.tasks.gym_ids import GYM_IDS
 
 CARTPOLE_IDS = [gym_id for gym_id, (domain, *_) in GYM_IDS.items() if domain == "cartpole"]
 

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from pgmj import evaluation
-from pgmj.environments import episode_seed
-from pgmj.train import TrainConfig, load_policy, train
+from pgmj.training import evaluation
+from pgmj.training.adapters import episode_seed
+from pgmj.training.loop import TrainConfig, load_policy, train
 
 
 def metrics_without_wall_time(folder):

@@ -9,7 +9,7 @@ import threading
 
 import pytest
 
-from pgmj import files
+from pgmj.training import files
 
 
 def test_atomic_write_replaces_whole_files_and_leaves_no_temp(tmp_path):
@@ -59,7 +59,7 @@ def test_the_folder_is_fsynced_after_the_rename(tmp_path, monkeypatch):
 def test_a_second_process_is_refused_the_run_folder(tmp_path):
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sys, time
-        from pgmj.files import RunLock
+        from pgmj.training.files import RunLock
         with RunLock({str(tmp_path)!r}):
             print("locked", flush=True)
             time.sleep(30)

@@ -41,7 +41,7 @@ def test_egl_is_chosen_at_the_first_render_without_a_display_not_at_import():
 
 
 def test_a_backend_the_user_chose_is_respected(monkeypatch):
-    from pgmj.gl_backend import choose_gl_backend
+    from pgmj.rendering.backend import choose_gl_backend
     monkeypatch.setenv("MUJOCO_GL", "egl")
     monkeypatch.delenv("DISPLAY", raising=False)
     assert choose_gl_backend() == "egl"

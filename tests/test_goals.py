@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge, to_json
+from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge, to_json
 
 
 GOALS = (Goal("err", "max error", "<=", 1e-6, "rad"), Goal("share", "same step", ">=", 1.0))
@@ -46,7 +46,7 @@ def test_bad_goal_declarations():
 
 
 def test_recording_collects_the_verdicts_of_every_judge_inside_the_block():
-    from pgmj.validate.goals import from_json, recording
+    from pgmj.checks.goals import from_json, recording
 
     judge(GOALS, {"err": 1.0})  # outside: not recorded
     with recording() as verdicts:

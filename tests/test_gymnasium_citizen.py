@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401  (registers the ids)
-from pgmj.envs import GYM_IDS
+from pgmj.tasks.gym_ids import GYM_IDS
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 HAS_SB3 = importlib.util.find_spec("stable_baselines3") is not None

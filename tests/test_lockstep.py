@@ -1,13 +1,13 @@
-"""The lockstep engine: each seed an independent learner, deterministic, resumable, the run files of pgmj.train."""
+"""The lockstep engine: each seed an independent learner, deterministic, resumable, the run files of pgmj.training.loop."""
 
 import csv
 import json
 
 import pytest
 
-from pgmj.lockstep import engine, train_lanes
-from pgmj.lockstep.groups import chunks
-from pgmj.train import TrainConfig, load_policy, train
+from pgmj.training.lockstep import engine, train_lanes
+from pgmj.training.lockstep.groups import chunks
+from pgmj.training.loop import TrainConfig, load_policy, train
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")
@@ -93,7 +93,7 @@ def test_lockstep_linear_as_written_replays_the_sequential_run_exactly(tmp_path)
 
 def test_lockstep_a_diverging_seed_fails_alone_and_the_others_go_on(tmp_path, monkeypatch):
     from pgmj.agents.policies import PolicyDiverged
-    from pgmj.lockstep import learners
+    from pgmj.training.lockstep import learners
 
     original, calls = learners.BatchedOptimizer.step, [0]
 
@@ -124,9 +124,9 @@ def test_lockstep_batched_update_equals_the_agents_own_update(agent_name, task):
 
     from pgmj.agents import make_agent
     from pgmj.agents.policies import Batch
-    from pgmj.environments import make_environment
-    from pgmj.lockstep.learners import Segments, make_learner
-    from pgmj.lockstep.nets import Stack
+    from pgmj.training.adapters import make_environment
+    from pgmj.training.lockstep.learners import Segments, make_learner
+    from pgmj.training.lockstep.nets import Stack
 
     config = _config(agent_name, 0, task)
     env = make_environment(config)

@@ -34,7 +34,7 @@ def test_import_pgmj_costs_little_beyond_gymnasium():
 
 def test_help_imports_no_command_module():
     result = _python("import sys; from pgmj import cli; cli.build_parser([])\n"
-                     "print(sorted(m for m in sys.modules if m.startswith(('pgmj.train', 'pgmj.study', 'torch'))))")
+                     "print(sorted(m for m in sys.modules if m.startswith(('pgmj.training.loop', 'pgmj.study', 'torch'))))")
     assert result.stdout.strip() == "[]", result.stdout
     start = time.perf_counter()
     help_run = subprocess.run([sys.executable, "-m", "pgmj.cli", "--help"], capture_output=True, text=True,
@@ -66,7 +66,7 @@ def test_doctor_reports_the_working_backend_and_exits_0():
 
 
 def test_doctor_exits_1_and_names_the_install_command_without_egl():
-    from pgmj import gl_backend
+    from pgmj.rendering import backend as gl_backend
 
     if gl_backend.osmesa_problem() is None:
         pytest.skip("libosmesa6 is installed: OSMesa would render")

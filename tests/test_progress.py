@@ -4,7 +4,8 @@ import io
 
 import pytest
 
-from pgmj import progress, tensorboard_scalars
+from pgmj.training import progress
+from pgmj.training import tensorboard_scalars
 
 
 class Clock:

@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401
-from pgmj import gl_backend, render, tasks
-from pgmj.validate.video import PinholeCamera
+from pgmj import tasks
+from pgmj.rendering import backend as gl_backend
+from pgmj.rendering import renderer as render
+from pgmj.checks.video import PinholeCamera
 
 
 @pytest.fixture(autouse=True)
@@ -132,7 +134,8 @@ def test_pgmj_renderer_leaves_dm_control_rendering_intact(cartpole):
 def test_no_egl_traceback_at_exit_with_several_renderers():
     result = _run_python("""
         import mujoco, pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         envs = [tasks.load("cartpole", "balance") for _ in range(2)]
         for env in envs:
             env.reset()
@@ -153,7 +156,8 @@ def test_no_egl_traceback_at_exit_with_several_renderers():
 def test_user_platform_default_without_a_display_gives_the_one_clear_error():
     result = _run_python("""
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         env = tasks.load("cartpole", "balance"); env.reset()
         try:
             render.Renderer(env.physics.model.ptr, 32, 32)
@@ -168,7 +172,8 @@ def test_import_order_mujoco_before_pgmj_still_renders_headless():
     result = _run_python("""
         import mujoco
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         env = tasks.load("cartpole", "balance"); env.reset()
         frame = render.Renderer(env.physics.model.ptr, 32, 32).render(env.physics.data.ptr, "fixed")
         print("mean", frame.mean())
@@ -220,7 +225,8 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
 def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
     result = _run_python("""
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         envs = [tasks.load("cartpole", "balance") for _ in range(2)]
         for env in envs:
             env.reset()

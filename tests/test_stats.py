@@ -1,11 +1,11 @@
-"""pgmj.stats: Student-t intervals for means, bootstrap intervals for censored medians."""
+"""pgmj.training.stats: Student-t intervals for means, bootstrap intervals for censored medians."""
 
 import math
 
 import numpy as np
 import pytest
 
-from pgmj import stats
+from pgmj.training import stats
 
 
 def test_t_values_are_students_not_the_normal_1_96():

@@ -13,9 +13,9 @@ import pytest
 
 from pgmj.study import PLAN, Budget, analogy, report, runner, study, transfer
 from pgmj.tasks import cartpole, f1tenth, load
-from pgmj.train import TrainConfig
-from pgmj.validate import CHECKS
-from pgmj.validate.goals import Goal
+from pgmj.training.loop import TrainConfig
+from pgmj.checks import CHECKS
+from pgmj.checks.goals import Goal
 
 TINY = Budget(seeds=1,
               episodes={"cartpole/balance_v0": 4, "cartpole/balance": 3, "cartpole/balance_continuous": 3,
@@ -99,7 +99,7 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path):
 
 def checks_without_goals() -> set:
     """The checks whose module declares no GOALS yet; the report must call them FAIL, never passed."""
-    return {name for name, _ in CHECKS if not hasattr(importlib.import_module(f"pgmj.validate.{name}"), "GOALS")}
+    return {name for name, _ in CHECKS if not hasattr(importlib.import_module(f"pgmj.checks.{name}"), "GOALS")}
 
 
 def assert_every_check_passed(out):
@@ -150,7 +150,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
 
 
 def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_path, monkeypatch):
-    from pgmj.validate import cartpole as cartpole_check
+    from pgmj.checks import cartpole as cartpole_check
 
     budget = dataclasses.replace(TINY, validation_args={"cartpole": TINY.validation_args["cartpole"]})
     impossible = Goal("max_abs_dx_gym_euler", "injected: Gym's Euler vs RK4 max abs(Δx) of exactly nothing", "<=", 0.0,

@@ -15,7 +15,7 @@ import torch
 
 from pgmj import cli
 from pgmj.tasks import load
-from pgmj.train import TrainConfig, criterion_met, load_policy, parse_criterion, train
+from pgmj.training.loop import TrainConfig, criterion_met, load_policy, parse_criterion, train
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -67,7 +67,7 @@ def test_sigkill_mid_run_then_resume_writes_the_same_metrics_as_an_uninterrupted
 
 
 def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_path, monkeypatch):
-    import pgmj.train
+    import pgmj.training.loop
 
     config = TrainConfig(episodes=12, checkpoint_every=4)
     summary = train(config, tmp_path / "run", progress=False)
@@ -78,14 +78,14 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
                                                           "final_mean100", "final_running_reward"}
 
     # A partial run: interrupted in episode 10, after the checkpoint of episode 8.
-    real_criterion_met = pgmj.train.criterion_met
+    real_criterion_met = pgmj.training.loop.criterion_met
 
     def interrupted_in_episode_10(criterion, running_reward, mean100, episodes):
         if episodes == 10:
             raise KeyboardInterrupt
         return real_criterion_met(criterion, running_reward, mean100, episodes)
 
-    monkeypatch.setattr(pgmj.train, "criterion_met", interrupted_in_episode_10)
+    monkeypatch.setattr(pgmj.training.loop, "criterion_met", interrupted_in_episode_10)
     with pytest.raises(KeyboardInterrupt):
         train(config, tmp_path / "partial", progress=False)
     monkeypatch.undo()

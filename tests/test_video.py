@@ -117,7 +117,7 @@ def test_scripted_swingup_reaches_and_holds_the_top():
 
 
 def test_figure_eight_drives_left_then_right_within_the_kinematic_regime():
-    from pgmj.validate.car import KINEMATIC_REGIME_AY
+    from pgmj.checks.car import KINEMATIC_REGIME_AY
     env = tasks.load("f1tenth", "drive", task_kwargs={"tyre": "rigid"})  # open loop: the slip car understeers
     policy = video.FigureEight(env.action_spec(), control_timestep=env.control_timestep())
     assert policy.speed ** 2 / 1.5 <= KINEMATIC_REGIME_AY

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401
-from pgmj import cli, render
-from pgmj.validate import video as video_check
-from pgmj.validate.car import KINEMATIC_REGIME_AY
-from pgmj.validate.goals import exit_status, format_verdicts, judge
+from pgmj import cli
+from pgmj.rendering import renderer as render
+from pgmj.checks import video as video_check
+from pgmj.checks.car import KINEMATIC_REGIME_AY
+from pgmj.checks.goals import exit_status, format_verdicts, judge
 
 
 def test_pinhole_camera_round_trips_and_matches_mujoco_drawing():

@@ -10,7 +10,7 @@
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
 | transfer    | cart-pole policies zero-shot on the lane; fine-tuning against training from scratch |
 
-Everything lands under ``OUT``: ``runs/`` (one `pgmj.train` run folder per (task,
+Everything lands under ``OUT``: ``runs/`` (one `pgmj.training.loop` run folder per (task,
 agent, seed)), ``sections/`` (each finished section's results as JSON), the
 figures and ``report.md``. Started again with the same ``OUT``, the study
 resumes: finished runs and sections are not redone. A failing run is reported
@@ -105,7 +105,7 @@ QUICK = Budget(
     left_out=QUICK_LEFT_OUT)
 
 
-ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.lockstep)
+ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.training.lockstep)
 
 
 def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
@@ -117,7 +117,7 @@ def _checkpoints(budget) -> dict:
 
 
 def training_jobs(out, budget, seeds):
-    from pgmj.train import TrainConfig
+    from pgmj.training.loop import TrainConfig
 
     jobs = []
     for task, criterion, agents in budget.training_plan():
@@ -132,7 +132,7 @@ def training_jobs(out, budget, seeds):
 def transfer_jobs(out, budget, seeds):
     """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole."""
     from pgmj.study.transfer import WRAPPERS
-    from pgmj.train import TrainConfig
+    from pgmj.training.loop import TrainConfig
 
     jobs = []
     for agent in TRANSFER_AGENTS:
@@ -161,7 +161,7 @@ class Sections:
         if path.is_file():
             return json.loads(path.read_text())
         result = compute()
-        from pgmj.files import atomic_write_text
+        from pgmj.training.files import atomic_write_text
 
         atomic_write_text(path, json.dumps(result, indent=2, default=str) + "\n")
         return result
@@ -169,7 +169,7 @@ class Sections:
 
 def run_check(name, argv) -> dict:
     """Runs ``pgmj validate NAME ARGV`` in this process; returns its exit status and printed text."""
-    module = importlib.import_module(f"pgmj.validate.{name}")
+    module = importlib.import_module(f"pgmj.checks.{name}")
     parser = argparse.ArgumentParser(prog=f"pgmj validate {name}")
     module.add_arguments(parser)
     buffer = io.StringIO()
@@ -212,7 +212,7 @@ def run(args) -> int:
         raise NotADirectoryError(f"--out {str(out)!r} exists and is not a folder")
     videos = out / "videos" if args.videos is None else Path(args.videos)
     if args.tensorboard is not None:
-        from pgmj.tensorboard_scalars import check_available
+        from pgmj.training.tensorboard_scalars import check_available
 
         check_available()
     report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,

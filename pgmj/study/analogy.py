@@ -18,7 +18,7 @@ the full map applied to a physically meaningful state. An ė_y perturbation at a
 fixed heading is a sideslip (rear-axle lateral velocity v_y = ė_y − v·e_ψ), and ė_ψ
 is the yaw rate r: on the slip car (the default tyre) these two states have
 dynamics of their own, which `slip_modes` sets beside the linear single-track
-model (`pgmj.bicycle.linear_single_track`) and the kinematic bicycle (where both
+model (`pgmj.reference.bicycle.linear_single_track`) and the kinematic bicycle (where both
 are algebraic: v_y = 0, r = v·φ/L). `heading_course` measures the difference
 between heading and course (the rear sideslip β_r) at the lane task's
 curvatures.
@@ -30,9 +30,9 @@ import math
 import mujoco
 import numpy as np
 
-from pgmj import bicycle
+from pgmj.reference import bicycle
 from pgmj.tasks import cartpole, f1tenth
-from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
+from pgmj.checks.cartpole import gym_linearisation, zero_order_hold
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
@@ -178,7 +178,7 @@ class HeadingCourse:
 
 def heading_course(speed=2.0, track=None):
     """β_r at the lane's typical (median |κ|) and tightest curvature, at the lane speed."""
-    from pgmj.validate.car_measure import steady_circle
+    from pgmj.checks.car_measure import steady_circle
     track = f1tenth.Lane(random=0).track if track is None else track
     out = []
     for kappa in (float(np.median(np.abs(track.curvature))), float(np.abs(track.curvature).max())):

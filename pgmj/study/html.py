@@ -65,7 +65,7 @@ def render(markdown_text: str, title: str = "pgmj study") -> str:
 
 def write(report_md: Path) -> Path:
     """Writes ``report.html`` beside `report_md`; returns its path."""
-    from pgmj.files import atomic_write_text
+    from pgmj.training.files import atomic_write_text
 
     report_md = Path(report_md)
     text = report_md.read_text(encoding="utf-8")

@@ -28,16 +28,16 @@ def _ci(pair):
 
 
 def _training(part):
-    from pgmj.compare import format_greedy
+    from pgmj.training.compare import format_greedy
 
     lines = ["## Episodes to solve",
              "",
              "Each run stops when its criterion is met: `paper` is running_reward > 195 (EMA α = 0.05 from 0)"
              " on 200-step episodes; `gym` is a mean over the last 100 episodes ≥ 475 on 500-step episodes."
              " The median's 95% CI is a bootstrap over seeds; an unsolved seed is censored at the episode cap,"
-             " so a median or an end that takes one in reads \"> N\" (`pgmj.stats`)."
+             " so a median or an end that takes one in reads \"> N\" (`pgmj.training.stats`)."
              " Greedy return: 20 greedy episodes of the final policy from fixed evaluation starts that no"
-             " training episode used (`pgmj.evaluation`; every checkpoint's is in the run's evaluation.csv)."
+             " training episode used (`pgmj.training.evaluation`; every checkpoint's is in the run's evaluation.csv)."
              " Final return: mean over the last 10 training episodes. Both: mean ± Student-t 95% CI over seeds.",
              "",
              "| task | agent (preset) | criterion | median episodes to solve [95% CI] | solved | greedy return |"
@@ -59,7 +59,7 @@ def _training(part):
 
 
 def check_passed(check) -> bool:
-    """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.validate.goals`)."""
+    """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.checks.goals`)."""
     verdicts = check.get("verdicts") or []
     return check["status"] == 0 and not check.get("error") and bool(verdicts) and all(v["passed"] for v in verdicts)
 
@@ -79,10 +79,10 @@ def _check_verdict(check) -> str:
 
 
 def _validation(part):
-    from pgmj.validate.goals import format_verdicts, from_json
+    from pgmj.checks.goals import format_verdicts, from_json
 
     lines = ["## Validation: the models against their references", "",
-             "Each check declares its goals in code (`GOALS` in `pgmj.validate.NAME`) and passes only when every"
+             "Each check declares its goals in code (`GOALS` in `pgmj.checks.NAME`) and passes only when every"
              " goal does; the tables below are those verdicts, then the check's own output.", "",
              "| check | verdict |", "|---|---|"]
     lines += [f"| `pgmj validate {name}` | {_check_verdict(check)} |" for name, check in part.items()]
@@ -213,7 +213,7 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
 
 
 def write(out: Path, meta: dict, parts: dict) -> Path:
-    from pgmj.files import atomic_write_text
+    from pgmj.training.files import atomic_write_text
 
     budget = meta["budget"]
     machine = meta["machine"]

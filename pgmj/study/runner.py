@@ -1,6 +1,6 @@
 """Where the study's training runs execute: local processes or Ray tasks.
 
-Each job is one (TrainConfig, folder) pair, run by `pgmj.train.train`, which
+Each job is one (TrainConfig, folder) pair, run by `pgmj.training.loop.train`, which
 resumes a folder that holds the same run and returns at once for a finished
 one. A job that raises is reported as failed; the others go on.
 
@@ -20,8 +20,8 @@ import os
 
 from tqdm import tqdm
 
-from pgmj import progress
-from pgmj.progress import progress_bar
+from pgmj.training import progress
+from pgmj.training.progress import progress_bar
 
 BACKENDS = ("local", "ray")
 
@@ -42,8 +42,8 @@ def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_ch
             tensorboard=None) -> dict:
     """One training run; never raises (a failure is returned, so it cannot lose the others).
 
-    `evaluate_checkpoints`: a greedy evaluation at every checkpoint (`pgmj.evaluation`), as the study does."""
-    from pgmj.train import TrainConfig, train
+    `evaluate_checkpoints`: a greedy evaluation at every checkpoint (`pgmj.training.evaluation`), as the study does."""
+    from pgmj.training.loop import TrainConfig, train
 
     try:
         summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION,
@@ -54,8 +54,8 @@ def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_ch
 
 
 def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = False, tensorboard=None) -> list[dict]:
-    """A lockstep chunk of runs (`pgmj.lockstep.groups`) in one process; each result as `run_job` gives it."""
-    from pgmj.lockstep.groups import run_chunk
+    """A lockstep chunk of runs (`pgmj.training.lockstep.groups`) in one process; each result as `run_job` gives it."""
+    from pgmj.training.lockstep.groups import run_chunk
 
     try:
         results = run_chunk(payload, progress=progress, position=_BAR_POSITION,
@@ -92,7 +92,7 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         progress.write("  " + _describe(result))
 
     # Lockstep: each chunk of seeds is one task of the pool (or of Ray), and reports each of its runs.
-    from pgmj.lockstep.groups import chunks
+    from pgmj.training.lockstep.groups import chunks
 
     pieces = chunks(jobs, workers)
     task, items = functools.partial(run_chunk_job, **options), [[payload[i] for i in piece] for piece in pieces]

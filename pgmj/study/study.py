@@ -8,14 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj import progress, stats
-from pgmj.progress import progress_bar
+from pgmj.training import progress
+from pgmj.training import stats
+from pgmj.training.progress import progress_bar
 from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                         Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
 
 
 def mean_ci(values):
-    """(mean, half-width of its Student-t 95% CI) over seeds (`pgmj.stats.mean_ci`); NaN half-width for one seed."""
+    """(mean, half-width of its Student-t 95% CI) over seeds (`pgmj.training.stats.mean_ci`); NaN half-width for one seed."""
     ci = stats.mean_ci(values)
     return ci.mean, ci.half_width
 
@@ -38,7 +39,7 @@ def _failures(results):
 
 def training_table(results):
     """compare.summarise's rows for the runs that finished, with the final-return CI and failures."""
-    from pgmj.compare import summarise
+    from pgmj.training.compare import summarise
 
     ok = [r for r in results if r["ok"]]
     rows = summarise([r["folder"] for r in ok]) if ok else []
@@ -56,7 +57,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
                               description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
     rows, failures = training_table(results)
     figures = {}
-    from pgmj.compare import plot_learning_curves
+    from pgmj.training.compare import plot_learning_curves
 
     for task, criterion, agents in budget.training_plan():
         curves = {agent: [run_folder(out, task, agent, s) for s in range(seeds)
@@ -73,7 +74,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
 
 def validation_section(out, budget):
     """Each ``pgmj validate`` check in this process, with the verdicts its goal table gave (`goals.recording`)."""
-    from pgmj.validate import goals
+    from pgmj.checks import goals
 
     checks = {}
     for name, argv in budget.validation_args.items():
@@ -148,7 +149,7 @@ def analogy_section(out):
 def zero_shot_section(out, budget, seeds):
     """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales."""
     from pgmj.study.transfer import SCALES, evaluate
-    from pgmj.train import load_policy
+    from pgmj.training.loop import load_policy
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
@@ -177,7 +178,7 @@ def zero_shot_section(out, budget, seeds):
 
 
 def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
-    from pgmj.compare import plot_learning_curves, read_run
+    from pgmj.training.compare import plot_learning_curves, read_run
 
     results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
                               description="transfer", evaluate_checkpoints=True, tensorboard=tensorboard)
@@ -210,7 +211,7 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
 
 
 def machine():
-    from pgmj.files import versions
+    from pgmj.training.files import versions
 
     return {"platform": platform.platform(), "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),

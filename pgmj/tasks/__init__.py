@@ -3,27 +3,21 @@
     env = pgmj.tasks.load("cartpole", "balance", task_kwargs={"random": 0})
 
 Each domain is one module here (``cartpole.py``, ``f1tenth.py``) with a
-``SUITE`` of task constructors beside its MJCF file in ``models/``.
+``SUITE`` of task constructors beside its MJCF file in ``models/``
+(`pgmj.tasks.models.model_path`). Importing this package is cheap (the
+Gymnasium ids in ``gym_ids.py`` are registered from it on ``import pgmj``):
+the domains, and with them dm_control and MuJoCo, are imported at the first
+`load`, `parse_task` or ``ALL_TASKS``.
 """
 
 import importlib
-import importlib.resources
 import importlib.util
-import pathlib
 
-from pgmj import gl_backend
+from pgmj.tasks.models import model_path
 
-gl_backend.prefer_headless()  # before any domain imports dm_control, which reads MUJOCO_GL once (no probe)
+__all__ = ["ALL_TASKS", "DOMAINS", "load", "model_path", "parse_task"]
 
 DOMAINS = ("cartpole", "f1tenth")
-
-
-def model_path(filename: str) -> pathlib.Path:
-    """Path of an MJCF file shipped in ``models/`` (editable install or wheel)."""
-    path = importlib.resources.files("pgmj") / "models" / filename
-    if not path.is_file():
-        raise FileNotFoundError(f"model file {filename!r} is missing from the pgmj installation ({path})")
-    return pathlib.Path(str(path))
 
 
 def _suite(domain: str):
@@ -36,7 +30,21 @@ def _all_tasks():
                  for task in _suite(domain))
 
 
-ALL_TASKS = _all_tasks()
+_ALL_TASKS = None
+
+
+def all_tasks() -> tuple:
+    """Every (domain, task) pair; the domains (dm_control, MuJoCo) are imported at the first call."""
+    global _ALL_TASKS
+    if _ALL_TASKS is None:
+        _ALL_TASKS = _all_tasks()
+    return _ALL_TASKS
+
+
+def __getattr__(name):
+    if name == "ALL_TASKS":  # lazy, so that importing pgmj.tasks (and pgmj.tasks.gym_ids) stays cheap
+        return all_tasks()
+    raise AttributeError(f"module 'pgmj.tasks' has no attribute {name!r}")
 
 
 def parse_task(name: str) -> tuple[str, str]:
@@ -44,16 +52,16 @@ def parse_task(name: str) -> tuple[str, str]:
     domain, _, task = name.partition("/")
     if not task:
         raise ValueError(f"a task is written DOMAIN/TASK, got {name!r}; valid tasks: "
-                         + ", ".join(f"{d}/{t}" for d, t in ALL_TASKS))
+                         + ", ".join(f"{d}/{t}" for d, t in all_tasks()))
     _check(domain, task)
     return domain, task
 
 
 def _check(domain: str, task: str):
-    domains = sorted({d for d, _ in ALL_TASKS})
+    domains = sorted({d for d, _ in all_tasks()})
     if domain not in domains:
         raise ValueError(f"unknown domain {domain!r}; valid domains: {', '.join(domains)}")
-    tasks = [t for d, t in ALL_TASKS if d == domain]
+    tasks = [t for d, t in all_tasks() if d == domain]
     if task not in tasks:
         raise ValueError(f"unknown task {task!r} in domain {domain!r}; valid tasks: {', '.join(tasks)}")
 

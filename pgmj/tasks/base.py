@@ -16,7 +16,7 @@ import math
 import numbers
 import warnings
 
-from pgmj import gl_backend
+from pgmj.rendering import backend as gl_backend
 
 gl_backend.prefer_headless()  # before dm_control and mujoco read MUJOCO_GL (no probe)
 

@@ -2,7 +2,7 @@
 
 The physical constants live in the XML; `GYM` holds the task constants that
 Gym's ``cartpole.py`` defines (thresholds, push force, start range) and the
-physical constants that the analytic reference (`pgmj.validate.cartpole`)
+physical constants that the analytic reference (`pgmj.checks.cartpole`)
 integrates, with a test tying the two homes together.
 
 Tasks: ``balance`` (Gym CartPole-v1), ``balance_v0`` (CartPole-v0, 200 steps),
@@ -12,12 +12,13 @@ Tasks: ``balance`` (Gym CartPole-v1), ``balance_v0`` (CartPole-v0, 200 steps),
 import dataclasses
 import math
 
-import numpy as np
-from dm_control.utils import containers, rewards
-from dm_env import specs
+from pgmj.tasks import base as pgmj_base  # first: it prepares the headless GL backend before dm_control is imported
 
-from pgmj.tasks import base as pgmj_base
-from pgmj.tasks import model_path
+import numpy as np  # noqa: E402
+from dm_control.utils import containers, rewards  # noqa: E402
+from dm_env import specs  # noqa: E402
+
+from pgmj.tasks.models import model_path  # noqa: E402
 
 SUITE = containers.TaggedTasks()
 

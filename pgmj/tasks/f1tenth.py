@@ -1,6 +1,6 @@
 """Domain ``f1tenth``: the F1TENTH car as a four-wheeled MJCF model (``models/f1tenth.xml``).
 
-The car's numbers live in `pgmj.vehicle.F1TENTH`, from which the XML is
+The car's numbers live in `pgmj.reference.vehicle.F1TENTH`, from which the XML is
 generated. Every task takes ``tyre``: ``"slip"`` (the default,
 ``models/f1tenth_slip.xml``: cornering stiffness C_α = μ·C_S·F_z per axle,
 saturating at μ·F_z) or ``"rigid"`` (``models/f1tenth.xml``: Coulomb contacts
@@ -11,10 +11,10 @@ lane at constant speed: the car's analogue of cart-pole balance).
 How the bicycle inputs (a, φ) drive the car, each control step of dt:
 
 - Steering: the reference φ_ref moves toward the command at ≤ 3.2 rad/s
-  (`pgmj.bicycle.limit_steer_rate`'s rule); the two front-wheel position servos
+  (`pgmj.reference.bicycle.limit_steer_rate`'s rule); the two front-wheel position servos
   get its Ackermann angles. The reported ``steer`` is the φ recovered from
-  the actual wheel angles (`pgmj.vehicle.bicycle_angle`).
-- Drive (all-wheel, open differentials): a = `pgmj.bicycle.limit_accel(s_ref, a)`
+  the actual wheel angles (`pgmj.reference.vehicle.bicycle_angle`).
+- Drive (all-wheel, open differentials): a = `pgmj.reference.bicycle.limit_accel(s_ref, a)`
   goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
   s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
   servo (its mid-step value, so the servo does not lead the feed-forward).
@@ -33,14 +33,15 @@ force +x corresponds to φ < 0 (`CARTPOLE_FORCE_SIGN_OF_STEER` = −1).
 
 import math
 
-import numpy as np
-from dm_control.mujoco import engine
-from dm_control.utils import containers
-from dm_env import specs
+from pgmj.tasks import base as pgmj_base  # first: it prepares the headless GL backend before dm_control is imported
 
-from pgmj import bicycle, vehicle
-from pgmj.tasks import base as pgmj_base
-from pgmj.tasks import model_path
+import numpy as np  # noqa: E402
+from dm_control.mujoco import engine  # noqa: E402
+from dm_control.utils import containers  # noqa: E402
+from dm_env import specs  # noqa: E402
+
+from pgmj.reference import bicycle, vehicle  # noqa: E402
+from pgmj.tasks.models import model_path  # noqa: E402
 
 SUITE = containers.TaggedTasks()
 
@@ -49,7 +50,7 @@ DRIVE_CONTROL_TIMESTEP = 0.01  # s: 100 Hz, f1tenth_gym's step
 LANE_CONTROL_TIMESTEP = 0.02   # s: 50 Hz, as cart-pole
 LANE_STEPS = 500
 DRIVE_TIME_LIMIT = 20.0        # s
-DEFAULT_TYRE = "slip"          # every car task's ``tyre`` (`pgmj.vehicle.TYRES`): "slip" or "rigid"
+DEFAULT_TYRE = "slip"          # every car task's ``tyre`` (`pgmj.reference.vehicle.TYRES`): "slip" or "rigid"
 
 # action index -> bicycle steering angle φ (rad, left positive); see the module doc
 LANE_STEER_BY_ACTION = (CAR.steer_max, -CAR.steer_max)

@@ -8,7 +8,7 @@ greedily (`Policy.act(observation, greedy=True)`: argmax or the Gaussian's mean)
 |----------------------|-----------------------------------------------------------------------------------|
 | episodes             | 20 (`EPISODES`)                                                                   |
 | start seeds          | `episode_seed(EVALUATION_STREAM, j)`, j = 0, 1, ..., the same for every run, minus any that the run's own training episodes used (so they are disjoint from them) |
-| statistic            | mean return and its Student-t 95% CI (`pgmj.stats.mean_ci`)                        |
+| statistic            | mean return and its Student-t 95% CI (`pgmj.training.stats.mean_ci`)                        |
 | after training       | ``summary.json["evaluation"]``                                                    |
 | at each checkpoint   | a row of ``evaluation.csv`` (episode, mean, ci, n), when the trainer is asked to   |
 
@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.environments import episode_seed, make_environment
-from pgmj.files import atomic_write_text
-from pgmj.stats import mean_ci
+from pgmj.training.adapters import episode_seed, make_environment
+from pgmj.training.files import atomic_write_text
+from pgmj.training.stats import mean_ci
 
 EPISODES = 20
 EVALUATION_STREAM = 2**32 - 1  # the first entropy word of every evaluation start seed
@@ -39,7 +39,7 @@ GYM_SEED_MODULUS = 2**31  # `GymEnvironment.reset` takes the seed modulo this
 
 
 def training_seeds(seed: int, episodes: int) -> set:
-    """The start seeds of a run's training episodes (`pgmj.train`: episode_seed(seed, i)), modulo 2^31."""
+    """The start seeds of a run's training episodes (`pgmj.training.loop`: episode_seed(seed, i)), modulo 2^31."""
     return {episode_seed(seed, episode) % GYM_SEED_MODULUS for episode in range(episodes)}
 
 
@@ -86,7 +86,7 @@ def evaluate_run(folder, config, episodes: int = EPISODES, source=None) -> dict:
     """`evaluate` on the policy saved in run `folder` (``policy.pt``, or the file `source`, e.g. its
     ``checkpoint.pt``), loaded with the torch RNG forked: building the network draws initial
     weights, which must not move the training run's RNG."""
-    from pgmj.train import load_policy  # pgmj.train calls this module
+    from pgmj.training.loop import load_policy  # pgmj.training.loop calls this module
 
     with torch.random.fork_rng(devices=[]):
         return evaluate(load_policy(folder if source is None else source), config, episodes)

@@ -2,15 +2,15 @@
 
     pgmj compare --task cartpole/balance_v0 --agents actor-critic:paper,ppo,linear-reinforce:as-written --seeds 10 --out runs/cmp
 
-Each (agent, seed) is one `pgmj.train` run in ``OUT/AGENT-PRESET/seedS``, run in
+Each (agent, seed) is one `pgmj.training.loop` run in ``OUT/AGENT-PRESET/seedS``, run in
 parallel processes (spawn); running the same command again resumes unfinished
 runs and reuses finished ones. An agent may name its preset: ``actor-critic:paper``.
 It writes ``OUT/table.csv``, ``OUT/table.md`` and ``OUT/curves.png``.
 
-The table's statistics (`pgmj.stats`): the median of episodes-to-solve with a 95%
+The table's statistics (`pgmj.training.stats`): the median of episodes-to-solve with a 95%
 bootstrap interval, an unsolved seed censored at the budget (it reads "> 500": a
 failure cannot make an agent look faster, and nothing is NaN); beside it the
-greedy return (`pgmj.evaluation`, 20 episodes a seed) as mean ± Student-t 95% CI
+greedy return (`pgmj.training.evaluation`, 20 episodes a seed) as mean ± Student-t 95% CI
 over seeds. The curves' bands are Student-t 95% CIs over seeds.
 """
 
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.stats import censored_median_ci, mean_ci, mean_ci_columns
-from pgmj.train import (TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes, atomic_write_text,
+from pgmj.training.stats import censored_median_ci, mean_ci, mean_ci_columns
+from pgmj.training.loop import (TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes, atomic_write_text,
                         hyper_parameters_from_args, train)
 
 TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "budget", "median_episodes_to_solve", "median_ci_low",
@@ -50,7 +50,7 @@ def _train_job(config_fields: dict, folder: str, tensorboard=None) -> dict:
 def run_seeds(configs_and_folders, workers: int = 2, log=print, tensorboard=None) -> list[dict]:
     """Runs (TrainConfig, folder) jobs in `workers` spawned processes; returns their summaries in order.
 
-    `tensorboard`: a folder for every run's TensorBoard scalars (`pgmj.tensorboard_scalars`)."""
+    `tensorboard`: a folder for every run's TensorBoard scalars (`pgmj.training.tensorboard_scalars`)."""
     import dataclasses
 
     jobs = [(dataclasses.asdict(config), str(folder), tensorboard) for config, folder in configs_and_folders]
@@ -72,8 +72,8 @@ def run_seeds(configs_and_folders, workers: int = 2, log=print, tensorboard=None
 
 
 def _run_lockstep(configs_and_folders, jobs, workers, log, tensorboard=None) -> list[dict]:
-    """run_seeds for lockstep jobs: each chunk of seeds (`pgmj.lockstep.groups`) in one process."""
-    from pgmj.lockstep.groups import chunks, run_chunk
+    """run_seeds for lockstep jobs: each chunk of seeds (`pgmj.training.lockstep.groups`) in one process."""
+    from pgmj.training.lockstep.groups import chunks, run_chunk
 
     pieces = chunks(configs_and_folders, workers)
     summaries = [None] * len(jobs)
@@ -116,7 +116,7 @@ def _budget(run) -> int:
 
 
 def greedy_means(summaries) -> list[float]:
-    """Each run's greedy-evaluation mean (`pgmj.evaluation`), for the runs that have one."""
+    """Each run's greedy-evaluation mean (`pgmj.training.evaluation`), for the runs that have one."""
     evaluations = [s.get("evaluation") or {} for s in summaries]
     return [e["mean"] for e in evaluations if e.get("mean") is not None]
 
@@ -261,7 +261,7 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
             groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
     out.mkdir(parents=True, exist_ok=True)
     if tensorboard is not None:
-        from pgmj.tensorboard_scalars import check_available
+        from pgmj.training.tensorboard_scalars import check_available
 
         check_available()
     run_seeds(jobs, workers=workers, log=log, tensorboard=tensorboard)
@@ -283,7 +283,7 @@ def add_arguments(parser):
     parser.add_argument("--until-solved", action="store_true")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
     parser.add_argument("--sequential", action="store_true",
-                        help="each seed alone in pgmj.train's loop (default: seeds in lockstep, pgmj.lockstep)")
+                        help="each seed alone in pgmj.training.loop's loop (default: seeds in lockstep, pgmj.training.lockstep)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
     add_hyper_parameter_arguments(parser)

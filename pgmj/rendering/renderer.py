@@ -1,7 +1,7 @@
 """Offscreen rendering: the GL backend, a reusable renderer, the bicycle ghost.
 
 Importing this module does no work. The GL backend is chosen at the first
-render by `pgmj.gl_backend.ensure_gl_backend` (called by `Renderer` and by the
+render by `pgmj.rendering.backend.ensure_gl_backend` (called by `Renderer` and by the
 tasks' ``physics.render``); `Renderer` then picks MuJoCo's GLContext class from
 ``MUJOCO_GL``.
 
@@ -16,7 +16,7 @@ keeps working.
 `Renderer` keeps one GL context, one MuJoCo render context and one scene for
 all its frames, and has two presets: ``fast`` drops shadows, reflections, the
 skybox, haze and multisampling; ``antialiased`` is ``fast`` with 4x
-multisampling (for measurement-grade frames, see `pgmj.validate.video`);
+multisampling (for measurement-grade frames, see `pgmj.checks.video`);
 ``quality`` keeps the model's settings.
 """
 
@@ -30,7 +30,7 @@ import weakref
 import mujoco
 import numpy as np
 
-from pgmj import gl_backend
+from pgmj.rendering import backend as gl_backend
 
 
 class RenderingUnavailableError(RuntimeError):

@@ -24,7 +24,7 @@ what the frames show by image processing alone, with the camera's intrinsics
   plane y = 0, and a weighted line fit; θ = atan2(dx, dz).
 
 Library functions: `check_car_video`, `check_cartpole_video`, and (from
-`pgmj.validate.video_measure`, re-exported here) `extract_car_poses`,
+`pgmj.checks.video_measure`, re-exported here) `extract_car_poses`,
 `extract_pole_angles`, `PinholeCamera`, `marked_car_model`.
 """
 
@@ -34,12 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj import render, video
+from pgmj import video
+from pgmj.rendering import renderer as render
 
-from pgmj import tasks, vehicle  # noqa: E402  (after pgmj.render chose the GL backend)
+from pgmj import tasks  # noqa: E402  (after pgmj.rendering.renderer chose the GL backend)
+from pgmj.reference import vehicle  # noqa: E402
 from pgmj.tasks.f1tenth import DEFAULT_TYRE  # noqa: E402
-from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge  # noqa: E402
-from pgmj.validate.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS, REAR_RGBA,  # noqa: E402,F401
+from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge  # noqa: E402
+from pgmj.checks.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS, REAR_RGBA,  # noqa: E402,F401
                                          TRACK_WINDOW, Markers, PinholeCamera, _distance_travelled, _wrap,
                                          decode_frames, extract_car_poses, extract_pole_angles,
                                          marked_car_model, pose_errors, tracked)

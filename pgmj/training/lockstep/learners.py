@@ -26,7 +26,7 @@ from pgmj.agents.linear import sigmoid_policy
 from pgmj.agents.policies import CategoricalHead
 from pgmj.agents.returns import monte_carlo_targets, normalise
 from pgmj.agents.reinforce import RUNNING_BASELINE_DECAY
-from pgmj.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
+from pgmj.training.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
 
 
 class Segments:

@@ -1,6 +1,6 @@
 """The lanes' environments, stepped together: one `step(lane, action)` each, the cart-pole's without dm_control's layers.
 
-`Lanes` steps each lane's `pgmj.environments` adapter as the sequential loop
+`Lanes` steps each lane's `pgmj.training.adapters` adapter as the sequential loop
 does. `CartPoleLanes` (every lane a `cartpole/balance*` task, no wrapper) does
 the same physics with fewer Python layers per step: the push written to
 ``ctrl``, `mujoco.mj_step` on the raw structs, the observation read from
@@ -15,7 +15,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from pgmj.environments import DmEnvironment
+from pgmj.training.adapters import DmEnvironment
 from pgmj.tasks.cartpole import GYM
 from pgmj.tasks.base import _INSTABILITY_WARNINGS, PhysicsBlowupWarning
 

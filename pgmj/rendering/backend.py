@@ -29,7 +29,7 @@ _EGL_PLATFORM_DEVICE_EXT = 0x313F
 _OSMESA_LIBRARIES = ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")
 # Why the automatic choice fell back or failed; None when it did not.
 _BACKEND_PROBLEM = None
-# Called once by ensure_gl_backend (pgmj.render registers its exit hooks here).
+# Called once by ensure_gl_backend (pgmj.rendering.renderer registers its exit hooks here).
 _ON_FIRST_ENSURE = []
 
 

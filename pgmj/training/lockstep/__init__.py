@@ -2,7 +2,7 @@
 
 | file          | job                                                                  |
 |---------------|----------------------------------------------------------------------|
-| `engine.py`   | the round loop, the run folders (`pgmj.train`'s files), resume        |
+| `engine.py`   | the round loop, the run folders (`pgmj.training.loop`'s files), resume        |
 | `nets.py`     | stacked per-seed weights; numpy acting from each seed's own sampler   |
 | `learners.py` | each agent's loss and optimiser, batched over seeds, padded and masked |
 | `lanes.py`    | the seeds' environments; the cart-pole stepped without dm_control's layers |
@@ -11,6 +11,6 @@
 `pgmj train` and `pgmj compare` use it unless given ``--sequential``.
 """
 
-from pgmj.lockstep.engine import group_key, train_lanes
+from pgmj.training.lockstep.engine import group_key, train_lanes
 
 __all__ = ["group_key", "train_lanes"]

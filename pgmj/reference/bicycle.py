@@ -18,7 +18,7 @@ there). Its steering-rate input is the car's rate-limited servo toward φ.
 
 import numpy as np
 
-from pgmj.vehicle import F1TENTH, VehicleParameters
+from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
 G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
 KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1tenth_gym)

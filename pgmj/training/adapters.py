@@ -54,7 +54,7 @@ class GymEnvironment:
         import gymnasium
         from dm_env import specs
 
-        import pgmj.envs  # noqa: F401
+        import pgmj.tasks.gym_ids  # noqa: F401
 
         self.env = gymnasium.make(gym_id)
         self._space = self.env.observation_space
@@ -93,7 +93,7 @@ def import_function(dotted: str):
 
 
 def make_environment(config, seed: int = 0):
-    """The environment of a `pgmj.train.TrainConfig` (its task and env_wrapper), seeded."""
+    """The environment of a `pgmj.training.loop.TrainConfig` (its task and env_wrapper), seeded."""
     if config.task.startswith("gym:"):
         if config.env_wrapper is not None:
             raise ValueError("env_wrapper wraps dm_control tasks; it cannot be used with a gym: task")

@@ -8,7 +8,7 @@ updates a step.
 
 import math
 
-from pgmj.lockstep.engine import group_key, train_lanes
+from pgmj.training.lockstep.engine import group_key, train_lanes
 
 
 def chunks(jobs, workers: int) -> list[list[int]]:
@@ -30,8 +30,8 @@ def run_chunk(payload, progress: bool = False, position=None, evaluate_checkpoin
               tensorboard=None) -> list:
     """[(config fields, folder)] of one chunk -> each run's summary, or the exception that stopped it.
 
-    `evaluate_checkpoints` and `tensorboard` as in `pgmj.train.train`."""
-    from pgmj.train import TrainConfig, train
+    `evaluate_checkpoints` and `tensorboard` as in `pgmj.training.loop.train`."""
+    from pgmj.training.loop import TrainConfig, train
 
     configs = [(TrainConfig(**fields), folder) for fields, folder in payload]
     if configs[0][0].engine != "lockstep":

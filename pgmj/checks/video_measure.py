@@ -1,4 +1,4 @@
-"""What a video of the car or the cart-pole shows, by image processing alone (`pgmj.validate.video`'s
+"""What a video of the car or the cart-pole shows, by image processing alone (`pgmj.checks.video`'s
 measurements): the marker plates on the car, the camera as a pinhole, the poses and pole angles
 extracted from decoded frames, their errors against a reference, and a tracker that smooths them."""
 
@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 
-from pgmj import render
+from pgmj.rendering import renderer as render
 
-import mujoco  # noqa: E402  (after pgmj.render chose the GL backend)
+import mujoco  # noqa: E402  (after pgmj.rendering.renderer chose the GL backend)
 
-from pgmj import tasks, vehicle  # noqa: E402
+from pgmj.tasks.models import model_path  # noqa: E402
+from pgmj.reference import vehicle  # noqa: E402
 from pgmj.tasks.f1tenth import DEFAULT_TYRE  # noqa: E402
 
 # Marker plates: (name, colour, x range along the chassis, as fractions of the body's top face)
@@ -38,7 +39,7 @@ def marked_car_model(tyre: str = DEFAULT_TYRE):
     the red body does not show around them from above. Generalised coordinates
     are unchanged, so any qpos of the task's model renders on this one.
     """
-    spec = mujoco.MjSpec.from_file(str(tasks.model_path(vehicle.model_filename(tyre))))
+    spec = mujoco.MjSpec.from_file(str(model_path(vehicle.model_filename(tyre))))
     plain = spec.compile()
     body_id = mujoco.mj_name2id(plain, mujoco.mjtObj.mjOBJ_GEOM, "body")
     body_pos, body_size = plain.geom_pos[body_id].copy(), plain.geom_size[body_id].copy()
@@ -63,7 +64,7 @@ def marked_car_model(tyre: str = DEFAULT_TYRE):
     front = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "marker_front")
     chassis_z = data.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chassis")][2]
     # the task places the chassis origin at the wheel radius (pgmj.tasks.f1tenth.Physics.place)
-    from pgmj.vehicle import F1TENTH
+    from pgmj.reference.vehicle import F1TENTH
     height = data.geom_xpos[rear][2] - chassis_z + F1TENTH.wheel_radius + MARKER_THICKNESS / 2
     return model, Markers(float(model.geom_pos[rear][0]), float(model.geom_pos[front][0]), float(height))
 

@@ -3,17 +3,17 @@
 A round: every lane (seed) steps its own environment, one batched policy
 forward for all lanes per step, until its next update point (its agent's
 `update_every` steps, or its episode's end); then every lane's segment goes
-into one batched update (`pgmj.lockstep.learners`). So each lane sees exactly
+into one batched update (`pgmj.training.lockstep.learners`). So each lane sees exactly
 the sequence of (segment, update) that it would alone: a seed's metrics do
 not depend on which seeds share its batch.
 
 Randomness: lane i's actions are drawn from its own generator, PCG64 seeded
 with (seed, `SAMPLER_STREAM`), T numbers a round (T fixed per agent and task);
-torch is seeded with the seed before the agent is built, as in `pgmj.train`,
+torch is seeded with the seed before the agent is built, as in `pgmj.training.loop`,
 so both engines start from the same weights. The generator's state is in the
 checkpoint, so `--resume` continues exactly.
 
-Run folders, metrics, checkpoints and summaries are those of `pgmj.train`,
+Run folders, metrics, checkpoints and summaries are those of `pgmj.training.loop`,
 with one saving: every `checkpoint_every` episodes only checkpoint.pt is
 written (it holds the weights, the optimiser, the sampler and the metrics, so
 `--resume` and `load_policy` need nothing else); policy.pt and metrics.csv are
@@ -31,14 +31,15 @@ import torch
 
 from pgmj.agents import make_agent
 from pgmj.agents.policies import CategoricalHead, PolicyDiverged, spec_to_dict
-from pgmj.environments import episode_seed, make_environment
-from pgmj import evaluation, tensorboard_scalars
-from pgmj.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
-from pgmj.lockstep.lanes import make_lanes, step_limit
-from pgmj.lockstep.learners import Segments, make_learner
-from pgmj.lockstep.nets import Actor, Stack
-from pgmj import train as sequential
-from pgmj.progress import progress_bar
+from pgmj.training.adapters import episode_seed, make_environment
+from pgmj.training import evaluation
+from pgmj.training import tensorboard_scalars
+from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
+from pgmj.training.lockstep.lanes import make_lanes, step_limit
+from pgmj.training.lockstep.learners import Segments, make_learner
+from pgmj.training.lockstep.nets import Actor, Stack
+from pgmj.training import loop as sequential
+from pgmj.training.progress import progress_bar
 
 SAMPLER_STREAM = 0x10C5  # lane i's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
 
@@ -50,7 +51,7 @@ def group_key(config) -> tuple:
 
 
 class Lane:
-    """One seed's run: its folder, agent, environment, sampler and metrics (as `pgmj.train.train` keeps them)."""
+    """One seed's run: its folder, agent, environment, sampler and metrics (as `pgmj.training.loop.train` keeps them)."""
 
     def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None):
         self.config, self.out = config, Path(out)
@@ -174,7 +175,7 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
 
     Returns, in order, each run's summary, or the exception that stopped that
     run (a bad folder, a diverged policy); the other runs go on. `evaluate_checkpoints` and
-    `tensorboard` as in `pgmj.train.train`; each run holds its folder's lock while it trains."""
+    `tensorboard` as in `pgmj.training.loop.train`; each run holds its folder's lock while it trains."""
     torch.set_num_threads(1)
     keys = {group_key(config) for config, _ in jobs}
     if len(keys) > 1:

@@ -1,6 +1,6 @@
 """The runs behind `pgmj validate car`: the MJCF car driven open loop, beside the bicycle models.
 
-Every function takes ``tyre`` ("slip" or "rigid", `pgmj.vehicle.TYRES`) and ``xml`` (an MJCF
+Every function takes ``tyre`` ("slip" or "rigid", `pgmj.reference.vehicle.TYRES`) and ``xml`` (an MJCF
 text to drive instead of the committed model: a deliberately broken copy, for the tests).
 The car's controller always commands the table's car (`pgmj.tasks.f1tenth.CAR`).
 """
@@ -12,7 +12,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from pgmj import bicycle
+from pgmj.reference import bicycle
 from pgmj.tasks import base as pgmj_base
 from pgmj.tasks import f1tenth
 

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.tasks import cartpole, model_path
-from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge
+from pgmj.tasks import cartpole
+from pgmj.tasks.models import model_path
+from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
 
 GYM = cartpole.GYM
 FINE_DT = 1e-4  # s, the reference's RK4 step
@@ -227,5 +228,5 @@ def run(args):
     results = verdicts(report)
     print(format_report(report))
     print()
-    print(format_verdicts(results, "Goals (`pgmj.validate.cartpole.GOALS`)"))
+    print(format_verdicts(results, "Goals (`pgmj.checks.cartpole.GOALS`)"))
     return exit_status(results)

@@ -36,13 +36,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj import evaluation, tensorboard_scalars
+from pgmj.training import evaluation
+from pgmj.training import tensorboard_scalars
 from pgmj.agents import AGENTS, agent_class, make_agent, resolve
 from pgmj.agents.hyper import field_help, flag
 from pgmj.agents.policies import Batch, PolicyDiverged, observation_vector, spec_from_dict, spec_to_dict
-from pgmj.environments import episode_seed, make_environment
-from pgmj.files import RunLock, atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
-from pgmj.progress import progress_bar
+from pgmj.training.adapters import episode_seed, make_environment
+from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_bytes, atomic_write_text, load_pgmj_file, versions
+from pgmj.training.progress import progress_bar
 
 __all__ = ["TrainConfig", "train", "load_policy", "Policy", "PolicyDiverged", "make_environment", "atomic_write_bytes",
            "atomic_write_text", "atomic_torch_save", "load_pgmj_file", "versions"]
@@ -72,7 +73,7 @@ class TrainConfig:
     env_wrapper: str | None = None
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
-    engine: str = "sequential"  # "lockstep": pgmj.lockstep (seeds batched); a folder without it is sequential
+    engine: str = "sequential"  # "lockstep": pgmj.training.lockstep (seeds batched); a folder without it is sequential
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -127,7 +128,7 @@ def check_task_name(task: str):
     if task.startswith("gym:"):
         import gymnasium
 
-        import pgmj.envs  # noqa: F401  (registers pgmj/...)
+        import pgmj.tasks.gym_ids  # noqa: F401  (registers pgmj/...)
 
         if task[4:] not in gymnasium.registry:
             raise ValueError(f"unknown Gymnasium id {task[4:]!r} (from task {task!r})")
@@ -323,16 +324,16 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
 
     `position` puts the progress bar on that terminal line (one per parallel
     worker) and clears it when the run ends; when stderr is not a terminal,
-    progress is one line every >= 10 s instead (`pgmj.progress`). The summary
-    holds the final policy's greedy evaluation (`pgmj.evaluation`);
+    progress is one line every >= 10 s instead (`pgmj.training.progress`). The summary
+    holds the final policy's greedy evaluation (`pgmj.training.evaluation`);
     `evaluate_checkpoints` evaluates it at every checkpoint too, into
     ``evaluation.csv``. `tensorboard`, a folder, gets the metrics of every
-    episode as TensorBoard scalars (`pgmj.tensorboard_scalars`). While it
+    episode as TensorBoard scalars (`pgmj.training.tensorboard_scalars`). While it
     writes, the run holds ``out/.lock``: a second process on the same folder
     is refused with one sentence (FileExistsError)."""
     out = Path(out)
-    if config.engine == "lockstep":  # pgmj.lockstep: the same run files, seeds batched
-        from pgmj.lockstep import train_lanes
+    if config.engine == "lockstep":  # pgmj.training.lockstep: the same run files, seeds batched
+        from pgmj.training.lockstep import train_lanes
 
         (result,) = train_lanes([(config, out)], progress=progress, position=position,
                                 evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
@@ -512,7 +513,7 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--tensorboard", metavar="DIR",
                         help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
     parser.add_argument("--sequential", action="store_true",
-                        help="the one-seed loop of pgmj.train (default: the lockstep engine, pgmj.lockstep)")
+                        help="the one-seed loop of pgmj.training.loop (default: the lockstep engine, pgmj.training.lockstep)")
     add_hyper_parameter_arguments(parser, agent_name)
 
 

@@ -7,7 +7,7 @@ a different table:
 
     write_mjcf(dataclasses.replace(F1TENTH, mass=5.0), "models/my_car.xml")
 
-``python -m pgmj.vehicle`` regenerates ``models/f1tenth.xml``; a test checks
+``python -m pgmj.reference.vehicle`` regenerates ``models/f1tenth.xml``; a test checks
 that the committed file is up to date.
 
 Model structure (all angles in radians, ``<compiler angle="radian"/>``):

@@ -3,7 +3,7 @@
     pgmj validate car [--tyre slip|rigid|both] [--out reports/car] [--quick] [--fuzz-steps 100000] [--seed 0]
 
 Each tyre has its goals in `GOALS` (keys ``rigid.*`` and ``slip.*``); the check prints every goal
-with its measured figure and PASS or FAIL (`pgmj.validate.goals`) and exits 1 if any fails.
+with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if any fails.
 
 - rigid (Coulomb contacts, no cornering stiffness): the kinematic bicycle up to the friction
   limit. Steady circles: radius vs L/tan φ and yaw rate vs s·tan φ/L where a_y ≤ 2 m/s²;
@@ -33,12 +33,12 @@ import pathlib
 
 import numpy as np
 
-from pgmj import vehicle
-from pgmj.validate import car_plots
-from pgmj.validate.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
+from pgmj.reference import vehicle
+from pgmj.checks import car_plots
+from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
                                        circle_grid, drive_rollout, fuzz, manoeuvre, manoeuvre_table,
                                        servo_step, skid_pad, steady_circle, transients, understeer_sweep)
-from pgmj.validate.goals import Goal, exit_status, format_verdicts, judge
+from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
 
 KINEMATIC_REGIME_AY = 2.0                      # m/s²: the rigid car's "kinematic regime" (issue 4)
 CONSISTENCY_LIMIT_AY = 0.5 * CAR.mu * G        # Polack et al.: ≈ 5.1 m/s²

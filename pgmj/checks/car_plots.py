@@ -14,7 +14,7 @@ def _plt():
 
 def tyre_plots(out, tyre, grid, pad, mu_g):
     """circles_<tyre>.png (the circle errors against a_y) and skid_pad_<tyre>.png."""
-    from pgmj.validate.car_measure import CAR
+    from pgmj.checks.car_measure import CAR
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     if tyre == "rigid":

@@ -1,15 +1,15 @@
 """``pgmj validate cartpole | car | video``: the MJCF models and the videos against their references.
 
 Each check is a module here with ``add_arguments(parser)``, ``run(args)`` and its goal table
-``GOALS`` (`pgmj.validate.goals`). ``run`` prints every goal beside its measured figure with
+``GOALS`` (`pgmj.checks.goals`). ``run`` prints every goal beside its measured figure with
 PASS or FAIL and returns the exit status, which ``pgmj validate`` passes on: 0 only when every
 goal passed, 1 otherwise.
 
 | check    | module                  | reference                                   |
 |----------|-------------------------|---------------------------------------------|
-| cartpole | pgmj.validate.cartpole  | Gym's CartPole equations, RK4 at 1e-4 s      |
-| car      | pgmj.validate.car       | kinematic bicycle and dynamic single-track  |
-| video    | pgmj.validate.video     | poses extracted from decoded video frames   |
+| cartpole | pgmj.checks.cartpole  | Gym's CartPole equations, RK4 at 1e-4 s      |
+| car      | pgmj.checks.car       | kinematic bicycle and dynamic single-track  |
+| video    | pgmj.checks.video     | poses extracted from decoded video frames   |
 """
 
 import importlib
@@ -26,7 +26,7 @@ def add_arguments(parser):
     checks = parser.add_subparsers(dest="check", metavar="CHECK", parser_class=type(parser))
     checks.required = True
     for name, help_text in CHECKS:
-        module_name = f"pgmj.validate.{name}"
+        module_name = f"pgmj.checks.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue
         module = importlib.import_module(module_name)

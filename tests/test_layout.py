@@ -1,0 +1,175 @@
+"""The package's layout rules, read from the modules' own imports (ast, nothing is imported).
+
+- No import cycles between modules (imports at any depth count, lazy ones included).
+- Each part imports only parts below it in `LAYERS` (and itself).
+- No module reaches another module's private names (``other._name``).
+- Importing a module runs no work at module level beyond definitions (checked for the
+  GL probe, signal handlers and matplotlib's backend switch).
+"""
+
+import ast
+import pathlib
+
+import pytest
+
+PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "pgmj"
+
+# Lowest first. A part is a subpackage (pgmj/NAME/) or a top-level module (pgmj/NAME.py).
+LAYERS = (
+    ("reference",),  # the equations pgmj is checked against: nothing else of pgmj
+    ("rendering",),  # GL backend, renderer, ghost
+    ("tasks",),  # dm_control domains and the Gymnasium ids
+    ("agents",),  # one algorithm a file
+    ("training",),  # config, loop, run files, evaluation, statistics, the process pool
+    ("scripted", "video"),  # scripted controllers; the video export
+    ("checks",),  # validation against the references
+    ("study",),  # the study and its report
+    ("doctor", "analogy"),  # the commands over the study: pgmj doctor, pgmj analogy
+    ("cli",),
+)
+RANK = {part: rank for rank, parts in enumerate(LAYERS) for part in parts}
+
+
+def _modules():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE.parent).with_suffix("")
+        parts = list(relative.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        yield ".".join(parts), path
+
+
+MODULES = dict(_modules())
+
+
+def _part(module: str) -> str | None:
+    pieces = module.split(".")
+    return pieces[1] if len(pieces) > 1 else None
+
+
+def _resolve(module: str, node: ast.ImportFrom) -> str:
+    if node.level == 0:
+        return node.module or ""
+    base = module.split(".")
+    is_package = MODULES[module].name == "__init__.py"
+    base = base if is_package else base[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _imports(module: str):
+    """(imported pgmj module, line) pairs, at any depth in the file."""
+    tree = ast.parse(MODULES[module].read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(module, node)
+            names = [f"{target}.{alias.name}" if f"{target}.{alias.name}" in MODULES else target
+                     for alias in node.names]
+        else:
+            continue
+        for name in names:
+            while name and name not in MODULES:
+                name = name.rpartition(".")[0]
+            if name.startswith("pgmj") and name != module:
+                yield name, node.lineno
+
+
+GRAPH = {module: sorted({name for name, _ in _imports(module)}) for module in MODULES}
+
+
+def test_every_part_has_a_layer():
+    unknown = sorted({_part(m) for m in MODULES if _part(m) and _part(m) not in RANK})
+    assert not unknown, f"parts without a layer in LAYERS: {unknown}"
+
+
+def test_no_import_cycles():
+    state, cycles = {}, []
+
+    def visit(module, stack):
+        state[module] = "open"
+        for child in GRAPH[module]:
+            if child == "pgmj":  # the package's __init__: imported by every module's parent lookup
+                continue
+            if state.get(child) == "open":
+                cycles.append(stack[stack.index(child):] + [child])
+            elif child not in state:
+                visit(child, stack + [child])
+        state[module] = "done"
+
+    for module in MODULES:
+        if module not in state:
+            visit(module, [module])
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_each_part_imports_only_parts_below_it():
+    violations = []
+    for module in MODULES:
+        part = _part(module)
+        if part is None:
+            continue
+        for name, line in _imports(module):
+            other = _part(name)
+            if other is None or other == part:
+                continue
+            if RANK[other] >= RANK[part]:
+                violations.append(f"{MODULES[module].relative_to(PACKAGE.parent)}:{line} ({part}) imports {name} "
+                                  f"({other})")
+    assert not violations, "\n".join(violations)
+
+
+def test_reference_imports_nothing_else_of_pgmj():
+    for module in MODULES:
+        if _part(module) == "reference":
+            outside = [name for name, _ in _imports(module) if _part(name) != "reference"]
+            assert not outside, f"{module} imports {outside}"
+
+
+def test_no_module_reaches_another_modules_private_names():
+    violations = []
+    for module, path in MODULES.items():
+        tree = ast.parse(path.read_text())
+        aliases = {}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name.startswith("pgmj") and alias.asname:
+                        aliases[alias.asname] = alias.name
+            elif isinstance(node, ast.ImportFrom):
+                target = _resolve(module, node)
+                for alias in node.names:
+                    name = f"{target}.{alias.name}"
+                    if name in MODULES:
+                        aliases[alias.asname or alias.name] = name
+                    elif alias.name.startswith("_") and not alias.name.startswith("__") and target != module:
+                        violations.append(f"{path.name}:{node.lineno} imports {target}.{alias.name}")
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases and node.attr.startswith("_") and not node.attr.startswith("__")):
+                violations.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} uses "
+                                  f"{aliases[node.value.id]}.{node.attr}")
+    assert not violations, "\n".join(violations)
+
+
+@pytest.mark.parametrize("call", ["signal.signal", "matplotlib.use", "choose_gl_backend", "ensure_gl_backend"])
+def test_no_process_wide_work_at_module_level(call):
+    """Handlers, backends and probes are installed by the CLI or at first use, never on import."""
+    offenders = []
+    for module, path in MODULES.items():
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call):
+                if ast.unparse(node.value.func).endswith(call):
+                    offenders.append(f"{module}:{node.lineno}")
+    assert not offenders, offenders
+
+
+def test_signal_handlers_only_in_the_cli():
+    users = [module for module, path in MODULES.items() if "signal.signal(" in path.read_text()]
+    assert set(users) <= {"pgmj.cli"}, users
+
+
+def test_matplotlib_backend_is_chosen_only_in_the_cli():
+    users = [module for module, path in MODULES.items() if "matplotlib.use(" in path.read_text()]
+    assert set(users) <= {"pgmj.cli"}, users
