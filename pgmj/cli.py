@@ -3,18 +3,22 @@
 Each command lives in its own module, which provides ``add_arguments(parser)``
 and ``run(args) -> int``. Errors that come from bad input (ValueError,
 FileNotFoundError, FileExistsError) are printed as one sentence with exit
-status 2; set PGMJ_DEBUG=1 to see the traceback instead.
+status 2; set PGMJ_DEBUG=1 to see the traceback instead. Process-wide handlers are
+installed here and nowhere else: SIGTERM becomes KeyboardInterrupt while a command
+whose module sets ``SIGTERM_INTERRUPTS`` runs (``pgmj video``).
 """
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
 
 # (command, module, one-line help)
 COMMANDS = (
     ("tasks", "pgmj.tasks.rollout", "roll out every task with a random policy and print a table"),
-    ("train", "pgmj.training.loop", "train one agent on one task (or a Gymnasium id)"),
+    ("train", "pgmj.training.train_command", "train one agent on one task (or a Gymnasium id)"),
     ("compare", "pgmj.training.compare", "train several agents over several seeds and compare episodes-to-solve"),
     ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
     ("validate", "pgmj.checks", "check the MJCF models and the videos against the analytic references"),
@@ -53,8 +57,30 @@ def build_parser(argv=()) -> argparse.ArgumentParser:
             continue
         module = importlib.import_module(module_name)
         module.add_arguments(sub)
-        sub.set_defaults(_run=module.run, _prog=sub.prog)
+        sub.set_defaults(_run=module.run, _prog=sub.prog,
+                         _sigterm_interrupts=getattr(module, "SIGTERM_INTERRUPTS", False))
     return parser
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt(enabled: bool):
+    """While a command that asks for it runs (``SIGTERM_INTERRUPTS`` in its module), SIGTERM raises
+    KeyboardInterrupt, so that it cleans up as after Ctrl-C (e.g. `pgmj.video` removes its partial file)."""
+    previous = None
+    if enabled:
+        try:
+            previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+        except ValueError:  # not the main thread: SIGTERM keeps its handler
+            pass
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv=None) -> int:
@@ -62,7 +88,8 @@ def main(argv=None) -> int:
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        with _sigterm_as_interrupt(args._sigterm_interrupts):
+            return int(args._run(args) or 0)
     except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as error:
         if os.environ.get("PGMJ_DEBUG"):
             raise

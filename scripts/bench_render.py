@@ -17,6 +17,7 @@ hits both sides alike. Ratios are pgmj / dm_control.
 """
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -27,7 +28,7 @@ import numpy as np
 
 import pgmj  # noqa: F401  (chooses the GL backend first)
 import mujoco
-from pgmj import tasks, video
+from pgmj import scripted, tasks, video
 from pgmj.rendering import renderer as render
 
 SIZES = ((640, 480), (320, 240))
@@ -41,7 +42,7 @@ def recorded_states(scene: str, frames: int):
     else:
         env = tasks.load("f1tenth", "drive")
         domain, camera = "f1tenth", "top_down"
-    policy = video.scripted_policy(domain, "balance" if domain == "cartpole" else "drive", env.action_spec(),
+    policy = scripted.scripted_policy(domain, "balance" if domain == "cartpole" else "drive", env.action_spec(),
                                    env.control_timestep())
     episode = video.record_episode(env, domain, policy, max_steps=frames - 1)
     return env.physics, episode.qpos, camera
@@ -110,7 +111,7 @@ def main(argv=None) -> int:
                                  median[who, "export"] / median["dm_control", "export"]))
                 print(f"  done {scene} {width}x{height}", file=sys.stderr)
     print(f"frames/s, median of {args.rounds} rounds of {args.frames} frames; backend MUJOCO_GL="
-          f"{render.os.environ.get('MUJOCO_GL')}")
+          f"{os.environ.get('MUJOCO_GL')}")
     print("| scene | size | renderer | render fps | export fps (H.264) | render ratio | export ratio |")
     print("|---|---|---|---|---|---|---|")
     for scene, size, who, fps_render, fps_export, ratio_render, ratio_export in rows:

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_car  # noqa: E402
 import bench_throughput  # noqa: E402
 
-from pgmj.study import FULL, QUICK  # noqa: E402
+from pgmj.study.plan import FULL, QUICK  # noqa: E402
 from pgmj.study import study as study_module  # noqa: E402
 
 SECTIONS = ("training_section", "analogy_section", "validation_section", "videos_section", "zero_shot_section",
@@ -50,7 +50,7 @@ def timed_study(out: Path, budget, seeds: int, workers: int, quick: bool):
             return result
         return wrapped
 
-    run_jobs = study_module.runner.run_jobs
+    run_jobs = study_module.pool.run_jobs
 
     def capture(jobs, *args, description="runs", **kwargs):
         results = run_jobs(jobs, *args, description=description, **kwargs)
@@ -59,14 +59,14 @@ def timed_study(out: Path, budget, seeds: int, workers: int, quick: bool):
 
     for name, function in originals.items():
         setattr(study_module, name, timer(name, function))
-    study_module.runner.run_jobs = capture
+    study_module.pool.run_jobs = capture
     start = time.perf_counter()
     try:
         study_module.run_study(out, budget, seeds, "local", workers, None, out / "videos", quick=quick)
     finally:
         for name, function in originals.items():
             setattr(study_module, name, function)
-        study_module.runner.run_jobs = run_jobs
+        study_module.pool.run_jobs = run_jobs
     return times, time.perf_counter() - start, captured.get("training", [])
 
 

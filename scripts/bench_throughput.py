@@ -21,7 +21,8 @@ from pathlib import Path
 import torch
 
 from pgmj.training.lockstep import train_lanes
-from pgmj.training.loop import TrainConfig, train
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")

@@ -35,7 +35,8 @@ from pgmj.training import adapters as environments
 from pgmj.agents import PPO
 from pgmj.training.compare import read_run, run_seeds, summarise
 from pgmj.training.stats import censored_median_ci
-from pgmj.training.loop import TrainConfig, train
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
 ISSUE_AGENTS = (

@@ -18,7 +18,7 @@ from dm_env import specs
 from pgmj.agents import make_agent
 from pgmj.agents.keras import KerasAdam, glorot_uniform_
 from pgmj.agents.policies import Batch
-from pgmj.training.loop import TrainConfig
+from pgmj.training.config import TrainConfig
 
 TOLERANCE = 1e-6
 T = 12  # steps in the fixed episode

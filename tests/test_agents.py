@@ -13,7 +13,7 @@ from pgmj.agents.linear import LinearReinforce, linear_sigmoid_score
 from pgmj.agents.policies import (Batch, CategoricalHead, GaussianHead, make_head, observation_vector,
                                   spec_from_dict, spec_to_dict)
 from pgmj.agents.returns import discounted_cumsum, discounted_returns, gae_advantages, normalised_returns
-from pgmj.training.loop import TrainConfig
+from pgmj.training.config import TrainConfig
 
 
 def agent_config(name):

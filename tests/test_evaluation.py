@@ -8,7 +8,9 @@ import pytest
 
 from pgmj.training import evaluation
 from pgmj.training.adapters import episode_seed
-from pgmj.training.loop import TrainConfig, load_policy, train
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
+from pgmj.training.policy_io import load_policy
 
 
 def metrics_without_wall_time(folder):

@@ -20,8 +20,9 @@ LAYERS = (
     ("rendering",),  # GL backend, renderer, ghost
     ("tasks",),  # dm_control domains and the Gymnasium ids
     ("agents",),  # one algorithm a file
-    ("training",),  # config, loop, run files, evaluation, statistics, the process pool
-    ("scripted", "video"),  # scripted controllers; the video export
+    ("training",),  # config, loop, policy files, run files, evaluation, statistics, the process pool, lockstep
+    ("scripted",),  # scripted controllers (LQR, swing-up, figure of eight, lane keeper)
+    ("video",),  # the video export: recorder, writer, ``pgmj video``
     ("checks",),  # validation against the references
     ("study",),  # the study and its report
     ("doctor", "analogy"),  # the commands over the study: pgmj doctor, pgmj analogy
@@ -127,29 +128,60 @@ def test_reference_imports_nothing_else_of_pgmj():
             assert not outside, f"{module} imports {outside}"
 
 
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _own_names(tree) -> set:
+    """Every name a module defines or assigns (functions, classes, variables, arguments, self.attributes)."""
+    own = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            own.add(node.name)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            own.add(node.id)
+        elif isinstance(node, ast.arg):
+            own.add(node.arg)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            own.add(node.attr)
+        elif isinstance(node, ast.keyword) and node.arg:
+            own.add(node.arg)  # e.g. parser.set_defaults(_run=...): the module's own attribute
+    return own
+
+
+# Private names of other libraries that pgmj reaches on purpose, each with its reason (module, attribute).
+THIRD_PARTY_PRIVATE = {
+    ("pgmj.rendering.backend", "_no_renderer"),  # dm_control._render: point an imported dm_control at a backend
+    ("pgmj.rendering.contexts", "_terminate_display"),  # mujoco.egl's exit hook, unregistered (see its doc)
+    ("pgmj.rendering.contexts", "_register_atexit"),  # threading: free GL contexts before thread pools stop
+    ("pgmj.rendering.contexts", "_free_unconditionally"),  # dm_control's GL context, freed at exit
+    ("pgmj.training.train_command", "_optionals"),  # argparse: --help replaced by the agent-aware one
+    ("pgmj.study.transfer", "_replace"),  # a namedtuple's public copy method (dm_env.TimeStep)
+} | {("pgmj.training.lockstep.learners", name) for name in (  # torch's fused multi-tensor ops (Adam, batched)
+    "_foreach_mul_", "_foreach_addcmul_", "_foreach_sqrt", "_foreach_add_", "_foreach_mul", "_foreach_div_",
+    "_foreach_sub_", "_foreach_lerp_")}
+
+
 def test_no_module_reaches_another_modules_private_names():
+    """No ``from other import _name``, no ``other_module._name``, and no ``obj._name`` on an object of another
+    module (``self._name`` and names the module itself defines are its own)."""
     violations = []
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text())
-        aliases = {}
+        own = _own_names(tree)
         for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                for alias in node.names:
-                    if alias.name.startswith("pgmj") and alias.asname:
-                        aliases[alias.asname] = alias.name
-            elif isinstance(node, ast.ImportFrom):
+            if isinstance(node, ast.ImportFrom):
                 target = _resolve(module, node)
                 for alias in node.names:
-                    name = f"{target}.{alias.name}"
-                    if name in MODULES:
-                        aliases[alias.asname or alias.name] = name
-                    elif alias.name.startswith("_") and not alias.name.startswith("__") and target != module:
-                        violations.append(f"{path.name}:{node.lineno} imports {target}.{alias.name}")
-        for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                    and node.value.id in aliases and node.attr.startswith("_") and not node.attr.startswith("__")):
-                violations.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} uses "
-                                  f"{aliases[node.value.id]}.{node.attr}")
+                    if target.startswith("pgmj") and _private(alias.name) and target != module:
+                        violations.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} imports "
+                                          f"{target}.{alias.name}")
+            elif isinstance(node, ast.Attribute) and _private(node.attr):
+                if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                    continue
+                if node.attr in own or (module, node.attr) in THIRD_PARTY_PRIVATE:
+                    continue
+                violations.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} uses {ast.unparse(node)}")
     assert not violations, "\n".join(violations)
 
 
@@ -173,3 +205,42 @@ def test_signal_handlers_only_in_the_cli():
 def test_matplotlib_backend_is_chosen_only_in_the_cli():
     users = [module for module, path in MODULES.items() if "matplotlib.use(" in path.read_text()]
     assert set(users) <= {"pgmj.cli"}, users
+
+
+# The only calls a module makes when it is imported, each with its reason (module, call).
+IMPORT_TIME_CALLS = {
+    # dm_control and mujoco read MUJOCO_GL once, at their import: dm_control without GLFW on a headless machine.
+    # No probe, and os.environ ends as it began (pgmj.rendering.backend).
+    ("pgmj.tasks.base", "gl_backend.prefer_headless()"),
+    # `import pgmj` registers the Gymnasium ids: one registry entry an id, nothing is built.
+    ("pgmj.tasks.gym_ids", "register_all()"),
+    # pgmj's own hook list, run at the first render (frees GL contexts in order at exit).
+    ("pgmj.rendering.contexts", "gl_backend.on_first_ensure(_register_thread_shutdown_hook)"),
+}
+
+
+def test_importing_does_no_work():
+    """Module level holds definitions; the few calls made at import are listed in IMPORT_TIME_CALLS, and none
+    writes ``os.environ``."""
+    found = []
+    for module, path in MODULES.items():
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call):
+                if (module, ast.unparse(node)) not in IMPORT_TIME_CALLS:
+                    found.append(f"{module}:{node.lineno} {ast.unparse(node)}")
+            elif isinstance(node, (ast.Assign, ast.AugAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                if any("environ" in ast.unparse(target) for target in targets):
+                    found.append(f"{module}:{node.lineno} writes os.environ")
+            elif isinstance(node, (ast.If, ast.Try, ast.With, ast.For, ast.While)):
+                if not (isinstance(node, ast.If) and ast.unparse(node.test) == "__name__ == '__main__'"):
+                    found.append(f"{module}:{node.lineno} runs a block at import")
+    assert not found, "\n".join(found)
+
+
+def test_no_module_level_progress_bar_position():
+    """A pool worker's bar line is passed to the run (`pgmj.training.pool`), not kept in a module global."""
+    offenders = [module for module, path in MODULES.items()
+                 for node in ast.walk(ast.parse(path.read_text()))
+                 if isinstance(node, ast.Global) and any("POSITION" in name.upper() for name in node.names)]
+    assert not offenders, offenders

@@ -7,7 +7,9 @@ import pytest
 
 from pgmj.training.lockstep import engine, train_lanes
 from pgmj.training.lockstep.groups import chunks
-from pgmj.training.loop import TrainConfig, load_policy, train
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
+from pgmj.training.policy_io import load_policy
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")

@@ -34,7 +34,7 @@ def test_import_pgmj_costs_little_beyond_gymnasium():
 
 def test_help_imports_no_command_module():
     result = _python("import sys; from pgmj import cli; cli.build_parser([])\n"
-                     "print(sorted(m for m in sys.modules if m.startswith(('pgmj.training.loop', 'pgmj.study', 'torch'))))")
+                     "print(sorted(m for m in sys.modules if m.startswith(('pgmj.training', 'pgmj.study', 'torch'))))")
     assert result.stdout.strip() == "[]", result.stdout
     start = time.perf_counter()
     help_run = subprocess.run([sys.executable, "-m", "pgmj.cli", "--help"], capture_output=True, text=True,

@@ -11,9 +11,10 @@ import re
 import numpy as np
 import pytest
 
-from pgmj.study import PLAN, Budget, analogy, report, runner, study, transfer
+from pgmj.study import PLAN, Budget, analogy, report, study, transfer
+from pgmj.training import pool as runner
 from pgmj.tasks import cartpole, f1tenth, load
-from pgmj.training.loop import TrainConfig
+from pgmj.training.config import TrainConfig
 from pgmj.checks import CHECKS
 from pgmj.checks.goals import Goal
 

@@ -15,7 +15,9 @@ import torch
 
 from pgmj import cli
 from pgmj.tasks import load
-from pgmj.training.loop import TrainConfig, criterion_met, load_policy, parse_criterion, train
+from pgmj.training.config import TrainConfig, criterion_met, parse_criterion
+from pgmj.training.loop import train
+from pgmj.training.policy_io import load_policy
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401
-from pgmj import cli, tasks, video
+from pgmj import cli, scripted, tasks, video
 
 
 def _pgmj(*argv):
@@ -54,7 +54,7 @@ def test_fps_option_overrides_real_time(tmp_path):
 
 def test_overlay_draws_text_and_can_be_left_out(tmp_path):
     env = tasks.load("cartpole", "balance", task_kwargs={"random": 0})
-    episode = video.record_episode(env, "cartpole", video.CartPoleLQR(env.action_spec()), max_steps=3)
+    episode = video.record_episode(env, "cartpole", scripted.CartPoleLQR(env.action_spec()), max_steps=3)
     renderer = video.StateRenderer(env.physics.model.ptr, 160, 120)
     try:
         with_text = renderer.frame(episode.qpos[3], "fixed", text=video._overlay_text(0, 1, 3, 3.0))
@@ -104,14 +104,14 @@ def test_a_killed_export_leaves_no_file_under_the_final_name(tmp_path, kill):
 def test_scripted_lqr_balances_the_full_episode_discrete_and_continuous():
     for task in ("balance", "balance_continuous"):
         env = tasks.load("cartpole", task, task_kwargs={"random": 3})
-        episode = video.record_episode(env, "cartpole", video.CartPoleLQR(env.action_spec()))
+        episode = video.record_episode(env, "cartpole", scripted.CartPoleLQR(env.action_spec()))
         assert episode.returns[-1] == 500.0, task
         assert np.abs(episode.truth[:, 1]).max() < 0.1
 
 
 def test_scripted_swingup_reaches_and_holds_the_top():
     env = tasks.load("cartpole", "swingup", task_kwargs={"random": 0})
-    episode = video.record_episode(env, "cartpole", video.CartPoleSwingup(env.action_spec()))
+    episode = video.record_episode(env, "cartpole", scripted.CartPoleSwingup(env.action_spec()))
     last_two_seconds = np.cos(episode.truth[-100:, 1])
     assert last_two_seconds.min() > np.cos(0.3)
 
@@ -119,7 +119,7 @@ def test_scripted_swingup_reaches_and_holds_the_top():
 def test_figure_eight_drives_left_then_right_within_the_kinematic_regime():
     from pgmj.checks.car import KINEMATIC_REGIME_AY
     env = tasks.load("f1tenth", "drive", task_kwargs={"tyre": "rigid"})  # open loop: the slip car understeers
-    policy = video.FigureEight(env.action_spec(), control_timestep=env.control_timestep())
+    policy = scripted.FigureEight(env.action_spec(), control_timestep=env.control_timestep())
     assert policy.speed ** 2 / 1.5 <= KINEMATIC_REGIME_AY
     steps = round((policy.run_up + 2 * policy.circle_time) / env.control_timestep())
     episode = video.record_episode(env, "f1tenth", policy, max_steps=steps)
@@ -134,7 +134,7 @@ def test_figure_eight_drives_left_then_right_within_the_kinematic_regime():
 def test_lane_keeper_keeps_the_lane():
     for task in ("lane", "lane_continuous"):
         env = tasks.load("f1tenth", task, task_kwargs={"random": 0})
-        episode = video.record_episode(env, "f1tenth", video.LaneKeeper(env.action_spec()))
+        episode = video.record_episode(env, "f1tenth", scripted.LaneKeeper(env.action_spec()))
         assert episode.returns[-1] == 500.0, task
 
 
@@ -142,7 +142,7 @@ def test_lane_keeper_keeps_the_lane():
                                                           ("slip", "single_track_prediction", 0.07)])
 def test_reference_prediction_replays_the_recorded_inputs(tyre, prediction, tolerance):
     env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": 1.5, "tyre": tyre})
-    policy = video.FigureEight(env.action_spec(), run_up=0.0, control_timestep=0.01)
+    policy = scripted.FigureEight(env.action_spec(), run_up=0.0, control_timestep=0.01)
     episode = video.record_episode(env, "f1tenth", policy, max_steps=200)
     predicted = getattr(video, prediction)(episode, 0.01)
     assert predicted.shape == (201, 3)

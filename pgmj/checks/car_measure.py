@@ -29,7 +29,8 @@ def _env(tyre, xml, time_limit, **task_kwargs):
     if xml is None:
         return f1tenth.drive(time_limit=time_limit, tyre=tyre, **task_kwargs)
     physics = f1tenth.Physics.from_xml_string(xml)
-    return f1tenth._environment(physics, f1tenth.Drive(**task_kwargs), time_limit, None)
+    task = f1tenth.Drive(**task_kwargs)
+    return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep)
 
 
 def rear_sideslip(physics) -> float:

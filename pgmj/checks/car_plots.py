@@ -4,19 +4,13 @@ import math
 
 import numpy as np
 
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+from pgmj.rendering.figures import subplots
 
 
 def tyre_plots(out, tyre, grid, pad, mu_g):
     """circles_<tyre>.png (the circle errors against a_y) and skid_pad_<tyre>.png."""
     from pgmj.checks.car_measure import CAR
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     if tyre == "rigid":
         ax.semilogy([c.lateral_accel for c in grid], [max(abs(c.radius_error) * 100, 1e-6) for c in grid], "o",
                     label="|radius / (L/tan φ) − 1|")
@@ -34,7 +28,7 @@ def tyre_plots(out, tyre, grid, pad, mu_g):
     fig.tight_layout()
     fig.savefig(out / f"circles_{tyre}.png", dpi=120)
 
-    fig, (ax, ax_r) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax, ax_r) = subplots(1, 2, figsize=(11, 4))
     ax_r.plot(pad["speed_ref"], pad["radius"], label="car")
     ax_r.plot(pad["speed_ref"], pad["radius_kinematic"], "k--", label="kinematic bicycle")
     ax_r.set(xlabel="reference speed (m/s)", ylabel="rear-axle path radius (m)", ylim=(0, 3),
@@ -51,14 +45,12 @@ def tyre_plots(out, tyre, grid, pad, mu_g):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / f"skid_pad_{tyre}.png", dpi=120)
-    plt.close("all")
 
 
 def ks_limits_plot(out, tables, mu_g, limit):
     """manoeuvres.png: the KS model's RMS path error against peak a_y/(μg), one series per tyre,
     with Polack et al.'s 0.5·μg line and the 1 cm/m line."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = subplots(figsize=(7, 4.5))
     for (tyre, table), marker in zip(tables.items(), "os"):
         x = np.array([m.peak_lateral_accel / mu_g for m in table])
         ax.semilogy(x, [max(m.kinematic_cm_per_m, 1e-4) for m in table], marker, mfc="none",
@@ -71,4 +63,3 @@ def ks_limits_plot(out, tables, mu_g, limit):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "manoeuvres.png", dpi=120)
-    plt.close("all")

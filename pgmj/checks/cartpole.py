@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
+from pgmj.reference.gym_cartpole import (GYM, gym_euler_rollout, gym_linearisation,  # noqa: F401  (the reference)
+                                         gym_state_derivative, zero_order_hold)
 from pgmj.tasks import cartpole
 from pgmj.tasks.models import model_path
-from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
-
-GYM = cartpole.GYM
 FINE_DT = 1e-4  # s, the reference's RK4 step
 EPISODE_STEPS = 200  # random pushes topple the pole in ~10-60 steps
 
@@ -35,44 +35,6 @@ GOALS = (
     Goal("termination_agreement_mujoco", "random-policy episodes ending on the same step as RK4 (fraction)", ">=",
          0.99),
 )
-
-
-def gym_state_derivative(state, force, c=GYM):
-    """d/dt (x, ẋ, θ, θ̇) by Gym's equations, for a batch of states (..., 4) and forces (...)."""
-    _, x_dot, theta, theta_dot = np.moveaxis(state, -1, 0)
-    total_mass = c.masscart + c.masspole
-    polemass_length = c.masspole * c.length
-    sin, cos = np.sin(theta), np.cos(theta)
-    temp = (force + polemass_length * theta_dot**2 * sin) / total_mass
-    theta_acc = (c.gravity * sin - cos * temp) / (c.length * (4.0 / 3.0 - c.masspole * cos**2 / total_mass))
-    x_acc = temp - polemass_length * theta_acc * cos / total_mass
-    return np.stack((x_dot, x_acc, theta_dot, theta_acc), axis=-1)
-
-
-def gym_linearisation(c=GYM):
-    """Continuous A, B of Gym's equations about upright at rest: state (x, ẋ, θ, θ̇), input F in N.
-
-    With M = m_c + m_p and D = l (4/3 − m_p/M): θ̈ = (g θ − F/M) / D, ẍ = F/M − m_p l θ̈ / M.
-    """
-    total = c.masscart + c.masspole
-    d = c.length * (4.0 / 3.0 - c.masspole / total)
-    a = np.zeros((4, 4))
-    a[0, 1] = a[2, 3] = 1.0
-    a[3, 2] = c.gravity / d
-    a[1, 2] = -c.masspole * c.length * c.gravity / (total * d)
-    b = np.array([[0.0], [1 / total + c.masspole * c.length / (total**2 * d)], [0.0], [-1 / (total * d)]])
-    return a, b
-
-
-def zero_order_hold(a, b, tau=GYM.tau):
-    """The discrete map of ẋ = A x + B u with u held over tau: (A_d, B_d)."""
-    import scipy.linalg
-
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a, b
-    e = scipy.linalg.expm(block * tau)
-    return e[:n, :n], e[:n, n:]
 
 
 def rk4_rollout(start, forces, dt=FINE_DT, tau=GYM.tau):
@@ -91,16 +53,6 @@ def rk4_rollout(start, forces, dt=FINE_DT, tau=GYM.tau):
             k3 = gym_state_derivative(state + 0.5 * dt * k2, force)
             k4 = gym_state_derivative(state + dt * k3, force)
             state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        states.append(state)
-    return np.stack(states, axis=-2)
-
-
-def gym_euler_rollout(start, forces, tau=GYM.tau):
-    """Gym's own integrator: explicit Euler at tau, positions updated with the old velocities."""
-    state = np.array(start, dtype=np.float64)
-    states = [state]
-    for k in range(np.shape(forces)[-1]):
-        state = state + tau * gym_state_derivative(state, np.asarray(forces)[..., k])
         states.append(state)
     return np.stack(states, axis=-2)
 

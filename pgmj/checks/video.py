@@ -5,7 +5,7 @@ The check treats a video as a camera recording. It renders an episode through
 what the frames show by image processing alone, with the camera's intrinsics
 (fovy, frame size) and pose taken from the model:
 
-- Car (f1tenth/drive, slip tyre by default, `pgmj.video.FigureEight` at `EIGHTS`: nominal a_y 1.5 and
+- Car (f1tenth/drive, slip tyre by default, `pgmj.scripted.FigureEight` at `EIGHTS`: nominal a_y 1.5 and
   3.5 m/s², top-down camera ``top_down_close``, `CAR_CAMERA`):
   two flat marker plates on the chassis, blue over the rear half and green over
   the front half of the body's top face (added with `mujoco.MjSpec` at load
@@ -18,7 +18,7 @@ what the frames show by image processing alone, with the camera's intrinsics
   offsets along the heading). Compared with (a) MuJoCo's rear-axle pose (the
   goals: ≤ 1 cm and ≤ 1° RMS, `GOALS`), (b) the kinematic bicycle's (KS) and
   (c) the single-track model's (ST) predictions for the same inputs.
-- Cart-pole (cartpole/balance_continuous with `pgmj.video.CartPoleLQR`, side
+- Cart-pole (cartpole/balance_continuous with `pgmj.scripted.CartPoleLQR`, side
   camera ``fixed``, from θ0 = 0.2 rad): the yellow pole's pixels (yellowness
   min(R, G) − B, excluding the orange cart by G/R), cast onto the pole's
   plane y = 0, and a weighted line fit; θ = atan2(dx, dz).
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj import video
+from pgmj import scripted, video
 from pgmj.rendering import renderer as render
 
 from pgmj import tasks  # noqa: E402  (after pgmj.rendering.renderer chose the GL backend)
@@ -42,7 +42,7 @@ from pgmj.reference import vehicle  # noqa: E402
 from pgmj.tasks.f1tenth import DEFAULT_TYRE  # noqa: E402
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge  # noqa: E402
 from pgmj.checks.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS, REAR_RGBA,  # noqa: E402,F401
-                                         TRACK_WINDOW, Markers, PinholeCamera, _distance_travelled, _wrap,
+                                         TRACK_WINDOW, Markers, PinholeCamera, distance_travelled, wrap_angle,
                                          decode_frames, extract_car_poses, extract_pole_angles,
                                          marked_car_model, pose_errors, tracked)
 
@@ -71,7 +71,7 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     """
     env = tasks.load("f1tenth", "drive", task_kwargs={"initial_speed": speed, "tyre": tyre})
     dt = env.control_timestep()
-    policy = video.FigureEight(env.action_spec(), radius=radius, speed=speed, run_up=0.0, control_timestep=dt)
+    policy = scripted.FigureEight(env.action_spec(), radius=radius, speed=speed, run_up=0.0, control_timestep=dt)
     steps = round((seconds if seconds is not None else 2 * policy.circle_time) / dt)
     episode = video.record_episode(env, "f1tenth", policy, max_steps=steps)
     model, markers = marked_car_model(tyre)
@@ -87,7 +87,7 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
         raise RuntimeError(f"decoded {len(measured)} frames from {path}, rendered {episode.frames}")
     predicted = video.bicycle_prediction(episode, dt)
     single_track = video.single_track_prediction(episode, dt)
-    distance = _distance_travelled(episode.truth)
+    distance = distance_travelled(episode.truth)
     smooth = tracked(measured)
     # the lateral acceleration the car had, s·θ̇ from MuJoCo's path (central differences)
     step_length = np.hypot(*np.gradient(episode.truth[:, :2], axis=0).T)
@@ -115,7 +115,7 @@ def check_cartpole_video(width: int = 640, height: int = 480, preset: str = "ant
                          progress: bool = False) -> dict:
     """Renders the LQR catching the pole from `initial_angle` to MP4; returns the pole-angle errors (deg)."""
     env = tasks.load("cartpole", "balance_continuous", task_kwargs={"random": 0})
-    policy = video.CartPoleLQR(env.action_spec())
+    policy = scripted.CartPoleLQR(env.action_spec())
 
     episode = video.record_episode(_StartAt(env, (0.0, 0.0, initial_angle, 0.0)), "cartpole", policy,
                                    max_steps=steps)
@@ -162,11 +162,10 @@ class _StartAt:
 
 def plot_car_paths(result: dict, path) -> None:
     """A PNG overlaying the three paths: MuJoCo's truth, the video's measurement, the bicycle's prediction."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from pgmj.rendering.figures import subplots
+
     paths = {name: np.array(value) for name, value in result["paths"].items()}
-    figure, (axes, errors) = plt.subplots(1, 2, figsize=(12, 5.5), gridspec_kw={"width_ratios": [1, 1.4]})
+    figure, (axes, errors) = subplots(1, 2, figsize=(12, 5.5), gridspec_kw={"width_ratios": [1, 1.4]})
     axes.plot(*paths["truth"][:, :2].T, color="black", lw=2.5, label="MuJoCo (truth)")
     axes.plot(*paths["bicycle"][:, :2].T, color="tab:blue", lw=1.2, ls="--", label="kinematic bicycle (KS)")
     if "single_track" in paths:
@@ -184,7 +183,7 @@ def plot_car_paths(result: dict, path) -> None:
         reference = reference if reference is not None else paths["bicycle"]
         errors.plot(time, 100 * np.hypot(*(measured[:, :2] - reference[:, :2]).T), color=colour, lw=0.8,
                     label=f"{name}: position (cm)")
-        errors.plot(time, np.degrees(_wrap(measured[:, 2] - reference[:, 2])), color=colour, lw=0.6, ls=":",
+        errors.plot(time, np.degrees(wrap_angle(measured[:, 2] - reference[:, 2])), color=colour, lw=0.6, ls=":",
                     label=f"{name}: heading (°)")
     errors.set_xlabel("time (s)")
     errors.legend(loc="upper left", fontsize=7, ncol=2)
@@ -195,7 +194,6 @@ def plot_car_paths(result: dict, path) -> None:
                     fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
-    plt.close(figure)
 
 
 def table(car_results, cartpole_results) -> str:

@@ -176,7 +176,7 @@ def extract_pole_angles(frames: np.ndarray, camera: PinholeCamera) -> np.ndarray
     return angles
 
 
-def _wrap(angle):
+def wrap_angle(angle):
     return np.angle(np.exp(1j * np.asarray(angle)))
 
 
@@ -184,7 +184,7 @@ def pose_errors(measured: np.ndarray, reference: np.ndarray) -> dict:
     """RMS position (m) and heading (deg) errors over the frames where `measured` is finite."""
     seen = np.isfinite(measured).all(axis=1)
     position = np.hypot(*(measured[seen, :2] - reference[seen, :2]).T)
-    heading = np.degrees(_wrap(measured[seen, 2] - reference[seen, 2]))
+    heading = np.degrees(wrap_angle(measured[seen, 2] - reference[seen, 2]))
     return {"position_rms_m": float(np.sqrt(np.mean(position ** 2))), "position_max_m": float(position.max()),
             "heading_rms_deg": float(np.sqrt(np.mean(heading ** 2))), "heading_max_deg": float(np.abs(heading).max()),
             "frames_seen": int(seen.sum()), "frames": int(len(seen))}
@@ -206,11 +206,11 @@ def tracked(poses: np.ndarray, window: int = TRACK_WINDOW) -> np.ndarray:
     smooth = poses.copy()
     smooth[:, 2] = np.unwrap(smooth[:, 2])
     smooth = savgol_filter(smooth, window, 2, axis=0)
-    smooth[:, 2] = _wrap(smooth[:, 2])
+    smooth[:, 2] = wrap_angle(smooth[:, 2])
     return smooth
 
 
-def _distance_travelled(poses: np.ndarray) -> float:
+def distance_travelled(poses: np.ndarray) -> float:
     return float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
 
 

@@ -33,6 +33,16 @@ _BACKEND_PROBLEM = None
 _ON_FIRST_ENSURE = []
 
 
+def backend_problem() -> str | None:
+    """Why the automatic choice fell back to OSMesa or disabled rendering; None when it did not."""
+    return _BACKEND_PROBLEM
+
+
+def on_first_ensure(hook):
+    """Registers `hook()` to run at the first `ensure_gl_backend` (pgmj.rendering.renderer's exit hooks)."""
+    _ON_FIRST_ENSURE.append(hook)
+
+
 def egl_problem() -> str | None:
     """Initialises an EGL display on a device as MuJoCo does; returns why it failed, or None."""
     try:

@@ -32,7 +32,7 @@ import numpy as np
 
 from pgmj.reference import bicycle
 from pgmj.tasks import cartpole, f1tenth
-from pgmj.checks.cartpole import gym_linearisation, zero_order_hold
+from pgmj.reference.gym_cartpole import gym_linearisation, zero_order_hold
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
@@ -203,7 +203,7 @@ def impulse_responses(duration=2.0, speed=2.0):
     theta = [0.0]
     for k in range(steps):
         physics.push(GYM.force_mag if k == 0 else 0.0)
-        physics.step(env._n_sub_steps)
+        physics.step(env.n_sub_steps)
         theta.append(physics.pole_angle())
 
     car = _settled_straight_car(speed)
@@ -356,12 +356,10 @@ def _format_slip(sm: SlipModes, hc) -> list:
 
 
 def plot_impulse(an: Analogy, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from pgmj.rendering.figures import subplots
 
     t, theta, psi, e_y = an.impulse
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     ax.plot(t, theta / GYM.theta_threshold, label="pole θ / 12° (cart-pole, +10 N for 0.02 s)")
     ax.plot(t, -psi / 0.5, label="car −e_ψ / 0.5 rad (full right steer for 0.02 s)")
     ax.plot(t, -e_y / 0.4, "--", label="car −e_y / 0.4 m")
@@ -374,4 +372,3 @@ def plot_impulse(an: Analogy, path):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

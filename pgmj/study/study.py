@@ -1,5 +1,10 @@
 """The study's sections, run in order and cached (see `pgmj.study`)."""
 
+import argparse
+import contextlib
+import importlib
+import io
+import json
 import math
 import os
 import platform
@@ -8,11 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.training import progress
-from pgmj.training import stats
+from pgmj.study import report
+from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
+                             run_folder, training_jobs, transfer_jobs)
+from pgmj.training import pool, progress, stats
+from pgmj.training.files import atomic_write_text
 from pgmj.training.progress import progress_bar
-from pgmj.study import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
-                        Sections, report, run_check, run_folder, runner, training_jobs, transfer_jobs)
+from pgmj.training.run_files import read_metrics
 
 
 def mean_ci(values):
@@ -21,16 +28,44 @@ def mean_ci(values):
     return ci.mean, ci.half_width
 
 
-def _returns(folder):
-    import csv
+class Sections:
+    """Each section's result cached as ``OUT/sections/NAME.json``: done once, reused on resume."""
 
-    with open(Path(folder) / "metrics.csv", newline="") as file:
-        return [float(row["return"]) for row in csv.DictReader(file)]
+    def __init__(self, out: Path):
+        self.folder = out / "sections"
+        self.folder.mkdir(parents=True, exist_ok=True)
+
+    def get(self, name, compute):
+        path = self.folder / f"{name}.json"
+        if path.is_file():
+            return json.loads(path.read_text())
+        result = compute()
+        atomic_write_text(path, json.dumps(result, indent=2, default=str) + "\n")
+        return result
+
+
+def run_check(name, argv) -> dict:
+    """Runs ``pgmj validate NAME ARGV`` in this process; returns its exit status and printed text."""
+    module = importlib.import_module(f"pgmj.checks.{name}")
+    parser = argparse.ArgumentParser(prog=f"pgmj validate {name}")
+    module.add_arguments(parser)
+    buffer = io.StringIO()
+    start = time.perf_counter()
+    try:
+        with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+            status = module.run(parser.parse_args(argv))
+        error = None
+    except SystemExit as exc:  # a bad argument: argparse has written why into the buffer
+        status, error = exc.code if isinstance(exc.code, int) else 2, "bad arguments"
+    except Exception as exc:  # noqa: BLE001  (a failed check is reported, not fatal)
+        status, error = 1, f"{type(exc).__name__}: {exc}"
+    return {"status": int(status or 0), "output": buffer.getvalue(), "error": error,
+            "seconds": time.perf_counter() - start, "argv": argv}
 
 
 def final_return(folder) -> float:
     """A run's final return: the mean over its last 10 episodes."""
-    return float(np.mean(_returns(folder)[-10:]))
+    return float(np.mean(read_metrics(folder, "return")[-10:]))
 
 
 def _failures(results):
@@ -53,8 +88,8 @@ def training_table(results):
 
 
 def training_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
-    results = runner.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
+    results = pool.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
+                            description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
     rows, failures = training_table(results)
     figures = {}
     from pgmj.training.compare import plot_learning_curves
@@ -149,7 +184,7 @@ def analogy_section(out):
 def zero_shot_section(out, budget, seeds):
     """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales."""
     from pgmj.study.transfer import SCALES, evaluate
-    from pgmj.training.loop import load_policy
+    from pgmj.training.policy_io import load_policy
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
@@ -180,8 +215,8 @@ def zero_shot_section(out, budget, seeds):
 def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
     from pgmj.training.compare import plot_learning_curves, read_run
 
-    results = runner.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
-                              description="transfer", evaluate_checkpoints=True, tensorboard=tensorboard)
+    results = pool.run_jobs(transfer_jobs(out, budget, seeds), backend, workers, ray_address,
+                            description="transfer", evaluate_checkpoints=True, tensorboard=tensorboard)
     rows = []
     curves = {}
     finished = {r["folder"] for r in results if r["ok"]}
@@ -192,7 +227,7 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
             if not done:
                 continue
             curves[f"{agent} {kind}"] = done
-            first = [np.mean(_returns(f)[:10]) for f in done]
+            first = [np.mean(read_metrics(f, "return")[:10]) for f in done]
             last = [final_return(f) for f in done]
             summaries = [read_run(f)["summary"] for f in done]
             median = stats.censored_median_ci([s["episodes_to_solve"] if s["solved"] else None for s in summaries],
@@ -222,7 +257,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
               tensorboard=None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if backend == "ray":
-        runner.connect_ray(workers, ray_address)  # fail fast, before any section runs
+        pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
     steps = ["training", "analogy", "validation", "videos", "zero-shot", "transfer", "report"]

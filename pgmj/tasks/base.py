@@ -29,7 +29,7 @@ from dm_control.suite import base as suite_base  # noqa: E402
 from dm_env import specs  # noqa: E402
 
 # The MuJoCo warnings that mean the state can no longer be trusted.
-_INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
@@ -113,6 +113,28 @@ class Environment(control.Environment):
         super().__init__(physics, task, **kwargs)
         self._bind_raw()
 
+    # Read-only views of the loop's state, for code that steps the raw structs itself (pgmj.training.lockstep)
+    # or counts physics steps (pgmj.study.analogy).
+    @property
+    def n_sub_steps(self) -> int:
+        """Physics steps per control step (control_timestep / the model's timestep)."""
+        return self._n_sub_steps
+
+    @property
+    def step_limit(self) -> float:
+        """Control steps until the time limit ends the episode."""
+        return self._step_limit
+
+    @property
+    def model_ptr(self):
+        """The raw ``mujoco.MjModel`` that `step` advances."""
+        return self._model_ptr
+
+    @property
+    def data_ptr(self):
+        """The raw ``mujoco.MjData`` that `step` advances."""
+        return self._data_ptr
+
     def _bind_raw(self):
         self._model_ptr = self._physics.model.ptr
         self._data_ptr = self._physics.data.ptr
@@ -123,7 +145,7 @@ class Environment(control.Environment):
     def _instability_count(self) -> int:
         # MuJoCo's warning counters only grow between resets, so one running total is enough.
         numbers = self._warning_numbers
-        return int(sum(numbers[w] for w in _INSTABILITY_WARNINGS))
+        return int(sum(numbers[w] for w in INSTABILITY_WARNINGS))
 
     def reset(self):
         if self._physics.data.ptr is not self._data_ptr:

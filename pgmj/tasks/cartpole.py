@@ -9,7 +9,6 @@ Tasks: ``balance`` (Gym CartPole-v1), ``balance_v0`` (CartPole-v0, 200 steps),
 ``balance_continuous`` (a force in [-10, 10] N), ``swingup``.
 """
 
-import dataclasses
 import math
 
 from pgmj.tasks import base as pgmj_base  # first: it prepares the headless GL backend before dm_control is imported
@@ -18,27 +17,12 @@ import numpy as np  # noqa: E402
 from dm_control.utils import containers, rewards  # noqa: E402
 from dm_env import specs  # noqa: E402
 
+from pgmj.reference.gym_cartpole import GYM, GymCartPole  # noqa: E402,F401  (GymCartPole: the type of GYM)
 from pgmj.tasks.models import model_path  # noqa: E402
 
 SUITE = containers.TaggedTasks()
 
 
-@dataclasses.dataclass(frozen=True)
-class GymCartPole:
-    """Constants of Gymnasium 1.4's classic_control/cartpole.py (docs/REFERENCE.md)."""
-
-    gravity: float = 9.8  # m/s^2
-    masscart: float = 1.0  # kg
-    masspole: float = 0.1  # kg
-    length: float = 0.5  # m, the pole's half-length
-    force_mag: float = 10.0  # N
-    tau: float = 0.02  # s, the control period
-    theta_threshold: float = 12 * 2 * math.pi / 360  # rad, 0.2095
-    x_threshold: float = 2.4  # m
-    start_range: float = 0.05  # every state uniform in +-start_range
-
-
-GYM = GymCartPole()
 CONTROL_TIMESTEP = GYM.tau
 BALANCE_V1_STEPS = 500
 BALANCE_V0_STEPS = 200
@@ -126,6 +110,12 @@ class Balance(pgmj_base.Task):
             self._action_spec = specs.DiscreteArray(2, name="push")
         self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
         super().__init__(random=random)
+
+
+    @property
+    def continuous(self) -> bool:
+        """True: the action is a BoundedArray (Gaussian policies); False: a DiscreteArray."""
+        return self._continuous
 
     def initialize_episode(self, physics):
         physics.set_gym_state(self.random.uniform(-GYM.start_range, GYM.start_range, size=4))

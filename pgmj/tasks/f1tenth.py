@@ -364,6 +364,12 @@ class Lane(_Car):
         self._state = np.zeros(4)
         super().__init__(random=random)
 
+
+    @property
+    def continuous(self) -> bool:
+        """True: the action is a BoundedArray (Gaussian policies); False: a DiscreteArray."""
+        return self._continuous
+
     def initialize_episode(self, physics):
         x, y, heading, kappa = self.track.pose_at(self.start_arc)
         e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)

@@ -14,20 +14,21 @@ greedy return (`pgmj.training.evaluation`, 20 episodes a seed) as mean ± Studen
 over seeds. The curves' bands are Student-t 95% CIs over seeds.
 """
 
-import concurrent.futures
 import csv
 import io
 import json
 import math
-import multiprocessing
 import os
 from pathlib import Path
 
 import numpy as np
 
+from pgmj.training.config import TrainConfig
+from pgmj.training.files import atomic_write_bytes, atomic_write_text
+from pgmj.training.run_files import read_metrics
+from pgmj.training import pool
 from pgmj.training.stats import censored_median_ci, mean_ci, mean_ci_columns
-from pgmj.training.loop import (TrainConfig, add_hyper_parameter_arguments, atomic_write_bytes, atomic_write_text,
-                        hyper_parameters_from_args, train)
+from pgmj.training.train_command import add_hyper_parameter_arguments, hyper_parameters_from_args
 
 TABLE_COLUMNS = ("agent", "preset", "task", "criterion", "budget", "median_episodes_to_solve", "median_ci_low",
                  "median_ci_high", "solved", "seeds", "greedy_return", "greedy_return_ci", "greedy_seeds",
@@ -43,61 +44,23 @@ def parse_agents(text: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def _train_job(config_fields: dict, folder: str, tensorboard=None) -> dict:
-    return train(TrainConfig(**config_fields), folder, progress=False, tensorboard=tensorboard)
-
-
 def run_seeds(configs_and_folders, workers: int = 2, log=print, tensorboard=None) -> list[dict]:
-    """Runs (TrainConfig, folder) jobs in `workers` spawned processes; returns their summaries in order.
+    """Runs (TrainConfig, folder) jobs in `workers` spawned processes (`pgmj.training.pool`); returns their
+    summaries in order, and raises the first failure's error.
 
     `tensorboard`: a folder for every run's TensorBoard scalars (`pgmj.training.tensorboard_scalars`)."""
-    import dataclasses
+    def report(result):
+        if log and result["ok"]:
+            summary = result["summary"]
+            solved = summary["episodes_to_solve"] if summary["solved"] else "not solved"
+            log(f"  {result['folder']}: {solved} ({summary['wall_time']:.1f} s)")
 
-    jobs = [(dataclasses.asdict(config), str(folder), tensorboard) for config, folder in configs_and_folders]
-    if any(config.engine == "lockstep" for config, _ in configs_and_folders):
-        return _run_lockstep(configs_and_folders, jobs, workers, log, tensorboard)
-    if workers <= 1:
-        return [_train_job(*job) for job in jobs]
-    context = multiprocessing.get_context("spawn")
-    summaries = [None] * len(jobs)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(_train_job, *job): index for index, job in enumerate(jobs)}
-        for future in concurrent.futures.as_completed(futures):
-            index = futures[future]
-            summaries[index] = summary = future.result()
-            if log:
-                solved = summary["episodes_to_solve"] if summary["solved"] else "not solved"
-                log(f"  {jobs[index][1]}: {solved} ({summary['wall_time']:.1f} s)")
-    return summaries
-
-
-def _run_lockstep(configs_and_folders, jobs, workers, log, tensorboard=None) -> list[dict]:
-    """run_seeds for lockstep jobs: each chunk of seeds (`pgmj.training.lockstep.groups`) in one process."""
-    from pgmj.training.lockstep.groups import chunks, run_chunk
-
-    pieces = chunks(configs_and_folders, workers)
-    summaries = [None] * len(jobs)
-
-    def collect(piece, results):
-        for index, result in zip(piece, results):
-            if isinstance(result, Exception):
-                raise result
-            summaries[index] = result
-            if log:
-                solved = result["episodes_to_solve"] if result["solved"] else "not solved"
-                log(f"  {jobs[index][1]}: {solved} ({result['wall_time']:.1f} s)")
-
-    if workers <= 1 or len(pieces) <= 1:
-        for piece in pieces:
-            collect(piece, run_chunk([jobs[i][:2] for i in piece], tensorboard=tensorboard))
-        return summaries
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(run_chunk, [jobs[i][:2] for i in piece], tensorboard=tensorboard): piece
-                   for piece in pieces}
-        for future in concurrent.futures.as_completed(futures):
-            collect(futures[future], future.result())
-    return summaries
+    results = pool.run_jobs(configs_and_folders, workers=workers, description=None, tensorboard=tensorboard,
+                            progress=False, report=report)
+    for result in results:
+        if not result["ok"]:
+            raise result["exception"]
+    return [result["summary"] for result in results]
 
 
 def read_run(folder) -> dict:
@@ -185,11 +148,6 @@ def write_table(rows, stem) -> tuple[Path, Path]:
     return csv_path, md_path
 
 
-def _metric_column(folder, metric: str) -> np.ndarray:
-    with open(Path(folder) / "metrics.csv", newline="") as file:
-        return np.array([float(row[metric]) for row in csv.DictReader(file)])
-
-
 def _stopped_at_criterion(folder) -> bool:
     try:
         run = read_run(folder)
@@ -206,14 +164,11 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
     any other shorter run leaves the mean where it ends, and the line ends where
     fewer than two seeds remain.
     """
-    import matplotlib
+    from pgmj.rendering.figures import subplots
 
-    matplotlib.use("Agg")
-    from matplotlib import pyplot
-
-    figure, axes = pyplot.subplots(figsize=(7, 4.2), dpi=120)
+    figure, axes = subplots(figsize=(7, 4.2), dpi=120)
     for label, folders in curves.items():
-        series = [_metric_column(folder, metric) for folder in folders]
+        series = [read_metrics(folder, metric) for folder in folders]
         length = max(len(s) for s in series)
         table = np.full((len(series), length), np.nan)
         for i, (folder, s) in enumerate(zip(folders, series)):
@@ -235,7 +190,6 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
     figure.tight_layout()
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
-    pyplot.close(figure)
     png = Path(png)
     atomic_write_bytes(png, buffer.getvalue())
     return png

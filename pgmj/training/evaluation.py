@@ -86,7 +86,7 @@ def evaluate_run(folder, config, episodes: int = EPISODES, source=None) -> dict:
     """`evaluate` on the policy saved in run `folder` (``policy.pt``, or the file `source`, e.g. its
     ``checkpoint.pt``), loaded with the torch RNG forked: building the network draws initial
     weights, which must not move the training run's RNG."""
-    from pgmj.training.loop import load_policy  # pgmj.training.loop calls this module
+    from pgmj.training.policy_io import load_policy  # lazy: torch is imported by the agents only when evaluating
 
     with torch.random.fork_rng(devices=[]):
         return evaluate(load_policy(folder if source is None else source), config, episodes)

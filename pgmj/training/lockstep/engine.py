@@ -32,14 +32,15 @@ import torch
 from pgmj.agents import make_agent
 from pgmj.agents.policies import CategoricalHead, PolicyDiverged, spec_to_dict
 from pgmj.training.adapters import episode_seed, make_environment
-from pgmj.training import evaluation
-from pgmj.training import tensorboard_scalars
+from pgmj.training import evaluation, tensorboard_scalars
+from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, parse_criterion, run_name
 from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
 from pgmj.training.lockstep.lanes import make_lanes, step_limit
 from pgmj.training.lockstep.learners import Segments, make_learner
 from pgmj.training.lockstep.nets import Actor, Stack
-from pgmj.training import loop as sequential
+from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, load_agent_state, require_keys
 from pgmj.training.progress import progress_bar
+from pgmj.training.run_files import METRIC_COLUMNS, prepare_folder, run_summary, write_metrics
 
 SAMPLER_STREAM = 0x10C5  # lane i's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
 
@@ -57,15 +58,15 @@ class Lane:
         self.config, self.out = config, Path(out)
         self.evaluate_checkpoints = evaluate_checkpoints
         self.summary, self.lock, self.scalars = None, None, None
-        existing = sequential._prepare_folder(config, self.out)
+        existing = prepare_folder(config, self.out)
         checkpoint = None
         if existing and (self.out / "checkpoint.pt").is_file():
             checkpoint = load_pgmj_file(self.out / "checkpoint.pt", "pgmj-checkpoint")
-            sequential._require_keys(checkpoint, sequential.CHECKPOINT_KEYS + ("sampler_rng",),
+            require_keys(checkpoint, CHECKPOINT_KEYS + ("sampler_rng",),
                                      self.out / "checkpoint.pt")
             if checkpoint["finished"]:
                 path = self.out / "summary.json"
-                self.summary = json.loads(path.read_text()) if path.is_file() else sequential._summary(
+                self.summary = json.loads(path.read_text()) if path.is_file() else run_summary(
                     config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
                 return
         self.env = make_environment(config, config.seed)
@@ -73,20 +74,20 @@ class Lane:
         self.agent = make_agent(config.agent, config.agent_config, self.env.observation_size, self.env.action_spec)
         what = f"{config.agent}:{config.preset} agent"
         if config.init_from is not None and checkpoint is None:
-            source, _, _ = sequential._agent_from_file(config.init_from)
-            sequential._load_agent_state(self.agent, source.state_dict(), config.init_from, what)
-        self.criterion = sequential.parse_criterion(config.criterion)
-        self.columns = sequential.METRIC_COLUMNS + self.agent.LOSS_NAMES
+            source, _, _ = agent_from_file(config.init_from)
+            load_agent_state(self.agent, source.state_dict(), config.init_from, what)
+        self.criterion = parse_criterion(config.criterion)
+        self.columns = METRIC_COLUMNS + self.agent.LOSS_NAMES
         if tensorboard is not None:
             tensorboard_scalars.check_available()
         self.lock = RunLock(self.out)  # held until the run finishes or fails (`release`)
         self.lock.__enter__()
-        self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, sequential.run_name(config))
+        self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
         self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([config.seed, SAMPLER_STREAM])))
         self.rows, self.running_reward, self.solved_at, self.wall_before = [], 0.0, None, 0.0
         self.saved_optimizer = None
         if checkpoint is not None:
-            sequential._load_agent_state(self.agent, checkpoint["agent"], self.out / "checkpoint.pt", what)
+            load_agent_state(self.agent, checkpoint["agent"], self.out / "checkpoint.pt", what)
             self.rows = [list(row) for row in checkpoint["metrics"]]
             self.running_reward, self.solved_at = checkpoint["running_reward"], checkpoint["solved_at"]
             self.wall_before = checkpoint["wall_time"]
@@ -110,14 +111,14 @@ class Lane:
         config = self.config
         self.episode += 1
         self.returns.append(self.episode_return)
-        alpha = sequential.RUNNING_REWARD_ALPHA
+        alpha = RUNNING_REWARD_ALPHA
         self.running_reward = alpha * self.episode_return + (1 - alpha) * self.running_reward
         mean100 = float(np.mean(self.returns[-100:]))
         wall_time = self.wall_before + wall
         self.rows.append([self.episode, self.episode_return, self.length, self.running_reward, mean100, wall_time]
                          + [float(np.mean(self.losses[n])) if self.losses[n] else 0.0 for n in self.agent.LOSS_NAMES])
         self.scalars.write(dict(zip(self.columns, self.rows[-1])))
-        if self.solved_at is None and sequential.criterion_met(self.criterion, self.running_reward, mean100,
+        if self.solved_at is None and criterion_met(self.criterion, self.running_reward, mean100,
                                                                self.episode):
             self.solved_at = self.episode
             self.finished = config.until_solved
@@ -132,7 +133,7 @@ class Lane:
                  "observation_size": self.env.observation_size, "action_spec": spec_to_dict(self.env.action_spec)}
         if self.finished:
             atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
-            sequential._write_metrics(self.out / "metrics.csv", self.columns, self.rows)
+            write_metrics(self.out / "metrics.csv", self.columns, self.rows)
         atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": {"lockstep": optimizer_state},
                            "torch_rng": torch.get_rng_state(), "metrics": self.rows,
                            "running_reward": self.running_reward, "solved_at": self.solved_at,
@@ -146,7 +147,7 @@ class Lane:
 
     def finish(self) -> dict:
         rows = self.rows
-        self.summary = sequential._summary(self.config, rows, self.solved_at,
+        self.summary = run_summary(self.config, rows, self.solved_at,
                                            rows[-1][5] if rows else self.wall_before)
         final = getattr(self, "final_evaluation", None)
         self.summary["evaluation"] = final if final is not None else evaluation.evaluate_run(self.out, self.config)

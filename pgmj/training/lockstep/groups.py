@@ -31,7 +31,8 @@ def run_chunk(payload, progress: bool = False, position=None, evaluate_checkpoin
     """[(config fields, folder)] of one chunk -> each run's summary, or the exception that stopped it.
 
     `evaluate_checkpoints` and `tensorboard` as in `pgmj.training.loop.train`."""
-    from pgmj.training.loop import TrainConfig, train
+    from pgmj.training.config import TrainConfig
+    from pgmj.training.loop import train
 
     configs = [(TrainConfig(**fields), folder) for fields, folder in payload]
     if configs[0][0].engine != "lockstep":

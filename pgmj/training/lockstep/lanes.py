@@ -17,9 +17,9 @@ import numpy as np
 
 from pgmj.training.adapters import DmEnvironment
 from pgmj.tasks.cartpole import GYM
-from pgmj.tasks.base import _INSTABILITY_WARNINGS, PhysicsBlowupWarning
+from pgmj.tasks.base import INSTABILITY_WARNINGS, PhysicsBlowupWarning
 
-_BADQACC, _BADQVEL, _BADQPOS = (int(w) for w in _INSTABILITY_WARNINGS)  # the environment's blow-up test, inline
+_BADQACC, _BADQVEL, _BADQPOS = (int(w) for w in INSTABILITY_WARNINGS)  # the environment's blow-up test, inline
 
 
 def step_limit(env):
@@ -77,10 +77,10 @@ class CartPoleLanes(Lanes):
         self.raw = []
         for wrapper in self.envs:
             env = wrapper.env
-            task = env._task
-            data = env._data_ptr  # its arrays are views of MuJoCo's memory, read once here
-            self.raw.append((env, env._model_ptr, data, env._n_sub_steps, env._step_limit,
-                             task._continuous, task.force_mag, task.theta_threshold, task.x_threshold,
+            task = env.task
+            data = env.data_ptr  # its arrays are views of MuJoCo's memory, read once here
+            self.raw.append((env, env.model_ptr, data, env.n_sub_steps, env.step_limit,
+                             task.continuous, task.force_mag, task.theta_threshold, task.x_threshold,
                              data.ctrl, data.qpos, data.qvel, data.warning.number))
         self.counts = counts if counts is not None else [0] * len(self.envs)
         self.last = last if last is not None else [None] * len(self.envs)
@@ -93,7 +93,7 @@ class CartPoleLanes(Lanes):
             observation = self.envs[lane].reset(seed)
             self._bind(self.counts, self.last)
         else:
-            task = env._task
+            task = env.task
             task.random.seed(seed)
             x, x_dot, theta, theta_dot = task.random.uniform(-GYM.start_range, GYM.start_range, size=4)
             mujoco.mj_resetData(model, data)  # Balance.initialize_episode: set_gym_state
@@ -113,7 +113,7 @@ class CartPoleLanes(Lanes):
         (env, model, data, sub_steps, limit, continuous, force_mag, theta_max, x_max,
          ctrl, qpos, qvel, numbers) = self.raw[lane]
         if continuous:
-            force = float(env._task.checked_action(action)[0])
+            force = float(env.task.checked_action(action)[0])
         else:
             force = force_mag if action == 1 else -force_mag
         ctrl[0] = force

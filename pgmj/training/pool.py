@@ -1,8 +1,10 @@
-"""Where the study's training runs execute: local processes or Ray tasks.
+"""The one process pool: where many training runs execute, local processes or Ray tasks.
 
-Each job is one (TrainConfig, folder) pair, run by `pgmj.training.loop.train`, which
-resumes a folder that holds the same run and returns at once for a finished
-one. A job that raises is reported as failed; the others go on.
+``pgmj compare`` (`pgmj.training.compare.run_seeds`) and ``pgmj study`` both run their jobs here.
+Each job is one (TrainConfig, folder) pair, run by `pgmj.training.loop.train` (or, for the lockstep
+engine, a chunk of seeds by `pgmj.training.lockstep.groups.run_chunk`), which resumes a folder that
+holds the same run and returns at once for a finished one. A job that raises is reported as failed
+(its result holds the error); the others go on.
 
 | backend | how                                                                                  |
 |---------|--------------------------------------------------------------------------------------|
@@ -20,49 +22,54 @@ import os
 
 from tqdm import tqdm
 
-from pgmj.training import progress
+from pgmj.training import progress as progress_lines
 from pgmj.training.progress import progress_bar
 
 BACKENDS = ("local", "ray")
 
 
-_BAR_POSITION = None  # a pool worker's terminal line for its run's progress bar; None in the main process
-
-
-def _init_worker(lock, workers_started):
-    """Pool initializer: share tqdm's lock and take the next free terminal line (1, 2, ...)."""
-    global _BAR_POSITION
+def _init_worker(lock):
+    """Pool initializer: every worker's bars share one tqdm lock, so their lines do not tear."""
     tqdm.set_lock(lock)
-    with workers_started.get_lock():
-        workers_started.value += 1
-        _BAR_POSITION = workers_started.value
 
 
 def run_job(config_fields: dict, folder: str, progress: bool = True, evaluate_checkpoints: bool = False,
-            tensorboard=None) -> dict:
+            tensorboard=None, position=None) -> dict:
     """One training run; never raises (a failure is returned, so it cannot lose the others).
 
     `evaluate_checkpoints`: a greedy evaluation at every checkpoint (`pgmj.training.evaluation`), as the study does."""
-    from pgmj.training.loop import TrainConfig, train
+    from pgmj.training.config import TrainConfig
+    from pgmj.training.loop import train
 
     try:
-        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=_BAR_POSITION,
+        summary = train(TrainConfig(**config_fields), folder, progress=progress, position=position,
                         evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
         return {"folder": folder, "ok": True, "summary": summary}
     except Exception as error:  # noqa: BLE001  (reported in the study's table)
-        return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}"}
+        return _failed(folder, error)
 
 
-def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = False, tensorboard=None) -> list[dict]:
-    """A lockstep chunk of runs (`pgmj.training.lockstep.groups`) in one process; each result as `run_job` gives it."""
+def _failed(folder, error) -> dict:
+    return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}", "exception": error}
+
+
+def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = False, tensorboard=None,
+                  positions=None) -> list[dict]:
+    """A lockstep chunk of runs (`pgmj.training.lockstep.groups`) in one process; each result as `run_job` gives it.
+
+    `positions`: a queue of free terminal lines (1, 2, ...), one per worker; the chunk's bars take one while it runs."""
     from pgmj.training.lockstep.groups import run_chunk
 
+    position = positions.get() if positions is not None else None
     try:
-        results = run_chunk(payload, progress=progress, position=_BAR_POSITION,
+        results = run_chunk(payload, progress=progress, position=position,
                             evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
     except Exception as error:  # noqa: BLE001  (every run of the chunk is reported failed)
         results = [error] * len(payload)
-    return [{"folder": folder, "ok": False, "error": f"{type(r).__name__}: {r}"} if isinstance(r, Exception)
+    finally:
+        if positions is not None:
+            positions.put(position)
+    return [_failed(folder, r) if isinstance(r, Exception)
             else {"folder": folder, "ok": True, "summary": r} for (_, folder), r in zip(payload, results)]
 
 
@@ -77,19 +84,23 @@ def _describe(result) -> str:
 
 
 def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
-             evaluate_checkpoints=False, tensorboard=None) -> list[dict]:
-    """Runs [(TrainConfig, folder)]; returns their results in order, with a progress bar over them."""
+             evaluate_checkpoints=False, tensorboard=None, progress=True, report=None) -> list[dict]:
+    """Runs [(TrainConfig, folder)]; returns their results in order (dicts: folder, ok, summary or error).
+
+    `description`: a progress bar over the runs under that name (None: none). `progress`: each run's own
+    bar (or log lines). `report(result)` is called as each run ends (default: one line, `_describe`)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
-    options = {"evaluate_checkpoints": evaluate_checkpoints, "tensorboard": tensorboard}
+    options = {"evaluate_checkpoints": evaluate_checkpoints, "tensorboard": tensorboard, "progress": progress}
     payload = [(dataclasses.asdict(config), str(folder)) for config, folder in jobs]
     results = [None] * len(payload)
-    bar = progress_bar(total=len(payload), desc=description, unit="run")
+    bar = progress_bar(total=len(payload), desc=description, unit="run", disable=description is None)
+    report = report or (lambda result: progress_lines.write("  " + _describe(result)))
 
     def done(index, result):
         results[index] = result
         bar.update(1)
-        progress.write("  " + _describe(result))
+        report(result)
 
     # Lockstep: each chunk of seeds is one task of the pool (or of Ray), and reports each of its runs.
     from pgmj.training.lockstep.groups import chunks
@@ -110,9 +121,12 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         context = multiprocessing.get_context("spawn")
         lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
         tqdm.set_lock(lock)
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
-                                                    initargs=(lock, context.Value("i", 0))) as pool:
-            futures = {pool.submit(task, item): index for index, item in enumerate(items)}
+        with context.Manager() as manager, concurrent.futures.ProcessPoolExecutor(
+                max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(lock,)) as pool:
+            positions = manager.Queue()  # the terminal lines 1..workers, each held by one running chunk
+            for line in range(1, workers + 1):
+                positions.put(line)
+            futures = {pool.submit(task, item, positions=positions): index for index, item in enumerate(items)}
             for future in concurrent.futures.as_completed(futures):
                 done_chunk(futures[future], future.result())
     bar.close()
@@ -137,7 +151,7 @@ def connect_ray(workers=2, ray_address=None):
 def _run_on_ray(items, workers, ray_address, done, options):
     ray = connect_ray(workers, ray_address)
     remote = ray.remote(num_cpus=1)(run_chunk_job)
-    pending = {remote.remote(item, progress=False, **options): index for index, item in enumerate(items)}
+    pending = {remote.remote(item, **{**options, "progress": False}): index for index, item in enumerate(items)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:

@@ -1,0 +1,123 @@
+"""The study's plan: which agents train on which tasks with which budgets (`PLAN`, `Budget`, `FULL`,
+`QUICK`), and the training and transfer jobs they make, each in its run folder under ``OUT/runs/``."""
+
+import dataclasses
+from pathlib import Path
+
+# Each name says what it runs (pgmj.agents): REINFORCE with a value baseline, A2C, PPO, the linear policy done right.
+DISCRETE_AGENTS = ("reinforce", "actor-critic", "ppo", "linear-reinforce")
+CONTINUOUS_AGENTS = ("reinforce", "actor-critic", "ppo")  # Gaussian heads; the linear baseline is Bernoulli
+PAPER_AGENTS = ("actor-critic:paper", "reinforce:paper", "linear-reinforce:as-written")  # the seed's, as it wrote them
+TRANSFER_AGENTS = ("ppo", "linear-reinforce")
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """How much the study runs. `episodes` is the cap per run (runs stop once solved)."""
+
+    seeds: int
+    episodes: dict
+    transfer_episodes: int
+    evaluation_episodes: int
+    validation_args: dict
+    video_seconds: float
+    plan: tuple | None = None  # (task, criterion, agents) rows; None: `PLAN`
+    checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
+    left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
+
+    def training_plan(self) -> tuple:
+        return PLAN if self.plan is None else self.plan
+
+
+FULL = Budget(
+    seeds=10,
+    episodes={"cartpole/balance_v0": 1000, "cartpole/balance": 1000, "cartpole/balance_continuous": 1000,
+              "f1tenth/lane": 600, "f1tenth/lane_continuous": 600},
+    transfer_episodes=300, evaluation_episodes=20,
+    validation_args={"cartpole": [], "car": [], "video": []},
+    video_seconds=10.0)
+
+# (task, criterion, agents): the paper's setting first, then both systems at 500 steps, Gym's criterion.
+PLAN = (
+    ("cartpole/balance_v0", "paper", PAPER_AGENTS + DISCRETE_AGENTS),
+    ("cartpole/balance", "gym", DISCRETE_AGENTS),
+    ("cartpole/balance_continuous", "gym", CONTINUOUS_AGENTS),
+    ("f1tenth/lane", "gym", DISCRETE_AGENTS),
+    ("f1tenth/lane_continuous", "gym", CONTINUOUS_AGENTS),
+)
+TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
+
+# The quick plan and caps, from measurements (lockstep, 3 seeds, this 2-core machine; the runs' episodes
+# to solve do not depend on the cap or on the checkpoints, so a cap only cuts an unsolved seed short):
+#   balance_v0 (paper): the slowest solved seed took 425 episodes (actor-critic:paper); cap 650 (~1.5x)
+#   balance (gym):      the slowest solved seed took 373 (reinforce); cap 560
+#   balance_continuous: the slowest solved seed took 412 (actor-critic); cap 620
+#   lane (gym):         every seed solved, the slowest at 208 (actor-critic); cap 310
+#   lane_continuous:    not measured to the end: after ~150-200 episodes a seed, reinforce had solved 1 of 3
+#                       seeds and actor-critic none (the first quick study, stopped); cap 350
+# linear-reinforce:as-written solved no seed in 600 episodes (greedy return 8.8: it does not learn, by design
+# it is the seed's code as written), so the quick plan leaves it out. A greedy evaluation (20 episodes of up
+# to 500 steps) costs more than 10 training episodes once a policy balances, so the quick budget
+# checkpoints, and evaluates, every 50 episodes instead of 10.
+QUICK_LEFT_OUT = (("cartpole/balance_v0", "linear-reinforce:as-written",
+                   "solved none of 3 seeds in 600 episodes when measured (it does not learn: the seed's code as"
+                   " written); the full study keeps it"),)
+QUICK = Budget(
+    seeds=3,
+    episodes={"cartpole/balance_v0": 650, "cartpole/balance": 560, "cartpole/balance_continuous": 620,
+              "f1tenth/lane": 310, "f1tenth/lane_continuous": 350},
+    transfer_episodes=30, evaluation_episodes=5,
+    validation_args={"cartpole": ["--starts", "50", "--episodes", "100"],
+                     "car": ["--quick", "--fuzz-steps", "5000"],
+                     "video": ["--width", "640", "--height", "480", "--presets", "antialiased", "--seconds", "4"]},
+    video_seconds=4.0,
+    plan=tuple((task, criterion, tuple(a for a in agents if (task, a) not in {(t, x) for t, x, _ in QUICK_LEFT_OUT}))
+               for task, criterion, agents in PLAN),
+    # Above every cap: one checkpoint, at the end, so only the final policy gets its greedy evaluation
+    # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
+    checkpoint_every=1000,
+    left_out=QUICK_LEFT_OUT)
+
+
+ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.training.lockstep)
+
+
+def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
+    return out / "runs" / kind / task.replace("/", "-") / agent.replace(":", "-") / f"seed{seed}"
+
+
+def _checkpoints(budget) -> dict:
+    return {} if budget.checkpoint_every is None else {"checkpoint_every": budget.checkpoint_every}
+
+
+def training_jobs(out, budget, seeds):
+    from pgmj.training.config import TrainConfig
+
+    jobs = []
+    for task, criterion, agents in budget.training_plan():
+        for agent in agents:
+            for seed in range(seeds):
+                config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
+                                     criterion=criterion, until_solved=True, engine=ENGINE, **_checkpoints(budget))
+                jobs.append((config, run_folder(out, task, agent, seed)))
+    return jobs
+
+
+def transfer_jobs(out, budget, seeds):
+    """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole."""
+    from pgmj.study.transfer import WRAPPERS
+    from pgmj.training.config import TrainConfig
+
+    jobs = []
+    for agent in TRANSFER_AGENTS:
+        for seed in range(seeds):
+            source = run_folder(out, TRANSFER_SOURCE, agent, seed)
+            if not (source / "policy.pt").is_file():
+                continue  # its source run failed; reported there
+            for kind, init_from in (("finetune", str(source)), ("scratch", None)):
+                config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
+                                     episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
+                                     env_wrapper=WRAPPERS["limits"], init_from=init_from, engine=ENGINE,
+                                     **_checkpoints(budget))
+                jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
+    return jobs

@@ -1,0 +1,121 @@
+"""``pgmj train``: the command line of one training run (`pgmj.training.loop.train`).
+
+    pgmj train --task cartpole/balance_v0 --agent ppo --seed 0 --episodes 1000 --out runs/ppo0
+    pgmj train --agent actor-critic:paper --help     # that agent's own flags
+    pgmj train --resume runs/ppo0
+"""
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from pgmj.agents import AGENTS, agent_class
+from pgmj.agents.hyper import field_help, flag
+from pgmj.training.config import HYPER_PARAMETERS, TrainConfig, load_config
+from pgmj.training.loop import train
+
+# ---------------------------------------------------------------------------------------------------------------------
+# The command line
+# ---------------------------------------------------------------------------------------------------------------------
+
+class _AgentHelp(argparse.Action):
+    """-h/--help: shown by `run` once the whole line is parsed, for the --agent given (in any order)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=False, help="show the flags of --agent and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, True)
+
+
+def add_hyper_parameter_arguments(parser, agent_name: str | None = None):
+    """The hyper-parameter flags: those of `agent_name`, with each preset's value, or (None) every agent's,
+    hidden from the help, checked against the chosen agent by `TrainConfig`."""
+    if agent_name is None:
+        for name in HYPER_PARAMETERS:
+            parser.add_argument(flag(name), dest=name, default=None, help=argparse.SUPPRESS)
+        return
+    agent = agent_class(agent_name)
+    group = parser.add_argument_group(f"{agent_name} hyper-parameters (default: the preset's; presets "
+                                      f"{', '.join(agent.PRESETS)}, default {agent.DEFAULT_PRESET})")
+    for field in dataclasses.fields(agent.Config):
+        choices = field.metadata["choices"]
+        metavar = "{" + ",".join(choices) + "}" if choices else "BOOL" if field.type is bool else field.type.__name__.upper()
+        group.add_argument(flag(field.name), dest=field.name, default=None, metavar=metavar,
+                           help=field_help(agent, field))
+
+
+def _agent_help_text() -> str:
+    def presets(agent):
+        return [agent.DEFAULT_PRESET] + [p for p in agent.PRESETS if p != agent.DEFAULT_PRESET]
+
+    return "; ".join(f"{name}[:{'|'.join(presets(agent))}]" for name, agent in AGENTS.items())
+
+
+def add_arguments(parser, agent_name: str | None = None):
+    # -h/--help replaced: it lists the chosen agent's flags, which argparse cannot know when it builds the parser.
+    for container in (parser, parser._optionals):
+        container.conflict_handler = "resolve"
+    parser.add_argument("-h", "--help", action=_AgentHelp, dest="show_help")
+    parser.add_argument("--task", "--env", dest="task", default=TrainConfig.task,
+                        help="domain/task (e.g. cartpole/balance_v0) or gym:ID (e.g. gym:CartPole-v1)")
+    parser.add_argument("--agent", default=TrainConfig.agent,
+                        help=f"NAME or NAME:PRESET (the first preset is the default): {_agent_help_text()}")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=TrainConfig.episodes)
+    parser.add_argument("--criterion", default="paper", help="paper, gym, none, or e.g. running_reward>195")
+    parser.add_argument("--until-solved", action="store_true", help="stop at the criterion")
+    parser.add_argument("--checkpoint-every", type=int, default=10, metavar="K")
+    parser.add_argument("--env-wrapper", default=None, metavar="MODULE:FUNCTION")
+    parser.add_argument("--init-from", default=None, metavar="RUN_OR_POLICY")
+    parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
+    parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--tensorboard", metavar="DIR",
+                        help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
+    parser.add_argument("--sequential", action="store_true",
+                        help="the one-seed loop of pgmj.training.loop (default: the lockstep engine, pgmj.training.lockstep)")
+    add_hyper_parameter_arguments(parser, agent_name)
+
+
+def agent_help(prog: str, agent: str) -> str:
+    """`pgmj train --agent NAME --help`: the run's flags and that agent's own."""
+    name = agent.partition(":")[0]
+    agent_class(name)
+    parser = argparse.ArgumentParser(prog=prog, description=f"train one agent; the flags of {name}")
+    add_arguments(parser, name)
+    return parser.format_help()
+
+
+def hyper_parameters_from_args(args) -> dict:
+    return {name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name, None) is not None}
+
+
+def config_from_args(args) -> TrainConfig:
+    fields = {name: getattr(args, name) for name in ("task", "agent", "seed", "episodes", "criterion",
+                                                      "until_solved", "checkpoint_every", "env_wrapper",
+                                                      "init_from")}
+    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
+                       engine="sequential" if getattr(args, "sequential", False) else "lockstep")
+
+
+def run(args) -> int:
+    if getattr(args, "show_help", False):
+        print(agent_help(getattr(args, "_prog", "pgmj train"), args.agent), end="")
+        return 0
+    if args.resume is not None:
+        given = [flag(name) for name in hyper_parameters_from_args(args)]
+        if given:
+            raise ValueError(f"--resume continues a run as it was configured; drop {', '.join(given)}")
+        config, out = load_config(Path(args.resume)), Path(args.resume)
+    elif args.out is None:
+        raise ValueError("give --out DIR for a new run, or --resume DIR")
+    else:
+        config, out = config_from_args(args), Path(args.out)
+    summary = train(config, out, progress=not args.no_progress, tensorboard=args.tensorboard)
+    solved = (f"solved at episode {summary['episodes_to_solve']} ({config.criterion})" if summary["solved"]
+              else f"not solved ({config.criterion})")
+    print(f"{config.agent}:{config.preset} on {config.task}, seed {config.seed}: {solved}; "
+          f"{summary['episodes']} episodes, running_reward {summary['final_running_reward']:.1f}, "
+          f"mean100 {summary['final_mean100']:.1f}, {summary['wall_time']:.1f} s -> {out}")
+    return 0
