@@ -28,7 +28,8 @@ import numpy as np  # noqa: E402
 
 from pgmj.reference import bicycle  # noqa: E402
 from pgmj.reference import vehicle
-from pgmj.tasks import f1tenth, load, model_path  # noqa: E402
+from pgmj.tasks import f1tenth, load  # noqa: E402
+from pgmj.tasks.models import model_path  # noqa: E402
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 

@@ -10,14 +10,14 @@ with episode resets counted. The ratio column is against dm_control's suite
 import argparse
 import time
 
-import pgmj  # first: it chooses the headless GL backend before dm_control is imported
+import pgmj.tasks.base  # noqa: F401  (first: it prepares the headless GL backend before dm_control is imported)
 
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from dm_control import suite  # noqa: E402
 
-from pgmj.tasks import model_path  # noqa: E402
+from pgmj.tasks.models import model_path  # noqa: E402
 
 
 def _rate(step_once, reset, steps, repeats):

@@ -11,7 +11,6 @@ It prints env steps/s for each and the ratio lockstep/sequential.
 """
 
 import argparse
-import csv
 import shutil
 import sys
 import tempfile
@@ -23,6 +22,7 @@ import torch
 from pgmj.training.lockstep import train_lanes
 from pgmj.training.config import TrainConfig
 from pgmj.training.loop import train
+from pgmj.training.run_files import read_metrics
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")
@@ -31,8 +31,7 @@ AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-
 def _steps(folders) -> int:
     total = 0
     for folder in folders:
-        with open(Path(folder) / "metrics.csv", newline="") as file:
-            total += sum(int(row["length"]) for row in csv.DictReader(file))
+        total += int(read_metrics(folder, "length").sum())
     return total
 
 

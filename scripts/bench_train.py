@@ -21,7 +21,6 @@ hour on 2 cores at 10 seeds).
 """
 
 import argparse
-import csv
 import shutil
 import sys
 import tempfile
@@ -37,6 +36,7 @@ from pgmj.training.compare import read_run, run_seeds, summarise
 from pgmj.training.stats import censored_median_ci
 from pgmj.training.config import TrainConfig
 from pgmj.training.loop import train
+from pgmj.training.run_files import read_metrics
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
 ISSUE_AGENTS = (
@@ -160,8 +160,7 @@ def _cell(row):
 
 
 def episode_lengths(folder) -> list[float]:
-    with open(Path(folder) / "metrics.csv", newline="") as file:
-        return [float(row["length"]) for row in csv.DictReader(file)]
+    return read_metrics(folder, "length").tolist()
 
 
 def mean_lengths(folders, which=slice(0, FIRST_EPISODES)) -> tuple[float, float, float]:

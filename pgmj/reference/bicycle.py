@@ -40,15 +40,21 @@ def limit_accel(speed, accel, p: VehicleParameters = F1TENTH):
     return np.where((speed <= p.speed_min) & (a < 0), 0.0, a)
 
 
+def steer_rate_step(current, steer, dt, p: VehicleParameters = F1TENTH):
+    """The steering-rate rule, its one home: the reference one control step on, toward ``steer`` by at most
+    steer_rate_max·dt (the car's servo reference, `pgmj.tasks.f1tenth`, and `limit_steer_rate`)."""
+    step = p.steer_rate_max * dt
+    return current + np.clip(steer - current, -step, step)
+
+
 def limit_steer_rate(steer, dt, steer0=0.0, p: VehicleParameters = F1TENTH):
     """The steering reference the car follows for a commanded series ``steer`` (T, ...):
     clipped to ±steer_max and moving at most steer_rate_max·dt a step, from steer0."""
     steer = np.clip(np.asarray(steer, float), -p.steer_max, p.steer_max)
     out = np.empty_like(steer)
     current = np.broadcast_to(np.asarray(steer0, float), steer.shape[1:]).copy()
-    step = p.steer_rate_max * dt
     for k in range(steer.shape[0]):
-        current = current + np.clip(steer[k] - current, -step, step)
+        current = steer_rate_step(current, steer[k], dt, p)
         out[k] = current
     return out
 

@@ -247,8 +247,7 @@ class _Car(pgmj_base.Task):
 
     def _apply(self, physics, accel, steer):
         dt = self.control_timestep
-        step = CAR.steer_rate_max * dt
-        self._steer_ref += min(max(steer - self._steer_ref, -step), step)
+        self._steer_ref = float(bicycle.steer_rate_step(self._steer_ref, steer, dt, CAR))
         accel = bicycle.limit_accel(self._speed_ref, float(accel), CAR)
         new_speed = min(max(self._speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
         accel = (new_speed - self._speed_ref) / dt
@@ -308,9 +307,7 @@ class Drive(_Car):
 
     def get_observation(self, physics):
         pose = physics.rear_axle_pose()
-        qvel = physics.data.qvel
-        speed = qvel[0] * math.cos(pose[2]) + qvel[1] * math.sin(pose[2])
-        return {"pose": pose, "speed": np.array((speed,)), "steer": np.array((physics.steer_angle(),))}
+        return {"pose": pose, "speed": np.array((physics.speed(),)), "steer": np.array((physics.steer_angle(),))}
 
     def get_reward(self, physics):
         return 0.0

@@ -237,7 +237,7 @@ def add_arguments(parser):
     parser.add_argument("--until-solved", action="store_true")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
     parser.add_argument("--sequential", action="store_true",
-                        help="each seed alone in pgmj.training.loop's loop (default: seeds in lockstep, pgmj.training.lockstep)")
+                        help="each seed alone in the one-seed loop, pgmj.training.loop (default: seeds in lockstep, pgmj.training.lockstep)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
     add_hyper_parameter_arguments(parser)
