@@ -29,7 +29,7 @@ import numpy as np
 import mujoco
 
 from pgmj import tasks
-from pgmj.rendering import ghost
+from pgmj.rendering.ghost import BicycleGhost
 from pgmj.rendering import renderer as render
 from pgmj.scripted import scripted_policy
 
@@ -223,7 +223,7 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
             for index, episode in enumerate(episodes):
                 bicycle_ghost = None
                 if ghost and episode.car_inputs is not None:
-                    bicycle_ghost = ghost.BicycleGhost.for_model(
+                    bicycle_ghost = BicycleGhost.for_model(
                         model, single_track_prediction(episode, control_timestep),
                         kinematic=bicycle_prediction(episode, control_timestep))
                 for step in range(episode.frames):

@@ -12,7 +12,7 @@ import pytest
 import pgmj  # noqa: F401
 from pgmj import tasks
 from pgmj.rendering import backend as gl_backend
-from pgmj.rendering import ghost
+from pgmj.rendering.ghost import BicycleGhost
 from pgmj.rendering import renderer as render
 from pgmj.checks.video import PinholeCamera
 
@@ -188,7 +188,7 @@ def test_bicycle_ghost_is_drawn_at_its_predicted_pose():
     env.reset()
     physics = env.physics
     predicted = np.array([[2.0, 1.0, 0.5]])  # the ghost away from the car, at (2, 1)
-    ghost = ghost.BicycleGhost(predicted, ghost_rgba=(1.0, 0.0, 1.0, 0.6))
+    ghost = BicycleGhost(predicted, ghost_rgba=(1.0, 0.0, 1.0, 0.6))
     width, height = 320, 240
     with render.Renderer(physics.model.ptr, width, height) as renderer:
         plain = renderer.render(physics.data.ptr, "top_down")
@@ -256,12 +256,12 @@ def test_ghost_draws_the_kinematic_path_as_a_line_beside_the_single_track_ghost_
         decorate(scene)
         return scene
 
-    alone = drawn(ghost.BicycleGhost(single_track), 2000)
-    both = drawn(ghost.BicycleGhost(single_track, kinematic=kinematic), 2000)
+    alone = drawn(BicycleGhost(single_track), 2000)
+    both = drawn(BicycleGhost(single_track, kinematic=kinematic), 2000)
     line = mujoco.mjtGeom.mjGEOM_LINE
-    kinematic_rgba = np.array(ghost.BicycleGhost.kinematic_rgba, dtype=np.float32)
+    kinematic_rgba = np.array(BicycleGhost.kinematic_rgba, dtype=np.float32)
     lines = [g for g in both.geoms[:both.ngeom] if g.type == line and np.allclose(g.rgba, kinematic_rgba)]
     assert both.ngeom - alone.ngeom == len(lines) and 250 < len(lines) <= 300  # the KS path, at most 300 segments
     # a scene with room for only a few decorations still holds the ghost car (drawn first)
-    tight = drawn(ghost.BicycleGhost(single_track, kinematic=kinematic), 3)
+    tight = drawn(BicycleGhost(single_track, kinematic=kinematic), 3)
     assert tight.geoms[0].type == mujoco.mjtGeom.mjGEOM_BOX
