@@ -1,10 +1,13 @@
-"""The package's layout rules, read from the modules' own imports (ast, nothing is imported).
+"""The package's layout rules (docs/ARCHITECTURE.md), read from the modules' own imports (ast, nothing is imported).
 
 - No import cycles between modules (imports at any depth count, lazy ones included).
-- Each part imports only parts below it in `LAYERS` (and itself).
-- No module reaches another module's private names (``other._name``).
-- Importing a module runs no work at module level beyond definitions (checked for the
-  GL probe, signal handlers and matplotlib's backend switch).
+- Each part imports only parts below it in `LAYERS` (and itself); `reference` imports nothing else of pgmj.
+- No module reaches another module's private names (``from other import _name``, ``other._name``,
+  ``obj._name`` on another module's object); the private names of other libraries that pgmj reaches on
+  purpose are listed in `THIRD_PARTY_PRIVATE`, each with its reason.
+- Importing a module does no work: module level holds definitions and the calls in `IMPORT_TIME_CALLS`;
+  no ``os.environ`` writes, signal handlers only in the CLI, no ``matplotlib.use``, no GL probe, no
+  module-level progress-bar position.
 """
 
 import ast

@@ -1,9 +1,9 @@
 """Domain ``cartpole``: Gym's CartPole system as an MJCF model (``models/cartpole.xml``).
 
-The physical constants live in the XML; `GYM` holds the task constants that
-Gym's ``cartpole.py`` defines (thresholds, push force, start range) and the
-physical constants that the analytic reference (`pgmj.checks.cartpole`)
-integrates, with a test tying the two homes together.
+The physical constants live in the XML; `GYM` (from `pgmj.reference.gym_cartpole`)
+holds the task constants that Gym's ``cartpole.py`` defines (thresholds, push
+force, start range) and the physical constants of Gym's equations, which
+`pgmj.checks.cartpole` integrates, with a test tying the two homes together.
 
 Tasks: ``balance`` (Gym CartPole-v1), ``balance_v0`` (CartPole-v0, 200 steps),
 ``balance_continuous`` (a force in [-10, 10] N), ``swingup``.
@@ -21,8 +21,6 @@ from pgmj.reference.gym_cartpole import GYM, GymCartPole  # noqa: E402,F401  (Gy
 from pgmj.tasks.models import model_path  # noqa: E402
 
 SUITE = containers.TaggedTasks()
-
-
 CONTROL_TIMESTEP = GYM.tau
 BALANCE_V1_STEPS = 500
 BALANCE_V0_STEPS = 200
@@ -110,7 +108,6 @@ class Balance(pgmj_base.Task):
             self._action_spec = specs.DiscreteArray(2, name="push")
         self._observation_spec = {"state": specs.Array((4,), np.float64, name="state")}
         super().__init__(random=random)
-
 
     @property
     def continuous(self) -> bool:

@@ -361,7 +361,6 @@ class Lane(_Car):
         self._state = np.zeros(4)
         super().__init__(random=random)
 
-
     @property
     def continuous(self) -> bool:
         """True: the action is a BoundedArray (Gaussian policies); False: a DiscreteArray."""
