@@ -4,14 +4,13 @@
 
 For every agent of `AGENTS`, in this one process (torch on one thread, so one
 core), interleaved and best of `--repeats`: the `--seeds` runs trained one
-after another by `pgmj.train` (engine "sequential", today's path), then the
-same runs trained together by `pgmj.lockstep` (engine "lockstep"). Both write
+after another by `pgmj.training.loop` (engine "sequential", today's path), then the
+same runs trained together by `pgmj.training.lockstep` (engine "lockstep"). Both write
 their run folders and checkpoints as usual (criterion none, `--episodes` each).
 It prints env steps/s for each and the ratio lockstep/sequential.
 """
 
 import argparse
-import csv
 import shutil
 import sys
 import tempfile
@@ -20,8 +19,10 @@ from pathlib import Path
 
 import torch
 
-from pgmj.lockstep import train_lanes
-from pgmj.train import TrainConfig, train
+from pgmj.training.lockstep import train_lanes
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
+from pgmj.training.run_files import read_metrics
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
           "linear-reinforce:right", "linear-reinforce:as-written")
@@ -30,8 +31,7 @@ AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-
 def _steps(folders) -> int:
     total = 0
     for folder in folders:
-        with open(Path(folder) / "metrics.csv", newline="") as file:
-            total += sum(int(row["length"]) for row in csv.DictReader(file))
+        total += int(read_metrics(folder, "length").sum())
     return total
 
 

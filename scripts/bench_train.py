@@ -21,7 +21,6 @@ hour on 2 cores at 10 seeds).
 """
 
 import argparse
-import csv
 import shutil
 import sys
 import tempfile
@@ -31,11 +30,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj import environments
+from pgmj.training import adapters as environments
 from pgmj.agents import PPO
-from pgmj.compare import read_run, run_seeds, summarise
-from pgmj.stats import censored_median_ci
-from pgmj.train import TrainConfig, train
+from pgmj.training.compare import read_run, run_seeds, summarise
+from pgmj.training.stats import censored_median_ci
+from pgmj.training.config import TrainConfig
+from pgmj.training.loop import train
+from pgmj.training.run_files import read_metrics
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
 ISSUE_AGENTS = (
@@ -153,14 +154,13 @@ def main(argv=None):
 
 
 def _cell(row):
-    """Median episodes-to-solve [bootstrap 95% CI], unsolved seeds censored at the cap (`pgmj.stats`), solved n/N."""
+    """Median episodes-to-solve [bootstrap 95% CI], unsolved seeds censored at the cap (`pgmj.training.stats`), solved n/N."""
     return (f"{row['median_episodes_to_solve']} [{row['median_ci_low']}, {row['median_ci_high']}], "
             f"{row['solved']}/{row['seeds']}")
 
 
 def episode_lengths(folder) -> list[float]:
-    with open(Path(folder) / "metrics.csv", newline="") as file:
-        return [float(row["length"]) for row in csv.DictReader(file)]
+    return read_metrics(folder, "length").tolist()
 
 
 def mean_lengths(folders, which=slice(0, FIRST_EPISODES)) -> tuple[float, float, float]:

@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401
-from pgmj import gl_backend, render, tasks
-from pgmj.validate.video import PinholeCamera
+from pgmj import tasks
+from pgmj.rendering import backend as gl_backend
+from pgmj.rendering.ghost import BicycleGhost
+from pgmj.rendering import renderer as render
+from pgmj.checks.video import PinholeCamera
 
 
 @pytest.fixture(autouse=True)
@@ -132,7 +135,8 @@ def test_pgmj_renderer_leaves_dm_control_rendering_intact(cartpole):
 def test_no_egl_traceback_at_exit_with_several_renderers():
     result = _run_python("""
         import mujoco, pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         envs = [tasks.load("cartpole", "balance") for _ in range(2)]
         for env in envs:
             env.reset()
@@ -153,7 +157,8 @@ def test_no_egl_traceback_at_exit_with_several_renderers():
 def test_user_platform_default_without_a_display_gives_the_one_clear_error():
     result = _run_python("""
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         env = tasks.load("cartpole", "balance"); env.reset()
         try:
             render.Renderer(env.physics.model.ptr, 32, 32)
@@ -168,7 +173,8 @@ def test_import_order_mujoco_before_pgmj_still_renders_headless():
     result = _run_python("""
         import mujoco
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         env = tasks.load("cartpole", "balance"); env.reset()
         frame = render.Renderer(env.physics.model.ptr, 32, 32).render(env.physics.data.ptr, "fixed")
         print("mean", frame.mean())
@@ -182,7 +188,7 @@ def test_bicycle_ghost_is_drawn_at_its_predicted_pose():
     env.reset()
     physics = env.physics
     predicted = np.array([[2.0, 1.0, 0.5]])  # the ghost away from the car, at (2, 1)
-    ghost = render.BicycleGhost(predicted, ghost_rgba=(1.0, 0.0, 1.0, 0.6))
+    ghost = BicycleGhost(predicted, ghost_rgba=(1.0, 0.0, 1.0, 0.6))
     width, height = 320, 240
     with render.Renderer(physics.model.ptr, width, height) as renderer:
         plain = renderer.render(physics.data.ptr, "top_down")
@@ -220,7 +226,8 @@ def test_without_any_egl_device_pgmj_video_fails_with_one_clear_line_or_falls_ba
 def test_osmesa_backend_renders_and_exits_cleanly_with_dm_control_contexts():
     result = _run_python("""
         import pgmj
-        from pgmj import render, tasks
+        from pgmj import tasks
+        from pgmj.rendering import renderer as render
         envs = [tasks.load("cartpole", "balance") for _ in range(2)]
         for env in envs:
             env.reset()
@@ -249,12 +256,12 @@ def test_ghost_draws_the_kinematic_path_as_a_line_beside_the_single_track_ghost_
         decorate(scene)
         return scene
 
-    alone = drawn(render.BicycleGhost(single_track), 2000)
-    both = drawn(render.BicycleGhost(single_track, kinematic=kinematic), 2000)
+    alone = drawn(BicycleGhost(single_track), 2000)
+    both = drawn(BicycleGhost(single_track, kinematic=kinematic), 2000)
     line = mujoco.mjtGeom.mjGEOM_LINE
-    kinematic_rgba = np.array(render.BicycleGhost.kinematic_rgba, dtype=np.float32)
+    kinematic_rgba = np.array(BicycleGhost.kinematic_rgba, dtype=np.float32)
     lines = [g for g in both.geoms[:both.ngeom] if g.type == line and np.allclose(g.rgba, kinematic_rgba)]
     assert both.ngeom - alone.ngeom == len(lines) and 250 < len(lines) <= 300  # the KS path, at most 300 segments
     # a scene with room for only a few decorations still holds the ghost car (drawn first)
-    tight = drawn(render.BicycleGhost(single_track, kinematic=kinematic), 3)
+    tight = drawn(BicycleGhost(single_track, kinematic=kinematic), 3)
     assert tight.geoms[0].type == mujoco.mjtGeom.mjGEOM_BOX

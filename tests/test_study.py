@@ -11,11 +11,12 @@ import re
 import numpy as np
 import pytest
 
-from pgmj.study import PLAN, Budget, analogy, report, runner, study, transfer
+from pgmj.study import PLAN, Budget, analogy, report, study, transfer
+from pgmj.training import pool as runner
 from pgmj.tasks import cartpole, f1tenth, load
-from pgmj.train import TrainConfig
-from pgmj.validate import CHECKS
-from pgmj.validate.goals import Goal
+from pgmj.training.config import TrainConfig
+from pgmj.checks import CHECKS
+from pgmj.checks.goals import Goal
 
 TINY = Budget(seeds=1,
               episodes={"cartpole/balance_v0": 4, "gym:CartPole-v0": 4, "cartpole/balance": 3, "cartpole/balance_continuous": 3,
@@ -98,7 +99,9 @@ def test_findings_statistics():
 def test_verdict_reads_confidence_intervals():
     rows = [{"agent": "a", "start": "finetune", "first10": (400.0, 10.0), "last10": (450.0, 10.0)},
             {"agent": "a", "start": "scratch", "first10": (100.0, 10.0), "last10": (445.0, 10.0)}]
-    text = report.verdict(rows)
+    from pgmj.study import findings
+
+    text = findings.verdict(rows)
     assert "helps in the first 10" in text and "no significant difference by the last 10" in text
 
 
@@ -113,7 +116,7 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path):
 
 def checks_without_goals() -> set:
     """The checks whose module declares no GOALS yet; the report must call them FAIL, never passed."""
-    return {name for name, _ in CHECKS if not hasattr(importlib.import_module(f"pgmj.validate.{name}"), "GOALS")}
+    return {name for name, _ in CHECKS if not hasattr(importlib.import_module(f"pgmj.checks.{name}"), "GOALS")}
 
 
 def assert_every_check_passed(out):
@@ -174,7 +177,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
 
 
 def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_path, monkeypatch):
-    from pgmj.validate import cartpole as cartpole_check
+    from pgmj.checks import cartpole as cartpole_check
 
     budget = dataclasses.replace(TINY, validation_args={"cartpole": TINY.validation_args["cartpole"]})
     impossible = Goal("max_abs_dx_gym_euler", "injected: Gym's Euler vs RK4 max abs(Δx) of exactly nothing", "<=", 0.0,
@@ -241,7 +244,7 @@ def test_paper_figures_stand_beside_the_presets_they_describe():
     agents = {"actor-critic": "paper", "linear-reinforce": "as-written"}
     for (task, agent, preset), text in report.PAPER_EPISODES.items():
         if "paper" in text:
-            assert task == "cartpole/balance_v0" and agents.get(agent) == preset, (task, agent, preset)
+            assert task in ("cartpole/balance_v0", "gym:CartPole-v0") and agents.get(agent) == preset, (task, agent, preset)
     lines = report._training({"rows": [dict(task="cartpole/balance_v0", agent="actor-critic", preset="tuned",
                                             criterion="paper", median_episodes_to_solve="263", median_ci_low="227",
                                             median_ci_high="292", solved=10, seeds=10, greedy_seeds=0,

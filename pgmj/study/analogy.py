@@ -18,7 +18,7 @@ the full map applied to a physically meaningful state. An ė_y perturbation at a
 fixed heading is a sideslip (rear-axle lateral velocity v_y = ė_y − v·e_ψ), and ė_ψ
 is the yaw rate r: on the slip car (the default tyre) these two states have
 dynamics of their own, which `slip_modes` sets beside the linear single-track
-model (`pgmj.bicycle.linear_single_track`) and the kinematic bicycle (where both
+model (`pgmj.reference.bicycle.linear_single_track`) and the kinematic bicycle (where both
 are algebraic: v_y = 0, r = v·φ/L). `heading_course` measures the difference
 between heading and course (the rear sideslip β_r) at the lane task's
 curvatures.
@@ -30,9 +30,9 @@ import math
 import mujoco
 import numpy as np
 
-from pgmj import bicycle
+from pgmj.reference import bicycle
 from pgmj.tasks import cartpole, f1tenth
-from pgmj.validate.cartpole import gym_linearisation, zero_order_hold
+from pgmj.reference.gym_cartpole import gym_linearisation, zero_order_hold
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
@@ -178,7 +178,7 @@ class HeadingCourse:
 
 def heading_course(speed=2.0, track=None):
     """β_r at the lane's typical (median |κ|) and tightest curvature, at the lane speed."""
-    from pgmj.validate.car_measure import steady_circle
+    from pgmj.checks.car_measure import steady_circle
     track = f1tenth.Lane(random=0).track if track is None else track
     out = []
     for kappa in (float(np.median(np.abs(track.curvature))), float(np.abs(track.curvature).max())):
@@ -203,7 +203,7 @@ def impulse_responses(duration=2.0, speed=2.0):
     theta = [0.0]
     for k in range(steps):
         physics.push(GYM.force_mag if k == 0 else 0.0)
-        physics.step(env._n_sub_steps)
+        physics.step(env.n_sub_steps)
         theta.append(physics.pole_angle())
 
     car = _settled_straight_car(speed)
@@ -357,12 +357,10 @@ def _format_slip(sm: SlipModes, hc) -> list:
 
 
 def plot_impulse(an: Analogy, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from pgmj.rendering.figures import subplots
 
     t, theta, psi, e_y = an.impulse
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     ax.plot(t, theta / GYM.theta_threshold, label="pole θ / 12° (cart-pole, +10 N for 0.02 s)")
     ax.plot(t, -psi / 0.5, label="car −e_ψ / 0.5 rad (full right steer for 0.02 s)")
     ax.plot(t, -e_y / 0.4, "--", label="car −e_y / 0.4 m")
@@ -375,4 +373,3 @@ def plot_impulse(an: Analogy, path):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -18,7 +18,7 @@ import re
 
 import numpy as np
 
-from pgmj import stats
+from pgmj.training import stats
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
                 ("linear-reinforce:as-written", 500, "its Monte-Carlo REINFORCE listing, as written"))
@@ -31,7 +31,7 @@ POLACK_LIMIT = 0.5  # μg: Polack et al.'s consistency limit of the kinematic bi
 def _summaries(out, task, agent, seeds):
     import json
 
-    from pgmj.study import run_folder
+    from pgmj.study.plan import run_folder
 
     found = []
     for seed in range(seeds):
@@ -193,9 +193,32 @@ def transfer(zero_shot, part):
                     f" episodes against {sc['median_episodes_to_solve']}")
     if more:
         text += " Fine-tuning against scratch: " + "; ".join(more) + "."
-    from pgmj.study.report import verdict
-
     return lines + [text, "", verdict(part["rows"]), ""]
+
+
+def verdict(rows) -> str:
+    """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
+    sentences = []
+    by_agent = {}
+    for row in rows:
+        by_agent.setdefault(row["agent"], {})[row["start"]] = row
+    for agent, pair in by_agent.items():
+        if set(pair) != {"finetune", "scratch"}:
+            continue
+        for window in ("first10", "last10"):
+            (ft, ft_ci), (sc, sc_ci) = pair["finetune"][window], pair["scratch"][window]
+            if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
+                outcome = "cannot be judged (too few seeds for a CI)"
+            elif ft - ft_ci > sc + sc_ci:
+                outcome = "helps"
+            elif ft + ft_ci < sc - sc_ci:
+                outcome = "hurts"
+            else:
+                outcome = "makes no significant difference"
+            label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
+            sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
+                             f" ({ft:.1f} vs {sc:.1f} from scratch).")
+    return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 
 KS_LINE = re.compile(r"The KS path error first passes ([\d.]+) cm/m at peak a_y = ([\d.]+) μg")

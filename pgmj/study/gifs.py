@@ -12,7 +12,7 @@ def short_gif(video: Path, gif: Path, seconds: float = 3.0, fps: float = 10.0, w
 
     import imageio.v3 as iio
 
-    from pgmj.files import atomic_write_bytes
+    from pgmj.training.files import atomic_write_bytes
 
     reader = imageio.get_reader(str(video))
     try:

@@ -49,7 +49,7 @@ class Timings:
             return
         self.records[section] = {"seconds": float(seconds), "commit": commit(),
                                  "command": command(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
-        from pgmj.files import atomic_write_text
+        from pgmj.training.files import atomic_write_text
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")

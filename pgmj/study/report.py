@@ -3,10 +3,14 @@
 import math
 from pathlib import Path
 
+from pgmj.study import findings
+
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
 # the paper's actor-critic is actor-critic:paper, its Monte-Carlo listing linear-reinforce:as-written.
 PAPER_EPISODES = {("cartpole/balance_v0", "actor-critic", "paper"): "≈190 (paper); 322 (Keras example's log)",
                   ("cartpole/balance_v0", "linear-reinforce", "as-written"): "≈500 (paper's listing, on CartPole-v1)",
+                  ("gym:CartPole-v0", "actor-critic", "paper"): "≈190 (paper); 322 (Keras example's log)",
+                  ("gym:CartPole-v0", "linear-reinforce", "as-written"): "≈500 (paper's listing, on CartPole-v1)",
                   ("cartpole/balance", "actor-critic", "tuned"):
                       "for scale: 930 (PyTorch's actor_critic.py example, 1 seed)",
                   ("cartpole/balance", "reinforce", "baseline"): "for scale: < 1000 (PyTorch's reinforce.py example)"}
@@ -28,16 +32,16 @@ def _ci(pair):
 
 
 def _training(part):
-    from pgmj.compare import format_greedy
+    from pgmj.training.compare import format_greedy
 
     lines = ["## Episodes to solve",
              "",
              "Each run stops when its criterion is met: `paper` is running_reward > 195 (EMA α = 0.05 from 0)"
              " on 200-step episodes; `gym` is a mean over the last 100 episodes ≥ 475 on 500-step episodes."
              " The median's 95% CI is a bootstrap over seeds; an unsolved seed is censored at the episode cap,"
-             " so a median or an end that takes one in reads \"> N\" (`pgmj.stats`)."
+             " so a median or an end that takes one in reads \"> N\" (`pgmj.training.stats`)."
              " Greedy return: 20 greedy episodes of the final policy from fixed evaluation starts that no"
-             " training episode used (`pgmj.evaluation`; every checkpoint's is in the run's evaluation.csv)."
+             " training episode used (`pgmj.training.evaluation`; every checkpoint's is in the run's evaluation.csv)."
              " Final return: mean over the last 10 training episodes. Both: mean ± Student-t 95% CI over seeds.",
              "",
              "| task | agent (preset) | criterion | median episodes to solve [95% CI] | solved | greedy return |"
@@ -59,7 +63,7 @@ def _training(part):
 
 
 def check_passed(check) -> bool:
-    """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.validate.goals`)."""
+    """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.checks.goals`)."""
     verdicts = check.get("verdicts") or []
     return check["status"] == 0 and not check.get("error") and bool(verdicts) and all(v["passed"] for v in verdicts)
 
@@ -79,10 +83,10 @@ def _check_verdict(check) -> str:
 
 
 def _validation(part):
-    from pgmj.validate.goals import format_verdicts, from_json
+    from pgmj.checks.goals import format_verdicts, from_json
 
     lines = ["## Validation: the models against their references", "",
-             "Each check declares its goals in code (`GOALS` in `pgmj.validate.NAME`) and passes only when every"
+             "Each check declares its goals in code (`GOALS` in `pgmj.checks.NAME`) and passes only when every"
              " goal does; the tables below are those verdicts, then the check's own output.", "",
              "| check | verdict |", "|---|---|"]
     lines += [f"| `pgmj validate {name}` | {_check_verdict(check)} |" for name, check in part.items()]
@@ -162,35 +166,10 @@ def _transfer(zero_shot, part):
                      f" {row['median_episodes_to_solve']} | {row['solved']}/{row['seeds']} |")
     for failure in part["failures"]:
         lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | | |")
-    lines += ["", verdict(part["rows"]), ""]
+    lines += ["", findings.verdict(part["rows"]), ""]
     if part["figure"]:
         lines += [f"![transfer curves]({part['figure']})", ""]
     return lines
-
-
-def verdict(rows) -> str:
-    """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
-    sentences = []
-    by_agent = {}
-    for row in rows:
-        by_agent.setdefault(row["agent"], {})[row["start"]] = row
-    for agent, pair in by_agent.items():
-        if set(pair) != {"finetune", "scratch"}:
-            continue
-        for window in ("first10", "last10"):
-            (ft, ft_ci), (sc, sc_ci) = pair["finetune"][window], pair["scratch"][window]
-            if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
-                outcome = "cannot be judged (too few seeds for a CI)"
-            elif ft - ft_ci > sc + sc_ci:
-                outcome = "helps"
-            elif ft + ft_ci < sc - sc_ci:
-                outcome = "hurts"
-            else:
-                outcome = "makes no significant difference"
-            label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
-            sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
-                             f" ({ft:.1f} vs {sc:.1f} from scratch).")
-    return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 
 def _plan(budget, seeds: int, quick: bool) -> list[str]:
@@ -223,7 +202,7 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
 def _run_folders(budget, seeds) -> list[str]:
     """Where each run lives under OUT, and the `pgmj train` command that remakes it alone (the study's own
     runs train seeds in lockstep, which gives the same metrics: `pgmj.lockstep`)."""
-    from pgmj.study import TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, run_folder
+    from pgmj.study.plan import TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, run_folder
     from pgmj.study.transfer import WRAPPERS
 
     every = budget.checkpoint_every or 10
@@ -267,7 +246,7 @@ def _provenance(meta) -> list[str]:
 
 
 def write(out: Path, meta: dict, parts: dict) -> Path:
-    from pgmj.files import atomic_write_text
+    from pgmj.training.files import atomic_write_text
 
     budget = meta["budget"]
     machine = meta["machine"]
@@ -281,7 +260,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
              f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
              f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
     lines += _plan(budget, meta["seeds"], meta["quick"])
-    from pgmj.study import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS, findings
+    from pgmj.study.plan import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS
 
     lines += findings.section(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
                               PAPER_AGENTS + DISCRETE_AGENTS)
@@ -296,4 +275,4 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     return path
 
 
-__all__ = ["check_passed", "write", "verdict"]
+__all__ = ["check_passed", "write"]
