@@ -42,6 +42,7 @@ from dm_env import specs  # noqa: E402
 
 from pgmj.reference import bicycle, vehicle  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
+from pgmj.tasks.track import Track, peanut_centreline, track_meshes  # noqa: E402,F401  (Track: the lane's, public here too)
 
 SUITE = containers.TaggedTasks()
 
@@ -138,160 +139,11 @@ class Physics(pgmj_base.Physics):
         self.command(steer, 0.0, speed)
 
 
-class Track:
-    """A closed lane centreline, sampled densely: arc length, heading, curvature,
-    and the Frenet errors of a pose. Left of the centreline is e_y > 0."""
-
-    def __init__(self, centreline, half_width):
-        points = np.asarray(centreline, dtype=np.float64)
-        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 8 or not np.isfinite(points).all():
-            raise ValueError(f"centreline must be a finite (N, 2) array of N >= 8 points, got shape {points.shape}")
-        if not (math.isfinite(half_width) and half_width > 0):
-            raise ValueError(f"lane_half_width must be a positive number, got {half_width!r}")
-        self.points = points
-        self.half_width = float(half_width)
-        seg = np.roll(points, -1, axis=0) - points
-        self.seg_length = np.hypot(seg[:, 0], seg[:, 1])
-        if np.any(self.seg_length <= 0):
-            raise ValueError("centreline has repeated consecutive points")
-        self.tangent = seg / self.seg_length[:, None]
-        self.heading = np.arctan2(self.tangent[:, 1], self.tangent[:, 0])
-        turn = np.angle(np.exp(1j * (np.roll(self.heading, -1) - self.heading)))
-        self.curvature = turn / (0.5 * (self.seg_length + np.roll(self.seg_length, -1)))  # at segment ends
-        self.length = float(self.seg_length.sum())
-        self.arc = np.concatenate(([0.0], np.cumsum(self.seg_length)[:-1]))
-        self.clearance = None  # `_clearance(NEAR_GAP)`, made at the first windowed `nearest`
-
-    NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
-
-    def _clearance(self, gap) -> np.ndarray:
-        """For each sample, the distance to the nearest sample at least `gap` samples away along the line."""
-        n = len(self.points)
-        out = np.empty(n)
-        index = np.arange(n)
-        for start in range(0, n, 256):
-            rows = index[start:start + 256]
-            apart = np.abs(rows[:, None] - index[None, :])
-            apart = np.minimum(apart, n - apart)
-            d2 = ((self.points[rows, None, :] - self.points[None, :, :]) ** 2).sum(axis=2)
-            d2[apart < gap] = np.inf
-            out[rows] = np.sqrt(d2.min(axis=1))
-        return out
-
-    def nearest(self, xy, hint=None):
-        """Index of the centreline sample nearest xy (the first, on a tie). With `hint` (the answer for a
-        nearby point, e.g. the last step's) only the samples within 2·NEAR_GAP of it are searched; that
-        answer is kept when it lies within NEAR_GAP of the hint and xy is nearer to it than half its
-        clearance (every sample NEAR_GAP or more away is then farther, by the triangle inequality), and
-        otherwise the whole line is searched. The answer is the whole line's nearest either way."""
-        n, gap = len(self.points), self.NEAR_GAP
-        if hint is not None and 4 * gap + 1 < n:
-            if self.clearance is None:
-                self.clearance = self._clearance(gap)
-            near = np.arange(hint - 2 * gap, hint + 2 * gap + 1) % n
-            d = xy - self.points[near]
-            d2 = d[:, 0] ** 2 + d[:, 1] ** 2
-            k = int(np.argmin(d2))
-            i = int(near[k])
-            if abs(k - 2 * gap) <= gap and 4 * d2[k] < self.clearance[i] ** 2:
-                return i
-        d = xy - self.points
-        return int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
-
-    def frenet(self, xy, velocity, yaw_rate, theta, nearest=None):
-        """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ; also its arc length and
-        the curvature there. `nearest`: `nearest(xy)`, when the caller has it already."""
-        i = self.nearest(xy) if nearest is None else nearest
-        count = len(self.points)
-        d = {j % count: xy - self.points[j % count] for j in (i - 1, i)}
-        # the nearer of the two segments meeting at point i
-        best = None
-        for j in d:
-            along = float(np.clip(d[j] @ self.tangent[j], 0.0, self.seg_length[j]))
-            offset = d[j] - along * self.tangent[j]
-            dist = offset @ offset
-            if best is None or dist < best[0]:
-                best = (dist, j, along)
-        _, j, along = best
-        # heading and curvature blended along the segment (its heading is the chord's, at its middle),
-        # so the errors and their rates are smooth across segment ends
-        k0, k1 = self.curvature[j - 1], self.curvature[j]
-        kappa = k0 + (k1 - k0) * along / self.seg_length[j]
-        heading = self.heading[j] + (along - 0.5 * self.seg_length[j]) * kappa
-        t = np.array((math.cos(heading), math.sin(heading)))
-        n = np.array((-t[1], t[0]))
-        e_y = float(d[j] @ np.array((-self.tangent[j, 1], self.tangent[j, 0])))
-        e_psi = math.remainder(theta - heading, 2 * math.pi)
-        e_y_dot = float(velocity @ n)
-        s_dot = float(velocity @ t) / (1.0 - kappa * e_y)
-        return np.array((e_y, e_y_dot, e_psi, yaw_rate - kappa * s_dot)), float(self.arc[j] + along), kappa
-
-    def pose_at(self, arc):
-        """(x, y, heading, curvature) of the centreline at arc length `arc`."""
-        arc = arc % self.length
-        j = int(np.searchsorted(self.arc, arc, side="right") - 1)
-        along = arc - self.arc[j]
-        x, y = self.points[j] + along * self.tangent[j]
-        return float(x), float(y), float(self.heading[j]), float(self.curvature[j])
-
-
-def peanut_centreline(radius=4.0, pinch=0.35, samples=2000):
-    """The default lane: the polar curve r = R(1 + b cos 2t), a loop that turns left at
-    its lobes and right at its waist when b > 0.2 (radii ≈ 0.66R and 0.56R at b = 0.35)."""
-    if not (math.isfinite(radius) and radius > 0 and 0 <= pinch < 1):
-        raise ValueError(f"track_radius must be positive and track_pinch in [0, 1), got {radius!r}, {pinch!r}")
-    t = np.linspace(0.0, 2 * math.pi, samples, endpoint=False)
-    r = radius * (1 + pinch * np.cos(2 * t))
-    return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
-
-
-def _strip_mesh(name, quads) -> str:
-    """One MJCF mesh of thin boxes, each given by its four ground corners (a strip of the lane's paint)."""
-    vertices, faces = [], []
-    for corners in quads:
-        base = len(vertices)
-        for z in (0.0, 0.002):
-            vertices += [(x, y, z) for x, y in corners]
-        # the box's 12 triangles (bottom, top, four sides), corners 0-3 below and 4-7 above
-        for a, b, c in ((0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
-                        (1, 2, 6), (1, 6, 5), (2, 3, 7), (2, 7, 6), (3, 0, 4), (3, 4, 7)):
-            faces.append((base + a, base + b, base + c))
-    vertex = " ".join(f"{v:.4f}" for xyz in vertices for v in xyz)
-    face = " ".join(str(i) for f in faces for i in f)
-    return f'    <mesh name="{name}" vertex="{vertex}" face="{face}" inertia="shell"/>'
-
-
-def _track_meshes(track: Track, segments=72) -> tuple:
-    """The lane's edges and dashed centreline, drawn as two visual-only meshes; returns (asset, worldbody)
-    XML. Two geoms rather than one box per dash: each geom costs MuJoCo's kinematics and broad phase every
-    physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
-    n = len(track.points)
-    idx = np.linspace(0, n, segments, endpoint=False).astype(int)
-    half_strip = 0.02  # m: half the paint's width
-    strips = {"track_edge": [], "track_centre": []}
-    for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
-        for k, i in enumerate(idx):
-            if side == 0 and k % 2:
-                continue
-            j = idx[(k + 1) % len(idx)]
-            ni = np.array((-track.tangent[i, 1], track.tangent[i, 0]))
-            nj = np.array((-track.tangent[j, 1], track.tangent[j, 0]))
-            a = track.points[i] + side * track.half_width * ni
-            b = track.points[j] + side * track.half_width * nj
-            along = (b - a) / np.hypot(*(b - a))
-            across = np.array((-along[1], along[0])) * half_strip
-            strips[material].append((a - across, b - across, b + across, a + across))
-    assets = "\n".join(_strip_mesh(material, quads) for material, quads in strips.items())
-    geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
-                      f'conaffinity="0" material="{material}"/>' for material in strips)
-    return assets, geoms
-
-
 def _physics(track: Track = None, tyre: str = "slip") -> Physics:
     path = model_path(vehicle.model_filename(tyre))
     if track is None:
         return Physics.from_xml_path(str(path))
-    assets, geoms = _track_meshes(track)
+    assets, geoms = track_meshes(track)
     xml = path.read_text().replace("  </asset>", assets + "\n  </asset>", 1)
     xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
     return Physics.from_xml_string(xml)
