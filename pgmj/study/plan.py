@@ -60,12 +60,11 @@ TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
 #   balance (gym):      the slowest solved seed took 373 (reinforce); cap 560
 #   balance_continuous: the slowest solved seed took 412 (actor-critic); cap 620
 #   lane (gym):         every seed solved, the slowest at 208 (actor-critic); cap 310
-#   lane_continuous:    not measured to the end: after ~150-200 episodes a seed, reinforce had solved 1 of 3
-#                       seeds and actor-critic none (the first quick study, stopped); cap 350
+#   lane_continuous:    every seed solved, the slowest at 251 (actor-critic; the second quick study); cap 350
 # linear-reinforce:as-written solved no seed in 600 episodes (greedy return 8.8: it does not learn, by design
 # it is the seed's code as written), so the quick plan leaves it out. A greedy evaluation (20 episodes of up
-# to 500 steps) costs more than 10 training episodes once a policy balances, so the quick budget
-# checkpoints, and evaluates, every 50 episodes instead of 10.
+# to 500 steps) costs more than 10 training episodes once a policy balances, so both budgets checkpoint,
+# and evaluate, once per run, at its end.
 QUICK_LEFT_OUT = (("cartpole/balance_v0", "linear-reinforce:as-written",
                    "solved none of 3 seeds in 600 episodes when measured (it does not learn: the seed's code as"
                    " written); the full study keeps it"),) + tuple(
