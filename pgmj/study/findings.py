@@ -178,7 +178,7 @@ def transfer(zero_shot, part):
     for row in zero_shot:
         if row["scale"] == "limits" and row["seeds"]:
             sentences.append(f"`{row['agent']}` from `{row['source']}` {_mean(row['return'], row['ci'])}")
-    text = ("Zero-shot on the lane (greedy, limits-scaled view, mean return of 500 ± Student-t 95% CI): "
+    text = ("Zero-shot on the lane (greedy, limits-scaled view; mean return out of 500 ± Student-t 95% CI over seeds): "
             + "; ".join(sentences) + ".") if sentences else "No zero-shot evaluation finished."
     pairs = {}
     for row in part["rows"]:
@@ -249,22 +249,38 @@ def kinematic_domain(validation):
     return lines + [text, ""]
 
 
-def what_would_change(out, budget, seeds, plan):
+def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task, agents):
     censored = total = 0
-    for task, _, agents in plan:
-        for agent in agents:
+    for task, _, agents_of_task in plan:
+        for agent in agents_of_task:
             _, raw = episodes(out, task, agent, seeds, budget.episodes[task])
             total += len(raw)
             censored += raw.count(None)
-    return ["### What would change a verdict", "",
-            f"- **Seeds:** with {seeds} seeds per row a median's bootstrap CI spans several order statistics;"
-            " differences smaller than about a third of a median are below what this study resolves.",
-            f"- **Budget:** {censored} of {total} training runs did not solve within their cap and count as the"
-            " cap, so every median or difference that includes them is a bound, and a larger cap could only"
-            " widen the gaps it bounds.",
-            "- **Tyre:** the slip tyre adds fast, stable yaw and sideslip modes and a small heading–course"
-            " difference; the lane's marginal double integrator, and with it the analogy's verdict, is the"
-            " same on both tyres.", ""]
+    planned = sum(len(a) for _, _, a in plan) * seeds
+    widths = []
+    if gym_task in budget.episodes:
+        for agent in agents:
+            a, ra = episodes(out, mujoco_task, agent, seeds, budget.episodes[mujoco_task])
+            b, rb = episodes(out, gym_task, agent, seeds, budget.episodes[gym_task])
+            if len(a) and len(b) and None not in ra + rb:
+                _, low, high = median_difference(a, b)
+                widths.append(high - low)
+    lines = ["### What would change a verdict", ""]
+    if widths:
+        lines.append(f"- **Seeds:** with {seeds} seeds a row, the MuJoCo–Gym differences of the agents that solved"
+                     f" every seed have 95% CIs {_fmt(min(widths))}–{_fmt(max(widths))} episodes wide (median"
+                     f" {_fmt(float(np.median(widths)))}): a difference smaller than about half that width cannot be"
+                     " told from zero here, and more seeds would narrow the CIs as 1/√n.")
+    else:
+        lines.append(f"- **Seeds:** {seeds} seeds a row; no MuJoCo–Gym pair solved every seed, so no CI width to quote.")
+    lines += [f"- **Budget:** {censored} of the {total} training runs that finished did not solve within their cap"
+              f" ({planned - total} of {planned} did not finish: see the failures in the table) and count as the cap;"
+              " a larger cap would replace those bounds by counts at or above the cap, which can only raise the"
+              " medians that take them in.",
+              "- **Tyre:** the analogy's verdict rests on the lane's marginal double integrator, which both tyres"
+              " share (measured above); the transfer was measured on the slip car only, the default, and is"
+              " not measured here on the rigid car.", ""]
+    return lines
 
 
 def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
@@ -276,5 +292,5 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
     lines += analogy(parts["analogy"])
     lines += transfer(parts["zero-shot"], parts["transfer"])
     lines += kinematic_domain(parts["validation"])
-    lines += what_would_change(out, budget, seeds, budget.training_plan())
+    lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task, agents)
     return lines

@@ -87,9 +87,18 @@ def training_table(results):
     return rows, _failures(results)
 
 
+def longest_first(jobs):
+    """The jobs with the car's first: its (task, agent) groups take several times the cart-pole's, and a pool
+    that starts the longest first leaves no worker idle at the end while one long group runs."""
+    return sorted(jobs, key=lambda job: not job[0].task.startswith("f1tenth/"))
+
+
 def training_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
-    results = pool.run_jobs(training_jobs(out, budget, seeds), backend, workers, ray_address,
+    jobs = training_jobs(out, budget, seeds)
+    results = pool.run_jobs(longest_first(jobs), backend, workers, ray_address,
                             description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
+    order = {str(folder): k for k, (_, folder) in enumerate(jobs)}
+    results = sorted(results, key=lambda r: order.get(str(r["folder"]), len(order)))  # the report's order: the plan's
     rows, failures = training_table(results)
     figures = {}
     from pgmj.training.compare import plot_learning_curves
@@ -101,7 +110,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
         if not curves:
             continue
         metric = "running_reward" if criterion == "paper" else "mean100"
-        png = out / f"curves-{task.replace('/', '-')}.png"
+        png = out / f"curves-{task.replace('/', '-').replace(':', '-')}.png"
         plot_learning_curves(curves, png, metric=metric, title=f"{task}: {metric}, mean ± t 95% CI over seeds")
         figures[task] = png.name
     return {"rows": rows, "failures": failures, "figures": figures}
@@ -193,34 +202,52 @@ def analogy_section(out):
             "beta_rigid_deg": math.degrees(typical.beta_mujoco_rigid), "typical_ay": typical.lateral_accel}
 
 
-def zero_shot_section(out, budget, seeds):
-    """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales."""
+def zero_shot_returns(folder, target, episodes, seed) -> dict:
+    """One run's policy, greedy, on `target` through `CartPoleView`: {scale: mean return}, and its own final return."""
+    import torch
+
     from pgmj.study.transfer import SCALES, evaluate
     from pgmj.training.policy_io import load_policy
+
+    torch.set_num_threads(1)  # one process a core (`zero_shot_section`)
+    policy = load_policy(folder)
+    returns = {scale: float(np.mean(evaluate(policy, target, episodes, seed=1000 + seed, scale=scale)))
+               for scale in SCALES}
+    return {"returns": returns, "own": final_return(folder)}
+
+
+def zero_shot_section(out, budget, seeds, workers=1):
+    """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales; the
+    policies evaluated in `workers` processes (the same figures as one: each evaluation has its own seeds)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from pgmj.study.transfer import SCALES
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
     pairs += [("cartpole/balance_continuous", "f1tenth/lane_continuous", agent) for agent in CONTINUOUS_AGENTS]
     pairs = [pair for pair in pairs if (pair[0], pair[2]) in planned]  # a budget's plan may leave some out
-    rows = []
-    bar = progress_bar(total=len(pairs), desc="zero-shot", unit="agent")
-    for source, target, agent in pairs:
-        bar.update(1)
-        car_returns, own = {scale: [] for scale in SCALES}, []
-        for seed in range(seeds):
-            folder = run_folder(out, source, agent, seed)
-            if not (folder / "policy.pt").is_file():
-                continue
-            policy = load_policy(folder)
-            own.append(final_return(folder))
-            for scale in SCALES:
-                car_returns[scale].append(float(np.mean(
-                    evaluate(policy, target, budget.evaluation_episodes, seed=1000 + seed, scale=scale))))
-        for scale in SCALES:
-            mean, ci = mean_ci(car_returns[scale])
-            rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
-                         "seeds": len(car_returns[scale]), "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
+    jobs = [(pair, seed, run_folder(out, pair[0], pair[2], seed)) for pair in pairs for seed in range(seeds)]
+    jobs = [job for job in jobs if (job[2] / "policy.pt").is_file()]
+    bar = progress_bar(total=len(jobs), desc="zero-shot", unit="policy")
+    results = {}
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as executor:
+        futures = {executor.submit(zero_shot_returns, str(folder), pair[1], budget.evaluation_episodes, seed):
+                   (pair, seed) for pair, seed, folder in jobs}
+        for future in futures:
+            results[futures[future]] = future.result()
+            bar.update(1)
     bar.close()
+    rows = []
+    for pair in pairs:
+        source, target, agent = pair
+        done = [results[(pair, seed)] for seed in range(seeds) if (pair, seed) in results]
+        own = [r["own"] for r in done]
+        for scale in SCALES:
+            mean, ci = mean_ci([r["returns"][scale] for r in done])
+            rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
+                         "seeds": len(done), "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
     return rows
 
 
@@ -288,7 +315,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
     section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget)))
     section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
-    section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds)))
+    section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds, workers)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
