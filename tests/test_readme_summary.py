@@ -1,0 +1,61 @@
+"""The README's "What it measured" is a summary of the committed study: every figure it quotes is in
+reports/full/report.md, and every link it gives points at a section there."""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+REPORT = ROOT / "reports" / "full" / "report.md"
+NUMBER = re.compile(r"(?<![\w.])[-+−]?\d+(?:\.\d+)?(?:e[-+−]?\d+)?(?!\w)(?!\.\d)")
+
+
+def summary() -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index("## What it measured")
+    end = text.index("\n## ", start + 1)
+    return text[start:end]
+
+
+def figures(text: str) -> list[str]:
+    """The numbers a reader sees: link targets and inline code (commands, paths) left out."""
+    text = re.sub(r"\]\([^)]*\)", "]", text)
+    text = re.sub(r"`[^`]*`", "", text)
+    text = text.replace("## What it measured", "")
+    return [n.lstrip("+").replace("−", "-") for n in NUMBER.findall(text)]
+
+
+def anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    slug = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return slug.replace(" ", "-")
+
+
+def test_every_figure_in_the_readme_summary_is_in_the_committed_report():
+    report = REPORT.read_text()
+    body = report.replace("−", "-")
+    quoted = figures(summary())
+    assert quoted, "the summary quotes no figure"
+    missing = [n for n in quoted if not re.search(rf"(?<![\d.]){re.escape(n.lstrip('-'))}(?![\d])", body)]
+    assert not missing, f"figures in the README's summary that reports/full/report.md lacks: {missing}"
+
+
+def test_every_summary_link_points_at_a_section_of_the_report():
+    report = REPORT.read_text()
+    anchors = {anchor(line.lstrip("#")) for line in report.splitlines() if line.startswith("#")}
+    links = re.findall(r"\]\((reports/full/report\.md)(#[^)]*)?\)", summary())
+    assert links, "the summary links to no section of the report"
+    assert sum(bool(fragment) for _, fragment in links) >= 6, "each finding's line links to its section"
+    for _, fragment in links:  # a bare link is the report itself
+        assert not fragment or fragment[1:] in anchors, f"no section {fragment!r} in reports/full/report.md"
+
+
+def test_the_report_says_what_made_it():
+    first = REPORT.read_text().split("\n")[2]
+    assert first.startswith("Made by `pgmj study") and "from commit " in first and "Wall time" in first
+
+
+def test_figures_are_read_as_a_reader_sees_them():
+    assert figures("a median 135.5 [120, 150] (`pgmj study --seeds 10`), see [it](x.md#a-1)") == ["135.5", "120", "150"]
+    assert figures("within 2.4e-8 m of F1TENTH's 8.") == ["2.4e-8", "8"]
+    assert anchor("The paper's claims") == "the-papers-claims"
+    assert anchor("MuJoCo against Gym's Euler") == "mujoco-against-gyms-euler"
