@@ -252,3 +252,23 @@ def test_paper_figures_stand_beside_the_presets_they_describe():
                                             median_wall_time_to_solve=5.0)],
                                 "failures": [], "figures": {}})
     assert "190" not in lines[-2]  # A2C's row carries no paper figure
+
+
+def test_the_reports_train_commands_make_the_studys_own_configs():
+    import argparse
+    import shlex
+    from pathlib import Path
+
+    from pgmj.study.plan import FULL, QUICK, training_jobs, transfer_jobs
+    from pgmj.training import train_command
+
+    for budget in (FULL, QUICK):
+        jobs = training_jobs(Path("OUT"), budget, 2) + transfer_jobs(Path("OUT"), budget, 2, require_source=False)
+        assert len(jobs) > 20
+        for config, folder in jobs:
+            words = shlex.split(report.train_command(config, folder))
+            assert words[:2] == ["pgmj", "train"]
+            parser = argparse.ArgumentParser()
+            train_command.add_arguments(parser, config.agent)
+            args = parser.parse_args(words[2:])
+            assert train_command.config_from_args(args) == config and args.out == str(folder)

@@ -36,6 +36,7 @@ from pgmj.reference.gym_cartpole import gym_linearisation, zero_order_hold
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
+MARGINAL = 0.05  # 1/s: an eigenvalue whose real part is this close to 0 counts as marginal
 TAU = cartpole.CONTROL_TIMESTEP  # both tasks act at 50 Hz
 GYM_ORDER = [0, 2, 1, 3]  # MuJoCo's (x, θ, ẋ, θ̇) -> Gym's (x, ẋ, θ, θ̇)
 
@@ -276,7 +277,7 @@ def format_analogy(an: Analogy) -> str:
     unstable = max(z.real for z in an.pole_eig_mujoco)
     doubling = math.log(2) / unstable
     full = an.car_eig_full_mujoco
-    marginal = sum(abs(z.real) < 0.05 for z in full)
+    marginal = sum(abs(z.real) < MARGINAL for z in full)
     i1 = int(round(1.0 / TAU))
     lines = [
         f"Linearisations per control step (τ = {TAU} s); the car at {an.speed} m/s.",
@@ -293,8 +294,8 @@ def format_analogy(an: Analogy) -> str:
         f" {format_eigenvalues(continuous_eigenvalues(an.car_a4))} |",
         "",
         f"The car's full MuJoCo state has {len(full)} linear modes: largest real part {max(z.real for z in full):+.3f}"
-        f" 1/s, {marginal} within ±0.05 1/s of marginal, the slowest decaying of the rest at"
-        f" {sorted(z.real for z in full if abs(z.real) >= 0.05)[-1] if len(full) > marginal else float('nan'):+.2f} 1/s.",
+        f" 1/s, {marginal} within ±{MARGINAL} 1/s of marginal, the slowest decaying of the rest at"
+        f" {sorted(z.real for z in full if abs(z.real) >= MARGINAL)[-1] if len(full) > marginal else float('nan'):+.2f} 1/s.",
         "",
         "What is similar and what is not:",
         f"- The pole is unstable: an eigenvalue of {unstable:+.3f} 1/s (Gym: {max(an.pole_eig_gym.real):+.3f}),"

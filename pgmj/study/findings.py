@@ -18,6 +18,7 @@ import re
 
 import numpy as np
 
+from pgmj.study.analogy import MARGINAL
 from pgmj.training import stats
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
@@ -155,7 +156,7 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
 
 def analogy(part):
     lines = ["### The analogy", ""]
-    if "pole_unstable" not in part:
+    if "lane_max_real" not in part:
         return lines + ["(This study's analogy section predates the structured figures; see its section.)", ""]
     slip, rigid = part["slip_modes"], part["rigid_modes"]
     text = (f"The pole has an unstable mode at {part['pole_unstable']:+.2f} 1/s (a tilt doubles every"
@@ -166,9 +167,16 @@ def analogy(part):
             f" control step resolves ({rigid} 1/s: algebraic, as in the kinematic bicycle)."
             f" Heading and course differ by the rear sideslip β_r = {part['beta_slip_deg']:+.3f}° on the slip car"
             f" at the lane's typical curvature (a_y {part['typical_ay']:.2f} m/s²), {part['beta_rigid_deg']:+.3f}°"
-            " on the rigid car. Verdict: the analogy holds for the sign structure and the observation layout, not"
-            " for the dynamics: the pole's angle must be caught before it falls, while the car's heading stays"
-            " where it is put, on either tyre.")
+            " on the rigid car. ")
+    marginal = abs(part["lane_max_real"]) < MARGINAL and part["slip_max_real"] < 0
+    if part["pole_unstable"] > 0 and marginal:
+        text += ("Verdict: the analogy holds for the sign structure and the observation layout, not for the"
+                 " dynamics: the pole's angle must be caught before it falls, while the car's heading stays where"
+                 " it is put, on either tyre.")
+    else:
+        text += (f"Verdict: the measured modes do not fit that reading (pole {part['pole_unstable']:+.2f} 1/s,"
+                 f" lane {part['lane_max_real']:+.3f} 1/s, slip modes up to {part['slip_max_real']:+.2f} 1/s);"
+                 " see the analogy section.")
     return lines + [text, ""]
 
 

@@ -111,8 +111,9 @@ def training_jobs(out, budget, seeds):
     return jobs
 
 
-def transfer_jobs(out, budget, seeds):
-    """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole."""
+def transfer_jobs(out, budget, seeds, require_source=True):
+    """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole; with
+    `require_source`, only for the seeds whose cart-pole run finished."""
     from pgmj.study.transfer import WRAPPERS
     from pgmj.training.config import TrainConfig
 
@@ -120,7 +121,7 @@ def transfer_jobs(out, budget, seeds):
     for agent in TRANSFER_AGENTS:
         for seed in range(seeds):
             source = run_folder(out, TRANSFER_SOURCE, agent, seed)
-            if not (source / "policy.pt").is_file():
+            if require_source and not (source / "policy.pt").is_file():
                 continue  # its source run failed; reported there
             for kind, init_from in (("finetune", str(source)), ("scratch", None)):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,

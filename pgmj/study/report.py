@@ -199,33 +199,33 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     return [" ".join(lines), ""] if lines else []
 
 
+def train_command(config, folder) -> str:
+    """The `pgmj train` command line that makes `config`'s run in `folder` (the flags the study's jobs set)."""
+    flags = [f"--task {config.task}", f"--agent {config.agent}:{config.preset}", f"--seed {config.seed}",
+             f"--episodes {config.episodes}", f"--criterion {config.criterion}"]
+    flags += ["--until-solved"] if config.until_solved else []
+    flags += [f"--env-wrapper {config.env_wrapper}"] if config.env_wrapper else []
+    flags += [f"--init-from {config.init_from}"] if config.init_from else []
+    flags += [f"--checkpoint-every {config.checkpoint_every}", f"--out {folder}"]
+    return "pgmj train " + " ".join(flags)
+
+
 def _run_folders(budget, seeds) -> list[str]:
     """Where each run lives under OUT, and the `pgmj train` command that remakes it alone (the study's own
-    runs train seeds in lockstep, which gives the same metrics: `pgmj.lockstep`)."""
-    from pgmj.study.plan import TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, run_folder
-    from pgmj.study.transfer import WRAPPERS
+    runs train seeds in lockstep, which gives the same metrics: `pgmj.training.lockstep`), made from the
+    study's own jobs."""
+    from pgmj.study.plan import training_jobs, transfer_jobs
 
-    every = budget.checkpoint_every or 10
     last = seeds - 1
     lines = ["## Run folders and how to remake them", "",
              f"The run folders are not part of the published report; `pgmj study --out OUT` remakes them all"
              f" (and resumes where it stopped). Each holds config.json, metrics.csv, summary.json, policy.pt and"
              f" evaluation.csv. One run alone, for seed N in 0–{last}:", "",
              "| runs | command |", "|---|---|"]
-    for task, criterion, agents in budget.training_plan():
-        for agent in agents:
-            folder = run_folder(Path("OUT"), task, agent, 0).parent
-            lines.append(f"| `{folder}/seed0–{last}` | `pgmj train --task {task} --agent {agent} --seed N"
-                         f" --episodes {budget.episodes[task]} --criterion {criterion} --until-solved"
-                         f" --checkpoint-every {every} --out {folder}/seedN` |")
-    for agent in TRANSFER_AGENTS:
-        for kind in ("finetune", "scratch"):
-            folder = run_folder(Path("OUT"), TRANSFER_TARGET, agent, 0, kind).parent
-            source = run_folder(Path("OUT"), TRANSFER_SOURCE, agent, 0).parent
-            init = f" --init-from {source}/seedN" if kind == "finetune" else ""
-            lines.append(f"| `{folder}/seed0–{last}` | `pgmj train --task {TRANSFER_TARGET} --agent {agent} --seed N"
-                         f" --episodes {budget.transfer_episodes} --criterion gym --env-wrapper {WRAPPERS['limits']}"
-                         f"{init} --checkpoint-every {every} --out {folder}/seedN` |")
+    jobs = training_jobs(Path("OUT"), budget, 1) + transfer_jobs(Path("OUT"), budget, 1, require_source=False)
+    for config, folder in jobs:
+        command = train_command(config, folder).replace("seed0", "seedN").replace("--seed 0", "--seed N")
+        lines.append(f"| `{folder.parent}/seed0–{last}` | `{command}` |")
     return lines + [""]
 
 

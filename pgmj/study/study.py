@@ -188,7 +188,7 @@ def analogy_section(out):
     measured = analogy.measure()
     analogy.plot_impulse(measured, out / "analogy-impulse.png")
     unstable = max(z.real for z in measured.pole_eig_mujoco)
-    fast = lambda values: analogy.format_eigenvalues([z for z in values if abs(z.real) >= 0.05])
+    fast = lambda values: analogy.format_eigenvalues([z for z in values if abs(z.real) >= analogy.MARGINAL])
     typical = measured.heading_course[0]
     return {"text": analogy.format_analogy(measured), "figure": "analogy-impulse.png",
             "pole_eigenvalues": [str(complex(z)) for z in measured.pole_eig_mujoco],
@@ -196,6 +196,8 @@ def analogy_section(out):
             # the figures the findings quote
             "pole_unstable": float(unstable), "pole_doubling_ms": 1000 * math.log(2) / unstable,
             "lane_eigenvalues": analogy.format_eigenvalues(measured.car_eig_lane_mujoco),
+            "lane_max_real": float(max(z.real for z in measured.car_eig_lane_mujoco)),
+            "slip_max_real": float(max(z.real for z in measured.slip.eig_mujoco_slip if abs(z.real) >= analogy.MARGINAL)),
             "slip_modes": fast(measured.slip.eig_mujoco_slip), "rigid_modes": fast(measured.slip.eig_mujoco_rigid),
             "single_track_modes": fast(measured.slip.eig_single_track),
             "beta_slip_deg": math.degrees(typical.beta_mujoco_slip),

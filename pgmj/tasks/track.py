@@ -6,6 +6,7 @@ finds the nearest centreline sample, searching near the last answer first.
 dashed centreline as two visual-only meshes.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -33,23 +34,9 @@ class Track:
         self.curvature = turn / (0.5 * (self.seg_length + np.roll(self.seg_length, -1)))  # at segment ends
         self.length = float(self.seg_length.sum())
         self.arc = np.concatenate(([0.0], np.cumsum(self.seg_length)[:-1]))
-        self.clearance = None  # `_clearance(NEAR_GAP)`, made at the first windowed `nearest`
+        self.clearance = None  # `clearance(points, NEAR_GAP)`, looked up at the first windowed `nearest`
 
     NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
-
-    def _clearance(self, gap) -> np.ndarray:
-        """For each sample, the distance to the nearest sample at least `gap` samples away along the line."""
-        n = len(self.points)
-        out = np.empty(n)
-        index = np.arange(n)
-        for start in range(0, n, 256):
-            rows = index[start:start + 256]
-            apart = np.abs(rows[:, None] - index[None, :])
-            apart = np.minimum(apart, n - apart)
-            d2 = ((self.points[rows, None, :] - self.points[None, :, :]) ** 2).sum(axis=2)
-            d2[apart < gap] = np.inf
-            out[rows] = np.sqrt(d2.min(axis=1))
-        return out
 
     def nearest(self, xy, hint=None):
         """Index of the centreline sample nearest xy (the first, on a tie). With `hint` (the answer for a
@@ -60,7 +47,7 @@ class Track:
         n, gap = len(self.points), self.NEAR_GAP
         if hint is not None and 4 * gap + 1 < n:
             if self.clearance is None:
-                self.clearance = self._clearance(gap)
+                self.clearance = clearance(self.points, gap)
             near = np.arange(hint - 2 * gap, hint + 2 * gap + 1) % n
             d = xy - self.points[near]
             d2 = d[:, 0] ** 2 + d[:, 1] ** 2
@@ -158,3 +145,26 @@ def track_meshes(track: Track, segments=72) -> tuple:
     geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
                       f'conaffinity="0" material="{material}"/>' for material in strips)
     return assets, geoms
+
+
+def clearance(points: np.ndarray, gap: int) -> np.ndarray:
+    """For each sample of a closed line, the distance to the nearest sample at least `gap` samples away
+    along it. O(n²), so computed once per line: every lane task on the same track shares it."""
+    return _clearance(points.tobytes(), points.shape, gap)
+
+
+@functools.lru_cache(maxsize=8)
+def _clearance(data: bytes, shape: tuple, gap: int) -> np.ndarray:
+    points = np.frombuffer(data, dtype=np.float64).reshape(shape)
+    n = len(points)
+    out = np.empty(n)
+    index = np.arange(n)
+    for start in range(0, n, 256):
+        rows = index[start:start + 256]
+        apart = np.abs(rows[:, None] - index[None, :])
+        apart = np.minimum(apart, n - apart)
+        d2 = ((points[rows, None, :] - points[None, :, :]) ** 2).sum(axis=2)
+        d2[apart < gap] = np.inf
+        out[rows] = np.sqrt(d2.min(axis=1))
+    out.flags.writeable = False  # shared between tracks
+    return out
