@@ -169,3 +169,21 @@ def test_keras_normalised_returns_use_the_population_std_plus_float32_eps():
     np.testing.assert_allclose(normalised_returns(torch.tensor([1.0, 1, 1, 1], dtype=torch.float64), 0.99).numpy(),
                                expected, rtol=0, atol=1e-15)
     assert float(normalised_returns(torch.tensor([1.0]), 0.99)) == 0.0
+
+
+def test_ppo_log_ratio_is_clamped_so_an_overflowing_ratio_leaves_the_loss_and_gradients_finite():
+    # log ρ = 100 overflows float32's exp (88.7): unclamped, ρ·A is −inf and the step writes NaN weights
+    # (as `cartpole/balance_continuous` seed 2 did at episode 701 of the full study)
+    from pgmj.agents.ppo import LOG_RATIO_MAX
+    torch.manual_seed(0)
+    config = TrainConfig(agent="ppo")
+    model = make_agent(config.agent, config.agent_config, 4, specs.BoundedArray((1,), np.float64, -1, 1))
+    observations = np.random.default_rng(0).normal(size=(8, 4)).astype(np.float32)
+    actions = [model.act(o)[1] for o in observations]
+    batch = Batch(observations, actions, np.ones(8), observations[-1], 1.0, False)
+    log_probs = model.head.log_prob(model.distribution(batch.observations), batch.actions).detach()
+    loss, terms = model.loss(batch, -torch.ones(8), torch.zeros(8), log_probs - 100.0)
+    loss.backward()
+    assert torch.isfinite(loss) and all(np.isfinite(v) for v in terms.values())
+    assert all(bool(torch.isfinite(p.grad).all()) for p in model.parameters() if p.grad is not None)
+    assert terms["policy_loss"] == pytest.approx(np.exp(LOG_RATIO_MAX), rel=1e-5)  # −mean(ρ_max · −1)

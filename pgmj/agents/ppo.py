@@ -13,7 +13,15 @@ then `epochs` Adam steps descend
     ρ_t = π(a_t|s_t) / π_old(a_t|s_t).
 
 This was pgmj's `actor-critic:tuned` until issue 10; with epochs = 1 it is A2C.
+
+One guard: log ρ_t is clamped at `LOG_RATIO_MAX` before the exp. In float32 exp overflows past
+88.7, and a Gaussian policy's log-ratio can pass that within one segment's epochs when its mean
+moves several σ for an outlying step (measured: 103 on `cartpole/balance_continuous`, seed 2, at
+episode 701, whose next update made every weight NaN). A clamped step's surrogate keeps its value
+but passes no gradient, as a clipped one does.
 """
+
+LOG_RATIO_MAX = 20.0  # ρ ≤ 4.9e8: finite in float32 times any advantage the critic can produce
 
 import dataclasses
 
@@ -98,7 +106,7 @@ class PPO(nn.Module):
     def loss(self, batch: Batch, advantages, targets, old_log_probs):
         config = self.config
         distribution = self.distribution(batch.observations)
-        ratio = (self.head.log_prob(distribution, batch.actions) - old_log_probs).exp()
+        ratio = (self.head.log_prob(distribution, batch.actions) - old_log_probs).clamp(max=LOG_RATIO_MAX).exp()
         surrogate = torch.min(ratio * advantages,
                               ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
         policy_loss = -reduce(surrogate, config.loss_reduction)

@@ -44,6 +44,8 @@ def steer_rate_step(current, steer, dt, p: VehicleParameters = F1TENTH):
     """The steering-rate rule, its one home: the reference one control step on, toward ``steer`` by at most
     steer_rate_max·dt (the car's servo reference, `pgmj.tasks.f1tenth`, and `limit_steer_rate`)."""
     step = p.steer_rate_max * dt
+    if isinstance(current, float) and isinstance(steer, float):  # the task's per-step call, without numpy
+        return current + min(max(steer - current, -step), step)
     return current + np.clip(steer - current, -step, step)
 
 

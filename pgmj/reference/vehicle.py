@@ -43,9 +43,11 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
     linear ST tyre. It saturates where the contact does, at μ·F_z (the hinge
     stops at ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its
-    angle relaxes over a length t (2.5 ms at 2 m/s). In reverse it leads
-    and is unstable, so it runs against its stops at ±0.2 rad (finite, but
-    a reversing car scrubs). Longitudinal slip stays rigid.
+    angle relaxes over a length t (5 ms at 2 m/s), stepped explicitly, so
+    stably only while s·dt/t < 2: below 10 m/s at dt = 2 ms and t = 10 mm
+    (with 5 mm the car spun out at 6 m/s). In reverse it leads and is
+    unstable, so it runs against its stops at ±0.2 rad (finite, but a
+    reversing car scrubs). Longitudinal slip stays rigid.
 - No suspension: a rigid chassis on four stiff contacts. In violent slides
   the inner wheels chatter, and random inputs at speed can trip the car over
   (the sphere tyres then still touch the floor); the state stays finite.
@@ -85,17 +87,19 @@ class VehicleParameters:
     roll_inertia: float = 0.012        # chassis, about x through the CoG (kg m²)
     pitch_inertia: float = 0.04        # chassis, about y through the CoG (kg m²)
     steer_kp: float = 80.0             # steering servo stiffness (N m / rad)
-    steer_kv: float = 0.23             # steering servo damping (N m s / rad), about critical
-    steer_armature: float = 1e-4       # steering hinge reflected inertia (kg m²)
+    steer_kv: float = 0.4              # steering servo damping (N m s / rad), about critical: 2·√(kp·I)
+    steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
+                                       # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
-    timestep: float = 0.001            # s
+    timestep: float = 0.002            # s: 10 physics steps per lane control step (at 1 ms the lane ran 2x slower)
     impratio: float = 1.0              # friction-to-normal impedance ratio; the no-slip solver makes rolling exact, and 10 costs ~1.5x solver time for no measured gain
     noslip_iterations: int = 4         # MuJoCo's no-slip solver: tyres roll without creep
     contact_solref: tuple = (0.004, 1.0)
     contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
-    tyre_trail: float = 0.005          # m: the compliant hinge's axis this far ahead of the contact (its relaxation length)
+    tyre_trail: float = 0.010          # m: the compliant hinge's axis this far ahead of the contact (its relaxation
+                                       # length; stable below s = 2·t/timestep, see the module doc)
     tyre_slip_range: float = 0.2       # rad: the hinge's stop, about where μ·F_z saturates it (1/C_S)
 
     @property

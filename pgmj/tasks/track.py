@@ -35,6 +35,16 @@ class Track:
         self.length = float(self.seg_length.sum())
         self.arc = np.concatenate(([0.0], np.cumsum(self.seg_length)[:-1]))
         self.clearance = None  # `clearance(points, NEAR_GAP)`, looked up at the first windowed `nearest`
+        # The per-step path (`nearest` with a hint, `frenet`) reads these: the coordinates wrapped by
+        # 2·NEAR_GAP at both ends, so a window is a slice, and the segment tables as Python floats,
+        # since numpy's per-call overhead on 2-vectors is most of the cost of a scalar formula.
+        gap = self.NEAR_GAP
+        wrapped = np.concatenate((points[-2 * gap:], points, points[:2 * gap])) if 4 * gap + 1 < len(points) else points
+        self._wrapped_x, self._wrapped_y = wrapped[:, 0].copy(), wrapped[:, 1].copy()
+        self._segments = list(zip(points[:, 0].tolist(), points[:, 1].tolist(), self.tangent[:, 0].tolist(),
+                                  self.tangent[:, 1].tolist(), self.seg_length.tolist()))
+        self._heading_list, self._curvature_list = self.heading.tolist(), self.curvature.tolist()
+        self._arc_list = self.arc.tolist()
 
     NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
 
@@ -45,46 +55,48 @@ class Track:
         clearance (every sample NEAR_GAP or more away is then farther, by the triangle inequality), and
         otherwise the whole line is searched. The answer is the whole line's nearest either way."""
         n, gap = len(self.points), self.NEAR_GAP
+        x, y = float(xy[0]), float(xy[1])
         if hint is not None and 4 * gap + 1 < n:
             if self.clearance is None:
                 self.clearance = clearance(self.points, gap)
-            near = np.arange(hint - 2 * gap, hint + 2 * gap + 1) % n
-            d = xy - self.points[near]
-            d2 = d[:, 0] ** 2 + d[:, 1] ** 2
-            k = int(np.argmin(d2))
-            i = int(near[k])
-            if abs(k - 2 * gap) <= gap and 4 * d2[k] < self.clearance[i] ** 2:
+            # samples hint - 2·gap ... hint + 2·gap, a slice of the wrapped coordinates
+            d2 = (self._wrapped_x[hint:hint + 4 * gap + 1] - x) ** 2 + (self._wrapped_y[hint:hint + 4 * gap + 1] - y) ** 2
+            k = int(d2.argmin())
+            i = (hint - 2 * gap + k) % n
+            if abs(k - 2 * gap) <= gap and 4 * float(d2[k]) < float(self.clearance[i]) ** 2:
                 return i
         d = xy - self.points
         return int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
 
     def frenet(self, xy, velocity, yaw_rate, theta, nearest=None):
         """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ; also its arc length and
-        the curvature there. `nearest`: `nearest(xy)`, when the caller has it already."""
+        the curvature there. `nearest`: `nearest(xy)`, when the caller has it already. Scalar arithmetic
+        on the two segments that meet at the nearest sample."""
         i = self.nearest(xy) if nearest is None else nearest
-        count = len(self.points)
-        d = {j % count: xy - self.points[j % count] for j in (i - 1, i)}
-        # the nearer of the two segments meeting at point i
+        x, y = float(xy[0]), float(xy[1])
+        segments = self._segments
         best = None
-        for j in d:
-            along = float(np.clip(d[j] @ self.tangent[j], 0.0, self.seg_length[j]))
-            offset = d[j] - along * self.tangent[j]
-            dist = offset @ offset
+        for j in ((i - 1) % len(segments), i):  # the nearer of the two segments meeting at point i
+            px, py, tx, ty, length = segments[j]
+            dx, dy = x - px, y - py
+            along = min(max(dx * tx + dy * ty, 0.0), length)
+            ox, oy = dx - along * tx, dy - along * ty
+            dist = ox * ox + oy * oy
             if best is None or dist < best[0]:
-                best = (dist, j, along)
-        _, j, along = best
+                best = (dist, j, along, dx, dy, tx, ty, length)
+        _, j, along, dx, dy, tx, ty, length = best
         # heading and curvature blended along the segment (its heading is the chord's, at its middle),
         # so the errors and their rates are smooth across segment ends
-        k0, k1 = self.curvature[j - 1], self.curvature[j]
-        kappa = k0 + (k1 - k0) * along / self.seg_length[j]
-        heading = self.heading[j] + (along - 0.5 * self.seg_length[j]) * kappa
-        t = np.array((math.cos(heading), math.sin(heading)))
-        n = np.array((-t[1], t[0]))
-        e_y = float(d[j] @ np.array((-self.tangent[j, 1], self.tangent[j, 0])))
+        k0, k1 = self._curvature_list[j - 1], self._curvature_list[j]
+        kappa = k0 + (k1 - k0) * along / length
+        heading = self._heading_list[j] + (along - 0.5 * length) * kappa
+        cos_h, sin_h = math.cos(heading), math.sin(heading)
+        vx, vy = float(velocity[0]), float(velocity[1])
+        e_y = dy * tx - dx * ty
         e_psi = math.remainder(theta - heading, 2 * math.pi)
-        e_y_dot = float(velocity @ n)
-        s_dot = float(velocity @ t) / (1.0 - kappa * e_y)
-        return np.array((e_y, e_y_dot, e_psi, yaw_rate - kappa * s_dot)), float(self.arc[j] + along), kappa
+        e_y_dot = vy * cos_h - vx * sin_h
+        s_dot = (vx * cos_h + vy * sin_h) / (1.0 - kappa * e_y)
+        return np.array((e_y, e_y_dot, e_psi, yaw_rate - kappa * s_dot)), self._arc_list[j] + along, kappa
 
     def pose_at(self, arc):
         """(x, y, heading, curvature) of the centreline at arc length `arc`."""

@@ -24,6 +24,7 @@ from torch.nn import functional as F
 from pgmj.agents.keras import KerasAdam
 from pgmj.agents.linear import sigmoid_policy
 from pgmj.agents.policies import CategoricalHead
+from pgmj.agents.ppo import LOG_RATIO_MAX
 from pgmj.agents.returns import monte_carlo_targets, normalise
 from pgmj.agents.reinforce import RUNNING_BASELINE_DECAY
 from pgmj.training.lockstep.nets import LOG_SQRT_2PI, actor_trunk, forward, linear
@@ -320,7 +321,7 @@ class PPOLearner(ActorCriticLearner):
             old_log_probs, _ = self.policy_terms(segments.observations, segments.actions)
         for _ in range(config.epochs):
             log_probs, entropy = self.policy_terms(segments.observations, segments.actions)
-            ratio = (log_probs - old_log_probs).exp()
+            ratio = (log_probs - old_log_probs).clamp(max=LOG_RATIO_MAX).exp()
             surrogate = torch.min(ratio * advantages,
                                   ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
             policy_loss = -segments.reduce(surrogate, config.loss_reduction)
