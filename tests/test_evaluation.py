@@ -74,3 +74,35 @@ def test_a_resumed_run_replaces_the_rows_from_its_checkpoint_on(tmp_path):
     train(config, tmp_path / "run", progress=False, evaluate_checkpoints=True)
     evaluation.record_checkpoint(tmp_path / "run", config, 3, episodes=2)
     assert [(row["episode"], row["n"]) for row in evaluation.read_checkpoints(tmp_path / "run")] == [(3, 2)]
+
+
+@pytest.mark.parametrize("agent,task", [("reinforce:baseline", "cartpole/balance"), ("ppo", "cartpole/balance_continuous"),
+                                        ("actor-critic:paper", "cartpole/balance_v0"),
+                                        ("linear-reinforce:right", "cartpole/balance"),
+                                        ("linear-reinforce:as-written", "cartpole/balance"),
+                                        ("ppo", "f1tenth/lane_continuous")])
+def test_the_numpy_greedy_actor_takes_the_agents_own_greedy_actions_along_whole_episodes(tmp_path, agent, task):
+    import numpy as np
+    from pgmj.training.adapters import make_environment
+    from pgmj.training.greedy import GreedyActor
+    from pgmj.agents.policies import observation_vector
+
+    config = TrainConfig(task=task, agent=agent, episodes=8, seed=1)
+    train(config, tmp_path / "run", progress=False)  # trained a little, so the weights are not the initial ones
+    policy = load_policy(tmp_path / "run")
+    actor = GreedyActor.of(policy.agent)
+    env = make_environment(config, 0)
+    steps = 0
+    for seed in range(3):
+        observation, last = env.reset(seed), False
+        while not last:
+            torch_action = policy.act(observation, greedy=True)
+            numpy_action = actor(observation_vector(observation))
+            if np.ndim(torch_action):  # the Gaussian's mean: float32 matmuls in numpy and torch round alike to ~1 ulp
+                np.testing.assert_allclose(numpy_action, torch_action, rtol=1e-6, atol=1e-7)
+            else:
+                assert numpy_action == torch_action and type(numpy_action) is type(torch_action)
+            observation, _, _, last = env.step(torch_action)
+            steps += 1
+    print(agent, task, steps, "steps, every action equal")
+    assert steps >= 3 * 8  # cart-pole's shortest episodes are 8-10 steps

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pgmj.agents.policies import observation_vector
 from pgmj.training.adapters import episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
 from pgmj.training.stats import mean_ci
@@ -60,17 +61,39 @@ def _evaluation_seeds(seed: int, budget: int, episodes: int) -> tuple:
 
 
 def greedy_returns(policy, config, seeds) -> list[float]:
-    """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed."""
+    """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed.
+
+    A `Policy` acts through `pgmj.training.greedy.GreedyActor` (numpy, the same actions as its
+    ``act(observation, greedy=True)`` without torch's per-step dispatch); any other object through
+    its own ``act``."""
     env = make_environment(config, config.seed)
+    act = _greedy_act(policy)
     returns = []
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
         for seed in seeds:
             observation, total, last = env.reset(seed), 0.0, False
             while not last:
-                observation, reward, _, last = env.step(policy.act(observation, greedy=True))
+                observation, reward, _, last = env.step(act(observation))
                 total += reward
             returns.append(total)
     return returns
+
+
+def _greedy_act(policy):
+    from pgmj.training.greedy import GreedyActor  # lazy: torch and the agents load only when evaluating
+    from pgmj.training.policy_io import Policy
+
+    actor = GreedyActor.of(policy.agent) if isinstance(policy, Policy) else None
+    if actor is None:
+        return lambda observation: policy.act(observation, greedy=True)
+    size = policy.observation_size
+
+    def act(observation):
+        vector = observation_vector(observation)
+        if vector.shape != (size,):
+            raise ValueError(f"the policy expects {size} observation values, got {vector.size}")
+        return actor(vector)
+    return act
 
 
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:
