@@ -113,14 +113,17 @@ def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyr
     `tyre` picks the car's tyre (None: the task's default, slip)."""
     from pgmj.tasks import load, parse_task
 
+    from pgmj.training.evaluation import greedy_act
+
     kwargs = {"random": seed} if tyre is None else {"random": seed, "tyre": tyre}
     env = CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale)
+    act = greedy_act(policy) if greedy else (lambda observation: policy.act(observation, greedy=False))
     returns = []
     for _ in range(episodes):
         timestep = env.reset()
         total = 0.0
         while not timestep.last():
-            timestep = env.step(policy.act(timestep.observation, greedy=greedy))
+            timestep = env.step(act(timestep.observation))
             total += timestep.reward
         returns.append(total)
     return returns

@@ -67,7 +67,7 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     ``act(observation, greedy=True)`` without torch's per-step dispatch); any other object through
     its own ``act``."""
     env = make_environment(config, config.seed)
-    act = _greedy_act(policy)
+    act = greedy_act(policy)
     returns = []
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
         for seed in seeds:
@@ -79,7 +79,8 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     return returns
 
 
-def _greedy_act(policy):
+def greedy_act(policy):
+    """``act(observation)``: the greedy action of `policy`, through `GreedyActor` when it is a `Policy`."""
     from pgmj.training.greedy import GreedyActor  # lazy: torch and the agents load only when evaluating
     from pgmj.training.policy_io import Policy
 
@@ -142,5 +143,5 @@ def read_checkpoints(folder) -> list[dict]:
                 for row in csv.DictReader(file)]
 
 
-__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints",
+__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_act", "greedy_returns", "read_checkpoints",
            "record_checkpoint"]
