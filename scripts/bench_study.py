@@ -98,7 +98,7 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int)
     parser.add_argument("--workers", type=int, default=None, help="default: the cores")
     parser.add_argument("--out", default="runs/bench_study")
-    parser.add_argument("--throughput-episodes", type=int, default=40)
+    parser.add_argument("--throughput-episodes", type=int, default=200)
     parser.add_argument("--skip-study", action="store_true", help="goals 3 and 4 only")
     args = parser.parse_args(argv)
     import os

@@ -1,6 +1,6 @@
 """Benchmark: training throughput, env steps per second per core, today's sequential loop beside lockstep.
 
-    python scripts/bench_throughput.py [--seeds 5] [--episodes 60] [--repeats 2] [--task cartpole/balance]
+    python scripts/bench_throughput.py [--seeds 5] [--episodes 200] [--repeats 2] [--task cartpole/balance]
 
 For every agent of `AGENTS`, in this one process (torch on one thread, so one
 core), interleaved and best of `--repeats`: the `--seeds` runs trained one
@@ -8,6 +8,12 @@ after another by `pgmj.training.loop` (engine "sequential", today's path), then 
 same runs trained together by `pgmj.training.lockstep` (engine "lockstep"). Both write
 their run folders and checkpoints as usual (criterion none, `--episodes` each).
 It prints env steps/s for each and the ratio lockstep/sequential.
+
+Both paths pay the same fixed costs per run, outside the training loop: the environment and agent
+built, the final 20-episode greedy evaluation (`pgmj.training.evaluation`), the run files. At 40
+episodes a run those are most of its time (linear-reinforce:right: 1.41x at 40 episodes, 3.36x at
+200, measured in one session), so the default is 200 episodes, nearer the study's runs (hundreds of
+episodes each).
 """
 
 import argparse
@@ -54,7 +60,7 @@ def measure(agent, task, seeds, episodes, engine, root) -> tuple[float, int]:
     return steps / elapsed, steps
 
 
-def throughput_table(task="cartpole/balance", seeds=5, episodes=60, repeats=2, agents=AGENTS, print=print) -> list:
+def throughput_table(task="cartpole/balance", seeds=5, episodes=200, repeats=2, agents=AGENTS, print=print) -> list:
     torch.set_num_threads(1)
     root = tempfile.mkdtemp(prefix="pgmj_throughput_")
     measure(agents[0], task, 1, 2, "sequential", root)  # imports and first-call costs, outside the timings
@@ -83,7 +89,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="cartpole/balance")
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--agents", default=",".join(AGENTS))
     args = parser.parse_args(argv)
