@@ -69,9 +69,14 @@ def test_lockstep_resume_after_a_kill_continues_exactly(tmp_path, agent, monkeyp
 
 def test_lockstep_groups_split_seeds_over_the_workers_and_keep_sequential_jobs_alone():
     jobs = [(_config("ppo", seed), f"p{seed}") for seed in range(10)]
-    assert [len(c) for c in chunks(jobs, 2)] == [5, 5]
+    assert [len(c) for c in chunks(jobs, 2)] == [2, 3, 3, 2]  # two chunks a worker, as even as they can be
+    assert [len(c) for c in chunks(jobs, 1)] == [10]
+    assert sorted(i for c in chunks(jobs, 2) for i in c) == list(range(10))
     jobs += [(TrainConfig(task="cartpole/balance", agent="ppo", seed=0), "seq")]
-    assert sorted(len(c) for c in chunks(jobs, 2)) == [1, 10]
+    assert sorted(len(c) for c in chunks(jobs, 2)) == [1, 5, 5]
+    many = [(_config(agent, seed), f"{agent}{seed}") for agent in ("ppo", "reinforce") for seed in range(3)]
+    many += [(TrainConfig(task="cartpole/balance", agent="ppo", seed=s, engine="sequential"), f"q{s}") for s in range(2)]
+    assert sorted(len(c) for c in chunks(many, 2)) == [1, 1, 3, 3]  # four groups: no more splitting
 
 
 def test_cli_train_is_lockstep_unless_sequential(tmp_path):

@@ -116,26 +116,51 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     return {"rows": rows, "failures": failures, "figures": figures}
 
 
-def validation_section(out, budget):
-    """Each ``pgmj validate`` check in this process, with the verdicts its goal table gave (`goals.recording`)."""
+def validate_one(name, argv, out) -> dict:
+    """``pgmj validate NAME`` with its figures under OUT/validation/NAME, and the verdicts its goal table gave
+    (`goals.recording`): one entry of the validation section."""
     from pgmj.checks import goals
 
-    checks = {}
-    for name, argv in budget.validation_args.items():
-        folder = out / "validation" / name
-        folder.mkdir(parents=True, exist_ok=True)
-        extra = ["--out", str(folder)] if name in ("car", "video") else []
-        progress.write(f"validate {name} ...")
-        with goals.recording() as verdicts:
-            result = run_check(name, argv + extra)
-        result["verdicts"] = goals.to_json(verdicts)
-        result["passed"] = report.check_passed(result)
-        result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
-        checks[name] = result
-        passed = sum(v.passed for v in verdicts)
-        progress.write(f"  validate {name}: {'PASS' if result['passed'] else 'FAIL'} ({passed} of {len(verdicts)} goals"
-                   f" pass, exit {result['status']}) in {result['seconds']:.0f} s")
-    return checks
+    out = Path(out)
+    folder = out / "validation" / name
+    folder.mkdir(parents=True, exist_ok=True)
+    extra = ["--out", str(folder)] if name in ("car", "video") else []
+    with goals.recording() as verdicts:
+        result = run_check(name, argv + extra)
+    result["verdicts"] = goals.to_json(verdicts)
+    result["passed"] = report.check_passed(result)
+    result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
+    return result
+
+
+def validation_section(out, budget, workers=1):
+    """Every ``pgmj validate`` check of the budget (`validate_one`): in this process, or with `workers` > 1
+    in that many processes, the longest (video, 115 s of the full budget's 170 s) started first."""
+    names = list(budget.validation_args)
+    if workers <= 1 or len(names) <= 1:
+        results = {}
+        for name in names:
+            progress.write(f"validate {name} ...")
+            results[name] = validate_one(name, budget.validation_args[name], out)
+            _report_check(name, results[name])
+        return results
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    progress.write(f"validate {', '.join(names)} ({min(workers, len(names))} processes) ...")
+    with ProcessPoolExecutor(max_workers=min(workers, len(names)), mp_context=get_context("spawn")) as executor:
+        futures = {name: executor.submit(validate_one, name, budget.validation_args[name], str(out))
+                   for name in sorted(names, key=lambda name: name != "video")}
+        results = {name: futures[name].result() for name in names}  # the plan's order, for the report
+    for name in names:
+        _report_check(name, results[name])
+    return results
+
+
+def _report_check(name, result):
+    passed = sum(v["passed"] for v in result["verdicts"])
+    progress.write(f"  validate {name}: {'PASS' if result['passed'] else 'FAIL'} ({passed} of {len(result['verdicts'])}"
+                   f" goals pass, exit {result['status']}) in {result['seconds']:.0f} s")
 
 
 def failed_checks(validation) -> list[str]:
@@ -315,7 +340,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
 
     section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
-    section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget)))
+    section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget, workers)))
     section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
     section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds, workers)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))

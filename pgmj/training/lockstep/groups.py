@@ -1,9 +1,12 @@
 """Jobs [(TrainConfig, folder)] grouped for lockstep: one group per (agent, task), split over the workers.
 
 A group's seeds run in one process (`train_lanes`); process-level parallelism
-(the local pool, Ray) runs the groups. A group is split into as many chunks as
-keep every worker busy, no more: more lanes a process means fewer forwards and
-updates a step.
+(the local pool, Ray) runs the groups. With fewer groups than two a worker, each
+is split so that there are: groups (and seeds that stop once solved) differ in
+length, and with one chunk a worker the shorter one's worker idles while the
+longer runs (the full study's transfer: two groups of 20 lanes, 523 s and 385 s).
+More chunks than that would cost batching: more lanes a process means fewer
+forwards and updates a step.
 """
 
 import math
@@ -18,11 +21,12 @@ def chunks(jobs, workers: int) -> list[list[int]]:
     for index, (config, _) in enumerate(jobs):
         key = group_key(config) if config.engine == "lockstep" else ("sequential", index)
         groups.setdefault(key, []).append(index)
-    pieces = max(1, math.ceil(workers / len(groups))) if groups else 1
+    pieces = max(1, math.ceil(2 * workers / len(groups))) if groups and workers > 1 else 1
     out = []
     for members in groups.values():
-        size = math.ceil(len(members) / min(pieces, len(members)))
-        out += [members[k:k + size] for k in range(0, len(members), size)]
+        count = min(pieces, len(members))  # chunks of this group, their sizes as even as they can be
+        bounds = [round(k * len(members) / count) for k in range(count + 1)]
+        out += [members[bounds[k]:bounds[k + 1]] for k in range(count)]
     return out
 
 
