@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.agents.policies import observation_vector
 from pgmj.training.adapters import episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
 from pgmj.training.stats import mean_ci
@@ -87,14 +86,7 @@ def greedy_act(policy):
     actor = GreedyActor.of(policy.agent) if isinstance(policy, Policy) else None
     if actor is None:
         return lambda observation: policy.act(observation, greedy=True)
-    size = policy.observation_size
-
-    def act(observation):
-        vector = observation_vector(observation)
-        if vector.shape != (size,):
-            raise ValueError(f"the policy expects {size} observation values, got {vector.size}")
-        return actor(vector)
-    return act
+    return lambda observation: actor(policy.vector(observation))
 
 
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:

@@ -24,11 +24,15 @@ class Policy:
         self.action_spec = action_spec
 
     def act(self, observation, greedy: bool = True):
+        action, _ = self.agent.act(self.vector(observation), greedy=greedy)
+        return action
+
+    def vector(self, observation):
+        """`observation` as the flat float32 vector the agent reads, or ValueError if it has the wrong size."""
         vector = observation_vector(observation)
         if vector.shape != (self.observation_size,):
             raise ValueError(f"the policy expects {self.observation_size} observation values, got {vector.size}")
-        action, _ = self.agent.act(vector, greedy=greedy)
-        return action
+        return vector
 
 
 def policy_file(path) -> Path:

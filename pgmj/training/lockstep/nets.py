@@ -86,6 +86,9 @@ def forward_numpy(module: nn.Module, prefix: str, x: np.ndarray, arrays) -> np.n
     raise ValueError(f"lockstep cannot run a {type(module).__name__} layer; use --sequential")
 
 
+NUMPY_LAYERS = (nn.Sequential, nn.Linear, nn.ReLU, nn.Tanh)  # the modules `forward_numpy` runs
+
+
 def actor_trunk(agent):
     """(the policy's trunk module, its parameter prefix) for reinforce (`trunk`) and the actor-critics."""
     return (agent.trunk, "trunk.") if hasattr(agent, "trunk") else (agent.actor_trunk, "actor_trunk.")
@@ -138,6 +141,26 @@ class Actor:
         u = (mean + std * noise).astype(np.float32)
         env_actions = [self.head.to_env_action(torch.from_numpy(row)) for row in u]
         return env_actions, u, finite
+
+    def greedy(self, observations: np.ndarray):
+        """(env actions, finite (B,) bool) of every lane acting greedily, as the agents' ``act(s, greedy=True)``:
+        the argmax of the logits, the Gaussian's mean, or 1 where σ(θᵀs) ≥ 0.5 (the listing's own rule
+        as written)."""
+        arrays = self.stack.arrays
+        if self.linear_policy:
+            if self.as_written:
+                actions, _, finite = self.act(observations, None)  # the listing's rule is greedy already
+                return [int(a) for a in actions], finite
+            logits = (arrays["theta"] * observations).sum(-1)
+            pi = 1 / (1 + np.exp(-logits))
+            return [int(a) for a in pi >= 0.5], np.isfinite(logits)
+        features = forward_numpy(self.trunk, self.prefix, observations, arrays)
+        if self.discrete:
+            logits = forward_numpy(self.head.logits, "head.logits.", features, arrays)
+            return [int(a) for a in logits.argmax(1)], np.isfinite(logits).all(1)
+        mean = forward_numpy(self.head.mean, "head.mean.", features, arrays)
+        finite = np.isfinite(mean).all(1) & np.isfinite(arrays["head.log_std"]).all(1)
+        return [self.head.to_env_action(torch.from_numpy(row)) for row in mean], finite
 
 
 def check_finite_lanes(finite: np.ndarray, what: str) -> dict:
