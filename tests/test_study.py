@@ -78,7 +78,7 @@ def test_cartpole_view_scales_the_lane_state_and_maps_force_to_steer():
 def test_a_stabilising_linear_cartpole_law_keeps_the_lane_through_the_view():
     class Linear:  # all gains positive: push +x (steer right) when any state is positive
         def act(self, observation, greedy=True):
-            return int(np.dot([1.0, 1.5, 20.0, 3.0], observation["state"]) > 0)
+            return int(np.dot([1.0, 1.5, 20.0, 3.0], observation) > 0)  # the flat (x, ẋ, θ, θ̇) view
     assert min(transfer.evaluate(Linear(), "f1tenth/lane", episodes=2, scale="identity")) == 500
 
 

@@ -76,18 +76,30 @@ class CartPoleView(dm_env.Environment):
     def control_timestep(self):
         return self._env.control_timestep()
 
+    @property
+    def lane_env(self):
+        """The lane environment seen through this view."""
+        return self._env
+
+    def view_state(self, state) -> np.ndarray:
+        """The lane state (e_y, ė_y, e_ψ, ė_ψ) as cart-pole's (x, ẋ, θ, θ̇): scaled by `state_scale`."""
+        return state * self._scale
+
+    def lane_action(self, action):
+        """The lane task's action for cart-pole's: the same index, or the force F as φ = −F/10 · steer_max."""
+        if not self._continuous:
+            return action
+        force = check_bounded_action(action, self._action_spec)
+        return np.clip(force * self._steer_per_newton, -f1tenth.CAR.steer_max, f1tenth.CAR.steer_max)
+
     def _view(self, timestep):
-        observation = {"state": timestep.observation["state"] * self._scale}
-        return timestep._replace(observation=observation)
+        return timestep._replace(observation={"state": self.view_state(timestep.observation["state"])})
 
     def reset(self):
         return self._view(self._env.reset())
 
     def step(self, action):
-        if self._continuous:
-            force = check_bounded_action(action, self._action_spec)
-            action = np.clip(force * self._steer_per_newton, -f1tenth.CAR.steer_max, f1tenth.CAR.steer_max)
-        return self._view(self._env.step(action))
+        return self._view(self._env.step(self.lane_action(action)))
 
     def action_spec(self):
         return self._action_spec
@@ -110,20 +122,17 @@ WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study
 
 def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyre=None):
     """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list.
-    `tyre` picks the car's tyre (None: the task's default, slip)."""
-    from pgmj.tasks import load, parse_task
 
-    from pgmj.training.evaluation import greedy_act
+    The episodes start from the task's generator seeded once with `seed`. A `Policy` acts greedily
+    through `pgmj.training.evaluation.greedy_act`; any other object by ``act(observation, greedy)``, on
+    the flat float32 observation vector that training reads. `tyre` picks the car's tyre (None: the
+    task's default, slip)."""
+    from pgmj.tasks import load, parse_task
+    from pgmj.training.adapters import DmEnvironment
+    from pgmj.training.evaluation import episode_return, greedy_act
+    from pgmj.training.lockstep.lanes import make_lanes
 
     kwargs = {"random": seed} if tyre is None else {"random": seed, "tyre": tyre}
-    env = CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale)
+    lanes = make_lanes([DmEnvironment(CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale))])
     act = greedy_act(policy) if greedy else (lambda observation: policy.act(observation, greedy=False))
-    returns = []
-    for _ in range(episodes):
-        timestep = env.reset()
-        total = 0.0
-        while not timestep.last():
-            timestep = env.step(act(timestep.observation))
-            total += timestep.reward
-        returns.append(total)
-    return returns
+    return [episode_return(lanes, act, None) for _ in range(episodes)]  # the task's generator, seeded once

@@ -65,6 +65,16 @@ def cartpole_state_from_lane_state(state):
     return np.asarray(state, dtype=np.float64) * CARTPOLE_STATE_SIGNS
 
 
+def _heading(w, x, y, z) -> float:
+    """The yaw of the unit quaternion (w, x, y, z)."""
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _yaw_rate(w, x, y, z, wx, wy, wz) -> float:
+    """The world-frame yaw rate of a body at quaternion (w, x, y, z) turning at body-frame ω (wx, wy, wz)."""
+    return 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
+
+
 class Physics(pgmj_base.Physics):
     """Named readings and commands of the car. Angles in rad, left (counter-clockwise) positive."""
 
@@ -87,8 +97,7 @@ class Physics(pgmj_base.Physics):
 
     def heading(self) -> float:
         """θ: the yaw of the chassis quaternion (w, x, y, z)."""
-        w, x, y, z = self._qpos[3:7]
-        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return _heading(*self._qpos[3:7].tolist())
 
     def rear_axle_velocity(self) -> np.ndarray:
         """World-frame (ẋ, ẏ) of the rear-axle centre."""
@@ -101,9 +110,14 @@ class Physics(pgmj_base.Physics):
 
     def yaw_rate(self) -> float:
         """θ̇ in the world frame: the third row of the chassis rotation times the body-frame ω."""
-        w, x, y, z = self._qpos[3:7]
-        wx, wy, wz = self._qvel[3:6]
-        return float(2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz)
+        return _yaw_rate(*self._qpos[3:7].tolist(), *self._qvel[3:6].tolist())
+
+    def planar_state(self) -> tuple:
+        """(x, y, θ, ẋ, ẏ, θ̇) as Python floats: `rear_axle_pose`, `rear_axle_velocity` and `yaw_rate`
+        in one read of qpos and qvel (the lane's per-step observation)."""
+        x, y, _, w, qx, qy, qz = self._qpos[:7].tolist()
+        vx, vy, _, wx, wy, wz = self._qvel[:6].tolist()
+        return x, y, _heading(w, qx, qy, qz), vx, vy, _yaw_rate(w, qx, qy, qz, wx, wy, wz)
 
     def wheel_angles(self) -> tuple:
         """(δ_left, δ_right), the front wheels' steering angles."""
@@ -297,10 +311,10 @@ class Lane(_Car):
         self._apply(physics, 0.0, steer)
 
     def lane_state(self, physics):
-        pose = physics.rear_axle_pose()
-        self._nearest = self.track.nearest(pose[:2], self._nearest)
-        state, _, _ = self.track.frenet(pose[:2], physics.rear_axle_velocity(), physics.yaw_rate(), pose[2],
-                                        nearest=self._nearest)
+        """(e_y, ė_y, e_ψ, ė_ψ) of the car now; remembers the nearest centreline sample for the next call."""
+        x, y, theta, vx, vy, yaw_rate = physics.planar_state()
+        self._nearest = self.track.nearest((x, y), self._nearest)
+        state, _, _ = self.track.frenet((x, y), (vx, vy), yaw_rate, theta, nearest=self._nearest)
         return state
 
     def get_observation(self, physics):

@@ -39,8 +39,9 @@ class DmEnvironment:
         self.observation_size = observation_size(env.observation_spec())
         self._task = _find_task(env)
 
-    def reset(self, seed: int) -> np.ndarray:
-        if self._task is not None:
+    def reset(self, seed: int | None) -> np.ndarray:
+        """The first observation; `seed` reseeds the task's RandomState (None: it goes on from where it is)."""
+        if self._task is not None and seed is not None:
             self._task.random.seed(seed)
         return observation_vector(self.env.reset().observation)
 
@@ -72,8 +73,8 @@ class GymEnvironment:
     def _vector(self, observation):
         return np.asarray(self._flatten(self._space, observation), dtype=np.float32).ravel()
 
-    def reset(self, seed: int) -> np.ndarray:
-        observation, _ = self.env.reset(seed=seed % 2**31)
+    def reset(self, seed: int | None) -> np.ndarray:
+        observation, _ = self.env.reset(seed=None if seed is None else seed % 2**31)
         return self._vector(observation)
 
     def step(self, action):

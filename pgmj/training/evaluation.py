@@ -27,6 +27,7 @@ import torch
 
 from pgmj.training.adapters import episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
+from pgmj.training.lockstep.lanes import make_lanes
 from pgmj.training.stats import mean_ci
 
 EPISODES = 20
@@ -65,17 +66,19 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     A `Policy` acts through `pgmj.training.greedy.GreedyActor` (numpy, the same actions as its
     ``act(observation, greedy=True)`` without torch's per-step dispatch); any other object through
     its own ``act``."""
-    env = make_environment(config, config.seed)
+    lanes = make_lanes([make_environment(config, config.seed)])  # one lane: training's own fast step
     act = greedy_act(policy)
-    returns = []
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
-        for seed in seeds:
-            observation, total, last = env.reset(seed), 0.0, False
-            while not last:
-                observation, reward, _, last = env.step(act(observation))
-                total += reward
-            returns.append(total)
-    return returns
+        return [episode_return(lanes, act, seed) for seed in seeds]
+
+
+def episode_return(lanes, act, seed) -> float:
+    """The return of one episode of lane 0 of `lanes`, from `lanes.reset(0, seed)`, acting by `act(observation)`."""
+    observation, total, last = lanes.reset(0, seed), 0.0, False
+    while not last:
+        observation, reward, _, last = lanes.step(0, act(observation))
+        total += reward
+    return total
 
 
 def greedy_act(policy):
@@ -135,5 +138,5 @@ def read_checkpoints(folder) -> list[dict]:
                 for row in csv.DictReader(file)]
 
 
-__all__ = ["EPISODES", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_act", "greedy_returns", "read_checkpoints",
+__all__ = ["EPISODES", "episode_return", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_act", "greedy_returns", "read_checkpoints",
            "record_checkpoint"]
