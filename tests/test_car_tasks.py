@@ -23,7 +23,7 @@ def test_drive_observations_are_the_bicycle_state_at_the_start():
     assert math.isclose(obs["speed"][0], 1.5, abs_tol=1e-12) and math.isclose(obs["steer"][0], 0.2, abs_tol=1e-12)
     assert all(v.dtype == np.float64 for v in obs.values())
     obs = env.step((0.0, 0.2)).observation
-    # the slip hinges' start-up transient: measured +1.06e-3 m/s after 10 ms (+0.98e-3 at the old 1 ms step)
+    # the slip hinges' start-up transient: measured +1.07e-3 m/s after 10 ms (+0.98e-3 at the old 1 ms step)
     assert math.isclose(obs["speed"][0], 1.5, abs_tol=2e-3), obs
     assert math.isclose(obs["pose"][2], 0.7 + 1.5 * math.tan(0.2) / CAR.wheelbase * 0.01, abs_tol=1e-4), obs
 
@@ -90,7 +90,7 @@ def test_lane_state_is_float64_and_its_rates_match_finite_differences(tyre, e_y_
     print("max |finite difference − rate| for (e_y, e_ψ):", err)
     # central differences over 40 ms miss the yaw-acceleration kicks of each 20 ms steering step:
     # ~0.04 rad/s on rates of ~1 rad/s (at 1 ms the yaw-rate reading matches to < 0.003); the slip
-    # tyre's lateral velocity has dynamics of its own (measured 0.0055 m/s against 0.004 rigid)
+    # tyre's lateral velocity has dynamics of its own (measured 0.0036 m/s against 0.0033 rigid)
     assert err[0] < e_y_tolerance and err[1] < 0.06, err
 
 

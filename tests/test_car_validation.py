@@ -34,8 +34,9 @@ def test_rigid_car_turning_radius_and_yaw_rate_match_the_kinematic_bicycle_where
     regime = [c for c in grid if c.lateral_accel <= car.KINEMATIC_REGIME_AY]
     assert {c.steer for c in regime} == set(car.GRID_STEERS), "every φ up to the limit must be in the regime"
     assert exit_status(_verdicts(figures)) == 0
-    # measured 0.0002 % (radius) and 0.014 % (yaw rate): ten times that
-    assert figures["rigid.circle_radius_error"] <= 0.002, figures
+    # measured 0.0059 % (radius) and 0.018 % (yaw rate), the soft contact's creep (0.0001 % and 0.012 % with
+    # 4 no-slip iterations): about ten times that
+    assert figures["rigid.circle_radius_error"] <= 0.06, figures
     assert figures["rigid.circle_yaw_rate_error"] <= 0.15, figures
 
 
@@ -53,11 +54,11 @@ def test_skid_pad_plateau_over_1s_stays_at_or_below_mu_g_and_the_car_then_slides
           f"{pad['final_radius_ratio']:.2f}× L/tan φ, max friction use {pad['run']['friction_use'].max():.5f}")
     assert pad["plateau"] <= MU_G
     assert pad["run"]["friction_use"].max() <= 1.001, "a contact exceeded its friction cone"
-    assert saturated >= 0.35 and hi <= pad["plateau"]  # measured 0.40 (rigid) and 0.39 (slip)
+    assert saturated >= 0.35 and hi <= pad["plateau"]  # measured 0.38 (rigid) and 0.39 (slip)
     assert pad["slide_departure"] >= 0.2, pad["slide_departure"]
-    # measured plateaus: rigid 0.954 μg (REFERENCE.md: 0.94–0.95 at 1 ms), slip 0.673 μg (the rear, which
-    # also drives, saturates first and the car spins out; 0.75 at 1 ms with a 5 mm relaxation length)
-    expected = {"rigid": 0.954, "slip": 0.673}[tyre]
+    # measured plateaus: rigid 0.949 μg (REFERENCE.md), slip 0.648 μg (the rear, which also drives, saturates
+    # first and the car spins out); 0.954 and 0.673 with 4 no-slip iterations, 0.94 and 0.75 at the old 1 ms step
+    expected = {"rigid": 0.949, "slip": 0.648}[tyre]
     assert abs(pad["plateau"] / MU_G - expected) <= 0.03, pad["plateau"] / MU_G
     if tyre == "rigid":  # the front slides wide: the path radius grows
         assert pad["final_radius_ratio"] > 1.5
@@ -78,8 +79,8 @@ def test_rigid_open_loop_manoeuvres_follow_the_kinematic_bicycle_in_the_kinemati
     assert {m.name for m in regime} == set(car.MANOEUVRES)
     worst_pos = max(m.kinematic_cm_per_m for m in regime)
     worst_head = max(m.kinematic_heading_deg for m in regime)
-    assert worst_pos <= 0.5, f"worst RMS position error {worst_pos:.3f} cm/m"   # measured 0.21
-    assert worst_head <= 0.5, f"worst heading error {worst_head:.3f}°"           # measured 0.28
+    assert worst_pos <= 0.5, f"worst RMS position error {worst_pos:.3f} cm/m"   # measured 0.24
+    assert worst_head <= 0.5, f"worst heading error {worst_head:.3f}°"           # measured 0.36
     assert car.ks_limit(rigid_manoeuvres) >= 0.5  # Polack et al.'s 0.5 μg
 
 
@@ -119,7 +120,7 @@ def test_slip_car_steady_circles_match_the_single_track_steady_state(slip_circle
     grid, figures = slip_circles
     assert all(c.single_track_lateral_accel <= car.ST_MAX_AY and c.steer <= 0.25 for c in grid)
     assert len(grid) >= 20 and max(c.single_track_lateral_accel for c in grid) > 3.5
-    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 0.91 %), sideslip ≤ 1 (0.62)
+    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 0.94 %), sideslip ≤ 1 (0.59)
     # the slip is real: 1.02° of rear sideslip per m/s² (REFERENCE.md), not the rigid car's creep
     for c in grid:
         assert math.copysign(1, c.rear_sideslip) == -math.copysign(1, c.yaw_rate)
@@ -128,7 +129,7 @@ def test_slip_car_steady_circles_match_the_single_track_steady_state(slip_circle
 def test_slip_car_understeer_gradient_within_10pct_of_0p0273_rad_per_g():
     K, sweep = car.understeer_sweep()
     print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s")
-    assert abs(K / 0.0273 - 1) <= 0.10, K  # measured 0.0288 (+5 %)
+    assert abs(K / 0.0273 - 1) <= 0.10, K  # measured 0.0289 (+5.7 %)
     rigid, _ = car.understeer_sweep(tyre="rigid")
     assert abs(rigid) < 0.002, rigid  # the rigid car is neutral: no cornering stiffness
 

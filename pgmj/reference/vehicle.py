@@ -32,8 +32,9 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
 - Tyres, two models (`TYRES`; ``mjcf(p, tyre)``, ``models/f1tenth.xml`` is
   "rigid", ``models/f1tenth_slip.xml`` is "slip"):
   - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone,
-    impratio 1) with MuJoCo's no-slip solver, so a tyre rolls without creep
-    until its friction cone saturates, then slides. No cornering stiffness:
+    impratio 1), so a tyre rolls with no more than the soft contact's creep
+    (0.006 % of a circle's radius; `noslip_iterations`) until its friction
+    cone saturates, then slides. No cornering stiffness:
     this car follows the kinematic bicycle up to the friction limit.
   - "slip": the same contact, and each wheel also on a compliant vertical
     hinge ``slip_<wheel>`` whose axis is ``tyre_trail`` t ahead of the
@@ -92,8 +93,10 @@ class VehicleParameters:
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
     timestep: float = 0.002            # s: 10 physics steps per lane control step (at 1 ms the lane ran 2x slower)
-    impratio: float = 1.0              # friction-to-normal impedance ratio; the no-slip solver makes rolling exact, and 10 costs ~1.5x solver time for no measured gain
-    noslip_iterations: int = 4         # MuJoCo's no-slip solver: tyres roll without creep
+    impratio: float = 1.0              # friction-to-normal impedance ratio; 10 costs ~1.5x solver time for no measured gain
+    noslip_iterations: int = 0         # MuJoCo's no-slip solver, off: 4 iterations cost 25 % of a physics step, and
+                                       # every car goal passes without them (the rigid car's creep: 0.006 % of
+                                       # its circle radius, against 0.0001 % with 4)
     contact_solref: tuple = (0.004, 1.0)
     contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
