@@ -25,11 +25,11 @@ import mujoco
 import numpy as np
 
 from pgmj.training.adapters import DmEnvironment
-from pgmj.tasks import base as pgmj_base
 from pgmj.tasks.cartpole import GYM
-from pgmj.tasks.base import INSTABILITY_WARNINGS, PhysicsBlowupWarning
+from pgmj.tasks.base import INSTABILITY_WARNINGS, Environment, PhysicsBlowupWarning
 
 _BADQACC, _BADQVEL, _BADQPOS = (int(w) for w in INSTABILITY_WARNINGS)  # the environment's blow-up test, inline
+VIEW_ATTRIBUTES = ("lane_env", "view_state", "lane_action")  # a view's (see the module doc)
 
 
 def step_limit(env):
@@ -65,7 +65,12 @@ class Lanes:
 
 def _lean(env) -> bool:
     """pgmj's lean Environment itself (a subclass might step differently)."""
-    return type(env) is pgmj_base.Environment
+    return type(env) is Environment
+
+
+def _view(env):
+    """`env` when it is a view (it has every one of `VIEW_ATTRIBUTES`), else None."""
+    return env if all(hasattr(env, name) for name in VIEW_ATTRIBUTES) else None
 
 
 def _instabilities(numbers) -> int:
@@ -172,15 +177,14 @@ class CarLanes(_RawLanes):
         from pgmj.tasks.f1tenth import Lane
 
         def lane_env(adapter):
-            env = adapter.env
-            return env.lane_env if all(hasattr(env, n) for n in ("lane_env", "lane_action", "view_state")) else env
+            return adapter.env if _view(adapter.env) is None else adapter.env.lane_env
 
         return all(isinstance(e, DmEnvironment) and _lean(lane_env(e)) and type(lane_env(e).task) is Lane
                    for e in envs)
 
     @staticmethod
     def _raw(adapter):
-        view = adapter.env if hasattr(adapter.env, "lane_env") else None
+        view = _view(adapter.env)
         env = adapter.env if view is None else view.lane_env
         data = env.data_ptr  # its arrays are views of MuJoCo's memory, read once here
         return (env, env.task, env.physics, env.model_ptr, data, env.n_sub_steps, env.step_limit, view,
