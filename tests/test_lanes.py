@@ -84,8 +84,6 @@ def test_fast_lanes_end_a_blown_up_episode_as_the_environment_does(name):
 
 
 def test_lanes_keep_the_adapter_path_for_environments_they_do_not_know():
-    import gymnasium  # noqa: F401  (the gym: ids)
-
     from pgmj.training.adapters import GymEnvironment
 
     assert type(make_lanes([GymEnvironment("CartPole-v1")])) is Lanes

@@ -16,6 +16,9 @@ import numpy as np
 from pgmj.agents.policies import observation_size, observation_vector
 
 
+GYM_SEED_MODULUS = 2**31  # `GymEnvironment.reset` takes its seed modulo this (Gymnasium's seeds are 32-bit signed)
+
+
 def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
@@ -74,7 +77,7 @@ class GymEnvironment:
         return np.asarray(self._flatten(self._space, observation), dtype=np.float32).ravel()
 
     def reset(self, seed: int | None) -> np.ndarray:
-        observation, _ = self.env.reset(seed=None if seed is None else seed % 2**31)
+        observation, _ = self.env.reset(seed=None if seed is None else seed % GYM_SEED_MODULUS)
         return self._vector(observation)
 
     def step(self, action):

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.training.adapters import episode_seed, make_environment
+from pgmj.training.adapters import GYM_SEED_MODULUS, episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
 from pgmj.training.lockstep.lanes import make_lanes
 from pgmj.training.stats import mean_ci
@@ -35,8 +35,6 @@ EVALUATION_STREAM = 2**32 - 1  # the first entropy word of every evaluation star
 CSV_NAME = "evaluation.csv"
 CSV_COLUMNS = ("episode", "mean", "ci", "n")
 
-
-GYM_SEED_MODULUS = 2**31  # `GymEnvironment.reset` takes the seed modulo this
 
 
 def training_seeds(seed: int, episodes: int) -> set:

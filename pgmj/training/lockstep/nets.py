@@ -89,6 +89,12 @@ def forward_numpy(module: nn.Module, prefix: str, x: np.ndarray, arrays) -> np.n
 NUMPY_LAYERS = (nn.Sequential, nn.Linear, nn.ReLU, nn.Tanh)  # the modules `forward_numpy` runs
 
 
+def linear_policy(theta: np.ndarray, observations: np.ndarray) -> tuple:
+    """(σ(θᵀs), θᵀs) of every lane: `pgmj.agents.linear.sigmoid_policy`, batched over lanes (theta (B, n))."""
+    logits = (theta * observations).sum(-1)
+    return 1 / (1 + np.exp(-logits)), logits
+
+
 def actor_trunk(agent):
     """(the policy's trunk module, its parameter prefix) for reinforce (`trunk`) and the actor-critics."""
     return (agent.trunk, "trunk.") if hasattr(agent, "trunk") else (agent.actor_trunk, "actor_trunk.")
@@ -120,11 +126,10 @@ class Actor:
         if self.linear_policy:
             theta = arrays["theta"]
             if self.as_written:  # the listing: a = 1 if σ(θᵀs) ≥ 0.5, in float64
-                pi = 1 / (1 + np.exp(-(theta * observations.astype(np.float64)).sum(-1)))
+                pi, _ = linear_policy(theta, observations.astype(np.float64))
                 actions = (pi >= 0.5).astype(np.int64)
                 return actions, actions.astype(np.float32), np.isfinite(pi)
-            logits = (theta * observations).sum(-1)
-            pi = 1 / (1 + np.exp(-logits))
+            pi, logits = linear_policy(theta, observations)
             actions = (noise < pi).astype(np.int64)
             return actions, actions.astype(np.float32), np.isfinite(logits)
         features = forward_numpy(self.trunk, self.prefix, observations, arrays)
@@ -151,8 +156,7 @@ class Actor:
             if self.as_written:
                 actions, _, finite = self.act(observations, None)  # the listing's rule is greedy already
                 return [int(a) for a in actions], finite
-            logits = (arrays["theta"] * observations).sum(-1)
-            pi = 1 / (1 + np.exp(-logits))
+            pi, logits = linear_policy(arrays["theta"], observations)
             return [int(a) for a in pi >= 0.5], np.isfinite(logits)
         features = forward_numpy(self.trunk, self.prefix, observations, arrays)
         if self.discrete:
