@@ -1,10 +1,15 @@
-"""Statistics over a few seeds: Student-t intervals for means, bootstrap intervals for censored medians.
+"""Statistics over seeds: estimates and their intervals. (Decisions between two arms, with their tests,
+are `pgmj.training.equivalence`'s.)
 
-| quantity                         | function            | interval                                        |
-|----------------------------------|---------------------|-------------------------------------------------|
-| a mean over seeds (returns)      | `mean_ci`           | Student-t 95%: mean ± t(0.975, n−1)·s/√n         |
-| a mean per column (curve bands)  | `mean_ci_columns`   | the same, per column, NaN entries left out       |
-| the median of episodes-to-solve  | `censored_median_ci`| percentile bootstrap of the median, unsolved seeds censored at the budget |
+| quantity                         | function              | interval                                        |
+|----------------------------------|-----------------------|-------------------------------------------------|
+| a mean over seeds (returns)      | `mean_ci`             | Student-t 95%: mean ± t(0.975, n−1)·s/√n         |
+| a mean per column (curve bands)  | `mean_ci_columns`     | the same, per column, NaN entries left out       |
+| the median of episodes-to-solve  | `censored_median_ci`  | percentile bootstrap of the median, unsolved seeds censored at the budget |
+| the interquartile mean (IQM)     | `iqm_ci`              | stratified percentile bootstrap (rliable's: seeds resampled within each task) |
+| a performance profile            | `performance_profile` | the fraction of seeds at or below τ, with the same bootstrap's band |
+| where one more run will land     | `prediction_interval` | order statistics X₍ⱼ₎..X₍ₖ₎, coverage (k − j)/(n + 1), distribution-free |
+| a count of successes (k of n)    | `wilson_ci`           | Wilson's score interval                          |
 
 With 3 seeds t(0.975, 2) = 4.30, with 10 seeds t(0.975, 9) = 2.26: the normal 1.96
 is too narrow for the seed counts a study can afford.
@@ -171,5 +176,150 @@ def _finite_or_none(value: float):
     return float(value) if math.isfinite(value) else None
 
 
-__all__ = ["CONFIDENCE", "Episodes", "MeanCI", "MedianCI", "censored_median_ci", "format_mean_ci", "mean_ci",
-           "mean_ci_columns", "t_value"]
+def at_cap(episodes_to_solve, cap: int):
+    """(values, censored): each seed's episodes to solve, an unsolved one (None or ∞) at `cap` and flagged.
+
+    An unsolved seed needed more than `cap` episodes, so its value is a lower bound. Rank statistics
+    (medians, the IQM's trimming, profiles, Mann–Whitney) place it correctly above every solved seed;
+    a figure that averages one in is a lower bound, and each function below says when that happens."""
+    if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap <= 0:
+        raise ValueError(f"cap must be a positive integer (episodes), got {cap!r}")
+    raw = np.array([math.inf if v is None or not math.isfinite(float(v)) else float(v) for v in episodes_to_solve])
+    if np.any(raw[np.isfinite(raw)] > cap):
+        raise ValueError(f"an episode count exceeds the cap of {cap}: {raw.tolist()}")
+    censored = ~np.isfinite(raw)
+    return np.where(censored, float(cap), raw), censored
+
+
+def stratified_resamples(strata, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED):
+    """Bootstrap draws of each stratum (a task: its seeds) resampled within itself, as rliable's
+    StratifiedBootstrap does: a list, per stratum, of a (resamples, n_stratum) array of its values."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for values in strata:
+        values = np.asarray(values, dtype=float)
+        if values.ndim != 1 or len(values) == 0:
+            raise ValueError("each stratum must be a non-empty 1-d sequence of scores")
+        out.append(values[rng.integers(0, len(values), size=(resamples, len(values)))])
+    return out
+
+
+def iqm(values, axis=-1):
+    """The interquartile mean: the mean of the middle half, ⌊n/4⌋ cut at each end (scipy's trim_mean, as rliable)."""
+    from scipy import stats as scipy_stats
+
+    return scipy_stats.trim_mean(values, 0.25, axis=axis)
+
+
+@dataclasses.dataclass(frozen=True)
+class IQMCI:
+    """An IQM over every seed of every stratum and its stratified-bootstrap interval; `censored`: a lower bound."""
+
+    iqm: float
+    low: float
+    high: float
+    n: int
+    censored: bool = False
+
+    def __str__(self) -> str:
+        bound = "≥ " if self.censored else ""
+        return f"{bound}{self.iqm:.1f} [{self.low:.1f}, {self.high:.1f}]"
+
+
+def iqm_ci(strata, censored=None, confidence: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES,
+           seed: int = BOOTSTRAP_SEED) -> IQMCI:
+    """IQM of the pooled strata (each a task's seeds) with a percentile interval from `stratified_resamples`.
+
+    `censored` (same shape as `strata`) flags values that are lower bounds (unsolved seeds at the cap,
+    `at_cap`): the trimming keeps the middle half, so when a censored value is among those kept the IQM
+    is a lower bound and `censored` is set; when every censored value lies in the top quarter, the
+    IQM is exact."""
+    strata = [np.asarray(values, dtype=float) for values in strata]
+    pooled = np.concatenate(strata)
+    draws = np.concatenate(stratified_resamples(strata, resamples, seed), axis=1)
+    boot = iqm(draws, axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(boot, [alpha, 1 - alpha])
+    bound = False
+    if censored is not None:
+        flags = np.concatenate([np.asarray(c, dtype=bool) for c in censored])
+        cut = len(pooled) // 4
+        bound = bool(flags.sum() > cut)  # censored values sort last: more than the top cut reach the middle half
+    return IQMCI(float(iqm(pooled)), float(low), float(high), len(pooled), bound)
+
+
+def performance_profile(strata, taus, confidence: float = CONFIDENCE, resamples: int = 2_000,
+                        seed: int = BOOTSTRAP_SEED):
+    """The fraction of seeds whose episodes to solve are at most τ, for each τ, pooled over the strata,
+    and its stratified-bootstrap band: (fraction, low, high), each of len(taus).
+
+    For episodes to solve lower is better, so this is rliable's score distribution turned round: the
+    empirical distribution function. An unsolved seed (∞, or its cap with τ below the cap) never counts
+    as solved by τ, so censoring needs no imputation here."""
+    taus = np.asarray(taus, dtype=float)
+    strata = [np.asarray(values, dtype=float) for values in strata]
+    pooled = np.concatenate(strata)
+    fraction = (pooled[:, None] <= taus[None, :]).mean(axis=0)
+    draws = np.concatenate(stratified_resamples(strata, resamples, seed), axis=1)
+    boot = (draws[:, :, None] <= taus[None, None, :]).mean(axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(boot, [alpha, 1 - alpha], axis=0)
+    return fraction, low, high
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictionInterval:
+    """Where one more run lands with probability `coverage`: [X₍ⱼ₎, X₍ₖ₎] of n seeds (`high_censored`: "> high")."""
+
+    low: float
+    high: float
+    coverage: float
+    n: int
+    high_censored: bool = False
+
+    def contains(self, value: float) -> bool:
+        return self.low <= value and (self.high_censored or value <= self.high)
+
+    def __str__(self) -> str:
+        high = f"> {self.high:g}" if self.high_censored else f"{self.high:g}"
+        return f"[{self.low:g}, {high}] ({100 * self.coverage:.0f}% coverage, {self.n} seeds)"
+
+
+def prediction_interval(values, censored=None, confidence: float = CONFIDENCE) -> PredictionInterval:
+    """The distribution-free prediction interval for one new draw from the seeds' distribution.
+
+    For n exchangeable seeds, P(X₍ⱼ₎ ≤ X_new ≤ X₍ₖ₎) = (k − j)/(n + 1) (order statistics, no assumption
+    on the distribution). This takes the narrowest symmetric pair (j, n + 1 − j) reaching `confidence`;
+    with fewer than 2/(1 − confidence) − 1 seeds (39 for 95%) none does, and it returns the widest,
+    [X₍₁₎, X₍ₙ₎], with its smaller coverage (n − 1)/(n + 1), stated. Censored values (unsolved, at the
+    cap) sort last; an upper end that is one reads "> cap"."""
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    if n < 2:
+        raise ValueError(f"a prediction interval needs at least 2 seeds, got {n}")
+    flags = np.zeros(n, dtype=bool) if censored is None else np.asarray(censored, dtype=bool)
+    order = np.lexsort((flags, values))
+    values, flags = values[order], flags[order]
+    j = 1
+    while (n + 1 - 2 * (j + 1)) / (n + 1) >= confidence:
+        j += 1
+    k = n + 1 - j
+    return PredictionInterval(float(values[j - 1]), float(values[k - 1]), (k - j) / (n + 1), n, bool(flags[k - 1]))
+
+
+def wilson_ci(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson's score interval for a proportion, k successes of n: right at 0 and n, unlike the normal one."""
+    if n <= 0 or not 0 <= successes <= n:
+        raise ValueError(f"successes must be within 0..n and n positive, got {successes} of {n}")
+    from scipy import stats as scipy_stats
+
+    z = float(scipy_stats.norm.ppf(0.5 + confidence / 2))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (0.0 if successes == 0 else centre - half), (1.0 if successes == n else centre + half)
+
+
+__all__ = ["CONFIDENCE", "Episodes", "IQMCI", "MeanCI", "MedianCI", "PredictionInterval", "censored_median_ci",
+           "format_mean_ci", "iqm", "iqm_ci", "mean_ci", "mean_ci_columns", "performance_profile",
+           "prediction_interval", "stratified_resamples", "t_value", "wilson_ci"]
