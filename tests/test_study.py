@@ -7,6 +7,7 @@ import json
 import math
 import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -88,12 +89,48 @@ def test_findings_statistics():
     a, b = np.array([100.0, 110, 120, 130, 140]), np.array([200.0, 210, 220, 230, 240])
     diff, low, high = findings.median_difference(a, b)
     assert diff == -100 and low <= -100 <= high < 0
-    assert findings.rank_test(a, b) < 0.05 and findings.rank_test(a, a) == 1.0
     text = ("## Tyre: slip\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.14 μg (Polack ...)\n"
             "## Tyre: rigid\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.97 μg (Polack ...)\n")
     paragraph = " ".join(findings.kinematic_domain({"car": {"output": text}}))
     assert "slip car at 0.14 μg" in paragraph and "rigid car at 0.97 μg" in paragraph
     assert "On the slip car it stops matching well below Polack's limit" in paragraph
+
+
+def fake_seeds(out, arms):
+    """OUT/seeds.csv holding `arms`: {(task, agent spec): episodes to solve per seed, None unsolved}, cap 1000."""
+    from pgmj.study import seeds
+
+    rows = []
+    for (task, spec), values in arms.items():
+        name, preset = seeds.agent_preset(spec)
+        rows += [{"task": task, "agent": name, "preset": preset, "seed": k, "cap": 1000,
+                  "episodes_to_solve": "" if v is None else v, "solved": int(v is not None), "greedy_return": "200.0"}
+                 for k, v in enumerate(values)]
+    return seeds.write(out, rows)
+
+
+def test_mujoco_against_gym_gives_a_verdict_and_what_the_data_exclude(tmp_path):
+    from pgmj.study import findings, seeds
+
+    rng = np.random.default_rng(0)
+    same = list(np.round(rng.normal(300, 10, 40)).astype(int))
+    arms = {("cartpole/balance_v0", "ppo"): same[:20], ("gym:CartPole-v0", "ppo"): same[20:],
+            ("cartpole/balance_v0", "reinforce"): [150, 160, 170, 180, 190, 200] * 3,
+            ("gym:CartPole-v0", "reinforce"): [400, 420, 440, 460, 480, None] * 3,
+            ("cartpole/balance_v0", "actor-critic:paper"): [200, 500, None],
+            ("gym:CartPole-v0", "actor-critic:paper"): [300, 250, 700]}
+    fake_seeds(tmp_path, arms)
+    assert [r["episodes_to_solve"] for r in seeds.select(seeds.read(tmp_path), "gym:CartPole-v0", "reinforce")][-1] is None
+    budget = dataclasses.replace(TINY, episodes={"cartpole/balance_v0": 1000, "gym:CartPole-v0": 1000})
+    text = "\n".join(findings.mujoco_against_gym(tmp_path, budget, 20, ("ppo", "reinforce", "actor-critic:paper"),
+                                                 "cartpole/balance_v0", "gym:CartPole-v0"))
+    print(text)
+    assert "| ppo |" in text and "**equivalent**; excludes shifts beyond ±" in text
+    assert "| reinforce |" in text and "**different**" in text
+    assert "| actor-critic:paper |" in text and "**inconclusive**" in text
+    assert "seeds an arm for 10%" in text and (tmp_path / "profiles-cartpole-mujoco-vs-gym.png").is_file()
+    claims = " ".join(findings.paper_claims(tmp_path, budget, 20, "cartpole/balance_v0", "gym:CartPole-v0"))
+    assert "a single run's prediction interval [250, 700] (50% coverage, 3 seeds): 190 is outside" in claims
 
 
 def test_verdict_reads_confidence_intervals():
@@ -135,6 +172,31 @@ def assert_every_check_passed(out):
     assert "| FAIL |" not in text and "passed its checks" not in text
 
 
+TABLE_ROW = re.compile(r"^\| (\S+) \| (\S+) \((\S+)\) \| (paper|gym) \| (.+?) \[(.+?), (.+?)\] \| (\d+)/(\d+) \|", re.M)
+
+
+def assert_report_medians_are_the_seeds(out):
+    """Every median episodes-to-solve in the report's training table, recomputed from OUT/seeds.csv."""
+    from pgmj.study import seeds
+    from pgmj.training import stats
+
+    rows = seeds.read(out)
+    table = TABLE_ROW.findall((out / "report.md").read_text())
+    assert rows and table
+    for task, agent, preset, _, median, low, high, solved, n in table:
+        mine = [r for r in rows if (r["task"], r["agent"], r["preset"]) == (task, agent, preset)]
+        ci = stats.censored_median_ci([r["episodes_to_solve"] for r in mine], mine[0]["cap"])
+        assert (str(ci.median), str(ci.low), str(ci.high), ci.solved, ci.n) == (median, low, high, int(solved), int(n)), \
+            (task, agent, preset)
+
+
+def test_the_published_reports_medians_are_its_seeds():
+    out = Path(__file__).resolve().parents[1] / "reports" / "full"
+    if not (out / "seeds.csv").is_file():
+        pytest.skip("reports/full was made before the study wrote seeds.csv; its next re-run commits it")
+    assert_report_medians_are_the_seeds(out)
+
+
 def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_path):
     out = tmp_path / "study"
     path = study.run_study(out, TINY, 1, "local", 2, None, out / "videos", quick=True)
@@ -147,6 +209,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
+    assert_report_medians_are_the_seeds(out)
+    assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)

@@ -2,15 +2,15 @@
 
 | finding              | from                                                   | verdict on                                   |
 |----------------------|--------------------------------------------------------|----------------------------------------------|
-| the paper's claims   | the seed's agents on MuJoCo's and Gym's CartPole-v0    | the paper's figure against the median's CI   |
-| MuJoCo against Gym   | each agent's episodes-to-solve on both                 | the median difference's bootstrap CI and a Mann–Whitney U test |
+| the paper's claims   | the seed's agents on MuJoCo's and Gym's CartPole-v0    | the paper's single run against a prediction interval for one more run |
+| MuJoCo against Gym   | each agent's episodes-to-solve on both (``seeds.csv``)  | equivalent / different / inconclusive: TOST at ±10% of Gym's median and Gehan's Mann–Whitney, Holm across agents (`pgmj.training.equivalence`), with the shifts the data exclude |
 | the analogy          | the analogy section (slip and rigid car)               | the pole's unstable mode against the car's modes |
-| the transfer         | zero-shot, fine-tuned and scratch on the lane          | non-overlapping Student-t CIs                |
+| the transfer         | zero-shot, fine-tuned and scratch on the lane          | seeds keeping the lane (≥ 475) with Wilson CIs; fine-tuning by non-overlapping Student-t CIs |
 | the kinematic domain | ``pgmj validate car``                                  | where KS first errs by 1 cm/m, against Polack's 0.5 μg |
 | what would change    | the seed counts, caps and tyres above                  | one sentence each                            |
 
-An unsolved seed counts as its cap (it needed more), in the medians and in the
-rank test: a difference that rests on censored seeds is a lower bound, and says so.
+An unsolved seed is censored at its cap (it needed more): the medians and IQMs that take one in are
+lower bounds and say so, and the rank tests count a pair only where its order is certain (Gehan).
 """
 
 import math
@@ -20,6 +20,7 @@ import numpy as np
 
 from pgmj.study.analogy import MARGINAL
 from pgmj.training import stats
+from pgmj.training.config import CRITERIA
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
                 ("linear-reinforce:as-written", 500, "its Monte-Carlo REINFORCE listing, as written"))
@@ -27,24 +28,24 @@ DONE_RIGHT = (("actor-critic:paper", "actor-critic"), ("linear-reinforce:as-writ
               ("reinforce:paper", "reinforce"))
 SIGNIFICANCE = 0.05
 POLACK_LIMIT = 0.5  # μg: Polack et al.'s consistency limit of the kinematic bicycle
+KEEP_LANE = CRITERIA["gym"][2]  # the gym criterion's 475 of 500: the lane kept
 
 
-def _summaries(out, task, agent, seeds):
-    import json
-
-    from pgmj.study.plan import run_folder
-
-    found = []
-    for seed in range(seeds):
-        path = run_folder(out, task, agent, seed) / "summary.json"
-        if path.is_file():
-            found.append(json.loads(path.read_text()))
-    return found
+def kept_text(per_seed) -> str:
+    """"k/n seeds [Wilson 95% CI]" of per-seed returns at or above `KEEP_LANE` ("–" where not recorded)."""
+    if not per_seed:
+        return "– (per-seed returns not recorded)"
+    kept = sum(r >= KEEP_LANE for r in per_seed)
+    low, high = stats.wilson_ci(kept, len(per_seed))
+    return f"{kept}/{len(per_seed)} seeds [{100 * low:.0f}%, {100 * high:.0f}%]"
 
 
 def episodes(out, task, agent, seeds, cap):
-    """Per-seed episodes to solve with an unsolved seed at `cap` (an array), and the same with None there."""
-    raw = [s["episodes_to_solve"] if s["solved"] else None for s in _summaries(out, task, agent, seeds)]
+    """Per-seed episodes to solve from OUT/seeds.csv (`pgmj.study.seeds`): an array with an unsolved seed at
+    `cap`, and the same with None there."""
+    from pgmj.study import seeds as seed_rows
+
+    raw = [r["episodes_to_solve"] for r in seed_rows.select(seed_rows.read(out), task, agent) if r["seed"] < seeds]
     return np.array([cap if v is None else v for v in raw], dtype=float), raw
 
 
@@ -55,15 +56,6 @@ def median_difference(a, b, resamples=stats.BOOTSTRAP_RESAMPLES, seed=stats.BOOT
     db = np.median(b[rng.integers(len(b), size=(resamples, len(b)))], axis=1)
     low, high = np.quantile(da - db, [(1 - stats.CONFIDENCE) / 2, (1 + stats.CONFIDENCE) / 2])
     return float(np.median(a) - np.median(b)), float(low), float(high)
-
-
-def rank_test(a, b) -> float:
-    """Two-sided Mann–Whitney U p-value (ties, such as censored seeds, get mid-ranks)."""
-    from scipy import stats as scipy_stats
-
-    if len(a) < 2 or len(b) < 2 or (np.all(a == a[0]) and np.all(b == a[0])):
-        return 1.0
-    return float(scipy_stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
 
 
 def _fmt(x):
@@ -96,18 +88,19 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
             if not raw:
                 continue
             ci = stats.censored_median_ci(raw, cap)
-            if ci.low.value > claim:
-                verdict = "slower than it"
-            elif ci.low.censored:
-                verdict = f"no verdict: the cap of {cap} episodes is below the paper's figure"
-            elif ci.high.censored or claim <= ci.high.value:
-                verdict = "consistent with it"
-            else:
-                verdict = "faster than it"
-            parts.append(f"on `{task}` a median {ci.median} episodes [95% CI {ci.low}, {ci.high}],"
-                         f" {_solved(raw)}: {verdict}")
+            values, censored = stats.at_cap(raw, cap)
+            if len(values) < 2:
+                continue
+            interval = stats.prediction_interval(values, censored)
+            inside = interval.contains(claim)
+            verdict = ("one more run landing there is consistent with these seeds" if inside else
+                       "outside where one more run lands" + (" (faster)" if claim < interval.low else " (slower)"))
+            parts.append(f"on `{task}` a median {ci.median} episodes [95% CI {ci.low}, {ci.high}], {_solved(raw)};"
+                         f" a single run's prediction interval {interval}: {claim} is {verdict}")
         if parts:
-            sentences.append(f"The paper reports ≈{claim} episodes for {what} (`{agent}`); " + "; ".join(parts) + ".")
+            sentences.append(f"The paper reports one run of ≈{claim} episodes for {what} (`{agent}`); a single run is"
+                             " judged against where one more run of ours would land (order statistics,"
+                             " distribution-free), not against the median's CI: " + "; ".join(parts) + ".")
     right = []
     for as_written, done_right in DONE_RIGHT:
         task = mujoco_task
@@ -124,34 +117,99 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
     return lines + [" ".join(sentences) or "No run of the seed's agents finished.", ""]
 
 
+def _shift(value) -> str:
+    return "−∞" if value == -math.inf else "∞" if value == math.inf else _fmt(round(value, 1))
+
+
+def _excluded_text(c) -> str:
+    """What the data exclude, in words: both ways ("beyond ±X", as % of Gym's median) or one way."""
+    if c.excluded_low > 0 or c.excluded_high < 0:
+        size = sorted(abs(v) for v in (c.excluded_low, c.excluded_high))
+        return (f"MuJoCo {'slower' if c.excluded_low > 0 else 'faster'} by {_shift(size[0])} to {_shift(size[1])}"
+                " episodes; other shifts excluded")
+    if math.isfinite(c.excluded_low) and math.isfinite(c.excluded_high):
+        return (f"excludes shifts beyond ±{_fmt(round(c.excluded_beyond, 1))}"
+                f" ({100 * c.excluded_beyond / c.median_b:.0f}% of Gym's median)")
+    if math.isfinite(c.excluded_low):
+        return f"excludes shifts below {_shift(c.excluded_low)} only"
+    if math.isfinite(c.excluded_high):
+        return f"excludes shifts above {_shift(c.excluded_high)} only"
+    return "excludes no shift"
+
+
 def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
+    """Each agent's verdict (`pgmj.training.equivalence`), the IQMs, what this design can detect, the profiles."""
+    from pgmj.study import profiles
+    from pgmj.training import equivalence
+
+    cap_m, cap_g = budget.episodes[mujoco_task], budget.episodes[gym_task]
+    margin = equivalence.EQUIVALENCE_MARGIN
     lines = ["### MuJoCo against Gym's Euler", "",
-             f"Episodes to solve under the paper's criterion, `{mujoco_task}` minus `{gym_task}` (MuJoCo's exact"
-             " RK4 physics against Gym's 0.02 s Euler step): median difference with its bootstrap 95% CI, and a"
-             " two-sided Mann–Whitney U test; unsolved seeds count as the cap.", "",
-             "| agent | MuJoCo: median [CI], solved | Gym: median [CI], solved | difference [95% CI] | p | verdict |",
-             "|---|---|---|---|---|---|"]
-    significant = []
+             f"Episodes to solve under the paper's criterion, `{mujoco_task}` against `{gym_task}` (MuJoCo's exact"
+             " RK4 physics against Gym's 0.02 s Euler step). The shift is MuJoCo minus Gym. Declared before the"
+             f" runs (`pgmj.training.equivalence`): equivalence is a shift within ±{100 * margin:.0f}% of Gym's"
+             " median, tested by TOST; difference by a two-sided Gehan test (Mann–Whitney for censored seeds:"
+             " an unsolved seed is known only to exceed its cap); both families Holm-corrected across the"
+             f" {len(agents)} agents at α = {equivalence.ALPHA}. The plausible shifts are those neither one-sided"
+             " test rejects (a 90% interval). IQM: the interquartile mean with its stratified-bootstrap 95% CI,"
+             " \"≥\" where unsolved seeds reach the middle half.", "",
+             "| agent | MuJoCo: solved, median, IQM [95% CI] | Gym: solved, median, IQM [95% CI] | margin (episodes) |"
+             " plausible shifts (90%) | p difference (Holm) | p equivalence (Holm) | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
+    comparisons, arms, names = [], {}, []
     for agent in agents:
-        cap_m, cap_g = budget.episodes[mujoco_task], budget.episodes[gym_task]
-        a, ra = episodes(out, mujoco_task, agent, seeds, cap_m)
-        b, rb = episodes(out, gym_task, agent, seeds, cap_g)
-        if not (len(a) and len(b)):
+        _, ra = episodes(out, mujoco_task, agent, seeds, cap_m)
+        _, rb = episodes(out, gym_task, agent, seeds, cap_g)
+        if len(ra) < 2 or len(rb) < 2:
             continue
-        diff, low, high = median_difference(a, b)
-        p = rank_test(a, b)
-        sig = p < SIGNIFICANCE and (low > 0 or high < 0)
-        censored = None in ra or None in rb
-        verdict = ("significant" if sig else "not significant") + (" (censored seeds: a bound)" if censored else "")
-        if sig:
-            significant.append(agent)
-        lines.append(f"| {agent} | {_median_text(ra, cap_m)} | {_median_text(rb, cap_g)} |"
-                     f" {_fmt(diff)} [{_fmt(low)}, {_fmt(high)}] | {p:.3f} | {verdict} |")
-    lines += ["", ("The exact physics changes episodes-to-solve significantly for " + ", ".join(f"`{a}`" for a in significant)
-                   + "; for the other agents the difference is within what the seeds can resolve.") if significant else
-              "For no agent does the exact physics change episodes-to-solve significantly: the differences are"
-              " within what the seeds can resolve.", ""]
+        comparisons.append(equivalence.compare(ra, rb, cap_m, cap_g))
+        arms[agent] = {"MuJoCo": ra, "Gym": rb}
+        names.append(agent)
+    decided = equivalence.decide(comparisons)
+    for agent, c in zip(names, decided):
+        ra, rb = arms[agent]["MuJoCo"], arms[agent]["Gym"]
+        lines.append(f"| {agent} | {_arm_text(ra, cap_m)} | {_arm_text(rb, cap_g)} | ±{_fmt(round(c.margin, 1))} |"
+                     f" [{_shift(c.excluded_low)}, {_shift(c.excluded_high)}] | {c.p_difference_holm:.3f} |"
+                     f" {c.p_equivalence_holm:.3f} | **{c.verdict}**; {_excluded_text(c)} |")
+    if not decided:
+        return lines + ["", "No agent has two or more seeds on both.", ""]
+    counts = {v: [a for a, c in zip(names, decided) if c.verdict == v] for v in ("equivalent", "different", "inconclusive")}
+    summary = "; ".join(f"{v}: " + ", ".join(f"`{a}`" for a in found) for v, found in counts.items() if found)
+    lines += ["", f"Verdicts — {summary}."]
+    lines += _design(arms, names, cap_g, seeds, len(names)) + [""]
+    if max(cap_m, cap_g) > 0 and arms:
+        png = out / "profiles-cartpole-mujoco-vs-gym.png"
+        profiles.plot(arms, max(cap_m, cap_g), png, f"{mujoco_task} against {gym_task}: fraction of seeds solved by τ")
+        lines += [f"![performance profiles]({png.name})", ""]
     return lines
+
+
+def _arm_text(raw, cap) -> str:
+    values, censored = stats.at_cap(raw, cap)
+    return f"{_solved(raw)}, {stats.censored_median_ci(raw, cap).median}, {stats.iqm_ci([values], [censored])}"
+
+
+def _design(arms, names, cap, seeds, family) -> list[str]:
+    """What this design can detect: the 80%-power shift at its seed count and the seeds that the margin needs,
+    simulated from each agent's Gym seeds at Holm's strictest step (α/k)."""
+    from pgmj.training import equivalence
+
+    alpha = equivalence.ALPHA / family
+    parts = []
+    for agent in names:
+        reference = arms[agent]["Gym"]
+        if sum(v is not None for v in reference) < 2:
+            continue
+        mdd = equivalence.minimum_detectable_shift(reference, cap, len(reference), alpha)
+        needed = equivalence.seeds_needed(reference, cap, equivalence.EQUIVALENCE_MARGIN, alpha)
+        parts.append(f"`{agent}` {'none within the cap' if math.isinf(mdd) else f'{100 * mdd:.0f}%'} with"
+                     f" {len(reference)} seeds, {'more than 200' if math.isinf(needed) else needed} seeds an arm for"
+                     f" {100 * equivalence.EQUIVALENCE_MARGIN:.0f}%")
+    if not parts:
+        return []
+    return ["", f"What the design can detect (80% power, α = {alpha:.4f}, Holm's first step over {family} agents; the"
+            " Gehan test simulated on draws from each agent's Gym seeds): the smallest detectable shift as a fraction"
+            " of Gym's median, and the seeds an arm that a shift of the margin would need — " + "; ".join(parts) + "."]
 
 
 def analogy(part):
@@ -183,11 +241,17 @@ def analogy(part):
 def transfer(zero_shot, part):
     lines = ["### The transfer", ""]
     sentences = []
+    by_pair = {}
     for row in zero_shot:
-        if row["scale"] == "limits" and row["seeds"]:
-            sentences.append(f"`{row['agent']}` from `{row['source']}` {_mean(row['return'], row['ci'])}")
-    text = ("Zero-shot on the lane (greedy, limits-scaled view; mean return out of 500 ± Student-t 95% CI over seeds): "
-            + "; ".join(sentences) + ".") if sentences else "No zero-shot evaluation finished."
+        if row["seeds"]:
+            by_pair.setdefault((row["agent"], row["source"]), []).append(row)
+    for (agent, source), rows in by_pair.items():
+        views = "; ".join(f"{row['scale']} {kept_text(row.get('per_seed'))}" for row in rows)
+        sentences.append(f"`{agent}` from `{source}`: {views}")
+    text = ("Zero-shot on the lane (greedy), both views declared before the run: the seeds whose policy kept the lane"
+            f" (mean return ≥ {KEEP_LANE:.0f} of 500), with a Wilson 95% CI — the per-seed returns are bimodal, so a"
+            " count says what a mean ± t-CI hides: " + "; ".join(sentences) + ".") if sentences else \
+        "No zero-shot evaluation finished."
     pairs = {}
     for row in part["rows"]:
         pairs.setdefault(row["agent"], {})[row["start"]] = row
@@ -198,7 +262,8 @@ def transfer(zero_shot, part):
         ft, sc = pair["finetune"], pair["scratch"]
         more.append(f"`{agent}` fine-tuned starts at {_mean(*ft['first10'])} (first 10 episodes) against"
                     f" {_mean(*sc['first10'])} from scratch, and solves in a median {ft['median_episodes_to_solve']}"
-                    f" episodes against {sc['median_episodes_to_solve']}")
+                    f" episodes against {sc['median_episodes_to_solve']}; greedy, the lane kept by"
+                    f" {kept_text(ft.get('greedy_per_seed'))} fine-tuned against {kept_text(sc.get('greedy_per_seed'))}")
     if more:
         text += " Fine-tuning against scratch: " + "; ".join(more) + "."
     return lines + [text, "", verdict(part["rows"]), ""]
@@ -257,7 +322,7 @@ def kinematic_domain(validation):
     return lines + [text, ""]
 
 
-def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task, agents):
+def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task):
     censored = total = 0
     for task, _, agents_of_task in plan:
         for agent in agents_of_task:
@@ -265,22 +330,13 @@ def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task, agents):
             total += len(raw)
             censored += raw.count(None)
     planned = sum(len(a) for _, _, a in plan) * seeds
-    widths = []
-    if gym_task in budget.episodes:
-        for agent in agents:
-            a, ra = episodes(out, mujoco_task, agent, seeds, budget.episodes[mujoco_task])
-            b, rb = episodes(out, gym_task, agent, seeds, budget.episodes[gym_task])
-            if len(a) and len(b) and None not in ra + rb:
-                _, low, high = median_difference(a, b)
-                widths.append(high - low)
     lines = ["### What would change a verdict", ""]
-    if widths:
-        lines.append(f"- **Seeds:** with {seeds} seeds a row, the MuJoCo–Gym differences of the agents that solved"
-                     f" every seed have 95% CIs {_fmt(min(widths))}–{_fmt(max(widths))} episodes wide (median"
-                     f" {_fmt(float(np.median(widths)))}): a difference smaller than about half that width cannot be"
-                     " told from zero here, and more seeds would narrow the CIs as 1/√n.")
+    if gym_task in budget.episodes:
+        lines.append(f"- **Seeds:** {seeds} seeds a row. An inconclusive verdict is a design too small for its margin:"
+                     " the seeds an arm that would resolve the margin are given under MuJoCo against Gym, simulated"
+                     " from the measured spread, and the plausible shifts narrow as 1/√n.")
     else:
-        lines.append(f"- **Seeds:** {seeds} seeds a row; no MuJoCo–Gym pair solved every seed, so no CI width to quote.")
+        lines.append(f"- **Seeds:** {seeds} seeds a row; this budget has no MuJoCo–Gym comparison.")
     lines += [f"- **Budget:** {censored} of the {total} training runs that finished did not solve within their cap"
               f" ({planned - total} of {planned} did not finish: see the failures in the table) and count as the cap;"
               " a larger cap would replace those bounds by counts at or above the cap, which can only raise the"
@@ -300,5 +356,5 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
     lines += analogy(parts["analogy"])
     lines += transfer(parts["zero-shot"], parts["transfer"])
     lines += kinematic_domain(parts["validation"])
-    lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task, agents)
+    lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
     return lines

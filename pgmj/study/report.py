@@ -138,34 +138,38 @@ def _transfer(zero_shot, part):
              f" the termination limits coincide (`limits`: ×{scale[0]:.3g} on e_y and ė_y, ×{scale[2]:.3g} on e_ψ"
              " and ė_ψ) or unscaled (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
              "",
-             "### Zero-shot (greedy), mean return ± Student-t 95% CI over seeds",
+             "### Zero-shot (greedy): seeds keeping the lane, and the mean return",
              "",
-             "| source → target | agent | scale | seeds | return on the car | the policy's own final return |",
-             "|---|---|---|---|---|---|"]
+             f"A seed keeps the lane when its policy's greedy mean return is ≥ {findings.KEEP_LANE:.0f} of 500; the"
+             " count has a Wilson 95% CI. The per-seed returns are bimodal (a policy keeps the lane or leaves it"
+             " early), so the mean ± Student-t 95% CI beside it is for reference only.",
+             "",
+             "| source → target | agent | scale | seeds keeping the lane [Wilson 95% CI] | per-seed returns |"
+             " mean return ± t-CI | the policy's own final return |",
+             "|---|---|---|---|---|---|---|"]
     for row in zero_shot:
-        lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row['scale']} | {row['seeds']} |"
+        per_seed = " ".join(f"{r:.0f}" for r in row.get("per_seed") or []) or "–"
+        lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row['scale']} |"
+                     f" {findings.kept_text(row.get('per_seed'))} | {per_seed} |"
                      f" {_n(row['return'])} ± {_n(row['ci'])} | {_n(row['source_return'])} |")
-    full = [row for row in zero_shot if row["scale"] == "limits" and row["seeds"]]
-    kept = [row for row in full if row["return"] >= 475]
-    if full:
-        lines += ["", f"Zero-shot, with the limits scaling, {len(kept)} of {len(full)} cart-pole agents kept the lane"
-                  " (mean return ≥ 475 of 500) without a single episode on the car. The lane's dynamics are"
-                  " marginal where the pole's are unstable (see the analogy), so a policy that catches the pole,"
-                  " acting with the right sign on all four states, has more than the car needs."
-                  if kept else f"Zero-shot, with the limits scaling, none of {len(full)} cart-pole agents kept the"
-                  " lane (mean return ≥ 475 of 500)."]
+    for scale in sorted({row["scale"] for row in zero_shot}):
+        per_seed = [r for row in zero_shot if row["scale"] == scale for r in row.get("per_seed") or []]
+        if per_seed:
+            lines += ["", f"Zero-shot through the `{scale}` view, {findings.kept_text(per_seed)} of every agent"
+                      " together kept the lane without a single episode on the car."]
     lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
               "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
               " returns: 100 means solved from the first episode on.", "",
               "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | greedy return |"
-              " median episodes to solve (gym) [95% CI] | solved |",
-              "|---|---|---|---|---|---|---|---|"]
+              " greedy: seeds keeping the lane [Wilson 95% CI] | median episodes to solve (gym) [95% CI] | solved |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         lines.append(f"| {row['agent']} | {row['start']} | {row['seeds']} | {_ci(row['first10'])} |"
                      f" {_ci(row['last10'])} | {_ci(row.get('greedy', (None, None)))} |"
+                     f" {findings.kept_text(row.get('greedy_per_seed'))} |"
                      f" {row['median_episodes_to_solve']} | {row['solved']}/{row['seeds']} |")
     for failure in part["failures"]:
-        lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | | |")
+        lines.append(f"| FAILED: {failure['folder']} | {failure['error']} | | | | | | | |")
     lines += ["", findings.verdict(part["rows"]), ""]
     if part["figure"]:
         lines += [f"![transfer curves]({part['figure']})", ""]

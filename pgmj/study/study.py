@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pgmj.study import gifs, provenance, report
+from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                              run_folder, training_jobs, transfer_jobs)
 from pgmj.training import pool, progress, stats
@@ -100,6 +101,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     order = {str(folder): k for k, (_, folder) in enumerate(jobs)}
     results = sorted(results, key=lambda r: order.get(str(r["folder"]), len(order)))  # the report's order: the plan's
     rows, failures = training_table(results)
+    seeds_file.write(out, seeds_file.rows_from_runs(jobs, {str(r["folder"]): r["summary"] for r in results if r["ok"]}))
     figures = {}
     from pgmj.training.compare import plot_learning_curves
 
@@ -272,9 +274,11 @@ def zero_shot_section(out, budget, seeds, workers=1):
         done = [results[(pair, seed)] for seed in range(seeds) if (pair, seed) in results]
         own = [r["own"] for r in done]
         for scale in SCALES:
-            mean, ci = mean_ci([r["returns"][scale] for r in done])
+            per_seed = [r["returns"][scale] for r in done]
+            mean, ci = mean_ci(per_seed)
             rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
-                         "seeds": len(done), "return": mean, "ci": ci, "source_return": mean_ci(own)[0]})
+                         "seeds": len(done), "return": mean, "ci": ci, "source_return": mean_ci(own)[0],
+                         "per_seed": per_seed, "own_per_seed": own})
     return rows
 
 
@@ -302,7 +306,8 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
             rows.append({"agent": agent, "start": kind, "seeds": len(done),
                          "first10": mean_ci(first), "last10": mean_ci(last),
                          "median_episodes_to_solve": str(median), "solved": median.solved,
-                         "greedy": (greedy.mean, greedy.half_width)})
+                         "greedy": (greedy.mean, greedy.half_width),
+                         "greedy_per_seed": [s["evaluation"]["mean"] for s in summaries if s.get("evaluation")]})
     figure = None
     if curves:
         plot_learning_curves(curves, out / "transfer-curves.png", metric="mean100",

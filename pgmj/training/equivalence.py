@@ -201,15 +201,20 @@ def power(reference, cap: int, n: int, shift: float, alpha: float = ALPHA, simul
 
 def minimum_detectable_shift(reference, cap: int, n: int, alpha: float = ALPHA, target: float = POWER,
                              fractions=np.arange(0.02, 1.001, 0.02), **kwargs) -> float:
-    """The smallest shift, as a fraction of the reference median (a step of `fractions`), detected with
-    probability `target` by n seeds an arm (`power`, faster arm: a negative shift); ∞ if none is."""
+    """The smallest shift, as a fraction of the reference median (a step of `fractions`, found by bisection),
+    detected with probability `target` by n seeds an arm (`power`, faster arm: a negative shift); ∞ if none is."""
     from pgmj.training.stats import at_cap
 
     median = float(np.median(at_cap(reference, cap)[0]))
-    for fraction in fractions:
-        if power(reference, cap, n, -fraction * median, alpha, **kwargs) >= target:
-            return float(fraction)
-    return math.inf
+    fractions = np.asarray(fractions, dtype=float)
+    detects = lambda k: power(reference, cap, n, -fractions[k] * median, alpha, **kwargs) >= target
+    if not detects(len(fractions) - 1):
+        return math.inf
+    low, high = -1, len(fractions) - 1  # power grows with the shift (the draws are the same for every shift)
+    while high - low > 1:
+        middle = (low + high) // 2
+        low, high = (low, middle) if detects(middle) else (middle, high)
+    return float(fractions[high])
 
 
 def seeds_needed(reference, cap: int, fraction: float, alpha: float = ALPHA, target: float = POWER,

@@ -1,0 +1,83 @@
+"""The per-seed results behind every figure of the report: ``OUT/seeds.csv``, written and read here only.
+
+| column            | meaning                                                                 |
+|-------------------|-------------------------------------------------------------------------|
+| task              | the training task (``domain/task`` or ``gym:ID``)                       |
+| agent, preset     | the agent's name and its resolved preset (``pgmj.agents``)              |
+| seed              | the run's seed                                                          |
+| cap               | the run's episode cap: an unsolved seed needed more than this           |
+| episodes_to_solve | the episode at which the run met its criterion; empty when unsolved     |
+| solved            | 1 or 0                                                                  |
+| greedy_return     | the final policy's greedy mean return (`pgmj.training.evaluation`); empty if not evaluated |
+
+The findings read their seeds from this file, so a reader who has only the report and this file can
+recompute every median, IQM and verdict.
+"""
+
+import csv
+import io
+from pathlib import Path
+
+COLUMNS = ("task", "agent", "preset", "seed", "cap", "episodes_to_solve", "solved", "greedy_return")
+FILE = "seeds.csv"
+
+
+def rows_from_runs(jobs, summaries) -> list[dict]:
+    """One row a finished run: `jobs` are the study's (TrainConfig, folder) pairs, `summaries` {folder: summary}."""
+    rows = []
+    for config, folder in jobs:
+        summary = summaries.get(str(folder))
+        if summary is None:
+            continue  # failed: reported in the training table
+        evaluation = summary.get("evaluation") or {}
+        rows.append({"task": config.task, "agent": config.agent, "preset": config.preset, "seed": config.seed,
+                     "cap": config.episodes,
+                     "episodes_to_solve": summary["episodes_to_solve"] if summary["solved"] else "",
+                     "solved": int(bool(summary["solved"])),
+                     "greedy_return": "" if evaluation.get("mean") is None else repr(float(evaluation["mean"]))})
+    return rows
+
+
+def write(out: Path, rows) -> Path:
+    from pgmj.training.files import atomic_write_text
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    path = Path(out) / FILE
+    atomic_write_text(path, buffer.getvalue())
+    return path
+
+
+def read(out: Path) -> list[dict]:
+    """The rows of OUT/seeds.csv, typed (episodes_to_solve None when unsolved, greedy_return None when absent)."""
+    path = Path(out) / FILE
+    if not path.is_file():
+        return []
+    rows = []
+    for row in csv.DictReader(io.StringIO(path.read_text())):
+        rows.append({"task": row["task"], "agent": row["agent"], "preset": row["preset"], "seed": int(row["seed"]),
+                     "cap": int(row["cap"]),
+                     "episodes_to_solve": int(row["episodes_to_solve"]) if row["episodes_to_solve"] else None,
+                     "solved": row["solved"] == "1",
+                     "greedy_return": float(row["greedy_return"]) if row["greedy_return"] else None})
+    return rows
+
+
+def agent_preset(spec: str) -> tuple[str, str]:
+    """(name, preset) of an agent written NAME or NAME:PRESET, the default preset resolved."""
+    from pgmj.agents import agent_class
+
+    name, _, preset = spec.partition(":")
+    return name, preset or agent_class(name).DEFAULT_PRESET
+
+
+def select(rows, task: str, spec: str) -> list[dict]:
+    """The rows of one (task, agent spec), by seed."""
+    name, preset = agent_preset(spec)
+    return sorted((r for r in rows if r["task"] == task and r["agent"] == name and r["preset"] == preset),
+                  key=lambda r: r["seed"])
+
+
+__all__ = ["COLUMNS", "FILE", "agent_preset", "read", "rows_from_runs", "select", "write"]
