@@ -1,7 +1,7 @@
 """Scripted controllers, the ``--policy scripted`` of ``pgmj video`` and the policies the checks film:
 `CartPoleLQR` (LQR on Gym's linearised equations; bang-bang for the discrete push) for the balance
-tasks, `CartPoleSwingup` (energy pumping, then the LQR) for swingup, `FigureEight` for f1tenth/drive
-and `LaneKeeper` for the lane tasks. Each has ``act(observation, greedy=True)`` like a trained policy.
+tasks, `CartPoleSwingup` (energy pumping, then the LQR) for swingup, `FigureEight` for f1tenth/drive,
+`LaneKeeper` for the lane tasks and `PurePursuit` (with a curvature speed profile) for the race. Each has ``act(observation, greedy=True)`` like a trained policy.
 """
 
 import math
@@ -120,9 +120,68 @@ class LaneKeeper:
         return np.array([np.clip(-u, -self.steer_max, self.steer_max)])
 
 
+PURE_PURSUIT_STEP = 0.05  # m: the step that integrates the centreline ahead from its curvature samples
+
+
+class PurePursuit:
+    """Pure pursuit on the race's own observation, with the speed profile v = √(c·μ·g/|κ|).
+
+    The centreline ahead is rebuilt from the observed curvatures κ(d) (`pgmj.tasks.race.CURVATURE_LOOKAHEAD`,
+    linear between samples): heading Ψ(d) = ∫κ, position ∫(cos Ψ, sin Ψ), in the frame of the car's
+    projection on it, where the rear axle sits at (0, e_y) heading e_ψ. The target is the point `lookahead`
+    metres ahead; the rear axle steers onto the arc through it: φ = atan(2L·sin α / ℓ) (Coulter 1992), α its
+    bearing, ℓ its distance. The speed target is the corner speed √(c·μ·g/|κ(d)|) of every sample ahead,
+    less what braking at c·μ·g over d can shed (√(v² + 2·c·μ·g·d)), and a = `speed_gain`·(v_target − s),
+    clipped to ±c·μ·g too (a tyre's friction spent on throttle is not there for the bend).
+    """
+
+    def __init__(self, action_spec=None, lookahead=1.0, c=0.8, speed_gain=4.0, speed_limit=None):
+        from pgmj.reference.bicycle import G
+        from pgmj.tasks.race import CAR, CURVATURE_LOOKAHEAD
+
+        if not (lookahead > 0 and c > 0):
+            raise ValueError(f"lookahead and c must be positive, got {lookahead!r} and {c!r}")
+        self.lookahead, self.c, self.speed_gain = float(lookahead), float(c), float(speed_gain)
+        self.grip = c * CAR.mu * G  # m/s²: the lateral (and braking) acceleration the profile allows
+        self.distances = np.asarray(CURVATURE_LOOKAHEAD)
+        if lookahead > self.distances[-1]:
+            raise ValueError(f"lookahead must be within the observed {self.distances[-1]} m, got {lookahead!r}")
+        self.car = CAR
+        self.speed_limit = CAR.speed_max if speed_limit is None else float(speed_limit)
+        self._along = np.arange(0.0, self.lookahead + 0.5 * PURE_PURSUIT_STEP, PURE_PURSUIT_STEP)
+
+    def reset(self):
+        pass
+
+    def target_speed(self, curvatures) -> float:
+        corner = np.sqrt(self.grip / np.maximum(np.abs(curvatures), 1e-6))
+        return float(min(self.speed_limit, np.min(np.sqrt(corner ** 2 + 2 * self.grip * self.distances))))
+
+    def steer(self, e_y, e_psi, curvatures) -> float:
+        kappa = np.interp(self._along, self.distances, curvatures)
+        heading = np.concatenate(([0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * PURE_PURSUIT_STEP)))
+        x = np.sum(np.cos(0.5 * (heading[1:] + heading[:-1]))) * PURE_PURSUIT_STEP
+        y = np.sum(np.sin(0.5 * (heading[1:] + heading[:-1]))) * PURE_PURSUIT_STEP
+        dx, dy = x, y - e_y  # the target from the rear axle, in the centreline's frame
+        ahead = dx * math.cos(e_psi) + dy * math.sin(e_psi)
+        left = -dx * math.sin(e_psi) + dy * math.cos(e_psi)
+        distance = math.hypot(ahead, left)
+        phi = math.atan(2 * self.car.wheelbase * left / max(distance, 1e-6) ** 2)  # 2L·sin α / ℓ, sin α = left/ℓ
+        return float(np.clip(phi, -self.car.steer_max, self.car.steer_max))
+
+    def act(self, observation, greedy=True):
+        state = np.asarray(observation["state"], dtype=np.float64)
+        e_y, e_psi, speed, curvatures = state[0], state[2], state[4], state[8:]
+        limit = min(self.grip, self.car.accel_max)  # the friction the profile leaves, spent either way
+        accel = np.clip(self.speed_gain * (self.target_speed(curvatures) - speed), -limit, limit)
+        return np.array([accel, self.steer(e_y, e_psi, curvatures)])
+
+
 def scripted_policy(domain: str, task: str, action_spec, control_timestep: float):
     if domain == "cartpole":
         return CartPoleSwingup(action_spec) if task == "swingup" else CartPoleLQR(action_spec)
+    if task == "race":
+        return PurePursuit(action_spec)
     if domain == "f1tenth" and task == "drive":
         return FigureEight(action_spec, control_timestep=control_timestep)
     if domain == "f1tenth":

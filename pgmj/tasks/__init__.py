@@ -18,10 +18,15 @@ from pgmj.tasks.models import model_path
 __all__ = ["ALL_TASKS", "DOMAINS", "load", "model_path", "parse_task"]
 
 DOMAINS = ("cartpole", "f1tenth")
+# modules that add tasks to a domain's SUITE, imported with it (`pgmj.tasks.race` imports the car's domain)
+DOMAIN_EXTRAS = {"f1tenth": ("pgmj.tasks.race",)}
 
 
 def _suite(domain: str):
-    return importlib.import_module(f"pgmj.tasks.{domain}").SUITE
+    suite = importlib.import_module(f"pgmj.tasks.{domain}").SUITE
+    for module in DOMAIN_EXTRAS.get(domain, ()):
+        importlib.import_module(module)
+    return suite
 
 
 def _all_tasks():

@@ -331,6 +331,10 @@ class Lane(_Car):
         return None
 
 
+CarTask = _Car  # public: the race task (pgmj.tasks.race) drives by the same inputs
+car_physics = _physics  # public: the car's Physics with a track painted in
+
+
 def _environment(physics, task, time_limit, environment_kwargs):
     return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
                                  **(environment_kwargs or {}))

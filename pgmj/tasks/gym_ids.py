@@ -17,6 +17,9 @@ import.
 | pgmj/F1TenthDrive-v0          | f1tenth/drive                | task's    | —                |
 | pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500       | 475              |
 | pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500       | 475              |
+| pgmj/F1TenthRace-v0           | f1tenth/race                 | task's    | —                |
+
+A task with ``step_info()`` (the race: laps, lap times, progress) adds it to every info (`TaskInfo`).
 
 The observation is the task's single observation array (e.g. ``state``) when
 the task has one, and a Dict otherwise (``F1TenthDrive``: pose, speed, steer).
@@ -37,6 +40,7 @@ GYM_IDS = {
     "pgmj/F1TenthDrive-v0": ("f1tenth", "drive", None, None),
     "pgmj/F1TenthLane-v0": ("f1tenth", "lane", 500, 475.0),
     "pgmj/F1TenthLaneContinuous-v0": ("f1tenth", "lane_continuous", 500, 475.0),
+    "pgmj/F1TenthRace-v0": ("f1tenth", "race", None, None),
 }
 
 
@@ -51,7 +55,25 @@ def make_dm_env(domain: str, task: str, render_mode=None, render_kwargs=None, **
     env = DmControlCompatibilityV0(dm_env, render_mode=render_mode, render_kwargs=render_kwargs)
     if len(dm_env.observation_spec()) == 1:
         env = FlattenObservation(env)
+    if hasattr(dm_env.task, "step_info"):  # e.g. the race's laps and lap times
+        env = TaskInfo(env, dm_env.task)
     return env
+
+
+class TaskInfo(gymnasium.Wrapper):
+    """Adds the dm_control task's ``step_info()`` (a dict) to each reset's and step's info."""
+
+    def __init__(self, env, task):
+        super().__init__(env)
+        self._task = task
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        return observation, {**info, **self._task.step_info()}
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, {**info, **self._task.step_info()}
 
 
 def register_all():

@@ -1,13 +1,17 @@
-"""The lane's track: a closed centreline with its Frenet errors, the default loop, and its paint as MJCF meshes.
+"""The tracks: a closed centreline with its Frenet errors, the lane's default loop, the race's generated
+tracks, the f1tenth_racetracks CSV format, and the paint as MJCF meshes.
 
 `Track.frenet` gives the lane state (e_y, ė_y, e_ψ, ė_ψ) of a pose; `Track.nearest`
 finds the nearest centreline sample, searching near the last answer first.
-`peanut_centreline` is the default loop; `track_meshes` draws the lane's edges and
+`peanut_centreline` is the default loop; `generated_centreline` a race track from a seed
+(`pgmj.tasks.race` names the benchmark set); `Track.from_csv` reads a centreline with its
+widths (``# x_m, y_m, w_tr_right_m, w_tr_left_m``); `track_meshes` draws the edges and
 dashed centreline as two visual-only meshes.
 """
 
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -16,7 +20,7 @@ class Track:
     """A closed lane centreline, sampled densely: arc length, heading, curvature,
     and the Frenet errors of a pose. Left of the centreline is e_y > 0."""
 
-    def __init__(self, centreline, half_width):
+    def __init__(self, centreline, half_width, widths=None):
         points = np.asarray(centreline, dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 8 or not np.isfinite(points).all():
             raise ValueError(f"centreline must be a finite (N, 2) array of N >= 8 points, got shape {points.shape}")
@@ -24,6 +28,11 @@ class Track:
             raise ValueError(f"lane_half_width must be a positive number, got {half_width!r}")
         self.points = points
         self.half_width = float(half_width)
+        # (right, left) distance from the centreline to each edge, per sample; the lane's are its half-width
+        self.widths = np.full((len(points), 2), self.half_width) if widths is None else np.asarray(widths, float)
+        if self.widths.shape != (len(points), 2) or not (np.isfinite(self.widths).all() and (self.widths > 0).all()):
+            raise ValueError(f"widths must be positive (N, 2) (right, left) per centreline point, got shape"
+                             f" {self.widths.shape}")
         seg = np.roll(points, -1, axis=0) - points
         self.seg_length = np.hypot(seg[:, 0], seg[:, 1])
         if np.any(self.seg_length <= 0):
@@ -98,6 +107,45 @@ class Track:
         s_dot = (vx * cos_h + vy * sin_h) / (1.0 - kappa * e_y)
         return np.array((e_y, e_y_dot, e_psi, yaw_rate - kappa * s_dot)), self._arc_list[j] + along, kappa
 
+    @classmethod
+    def from_csv(cls, path) -> "Track":
+        """A track from a centreline file in f1tenth_racetracks' format: one ``x_m, y_m, w_tr_right_m,
+        w_tr_left_m`` row a sample, ``#`` comment lines, the line closing on itself (a last row repeating
+        the first is dropped). `half_width` is the narrowest half-width anywhere."""
+        rows = []
+        for number, line in enumerate(Path(path).read_text().splitlines(), 1):
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            try:
+                values = [float(v) for v in line.split(",")]
+            except ValueError:
+                raise ValueError(f"{path}:{number}: expected four numbers x_m, y_m, w_tr_right_m, w_tr_left_m,"
+                                 f" got {line!r}") from None
+            if len(values) != 4:
+                raise ValueError(f"{path}:{number}: expected four numbers x_m, y_m, w_tr_right_m, w_tr_left_m,"
+                                 f" got {len(values)}")
+            rows.append(values)
+        table = np.array(rows, dtype=float).reshape(-1, 4)
+        if len(table) > 1 and np.allclose(table[0, :2], table[-1, :2]):
+            table = table[:-1]
+        return cls(table[:, :2], float(table[:, 2:].min()) if len(table) else 1.0, widths=table[:, 2:])
+
+    def to_csv(self, path):
+        """Writes the centreline and widths in the format `from_csv` reads, atomically."""
+        lines = ["# x_m, y_m, w_tr_right_m, w_tr_left_m"]
+        lines += [f"{x!r}, {y!r}, {right!r}, {left!r}" for (x, y), (right, left) in
+                  zip(self.points.tolist(), self.widths.tolist())]
+        path = Path(path)
+        temporary = path.with_name(path.name + ".tmp")
+        temporary.write_text("\n".join(lines) + "\n")
+        temporary.replace(path)
+
+    def curvature_ahead(self, arc, distances):
+        """The centreline's curvature at arc + d for each look-ahead distance d (m), from the samples."""
+        ahead = (arc + np.asarray(distances, float)) % self.length
+        return self.curvature[np.searchsorted(self.arc, ahead, side="right") - 1]
+
     def pose_at(self, arc):
         """(x, y, heading, curvature) of the centreline at arc length `arc`."""
         arc = arc % self.length
@@ -115,6 +163,75 @@ def peanut_centreline(radius=4.0, pinch=0.35, samples=2000):
     t = np.linspace(0.0, 2 * math.pi, samples, endpoint=False)
     r = radius * (1 + pinch * np.cos(2 * t))
     return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
+
+
+RACE_HALF_WIDTH = 1.1  # m: an F1TENTH track's half-width
+RACE_RADII = (1.2, 2.5)  # m: the tightest bend's centreline radius, drawn per track (the inner edge ≥ 0.1 m)
+RACE_MEAN_RADIUS = (7.0, 11.0)  # m: the polar curve's mean radius, drawn per track (laps of about 45-75 m)
+RACE_HARMONICS = np.arange(2, 7)
+RACE_SPACING = 0.05  # m between centreline samples
+
+
+def _polar(t, base, scale, amplitude, phase):
+    """r(t) = R̄(1 + λ Σₖ aₖ cos(k t + φₖ)) and its first two derivatives in t."""
+    angle = RACE_HARMONICS[:, None] * t[None, :] + phase[:, None]
+    k, a = RACE_HARMONICS[:, None], scale * amplitude[:, None]
+    return (base * (1 + (a * np.cos(angle)).sum(0)), -base * (a * k * np.sin(angle)).sum(0),
+            -base * (a * k * k * np.cos(angle)).sum(0))
+
+
+def _polar_radius_of_curvature(t, *shape):
+    """1/|κ| of a polar curve: κ = (r² + 2r′² − r r″)/(r² + r′²)^{3/2}."""
+    r, dr, ddr = _polar(t, *shape)
+    return (r * r + dr * dr) ** 1.5 / np.maximum(np.abs(r * r + 2 * dr * dr - r * ddr), 1e-12)
+
+
+def _edges_apart(points, half_width) -> bool:
+    """Whether parts of a closed line farther apart along it than a U-turn keep their edges ≥ 0.5 m apart."""
+    closed = np.vstack((points, points[:1]))
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))))
+    length = arc[-1]
+    pick = np.minimum(np.searchsorted(arc[:-1], np.arange(0.0, length, 0.5)), len(points) - 1)  # every ~0.5 m
+    coarse, along = points[pick], arc[pick]
+    apart = np.abs(along[:, None] - along[None, :])
+    apart = np.minimum(apart, length - apart)
+    d = np.hypot(*(coarse[:, None, :] - coarse[None, :, :]).transpose(2, 0, 1))
+    return bool(np.all(d[apart > 2 * math.pi * half_width] >= 2 * half_width + 0.5))
+
+
+@functools.lru_cache(maxsize=32)
+def generated_centreline(seed: int, half_width: float = RACE_HALF_WIDTH, spacing: float = RACE_SPACING):
+    """A closed, smooth race track from `seed`: a polar curve r(t) = R̄(1 + λ Σₖ₌₂⁶ aₖ cos(k t + φₖ)) (simple
+    since r > 0), its shape (aₖ ~ U(0, 1)/k, φₖ ~ U(0, 2π), R̄ ~ U(7, 11) m) drawn from the seed and its
+    amplitude λ set by bisection so that its tightest bend has the drawn radius (U(1.2, 2.5) m), or less
+    where the track would come within 0.5 m of itself; resampled every `spacing` m of arc. (N, 2) points."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(*RACE_MEAN_RADIUS)
+    amplitude = rng.uniform(0.0, 1.0, len(RACE_HARMONICS)) / RACE_HARMONICS
+    phase = rng.uniform(0.0, 2 * math.pi, len(RACE_HARMONICS))
+    target = rng.uniform(*RACE_RADII)
+    t = np.linspace(0.0, 2 * math.pi, 8000, endpoint=False)
+
+    def points_of(scale):
+        r = _polar(t, base, scale, amplitude, phase)[0]
+        return np.stack((r * np.cos(t), r * np.sin(t)), axis=1)
+
+    def feasible(scale):
+        r = _polar(t, base, scale, amplitude, phase)[0]
+        tight = _polar_radius_of_curvature(t, base, scale, amplitude, phase).min()
+        return r.min() > 0.3 * base and tight >= target and _edges_apart(points_of(scale), half_width)
+
+    low, high = 0.0, 1.0 / max(float(amplitude.sum()), 1e-9)  # r > 0 for any λ below 1/Σaₖ
+    for _ in range(40):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if feasible(middle) else (low, middle)
+    dense = points_of(low)
+    closed = np.vstack((dense, dense[:1]))
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))))
+    samples = np.linspace(0.0, arc[-1], max(8, round(arc[-1] / spacing)), endpoint=False)  # closes evenly
+    out = np.stack((np.interp(samples, arc, closed[:, 0]), np.interp(samples, arc, closed[:, 1])), axis=1)
+    out.flags.writeable = False  # cached: shared by every task on this track
+    return out
 
 
 def strip_mesh(name, quads) -> str:

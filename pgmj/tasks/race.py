@@ -1,0 +1,153 @@
+"""The race: laps of a closed track as fast as the car can, registered as ``f1tenth/race``.
+
+The benchmark tracks are generated from seeds (`pgmj.tasks.track.generated_centreline`) and named here
+(`RACE_TRACKS`), split into `TRAIN_TRACKS` and `TEST_TRACKS` so that a policy is judged on tracks it
+never drove. ``track`` may also be a seed, a `Track`, or the path of an f1tenth_racetracks centreline
+CSV (`Track.from_csv`).
+
+The task drives any physics that gives the car's named readings and commands (``planar_state``,
+``speed``, ``steer_angle``, ``place``, ``command``): the MuJoCo car (`pgmj.tasks.f1tenth`) and the
+reference models (`pgmj.tasks.bicycle`) run this one class.
+"""
+
+import math
+
+import numpy as np
+from dm_env import specs
+
+from pgmj.tasks import base as pgmj_base
+from pgmj.tasks import f1tenth
+from pgmj.tasks.track import RACE_HALF_WIDTH, Track, generated_centreline
+
+CAR = f1tenth.CAR
+RACE_TRACKS = {"alder": 101, "birch": 102, "cedar": 103, "dogwood": 104, "elm": 105, "fir": 106,
+               "ginkgo": 107, "hazel": 108, "ivy": 109, "juniper": 110}  # name -> generator seed
+TRAIN_TRACKS = ("alder", "birch", "cedar", "dogwood", "elm", "fir")
+TEST_TRACKS = ("ginkgo", "hazel", "ivy", "juniper")
+DEFAULT_TRACK = "alder"
+CURVATURE_LOOKAHEAD = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0)  # m ahead along the centreline
+RACE_TIME_LIMIT = 60.0  # s
+RACE_LAPS = 2  # the episode ends (discount 1) when this many laps are done
+
+
+def race_track(track) -> Track:
+    """A benchmark name, a generator seed, a CSV path or a Track, as a Track."""
+    if isinstance(track, Track):
+        return track
+    if isinstance(track, str) and track in RACE_TRACKS:
+        return Track(generated_centreline(RACE_TRACKS[track]), RACE_HALF_WIDTH)
+    if isinstance(track, (int, np.integer)) and not isinstance(track, bool):
+        return Track(generated_centreline(int(track)), RACE_HALF_WIDTH)
+    if isinstance(track, str) and track.endswith(".csv"):
+        return Track.from_csv(track)
+    raise ValueError(f"track must be one of {', '.join(RACE_TRACKS)}, a seed, a .csv path or a Track, got {track!r}")
+
+
+class Race(f1tenth.CarTask):
+    """Lap a closed track: throttle and steering, rewarded by progress along the centreline.
+
+    | Observation ``state`` | index | unit  | meaning                                                    |
+    |-----------------------|-------|-------|------------------------------------------------------------|
+    | e_y                   | 0     | m     | rear-axle offset from the centreline, left positive        |
+    | ė_y                   | 1     | m/s   | its rate                                                   |
+    | e_ψ                   | 2     | rad   | heading minus the centreline's heading, in (−π, π]         |
+    | ė_ψ                   | 3     | rad/s | yaw rate minus curvature × speed along the centreline      |
+    | s                     | 4     | m/s   | speed along the heading                                    |
+    | φ                     | 5     | rad   | steering angle, from the actual wheels                     |
+    | room left, right      | 6, 7  | m     | distance to the left and right edges                       |
+    | κ(d)                  | 8–15  | 1/m   | centreline curvature `CURVATURE_LOOKAHEAD` (0–8 m) ahead   |
+
+    | Action | shape | bounds                                     | meaning                                   |
+    |--------|-------|--------------------------------------------|-------------------------------------------|
+    | (a, φ) | (2,)  | [−9.51, 9.51] m/s², [−0.4189, 0.4189] rad  | acceleration and steering target (left +), through the car's limits and 3.2 rad/s servo |
+
+    | Reward      | metres of progress along the centreline this step (negative backwards)        |
+    | Start       | on the centreline at arc 0, e_y and e_ψ each U(−0.05, 0.05) (m, rad), at ``start_speed`` (default 0) |
+    | Termination | discount 0 when the rear axle leaves the track (e_y beyond either edge); discount 1 after ``laps`` laps |
+    | Truncation  | discount 1 at ``time_limit`` (60 s); control at 50 Hz, as the lane              |
+
+    `step_info()` gives the laps completed, each lap's time (s, interpolated to the step) and the progress.
+    """
+
+    control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
+
+    def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, random=None):
+        self.track = race_track(track)
+        if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
+            raise ValueError(f"laps must be a positive integer, got {laps!r}")
+        if not (math.isfinite(start_speed) and 0 <= start_speed <= CAR.speed_max):
+            raise ValueError(f"start_speed must be in [0, {CAR.speed_max}] m/s, got {start_speed!r}")
+        self.laps, self.start_speed, self.start_range = int(laps), float(start_speed), float(start_range)
+        self._action_spec = specs.BoundedArray((2,), np.float64, [-CAR.accel_max, -CAR.steer_max],
+                                               [CAR.accel_max, CAR.steer_max], name="accel_steer")
+        self._observation_spec = {"state": specs.Array((8 + len(CURVATURE_LOOKAHEAD),), np.float64, name="state")}
+        super().__init__(random=random)
+
+    def initialize_episode(self, physics):
+        x, y, heading, kappa = self.track.pose_at(0.0)
+        e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)
+        steer = float(np.clip(math.atan(CAR.wheelbase * kappa), -CAR.steer_max, CAR.steer_max))
+        physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading + e_psi,
+                      self.start_speed, steer)
+        self._reset_references(self.start_speed, steer)
+        self._nearest, self._time, self._progress, self._lap_times = None, 0.0, 0.0, []
+        self._arc = None
+        self._update(physics)
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        accel, steer = self.checked_action(action)
+        self._apply(physics, accel, steer)
+
+    def after_step(self, physics):
+        self._time += self.control_timestep
+        self._update(physics)
+
+    def _update(self, physics):
+        """The Frenet state, the progress since the last call and the laps it completes."""
+        x, y, theta, vx, vy, yaw_rate = physics.planar_state()
+        self._nearest = self.track.nearest((x, y), self._nearest)
+        errors, arc, _ = self.track.frenet((x, y), (vx, vy), yaw_rate, theta, nearest=self._nearest)
+        step = 0.0 if self._arc is None else math.remainder(arc - self._arc, self.track.length)
+        before = self._progress
+        self._arc, self._progress, self._step_progress = arc, before + step, step
+        lap = len(self._lap_times) + 1
+        if step > 0 and self._progress >= lap * self.track.length:  # a lap line crossed this step
+            fraction = (lap * self.track.length - before) / step
+            self._lap_times.append(self._time - self.control_timestep * (1 - fraction))
+        right, left = self.track.widths[self._nearest]
+        e_y = float(errors[0])
+        self._off_track = e_y > left or e_y < -right
+        kappa = self.track.curvature_ahead(arc, CURVATURE_LOOKAHEAD)
+        self._state = np.concatenate((errors, (physics.speed(), physics.steer_angle(), left - e_y, right + e_y),
+                                      kappa))
+
+    def get_observation(self, physics):
+        return {"state": self._state.copy()}
+
+    def get_reward(self, physics):
+        return self._step_progress
+
+    def get_termination(self, physics):
+        if self._off_track:
+            return 0.0
+        if len(self._lap_times) >= self.laps:
+            return 1.0
+        return None
+
+    def step_info(self) -> dict:
+        """Laps completed, each lap's time (s, from the start for the first), progress (m), time (s)."""
+        times = np.diff([0.0] + self._lap_times).tolist()
+        return {"laps": len(self._lap_times), "lap_times": times, "progress": self._progress, "time": self._time,
+                "off_track": bool(self._off_track)}
+
+
+@f1tenth.SUITE.add("race")
+def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, tyre=f1tenth.DEFAULT_TYRE, **task_kwargs):
+    """Lap a generated track (``track``: a name of `RACE_TRACKS`, a seed or a CSV path) by (a, φ)."""
+    from pgmj.reference import vehicle
+
+    vehicle.model_filename(tyre)
+    task = Race(random=random, **task_kwargs)
+    return pgmj_base.Environment(f1tenth.car_physics(task.track, tyre), task, time_limit=time_limit,
+                                 control_timestep=task.control_timestep, **(environment_kwargs or {}))
