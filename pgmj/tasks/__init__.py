@@ -17,7 +17,7 @@ from pgmj.tasks.models import model_path
 
 __all__ = ["ALL_TASKS", "DOMAINS", "load", "model_path", "parse_task"]
 
-DOMAINS = ("cartpole", "f1tenth")
+DOMAINS = ("cartpole", "f1tenth", "bicycle")
 # modules that add tasks to a domain's SUITE, imported with it (`pgmj.tasks.race` imports the car's domain)
 DOMAIN_EXTRAS = {"f1tenth": ("pgmj.tasks.race",)}
 

@@ -18,6 +18,9 @@ import.
 | pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500       | 475              |
 | pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500       | 475              |
 | pgmj/F1TenthRace-v0           | f1tenth/race                 | task's    | —                |
+| pgmj/BicycleLane-v0           | bicycle/lane                 | 500       | 475              |
+| pgmj/BicycleLaneContinuous-v0 | bicycle/lane_continuous      | 500       | 475              |
+| pgmj/BicycleRace-v0           | bicycle/race                 | task's    | —                |
 
 A task with ``step_info()`` (the race: laps, lap times, progress) adds it to every info (`TaskInfo`).
 
@@ -41,6 +44,9 @@ GYM_IDS = {
     "pgmj/F1TenthLane-v0": ("f1tenth", "lane", 500, 475.0),
     "pgmj/F1TenthLaneContinuous-v0": ("f1tenth", "lane_continuous", 500, 475.0),
     "pgmj/F1TenthRace-v0": ("f1tenth", "race", None, None),
+    "pgmj/BicycleLane-v0": ("bicycle", "lane", 500, 475.0),
+    "pgmj/BicycleLaneContinuous-v0": ("bicycle", "lane_continuous", 500, 475.0),
+    "pgmj/BicycleRace-v0": ("bicycle", "race", None, None),
 }
 
 

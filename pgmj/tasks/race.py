@@ -91,20 +91,20 @@ class Race(f1tenth.CarTask):
                       self.start_speed, steer)
         self._reset_references(self.start_speed, steer)
         self._nearest, self._time, self._progress, self._lap_times = None, 0.0, 0.0, []
-        self._arc = None
-        self._update(physics)
+        self._arc = self._seen = None
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
         accel, steer = self.checked_action(action)
         self._apply(physics, accel, steer)
 
-    def after_step(self, physics):
-        self._time += self.control_timestep
-        self._update(physics)
-
     def _update(self, physics):
-        """The Frenet state, the progress since the last call and the laps it completes."""
+        """The Frenet state, the progress since the last physics time seen and the laps it completes; done once
+        a step, by whichever of get_reward, get_observation and get_termination the environment calls first."""
+        now = physics.time()
+        if now == self._seen:
+            return
+        self._seen, dt, self._time = now, now - self._time, now
         x, y, theta, vx, vy, yaw_rate = physics.planar_state()
         self._nearest = self.track.nearest((x, y), self._nearest)
         errors, arc, _ = self.track.frenet((x, y), (vx, vy), yaw_rate, theta, nearest=self._nearest)
@@ -114,7 +114,7 @@ class Race(f1tenth.CarTask):
         lap = len(self._lap_times) + 1
         if step > 0 and self._progress >= lap * self.track.length:  # a lap line crossed this step
             fraction = (lap * self.track.length - before) / step
-            self._lap_times.append(self._time - self.control_timestep * (1 - fraction))
+            self._lap_times.append(now - dt * (1 - fraction))
         right, left = self.track.widths[self._nearest]
         e_y = float(errors[0])
         self._off_track = e_y > left or e_y < -right
@@ -123,12 +123,15 @@ class Race(f1tenth.CarTask):
                                       kappa))
 
     def get_observation(self, physics):
+        self._update(physics)
         return {"state": self._state.copy()}
 
     def get_reward(self, physics):
+        self._update(physics)
         return self._step_progress
 
     def get_termination(self, physics):
+        self._update(physics)
         if self._off_track:
             return 0.0
         if len(self._lap_times) >= self.laps:

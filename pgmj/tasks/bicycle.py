@@ -1,0 +1,211 @@
+"""Domain ``bicycle``: the reference equations of the car as training worlds, beside the MuJoCo car.
+
+The tasks are the MuJoCo car's own classes (`pgmj.tasks.f1tenth.Lane`, `pgmj.tasks.race.Race`): the same
+observation, action, reward, termination, track, servo rate limit (3.2 rad/s, `CarTask`) and 50 Hz control.
+Only the physics differs: `BicyclePhysics` integrates one of `MODELS` with RK4 at the MuJoCo car's 2 ms step
+and gives the same named readings and commands (``planar_state``, ``speed``, ``steer_angle``, ``place``,
+``command``). ``task_kwargs={"model": NAME}`` picks the model:
+
+| model | equations (`pgmj.reference.bicycle`)                                | state                       |
+|-------|---------------------------------------------------------------------|-----------------------------|
+| ``ks``| the seed's kinematic bicycle: ẋ = s cos θ, ẏ = s sin θ, θ̇ = s tan φ / L, ṡ = a | rear axle (x, y, θ, s); φ the servo's reference |
+| ``st``| the single-track model (CommonRoad; f1tenth_gym's ``vehicle_dynamics_st``), linear tyres | CoG (x, y, δ, v, ψ, ψ̇, β); δ driven toward the servo's reference at ≤ 3.2 rad/s |
+
+One more model is one more entry of `MODELS`: a class with ``size``, ``place``, ``step``, ``planar`` and
+``steer_angle`` as below. Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
+The episode ends with discount 0 if the state stops being finite (`BicycleEnvironment`).
+"""
+
+import contextlib
+import math
+
+import dm_env
+import numpy as np
+from dm_control.rl import control
+from dm_control.utils import containers
+
+from pgmj.reference import bicycle as equations
+from pgmj.tasks import f1tenth
+from pgmj.tasks.race import RACE_TIME_LIMIT, Race
+
+SUITE = containers.TaggedTasks()
+CAR = f1tenth.CAR
+DEFAULT_MODEL = "st"
+
+
+class Kinematic:
+    """The seed's kinematic bicycle, rear-axle state (x, y, θ, s); the steering is the servo's reference φ."""
+
+    size = 4
+
+    @staticmethod
+    def place(x, y, theta, speed, steer):
+        return np.array((x, y, theta, speed))
+
+    @staticmethod
+    def step(state, steer, accel, dt):
+        return equations.rk4_step(equations.kinematic_derivative, state, dt, accel, steer)
+
+    @staticmethod
+    def planar(state, steer):
+        x, y, theta, s = state
+        return x, y, theta, s * math.cos(theta), s * math.sin(theta), s * math.tan(steer) / CAR.wheelbase
+
+    @staticmethod
+    def steer_angle(state, steer):
+        return steer
+
+
+class SingleTrack:
+    """The single-track model, CoG state (x, y, δ, v, ψ, ψ̇, β); δ follows the servo's reference at its rate."""
+
+    size = 7
+
+    @staticmethod
+    def place(x, y, theta, speed, steer):
+        state = equations.single_track_from_rear_axle((x, y, theta, speed), steer)
+        state[3] = speed / math.cos(state[6])  # rolling without slip, the CoG moves faster than the rear axle
+        return state
+
+    @staticmethod
+    def step(state, steer, accel, dt):
+        """The rate that brings δ to the reference within the step, at most steer_rate_max, held over the step
+        (`pgmj.reference.bicycle.simulate_single_track`'s rule)."""
+        rate = float(np.clip((steer - state[2]) / dt, -CAR.steer_rate_max, CAR.steer_rate_max))
+        return equations.rk4_step(equations.single_track_derivative, state, dt, rate, accel)
+
+    @staticmethod
+    def planar(state, steer):
+        """The rear axle's (x, y, θ, ẋ, ẏ, θ̇): the CoG's velocity v(cos(ψ+β), sin(ψ+β)) plus ψ̇ẑ × (−lr ê_ψ)."""
+        x, y, delta, v, psi, r, beta = state.tolist()
+        if abs(v) < equations.KINEMATIC_SWITCH:  # the model's kinematic branch: β = 0, ψ̇ = v tan δ / L
+            beta, r = 0.0, v * math.tan(delta) / CAR.wheelbase
+        c, s = math.cos(psi), math.sin(psi)
+        return (x - CAR.lr * c, y - CAR.lr * s, psi, v * math.cos(psi + beta) + r * CAR.lr * s,
+                v * math.sin(psi + beta) - r * CAR.lr * c, r)
+
+    @staticmethod
+    def steer_angle(state, steer):
+        return float(state[2])
+
+
+MODELS = {"ks": Kinematic, "st": SingleTrack}
+
+
+class BicyclePhysics(control.Physics):
+    """A reference model stepped by RK4 at the MuJoCo car's physics step, with the car's readings and commands."""
+
+    def __init__(self, model: str = DEFAULT_MODEL, timestep: float = CAR.timestep):
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        self.model, self._equations, self._timestep = model, MODELS[model], float(timestep)
+        self._state = np.zeros(self._equations.size)
+        self._steer = self._accel = self._time = 0.0
+
+    # --- dm_control's Physics ---------------------------------------------
+    def step(self, n_sub_steps=1):
+        eq, dt = self._equations, self._timestep
+        for _ in range(n_sub_steps):
+            accel = equations.limit_accel(float(self.speed()), self._accel, CAR)
+            self._state = eq.step(self._state, self._steer, accel, dt)
+            self._time += dt
+
+    def time(self):
+        return self._time
+
+    def timestep(self):
+        return self._timestep
+
+    def reset(self):
+        self._state = np.zeros(self._equations.size)
+        self._steer = self._accel = self._time = 0.0
+
+    def after_reset(self):
+        pass
+
+    @contextlib.contextmanager
+    def reset_context(self):
+        self.reset()
+        yield self
+        self.after_reset()
+
+    def free(self):
+        """Nothing to free (Shimmy's close calls it on MuJoCo's Physics)."""
+
+    def finite(self) -> bool:
+        return bool(np.isfinite(self._state).all())
+
+    # --- the car's readings and commands (`pgmj.tasks.f1tenth.Physics`'s names) ---
+    def planar_state(self) -> tuple:
+        return tuple(float(v) for v in self._equations.planar(self._state, self._steer))
+
+    def rear_axle_pose(self) -> np.ndarray:
+        return np.array(self.planar_state()[:3])
+
+    def speed(self) -> float:
+        _, _, theta, vx, vy, _ = self.planar_state()
+        return vx * math.cos(theta) + vy * math.sin(theta)
+
+    def steer_angle(self) -> float:
+        return float(self._equations.steer_angle(self._state, self._steer))
+
+    def place(self, x, y, theta, speed, steer):
+        self._state = np.asarray(self._equations.place(x, y, theta, speed, steer), dtype=float)
+        self._steer, self._accel = float(steer), 0.0
+
+    def command(self, steer_ref: float, accel: float, speed_ref: float):
+        """The servo's reference φ and the acceleration; the speed reference is the MuJoCo car's drive servo's,
+        which these models have no use for (their speed is the integral of a)."""
+        self._steer, self._accel = float(steer_ref), float(accel)
+
+
+class BicycleEnvironment(control.Environment):
+    """dm_control's Environment with pgmj's order at the end of a step: termination before the time limit,
+    and a state that stops being finite ends the episode with discount 0 (`pgmj.tasks.base.Environment`)."""
+
+    def step(self, action):
+        if self._reset_next_step:
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        physics.step(self._n_sub_steps)
+        self._step_count += 1
+        if not physics.finite():
+            self._reset_next_step = True
+            return dm_env.TimeStep(dm_env.StepType.LAST, 0.0, 0.0, task.get_observation(physics))
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        discount = task.get_termination(physics)
+        if discount is None and self._step_count >= self._step_limit:
+            discount = 1.0
+        if discount is None:
+            return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
+        self._reset_next_step = True
+        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)
+
+
+def _environment(task, model, time_limit, environment_kwargs):
+    return BicycleEnvironment(BicyclePhysics(model), task, time_limit=time_limit,
+                              control_timestep=task.control_timestep, **(environment_kwargs or {}))
+
+
+@SUITE.add("equations")
+def lane(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None,
+         model=DEFAULT_MODEL, **task_kwargs):
+    """`f1tenth/lane` on a reference model: full-left / full-right steering, 500 steps at 50 Hz."""
+    return _environment(f1tenth.Lane(random=random, **task_kwargs), model, time_limit, environment_kwargs)
+
+
+@SUITE.add("equations")
+def lane_continuous(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTEP, random=None,
+                    environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
+    """`f1tenth/lane_continuous` on a reference model."""
+    return _environment(f1tenth.Lane(continuous=True, random=random, **task_kwargs), model, time_limit,
+                        environment_kwargs)
+
+
+@SUITE.add("equations")
+def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
+    """`f1tenth/race` on a reference model."""
+    return _environment(Race(random=random, **task_kwargs), model, time_limit, environment_kwargs)
