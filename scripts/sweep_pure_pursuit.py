@@ -1,9 +1,11 @@
 """The race baseline, tuned and measured: `pgmj.scripted.PurePursuit` swept over its speed-profile factor c
 and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then driven two laps on every
 benchmark track. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
-times and the peak lateral acceleration a_y = s·ψ̇ (max and 95th percentile of the steps, in μg).
+times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
+one that the tyres' total friction bounds by μg), from the velocity's change over 0.1 s (5 control
+steps; a single 20 ms step shows the rigid contacts' chatter), its max and 95th percentile, in μg.
 
-    PYTHONPATH=. python scripts/sweep_pure_pursuit.py [--tyre slip|rigid] [--quick]
+    PYTHONPATH=. python scripts/sweep_pure_pursuit.py [--world f1tenth:slip|f1tenth:rigid|bicycle:ks|bicycle:st] [--quick]
 """
 
 import argparse
@@ -13,36 +15,63 @@ import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
+AY_WINDOW = 5  # control steps (0.1 s) over which a_y is measured
 
 
-def drive(track, c, lookahead, tyre, laps, seed=0):
+def centre_of_mass_velocity(planar):
+    """The CoG's (ẋ, ẏ) from the rear axle's: v + θ̇ ẑ × lr ê_θ."""
+    from pgmj.tasks.race import CAR
+
+    _, _, theta, vx, vy, yaw_rate = planar
+    return np.array((vx - yaw_rate * CAR.lr * math.sin(theta), vy + yaw_rate * CAR.lr * math.cos(theta)))
+
+
+def drive(track, c, lookahead, world, laps, seed=0):
     """One episode of the pure pursuit: (lap times, |a_y| per step (m/s²), finished)."""
     from pgmj.scripted import PurePursuit
     from pgmj.tasks import load
 
-    env = load("f1tenth", "race", task_kwargs={"track": track, "laps": laps, "tyre": tyre, "random": seed})
+    domain, variant = world.split(":")
+    kwargs = {"tyre": variant} if domain == "f1tenth" else {"model": variant}
+    env = load(domain, "race", task_kwargs={"track": track, "laps": laps, "random": seed, **kwargs})
     policy = PurePursuit(lookahead=lookahead, c=c)
     timestep = env.reset()
-    lateral = []
+    dt = env.task.control_timestep
+    velocities = [centre_of_mass_velocity(env.physics.planar_state())]
     while not timestep.last():
         timestep = env.step(policy.act(timestep.observation))
-        _, _, _, vx, vy, yaw_rate = env.physics.planar_state()
-        lateral.append(abs(math.hypot(vx, vy) * yaw_rate))
+        velocities.append(centre_of_mass_velocity(env.physics.planar_state()))
+    v = np.array(velocities)
+    window = AY_WINDOW
+    accel = (v[window:] - v[:-window]) / (window * dt)
+    middle = 0.5 * (v[window:] + v[:-window])
+    speed = np.hypot(middle[:, 0], middle[:, 1])
+    lateral = np.where(speed > 0.5, np.abs(middle[:, 0] * accel[:, 1] - middle[:, 1] * accel[:, 0])
+                       / np.maximum(speed, 0.5), 0.0)
     info = env.task.step_info()
-    return info["lap_times"], np.array(lateral), info["laps"] >= laps
+    return info["lap_times"], lateral if len(lateral) else np.zeros(1), info["laps"] >= laps
 
 
 def main():
     from pgmj.reference.bicycle import G
-    from pgmj.tasks.race import CAR, RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS
+    from pgmj.tasks.race import CAR, TRAIN_TRACKS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tyre", default="slip", choices=("slip", "rigid"))
+    parser.add_argument("--world", default="f1tenth:slip",
+                        choices=("f1tenth:slip", "f1tenth:rigid", "bicycle:ks", "bicycle:st"))
     parser.add_argument("--quick", action="store_true", help="three c values and two look-aheads")
+    parser.add_argument("--c", nargs="+", type=float, help=f"the c values to sweep (default {C_VALUES})")
+    parser.add_argument("--lookaheads", nargs="+", type=float, help=f"the look-aheads (m; default {LOOKAHEADS})")
+    parser.add_argument("--chosen", nargs=2, type=float, metavar=("C", "LOOKAHEAD"),
+                        help="skip the sweep: drive the benchmark with this pair (one a sweep chose)")
     args = parser.parse_args()
     c_values, lookaheads = ((0.3, 0.5, 0.7), (1.5, 2.0)) if args.quick else (C_VALUES, LOOKAHEADS)
+    c_values, lookaheads = args.c or c_values, args.lookaheads or lookaheads
     mu_g = CAR.mu * G
-    print(f"## Sweep on the train tracks ({', '.join(TRAIN_TRACKS)}), tyre {args.tyre}: one lap from rest\n")
+    if args.chosen:
+        benchmark(*args.chosen, args.world, mu_g)
+        return
+    print(f"## Sweep on the train tracks ({', '.join(TRAIN_TRACKS)}), world {args.world}: one lap from rest\n")
     print("| c | look-ahead (m) | laps finished | mean lap time (s), finished |")
     print("|---|---|---|---|")
     best = None
@@ -50,7 +79,7 @@ def main():
         for lookahead in lookaheads:
             times = []
             for track in TRAIN_TRACKS:
-                lap_times, _, finished = drive(track, c, lookahead, args.tyre, laps=1)
+                lap_times, _, finished = drive(track, c, lookahead, args.world, laps=1)
                 if finished:
                     times.append(lap_times[0])
             mean = float(np.mean(times)) if times else math.inf
@@ -60,11 +89,17 @@ def main():
                 best = (score, c, lookahead)
     _, c, lookahead = best
     print(f"\nChosen: c = {c}, look-ahead {lookahead} m (most train tracks finished, then the fastest mean lap).\n")
-    print(f"## Every benchmark track, two laps from rest (c = {c}, look-ahead {lookahead} m, tyre {args.tyre})\n")
+    benchmark(c, lookahead, args.world, mu_g)
+
+
+def benchmark(c, lookahead, world, mu_g):
+    from pgmj.tasks.race import RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS
+
+    print(f"## Every benchmark track, two laps from rest (c = {c}, look-ahead {lookahead} m, world {world})\n")
     print("| track | split | lap 1 (s) | lap 2, flying (s) | peak a_y / μg | 95th pct a_y / μg |")
     print("|---|---|---|---|---|---|")
     for track in RACE_TRACKS:
-        lap_times, lateral, finished = drive(track, c, lookahead, args.tyre, laps=2)
+        lap_times, lateral, finished = drive(track, c, lookahead, world, laps=2)
         laps = [f"{t:.2f}" for t in lap_times] + ["off track"] * (2 - len(lap_times))
         split = "train" if track in TRAIN_TRACKS else "test" if track in TEST_TRACKS else "-"
         print(f"| {track} | {split} | {laps[0]} | {laps[1]} | {lateral.max() / mu_g:.2f} |"

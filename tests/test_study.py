@@ -81,6 +81,21 @@ def test_a_stabilising_linear_cartpole_law_keeps_the_lane_through_the_view():
         def act(self, observation, greedy=True):
             return int(np.dot([1.0, 1.5, 20.0, 3.0], observation) > 0)  # the flat (x, ẋ, θ, θ̇) view
     assert min(transfer.evaluate(Linear(), "f1tenth/lane", episodes=2, scale="identity")) == 500
+    assert max(transfer.evaluate(Linear(), "f1tenth/lane", episodes=2, scale="flipped")) < 100  # the negative control
+
+
+def test_controls_rules_and_counts():
+    from pgmj.study import controls
+
+    state = np.array([0.0, 0.0, 0.1, -2.0])
+    assert controls.rule("sign(e_ψ)")(state) == 1 and controls.rule("sign(e_ψ + k·ė_ψ)", k=0.1)(state) == 0
+    coin = controls.rule("random", seed=3)
+    assert {coin(state) for _ in range(50)} == {0, 1}
+    with pytest.raises(ValueError, match="unknown control"):
+        controls.rule("bang")
+    kept = controls.returns(controls.rule("sign(e_ψ + k·ė_ψ)", k=0.1), 2.0, 2, controls.EVALUATION_SEED)
+    lost = controls.returns(controls.rule("constant left"), 2.0, 2, controls.EVALUATION_SEED)
+    assert min(kept) == 500 and max(lost) < 100
 
 
 def test_findings_statistics():
@@ -230,7 +245,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     first = text.split("\n")[2]
     assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
     timings = json.loads((out / "sections" / "timings.json").read_text())
-    assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "transfer"}
+    assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)

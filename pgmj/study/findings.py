@@ -19,8 +19,8 @@ import re
 import numpy as np
 
 from pgmj.study.analogy import MARGINAL
+from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
 from pgmj.training import stats
-from pgmj.training.config import CRITERIA
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
                 ("linear-reinforce:as-written", 500, "its Monte-Carlo REINFORCE listing, as written"))
@@ -28,7 +28,16 @@ DONE_RIGHT = (("actor-critic:paper", "actor-critic"), ("linear-reinforce:as-writ
               ("reinforce:paper", "reinforce"))
 SIGNIFICANCE = 0.05
 POLACK_LIMIT = 0.5  # μg: Polack et al.'s consistency limit of the kinematic bicycle
-KEEP_LANE = CRITERIA["gym"][2]  # the gym criterion's 475 of 500: the lane kept
+
+
+def control_name(row) -> str:
+    """A control's name with its tuned gain written in."""
+    return row["policy"].replace("k·", f"{row['k']:g}·") if row.get("k") is not None else row["policy"]
+
+
+def _wilson(row) -> str:
+    low, high = stats.wilson_ci(row["kept"], row["episodes"])
+    return f"[{100 * low:.0f}%, {100 * high:.0f}%]"
 
 
 def kept_text(per_seed) -> str:
@@ -238,20 +247,26 @@ def analogy(part):
     return lines + [text, ""]
 
 
-def transfer(zero_shot, part):
+def transfer(zero_shot, part, controls=()):
     lines = ["### The transfer", ""]
-    sentences = []
-    by_pair = {}
+    by_speed = {}
     for row in zero_shot:
         if row["seeds"]:
-            by_pair.setdefault((row["agent"], row["source"]), []).append(row)
-    for (agent, source), rows in by_pair.items():
-        views = "; ".join(f"{row['scale']} {kept_text(row.get('per_seed'))}" for row in rows)
-        sentences.append(f"`{agent}` from `{source}`: {views}")
-    text = ("Zero-shot on the lane (greedy), both views declared before the run: the seeds whose policy kept the lane"
-            f" (mean return ≥ {KEEP_LANE:.0f} of 500), with a Wilson 95% CI — the per-seed returns are bimodal, so a"
-            " count says what a mean ± t-CI hides: " + "; ".join(sentences) + ".") if sentences else \
-        "No zero-shot evaluation finished."
+            by_speed.setdefault(row.get("speed", 2.0), {}).setdefault((row["agent"], row["source"]), []).append(row)
+    sentences = []
+    for speed, pairs in by_speed.items():
+        agents = "; ".join(f"`{agent}` " + ", ".join(
+            f"{row['scale']}{' (negative control)' if row['scale'] == NEGATIVE_CONTROL else ''}"
+            f" {kept_text(row.get('per_seed'))}" for row in rows)
+            + (f" ({rows[0]['dropped']} dropped: their cart-pole run did not solve)" if rows[0].get("dropped") else "")
+            for (agent, _), rows in pairs.items())
+        mine = [c for c in controls if c["speed"] == speed]
+        reference = "; ".join(f"{control_name(c)} {c['kept']}/{c['episodes']} episodes {_wilson(c)}" for c in mine)
+        sentences.append(f"at {speed:g} m/s, {agents}" + (f" — against the controls: {reference}" if mine else ""))
+    text = ("Zero-shot on the lane (greedy; the views and speeds declared before the run, `pgmj.study.transfer`):"
+            f" the seeds whose policy kept the lane (mean return ≥ {KEEP_LANE:.0f} of 500), with a Wilson 95% CI —"
+            " the per-seed returns are bimodal, so a count says what a mean ± t-CI hides — " + "; ".join(sentences)
+            + ".") if sentences else "No zero-shot evaluation finished."
     pairs = {}
     for row in part["rows"]:
         pairs.setdefault(row["agent"], {})[row["start"]] = row
@@ -354,7 +369,7 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
         lines += paper_claims(out, budget, seeds, mujoco_task, gym_task)
         lines += mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)
     lines += analogy(parts["analogy"])
-    lines += transfer(parts["zero-shot"], parts["transfer"])
+    lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += kinematic_domain(parts["validation"])
     lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
     return lines

@@ -3,7 +3,10 @@
 import math
 from pathlib import Path
 
+import numpy as np
+
 from pgmj.study import findings
+from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
 # the paper's actor-critic is actor-critic:paper, its Monte-Carlo listing linear-reinforce:as-written.
@@ -128,7 +131,29 @@ def _analogy(part):
     return ["## The analogy, measured", "", part["text"], "", f"![impulse responses]({part['figure']})", ""]
 
 
-def _transfer(zero_shot, part):
+def _dropped(row) -> str:
+    return f" ({row['dropped']} dropped: unsolved source)" if row.get("dropped") else ""
+
+
+def _controls(controls) -> list[str]:
+    """The reference policies' table (`pgmj.study.controls`)."""
+    if not controls:
+        return []
+    from pgmj.study.controls import TRAINING_LANES
+
+    lines = ["", "### The controls", "",
+             "What simple rules score on the same lane (`pgmj.study.controls`): episodes keeping the lane (return"
+             f" ≥ {findings.KEEP_LANE:.0f} of 500) with a Wilson 95% CI; k tuned per speed on the lanes"
+             f" {', '.join(str(lane) for lane in TRAINING_LANES)}, not the one evaluated.", "",
+             "| speed (m/s) | policy | episodes keeping the lane [Wilson 95% CI] | mean return |", "|---|---|---|---|"]
+    for row in controls:
+        low, high = stats.wilson_ci(row["kept"], row["episodes"])
+        lines.append(f"| {row['speed']:g} | {findings.control_name(row)} | {row['kept']}/{row['episodes']}"
+                     f" [{100 * low:.0f}%, {100 * high:.0f}%] | {np.mean(row['returns']):.1f} |")
+    return lines
+
+
+def _transfer(zero_shot, part, controls=()):
     from pgmj.study.transfer import state_scale
     from pgmj.tasks.f1tenth import Lane
 
@@ -136,27 +161,30 @@ def _transfer(zero_shot, part):
     lines = ["## Transfer from cart-pole to car", "",
              "The lane state (e_y, ė_y, e_ψ, ė_ψ) is shown to a cart-pole policy as (x, ẋ, θ, θ̇), scaled so that"
              f" the termination limits coincide (`limits`: ×{scale[0]:.3g} on e_y and ė_y, ×{scale[2]:.3g} on e_ψ"
-             " and ė_ψ) or unscaled (`identity`); push left/right is steer left/right (`pgmj.study.transfer`).",
+             " and ė_ψ) or unscaled (`identity`), and the negative control `flipped` (`limits` with every sign reversed),"
+             " declared with the speeds before the run; push left/right is steer left/right (`pgmj.study.transfer`).",
              "",
              "### Zero-shot (greedy): seeds keeping the lane, and the mean return",
              "",
              f"A seed keeps the lane when its policy's greedy mean return is ≥ {findings.KEEP_LANE:.0f} of 500; the"
-             " count has a Wilson 95% CI. The per-seed returns are bimodal (a policy keeps the lane or leaves it"
+             " count has a Wilson 95% CI and takes only the seeds whose cart-pole run solved its own task (the"
+             " mean return takes every seed). The per-seed returns are bimodal (a policy keeps the lane or leaves it"
              " early), so the mean ± Student-t 95% CI beside it is for reference only.",
              "",
-             "| source → target | agent | scale | seeds keeping the lane [Wilson 95% CI] | per-seed returns |"
+             "| source → target | agent | speed (m/s) | view | seeds keeping the lane [Wilson 95% CI] | per-seed returns |"
              " mean return ± t-CI | the policy's own final return |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for row in zero_shot:
         per_seed = " ".join(f"{r:.0f}" for r in row.get("per_seed") or []) or "–"
-        lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row['scale']} |"
-                     f" {findings.kept_text(row.get('per_seed'))} | {per_seed} |"
+        lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row.get('speed', 2.0):g} | {row['scale']} |"
+                     f" {findings.kept_text(row.get('per_seed'))}{_dropped(row)} | {per_seed} |"
                      f" {_n(row['return'])} ± {_n(row['ci'])} | {_n(row['source_return'])} |")
     for scale in sorted({row["scale"] for row in zero_shot}):
         per_seed = [r for row in zero_shot if row["scale"] == scale for r in row.get("per_seed") or []]
         if per_seed:
             lines += ["", f"Zero-shot through the `{scale}` view, {findings.kept_text(per_seed)} of every agent"
                       " together kept the lane without a single episode on the car."]
+    lines += _controls(controls)
     lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
               "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
               " returns: 100 means solved from the first episode on.", "",
@@ -270,7 +298,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
                               PAPER_AGENTS + DISCRETE_AGENTS)
     lines += _training(parts["training"])
     lines += _analogy(parts["analogy"])
-    lines += _transfer(parts["zero-shot"], parts["transfer"])
+    lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])
     lines += _run_folders(budget, meta["seeds"])

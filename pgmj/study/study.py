@@ -232,17 +232,20 @@ def analogy_section(out):
 
 
 def zero_shot_returns(folder, target, episodes, seed) -> dict:
-    """One run's policy, greedy, on `target` through `CartPoleView`: {scale: mean return}, and its own final return."""
+    """One run's policy, greedy, on `target` through `CartPoleView` at each of `transfer.ZERO_SHOT`'s (speed, view)
+    pairs: {"VIEW@SPEED": mean return}, and its own final return."""
     import torch
 
-    from pgmj.study.transfer import SCALES, evaluate
+    from pgmj.study.transfer import ZERO_SHOT, evaluate
     from pgmj.training.policy_io import load_policy
 
     torch.set_num_threads(1)  # one process a core (`zero_shot_section`)
     policy = load_policy(folder)
-    returns = {scale: float(np.mean(evaluate(policy, target, episodes, seed=1000 + seed, scale=scale)))
-               for scale in SCALES}
-    return {"returns": returns, "own": final_return(folder)}
+    returns = {f"{scale}@{speed:g}": float(np.mean(evaluate(policy, target, episodes, seed=1000 + seed, scale=scale,
+                                                              speed=speed)))
+               for speed, scales in ZERO_SHOT for scale in scales}
+    solved = bool(json.loads((Path(folder) / "summary.json").read_text()).get("solved"))
+    return {"returns": returns, "own": final_return(folder), "solved": solved}
 
 
 def zero_shot_section(out, budget, seeds, workers=1):
@@ -251,7 +254,7 @@ def zero_shot_section(out, budget, seeds, workers=1):
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from pgmj.study.transfer import SCALES
+    from pgmj.study.transfer import ZERO_SHOT
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, TRANSFER_TARGET, agent) for agent in DISCRETE_AGENTS]
@@ -273,13 +276,22 @@ def zero_shot_section(out, budget, seeds, workers=1):
         source, target, agent = pair
         done = [results[(pair, seed)] for seed in range(seeds) if (pair, seed) in results]
         own = [r["own"] for r in done]
-        for scale in SCALES:
-            per_seed = [r["returns"][scale] for r in done]
-            mean, ci = mean_ci(per_seed)
-            rows.append({"source": source, "target": target, "agent": agent, "scale": scale,
+        for speed, scale in ((speed, scale) for speed, scales in ZERO_SHOT for scale in scales):
+            every = [r["returns"][f"{scale}@{speed:g}"] for r in done]
+            mean, ci = mean_ci(every)
+            # the counts take only the policies that solved their own cart-pole: a transfer needs a source
+            per_seed = [r["returns"][f"{scale}@{speed:g}"] for r in done if r.get("solved", True)]
+            rows.append({"source": source, "target": target, "agent": agent, "scale": scale, "speed": speed,
                          "seeds": len(done), "return": mean, "ci": ci, "source_return": mean_ci(own)[0],
-                         "per_seed": per_seed, "own_per_seed": own})
+                         "per_seed": per_seed, "dropped": len(every) - len(per_seed), "own_per_seed": own})
     return rows
+
+
+def controls_section(budget):
+    """The reference policies on the lane at each zero-shot speed (`pgmj.study.controls`)."""
+    from pgmj.study import controls
+
+    return controls.measure(budget.evaluation_episodes, max(1, budget.evaluation_episodes // 4))
 
 
 def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
@@ -331,7 +343,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
-    steps = ["training", "analogy", "validation", "videos", "zero-shot", "transfer", "report"]
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer", "report"]
     parts = {}
 
     timings = provenance.Timings(out)
@@ -348,6 +360,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("validation", lambda: sections.get("validation", lambda: validation_section(out, budget, workers)))
     section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
     section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds, workers)))
+    section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,

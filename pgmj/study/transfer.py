@@ -14,7 +14,13 @@ The mapping (`CartPoleView`), with one home for each part:
 
 The signs are `f1tenth.CARTPOLE_STATE_SIGNS` (identity): the state that calls
 for a push toward +x calls for a steer to the right. With ``scale="identity"``
-the lane state is passed unscaled.
+the lane state is passed unscaled; ``scale="flipped"`` is the negative control, the
+limits scaling with every sign reversed, under which a policy that reads the
+view should fail.
+
+The views and speeds are declared here before any run (`ZERO_SHOT`): both views at
+2, 3 and 4 m/s, the negative control at 2 m/s; a seed keeps the lane when its mean
+greedy return is at least `KEEP_LANE`.
 
 Zero-shot: a policy trained on ``cartpole/balance`` acts on the view. Fine-tuning
 trains from its weights on the view (``TrainConfig.init_from``); the scratch
@@ -28,8 +34,13 @@ from dm_env import specs
 
 from pgmj.tasks import cartpole, f1tenth
 from pgmj.tasks.base import check_bounded_action
+from pgmj.training.config import CRITERIA
 
-SCALES = ("limits", "identity")
+SCALES = ("limits", "identity", "flipped")
+VIEWS = ("limits", "identity")  # the two views reported side by side
+NEGATIVE_CONTROL = "flipped"
+ZERO_SHOT = ((2.0, VIEWS + (NEGATIVE_CONTROL,)), (3.0, VIEWS), (4.0, VIEWS))  # (lane speed m/s, views)
+KEEP_LANE = CRITERIA["gym"][2]  # the gym criterion's 475 of 500: the lane kept
 
 
 def state_scale(task, scale="limits") -> np.ndarray:
@@ -37,7 +48,7 @@ def state_scale(task, scale="limits") -> np.ndarray:
 
     ``limits``: x_threshold / lane_half_width on the offsets, theta_threshold /
     heading_limit on the angles, so that both tasks end at the same reading.
-    ``identity``: the lane state unscaled.
+    ``identity``: the lane state unscaled. ``flipped``: ``limits`` with every sign reversed (the negative control).
     """
     if scale not in SCALES:
         raise ValueError(f"unknown transfer scale {scale!r}; valid: {', '.join(SCALES)}")
@@ -46,7 +57,7 @@ def state_scale(task, scale="limits") -> np.ndarray:
     else:
         offset = cartpole.GYM.x_threshold / task.track.half_width
         angle = cartpole.GYM.theta_threshold / task.heading_limit
-        factors = np.array((offset, offset, angle, angle))
+        factors = np.array((offset, offset, angle, angle)) * (-1.0 if scale == NEGATIVE_CONTROL else 1.0)
     return factors * f1tenth.CARTPOLE_STATE_SIGNS
 
 
@@ -120,19 +131,19 @@ def as_cartpole_unscaled(env):
 WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study.transfer:as_cartpole_unscaled"}
 
 
-def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyre=None):
+def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyre=None, speed=None):
     """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list.
 
     The episodes start from the task's generator seeded once with `seed`. A `Policy` acts greedily
     through `pgmj.training.evaluation.greedy_act`; any other object by ``act(observation, greedy)``, on
     the flat float32 observation vector that training reads. `tyre` picks the car's tyre (None: the
-    task's default, slip)."""
+    task's default, slip), `speed` the lane's (None: its default, 2 m/s)."""
     from pgmj.tasks import load, parse_task
     from pgmj.training.adapters import DmEnvironment
     from pgmj.training.evaluation import episode_return, greedy_act
     from pgmj.training.lockstep.lanes import make_lanes
 
-    kwargs = {"random": seed} if tyre is None else {"random": seed, "tyre": tyre}
+    kwargs = {"random": seed, **({} if tyre is None else {"tyre": tyre}), **({} if speed is None else {"speed": speed})}
     lanes = make_lanes([DmEnvironment(CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale))])
     act = greedy_act(policy) if greedy else (lambda observation: policy.act(observation, greedy=False))
     return [episode_return(lanes, act, None) for _ in range(episodes)]  # the task's generator, seeded once
