@@ -102,3 +102,25 @@ def test_gymnasium_id_reports_laps_in_info():
     observation, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
     assert reward == pytest.approx(info["progress"]) and not terminated and math.isfinite(reward)
     env.close()
+
+
+def test_lidar_rays_start_at_the_sensor_not_the_rear_axle():
+    """f1tenth_gym PR #144: a scan cast from the car's reference point reads the walls LIDAR_MOUNT[0] too far.
+    Facing a wall square on, across the track, the ray straight ahead reads half-width − mount offset."""
+    from pgmj.tasks.race import LIDAR_MOUNT, LIDAR_RANGE
+
+    env = load("f1tenth", "race", task_kwargs={"random": 0, "lidar": 9})
+    timestep = env.reset()
+    assert timestep.observation["lidar"].shape == (9,) and np.all(timestep.observation["lidar"] <= LIDAR_RANGE)
+    track = env.task.track
+    x, y, heading, _ = track.pose_at(10.0)
+    for side, width in ((1, track.widths[200, 1]), (-1, track.widths[200, 0])):
+        env.physics.place(x, y, heading + side * math.pi / 2, 0.0, 0.0)
+        env.physics.forward()
+        ahead = env.physics.lidar_ranges()[4]  # the middle of 9 rays over 270°
+        print(f"facing the {'left' if side > 0 else 'right'} wall: {ahead:.4f} m")
+        assert ahead == pytest.approx(width - LIDAR_MOUNT[0], abs=2e-3)
+    with pytest.raises(ValueError, match="lidar needs the MuJoCo car"):
+        load("bicycle", "race", task_kwargs={"lidar": 4})
+    with pytest.raises(ValueError, match="lidar must be"):
+        load("f1tenth", "race", task_kwargs={"lidar": -1})

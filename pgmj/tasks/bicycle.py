@@ -207,5 +207,7 @@ def lane_continuous(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTE
 
 @SUITE.add("equations")
 def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
-    """`f1tenth/race` on a reference model."""
+    """`f1tenth/race` on a reference model (no ``lidar``: the equations have no walls to cast rays at)."""
+    if task_kwargs.get("lidar"):
+        raise ValueError("lidar needs the MuJoCo car (f1tenth/race): the bicycle models have no scene to cast rays in")
     return _environment(Race(random=random, **task_kwargs), model, time_limit, environment_kwargs)

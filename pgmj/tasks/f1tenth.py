@@ -153,14 +153,17 @@ class Physics(pgmj_base.Physics):
         self.command(steer, 0.0, speed)
 
 
-def _physics(track: Track = None, tyre: str = "slip") -> Physics:
-    path = model_path(vehicle.model_filename(tyre))
-    if track is None:
-        return Physics.from_xml_path(str(path))
+def car_xml(track: Track, tyre: str = "slip") -> str:
+    """The car's MJCF with `track`'s paint in it (two visual-only meshes)."""
     assets, geoms = track_meshes(track)
-    xml = path.read_text().replace("  </asset>", assets + "\n  </asset>", 1)
-    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
-    return Physics.from_xml_string(xml)
+    xml = model_path(vehicle.model_filename(tyre)).read_text().replace("  </asset>", assets + "\n  </asset>", 1)
+    return xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+
+
+def _physics(track: Track = None, tyre: str = "slip") -> Physics:
+    if track is None:
+        return Physics.from_xml_path(str(model_path(vehicle.model_filename(tyre))))
+    return Physics.from_xml_string(car_xml(track, tyre))
 
 
 class _Car(pgmj_base.Task):

@@ -27,6 +27,9 @@ TEST_TRACKS = ("ginkgo", "hazel", "ivy", "juniper")
 DEFAULT_TRACK = "alder"
 CURVATURE_LOOKAHEAD = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0)  # m ahead along the centreline
 RACE_TIME_LIMIT = 60.0  # s
+LIDAR_MOUNT = (0.275, 0.0, 0.1)  # m in the chassis frame (rear-axle origin): the scanner sits over the front axle
+LIDAR_FIELD = math.radians(270.0)  # a Hokuyo UST-10LX's field of view, centred ahead
+LIDAR_RANGE = 10.0  # m: its range; a ray that hits nothing reads this
 RACE_LAPS = 2  # the episode ends (discount 1) when this many laps are done
 
 
@@ -57,6 +60,8 @@ class Race(f1tenth.CarTask):
     | room left, right      | 6, 7  | m     | distance to the left and right edges                       |
     | κ(d)                  | 8–15  | 1/m   | centreline curvature `CURVATURE_LOOKAHEAD` (0–8 m) ahead   |
 
+    | Observation ``lidar`` (``lidar=N`` > 0, the MuJoCo car only) | (N,) m: ranges to the track's walls from N MuJoCo rangefinders at `LIDAR_MOUNT`, evenly over `LIDAR_FIELD` from right to left, `LIDAR_RANGE` where nothing is hit; each ray starts at the sensor's own site (not the car's reference point: f1tenth_gym PR #144) |
+
     | Action | shape | bounds                                     | meaning                                   |
     |--------|-------|--------------------------------------------|-------------------------------------------|
     | (a, φ) | (2,)  | [−9.51, 9.51] m/s², [−0.4189, 0.4189] rad  | acceleration and steering target (left +), through the car's limits and 3.2 rad/s servo |
@@ -71,8 +76,11 @@ class Race(f1tenth.CarTask):
 
     control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
 
-    def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, random=None):
+    def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, lidar=0, random=None):
         self.track = race_track(track)
+        if isinstance(lidar, bool) or not isinstance(lidar, (int, np.integer)) or lidar < 0:
+            raise ValueError(f"lidar must be a non-negative integer (rays), got {lidar!r}")
+        self.lidar = int(lidar)
         if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
             raise ValueError(f"laps must be a positive integer, got {laps!r}")
         if not (math.isfinite(start_speed) and 0 <= start_speed <= CAR.speed_max):
@@ -81,6 +89,8 @@ class Race(f1tenth.CarTask):
         self._action_spec = specs.BoundedArray((2,), np.float64, [-CAR.accel_max, -CAR.steer_max],
                                                [CAR.accel_max, CAR.steer_max], name="accel_steer")
         self._observation_spec = {"state": specs.Array((8 + len(CURVATURE_LOOKAHEAD),), np.float64, name="state")}
+        if self.lidar:
+            self._observation_spec["lidar"] = specs.Array((self.lidar,), np.float64, name="lidar")
         super().__init__(random=random)
 
     def initialize_episode(self, physics):
@@ -124,6 +134,8 @@ class Race(f1tenth.CarTask):
 
     def get_observation(self, physics):
         self._update(physics)
+        if self.lidar:
+            return {"state": self._state.copy(), "lidar": physics.lidar_ranges()}
         return {"state": self._state.copy()}
 
     def get_reward(self, physics):
@@ -145,12 +157,43 @@ class Race(f1tenth.CarTask):
                 "off_track": bool(self._off_track)}
 
 
+def lidar_xml(xml: str, track: Track, rays: int) -> str:
+    """The car's MJCF with the track's walls and `rays` rangefinders at `LIDAR_MOUNT`, right to left."""
+    from pgmj.tasks.track import wall_meshes
+
+    assets, geoms = wall_meshes(track)
+    angles = np.linspace(-LIDAR_FIELD / 2, LIDAR_FIELD / 2, rays) if rays > 1 else np.zeros(1)
+    x, y, z = LIDAR_MOUNT
+    sites = "\n".join(f'      <site name="lidar_{k}" pos="{x} {y} {z}" zaxis="{math.cos(a):.6f} {math.sin(a):.6f} 0"'
+                      f' size="0.005" group="4"/>' for k, a in enumerate(angles))
+    sensors = "\n".join(f'    <rangefinder name="lidar_{k}" site="lidar_{k}" cutoff="{LIDAR_RANGE}"/>'
+                        for k in range(rays))
+    xml = xml.replace("  </asset>", assets + "\n  </asset>", 1)
+    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+    xml = xml.replace('      <site name="rear_axle"', sites + '\n      <site name="rear_axle"', 1)
+    return xml.replace("</mujoco>", f"  <sensor>\n{sensors}\n  </sensor>\n</mujoco>", 1)
+
+
+class LidarPhysics(f1tenth.Physics):
+    """The car with its rangefinders: `lidar_ranges` reads them."""
+
+    def lidar_ranges(self) -> np.ndarray:
+        """Each ray's range (m), `LIDAR_RANGE` where it hit nothing (MuJoCo reads −1 there)."""
+        ranges = np.array(self.data.sensordata, dtype=np.float64)
+        return np.where(ranges < 0, LIDAR_RANGE, ranges)
+
+
 @f1tenth.SUITE.add("race")
 def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, tyre=f1tenth.DEFAULT_TYRE, **task_kwargs):
-    """Lap a generated track (``track``: a name of `RACE_TRACKS`, a seed or a CSV path) by (a, φ)."""
+    """Lap a generated track (``track``: a name of `RACE_TRACKS`, a seed or a CSV path) by (a, φ); ``lidar=N`` adds
+    N rangefinder rays and the walls they see."""
     from pgmj.reference import vehicle
 
     vehicle.model_filename(tyre)
     task = Race(random=random, **task_kwargs)
-    return pgmj_base.Environment(f1tenth.car_physics(task.track, tyre), task, time_limit=time_limit,
-                                 control_timestep=task.control_timestep, **(environment_kwargs or {}))
+    if task.lidar:
+        physics = LidarPhysics.from_xml_string(lidar_xml(f1tenth.car_xml(task.track, tyre), task.track, task.lidar))
+    else:
+        physics = f1tenth.car_physics(task.track, tyre)
+    return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
+                                 **(environment_kwargs or {}))

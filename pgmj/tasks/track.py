@@ -234,12 +234,13 @@ def generated_centreline(seed: int, half_width: float = RACE_HALF_WIDTH, spacing
     return out
 
 
-def strip_mesh(name, quads) -> str:
-    """One MJCF mesh of thin boxes, each given by its four ground corners (a strip of the lane's paint)."""
+def strip_mesh(name, quads, height=0.002) -> str:
+    """One MJCF mesh of boxes `height` high, each given by its four ground corners (a strip of the lane's paint,
+    or a wall)."""
     vertices, faces = [], []
     for corners in quads:
         base = len(vertices)
-        for z in (0.0, 0.002):
+        for z in (0.0, height):
             vertices += [(x, y, z) for x, y in corners]
         # the box's 12 triangles (bottom, top, four sides), corners 0-3 below and 4-7 above
         for a, b, c in ((0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
@@ -273,6 +274,28 @@ def track_meshes(track: Track, segments=72) -> tuple:
     assets = "\n".join(strip_mesh(material, quads) for material, quads in strips.items())
     geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
                       f'conaffinity="0" material="{material}"/>' for material in strips)
+    return assets, geoms
+
+
+def wall_meshes(track: Track, height=0.3, thickness=0.05, spacing=0.5) -> tuple:
+    """Walls along both edges (a box every ~`spacing` m, one mesh an edge) for the LiDAR's rays to hit;
+    visual-only (contype 0), as the paint. Returns (asset, worldbody) XML."""
+    n = len(track.points)
+    idx = np.linspace(0, n, max(8, int(track.length / spacing)), endpoint=False).astype(int)
+    normal = np.stack((-track.tangent[:, 1], track.tangent[:, 0]), axis=1)
+    walls = {}
+    for side, name, column in ((1, "wall_left", 1), (-1, "wall_right", 0)):
+        quads = []
+        for k, i in enumerate(idx):
+            j = idx[(k + 1) % len(idx)]
+            inner_i = track.points[i] + side * track.widths[i, column] * normal[i]
+            inner_j = track.points[j] + side * track.widths[j, column] * normal[j]
+            outer_i, outer_j = inner_i + side * thickness * normal[i], inner_j + side * thickness * normal[j]
+            quads.append((inner_i, inner_j, outer_j, outer_i))
+        walls[name] = quads
+    assets = "\n".join(strip_mesh(name, quads, height) for name, quads in walls.items())
+    geoms = "\n".join(f'    <geom name="{name}" type="mesh" mesh="{name}" contype="0" conaffinity="0" rgba="0.6 0.6 0.65 1"/>'
+                      for name in walls)
     return assets, geoms
 
 
