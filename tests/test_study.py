@@ -219,7 +219,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     for heading in ("## Findings", "### The paper's claims", "### MuJoCo against Gym's Euler", "### The analogy",
                     "### The transfer", "### The kinematic model's domain", "### What would change a verdict",
                     "## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
-                    "### Zero-shot", "### Fine-tuning", "## Validation", "validate car", "validate video",
+                    "### Zero-shot", "### The controls", "(negative control)", "### Fine-tuning", "## Validation", "validate car", "validate video",
                     "## Videos of the best policies", "Machine:", "Versions:", "greedy return"):
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")

@@ -179,11 +179,12 @@ def _transfer(zero_shot, part, controls=()):
         lines.append(f"| {row['source']} → {row['target']} | {row['agent']} | {row.get('speed', 2.0):g} | {row['scale']} |"
                      f" {findings.kept_text(row.get('per_seed'))}{_dropped(row)} | {per_seed} |"
                      f" {_n(row['return'])} ± {_n(row['ci'])} | {_n(row['source_return'])} |")
-    for scale in sorted({row["scale"] for row in zero_shot}):
-        per_seed = [r for row in zero_shot if row["scale"] == scale for r in row.get("per_seed") or []]
+    for speed, scale in sorted({(row.get("speed", 2.0), row["scale"]) for row in zero_shot}):
+        per_seed = [r for row in zero_shot if (row.get("speed", 2.0), row["scale"]) == (speed, scale)
+                    for r in row.get("per_seed") or []]
         if per_seed:
-            lines += ["", f"Zero-shot through the `{scale}` view, {findings.kept_text(per_seed)} of every agent"
-                      " together kept the lane without a single episode on the car."]
+            lines += ["", f"Zero-shot at {speed:g} m/s through the `{scale}` view, {findings.kept_text(per_seed)} of"
+                      " every agent together kept the lane without a single episode on the car."]
     lines += _controls(controls)
     lines += ["", "### Fine-tuning against training from scratch (both on the limits-scaled view)", "",
               "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
