@@ -1,0 +1,182 @@
+"""Reference trajectories of every task's step, recorded at commit 5e15184 (before the step was made the one fast
+path) and replayed by tests/test_trajectories.py, which holds today's step to them with `np.array_equal`.
+
+The fixture (``tests/fixtures/trajectories_5e15184.npz``) was written by ``python tests/trajectories.py`` at that
+commit. The models it was recorded on are copies in ``tests/fixtures/`` (`FIXTURE_MODELS`), loaded through
+`fixture_models`, so that a later change to ``models/*.xml`` does not invalidate it; the car's parameter table
+(`pgmj.reference.vehicle.F1TENTH`, which the task reads as well as the XML) is tied by its hash
+(`vehicle_hash`): when it changes, the car's cases are skipped, saying so.
+"""
+
+import contextlib
+import dataclasses
+import hashlib
+import pathlib
+
+import numpy as np
+
+FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
+FIXTURE = FIXTURES / "trajectories_5e15184.npz"
+FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_5e15184.xml",
+                  "f1tenth_slip.xml": "f1tenth_slip_5e15184.xml"}
+SEEDS = (3, 4, None, 5, 6, None)  # an episode's reset seed; None: the task's generator goes on
+
+# name: (domain, task, task_kwargs, view scale or None)
+DM_CASES = {
+    "balance": ("cartpole", "balance", {"time_limit": 1.0}, None),
+    "balance_500": ("cartpole", "balance", {}, None),
+    "balance_continuous": ("cartpole", "balance_continuous", {"time_limit": 1.0}, None),
+    "swingup": ("cartpole", "swingup", {"time_limit": 1.0}, None),
+    "lane slip": ("f1tenth", "lane", {"time_limit": 2.0}, None),
+    "lane_continuous rigid": ("f1tenth", "lane_continuous", {"time_limit": 2.0, "tyre": "rigid"}, None),
+    "lane as cart-pole": ("f1tenth", "lane", {"time_limit": 2.0}, "limits"),
+    "lane_continuous as cart-pole": ("f1tenth", "lane_continuous", {"time_limit": 2.0}, "identity"),
+    "drive slip": ("f1tenth", "drive", {"time_limit": 0.3}, None),
+}
+# name: (Gymnasium id, make kwargs)
+GYM_CASES = {
+    "gym CartPole-v1": ("pgmj/CartPole-v1", {}),
+    "gym CartPoleContinuous-v1": ("pgmj/CartPoleContinuous-v1", {}),
+    "gym F1TenthLane-v0": ("pgmj/F1TenthLane-v0", {}),
+}
+
+
+def vehicle_hash() -> str:
+    from pgmj.reference import vehicle
+
+    return hashlib.sha256(repr(dataclasses.astuple(vehicle.F1TENTH)).encode()).hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def fixture_models():
+    """The tasks load the fixture's copies of the MJCF files while this is entered."""
+    from pgmj.tasks import cartpole, f1tenth, models
+
+    def model_path(name):
+        return FIXTURES / FIXTURE_MODELS[name] if name in FIXTURE_MODELS else models.model_path(name)
+
+    saved = cartpole.model_path, f1tenth.model_path
+    cartpole.model_path = f1tenth.model_path = model_path
+    try:
+        yield
+    finally:
+        cartpole.model_path, f1tenth.model_path = saved
+
+
+def flat(observation) -> np.ndarray:
+    """A dm_env observation (a mapping) or a Gymnasium one as one float64 vector, in key order."""
+    if isinstance(observation, dict):
+        return np.concatenate([np.asarray(v, np.float64).ravel() for v in observation.values()])
+    return np.asarray(observation, np.float64).ravel()
+
+
+def policy(spec_kind, bound, sign, seed=1):
+    """Actions that mostly hold (episodes even) or mostly lose (odd) the task, one random step in five, so that
+    episodes end both ways: as in tests/test_lanes.py at 5e15184."""
+    rng = np.random.default_rng(seed)
+
+    def act(observation, episode):
+        hold = episode % 2 == 0
+        push = (float(np.sum(observation)) > 0 if hold else False) if rng.random() < 0.8 else rng.random() < 0.5
+        if spec_kind == "discrete":
+            return int(push)
+        if spec_kind == "drive":
+            return np.array([rng.uniform(-3, 3), rng.uniform(-bound, bound)])
+        return np.array([sign * bound * rng.uniform(0.2, 1.0) * (1 if push else -1)])
+    return act
+
+
+def dm_environment(name):
+    from pgmj.study.transfer import CartPoleView
+    from pgmj.tasks import load
+
+    domain, task, kwargs, scale = DM_CASES[name]
+    env = load(domain, task, task_kwargs={"random": 0, **kwargs})
+    return env if scale is None else CartPoleView(env, scale)
+
+
+def spec_kind(spec):
+    if hasattr(spec, "num_values"):
+        return "discrete", None
+    return ("drive" if spec.shape == (2,) else "bounded"), float(np.asarray(spec.maximum).ravel()[-1])
+
+
+def run_dm(env, choose, seeds=SEEDS):
+    """Every step of len(seeds) episodes: (actions, observations, rewards, discounts, step types); `choose(obs, episode,
+    t)` gives the action (recorded or from `policy`)."""
+    actions, observations, rewards, discounts, kinds = [], [], [], [], []
+    t = 0
+    for episode, seed in enumerate(seeds):
+        if seed is not None:
+            env.task.random.seed(seed)
+        timestep = env.reset()
+        while True:
+            observations.append(flat(timestep.observation))
+            rewards.append(np.nan if timestep.reward is None else timestep.reward)
+            discounts.append(np.nan if timestep.discount is None else timestep.discount)
+            kinds.append(int(timestep.step_type))
+            if timestep.last():
+                break
+            action = choose(observations[-1], episode, t)
+            actions.append(np.asarray(action, np.float64).ravel())
+            timestep = env.step(action)
+            t += 1
+    return {"actions": np.array(actions), "observations": np.array(observations), "rewards": np.array(rewards),
+            "discounts": np.array(discounts), "kinds": np.array(kinds)}
+
+
+def run_gym(env, choose, seeds=(3, 4)):
+    """Every step of len(seeds) episodes of a Gymnasium env: (actions, observations, rewards, terminated, truncated)."""
+    actions, observations, rewards, terminated, truncated = [], [], [], [], []
+    t = 0
+    for episode, seed in enumerate(seeds):
+        observation, _ = env.reset(seed=seed)
+        observations.append(flat(observation))
+        rewards.append(np.nan), terminated.append(False), truncated.append(False)
+        done = False
+        while not done:
+            action = choose(observations[-1], episode, t)
+            actions.append(np.asarray(action, np.float64).ravel())
+            observation, reward, term, trunc, _ = env.step(action)
+            observations.append(flat(observation))
+            rewards.append(reward), terminated.append(term), truncated.append(trunc)
+            done, t = term or trunc, t + 1
+    return {"actions": np.array(actions), "observations": np.array(observations), "rewards": np.array(rewards),
+            "terminated": np.array(terminated), "truncated": np.array(truncated)}
+
+
+def recorded_choice(actions, discrete):
+    def choose(observation, episode, t):
+        return int(actions[t][0]) if discrete else actions[t].copy()
+    return choose
+
+
+def record():
+    import gymnasium
+
+    import pgmj  # noqa: F401  (registers the ids)
+
+    arrays = {"vehicle_hash": np.array(vehicle_hash())}
+    with fixture_models():
+        for name, (domain, *_rest) in DM_CASES.items():
+            env = dm_environment(name)
+            kind, bound = spec_kind(env.action_spec())
+            act = policy(kind, bound, -1.0 if domain == "f1tenth" and DM_CASES[name][3] is None else 1.0)
+            result = run_dm(env, lambda obs, episode, t: act(obs, episode))
+            arrays.update({f"{name}/{key}": value for key, value in result.items()})
+            print(f"{name}: {len(result['actions'])} steps, ends {result['discounts'][result['kinds'] == 2].tolist()}")
+        for name, (gym_id, kwargs) in GYM_CASES.items():
+            env = gymnasium.make(gym_id, **kwargs)
+            space = env.action_space
+            kind = "discrete" if isinstance(space, gymnasium.spaces.Discrete) else "bounded"
+            bound = None if kind == "discrete" else float(space.high[0])
+            act = policy(kind, bound, -1.0 if "F1Tenth" in gym_id else 1.0)
+            result = run_gym(env, lambda obs, episode, t: act(obs, episode))
+            arrays.update({f"{name}/{key}": value for key, value in result.items()})
+            print(f"{name}: {len(result['actions'])} steps, {int(result['terminated'].sum())} terminated, "
+                  f"{int(result['truncated'].sum())} truncated")
+    np.savez_compressed(FIXTURE, **arrays)
+
+
+if __name__ == "__main__":
+    record()
