@@ -1,10 +1,17 @@
-"""Environment step rate: pgmj's cart-pole against dm_control's suite, Gymnasium and raw mujoco.
+"""Environment step rates: pgmj's public steps against the model's own limit, side by side in one process.
 
-    python scripts/bench_env.py [--steps 50000] [--repeats 3]
+    python scripts/bench_env.py [--steps 20000] [--repeats 3]
 
-Every row is measured in this process, on the same random action sequence,
-with episode resets counted. The ratio column is against dm_control's suite
-``cartpole/balance``; the goal is pgmj ≥ 3×. Best of --repeats runs.
+Each row steps random actions (the same sequence for every row of a model),
+resets counted. The ratio column is against the model's own limit: its
+`mujoco.mj_step` calls for one control step (the task's substeps) in a Python
+loop, nothing else. Issue 23's goals: cart-pole (dm_env and Gymnasium id)
+≥ 0.8× the limit, the lane ≥ 100× real time. The limit replays the controls that
+the task applied on the same actions, from the same episode starts, so both
+rows step the same trajectory. The column "5e15184" holds the figures issue 23
+measured before (idle machine); this script uses only the public API, so
+running it with PYTHONPATH at an older checkout measures that code. Best of
+--repeats runs, interleaved.
 """
 
 import argparse
@@ -15,77 +22,134 @@ import pgmj.tasks.base  # noqa: F401  (first: it prepares the headless GL backen
 import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from dm_control import suite  # noqa: E402
 
-from pgmj.tasks.models import model_path  # noqa: E402
+import pgmj  # noqa: E402
+
+BEFORE = {  # issue 23, measured at 5e15184 on an idle machine
+    "pgmj.load('cartpole', 'balance').step": "—",
+    "gymnasium.make('pgmj/CartPole-v1')": "9.4–10.7k/s",
+    "Gymnasium's CartPole-v1 (analytic)": "46–55k/s",
+    "mj_step limit cartpole": "34–38k/s",
+    "pgmj.load('f1tenth', 'lane').step": "82× real time",
+    "gymnasium.make('pgmj/F1TenthLane-v0')": "48× real time",
+}
 
 
-def _rate(step_once, reset, steps, repeats):
-    best = 0.0
+def dm_run(env, actions):
+    def run():
+        env.reset()
+        step = env.step
+        for action in actions:
+            if step(action).last():
+                env.reset()
+        return len(actions)
+    return run
+
+
+def gym_run(env, actions):
+    def run():
+        env.reset(seed=0)
+        step = env.step
+        for action in actions:
+            _, _, terminated, truncated, _ = step(action)
+            if terminated or truncated:
+                env.reset()
+        return len(actions)
+    return run
+
+
+def limit_run(domain, task, actions):
+    """The model's own limit on the same trajectory: the dm_env is stepped once by `actions`, recording each
+    step's controls and each episode's start state; the run replays them with only `mujoco.mj_step` (the
+    task's substeps in one call) and `mj_setState` at each episode's start."""
+    env = pgmj.load(domain, task, task_kwargs={"random": 0})
+    model, data = env.physics.model.ptr, env.physics.data.ptr
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    size = mujoco.mj_stateSize(model, spec)
+    substeps = round(env.control_timestep() / model.opt.timestep)
+    starts, controls = {}, np.empty((len(actions), model.nu))
+    timestep = env.reset()
+    for i, action in enumerate(actions):
+        if timestep.first() or timestep.last():
+            if timestep.last():
+                env.reset()
+            starts[i] = np.empty(size)
+            mujoco.mj_getState(model, data, starts[i], spec)
+        timestep = env.step(action)
+        controls[i] = data.ctrl
+    ctrl = data.ctrl
+
+    def run():
+        for i in range(len(actions)):
+            start = starts.get(i)
+            if start is not None:
+                mujoco.mj_setState(model, data, start, spec)
+            ctrl[:] = controls[i]
+            mujoco.mj_step(model, data, substeps)
+        return len(actions)
+    return run, substeps
+
+
+def shimmy_env(domain, task):
+    """The id as 5e15184 made it: Shimmy's adapter and Gymnasium's FlattenObservation over `pgmj.load` (None
+    without Shimmy, which pgmj no longer needs: pip install shimmy)."""
+    try:
+        from shimmy import DmControlCompatibilityV0
+    except ImportError:
+        return None
+    return gymnasium.wrappers.FlattenObservation(DmControlCompatibilityV0(pgmj.load(domain, task)))
+
+
+def best_rates(runs, repeats):
+    """Steps per second of each run, best of `repeats`, the runs interleaved so that a change in the machine's
+    load falls on all of them alike."""
+    best = [0.0] * len(runs)
     for _ in range(repeats):
-        reset()
-        start = time.perf_counter()
-        for i in range(steps):
-            step_once(i)
-        best = max(best, steps / (time.perf_counter() - start))
+        for k, run in enumerate(runs):
+            start = time.perf_counter()
+            steps = run()
+            best[k] = max(best[k], steps / (time.perf_counter() - start))
     return best
-
-
-def dm_rate(env, actions, steps, repeats):
-    def step_once(i):
-        if env.step(actions[i]).last():
-            env.reset()
-    return _rate(step_once, env.reset, steps, repeats)
-
-
-def gym_rate(env, actions, steps, repeats):
-    def step_once(i):
-        _, _, terminated, truncated, _ = env.step(actions[i])
-        if terminated or truncated:
-            env.reset()
-    return _rate(step_once, lambda: env.reset(seed=0), steps, repeats)
-
-
-def raw_mujoco_rate(steps, repeats, substeps):
-    model = mujoco.MjModel.from_xml_path(str(model_path("cartpole.xml")))
-    data = mujoco.MjData(model)
-    ctrl = np.where(np.random.default_rng(0).random(steps) < 0.5, -10.0, 10.0)
-
-    def step_once(i):
-        data.ctrl[0] = ctrl[i]
-        mujoco.mj_step(model, data, substeps)
-    return _rate(step_once, lambda: mujoco.mj_resetData(model, data), steps, repeats)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=50_000)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    discrete = rng.integers(0, 2, size=args.steps)
-    dm_actions = rng.uniform(-1, 1, size=(args.steps, 1))  # the suite's cart-pole takes [-1, 1]
+    discrete = rng.integers(0, 2, size=args.steps).tolist()
 
-    env = pgmj.load("cartpole", "balance", task_kwargs={"random": 0})
-    substeps = env._n_sub_steps
-    rows = [
-        ("dm_control suite cartpole/balance (reference)",
-         dm_rate(suite.load("cartpole", "balance", task_kwargs={"random": 0}), dm_actions, args.steps,
-                 args.repeats)),
-        ("pgmj cartpole/balance (dm_env)", dm_rate(env, discrete, args.steps, args.repeats)),
-        ("pgmj/CartPole-v1 (Gymnasium via Shimmy)",
-         gym_rate(gymnasium.make("pgmj/CartPole-v1"), discrete, args.steps, args.repeats)),
-        ("Gymnasium CartPole-v1 (analytic)", gym_rate(gymnasium.make("CartPole-v1"), discrete, args.steps,
-                                                      args.repeats)),
-        (f"raw mujoco.mj_step x{substeps} on models/cartpole.xml", raw_mujoco_rate(args.steps, args.repeats,
-                                                                                  substeps)),
-    ]
-    reference = rows[0][1]
-    print(f"{args.steps} control steps, best of {args.repeats}; ratio against dm_control's suite\n")
-    print(f"| {'environment':<50} | {'steps/s':>9} | {'ratio':>6} |")
-    print(f"|{'-' * 52}|{'-' * 11}|{'-' * 8}|")
-    for name, rate in rows:
-        print(f"| {name:<50} | {rate:9.0f} | {rate / reference:5.2f}x |")
+    limit, substeps = limit_run("cartpole", "balance", discrete)
+    cartpole = pgmj.load("cartpole", "balance", task_kwargs={"random": 0})
+    pole = [(f"mj_step limit cartpole (x{substeps} a step)", limit),
+            ("pgmj.load('cartpole', 'balance').step", dm_run(cartpole, discrete)),
+            ("gymnasium.make('pgmj/CartPole-v1')", gym_run(gymnasium.make("pgmj/CartPole-v1"), discrete)),
+            ("Gymnasium's CartPole-v1 (analytic)", gym_run(gymnasium.make("CartPole-v1"), discrete))]
+    shimmy = shimmy_env("cartpole", "balance")
+    if shimmy is not None:
+        pole.insert(3, ("Shimmy over pgmj.load (5e15184's id layer)", gym_run(shimmy, discrete)))
+    car_actions = discrete[:max(args.steps // 4, 1000)]
+    limit, substeps = limit_run("f1tenth", "lane", car_actions)
+    lane = pgmj.load("f1tenth", "lane", task_kwargs={"random": 0})
+    car = [(f"mj_step limit lane (x{substeps} a step)", limit),
+           ("pgmj.load('f1tenth', 'lane').step", dm_run(lane, car_actions)),
+           ("gymnasium.make('pgmj/F1TenthLane-v0')", gym_run(gymnasium.make("pgmj/F1TenthLane-v0"), car_actions))]
+    shimmy = shimmy_env("f1tenth", "lane")
+    if shimmy is not None:
+        car.append(("Shimmy over pgmj.load (5e15184's id layer)", gym_run(shimmy, car_actions)))
+    rates = best_rates([run for _, run in pole + car], args.repeats)
+    pole_rows = [(name, rate) for (name, _), rate in zip(pole, rates)]
+    car_rows = [(name, rate) for (name, _), rate in zip(car, rates[len(pole):])]
+    dt = lane.control_timestep()
+    print(f"random actions, best of {args.repeats}; ratio against the model's own mj_step limit (first row of each)\n")
+    print(f"| {'environment':<44} | {'steps/s':>8} | {'× real time':>11} | {'ratio':>6} | {'5e15184 (issue 23)':<18} |")
+    print(f"|{'-' * 46}|{'-' * 10}|{'-' * 13}|{'-' * 8}|{'-' * 20}|")
+    for rows, control_dt in ((pole_rows, cartpole.control_timestep()), (car_rows, dt)):
+        reference = rows[0][1]
+        for name, rate in rows:
+            before = BEFORE.get(name, BEFORE.get(name.split(" (x")[0], ""))
+            print(f"| {name:<44} | {rate:8.0f} | {rate * control_dt:10.1f}× | {rate / reference:5.2f}× | {before:<18} |")
 
 
 if __name__ == "__main__":

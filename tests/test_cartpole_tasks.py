@@ -155,3 +155,8 @@ def test_every_observation_is_finite(task, seed, actions):
             assert np.isfinite(timestep.reward)
             if timestep.last():
                 timestep = env.reset()
+
+
+def test_the_instability_slice_counts_exactly_mujocos_three_instability_warnings():
+    indices = range(base.INSTABILITY_SLICE.start, base.INSTABILITY_SLICE.stop)
+    assert sorted(indices) == sorted(int(w) for w in base.INSTABILITY_WARNINGS)

@@ -27,6 +27,9 @@ from torch.distributions import Categorical, Normal
 
 def observation_vector(observation) -> np.ndarray:
     """A dm_env observation mapping (or an array) as one flat float32 vector, in key order."""
+    if type(observation) is dict and len(observation) == 1:  # a task's one observation array: the common case
+        (value,) = observation.values()
+        return np.asarray(value, dtype=np.float32).ravel()
     if isinstance(observation, Mapping):
         parts = [np.asarray(value, dtype=np.float32).ravel() for value in observation.values()]
         return np.concatenate(parts) if parts else np.zeros(0, np.float32)

@@ -81,6 +81,11 @@ class CartPoleView(dm_env.Environment):
         """The lane environment seen through this view."""
         return self._env
 
+    @property
+    def step_limit(self) -> float:
+        """The lane's episode length in control steps (the view keeps it)."""
+        return self._env.step_limit
+
     def view_state(self, state) -> np.ndarray:
         """The lane state (e_y, ė_y, e_ψ, ė_ψ) as cart-pole's (x, ẋ, θ, θ̇): scaled by `state_scale`."""
         return state * self._scale
@@ -130,9 +135,8 @@ def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyr
     from pgmj.tasks import load, parse_task
     from pgmj.training.adapters import DmEnvironment
     from pgmj.training.evaluation import episode_return, greedy_act
-    from pgmj.training.lockstep.lanes import make_lanes
 
     kwargs = {"random": seed} if tyre is None else {"random": seed, "tyre": tyre}
-    lanes = make_lanes([DmEnvironment(CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale))])
+    env = DmEnvironment(CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale))
     act = greedy_act(policy) if greedy else (lambda observation: policy.act(observation, greedy=False))
-    return [episode_return(lanes, act, None) for _ in range(episodes)]  # the task's generator, seeded once
+    return [episode_return(env, act, None) for _ in range(episodes)]  # the task's generator, seeded once

@@ -31,6 +31,9 @@ from dm_env import specs  # noqa: E402
 # The MuJoCo warnings that mean the state can no longer be trusted.
 INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS)
+# Their counters, adjacent in mjtWarning (BADQPOS, BADQVEL, BADQACC), as one slice of mjData.warning.number
+# (tests/test_cartpole_tasks.py checks that the slice holds exactly these three).
+INSTABILITY_SLICE = slice(min(map(int, INSTABILITY_WARNINGS)), max(map(int, INSTABILITY_WARNINGS)) + 1)
 
 
 class Physics(engine.Physics):
@@ -47,6 +50,8 @@ class PhysicsBlowupWarning(RuntimeWarning):
 
 def check_discrete_action(action, spec: specs.DiscreteArray) -> int:
     """Returns `action` as an int in [0, spec.num_values), or raises ValueError."""
+    if type(action) is int and 0 <= action < spec.num_values:  # the common case, first
+        return action
     if isinstance(action, numbers.Integral):
         value = int(action)
     else:
@@ -106,15 +111,20 @@ class Task(suite_base.Task):
 
 
 class Environment(control.Environment):
-    """dm_control's Environment with a lean `step` and blow-up detection (see the module doc)."""
+    """dm_control's Environment with a lean `step` and blow-up detection (see the module doc).
+
+    `transition` is the control step itself, the one every face of a task calls: `step` (dm_env's TimeStep)
+    and pgmj's `gymnasium.Env` (`pgmj.tasks.gym_env`). It reads MuJoCo's arrays through views bound once
+    (`_bind_raw`) and builds no spec, context manager or wrapper per step.
+    """
 
     def __init__(self, physics, task, **kwargs):
         kwargs.setdefault("legacy_step", False)  # plain mj_step: keeps RK4 exact
         super().__init__(physics, task, **kwargs)
         self._bind_raw()
 
-    # Read-only views of the loop's state, for code that steps the raw structs itself (pgmj.training.lockstep)
-    # or counts physics steps (pgmj.study.analogy).
+    # Read-only views of the loop's state, for code that counts physics steps (pgmj.study.analogy) or steps
+    # the model itself (pgmj.tasks.vector).
     @property
     def n_sub_steps(self) -> int:
         """Physics steps per control step (control_timestep / the model's timestep)."""
@@ -122,50 +132,69 @@ class Environment(control.Environment):
 
     @property
     def step_limit(self) -> float:
-        """Control steps until the time limit ends the episode."""
+        """Control steps until the time limit ends the episode (inf: no time limit)."""
         return self._step_limit
 
     @property
-    def model_ptr(self):
-        """The raw ``mujoco.MjModel`` that `step` advances."""
-        return self._model_ptr
-
-    @property
-    def data_ptr(self):
-        """The raw ``mujoco.MjData`` that `step` advances."""
-        return self._data_ptr
+    def step_count(self) -> int:
+        """Control steps taken in this episode."""
+        return self._step_count
 
     def _bind_raw(self):
-        self._model_ptr = self._physics.model.ptr
-        self._data_ptr = self._physics.data.ptr
-        self._warning_numbers = self._data_ptr.warning.number
+        data = self._physics.data.ptr
+        self._model_ptr, self._data_ptr = self._physics.model.ptr, data
+        self._qpos, self._qvel = data.qpos, data.qvel
+        self._warning_numbers = data.warning.number  # a view of MuJoCo's counters
+        self._instability_counters = self._warning_numbers[INSTABILITY_SLICE]
         self._last_observation = None
-        self._instabilities = self._instability_count()
-
-    def _instability_count(self) -> int:
-        # MuJoCo's warning counters only grow between resets, so one running total is enough.
-        numbers = self._warning_numbers
-        return int(sum(numbers[w] for w in INSTABILITY_WARNINGS))
+        self._instabilities = sum(self._instability_counters.tolist())
 
     def reset(self):
-        if self._physics.data.ptr is not self._data_ptr:
+        """dm_control's reset, inline: mj_resetData, the task's ``initialize_episode``, mj_forward without
+        actuation (dm_control's ``after_reset``; a new MuJoCo warning there raises dm_control's PhysicsError, as in
+        dm_control). dm_control's ``Physics.reset`` also runs mj_forward before ``initialize_episode``; pgmj's
+        tasks set their start states from qpos, qvel and ctrl alone, so that forward is skipped (the
+        trajectories of tests/test_trajectories.py are dm_control's reset's, bit for bit)."""
+        physics = self._physics
+        if physics.data.ptr is not self._data_ptr:  # dm_control rebuilt the data (e.g. a reloaded model)
             self._bind_raw()
-        timestep = super().reset()
-        self._last_observation = timestep.observation
-        self._instabilities = self._instability_count()
-        return timestep
+        self._reset_next_step = False
+        self._step_count = 0
+        mujoco.mj_resetData(self._model_ptr, self._data_ptr)
+        self._task.initialize_episode(physics)
+        warnings_before = sum(self._warning_numbers.tolist())  # counters only grow: a new warning raises the sum
+        self._forward_without_actuation()
+        if sum(self._warning_numbers.tolist()) > warnings_before:
+            raise control.PhysicsError(f"the task's start state is not valid: MuJoCo warned "
+                                       f"{self._warning_numbers.tolist()} at its mj_forward")
+        observation = self._task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._last_observation = observation
+        # MuJoCo's warning counters only grow between resets, so one running total is enough.
+        self._instabilities = sum(self._instability_counters.tolist())
+        return dm_env.TimeStep(_FIRST, None, None, observation)
+
+    def _forward_without_actuation(self):
+        opt = self._model_ptr.opt
+        flags = opt.disableflags
+        opt.disableflags = flags | _ACTUATION
+        mujoco.mj_forward(self._model_ptr, self._data_ptr)
+        opt.disableflags = flags
 
     def _unstable(self) -> bool:
-        count = self._instability_count()
+        count = sum(self._instability_counters.tolist())
         if count > self._instabilities:
             self._instabilities = count
             return True
-        data = self._data_ptr
-        return not math.isfinite(data.qpos.sum() + data.qvel.sum())  # a sum is finite iff every term is
+        # a sum is finite iff every term is
+        return not math.isfinite(sum(self._qpos.tolist()) + sum(self._qvel.tolist()))
 
-    def step(self, action):
-        if self._reset_next_step:
-            return self.reset()
+    def transition(self, action):
+        """One control step from the state `reset` or the last step left: (reward, discount, observation), where
+        discount is None while the episode goes on, 0.0 when it terminates (a physics blow-up included, with reward
+        0 and the last finite observation) and 1.0 at the time limit. Raises ValueError for a bad action, before
+        the physics is touched. It does not start a new episode: `step` does that after a last step."""
         task, physics = self._task, self._physics
         task.before_step(action, physics)
         mujoco.mj_step(self._model_ptr, self._data_ptr, self._n_sub_steps)
@@ -173,17 +202,28 @@ class Environment(control.Environment):
         if self._unstable():
             warnings.warn(f"physics blow-up at t={self._data_ptr.time:.3f} s: the state is not finite "
                           f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
-                          stacklevel=2)
-            self._reset_next_step = True
-            return dm_env.TimeStep(dm_env.StepType.LAST, 0.0, 0.0, self._last_observation)
+                          stacklevel=3)
+            return 0.0, 0.0, self._last_observation
         task.after_step(physics)
         reward = task.get_reward(physics)
         observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
         self._last_observation = observation
         discount = task.get_termination(physics)
         if discount is None and self._step_count >= self._step_limit:
             discount = 1.0
+        return reward, discount, observation
+
+    def step(self, action):
+        if self._reset_next_step:
+            return self.reset()
+        reward, discount, observation = self.transition(action)
         if discount is None:
-            return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
+            return dm_env.TimeStep(_MID, reward, 1.0, observation)
         self._reset_next_step = True
-        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)
+        return dm_env.TimeStep(_LAST, reward, discount, observation)
+
+
+_FIRST, _MID, _LAST = dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST
+_ACTUATION = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)

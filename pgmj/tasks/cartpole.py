@@ -48,22 +48,47 @@ class Physics(pgmj_base.Physics):
     def pole_angular_velocity(self) -> float:
         return float(self._qvel[1])
 
+    def cart_position_and_pole_angle(self) -> list:
+        """[x, θ] as Python floats, in one read of qpos."""
+        return self._qpos.tolist()
+
     def pole_angle_cosine(self) -> float:
         return math.cos(self._qpos[1])
 
     def gym_state(self) -> np.ndarray:
         """(x, ẋ, θ, θ̇) in Gym's order and signs, float64."""
-        qpos, qvel = self._qpos, self._qvel
-        return np.array((qpos[0], qvel[0], qpos[1], qvel[1]))
+        return gym_state(self._qpos, self._qvel)
 
     def set_gym_state(self, state):
         """Sets (x, ẋ, θ, θ̇), Gym's order. `set_state` takes MuJoCo's (x, θ, ẋ, θ̇)."""
         x, x_dot, theta, theta_dot = state
-        self.set_state(np.array((x, theta, x_dot, theta_dot)))
+        self._qpos[:] = (x, theta)  # the model has no actuator state: qpos and qvel are dm_control's state
+        self._qvel[:] = (x_dot, theta_dot)
 
     def push(self, force: float):
         """The horizontal force on the cart, in newtons."""
         self._ctrl[0] = force
+
+
+# The balance task's rules, written once over MuJoCo's arrays: a single environment's qpos (2,) and qvel (2,), or
+# a batch's (N, 2) (`pgmj.tasks.vector`), with plain operators so that Python floats work too.
+
+def gym_state(qpos, qvel) -> np.ndarray:
+    """(x, ẋ, θ, θ̇) from MuJoCo's qpos (x, θ) and qvel (ẋ, θ̇), on the last axis."""
+    if qpos.ndim == 1:  # one environment: four floats (numpy's scalar indexing costs more than the rest)
+        (x, theta), (x_dot, theta_dot) = qpos.tolist(), qvel.tolist()
+        return np.array((x, x_dot, theta, theta_dot))
+    return np.stack((qpos[:, 0], qvel[:, 0], qpos[:, 1], qvel[:, 1]), axis=-1)
+
+
+def push_force(push, force_mag):
+    """Gym's push: action 1 is +force_mag (toward +x), action 0 is −force_mag."""
+    return force_mag * (2 * push - 1)
+
+
+def fallen(x, theta, x_threshold, theta_threshold):
+    """Gym's termination: abs(θ) > θ_threshold or abs(x) > x_threshold."""
+    return (abs(theta) > theta_threshold) | (abs(x) > x_threshold)
 
 
 def _physics() -> Physics:
@@ -122,8 +147,7 @@ class Balance(pgmj_base.Task):
         if self._continuous:
             physics.push(self.checked_action(action)[0])
         else:
-            push = self.checked_action(action)
-            physics.push(self.force_mag if push == 1 else -self.force_mag)
+            physics.push(push_force(self.checked_action(action), self.force_mag))
 
     def get_observation(self, physics):
         return {"state": physics.gym_state()}
@@ -132,9 +156,8 @@ class Balance(pgmj_base.Task):
         return 1.0
 
     def get_termination(self, physics):
-        if abs(physics.pole_angle()) > self.theta_threshold or abs(physics.cart_position()) > self.x_threshold:
-            return 0.0
-        return None
+        x, theta = physics.cart_position_and_pole_angle()
+        return 0.0 if fallen(x, theta, self.x_threshold, self.theta_threshold) else None
 
 
 class Swingup(pgmj_base.Task):
@@ -178,24 +201,25 @@ class Swingup(pgmj_base.Task):
         return float(upright * centred * small_control * small_velocity)
 
 
-def _environment(task, steps, environment_kwargs):
-    return pgmj_base.Environment(_physics(), task, time_limit=steps * CONTROL_TIMESTEP,
-                                 control_timestep=CONTROL_TIMESTEP, **(environment_kwargs or {}))
+def _environment(task, time_limit, environment_kwargs):
+    """The task's Environment; a finite time limit is rounded to whole control steps, inf is none."""
+    if math.isfinite(time_limit):
+        time_limit = round(time_limit / CONTROL_TIMESTEP) * CONTROL_TIMESTEP
+    return pgmj_base.Environment(_physics(), task, time_limit=time_limit, control_timestep=CONTROL_TIMESTEP,
+                                 **(environment_kwargs or {}))
 
 
 @SUITE.add("gym")
 def balance(time_limit=BALANCE_V1_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None, **task_kwargs):
     """Gym CartPole-v1: discrete push, 500 steps."""
-    return _environment(Balance(random=random, **task_kwargs), round(time_limit / CONTROL_TIMESTEP),
-                        environment_kwargs)
+    return _environment(Balance(random=random, **task_kwargs), time_limit, environment_kwargs)
 
 
 @SUITE.add("gym", "paper")
 def balance_v0(time_limit=BALANCE_V0_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None,
                **task_kwargs):
     """Gym CartPole-v0: discrete push, 200 steps (the paper's actor-critic setting)."""
-    return _environment(Balance(random=random, **task_kwargs), round(time_limit / CONTROL_TIMESTEP),
-                        environment_kwargs)
+    return _environment(Balance(random=random, **task_kwargs), time_limit, environment_kwargs)
 
 
 @SUITE.add("gym")
@@ -203,10 +227,10 @@ def balance_continuous(time_limit=BALANCE_V1_STEPS * CONTROL_TIMESTEP, random=No
                        **task_kwargs):
     """CartPole-v1 with a continuous force in [-10, 10] N, for Gaussian policies."""
     return _environment(Balance(continuous=True, random=random, **task_kwargs),
-                        round(time_limit / CONTROL_TIMESTEP), environment_kwargs)
+                        time_limit, environment_kwargs)
 
 
 @SUITE.add()
 def swingup(time_limit=SWINGUP_STEPS * CONTROL_TIMESTEP, random=None, environment_kwargs=None):
     """Swing up from hanging down; shaped reward in [0, 1]; 1000 steps."""
-    return _environment(Swingup(random=random), round(time_limit / CONTROL_TIMESTEP), environment_kwargs)
+    return _environment(Swingup(random=random), time_limit, environment_kwargs)

@@ -1,4 +1,5 @@
-"""Gymnasium ids ``pgmj/...``, made from the dm_control tasks with Shimmy.
+"""Gymnasium ids ``pgmj/...``: pgmj's own `gymnasium.Env` (`pgmj.tasks.gym_env.TaskEnv`) and vector env
+(`pgmj.tasks.vector.TaskVectorEnv`) for each dm_control task.
 
 Registered on ``import pgmj`` (cheap: gymnasium's registry gets one entry an
 id; dm_control and MuJoCo are imported only when an env is made), or by
@@ -7,23 +8,29 @@ Gymnasium ≥ 1.0 has no plugin entry points (its ``gymnasium.envs`` entry-point
 loader was removed in 1.0), so there is no way to register on Gymnasium's own
 import.
 
+| id                            | task                         | max_episode_steps | reward threshold | render_fps |
+|-------------------------------|------------------------------|-------------------|------------------|------------|
+| pgmj/CartPole-v0              | cartpole/balance_v0          | 200               | 195              | 50         |
+| pgmj/CartPole-v1              | cartpole/balance             | 500               | 475              | 50         |
+| pgmj/CartPoleContinuous-v1    | cartpole/balance_continuous  | 500               | 475              | 50         |
+| pgmj/CartPoleSwingup-v0       | cartpole/swingup             | 1000              | —                | 50         |
+| pgmj/F1TenthDrive-v0          | f1tenth/drive                | 2000 (20 s)       | —                | 100        |
+| pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500               | 475              | 50         |
+| pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500               | 475              | 50         |
 
-| id                            | task                         | max steps | reward threshold |
-|-------------------------------|------------------------------|-----------|------------------|
-| pgmj/CartPole-v0              | cartpole/balance_v0          | 200       | 195              |
-| pgmj/CartPole-v1              | cartpole/balance             | 500       | 475              |
-| pgmj/CartPoleContinuous-v1    | cartpole/balance_continuous  | 500       | 475              |
-| pgmj/CartPoleSwingup-v0       | cartpole/swingup             | 1000      | —                |
-| pgmj/F1TenthDrive-v0          | f1tenth/drive                | task's    | —                |
-| pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500       | 475              |
-| pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500       | 475              |
+The entry points are strings, so ``spec.to_json()`` works. The episode length is
+Gymnasium's TimeLimit (``max_episode_steps``, overridable in ``make``: it
+lengthens or shortens the episode, since the task itself has no time limit under
+Gymnasium); a task's termination is ``terminated``. The observation is the
+task's single observation array (e.g. ``state``) when it has one, and a Dict
+otherwise (``F1TenthDrive``: pose, speed, steer). ``seed`` in ``reset`` reseeds
+the task's RandomState.
 
-The observation is the task's single observation array (e.g. ``state``) when
-the task has one, and a Dict otherwise (``F1TenthDrive``: pose, speed, steer).
-Shimmy's adapter maps dm_env's discount to Gymnasium's flags: a final step
-with discount 0 is ``terminated``, with discount > 0 ``truncated``. The time
-limit is the dm_control task's own, so no TimeLimit wrapper is added.
-``seed`` in ``reset`` reseeds the task's RandomState (Shimmy).
+A batch of environments, the fast way: ``gymnasium.make_vec(id, num_envs=N,
+vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector`: N MuJoCo datas
+stepped in C, one call a step); ``"sync"`` and ``"async"`` give Gymnasium's
+SyncVectorEnv and AsyncVectorEnv of `TaskEnv`. A dm_env user gets a batch by
+``[pgmj.load(domain, task, task_kwargs={"random": seed}) for seed in seeds]``.
 """
 
 import gymnasium
@@ -34,24 +41,12 @@ GYM_IDS = {
     "pgmj/CartPole-v1": ("cartpole", "balance", 500, 475.0),
     "pgmj/CartPoleContinuous-v1": ("cartpole", "balance_continuous", 500, 475.0),
     "pgmj/CartPoleSwingup-v0": ("cartpole", "swingup", 1000, None),
-    "pgmj/F1TenthDrive-v0": ("f1tenth", "drive", None, None),
+    "pgmj/F1TenthDrive-v0": ("f1tenth", "drive", 2000, None),
     "pgmj/F1TenthLane-v0": ("f1tenth", "lane", 500, 475.0),
     "pgmj/F1TenthLaneContinuous-v0": ("f1tenth", "lane_continuous", 500, 475.0),
 }
-
-
-def make_dm_env(domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
-    """Entry point: the Shimmy-wrapped dm_control task, flattened when it has one observation."""
-    from gymnasium.wrappers import FlattenObservation
-    from shimmy import DmControlCompatibilityV0
-
-    from pgmj.tasks import load
-
-    dm_env = load(domain, task, task_kwargs=task_kwargs)
-    env = DmControlCompatibilityV0(dm_env, render_mode=render_mode, render_kwargs=render_kwargs)
-    if len(dm_env.observation_spec()) == 1:
-        env = FlattenObservation(env)
-    return env
+ENTRY_POINT = "pgmj.tasks.gym_env:TaskEnv"
+VECTOR_ENTRY_POINT = "pgmj.tasks.vector:TaskVectorEnv"
 
 
 def register_all():
@@ -60,9 +55,10 @@ def register_all():
             continue
         gymnasium.register(
             id=gym_id,
-            entry_point=make_dm_env,
+            entry_point=ENTRY_POINT,
+            vector_entry_point=VECTOR_ENTRY_POINT,
             kwargs={"domain": domain, "task": task},
-            max_episode_steps=None,  # the dm_control task's time limit truncates
+            max_episode_steps=max_steps,
             reward_threshold=threshold,
             disable_env_checker=True,  # check_env is run in the tests instead
             order_enforce=True,

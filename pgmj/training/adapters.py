@@ -10,6 +10,7 @@ Both give ``reset(seed) -> observation vector`` and ``step(action) ->
 """
 
 import importlib
+import math
 
 import numpy as np
 
@@ -23,29 +24,26 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
-def _find_task(env):
-    """The dm_control Task inside `env` (through wrappers), to reseed its RandomState."""
-    for _ in range(8):
-        task = getattr(env, "task", None) or getattr(env, "_task", None)
-        if task is not None and hasattr(task, "random"):
-            return task
-        env = next((getattr(env, n) for n in ("_env", "env", "_environment", "environment") if hasattr(env, n)), None)
-        if env is None:
-            return None
-    return None
-
-
 class DmEnvironment:
+    """A dm_env environment with a dm_control task: `pgmj.tasks.load`'s, or a wrapper of it that exposes the same
+    ``task`` (whose RandomState the episode seeds set) and ``step_limit`` (the episode length in control steps,
+    inf for none), as `pgmj.study.transfer.CartPoleView` does."""
+
     def __init__(self, env):
+        for name in ("task", "step_limit"):
+            if not hasattr(env, name):
+                raise ValueError(f"{type(env).__name__} has no {name!r}: an env_wrapper must keep the wrapped "
+                                 f"environment's task and step_limit (see pgmj.study.transfer.CartPoleView)")
         self.env = env
         self.action_spec = env.action_spec()
         self.observation_size = observation_size(env.observation_spec())
-        self._task = _find_task(env)
+        limit = env.step_limit
+        self.step_limit = int(limit) if math.isfinite(limit) else None
 
     def reset(self, seed: int | None) -> np.ndarray:
         """The first observation; `seed` reseeds the task's RandomState (None: it goes on from where it is)."""
-        if self._task is not None and seed is not None:
-            self._task.random.seed(seed)
+        if seed is not None:
+            self.env.task.random.seed(seed)
         return observation_vector(self.env.reset().observation)
 
     def step(self, action):
@@ -72,6 +70,7 @@ class GymEnvironment:
         else:
             raise ValueError(f"{gym_id}: pgmj's agents need a Discrete or Box action space, got {space}")
         self._flatten = gymnasium.spaces.flatten
+        self.step_limit = self.env.spec.max_episode_steps
 
     def _vector(self, observation):
         return np.asarray(self._flatten(self._space, observation), dtype=np.float32).ravel()

@@ -27,7 +27,6 @@ import torch
 
 from pgmj.training.adapters import GYM_SEED_MODULUS, episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
-from pgmj.training.lockstep.lanes import make_lanes
 from pgmj.training.stats import mean_ci
 
 EPISODES = 20
@@ -64,17 +63,18 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     A `Policy` acts through `pgmj.training.greedy.GreedyActor` (numpy, the same actions as its
     ``act(observation, greedy=True)`` without torch's per-step dispatch); any other object through
     its own ``act``."""
-    lanes = make_lanes([make_environment(config, config.seed)])  # one lane: training's own fast step
+    env = make_environment(config, config.seed)
     act = greedy_act(policy)
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
-        return [episode_return(lanes, act, seed) for seed in seeds]
+        return [episode_return(env, act, seed) for seed in seeds]
 
 
-def episode_return(lanes, act, seed) -> float:
-    """The return of one episode of lane 0 of `lanes`, from `lanes.reset(0, seed)`, acting by `act(observation)`."""
-    observation, total, last = lanes.reset(0, seed), 0.0, False
+def episode_return(env, act, seed) -> float:
+    """The return of one episode of `env` (a `pgmj.training.adapters` environment), from `env.reset(seed)`,
+    acting by `act(observation)`."""
+    observation, total, last = env.reset(seed), 0.0, False
     while not last:
-        observation, reward, _, last = lanes.step(0, act(observation))
+        observation, reward, _, last = env.step(act(observation))
         total += reward
     return total
 

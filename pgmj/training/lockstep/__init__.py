@@ -5,9 +5,9 @@
 | `engine.py`   | the round loop, the run folders (`pgmj.training.loop`'s files), resume        |
 | `nets.py`     | stacked per-seed weights; numpy acting from each seed's own sampler   |
 | `learners.py` | each agent's loss and optimiser, batched over seeds, padded and masked |
-| `lanes.py`    | the seeds' environments; the cart-pole stepped without dm_control's layers |
 | `groups.py`   | jobs grouped by (agent, task) and split over workers                  |
 
+Each seed steps its own environment through `pgmj.training.adapters` (the task's own step).
 `pgmj train` and `pgmj compare` use it unless given ``--sequential``.
 """
 

@@ -35,7 +35,6 @@ from pgmj.training.adapters import episode_seed, make_environment
 from pgmj.training import evaluation, tensorboard_scalars
 from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, parse_criterion, run_name
 from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
-from pgmj.training.lockstep.lanes import make_lanes, step_limit
 from pgmj.training.lockstep.learners import Segments, make_learner
 from pgmj.training.lockstep.nets import Actor, Stack
 from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, load_agent_state, require_keys
@@ -102,10 +101,10 @@ class Lane:
         self.checkpointed = len(self.rows)
         self.finished = (self.solved_at is not None and config.until_solved) or self.episode >= config.episodes
 
-    def begin_episode(self, lanes, index) -> np.ndarray:
+    def begin_episode(self) -> np.ndarray:
         self.episode_return, self.length = 0.0, 0
         self.losses = {name: [] for name in self.agent.LOSS_NAMES}
-        return lanes.reset(index, episode_seed(self.config.seed, self.episode))
+        return self.env.reset(episode_seed(self.config.seed, self.episode))
 
     def end_episode(self, wall: float, optimizer_state):
         config = self.config
@@ -200,7 +199,7 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
         if not active:
             return results
         first = active[0]
-        T = first.agent.update_every or step_limit(first.env)
+        T = first.agent.update_every or first.env.step_limit
         if not T:
             raise ValueError(f"lockstep pads each episode to the task's step limit, and {first.config.task} has none; "
                              "train it with --sequential")
@@ -213,8 +212,7 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
             if lane.saved_optimizer and learner.optimizer is not None and learner.optimizer.state:
                 learner.optimizer.load_lane(i, lane.saved_optimizer)
         actor = Actor(stack)
-        lanes = make_lanes([lane.env for lane in active])
-        observations = np.stack([lane.begin_episode(lanes, i) for i, lane in enumerate(active)]).astype(np.float32)
+        observations = np.stack([lane.begin_episode() for lane in active]).astype(np.float32)
         seeds = [lane.config.seed for lane in active]
         bar = progress_bar(total=sum(lane.config.episodes for lane in active),
                            initial=sum(lane.episode for lane in active), disable=not progress, unit="ep",
@@ -251,7 +249,7 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
                     lane = active[i]
                     segment_obs[i, t] = observations[i]
                     segment_actions[i, t] = actions[i]
-                    observation, reward, discount, last = lanes.step(i, env_actions[i])
+                    observation, reward, discount, last = lane.env.step(env_actions[i])
                     rewards[i, t] = reward
                     lane.episode_return += reward
                     lane.length += 1
@@ -273,7 +271,6 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
                 stack = Stack([lane.agent for lane in active])
                 learner.select(keep, stack)
                 actor, B = Actor(stack), len(active)
-                lanes.select(keep)
                 observations, segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over = (
                     a[keep] for a in (observations, segment_obs, segment_actions, rewards, lengths, next_obs,
                                       discounts, over))
@@ -294,7 +291,7 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
                     if lane.finished:
                         results[lane.index] = lane.finish()
                     else:
-                        observations[i] = lane.begin_episode(lanes, i)
+                        observations[i] = lane.begin_episode()
             keep = [i for i, lane in enumerate(active) if not lane.finished]
             if len(keep) < len(active):
                 active = [active[k] for k in keep]
@@ -302,7 +299,6 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
                     stack = Stack([lane.agent for lane in active])
                     learner.select(keep, stack)
                     actor = Actor(stack)
-                    lanes.select(keep)
                     observations = observations[keep]
             if progress and over.any():  # refresh=False: tqdm redraws at its own pace, not every round
                 solved = sum(isinstance(r, dict) and r["solved"] for r in results)

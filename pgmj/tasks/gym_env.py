@@ -1,0 +1,110 @@
+"""pgmj's tasks as `gymnasium.Env`s: the task's own control step (`pgmj.tasks.base.Environment.transition`)
+behind Gymnasium's API, with no adapter layer in between.
+
+| Gymnasium             | from the dm_control task                                                        |
+|-----------------------|---------------------------------------------------------------------------------|
+| observation_space     | the task's one observation array as a Box (e.g. ``state``), or a Dict of Boxes  |
+| action_space          | DiscreteArray n -> Discrete(n); BoundedArray -> Box(minimum, maximum), float64  |
+| terminated            | the step's discount is 0 (the task's termination, or a physics blow-up)         |
+| truncated             | Gymnasium's TimeLimit (the id's ``max_episode_steps``); the task itself has none |
+| reset(seed=s)         | reseeds the task's RandomState with s (dm_control tasks draw their starts from it) |
+| metadata render_fps   | 1 / control_timestep, this instance's own (no class-level value shared by ids)  |
+| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)` |
+
+Shimmy (`shimmy.DmControlCompatibilityV0`) adapts any dm_env; this class is the same mapping for pgmj's
+tasks without Shimmy's per-step conversions (measured by scripts/bench_env.py), and with an episode length
+that Gymnasium's ``max_episode_steps`` sets: the task is built without a time limit unless ``time_limit`` is
+passed, so ``gymnasium.make(id, max_episode_steps=n)`` runs n steps.
+"""
+
+import math
+
+import gymnasium
+import numpy as np
+from dm_env import specs
+
+RENDER_MODES = ("rgb_array", "depth_array")
+
+
+def space_of(spec):
+    """The Gymnasium space of a dm_env spec (as Shimmy's ``dm_spec2gym_space``: the same bounds and dtypes)."""
+    if isinstance(spec, dict):
+        return gymnasium.spaces.Dict({name: space_of(value) for name, value in spec.items()})
+    if isinstance(spec, specs.DiscreteArray):
+        return gymnasium.spaces.Discrete(spec.num_values)
+    if isinstance(spec, specs.BoundedArray):
+        low = np.broadcast_to(spec.minimum, spec.shape).astype(spec.dtype)
+        high = np.broadcast_to(spec.maximum, spec.shape).astype(spec.dtype)
+        return gymnasium.spaces.Box(low, high, spec.shape, spec.dtype)
+    return gymnasium.spaces.Box(-np.inf, np.inf, spec.shape, spec.dtype)
+
+
+class TaskEnv(gymnasium.Env):
+    """A pgmj task (``domain/task``) as a `gymnasium.Env` (see the module doc).
+
+    Args:
+      domain, task: as `pgmj.tasks.load`.
+      render_mode: None, "rgb_array" or "depth_array".
+      render_kwargs: keyword arguments of dm_control's ``Physics.render`` (height, width, camera_id, ...).
+      **task_kwargs: the task's keyword arguments (e.g. ``tyre``, ``theta_threshold``); ``time_limit`` gives the
+        task its own time limit (a final step with discount 1 is then ``truncated``).
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": None}  # render_fps: set per instance
+
+    def __init__(self, domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
+        from pgmj.tasks import load
+
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {', '.join(RENDER_MODES)}, got {render_mode!r}")
+        task_kwargs.setdefault("time_limit", math.inf)  # Gymnasium's TimeLimit truncates (max_episode_steps)
+        self._env = load(domain, task, task_kwargs=task_kwargs)
+        self.render_mode = render_mode
+        self.render_kwargs = dict(render_kwargs or {})
+        self.metadata = {**TaskEnv.metadata, "render_fps": 1.0 / self._env.control_timestep()}
+        observation_spec = self._env.observation_spec()
+        self._key = next(iter(observation_spec)) if len(observation_spec) == 1 else None
+        self.observation_space = space_of(observation_spec if self._key is None else observation_spec[self._key])
+        self.action_space = space_of(self._env.action_spec())
+
+    @property
+    def dm_env(self):
+        """The dm_control Environment this env steps (`pgmj.tasks.base.Environment`)."""
+        return self._env
+
+    @property
+    def physics(self):
+        return self._env.physics
+
+    @property
+    def task(self):
+        return self._env.task
+
+    @property
+    def dt(self) -> float:
+        """Seconds of simulated time a step (the task's control timestep)."""
+        return self._env.control_timestep()
+
+    def _observation(self, observation):
+        return observation[self._key] if self._key is not None else dict(observation)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env.task.random.seed(seed)
+        return self._observation(self._env.reset().observation), {}
+
+    def step(self, action):
+        reward, discount, observation = self._env.transition(action)
+        if discount is None:
+            return self._observation(observation), reward, False, False, {}
+        return self._observation(observation), reward, discount == 0.0, discount != 0.0, {}
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array' to make")
+            return None
+        return self._env.physics.render(depth=self.render_mode == "depth_array", **self.render_kwargs)
+
+    def close(self):
+        self._env.close()
