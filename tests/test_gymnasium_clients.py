@@ -11,7 +11,7 @@ from gymnasium.envs.registration import EnvSpec
 
 import pgmj  # noqa: F401  (registers the ids)
 from pgmj.tasks.gym_env import TaskEnv
-from pgmj.tasks.gym_ids import GYM_IDS
+from pgmj.tasks.gym_ids import GYM_IDS, VECTOR_IDS
 
 NEVER_FALLS = {"theta_threshold": 1e9, "x_threshold": 1e9}
 
@@ -53,7 +53,7 @@ def test_spec_to_json_round_trips_and_makes_the_env(gym_id):
     text = gymnasium.spec(gym_id).to_json()
     spec = EnvSpec.from_json(text)
     assert json.loads(text)["entry_point"] == "pgmj.tasks.gym_env:TaskEnv"
-    assert spec.vector_entry_point == "pgmj.tasks.vector:TaskVectorEnv"
+    assert spec.vector_entry_point == ("pgmj.tasks.vector:TaskVectorEnv" if gym_id in VECTOR_IDS else None)
     env = gymnasium.make(spec)
     env.reset(seed=0)
     env.close()

@@ -109,6 +109,57 @@ class Task(suite_base.Task):
     def checked_action(self, action):
         return check_action(action, self._action_spec)
 
+    @property
+    def random(self) -> np.random.RandomState:
+        """The RandomState the task draws its start states from."""
+        return self._random
+
+    @random.setter
+    def random(self, value: np.random.RandomState):
+        # pgmj.tasks.vector resets N environments through one task, each episode from its environment's own stream
+        self._random = value
+
+    # A task whose per-step rules are written over arrays with a leading batch axis also steps N environments
+    # at once (`pgmj.tasks.vector`); its single-environment methods call the same rule functions.
+    batched = False
+
+    def batch_controls(self, actions, num_envs: int) -> np.ndarray:
+        """The controls (num_envs, nu) that num_envs actions set, checked as `checked_action` checks one."""
+        raise NotImplementedError(f"{type(self).__name__} has no batched rules")
+
+    def batch_outcome(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> tuple:
+        """(observations (N, ...), rewards (N,), terminated (N,)) of N environments after a control step, from
+        their qpos (N, nq), qvel (N, nv) and the controls (N, nu) that the step applied."""
+        raise NotImplementedError(f"{type(self).__name__} has no batched rules")
+
+
+def check_actions(actions, spec, num_envs: int) -> np.ndarray:
+    """N actions as one array, each within `spec` (ints for a DiscreteArray, float64 otherwise), or ValueError."""
+    if isinstance(spec, specs.DiscreteArray):
+        array = np.asarray(actions)
+        if array.shape not in ((num_envs,), (num_envs, 1)) or not np.issubdtype(array.dtype, np.number):
+            raise ValueError(f"actions must be {num_envs} integers in [0, {spec.num_values - 1}], got shape {array.shape}")
+        array = array.reshape(num_envs)
+        if not np.issubdtype(array.dtype, np.integer):
+            if not (np.all(np.isfinite(array)) and np.all(array == np.round(array))):
+                raise ValueError(f"actions must be integers in [0, {spec.num_values - 1}], got {array.tolist()}")
+            array = array.astype(np.int64)
+        if np.any(array < 0) or np.any(array >= spec.num_values):
+            raise ValueError(f"actions must be integers in [0, {spec.num_values - 1}], got {array.tolist()}")
+        return array
+    try:
+        array = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"actions must be a numeric array of shape {(num_envs, *spec.shape)}") from None
+    if array.shape != (num_envs, *spec.shape):
+        raise ValueError(f"actions must have shape {(num_envs, *spec.shape)}, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError("actions must be finite")
+    if np.any(array < spec.minimum) or np.any(array > spec.maximum):
+        raise ValueError(f"actions are outside the bounds [{np.asarray(spec.minimum).tolist()}, "
+                         f"{np.asarray(spec.maximum).tolist()}]")
+    return array
+
 
 class Environment(control.Environment):
     """dm_control's Environment with a lean `step` and blow-up detection (see the module doc).

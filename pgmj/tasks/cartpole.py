@@ -159,6 +159,17 @@ class Balance(pgmj_base.Task):
         x, theta = physics.cart_position_and_pole_angle()
         return 0.0 if fallen(x, theta, self.x_threshold, self.theta_threshold) else None
 
+    batched = True
+
+    def batch_controls(self, actions, num_envs):
+        actions = pgmj_base.check_actions(actions, self._action_spec, num_envs)
+        forces = actions[:, 0] if self._continuous else push_force(actions, self.force_mag)
+        return forces[:, None]
+
+    def batch_outcome(self, qpos, qvel, ctrl):
+        terminated = fallen(qpos[:, 0], qpos[:, 1], self.x_threshold, self.theta_threshold)
+        return gym_state(qpos, qvel), np.ones(len(qpos)), terminated
+
 
 class Swingup(pgmj_base.Task):
     """Swing the pole up from hanging down and hold it, dm_control-suite style.
@@ -193,12 +204,28 @@ class Swingup(pgmj_base.Task):
         return {"state": physics.gym_state()}
 
     def get_reward(self, physics):
-        upright = (physics.pole_angle_cosine() + 1) / 2
-        centred = (1 + rewards.tolerance(physics.cart_position(), margin=2)) / 2
-        control = physics.control()[0] / GYM.force_mag
-        small_control = (4 + rewards.tolerance(control, margin=1, value_at_margin=0, sigmoid="quadratic")) / 5
-        small_velocity = (1 + rewards.tolerance(physics.pole_angular_velocity(), margin=5)) / 2
-        return float(upright * centred * small_control * small_velocity)
+        return float(swingup_reward(physics.cart_position(), physics.pole_angle_cosine(), physics.control()[0],
+                                    physics.pole_angular_velocity()))
+
+    batched = True
+
+    def batch_controls(self, actions, num_envs):
+        return pgmj_base.check_actions(actions, self._action_spec, num_envs)
+
+    def batch_outcome(self, qpos, qvel, ctrl):
+        cosine = np.array([math.cos(theta) for theta in qpos[:, 1].tolist()])  # math.cos, as the single env's
+        rewards_ = swingup_reward(qpos[:, 0], cosine, ctrl[:, 0], qvel[:, 1])
+        return gym_state(qpos, qvel), rewards_, np.zeros(len(qpos), bool)
+
+
+def swingup_reward(x, cos_theta, force, theta_dot):
+    """Swingup's reward (floats or arrays): upright · centred · small control · small velocity (see `Swingup`)."""
+    upright = (cos_theta + 1) / 2
+    centred = (1 + rewards.tolerance(x, margin=2)) / 2
+    small_control = (4 + rewards.tolerance(force / GYM.force_mag, margin=1, value_at_margin=0,
+                                           sigmoid="quadratic")) / 5
+    small_velocity = (1 + rewards.tolerance(theta_dot, margin=5)) / 2
+    return upright * centred * small_control * small_velocity
 
 
 def _environment(task, time_limit, environment_kwargs):

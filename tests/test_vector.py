@@ -1,0 +1,96 @@
+"""The native vector env (`pgmj.tasks.vector.TaskVectorEnv`) against Gymnasium's SyncVectorEnv of the single
+env, step by step and bit for bit, through autoresets, time limits and seeds; its spaces and metadata."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import data_equivalence
+from gymnasium.vector import AutoresetMode
+
+import pgmj  # noqa: F401  (registers the ids)
+from pgmj.tasks.gym_ids import GYM_IDS, VECTOR_IDS
+from pgmj.tasks.vector import TaskVectorEnv
+
+
+@pytest.mark.parametrize("gym_id,threads", [(gym_id, 2) for gym_id in VECTOR_IDS] + [("pgmj/CartPole-v1", 1)])
+def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads):
+    native = TaskVectorEnv(*GYM_IDS[gym_id][:2], num_envs=9, max_episode_steps=30, threads=threads)
+    sync = gymnasium.make_vec(gym_id, num_envs=9, vectorization_mode="sync", max_episode_steps=30)
+    assert isinstance(native, gymnasium.vector.VectorEnv)
+    assert native.single_observation_space == sync.single_observation_space
+    assert native.single_action_space == sync.single_action_space
+    assert native.observation_space == sync.observation_space and native.action_space == sync.action_space
+    assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    for seed in (5, None):
+        first = native.reset(seed=seed)
+        expected = sync.reset(seed=seed)
+        if seed is not None:
+            assert data_equivalence(first, expected, exact=True)
+        else:  # unseeded: each env goes on from its own stream; the two runs' streams differ, so align them
+            native.reset(seed=17)
+            sync.reset(seed=17)
+        sync.action_space.seed(3)
+        ends = 0
+        for _ in range(80):
+            actions = sync.action_space.sample()
+            result, expected = native.step(actions), sync.step(actions)
+            assert data_equivalence(result[:4], expected[:4], exact=True)
+            assert result[0].dtype == expected[0].dtype and result[2].dtype == bool
+            ends += int(np.sum(result[2] | result[3]))
+        assert ends >= 9  # autoresets were compared
+    native.close()
+    sync.close()
+
+
+def test_make_vec_defaults_to_the_native_env_for_the_cartpoles_and_sync_for_the_car():
+    envs = gymnasium.make_vec("pgmj/CartPole-v1", num_envs=4)
+    assert isinstance(envs.unwrapped, TaskVectorEnv) and envs.unwrapped.max_episode_steps == 500
+    assert envs.spec.max_episode_steps == 500
+    envs.close()
+    car = gymnasium.make_vec("pgmj/F1TenthLane-v0", num_envs=2)
+    assert isinstance(car, gymnasium.vector.SyncVectorEnv)
+    car.close()
+
+
+def test_returned_arrays_are_not_reused_between_steps():
+    envs = TaskVectorEnv("cartpole", "balance", num_envs=4, max_episode_steps=500)
+    observations, _ = envs.reset(seed=0)
+    kept = observations.copy()
+    step = envs.step(np.ones(4, np.int64))
+    assert data_equivalence(observations, kept, exact=True) and step[0] is not observations
+    envs.close()
+
+
+@pytest.mark.parametrize("actions", [np.array([0, 1, 2, 0]), np.array([0, 1]), np.array([0.5, 1, 0, 1])])
+def test_bad_actions_raise_value_error(actions):
+    envs = TaskVectorEnv("cartpole", "balance", num_envs=4, max_episode_steps=500)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="actions"):
+        envs.step(actions)
+    envs.close()
+
+
+def test_a_task_without_batched_rules_is_refused_with_the_mode_to_use():
+    with pytest.raises(ValueError, match="sync"):
+        TaskVectorEnv("f1tenth", "lane", num_envs=2)
+
+
+def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite_observation():
+    from pgmj.tasks.base import PhysicsBlowupWarning
+
+    envs = TaskVectorEnv("cartpole", "balance", num_envs=3, max_episode_steps=500, threads=1)
+    observations, _ = envs.reset(seed=0)
+    observations, *_ = envs.step(np.ones(3, np.int64))
+    envs._datas[1].qvel[1] = np.inf  # noqa: SLF001  (the physics of env 1, broken from outside)
+    with pytest.warns(PhysicsBlowupWarning):
+        after, rewards, terminated, truncated, _ = envs.step(np.ones(3, np.int64))
+    assert terminated.tolist() == [False, True, False] and rewards[1] == 0.0
+    np.testing.assert_array_equal(after[1], observations[1])
+    envs.close()
+
+
+def test_the_ids_registered_for_the_native_env_are_those_whose_task_has_batched_rules():
+    from pgmj.tasks import load
+
+    batched = {gym_id for gym_id, (domain, task, *_) in GYM_IDS.items() if load(domain, task).task.batched}
+    assert batched == set(VECTOR_IDS)
