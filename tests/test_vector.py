@@ -94,3 +94,19 @@ def test_the_ids_registered_for_the_native_env_are_those_whose_task_has_batched_
 
     batched = {gym_id for gym_id, (domain, task, *_) in GYM_IDS.items() if load(domain, task).task.batched}
     assert batched == set(VECTOR_IDS)
+
+
+def test_cleanrl_ppo_script_learns_the_same_on_the_native_and_the_sync_vector_env():
+    import pathlib
+    import subprocess
+    import sys
+
+    script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "cleanrl_ppo.py"
+    outputs = []
+    for mode in ("vector_entry_point", "sync"):
+        result = subprocess.run([sys.executable, str(script), "--total-timesteps", "1024", "--num-envs", "4",
+                                 "--vectorization-mode", mode], capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+        assert "SPS:" in result.stdout
+        outputs.append([line for line in result.stdout.splitlines() if "episodic_return" in line])
+    assert outputs[0] and outputs[0] == outputs[1]  # the same envs, step for step: the same learning

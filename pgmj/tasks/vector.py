@@ -37,6 +37,8 @@ from gymnasium.vector.utils import batch_space
 from pgmj.tasks.base import INSTABILITY_SLICE, PhysicsBlowupWarning
 from pgmj.tasks.gym_env import space_of
 
+_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+_QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 # Below this many environments a step runs in the calling thread: a pool's hand-off costs more than it saves.
 POOL_MIN_ENVS = 8
 
@@ -87,9 +89,14 @@ class TaskVectorEnv(VectorEnv):
         self._datas = [mujoco.MjData(self._model) for _ in range(num_envs)]
         self._randoms = [np.random.RandomState() for _ in range(num_envs)]
         model = self._model
-        self._qpos, self._qvel = np.zeros((num_envs, model.nq)), np.zeros((num_envs, model.nv))
+        # qpos and qvel of every env, side by side: one mj_getState a step writes an env's row
+        self._state = np.zeros((num_envs, model.nq + model.nv))
+        self._qpos, self._qvel = self._state[:, :model.nq], self._state[:, model.nq:]
         self._ctrl = np.zeros((num_envs, model.nu))
-        self._instabilities = np.zeros(num_envs, np.int64)
+        # each env's MuJoCo instability counters (views) and their total at its episode's start
+        self._counters = [data.warning.number[INSTABILITY_SLICE] for data in self._datas]
+        self._instabilities = [0] * num_envs
+        self._unstable = np.zeros(num_envs, bool)
         self._observations = np.zeros((num_envs, *self.single_observation_space.shape))
         self._steps = np.zeros(num_envs, np.int64)
         self._autoreset = np.zeros(num_envs, bool)
@@ -106,8 +113,8 @@ class TaskVectorEnv(VectorEnv):
         observation = template.reset().observation[self._key]
         mujoco.mj_copyData(self._datas[i], self._model, self._template_data)
         self._observations[i] = observation
-        self._qpos[i], self._qvel[i] = self._datas[i].qpos, self._datas[i].qvel
-        self._instabilities[i] = int(self._datas[i].warning.number[INSTABILITY_SLICE].sum())
+        mujoco.mj_getState(self._model, self._datas[i], self._state[i], _QPOS_QVEL)
+        self._instabilities[i] = sum(self._counters[i].tolist())
         self._steps[i] = 0
 
     def reset(self, *, seed=None, options=None):
@@ -125,14 +132,20 @@ class TaskVectorEnv(VectorEnv):
         return self._observations.copy(), {}
 
     def _step_chunk(self, chunk, stepping):
-        model, sub_steps, datas, ctrl = self._model, self._sub_steps, self._datas, self._ctrl
-        qpos, qvel = self._qpos, self._qvel
+        """Steps the envs of `chunk` that are `stepping`: controls in, the task's substeps, qpos and qvel out, and
+        the single env's instability test (a MuJoCo instability warning since the episode began)."""
+        model, sub_steps, datas, ctrl, state = self._model, self._sub_steps, self._datas, self._ctrl, self._state
+        counters, instabilities, unstable = self._counters, self._instabilities, self._unstable
+        set_state, get_state, step = mujoco.mj_setState, mujoco.mj_getState, mujoco.mj_step
         for i in chunk:
             if stepping[i]:
                 data = datas[i]
-                data.ctrl[:] = ctrl[i]
-                mujoco.mj_step(model, data, sub_steps)
-                qpos[i], qvel[i] = data.qpos, data.qvel
+                set_state(model, data, ctrl[i], _CTRL)
+                step(model, data, sub_steps)
+                get_state(model, data, state[i], _QPOS_QVEL)
+                count = sum(counters[i].tolist())
+                if count > instabilities[i]:
+                    instabilities[i], unstable[i] = count, True
 
     def step(self, actions):
         if not self._has_reset:
@@ -165,13 +178,8 @@ class TaskVectorEnv(VectorEnv):
 
     def _blown_up(self, stepping) -> np.ndarray:
         """The single env's test on each stepped env: a new instability warning or a non-finite state."""
-        finite = np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
-        blown = np.zeros(self.num_envs, bool)
-        for i in np.flatnonzero(stepping):
-            count = int(self._datas[i].warning.number[INSTABILITY_SLICE].sum())
-            if count > self._instabilities[i] or not finite[i]:
-                self._instabilities[i] = count
-                blown[i] = True
+        blown = (self._unstable | ~np.isfinite(self._state).all(axis=1)) & stepping
+        self._unstable[:] = False
         if blown.any():
             warnings.warn(f"physics blow-up in envs {np.flatnonzero(blown).tolist()}: the state is not finite or "
                           "MuJoCo reported an instability; those episodes end", PhysicsBlowupWarning, stacklevel=3)
