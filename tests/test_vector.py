@@ -12,10 +12,11 @@ from pgmj.tasks.gym_ids import GYM_IDS, VECTOR_IDS
 from pgmj.tasks.vector import TaskVectorEnv
 
 
-@pytest.mark.parametrize("gym_id,threads", [(gym_id, 2) for gym_id in VECTOR_IDS] + [("pgmj/CartPole-v1", 1)])
-def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads):
-    native = TaskVectorEnv(*GYM_IDS[gym_id][:2], num_envs=9, max_episode_steps=30, threads=threads)
-    sync = gymnasium.make_vec(gym_id, num_envs=9, vectorization_mode="sync", max_episode_steps=30)
+@pytest.mark.parametrize("gym_id,threads,num_envs", [(gym_id, 2, 9) for gym_id in VECTOR_IDS]
+                         + [("pgmj/CartPole-v1", 1, 9), ("pgmj/CartPole-v1", 2, 3)])  # 3 < POOL_MIN_ENVS: no pool
+def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads, num_envs):
+    native = TaskVectorEnv(*GYM_IDS[gym_id][:2], num_envs=num_envs, max_episode_steps=30, threads=threads)
+    sync = gymnasium.make_vec(gym_id, num_envs=num_envs, vectorization_mode="sync", max_episode_steps=30)
     assert isinstance(native, gymnasium.vector.VectorEnv)
     assert native.single_observation_space == sync.single_observation_space
     assert native.single_action_space == sync.single_action_space
@@ -37,7 +38,7 @@ def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads)
             assert data_equivalence(result[:4], expected[:4], exact=True)
             assert result[0].dtype == expected[0].dtype and result[2].dtype == bool
             ends += int(np.sum(result[2] | result[3]))
-        assert ends >= 9  # autoresets were compared
+        assert ends >= num_envs  # autoresets were compared
     native.close()
     sync.close()
 

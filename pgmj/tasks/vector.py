@@ -101,8 +101,8 @@ class TaskVectorEnv(VectorEnv):
         self._steps = np.zeros(num_envs, np.int64)
         self._autoreset = np.zeros(num_envs, bool)
         threads = len(os.sched_getaffinity(0)) if threads is None else int(threads)
-        self._chunks = [range(k, num_envs, threads) for k in range(threads)] if threads > 1 else [range(num_envs)]
         use_pool = threads > 1 and num_envs >= POOL_MIN_ENVS
+        self._chunks = [range(k, num_envs, threads) for k in range(threads)] if use_pool else [range(num_envs)]
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="pgmj-vector") if use_pool else None
         self._has_reset = False
 
