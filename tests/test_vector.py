@@ -43,14 +43,15 @@ def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads,
     sync.close()
 
 
-def test_make_vec_defaults_to_the_native_env_for_the_cartpoles_and_sync_for_the_car():
-    envs = gymnasium.make_vec("pgmj/CartPole-v1", num_envs=4)
-    assert isinstance(envs.unwrapped, TaskVectorEnv) and envs.unwrapped.max_episode_steps == 500
-    assert envs.spec.max_episode_steps == 500
-    envs.close()
-    car = gymnasium.make_vec("pgmj/F1TenthLane-v0", num_envs=2)
-    assert isinstance(car, gymnasium.vector.SyncVectorEnv)
-    car.close()
+def test_make_vec_defaults_to_the_native_env_and_to_sync_for_the_dict_observed_drive():
+    for gym_id in ("pgmj/CartPole-v1", "pgmj/F1TenthLane-v0"):
+        envs = gymnasium.make_vec(gym_id, num_envs=4)
+        assert isinstance(envs.unwrapped, TaskVectorEnv) and envs.unwrapped.max_episode_steps == 500
+        assert envs.spec.max_episode_steps == 500
+        envs.close()
+    drive = gymnasium.make_vec("pgmj/F1TenthDrive-v0", num_envs=2)
+    assert isinstance(drive, gymnasium.vector.SyncVectorEnv)
+    drive.close()
 
 
 def test_returned_arrays_are_not_reused_between_steps():
@@ -73,7 +74,7 @@ def test_bad_actions_raise_value_error(actions):
 
 def test_a_task_without_batched_rules_is_refused_with_the_mode_to_use():
     with pytest.raises(ValueError, match="sync"):
-        TaskVectorEnv("f1tenth", "lane", num_envs=2)
+        TaskVectorEnv("f1tenth", "drive", num_envs=2)
 
 
 def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite_observation():

@@ -123,13 +123,20 @@ class Task(suite_base.Task):
     # at once (`pgmj.tasks.vector`); its single-environment methods call the same rule functions.
     batched = False
 
-    def batch_controls(self, actions, num_envs: int) -> np.ndarray:
-        """The controls (num_envs, nu) that num_envs actions set, checked as `checked_action` checks one."""
+    def episode_variables(self) -> list:
+        """The variables the task keeps through an episode (e.g. the car's servo references), as a list, after
+        `initialize_episode` and the first observation; `pgmj.tasks.vector` keeps one such list per env."""
+        return []
+
+    def batch_controls(self, actions, ctrl: np.ndarray, variables: list, physics) -> None:
+        """Writes the controls that N actions set into ctrl (N, nu), each action checked as `checked_action` checks
+        one, and updates each env's `episode_variables` in `variables` as ``before_step`` would. `physics`: one of
+        the task's, for its named indices."""
         raise NotImplementedError(f"{type(self).__name__} has no batched rules")
 
-    def batch_outcome(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> tuple:
+    def batch_outcome(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, variables: list) -> tuple:
         """(observations (N, ...), rewards (N,), terminated (N,)) of N environments after a control step, from
-        their qpos (N, nq), qvel (N, nv) and the controls (N, nu) that the step applied."""
+        their qpos (N, nq), qvel (N, nv), the controls (N, nu) that the step applied and their variables."""
         raise NotImplementedError(f"{type(self).__name__} has no batched rules")
 
 

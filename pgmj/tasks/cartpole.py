@@ -161,12 +161,11 @@ class Balance(pgmj_base.Task):
 
     batched = True
 
-    def batch_controls(self, actions, num_envs):
-        actions = pgmj_base.check_actions(actions, self._action_spec, num_envs)
-        forces = actions[:, 0] if self._continuous else push_force(actions, self.force_mag)
-        return forces[:, None]
+    def batch_controls(self, actions, ctrl, variables, physics):
+        actions = pgmj_base.check_actions(actions, self._action_spec, len(ctrl))
+        ctrl[:, 0] = actions[:, 0] if self._continuous else push_force(actions, self.force_mag)
 
-    def batch_outcome(self, qpos, qvel, ctrl):
+    def batch_outcome(self, qpos, qvel, ctrl, variables):
         terminated = fallen(qpos[:, 0], qpos[:, 1], self.x_threshold, self.theta_threshold)
         return gym_state(qpos, qvel), np.ones(len(qpos)), terminated
 
@@ -209,10 +208,10 @@ class Swingup(pgmj_base.Task):
 
     batched = True
 
-    def batch_controls(self, actions, num_envs):
-        return pgmj_base.check_actions(actions, self._action_spec, num_envs)
+    def batch_controls(self, actions, ctrl, variables, physics):
+        ctrl[:] = pgmj_base.check_actions(actions, self._action_spec, len(ctrl))
 
-    def batch_outcome(self, qpos, qvel, ctrl):
+    def batch_outcome(self, qpos, qvel, ctrl, variables):
         cosine = np.array([math.cos(theta) for theta in qpos[:, 1].tolist()])  # math.cos, as the single env's
         rewards_ = swingup_reward(qpos[:, 0], cosine, ctrl[:, 0], qvel[:, 1])
         return gym_state(qpos, qvel), rewards_, np.zeros(len(qpos), bool)

@@ -75,6 +75,31 @@ def _yaw_rate(w, x, y, z, wx, wy, wz) -> float:
     return 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
 
 
+# The car's per-step rules, each written once on Python floats: the single environment calls them through its
+# Physics and tasks, and the batch (`Lane.batch_controls`, `Lane.batch_outcome`, for `pgmj.tasks.vector`) on
+# each env's row, so that both give the same numbers bit for bit.
+
+def planar_state_of(qpos, qvel) -> tuple:
+    """(x, y, θ, ẋ, ẏ, θ̇) from the free joint's qpos[:7] and qvel[:6] (sequences of floats)."""
+    x, y, _, w, qx, qy, qz = qpos[:7]
+    vx, vy, _, wx, wy, wz = qvel[:6]
+    return x, y, _heading(w, qx, qy, qz), vx, vy, _yaw_rate(w, qx, qy, qz, wx, wy, wz)
+
+
+def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float) -> tuple:
+    """One control step of the bicycle inputs (a, φ) (see the module doc): (φ_ref, the motor's a, the speed
+    servo's mid-step reference, the new s_ref)."""
+    steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
+    accel = bicycle.limit_accel(speed_ref, float(accel), CAR)
+    new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
+    return steer_ref, (new_speed - speed_ref) / dt, 0.5 * (speed_ref + new_speed), new_speed
+
+
+def off_lane(e_y, e_psi, half_width, heading_limit):
+    """The lane's termination: abs(e_y) > the lane's half width or abs(e_ψ) > the heading limit."""
+    return (abs(e_y) > half_width) | (abs(e_psi) > heading_limit)
+
+
 class Physics(pgmj_base.Physics):
     """Named readings and commands of the car. Angles in rad, left (counter-clockwise) positive."""
 
@@ -115,9 +140,7 @@ class Physics(pgmj_base.Physics):
     def planar_state(self) -> tuple:
         """(x, y, θ, ẋ, ẏ, θ̇) as Python floats: `rear_axle_pose`, `rear_axle_velocity` and `yaw_rate`
         in one read of qpos and qvel (the lane's per-step observation)."""
-        x, y, _, w, qx, qy, qz = self._qpos[:7].tolist()
-        vx, vy, _, wx, wy, wz = self._qvel[:6].tolist()
-        return x, y, _heading(w, qx, qy, qz), vx, vy, _yaw_rate(w, qx, qy, qz, wx, wy, wz)
+        return planar_state_of(self._qpos[:7].tolist(), self._qvel[:6].tolist())
 
     def wheel_angles(self) -> tuple:
         """(δ_left, δ_right), the front wheels' steering angles."""
@@ -126,6 +149,10 @@ class Physics(pgmj_base.Physics):
     def steer_angle(self) -> float:
         """The bicycle angle φ implied by the actual wheel angles."""
         return float(vehicle.bicycle_angle(*self.wheel_angles(), CAR))
+
+    def actuators(self) -> tuple:
+        """The actuator indices (steer_left, steer_right, drive_accel, drive_speed) that `command` sets."""
+        return (*self._act_steer, self._act_accel, self._act_speed)
 
     # --- commands -------------------------------------------------------
     def command(self, steer_ref: float, accel: float, speed_ref: float):
@@ -172,13 +199,9 @@ class _Car(pgmj_base.Task):
         self._speed_ref, self._steer_ref = float(speed), float(steer)
 
     def _apply(self, physics, accel, steer):
-        dt = self.control_timestep
-        self._steer_ref = float(bicycle.steer_rate_step(self._steer_ref, steer, dt, CAR))
-        accel = bicycle.limit_accel(self._speed_ref, float(accel), CAR)
-        new_speed = min(max(self._speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
-        accel = (new_speed - self._speed_ref) / dt
-        physics.command(self._steer_ref, accel, 0.5 * (self._speed_ref + new_speed))
-        self._speed_ref = new_speed
+        self._steer_ref, accel, speed, self._speed_ref = servo_references(self._speed_ref, self._steer_ref, accel,
+                                                                          steer, self.control_timestep)
+        physics.command(self._steer_ref, accel, speed)
 
 
 class Drive(_Car):
@@ -312,10 +335,16 @@ class Lane(_Car):
 
     def lane_state(self, physics):
         """(e_y, ė_y, e_ψ, ė_ψ) of the car now; remembers the nearest centreline sample for the next call."""
-        x, y, theta, vx, vy, yaw_rate = physics.planar_state()
-        self._nearest = self.track.nearest((x, y), self._nearest)
-        state, _, _ = self.track.frenet((x, y), (vx, vy), yaw_rate, theta, nearest=self._nearest)
+        state, self._nearest = self.lane_state_at(physics.planar_state(), self._nearest)
         return state
+
+    def lane_state_at(self, planar_state, nearest):
+        """((e_y, ė_y, e_ψ, ė_ψ), the nearest centreline sample) of the planar state (x, y, θ, ẋ, ẏ, θ̇), searching
+        near `nearest` (the last step's sample, or None)."""
+        x, y, theta, vx, vy, yaw_rate = planar_state
+        nearest = self.track.nearest((x, y), nearest)
+        state, _, _ = self.track.frenet((x, y), (vx, vy), yaw_rate, theta, nearest=nearest)
+        return state, nearest
 
     def get_observation(self, physics):
         self._state = self.lane_state(physics)
@@ -326,9 +355,30 @@ class Lane(_Car):
 
     def get_termination(self, physics):
         e_y, _, e_psi, _ = self._state  # get_observation ran just before, on this physics state
-        if abs(e_y) > self.track.half_width or abs(e_psi) > self.heading_limit:
-            return 0.0
-        return None
+        return 0.0 if off_lane(e_y, e_psi, self.track.half_width, self.heading_limit) else None
+
+    batched = True
+
+    def episode_variables(self):
+        return [self._speed_ref, self._steer_ref, self._nearest]
+
+    def batch_controls(self, actions, ctrl, variables, physics):
+        actions = pgmj_base.check_actions(actions, self._action_spec, len(ctrl))
+        steers = actions[:, 0].tolist() if self._continuous else [LANE_STEER_BY_ACTION[a] for a in actions.tolist()]
+        left, right, motor, servo = physics.actuators()
+        for row, variable, steer in zip(ctrl, variables, steers):  # each env's row by the single env's rules
+            steer_ref, accel, speed, variable[0] = servo_references(variable[0], variable[1], 0.0, steer,
+                                                                    self.control_timestep)
+            variable[1] = steer_ref
+            row[left], row[right] = vehicle.ackermann_angles(steer_ref, CAR)
+            row[motor], row[servo] = accel, speed
+
+    def batch_outcome(self, qpos, qvel, ctrl, variables):
+        states = np.empty((len(qpos), 4))
+        for i, (q, v, variable) in enumerate(zip(qpos.tolist(), qvel.tolist(), variables)):
+            states[i], variable[2] = self.lane_state_at(planar_state_of(q, v), variable[2])
+        return states, np.ones(len(qpos)), off_lane(states[:, 0], states[:, 2], self.track.half_width,
+                                                    self.heading_limit)
 
 
 def _environment(physics, task, time_limit, environment_kwargs):

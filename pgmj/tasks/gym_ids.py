@@ -29,7 +29,7 @@ the task's RandomState.
 A batch of environments, the fast way: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`: N
 MuJoCo datas stepped together, the task's rules batched; the default mode for the
-ids in `VECTOR_IDS`, the cart-poles); ``"sync"`` and ``"async"`` give Gymnasium's
+ids in `VECTOR_IDS`: every task but F1TenthDrive, whose observation is a Dict); ``"sync"`` and ``"async"`` give Gymnasium's
 SyncVectorEnv and AsyncVectorEnv of `TaskEnv`, for every id. A dm_env user gets a batch by
 ``[pgmj.load(domain, task, task_kwargs={"random": seed}) for seed in seeds]``.
 """
@@ -47,7 +47,8 @@ GYM_IDS = {
     "pgmj/F1TenthLaneContinuous-v0": ("f1tenth", "lane_continuous", 500, 475.0),
 }
 # the ids whose task has batched rules (`pgmj.tasks.base.Task.batched`): make_vec's default mode steps them natively
-VECTOR_IDS = ("pgmj/CartPole-v0", "pgmj/CartPole-v1", "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0")
+VECTOR_IDS = ("pgmj/CartPole-v0", "pgmj/CartPole-v1", "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0",
+              "pgmj/F1TenthLane-v0", "pgmj/F1TenthLaneContinuous-v0")
 ENTRY_POINT = "pgmj.tasks.gym_env:TaskEnv"
 VECTOR_ENTRY_POINT = "pgmj.tasks.vector:TaskVectorEnv"
 

@@ -88,6 +88,7 @@ class TaskVectorEnv(VectorEnv):
         self._sub_steps = template.n_sub_steps
         self._datas = [mujoco.MjData(self._model) for _ in range(num_envs)]
         self._randoms = [np.random.RandomState() for _ in range(num_envs)]
+        self._variables = [[] for _ in range(num_envs)]  # each env's task.episode_variables()
         model = self._model
         # qpos and qvel of every env, side by side: one mj_getState a step writes an env's row
         self._state = np.zeros((num_envs, model.nq + model.nv))
@@ -113,6 +114,7 @@ class TaskVectorEnv(VectorEnv):
         observation = template.reset().observation[self._key]
         mujoco.mj_copyData(self._datas[i], self._model, self._template_data)
         self._observations[i] = observation
+        self._variables[i] = template.task.episode_variables()
         mujoco.mj_getState(self._model, self._datas[i], self._state[i], _QPOS_QVEL)
         self._instabilities[i] = sum(self._counters[i].tolist())
         self._steps[i] = 0
@@ -152,14 +154,14 @@ class TaskVectorEnv(VectorEnv):
             raise gymnasium.error.ResetNeeded("call reset() before step()")
         task = self._template.task
         stepping = ~self._autoreset
-        controls = task.batch_controls(actions, self.num_envs)
-        self._ctrl[stepping] = controls[stepping]
+        # every env's row: an env about to reset has its controls and variables set again by its reset
+        task.batch_controls(actions, self._ctrl, self._variables, self._template.physics)
         if self._pool is None:
             self._step_chunk(self._chunks[0], stepping)
         else:
             for future in [self._pool.submit(self._step_chunk, chunk, stepping) for chunk in self._chunks]:
                 future.result()
-        observations, rewards, terminated = task.batch_outcome(self._qpos, self._qvel, self._ctrl)
+        observations, rewards, terminated = task.batch_outcome(self._qpos, self._qvel, self._ctrl, self._variables)
         rewards = np.where(stepping, rewards, 0.0)
         terminated = terminated & stepping
         blown = self._blown_up(stepping)
