@@ -77,6 +77,8 @@ def main():
     parser.add_argument("--envs", nargs="+", type=int, default=[1, 8, 64, 256, 1024])
     parser.add_argument("--seconds", type=float, default=1.0, help="per measurement")
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--sync-max", type=int, default=1024,
+                        help="no sync column above this N (N car models take a while to build)")
     args = parser.parse_args()
     cpus = len(os.sched_getaffinity(0))
     print(f"env steps per second, best of {args.repeats} runs of {args.seconds} s, interleaved; {cpus} CPUs, "
@@ -88,9 +90,10 @@ def main():
         native_ok = gymnasium.spec(gym_id).vector_entry_point is not None
         for n in args.envs:
             runs, closers = {}, []
-            sync = gymnasium.make_vec(gym_id, num_envs=n, vectorization_mode="sync")
-            runs["sync"] = vector_run(sync, args.seconds)
-            closers.append(sync)
+            if n <= args.sync_max:
+                sync = gymnasium.make_vec(gym_id, num_envs=n, vectorization_mode="sync")
+                runs["sync"] = vector_run(sync, args.seconds)
+                closers.append(sync)
             if native_ok:
                 for name, threads in (("native", None), ("native 1 thread", 1)):
                     envs = gymnasium.make_vec(gym_id, num_envs=n, vectorization_mode="vector_entry_point",
@@ -107,7 +110,7 @@ def main():
             for env in closers:
                 env.close()
             cell = lambda name: f"{best[name]:8.0f}" if name in best else f"{'—':>8}"
-            ratio = lambda a, b: f"{best[a] / best[b]:12.2f}×" if a in best else f"{'—':>13}"
+            ratio = lambda a, b: f"{best[a] / best[b]:12.2f}×" if a in best and b in best else f"{'—':>13}"
             print(f"| {gym_id:<22} | {n:>5} | {cell('sync')} | {cell('native')} | {cell('native 1 thread'):>15} | "
                   f"{cell('C loop ×1'):>9} | {cell('C loop ×2'):>9} | {ratio('native', 'sync')} | "
                   f"{ratio('native', 'C loop ×2')} |", flush=True)
