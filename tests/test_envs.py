@@ -1,4 +1,4 @@
-"""The Gymnasium ids: Shimmy-made, check_env-clean, terminated vs truncated as dm_env's discounts say."""
+"""The Gymnasium ids (pgmj.tasks.gym_env.TaskEnv): check_env-clean, terminated vs truncated as dm_env's discounts say."""
 
 import gymnasium
 import numpy as np

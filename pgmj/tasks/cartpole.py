@@ -213,8 +213,8 @@ class Swingup(pgmj_base.Task):
 
     def batch_outcome(self, qpos, qvel, ctrl, variables):
         cosine = np.array([math.cos(theta) for theta in qpos[:, 1].tolist()])  # math.cos, as the single env's
-        rewards_ = swingup_reward(qpos[:, 0], cosine, ctrl[:, 0], qvel[:, 1])
-        return gym_state(qpos, qvel), rewards_, np.zeros(len(qpos), bool)
+        reward = swingup_reward(qpos[:, 0], cosine, ctrl[:, 0], qvel[:, 1])
+        return gym_state(qpos, qvel), reward, np.zeros(len(qpos), bool)
 
 
 def swingup_reward(x, cos_theta, force, theta_dot):
