@@ -15,6 +15,7 @@ running it with PYTHONPATH at an older checkout measures that code. Best of
 """
 
 import argparse
+import os
 import time
 
 import pgmj.tasks.base  # noqa: F401  (first: it prepares the headless GL backend before dm_control is imported)
@@ -100,15 +101,15 @@ def shimmy_env(domain, task):
     return gymnasium.wrappers.FlattenObservation(DmControlCompatibilityV0(pgmj.load(domain, task)))
 
 
-def best_rates(runs, repeats):
+def best_rates(runs, repeats, clock=time.perf_counter):
     """Steps per second of each run, best of `repeats`, the runs interleaved so that a change in the machine's
     load falls on all of them alike."""
     best = [0.0] * len(runs)
     for _ in range(repeats):
         for k, run in enumerate(runs):
-            start = time.perf_counter()
+            start = clock()
             steps = run()
-            best[k] = max(best[k], steps / (time.perf_counter() - start))
+            best[k] = max(best[k], steps / (clock() - start))
     return best
 
 
@@ -116,6 +117,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="cpu: this process's CPU time (every row runs in one thread), steadier on a shared machine")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     discrete = rng.integers(0, 2, size=args.steps).tolist()
@@ -138,11 +141,13 @@ def main():
     shimmy = shimmy_env("f1tenth", "lane")
     if shimmy is not None:
         car.append(("Shimmy over pgmj.load (5e15184's id layer)", gym_run(shimmy, car_actions)))
-    rates = best_rates([run for _, run in pole + car], args.repeats)
+    rates = best_rates([run for _, run in pole + car], args.repeats,
+                       time.process_time if args.clock == "cpu" else time.perf_counter)
     pole_rows = [(name, rate) for (name, _), rate in zip(pole, rates)]
     car_rows = [(name, rate) for (name, _), rate in zip(car, rates[len(pole):])]
     dt = lane.control_timestep()
-    print(f"random actions, best of {args.repeats}; ratio against the model's own mj_step limit (first row of each)\n")
+    print(f"random actions, best of {args.repeats} ({args.clock} clock, load average {os.getloadavg()[0]:.1f}); "
+          "ratio against the model's own mj_step limit (first row of each)\n")
     print(f"| {'environment':<44} | {'steps/s':>8} | {'× real time':>11} | {'ratio':>6} | {'5e15184 (issue 23)':<18} |")
     print(f"|{'-' * 46}|{'-' * 10}|{'-' * 13}|{'-' * 8}|{'-' * 20}|")
     for rows, control_dt in ((pole_rows, cartpole.control_timestep()), (car_rows, dt)):

@@ -61,9 +61,10 @@ class Physics(pgmj_base.Physics):
 
     def set_gym_state(self, state):
         """Sets (x, ẋ, θ, θ̇), Gym's order. `set_state` takes MuJoCo's (x, θ, ẋ, θ̇)."""
-        x, x_dot, theta, theta_dot = state
-        self._qpos[:] = (x, theta)  # the model has no actuator state: qpos and qvel are dm_control's state
-        self._qvel[:] = (x_dot, theta_dot)
+        # the model has no actuator state: qpos and qvel are dm_control's state (scalar writes: a tuple's
+        # conversion to an array costs more than the reset's mj_forward)
+        qpos, qvel = self._qpos, self._qvel
+        qpos[0], qvel[0], qpos[1], qvel[1] = state
 
     def push(self, force: float):
         """The horizontal force on the cart, in newtons."""
