@@ -1,6 +1,6 @@
 """Environment step rates: pgmj's public steps against the model's own limit, side by side in one process.
 
-    python scripts/bench_env.py [--steps 20000] [--repeats 3]
+    python scripts/bench_env.py [--steps 20000] [--repeats 5] [--clock wall|cpu]
 
 Each row steps random actions (the same sequence for every row of a model),
 resets counted. The ratio column is against the model's own limit: its
@@ -11,7 +11,8 @@ the task applied on the same actions, from the same episode starts, so both
 rows step the same trajectory. The column "5e15184" holds the figures issue 23
 measured before (idle machine); this script uses only the public API, so
 running it with PYTHONPATH at an older checkout measures that code. Best of
---repeats runs, interleaved.
+--repeats runs, interleaved. On a shared machine ``--clock cpu`` (this
+process's CPU time; every row is one thread) is steadier than the wall clock.
 """
 
 import argparse
