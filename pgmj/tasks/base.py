@@ -31,6 +31,9 @@ from dm_env import specs  # noqa: E402
 # The MuJoCo warnings that mean the state can no longer be trusted.
 INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
                          mujoco.mjtWarning.mjWARN_BADQPOS)
+# Their counters, adjacent in mjtWarning (BADQPOS, BADQVEL, BADQACC), as one slice of mjData.warning.number
+# (tests/test_cartpole_tasks.py checks that the slice holds exactly these three).
+INSTABILITY_SLICE = slice(min(map(int, INSTABILITY_WARNINGS)), max(map(int, INSTABILITY_WARNINGS)) + 1)
 
 
 class Physics(engine.Physics):
@@ -47,6 +50,8 @@ class PhysicsBlowupWarning(RuntimeWarning):
 
 def check_discrete_action(action, spec: specs.DiscreteArray) -> int:
     """Returns `action` as an int in [0, spec.num_values), or raises ValueError."""
+    if type(action) is int and 0 <= action < spec.num_values:  # the common case, first
+        return action
     if isinstance(action, numbers.Integral):
         value = int(action)
     else:
@@ -104,17 +109,75 @@ class Task(suite_base.Task):
     def checked_action(self, action):
         return check_action(action, self._action_spec)
 
+    @property
+    def random(self) -> np.random.RandomState:
+        """The RandomState the task draws its start states from."""
+        return self._random
 
-class Environment(control.Environment):
-    """dm_control's Environment with a lean `step` and blow-up detection (see the module doc)."""
+    @random.setter
+    def random(self, value: np.random.RandomState):
+        # pgmj.tasks.vector resets N environments through one task, each episode from its environment's own stream
+        self._random = value
 
-    def __init__(self, physics, task, **kwargs):
-        kwargs.setdefault("legacy_step", False)  # plain mj_step: keeps RK4 exact
-        super().__init__(physics, task, **kwargs)
-        self._bind_raw()
+    # A task whose per-step rules are written over arrays with a leading batch axis also steps N environments
+    # at once (`pgmj.tasks.vector`); its single-environment methods call the same rule functions.
+    batched = False
 
-    # Read-only views of the loop's state, for code that steps the raw structs itself (pgmj.training.lockstep)
-    # or counts physics steps (pgmj.study.analogy).
+    def episode_variables(self) -> list:
+        """The variables the task keeps through an episode (e.g. the car's servo references), as a list, after
+        `initialize_episode` and the first observation; `pgmj.tasks.vector` keeps one such list per env."""
+        return []
+
+    def batch_controls(self, actions, ctrl: np.ndarray, variables: list, physics) -> None:
+        """Writes the controls that N actions set into ctrl (N, nu), each action checked as `checked_action` checks
+        one, and updates each env's `episode_variables` in `variables` as ``before_step`` would. `physics`: one of
+        the task's, for its named indices."""
+        raise NotImplementedError(f"{type(self).__name__} has no batched rules")
+
+    def batch_outcome(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, variables: list) -> tuple:
+        """(observations (N, ...), rewards (N,), terminated (N,)) of N environments after a control step, from
+        their qpos (N, nq), qvel (N, nv), the controls (N, nu) that the step applied and their variables."""
+        raise NotImplementedError(f"{type(self).__name__} has no batched rules")
+
+
+def check_actions(actions, spec, num_envs: int) -> np.ndarray:
+    """N actions as one array, each within `spec` (ints for a DiscreteArray, float64 otherwise), or ValueError."""
+    if isinstance(spec, specs.DiscreteArray):
+        array = np.asarray(actions)
+        if array.shape not in ((num_envs,), (num_envs, 1)) or not np.issubdtype(array.dtype, np.number):
+            raise ValueError(f"actions must be {num_envs} integers in [0, {spec.num_values - 1}], got shape {array.shape}")
+        array = array.reshape(num_envs)
+        if not np.issubdtype(array.dtype, np.integer):
+            if not (np.all(np.isfinite(array)) and np.all(array == np.round(array))):
+                raise ValueError(f"actions must be integers in [0, {spec.num_values - 1}], got {array.tolist()}")
+            array = array.astype(np.int64)
+        if np.any(array < 0) or np.any(array >= spec.num_values):
+            raise ValueError(f"actions must be integers in [0, {spec.num_values - 1}], got {array.tolist()}")
+        return array
+    try:
+        array = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"actions must be a numeric array of shape {(num_envs, *spec.shape)}") from None
+    if array.shape != (num_envs, *spec.shape):
+        raise ValueError(f"actions must have shape {(num_envs, *spec.shape)}, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError("actions must be finite")
+    if np.any(array < spec.minimum) or np.any(array > spec.maximum):
+        raise ValueError(f"actions are outside the bounds [{np.asarray(spec.minimum).tolist()}, "
+                         f"{np.asarray(spec.maximum).tolist()}]")
+    return array
+
+
+class TransitionSteps:
+    """dm_env's `step` made from a `transition` (reward, discount, observation), and the loop's state read-only.
+
+    A dm_control ``control.Environment`` subclass that writes ``transition`` (the control step itself, the one
+    every face of a task calls: `step` here and pgmj's `gymnasium.Env`, `pgmj.tasks.gym_env`) mixes this in
+    before ``control.Environment``: `Environment` below (MuJoCo) and the bicycle domain's (the equations).
+    """
+
+    # Read-only views of the loop's state, for code that counts physics steps (pgmj.study.analogy) or steps
+    # the model itself (pgmj.tasks.vector).
     @property
     def n_sub_steps(self) -> int:
         """Physics steps per control step (control_timestep / the model's timestep)."""
@@ -122,50 +185,91 @@ class Environment(control.Environment):
 
     @property
     def step_limit(self) -> float:
-        """Control steps until the time limit ends the episode."""
+        """Control steps until the time limit ends the episode (inf: no time limit)."""
         return self._step_limit
 
     @property
-    def model_ptr(self):
-        """The raw ``mujoco.MjModel`` that `step` advances."""
-        return self._model_ptr
-
-    @property
-    def data_ptr(self):
-        """The raw ``mujoco.MjData`` that `step` advances."""
-        return self._data_ptr
-
-    def _bind_raw(self):
-        self._model_ptr = self._physics.model.ptr
-        self._data_ptr = self._physics.data.ptr
-        self._warning_numbers = self._data_ptr.warning.number
-        self._last_observation = None
-        self._instabilities = self._instability_count()
-
-    def _instability_count(self) -> int:
-        # MuJoCo's warning counters only grow between resets, so one running total is enough.
-        numbers = self._warning_numbers
-        return int(sum(numbers[w] for w in INSTABILITY_WARNINGS))
-
-    def reset(self):
-        if self._physics.data.ptr is not self._data_ptr:
-            self._bind_raw()
-        timestep = super().reset()
-        self._last_observation = timestep.observation
-        self._instabilities = self._instability_count()
-        return timestep
-
-    def _unstable(self) -> bool:
-        count = self._instability_count()
-        if count > self._instabilities:
-            self._instabilities = count
-            return True
-        data = self._data_ptr
-        return not math.isfinite(data.qpos.sum() + data.qvel.sum())  # a sum is finite iff every term is
+    def step_count(self) -> int:
+        """Control steps taken in this episode."""
+        return self._step_count
 
     def step(self, action):
         if self._reset_next_step:
             return self.reset()
+        reward, discount, observation = self.transition(action)
+        if discount is None:
+            return dm_env.TimeStep(_MID, reward, 1.0, observation)
+        self._reset_next_step = True
+        return dm_env.TimeStep(_LAST, reward, discount, observation)
+
+
+class Environment(TransitionSteps, control.Environment):
+    """dm_control's Environment with a lean `step` and blow-up detection (see the module doc).
+
+    `transition` reads MuJoCo's arrays through views bound once (`_bind_raw`) and builds no spec, context
+    manager or wrapper per step.
+    """
+
+    def __init__(self, physics, task, **kwargs):
+        kwargs.setdefault("legacy_step", False)  # plain mj_step: keeps RK4 exact
+        super().__init__(physics, task, **kwargs)
+        self._bind_raw()
+
+    def _bind_raw(self):
+        data = self._physics.data.ptr
+        self._model_ptr, self._data_ptr = self._physics.model.ptr, data
+        self._qpos, self._qvel = data.qpos, data.qvel
+        self._warning_numbers = data.warning.number  # a view of MuJoCo's counters
+        self._instability_counters = self._warning_numbers[INSTABILITY_SLICE]
+        self._last_observation = None
+        self._instabilities = sum(self._instability_counters.tolist())
+
+    def reset(self):
+        """dm_control's reset, inline: mj_resetData, the task's ``initialize_episode``, mj_forward without
+        actuation (dm_control's ``after_reset``; a new MuJoCo warning there raises dm_control's PhysicsError, as in
+        dm_control). dm_control's ``Physics.reset`` also runs mj_forward before ``initialize_episode``; pgmj's
+        tasks set their start states from qpos, qvel and ctrl alone, so that forward is skipped (the
+        trajectories of tests/test_trajectories.py are dm_control's reset's, bit for bit)."""
+        physics = self._physics
+        if physics.data.ptr is not self._data_ptr:  # dm_control rebuilt the data (e.g. a reloaded model)
+            self._bind_raw()
+        self._reset_next_step = False
+        self._step_count = 0
+        mujoco.mj_resetData(self._model_ptr, self._data_ptr)
+        self._task.initialize_episode(physics)
+        warnings_before = sum(self._warning_numbers.tolist())  # counters only grow: a new warning raises the sum
+        self._forward_without_actuation()
+        if sum(self._warning_numbers.tolist()) > warnings_before:
+            raise control.PhysicsError(f"the task's start state is not valid: MuJoCo warned "
+                                       f"{self._warning_numbers.tolist()} at its mj_forward")
+        observation = self._task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._last_observation = observation
+        # MuJoCo's warning counters only grow between resets, so one running total is enough.
+        self._instabilities = sum(self._instability_counters.tolist())
+        return dm_env.TimeStep(_FIRST, None, None, observation)
+
+    def _forward_without_actuation(self):
+        opt = self._model_ptr.opt
+        flags = opt.disableflags
+        opt.disableflags = flags | _ACTUATION
+        mujoco.mj_forward(self._model_ptr, self._data_ptr)
+        opt.disableflags = flags
+
+    def _unstable(self) -> bool:
+        count = sum(self._instability_counters.tolist())
+        if count > self._instabilities:
+            self._instabilities = count
+            return True
+        # a sum is finite iff every term is
+        return not math.isfinite(sum(self._qpos.tolist()) + sum(self._qvel.tolist()))
+
+    def transition(self, action):
+        """One control step from the state `reset` or the last step left: (reward, discount, observation), where
+        discount is None while the episode goes on, 0.0 when it terminates (a physics blow-up included, with reward
+        0 and the last finite observation) and 1.0 at the time limit. Raises ValueError for a bad action, before
+        the physics is touched. It does not start a new episode: `step` does that after a last step."""
         task, physics = self._task, self._physics
         task.before_step(action, physics)
         mujoco.mj_step(self._model_ptr, self._data_ptr, self._n_sub_steps)
@@ -173,17 +277,19 @@ class Environment(control.Environment):
         if self._unstable():
             warnings.warn(f"physics blow-up at t={self._data_ptr.time:.3f} s: the state is not finite "
                           f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
-                          stacklevel=2)
-            self._reset_next_step = True
-            return dm_env.TimeStep(dm_env.StepType.LAST, 0.0, 0.0, self._last_observation)
+                          stacklevel=3)
+            return 0.0, 0.0, self._last_observation
         task.after_step(physics)
         reward = task.get_reward(physics)
         observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
         self._last_observation = observation
         discount = task.get_termination(physics)
         if discount is None and self._step_count >= self._step_limit:
             discount = 1.0
-        if discount is None:
-            return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
-        self._reset_next_step = True
-        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)
+        return reward, discount, observation
+
+
+_FIRST, _MID, _LAST = dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST
+_ACTUATION = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)

@@ -19,13 +19,12 @@ The episode ends with discount 0 if the state stops being finite (`BicycleEnviro
 import contextlib
 import math
 
-import dm_env
 import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
 from pgmj.reference import bicycle as equations
-from pgmj.tasks import f1tenth
+from pgmj.tasks import base as pgmj_base, f1tenth
 from pgmj.tasks.race import RACE_TIME_LIMIT, Race
 
 SUITE = containers.TaggedTasks()
@@ -159,30 +158,32 @@ class BicyclePhysics(control.Physics):
         self._steer, self._accel = float(steer_ref), float(accel)
 
 
-class BicycleEnvironment(control.Environment):
-    """dm_control's Environment with pgmj's order at the end of a step: termination before the time limit,
-    and a state that stops being finite ends the episode with discount 0 (`pgmj.tasks.base.Environment`)."""
+class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
+    """dm_control's Environment over the equations, with pgmj's order at the end of a step (termination before
+    the time limit) and its blow-up rule: a state that stops being finite ends the episode with discount 0,
+    reward 0 and the last finite observation (`pgmj.tasks.base.Environment`)."""
 
-    def step(self, action):
-        if self._reset_next_step:
-            return self.reset()
+    def reset(self):
+        timestep = super().reset()
+        self._last_observation = timestep.observation
+        return timestep
+
+    def transition(self, action):
+        """One control step: (reward, discount, observation), as `pgmj.tasks.base.Environment.transition`."""
         task, physics = self._task, self._physics
         task.before_step(action, physics)
         physics.step(self._n_sub_steps)
         self._step_count += 1
         if not physics.finite():
-            self._reset_next_step = True
-            return dm_env.TimeStep(dm_env.StepType.LAST, 0.0, 0.0, task.get_observation(physics))
+            return 0.0, 0.0, self._last_observation
         task.after_step(physics)
         reward = task.get_reward(physics)
         observation = task.get_observation(physics)
+        self._last_observation = observation
         discount = task.get_termination(physics)
         if discount is None and self._step_count >= self._step_limit:
             discount = 1.0
-        if discount is None:
-            return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
-        self._reset_next_step = True
-        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)
+        return reward, discount, observation
 
 
 def _environment(task, model, time_limit, environment_kwargs):

@@ -1,4 +1,5 @@
-"""Gymnasium ids ``pgmj/...``, made from the dm_control tasks with Shimmy.
+"""Gymnasium ids ``pgmj/...``: pgmj's own `gymnasium.Env` (`pgmj.tasks.gym_env.TaskEnv`) and vector env
+(`pgmj.tasks.vector.TaskVectorEnv`) for each dm_control task.
 
 Registered on ``import pgmj`` (cheap: gymnasium's registry gets one entry an
 id; dm_control and MuJoCo are imported only when an env is made), or by
@@ -7,29 +8,35 @@ Gymnasium ≥ 1.0 has no plugin entry points (its ``gymnasium.envs`` entry-point
 loader was removed in 1.0), so there is no way to register on Gymnasium's own
 import.
 
+| id                            | task                         | max_episode_steps | reward threshold | render_fps |
+|-------------------------------|------------------------------|-------------------|------------------|------------|
+| pgmj/CartPole-v0              | cartpole/balance_v0          | 200               | 195              | 50         |
+| pgmj/CartPole-v1              | cartpole/balance             | 500               | 475              | 50         |
+| pgmj/CartPoleContinuous-v1    | cartpole/balance_continuous  | 500               | 475              | 50         |
+| pgmj/CartPoleSwingup-v0       | cartpole/swingup             | 1000              | —                | 50         |
+| pgmj/F1TenthDrive-v0          | f1tenth/drive                | 2000 (20 s)       | —                | 100        |
+| pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500               | 475              | 50         |
+| pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500               | 475              | 50         |
+| pgmj/F1TenthRace-v0           | f1tenth/race                 | 3000 (60 s)       | —                | 50         |
+| pgmj/BicycleLane-v0           | bicycle/lane                 | 500               | 475              | 50         |
+| pgmj/BicycleLaneContinuous-v0 | bicycle/lane_continuous      | 500               | 475              | 50         |
+| pgmj/BicycleRace-v0           | bicycle/race                 | 3000 (60 s)       | —                | 50         |
 
-| id                            | task                         | max steps | reward threshold |
-|-------------------------------|------------------------------|-----------|------------------|
-| pgmj/CartPole-v0              | cartpole/balance_v0          | 200       | 195              |
-| pgmj/CartPole-v1              | cartpole/balance             | 500       | 475              |
-| pgmj/CartPoleContinuous-v1    | cartpole/balance_continuous  | 500       | 475              |
-| pgmj/CartPoleSwingup-v0       | cartpole/swingup             | 1000      | —                |
-| pgmj/F1TenthDrive-v0          | f1tenth/drive                | task's    | —                |
-| pgmj/F1TenthLane-v0           | f1tenth/lane                 | 500       | 475              |
-| pgmj/F1TenthLaneContinuous-v0 | f1tenth/lane_continuous      | 500       | 475              |
-| pgmj/F1TenthRace-v0           | f1tenth/race                 | task's    | —                |
-| pgmj/BicycleLane-v0           | bicycle/lane                 | 500       | 475              |
-| pgmj/BicycleLaneContinuous-v0 | bicycle/lane_continuous      | 500       | 475              |
-| pgmj/BicycleRace-v0           | bicycle/race                 | task's    | —                |
+The entry points are strings, so ``spec.to_json()`` works. The episode length is
+Gymnasium's TimeLimit (``max_episode_steps``, overridable in ``make``: it
+lengthens or shortens the episode, since the task itself has no time limit under
+Gymnasium); a task's termination is ``terminated``. The observation is the
+task's single observation array (e.g. ``state``) when it has one, and a Dict
+otherwise (``F1TenthDrive``: pose, speed, steer). ``seed`` in ``reset`` reseeds
+the task's RandomState. A task with ``step_info()`` (the race: laps, lap times,
+progress) adds it to every reset's and step's info.
 
-A task with ``step_info()`` (the race: laps, lap times, progress) adds it to every info (`TaskInfo`).
-
-The observation is the task's single observation array (e.g. ``state``) when
-the task has one, and a Dict otherwise (``F1TenthDrive``: pose, speed, steer).
-Shimmy's adapter maps dm_env's discount to Gymnasium's flags: a final step
-with discount 0 is ``terminated``, with discount > 0 ``truncated``. The time
-limit is the dm_control task's own, so no TimeLimit wrapper is added.
-``seed`` in ``reset`` reseeds the task's RandomState (Shimmy).
+A batch of environments, the fast way: ``gymnasium.make_vec(id, num_envs=N,
+vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`: N
+MuJoCo datas stepped together, the task's rules batched; the default mode for the
+ids in `VECTOR_IDS`: every task but F1TenthDrive, whose observation is a Dict); ``"sync"`` and ``"async"`` give Gymnasium's
+SyncVectorEnv and AsyncVectorEnv of `TaskEnv`, for every id. A dm_env user gets a batch by
+``[pgmj.load(domain, task, task_kwargs={"random": seed}) for seed in seeds]``.
 """
 
 import gymnasium
@@ -40,46 +47,19 @@ GYM_IDS = {
     "pgmj/CartPole-v1": ("cartpole", "balance", 500, 475.0),
     "pgmj/CartPoleContinuous-v1": ("cartpole", "balance_continuous", 500, 475.0),
     "pgmj/CartPoleSwingup-v0": ("cartpole", "swingup", 1000, None),
-    "pgmj/F1TenthDrive-v0": ("f1tenth", "drive", None, None),
+    "pgmj/F1TenthDrive-v0": ("f1tenth", "drive", 2000, None),
     "pgmj/F1TenthLane-v0": ("f1tenth", "lane", 500, 475.0),
     "pgmj/F1TenthLaneContinuous-v0": ("f1tenth", "lane_continuous", 500, 475.0),
-    "pgmj/F1TenthRace-v0": ("f1tenth", "race", None, None),
+    "pgmj/F1TenthRace-v0": ("f1tenth", "race", 3000, None),
     "pgmj/BicycleLane-v0": ("bicycle", "lane", 500, 475.0),
     "pgmj/BicycleLaneContinuous-v0": ("bicycle", "lane_continuous", 500, 475.0),
-    "pgmj/BicycleRace-v0": ("bicycle", "race", None, None),
+    "pgmj/BicycleRace-v0": ("bicycle", "race", 3000, None),
 }
-
-
-def make_dm_env(domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
-    """Entry point: the Shimmy-wrapped dm_control task, flattened when it has one observation."""
-    from gymnasium.wrappers import FlattenObservation
-    from shimmy import DmControlCompatibilityV0
-
-    from pgmj.tasks import load
-
-    dm_env = load(domain, task, task_kwargs=task_kwargs)
-    env = DmControlCompatibilityV0(dm_env, render_mode=render_mode, render_kwargs=render_kwargs)
-    if len(dm_env.observation_spec()) == 1:
-        env = FlattenObservation(env)
-    if hasattr(dm_env.task, "step_info"):  # e.g. the race's laps and lap times
-        env = TaskInfo(env, dm_env.task)
-    return env
-
-
-class TaskInfo(gymnasium.Wrapper):
-    """Adds the dm_control task's ``step_info()`` (a dict) to each reset's and step's info."""
-
-    def __init__(self, env, task):
-        super().__init__(env)
-        self._task = task
-
-    def reset(self, **kwargs):
-        observation, info = self.env.reset(**kwargs)
-        return observation, {**info, **self._task.step_info()}
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        return observation, reward, terminated, truncated, {**info, **self._task.step_info()}
+# the ids whose task has batched rules (`pgmj.tasks.base.Task.batched`): make_vec's default mode steps them natively
+VECTOR_IDS = ("pgmj/CartPole-v0", "pgmj/CartPole-v1", "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0",
+              "pgmj/F1TenthLane-v0", "pgmj/F1TenthLaneContinuous-v0")
+ENTRY_POINT = "pgmj.tasks.gym_env:TaskEnv"
+VECTOR_ENTRY_POINT = "pgmj.tasks.vector:TaskVectorEnv"
 
 
 def register_all():
@@ -88,9 +68,10 @@ def register_all():
             continue
         gymnasium.register(
             id=gym_id,
-            entry_point=make_dm_env,
+            entry_point=ENTRY_POINT,
+            vector_entry_point=VECTOR_ENTRY_POINT if gym_id in VECTOR_IDS else None,
             kwargs={"domain": domain, "task": task},
-            max_episode_steps=None,  # the dm_control task's time limit truncates
+            max_episode_steps=max_steps,
             reward_threshold=threshold,
             disable_env_checker=True,  # check_env is run in the tests instead
             order_enforce=True,
