@@ -10,7 +10,6 @@ each atomically.
 """
 
 import math
-import os
 from pathlib import Path
 
 from pgmj.training.files import atomic_write_text
@@ -37,9 +36,7 @@ def run(args) -> int:
     print(text)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        partial = out / f".{FIGURE}.partial.png"  # savefig picks the format from the suffix
-        analogy.plot_impulse(measured, partial)
-        os.replace(partial, out / FIGURE)
+        analogy.plot_impulse(measured, out / FIGURE)  # written atomically
         command = f"pgmj analogy --speed {args.speed:g} --out {out}"
         atomic_write_text(out / TEXT, f"# The analogy, measured\n\nProduced by `{command}`.\n\n{text}\n\n"
                                       f"![impulse responses]({FIGURE})\n")

@@ -1,15 +1,17 @@
 """The ``pgmj`` command line: ``pgmj tasks | train | compare | video | validate | study | analogy``.
 
 Each command lives in its own module, which provides ``add_arguments(parser)``
-and ``run(args) -> int``. Errors that come from bad input (ValueError,
-FileNotFoundError, FileExistsError) are printed as one sentence with exit
-status 2; set PGMJ_DEBUG=1 to see the traceback instead. Process-wide handlers are
+and ``run(args) -> int``. Bad input (ValueError, pgmj's own errors) and every
+fault of the operating system (OSError: no permission, a full disk, a folder
+where a file belongs, ...) are printed as one sentence, naming the path and
+what to do, with exit status 2; set PGMJ_DEBUG=1 to see the traceback instead. Process-wide handlers are
 installed here and nowhere else: SIGTERM becomes KeyboardInterrupt while a command
 whose module sets ``SIGTERM_INTERRUPTS`` runs (``pgmj video``).
 """
 
 import argparse
 import contextlib
+import errno
 import importlib
 import os
 import signal
@@ -83,6 +85,32 @@ def _sigterm_as_interrupt(enabled: bool):
             signal.signal(signal.SIGTERM, previous)
 
 
+# errno -> what to do, after "PATH: the fault"
+OS_FAULT_ADVICE = {
+    errno.EACCES: "give a path you may write to (e.g. another --out) or change its permissions",
+    errno.EPERM: "give a path you may write to (e.g. another --out) or change its permissions",
+    errno.EROFS: "give a path on a writable file system",
+    errno.ENOSPC: "free some space and run the same command again (a training run resumes from its last checkpoint)",
+    errno.EDQUOT: "free some space and run the same command again (a training run resumes from its last checkpoint)",
+    errno.EISDIR: "remove that folder or give another path",
+    errno.ENOTDIR: "a part of the path is a file, not a folder; give another path",
+    errno.ENOENT: "check the path",
+    errno.EEXIST: "remove it or give another path",
+    errno.EFBIG: "the file would pass the size this process may write; raise the limit or write less",
+}
+
+
+def error_sentence(error: BaseException) -> str:
+    """One line for a ValueError or an OSError: pgmj's own sentence as it is, an OS fault as
+    'PATH: what happened; what to do'."""
+    if not isinstance(error, OSError) or error.errno is None:
+        return " ".join(str(error).split()) or type(error).__name__
+    what = (error.strerror or os.strerror(error.errno)).rstrip(".").lower()
+    advice = OS_FAULT_ADVICE.get(error.errno, "check the path and the disk, then run the command again")
+    where = f"{error.filename}: " if error.filename is not None else ""
+    return f"{where}{what}; {advice}"
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
@@ -90,10 +118,10 @@ def main(argv=None) -> int:
     try:
         with _sigterm_as_interrupt(args._sigterm_interrupts):
             return int(args._run(args) or 0)
-    except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as error:
+    except (ValueError, OSError) as error:
         if os.environ.get("PGMJ_DEBUG"):
             raise
-        print(f"{args._prog}: error: {error}", file=sys.stderr)
+        print(f"{args._prog}: error: {error_sentence(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{args._prog}: interrupted", file=sys.stderr)

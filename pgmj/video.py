@@ -6,9 +6,11 @@
 
 An export first rolls the episodes out, recording the state of every control
 step, then renders the recorded states with one reused `pgmj.rendering.renderer.Renderer`
-and streams the frames to the encoder. The file is written under a temporary
-name beside the final one and renamed into place only when complete, so a
-killed export never leaves a half-written file under the final name.
+and streams the frames to the encoder (`pgmj.rendering.encoder.AtomicVideoWriter`).
+The file is written under a temporary name beside the final one and renamed
+into place only once ffmpeg has exited cleanly and the file decodes to every
+frame, so a killed export or a full disk never leaves a broken file under the
+final name, nor replaces a good one.
 
 Playback is real time: fps = 1 / control period unless ``--fps`` is given
 (a GIF keeps real time by keeping every k-th frame, since GIF viewers do not
@@ -20,7 +22,6 @@ Scripted policies (``--policy scripted``) are those of `pgmj.scripted`.
 
 import dataclasses
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -29,6 +30,7 @@ import numpy as np
 import mujoco
 
 from pgmj import tasks
+from pgmj.rendering.encoder import AtomicVideoWriter
 from pgmj.rendering.ghost import BicycleGhost
 from pgmj.rendering import renderer as render
 from pgmj.scripted import scripted_policy
@@ -129,58 +131,6 @@ def bicycle_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ writing
-
-
-class AtomicVideoWriter:
-    """Streams frames to MP4 (H.264, imageio-ffmpeg) or GIF, chosen by the file's extension.
-
-    Frames go to a temporary file beside `path`; `close()` renames it into
-    place. An exception, Ctrl-C or SIGTERM removes the temporary file instead.
-    """
-
-    def __init__(self, path, fps: float, quality: float = 8.0):
-        import imageio.v2 as imageio
-        self.path = Path(path)
-        suffix = self.path.suffix.lower()
-        if suffix not in (".mp4", ".gif"):
-            raise ValueError(f"the output must end in .mp4 or .gif, got {str(path)!r}")
-        if not (math.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps must be a positive number, got {fps!r}")
-        if not self.path.parent.is_dir():
-            raise FileNotFoundError(f"the output folder {str(self.path.parent)!r} does not exist")
-        self.temporary = self.path.with_name(f".{self.path.stem}.partial-{os.getpid()}{self.path.suffix}")
-        self.fps = float(fps)
-        if suffix == ".mp4":
-            self._writer = imageio.get_writer(self.temporary, format="FFMPEG", mode="I", fps=self.fps,
-                                              codec="libx264", quality=quality, pixelformat="yuv420p",
-                                              macro_block_size=2, ffmpeg_log_level="error")
-        else:
-            self._writer = imageio.get_writer(self.temporary, format="GIF", mode="I",
-                                              duration=1000.0 / self.fps, loop=0)
-        self.frames = 0
-
-    def append(self, frame: np.ndarray):
-        self._writer.append_data(frame)
-        self.frames += 1
-
-    def close(self):
-        self._writer.close()
-        os.replace(self.temporary, self.path)
-
-    def abort(self):
-        try:
-            self._writer.close()
-        finally:
-            self.temporary.unlink(missing_ok=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc_value, traceback):
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()  # an exception or Ctrl-C; SIGTERM too under ``pgmj video`` (`SIGTERM_INTERRUPTS`)
 
 
 # ------------------------------------------------------------------ rendering recorded states
@@ -295,6 +245,8 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     out = Path(out)
     if out.suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"--out must end in .mp4 or .gif, got {str(out)!r}")
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; give the video a file name, e.g. {out / ('video' + out.suffix)}")
     if not out.parent.is_dir():
         raise FileNotFoundError(f"the output folder {str(out.parent)!r} does not exist")
     render.check_available()

@@ -393,7 +393,8 @@ def test_a_run_killed_mid_update_cycle_resumes_bit_identically(tmp_path, monkeyp
 def _unfinished_run(folder):
     train(TrainConfig(episodes=8, checkpoint_every=4), folder, progress=False)
     state = torch.load(folder / "checkpoint.pt", weights_only=True)
-    state["finished"] = False
+    # Unfinished as its config sees it: 4 of 8 episodes (a run is done when its rows reach config.episodes).
+    state["finished"], state["metrics"], state["solved_at"] = False, state["metrics"][:4], None
     return state
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from pgmj.rendering.figures import subplots
+from pgmj.training.files import atomic_save_figure
 
 
 def tyre_plots(out, tyre, grid, pad, mu_g):
@@ -26,7 +27,7 @@ def tyre_plots(out, tyre, grid, pad, mu_g):
     ax.set(xlabel="lateral acceleration (m/s²)", ylabel="error (%)", title=f"Steady circles, {tyre} tyre")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / f"circles_{tyre}.png", dpi=120)
+    atomic_save_figure(fig, out / f"circles_{tyre}.png", dpi=120)
 
     fig, (ax, ax_r) = subplots(1, 2, figsize=(11, 4))
     ax_r.plot(pad["speed_ref"], pad["radius"], label="car")
@@ -44,7 +45,7 @@ def tyre_plots(out, tyre, grid, pad, mu_g):
            title=f"Skid pad, full lock, {tyre} tyre")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / f"skid_pad_{tyre}.png", dpi=120)
+    atomic_save_figure(fig, out / f"skid_pad_{tyre}.png", dpi=120)
 
 
 def ks_limits_plot(out, tables, mu_g, limit):
@@ -62,4 +63,4 @@ def ks_limits_plot(out, tables, mu_g, limit):
            title="Where the kinematic bicycle holds")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "manoeuvres.png", dpi=120)
+    atomic_save_figure(fig, out / "manoeuvres.png", dpi=120)

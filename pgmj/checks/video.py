@@ -41,6 +41,7 @@ from pgmj import tasks  # noqa: E402  (after pgmj.rendering.renderer chose the G
 from pgmj.reference import vehicle  # noqa: E402
 from pgmj.tasks.f1tenth import DEFAULT_TYRE  # noqa: E402
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge  # noqa: E402
+from pgmj.training.files import atomic_save_figure, atomic_write_text  # noqa: E402
 from pgmj.checks.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS, REAR_RGBA,  # noqa: E402,F401
                                          TRACK_WINDOW, Markers, PinholeCamera, distance_travelled, wrap_angle,
                                          decode_frames, extract_car_poses, extract_pole_angles,
@@ -193,7 +194,7 @@ def plot_car_paths(result: dict, path) -> None:
                     f"vs bicycle {100 * b['position_rms_per_metre']:.3f} cm/m, {b['heading_rms_deg']:.2f}° RMS",
                     fontsize=9)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
+    atomic_save_figure(figure, path, dpi=120)
 
 
 def table(car_results, cartpole_results) -> str:
@@ -282,9 +283,9 @@ def run(args) -> int:
                                 f"{r['lateral_accel']:.1f}.png")
     text = table(cars, poles)
     text += "".join(f"\n\n{format_verdicts(v, f'Goals, preset {p}, {args.width}x{args.height}')}" for p, v in verdicts)
-    (out / "video_check.md").write_text(text + "\n")
+    atomic_write_text(out / "video_check.md", text + "\n")
     summary = [{k: v for k, v in r.items() if k not in ("paths", "angles")} for r in cars + poles]
-    (out / "video_check.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "video_check.json", json.dumps(summary, indent=2) + "\n")
     print(text)
     print(f"wrote {out / 'video_check.md'}, {out / 'video_check.json'} and the path PNGs in {out}")
     return exit_status([v for _, vs in verdicts for v in vs])

@@ -33,6 +33,7 @@ import numpy as np
 from pgmj.reference import bicycle
 from pgmj.tasks import cartpole, f1tenth
 from pgmj.reference.gym_cartpole import gym_linearisation, zero_order_hold
+from pgmj.training.files import atomic_save_figure
 
 GYM = cartpole.GYM
 CAR = f1tenth.CAR
@@ -373,4 +374,4 @@ def plot_impulse(an: Analogy, path):
     ax.set_title("The same impulse: the pole falls, the car's heading holds")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)

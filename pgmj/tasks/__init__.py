@@ -12,6 +12,8 @@ the domains, and with them dm_control and MuJoCo, are imported at the first
 
 import importlib
 import importlib.util
+import math
+import numbers
 
 from pgmj.tasks.models import model_path
 
@@ -76,10 +78,27 @@ def load(domain: str, task: str, task_kwargs=None, environment_kwargs=None):
         (a seed or RandomState), ``time_limit`` and the task's own thresholds.
       environment_kwargs: keyword arguments of the Environment.
     Raises:
-      ValueError: for an unknown domain or task (the message lists the valid ones).
+      ValueError: for an unknown domain or task (the message lists the valid ones), and for task_kwargs
+        that the task does not take, of the wrong type, or a time_limit that is not a finite number of
+        seconds of at least one control step.
     """
     _check(domain, task)
+    if task_kwargs is not None and not isinstance(task_kwargs, dict):
+        raise ValueError(f"task_kwargs is a mapping of keyword to value, got {task_kwargs!r}")
+    if environment_kwargs is not None and not isinstance(environment_kwargs, dict):
+        raise ValueError(f"environment_kwargs is a mapping of keyword to value, got {environment_kwargs!r}")
     task_kwargs = dict(task_kwargs or {})
+    time_limit = task_kwargs.get("time_limit")
+    if "time_limit" in task_kwargs and (isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real)
+                                        or not math.isfinite(time_limit) or time_limit <= 0):
+        raise ValueError(f"task_kwargs time_limit is a positive finite number of seconds, got {time_limit!r}")
     if environment_kwargs is not None:
         task_kwargs["environment_kwargs"] = environment_kwargs
-    return _suite(domain)[task](**task_kwargs)
+    try:
+        env = _suite(domain)[task](**task_kwargs)
+    except TypeError as error:  # an unknown keyword, or a value of the wrong type
+        raise ValueError(f"task_kwargs {sorted(task_kwargs)} do not fit {domain}/{task}: {error}") from None
+    if time_limit is not None and time_limit < env.control_timestep():
+        raise ValueError(f"task_kwargs time_limit {time_limit!r} s is shorter than one control step of "
+                         f"{domain}/{task} ({env.control_timestep()!r} s)")
+    return env

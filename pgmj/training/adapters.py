@@ -106,5 +106,21 @@ def make_environment(config, seed: int = 0):
 
     env = load(*parse_task(config.task), task_kwargs={"random": seed})
     if config.env_wrapper is not None:
-        env = import_function(config.env_wrapper)(env)
+        env = wrapped(env, config.env_wrapper)
     return DmEnvironment(env)
+
+
+def wrapped(env, dotted: str):
+    """``MODULE:FUNCTION``(env), which must give a dm_env environment back; one sentence otherwise."""
+    function = import_function(dotted)
+    if not callable(function):
+        raise ValueError(f"env_wrapper {dotted!r} is a {type(function).__name__}, not a function of an environment")
+    try:
+        result = function(env)
+    except TypeError as error:  # e.g. os:getcwd, which takes no environment
+        raise ValueError(f"env_wrapper {dotted!r} cannot be called with an environment ({error})") from None
+    missing = [name for name in ("reset", "step", "action_spec", "observation_spec") if not hasattr(result, name)]
+    if missing:
+        raise ValueError(f"env_wrapper {dotted!r} returned a {type(result).__name__}, not a dm_env environment "
+                         f"(it has no {missing[0]})")
+    return result

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pgmj.training.config import TrainConfig
-from pgmj.training.files import atomic_write_bytes, atomic_write_text
+from pgmj.training.files import atomic_save_figure, atomic_write_text
 from pgmj.training.run_files import read_metrics
 from pgmj.training import pool
 from pgmj.training.stats import censored_median_ci, mean_ci, mean_ci_columns
@@ -188,11 +188,7 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
     axes.set_title(title or f"{metric}: mean ± 95% CI over seeds")
     axes.legend(loc="lower right", fontsize=8)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    png = Path(png)
-    atomic_write_bytes(png, buffer.getvalue())
-    return png
+    return atomic_save_figure(figure, png)
 
 
 def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: str = "paper",

@@ -5,12 +5,15 @@ task-name check, and the criteria, the one home of "solved".
 and the study's plans build one.
 """
 
+import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 from pathlib import Path
 
 from pgmj.agents import AGENTS, agent_class, resolve
+from pgmj.agents.hyper import flag
 
 # ---------------------------------------------------------------------------------------------------------------------
 # The run's configuration: the run's own settings and the agent's hyper-parameters
@@ -41,34 +44,87 @@ class TrainConfig:
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
-            raise ValueError(f"an agent is a name, got {self.agent!r}")
+            raise ConfigError("agent", f"must be a name, got {self.agent!r}")
+        if not isinstance(self.preset, str):
+            raise ConfigError("preset", f"must be a name, got {self.preset!r}")
         name, _, preset = self.agent.partition(":")
         if preset:
             if self.preset not in ("default", preset):
-                raise ValueError(f"--agent {self.agent} names preset {preset!r} but preset {self.preset!r} was given")
+                raise ConfigError("agent", f"{self.agent} names preset {preset!r} but preset {self.preset!r} was given")
             self.agent, self.preset = name, preset
-        agent = agent_class(self.agent)
+        with naming_field("agent"):
+            agent = agent_class(self.agent)
         if self.preset == "default":
             self.preset = agent.DEFAULT_PRESET
         if not isinstance(self.hyper_parameters, dict):
-            raise ValueError(f"hyper_parameters is a mapping of name to value, got {self.hyper_parameters!r}")
-        self.agent_config = resolve(agent, self.preset, self.hyper_parameters)
+            raise ConfigError("hyper_parameters", f"must be a mapping of name to value, got {self.hyper_parameters!r}")
+        with naming_field("preset" if self.preset not in agent.PRESETS else "hyper_parameters"):
+            self.agent_config = resolve(agent, self.preset, self.hyper_parameters)
         self.hyper_parameters = self.agent_config.used()
         self._check()
 
     def _check(self):
-        check_task_name(self.task)
-        parse_criterion(self.criterion)
+        with naming_field("task"):
+            check_task_name(self.task)
+        with naming_field("criterion"):
+            parse_criterion(self.criterion)
         for name in ("episodes", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine is one of {', '.join(ENGINES)}, got {self.engine!r}")
-        if self.env_wrapper is not None and ":" not in self.env_wrapper:
-            raise ValueError(f"env_wrapper is written 'module:function', got {self.env_wrapper!r}")
+                raise ConfigError(name, f"must be a positive integer, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < SEED_LIMIT:
+            raise ConfigError("seed", f"must be an integer from 0 to 2**64 - 1 (torch's seed range), got {self.seed!r}")
+        if not isinstance(self.until_solved, bool):
+            raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
+        if not isinstance(self.engine, str) or self.engine not in ENGINES:
+            raise ConfigError("engine", f"must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+        if self.env_wrapper is not None and (not isinstance(self.env_wrapper, str) or ":" not in self.env_wrapper):
+            raise ConfigError("env_wrapper", f"must be written 'module:function', got {self.env_wrapper!r}")
+        if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from):
+            raise ConfigError("init_from", f"must be a run folder or a policy file, got {self.init_from!r}")
+
+
+class ConfigError(ValueError):
+    """A `TrainConfig` field that is out of range or of the wrong type: `field` names it, the message says what
+    it must be. ``pgmj train`` names the flag (`as_flag`), a run's config.json the field (`load_config`)."""
+
+    def __init__(self, field: str, requirement: str):
+        super().__init__(f"{field}: {requirement}")
+        self.field, self.requirement = field, requirement
+
+    def as_flag(self) -> str:
+        if self.field == "hyper_parameters":  # the message names the hyper-parameter's own flag
+            return self.requirement
+        return f"{'--agent' if self.field == 'preset' else flag(self.field)}: {self.requirement}"
+
+
+@contextlib.contextmanager
+def naming_field(field: str):
+    """A ValueError raised inside (an unknown task, agent, criterion, a bad hyper-parameter) as a ConfigError of `field`."""
+    try:
+        yield
+    except ConfigError:
+        raise
+    except ValueError as error:
+        raise ConfigError(field, str(error)) from None
+
+
+SEED_LIMIT = 2**64  # torch.manual_seed takes seeds below this
+IDENTITY_FIELDS = ("task", "agent", "preset", "seed", "hyper_parameters", "env_wrapper", "init_from", "engine")
+
+
+def fingerprint(fields: dict) -> str:
+    """What makes a run the run it is (`IDENTITY_FIELDS` of `dataclasses.asdict(config)`), hashed: a
+    checkpoint carries it, and resume refuses one of another run. The episodes, criterion and checkpoint
+    interval are left out: they say when a run stops, not what it learns, and ``--resume --episodes`` extends a run."""
+    identity = {name: fields.get(name) for name in IDENTITY_FIELDS}
+    return hashlib.sha256(json.dumps(identity, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
+def identity_differences(stored: dict, current: dict) -> list[str]:
+    """'seed 1, not 0': the identity fields in which `stored` differs from `current`."""
+    return [f"{name} {stored.get(name)!r}, not {current.get(name)!r}" for name in IDENTITY_FIELDS
+            if stored.get(name) != current.get(name)]
 
 
 ENGINES = ("sequential", "lockstep")
@@ -147,11 +203,40 @@ def run_name(config: TrainConfig) -> str:
     return f"{config.task.replace('/', '-').replace(':', '-')}/{config.agent}-{config.preset}/seed{config.seed}"
 
 
+def read_config_json(path: Path) -> dict:
+    """The "config" entry of a run's config.json; a ValueError naming the file (and the field) for one that
+    is cut, not JSON, or has an unknown field."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder where a run's config.json belongs; move it away")
+    try:
+        stored = json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not text: it is not a pgmj run's config.json") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON (line {error.lineno}, column {error.colno}: {error.msg}); "
+                         "restore it or start the run again in a new folder") from None
+    if not isinstance(stored, dict) or not isinstance(stored.get("config"), dict):
+        raise ValueError(f"{path} has no \"config\" mapping: it is not a pgmj run's config.json")
+    fields = stored["config"]
+    known = {field.name for field in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(fields) - known)
+    if unknown:
+        raise ValueError(f"{path}: unknown field {unknown[0]!r} in \"config\" (the fields: {', '.join(sorted(known))})")
+    return fields
+
+
+def config_from_json(path: Path) -> TrainConfig:
+    """The TrainConfig a run's config.json holds; one sentence naming the file and the field otherwise."""
+    fields = read_config_json(path)
+    try:
+        return TrainConfig(**fields)
+    except ConfigError as error:
+        raise ValueError(f"{path}: field {error.field!r}: {error.requirement}") from None
+
+
 def load_config(run: Path) -> TrainConfig:
     path = Path(run) / "config.json"
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"{run} holds no pgmj run (no config.json)")
-    try:
-        return TrainConfig(**json.loads(path.read_text())["config"])
-    except (ValueError, KeyError, TypeError):
-        raise ValueError(f"{path} is not a valid pgmj run configuration") from None
+    return config_from_json(path)

@@ -9,6 +9,7 @@ writing a run folder that another is writing.
 """
 
 import fcntl
+import glob
 import importlib.metadata
 import io
 import os
@@ -33,21 +34,54 @@ def _fsync_folder(folder: Path):
         os.close(descriptor)
 
 
+def _temp_prefix(path: Path) -> str:
+    return f".{path.name}."
+
+
+TEMP_SUFFIX = ".tmp"
+
+
+def naming_the_target(error: OSError, path: Path) -> OSError:
+    """`error` (of its own type: PermissionError, ...) with `path` as its file name: a failed write() or
+    fsync() names no file, and a failed mkstemp names the temp file, where the user needs the target."""
+    if error.errno is None:
+        return error
+    renamed = type(error)(error.errno, error.strerror or os.strerror(error.errno), str(path))
+    renamed.__traceback__ = error.__traceback__
+    return renamed
+
+
 def atomic_write_bytes(path: Path, data: bytes):
-    """Writes `data` to a unique temp file beside `path`, fsyncs it, renames it over `path`, fsyncs the folder."""
+    """Writes `data` to a unique temp file beside `path`, fsyncs it, renames it over `path`, fsyncs the folder.
+
+    On any failure (a full disk, no permission, `path` a folder, Ctrl-C) the old file stays as it was and the
+    temp file is removed; an OSError names `path`."""
     path = Path(path)
-    descriptor, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        descriptor, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix(path), suffix=TEMP_SUFFIX)
         os.fchmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets the usual mode
         with os.fdopen(descriptor, "wb") as file:
             file.write(data)
             file.flush()
             os.fsync(file.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as error:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            raise naming_the_target(error, path) from None
         raise
     _fsync_folder(path.parent)
+
+
+def remove_stale_temp_files(folder: Path, names) -> list[Path]:
+    """Removes the temp files that a killed writer of `names` left in `folder` (call it holding the folder's lock,
+    when nobody else writes there); returns what it removed."""
+    stale = [p for name in names for p in Path(folder).glob(f"{glob.escape(_temp_prefix(Path(name)))}*{TEMP_SUFFIX}")]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
 
 
 def atomic_write_text(path: Path, text: str):
@@ -58,6 +92,15 @@ def atomic_torch_save(obj, path: Path):
     buffer = io.BytesIO()
     torch.save(obj, buffer)
     atomic_write_bytes(path, buffer.getvalue())
+
+
+def atomic_save_figure(figure, path: Path, **savefig_kwargs) -> Path:
+    """A matplotlib figure rendered in memory (in the format of `path`'s suffix), then written atomically."""
+    path = Path(path)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=path.suffix.lstrip(".") or "png", **savefig_kwargs)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
 
 
 class RunLock:
@@ -74,7 +117,10 @@ class RunLock:
         self._file = None
 
     def __enter__(self):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        folder = self.path.parent
+        if folder.exists() and not folder.is_dir():
+            raise FileExistsError(f"{folder} is a file, not a run folder; choose another output folder")
+        folder.mkdir(parents=True, exist_ok=True)
         file = open(self.path, "a+")
         try:
             fcntl.flock(file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -100,10 +146,16 @@ class RunLock:
 def load_pgmj_file(path, expected_format: str) -> dict:
     """torch.load(weights_only=True) with one clear sentence for a missing, truncated or foreign file."""
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not a pgmj file; move it away or choose another path")
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
+        data = path.read_bytes()
+    except OSError as error:  # no permission to read it, an I/O error: the file itself may be fine
+        raise naming_the_target(error, path) from None
+    try:
+        obj = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for bad files
         raise ValueError(f"{path} is corrupt or truncated and cannot be loaded ({type(error).__name__})") from None
     if not isinstance(obj, dict) or obj.get("format") not in expected_format.split("|"):

@@ -32,15 +32,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.agents import make_agent
 from pgmj.agents.policies import Batch, PolicyDiverged, spec_to_dict
 from pgmj.training import evaluation, tensorboard_scalars
-from pgmj.training.adapters import episode_seed, make_environment
-from pgmj.training.config import RUNNING_REWARD_ALPHA, TrainConfig, criterion_met, parse_criterion, run_name
-from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
-from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, load_agent_state, require_keys
+from pgmj.training.adapters import episode_seed
+from pgmj.training.config import (RUNNING_REWARD_ALPHA, TrainConfig, criterion_met, fingerprint, parse_criterion,
+                                  run_name)
+from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
+from pgmj.training.policy_io import load_agent_state, non_finite_parameter
 from pgmj.training.progress import progress_bar
-from pgmj.training.run_files import METRIC_COLUMNS, prepare_folder, run_summary, write_metrics
+from pgmj.training.run_files import (METRIC_COLUMNS, build_run, finished_summary, judge_folder, open_run,
+                                     record_episodes, run_done, run_summary, write_metrics)
 
 __all__ = ["train", "check_weights_finite"]
 
@@ -49,28 +50,26 @@ __all__ = ["train", "check_weights_finite"]
 # ---------------------------------------------------------------------------------------------------------------------
 
 def check_weights_finite(agent):
-    for name, parameter in agent.named_parameters():
-        if not bool(torch.isfinite(parameter).all()):
-            raise PolicyDiverged(f"its weights {name} are not finite after an update")
+    broken = non_finite_parameter(agent)
+    if broken is not None:
+        raise PolicyDiverged(f"its weights {broken} are not finite after an update")
 
 
 def _restore(agent, checkpoint: dict, path, what: str):
-    """The agent, its optimiser and torch's RNG as the checkpoint saved them; one sentence if they do not fit."""
+    """The agent, its optimiser and torch's RNG as the checkpoint (checked by `open_run`) saved them; one
+    sentence if they do not fit."""
     load_agent_state(agent, checkpoint["agent"], path, what)
     try:
         if agent.optimizer is not None:
             agent.optimizer.load_state_dict(checkpoint["optimizer"])
         torch.set_rng_state(checkpoint["torch_rng"])
-    except (RuntimeError, TypeError, ValueError, KeyError, AttributeError) as error:
+    except (RuntimeError, TypeError, ValueError, KeyError, AttributeError, IndexError) as error:
         raise ValueError(f"{path}: the saved optimiser or random state does not fit this {what} "
                          f"({type(error).__name__})") from None
-    metrics = checkpoint["metrics"]
-    if not isinstance(metrics, list) or any(not isinstance(row, (list, tuple)) for row in metrics):
-        raise ValueError(f"{path}: its metrics are not a list of rows")
 
 
 def train(config: TrainConfig, out, progress: bool = True, position: int | None = None,
-          evaluate_checkpoints: bool = False, tensorboard=None) -> dict:
+          evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False) -> dict:
     """Trains (or resumes) the run `config` in folder `out`; returns its summary.
 
     `position` puts the progress bar on that terminal line (one per parallel
@@ -81,48 +80,44 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     ``evaluation.csv``. `tensorboard`, a folder, gets the metrics of every
     episode as TensorBoard scalars (`pgmj.training.tensorboard_scalars`). While it
     writes, the run holds ``out/.lock``: a second process on the same folder
-    is refused with one sentence (FileExistsError)."""
+    is refused with one sentence (FileExistsError). The folder is judged
+    (`pgmj.training.run_files.open_run`) holding the lock, so two runs started
+    on one fresh folder cannot both pass. `extend`: the folder's run may have
+    other episodes than `config` (``pgmj train --resume DIR --episodes N``)."""
     out = Path(out)
     if config.engine == "lockstep":  # pgmj.training.lockstep: the same run files, seeds batched
         from pgmj.training.lockstep import train_lanes
 
         (result,) = train_lanes([(config, out)], progress=progress, position=position,
-                                evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
+                                evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard, extend=extend)
         if isinstance(result, Exception):
             raise result
         return result
     torch.set_num_threads(1)
-    existing = prepare_folder(config, out)
-    checkpoint = None
-    if existing and (out / "checkpoint.pt").is_file():
-        checkpoint = load_pgmj_file(out / "checkpoint.pt", "pgmj-checkpoint")
-        require_keys(checkpoint, CHECKPOINT_KEYS, out / "checkpoint.pt")
-        if checkpoint["finished"]:
-            return json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else \
-                run_summary(config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
+    what = f"{config.agent}:{config.preset} agent"
 
-    # Everything that can fail on bad input happens before the first file is written.
-    env = make_environment(config, config.seed)
-    torch.manual_seed(config.seed)
-    agent = make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec)
-    if config.init_from is not None and checkpoint is None:
-        source, _, _ = agent_from_file(config.init_from)
-        load_agent_state(agent, source.state_dict(), config.init_from, f"{config.agent}:{config.preset} agent")
-    criterion = parse_criterion(config.criterion)
-    columns = METRIC_COLUMNS + agent.LOSS_NAMES
-
-    if tensorboard is not None:
-        tensorboard_scalars.check_available()
+    # A new run: everything that can fail on bad input fails before the folder is made. Judged once without
+    # the lock, so that a foreign folder gets no lock file; judged again holding it, which is the verdict.
+    built = build_run(config, tensorboard) if judge_folder(config, out, extend) is None else None
     with RunLock(out):
+        checkpoint, stored = open_run(config, out, extend=extend)
+        if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
+            record_episodes(out, config, stored)
+            return finished_summary(config, out, checkpoint)
+        env, agent = build_run(config, tensorboard, checkpoint is not None) \
+            if built is None or checkpoint is not None else built
+        criterion = parse_criterion(config.criterion)
+        columns = METRIC_COLUMNS + agent.LOSS_NAMES
         rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
         if checkpoint is not None:
-            _restore(agent, checkpoint, out / "checkpoint.pt", f"{config.agent}:{config.preset} agent")
+            _restore(agent, checkpoint, out / "checkpoint.pt", what)
             rows = [list(row) for row in checkpoint["metrics"]]
             running_reward = checkpoint["running_reward"]
             solved_at = checkpoint["solved_at"]
             start, wall_before = len(rows), checkpoint["wall_time"]
+        if stored is not None:
+            record_episodes(out, config, stored)
         else:
-            out.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out / "config.json", json.dumps(
                 {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
 
@@ -132,7 +127,8 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
             atomic_torch_save({"format": "pgmj-policy", **state}, out / "policy.pt")
             write_metrics(out / "metrics.csv", columns, rows)
             optimizer = agent.optimizer.state_dict() if agent.optimizer is not None else {}
-            atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": optimizer,
+            atomic_torch_save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
+                               "optimizer": optimizer,
                                "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
                                "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
                               out / "checkpoint.pt")

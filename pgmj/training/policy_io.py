@@ -2,11 +2,14 @@
 file fits the agent it is loaded into, each failure one sentence (ValueError)."""
 
 import dataclasses
+import math
 from pathlib import Path
+
+import torch
 
 from pgmj.agents import make_agent
 from pgmj.agents.policies import observation_vector, spec_from_dict
-from pgmj.training.config import TrainConfig
+from pgmj.training.config import TrainConfig, fingerprint, identity_differences
 from pgmj.training.files import load_pgmj_file
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -51,13 +54,61 @@ def require_keys(saved: dict, keys, path):
         raise ValueError(f"{path} lacks {', '.join(missing)}: it is not a complete pgmj file")
 
 
+def non_finite_parameter(module) -> str | None:
+    """The name of `module`'s first parameter with a NaN or an infinity in it, or None."""
+    for name, parameter in module.named_parameters():
+        if not bool(torch.isfinite(parameter).all()):
+            return name
+    return None
+
+
 def load_agent_state(agent, state, path, what="agent"):
-    """agent.load_state_dict, with one sentence for missing, unexpected or misshapen weights."""
+    """agent.load_state_dict, with one sentence for missing, unexpected, misshapen or non-finite weights."""
     try:
         agent.load_state_dict(state)
-    except (RuntimeError, TypeError, AttributeError, KeyError) as error:
+    except (RuntimeError, TypeError, AttributeError, KeyError, ValueError) as error:
         detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise ValueError(f"{path}: the saved weights do not fit this {what} ({detail.rstrip('.:')})") from None
+    broken = non_finite_parameter(agent)
+    if broken is not None:
+        raise ValueError(f"{path}: the saved weights {broken} are not finite, so no policy can go on from them; "
+                         "start the run again in a new folder")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_checkpoint(checkpoint: dict, config, columns, path):
+    """That `checkpoint` (its keys checked by `require_keys`) is run `config`'s and that its entries have their
+    types: one sentence otherwise (a foreign checkpoint, an optimiser or metrics of the wrong type, ...).
+    `columns`: metrics.csv's columns for this agent, the length of each metrics row."""
+    stored, current = checkpoint["config"], dataclasses.asdict(config)
+    if not isinstance(stored, dict):
+        raise ValueError(f"{path} holds no run configuration: it is not a complete pgmj checkpoint")
+    stored = {"engine": "sequential", **stored}  # checkpoints from before the lockstep engine
+    differences = identity_differences(stored, current)
+    if differences or checkpoint.get("fingerprint", fingerprint(stored)) != fingerprint(current):
+        raise ValueError(f"{path} belongs to another run ({'; '.join(differences) or 'its fingerprint differs'}); "
+                         f"move it away to start this run afresh, or resume the run it belongs to")
+    rows = checkpoint["metrics"]
+    if not isinstance(rows, list) or any(not isinstance(row, (list, tuple)) for row in rows):
+        raise ValueError(f"{path}: its metrics are not a list of rows")
+    for index, row in enumerate(rows):
+        if len(row) != len(columns) or not all(map(_is_number, row)) or row[0] != index + 1:
+            raise ValueError(f"{path}: its metrics row {index + 1} is not {len(columns)} finite numbers "
+                             f"({', '.join(columns)}) of episode {index + 1}")
+    for key, valid, what in (("running_reward", _is_number, "a finite number"),
+                             ("wall_time", lambda v: _is_number(v) and v >= 0, "a non-negative number"),
+                             ("finished", lambda v: isinstance(v, bool), "true or false"),
+                             ("solved_at", lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)
+                                                                   and 1 <= v <= len(rows)),
+                              f"none or an episode from 1 to {len(rows)}"),
+                             ("optimizer", lambda v: isinstance(v, dict), "a mapping (the optimiser's state)"),
+                             ("torch_rng", lambda v: isinstance(v, torch.Tensor) and v.dtype == torch.uint8,
+                              "a byte tensor (torch's random state)")):
+        if not valid(checkpoint[key]):
+            raise ValueError(f"{path}: its {key} is not {what}, got {type(checkpoint[key]).__name__}")
 
 
 def agent_from_file(path):

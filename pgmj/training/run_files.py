@@ -1,5 +1,5 @@
-"""A run folder's files, as both training engines write them: ``metrics.csv`` (written and read here
-only), ``summary.json``'s content, and the check that a folder is empty or holds this very run."""
+"""A run folder's files, as both training engines write them: ``metrics.csv`` (written, repaired and read
+here only), ``summary.json``'s content, and the verdict on a folder: empty, or this very run."""
 
 import csv
 import dataclasses
@@ -8,20 +8,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from pgmj.training.config import TrainConfig
-from pgmj.training.files import atomic_write_text
+from pgmj.agents import make_agent
+from pgmj.agents.policies import spec_from_dict
+from pgmj.training.config import TrainConfig, read_config_json
+from pgmj.training.files import TEMP_SUFFIX, atomic_write_text, load_pgmj_file, remove_stale_temp_files
+from pgmj.training import tensorboard_scalars
+from pgmj.training.adapters import make_environment
+from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, check_checkpoint, load_agent_state, require_keys
 
 METRIC_COLUMNS = ("episode", "return", "length", "running_reward", "mean100", "wall_time")
-
-
-def write_metrics(path: Path, columns, rows):
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([repr(value) if isinstance(value, float) else value for value in row])
-    atomic_write_text(path, buffer.getvalue())
 
 
 def run_summary(config, rows, solved_at, wall_time) -> dict:
@@ -33,27 +30,183 @@ def run_summary(config, rows, solved_at, wall_time) -> dict:
             "final_mean100": last[4] if last else None, "final_running_reward": last[3] if last else None}
 
 
-def prepare_folder(config: TrainConfig, out: Path) -> bool:
-    """Returns True when `out` holds this run already; raises FileExistsError for a different one."""
+RUN_FILES = ("config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "summary.json", "evaluation.csv")
+
+
+def judge_folder(config: TrainConfig, out: Path, extend: bool = False, owned: bool = False) -> dict | None:
+    """What `out` holds, for run `config`: None when it is absent or empty (a new run), else the fields of its
+    config.json, which must be this run's (`extend`: its episodes may differ). Raises FileExistsError, one
+    sentence, for a file, another run, or a folder of other things; ValueError for a run file that is a folder.
+
+    `owned`: the caller holds ``out``'s `RunLock`, so that the verdict cannot change before it writes; it
+    judges once without it first, to refuse a foreign folder before putting a lock file into it. Owned,
+    it also removes the temp files a killed writer left (nobody else writes there)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} is a file, not a run folder; choose another output folder")
+    if owned:
+        remove_stale_temp_files(out, RUN_FILES)
     config_path = out / "config.json"
-    if config_path.is_file():
+    if not config_path.exists():
+        others = [p.name for p in out.iterdir() if p.name != ".lock"
+                  and not (p.name.startswith(".") and p.name.endswith(TEMP_SUFFIX))] if out.is_dir() else []
+        if others:
+            raise FileExistsError(f"{out} exists and is not an empty folder or a pgmj run (it holds {others[0]}); "
+                                  "choose another output folder")
+        return None
+    stored = read_config_json(config_path)
+    stored.setdefault("engine", "sequential")  # folders from before the lockstep engine
+    current = dataclasses.asdict(config)
+    differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
+    if extend:
+        differing = [k for k in differing if k != "episodes"]
+    if differing:
+        raise FileExistsError(f"{out} already holds a different run (config differs in {', '.join(differing)}); "
+                              f"choose another output folder")
+    for name in RUN_FILES:
+        if (out / name).is_dir():
+            raise ValueError(f"{out / name} is a folder where the run's {name} belongs; move it away, "
+                             "then run the same command again")
+    return stored
+
+
+def record_episodes(out: Path, config: TrainConfig, stored: dict):
+    """config.json with `config`'s episodes, when ``--resume --episodes N`` changed them; each change is kept
+    under "episodes_changed" ([from, to] pairs). Call it holding the folder's lock."""
+    if stored["episodes"] == config.episodes:
+        return
+    path = Path(out) / "config.json"
+    document = json.loads(path.read_text())
+    document["config"] = dataclasses.asdict(config)
+    document.setdefault("episodes_changed", []).append([stored["episodes"], config.episodes])
+    atomic_write_text(path, json.dumps(document, indent=2) + "\n")
+
+
+def run_done(config: TrainConfig, rows, solved_at) -> bool:
+    """The run has trained its episodes, or met its criterion with until_solved: from the config, so that a
+    finished run whose episodes were raised goes on."""
+    return len(rows) >= config.episodes or (config.until_solved and solved_at is not None)
+
+
+def metrics_text(columns, rows) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([repr(value) if isinstance(value, float) else value for value in row])
+    return buffer.getvalue()
+
+
+def write_metrics(path: Path, columns, rows):
+    atomic_write_text(path, metrics_text(columns, rows))
+
+
+def repair_metrics(path: Path, columns, rows) -> bool:
+    """Rewrites ``metrics.csv`` from the checkpoint's `rows` when it disagrees with them (cut mid-line or
+    mid-number, edited, missing); returns whether it did. Call it holding the folder's lock."""
+    path = Path(path)
+    text = metrics_text(columns, rows)
+    try:
+        if path.read_text() == text:
+            return False
+    except (FileNotFoundError, UnicodeDecodeError):
+        pass
+    atomic_write_text(path, text)
+    return True
+
+
+def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False) -> tuple[dict | None, dict | None]:
+    """Call holding ``out``'s `RunLock`: judges the folder (`judge_folder`, owned), and returns (its checkpoint,
+    checked to be this run's and whole by `check_checkpoint`, or None for a new run or one that never reached
+    a checkpoint; its config.json's fields, or None for a new run). A metrics.csv that disagrees with the
+    checkpoint is rebuilt from it (`repair_metrics`). The engine records ``--resume --episodes``
+    (`record_episodes`) once it has restored the checkpoint."""
+    out = Path(out)
+    stored = judge_folder(config, out, extend, owned=True)
+    if stored is None:
+        return None, None
+    checkpoint, path = None, out / "checkpoint.pt"
+    if path.exists():
+        checkpoint = load_pgmj_file(path, "pgmj-checkpoint")
+        require_keys(checkpoint, CHECKPOINT_KEYS + tuple(extra_keys), path)
+        columns = METRIC_COLUMNS + saved_agent(config, checkpoint, path).LOSS_NAMES
+        check_checkpoint(checkpoint, config, columns, path)
+        if extend and len(checkpoint["metrics"]) > config.episodes:
+            raise ValueError(f"{out} has trained {len(checkpoint['metrics'])} episodes already; "
+                             f"--episodes must be at least that")
+        repair_metrics(out / "metrics.csv", columns, checkpoint["metrics"])
+    return checkpoint, stored
+
+
+def build_run(config: TrainConfig, tensorboard=None, resuming: bool = False):
+    """(environment, agent) of run `config`, as both engines start it: torch seeded with the seed before the
+    agent draws its weights; `config.init_from`'s weights copied in unless `resuming` (the checkpoint's
+    replace them). Every bad input of a new run (a wrapper, an init_from file, TensorBoard) fails here."""
+    env = make_environment(config, config.seed)
+    torch.manual_seed(config.seed)
+    agent = make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec)
+    if config.init_from is not None and not resuming:
+        source, _, _ = agent_from_file(config.init_from)
+        load_agent_state(agent, source.state_dict(), config.init_from, f"{config.agent}:{config.preset} agent")
+    if tensorboard is not None:
+        tensorboard_scalars.check_available()
+    return env, agent
+
+
+def saved_agent(config: TrainConfig, checkpoint: dict, path):
+    """The agent of `config` with `checkpoint`'s weights (their fit and finiteness checked), torch's RNG untouched."""
+    try:
+        observation_size, action_spec = int(checkpoint["observation_size"]), spec_from_dict(checkpoint["action_spec"])
+    except (TypeError, KeyError, ValueError, AttributeError):
+        raise ValueError(f"{path}: its observation size or action spec is not valid") from None
+    with torch.random.fork_rng(devices=[]):
         try:
-            stored = json.loads(config_path.read_text())["config"]
-        except (ValueError, KeyError):
-            raise ValueError(f"{config_path} is not a pgmj run's config.json") from None
-        stored.setdefault("engine", "sequential")  # folders from before the lockstep engine
-        current = dataclasses.asdict(config)
-        if stored != current:
-            differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
-            raise FileExistsError(f"{out} already holds a different run (config differs in {', '.join(differing)}); "
-                                  f"choose another output folder")
-        return True
-    if out.exists() and (not out.is_dir() or any(p.name != ".lock" for p in out.iterdir())):
-        raise FileExistsError(f"{out} exists and is not an empty folder or a pgmj run; choose another output folder")
-    return False
+            agent = make_agent(config.agent, config.agent_config, observation_size, action_spec)
+        except ValueError as error:
+            raise ValueError(f"{path}: its observation size or action spec does not fit {config.agent} ({error})") \
+                from None
+        load_agent_state(agent, checkpoint["agent"], path, f"{config.agent}:{config.preset} agent")
+    return agent
+
+
+def finished_summary(config: TrainConfig, out: Path, checkpoint: dict) -> dict:
+    """A finished run's summary.json, or, where it is missing or disagrees with the checkpoint, the summary made
+    again from the checkpoint (with the greedy evaluation of its policy) and written. Call it holding the lock."""
+    from pgmj.training import evaluation  # lazy: evaluation loads policies through pgmj.training.policy_io
+
+    out, rows = Path(out), checkpoint["metrics"]
+    expected = run_summary(config, rows, checkpoint["solved_at"], rows[-1][5] if rows else checkpoint["wall_time"])
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+        if isinstance(summary, dict) and all(summary.get(key) == value for key, value in expected.items()) \
+                and isinstance(summary.get("evaluation"), dict):
+            return summary
+    except (OSError, ValueError):
+        pass
+    expected["evaluation"] = evaluation.evaluate_run(out, config, source=out / "checkpoint.pt")
+    atomic_write_text(out / "summary.json", json.dumps(expected, indent=2) + "\n")
+    return expected
 
 
 def read_metrics(folder, column: str) -> np.ndarray:
-    """One column of a run folder's ``metrics.csv``, as floats (one value an episode)."""
-    with open(Path(folder) / "metrics.csv", newline="") as file:
-        return np.array([float(row[column]) for row in csv.DictReader(file)])
+    """One column of a run folder's ``metrics.csv``, as floats (one value an episode); a ValueError naming the
+    file and its line for one that is cut or corrupt, never a partial column."""
+    path = Path(folder) / "metrics.csv"
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder where the run's metrics.csv belongs; move it away")
+    with open(path, newline="") as file:
+        reader = csv.DictReader(file)
+        if reader.fieldnames is None or column not in reader.fieldnames:
+            raise ValueError(f"{path} has no {column} column: it is cut or is not a pgmj metrics.csv; "
+                             f"`pgmj train --resume {folder}` rebuilds it from the run's checkpoint")
+        values = []
+        for row in reader:
+            try:
+                if None in row or any(value is None for value in row.values()):
+                    raise ValueError
+                values.append(float(row[column]))
+                int(row["episode"])
+            except (ValueError, KeyError, TypeError):
+                raise ValueError(f"{path} is cut or corrupt at line {reader.line_num}; "
+                                 f"`pgmj train --resume {folder}` rebuilds it from the run's checkpoint") from None
+    return np.array(values)

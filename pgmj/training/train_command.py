@@ -11,8 +11,10 @@ from pathlib import Path
 
 from pgmj.agents import AGENTS, agent_class
 from pgmj.agents.hyper import field_help, flag
-from pgmj.training.config import HYPER_PARAMETERS, TrainConfig, load_config
+from pgmj.training.config import HYPER_PARAMETERS, ConfigError, TrainConfig, load_config
 from pgmj.training.loop import train
+
+SIGTERM_INTERRUPTS = True  # pgmj.cli: SIGTERM ends a run as Ctrl-C does, its temp files removed, its checkpoint kept
 
 # ---------------------------------------------------------------------------------------------------------------------
 # The command line
@@ -57,15 +59,20 @@ def add_arguments(parser, agent_name: str | None = None):
     for container in (parser, parser._optionals):
         container.conflict_handler = "resolve"
     parser.add_argument("-h", "--help", action=_AgentHelp, dest="show_help")
-    parser.add_argument("--task", "--env", dest="task", default=TrainConfig.task,
-                        help="domain/task (e.g. cartpole/balance_v0) or gym:ID (e.g. gym:CartPole-v1)")
-    parser.add_argument("--agent", default=TrainConfig.agent,
-                        help=f"NAME or NAME:PRESET (the first preset is the default): {_agent_help_text()}")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--episodes", type=int, default=TrainConfig.episodes)
-    parser.add_argument("--criterion", default="paper", help="paper, gym, none, or e.g. running_reward>195")
-    parser.add_argument("--until-solved", action="store_true", help="stop at the criterion")
-    parser.add_argument("--checkpoint-every", type=int, default=10, metavar="K")
+    # The run's flags default to None, so that `--resume` can tell a flag given from one left out (`RUN_FLAGS`).
+    parser.add_argument("--task", "--env", dest="task", default=None,
+                        help="domain/task (e.g. cartpole/balance_v0) or gym:ID (e.g. gym:CartPole-v1); "
+                             f"default {TrainConfig.task}")
+    parser.add_argument("--agent", default=None,
+                        help=f"NAME or NAME:PRESET (the first preset is the default): {_agent_help_text()}; "
+                             f"default {TrainConfig.agent}")
+    parser.add_argument("--seed", type=int, default=None, help=f"default {TrainConfig.seed}")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help=f"default {TrainConfig.episodes}; with --resume, the run's new budget")
+    parser.add_argument("--criterion", default=None, help="paper (default), gym, none, or e.g. running_reward>195")
+    parser.add_argument("--until-solved", action="store_true", default=None, help="stop at the criterion")
+    parser.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
+                        help=f"default {TrainConfig.checkpoint_every}")
     parser.add_argument("--env-wrapper", default=None, metavar="MODULE:FUNCTION")
     parser.add_argument("--init-from", default=None, metavar="RUN_OR_POLICY")
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
@@ -73,7 +80,7 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--tensorboard", metavar="DIR",
                         help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
-    parser.add_argument("--sequential", action="store_true",
+    parser.add_argument("--sequential", action="store_true", default=None,
                         help="the one-seed loop of pgmj.training.loop (default: the lockstep engine, pgmj.training.lockstep)")
     add_hyper_parameter_arguments(parser, agent_name)
 
@@ -91,28 +98,64 @@ def hyper_parameters_from_args(args) -> dict:
     return {name: getattr(args, name) for name in HYPER_PARAMETERS if getattr(args, name, None) is not None}
 
 
+RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "checkpoint_every", "env_wrapper",
+             "init_from")
+
+
 def config_from_args(args) -> TrainConfig:
-    fields = {name: getattr(args, name) for name in ("task", "agent", "seed", "episodes", "criterion",
-                                                      "until_solved", "checkpoint_every", "env_wrapper",
-                                                      "init_from")}
-    return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
-                       engine="sequential" if getattr(args, "sequential", False) else "lockstep")
+    fields = {name: getattr(args, name) for name in RUN_FLAGS if getattr(args, name, None) is not None}
+    try:
+        return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
+                           engine="sequential" if getattr(args, "sequential", None) else "lockstep")
+    except ConfigError as error:
+        raise ValueError(error.as_flag()) from None
+
+
+def resumed_config(args) -> TrainConfig:
+    """`--resume RUN`'s config: the run's own. A flag that agrees with it is harmless; `--episodes` changes the
+    run's budget (recorded in its config.json, at least the episodes it has trained); any other is refused."""
+    run = Path(args.resume)
+    config = load_config(run)
+    given = [flag(name) for name in hyper_parameters_from_args(args)]
+    if given:
+        raise ValueError(f"--resume continues a run as it was configured; drop {', '.join(given)}")
+    if args.out is not None and Path(args.out).resolve() != run.resolve():
+        raise ValueError(f"--resume {run} writes that run's folder; drop --out {args.out}")
+    stored = dataclasses.asdict(config)
+    if args.sequential is not None and config.engine != "sequential":
+        raise ValueError(f"{run} was trained by the {config.engine} engine; drop --sequential to resume it")
+    for name in RUN_FLAGS:
+        value = getattr(args, name, None)
+        if value is None or name == "episodes":
+            continue
+        if name == "agent":
+            agent, _, preset = value.partition(":")
+            agrees, its = agent == config.agent and preset in ("", config.preset), f"{config.agent}:{config.preset}"
+        else:
+            agrees, its = value == stored[name], stored[name]
+        if not agrees:
+            raise ValueError(f"{run} is a run with {flag(name)} {its}; --resume continues it as it was configured, "
+                             f"so drop {flag(name)} {value} (or train a new run with --out)")
+    if args.episodes is not None and args.episodes != config.episodes:
+        try:
+            config = dataclasses.replace(config, episodes=args.episodes, agent=config.agent, preset=config.preset)
+        except ConfigError as error:
+            raise ValueError(error.as_flag()) from None
+    return config
 
 
 def run(args) -> int:
     if getattr(args, "show_help", False):
-        print(agent_help(getattr(args, "_prog", "pgmj train"), args.agent), end="")
+        print(agent_help(getattr(args, "_prog", "pgmj train"), args.agent or TrainConfig.agent), end="")
         return 0
     if args.resume is not None:
-        given = [flag(name) for name in hyper_parameters_from_args(args)]
-        if given:
-            raise ValueError(f"--resume continues a run as it was configured; drop {', '.join(given)}")
-        config, out = load_config(Path(args.resume)), Path(args.resume)
+        config, out = resumed_config(args), Path(args.resume)
     elif args.out is None:
         raise ValueError("give --out DIR for a new run, or --resume DIR")
     else:
         config, out = config_from_args(args), Path(args.out)
-    summary = train(config, out, progress=not args.no_progress, tensorboard=args.tensorboard)
+    summary = train(config, out, progress=not args.no_progress, tensorboard=args.tensorboard,
+                    extend=args.resume is not None)
     solved = (f"solved at episode {summary['episodes_to_solve']} ({config.criterion})" if summary["solved"]
               else f"not solved ({config.criterion})")
     print(f"{config.agent}:{config.preset} on {config.task}, seed {config.seed}: {solved}; "

@@ -29,18 +29,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.agents import make_agent
 from pgmj.agents.policies import CategoricalHead, PolicyDiverged, spec_to_dict
-from pgmj.training.adapters import episode_seed, make_environment
+from pgmj.training.adapters import episode_seed
 from pgmj.training import evaluation, tensorboard_scalars
-from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, parse_criterion, run_name
-from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, load_pgmj_file, versions
+from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, fingerprint, parse_criterion, run_name
+from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
 from pgmj.training.lockstep.lanes import make_lanes, step_limit
 from pgmj.training.lockstep.learners import Segments, make_learner
 from pgmj.training.lockstep.nets import Actor, Stack
-from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, load_agent_state, require_keys
+from pgmj.training.policy_io import load_agent_state
 from pgmj.training.progress import progress_bar
-from pgmj.training.run_files import METRIC_COLUMNS, prepare_folder, run_summary, write_metrics
+from pgmj.training.run_files import (METRIC_COLUMNS, build_run, finished_summary, judge_folder, open_run,
+                                     record_episodes, run_done, run_summary, write_metrics)
 
 SAMPLER_STREAM = 0x10C5  # lane i's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
 
@@ -51,52 +51,85 @@ def group_key(config) -> tuple:
             config.env_wrapper)
 
 
+def checked_lane_optimizer(saved: dict, agent, path) -> dict | None:
+    """A checkpoint's lockstep optimiser state ({"step", name: {exp_avg, exp_avg_sq}}, as
+    `BatchedOptimizer.lane_state` writes it), checked against `agent`'s parameters; one sentence otherwise."""
+    state = saved.get("lockstep")
+    if not state:
+        return None
+    problem = None
+    if not isinstance(state, dict) or not isinstance(state.get("step"), (int, float)) or state["step"] < 0:
+        problem = "has no step count"
+    else:
+        parameters = dict(agent.named_parameters())
+        for name, moments in state.items():
+            if name == "step":
+                continue
+            if name not in parameters or not isinstance(moments, dict) or any(
+                    not isinstance(moments.get(key), torch.Tensor) or moments[key].shape != parameters[name].shape
+                    for key in ("exp_avg", "exp_avg_sq")):
+                problem = f"does not fit parameter {name}"
+                break
+        optimised = {id(p) for group in (agent.optimizer.param_groups if agent.optimizer else ()) for p in group["params"]}
+        missing = [n for n, p in parameters.items() if id(p) in optimised and n not in state]
+        if problem is None and missing and not isinstance(agent.optimizer, torch.optim.SGD):
+            problem = f"lacks parameter {missing[0]}"
+    if problem is not None:
+        raise ValueError(f"{path}: its optimiser state {problem}; it is not this run's checkpoint")
+    return state
+
+
 class Lane:
     """One seed's run: its folder, agent, environment, sampler and metrics (as `pgmj.training.loop.train` keeps them)."""
 
-    def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None):
+    def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False):
         self.config, self.out = config, Path(out)
         self.evaluate_checkpoints = evaluate_checkpoints
         self.summary, self.lock, self.scalars = None, None, None
-        existing = prepare_folder(config, self.out)
-        checkpoint = None
-        if existing and (self.out / "checkpoint.pt").is_file():
-            checkpoint = load_pgmj_file(self.out / "checkpoint.pt", "pgmj-checkpoint")
-            require_keys(checkpoint, CHECKPOINT_KEYS + ("sampler_rng",),
-                                     self.out / "checkpoint.pt")
-            if checkpoint["finished"]:
-                path = self.out / "summary.json"
-                self.summary = json.loads(path.read_text()) if path.is_file() else run_summary(
-                    config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
-                return
-        self.env = make_environment(config, config.seed)
-        torch.manual_seed(config.seed)
-        self.agent = make_agent(config.agent, config.agent_config, self.env.observation_size, self.env.action_spec)
-        what = f"{config.agent}:{config.preset} agent"
-        if config.init_from is not None and checkpoint is None:
-            source, _, _ = agent_from_file(config.init_from)
-            load_agent_state(self.agent, source.state_dict(), config.init_from, what)
-        self.criterion = parse_criterion(config.criterion)
-        self.columns = METRIC_COLUMNS + self.agent.LOSS_NAMES
-        if tensorboard is not None:
-            tensorboard_scalars.check_available()
+        # As `pgmj.training.loop.train`: a new run's bad input fails before its folder is made; the folder is
+        # judged without the lock (a foreign one gets no lock file), then again holding it: that is the verdict.
+        built = build_run(config, tensorboard) if judge_folder(config, self.out, extend) is None else None
         self.lock = RunLock(self.out)  # held until the run finishes or fails (`release`)
         self.lock.__enter__()
-        self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
+        try:
+            checkpoint, stored = open_run(config, self.out, ("sampler_rng",), extend)
+            if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
+                record_episodes(self.out, config, stored)
+                self.summary = finished_summary(config, self.out, checkpoint)
+                self.release()
+                return
+            if built is None or checkpoint is not None:
+                built = build_run(config, tensorboard, checkpoint is not None)
+            self.env, self.agent = built
+            self.start(config, checkpoint, tensorboard)
+            if stored is not None:
+                record_episodes(self.out, config, stored)
+        except BaseException:
+            self.release()
+            raise
+
+    def start(self, config, checkpoint, tensorboard):
+        """The lane's state: fresh (config.json written), or the checkpoint's (checked by `open_run`)."""
+        path = self.out / "checkpoint.pt"
+        self.criterion = parse_criterion(config.criterion)
+        self.columns = METRIC_COLUMNS + self.agent.LOSS_NAMES
         self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([config.seed, SAMPLER_STREAM])))
         self.rows, self.running_reward, self.solved_at, self.wall_before = [], 0.0, None, 0.0
         self.saved_optimizer = None
         if checkpoint is not None:
-            load_agent_state(self.agent, checkpoint["agent"], self.out / "checkpoint.pt", what)
+            load_agent_state(self.agent, checkpoint["agent"], path, f"{config.agent}:{config.preset} agent")
             self.rows = [list(row) for row in checkpoint["metrics"]]
             self.running_reward, self.solved_at = checkpoint["running_reward"], checkpoint["solved_at"]
             self.wall_before = checkpoint["wall_time"]
-            self.rng.bit_generator.state = json.loads(checkpoint["sampler_rng"])
-            self.saved_optimizer = checkpoint["optimizer"].get("lockstep")
+            try:
+                self.rng.bit_generator.state = json.loads(checkpoint["sampler_rng"])
+            except (TypeError, ValueError, KeyError) as error:
+                raise ValueError(f"{path}: its sampler_rng is not a PCG64 state ({type(error).__name__})") from None
+            self.saved_optimizer = checked_lane_optimizer(checkpoint["optimizer"], self.agent, path)
         else:
-            self.out.mkdir(parents=True, exist_ok=True)
             atomic_write_text(self.out / "config.json", json.dumps(
                 {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
+        self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
         self.returns = [row[1] for row in self.rows]
         self.episode = len(self.rows)
         self.checkpointed = len(self.rows)
@@ -134,7 +167,8 @@ class Lane:
         if self.finished:
             atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
             write_metrics(self.out / "metrics.csv", self.columns, self.rows)
-        atomic_torch_save({"format": "pgmj-checkpoint", **state, "optimizer": {"lockstep": optimizer_state},
+        atomic_torch_save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
+                           "optimizer": {"lockstep": optimizer_state},
                            "torch_rng": torch.get_rng_state(), "metrics": self.rows,
                            "running_reward": self.running_reward, "solved_at": self.solved_at,
                            "wall_time": wall_time, "finished": self.finished,
@@ -171,12 +205,13 @@ class Lane:
 
 
 def train_lanes(jobs, progress: bool = True, position: int | None = None, evaluate_checkpoints: bool = False,
-                tensorboard=None) -> list:
+                tensorboard=None, extend: bool = False) -> list:
     """Trains (or resumes) the runs [(TrainConfig, folder)] of one `group_key` in lockstep.
 
     Returns, in order, each run's summary, or the exception that stopped that
     run (a bad folder, a diverged policy); the other runs go on. `evaluate_checkpoints` and
-    `tensorboard` as in `pgmj.training.loop.train`; each run holds its folder's lock while it trains."""
+    `tensorboard` and `extend` as in `pgmj.training.loop.train`; each run holds its folder's lock while it
+    trains, and its folder is judged holding it."""
     torch.set_num_threads(1)
     keys = {group_key(config) for config, _ in jobs}
     if len(keys) > 1:
@@ -184,8 +219,8 @@ def train_lanes(jobs, progress: bool = True, position: int | None = None, evalua
     results, active = [None] * len(jobs), []
     for index, (config, out) in enumerate(jobs):
         try:
-            lane = Lane(config, out, evaluate_checkpoints, tensorboard)
-        except (ValueError, FileExistsError, FileNotFoundError, KeyError) as error:
+            lane = Lane(config, out, evaluate_checkpoints, tensorboard, extend)
+        except (ValueError, OSError) as error:
             results[index] = error
             continue
         if lane.summary is not None:
