@@ -82,11 +82,9 @@ def copy_run(finished_runs, tmp_path, engine="lockstep", name="run") -> Path:
 
 
 def resave(folder, **changes):
-    """checkpoint.pt with `changes` (None removes an entry), saved as torch would; unfinished unless told."""
+    """checkpoint.pt with `changes`, saved as torch would; unfinished unless told."""
     state = torch.load(folder / "checkpoint.pt", weights_only=True)
-    state.update({"finished": False, **{k: v for k, v in changes.items() if v is not None}})
-    for key in [k for k, v in changes.items() if v is None]:
-        state.pop(key)
+    state.update({"finished": False, **changes})
     torch.save(state, folder / "checkpoint.pt")
     return state
 
@@ -355,3 +353,199 @@ def test_no_figure_table_or_report_writer_bypasses_the_atomic_write():
              if str(path.relative_to(REPO)) not in allowed
              for number, line in enumerate(path.read_text().splitlines(), 1) if direct.search(line)]
     assert found == []
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# A run's files belong to that run: foreign, truncated, ill-typed and hand-edited files
+# ---------------------------------------------------------------------------------------------------------------------
+
+def test_another_runs_checkpoint_copied_in_is_refused_in_one_sentence(finished_runs, tmp_path, capsys):
+    out = copy_run(finished_runs, tmp_path)
+    other = tmp_path / "other"
+    train(TrainConfig(**{**TINY, "seed": 7}, engine="lockstep"), other, progress=False)
+    shutil.copy(other / "checkpoint.pt", out / "checkpoint.pt")
+    before = snapshot(out)
+    status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")
+    assert status == 2
+    one_sentence(lines, f"{out / 'checkpoint.pt'} belongs to another run (seed 7, not 0)", "move it away")
+    assert snapshot(out) == before
+    assert torch.load(other / "checkpoint.pt", weights_only=True)["fingerprint"] != \
+        torch.load(finished_runs / "lockstep" / "checkpoint.pt", weights_only=True)["fingerprint"]
+
+
+@pytest.mark.parametrize("flags,named", [(["--agent", "reinforce", "--episodes", "40"], "--agent"),
+                                         (["--seed", "3"], "--seed"), (["--task", "cartpole/balance"], "--task"),
+                                         (["--sequential"], "--sequential"), (["--lr", "0.1"], "--lr"),
+                                         (["--out", "elsewhere"], "--out"), (["--episodes", "2"], "at least")])
+def test_resume_with_a_flag_that_disagrees_with_the_run_is_refused_and_changes_nothing(finished_runs, tmp_path,
+                                                                                       capsys, flags, named):
+    out = copy_run(finished_runs, tmp_path)
+    resave(out, metrics=torch.load(out / "checkpoint.pt", weights_only=True)["metrics"][:3])
+    before = snapshot(out)
+    status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress", *flags)
+    assert status == 2
+    one_sentence(lines, named)
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+def test_resume_episodes_extends_a_finished_run_exactly_and_records_it(finished_runs, tmp_path, capsys, engine):
+    straight = tmp_path / "straight"
+    train(TrainConfig(**{**TINY, "episodes": 7}, engine=engine), straight, progress=False)
+    out = copy_run(finished_runs, tmp_path, engine)
+    agreeing = ["--seed", "0", "--agent", "ppo"]  # flags that agree with the run are harmless
+    assert pgmj(capsys, "train", "--resume", out, "--episodes", "7", "--no-progress", *agreeing)[0] == 0
+    assert metrics_without_wall_time(out) == metrics_without_wall_time(straight)
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["config"]["episodes"] == 7 and stored["episodes_changed"] == [[4, 7]]
+    assert json.loads((out / "summary.json").read_text())["episodes"] == 7
+
+
+def test_raising_episodes_in_a_finished_runs_config_json_extends_it(finished_runs, tmp_path, capsys):
+    straight = tmp_path / "straight"
+    train(TrainConfig(**{**TINY, "episodes": 6}, engine="lockstep"), straight, progress=False)
+    out = copy_run(finished_runs, tmp_path)
+    document = json.loads((out / "config.json").read_text())
+    document["config"]["episodes"] = 6
+    (out / "config.json").write_text(json.dumps(document))
+    assert pgmj(capsys, "train", "--resume", out, "--no-progress")[0] == 0
+    assert metrics_without_wall_time(out) == metrics_without_wall_time(straight)
+
+
+@pytest.mark.parametrize("cut", ["mid-number", "mid-line", "header only", "empty"])
+def test_a_cut_metrics_csv_is_never_read_as_it_is_and_resume_rebuilds_it(finished_runs, tmp_path, capsys, cut):
+    out = copy_run(finished_runs, tmp_path)
+    whole = (out / "metrics.csv").read_text()
+    lines = whole.splitlines(keepends=True)
+    cuts = {"mid-number": whole[:whole.rindex(".") + 3], "mid-line": "".join(lines[:-1]) + lines[-1].split(",")[0],
+            "header only": lines[0], "empty": ""}
+    (out / "metrics.csv").write_text(cuts[cut])
+    if cut in ("mid-number", "mid-line", "empty"):
+        with pytest.raises(ValueError, match="metrics.csv (is cut or corrupt at line|has no)") as error:
+            read_metrics(out, "running_reward")
+        assert f"pgmj train --resume {out}" in str(error.value)
+    assert pgmj(capsys, "train", "--resume", out, "--no-progress")[0] == 0
+    assert (out / "metrics.csv").read_text() == whole
+
+
+def test_compare_rebuilds_a_cut_metrics_csv_before_it_plots(tmp_path, capsys):
+    args = ["compare", "--agents", "ppo", "--seeds", "2", "--episodes", "3", "--criterion", "none", "--workers", "1",
+            "--out", tmp_path / "cmp"]
+    assert pgmj(capsys, *args)[0] == 0
+    metrics = tmp_path / "cmp" / "ppo-default" / "seed1" / "metrics.csv"
+    whole = metrics.read_text()
+    metrics.write_text(whole[:-7])  # cut mid-line: the TypeError of issue 24
+    assert pgmj(capsys, *args)[0] == 0
+    assert metrics.read_text() == whole
+
+
+DAMAGES = {  # what a hand, a bug or another program could leave in a checkpoint -> what the sentence says
+    "optimizer a list": (dict(optimizer=[1, 2]), "optimizer is not a mapping"),
+    "metrics an int": (dict(metrics=5), "metrics are not a list of rows"),
+    "a metrics row cut": (dict(metrics=[[1, 20.0, 20]]), "metrics row 1 is not"),
+    "a metrics row of text": (dict(metrics=[["1", "a", "b", "c", "d", "e", "f", "g", "h"]]), "metrics row 1 is not"),
+    "running_reward text": (dict(running_reward="high"), "running_reward is not a finite number"),
+    "solved_at past the end": (dict(solved_at=99), "solved_at is not none or an episode"),
+    "wall_time negative": (dict(wall_time=-1.0), "wall_time is not a non-negative number"),
+    "finished a string": (dict(finished="yes"), "finished is not true or false"),
+    "torch_rng floats": (dict(torch_rng=torch.zeros(3)), "torch_rng is not a byte tensor"),
+    "config a list": (dict(config=[1]), "holds no run configuration"),
+    "action_spec garbage": (dict(action_spec={"kind": 3}), "observation size or action spec"),
+    "weights misshapen": (dict(agent={"x": torch.zeros(1)}), "saved weights do not fit"),
+}
+LOCKSTEP_DAMAGES = {
+    "sampler_rng garbage": (dict(sampler_rng="{"), "sampler_rng is not a PCG64 state"),
+    "lockstep optimiser a list": (dict(optimizer={"lockstep": [1]}), "optimiser state has no step count"),
+    "lockstep optimiser misshapen": (dict(optimizer={"lockstep": {"step": 2.0, "value.bias": {
+        "exp_avg": torch.zeros(5), "exp_avg_sq": torch.zeros(5)}}}), "optimiser state does not fit parameter"),
+}
+
+
+@pytest.mark.parametrize("engine,damage", [("sequential", d) for d in DAMAGES] + [("lockstep", d) for d in DAMAGES]
+                         + [("lockstep", d) for d in LOCKSTEP_DAMAGES])
+def test_a_checkpoint_with_entries_of_the_wrong_type_is_one_sentence(finished_runs, tmp_path, capsys, engine, damage):
+    changes, said = {**DAMAGES, **LOCKSTEP_DAMAGES}[damage]
+    out = copy_run(finished_runs, tmp_path, engine)
+    rows = torch.load(out / "checkpoint.pt", weights_only=True)["metrics"]
+    resave(out, **{"metrics": rows[:2], "solved_at": None, **changes})
+    before = snapshot(out)
+    status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")
+    assert status == 2
+    one_sentence(lines, str(out / "checkpoint.pt"), said)
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+def test_a_checkpoint_with_nan_weights_is_refused_and_never_called_good(finished_runs, tmp_path, capsys, engine):
+    out = copy_run(finished_runs, tmp_path, engine)
+    state = torch.load(out / "checkpoint.pt", weights_only=True)
+    name = next(iter(state["agent"]))
+    state["agent"][name] = torch.full_like(state["agent"][name], float("nan"))
+    resave(out, agent=state["agent"], metrics=state["metrics"][:2])
+    status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")
+    assert status == 2
+    line = one_sentence(lines, f"the saved weights {name} are not finite", "start the run again")
+    assert "good" not in line
+
+
+HAND_EDITS = {  # config.json's "config" edited -> the field the sentence names
+    "seed": ("zero", "field 'seed'"), "episodes": (-5, "field 'episodes'"), "agent": (["ppo"], "field 'agent'"),
+    "task": ("cartpole/juggle", "field 'task'"), "until_solved": ("yes", "field 'until_solved'"),
+    "env_wrapper": (5, "field 'env_wrapper'"), "engine": ("gpu", "field 'engine'"),
+    "hyper_parameters": ({"lr": "fast"}, "--lr"), "criterion": (195, "field 'criterion'"),
+    "preset": ({}, "field 'preset'"), "colour": ("blue", "unknown field 'colour'"),
+}
+
+
+@pytest.mark.parametrize("field", HAND_EDITS)
+def test_a_hand_edited_config_json_is_one_sentence_naming_the_field(finished_runs, tmp_path, capsys, field):
+    value, named = HAND_EDITS[field]
+    out = copy_run(finished_runs, tmp_path)
+    document = json.loads((out / "config.json").read_text())
+    document["config"][field] = value
+    (out / "config.json").write_text(json.dumps(document))
+    status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")
+    assert status == 2
+    one_sentence(lines, str(out / "config.json"), named)
+    (out / "config.json").write_text('{"config": {"task": ')
+    one_sentence(pgmj(capsys, "train", "--resume", out, "--no-progress")[1], "is not valid JSON (line 1")
+
+
+def test_flags_out_of_range_name_the_flag(tmp_path, capsys):
+    for flags, named in ((["--seed", str(2**64)], "--seed: must be an integer from 0 to 2**32 - 1"),
+                         (["--seed", str(2**32)], "--seed:"),
+                         (["--seed", "-1"], "--seed:"), (["--checkpoint-every", "0"], "--checkpoint-every:"),
+                         (["--agent", "ppo:fast"], "--agent: unknown preset 'fast'")):
+        status, lines = pgmj(capsys, "train", *TINY_FLAGS, *flags, "--out", tmp_path / "run")
+        assert status == 2
+        one_sentence(lines, named)
+    assert not (tmp_path / "run").exists()
+    assert pgmj(capsys, "train", *TINY_FLAGS, "--seed", str(2**32 - 1), "--out", tmp_path / "big")[0] == 0
+
+
+@pytest.mark.parametrize("wrapper,said", [("os:getcwd", "cannot be called with an environment"),
+                                          ("math:pi", "is a float, not a function"),
+                                          ("builtins:str", "returned a str, not a dm_env environment"),
+                                          ("no_such_module:f", "cannot import env_wrapper")])
+def test_an_env_wrapper_that_is_not_one_is_a_sentence_and_writes_nothing(tmp_path, capsys, wrapper, said):
+    status, lines = pgmj(capsys, "train", *TINY_FLAGS, "--env-wrapper", wrapper, "--out", tmp_path / "run")
+    assert status == 2
+    one_sentence(lines, f"env_wrapper {wrapper!r}", said)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("task_kwargs,said", [
+    ({"colour": "red"}, "task_kwargs ['colour'] do not fit cartpole/balance"),
+    ({"random": "seven"}, "task_kwargs ['random'] do not fit"),
+    ({"theta_threshold": "wide"}, "do not fit"),
+    ({"time_limit": 0}, "time_limit is a positive finite number of seconds, got 0"),
+    ({"time_limit": -1}, "got -1"), ({"time_limit": float("inf")}, "got inf"), ({"time_limit": "10"}, "got '10'"),
+    ({"time_limit": 0.001}, "shorter than one control step of cartpole/balance (0.02 s)"),
+])
+def test_load_refuses_task_kwargs_it_cannot_use_with_a_value_error_naming_them(task_kwargs, said):
+    import pgmj
+
+    with pytest.raises(ValueError) as error:
+        pgmj.load("cartpole", "balance", task_kwargs=task_kwargs)
+    assert said in str(error.value)
+    assert pgmj.load("cartpole", "balance", task_kwargs={"time_limit": 0.02})._step_limit == 1

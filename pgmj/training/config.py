@@ -73,7 +73,7 @@ class TrainConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ConfigError(name, f"must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < SEED_LIMIT:
-            raise ConfigError("seed", f"must be an integer from 0 to 2**64 - 1 (torch's seed range), got {self.seed!r}")
+            raise ConfigError("seed", f"must be an integer from 0 to 2**32 - 1 (a RandomState's seeds), got {self.seed!r}")
         if not isinstance(self.until_solved, bool):
             raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
         if not isinstance(self.engine, str) or self.engine not in ENGINES:
@@ -109,7 +109,7 @@ def naming_field(field: str):
         raise ConfigError(field, str(error)) from None
 
 
-SEED_LIMIT = 2**64  # torch.manual_seed takes seeds below this
+SEED_LIMIT = 2**32  # the task's RandomState (dm_control) takes seeds below this; torch's range is wider
 IDENTITY_FIELDS = ("task", "agent", "preset", "seed", "hyper_parameters", "env_wrapper", "init_from", "engine")
 
 

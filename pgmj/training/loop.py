@@ -55,13 +55,14 @@ def check_weights_finite(agent):
         raise PolicyDiverged(f"its weights {broken} are not finite after an update")
 
 
-def _restore(agent, checkpoint: dict, path, what: str):
-    """The agent, its optimiser and torch's RNG as the checkpoint (checked by `open_run`) saved them; one
-    sentence if they do not fit."""
+def _restore(checkpoint: dict, agent, path, what: str = "agent"):
+    """The agent, its optimiser and torch's RNG as the checkpoint saved them; one sentence if they do not fit.
+    `open_run` calls it on a copy of the agent first (its `check`), before anything is written."""
     load_agent_state(agent, checkpoint["agent"], path, what)
     try:
         if agent.optimizer is not None:
             agent.optimizer.load_state_dict(checkpoint["optimizer"])
+        torch.Generator().set_state(checkpoint["torch_rng"])  # tried on a generator of its own first
         torch.set_rng_state(checkpoint["torch_rng"])
     except (RuntimeError, TypeError, ValueError, KeyError, AttributeError, IndexError) as error:
         raise ValueError(f"{path}: the saved optimiser or random state does not fit this {what} "
@@ -100,7 +101,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
     # the lock, so that a foreign folder gets no lock file; judged again holding it, which is the verdict.
     built = build_run(config, tensorboard) if judge_folder(config, out, extend) is None else None
     with RunLock(out):
-        checkpoint, stored = open_run(config, out, extend=extend)
+        checkpoint, stored = open_run(config, out, extend=extend, check=_restore)
         if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
             record_episodes(out, config, stored)
             return finished_summary(config, out, checkpoint)
@@ -110,7 +111,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
         columns = METRIC_COLUMNS + agent.LOSS_NAMES
         rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
         if checkpoint is not None:
-            _restore(agent, checkpoint, out / "checkpoint.pt", what)
+            _restore(checkpoint, agent, out / "checkpoint.pt", what)
             rows = [list(row) for row in checkpoint["metrics"]]
             running_reward = checkpoint["running_reward"]
             solved_at = checkpoint["solved_at"]

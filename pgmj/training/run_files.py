@@ -115,11 +115,13 @@ def repair_metrics(path: Path, columns, rows) -> bool:
     return True
 
 
-def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False) -> tuple[dict | None, dict | None]:
+def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False,
+             check=None) -> tuple[dict | None, dict | None]:
     """Call holding ``out``'s `RunLock`: judges the folder (`judge_folder`, owned), and returns (its checkpoint,
     checked to be this run's and whole by `check_checkpoint`, or None for a new run or one that never reached
     a checkpoint; its config.json's fields, or None for a new run). A metrics.csv that disagrees with the
-    checkpoint is rebuilt from it (`repair_metrics`). The engine records ``--resume --episodes``
+    checkpoint is rebuilt from it (`repair_metrics`), once the checkpoint has passed the engine's own
+    `check(checkpoint, agent, path)` too (its optimiser, its random states). The engine records ``--resume --episodes``
     (`record_episodes`) once it has restored the checkpoint."""
     out = Path(out)
     stored = judge_folder(config, out, extend, owned=True)
@@ -129,8 +131,11 @@ def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False
     if path.exists():
         checkpoint = load_pgmj_file(path, "pgmj-checkpoint")
         require_keys(checkpoint, CHECKPOINT_KEYS + tuple(extra_keys), path)
-        columns = METRIC_COLUMNS + saved_agent(config, checkpoint, path).LOSS_NAMES
+        agent = saved_agent(config, checkpoint, path)
+        columns = METRIC_COLUMNS + agent.LOSS_NAMES
         check_checkpoint(checkpoint, config, columns, path)
+        if check is not None:
+            check(checkpoint, agent, path)
         if extend and len(checkpoint["metrics"]) > config.episodes:
             raise ValueError(f"{out} has trained {len(checkpoint['metrics'])} episodes already; "
                              f"--episodes must be at least that")
@@ -195,6 +200,11 @@ def read_metrics(folder, column: str) -> np.ndarray:
     if path.is_dir():
         raise ValueError(f"{path} is a folder where the run's metrics.csv belongs; move it away")
     with open(path, newline="") as file:
+        text = file.read()
+    cut = f"{path} is cut or corrupt at line {{}}; `pgmj train --resume {folder}` rebuilds it from the run's checkpoint"
+    if text and not text.endswith("\n"):  # every line pgmj writes ends in one: the last number may be cut short
+        raise ValueError(cut.format(text.count("\n") + 1))
+    with io.StringIO(text, newline="") as file:
         reader = csv.DictReader(file)
         if reader.fieldnames is None or column not in reader.fieldnames:
             raise ValueError(f"{path} has no {column} column: it is cut or is not a pgmj metrics.csv; "
@@ -207,6 +217,5 @@ def read_metrics(folder, column: str) -> np.ndarray:
                 values.append(float(row[column]))
                 int(row["episode"])
             except (ValueError, KeyError, TypeError):
-                raise ValueError(f"{path} is cut or corrupt at line {reader.line_num}; "
-                                 f"`pgmj train --resume {folder}` rebuilds it from the run's checkpoint") from None
+                raise ValueError(cut.format(reader.line_num)) from None
     return np.array(values)

@@ -79,6 +79,22 @@ def checked_lane_optimizer(saved: dict, agent, path) -> dict | None:
     return state
 
 
+def sampler_state(checkpoint: dict, path) -> dict:
+    """The checkpoint's lane sampler, a PCG64 state; one sentence otherwise."""
+    try:
+        state = json.loads(checkpoint["sampler_rng"])
+        np.random.PCG64().state = state  # tried on a generator of its own
+    except (TypeError, ValueError, KeyError) as error:
+        raise ValueError(f"{path}: its sampler_rng is not a PCG64 state ({type(error).__name__})") from None
+    return state
+
+
+def check_lane_checkpoint(checkpoint: dict, agent, path):
+    """`open_run`'s check of what only lockstep saves, before anything is written: the sampler, the optimiser."""
+    sampler_state(checkpoint, path)
+    checked_lane_optimizer(checkpoint["optimizer"], agent, path)
+
+
 class Lane:
     """One seed's run: its folder, agent, environment, sampler and metrics (as `pgmj.training.loop.train` keeps them)."""
 
@@ -92,7 +108,7 @@ class Lane:
         self.lock = RunLock(self.out)  # held until the run finishes or fails (`release`)
         self.lock.__enter__()
         try:
-            checkpoint, stored = open_run(config, self.out, ("sampler_rng",), extend)
+            checkpoint, stored = open_run(config, self.out, ("sampler_rng",), extend, check=check_lane_checkpoint)
             if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
                 record_episodes(self.out, config, stored)
                 self.summary = finished_summary(config, self.out, checkpoint)
@@ -121,10 +137,7 @@ class Lane:
             self.rows = [list(row) for row in checkpoint["metrics"]]
             self.running_reward, self.solved_at = checkpoint["running_reward"], checkpoint["solved_at"]
             self.wall_before = checkpoint["wall_time"]
-            try:
-                self.rng.bit_generator.state = json.loads(checkpoint["sampler_rng"])
-            except (TypeError, ValueError, KeyError) as error:
-                raise ValueError(f"{path}: its sampler_rng is not a PCG64 state ({type(error).__name__})") from None
+            self.rng.bit_generator.state = sampler_state(checkpoint, path)
             self.saved_optimizer = checked_lane_optimizer(checkpoint["optimizer"], self.agent, path)
         else:
             atomic_write_text(self.out / "config.json", json.dumps(
