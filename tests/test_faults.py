@@ -10,6 +10,7 @@ without CAP_DAC_OVERRIDE.
 
 import contextlib
 import ctypes
+import dataclasses
 import errno
 import json
 import os
@@ -549,3 +550,286 @@ def test_load_refuses_task_kwargs_it_cannot_use_with_a_value_error_naming_them(t
         pgmj.load("cartpole", "balance", task_kwargs=task_kwargs)
     assert said in str(error.value)
     assert pgmj.load("cartpole", "balance", task_kwargs={"time_limit": 0.02})._step_limit == 1
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# The run folder is owned before it is judged
+# ---------------------------------------------------------------------------------------------------------------------
+
+def _train_process(out, seed, *flags):
+    return subprocess.Popen([sys.executable, "-m", "pgmj.cli", "train", *TINY_FLAGS, "--seed", str(seed), *flags,
+                             "--out", str(out)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+@pytest.mark.slow  # 8 processes importing torch: 124 s on 2 busy cores
+def test_eight_processes_raced_onto_one_fresh_folder_one_trains_the_others_are_refused(tmp_path):
+    out = tmp_path / "run"
+    racers = [_train_process(out, seed) for seed in range(8)]
+    results = [(racer.wait(timeout=300), racer.stdout.read(), racer.stderr.read()) for racer in racers]
+    winners = [seed for seed, (status, _, _) in enumerate(results) if status == 0]
+    assert len(winners) == 1, results
+    for seed, (status, _, err) in enumerate(results):
+        if seed != winners[0]:
+            assert status == 2, err
+            one_sentence(err.splitlines(), str(out))
+            assert "being written by another process" in err or "already holds a different run" in err, err
+    (winner,) = winners
+    assert json.loads((out / "config.json").read_text())["config"]["seed"] == winner
+    checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert checkpoint["config"]["seed"] == winner and checkpoint["finished"] and len(checkpoint["metrics"]) == 4
+    alone = tmp_path / "alone"
+    train(load_config(out), alone, progress=False)
+    assert metrics_without_wall_time(out) == metrics_without_wall_time(alone) and leftovers(out) == []
+
+
+def test_a_run_that_passed_the_first_look_is_judged_again_holding_the_lock(tmp_path, capsys, monkeypatch):
+    """The window of issue 24's race, made certain: another run takes the fresh folder between this run's first
+    look at it and its taking the lock. This run must see it there and leave it alone."""
+    real_enter = files.RunLock.__enter__
+
+    def another_run_got_there_first(lock):
+        if not (out / "config.json").exists():
+            monkeypatch.setattr(files.RunLock, "__enter__", real_enter)
+            train(TrainConfig(**{**TINY, "seed": 5}, engine="lockstep"), out, progress=False)
+        return real_enter(lock)
+
+    for engine_flags in ([], ["--sequential"]):
+        out = tmp_path / f"run{len(engine_flags)}"
+        monkeypatch.setattr(files.RunLock, "__enter__", another_run_got_there_first)
+        status, lines = pgmj(capsys, "train", *TINY_FLAGS, *engine_flags, "--out", out)
+        assert status == 2
+        one_sentence(lines, f"{out} already holds a different run (config differs in ")
+        assert json.loads((out / "config.json").read_text())["config"]["seed"] == 5
+        assert torch.load(out / "checkpoint.pt", weights_only=True)["config"]["seed"] == 5
+
+
+def test_stale_temp_files_of_a_killed_writer_are_removed_by_the_next_owner(finished_runs, tmp_path, capsys):
+    out = copy_run(finished_runs, tmp_path)
+    stale = [out / ".checkpoint.pt.k1ll3d.tmp", out / ".metrics.csv.x.tmp"]
+    for path in stale:
+        path.write_bytes(b"half")
+    mine = out / ".notes.txt.tmp"  # not a run file's: left alone
+    mine.write_text("mine")
+    assert pgmj(capsys, "train", "--resume", out, "--no-progress")[0] == 0
+    assert not any(p.exists() for p in stale) and mine.read_text() == "mine"
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# SIGKILL and SIGTERM at seeded random points
+# ---------------------------------------------------------------------------------------------------------------------
+
+def assert_consistent(run):
+    """A run folder as a kill may leave it: no temp file under a final name; what there is loads and agrees."""
+    if (run / "checkpoint.pt").exists():
+        checkpoint = torch.load(run / "checkpoint.pt", weights_only=True)
+        assert checkpoint["format"] == "pgmj-checkpoint" and checkpoint["fingerprint"]
+        if (run / "summary.json").exists() and checkpoint["finished"]:
+            assert json.loads((run / "summary.json").read_text())["episodes"] == len(checkpoint["metrics"])
+    if (run / "config.json").exists():
+        load_config(run)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+def test_sigterm_at_a_seeded_random_write_removes_its_temp_file_and_resume_is_exact(tmp_path, capsys, monkeypatch,
+                                                                                   engine, seed):
+    """SIGTERM under ``pgmj train`` is KeyboardInterrupt (`pgmj.cli`); here it arrives in the middle of the
+    k-th atomic write, k drawn from `seed`, before or after its rename."""
+    import random
+
+    flags = [*TINY_FLAGS, "--episodes", "6"] + (["--sequential"] if engine == "sequential" else [])
+    straight = tmp_path / "straight"
+    assert pgmj(capsys, "train", *flags, "--out", straight)[0] == 0
+    draw = random.Random(seed)
+    at, where = draw.randint(1, 6), draw.choice(["write", "rename"])
+    calls = {"write": 0, "rename": 0}
+    real_replace, real_fsync = os.replace, os.fsync
+
+    def interrupted(name, real):
+        def call(*args):
+            calls[name] += 1
+            if calls[name] == at:
+                raise KeyboardInterrupt("signal 15")
+            return real(*args)
+        return call
+
+    monkeypatch.setattr(files.os, "fsync" if where == "write" else "replace",
+                        interrupted(where, real_fsync if where == "write" else real_replace))
+    out = tmp_path / "run"
+    status, lines = pgmj(capsys, "train", *flags, "--out", out)
+    monkeypatch.undo()
+    if calls[where] >= at:
+        assert status == 130 and lines[-1] == "pgmj train: interrupted"
+    assert leftovers(out) == []
+    assert_consistent(out)
+    assert pgmj(capsys, "train", *flags, "--out", out)[0] == 0  # the same command again resumes the run
+    assert metrics_without_wall_time(out) == metrics_without_wall_time(straight)
+
+
+def _wait_for(path: Path, process, timeout=300.0):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not path.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+@pytest.mark.slow  # a process start per kill: about 15 s each on 2 busy cores
+def test_sigkill_and_sigterm_at_seeded_random_points_of_pgmj_train_lose_nothing(tmp_path, capsys):
+    import random
+    import signal
+    import time
+
+    flags = ["--episodes", "40", "--checkpoint-every", "3"]
+    straight = tmp_path / "straight"
+    out = tmp_path / "run"
+    draw = random.Random(24)
+    for kill in range(6):
+        process = _train_process(out, 0, *flags)  # the same command again resumes the run
+        _wait_for(out / "config.json", process)
+        time.sleep(draw.uniform(0.0, 3.0))
+        sent = draw.choice([signal.SIGKILL, signal.SIGTERM])
+        process.send_signal(sent)
+        status = process.wait(timeout=120)
+        assert status in (0, -signal.SIGKILL, 130), (sent, status, process.stderr.read())
+        if sent == signal.SIGTERM and status == 130:
+            assert leftovers(out) == []
+        assert_consistent(out)
+    assert pgmj(capsys, "train", *TINY_FLAGS, *flags, "--out", out)[0] == 0
+    assert leftovers(out) == []
+    assert pgmj(capsys, "train", *TINY_FLAGS, *flags, "--out", straight)[0] == 0
+    assert metrics_without_wall_time(out) == metrics_without_wall_time(straight)
+
+
+@pytest.mark.slow  # a tiny study, killed, then run again: a few minutes on 2 cores
+@pytest.mark.parametrize("signal_name", ["SIGKILL", "SIGTERM"])
+def test_a_tiny_study_killed_at_a_seeded_random_point_runs_again_to_a_whole_report(tmp_path, signal_name):
+    import random
+    import signal
+    import time
+
+    from pgmj.study import study
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_study import TINY as TINY_STUDY
+
+    out = tmp_path / "study"
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(REPO / "tests")!r})
+        from pathlib import Path
+        from test_study import TINY
+        from pgmj.study import study
+        out = Path({str(out)!r})
+        study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)
+    """)
+    process = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
+    _wait_for(out / "runs", process)
+    time.sleep(random.Random(f"{signal_name}-24").uniform(2.0, 20.0))
+    process.send_signal(getattr(signal, signal_name))
+    process.wait(timeout=120)
+    finished_before = {p.parent: p.stat().st_mtime_ns for p in out.glob("runs/**/summary.json")}
+    for run in {p.parent for p in out.glob("runs/**/config.json")}:
+        assert_consistent(run)
+    report = study.run_study(out, TINY_STUDY, 1, "local", 1, None, out / "videos", quick=True)
+    assert "## Findings" in report.read_text() and leftovers(out) == []
+    assert {p: (p / "summary.json").stat().st_mtime_ns for p in finished_before} == finished_before
+    for metrics in out.glob("runs/**/metrics.csv"):
+        run = metrics.parent
+        checkpoint = torch.load(run / "checkpoint.pt", weights_only=True)
+        assert len(read_metrics(run, "return")) == len(checkpoint["metrics"]) and checkpoint["finished"]
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# A seeded fuzz of config.json and of checkpoint contents: a sentence or a run, never a traceback
+# ---------------------------------------------------------------------------------------------------------------------
+
+hypothesis = pytest.importorskip("hypothesis")
+strategies = hypothesis.strategies
+FUZZ = hypothesis.settings(max_examples=60, deadline=None, derandomize=True, database=None,
+                           suppress_health_check=list(hypothesis.HealthCheck))
+JSON_VALUES = strategies.recursive(
+    strategies.none() | strategies.booleans() | strategies.integers(-2**70, 2**70)
+    | strategies.floats(allow_nan=True, allow_infinity=True) | strategies.text(max_size=12)
+    | strategies.sampled_from(["ppo", "cartpole/balance_v0", "lockstep", "default", "paper", "gym:CartPole-v1",
+                               "os:getcwd", "ppo:paper", ""]),
+    lambda children: strategies.lists(children, max_size=3) | strategies.dictionaries(strategies.text(max_size=6),
+                                                                                      children, max_size=3),
+    max_leaves=6)
+CONFIG_FIELDS = ("task", "agent", "preset", "seed", "episodes", "criterion", "until_solved", "checkpoint_every",
+                 "env_wrapper", "init_from", "hyper_parameters", "engine", "an_unknown_field")
+
+
+def _fresh_copy(finished_runs, engine="lockstep") -> Path:
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="pgmj-fuzz-")) / "run"
+    shutil.copytree(finished_runs / engine, folder)
+    return folder
+
+
+@FUZZ
+@hypothesis.given(edits=strategies.dictionaries(strategies.sampled_from(CONFIG_FIELDS), JSON_VALUES, min_size=1,
+                                                max_size=4))
+def test_fuzzed_config_json_gives_a_config_or_one_sentence_naming_the_file(finished_runs, edits):
+    out = _fresh_copy(finished_runs)
+    try:
+        document = json.loads((out / "config.json").read_text())
+        document["config"].update(edits)
+        (out / "config.json").write_text(json.dumps(document))
+        try:
+            config = load_config(out)
+        except ValueError as error:
+            assert str(out / "config.json") in str(error) and "\n" not in str(error)
+            return
+        assert TrainConfig(**dataclasses.asdict(config)) == config  # what it accepts, it writes back the same
+    finally:
+        shutil.rmtree(out.parent)
+
+
+@FUZZ
+@hypothesis.given(data=strategies.binary(max_size=40) | strategies.text(max_size=40).map(str.encode)
+                  | strategies.sampled_from([b'{"config": {"seed": 1e400}}', b'{"config": [', b"[]", b"\xff\xfe{}"]))
+def test_fuzzed_config_json_bytes_are_one_sentence(tmp_path_factory, data):
+    out = tmp_path_factory.mktemp("fuzzed")
+    (out / "config.json").write_bytes(data)
+    try:
+        load_config(out)
+    except ValueError as error:
+        assert str(out / "config.json") in str(error) and "\n" not in str(error)
+    else:
+        assert isinstance(json.loads(data)["config"], dict)  # it was a whole config.json after all
+
+
+CHECKPOINT_VALUES = strategies.recursive(
+    strategies.none() | strategies.booleans() | strategies.integers(-10, 10**6) | strategies.floats()
+    | strategies.text(max_size=8) | strategies.sampled_from([torch.zeros(3), torch.zeros(2, dtype=torch.uint8),
+                                                             torch.full((4,), float("nan"))]),
+    lambda children: strategies.lists(children, max_size=3) | strategies.dictionaries(strategies.text(max_size=6),
+                                                                                      children, max_size=3),
+    max_leaves=5)
+CHECKPOINT_ENTRIES = ("agent", "config", "observation_size", "action_spec", "optimizer", "torch_rng", "metrics",
+                      "running_reward", "solved_at", "wall_time", "finished", "sampler_rng", "fingerprint", "format")
+
+
+@hypothesis.settings(FUZZ, max_examples=24)  # each example resumes a run: ~0.6 s
+@hypothesis.given(engine=strategies.sampled_from(["sequential", "lockstep"]),
+                  edits=strategies.dictionaries(strategies.sampled_from(CHECKPOINT_ENTRIES), CHECKPOINT_VALUES,
+                                                min_size=1, max_size=3))
+def test_fuzzed_checkpoint_contents_resume_or_give_one_sentence_never_a_traceback(finished_runs, capsys, engine,
+                                                                                  edits):
+    out = _fresh_copy(finished_runs, engine)
+    try:
+        rows = torch.load(out / "checkpoint.pt", weights_only=True)["metrics"]
+        resave(out, **{"metrics": rows[:3], "solved_at": None, **edits})
+        before = snapshot(out)
+        status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")  # any other exception fails here
+        if status == 2:
+            one_sentence(lines, "pgmj train: error: ")
+            assert snapshot(out) == before
+        else:
+            assert status == 0 and len(read_metrics(out, "return")) == 4
+    finally:
+        shutil.rmtree(out.parent)

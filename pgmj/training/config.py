@@ -171,6 +171,8 @@ CRITERIA = {  # name -> (statistic, comparison, threshold)
 
 def parse_criterion(text: str):
     """'paper', 'gym', 'none', or a threshold form 'running_reward>195' / 'mean100>=475'."""
+    if not isinstance(text, str):
+        raise ValueError(f"a criterion is a string, got {text!r}; use paper, gym, none, or e.g. running_reward>195")
     if text == "none":
         return None
     if text in CRITERIA:

@@ -23,6 +23,7 @@ run together).
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 
@@ -58,7 +59,8 @@ def checked_lane_optimizer(saved: dict, agent, path) -> dict | None:
     if not state:
         return None
     problem = None
-    if not isinstance(state, dict) or not isinstance(state.get("step"), (int, float)) or state["step"] < 0:
+    if not isinstance(state, dict) or not isinstance(state.get("step"), (int, float)) \
+            or not 0 <= state["step"] < math.inf:
         problem = "has no step count"
     else:
         parameters = dict(agent.named_parameters())
