@@ -135,7 +135,8 @@ def test_an_unwritable_out_is_one_sentence_for_train_compare_and_video_and_write
             err = io.StringIO()
             with contextlib.redirect_stderr(err):
                 status = cli.main(argv)
-            said[name] = [status, [line for line in err.getvalue().splitlines() if line.strip() and "frame" not in line]]
+            lines = [line for line in err.getvalue().splitlines() if line.strip() and "frame" not in line]
+            said[name] = [status, lines]
         print(json.dumps(said))
     """)
     locked.chmod(0o755)
@@ -347,7 +348,8 @@ def test_no_figure_table_or_report_writer_bypasses_the_atomic_write():
     """Every PNG, table and report pgmj writes goes through pgmj.training.files (temp file, then rename)."""
     import re
 
-    direct = re.compile(r"\.savefig\((?!buffer)|\.write_text\(|\.write_bytes\(|open\([^)]*[\"'][wa]b?[\"']|imwrite|mimwrite")
+    direct = re.compile(r"\.savefig\((?!buffer)|\.write_text\(|\.write_bytes\(|open\([^)]*[\"'][wa]b?[\"']"
+                        r"|imwrite|mimwrite")
     allowed = {"pgmj/training/files.py", "pgmj/rendering/encoder.py",
                "pgmj/reference/vehicle.py"}  # the MJCF generator, a developer's tool below training's layer
     found = [f"{path.relative_to(REPO)}:{number}" for path in sorted((REPO / "pgmj").rglob("*.py"))
@@ -675,6 +677,17 @@ def _wait_for(path: Path, process, timeout=300.0):
         time.sleep(0.05)
 
 
+def _wait_for_lock(folder: Path, process, timeout=300.0):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while process.poll() is None and time.monotonic() < deadline:
+        with contextlib.suppress(OSError):
+            if (folder / ".lock").read_text().strip() == str(process.pid):
+                return
+        time.sleep(0.05)
+
+
 @pytest.mark.slow  # a process start per kill: about 15 s each on 2 busy cores
 def test_sigkill_and_sigterm_at_seeded_random_points_of_pgmj_train_lose_nothing(tmp_path, capsys):
     import random
@@ -687,7 +700,7 @@ def test_sigkill_and_sigterm_at_seeded_random_points_of_pgmj_train_lose_nothing(
     draw = random.Random(24)
     for kill in range(6):
         process = _train_process(out, 0, *flags)  # the same command again resumes the run
-        _wait_for(out / "config.json", process)
+        _wait_for_lock(out, process)  # the process holds the run: its signal handler is in place
         time.sleep(draw.uniform(0.0, 3.0))
         sent = draw.choice([signal.SIGKILL, signal.SIGTERM])
         process.send_signal(sent)

@@ -73,7 +73,8 @@ class TrainConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ConfigError(name, f"must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < SEED_LIMIT:
-            raise ConfigError("seed", f"must be an integer from 0 to 2**32 - 1 (a RandomState's seeds), got {self.seed!r}")
+            raise ConfigError("seed", f"must be an integer from 0 to 2**32 - 1 (a RandomState's seeds), "
+                                      f"got {self.seed!r}")
         if not isinstance(self.until_solved, bool):
             raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
         if not isinstance(self.engine, str) or self.engine not in ENGINES:
@@ -100,7 +101,8 @@ class ConfigError(ValueError):
 
 @contextlib.contextmanager
 def naming_field(field: str):
-    """A ValueError raised inside (an unknown task, agent, criterion, a bad hyper-parameter) as a ConfigError of `field`."""
+    """A ValueError raised inside (an unknown task, agent, criterion, a bad hyper-parameter) as a ConfigError
+    of `field`."""
     try:
         yield
     except ConfigError:

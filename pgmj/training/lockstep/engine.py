@@ -72,7 +72,8 @@ def checked_lane_optimizer(saved: dict, agent, path) -> dict | None:
                     for key in ("exp_avg", "exp_avg_sq")):
                 problem = f"does not fit parameter {name}"
                 break
-        optimised = {id(p) for group in (agent.optimizer.param_groups if agent.optimizer else ()) for p in group["params"]}
+        groups = agent.optimizer.param_groups if agent.optimizer is not None else ()
+        optimised = {id(p) for group in groups for p in group["params"]}
         missing = [n for n, p in parameters.items() if id(p) in optimised and n not in state]
         if problem is None and missing and not isinstance(agent.optimizer, torch.optim.SGD):
             problem = f"lacks parameter {missing[0]}"
