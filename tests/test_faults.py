@@ -404,6 +404,15 @@ def test_resume_episodes_extends_a_finished_run_exactly_and_records_it(finished_
     assert json.loads((out / "summary.json").read_text())["episodes"] == 7
 
 
+def test_a_new_run_command_with_more_episodes_on_a_run_folder_says_how_to_extend_it(finished_runs, tmp_path, capsys):
+    out = copy_run(finished_runs, tmp_path)
+    before = snapshot(out)
+    status, lines = pgmj(capsys, "train", *TINY_FLAGS, "--episodes", "9", "--out", out)
+    assert status == 2
+    one_sentence(lines, f"already holds this run with 4 episodes", f"pgmj train --resume {out} --episodes 9")
+    assert snapshot(out) == before
+
+
 def test_raising_episodes_in_a_finished_runs_config_json_extends_it(finished_runs, tmp_path, capsys):
     straight = tmp_path / "straight"
     train(TrainConfig(**{**TINY, "episodes": 6}, engine="lockstep"), straight, progress=False)

@@ -60,6 +60,10 @@ def judge_folder(config: TrainConfig, out: Path, extend: bool = False, owned: bo
     differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
     if extend:
         differing = [k for k in differing if k != "episodes"]
+    if differing == ["episodes"]:
+        raise FileExistsError(f"{out} already holds this run with {stored['episodes']} episodes; give it "
+                              f"{config.episodes} with `pgmj train --resume {out} --episodes {config.episodes}`, "
+                              "or choose another output folder")
     if differing:
         raise FileExistsError(f"{out} already holds a different run (config differs in {', '.join(differing)}); "
                               f"choose another output folder")
