@@ -74,3 +74,48 @@ def test_a_second_process_is_refused_the_run_folder(tmp_path):
         holder.wait()
     with files.RunLock(tmp_path):  # a dead holder's flock is gone with it
         pass
+
+
+def test_a_failed_write_names_the_target_not_its_temp_file(tmp_path, monkeypatch):
+    real_fdopen = os.fdopen
+
+    class Full:
+        def __init__(self, file):
+            self.file = file
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.file.close()
+
+        def write(self, data):
+            raise OSError(28, "No space left on device")  # write() on a full disk names no file
+
+    monkeypatch.setattr(os, "fdopen", lambda fd, mode="r": Full(real_fdopen(fd, mode)))
+    with pytest.raises(OSError) as error:
+        files.atomic_write_text(tmp_path / "summary.json", "{}")
+    assert error.value.errno == 28 and error.value.filename == str(tmp_path / "summary.json")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    (tmp_path / "policy.pt").mkdir()  # a folder where the file belongs: IsADirectoryError, naming it
+    with pytest.raises(IsADirectoryError) as error:
+        files.atomic_write_bytes(tmp_path / "policy.pt", b"x")
+    assert error.value.filename == str(tmp_path / "policy.pt") and [p.name for p in tmp_path.iterdir()] == ["policy.pt"]
+
+
+def test_stale_temp_files_of_the_run_files_are_removed_and_nothing_else(tmp_path):
+    stale = [tmp_path / ".checkpoint.pt.abc123.tmp", tmp_path / ".metrics.csv.x.tmp"]
+    kept = [tmp_path / "checkpoint.pt", tmp_path / ".notes.txt.y.tmp", tmp_path / ".checkpoint.pt.partial"]
+    for path in stale + kept:
+        path.write_text("x")
+    assert sorted(files.remove_stale_temp_files(tmp_path, ["checkpoint.pt", "metrics.csv"])) == sorted(stale)
+    assert sorted(p for p in tmp_path.iterdir()) == sorted(kept)
+
+
+def test_a_pgmj_file_that_is_a_folder_or_unreadable_is_one_sentence(tmp_path):
+    (tmp_path / "policy.pt").mkdir()
+    with pytest.raises(ValueError, match="is a folder, not a pgmj file"):
+        files.load_pgmj_file(tmp_path / "policy.pt", "pgmj-policy")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        files.load_pgmj_file(tmp_path / "missing.pt", "pgmj-policy")
