@@ -47,7 +47,7 @@ def test_csv_round_trip_in_f1tenth_racetracks_format(tmp_path):
     widths = np.stack((np.full(len(track.points), 0.9), np.linspace(1.0, 1.3, len(track.points))), axis=1)
     original = Track(track.points, 0.9, widths=widths)
     path = tmp_path / "birch.csv"
-    original.to_csv(path)
+    path.write_text(original.csv_text())
     assert path.read_text().splitlines()[0] == "# x_m, y_m, w_tr_right_m, w_tr_left_m"
     again = Track.from_csv(path)
     assert np.array_equal(again.points, original.points) and np.array_equal(again.widths, original.widths)

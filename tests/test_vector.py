@@ -91,10 +91,14 @@ def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite
     envs.close()
 
 
-def test_the_ids_registered_for_the_native_env_are_those_whose_task_has_batched_rules():
-    from pgmj.tasks import load
+def test_the_ids_registered_for_the_native_env_are_those_whose_task_has_batched_rules_on_mujoco():
+    from pgmj.tasks import base, load
 
-    batched = {gym_id for gym_id, (domain, task, *_) in GYM_IDS.items() if load(domain, task).task.batched}
+    def native(domain, task):  # the vector env steps MjData: the bicycle domain's equations have none
+        env = load(domain, task)
+        return isinstance(env, base.Environment) and env.task.batched
+
+    batched = {gym_id for gym_id, (domain, task, *_) in GYM_IDS.items() if native(domain, task)}
     assert batched == set(VECTOR_IDS)
 
 

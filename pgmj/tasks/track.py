@@ -131,15 +131,13 @@ class Track:
             table = table[:-1]
         return cls(table[:, :2], float(table[:, 2:].min()) if len(table) else 1.0, widths=table[:, 2:])
 
-    def to_csv(self, path):
-        """Writes the centreline and widths in the format `from_csv` reads, atomically."""
+    def csv_text(self) -> str:
+        """The centreline and widths in the format `from_csv` reads (write it with an atomic writer, e.g.
+        `pgmj.training.files.atomic_write_text`)."""
         lines = ["# x_m, y_m, w_tr_right_m, w_tr_left_m"]
         lines += [f"{x!r}, {y!r}, {right!r}, {left!r}" for (x, y), (right, left) in
                   zip(self.points.tolist(), self.widths.tolist())]
-        path = Path(path)
-        temporary = path.with_name(path.name + ".tmp")
-        temporary.write_text("\n".join(lines) + "\n")
-        temporary.replace(path)
+        return "\n".join(lines) + "\n"
 
     def curvature_ahead(self, arc, distances):
         """The centreline's curvature at arc + d for each look-ahead distance d (m), from the samples."""
