@@ -33,10 +33,18 @@ def _fsync_folder(folder: Path):
         os.close(descriptor)
 
 
+TEMP_SUFFIX = ".tmp"  # an atomic write's temp file: ".NAME.<random>.tmp" beside NAME
+
+
+def is_temp_file(path: Path) -> bool:
+    """A temp file of `atomic_write_bytes`: one that a process killed mid-write leaves behind, never a result."""
+    return path.name.startswith(".") and path.name.endswith(TEMP_SUFFIX)
+
+
 def atomic_write_bytes(path: Path, data: bytes):
     """Writes `data` to a unique temp file beside `path`, fsyncs it, renames it over `path`, fsyncs the folder."""
     path = Path(path)
-    descriptor, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    descriptor, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
         os.fchmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets the usual mode
         with os.fdopen(descriptor, "wb") as file:

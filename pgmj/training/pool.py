@@ -12,6 +12,14 @@ holds the same run and returns at once for a finished one. A job that raises is 
 | ray     | one Ray task per job (1 CPU each); ``ray.init(address=...)`` from ``--ray-address`` or RAY_ADDRESS, else a local Ray instance of ``workers`` CPUs |
 
 Runs are deterministic per seed on CPU, so both backends give the same metrics.
+
+A Ray node that dies (its raylet, its machine) takes its running tasks with it; Ray runs each again
+elsewhere, up to `RAY_TASK_RETRIES` times, and the run folders make that safe: a run resumes from its
+checkpoint, or starts again where it had none, and one stopped after its final checkpoint is finished
+(`pgmj.training.lockstep.engine`); the temp files of a write it was killed in are ignored. A task run
+again first waits, up to `DEAD_WRITER_WAIT` s, for the locks of its folders (a flock: the kernel
+releases it when the process that held it dies) so that a worker of the dead node still exiting is not
+taken for another writer. A task that fails on every try is reported as its runs' failure.
 """
 
 import concurrent.futures
@@ -19,6 +27,7 @@ import dataclasses
 import functools
 import multiprocessing
 import os
+import time
 
 from tqdm import tqdm
 
@@ -26,6 +35,8 @@ from pgmj.training import progress as progress_lines
 from pgmj.training.progress import progress_bar
 
 BACKENDS = ("local", "ray")
+RAY_TASK_RETRIES = 3  # tries after the first when a task's worker or node dies (Ray's default, stated)
+DEAD_WRITER_WAIT = 60.0  # s: a dead node's worker exits within seconds of its raylet (measured: test_ray_cluster)
 
 
 def _init_worker(lock):
@@ -148,11 +159,43 @@ def connect_ray(workers=2, ray_address=None):
     return ray
 
 
+def wait_for_dead_writers(folders, timeout: float = DEAD_WRITER_WAIT, poll: float = 0.5) -> list:
+    """Waits until no process holds the lock of any of `folders` that has one, or `timeout` s; returns those still
+    held. A folder never started has no lock file and is not touched."""
+    from pgmj.training.files import RunLock
+
+    held, deadline = [RunLock(folder) for folder in folders], time.monotonic() + timeout
+    held = [lock for lock in held if lock.path.is_file()]
+    while held:
+        for lock in list(held):
+            try:
+                with lock:
+                    held.remove(lock)
+            except FileExistsError:
+                pass
+        if not held or time.monotonic() >= deadline:
+            break
+        time.sleep(poll)
+    return [lock.path.parent for lock in held]
+
+
+def ray_chunk_job(payload, **options) -> list[dict]:
+    """`run_chunk_job` as a Ray task: on a retry, the dead try's workers may still hold their folders' locks."""
+    wait_for_dead_writers([folder for _, folder in payload])
+    return run_chunk_job(payload, **options)
+
+
 def _run_on_ray(items, workers, ray_address, done, options):
     ray = connect_ray(workers, ray_address)
-    remote = ray.remote(num_cpus=1)(run_chunk_job)
+    remote = ray.remote(num_cpus=1, max_retries=RAY_TASK_RETRIES, retry_exceptions=False)(ray_chunk_job)
     pending = {remote.remote(item, **{**options, "progress": False}): index for index, item in enumerate(items)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
-            done(pending.pop(ref), ray.get(ref))
+            index = pending.pop(ref)
+            try:
+                results = ray.get(ref)
+            except ray.exceptions.RayError as error:  # its worker or node died on every try
+                error = RuntimeError(f"its Ray task failed {RAY_TASK_RETRIES + 1} times ({type(error).__name__})")
+                results = [_failed(folder, error) for _, folder in items[index]]
+            done(index, results)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pgmj.training.config import TrainConfig
-from pgmj.training.files import atomic_write_text
+from pgmj.training.files import atomic_write_text, is_temp_file
 
 METRIC_COLUMNS = ("episode", "return", "length", "running_reward", "mean100", "wall_time")
 
@@ -48,7 +48,8 @@ def prepare_folder(config: TrainConfig, out: Path) -> bool:
             raise FileExistsError(f"{out} already holds a different run (config differs in {', '.join(differing)}); "
                                   f"choose another output folder")
         return True
-    if out.exists() and (not out.is_dir() or any(p.name != ".lock" for p in out.iterdir())):
+    # A run killed before its config.json landed leaves only its lock and temp files: nothing of a run yet.
+    if out.exists() and (not out.is_dir() or any(p.name != ".lock" and not is_temp_file(p) for p in out.iterdir())):
         raise FileExistsError(f"{out} exists and is not an empty folder or a pgmj run; choose another output folder")
     return False
 

@@ -66,8 +66,10 @@ class Lane:
                                      self.out / "checkpoint.pt")
             if checkpoint["finished"]:
                 path = self.out / "summary.json"
-                self.summary = json.loads(path.read_text()) if path.is_file() else run_summary(
-                    config, checkpoint["metrics"], checkpoint["solved_at"], checkpoint["wall_time"])
+                if path.is_file():
+                    self.summary = json.loads(path.read_text())
+                else:  # stopped after its final checkpoint (policy.pt and metrics.csv come before it): finish it
+                    self._finish_from(checkpoint)
                 return
         self.env = make_environment(config, config.seed)
         torch.manual_seed(config.seed)
@@ -101,6 +103,17 @@ class Lane:
         self.episode = len(self.rows)
         self.checkpointed = len(self.rows)
         self.finished = (self.solved_at is not None and config.until_solved) or self.episode >= config.episodes
+
+    def _finish_from(self, checkpoint):
+        """A run stopped between its final checkpoint and its summary.json (e.g. killed while its final policy was
+        evaluated), made ready for `finish`: the final evaluation done again, as `save` does it."""
+        self.lock = RunLock(self.out)
+        self.lock.__enter__()
+        self.rows, self.solved_at = checkpoint["metrics"], checkpoint["solved_at"]
+        self.wall_before, self.finished = checkpoint["wall_time"], True
+        if self.evaluate_checkpoints:
+            self.final_evaluation = evaluation.record_checkpoint(self.out, self.config, len(self.rows),
+                                                                 source=self.out / "checkpoint.pt")
 
     def begin_episode(self, lanes, index) -> np.ndarray:
         self.episode_return, self.length = 0.0, 0
