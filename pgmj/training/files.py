@@ -120,7 +120,8 @@ def load_pgmj_file(path, expected_format: str) -> dict:
 
 
 def versions() -> dict:
-    """The versions of pgmj and of what it runs on, for config.json and the study's report."""
+    """The versions of pgmj and of what its figures depend on (scipy: the LQR, the tests and CIs), for config.json
+    and the study's report."""
     import gymnasium
     import mujoco
 
@@ -134,4 +135,4 @@ def versions() -> dict:
 
     return {"pgmj": pgmj.__version__, "torch": torch.__version__, "mujoco": mujoco.__version__,
             "dm_control": installed("dm-control"), "gymnasium": gymnasium.__version__,
-            "shimmy": installed("shimmy"), "numpy": np.__version__}
+            "shimmy": installed("shimmy"), "numpy": np.__version__, "scipy": installed("scipy")}
