@@ -36,7 +36,7 @@ from pgmj.training.progress import progress_bar
 
 BACKENDS = ("local", "ray")
 RAY_TASK_RETRIES = 3  # tries after the first when a task's worker or node dies (Ray's default, stated)
-DEAD_WRITER_WAIT = 60.0  # s: a dead node's worker exits within seconds of its raylet (measured: test_ray_cluster)
+DEAD_WRITER_WAIT = 60.0  # s; a dead node's last worker was gone 2.4 s after its raylet (tests/test_ray_cluster.py)
 
 
 def _init_worker(lock):
@@ -173,6 +173,8 @@ def wait_for_dead_writers(folders, timeout: float = DEAD_WRITER_WAIT, poll: floa
                     held.remove(lock)
             except FileExistsError:
                 pass
+            except OSError:  # an unwritable folder, say: the run itself reports it in one sentence
+                held.remove(lock)
         if not held or time.monotonic() >= deadline:
             break
         time.sleep(poll)
@@ -195,7 +197,8 @@ def _run_on_ray(items, workers, ray_address, done, options):
             index = pending.pop(ref)
             try:
                 results = ray.get(ref)
-            except ray.exceptions.RayError as error:  # its worker or node died on every try
-                error = RuntimeError(f"its Ray task failed {RAY_TASK_RETRIES + 1} times ({type(error).__name__})")
+            except ray.exceptions.RayError as error:  # e.g. its worker or node died on every try
+                error = RuntimeError(f"its Ray task failed ({type(error).__name__}; a task whose worker or node"
+                                     f" dies is tried {RAY_TASK_RETRIES + 1} times)")
                 results = [_failed(folder, error) for _, folder in items[index]]
             done(index, results)
