@@ -255,8 +255,10 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _provenance(meta)
     lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent); backend {meta['backend']} with"
              f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
-             f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs, Python"
-             f" {machine['python']}. Versions: {versions}.", "",
+             f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs"
+             f" (torch's {machine['kernels']} kernels), Python {machine['python']}. Versions: {versions}. A seed's"
+             " run repeats bit for bit with these versions on such a CPU; another release or CPU can move it"
+             " (README, Versions).", "",
              f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
              f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
     lines += _plan(budget, meta["seeds"], meta["quick"])

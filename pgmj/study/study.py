@@ -311,12 +311,26 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     return {"rows": rows, "figure": figure, "failures": _failures(results)}
 
 
+def processor() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo; platform.processor() is empty there), else what platform says."""
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine():
+    import torch
+
     from pgmj.training.files import versions
 
-    return {"platform": platform.platform(), "python": platform.python_version(),
-            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "versions": versions()}
+    # The kernels torch chose for this CPU: runs of one seed agree bit for bit only where they are the same.
+    return {"platform": platform.platform(), "python": platform.python_version(), "processor": processor(),
+            "kernels": torch.backends.cpu.get_cpu_capability(), "cpus": os.cpu_count(), "versions": versions()}
 
 
 def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
