@@ -104,7 +104,7 @@ def train(config: TrainConfig, out, progress: bool = True, position: int | None 
         checkpoint, stored = open_run(config, out, extend=extend, check=_restore)
         if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
             record_episodes(out, config, stored)
-            return finished_summary(config, out, checkpoint)
+            return finished_summary(config, out, checkpoint, evaluate_checkpoints)
         env, agent = build_run(config, tensorboard, checkpoint is not None) \
             if built is None or checkpoint is not None else built
         criterion = parse_criterion(config.criterion)

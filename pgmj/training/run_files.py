@@ -178,9 +178,11 @@ def saved_agent(config: TrainConfig, checkpoint: dict, path):
     return agent
 
 
-def finished_summary(config: TrainConfig, out: Path, checkpoint: dict) -> dict:
+def finished_summary(config: TrainConfig, out: Path, checkpoint: dict,
+                     evaluate_checkpoints: bool = False) -> dict:
     """A finished run's summary.json, or, where it is missing or disagrees with the checkpoint, the summary made
-    again from the checkpoint (with the greedy evaluation of its policy) and written. Call it holding the lock."""
+    again from the checkpoint (with the greedy evaluation of its policy) and written; `evaluate_checkpoints`: with
+    the final checkpoint's row of evaluation.csv where it is missing. Call it holding the lock."""
     from pgmj.training import evaluation  # lazy: evaluation loads policies through pgmj.training.policy_io
 
     out, rows = Path(out), checkpoint["metrics"]
@@ -192,7 +194,13 @@ def finished_summary(config: TrainConfig, out: Path, checkpoint: dict) -> dict:
             return summary
     except (OSError, ValueError):
         pass
-    expected["evaluation"] = evaluation.evaluate_run(out, config, source=out / "checkpoint.pt")
+    episode = len(rows)
+    if evaluate_checkpoints and not any(row["episode"] == episode for row in evaluation.read_checkpoints(out)):
+        # stopped between its final checkpoint and that checkpoint's row of evaluation.csv: the row too, as the
+        # run would have written it (the same policy and starts as the summary's, so played once)
+        expected["evaluation"] = evaluation.record_checkpoint(out, config, episode, source=out / "checkpoint.pt")
+    else:
+        expected["evaluation"] = evaluation.evaluate_run(out, config, source=out / "checkpoint.pt")
     atomic_write_text(out / "summary.json", json.dumps(expected, indent=2) + "\n")
     return expected
 

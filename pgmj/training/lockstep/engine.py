@@ -113,7 +113,7 @@ class Lane:
             checkpoint, stored = open_run(config, self.out, ("sampler_rng",), extend, check=check_lane_checkpoint)
             if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
                 record_episodes(self.out, config, stored)
-                self.summary = finished_summary(config, self.out, checkpoint)
+                self.summary = finished_summary(config, self.out, checkpoint, evaluate_checkpoints)
                 self.release()
                 return
             if built is None or checkpoint is not None:
