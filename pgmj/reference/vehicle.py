@@ -97,13 +97,40 @@ class VehicleParameters:
     noslip_iterations: int = 0         # MuJoCo's no-slip solver, off: 4 iterations cost 25 % of a physics step, and
                                        # every car goal passes without them (the rigid car's creep: 0.006 % of
                                        # its circle radius, against 0.0001 % with 4)
-    contact_solref: tuple = (0.004, 1.0)
-    contact_solimp: tuple = (0.95, 0.99, 0.001, 0.5, 2.0)
+    contact_solref: tuple = (0.004, 2.0)   # damping ratio 2: the wheels' vertical modes damped (with 1 the slip car
+                                       # lost a wheel in 1.3 % of the steps before breakaway)
+    contact_solimp: tuple = (0.0001, 0.99, 0.001, 0.5, 2.0)  # impedance from ~0 at first touch (MuJoCo's floor
+                                       # 1e-4) to 0.99 at 1 mm: the normal force grows from zero with depth. With
+                                       # the old 0.95 at zero depth a contact carried 95 % of its load at a depth
+                                       # of ~8 µm and vanished for a step whenever its corner rose that much: four
+                                       # wheels down in 91 % of the steps at 0.5 μg (issue 21)
+    tyre_deflection: float = 0.00047   # m: the wheels' static depth in the floor with that solimp (measured,
+                                       # tests/test_car_limit.py); the collision sphere is R + deflection/2, so
+                                       # that the rolling radius at the contact (mid-depth) is R
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
     tyre_trail: float = 0.010          # m: the compliant hinge's axis this far ahead of the contact (its relaxation
                                        # length; stable below s = 2·t/timestep, see the module doc)
     tyre_slip_range: float = 0.2       # rad: the hinge's stop, about where μ·F_z saturates it (1/C_S)
+    tyre_min_load: float = 2.0         # N: the load-following spring's floor, k ≥ μ·C_S·t·2 N (a wheel in the air
+                                       # keeps a little stiffness rather than a free hinge of ~no inertia)
+    tyre_max_load: float = 25.0        # N: and its ceiling (2.7x a wheel's static load; beyond a steady state's
+                                       # 1.8x). The spring is explicit in MuJoCo's step, stable while
+                                       # √(k/I)·dt < 2; k at 25 N is 1.4 N m/rad, √(k/I)·dt = 0.8. Uncapped, a
+                                       # braking slide at 6 m/s loaded a wheel to 40 N in 20 ms and blew up
+    tyre_load_lag: float = 0.05        # s: the spring follows the load through a first-order lag (a tyre's load
+                                       # response). Without it the spring, set from the last substep's normal
+                                       # force, pumped the wheels' 80 Hz vertical oscillation in a slide until
+                                       # the car blew up (skid pad at 2.8 m/s); with 0.05 s it stays down
+
+    @property
+    def wheel_centre_height(self) -> float:
+        """The wheel centres' height at rest: the collision sphere R + δ/2 sunk δ into the floor."""
+        return self.wheel_radius - self.tyre_deflection / 2
+
+    @property
+    def tyre_sphere_radius(self) -> float:
+        return self.wheel_radius + self.tyre_deflection / 2
 
     @property
     def wheelbase(self) -> float:
@@ -133,10 +160,16 @@ class VehicleParameters:
         return 1 / (self.mu * self.C_Sf) - 1 / (self.mu * self.C_Sr)
 
     def slip_hinge_stiffness(self, wheel: str) -> float:
-        """k = C_α·t of one wheel's compliant hinge (N m/rad), half its axle's C_α: a lateral force F
-        at the contact, a trail t behind the hinge, turns the wheel by α = F·t/k = F/C_α."""
+        """k = C_α·t of one wheel's compliant hinge (N m/rad) at static load, half its axle's C_α: a lateral
+        force F at the contact, a trail t behind the hinge, turns the wheel by α = F·t/k = F/C_α."""
         front, rear = self.cornering_stiffness()
         return 0.5 * (front if wheel.startswith("front") else rear) * self.tyre_trail
+
+    def slip_hinge_stiffness_per_newton(self, wheel: str) -> float:
+        """dk/dF_z = μ·C_S·t (m/rad): the hinge spring that follows the wheel's own load F_z,
+        k = μ·C_S·F_z·t, so that the wheel's cornering stiffness is ST's C_α = μ·C_S·F_z per wheel
+        (`pgmj.tasks.tyre` sets it from the contact's normal force)."""
+        return self.mu * (self.C_Sf if wheel.startswith("front") else self.C_Sr) * self.tyre_trail
 
     def wheel_positions(self):
         """name -> (x, y) in the chassis frame (rear-axle centre origin)."""
@@ -208,14 +241,14 @@ def chassis_inertial(p: VehicleParameters, tyre: str = "rigid"):
     have the table's total mass, CoG (lr ahead of the rear axle, h above ground)
     and yaw inertia."""
     m_c = p.mass - 4 * p.wheel_mass
-    cog = (p.lr, 0.0, p.h - p.wheel_radius)
+    cog = (p.lr, 0.0, p.h - p.wheel_centre_height)
     # yaw inertia the wheels contribute about the CoG: parallel axis + own
     wheel_own_yaw = wheel_body_inertia(p, tyre)[0][2]
     wheels = sum(p.wheel_mass * ((x - p.lr) ** 2 + y ** 2) + wheel_own_yaw
                  for x, y in p.wheel_positions().values())
     # the chassis CoG sits a little off the total CoG: shift it so the total is right
     cx = (p.mass * p.lr - 4 * p.wheel_mass * (sum(x for x, _ in p.wheel_positions().values()) / 4)) / m_c
-    cz = (p.mass * (p.h - p.wheel_radius)) / m_c  # wheels sit at z = 0
+    cz = (p.mass * (p.h - p.wheel_centre_height)) / m_c  # wheels sit at z = 0 (the frame's height)
     izz = p.yaw_inertia - wheels - m_c * (cx - p.lr) ** 2
     if izz <= 0:
         raise ValueError(f"the wheels alone exceed the yaw inertia {p.yaw_inertia} kg m²; lighten them")
@@ -253,12 +286,14 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
             steer += (f'\n        <joint name="slip_{name}" type="hinge" axis="0 0 1" pos="{_f(p.tyre_trail)} 0 0" '
                       f'stiffness="{_f(p.slip_hinge_stiffness(name))}" '
                       f'range="{_f((-p.tyre_slip_range, p.tyre_slip_range))}"/>')
+        site = (f'\n        <site name="contact_{name}" type="sphere" size="{_f(1.5 * R)}" group="4" rgba="0 0 0 0"/>'
+                if tyre == "slip" else "")
         wheels.append(f"""      <body name="wheel_{name}" pos="{_f((x, y, 0.0))}">{steer}
         <joint name="spin_{name}" type="hinge" axis="0 1 0"{armature}/>
         <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f(wheel_inertia)}"/>
-        <geom name="tyre_{name}" type="sphere" size="{_f(R)}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_{name}" type="sphere" size="{_f(p.tyre_sphere_radius)}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
         <geom name="wheel_{name}" type="cylinder" size="{_f((R, p.wheel_width / 2))}" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
-        <geom name="hub_{name}" type="box" size="{_f((0.6 * R, p.wheel_width / 2 + 0.002, 0.12 * R))}" contype="0" conaffinity="0" material="hub"/>
+        <geom name="hub_{name}" type="box" size="{_f((0.6 * R, p.wheel_width / 2 + 0.002, 0.12 * R))}" contype="0" conaffinity="0" material="hub"/>{site}
       </body>""")
     wheels = "\n".join(wheels)
     rear, front = "spin_rear_left spin_rear_right".split(), "spin_front_left spin_front_right".split()
@@ -268,6 +303,14 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
         f'    <position name="steer_{side}" joint="steer_front_{side}" kp="{_f(p.steer_kp)}" kv="{_f(p.steer_kv)}" '
         f'ctrlrange="{_f((-steer_range, steer_range))}"/>' for side in ("left", "right"))
     body_z = p.h - R
+    tyre_load = ""
+    if tyre == "slip":  # the load-following hinge springs (`slip_hinge_stiffness_per_newton`, `pgmj.tasks.tyre`)
+        names = list(p.wheel_positions())
+        tyre_load = ("\n  <sensor>\n" + "\n".join(f'    <touch name="load_{n}" site="contact_{n}"/>' for n in names)
+                     + "\n  </sensor>\n  <custom>\n"
+                     + "\n".join(f'    <numeric name="slip_stiffness_per_newton_{n}" '
+                                  f'data="{_f((p.slip_hinge_stiffness_per_newton(n), p.tyre_min_load, p.tyre_max_load, p.tyre_load_lag))}"/>' for n in names)
+                     + "\n  </custom>")
     return f"""<!-- Generated by pgmj/vehicle.py from its parameter table; edit the table, not this file. -->
 <mujoco model="f1tenth">
   <compiler angle="radian" autolimits="true"/>
@@ -290,7 +333,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" {contact}/>
     <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
     <camera name="top_down_close" pos="0 0 6.2" xyaxes="0 -1 0 1 0 0"/>
-    <body name="chassis" pos="0 0 {_f(R)}">
+    <body name="chassis" pos="0 0 {_f(p.wheel_centre_height)}">
       <freejoint name="chassis"/>
       <inertial pos="{_f(cog)}" mass="{_f(m_c)}" diaginertia="{_f(inertia)}"/>
       <geom name="body" type="box" pos="{_f((L / 2, 0.0, body_z))}" size="{_f((p.body_length / 2, p.body_width / 2 - p.wheel_width - 0.005, p.body_height / 2))}" contype="2" conaffinity="0" material="body"/>
@@ -311,7 +354,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
 {steer_servo}
     <motor name="drive_accel" tendon="all_wheel_spin" gear="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
     <velocity name="drive_speed" tendon="rear_axle_spin" gear="{_f(R)}" kv="{_f(p.speed_kv)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
-  </actuator>
+  </actuator>{tyre_load}
 </mujoco>
 """
 

@@ -42,6 +42,7 @@ from dm_env import specs  # noqa: E402
 
 from pgmj.reference import bicycle, vehicle  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
+from pgmj.tasks.tyre import LoadFollowingTyre  # noqa: E402
 from pgmj.tasks.track import Track, peanut_centreline, track_meshes  # noqa: E402,F401  (Track: the lane's, public here too)
 
 SUITE = containers.TaggedTasks()
@@ -89,6 +90,7 @@ class Physics(pgmj_base.Physics):
         act = lambda name: model.name2id(name, "actuator")
         self._act_steer = (act("steer_left"), act("steer_right"))
         self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+        self.tyre = LoadFollowingTyre.of(model.ptr, raw)  # the slip car's load-following springs; None: rigid
 
     # --- readings (from qpos/qvel, so none lags the last substep) -------
     def rear_axle_pose(self) -> np.ndarray:
@@ -134,11 +136,13 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
         ctrl[self._act_accel] = accel
         ctrl[self._act_speed] = speed_ref
+        if self.tyre is not None:
+            self.tyre.update()
 
     def place(self, x, y, theta, speed, steer):
         """Puts the car at rear-axle pose (x, y, θ), rolling at `speed` with wheels at the
         Ackermann angles of `steer`, its yaw rate the bicycle's s·tan φ / L."""
-        self._qpos[0:3] = (x, y, CAR.wheel_radius)
+        self._qpos[0:3] = (x, y, CAR.wheel_centre_height)
         self._qpos[3:7] = (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
         self._qvel[:] = 0.0
         self._qvel[0:2] = (speed * math.cos(theta), speed * math.sin(theta))
@@ -151,6 +155,8 @@ class Physics(pgmj_base.Physics):
             vx, vy = speed - yaw_rate * wy, yaw_rate * wx
             self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
         self.command(steer, 0.0, speed)
+        if self.tyre is not None:
+            self.tyre.reset()
 
 
 def _physics(track: Track = None, tyre: str = "slip") -> Physics:

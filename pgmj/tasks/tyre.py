@@ -1,0 +1,84 @@
+"""The slip tyre's grip follows its load: each wheel's hinge spring set from its own normal force.
+
+The slip car (``models/f1tenth_slip.xml``, `pgmj.reference.vehicle`) stands each wheel on a
+compliant vertical hinge a trail t ahead of its contact, so that a lateral force F turns the
+wheel by α = F·t/k. ST's tyre (f1tenth_gym, docs/REFERENCE.md) has C_α = μ·C_S·F_z per wheel:
+its stiffness is proportional to the wheel's own load, so both wheels of an axle saturate
+together at μ·F_z (the contact's friction cone). A spring fixed at the static load lets the
+unloaded inner wheel saturate first (issue 21: a skid-pad plateau of 0.65 μg against the
+Coulomb limit's 0.90).
+
+`LoadFollowingTyre` keeps k = μ·C_S·t·clip(F̄_z, F_min, F_max) per wheel, once a control step, in the
+model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_passive``):
+
+- F_z is the wheel's ``touch`` sensor (``load_<wheel>``: the normal force of its contact,
+  computed by MuJoCo inside ``mj_step``), read from the last physics substep, and F̄_z follows it
+  through a first-order lag τ: F̄_z += min(Δt/τ, 1)·(F_z − F̄_z), Δt the simulated time since the
+  last update (a spring set from the raw force pumps the wheels' vertical modes in a slide);
+- μ·C_S·t, F_min, F_max and τ are the model's custom numerics ``slip_stiffness_per_newton_<wheel>``
+  (`VehicleParameters.slip_hinge_stiffness_per_newton`, ``tyre_min_load``, ``tyre_max_load``,
+  ``tyre_load_lag``; F_max keeps the explicit spring stable),
+  so the model carries its tyre and a model without them (the rigid car) gets no tyre object.
+"""
+
+import numpy as np
+
+from pgmj.reference.vehicle import F1TENTH
+
+WHEELS = tuple(F1TENTH.wheel_positions())
+NUMERIC = "slip_stiffness_per_newton_"
+
+
+class LoadFollowingTyre:
+    """The four slip hinges' springs k = μ·C_S·t·F_z of one model and its data (raw mujoco structs)."""
+
+    def __init__(self, model, data):
+        sensors = [model.sensor(f"load_{w}") for w in WHEELS]
+        adr = [int(s.adr[0]) for s in sensors]
+        if adr != list(range(adr[0], adr[0] + len(WHEELS))):
+            raise ValueError("the tyre's load sensors must be consecutive in sensordata")
+        self._loads = data.sensordata[adr[0]:adr[0] + len(WHEELS)]  # a view: MjData's buffers do not move
+        self._joints = np.array([model.joint(f"slip_{w}").id for w in WHEELS])
+        self._stiffness = model.jnt_stiffness
+        per_newton = np.array([model.numeric(NUMERIC + w).data for w in WHEELS])
+        self._per_newton, self._min_load = per_newton[:, 0].copy(), per_newton[:, 1].copy()
+        self._max_load, self._lag = per_newton[:, 2].copy(), float(per_newton[0, 3])
+        self._static = self._stiffness[self._joints].copy()  # the generator's k at the static load
+        self._data = data
+        self._buffer = np.empty(len(WHEELS))
+        self.reset()
+
+    @classmethod
+    def of(cls, model, data):
+        """The tyre of a model that carries one (its ``slip_stiffness_per_newton_*`` numerics), else None."""
+        names = {model.numeric(i).name for i in range(model.nnumeric)}
+        return cls(model, data) if all(NUMERIC + w in names for w in WHEELS) else None
+
+    def reset(self):
+        """The springs and the lagged loads at the static load (no contact has been measured yet)."""
+        self._stiffness[self._joints] = self._static
+        self._load = self._static / self._per_newton
+        self._time = self._data.time
+
+    def update(self):
+        """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1); k_i = μ·C_S·t·clip(F̄_z,i, F_min, F_max)."""
+        now = self._data.time
+        gain = min((now - self._time) / self._lag, 1.0)
+        self._time = now
+        if gain > 0.0:
+            self._load += gain * (self._loads - self._load)
+        np.clip(self._load, self._min_load, self._max_load, out=self._buffer)
+        self._buffer *= self._per_newton
+        self._stiffness[self._joints] = self._buffer
+
+    def loads(self) -> np.ndarray:
+        """The four wheels' normal forces F_z (N) of the last substep, in `WHEELS` order."""
+        return self._loads.copy()
+
+    def lagged_loads(self) -> np.ndarray:
+        """F̄_z (N), the loads the springs follow now, in `WHEELS` order."""
+        return self._load.copy()
+
+    def stiffness(self) -> np.ndarray:
+        """The four slip hinges' springs now (N m/rad), in `WHEELS` order."""
+        return self._stiffness[self._joints].copy()
