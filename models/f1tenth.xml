@@ -20,23 +20,23 @@
     <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3"/>
     <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
     <camera name="top_down_close" pos="0 0 6.2" xyaxes="0 -1 0 1 0 0"/>
-    <body name="chassis" pos="0 0 0.049765">
+    <body name="chassis" pos="0 0 0.04965">
       <freejoint name="chassis"/>
-      <inertial pos="0.172044 0 0.0265026" mass="3.42" diaginertia="0.012 0.04 0.0323087"/>
+      <inertial pos="0.172044 0 0.0266284" mass="3.42" diaginertia="0.012 0.04 0.0323087"/>
       <geom name="body" type="box" pos="0.1651 0 0.024" size="0.29 0.11 0.02" contype="2" conaffinity="0" material="body"/>
       <site name="rear_axle" pos="0 0 0" size="0.01" rgba="0 1 0 1"/>
       <camera name="chase" pos="-1.2 0 0.55" xyaxes="0 -1 0 0.4 0 1"/>
       <body name="wheel_rear_left" pos="0 0.135 0">
         <joint name="spin_rear_left" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.06667e-05 0.0001 6.06667e-05"/>
-        <geom name="tyre_rear_left" type="sphere" size="0.050235" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_rear_left" type="sphere" size="0.05035" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
         <geom name="wheel_rear_left" type="cylinder" size="0.05 0.02" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_rear_left" type="box" size="0.03 0.022 0.006" contype="0" conaffinity="0" material="hub"/>
       </body>
       <body name="wheel_rear_right" pos="0 -0.135 0">
         <joint name="spin_rear_right" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.06667e-05 0.0001 6.06667e-05"/>
-        <geom name="tyre_rear_right" type="sphere" size="0.050235" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_rear_right" type="sphere" size="0.05035" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
         <geom name="wheel_rear_right" type="cylinder" size="0.05 0.02" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_rear_right" type="box" size="0.03 0.022 0.006" contype="0" conaffinity="0" material="hub"/>
       </body>
@@ -44,7 +44,7 @@
         <joint name="steer_front_left" type="hinge" axis="0 0 1" range="-0.548492 0.548492" armature="0.0005"/>
         <joint name="spin_front_left" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.06667e-05 0.0001 6.06667e-05"/>
-        <geom name="tyre_front_left" type="sphere" size="0.050235" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_front_left" type="sphere" size="0.05035" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
         <geom name="wheel_front_left" type="cylinder" size="0.05 0.02" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_front_left" type="box" size="0.03 0.022 0.006" contype="0" conaffinity="0" material="hub"/>
       </body>
@@ -52,7 +52,7 @@
         <joint name="steer_front_right" type="hinge" axis="0 0 1" range="-0.548492 0.548492" armature="0.0005"/>
         <joint name="spin_front_right" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.06667e-05 0.0001 6.06667e-05"/>
-        <geom name="tyre_front_right" type="sphere" size="0.050235" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_front_right" type="sphere" size="0.05035" contype="1" conaffinity="0" solref="0.004 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
         <geom name="wheel_front_right" type="cylinder" size="0.05 0.02" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_front_right" type="box" size="0.03 0.022 0.006" contype="0" conaffinity="0" material="hub"/>
       </body>

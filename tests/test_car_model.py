@@ -96,7 +96,21 @@ def test_mjcf_lessons_radians_elliptic_condim3_timestep_and_no_wheel_chassis_con
     assert not collide(wheel, m.geom("tyre_rear_left")), "wheels must not collide with each other"
     assert collide(wheel, floor) and collide(body, floor)
     assert wheel.condim == 3 and math.isclose(wheel.friction[0], P.mu)
-    assert math.isclose(wheel.size[0], P.wheel_radius)
+    # the collision sphere is R + δ/2: sunk δ into the floor at rest, it rolls at radius R (mid-depth)
+    assert math.isclose(wheel.size[0], P.wheel_radius + P.tyre_deflection / 2, rel_tol=1e-6)
+
+
+@pytest.mark.parametrize("tyre", vehicle.TYRES)
+def test_the_wheels_static_depth_is_the_tables_tyre_deflection_so_the_rolling_radius_is_R(tyre):
+    m = _model(P, tyre)
+    d = mujoco.MjData(m)
+    for _ in range(1000):  # 2 s at rest
+        mujoco.mj_step(m, d)
+    depth = P.tyre_sphere_radius - d.qpos[2]  # the chassis frame is at the wheel centres' height
+    print(f"{tyre}: static depth {1e3 * depth:.4f} mm (table {1e3 * P.tyre_deflection} mm), centre {d.qpos[2]:.6f} m")
+    # measured 0.703 mm (slip) and 0.577 mm (rigid: its wheel bodies carry a disc's inertia, and the contact's
+    # soft law scales with the bodies' effective mass); the table's 0.7 mm is the slip car's
+    assert abs(depth / P.tyre_deflection - 1) <= 0.2, depth
 
 
 def test_a_different_table_gives_a_different_car():

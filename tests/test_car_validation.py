@@ -45,23 +45,26 @@ def pad(request):
     return request.param, car.skid_pad(tyre=request.param)
 
 
-def test_skid_pad_plateau_over_1s_stays_at_or_below_mu_g_and_the_car_then_slides(pad):
+def test_skid_pad_plateau_is_the_friction_limit_four_wheels_down_and_the_car_then_slides_upright(pad):
     tyre, pad = pad
     lo, hi = pad["sliding_range"]
-    saturated = float(np.mean(pad["run"]["friction_use"][pad["time"] > pad["plateau_time"]] >= 0.999))
-    print(f"{tyre}: plateau {pad['plateau'] / MU_G:.4f} μg at t = {pad['plateau_time']:.2f} s, sliding "
-          f"{lo / MU_G:.3f}–{hi / MU_G:.3f} μg, saturated {saturated:.2f}, |R/ρ − 1| {pad['slide_departure']:.2f}, final radius "
-          f"{pad['final_radius_ratio']:.2f}× L/tan φ, max friction use {pad['run']['friction_use'].max():.5f}")
-    assert pad["plateau"] <= MU_G
+    coulomb = car.COULOMB_LIMIT
+    print(f"{tyre}: plateau {pad['plateau'] / MU_G:.4f} μg (Coulomb full lock {coulomb:.3f}) at t = "
+          f"{pad['plateau_time']:.2f} s, sliding {lo / MU_G:.3f}–{hi / MU_G:.3f} μg, four wheels down "
+          f"{100 * pad['wheels_down_before']:.3f} % before, largest tilt {pad['max_tilt']:.2f}°, |R/ρ − 1| "
+          f"{pad['slide_departure']:.2f}, final radius {pad['final_radius_ratio']:.2f}× L/tan φ, max friction use "
+          f"{pad['run']['friction_use'].max():.5f}")
+    # the friction limit both ways (issue 21): not lost grip, not above μg
+    assert 0.85 * MU_G <= pad["plateau"] <= 1.02 * MU_G, pad["plateau"] / MU_G
     assert pad["run"]["friction_use"].max() <= 1.001, "a contact exceeded its friction cone"
-    assert saturated >= 0.35 and hi <= pad["plateau"]  # measured 0.38 (rigid) and 0.39 (slip)
+    assert pad["wheels_down_before"] >= 0.999, pad["wheels_down_before"]
+    assert pad["max_tilt"] <= car.TILT_LIMIT, pad["max_tilt"]
+    assert hi <= pad["plateau"]
+    # after breakaway the motion is chaotic (issue 24: a MuJoCo release moves its figures), so only
+    # physical bounds: the car leaves the full-lock circle
     assert pad["slide_departure"] >= 0.2, pad["slide_departure"]
-    # measured plateaus: rigid 0.949 μg (REFERENCE.md), slip 0.648 μg (the rear, which also drives, saturates
-    # first and the car spins out); 0.954 and 0.673 with 4 no-slip iterations, 0.94 and 0.75 at the old 1 ms step
-    expected = {"rigid": 0.949, "slip": 0.648}[tyre]
-    assert abs(pad["plateau"] / MU_G - expected) <= 0.03, pad["plateau"] / MU_G
-    if tyre == "rigid":  # the front slides wide: the path radius grows
-        assert pad["final_radius_ratio"] > 1.5
+    if tyre == "rigid":  # the front slides wide: the path radius grows past ρ
+        assert pad["final_radius_ratio"] > 1.0
     else:  # the rear slides out: sideslip far past the linear tyre's 1/C_Sr
         assert np.abs(pad["run"]["rear_sideslip"][-100:]).min() > 1 / CAR.C_Sr
 

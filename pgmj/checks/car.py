@@ -33,11 +33,12 @@ import pathlib
 
 import numpy as np
 
-from pgmj.reference import vehicle
+from pgmj.reference import limit as car_limit, vehicle
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
-                                       circle_grid, drive_rollout, fuzz, manoeuvre, manoeuvre_table,
-                                       servo_step, skid_pad, steady_circle, transients, understeer_sweep)
+                                       TILT_LIMIT, circle_grid, drive_rollout, fuzz, manoeuvre, manoeuvre_table,
+                                       servo_step, skid_pad, steady_circle, tilt_table, transients,
+                                       understeer_sweep)
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
 
 KINEMATIC_REGIME_AY = 2.0                      # m/s²: the rigid car's "kinematic regime" (issue 4)
@@ -46,6 +47,8 @@ ST_MAX_AY = 4.0                                # m/s² (≈ 0.4 μg): ST's linea
 ST_MAX_STEER = 0.15                            # rad: ST's small-angle steering holds below this
 KS_ERROR_LIMIT = 1.0                           # cm/m: "where the KS error first passes 1 cm/m"
 UNDERSTEER_GRADIENT = CAR.understeer_gradient()  # 0.0273 rad/g
+COULOMB_LIMIT = min(car_limit.full_lock_coulomb_limit(CAR))  # μg: 0.90, the rear's (docs/REFERENCE.md)
+TILT_TABLE_SLIDE = math.degrees(car_limit.tilt_table_slide_angle(CAR))  # 46.4°
 
 GRID_SPEEDS = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0)
 GRID_STEERS = (0.02, 0.05, 0.1, 0.2, 0.3, CAR.steer_max)
@@ -79,12 +82,18 @@ GOALS = (
     Goal("slip.transient_heading", "slip: step and sine steer, worst ST heading error where ST is valid",
          "<=", 1.0, "°"),
     Goal("slip.rise_time", "slip: step steer, worst |yaw-rate 10–90 % rise time / ST's − 1|", "<=", 20.0, "%"),
-) + _both("skid_plateau", "skid pad plateau (1 s window, at breakaway)", "<=", 1.0, "μg") \
-  + _both("skid_slide", "skid pad, slides out: median |R/(L/tan φ) − 1| of the path from 0.5 s after breakaway",
-          ">=", 0.2) \
+) + _both("skid_plateau_low", "skid pad plateau (1 s window, at breakaway), not lost grip (Coulomb full "
+          "lock: 0.90)", ">=", 0.85, "μg") \
+  + _both("skid_plateau_high", "skid pad plateau, not above the friction limit", "<=", 1.02, "μg") \
+  + _both("skid_wheels_down", "skid pad up to breakaway, physics steps with four wheels touching", ">=", 99.9, "%") \
+  + _both("skid_max_tilt", "skid pad, the chassis's largest tilt (flat ground: it cannot roll)", "<=", TILT_LIMIT, "°") \
+  + _both("skid_slide", "skid pad, slides out upright: median |R/(L/tan φ) − 1| of the path from 0.5 s after "
+          "breakaway (0 if it tilted past 15°)", ">=", 0.2) \
+  + _both("tilt_table_error", "tilt table, |slide angle − arctan μ (46.4°)|, upright", "<=", 2.0, "°") \
   + _both("servo_excess", "steering servo, worst settling beyond the rate limit", "<=", 50.0, "ms") \
   + _both("fuzz_non_finite", "fuzz (reverse at full lock included), non-finite states", "==", 0.0) \
-  + _both("fuzz_blowups", "fuzz, physics blow-ups", "==", 0.0)
+  + _both("fuzz_blowups", "fuzz, physics blow-ups", "==", 0.0) \
+  + _both("fuzz_tilted", "fuzz, steps with the chassis tilted past 15° (rollovers)", "==", 0.0)
 
 
 def goals_for(tyre):
@@ -172,16 +181,19 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                  f"{m.kinematic_cm_per_m:.3f}") for m in runs])
 
     pad = skid_pad(tyre=tyre, xml=xml)
-    figures[f"{tyre}.skid_plateau"] = pad["plateau"] / mu_g
-    figures[f"{tyre}.skid_slide"] = pad["slide_departure"]
+    figures[f"{tyre}.skid_plateau_low"] = figures[f"{tyre}.skid_plateau_high"] = pad["plateau"] / mu_g
+    figures[f"{tyre}.skid_wheels_down"] = 100 * pad["wheels_down_before"]
+    figures[f"{tyre}.skid_max_tilt"] = pad["max_tilt"]
+    figures[f"{tyre}.skid_slide"] = pad["slide_departure"] if pad["max_tilt"] <= TILT_LIMIT else 0.0
     after = pad["time"] > pad["plateau_time"]
     saturated = float(np.mean(pad["run"]["friction_use"][after] >= 0.999))
     lo, hi = pad["sliding_range"]
     print(f"Skid pad (full lock, +0.25 m/s²): plateau {pad['plateau']:.2f} m/s² = {pad['plateau'] / mu_g:.3f} μg "
-          f"(1 s window, breakaway at t = {pad['plateau_time']:.2f} s, s = {np.interp(pad['plateau_time'], pad['time'], pad['speed']):.2f} m/s); "
+          f"(Coulomb full-lock limit {COULOMB_LIMIT:.3f} μg, pgmj.reference.limit; 1 s window, breakaway at t = {pad['plateau_time']:.2f} s, s = {np.interp(pad['plateau_time'], pad['time'], pad['speed']):.2f} m/s); "
           f"sliding after it {lo / mu_g:.3f}–{hi / mu_g:.3f} μg; final path radius {pad['final_radius_ratio']:.2f}× L/tan φ; "
           f"then |R/ρ − 1| = {pad['slide_departure']:.2f} (median); a tyre at μ·N {100 * saturated:.0f} % of the time "
-          "after breakaway. "
+          f"after breakaway; four wheels down in {100 * pad['wheels_down_before']:.2f} % of the steps before it; "
+          f"largest tilt {pad['max_tilt']:.1f}°. "
           "(No ST column: full lock is outside its small-angle form, and ST has no friction cap.)\n")
     rows = []
     for s in np.arange(1.0, 5.01, 0.5):
@@ -190,6 +202,14 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                      f"{pad['radius'][i]:.3f}", f"{pad['radius_kinematic'][i]:.3f}",
                      f"{math.degrees(pad['run']['rear_sideslip'][i]):+.1f}"))
     _table(["s_ref m/s", "s m/s", "a_y (1 s) μg", "radius car m", "kinematic m", "β_r °"], rows)
+
+    table_run = tilt_table(tyre=tyre, xml=xml)
+    upright = table_run["max_tilt"] <= TILT_LIMIT
+    figures[f"{tyre}.tilt_table_error"] = abs(table_run["slide_angle"] - TILT_TABLE_SLIDE) if upright else math.inf
+    print(f"Tilt table (gravity tilted about the long axis at 2°/s, the car held at 0 m/s): slides at "
+          f"{table_run['slide_angle']:.2f}° (arctan μ = {TILT_TABLE_SLIDE:.2f}°; it would tip at "
+          f"{math.degrees(car_limit.tilt_table_tip_angle(CAR)):.1f}°), chassis tilt before {table_run['max_tilt']:.2f}°, "
+          f"four wheels down {100 * table_run['wheels_down']:.2f} % of the steps\n")
 
     levels = (0.5, 1.0, 2.0, 3.0, 4.0) if quick else MANOEUVRE_LEVELS
     table = manoeuvre_table(levels=levels, accel_levels=(1.0, 4.0) if quick else (0.5, 1.0, 2.0, 4.0, 8.0),
@@ -222,8 +242,11 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     if fuzz_steps:
         f = fuzz(fuzz_steps, seed, tyre=tyre, xml=xml)
         figures[f"{tyre}.fuzz_non_finite"], figures[f"{tyre}.fuzz_blowups"] = f["non_finite"], f["blowups"]
+        figures[f"{tyre}.fuzz_tilted"] = f["tilted"]
         print(f"Fuzz: {f['steps']} random steps (reverse at full lock included): {f['non_finite']} non-finite, "
-              f"{f['blowups']} blow-ups; max |s| {f['max_speed']:.2f} m/s, max |θ̇| {f['max_yaw_rate']:.2f} rad/s\n")
+              f"{f['blowups']} blow-ups, {f['tilted']} tilted past {TILT_LIMIT:g}° (largest {f['max_tilt']:.1f}°), "
+              f"{f['lost_wheel']} with a wheel off the ground; max |s| {f['max_speed']:.2f} m/s, "
+              f"max |θ̇| {f['max_yaw_rate']:.2f} rad/s\n")
     goals = goals_for(tyre) if fuzz_steps else tuple(g for g in goals_for(tyre) if ".fuzz_" not in g.key)
     verdicts = judge(goals, figures)
     print(format_verdicts(verdicts, f"Goals, tyre {tyre}"), "\n")

@@ -21,6 +21,7 @@ G = bicycle.G
 DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 SMOOTHING = 0.2   # s: manoeuvre peaks and path radii are averaged over this window
 PLATEAU = 1.0     # s: the skid pad's plateau is the highest a_y held over this window
+TILT_LIMIT = 15.0  # °: on flat ground the chassis never tilts further (issue 21; it cannot roll: REFERENCE.md)
 
 
 # --- running the car ------------------------------------------------------
@@ -33,6 +34,22 @@ def _env(tyre, xml, time_limit, **task_kwargs):
     return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep)
 
 
+def tyre_geoms(physics) -> set:
+    """The ids of the four tyres' collision geoms."""
+    return {physics.model.name2id(f"tyre_{w}", "geom") for w in CAR.wheel_positions()}
+
+
+def wheels_touching(physics, tyres) -> int:
+    """How many of the contacts of the geoms `tyres` push with a normal force > 0 now."""
+    force, down = np.zeros(6), 0
+    for i in range(physics.data.ncon):
+        contact = physics.data.contact[i]
+        if contact.geom1 in tyres or contact.geom2 in tyres:
+            mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, i, force)
+            down += force[0] > 1e-9
+    return down
+
+
 def rear_sideslip(physics) -> float:
     """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +)."""
     theta = physics.heading()
@@ -43,7 +60,8 @@ def rear_sideslip(physics) -> float:
 def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_timestep=DT, tyre="slip", xml=None):
     """Drives the MJCF car through input series (a_k, φ_k), one per control step.
     Returns arrays over the T + 1 instants: pose (x, y, θ), speed, steer (actual φ),
-    yaw_rate, rear_sideslip, com (the car's centre of mass), wheels, friction_use, upright, time.
+    yaw_rate, rear_sideslip, com (the car's centre of mass), wheels, friction_use, upright, wheels_down (tyres
+    with a normal force > 0), time.
     A physics blow-up raises `pgmj.tasks.base.PhysicsBlowupWarning`."""
     accel, steer = np.asarray(accel, float), np.asarray(steer, float)
     steps = len(accel)
@@ -52,8 +70,9 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
     physics = env.physics
     chassis = physics.model.name2id("chassis", "body")
     out = {k: [] for k in ("pose", "speed", "steer", "yaw_rate", "rear_sideslip", "com", "wheels",
-                           "friction_use", "upright")}
+                           "friction_use", "upright", "wheels_down")}
     force = np.zeros(6)
+    tyres = tyre_geoms(physics)
 
     def record():
         out["pose"].append(physics.rear_axle_pose())
@@ -65,12 +84,15 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
         out["wheels"].append(physics.wheel_angles())
         out["upright"].append(physics.data.xmat[chassis][8])  # cosine of the chassis tilt
         # the largest tangential / (μ · normal) force over the tyre contacts: ≤ 1 inside the cone
-        use = 0.0
+        use, down = 0.0, 0
         for i in range(physics.data.ncon):
             mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, i, force)
             if force[0] > 1e-9:
                 use = max(use, math.hypot(force[1], force[2]) / (physics.data.contact[i].friction[0] * force[0]))
+                contact = physics.data.contact[i]
+                down += int(contact.geom1 in tyres or contact.geom2 in tyres)
         out["friction_use"].append(use)
+        out["wheels_down"].append(down)
 
     env.reset()
     record()
@@ -189,26 +211,36 @@ def understeer_sweep(speed=3.0, steers=tuple(np.linspace(0.02, 0.14, 7)), tyre="
 
 # --- skid pad ---------------------------------------------------------------
 
-def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None):
-    """Full lock, speed rising at `accel`. Returns the run, the CoM lateral acceleration over
+def tilt_degrees(upright):
+    """The chassis tilt (°) from the cosine `drive_rollout` records as ``upright``."""
+    return np.degrees(np.arccos(np.clip(upright, -1.0, 1.0)))
+
+
+def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt=CAR.timestep):
+    """Full lock, speed rising at `accel`, the controller at every physics step (dt) so that every step's
+    contacts are seen. Returns the run, the CoM lateral acceleration over
     SMOOTHING and over PLATEAU, the plateau (the highest PLATEAU-window a_y: breakaway) with its
     time, the sliding range after it, how far the path then leaves the full-lock circle, and the rear-axle path radius of the car and of the
     kinematic bicycle. (No ST column: full lock is outside its small-angle form.)"""
-    steps = int(round((speed_to - speed_from) / accel / DT))
+    steps = int(round((speed_to - speed_from) / accel / dt))
     a, phi = np.full(steps, accel), np.full(steps, CAR.steer_max)
-    run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, tyre=tyre, xml=xml)
-    kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, DT)
-    held = lateral_acceleration(run["com"], DT, PLATEAU)
-    half = int(round(PLATEAU / DT / 2))
+    run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, control_timestep=dt,
+                        tyre=tyre, xml=xml)
+    kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, dt)
+    held = lateral_acceleration(run["com"], dt, PLATEAU)
+    half = int(round(PLATEAU / dt / 2))
     inside = slice(half, len(held) - half)  # windows wholly inside the run
     i = half + int(np.argmax(held[inside]))
     after = held[i + 2 * half: len(held) - half]
-    radius = path_radius(run["pose"], DT)
+    radius = path_radius(run["pose"], dt)
+    before = slice(1, i - half)  # below the limit: up to the start of the plateau's window (not the first step)
     return {"time": run["time"], "speed_ref": speed_from + accel * run["time"], "speed": run["speed"],
-            "lateral_accel": lateral_acceleration(run["com"], DT), "lateral_accel_held": held,
+            "lateral_accel": lateral_acceleration(run["com"], dt), "lateral_accel_held": held,
+            "wheels_down_before": float(np.mean(run["wheels_down"][before] == 4)),
+            "max_tilt": float(tilt_degrees(run["upright"]).max()),
             "plateau": float(held[i]), "plateau_time": float(run["time"][i]),
             "sliding_range": (float(after.min()), float(after.max())) if len(after) else (math.nan, math.nan),
-            "radius": radius, "radius_kinematic": path_radius(kin, DT),
+            "radius": radius, "radius_kinematic": path_radius(kin, dt),
             "final_radius_ratio": float(np.median(radius[-half:]) / (CAR.wheelbase / math.tan(CAR.steer_max))),
             # the slide: the median |R/ρ − 1| of the path radius R from 0.5 s after breakaway on, ρ = L/tan φ
             "slide_departure": float(np.median(np.abs(
@@ -352,12 +384,17 @@ SERVO_STEPS = ((0.0, 0.05), (0.0, 0.2), (0.0, CAR.steer_max), (-CAR.steer_max, C
 
 def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
     """Random actions held for random spells (1–100 steps), a quarter of the spells reverse at
-    full lock. Returns counts of non-finite observations and blow-ups, and the extremes seen."""
+    full lock. Returns counts of non-finite observations and blow-ups, of the steps with the chassis
+    tilted past `TILT_LIMIT` (the car turning over, which on flat ground it cannot: docs/REFERENCE.md)
+    and of the steps with fewer than four wheels touching, and the extremes seen."""
     rng = np.random.default_rng(seed)
     env = _env(tyre, xml, episode_steps * DT)
     spec = env.action_spec()
-    non_finite = blowups = done = 0
-    max_speed = max_yaw_rate = 0.0
+    non_finite = blowups = done = tilted = lost_wheel = 0
+    max_speed = max_yaw_rate = max_tilt = 0.0
+    physics = env.physics
+    chassis = physics.model.name2id("chassis", "body")
+    tyres = tyre_geoms(physics)
     while done < steps:
         env.reset()
         for _ in range(min(episode_steps, steps - done)):
@@ -377,7 +414,38 @@ def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
                 non_finite += 1
             max_speed = max(max_speed, abs(float(ts.observation["speed"][0])))
             max_yaw_rate = max(max_yaw_rate, abs(env.physics.yaw_rate()))
+            tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(physics.data.xmat[chassis][8])))))
+            max_tilt = max(max_tilt, tilt)
+            tilted += tilt > TILT_LIMIT
+            lost_wheel += wheels_touching(physics, tyres) < 4
             if ts.last():
                 break
     return {"steps": done, "non_finite": non_finite, "blowups": blowups, "max_speed": max_speed,
-            "max_yaw_rate": max_yaw_rate}
+            "max_yaw_rate": max_yaw_rate, "tilted": tilted, "lost_wheel": lost_wheel, "max_tilt": max_tilt}
+
+
+# --- tilt table -------------------------------------------------------------
+
+def tilt_table(tyre="slip", xml=None, start=30.0, stop=60.0, rate=2.0, slide_speed=0.05):
+    """The car at rest (drive servo holding 0 m/s) while gravity tilts about its long axis at `rate` °/s
+    from `start` to `stop` °. Returns the tilt θ (°) at which the centre of mass first moves sideways
+    faster than `slide_speed` m/s (arctan μ for Coulomb tyres), the chassis tilt against the floor
+    before then (°, the car stays upright) and the fraction of control steps with four wheels touching."""
+    steps = int(round((stop - start) / rate / DT))
+    env = _env(tyre, xml, (steps + 0.5) * DT)
+    env.reset()
+    physics = env.physics
+    chassis = physics.model.name2id("chassis", "body")
+    tyres = tyre_geoms(physics)
+    gravity = physics.model.opt.gravity
+    g = float(np.linalg.norm(gravity))
+    max_tilt, down = 0.0, []
+    for k in range(steps):
+        theta = math.radians(start + rate * k * DT)
+        gravity[:] = (0.0, -g * math.sin(theta), -g * math.cos(theta))
+        env.step((0.0, 0.0))
+        down.append(wheels_touching(physics, tyres) == 4)
+        if math.hypot(*physics.rear_axle_velocity()) > slide_speed:
+            return {"slide_angle": math.degrees(theta), "max_tilt": max_tilt, "wheels_down": float(np.mean(down))}
+        max_tilt = max(max_tilt, math.degrees(math.acos(min(1.0, float(physics.data.xmat[chassis][8])))))
+    return {"slide_angle": math.inf, "max_tilt": max_tilt, "wheels_down": float(np.mean(down))}

@@ -104,8 +104,8 @@ class VehicleParameters:
                                        # the old 0.95 at zero depth a contact carried 95 % of its load at a depth
                                        # of ~8 µm and vanished for a step whenever its corner rose that much: four
                                        # wheels down in 91 % of the steps at 0.5 μg (issue 21)
-    tyre_deflection: float = 0.00047   # m: the wheels' static depth in the floor with that solimp (measured,
-                                       # tests/test_car_limit.py); the collision sphere is R + deflection/2, so
+    tyre_deflection: float = 0.0007    # m: the wheels' static depth in the floor with that solimp and solref (measured,
+                                       # tests/test_car_model.py); the collision sphere is R + deflection/2, so
                                        # that the rolling radius at the contact (mid-depth) is R
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
