@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -164,3 +165,16 @@ def test_every_goal_of_the_check_has_a_tyre_and_the_table_is_what_the_check_judg
     assert all(k.split(".")[0] in vehicle.TYRES for k in keys)
     assert car.goals_for("slip") and car.goals_for("rigid")
     assert set(car.goals_for("slip")) | set(car.goals_for("rigid")) == set(car.GOALS)
+
+
+FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
+
+
+@pytest.mark.parametrize("tyre, fixture", [("slip", "f1tenth_slip_before_limit.xml"), ("rigid", "f1tenth_before_limit.xml")])
+def test_the_check_fails_the_models_of_before_issue_21_on_the_hop_and_the_slip_car_on_its_plateau(tyre, fixture):
+    pad = car.skid_pad(tyre=tyre, xml=(FIXTURES / fixture).read_text())
+    figures = {f"{tyre}.skid_plateau_low": pad["plateau"] / MU_G, f"{tyre}.skid_wheels_down": 100 * pad["wheels_down_before"]}
+    verdicts = {v.goal.key: v.passed for v in _verdicts(figures)}
+    assert not verdicts[f"{tyre}.skid_wheels_down"]  # measured 96.1 % (slip), 96.3 % (rigid): one-step drop-outs
+    if tyre == "slip":  # its springs fixed at the static load: the inner wheels saturate first
+        assert not verdicts["slip.skid_plateau_low"]  # measured 0.655 μg
