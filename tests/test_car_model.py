@@ -97,7 +97,7 @@ def test_mjcf_lessons_radians_elliptic_condim3_timestep_and_no_wheel_chassis_con
     assert collide(wheel, floor) and collide(body, floor)
     assert wheel.condim == 3 and math.isclose(wheel.friction[0], P.mu)
     # the collision sphere is R + δ/2: sunk δ into the floor at rest, it rolls at radius R (mid-depth)
-    assert math.isclose(wheel.size[0], P.wheel_radius + P.tyre_deflection / 2, rel_tol=1e-6)
+    assert math.isclose(wheel.size[0], P.wheel_radius + P.contact("rigid")["deflection"] / 2, rel_tol=1e-6)
 
 
 @pytest.mark.parametrize("tyre", vehicle.TYRES)
@@ -106,11 +106,11 @@ def test_the_wheels_static_depth_is_the_tables_tyre_deflection_so_the_rolling_ra
     d = mujoco.MjData(m)
     for _ in range(1000):  # 2 s at rest
         mujoco.mj_step(m, d)
-    depth = P.tyre_sphere_radius - d.qpos[2]  # the chassis frame is at the wheel centres' height
-    print(f"{tyre}: static depth {1e3 * depth:.4f} mm (table {1e3 * P.tyre_deflection} mm), centre {d.qpos[2]:.6f} m")
-    # measured 0.703 mm (slip) and 0.577 mm (rigid: its wheel bodies carry a disc's inertia, and the contact's
-    # soft law scales with the bodies' effective mass); the table's 0.7 mm is the slip car's
-    assert abs(depth / P.tyre_deflection - 1) <= 0.2, depth
+    depth = P.tyre_sphere_radius(tyre) - d.qpos[2]  # the chassis frame is at the wheel centres' height
+    table = P.contact(tyre)["deflection"]
+    print(f"{tyre}: static depth {1e3 * depth:.4f} mm (table {1e3 * table} mm), centre {d.qpos[2]:.6f} m")
+    assert abs(depth / table - 1) <= 0.02, depth  # measured 0.748 mm (slip), 0.616 mm (rigid)
+    assert math.isclose(m.body("chassis").pos[2], P.wheel_centre_height(tyre), rel_tol=1e-6)
 
 
 def test_a_different_table_gives_a_different_car():

@@ -426,10 +426,13 @@ def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
 
 # --- tilt table -------------------------------------------------------------
 
-def tilt_table(tyre="slip", xml=None, start=30.0, stop=60.0, rate=2.0, slide_speed=0.05):
-    """The car at rest (drive servo holding 0 m/s) while gravity tilts about its long axis at `rate` °/s
-    from `start` to `stop` °. Returns the tilt θ (°) at which the centre of mass first moves sideways
-    faster than `slide_speed` m/s (arctan μ for Coulomb tyres), the chassis tilt against the floor
+def tilt_table(tyre="slip", xml=None, start=0.0, stop=60.0, rate=3.0, slide_speed=0.05, brake=1.0):
+    """The car at rest, its four wheels braked (spin damping `brake` N m s/rad on this model only: a parking
+    brake, without which the slip car's free front wheels, turned by the lateral load on their hinges, roll
+    downhill from 30°), while gravity tilts about its long axis at `rate` °/s from `start` to `stop` °.
+    Returns the tilt θ (°) at which the rear axle first moves faster than `slide_speed` (arctan μ for
+    Coulomb tyres; the soft contact's creep, g·sin θ/b ≤ 1.4 cm/s with b = 505 1/s, stays below it), the
+    chassis tilt against the floor
     before then (°, the car stays upright) and the fraction of control steps with four wheels touching."""
     steps = int(round((stop - start) / rate / DT))
     env = _env(tyre, xml, (steps + 0.5) * DT)
@@ -438,6 +441,8 @@ def tilt_table(tyre="slip", xml=None, start=30.0, stop=60.0, rate=2.0, slide_spe
     chassis = physics.model.name2id("chassis", "body")
     tyres = tyre_geoms(physics)
     gravity = physics.model.opt.gravity
+    for wheel in CAR.wheel_positions():
+        physics.model.dof_damping[physics.model.jnt_dofadr[physics.model.name2id(f"spin_{wheel}", "joint")]] = brake
     g = float(np.linalg.norm(gravity))
     max_tilt, down = 0.0, []
     for k in range(steps):

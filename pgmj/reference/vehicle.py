@@ -92,25 +92,36 @@ class VehicleParameters:
     steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
-    timestep: float = 0.002            # s: 10 physics steps per lane control step (at 1 ms the lane ran 2x slower)
-    impratio: float = 1.0              # friction-to-normal impedance ratio; 10 costs ~1.5x solver time for no measured gain
-    noslip_iterations: int = 0         # MuJoCo's no-slip solver, off: 4 iterations cost 25 % of a physics step, and
-                                       # every car goal passes without them (the rigid car's creep: 0.006 % of
-                                       # its circle radius, against 0.0001 % with 4)
-    contact_solref: tuple = (0.004, 2.0)   # damping ratio 2: the wheels' vertical modes damped (with 1 the slip car
-                                       # lost a wheel in 1.3 % of the steps before breakaway)
+    timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
+                                       # lane step) the no-slip pass below made the lane 11 % slower than before
+                                       # issue 21; at 2.5 ms it is as fast (scripts/bench_car.py). At 1 ms it ran 2x slower
+    contact_solref: tuple = (0.005, 2.0)   # time constant 2·timestep (MuJoCo's stable floor); damping ratio 2: the
+                                       # wheels' vertical modes damped (with 1 a wheel lost contact in 1.3 % of the
+                                       # skid pad's steps before breakaway)
     contact_solimp: tuple = (0.0001, 0.99, 0.001, 0.5, 2.0)  # impedance from ~0 at first touch (MuJoCo's floor
                                        # 1e-4) to 0.99 at 1 mm: the normal force grows from zero with depth. With
                                        # the old 0.95 at zero depth a contact carried 95 % of its load at a depth
                                        # of ~8 µm and vanished for a step whenever its corner rose that much: four
-                                       # wheels down in 91 % of the steps at 0.5 μg (issue 21)
-    tyre_deflection: float = 0.0007    # m: the wheels' static depth in the floor with that solimp and solref (measured,
-                                       # tests/test_car_model.py); the collision sphere is R + deflection/2, so
-                                       # that the rolling radius at the contact (mid-depth) is R
+                                       # wheels down in 91 % of the skid pad's steps at 0.5 μg (issue 21)
+    impratio: float = 0.1              # friction 10x softer than normal in the main solve: a sliding contact's
+                                       # friction reference (−b·v, b = 2/(0.99·0.005) = 404 1/s) no longer
+                                       # inflates its normal force. At impratio 1 the spinning car's wheels hopped
+                                       # and the fuzz tripped the rigid car onto its roof (307 of 3000 steps past 15°)
+    noslip_iterations: int = 2         # MuJoCo's no-slip pass then makes rolling contacts hard again: without it
+                                       # impratio 0.1 creeps (KS heading error 1.0°, slip car's rear sideslip 8x
+                                       # ST's allowance); 2 iterations do what 4 or 20 do. It costs 20 % of a step
+    tyre_deflection: float = 0.00062   # m: the rigid car's wheels' static depth in the floor (measured); the
+                                       # collision sphere is R + deflection/2, so that the rolling radius at the
+                                       # contact (mid-depth) is R
+    slip_tyre_deflection: float = 0.00075  # m: the slip car's (its wheel bodies are lighter: MuJoCo's soft contact
+                                       # scales with the effective mass)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
-    tyre_trail: float = 0.010          # m: the compliant hinge's axis this far ahead of the contact (its relaxation
-                                       # length; stable below s = 2·t/timestep, see the module doc)
+    tyre_trail: float = 0.0125         # m: the compliant hinge's axis this far ahead of the contact (its relaxation
+                                       # length; stable below s = 2·t/timestep = 10 m/s, see the module doc)
+    tyre_hinge_damping: float = 0.002  # N m s/rad on the hinge (4 % of the spring's rate at 2 m/s): without it the
+                                       # nearly massless wheel flailed past its stops in spins at 5 m/s and the
+                                       # slip car lost a wheel in 25 % of a forward fuzz's steps (3 % with it)
     tyre_slip_range: float = 0.2       # rad: the hinge's stop, about where μ·F_z saturates it (1/C_S)
     tyre_min_load: float = 2.0         # N: the load-following spring's floor, k ≥ μ·C_S·t·2 N (a wheel in the air
                                        # keeps a little stiffness rather than a free hinge of ~no inertia)
@@ -123,14 +134,20 @@ class VehicleParameters:
                                        # force, pumped the wheels' 80 Hz vertical oscillation in a slide until
                                        # the car blew up (skid pad at 2.8 m/s); with 0.05 s it stays down
 
-    @property
-    def wheel_centre_height(self) -> float:
-        """The wheel centres' height at rest: the collision sphere R + δ/2 sunk δ into the floor."""
-        return self.wheel_radius - self.tyre_deflection / 2
+    def contact(self, tyre: str) -> dict:
+        """The floor contact of `tyre` ("rigid" or "slip"): solref, solimp, impratio, noslip_iterations (the
+        same for both) and the static deflection δ (m)."""
+        model_filename(tyre)
+        return {"solref": self.contact_solref, "solimp": self.contact_solimp, "impratio": self.impratio,
+                "noslip_iterations": self.noslip_iterations,
+                "deflection": self.tyre_deflection if tyre == "rigid" else self.slip_tyre_deflection}
 
-    @property
-    def tyre_sphere_radius(self) -> float:
-        return self.wheel_radius + self.tyre_deflection / 2
+    def wheel_centre_height(self, tyre: str = "rigid") -> float:
+        """The wheel centres' height at rest: the collision sphere R + δ/2 sunk δ into the floor."""
+        return self.wheel_radius - self.contact(tyre)["deflection"] / 2
+
+    def tyre_sphere_radius(self, tyre: str = "rigid") -> float:
+        return self.wheel_radius + self.contact(tyre)["deflection"] / 2
 
     @property
     def wheelbase(self) -> float:
@@ -160,15 +177,20 @@ class VehicleParameters:
         return 1 / (self.mu * self.C_Sf) - 1 / (self.mu * self.C_Sr)
 
     def slip_hinge_stiffness(self, wheel: str) -> float:
-        """k = C_α·t of one wheel's compliant hinge (N m/rad) at static load, half its axle's C_α: a lateral
-        force F at the contact, a trail t behind the hinge, turns the wheel by α = F·t/k = F/C_α."""
-        front, rear = self.cornering_stiffness()
-        return 0.5 * (front if wheel.startswith("front") else rear) * self.tyre_trail
+        """k of one wheel's compliant hinge (N m/rad) at static load, `slip_hinge_stiffness_per_newton` times
+        half its axle's load less the wheel's weight: a lateral force F at the contact, a trail t behind the
+        hinge, turns the wheel by α = F/C_α (C_α half its axle's)."""
+        front, rear = self.axle_loads()
+        load = 0.5 * (front if wheel.startswith("front") else rear)
+        return self.slip_hinge_stiffness_per_newton(wheel) * (load - self.wheel_mass * self.gravity)
 
     def slip_hinge_stiffness_per_newton(self, wheel: str) -> float:
         """dk/dF_z = μ·C_S·t (m/rad): the hinge spring that follows the wheel's own load F_z,
-        k = μ·C_S·F_z·t, so that the wheel's cornering stiffness is ST's C_α = μ·C_S·F_z per wheel
-        (`pgmj.tasks.tyre` sets it from the contact's normal force)."""
+        k = μ·C_S·t·(F_z − m_w·g), so that the wheel's cornering stiffness is ST's C_α = μ·C_S·F_z
+        (`pgmj.tasks.tyre` sets it from the contact's normal force). The contact's lateral force F_y also
+        accelerates the wheel's own mass m_w, which sits on the knuckle's side of the spring: the spring
+        carries F_y − m_w·a_y = F_y·(1 − m_w·g/F_z) in steady cornering, hence the weight taken off (without
+        it each wheel was 9 % stiff)."""
         return self.mu * (self.C_Sf if wheel.startswith("front") else self.C_Sr) * self.tyre_trail
 
     def wheel_positions(self):
@@ -241,14 +263,14 @@ def chassis_inertial(p: VehicleParameters, tyre: str = "rigid"):
     have the table's total mass, CoG (lr ahead of the rear axle, h above ground)
     and yaw inertia."""
     m_c = p.mass - 4 * p.wheel_mass
-    cog = (p.lr, 0.0, p.h - p.wheel_centre_height)
+    cog = (p.lr, 0.0, p.h - p.wheel_centre_height(tyre))
     # yaw inertia the wheels contribute about the CoG: parallel axis + own
     wheel_own_yaw = wheel_body_inertia(p, tyre)[0][2]
     wheels = sum(p.wheel_mass * ((x - p.lr) ** 2 + y ** 2) + wheel_own_yaw
                  for x, y in p.wheel_positions().values())
     # the chassis CoG sits a little off the total CoG: shift it so the total is right
     cx = (p.mass * p.lr - 4 * p.wheel_mass * (sum(x for x, _ in p.wheel_positions().values()) / 4)) / m_c
-    cz = (p.mass * (p.h - p.wheel_centre_height)) / m_c  # wheels sit at z = 0 (the frame's height)
+    cz = (p.mass * (p.h - p.wheel_centre_height(tyre))) / m_c  # wheels sit at z = 0 (the frame's height)
     izz = p.yaw_inertia - wheels - m_c * (cx - p.lr) ** 2
     if izz <= 0:
         raise ValueError(f"the wheels alone exceed the yaw inertia {p.yaw_inertia} kg m²; lighten them")
@@ -274,9 +296,9 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     L, R = p.wheelbase, p.wheel_radius
     wheel_inertia, spin_armature = wheel_body_inertia(p, tyre)
     steer_range = max_wheel_angle(p) + 0.05
-    contact = (f'solref="{_f(p.contact_solref)}" solimp="{_f(p.contact_solimp)}" '
+    floor = p.contact(tyre)
+    contact = (f'solref="{_f(floor["solref"])}" solimp="{_f(floor["solimp"])}" '
                f'friction="{_f(p.mu)} 0 0" condim="3"')
-    model_filename(tyre)
     armature = f' armature="{_f(spin_armature)}"' if spin_armature else ""
     wheels = []
     for name, (x, y) in p.wheel_positions().items():
@@ -284,14 +306,14 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
                  f'armature="{_f(p.steer_armature)}"/>') if name.startswith("front") else ""
         if tyre == "slip":
             steer += (f'\n        <joint name="slip_{name}" type="hinge" axis="0 0 1" pos="{_f(p.tyre_trail)} 0 0" '
-                      f'stiffness="{_f(p.slip_hinge_stiffness(name))}" '
+                      f'stiffness="{_f(p.slip_hinge_stiffness(name))}" damping="{_f(p.tyre_hinge_damping)}" '
                       f'range="{_f((-p.tyre_slip_range, p.tyre_slip_range))}"/>')
         site = (f'\n        <site name="contact_{name}" type="sphere" size="{_f(1.5 * R)}" group="4" rgba="0 0 0 0"/>'
                 if tyre == "slip" else "")
         wheels.append(f"""      <body name="wheel_{name}" pos="{_f((x, y, 0.0))}">{steer}
         <joint name="spin_{name}" type="hinge" axis="0 1 0"{armature}/>
         <inertial pos="0 0 0" mass="{_f(p.wheel_mass)}" diaginertia="{_f(wheel_inertia)}"/>
-        <geom name="tyre_{name}" type="sphere" size="{_f(p.tyre_sphere_radius)}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
+        <geom name="tyre_{name}" type="sphere" size="{_f(p.tyre_sphere_radius(tyre))}" contype="1" conaffinity="0" {contact} group="3" rgba="0 0 0 0"/>
         <geom name="wheel_{name}" type="cylinder" size="{_f((R, p.wheel_width / 2))}" zaxis="0 1 0" contype="0" conaffinity="0" material="tyre"/>
         <geom name="hub_{name}" type="box" size="{_f((0.6 * R, p.wheel_width / 2 + 0.002, 0.12 * R))}" contype="0" conaffinity="0" material="hub"/>{site}
       </body>""")
@@ -309,12 +331,12 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
         tyre_load = ("\n  <sensor>\n" + "\n".join(f'    <touch name="load_{n}" site="contact_{n}"/>' for n in names)
                      + "\n  </sensor>\n  <custom>\n"
                      + "\n".join(f'    <numeric name="slip_stiffness_per_newton_{n}" '
-                                  f'data="{_f((p.slip_hinge_stiffness_per_newton(n), p.tyre_min_load, p.tyre_max_load, p.tyre_load_lag))}"/>' for n in names)
+                                  f'data="{_f((p.slip_hinge_stiffness_per_newton(n), p.tyre_min_load, p.tyre_max_load, p.tyre_load_lag, p.wheel_mass * p.gravity))}"/>' for n in names)
                      + "\n  </custom>")
     return f"""<!-- Generated by pgmj/vehicle.py from its parameter table; edit the table, not this file. -->
 <mujoco model="f1tenth">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{_f(p.timestep)}" integrator="implicitfast" cone="elliptic" impratio="{_f(p.impratio)}" noslip_iterations="{p.noslip_iterations}"/>
+  <option timestep="{_f(p.timestep)}" integrator="implicitfast" cone="elliptic" impratio="{_f(floor["impratio"])}" noslip_iterations="{floor["noslip_iterations"]}"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
     <quality shadowsize="2048"/>
@@ -333,7 +355,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     <geom name="floor" type="plane" size="60 60 0.1" material="grid" contype="1" conaffinity="3" {contact}/>
     <camera name="top_down" pos="0 0 16" xyaxes="1 0 0 0 1 0"/>
     <camera name="top_down_close" pos="0 0 6.2" xyaxes="0 -1 0 1 0 0"/>
-    <body name="chassis" pos="0 0 {_f(p.wheel_centre_height)}">
+    <body name="chassis" pos="0 0 {_f(p.wheel_centre_height(tyre))}">
       <freejoint name="chassis"/>
       <inertial pos="{_f(cog)}" mass="{_f(m_c)}" diaginertia="{_f(inertia)}"/>
       <geom name="body" type="box" pos="{_f((L / 2, 0.0, body_z))}" size="{_f((p.body_length / 2, p.body_width / 2 - p.wheel_width - 0.005, p.body_height / 2))}" contype="2" conaffinity="0" material="body"/>

@@ -90,6 +90,7 @@ class Physics(pgmj_base.Physics):
         act = lambda name: model.name2id(name, "actuator")
         self._act_steer = (act("steer_left"), act("steer_right"))
         self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+        self._ride_height = float(model.body_pos[model.name2id("chassis", "body")][2])  # wheel centres at rest
         self.tyre = LoadFollowingTyre.of(model.ptr, raw)  # the slip car's load-following springs; None: rigid
 
     # --- readings (from qpos/qvel, so none lags the last substep) -------
@@ -142,7 +143,7 @@ class Physics(pgmj_base.Physics):
     def place(self, x, y, theta, speed, steer):
         """Puts the car at rear-axle pose (x, y, θ), rolling at `speed` with wheels at the
         Ackermann angles of `steer`, its yaw rate the bicycle's s·tan φ / L."""
-        self._qpos[0:3] = (x, y, CAR.wheel_centre_height)
+        self._qpos[0:3] = (x, y, self._ride_height)
         self._qpos[3:7] = (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
         self._qvel[:] = 0.0
         self._qvel[0:2] = (speed * math.cos(theta), speed * math.sin(theta))

@@ -8,7 +8,7 @@ together at μ·F_z (the contact's friction cone). A spring fixed at the static 
 unloaded inner wheel saturate first (issue 21: a skid-pad plateau of 0.65 μg against the
 Coulomb limit's 0.90).
 
-`LoadFollowingTyre` keeps k = μ·C_S·t·clip(F̄_z, F_min, F_max) per wheel, once a control step, in the
+`LoadFollowingTyre` keeps k = μ·C_S·t·(clip(F̄_z, F_min, F_max) − m_w·g) per wheel, once a control step, in the
 model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_passive``):
 
 - F_z is the wheel's ``touch`` sensor (``load_<wheel>``: the normal force of its contact,
@@ -17,7 +17,8 @@ model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_pa
   last update (a spring set from the raw force pumps the wheels' vertical modes in a slide);
 - μ·C_S·t, F_min, F_max and τ are the model's custom numerics ``slip_stiffness_per_newton_<wheel>``
   (`VehicleParameters.slip_hinge_stiffness_per_newton`, ``tyre_min_load``, ``tyre_max_load``,
-  ``tyre_load_lag``; F_max keeps the explicit spring stable),
+  ``tyre_load_lag``; F_max keeps the explicit spring stable) and m_w·g (the wheel's weight: the spring
+  carries only the part of the contact's lateral force that does not accelerate the wheel itself),
   so the model carries its tyre and a model without them (the rigid car) gets no tyre object.
 """
 
@@ -30,7 +31,7 @@ NUMERIC = "slip_stiffness_per_newton_"
 
 
 class LoadFollowingTyre:
-    """The four slip hinges' springs k = μ·C_S·t·F_z of one model and its data (raw mujoco structs)."""
+    """The four slip hinges' springs k = μ·C_S·t·(F̄_z − m_w·g) of one model and its data (raw mujoco structs)."""
 
     def __init__(self, model, data):
         sensors = [model.sensor(f"load_{w}") for w in WHEELS]
@@ -38,14 +39,15 @@ class LoadFollowingTyre:
         if adr != list(range(adr[0], adr[0] + len(WHEELS))):
             raise ValueError("the tyre's load sensors must be consecutive in sensordata")
         self._loads = data.sensordata[adr[0]:adr[0] + len(WHEELS)]  # a view: MjData's buffers do not move
-        self._joints = np.array([model.joint(f"slip_{w}").id for w in WHEELS])
+        self._joints = [int(model.joint(f"slip_{w}").id) for w in WHEELS]
         self._stiffness = model.jnt_stiffness
-        per_newton = np.array([model.numeric(NUMERIC + w).data for w in WHEELS])
-        self._per_newton, self._min_load = per_newton[:, 0].copy(), per_newton[:, 1].copy()
-        self._max_load, self._lag = per_newton[:, 2].copy(), float(per_newton[0, 3])
-        self._static = self._stiffness[self._joints].copy()  # the generator's k at the static load
+        rows = [model.numeric(NUMERIC + w).data for w in WHEELS]
+        self._per_newton = [float(r[0]) for r in rows]
+        self._min_load, self._max_load = [float(r[1]) for r in rows], [float(r[2]) for r in rows]
+        self._lag = float(rows[0][3])
+        self._weight = [float(r[4]) for r in rows]
+        self._static = [float(self._stiffness[j]) for j in self._joints]  # the generator's k at the static load
         self._data = data
-        self._buffer = np.empty(len(WHEELS))
         self.reset()
 
     @classmethod
@@ -56,20 +58,25 @@ class LoadFollowingTyre:
 
     def reset(self):
         """The springs and the lagged loads at the static load (no contact has been measured yet)."""
-        self._stiffness[self._joints] = self._static
-        self._load = self._static / self._per_newton
+        for j, k in zip(self._joints, self._static):
+            self._stiffness[j] = k
+        self._load = [k / c + w for k, c, w in zip(self._static, self._per_newton, self._weight)]
         self._time = self._data.time
 
     def update(self):
-        """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1); k_i = μ·C_S·t·clip(F̄_z,i, F_min, F_max)."""
+        """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1);
+        k_i = μ·C_S·t·(clip(F̄_z,i, F_min, F_max) − m_w·g). Plain floats: four of them cost less than numpy's calls."""
         now = self._data.time
-        gain = min((now - self._time) / self._lag, 1.0)
+        gain = (now - self._time) / self._lag
         self._time = now
         if gain > 0.0:
-            self._load += gain * (self._loads - self._load)
-        np.clip(self._load, self._min_load, self._max_load, out=self._buffer)
-        self._buffer *= self._per_newton
-        self._stiffness[self._joints] = self._buffer
+            if gain > 1.0:
+                gain = 1.0
+            self._load = [f + gain * (z - f) for f, z in zip(self._load, self._loads.tolist())]
+        stiffness = self._stiffness
+        for j, f, c, lo, hi, w in zip(self._joints, self._load, self._per_newton, self._min_load, self._max_load,
+                                      self._weight):
+            stiffness[j] = c * ((lo if f < lo else hi if f > hi else f) - w)
 
     def loads(self) -> np.ndarray:
         """The four wheels' normal forces F_z (N) of the last substep, in `WHEELS` order."""
@@ -77,7 +84,7 @@ class LoadFollowingTyre:
 
     def lagged_loads(self) -> np.ndarray:
         """F̄_z (N), the loads the springs follow now, in `WHEELS` order."""
-        return self._load.copy()
+        return np.array(self._load)
 
     def stiffness(self) -> np.ndarray:
         """The four slip hinges' springs now (N m/rad), in `WHEELS` order."""

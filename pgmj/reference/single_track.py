@@ -1,0 +1,128 @@
+"""The single-track model past its linear range: saturating tyres, load transfer and the car's drive.
+
+f1tenth_gym's ST (`pgmj.reference.bicycle`) has linear tyres without a friction cap, so it is
+a reference only below about 0.4·μ·g. This model keeps ST's axles and cornering stiffness
+C_α = μ·C_S·F_z but lets each axle's force saturate (docs/REFERENCE.md, "Single track past the
+linear range"). State (x, y, ψ, v_x, v_y, r, s_ref): the CoG's position, the heading, the body-frame
+velocity of the CoG, the yaw rate, and the drive's reference speed. Inputs per step: the bicycle
+acceleration a and steering angle δ (through the car's rate limit, `bicycle.limit_steer_rate`).
+
+    m·(v̇_x − v_y·r) = F_xr + F_xf·cos δ − F_yf·sin δ
+    m·(v̇_y + v_x·r) = F_yr + F_xf·sin δ + F_yf·cos δ
+    I·ṙ            = l_f·(F_yf·cos δ + F_xf·sin δ) − l_r·F_yr
+    α_f = δ − atan2(v_y + l_f·r, v_x),   α_r = −atan2(v_y − l_r·r, v_x)
+    F_zf = m·(g·l_r − a_x·h)/L,   F_zr = m·(g·l_f + a_x·h)/L,   a_x = v̇_x − v_y·r (previous step's)
+
+The drive is the car's (`pgmj.tasks.f1tenth`): a feed-forward m·a shared equally by the axles
+(the four-wheel tendon's equal torques) and the rear speed servo k_v·(s_ref − v_x), ṡ_ref = a.
+Each axle's lateral force has the friction ellipse's room left by its drive force,
+F_y,max = √((μ·F_z)² − F_x²), and follows one of `TYRE_LAWS`:
+
+- ``"linear"``: F_y = C_α·α clipped to ±F_y,max, the slip car's hinge spring and Coulomb contact;
+- ``"fiala"``: Fiala's brush tyre (Pacejka, *Tire and Vehicle Dynamics*, 3rd ed., §3.2.2, uniform
+  pressure, parabolic... here the common cubic form): with z = tan α,
+  F_y = C_α·z − (C_α·z)²/(3·F_max)·sgn z + (C_α·z)³/(27·F_max²) for |z| < 3·F_max/C_α, else F_max·sgn z.
+
+Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the given dt.
+"""
+
+import math
+
+import numpy as np
+
+from pgmj.reference.bicycle import G, limit_steer_rate, rk4_step
+from pgmj.reference.vehicle import F1TENTH, VehicleParameters
+
+TYRE_LAWS = ("linear", "fiala")
+
+
+def lateral_force(alpha, stiffness, limit, law="linear"):
+    """F_y of an axle at slip angle α (rad) with cornering stiffness C_α (N/rad) and friction room F_max (N)."""
+    if law == "linear":
+        return np.clip(stiffness * alpha, -limit, limit)
+    if law == "fiala":
+        z = np.tan(alpha)
+        limit = np.maximum(limit, 1e-9)
+        u = np.clip(stiffness * np.abs(z) / (3 * limit), 0.0, 1.0)  # 1 at full sliding
+        return np.sign(z) * limit * (1 - (1 - u) ** 3)
+    raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
+
+
+def derivative(state, accel, steer, p: VehicleParameters = F1TENTH, law="linear", accel_x=0.0):
+    """d/dt of state (..., 7) = (x, y, ψ, v_x, v_y, r, s_ref) under (a, δ); accel_x the longitudinal
+    acceleration that sets the load transfer (the previous step's)."""
+    x, y, psi, vx, vy, r, s_ref = np.moveaxis(state, -1, 0)
+    m, I, lf, lr, h, mu = p.mass, p.yaw_inertia, p.lf, p.lr, p.h, p.mu
+    L = lf + lr
+    vxs = np.where(np.abs(vx) < 1e-3, 1e-3, vx)
+    alpha_f = steer - np.arctan2(vy + lf * r, vxs)
+    alpha_r = -np.arctan2(vy - lr * r, vxs)
+    load_f = np.maximum(m * (G * lr - accel_x * h) / L, 0.0)
+    load_r = np.maximum(m * (G * lf + accel_x * h) / L, 0.0)
+    fx_f = 0.5 * m * accel * np.ones_like(vx)
+    fx_r = 0.5 * m * accel + p.speed_kv * (s_ref - vx)
+    fx_f = np.clip(fx_f, -mu * load_f, mu * load_f)
+    fx_r = np.clip(fx_r, -mu * load_r, mu * load_r)
+    fy_f = lateral_force(alpha_f, mu * p.C_Sf * load_f, np.sqrt((mu * load_f) ** 2 - fx_f ** 2), law)
+    fy_r = lateral_force(alpha_r, mu * p.C_Sr * load_r, np.sqrt((mu * load_r) ** 2 - fx_r ** 2), law)
+    c, s = np.cos(steer), np.sin(steer)
+    vx_dot = (fx_r + fx_f * c - fy_f * s) / m + vy * r
+    vy_dot = (fy_r + fx_f * s + fy_f * c) / m - vx * r
+    r_dot = (lf * (fy_f * c + fx_f * s) - lr * fy_r) / I
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.stack([vx * cp - vy * sp, vx * sp + vy * cp, r, vx_dot, vy_dot, r_dot,
+                     np.broadcast_to(accel, vx.shape)], axis=-1)
+
+
+def from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
+    """State for a car at rear-axle (x, y, θ) and speed s rolling on the kinematic circle of `steer`."""
+    x, y, theta, speed = np.moveaxis(np.asarray(pose_speed, float), -1, 0)
+    r = speed * np.tan(steer) / p.wheelbase
+    return np.stack([x + p.lr * np.cos(theta), y + p.lr * np.sin(theta), theta, speed,
+                     p.lr * r, r, speed], axis=-1)
+
+
+def rear_axle(state, p: VehicleParameters = F1TENTH):
+    """Rear-axle (x, y, θ) of states (..., 7)."""
+    x, y, psi = state[..., 0], state[..., 1], state[..., 2]
+    return np.stack([x - p.lr * np.cos(psi), y - p.lr * np.sin(psi), psi], axis=-1)
+
+
+def rear_sideslip(state, p: VehicleParameters = F1TENTH):
+    """β_r: the angle from the heading to the rear axle's velocity (rad), as `pgmj.checks.car_measure`'s."""
+    return np.arctan2(state[..., 4] - p.lr * state[..., 5], state[..., 3])
+
+
+def simulate(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, law="linear"):
+    """Rolls states (..., 7) through input series (T,) with the car's steering-rate limit; RK4 at dt.
+    Returns (T + 1, ..., 7)."""
+    if law not in TYRE_LAWS:
+        raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
+    state = np.array(state0, dtype=float)
+    accel, steer = np.asarray(accel, float), np.asarray(steer, float)
+    steer_ref = limit_steer_rate(steer, dt, steer[0], p)
+    out = np.empty((len(accel) + 1,) + state.shape)
+    out[0] = state
+    accel_x = np.zeros(state.shape[:-1])
+    for k in range(len(accel)):
+        def f(q, a=accel[k], d=steer_ref[k]):
+            return derivative(q, a, d, p, law, accel_x)
+        new = rk4_step(lambda q: f(q), state, dt)
+        d = f(state)
+        accel_x = d[..., 3] - state[..., 4] * state[..., 5]
+        state = new
+        out[k + 1] = state
+    return out
+
+
+def full_lock_breakaway_speed(p: VehicleParameters = F1TENTH, law="linear", accel=0.25, speed_from=0.5,
+                              speed_to=5.0, dt=0.002):
+    """The skid pad (full lock, speed ramp `accel`) of this model: (the speed where the rear axle's sideslip
+    first passes 1/C_Sr, or inf, and the run). A rough closed form for comparison:
+    √(limit·μ·g·L/tan δ) with `pgmj.reference.limit.full_lock_coulomb_limit`."""
+    steps = int(round((speed_to - speed_from) / accel / dt))
+    start = from_rear_axle(np.array((0.0, 0.0, 0.0, speed_from)), p.steer_max, p)
+    run = simulate(start, np.full(steps, accel), np.full(steps, p.steer_max), dt, p, law)
+    beta = np.abs(rear_sideslip(run, p))
+    past = np.nonzero(beta > 1 / p.C_Sr)[0]
+    return (float(run[past[0], 3]) if len(past) else math.inf), run
