@@ -41,18 +41,29 @@ def test_committed_xml_is_generated_from_the_table(tyre):
         f"models/{vehicle.model_filename(tyre)} is stale: run python -m pgmj.reference.vehicle"
 
 
-def test_slip_hinge_springs_are_cornering_stiffness_times_trail_from_reference_axle_figures():
-    # REFERENCE.md "Tyres with slip": C_αf ≈ 94.3 N/rad, C_αr ≈ 101.0 N/rad per axle, half a wheel
+def test_slip_hinge_springs_follow_the_load_less_the_wheels_weight_from_reference_axle_figures():
+    # REFERENCE.md "Tyres with slip": C_αf ≈ 94.3 N/rad, C_αr ≈ 101.0 N/rad per axle at static load
     front, rear = P.cornering_stiffness()
     assert math.isclose(front, 94.3, rel_tol=1e-3) and math.isclose(rear, 101.0, rel_tol=1e-3), (front, rear)
     assert math.isclose(P.understeer_gradient(), 0.0273, rel_tol=2e-3), P.understeer_gradient()
     m = _model(P, "slip")
-    for wheel, axle in (("front_left", 94.3), ("front_right", 94.3), ("rear_left", 101.0), ("rear_right", 101.0)):
+    weight = P.wheel_mass * P.gravity
+    for wheel, axle, c_s in (("front_left", 94.3, P.C_Sf), ("front_right", 94.3, P.C_Sf),
+                             ("rear_left", 101.0, P.C_Sr), ("rear_right", 101.0, P.C_Sr)):
         joint = m.joint(f"slip_{wheel}")
-        assert math.isclose(m.jnt_stiffness[joint.id], 0.5 * axle * P.tyre_trail, rel_tol=1e-3), wheel
+        load = 0.5 * axle / (P.mu * c_s)  # the wheel's static F_z from its axle's C_α = μ·C_S·F_z
+        # k = μ·C_S·t·(F_z − m_w·g): the spring carries what does not accelerate the wheel's own mass
+        assert math.isclose(m.jnt_stiffness[joint.id], P.mu * c_s * P.tyre_trail * (load - weight), rel_tol=1e-3), wheel
+        assert math.isclose(m.dof_damping[joint.dofadr[0]], P.tyre_hinge_damping)
         np.testing.assert_allclose(joint.pos, (P.tyre_trail, 0, 0))
         np.testing.assert_allclose(joint.range, (-P.tyre_slip_range, P.tyre_slip_range))
-    assert not any(_model(P).joint(j).name.startswith("slip_") for j in range(_model(P).njnt))
+        per_newton, low, high, lag, wheel_weight = m.numeric(f"slip_stiffness_per_newton_{wheel}").data
+        assert math.isclose(per_newton, P.mu * c_s * P.tyre_trail, rel_tol=1e-5) and wheel_weight == pytest.approx(weight)
+        assert (low, high, lag) == pytest.approx((P.tyre_min_load, P.tyre_max_load, P.tyre_load_lag))
+        assert m.sensor(f"load_{wheel}").type == mujoco.mjtSensor.mjSENS_TOUCH
+    rigid = _model(P)
+    assert not any(rigid.joint(j).name.startswith("slip_") for j in range(rigid.njnt))
+    assert rigid.nnumeric == 0 and rigid.nsensor == 0
 
 
 def _model(params=P, tyre="rigid"):
@@ -84,7 +95,11 @@ def test_compiled_car_has_the_tables_mass_cog_and_yaw_inertia(tyre):
 def test_mjcf_lessons_radians_elliptic_condim3_timestep_and_no_wheel_chassis_contact():
     m = _model()
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    assert 0.001 <= m.opt.timestep <= 0.002
+    assert 0.001 <= m.opt.timestep <= 0.0025
+    for control in (0.01, 0.02):  # drive's and lane's control steps are whole numbers of physics steps
+        assert abs(control / m.opt.timestep - round(control / m.opt.timestep)) < 1e-9
+    assert P.contact_solref[0] >= 2 * m.opt.timestep  # MuJoCo's stable floor (refsafe)
+    assert m.opt.impratio == pytest.approx(P.impratio) and m.opt.noslip_iterations == P.noslip_iterations >= 1
     steer = m.joint("steer_front_left")
     assert math.isclose(steer.range[1], vehicle.max_wheel_angle() + 0.05, rel_tol=1e-6), steer.range  # radians
     assert steer.range[1] < 1.0

@@ -33,11 +33,13 @@ import pathlib
 
 import numpy as np
 
-from pgmj.reference import limit as car_limit, vehicle
+from pgmj.reference import limit as friction_limit, vehicle
+from pgmj.checks import car_limit
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
                                        TILT_LIMIT, circle_grid, drive_rollout, fuzz, manoeuvre, manoeuvre_table,
-                                       servo_step, skid_pad, steady_circle, tilt_table, transients,
+                                       model_friction,
+                                       servo_step, skid_pad, steady_circle, transients,
                                        understeer_sweep)
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
 
@@ -47,8 +49,7 @@ ST_MAX_AY = 4.0                                # m/s² (≈ 0.4 μg): ST's linea
 ST_MAX_STEER = 0.15                            # rad: ST's small-angle steering holds below this
 KS_ERROR_LIMIT = 1.0                           # cm/m: "where the KS error first passes 1 cm/m"
 UNDERSTEER_GRADIENT = CAR.understeer_gradient()  # 0.0273 rad/g
-COULOMB_LIMIT = min(car_limit.full_lock_coulomb_limit(CAR))  # μg: 0.90, the rear's (docs/REFERENCE.md)
-TILT_TABLE_SLIDE = math.degrees(car_limit.tilt_table_slide_angle(CAR))  # 46.4°
+COULOMB_LIMIT = min(friction_limit.full_lock_coulomb_limit(CAR))  # μg: 0.90, the rear's (docs/REFERENCE.md)
 
 GRID_SPEEDS = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0)
 GRID_STEERS = (0.02, 0.05, 0.1, 0.2, 0.3, CAR.steer_max)
@@ -75,8 +76,8 @@ GOALS = (
          "<=", 2.0, "%"),
     Goal("slip.circle_rear_sideslip", "slip: steady circles, worst |β_r − ST's| / max(10 % of ST's, 0.1°)",
          "<=", 1.0),
-    Goal("slip.understeer_gradient", "slip: understeer gradient (steer sweep at 3 m/s), |K / 0.0273 rad/g − 1|",
-         "<=", 10.0, "%"),
+    Goal("slip.understeer_gradient", "slip: understeer gradient (steer sweep at 3 m/s), |K / the single track's "
+         "measured the same way (0.0316 rad/g) − 1|", "<=", 10.0, "%"),
     Goal("slip.transient_path", "slip: step and sine steer, worst ST RMS path error where ST is valid",
          "<=", 1.0, "cm/m"),
     Goal("slip.transient_heading", "slip: step and sine steer, worst ST heading error where ST is valid",
@@ -93,7 +94,22 @@ GOALS = (
   + _both("servo_excess", "steering servo, worst settling beyond the rate limit", "<=", 50.0, "ms") \
   + _both("fuzz_non_finite", "fuzz (reverse at full lock included), non-finite states", "==", 0.0) \
   + _both("fuzz_blowups", "fuzz, physics blow-ups", "==", 0.0) \
-  + _both("fuzz_tilted", "fuzz, steps with the chassis tilted past 15° (rollovers)", "==", 0.0)
+  + _both("fuzz_tilted", "fuzz, steps with the chassis tilted past 15° (rollovers)", "==", 0.0) \
+  + _both("fuzz_forward_tilted", "forward fuzz to 7 m/s, full lock both ways: steps tilted past 15°", "==", 0.0) \
+  + _both("circle_wheels_down", "steady circles to 0.8 μg, physics steps with four wheels touching", ">=", 99.9, "%") \
+  + _both("load_transfer_lateral", "steady circles to 0.8 μg, worst |outer wheels' load / (m·g/2 + m·a_y·h/t) − 1|",
+          "<=", 10.0, "%") \
+  + _both("load_transfer_longitudinal", "±5 m/s², worst |rear axle's load / (m·g·l_f/L + m·a_x·h/L) − 1|",
+          "<=", 10.0, "%") \
+  + (Goal("slip.cornering_stiffness", "slip: each wheel's F_y/α at three loads, worst |/ (μ·C_S·F_z) − 1|",
+          "<=", 10.0, "%"),
+     Goal("slip.limit_step_path", "slip: step steer to 0.6 μg vs the single track with saturating tyres, RMS path",
+          "<=", 2.0, "cm/m"),
+     Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
+     Goal("slip.limit_step_wheels_down", "slip: step steer to 0.6 μg, physics steps with four wheels touching",
+          ">=", 99.9, "%"),
+     Goal("slip.breakaway_speed", "slip: skid pad, |speed where the rear breaks away (|β_r| > 1/C_Sr) / the "
+          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%"))
 
 
 def goals_for(tyre):
@@ -146,8 +162,9 @@ def measure_transients(xml=None, cases=TRANSIENTS):
 
 def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     """Runs the check of one tyre, prints its tables; returns (verdicts, extra figures, manoeuvre table)."""
-    mu_g = CAR.mu * G
-    print(f"## Tyre: {tyre}\n")
+    mu = model_friction(tyre, xml)  # the goals in units of μg follow the model's own μ
+    mu_g = mu * G
+    print(f"## Tyre: {tyre} (μ = {mu:g})\n")
     grid, figures = measure_circles(tyre, quick, xml)
     if tyre == "rigid":
         print(f"Steady circles: rear-axle radius vs L/tan φ, yaw rate vs s·tan φ/L (goal where a_y ≤ "
@@ -164,10 +181,12 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                  f"{math.degrees(c.rear_sideslip):+.3f}", f"{math.degrees(c.rear_sideslip_single_track):+.3f}",
                  f"{c.sideslip_allowance_used:.2f}") for c in grid])
         K, sweep = understeer_sweep(xml=xml)
-        figures["slip.understeer_gradient"] = 100 * abs(K / UNDERSTEER_GRADIENT - 1)
+        K_ref = car_limit.reference_understeer_gradient()
+        figures["slip.understeer_gradient"] = 100 * abs(K / K_ref - 1)
         print(f"Understeer gradient from a steer sweep at 3 m/s (φ {sweep[0].steer:.3f}–{sweep[-1].steer:.3f} rad, "
               f"a_y up to {max(c.speed * c.yaw_rate for c in sweep):.2f} m/s²): slope of tan φ − L·r/s against "
-              f"s·r/g = {K:.5f} rad/g (ST: {UNDERSTEER_GRADIENT:.5f})\n")
+              f"s·r/g = {K:.5f} rad/g; the single track measured the same way {K_ref:.5f} (pgmj.reference.single_track, "
+              f"exact steering geometry; ST's small-angle formula: {UNDERSTEER_GRADIENT:.5f})\n")
         runs, more = measure_transients(xml)
         figures.update(more)
         print(f"Transients at 1 ms control steps vs an ST integration (ST valid: peak a_y ≤ {ST_MAX_AY} m/s², "
@@ -203,13 +222,16 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                      f"{math.degrees(pad['run']['rear_sideslip'][i]):+.1f}"))
     _table(["s_ref m/s", "s m/s", "a_y (1 s) μg", "radius car m", "kinematic m", "β_r °"], rows)
 
-    table_run = tilt_table(tyre=tyre, xml=xml)
+    table_run = car_limit.tilt_table(tyre=tyre, xml=xml)
     upright = table_run["max_tilt"] <= TILT_LIMIT
-    figures[f"{tyre}.tilt_table_error"] = abs(table_run["slide_angle"] - TILT_TABLE_SLIDE) if upright else math.inf
+    slide = math.degrees(math.atan(mu))  # arctan μ, `pgmj.reference.limit.tilt_table_slide_angle` for the model's μ
+    figures[f"{tyre}.tilt_table_error"] = abs(table_run["slide_angle"] - slide) if upright else math.inf
     print(f"Tilt table (gravity tilted about the long axis at 2°/s, the car held at 0 m/s): slides at "
-          f"{table_run['slide_angle']:.2f}° (arctan μ = {TILT_TABLE_SLIDE:.2f}°; it would tip at "
-          f"{math.degrees(car_limit.tilt_table_tip_angle(CAR)):.1f}°), chassis tilt before {table_run['max_tilt']:.2f}°, "
+          f"{table_run['slide_angle']:.2f}° (arctan μ = {slide:.2f}°; it would tip at "
+          f"{math.degrees(friction_limit.tilt_table_tip_angle(CAR)):.1f}°), chassis tilt before {table_run['max_tilt']:.2f}°, "
           f"four wheels down {100 * table_run['wheels_down']:.2f} % of the steps\n")
+
+    figures.update(limit_section(tyre, pad, mu_g, xml, out, fuzz_steps, seed))
 
     levels = (0.5, 1.0, 2.0, 3.0, 4.0) if quick else MANOEUVRE_LEVELS
     table = manoeuvre_table(levels=levels, accel_levels=(1.0, 4.0) if quick else (0.5, 1.0, 2.0, 4.0, 8.0),
@@ -223,7 +245,7 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
              *((f"{m.single_track_cm_per_m:.3f}", f"{m.single_track_heading_deg:.3f}",
                 "KS" if m.kinematic_cm_per_m <= m.single_track_cm_per_m else "ST") if st_valid(m) else ("—", "—", "—")),
              "yes" if m.rolled_over else "") for m in table])
-    limit = ks_limit(table)
+    limit = ks_limit(table, mu_g)
     print(f"The KS path error first passes {KS_ERROR_LIMIT} cm/m at peak a_y = {limit:.2f} μg "
           f"(Polack et al.: the KS model is consistent below 0.5 μg)\n")
     if tyre == "rigid":
@@ -253,6 +275,62 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     if out is not None:
         car_plots.tyre_plots(out, tyre, grid, pad, mu_g)
     return verdicts, {"ks_limit": limit}, table
+
+
+def limit_section(tyre, pad, mu_g, xml=None, out=None, fuzz_steps=100_000, seed=0):
+    """Prints the runs at the limit (`pgmj.checks.car_limit`) and returns their figures."""
+    figures = {}
+    transfer = car_limit.load_transfer(tyre, xml)
+    figures[f"{tyre}.load_transfer_lateral"] = 100 * max(abs(r["error"]) for r in transfer)
+    figures[f"{tyre}.circle_wheels_down"] = 100 * min(r["wheels_down"] for r in transfer)
+    print("Load transfer in steady left circles at φ = 0.25 rad: the outer wheels' load vs m·g/2 + m·a_y·h/t "
+          "(pgmj.reference.limit), and the front axle's share of the transfer: the roll stiffness split, here the "
+          "contacts' own compliance under a rigid chassis (no suspension)\n")
+    _table(["s m/s", "a_y μg", "outer N", "m·g/2 + m·a_y·h/t", "err %", "front share", "4 down %"],
+           [(r["speed"], f"{r['ay_mu_g']:.3f}", f"{r['outer']:.2f}", f"{r['outer_ref']:.2f}", f"{100 * r['error']:+.2f}",
+             f"{r['front_share']:.3f}", f"{100 * r['wheels_down']:.2f}") for r in transfer])
+    straight = car_limit.longitudinal_transfer(tyre, xml)
+    figures[f"{tyre}.load_transfer_longitudinal"] = 100 * max(abs(r["error"]) for r in straight)
+    print("Longitudinal load transfer, straight at ±5 m/s²: the rear axle's load vs m·g·l_f/L + m·a_x·h/L\n")
+    _table(["a m/s²", "a_x m/s²", "rear N", "reference N", "err %"],
+           [(r["accel"], f"{r['ax']:.3f}", f"{r['rear']:.2f}", f"{r['rear_ref']:.2f}", f"{100 * r['error']:+.2f}")
+            for r in straight])
+    if fuzz_steps:
+        forward = car_limit.fuzz_forward(max(fuzz_steps // 5, 2000), seed, tyre, xml)
+        figures[f"{tyre}.fuzz_forward_tilted"] = forward["tilted"]
+        print(f"Forward fuzz to 7 m/s, half the spells at full lock left or right: {forward['steps']} steps, "
+              f"{forward['tilted']} tilted past {TILT_LIMIT:g}° (largest {forward['max_tilt']:.1f}°), a wheel off the "
+              f"ground in {100 * forward['lost_wheel']:.2f} % of them (spins and slides)\n")
+    if tyre != "slip":
+        return figures
+    stiffness = car_limit.cornering_stiffness(xml)
+    figures["slip.cornering_stiffness"] = 100 * max(abs(r["measured"] / r["reference"] - 1) for r in stiffness)
+    print("Cornering stiffness per wheel, steady left circles at 3 m/s: the contact's lateral force over the "
+          "hinge's slip angle vs μ·C_S·F_z at the wheel's own load\n")
+    _table(["φ rad", "wheel", "F_z N", "F_y/α N/rad", "μ·C_S·F_z", "err %"],
+           [(r["steer"], r["wheel"], f"{r['load']:.2f}", f"{r['measured']:.1f}", f"{r['reference']:.1f}",
+             f"{100 * (r['measured'] / r['reference'] - 1):+.2f}") for r in stiffness])
+    step = car_limit.limit_step_steer(xml=xml)
+    figures["slip.limit_step_path"], figures["slip.limit_step_heading"] = step["path"], step["heading"]
+    figures["slip.limit_step_wheels_down"] = 100 * step["wheels_down"]
+    ref = car_limit.reference_pad(pad)
+    car_v = car_limit.breakaway_speed(pad["time"], pad["speed_ref"], pad["run"]["rear_sideslip"])
+    ref_v = car_limit.breakaway_speed(ref["time"], ref["speed_ref"], ref["rear_sideslip"])
+    figures["slip.breakaway_speed"] = 100 * abs(car_v / ref_v - 1) if math.isfinite(car_v + ref_v) else math.inf
+    print(f"Against the single track with saturating tyres (pgmj.reference.single_track, law \"linear\"): a step "
+          f"steer at 3 m/s to φ = {step['steer']:.3f} rad (linear steady state 0.6 μg; the car peaks at "
+          f"{step['peak_ay']:.3f} μg): RMS path {step['path']:.3f} cm/m, heading {step['heading']:.3f}°, four wheels "
+          f"down {100 * step['wheels_down']:.2f} %. Skid pad: the rear breaks away (|β_r| > 1/C_Sr) at "
+          f"s_ref = {car_v:.2f} m/s (single track {ref_v:.2f}); plateaus {pad['plateau'] / mu_g:.3f} and "
+          f"{ref['plateau'] / mu_g:.3f} μg. Handling diagram (handling_slip.png), φ − L/R where a_y first reaches:\n")
+    levels = np.array((0.2, 0.4, 0.6, 0.8))
+    car_x = car_limit.excess_steer_at(car_limit.handling_curve(pad), levels * mu_g)
+    ref_x = car_limit.excess_steer_at(car_limit.handling_curve(ref), levels * mu_g)
+    _table(["a_y μg", "car φ − L/R °", "single track °"],
+           [(f"{lv:.1f}", f"{math.degrees(c):+.3f}", f"{math.degrees(r):+.3f}") for lv, c, r in zip(levels, car_x, ref_x)])
+    if out is not None:
+        car_plots.handling_plot(out, car_limit.handling_curve(pad), car_limit.handling_curve(ref), mu_g)
+    return figures
 
 
 def add_arguments(parser):

@@ -12,9 +12,10 @@ import warnings
 import mujoco
 import numpy as np
 
-from pgmj.reference import bicycle
+from pgmj.reference import bicycle, vehicle
 from pgmj.tasks import base as pgmj_base
 from pgmj.tasks import f1tenth
+from pgmj.tasks.models import model_path
 
 CAR = f1tenth.CAR
 G = bicycle.G
@@ -26,7 +27,15 @@ TILT_LIMIT = 15.0  # °: on flat ground the chassis never tilts further (issue 2
 
 # --- running the car ------------------------------------------------------
 
-def _env(tyre, xml, time_limit, **task_kwargs):
+def model_friction(tyre="slip", xml=None) -> float:
+    """μ of the tyres' contacts in the committed model of `tyre`, or in the MJCF text `xml`."""
+    model = (mujoco.MjModel.from_xml_string(xml) if xml is not None
+             else mujoco.MjModel.from_xml_path(str(model_path(vehicle.model_filename(tyre)))))
+    return float(model.geom("tyre_rear_left").friction[0])
+
+
+def drive_env(tyre, xml, time_limit, **task_kwargs):
+    """The ``drive`` task on the committed model of `tyre`, or on the MJCF text `xml`."""
     if xml is None:
         return f1tenth.drive(time_limit=time_limit, tyre=tyre, **task_kwargs)
     physics = f1tenth.Physics.from_xml_string(xml)
@@ -51,8 +60,13 @@ def wheels_touching(physics, tyres) -> int:
 
 
 def rear_sideslip(physics) -> float:
-    """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +)."""
-    theta = physics.heading()
+    """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +), the heading
+    taken at mid-step, θ − θ̇·dt/2. MuJoCo's semi-implicit step moves the car by dt·v_{k+1}, so v_{k+1} is the
+    chord of the step and its direction that of the path at mid-step; against the end-of-step heading a car
+    rolling without slip shows β_r = −θ̇·dt/2 (−0.088° at 2 m/s and φ = 0.2 with dt = 2.5 ms), and the
+    constraint, set up at the step's start, adds as much again. (What REFERENCE.md called the rigid car's
+    creep, 0.069° at 2 m/s and φ = 0.1 with dt = 2 ms, is this θ̇·dt.)"""
+    theta = physics.heading() - 0.5 * physics.model.opt.timestep * physics.yaw_rate()
     vx, vy = physics.rear_axle_velocity()
     return math.atan2(-vx * math.sin(theta) + vy * math.cos(theta), vx * math.cos(theta) + vy * math.sin(theta))
 
@@ -65,7 +79,7 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
     A physics blow-up raises `pgmj.tasks.base.PhysicsBlowupWarning`."""
     accel, steer = np.asarray(accel, float), np.asarray(steer, float)
     steps = len(accel)
-    env = _env(tyre, xml, (steps + 0.5) * control_timestep, initial_speed=initial_speed,
+    env = drive_env(tyre, xml, (steps + 0.5) * control_timestep, initial_speed=initial_speed,
                initial_steer=initial_steer, control_timestep=control_timestep)
     physics = env.physics
     chassis = physics.model.name2id("chassis", "body")
@@ -216,6 +230,13 @@ def tilt_degrees(upright):
     return np.degrees(np.arccos(np.clip(upright, -1.0, 1.0)))
 
 
+def plateau_index(held, dt) -> int:
+    """The sample of the highest PLATEAU-window lateral acceleration `held` (sampled every dt) among the
+    windows wholly inside the run: the skid pad's breakaway."""
+    half = int(round(PLATEAU / dt / 2))
+    return half + int(np.argmax(held[half:len(held) - half]))
+
+
 def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt=CAR.timestep):
     """Full lock, speed rising at `accel`, the controller at every physics step (dt) so that every step's
     contacts are seen. Returns the run, the CoM lateral acceleration over
@@ -229,8 +250,7 @@ def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt
     kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, dt)
     held = lateral_acceleration(run["com"], dt, PLATEAU)
     half = int(round(PLATEAU / dt / 2))
-    inside = slice(half, len(held) - half)  # windows wholly inside the run
-    i = half + int(np.argmax(held[inside]))
+    i = plateau_index(held, dt)
     after = held[i + 2 * half: len(held) - half]
     radius = path_radius(run["pose"], dt)
     before = slice(1, i - half)  # below the limit: up to the start of the plateau's window (not the first step)
@@ -296,7 +316,8 @@ class ManoeuvreError:
         return self.peak_lateral_accel <= max_ay and self.max_steer <= max_steer
 
 
-def _errors(pose, ref, distance):
+def path_errors(pose, ref, distance):
+    """(RMS distance between the rear-axle paths per metre travelled, in cm/m; the largest heading error, °)."""
     d = np.hypot(*(pose[:, :2] - ref[:, :2]).T)
     heading = np.abs(np.angle(np.exp(1j * (pose[:, 2] - ref[:, 2]))))
     return 100 * math.sqrt(np.mean(d ** 2)) / max(distance, 1e-9), math.degrees(heading.max())
@@ -328,7 +349,7 @@ def manoeuvre(name, level, amplitude=None, dt=DT, tyre="slip", xml=None):
     if name == "step_steer":
         rises = (rise_time(run["time"], run["yaw_rate"], 0.3), rise_time(run["time"], st[:, 5], 0.3))
     return ManoeuvreError(name, level, distance, peak, float(np.abs(steer).max()),
-                          *_errors(run["pose"], kin, distance), *_errors(run["pose"], st_pose, distance),
+                          *path_errors(run["pose"], kin, distance), *path_errors(run["pose"], st_pose, distance),
                           rolled_over=bool(run["upright"].min() < math.cos(math.pi / 4)),
                           yaw_rise_time=rises[0], yaw_rise_time_single_track=rises[1])
 
@@ -388,7 +409,7 @@ def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
     tilted past `TILT_LIMIT` (the car turning over, which on flat ground it cannot: docs/REFERENCE.md)
     and of the steps with fewer than four wheels touching, and the extremes seen."""
     rng = np.random.default_rng(seed)
-    env = _env(tyre, xml, episode_steps * DT)
+    env = drive_env(tyre, xml, episode_steps * DT)
     spec = env.action_spec()
     non_finite = blowups = done = tilted = lost_wheel = 0
     max_speed = max_yaw_rate = max_tilt = 0.0
@@ -423,34 +444,3 @@ def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
     return {"steps": done, "non_finite": non_finite, "blowups": blowups, "max_speed": max_speed,
             "max_yaw_rate": max_yaw_rate, "tilted": tilted, "lost_wheel": lost_wheel, "max_tilt": max_tilt}
 
-
-# --- tilt table -------------------------------------------------------------
-
-def tilt_table(tyre="slip", xml=None, start=0.0, stop=60.0, rate=3.0, slide_speed=0.05, brake=1.0):
-    """The car at rest, its four wheels braked (spin damping `brake` N m s/rad on this model only: a parking
-    brake, without which the slip car's free front wheels, turned by the lateral load on their hinges, roll
-    downhill from 30°), while gravity tilts about its long axis at `rate` °/s from `start` to `stop` °.
-    Returns the tilt θ (°) at which the rear axle first moves faster than `slide_speed` (arctan μ for
-    Coulomb tyres; the soft contact's creep, g·sin θ/b ≤ 1.4 cm/s with b = 505 1/s, stays below it), the
-    chassis tilt against the floor
-    before then (°, the car stays upright) and the fraction of control steps with four wheels touching."""
-    steps = int(round((stop - start) / rate / DT))
-    env = _env(tyre, xml, (steps + 0.5) * DT)
-    env.reset()
-    physics = env.physics
-    chassis = physics.model.name2id("chassis", "body")
-    tyres = tyre_geoms(physics)
-    gravity = physics.model.opt.gravity
-    for wheel in CAR.wheel_positions():
-        physics.model.dof_damping[physics.model.jnt_dofadr[physics.model.name2id(f"spin_{wheel}", "joint")]] = brake
-    g = float(np.linalg.norm(gravity))
-    max_tilt, down = 0.0, []
-    for k in range(steps):
-        theta = math.radians(start + rate * k * DT)
-        gravity[:] = (0.0, -g * math.sin(theta), -g * math.cos(theta))
-        env.step((0.0, 0.0))
-        down.append(wheels_touching(physics, tyres) == 4)
-        if math.hypot(*physics.rear_axle_velocity()) > slide_speed:
-            return {"slide_angle": math.degrees(theta), "max_tilt": max_tilt, "wheels_down": float(np.mean(down))}
-        max_tilt = max(max_tilt, math.degrees(math.acos(min(1.0, float(physics.data.xmat[chassis][8])))))
-    return {"slide_angle": math.inf, "max_tilt": max_tilt, "wheels_down": float(np.mean(down))}

@@ -63,3 +63,18 @@ def ks_limits_plot(out, tables, mu_g, limit):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "manoeuvres.png", dpi=120)
+
+
+def handling_plot(out, car_curve, reference_curve, mu_g):
+    """handling_slip.png: the skid pad's handling diagram, a_y/(μg) against φ − L/R, the slip car's and the
+    single track's with saturating tyres (`pgmj.reference.single_track`) up to their breakaway."""
+    fig, ax = subplots(figsize=(6.5, 4.5))
+    for (excess, ay), label, style in ((car_curve, "MuJoCo slip car", "-"),
+                                       (reference_curve, "single track, saturating tyres", "--")):
+        ax.plot(np.degrees(excess), ay / mu_g, style, label=label)
+    ax.axhline(1.0, ls=":", c="r", label="μg")
+    ax.set(xlabel="φ − L/R (°), R the rear axle's path radius", ylabel="lateral acceleration / μg",
+           title="Handling diagram: skid pad at full lock, +0.25 m/s²", ylim=(0, 1.1))
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "handling_slip.png", dpi=120)

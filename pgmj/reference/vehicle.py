@@ -18,7 +18,8 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   added. Site ``rear_axle`` is the bicycle model's reference point.
 - Four wheels on spin hinges; the front two also on steering hinges (kingpin
   through the wheel centre, so a point contact exerts no scrub torque). The
-  collision geom is a sphere of the wheel radius (one contact point straight
+  collision geom is a sphere of the wheel radius plus half its static deflection
+  (so that it rolls at the wheel radius; one contact point straight
   under the hub); a cylinder is drawn. Wheels collide with the floor only.
 - Steering: two position servos, one per front wheel, whose targets are the
   Ackermann angles of the bicycle angle φ (`ackermann_angles`).
@@ -31,27 +32,31 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   (the integral of a), which removes the drift of the feed-forward.
 - Tyres, two models (`TYRES`; ``mjcf(p, tyre)``, ``models/f1tenth.xml`` is
   "rigid", ``models/f1tenth_slip.xml`` is "slip"):
-  - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone,
-    impratio 1), so a tyre rolls with no more than the soft contact's creep
-    (0.006 % of a circle's radius; `noslip_iterations`) until its friction
-    cone saturates, then slides. No cornering stiffness:
-    this car follows the kinematic bicycle up to the friction limit.
+  - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone).
+    The contact's force grows from zero with its depth (`contact_solimp`); its
+    friction is soft in MuJoCo's main solve (impratio 0.1, so that a sliding
+    contact's friction does not inflate its normal force and kick the car up) and
+    made hard again by the no-slip pass (`noslip_iterations`): a tyre rolls
+    without creep until its friction cone saturates, then slides. No cornering
+    stiffness: this car follows the kinematic bicycle up to the friction limit.
   - "slip": the same contact, and each wheel also on a compliant vertical
     hinge ``slip_<wheel>`` whose axis is ``tyre_trail`` t ahead of the
-    contact, with a spring k = C_α·t (`slip_hinge_stiffness`; C_α = μ·C_S·F_z,
-    half an axle's, at static load). The contact rolls without slip along the
-    wheel, so a lateral force F turns the wheel by α = F·t/k = F/C_α away
+    contact, with a spring that follows the wheel's own load,
+    k = μ·C_S·t·(F_z − m_w·g) (`slip_hinge_stiffness_per_newton`; set once a
+    control step by `pgmj.tasks.tyre` from the wheel's touch sensor; the
+    generator writes its static value). The contact rolls without slip along the
+    wheel, so a lateral force F turns the wheel by α = F/C_α, C_α = μ·C_S·F_z, away
     from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
-    linear ST tyre. It saturates where the contact does, at μ·F_z (the hinge
-    stops at ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its
-    angle relaxes over a length t (5 ms at 2 m/s), stepped explicitly, so
-    stably only while s·dt/t < 2: below 10 m/s at dt = 2 ms and t = 10 mm
-    (with 5 mm the car spun out at 6 m/s). In reverse it leads and is
-    unstable, so it runs against its stops at ±0.2 rad (finite, but a
-    reversing car scrubs). Longitudinal slip stays rigid.
-- No suspension: a rigid chassis on four stiff contacts. In violent slides
-  the inner wheels chatter, and random inputs at speed can trip the car over
-  (the sphere tyres then still touch the floor); the state stays finite.
+    linear ST tyre per wheel. It saturates where the contact does, at μ·F_z, and
+    shares the friction ellipse with the drive force there (the hinge stops at
+    ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its angle relaxes
+    over a length t (7.5 ms at 2 m/s), stepped explicitly, so stably only while
+    s·dt/t < 2: below 12 m/s at dt = 2.5 ms and t = 15 mm. In reverse it leads and
+    is unstable, so it runs against its stops at ±0.2 rad (finite, but a reversing
+    car scrubs and lifts wheels). Longitudinal slip stays rigid.
+- No suspension: a rigid chassis on four contacts whose compliance (0.6–0.75 mm
+  of static depth) is the only roll stiffness; both axles take about half the
+  lateral load transfer. On flat ground the car stays upright (issue 21).
 """
 
 import dataclasses
@@ -117,8 +122,10 @@ class VehicleParameters:
                                        # scales with the effective mass)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
-    tyre_trail: float = 0.0125         # m: the compliant hinge's axis this far ahead of the contact (its relaxation
-                                       # length; stable below s = 2·t/timestep = 10 m/s, see the module doc)
+    tyre_trail: float = 0.015          # m: the compliant hinge's axis this far ahead of the contact: its relaxation
+                                       # length, 0.3 of the wheel radius (real tyres: about 0.4–0.8). Stable below
+                                       # s = 2·t/timestep = 12 m/s (module doc). At 12.5 mm a forward fuzz to 7 m/s
+                                       # tipped the slip car 25° (seed 0); at 15 mm 7.9° at most over four seeds
     tyre_hinge_damping: float = 0.002  # N m s/rad on the hinge (4 % of the spring's rate at 2 m/s): without it the
                                        # nearly massless wheel flailed past its stops in spins at 5 m/s and the
                                        # slip car lost a wheel in 25 % of a forward fuzz's steps (3 % with it)

@@ -175,6 +175,11 @@ class _Car(pgmj_base.Task):
 
     control_timestep = DRIVE_CONTROL_TIMESTEP
 
+    @property
+    def speed_reference(self) -> float:
+        """s_ref (m/s): the integral of the applied accelerations, the rear speed servo's target."""
+        return self._speed_ref
+
     def _reset_references(self, speed, steer):
         self._speed_ref, self._steer_ref = float(speed), float(steer)
 
