@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pgmj.reference import vehicle
-from pgmj.checks import car
+from pgmj.checks import car, car_limit
 from pgmj.checks.goals import exit_status, judge
 
 CAR = car.CAR
@@ -171,10 +171,15 @@ FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
 
 
 @pytest.mark.parametrize("tyre, fixture", [("slip", "f1tenth_slip_before_limit.xml"), ("rigid", "f1tenth_before_limit.xml")])
-def test_the_check_fails_the_models_of_before_issue_21_on_the_hop_and_the_slip_car_on_its_plateau(tyre, fixture):
-    pad = car.skid_pad(tyre=tyre, xml=(FIXTURES / fixture).read_text())
-    figures = {f"{tyre}.skid_plateau_low": pad["plateau"] / MU_G, f"{tyre}.skid_wheels_down": 100 * pad["wheels_down_before"]}
+def test_the_check_fails_the_models_of_before_issue_21_on_the_hop_the_rollover_and_the_slip_cars_plateau(tyre, fixture):
+    xml = (FIXTURES / fixture).read_text()
+    pad = car.skid_pad(tyre=tyre, xml=xml)  # the controller at the fixture's own 2 ms step
+    forward = car_limit.fuzz_forward(2000, seed=0, tyre=tyre, xml=xml)
+    figures = {f"{tyre}.skid_plateau_low": pad["plateau"] / MU_G, f"{tyre}.skid_wheels_down": 100 * pad["wheels_down_before"],
+               f"{tyre}.fuzz_forward_tilted": forward["tilted"]}
     verdicts = {v.goal.key: v.passed for v in _verdicts(figures)}
-    assert not verdicts[f"{tyre}.skid_wheels_down"]  # measured 96.1 % (slip), 96.3 % (rigid): one-step drop-outs
+    print(f"largest tilt in the forward fuzz {forward['max_tilt']:.1f}°")
+    assert not verdicts[f"{tyre}.skid_wheels_down"]  # measured 96.1 % (slip), 96.2 % (rigid): one-step drop-outs
+    assert not verdicts[f"{tyre}.fuzz_forward_tilted"]  # measured 97 steps, 32° (slip); 1358 steps, 180° (rigid)
     if tyre == "slip":  # its springs fixed at the static load: the inner wheels saturate first
         assert not verdicts["slip.skid_plateau_low"]  # measured 0.655 μg

@@ -189,7 +189,7 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
               f"exact steering geometry; ST's small-angle formula: {UNDERSTEER_GRADIENT:.5f})\n")
         runs, more = measure_transients(xml)
         figures.update(more)
-        print(f"Transients at 1 ms control steps vs an ST integration (ST valid: peak a_y ≤ {ST_MAX_AY} m/s², "
+        print(f"Transients, the controller at every physics step, vs an ST integration (ST valid: peak a_y ≤ {ST_MAX_AY} m/s², "
               f"|φ| ≤ {ST_MAX_STEER} rad)\n")
         _table(["manoeuvre", "s m/s", "φ rad", "peak a_y", "ST cm/m", "ST head °", "rise ms", "ST rise ms", "KS cm/m"],
                [(m.name, m.level, f"{m.max_steer:.2f}", f"{m.peak_lateral_accel:.2f}",
@@ -226,7 +226,7 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     upright = table_run["max_tilt"] <= TILT_LIMIT
     slide = math.degrees(math.atan(mu))  # arctan μ, `pgmj.reference.limit.tilt_table_slide_angle` for the model's μ
     figures[f"{tyre}.tilt_table_error"] = abs(table_run["slide_angle"] - slide) if upright else math.inf
-    print(f"Tilt table (gravity tilted about the long axis at 2°/s, the car held at 0 m/s): slides at "
+    print(f"Tilt table (gravity tilted about the long axis at 3°/s, the car at rest on its parking brake): slides at "
           f"{table_run['slide_angle']:.2f}° (arctan μ = {slide:.2f}°; it would tip at "
           f"{math.degrees(friction_limit.tilt_table_tip_angle(CAR)):.1f}°), chassis tilt before {table_run['max_tilt']:.2f}°, "
           f"four wheels down {100 * table_run['wheels_down']:.2f} % of the steps\n")

@@ -1,7 +1,7 @@
 """The car at its friction limit: the runs behind issue 21's goals of `pgmj validate car`.
 
 Every function takes ``tyre`` and ``xml`` as `pgmj.checks.car_measure`'s do. Where a goal counts the
-physics steps with four wheels down, the controller runs at the physics step (``CAR.timestep``) so
+physics steps with four wheels down, the controller runs at the model's physics step so
 that every step's contacts are seen.
 
 - Load transfer (`load_transfer`, `longitudinal_transfer`): the wheels' normal forces in steady
@@ -18,7 +18,7 @@ import math
 import mujoco
 import numpy as np
 
-from pgmj.checks.car_measure import (CAR, DT, G, TILT_LIMIT, drive_env, drive_rollout, lateral_acceleration,
+from pgmj.checks.car_measure import (CAR, DT, G, TILT_LIMIT, compiled, drive_env, drive_rollout, lateral_acceleration,
                                      path_errors, path_radius, plateau_index, tilt_degrees, tyre_geoms,
                                      wheels_touching)
 from pgmj.reference import bicycle, limit, single_track
@@ -53,7 +53,7 @@ def steady_run(speed, steer, accel=0.0, duration=2.5, settle=1.5, tyre="slip", x
     """Drives (a, φ) held from a rolling start, the controller at the physics step. Returns the means after
     `settle` s of each wheel's F_z, lateral force and slip-hinge angle (0 on the rigid car), the CoM's
     lateral and longitudinal acceleration, and the fraction of all steps with four wheels down."""
-    dt = CAR.timestep
+    dt = float(compiled(tyre, xml).opt.timestep)
     steps = int(round(duration / dt))
     env = drive_env(tyre, xml, (steps + 0.5) * dt, initial_speed=speed, initial_steer=steer, control_timestep=dt)
     env.reset()
@@ -236,7 +236,7 @@ def limit_step_steer(ratio=0.6, speed=3.0, duration=3.0, tyre="slip", xml=None, 
     geometry, `bicycle.steady_state_yaw_rate`), the controller at the physics step, against
     `single_track` with the same inputs: the steer, the car's peak a_y (μg), the RMS path error (cm/m),
     the largest heading error (°) and the fraction of steps with four wheels down."""
-    dt = CAR.timestep
+    dt = float(compiled(tyre, xml).opt.timestep)
     steer = math.atan(ratio * MU_G * (CAR.wheelbase + CAR.understeer_gradient() * speed ** 2 / G) / speed ** 2)
     time = np.arange(int(round(duration / dt))) * dt
     phi = np.where(time >= 0.2, steer, 0.0)

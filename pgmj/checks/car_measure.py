@@ -27,11 +27,15 @@ TILT_LIMIT = 15.0  # °: on flat ground the chassis never tilts further (issue 2
 
 # --- running the car ------------------------------------------------------
 
+def compiled(tyre="slip", xml=None):
+    """The compiled committed model of `tyre`, or of the MJCF text `xml`."""
+    return (mujoco.MjModel.from_xml_string(xml) if xml is not None
+            else mujoco.MjModel.from_xml_path(str(model_path(vehicle.model_filename(tyre)))))
+
+
 def model_friction(tyre="slip", xml=None) -> float:
     """μ of the tyres' contacts in the committed model of `tyre`, or in the MJCF text `xml`."""
-    model = (mujoco.MjModel.from_xml_string(xml) if xml is not None
-             else mujoco.MjModel.from_xml_path(str(model_path(vehicle.model_filename(tyre)))))
-    return float(model.geom("tyre_rear_left").friction[0])
+    return float(compiled(tyre, xml).geom("tyre_rear_left").friction[0])
 
 
 def drive_env(tyre, xml, time_limit, **task_kwargs):
@@ -237,12 +241,13 @@ def plateau_index(held, dt) -> int:
     return half + int(np.argmax(held[half:len(held) - half]))
 
 
-def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt=CAR.timestep):
-    """Full lock, speed rising at `accel`, the controller at every physics step (dt) so that every step's
-    contacts are seen. Returns the run, the CoM lateral acceleration over
+def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt=None):
+    """Full lock, speed rising at `accel`, the controller at every physics step (dt, default the model's) so
+    that every step's contacts are seen. Returns the run, the CoM lateral acceleration over
     SMOOTHING and over PLATEAU, the plateau (the highest PLATEAU-window a_y: breakaway) with its
     time, the sliding range after it, how far the path then leaves the full-lock circle, and the rear-axle path radius of the car and of the
     kinematic bicycle. (No ST column: full lock is outside its small-angle form.)"""
+    dt = float(compiled(tyre, xml).opt.timestep) if dt is None else dt
     steps = int(round((speed_to - speed_from) / accel / dt))
     a, phi = np.full(steps, accel), np.full(steps, CAR.steer_max)
     run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, control_timestep=dt,
@@ -366,7 +371,8 @@ TRANSIENTS = (("step_steer", 2.0, 0.1), ("step_steer", 3.0, 0.1), ("step_steer",
 
 
 def transients(cases=TRANSIENTS, tyre="slip", xml=None):
-    return [manoeuvre(name, speed, amplitude, dt=CAR.timestep, tyre=tyre, xml=xml) for name, speed, amplitude in cases]
+    dt = float(compiled(tyre, xml).opt.timestep)  # control at every physics step
+    return [manoeuvre(name, speed, amplitude, dt=dt, tyre=tyre, xml=xml) for name, speed, amplitude in cases]
 
 
 # --- steering servo ---------------------------------------------------------
@@ -384,7 +390,7 @@ class ServoStep:
 
 
 def servo_step(steer_from, steer_to, speed=2.0, duration=0.5, tolerance=math.radians(1.0), tyre="slip", xml=None):
-    dt = CAR.timestep
+    dt = float(compiled(tyre, xml).opt.timestep)
     steps = int(round(duration / dt))
     run = drive_rollout(np.zeros(steps), np.full(steps, steer_to), initial_speed=speed,
                         initial_steer=steer_from, control_timestep=dt, tyre=tyre, xml=xml)

@@ -214,10 +214,9 @@ class Drive(_Car):
 
     def __init__(self, initial_pose=(0.0, 0.0, 0.0), initial_speed=0.0, initial_steer=0.0,
                  control_timestep=DRIVE_CONTROL_TIMESTEP, random=None):
-        steps = control_timestep / CAR.timestep
-        if not (control_timestep > 0 and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1):
-            raise ValueError(f"control_timestep must be a positive multiple of the physics step "
-                             f"{CAR.timestep} s, got {control_timestep!r}")
+        if not (isinstance(control_timestep, (int, float)) and math.isfinite(control_timestep) and control_timestep > 0):
+            raise ValueError(f"control_timestep must be a positive multiple of the model's physics step "
+                             f"({CAR.timestep} s in the committed models), got {control_timestep!r}")
         self.control_timestep = float(control_timestep)
         pose = np.asarray(initial_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.isfinite(pose).all():
