@@ -13,12 +13,18 @@ row gives a rate and its ratio to the goal measured against in the same run:
 - the lane tasks (50 Hz) with the bang-bang feedback of the tests, on the slip car (the
   default) and on the rigid car, in the same run: the slip car's real-time factor on
   ``lane`` against the rigid car's (issue 13's goal ≥ 0.8).
+- the lane before and after issue 21 (the car at the limit), in this process and in CPU time (this
+  machine is shared): `lane` on today's slip model against the one kept from before it
+  (tests/fixtures/f1tenth_slip_before_limit.xml, which has no load-following tyre), through the
+  public step and through the lockstep lanes' internal step (`pgmj.training.lockstep.lanes.CarLanes`:
+  the task's ``before_step``, ``mj_step``, ``get_observation``, ``get_termination``). Goal: ≥ 1.0.
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
   the single-track model on the same batch.
 Best of --repeats.
 """
 
 import argparse
+import pathlib
 import time
 
 import pgmj  # noqa: F401  (chooses the GL backend before dm_control is imported)
@@ -30,6 +36,10 @@ from pgmj.reference import bicycle  # noqa: E402
 from pgmj.reference import vehicle
 from pgmj.tasks import f1tenth, load  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
+from pgmj.tasks import base as pgmj_base  # noqa: E402
+from pgmj.tasks.track import track_meshes  # noqa: E402
+
+BEFORE_LIMIT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_before_limit.xml"
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 
@@ -82,6 +92,40 @@ def lane_seconds(task, steps, tyre=f1tenth.DEFAULT_TYRE):
     return time.perf_counter() - start
 
 
+def lane_on(xml):
+    """`lane` (slip tyre) on the MJCF text `xml` with the track's paint, as `f1tenth.lane` builds it."""
+    task = f1tenth.Lane(random=0)
+    assets, geoms = track_meshes(task.track)
+    xml = xml.replace("  </asset>", assets + "\n  </asset>", 1).replace('    <body name="chassis"',
+                                                                         geoms + '\n    <body name="chassis"', 1)
+    return pgmj_base.Environment(f1tenth.Physics.from_xml_string(xml), task, time_limit=10.0,
+                                 control_timestep=task.control_timestep)
+
+
+def lane_cpu_seconds(env, steps, internal):
+    """CPU seconds for `steps` lane steps with the tests' bang-bang feedback, through the public step or the
+    lockstep lanes' internal one."""
+    ts = env.reset()
+    state = ts.observation["state"]
+    task, physics = env.task, env.physics
+    model, data, sub = physics.model.ptr, physics.data.ptr, env.n_sub_steps
+    start = time.process_time()
+    for _ in range(steps):
+        e_y, e_y_dot, e_psi, e_psi_dot = state
+        action = int(0.5 * e_y + 0.3 * e_y_dot + 1.0 * e_psi + 0.1 * e_psi_dot > 0)
+        if internal:
+            task.before_step(action, physics)
+            mujoco.mj_step(model, data, sub)
+            state = task.get_observation(physics)["state"]
+            done = task.get_termination(physics) is not None
+        else:
+            ts = env.step(action)
+            state, done = ts.observation["state"], ts.last()
+        if done:
+            state = env.reset().observation["state"]
+    return time.process_time() - start
+
+
 def kinematic_seconds(batch, horizon):
     rng = np.random.default_rng(0)
     start_states = np.c_[np.zeros((batch, 3)), rng.uniform(0, 5, batch)]
@@ -118,13 +162,24 @@ def main():
     lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
     lane_rigid = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps, "rigid"))
     lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
+    before_after = {}
+    for name, xml in (("before", BEFORE_LIMIT.read_text()),
+                      ("after", model_path(vehicle.model_filename("slip")).read_text())):
+        env = lane_on(xml)
+        for internal in (False, True):
+            before_after[name, internal] = env, internal
+    best = {key: float("inf") for key in before_after}
+    for _ in range(args.repeats):  # interleaved, so both see the same load
+        for key, (env, internal) in before_after.items():
+            best[key] = min(best[key], lane_cpu_seconds(env, lane_steps, internal))
+    lane_rate = {key: lane_steps / t for key, t in best.items()}
     states = args.batch * args.horizon
     kin = states / best_of(args.repeats, lambda: kinematic_seconds(args.batch, args.horizon))
     st = states / best_of(args.repeats, lambda: single_track_seconds(args.batch, args.horizon))
 
     lane_dt = f1tenth.LANE_CONTROL_TIMESTEP
     rows = [
-        ("raw mj_step x10 on f1tenth_slip.xml (physics only)", f"{raw:,.0f} steps/s", f"{raw * DRIVE_DT:.1f}x real time",
+        (f"raw mj_step x{round(DRIVE_DT / vehicle.F1TENTH.timestep)} on f1tenth_slip.xml (physics only)", f"{raw:,.0f} steps/s", f"{raw * DRIVE_DT:.1f}x real time",
          "reference"),
         ("f1tenth/drive, 100 Hz, slip tyre", f"{drive:,.0f} steps/s", f"{drive * DRIVE_DT:.1f}x real time",
          f"{drive * DRIVE_DT / 30:.2f} of goal 30x; {drive / raw:.2f} of raw"),
@@ -136,6 +191,13 @@ def main():
          "reference for the slip tyre"),
         ("f1tenth/lane_continuous, 50 Hz, slip tyre", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",
          f"{lane_c * lane_dt / 30:.2f} of 30x"),
+        *((f"f1tenth/lane {'internal' if internal else 'public'} step, before issue 21 (CPU time)",
+           f"{lane_rate['before', internal]:,.0f} steps/s", f"{lane_rate['before', internal] * lane_dt:.1f}x real time",
+           "reference") for internal in (False, True)),
+        *((f"f1tenth/lane {'internal' if internal else 'public'} step, today's model (CPU time)",
+           f"{lane_rate['after', internal]:,.0f} steps/s", f"{lane_rate['after', internal] * lane_dt:.1f}x real time",
+           f"{lane_rate['after', internal] / lane_rate['before', internal]:.3f} of before (goal >= 1.0)")
+          for internal in (False, True)),
         (f"kinematic bicycle, batch {args.batch}, RK4", f"{kin:,.0f} state-steps/s", "",
          f"{kin / 1e6:.2f} of goal 1e6"),
         (f"single-track model, batch {args.batch}, RK4", f"{st:,.0f} state-steps/s", "",

@@ -35,7 +35,8 @@ def test_rigid_car_turning_radius_and_yaw_rate_match_the_kinematic_bicycle_where
     regime = [c for c in grid if c.lateral_accel <= car.KINEMATIC_REGIME_AY]
     assert {c.steer for c in regime} == set(car.GRID_STEERS), "every φ up to the limit must be in the regime"
     assert exit_status(_verdicts(figures)) == 0
-    # measured 0.0059 % (radius) and 0.018 % (yaw rate), the soft contact's creep (0.0001 % and 0.012 % with
+    # measured 0.0036 % (radius) and 0.0075 % (yaw rate), with the no-slip pass (before issue 21, without it:
+    # 0.0059 % and 0.018 %, the soft contact's creep)
     # 4 no-slip iterations): about ten times that
     assert figures["rigid.circle_radius_error"] <= 0.06, figures
     assert figures["rigid.circle_yaw_rate_error"] <= 0.15, figures
@@ -102,6 +103,7 @@ def test_fuzzed_random_actions_never_give_a_non_finite_state_short(tyre):
     result = car.fuzz(steps=20_000, seed=1, tyre=tyre)
     print(result)
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
+    assert result["tilted"] == 0, result  # it never tips over on flat ground (impratio 1 did: issue 21)
 
 
 @pytest.mark.slow
@@ -111,6 +113,7 @@ def test_fuzzed_random_actions_never_give_a_non_finite_state_1e5_steps(tyre):
     print(result)
     assert result["steps"] == 100_000
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
+    assert result["tilted"] == 0, result  # it never tips over on flat ground (impratio 1 did: issue 21)
 
 
 # --- slip tyre: f1tenth_gym's single-track model in its linear range ---------------------------
@@ -124,16 +127,20 @@ def test_slip_car_steady_circles_match_the_single_track_steady_state(slip_circle
     grid, figures = slip_circles
     assert all(c.single_track_lateral_accel <= car.ST_MAX_AY and c.steer <= 0.25 for c in grid)
     assert len(grid) >= 20 and max(c.single_track_lateral_accel for c in grid) > 3.5
-    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 0.94 %), sideslip ≤ 1 (0.59)
+    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 1.23 %), sideslip ≤ 1 (0.64)
     # the slip is real: 1.02° of rear sideslip per m/s² (REFERENCE.md), not the rigid car's creep
     for c in grid:
         assert math.copysign(1, c.rear_sideslip) == -math.copysign(1, c.yaw_rate)
 
 
-def test_slip_car_understeer_gradient_within_10pct_of_0p0273_rad_per_g():
+def test_slip_car_understeer_gradient_within_10pct_of_the_single_tracks_measured_the_same_way():
     K, sweep = car.understeer_sweep()
-    print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s")
-    assert abs(K / 0.0273 - 1) <= 0.10, K  # measured 0.0289 (+5.7 %)
+    K_ref = car_limit.reference_understeer_gradient()
+    print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s; the single track's {K_ref:.5f}")
+    # ST's small-angle K = 0.0273 rad/g; measured by this sweep (tan φ − L·r/s against a_y/g, exact geometry) the
+    # single track gives 0.0316: the sweep's own bias, so the car is compared with the single track's sweep
+    assert K_ref == pytest.approx(0.0316, abs=2e-4)
+    assert abs(K / K_ref - 1) <= 0.10, K  # measured 0.0311 (−1.4 %)
     rigid, _ = car.understeer_sweep(tyre="rigid")
     assert abs(rigid) < 0.002, rigid  # the rigid car is neutral: no cornering stiffness
 

@@ -106,8 +106,8 @@ def test_validate_video_command_prints_the_goals_and_writes_the_table_png_and_js
     assert cli.main(["validate", "video", "--width", "320", "--height", "240", "--seconds", "0.5",
                      "--presets", "fast", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert printed.count("| car pose, slip tyre") == 2 and "| cart-pole θ" in printed
-    assert "5 of 5 goals PASS" in printed and "FAIL" not in printed
+    assert printed.count("| car pose, slip tyre") == len(video_check.EIGHTS) == 3 and "| cart-pole θ" in printed
+    assert "7 of 7 goals PASS" in printed and "FAIL" not in printed
     assert (out / "car_paths_slip_320x240_fast_3.5.png").stat().st_size > 5_000
     summary = json.loads((out / "video_check.json").read_text())
     assert {"vs_truth", "vs_bicycle", "vs_single_track"} <= set(summary[0]) and "angle_rms_deg" in summary[2]
@@ -115,7 +115,7 @@ def test_validate_video_command_prints_the_goals_and_writes_the_table_png_and_js
 
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["antialiased", "quality"])
-def test_must_show_640x480_two_figures_of_eight_within_1cm_1deg_of_truth(tmp_path, preset):
+def test_must_show_640x480_three_figures_of_eight_within_1cm_1deg_of_truth(tmp_path, preset):
     results = [video_check.check_car_video(640, 480, preset, radius=radius, speed=speed, out_dir=tmp_path)
                for _, radius, speed in video_check.EIGHTS]
     goals = [g for g in video_check.GOALS if not g.key.startswith("cartpole")]

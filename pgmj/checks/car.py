@@ -35,9 +35,10 @@ import numpy as np
 
 from pgmj.reference import limit as friction_limit, vehicle
 from pgmj.checks import car_limit
+from pgmj.checks.car_limit import fuzz
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
-                                       TILT_LIMIT, circle_grid, drive_rollout, fuzz, manoeuvre, manoeuvre_table,
+                                       TILT_LIMIT, circle_grid, drive_rollout, manoeuvre, manoeuvre_table,
                                        model_friction,
                                        servo_step, skid_pad, steady_circle, transients,
                                        understeer_sweep)
@@ -97,6 +98,7 @@ GOALS = (
   + _both("fuzz_tilted", "fuzz, steps with the chassis tilted past 15° (rollovers)", "==", 0.0) \
   + _both("fuzz_forward_tilted", "forward fuzz to 7 m/s, full lock both ways: steps tilted past 15°", "==", 0.0) \
   + _both("circle_wheels_down", "steady circles to 0.8 μg, physics steps with four wheels touching", ">=", 99.9, "%") \
+  + _both("limit_step_wheels_down", "step steer to 0.6 μg, physics steps with four wheels touching", ">=", 99.9, "%") \
   + _both("load_transfer_lateral", "steady circles to 0.8 μg, worst |outer wheels' load / (m·g/2 + m·a_y·h/t) − 1|",
           "<=", 10.0, "%") \
   + _both("load_transfer_longitudinal", "±5 m/s², worst |rear axle's load / (m·g·l_f/L + m·a_x·h/L) − 1|",
@@ -106,8 +108,6 @@ GOALS = (
      Goal("slip.limit_step_path", "slip: step steer to 0.6 μg vs the single track with saturating tyres, RMS path",
           "<=", 2.0, "cm/m"),
      Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
-     Goal("slip.limit_step_wheels_down", "slip: step steer to 0.6 μg, physics steps with four wheels touching",
-          ">=", 99.9, "%"),
      Goal("slip.breakaway_speed", "slip: skid pad, |speed where the rear breaks away (|β_r| > 1/C_Sr) / the "
           "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%"))
 
@@ -301,7 +301,11 @@ def limit_section(tyre, pad, mu_g, xml=None, out=None, fuzz_steps=100_000, seed=
         print(f"Forward fuzz to 7 m/s, half the spells at full lock left or right: {forward['steps']} steps, "
               f"{forward['tilted']} tilted past {TILT_LIMIT:g}° (largest {forward['max_tilt']:.1f}°), a wheel off the "
               f"ground in {100 * forward['lost_wheel']:.2f} % of them (spins and slides)\n")
+    step = car_limit.limit_step_steer(tyre=tyre, xml=xml)
+    figures[f"{tyre}.limit_step_wheels_down"] = 100 * step["wheels_down"]
     if tyre != "slip":
+        print(f"Step steer at 3 m/s to φ = {step['steer']:.3f} rad (peak {step['peak_ay']:.3f} μg): four wheels down "
+              f"{100 * step['wheels_down']:.2f} % of the physics steps\n")
         return figures
     stiffness = car_limit.cornering_stiffness(xml)
     figures["slip.cornering_stiffness"] = 100 * max(abs(r["measured"] / r["reference"] - 1) for r in stiffness)
@@ -310,9 +314,7 @@ def limit_section(tyre, pad, mu_g, xml=None, out=None, fuzz_steps=100_000, seed=
     _table(["φ rad", "wheel", "F_z N", "F_y/α N/rad", "μ·C_S·F_z", "err %"],
            [(r["steer"], r["wheel"], f"{r['load']:.2f}", f"{r['measured']:.1f}", f"{r['reference']:.1f}",
              f"{100 * (r['measured'] / r['reference'] - 1):+.2f}") for r in stiffness])
-    step = car_limit.limit_step_steer(xml=xml)
     figures["slip.limit_step_path"], figures["slip.limit_step_heading"] = step["path"], step["heading"]
-    figures["slip.limit_step_wheels_down"] = 100 * step["wheels_down"]
     ref = car_limit.reference_pad(pad)
     car_v = car_limit.breakaway_speed(pad["time"], pad["speed_ref"], pad["run"]["rear_sideslip"])
     ref_v = car_limit.breakaway_speed(ref["time"], ref["speed_ref"], ref["rear_sideslip"])

@@ -8,12 +8,14 @@ that every step's contacts are seen.
   circles and straight-line acceleration, against `pgmj.reference.limit`'s rigid-body figures.
 - Cornering stiffness per wheel (`cornering_stiffness`, slip tyre): each wheel's lateral contact
   force over its hinge's slip angle, against μ·C_S·F_z at its own load.
-- The tilt table (`tilt_table`) and a forward fuzz to 7 m/s at full lock both ways (`fuzz_forward`).
+- The tilt table (`tilt_table`); the fuzz of random actions, reverse at full lock included (`fuzz`), and
+  a forward fuzz to 7 m/s at full lock both ways (`fuzz_forward`).
 - Against `pgmj.reference.single_track` (slip tyre): the skid pad's handling diagram and breakaway
   (`reference_pad`, `handling_curve`, `breakaway_speed`) and a step steer at 0.6·μ·g (`limit_step_steer`).
 """
 
 import math
+import warnings
 
 import mujoco
 import numpy as np
@@ -22,6 +24,7 @@ from pgmj.checks.car_measure import (CAR, DT, G, TILT_LIMIT, compiled, drive_env
                                      path_errors, path_radius, plateau_index, tilt_degrees, tyre_geoms,
                                      wheels_touching)
 from pgmj.reference import bicycle, limit, single_track
+from pgmj.tasks import base as pgmj_base
 
 WHEELS = tuple(CAR.wheel_positions())
 MU_G = CAR.mu * G
@@ -126,7 +129,49 @@ def cornering_stiffness(xml=None, speed=3.0, steers=(0.05, 0.1, 0.14)):
     return rows
 
 
-# --- tilt table and a forward fuzz ------------------------------------------------
+# --- tilt table and the fuzz -----------------------------------------------------
+
+def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
+    """Random actions held for random spells (1–100 steps), a quarter of the spells reverse at
+    full lock. Returns counts of non-finite observations and blow-ups, of the steps with the chassis
+    tilted past `TILT_LIMIT` (the car turning over, which on flat ground it cannot: docs/REFERENCE.md)
+    and of the steps with fewer than four wheels touching, and the extremes seen."""
+    rng = np.random.default_rng(seed)
+    env = drive_env(tyre, xml, episode_steps * DT)
+    spec = env.action_spec()
+    non_finite = blowups = done = tilted = lost_wheel = 0
+    max_speed = max_yaw_rate = max_tilt = 0.0
+    physics = env.physics
+    chassis = physics.model.name2id("chassis", "body")
+    tyres = tyre_geoms(physics)
+    while done < steps:
+        env.reset()
+        for _ in range(min(episode_steps, steps - done)):
+            if done % 50 == 0 or rng.random() < 0.02:
+                if rng.random() < 0.25:
+                    action = np.array((-CAR.accel_max, rng.choice((-1, 1)) * CAR.steer_max))
+                else:
+                    action = rng.uniform(spec.minimum, spec.maximum)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", pgmj_base.PhysicsBlowupWarning)
+                ts = env.step(action)
+            done += 1
+            blowups += sum(issubclass(w.category, pgmj_base.PhysicsBlowupWarning) for w in caught)
+            obs = np.concatenate([np.ravel(v) for v in ts.observation.values()])
+            state = np.concatenate((env.physics.data.qpos, env.physics.data.qvel))
+            if not (np.isfinite(obs).all() and np.isfinite(state).all()):
+                non_finite += 1
+            max_speed = max(max_speed, abs(float(ts.observation["speed"][0])))
+            max_yaw_rate = max(max_yaw_rate, abs(env.physics.yaw_rate()))
+            tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(physics.data.xmat[chassis][8])))))
+            max_tilt = max(max_tilt, tilt)
+            tilted += tilt > TILT_LIMIT
+            lost_wheel += wheels_touching(physics, tyres) < 4
+            if ts.last():
+                break
+    return {"steps": done, "non_finite": non_finite, "blowups": blowups, "max_speed": max_speed,
+            "max_yaw_rate": max_yaw_rate, "tilted": tilted, "lost_wheel": lost_wheel, "max_tilt": max_tilt}
+
 
 def tilt_table(tyre="slip", xml=None, start=0.0, stop=60.0, rate=3.0, slide_speed=0.05, brake=1.0):
     """The car at rest, its four wheels braked (spin damping `brake` N m s/rad on this model only: a parking

@@ -5,8 +5,8 @@ The check treats a video as a camera recording. It renders an episode through
 what the frames show by image processing alone, with the camera's intrinsics
 (fovy, frame size) and pose taken from the model:
 
-- Car (f1tenth/drive, slip tyre by default, `pgmj.scripted.FigureEight` at `EIGHTS`: nominal a_y 1.5 and
-  3.5 m/s², top-down camera ``top_down_close``, `CAR_CAMERA`):
+- Car (f1tenth/drive, slip tyre by default, `pgmj.scripted.FigureEight` at `EIGHTS`: nominal a_y 1.5, 3.5 and
+  7.2 m/s² (0.7·μ·g), top-down camera ``top_down_close``, `CAR_CAMERA`):
   two flat marker plates on the chassis, blue over the rear half and green over
   the front half of the body's top face (added with `mujoco.MjSpec` at load
   time, see `marked_car_model`: no collision, no mass, emissive, no specular, so
@@ -47,7 +47,8 @@ from pgmj.checks.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS,
                                          marked_car_model, pose_errors, tracked)
 
 
-EIGHTS = (("eight_1.5", 1.5, 1.5), ("eight_3.5", 1.5, 2.29))
+# (name, radius m, speed m/s): nominal a_y 1.5 and 3.5 m/s², and 7.2 m/s² = 0.7·μ·g, past the linear range (issue 21)
+EIGHTS = (("eight_1.5", 1.5, 1.5), ("eight_3.5", 1.5, 2.29), ("eight_7.2", 1.2, 2.94))
 
 
 def _per_metre(errors, distance):

@@ -19,9 +19,12 @@ Each axle's lateral force has the friction ellipse's room left by its drive forc
 F_y,max = √((μ·F_z)² − F_x²), and follows one of `TYRE_LAWS`:
 
 - ``"linear"``: F_y = C_α·α clipped to ±F_y,max, the slip car's hinge spring and Coulomb contact;
-- ``"fiala"``: Fiala's brush tyre (Pacejka, *Tire and Vehicle Dynamics*, 3rd ed., §3.2.2, uniform
-  pressure, parabolic... here the common cubic form): with z = tan α,
+- ``"fiala"``: Fiala's brush tyre (E. Fiala, 1954; Pacejka, *Tire and Vehicle Dynamics*, the brush model
+  with a parabolic contact pressure), with z = tan α:
   F_y = C_α·z − (C_α·z)²/(3·F_max)·sgn z + (C_α·z)³/(27·F_max²) for |z| < 3·F_max/C_α, else F_max·sgn z.
+  The same C_α at α → 0, but it rounds off from the start: at α = 1/C_S it gives 0.70·F_max where the
+  linear law gives F_max. The slip car's hinge is the linear law, so ``"linear"`` is its reference; Fiala's
+  is there to show how much the tyre law matters.
 
 Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the given dt.
 """
