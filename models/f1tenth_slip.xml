@@ -27,7 +27,7 @@
       <site name="rear_axle" pos="0 0 0" size="0.01" rgba="0 1 0 1"/>
       <camera name="chase" pos="-1.2 0 0.55" xyaxes="0 -1 0 0.4 0 1"/>
       <body name="wheel_rear_left" pos="0 0.135 0">
-        <joint name="slip_rear_left" type="hinge" axis="0 0 1" pos="0.015 0 0" stiffness="0.689746" damping="0.002" range="-0.2 0.2"/>
+        <joint name="slip_rear_left" type="hinge" axis="0 0 1" pos="0.0125 0 0" stiffness="0.574788" damping="0.002" range="-0.2 0.2"/>
         <joint name="spin_rear_left" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="1e-06 1e-06 1e-06"/>
         <geom name="tyre_rear_left" type="sphere" size="0.050375" contype="1" conaffinity="0" solref="0.005 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
@@ -36,7 +36,7 @@
         <site name="contact_rear_left" type="sphere" size="0.075" group="4" rgba="0 0 0 0"/>
       </body>
       <body name="wheel_rear_right" pos="0 -0.135 0">
-        <joint name="slip_rear_right" type="hinge" axis="0 0 1" pos="0.015 0 0" stiffness="0.689746" damping="0.002" range="-0.2 0.2"/>
+        <joint name="slip_rear_right" type="hinge" axis="0 0 1" pos="0.0125 0 0" stiffness="0.574788" damping="0.002" range="-0.2 0.2"/>
         <joint name="spin_rear_right" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="1e-06 1e-06 1e-06"/>
         <geom name="tyre_rear_right" type="sphere" size="0.050375" contype="1" conaffinity="0" solref="0.005 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
@@ -46,7 +46,7 @@
       </body>
       <body name="wheel_front_left" pos="0.3302 0.135 0">
         <joint name="steer_front_left" type="hinge" axis="0 0 1" range="-0.548492 0.548492" armature="0.0005"/>
-        <joint name="slip_front_left" type="hinge" axis="0 0 1" pos="0.015 0 0" stiffness="0.648801" damping="0.002" range="-0.2 0.2"/>
+        <joint name="slip_front_left" type="hinge" axis="0 0 1" pos="0.0125 0 0" stiffness="0.540667" damping="0.002" range="-0.2 0.2"/>
         <joint name="spin_front_left" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="1e-06 1e-06 1e-06"/>
         <geom name="tyre_front_left" type="sphere" size="0.050375" contype="1" conaffinity="0" solref="0.005 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
@@ -56,7 +56,7 @@
       </body>
       <body name="wheel_front_right" pos="0.3302 -0.135 0">
         <joint name="steer_front_right" type="hinge" axis="0 0 1" range="-0.548492 0.548492" armature="0.0005"/>
-        <joint name="slip_front_right" type="hinge" axis="0 0 1" pos="0.015 0 0" stiffness="0.648801" damping="0.002" range="-0.2 0.2"/>
+        <joint name="slip_front_right" type="hinge" axis="0 0 1" pos="0.0125 0 0" stiffness="0.540667" damping="0.002" range="-0.2 0.2"/>
         <joint name="spin_front_right" type="hinge" axis="0 1 0" armature="0.0001"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="1e-06 1e-06 1e-06"/>
         <geom name="tyre_front_right" type="sphere" size="0.050375" contype="1" conaffinity="0" solref="0.005 2" solimp="0.0001 0.99 0.001 0.5 2" friction="1.0489 0 0" condim="3" group="3" rgba="0 0 0 0"/>
@@ -91,9 +91,9 @@
     <touch name="load_front_right" site="contact_front_right"/>
   </sensor>
   <custom>
-    <numeric name="slip_stiffness_per_newton_rear_left" data="0.0858451 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_rear_right" data="0.0858451 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_front_left" data="0.0742307 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_front_right" data="0.0742307 2 25 0.05 0.7848"/>
+    <numeric name="slip_stiffness_per_newton_rear_left" data="0.0715376 2 25 0.05 0.7848"/>
+    <numeric name="slip_stiffness_per_newton_rear_right" data="0.0715376 2 25 0.05 0.7848"/>
+    <numeric name="slip_stiffness_per_newton_front_left" data="0.0618589 2 25 0.05 0.7848"/>
+    <numeric name="slip_stiffness_per_newton_front_right" data="0.0618589 2 25 0.05 0.7848"/>
   </custom>
 </mujoco>

@@ -110,7 +110,7 @@ def test_validate_video_command_prints_the_goals_and_writes_the_table_png_and_js
     assert "7 of 7 goals PASS" in printed and "FAIL" not in printed
     assert (out / "car_paths_slip_320x240_fast_3.5.png").stat().st_size > 5_000
     summary = json.loads((out / "video_check.json").read_text())
-    assert {"vs_truth", "vs_bicycle", "vs_single_track"} <= set(summary[0]) and "angle_rms_deg" in summary[2]
+    assert {"vs_truth", "vs_bicycle", "vs_single_track"} <= set(summary[0]) and "angle_rms_deg" in summary[-1]
 
 
 @pytest.mark.slow

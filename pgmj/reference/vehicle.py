@@ -50,8 +50,8 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     linear ST tyre per wheel. It saturates where the contact does, at μ·F_z, and
     shares the friction ellipse with the drive force there (the hinge stops at
     ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its angle relaxes
-    over a length t (7.5 ms at 2 m/s), stepped explicitly, so stably only while
-    s·dt/t < 2: below 12 m/s at dt = 2.5 ms and t = 15 mm. In reverse it leads and
+    over a length t (6 ms at 2 m/s), stepped explicitly, so stably only while
+    s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse it leads and
     is unstable, so it runs against its stops at ±0.2 rad (finite, but a reversing
     car scrubs). Longitudinal slip stays rigid.
 - No suspension: a rigid chassis on four contacts whose compliance (0.6–0.75 mm
@@ -124,10 +124,10 @@ class VehicleParameters:
                                        # scales with the effective mass)
     gravity: float = 9.81              # MuJoCo's default, and f1tenth_gym's g (m/s²)
     # the slip tyre (chosen; see `slip_hinge_stiffness`)
-    tyre_trail: float = 0.015          # m: the compliant hinge's axis this far ahead of the contact: its relaxation
-                                       # length, 0.3 of the wheel radius (real tyres: about 0.4–0.8). Stable below
-                                       # s = 2·t/timestep = 12 m/s (module doc). At 12.5 mm a forward fuzz to 7 m/s
-                                       # tipped the slip car 25° (seed 0); at 15 mm 7.9° at most over four seeds
+    tyre_trail: float = 0.0125         # m: the compliant hinge's axis this far ahead of the contact: its relaxation
+                                       # length, a quarter of the wheel radius (real tyres: about 0.4–0.8). Stable
+                                       # below s = 2·t/timestep = 10 m/s (module doc). ST has none: it slows the
+                                       # slip car's slow yaw mode (−22.1 1/s at 15 mm against ST's −27.5)
     tyre_hinge_damping: float = 0.002  # N m s/rad on the hinge (4 % of the spring's rate at 2 m/s): without it the
                                        # nearly massless wheel flailed past its stops in spins at 5 m/s and the
                                        # slip car lost a wheel in 25 % of a forward fuzz's steps (3 % with it)
