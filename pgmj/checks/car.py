@@ -11,14 +11,24 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
 - slip (cornering stiffness C_α = μ·C_S·F_z): f1tenth_gym's ST model in its linear range.
   Steady circles with ST's steady-state a_y ≤ 4 m/s² and φ ≤ 0.25 rad: yaw rate vs
   `bicycle.steady_state_yaw_rate`, rear sideslip vs `bicycle.steady_state_rear_sideslip`;
-  the understeer gradient from a steer sweep at 3 m/s; transients (`car_measure.TRANSIENTS`,
-  at 1 ms control steps) vs an ST integration, path (RMS per metre) and heading, and the
-  yaw-rate 10–90 % rise time of the step steers.
-- Both: the skid pad (full lock, speed rising 0.25 m/s²): the plateau is the highest lateral
-  acceleration held over a 1 s window (breakaway), with the sliding range after it; the car
-  slides out if its path radius R then leaves the full-lock circle ρ = L/tan φ (rigid: the
-  front slides wide; slip: the rear, which also drives, lets go and the car spins); the steering servo;
-  a fuzz of random actions.
+  the understeer gradient from a steer sweep at 3 m/s, against `pgmj.reference.single_track`'s measured the
+  same way (0.0316 rad/g with exact steering geometry; the small-angle formula's 0.0273 is 15 % below what
+  this sweep measures); transients (`car_measure.TRANSIENTS`, the controller at every physics step) vs an
+  ST integration, path (RMS per metre) and heading, and the yaw-rate 10–90 % rise time of the step steers.
+  Past the linear range (`pgmj.checks.car_limit`), against the single track with saturating tyres: a step
+  steer to 0.6·μg (path, heading), the speed where the rear breaks away on the skid pad, the handling
+  diagram (handling_slip.png), and each wheel's cornering stiffness against μ·C_S·F_z at three loads.
+- Both, at the friction limit (issue 21), every goal able to fail both ways: the skid pad (full lock,
+  speed rising 0.25 m/s², the controller at every physics step): the plateau, the highest lateral
+  acceleration held over a 1 s window (breakaway), between 0.85 and 1.02·μg (the full-lock Coulomb
+  limit, `pgmj.reference.limit`, printed beside it), four wheels down in ≥ 99.9 % of the steps before
+  breakaway, the chassis never past 15°; the car slides out, upright, if its path radius R then leaves the
+  full-lock circle ρ = L/tan φ (rigid: the front slides wide; slip: the rear, which also drives, lets go
+  and the car spins). Load transfer in steady circles to 0.8·μg and at ±5 m/s² against the rigid body's,
+  four wheels down there and in the step steer; the tilt table (slides at arctan μ ± 2°, upright); the
+  steering servo; a fuzz of random actions (reverse at full lock included) and a forward one to 7 m/s at
+  full lock both ways, counting non-finite states, blow-ups, steps tilted past 15° and lifted wheels.
+  μg is the model's own μ (a copy with μ = 0.8 is judged at 0.8).
 - ST is compared only where it is valid: peak a_y ≤ `ST_MAX_AY` (below the friction limit:
   f1tenth_gym's ST has no friction cap) and |φ| ≤ `ST_MAX_STEER` (its small-angle form; at
   0.15 rad tan φ/φ − 1 = 0.75 %). Elsewhere the tables print "—".
