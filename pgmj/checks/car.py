@@ -101,7 +101,7 @@ GOALS = (
   + _both("skid_max_tilt", "skid pad, the chassis's largest tilt (flat ground: it cannot roll)", "<=", TILT_LIMIT, "°") \
   + _both("skid_slide", "skid pad, slides out upright: median |R/(L/tan φ) − 1| of the path from 0.5 s after "
           "breakaway (0 if it tilted past 15°)", ">=", 0.2) \
-  + _both("tilt_table_error", "tilt table, |slide angle − arctan μ (46.4°)|, upright", "<=", 2.0, "°") \
+  + _both("tilt_table_error", "tilt table, |slide angle − arctan μ| (46.4° at the table's μ), upright", "<=", 2.0, "°") \
   + _both("servo_excess", "steering servo, worst settling beyond the rate limit", "<=", 50.0, "ms") \
   + _both("fuzz_non_finite", "fuzz (reverse at full lock included), non-finite states", "==", 0.0) \
   + _both("fuzz_blowups", "fuzz, physics blow-ups", "==", 0.0) \

@@ -257,10 +257,11 @@ def reference_pad(pad, law="linear"):
 
 def handling_curve(pad):
     """The handling diagram of a skid pad (the car's or `reference_pad`'s): a_y (0.2 s window) against
-    φ − L/R (rad), R the rear axle's path radius, up to the plateau's breakaway (the highest a_y)."""
+    φ − L/R (rad), R the rear axle's path radius, from 0.5 s in up to the breakaway (the highest a_y)."""
     ay = pad["lateral_accel"]
+    start = int(np.searchsorted(pad["time"], 0.5))  # past the smoothing windows' edge at the run's start
     end = int(np.argmax(ay)) + 1
-    return CAR.steer_max - CAR.wheelbase / pad["radius"][:end], ay[:end]
+    return CAR.steer_max - CAR.wheelbase / pad["radius"][start:end], ay[start:end]
 
 
 def excess_steer_at(curve, levels):
