@@ -63,8 +63,8 @@ def steady_run(speed, steer, accel=0.0, duration=2.5, settle=1.5, tyre="slip", x
     physics = env.physics
     chassis = physics.model.name2id("chassis", "body")
     tyres = tyre_geoms(physics)
-    hinges = [int(physics.model.jnt_qposadr[physics.model.name2id(f"slip_{w}", "joint")])
-              if tyre == "slip" or xml and "slip_rear_left" in xml else None for w in WHEELS]
+    joints = [mujoco.mj_name2id(physics.model.ptr, mujoco.mjtObj.mjOBJ_JOINT, f"slip_{w}") for w in WHEELS]
+    hinges = [int(physics.model.jnt_qposadr[j]) if j >= 0 else None for j in joints]  # None: the rigid car
     rows, com, heading, down = [], [], [], 0
     for k in range(steps):
         env.step((accel, steer))

@@ -18,6 +18,9 @@ How the bicycle inputs (a, φ) drive the car, each control step of dt:
   goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
   s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
   servo (its mid-step value, so the servo does not lead the feed-forward).
+- Tyre (slip car): each wheel's hinge spring is set from its own load, once a
+  control step, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
+  None on the rigid car).
 
 Lane action convention (one home: `LANE_STEER_BY_ACTION`): action 0 steers full
 left (φ = +0.4189 rad), action 1 full right. This mirrors cart-pole's 0 = push
