@@ -2,12 +2,13 @@
 
 import dataclasses
 import math
+import pathlib
 
 import numpy as np
 import pytest
 
 from pgmj.reference import vehicle
-from pgmj.checks import car
+from pgmj.checks import car, car_limit
 from pgmj.checks.goals import exit_status, judge
 
 CAR = car.CAR
@@ -34,7 +35,8 @@ def test_rigid_car_turning_radius_and_yaw_rate_match_the_kinematic_bicycle_where
     regime = [c for c in grid if c.lateral_accel <= car.KINEMATIC_REGIME_AY]
     assert {c.steer for c in regime} == set(car.GRID_STEERS), "every φ up to the limit must be in the regime"
     assert exit_status(_verdicts(figures)) == 0
-    # measured 0.0059 % (radius) and 0.018 % (yaw rate), the soft contact's creep (0.0001 % and 0.012 % with
+    # measured 0.0036 % (radius) and 0.0075 % (yaw rate), with the no-slip pass (before issue 21, without it:
+    # 0.0059 % and 0.018 %, the soft contact's creep)
     # 4 no-slip iterations): about ten times that
     assert figures["rigid.circle_radius_error"] <= 0.06, figures
     assert figures["rigid.circle_yaw_rate_error"] <= 0.15, figures
@@ -45,23 +47,26 @@ def pad(request):
     return request.param, car.skid_pad(tyre=request.param)
 
 
-def test_skid_pad_plateau_over_1s_stays_at_or_below_mu_g_and_the_car_then_slides(pad):
+def test_skid_pad_plateau_is_the_friction_limit_four_wheels_down_and_the_car_then_slides_upright(pad):
     tyre, pad = pad
     lo, hi = pad["sliding_range"]
-    saturated = float(np.mean(pad["run"]["friction_use"][pad["time"] > pad["plateau_time"]] >= 0.999))
-    print(f"{tyre}: plateau {pad['plateau'] / MU_G:.4f} μg at t = {pad['plateau_time']:.2f} s, sliding "
-          f"{lo / MU_G:.3f}–{hi / MU_G:.3f} μg, saturated {saturated:.2f}, |R/ρ − 1| {pad['slide_departure']:.2f}, final radius "
-          f"{pad['final_radius_ratio']:.2f}× L/tan φ, max friction use {pad['run']['friction_use'].max():.5f}")
-    assert pad["plateau"] <= MU_G
+    coulomb = car.COULOMB_LIMIT
+    print(f"{tyre}: plateau {pad['plateau'] / MU_G:.4f} μg (Coulomb full lock {coulomb:.3f}) at t = "
+          f"{pad['plateau_time']:.2f} s, sliding {lo / MU_G:.3f}–{hi / MU_G:.3f} μg, four wheels down "
+          f"{100 * pad['wheels_down_before']:.3f} % before, largest tilt {pad['max_tilt']:.2f}°, |R/ρ − 1| "
+          f"{pad['slide_departure']:.2f}, final radius {pad['final_radius_ratio']:.2f}× L/tan φ, max friction use "
+          f"{pad['run']['friction_use'].max():.5f}")
+    # the friction limit both ways (issue 21): not lost grip, not above μg
+    assert 0.85 * MU_G <= pad["plateau"] <= 1.02 * MU_G, pad["plateau"] / MU_G
     assert pad["run"]["friction_use"].max() <= 1.001, "a contact exceeded its friction cone"
-    assert saturated >= 0.35 and hi <= pad["plateau"]  # measured 0.38 (rigid) and 0.39 (slip)
+    assert pad["wheels_down_before"] >= 0.999, pad["wheels_down_before"]
+    assert pad["max_tilt"] <= car.TILT_LIMIT, pad["max_tilt"]
+    assert hi <= pad["plateau"]
+    # after breakaway the motion is chaotic (issue 24: a MuJoCo release moves its figures), so only
+    # physical bounds: the car leaves the full-lock circle
     assert pad["slide_departure"] >= 0.2, pad["slide_departure"]
-    # measured plateaus: rigid 0.949 μg (REFERENCE.md), slip 0.648 μg (the rear, which also drives, saturates
-    # first and the car spins out); 0.954 and 0.673 with 4 no-slip iterations, 0.94 and 0.75 at the old 1 ms step
-    expected = {"rigid": 0.949, "slip": 0.648}[tyre]
-    assert abs(pad["plateau"] / MU_G - expected) <= 0.03, pad["plateau"] / MU_G
-    if tyre == "rigid":  # the front slides wide: the path radius grows
-        assert pad["final_radius_ratio"] > 1.5
+    if tyre == "rigid":  # the front slides wide: the path radius grows past ρ
+        assert pad["final_radius_ratio"] > 1.0
     else:  # the rear slides out: sideslip far past the linear tyre's 1/C_Sr
         assert np.abs(pad["run"]["rear_sideslip"][-100:]).min() > 1 / CAR.C_Sr
 
@@ -98,6 +103,7 @@ def test_fuzzed_random_actions_never_give_a_non_finite_state_short(tyre):
     result = car.fuzz(steps=20_000, seed=1, tyre=tyre)
     print(result)
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
+    assert result["tilted"] == 0, result  # it never tips over on flat ground (impratio 1 did: issue 21)
 
 
 @pytest.mark.slow
@@ -107,6 +113,7 @@ def test_fuzzed_random_actions_never_give_a_non_finite_state_1e5_steps(tyre):
     print(result)
     assert result["steps"] == 100_000
     assert result["non_finite"] == 0 and result["blowups"] == 0, result
+    assert result["tilted"] == 0, result  # it never tips over on flat ground (impratio 1 did: issue 21)
 
 
 # --- slip tyre: f1tenth_gym's single-track model in its linear range ---------------------------
@@ -120,16 +127,20 @@ def test_slip_car_steady_circles_match_the_single_track_steady_state(slip_circle
     grid, figures = slip_circles
     assert all(c.single_track_lateral_accel <= car.ST_MAX_AY and c.steer <= 0.25 for c in grid)
     assert len(grid) >= 20 and max(c.single_track_lateral_accel for c in grid) > 3.5
-    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 0.94 %), sideslip ≤ 1 (0.59)
+    assert exit_status(_verdicts(figures)) == 0  # yaw rate ≤ 2 % (measured 1.23 %), sideslip ≤ 1 (0.64)
     # the slip is real: 1.02° of rear sideslip per m/s² (REFERENCE.md), not the rigid car's creep
     for c in grid:
         assert math.copysign(1, c.rear_sideslip) == -math.copysign(1, c.yaw_rate)
 
 
-def test_slip_car_understeer_gradient_within_10pct_of_0p0273_rad_per_g():
+def test_slip_car_understeer_gradient_within_10pct_of_the_single_tracks_measured_the_same_way():
     K, sweep = car.understeer_sweep()
-    print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s")
-    assert abs(K / 0.0273 - 1) <= 0.10, K  # measured 0.0289 (+5.7 %)
+    K_ref = car_limit.reference_understeer_gradient()
+    print(f"K = {K:.5f} rad/g from {len(sweep)} circles at 3 m/s; the single track's {K_ref:.5f}")
+    # ST's small-angle K = 0.0273 rad/g; measured by this sweep (tan φ − L·r/s against a_y/g, exact geometry) the
+    # single track gives 0.0316: the sweep's own bias, so the car is compared with the single track's sweep
+    assert K_ref == pytest.approx(0.0316, abs=2e-4)
+    assert abs(K / K_ref - 1) <= 0.10, K  # measured 0.0311 (−1.4 %)
     rigid, _ = car.understeer_sweep(tyre="rigid")
     assert abs(rigid) < 0.002, rigid  # the rigid car is neutral: no cornering stiffness
 
@@ -161,3 +172,21 @@ def test_every_goal_of_the_check_has_a_tyre_and_the_table_is_what_the_check_judg
     assert all(k.split(".")[0] in vehicle.TYRES for k in keys)
     assert car.goals_for("slip") and car.goals_for("rigid")
     assert set(car.goals_for("slip")) | set(car.goals_for("rigid")) == set(car.GOALS)
+
+
+FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
+
+
+@pytest.mark.parametrize("tyre, fixture", [("slip", "f1tenth_slip_before_limit.xml"), ("rigid", "f1tenth_before_limit.xml")])
+def test_the_check_fails_the_models_of_before_issue_21_on_the_hop_the_rollover_and_the_slip_cars_plateau(tyre, fixture):
+    xml = (FIXTURES / fixture).read_text()
+    pad = car.skid_pad(tyre=tyre, xml=xml)  # the controller at the fixture's own 2 ms step
+    forward = car_limit.fuzz_forward(2000, seed=0, tyre=tyre, xml=xml)
+    figures = {f"{tyre}.skid_plateau_low": pad["plateau"] / MU_G, f"{tyre}.skid_wheels_down": 100 * pad["wheels_down_before"],
+               f"{tyre}.fuzz_forward_tilted": forward["tilted"]}
+    verdicts = {v.goal.key: v.passed for v in _verdicts(figures)}
+    print(f"largest tilt in the forward fuzz {forward['max_tilt']:.1f}°")
+    assert not verdicts[f"{tyre}.skid_wheels_down"]  # measured 96.1 % (slip), 96.2 % (rigid): one-step drop-outs
+    assert not verdicts[f"{tyre}.fuzz_forward_tilted"]  # measured 97 steps, 32° (slip); 1358 steps, 180° (rigid)
+    if tyre == "slip":  # its springs fixed at the static load: the inner wheels saturate first
+        assert not verdicts["slip.skid_plateau_low"]  # measured 0.655 μg

@@ -12,20 +12,34 @@ import warnings
 import mujoco
 import numpy as np
 
-from pgmj.reference import bicycle
+from pgmj.reference import bicycle, vehicle
 from pgmj.tasks import base as pgmj_base
 from pgmj.tasks import f1tenth
+from pgmj.tasks.models import model_path
 
 CAR = f1tenth.CAR
 G = bicycle.G
 DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 SMOOTHING = 0.2   # s: manoeuvre peaks and path radii are averaged over this window
 PLATEAU = 1.0     # s: the skid pad's plateau is the highest a_y held over this window
+TILT_LIMIT = 15.0  # °: on flat ground the chassis never tilts further (issue 21; it cannot roll: REFERENCE.md)
 
 
 # --- running the car ------------------------------------------------------
 
-def _env(tyre, xml, time_limit, **task_kwargs):
+def compiled(tyre="slip", xml=None):
+    """The compiled committed model of `tyre`, or of the MJCF text `xml`."""
+    return (mujoco.MjModel.from_xml_string(xml) if xml is not None
+            else mujoco.MjModel.from_xml_path(str(model_path(vehicle.model_filename(tyre)))))
+
+
+def model_friction(tyre="slip", xml=None) -> float:
+    """μ of the tyres' contacts in the committed model of `tyre`, or in the MJCF text `xml`."""
+    return float(compiled(tyre, xml).geom("tyre_rear_left").friction[0])
+
+
+def drive_env(tyre, xml, time_limit, **task_kwargs):
+    """The ``drive`` task on the committed model of `tyre`, or on the MJCF text `xml`."""
     if xml is None:
         return f1tenth.drive(time_limit=time_limit, tyre=tyre, **task_kwargs)
     physics = f1tenth.Physics.from_xml_string(xml)
@@ -33,9 +47,30 @@ def _env(tyre, xml, time_limit, **task_kwargs):
     return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep)
 
 
+def tyre_geoms(physics) -> set:
+    """The ids of the four tyres' collision geoms."""
+    return {physics.model.name2id(f"tyre_{w}", "geom") for w in CAR.wheel_positions()}
+
+
+def wheels_touching(physics, tyres) -> int:
+    """How many of the contacts of the geoms `tyres` push with a normal force > 0 now."""
+    force, down = np.zeros(6), 0
+    for i in range(physics.data.ncon):
+        contact = physics.data.contact[i]
+        if contact.geom1 in tyres or contact.geom2 in tyres:
+            mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, i, force)
+            down += force[0] > 1e-9
+    return down
+
+
 def rear_sideslip(physics) -> float:
-    """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +)."""
-    theta = physics.heading()
+    """β_r: the angle from the chassis heading to the rear-axle centre's velocity (rad, left +), the heading
+    taken at mid-step, θ − θ̇·dt/2. MuJoCo's semi-implicit step moves the car by dt·v_{k+1}, so v_{k+1} is the
+    chord of the step and its direction that of the path at mid-step; against the end-of-step heading a car
+    rolling without slip shows β_r = −θ̇·dt/2 (−0.088° at 2 m/s and φ = 0.2 with dt = 2.5 ms), and the
+    constraint, set up at the step's start, adds as much again. (What REFERENCE.md called the rigid car's
+    creep, 0.069° at 2 m/s and φ = 0.1 with dt = 2 ms, is this θ̇·dt.)"""
+    theta = physics.heading() - 0.5 * physics.model.opt.timestep * physics.yaw_rate()
     vx, vy = physics.rear_axle_velocity()
     return math.atan2(-vx * math.sin(theta) + vy * math.cos(theta), vx * math.cos(theta) + vy * math.sin(theta))
 
@@ -43,17 +78,19 @@ def rear_sideslip(physics) -> float:
 def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_timestep=DT, tyre="slip", xml=None):
     """Drives the MJCF car through input series (a_k, φ_k), one per control step.
     Returns arrays over the T + 1 instants: pose (x, y, θ), speed, steer (actual φ),
-    yaw_rate, rear_sideslip, com (the car's centre of mass), wheels, friction_use, upright, time.
+    yaw_rate, rear_sideslip, com (the car's centre of mass), wheels, friction_use, upright, wheels_down (tyres
+    with a normal force > 0), time.
     A physics blow-up raises `pgmj.tasks.base.PhysicsBlowupWarning`."""
     accel, steer = np.asarray(accel, float), np.asarray(steer, float)
     steps = len(accel)
-    env = _env(tyre, xml, (steps + 0.5) * control_timestep, initial_speed=initial_speed,
+    env = drive_env(tyre, xml, (steps + 0.5) * control_timestep, initial_speed=initial_speed,
                initial_steer=initial_steer, control_timestep=control_timestep)
     physics = env.physics
     chassis = physics.model.name2id("chassis", "body")
     out = {k: [] for k in ("pose", "speed", "steer", "yaw_rate", "rear_sideslip", "com", "wheels",
-                           "friction_use", "upright")}
+                           "friction_use", "upright", "wheels_down")}
     force = np.zeros(6)
+    tyres = tyre_geoms(physics)
 
     def record():
         out["pose"].append(physics.rear_axle_pose())
@@ -65,12 +102,15 @@ def drive_rollout(accel, steer, initial_speed=0.0, initial_steer=0.0, control_ti
         out["wheels"].append(physics.wheel_angles())
         out["upright"].append(physics.data.xmat[chassis][8])  # cosine of the chassis tilt
         # the largest tangential / (μ · normal) force over the tyre contacts: ≤ 1 inside the cone
-        use = 0.0
+        use, down = 0.0, 0
         for i in range(physics.data.ncon):
             mujoco.mj_contactForce(physics.model.ptr, physics.data.ptr, i, force)
             if force[0] > 1e-9:
                 use = max(use, math.hypot(force[1], force[2]) / (physics.data.contact[i].friction[0] * force[0]))
+                contact = physics.data.contact[i]
+                down += int(contact.geom1 in tyres or contact.geom2 in tyres)
         out["friction_use"].append(use)
+        out["wheels_down"].append(down)
 
     env.reset()
     record()
@@ -189,26 +229,43 @@ def understeer_sweep(speed=3.0, steers=tuple(np.linspace(0.02, 0.14, 7)), tyre="
 
 # --- skid pad ---------------------------------------------------------------
 
-def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None):
-    """Full lock, speed rising at `accel`. Returns the run, the CoM lateral acceleration over
+def tilt_degrees(upright):
+    """The chassis tilt (°) from the cosine `drive_rollout` records as ``upright``."""
+    return np.degrees(np.arccos(np.clip(upright, -1.0, 1.0)))
+
+
+def plateau_index(held, dt) -> int:
+    """The sample of the highest PLATEAU-window lateral acceleration `held` (sampled every dt) among the
+    windows wholly inside the run: the skid pad's breakaway."""
+    half = int(round(PLATEAU / dt / 2))
+    return half + int(np.argmax(held[half:len(held) - half]))
+
+
+def skid_pad(speed_from=0.5, speed_to=5.0, accel=0.25, tyre="slip", xml=None, dt=None):
+    """Full lock, speed rising at `accel`, the controller at every physics step (dt, default the model's) so
+    that every step's contacts are seen. Returns the run, the CoM lateral acceleration over
     SMOOTHING and over PLATEAU, the plateau (the highest PLATEAU-window a_y: breakaway) with its
     time, the sliding range after it, how far the path then leaves the full-lock circle, and the rear-axle path radius of the car and of the
     kinematic bicycle. (No ST column: full lock is outside its small-angle form.)"""
-    steps = int(round((speed_to - speed_from) / accel / DT))
+    dt = float(compiled(tyre, xml).opt.timestep) if dt is None else dt
+    steps = int(round((speed_to - speed_from) / accel / dt))
     a, phi = np.full(steps, accel), np.full(steps, CAR.steer_max)
-    run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, tyre=tyre, xml=xml)
-    kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, DT)
-    held = lateral_acceleration(run["com"], DT, PLATEAU)
-    half = int(round(PLATEAU / DT / 2))
-    inside = slice(half, len(held) - half)  # windows wholly inside the run
-    i = half + int(np.argmax(held[inside]))
+    run = drive_rollout(a, phi, initial_speed=speed_from, initial_steer=CAR.steer_max, control_timestep=dt,
+                        tyre=tyre, xml=xml)
+    kin = bicycle.simulate_kinematic(np.array((0.0, 0.0, 0.0, speed_from)), a, phi, dt)
+    held = lateral_acceleration(run["com"], dt, PLATEAU)
+    half = int(round(PLATEAU / dt / 2))
+    i = plateau_index(held, dt)
     after = held[i + 2 * half: len(held) - half]
-    radius = path_radius(run["pose"], DT)
+    radius = path_radius(run["pose"], dt)
+    before = slice(1, i - half)  # below the limit: up to the start of the plateau's window (not the first step)
     return {"time": run["time"], "speed_ref": speed_from + accel * run["time"], "speed": run["speed"],
-            "lateral_accel": lateral_acceleration(run["com"], DT), "lateral_accel_held": held,
+            "lateral_accel": lateral_acceleration(run["com"], dt), "lateral_accel_held": held,
+            "wheels_down_before": float(np.mean(run["wheels_down"][before] == 4)),
+            "max_tilt": float(tilt_degrees(run["upright"]).max()),
             "plateau": float(held[i]), "plateau_time": float(run["time"][i]),
             "sliding_range": (float(after.min()), float(after.max())) if len(after) else (math.nan, math.nan),
-            "radius": radius, "radius_kinematic": path_radius(kin, DT),
+            "radius": radius, "radius_kinematic": path_radius(kin, dt),
             "final_radius_ratio": float(np.median(radius[-half:]) / (CAR.wheelbase / math.tan(CAR.steer_max))),
             # the slide: the median |R/ρ − 1| of the path radius R from 0.5 s after breakaway on, ρ = L/tan φ
             "slide_departure": float(np.median(np.abs(
@@ -264,7 +321,8 @@ class ManoeuvreError:
         return self.peak_lateral_accel <= max_ay and self.max_steer <= max_steer
 
 
-def _errors(pose, ref, distance):
+def path_errors(pose, ref, distance):
+    """(RMS distance between the rear-axle paths per metre travelled, in cm/m; the largest heading error, °)."""
     d = np.hypot(*(pose[:, :2] - ref[:, :2]).T)
     heading = np.abs(np.angle(np.exp(1j * (pose[:, 2] - ref[:, 2]))))
     return 100 * math.sqrt(np.mean(d ** 2)) / max(distance, 1e-9), math.degrees(heading.max())
@@ -296,7 +354,7 @@ def manoeuvre(name, level, amplitude=None, dt=DT, tyre="slip", xml=None):
     if name == "step_steer":
         rises = (rise_time(run["time"], run["yaw_rate"], 0.3), rise_time(run["time"], st[:, 5], 0.3))
     return ManoeuvreError(name, level, distance, peak, float(np.abs(steer).max()),
-                          *_errors(run["pose"], kin, distance), *_errors(run["pose"], st_pose, distance),
+                          *path_errors(run["pose"], kin, distance), *path_errors(run["pose"], st_pose, distance),
                           rolled_over=bool(run["upright"].min() < math.cos(math.pi / 4)),
                           yaw_rise_time=rises[0], yaw_rise_time_single_track=rises[1])
 
@@ -313,7 +371,8 @@ TRANSIENTS = (("step_steer", 2.0, 0.1), ("step_steer", 3.0, 0.1), ("step_steer",
 
 
 def transients(cases=TRANSIENTS, tyre="slip", xml=None):
-    return [manoeuvre(name, speed, amplitude, dt=CAR.timestep, tyre=tyre, xml=xml) for name, speed, amplitude in cases]
+    dt = float(compiled(tyre, xml).opt.timestep)  # control at every physics step
+    return [manoeuvre(name, speed, amplitude, dt=dt, tyre=tyre, xml=xml) for name, speed, amplitude in cases]
 
 
 # --- steering servo ---------------------------------------------------------
@@ -331,7 +390,7 @@ class ServoStep:
 
 
 def servo_step(steer_from, steer_to, speed=2.0, duration=0.5, tolerance=math.radians(1.0), tyre="slip", xml=None):
-    dt = CAR.timestep
+    dt = float(compiled(tyre, xml).opt.timestep)
     steps = int(round(duration / dt))
     run = drive_rollout(np.zeros(steps), np.full(steps, steer_to), initial_speed=speed,
                         initial_steer=steer_from, control_timestep=dt, tyre=tyre, xml=xml)
@@ -346,38 +405,3 @@ def servo_step(steer_from, steer_to, speed=2.0, duration=0.5, tolerance=math.rad
 
 SERVO_STEPS = ((0.0, 0.05), (0.0, 0.2), (0.0, CAR.steer_max), (-CAR.steer_max, CAR.steer_max),
                (CAR.steer_max, 0.0))
-
-
-# --- fuzz -------------------------------------------------------------------
-
-def fuzz(steps=100_000, seed=0, episode_steps=2000, tyre="slip", xml=None):
-    """Random actions held for random spells (1–100 steps), a quarter of the spells reverse at
-    full lock. Returns counts of non-finite observations and blow-ups, and the extremes seen."""
-    rng = np.random.default_rng(seed)
-    env = _env(tyre, xml, episode_steps * DT)
-    spec = env.action_spec()
-    non_finite = blowups = done = 0
-    max_speed = max_yaw_rate = 0.0
-    while done < steps:
-        env.reset()
-        for _ in range(min(episode_steps, steps - done)):
-            if done % 50 == 0 or rng.random() < 0.02:
-                if rng.random() < 0.25:
-                    action = np.array((-CAR.accel_max, rng.choice((-1, 1)) * CAR.steer_max))
-                else:
-                    action = rng.uniform(spec.minimum, spec.maximum)
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", pgmj_base.PhysicsBlowupWarning)
-                ts = env.step(action)
-            done += 1
-            blowups += sum(issubclass(w.category, pgmj_base.PhysicsBlowupWarning) for w in caught)
-            obs = np.concatenate([np.ravel(v) for v in ts.observation.values()])
-            state = np.concatenate((env.physics.data.qpos, env.physics.data.qvel))
-            if not (np.isfinite(obs).all() and np.isfinite(state).all()):
-                non_finite += 1
-            max_speed = max(max_speed, abs(float(ts.observation["speed"][0])))
-            max_yaw_rate = max(max_yaw_rate, abs(env.physics.yaw_rate()))
-            if ts.last():
-                break
-    return {"steps": done, "non_finite": non_finite, "blowups": blowups, "max_speed": max_speed,
-            "max_yaw_rate": max_yaw_rate}

@@ -18,6 +18,9 @@ How the bicycle inputs (a, φ) drive the car, each control step of dt:
   goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
   s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
   servo (its mid-step value, so the servo does not lead the feed-forward).
+- Tyre (slip car): each wheel's hinge spring is set from its own load, once a
+  control step, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
+  None on the rigid car).
 
 Lane action convention (one home: `LANE_STEER_BY_ACTION`): action 0 steers full
 left (φ = +0.4189 rad), action 1 full right. This mirrors cart-pole's 0 = push
@@ -42,6 +45,7 @@ from dm_env import specs  # noqa: E402
 
 from pgmj.reference import bicycle, vehicle  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
+from pgmj.tasks.tyre import LoadFollowingTyre  # noqa: E402
 from pgmj.tasks.track import Track, peanut_centreline, track_meshes  # noqa: E402,F401  (Track: the lane's, public here too)
 
 SUITE = containers.TaggedTasks()
@@ -114,6 +118,8 @@ class Physics(pgmj_base.Physics):
         act = lambda name: model.name2id(name, "actuator")
         self._act_steer = (act("steer_left"), act("steer_right"))
         self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+        self._ride_height = float(model.body_pos[model.name2id("chassis", "body")][2])  # wheel centres at rest
+        self.tyre = LoadFollowingTyre.of(model.ptr, raw)  # the slip car's load-following springs; None: rigid
 
     # --- readings (from qpos/qvel, so none lags the last substep) -------
     def rear_axle_pose(self) -> np.ndarray:
@@ -161,11 +167,13 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
         ctrl[self._act_accel] = accel
         ctrl[self._act_speed] = speed_ref
+        if self.tyre is not None:
+            self.tyre.update()
 
     def place(self, x, y, theta, speed, steer):
         """Puts the car at rear-axle pose (x, y, θ), rolling at `speed` with wheels at the
         Ackermann angles of `steer`, its yaw rate the bicycle's s·tan φ / L."""
-        self._qpos[0:3] = (x, y, CAR.wheel_radius)
+        self._qpos[0:3] = (x, y, self._ride_height)
         self._qpos[3:7] = (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
         self._qvel[:] = 0.0
         self._qvel[0:2] = (speed * math.cos(theta), speed * math.sin(theta))
@@ -178,6 +186,8 @@ class Physics(pgmj_base.Physics):
             vx, vy = speed - yaw_rate * wy, yaw_rate * wx
             self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
         self.command(steer, 0.0, speed)
+        if self.tyre is not None:
+            self.tyre.reset()
 
 
 def car_xml(track: Track, tyre: str = "slip") -> str:
@@ -197,6 +207,11 @@ class _Car(pgmj_base.Task):
     """What the car tasks share: the bicycle inputs (a, φ) applied as the module doc says."""
 
     control_timestep = DRIVE_CONTROL_TIMESTEP
+
+    @property
+    def speed_reference(self) -> float:
+        """s_ref (m/s): the integral of the applied accelerations, the rear speed servo's target."""
+        return self._speed_ref
 
     def _reset_references(self, speed, steer):
         self._speed_ref, self._steer_ref = float(speed), float(steer)
@@ -228,10 +243,9 @@ class Drive(_Car):
 
     def __init__(self, initial_pose=(0.0, 0.0, 0.0), initial_speed=0.0, initial_steer=0.0,
                  control_timestep=DRIVE_CONTROL_TIMESTEP, random=None):
-        steps = control_timestep / CAR.timestep
-        if not (control_timestep > 0 and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1):
-            raise ValueError(f"control_timestep must be a positive multiple of the physics step "
-                             f"{CAR.timestep} s, got {control_timestep!r}")
+        if not (isinstance(control_timestep, (int, float)) and math.isfinite(control_timestep) and control_timestep > 0):
+            raise ValueError(f"control_timestep must be a positive multiple of the model's physics step "
+                             f"({CAR.timestep} s in the committed models), got {control_timestep!r}")
         self.control_timestep = float(control_timestep)
         pose = np.asarray(initial_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.isfinite(pose).all():

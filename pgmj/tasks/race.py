@@ -177,9 +177,15 @@ def lidar_xml(xml: str, track: Track, rays: int) -> str:
 class LidarPhysics(f1tenth.Physics):
     """The car with its rangefinders: `lidar_ranges` reads them."""
 
+    def _reload_from_data(self, data):
+        super()._reload_from_data(data)
+        model = self.model.ptr  # the rays' readings, by name: the car has sensors of its own (the tyre's loads)
+        rays = [i for i in range(model.nsensor) if model.sensor(i).name.startswith("lidar_")]
+        self._lidar = [int(model.sensor_adr[i]) for i in rays]
+
     def lidar_ranges(self) -> np.ndarray:
         """Each ray's range (m), `LIDAR_RANGE` where it hit nothing (MuJoCo reads −1 there)."""
-        ranges = np.array(self.data.sensordata, dtype=np.float64)
+        ranges = np.array(self.data.sensordata[self._lidar], dtype=np.float64)
         return np.where(ranges < 0, LIDAR_RANGE, ranges)
 
 

@@ -7,7 +7,7 @@ Each control step is one call for all N environments:
 | part                | how                                                                                  |
 |---------------------|--------------------------------------------------------------------------------------|
 | actions -> controls | the task's `batch_controls`, over arrays (N, ...)                                    |
-| physics             | N MjData of one MjModel, each `mujoco.mj_step` (the task's substeps) released from the GIL, split over a persistent thread pool |
+| physics             | N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each `mujoco.mj_step` (the task's substeps) released from the GIL, split over a persistent thread pool |
 | observation, reward, termination | the task's `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
 | resets              | the task's own reset (`pgmj.tasks.base.Environment.reset`) on a template environment, copied into the env's MjData (`mj_copyData`) |
 | time limit          | ``max_episode_steps`` (the id's): ``truncated`` when an episode reaches it, as Gymnasium's TimeLimit |
@@ -23,6 +23,7 @@ Tasks with batched rules (``task.batched``): cartpole's ``balance``, ``balance_v
 ``swingup``. Any other task raises ValueError; Gymnasium's ``"sync"`` mode steps it.
 """
 
+import copy
 import math
 import os
 import warnings
@@ -36,6 +37,7 @@ from gymnasium.vector.utils import batch_space
 
 from pgmj.tasks.base import INSTABILITY_SLICE, PhysicsBlowupWarning
 from pgmj.tasks.gym_env import space_of
+from pgmj.tasks.tyre import LoadFollowingTyre
 
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 _QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
@@ -86,7 +88,12 @@ class TaskVectorEnv(VectorEnv):
         physics = template.physics
         self._model, self._template_data = physics.model.ptr, physics.data.ptr
         self._sub_steps = template.n_sub_steps
-        self._datas = [mujoco.MjData(self._model) for _ in range(num_envs)]
+        # A model whose parameters follow its state (the slip tyre's springs, `pgmj.tasks.tyre`) is one per env,
+        # each with its own tyre updated before each step as the single env's `Physics.command` does.
+        has_tyre = getattr(physics, "tyre", None) is not None
+        self._models = [copy.copy(self._model) if has_tyre else self._model for _ in range(num_envs)]
+        self._datas = [mujoco.MjData(model) for model in self._models]
+        self._tyres = [LoadFollowingTyre(m, d) for m, d in zip(self._models, self._datas)] if has_tyre else None
         self._randoms = [np.random.RandomState() for _ in range(num_envs)]
         self._variables = [[] for _ in range(num_envs)]  # each env's task.episode_variables()
         model = self._model
@@ -113,6 +120,8 @@ class TaskVectorEnv(VectorEnv):
         template.task.random = self._randoms[i]
         observation = template.reset().observation[self._key]
         mujoco.mj_copyData(self._datas[i], self._model, self._template_data)
+        if self._tyres is not None:
+            self._tyres[i].reset()  # the springs at the static load, as the template's reset left its own
         self._observations[i] = observation
         self._variables[i] = template.task.episode_variables()
         mujoco.mj_getState(self._model, self._datas[i], self._state[i], _QPOS_QVEL)
@@ -136,12 +145,14 @@ class TaskVectorEnv(VectorEnv):
     def _step_chunk(self, chunk, stepping):
         """Steps the envs of `chunk` that are `stepping`: controls in, the task's substeps, qpos and qvel out, and
         the single env's instability test (a MuJoCo instability warning since the episode began)."""
-        model, sub_steps, datas, ctrl, state = self._model, self._sub_steps, self._datas, self._ctrl, self._state
-        counters, instabilities, unstable = self._counters, self._instabilities, self._unstable
+        models, sub_steps, datas, ctrl, state = self._models, self._sub_steps, self._datas, self._ctrl, self._state
+        counters, instabilities, unstable, tyres = self._counters, self._instabilities, self._unstable, self._tyres
         set_state, get_state, step = mujoco.mj_setState, mujoco.mj_getState, mujoco.mj_step
         for i in chunk:
             if stepping[i]:
-                data = datas[i]
+                model, data = models[i], datas[i]
+                if tyres is not None:
+                    tyres[i].update()
                 set_state(model, data, ctrl[i], _CTRL)
                 step(model, data, sub_steps)
                 get_state(model, data, state[i], _QPOS_QVEL)
