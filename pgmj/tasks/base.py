@@ -193,6 +193,20 @@ class TransitionSteps:
         """Control steps taken in this episode."""
         return self._step_count
 
+    def _outcome(self, task, physics):
+        """The end of `transition` once the physics stepped to a finite state: the task's after_step, reward,
+        observation (kept as the last finite one) and termination, then the time limit's discount 1."""
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._last_observation = observation
+        discount = task.get_termination(physics)
+        if discount is None and self._step_count >= self._step_limit:
+            discount = 1.0
+        return reward, discount, observation
+
     def step(self, action):
         if self._reset_next_step:
             return self.reset()
@@ -279,16 +293,7 @@ class Environment(TransitionSteps, control.Environment):
                           f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
                           stacklevel=3)
             return 0.0, 0.0, self._last_observation
-        task.after_step(physics)
-        reward = task.get_reward(physics)
-        observation = task.get_observation(physics)
-        if self._flat_observation:
-            observation = control.flatten_observation(observation)
-        self._last_observation = observation
-        discount = task.get_termination(physics)
-        if discount is None and self._step_count >= self._step_limit:
-            discount = 1.0
-        return reward, discount, observation
+        return self._outcome(task, physics)
 
 
 _FIRST, _MID, _LAST = dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST

@@ -176,14 +176,7 @@ class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
         self._step_count += 1
         if not physics.finite():
             return 0.0, 0.0, self._last_observation
-        task.after_step(physics)
-        reward = task.get_reward(physics)
-        observation = task.get_observation(physics)
-        self._last_observation = observation
-        discount = task.get_termination(physics)
-        if discount is None and self._step_count >= self._step_limit:
-            discount = 1.0
-        return reward, discount, observation
+        return self._outcome(task, physics)
 
 
 def _environment(task, model, time_limit, environment_kwargs):
