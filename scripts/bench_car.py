@@ -15,7 +15,7 @@ row gives a rate and its ratio to the goal measured against in the same run:
   ``lane`` against the rigid car's (issue 13's goal ≥ 0.8).
 - the lane before and after issue 21 (the car at the limit), in this process and in CPU time (this
   machine is shared): `lane` on today's slip model against the one kept from before it
-  (tests/fixtures/f1tenth_slip_before_limit.xml, which has no load-following tyre), through the
+  (tests/fixtures/f1tenth_slip_5e15184.xml, which has no load-following tyre), through the
   public step and through the lockstep lanes' internal step (`pgmj.training.lockstep.lanes.CarLanes`:
   the task's ``before_step``, ``mj_step``, ``get_observation``, ``get_termination``). Goal: ≥ 1.0.
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
@@ -39,7 +39,7 @@ from pgmj.tasks.models import model_path  # noqa: E402
 from pgmj.tasks import base as pgmj_base  # noqa: E402
 from pgmj.tasks.track import track_meshes  # noqa: E402
 
-BEFORE_LIMIT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_before_limit.xml"
+BEFORE_LIMIT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_5e15184.xml"
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 

@@ -177,7 +177,7 @@ def test_every_goal_of_the_check_has_a_tyre_and_the_table_is_what_the_check_judg
 FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
 
 
-@pytest.mark.parametrize("tyre, fixture", [("slip", "f1tenth_slip_before_limit.xml"), ("rigid", "f1tenth_before_limit.xml")])
+@pytest.mark.parametrize("tyre, fixture", [("slip", "f1tenth_slip_5e15184.xml"), ("rigid", "f1tenth_rigid_5e15184.xml")])
 def test_the_check_fails_the_models_of_before_issue_21_on_the_hop_the_rollover_and_the_slip_cars_plateau(tyre, fixture):
     xml = (FIXTURES / fixture).read_text()
     pad = car.skid_pad(tyre=tyre, xml=xml)  # the controller at the fixture's own 2 ms step
