@@ -16,8 +16,7 @@ row gives a rate and its ratio to the goal measured against in the same run:
 - the lane before and after issue 21 (the car at the limit), in this process and in CPU time (this
   machine is shared): `lane` on today's slip model against the one kept from before it
   (tests/fixtures/f1tenth_slip_5e15184.xml, which has no load-following tyre), through the
-  public step and through the lockstep lanes' internal step (`pgmj.training.lockstep.lanes.CarLanes`:
-  the task's ``before_step``, ``mj_step``, ``get_observation``, ``get_termination``). Goal: ≥ 1.0.
+  public step, the one every caller uses (the lockstep lanes' private step is gone). Goal: ≥ 1.0.
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
   the single-track model on the same batch.
 Best of --repeats.
@@ -102,26 +101,15 @@ def lane_on(xml):
                                  control_timestep=task.control_timestep)
 
 
-def lane_cpu_seconds(env, steps, internal):
-    """CPU seconds for `steps` lane steps with the tests' bang-bang feedback, through the public step or the
-    lockstep lanes' internal one."""
-    ts = env.reset()
-    state = ts.observation["state"]
-    task, physics = env.task, env.physics
-    model, data, sub = physics.model.ptr, physics.data.ptr, env.n_sub_steps
+def lane_cpu_seconds(env, steps):
+    """CPU seconds for `steps` public lane steps with the tests' bang-bang feedback."""
+    state = env.reset().observation["state"]
     start = time.process_time()
     for _ in range(steps):
         e_y, e_y_dot, e_psi, e_psi_dot = state
-        action = int(0.5 * e_y + 0.3 * e_y_dot + 1.0 * e_psi + 0.1 * e_psi_dot > 0)
-        if internal:
-            task.before_step(action, physics)
-            mujoco.mj_step(model, data, sub)
-            state = task.get_observation(physics)["state"]
-            done = task.get_termination(physics) is not None
-        else:
-            ts = env.step(action)
-            state, done = ts.observation["state"], ts.last()
-        if done:
+        ts = env.step(int(0.5 * e_y + 0.3 * e_y_dot + 1.0 * e_psi + 0.1 * e_psi_dot > 0))
+        state = ts.observation["state"]
+        if ts.last():
             state = env.reset().observation["state"]
     return time.process_time() - start
 
@@ -162,16 +150,12 @@ def main():
     lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
     lane_rigid = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps, "rigid"))
     lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
-    before_after = {}
-    for name, xml in (("before", BEFORE_LIMIT.read_text()),
-                      ("after", model_path(vehicle.model_filename("slip")).read_text())):
-        env = lane_on(xml)
-        for internal in (False, True):
-            before_after[name, internal] = env, internal
+    before_after = {"before": lane_on(BEFORE_LIMIT.read_text()),
+                    "after": lane_on(model_path(vehicle.model_filename("slip")).read_text())}
     best = {key: float("inf") for key in before_after}
     for _ in range(args.repeats):  # interleaved, so both see the same load
-        for key, (env, internal) in before_after.items():
-            best[key] = min(best[key], lane_cpu_seconds(env, lane_steps, internal))
+        for key, env in before_after.items():
+            best[key] = min(best[key], lane_cpu_seconds(env, lane_steps))
     lane_rate = {key: lane_steps / t for key, t in best.items()}
     states = args.batch * args.horizon
     kin = states / best_of(args.repeats, lambda: kinematic_seconds(args.batch, args.horizon))
@@ -191,13 +175,11 @@ def main():
          "reference for the slip tyre"),
         ("f1tenth/lane_continuous, 50 Hz, slip tyre", f"{lane_c:,.0f} steps/s", f"{lane_c * lane_dt:.1f}x real time",
          f"{lane_c * lane_dt / 30:.2f} of 30x"),
-        *((f"f1tenth/lane {'internal' if internal else 'public'} step, before issue 21 (CPU time)",
-           f"{lane_rate['before', internal]:,.0f} steps/s", f"{lane_rate['before', internal] * lane_dt:.1f}x real time",
-           "reference") for internal in (False, True)),
-        *((f"f1tenth/lane {'internal' if internal else 'public'} step, today's model (CPU time)",
-           f"{lane_rate['after', internal]:,.0f} steps/s", f"{lane_rate['after', internal] * lane_dt:.1f}x real time",
-           f"{lane_rate['after', internal] / lane_rate['before', internal]:.3f} of before (goal >= 1.0)")
-          for internal in (False, True)),
+        ("f1tenth/lane public step, before issue 21 (CPU time)", f"{lane_rate['before']:,.0f} steps/s",
+         f"{lane_rate['before'] * lane_dt:.1f}x real time", "reference"),
+        ("f1tenth/lane public step, today's model (CPU time)", f"{lane_rate['after']:,.0f} steps/s",
+         f"{lane_rate['after'] * lane_dt:.1f}x real time",
+         f"{lane_rate['after'] / lane_rate['before']:.3f} of before (goal >= 1.0)"),
         (f"kinematic bicycle, batch {args.batch}, RK4", f"{kin:,.0f} state-steps/s", "",
          f"{kin / 1e6:.2f} of goal 1e6"),
         (f"single-track model, batch {args.batch}, RK4", f"{st:,.0f} state-steps/s", "",
