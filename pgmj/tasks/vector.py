@@ -19,8 +19,9 @@ So each env's trajectory is that of `pgmj.tasks.gym_env.TaskEnv` under Gymnasium
 model with contacts (the car) would not step as the single env does; and per env, the Python call of mj_step
 costs under a microsecond against 10-150 µs of physics (scripts/bench_vector.py measures both).
 
-Tasks with batched rules (``task.batched``): cartpole's ``balance``, ``balance_v0``, ``balance_continuous``,
-``swingup``. Any other task raises ValueError; Gymnasium's ``"sync"`` mode steps it.
+Tasks with batched rules (``task.batched``) on MuJoCo: cartpole's ``balance``, ``balance_v0``,
+``balance_continuous``, ``swingup``, and f1tenth's ``lane`` and ``lane_continuous`` (`pgmj.tasks.gym_ids.VECTOR_IDS`).
+Any other task raises ValueError; Gymnasium's ``"sync"`` mode steps it.
 """
 
 import copy
