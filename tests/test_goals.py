@@ -55,3 +55,14 @@ def test_recording_collects_the_verdicts_of_every_judge_inside_the_block():
     assert [v.word for v in verdicts] == ["PASS", "PASS", "FAIL"]
     assert [v.word for v in from_json(to_json(verdicts))] == ["PASS", "PASS", "FAIL"]
     assert format_verdicts(from_json(to_json(verdicts))) == format_verdicts(verdicts)
+
+
+def test_recording_keeps_every_figure_a_judge_was_given_goal_or_not():
+    from pgmj.checks.goals import recording
+
+    with recording() as verdicts:
+        judge(GOALS[:1], {"err": 3e-7, "slip.ks_limit": 0.14})
+        judge(GOALS[:1], {"err": 2e-6})  # a later figure of the same name replaces the earlier
+    assert verdicts.figures == {"err": 2e-6, "slip.ks_limit": 0.14}
+    judge(GOALS[:1], {"outside": 1.0})
+    assert "outside" not in verdicts.figures

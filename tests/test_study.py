@@ -100,13 +100,13 @@ def test_controls_rules_and_counts():
 
 def test_findings_statistics():
     from pgmj.study import findings
+    from pgmj.training import stats
 
     a, b = np.array([100.0, 110, 120, 130, 140]), np.array([200.0, 210, 220, 230, 240])
-    diff, low, high = findings.median_difference(a, b)
+    diff, low, high = stats.median_difference(a, b)
     assert diff == -100 and low <= -100 <= high < 0
-    text = ("## Tyre: slip\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.14 μg (Polack ...)\n"
-            "## Tyre: rigid\nThe KS path error first passes 1.0 cm/m at peak a_y = 0.97 μg (Polack ...)\n")
-    paragraph = " ".join(findings.kinematic_domain({"car": {"output": text}}))
+    figures = {"slip.ks_limit": 0.14, "slip.servo_excess": 3.0, "rigid.ks_limit": 0.97}
+    paragraph = " ".join(findings.kinematic_domain({"car": {"figures": figures, "output": "printed text is not read"}}))
     assert "slip car at 0.14 μg" in paragraph and "rigid car at 0.97 μg" in paragraph
     assert "On the slip car it stops matching well below Polack's limit" in paragraph
 

@@ -258,11 +258,11 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     limit = ks_limit(table, mu_g)
     print(f"The KS path error first passes {KS_ERROR_LIMIT} cm/m at peak a_y = {limit:.2f} μg "
           f"(Polack et al.: the KS model is consistent below 0.5 μg)\n")
+    figures[f"{tyre}.ks_limit"] = limit  # a goal of the rigid car's; the slip car's is reported (the study's finding)
     if tyre == "rigid":
         regime = [m for m in table if m.peak_lateral_accel <= KINEMATIC_REGIME_AY]
         figures["rigid.kinematic_path"] = max(m.kinematic_cm_per_m for m in regime)
         figures["rigid.kinematic_heading"] = max(m.kinematic_heading_deg for m in regime)
-        figures["rigid.ks_limit"] = limit
 
     servo = [servo_step(a, b, tyre=tyre, xml=xml) for a, b in SERVO_STEPS]
     figures[f"{tyre}.servo_excess"] = 1e3 * max(s.excess for s in servo)

@@ -10,7 +10,9 @@ goal passed (a goal with no figure, or a NaN figure, fails):
     print(format_verdicts(verdicts)); sys.exit(exit_status(verdicts))
 
 Whoever runs a check in-process (the study) collects its verdicts with `recording`,
-without the check knowing: every `judge` inside the block adds its verdicts to the list.
+without the check knowing: every `judge` inside the block adds its verdicts to the list, and
+every figure it was given, a goal's or not, to the list's ``figures`` (so a reader takes a
+check's returned numbers, never its printed text).
 `from_json` turns the stored dicts back into verdicts for `format_verdicts`.
 """
 
@@ -73,16 +75,26 @@ def judge(goals, measured: dict) -> list[Verdict]:
     verdicts = [Verdict(goal, measured.get(goal.key)) for goal in goals]
     for recorded in _RECORDERS:
         recorded.extend(verdicts)
+        recorded.figures.update({key: None if value is None else float(value) for key, value in measured.items()})
     return verdicts
 
 
 _RECORDERS = []  # the lists of the open `recording` blocks
 
 
+class Recording(list):
+    """The verdicts of a `recording` block, and in ``figures`` every figure its `judge` calls were given."""
+
+    def __init__(self):
+        super().__init__()
+        self.figures = {}
+
+
 @contextlib.contextmanager
 def recording():
-    """``with recording() as verdicts:`` collects the verdicts of every `judge` called inside the block."""
-    verdicts = []
+    """``with recording() as verdicts:`` collects the verdicts (and ``verdicts.figures``) of every `judge`
+    called inside the block."""
+    verdicts = Recording()
     _RECORDERS.append(verdicts)
     try:
         yield verdicts

@@ -14,7 +14,6 @@ lower bounds and say so, and the rank tests count a pair only where its order is
 """
 
 import math
-import re
 
 import numpy as np
 
@@ -56,15 +55,6 @@ def episodes(out, task, agent, seeds, cap):
 
     raw = [r["episodes_to_solve"] for r in seed_rows.select(seed_rows.read(out), task, agent) if r["seed"] < seeds]
     return np.array([cap if v is None else v for v in raw], dtype=float), raw
-
-
-def median_difference(a, b, resamples=stats.BOOTSTRAP_RESAMPLES, seed=stats.BOOTSTRAP_SEED):
-    """median(a) − median(b) with its percentile-bootstrap 95% CI (seeds resampled within each group)."""
-    rng = np.random.default_rng(seed)
-    da = np.median(a[rng.integers(len(a), size=(resamples, len(a)))], axis=1)
-    db = np.median(b[rng.integers(len(b), size=(resamples, len(b)))], axis=1)
-    low, high = np.quantile(da - db, [(1 - stats.CONFIDENCE) / 2, (1 + stats.CONFIDENCE) / 2])
-    return float(np.median(a) - np.median(b)), float(low), float(high)
 
 
 def _fmt(x):
@@ -117,7 +107,7 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
         a, ra = episodes(out, task, done_right, seeds, cap)
         b, rb = episodes(out, task, as_written, seeds, cap)
         if len(a) and len(b):
-            diff, low, high = median_difference(a, b)
+            diff, low, high = stats.median_difference(a, b)
             right.append(f"`{done_right}` against `{as_written}` on `{task}`: {_fmt(diff)} episodes"
                          f" [{_fmt(low)}, {_fmt(high)}] ({_solved(ra)} against {_solved(rb)})")
     if right:
@@ -309,20 +299,14 @@ def verdict(rows) -> str:
     return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 
-KS_LINE = re.compile(r"The KS path error first passes ([\d.]+) cm/m at peak a_y = ([\d.]+) μg")
-
-
 def kinematic_domain(validation):
+    """The car check's KS limits: its returned figures ``TYRE.ks_limit`` (`pgmj.checks.goals.recording`)."""
     lines = ["### The kinematic model's domain", ""]
-    car = validation.get("car", {})
-    limits = {}
-    for block in car.get("output", "").split("## Tyre: ")[1:]:
-        tyre = block.split()[0]
-        match = KS_LINE.search(block)
-        if match:
-            limits[tyre] = float(match.group(2))
+    figures = validation.get("car", {}).get("figures", {})
+    limits = {key.split(".")[0]: value for key, value in figures.items()
+              if key.endswith(".ks_limit") and value is not None}
     if not limits:
-        return lines + ["The car check printed no KS limit.", ""]
+        return lines + ["The car check returned no KS limit.", ""]
     parts = [f"on the {tyre} car at {value:.2f} μg" for tyre, value in limits.items()]
     below = [tyre for tyre, value in limits.items() if value < POLACK_LIMIT]
     text = ("The kinematic bicycle's path error first passes 1 cm per metre " + " and ".join(parts)

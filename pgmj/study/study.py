@@ -130,6 +130,7 @@ def validate_one(name, argv, out) -> dict:
     with goals.recording() as verdicts:
         result = run_check(name, argv + extra)
     result["verdicts"] = goals.to_json(verdicts)
+    result["figures"] = verdicts.figures
     result["passed"] = report.check_passed(result)
     result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
     return result

@@ -10,6 +10,7 @@ are `pgmj.training.equivalence`'s.)
 | a performance profile            | `performance_profile` | the fraction of seeds at or below τ, with the same bootstrap's band |
 | where one more run will land     | `prediction_interval` | order statistics X₍ⱼ₎..X₍ₖ₎, coverage (k − j)/(n + 1), distribution-free |
 | a count of successes (k of n)    | `wilson_ci`           | Wilson's score interval                          |
+| a difference of two medians      | `median_difference`   | percentile bootstrap, seeds resampled within each group |
 
 With 3 seeds t(0.975, 2) = 4.30, with 10 seeds t(0.975, 9) = 2.26: the normal 1.96
 is too narrow for the seed counts a study can afford.
@@ -283,6 +284,15 @@ class PredictionInterval:
     def __str__(self) -> str:
         high = f"> {self.high:g}" if self.high_censored else f"{self.high:g}"
         return f"[{self.low:g}, {high}] ({100 * self.coverage:.0f}% coverage, {self.n} seeds)"
+
+
+def median_difference(a, b, resamples=BOOTSTRAP_RESAMPLES, seed=BOOTSTRAP_SEED):
+    """median(a) − median(b) with its percentile-bootstrap 95% CI (seeds resampled within each group)."""
+    rng = np.random.default_rng(seed)
+    da = np.median(a[rng.integers(len(a), size=(resamples, len(a)))], axis=1)
+    db = np.median(b[rng.integers(len(b), size=(resamples, len(b)))], axis=1)
+    low, high = np.quantile(da - db, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
+    return float(np.median(a) - np.median(b)), float(low), float(high)
 
 
 def prediction_interval(values, censored=None, confidence: float = CONFIDENCE) -> PredictionInterval:
