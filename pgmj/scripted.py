@@ -121,6 +121,9 @@ class LaneKeeper:
 
 
 PURE_PURSUIT_STEP = 0.05  # m: the step that integrates the centreline ahead from its curvature samples
+# The race baseline as tuned by `scripts/sweep_pure_pursuit.py` on the train tracks (the slip car): the factor c
+# of the speed profile and the look-ahead (m) of its best mean lap time
+PURE_PURSUIT_TUNED = {"c": 0.5, "lookahead": 3.0}
 
 
 class PurePursuit:

@@ -106,7 +106,7 @@ def test_findings_statistics():
     diff, low, high = stats.median_difference(a, b)
     assert diff == -100 and low <= -100 <= high < 0
     figures = {"slip.ks_limit": 0.14, "slip.servo_excess": 3.0, "rigid.ks_limit": 0.97}
-    paragraph = " ".join(findings.kinematic_domain({"car": {"figures": figures, "output": "printed text is not read"}}))
+    paragraph = " ".join(findings.kinematic_domain({"car": {"measured": figures, "output": "printed text is not read"}}))
     assert "slip car at 0.14 μg" in paragraph and "rigid car at 0.97 μg" in paragraph
     assert "On the slip car it stops matching well below Polack's limit" in paragraph
 
@@ -226,6 +226,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert_every_check_passed(out)
     assert_report_medians_are_the_seeds(out)
     assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
+    assert "The kinematic bicycle's path error first passes 1 cm per metre on the rigid car" in text  # read, not parsed
+    assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)
@@ -245,7 +247,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     first = text.split("\n")[2]
     assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
     timings = json.loads((out / "sections" / "timings.json").read_text())
-    assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer"}
+    assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer",
+                            "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)

@@ -19,6 +19,7 @@ import numpy as np
 
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
+from pgmj.study import race_transfer
 from pgmj.training import stats
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
@@ -302,7 +303,7 @@ def verdict(rows) -> str:
 def kinematic_domain(validation):
     """The car check's KS limits: its returned figures ``TYRE.ks_limit`` (`pgmj.checks.goals.recording`)."""
     lines = ["### The kinematic model's domain", ""]
-    figures = validation.get("car", {}).get("figures", {})
+    figures = validation.get("car", {}).get("measured", {})
     limits = {key.split(".")[0]: value for key, value in figures.items()
               if key.endswith(".ks_limit") and value is not None}
     if not limits:
@@ -354,6 +355,7 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
         lines += mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)
     lines += analogy(parts["analogy"])
     lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
+    lines += race_transfer.verdict(parts.get("race-transfer"))
     lines += kinematic_domain(parts["validation"])
     lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
     return lines

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import gifs, provenance, report
+from pgmj.study import gifs, provenance, race_transfer, report
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                              run_folder, training_jobs, transfer_jobs)
@@ -130,7 +130,7 @@ def validate_one(name, argv, out) -> dict:
     with goals.recording() as verdicts:
         result = run_check(name, argv + extra)
     result["verdicts"] = goals.to_json(verdicts)
-    result["figures"] = verdicts.figures
+    result["measured"] = verdicts.figures  # every figure the check judged, by name
     result["passed"] = report.check_passed(result)
     result["figures"] = sorted(str(p.relative_to(out)) for p in folder.rglob("*.png"))
     return result
@@ -358,7 +358,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
-    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer", "report"]
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer", "transfer",
+             "report"]
     parts = {}
 
     timings = provenance.Timings(out)
@@ -376,6 +377,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("videos", lambda: sections.get("videos", lambda: videos_section(out, budget, seeds, videos, quick)))
     section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds, workers)))
     section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
+    section("race-transfer", lambda: sections.get("race-transfer", lambda: race_transfer.section(out, budget, seeds,
+                                                                                                 workers)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,

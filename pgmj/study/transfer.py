@@ -50,13 +50,18 @@ def state_scale(task, scale="limits") -> np.ndarray:
     heading_limit on the angles, so that both tasks end at the same reading.
     ``identity``: the lane state unscaled. ``flipped``: ``limits`` with every sign reversed (the negative control).
     """
+    return limits_scale(task.track.half_width, task.heading_limit, scale)
+
+
+def limits_scale(half_width, heading_limit, scale="limits") -> np.ndarray:
+    """`state_scale` for a track of `half_width` (m) and a heading limit (rad)."""
     if scale not in SCALES:
         raise ValueError(f"unknown transfer scale {scale!r}; valid: {', '.join(SCALES)}")
     if scale == "identity":
         factors = np.ones(4)
     else:
-        offset = cartpole.GYM.x_threshold / task.track.half_width
-        angle = cartpole.GYM.theta_threshold / task.heading_limit
+        offset = cartpole.GYM.x_threshold / half_width
+        angle = cartpole.GYM.theta_threshold / heading_limit
         factors = np.array((offset, offset, angle, angle)) * (-1.0 if scale == NEGATIVE_CONTROL else 1.0)
     return factors * f1tenth.CARTPOLE_STATE_SIGNS
 
@@ -108,8 +113,12 @@ class CartPoleView(dm_env.Environment):
         force = check_bounded_action(action, self._action_spec)
         return np.clip(force * self._steer_per_newton, -f1tenth.CAR.steer_max, f1tenth.CAR.steer_max)
 
+    def view_observation(self, observation) -> dict:
+        """The wrapped task's observation as cart-pole's."""
+        return {"state": self.view_state(observation["state"])}
+
     def _view(self, timestep):
-        return timestep._replace(observation={"state": self.view_state(timestep.observation["state"])})
+        return timestep._replace(observation=self.view_observation(timestep.observation))
 
     def reset(self):
         return self._view(self._env.reset())

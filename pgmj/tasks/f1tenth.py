@@ -59,6 +59,7 @@ DEFAULT_TYRE = "slip"          # every car task's ``tyre`` (`pgmj.reference.vehi
 
 # action index -> bicycle steering angle φ (rad, left positive); see the module doc
 LANE_STEER_BY_ACTION = (CAR.steer_max, -CAR.steer_max)
+LANE_HEADING_LIMIT = 0.5  # rad: |e_ψ| beyond it ends a lane episode (the default; also the race transfer's angle scale)
 # (e_y, ė_y, e_ψ, ė_ψ) * CARTPOLE_STATE_SIGNS reads as cart-pole's (x, ẋ, θ, θ̇)
 CARTPOLE_STATE_SIGNS = np.array([1.0, 1.0, 1.0, 1.0])
 CARTPOLE_FORCE_SIGN_OF_STEER = -1.0
@@ -304,7 +305,7 @@ class Lane(_Car):
 
     control_timestep = LANE_CONTROL_TIMESTEP
 
-    def __init__(self, continuous=False, speed=2.0, lane_half_width=0.4, heading_limit=0.5,
+    def __init__(self, continuous=False, speed=2.0, lane_half_width=0.4, heading_limit=LANE_HEADING_LIMIT,
                  track_radius=4.0, track_pinch=0.35, centreline=None, start_arc=0.0,
                  start_range=0.05, random=None):
         if not (math.isfinite(speed) and 0 < speed <= CAR.speed_max):
