@@ -140,7 +140,7 @@ def mujoco_lane_linearisation(speed=2.0, tyre=f1tenth.DEFAULT_TYRE):
     return a4, b4, a2, b2, full_eigenvalues
 
 
-def _lane_from_slip_coordinates(speed):
+def lane_from_slip_coordinates(speed):
     """T with (e_y, ė_y, e_ψ, ė_ψ) = T·(e_y, e_ψ, v_y, r): ė_y = v·e_ψ + v_y, ė_ψ = r (a straight lane)."""
     return np.array([[1.0, 0.0, 0.0, 0.0], [0.0, speed, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
@@ -159,7 +159,7 @@ class SlipModes:
 
 def slip_modes(speed=2.0) -> SlipModes:
     a_st, b_st = bicycle.linear_single_track(speed, CAR)
-    t = _lane_from_slip_coordinates(speed)
+    t = lane_from_slip_coordinates(speed)
     a_lane, b_lane = t @ a_st @ np.linalg.inv(t), t @ b_st
     a4, b4 = zero_order_hold(a_lane, b_lane, TAU)
     values, vectors = np.linalg.eig(a_st)
