@@ -130,8 +130,27 @@ def closed_loop(speed, gain, plant="single-track", action="rate"):
 def continuous_eigenvalues(a_discrete, tau=TAU) -> np.ndarray:
     """log(λ_d)/τ: a discrete map is stable when every real part is below 0 (|λ_d| < 1)."""
     values = np.linalg.eigvals(a_discrete).astype(complex)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         return np.log(values) / tau  # λ_d = 0 (a pure delay) gives −inf
+
+
+def high_gain_limit(speed, gain, plant="single-track", action="rate") -> tuple:
+    """The loop u = k·K·y as k → ∞ (the relay or the saturating high-gain policy on the switching line K·y = 0):
+    (the fast eigenvalue's sign, K·C_z·B_z: negative chatters about the line, positive runs from it; the slow
+    modes, the zeros of K·C_z(zI − A_z)⁻¹B_z as continuous eigenvalues log(z)/τ). All but one closed-loop
+    eigenvalue tend to those zeros, the last to k·K·C_z·B_z."""
+    from scipy.linalg import eigvals
+
+    a_z, b_z, c_z = servo_loop(speed, plant, action)
+    row = np.asarray(gain, float).reshape(1, 4) @ c_z
+    n = len(a_z)
+    pencil = np.block([[a_z, b_z], [row, np.zeros((1, 1))]])
+    weight = np.zeros((n + 1, n + 1))
+    weight[:n, :n] = np.eye(n)
+    zeros = eigvals(pencil, weight)
+    zeros = zeros[np.isfinite(zeros)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float((row @ b_z).item()), np.log(zeros.astype(complex)) / TAU
 
 
 # --- the simulator's own step -------------------------------------------------------------------------------------
