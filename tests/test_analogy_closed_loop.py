@@ -134,3 +134,25 @@ def test_a_trained_discrete_policy_is_checked_from_its_run_folder(tiny_run):
     np.testing.assert_allclose(flipped.gain, -limits.gain, rtol=1e-9, atol=1e-12)
     assert flipped.fast_sign == pytest.approx(-limits.fast_sign)
     assert np.abs(limits.gain).max() <= 2 * CAR.steer_rate_max / (2 * closed_loop.GAIN_STEP)  # |ΔE[u]| ≤ 6.4 rad/s
+
+
+def test_the_study_check_finds_solved_runs_and_its_finding_reads_the_counts(tiny_run, tmp_path):
+    from pgmj.study import findings
+    from pgmj.study.plan import run_folder
+
+    assert closed_loop.study_folders(tmp_path) == ([], 0)
+    assert closed_loop.study_check(tmp_path)["loops"] == 0 and findings.closed_loop_finding(None) == ""
+    folder = run_folder(tmp_path, "cartpole/balance", "ppo", 0)
+    folder.parent.mkdir(parents=True)
+    folder.symlink_to(tiny_run, target_is_directory=True)
+    assert closed_loop.study_folders(tmp_path) == ([], 1)  # the tiny run did not solve its cart-pole
+    part = {"policies": 2, "loops": 4, "agreements": {"linear/greedy": [1, 4], "high-gain/greedy": [3, 4],
+                                                      "high-gain/sampled": [2, 2]}}
+    text = findings.closed_loop_finding(part)
+    print(text)
+    assert "in 1 of 4 greedy evaluations" in text and "in 3 of 4 (2 of 2 sampled)" in text and "better than" in text
+
+
+def test_pgmj_analogy_names_a_missing_policy_folder(tmp_path, capsys):
+    assert cli.main(["analogy", "--policies", str(tmp_path / "none")]) == 2
+    assert "--policies: no run folder at" in capsys.readouterr().err

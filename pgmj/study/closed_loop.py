@@ -195,3 +195,54 @@ def format_closed_loop(rows, dropped=0) -> str:
         format_table(rows),
     ]
     return "\n".join(text)
+
+
+# --- the study's use ------------------------------------------------------------------------------------------------
+
+STUDY_SEEDS = 3     # the first seeds of each agent's cart-pole runs that the study checks
+STUDY_EPISODES = 2  # zero-shot episodes per (policy, view, speed), greedy and sampled
+
+
+def study_folders(out, seeds=STUDY_SEEDS) -> tuple:
+    """([(name, run folder)] of the solved cart-pole runs under the study folder `out`, the unsolved left out)."""
+    import json
+
+    from pgmj.study.plan import CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_SOURCE, run_folder
+
+    chosen, dropped = [], 0
+    for task, agents in ((TRANSFER_SOURCE, DISCRETE_AGENTS), ("cartpole/balance_continuous", CONTINUOUS_AGENTS)):
+        for agent in agents:
+            for seed in range(seeds):
+                folder = run_folder(out, task, agent, seed)
+                if not (folder / "policy.pt").is_file():
+                    continue
+                summary = folder / "summary.json"
+                if summary.is_file() and not json.loads(summary.read_text()).get("solved"):
+                    dropped += 1
+                    continue
+                chosen.append((f"{task.split('/')[1]} {agent} s{seed}", folder))
+    return chosen, dropped
+
+
+def study_check(out, seeds=STUDY_SEEDS, episodes=STUDY_EPISODES) -> dict:
+    """The analogy section's closed-loop part: the text, and the agreement counts the finding quotes."""
+    folders, dropped = study_folders(out, seeds)
+    rows = [row for name, folder in folders for row in check_policy(folder, name, episodes)]
+    return {"text": format_closed_loop(rows, dropped) if rows else "(no trained cart-pole policies to check)",
+            "agreements": {f"{p}/{r}": list(agreements(rows, r, p)) for p in PREDICTIONS for r in ("greedy", "sampled")},
+            "policies": len(folders), "dropped": dropped, "loops": len(rows)}
+
+
+def finding(part) -> str:
+    """The analogy finding's closed-loop sentences, from `study_check`'s dict (empty without one)."""
+    if not part or not part.get("loops"):
+        return ""
+    count = lambda key: "{} of {}".format(*part["agreements"][key])
+    linear, high = part["agreements"]["linear/greedy"][0], part["agreements"]["high-gain/greedy"][0]
+    verdict = ("the switching line the view draws predicts the transfer better than the loop at the policies' own"
+               " gains" if high > linear else "the switching line predicts no better than the loop at the policies'"
+               " own gains")
+    return (f"Closed loop ({part['policies']} policies, {part['loops']} loops; the car linearised with the steering"
+            " rate or target as the tasks give it): linear stability at the policies' own gains agrees with the"
+            f" lane kept in {count('linear/greedy')} greedy evaluations; the high-gain limit (the switching line and"
+            f" its slow modes) in {count('high-gain/greedy')} ({count('high-gain/sampled')} sampled): {verdict}.")

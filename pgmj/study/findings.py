@@ -244,7 +244,15 @@ def analogy(part):
         text += (f"Verdict: the measured modes do not fit that reading (pole {part['pole_unstable']:+.2f} 1/s,"
                  f" lane {part['lane_max_real']:+.3f} 1/s, slip modes up to {part['slip_max_real']:+.2f} 1/s);"
                  " see the analogy section.")
+    text += closed_loop_finding(part.get("closed_loop"))  # issue 22 item 5
     return lines + [text, ""]
+
+
+def closed_loop_finding(part):
+    from pgmj.study.closed_loop import finding
+
+    sentence = finding(part)
+    return " " + sentence if sentence else ""
 
 
 def transfer(zero_shot, part, controls=()):

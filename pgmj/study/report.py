@@ -128,7 +128,9 @@ def _videos(part):
 
 
 def _analogy(part):
-    return ["## The analogy, measured", "", part["text"], "", f"![impulse responses]({part['figure']})", ""]
+    closed = part.get("closed_loop", {}).get("text")  # issue 22 item 5 (pgmj.study.closed_loop)
+    return ["## The analogy, measured", "", part["text"], "", f"![impulse responses]({part['figure']})", "",
+            *(["### The closed-loop check", "", closed, ""] if closed else [])]
 
 
 def _dropped(row) -> str:

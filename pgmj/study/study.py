@@ -228,7 +228,15 @@ def analogy_section(out):
             "slip_modes": fast(measured.slip.eig_mujoco_slip), "rigid_modes": fast(measured.slip.eig_mujoco_rigid),
             "single_track_modes": fast(measured.slip.eig_single_track),
             "beta_slip_deg": math.degrees(typical.beta_mujoco_slip),
-            "beta_rigid_deg": math.degrees(typical.beta_mujoco_rigid), "typical_ay": typical.lateral_accel}
+            "beta_rigid_deg": math.degrees(typical.beta_mujoco_rigid), "typical_ay": typical.lateral_accel,
+            # issue 22 item 5: the trained policies close the car's loop (pgmj.study.closed_loop)
+            "closed_loop": closed_loop_check(out)}
+
+
+def closed_loop_check(out):
+    from pgmj.study import closed_loop
+
+    return closed_loop.study_check(out)
 
 
 def zero_shot_returns(folder, target, episodes, seed) -> dict:
