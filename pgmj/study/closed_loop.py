@@ -183,9 +183,9 @@ def format_closed_loop(rows, dropped=0) -> str:
         " lane loop through each view, the car linearised with the action as the task gives it (steering rate or"
         " target φ, through φ_ref and the wheels' servo; `pgmj.study.lane_servo`), about straight driving."
         + (f" {dropped} policies that did not solve their own cart-pole were left out." if dropped else ""),
-        f"At the policies' own gains {stable} of {len(rows)} loops are stable (every Re λ < 0): the policies are"
-        " high-gain, and their linear loop oscillates at the 25 Hz Nyquist frequency, which the lock and the rate"
-        " limit bound into chatter. Linear stability agrees with the lane kept"
+        f"At the policies' own gains {stable} of {len(rows)} loops are stable (every Re λ < 0); where a"
+        " policy's gain is too high for the 50 Hz loop, the lock and the rate limit bound what the linear loop"
+        " says diverges. Linear stability agrees with the lane kept"
         f" (mean return ≥ {transfer.KEEP_LANE:g}) in {said('linear')}.",
         f"The high-gain limit (the relay or saturating policy on its switching line K·y = 0: it chatters about the"
         " line when K·C·B < 0, and moves on it by the loop's zeros, the slow modes) predicts the lane kept in"
