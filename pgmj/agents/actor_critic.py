@@ -25,15 +25,15 @@ with A and its targets held fixed: no ratio, no clipping, no epochs (that is PPO
 
 import dataclasses
 
-import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam, glorot_uniform_
-from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, reduce
-from pgmj.agents.returns import gae_advantages, monte_carlo_targets, normalise
+from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
+from pgmj.agents.seeds import SeedAgent, seed_terms
+from pgmj.agents.stacked import forward, linear
 
 _MC = "with --advantage mc (one update at each episode's end, on its Monte-Carlo returns)"
 _GAE = "with --advantage gae (the advantage is GAE's, with the value held fixed)"
@@ -85,7 +85,7 @@ PRESETS = {
 DEFAULT_PRESET = "tuned"
 
 
-class ActorCritic(nn.Module):
+class ActorCritic(SeedAgent):
     name = "actor-critic"
     Config, PRESETS, DEFAULT_PRESET = Config, PRESETS, DEFAULT_PRESET
     LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
@@ -99,10 +99,11 @@ class ActorCritic(nn.Module):
         self.head = make_head(config.hidden, action_spec)
         self.value = nn.Linear(config.hidden, 1)
         if config.shared_trunk:
-            self.critic_trunk = self.actor_trunk
+            self.critic_trunk, self.critic_prefix = self.actor_trunk, "actor_trunk."
             groups = [{"params": list(self.parameters()), "lr": config.lr}]
         else:
-            self.critic_trunk = mlp(observation_size, config.hidden, config.layers, activation)
+            self.critic_trunk, self.critic_prefix = mlp(observation_size, config.hidden, config.layers, activation), \
+                "critic_trunk."
             actor = list(self.actor_trunk.parameters()) + list(self.head.parameters())
             critic = list(self.critic_trunk.parameters()) + list(self.value.parameters())
             groups = [{"params": actor, "lr": config.lr}, {"params": critic, "lr": config.critic_lr}]
@@ -110,48 +111,35 @@ class ActorCritic(nn.Module):
             glorot_uniform_(self)
         self.optimizer = adam(groups, config.optimizer, config.lr, config.adam_eps)
 
-    def distribution(self, observations: torch.Tensor):
-        return self.head(self.actor_trunk(observations))
+    def values(self, params, observations):
+        """V(s) (B, T) from stacked `params`."""
+        features = forward(self.critic_trunk, self.critic_prefix, observations, params)
+        return linear(features, params["value.weight"], params["value.bias"]).squeeze(-1)
 
-    def values(self, observations: torch.Tensor) -> torch.Tensor:
-        return self.value(self.critic_trunk(observations)).squeeze(-1)
-
-    @torch.no_grad()
-    def act(self, observation: np.ndarray, greedy: bool = False):
-        return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
-
-    def update(self, batch: Batch) -> dict:
-        loss, terms = self.loss(batch)
-        self.optimizer.zero_grad()
-        loss.backward()
-        if self.config.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.parameters(), self.config.max_grad_norm)
-        self.optimizer.step()
-        return terms
-
-    def loss(self, batch: Batch):
-        """(the loss to descend, {loss name: value}) for one segment."""
+    def critic_loss(self, segments, values, targets):
         config = self.config
-        distribution = self.distribution(batch.observations)
-        log_probs = self.head.log_prob(distribution, batch.actions)
-        entropy = self.head.entropy(distribution)
-        values = self.values(batch.observations)
-        if config.advantage == "mc":
-            targets = monte_carlo_targets(batch.rewards, config.gamma, config.normalise_returns)
-            advantages = targets - (values if config.value_in_actor_loss else values.detach())
-        else:
-            with torch.no_grad():
-                bootstrap = float(self.values(batch.next_observation)) if batch.last_discount > 0 else 0.0
-                advantages = gae_advantages(batch.rewards, values.detach(), bootstrap, config.gamma,
-                                            config.gae_lambda)
-                targets = advantages + values.detach()
-                if config.normalise_advantages:
-                    advantages = normalise(advantages)
-        policy_loss = -reduce(log_probs * advantages, config.loss_reduction)
         per_step = F.huber_loss(values, targets, reduction="none", delta=1.0) if config.critic_loss == "huber" \
             else (values - targets) ** 2
-        value_loss = reduce(per_step, config.loss_reduction)
-        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * reduce(entropy,
-                                                                                            config.loss_reduction)
-        return loss, {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                      "entropy": entropy.mean().detach().item()}
+        return segments.reduce(per_step, config.loss_reduction)
+
+    @torch.no_grad()
+    def gae(self, params, segments, values):
+        """(advantages, critic targets) of every seed's segment, with the critic as it is."""
+        config = self.config
+        bootstrap = self.values(params, segments.next_observations.unsqueeze(1))[:, 0]
+        return segments.gae(values, bootstrap, config.gamma, config.gae_lambda, config.normalise_advantages)
+
+    def batch_loss(self, params, segments, agents):
+        config = self.config
+        log_probs, entropy = self.policy_terms(params, segments)
+        values = self.values(params, segments.observations)
+        if config.advantage == "mc":
+            targets = segments.monte_carlo(config.gamma, config.normalise_returns)
+            advantages = targets - (values if config.value_in_actor_loss else values.detach())
+        else:
+            advantages, targets = self.gae(params, segments, values.detach())
+        policy_loss = -segments.reduce(log_probs * advantages, config.loss_reduction)
+        value_loss = self.critic_loss(segments, values, targets)
+        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
+            entropy, config.loss_reduction)
+        return loss, seed_terms(segments, policy_loss, value_loss, entropy)

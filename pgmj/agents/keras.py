@@ -13,10 +13,9 @@
   i.e. uses a larger effective ε early on (ε / sqrt(1 − β2^t) in torch's terms).
 """
 
-import math
-
-import torch
 from torch import nn
+
+from pgmj.agents.optim import Optimizer
 
 
 def glorot_uniform_(module: nn.Module) -> nn.Module:
@@ -28,37 +27,16 @@ def glorot_uniform_(module: nn.Module) -> nn.Module:
     return module
 
 
-class KerasAdam(torch.optim.Optimizer):
-    """Adam as Keras computes it (see the module docstring); defaults are Keras's."""
+class KerasAdam(Optimizer):
+    """Adam as Keras computes it (see the module docstring): `pgmj.agents.optim.Optimizer` of kind "keras",
+    with Keras's defaults."""
 
-    def __init__(self, params, lr: float = 0.001, betas=(0.9, 0.999), eps: float = 1e-7):
-        super().__init__(params, dict(lr=lr, betas=betas, eps=eps))
-
-    @torch.no_grad()
-    def step(self, closure=None):
-        loss = None if closure is None else closure()
-        for group in self.param_groups:
-            beta1, beta2 = group["betas"]
-            for parameter in group["params"]:
-                if parameter.grad is None:
-                    continue
-                state = self.state[parameter]
-                if not state:
-                    state["step"] = torch.zeros((), dtype=torch.float64)
-                    state["exp_avg"] = torch.zeros_like(parameter)
-                    state["exp_avg_sq"] = torch.zeros_like(parameter)
-                state["step"] += 1
-                t = float(state["step"])
-                m, v = state["exp_avg"], state["exp_avg_sq"]
-                m.mul_(beta1).add_(parameter.grad, alpha=1 - beta1)
-                v.mul_(beta2).addcmul_(parameter.grad, parameter.grad, value=1 - beta2)
-                step_size = group["lr"] * math.sqrt(1 - beta2 ** t) / (1 - beta1 ** t)
-                parameter.addcdiv_(m, v.sqrt().add_(group["eps"]), value=-step_size)
-        return loss
+    def __init__(self, params, lr: float = 0.001, betas=(0.9, 0.999), eps: float = 1e-7, seeds: int | None = None):
+        super().__init__(params, "keras", lr=lr, betas=betas, eps=eps, seeds=seeds)
 
 
-def adam(params, kind: str, lr: float, eps: float):
-    """`kind` "keras" (KerasAdam) or "torch" (torch.optim.Adam), β = (0.9, 0.999) for both."""
+def adam(params, kind: str, lr: float, eps: float) -> Optimizer:
+    """`kind` "keras" (KerasAdam) or "torch" (torch.optim.Adam's update), β = (0.9, 0.999) for both."""
     if kind == "keras":
         return KerasAdam(params, lr=lr, eps=eps)
-    return torch.optim.Adam(params, lr=lr, eps=eps)
+    return Optimizer(params, "torch", lr=lr, eps=eps)

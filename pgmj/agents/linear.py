@@ -24,10 +24,11 @@ import torch
 from dm_env import specs
 from torch import nn
 from torch.distributions import Bernoulli
+from torch.nn import functional as F
 
 from pgmj.agents.hyper import HyperParameters, hp
-from pgmj.agents.policies import Batch, PolicyDiverged
-from pgmj.agents.returns import monte_carlo_targets
+from pgmj.agents.optim import Optimizer
+from pgmj.agents.seeds import SeedAgent
 
 
 @dataclasses.dataclass
@@ -59,7 +60,7 @@ def sigmoid_policy(theta: np.ndarray, observation: np.ndarray) -> float:
     return 1 / (1 + np.exp(-policy))
 
 
-class LinearReinforce(nn.Module):
+class LinearReinforce(SeedAgent):
     """π(a=1|s) = σ(θᵀs) on a two-action DiscreteArray task."""
 
     name = "linear-reinforce"
@@ -80,46 +81,38 @@ class LinearReinforce(nn.Module):
             self.LOSS_NAMES = ()  # nor has it a loss
         else:
             self.theta = nn.Parameter(torch.zeros(observation_size))
-            self.optimizer = torch.optim.SGD([self.theta], lr=config.lr)
+            self.optimizer = Optimizer([self.theta], "sgd", lr=config.lr)
 
     def distribution(self, observations: torch.Tensor) -> Bernoulli:
+        """π(·|s) of one seed's observations."""
         return Bernoulli(logits=observations.to(self.theta.dtype) @ self.theta, validate_args=False)
 
-    @torch.no_grad()
-    def act(self, observation: np.ndarray, greedy: bool = False):
-        if self.as_written:
-            pi = sigmoid_policy(self.theta.numpy(), np.asarray(observation, dtype=np.float64))
-            if not np.isfinite(pi):
-                raise PolicyDiverged("its outputs are not finite")
-            action = 1 if pi >= 0.5 else 0
-            return action, torch.tensor(float(action))
-        distribution = self.distribution(torch.as_tensor(observation))
-        if not bool(torch.isfinite(distribution.logits).all()):
-            raise PolicyDiverged("its outputs are not finite")
-        action = (distribution.probs >= 0.5).float() if greedy else distribution.sample()
-        return int(action.item()), action
-
-    def update(self, batch: Batch) -> dict:
-        return self._update_as_written(batch) if self.as_written else self._update_score_function(batch)
-
-    def _update_score_function(self, batch: Batch) -> dict:
+    def batch_loss(self, params, segments, agents):
+        """−Σ_t G_t log π(a_t|s_t) of every seed (θ (B, n)); Bernoulli's log-probability and entropy as
+        binary cross-entropies with logits."""
         config = self.config
-        returns = monte_carlo_targets(batch.rewards, config.gamma, config.normalise_returns)
-        distribution = self.distribution(batch.observations)
-        policy_loss = -(distribution.log_prob(batch.actions) * returns).sum()
-        self.optimizer.zero_grad()
-        policy_loss.backward()
-        self.optimizer.step()
-        return {"policy_loss": policy_loss.detach().item(), "entropy": distribution.entropy().mean().detach().item()}
+        returns = segments.monte_carlo(config.gamma, config.normalise_returns)
+        theta = params["theta"]
+        logits = (segments.observations.to(theta.dtype) * theta.unsqueeze(1)).sum(-1)  # as `sigmoid_policies`
+        actions = segments.actions.to(logits.dtype)
+        log_probs = -F.binary_cross_entropy_with_logits(logits, actions, reduction="none")
+        entropy = F.binary_cross_entropy_with_logits(logits, torch.sigmoid(logits), reduction="none")
+        policy_loss = -segments.reduce(log_probs * returns, "sum")
+        entropies = segments.reduce(entropy.detach(), "mean").tolist()
+        return policy_loss, [{"policy_loss": p, "entropy": h} for p, h in zip(policy_loss.detach().tolist(), entropies)]
 
-    @torch.no_grad()
-    def _update_as_written(self, batch: Batch) -> dict:
-        theta = self.theta.numpy()  # shares memory: `theta +=` updates the parameter in place
-        states = batch.observations.numpy().astype(np.float64)
-        next_observations = np.vstack([states[1:], batch.next_observation.numpy().astype(np.float64)[None]])
-        rewards = batch.rewards.numpy().astype(np.float64)
-        pis = [sigmoid_policy(theta, state) for state in states]  # π_t as stored during the episode
+    def batch_update(self, seeds, segments):
+        if not self.as_written:
+            return super().batch_update(seeds, segments)
         lr = self.config.lr
-        for observation, pi, reward in zip(next_observations, pis, rewards):
-            theta += lr * (1 - pi) * np.transpose(-observation) * reward
-        return {}
+        for i, agent in enumerate(seeds.agents):  # the listing's numpy loop, seed by seed, in float64
+            n = segments.lengths[i]
+            theta = agent.theta.detach().numpy()  # shares memory with the stacked weights
+            states = segments.observations[i, :n].numpy().astype(np.float64)
+            next_observations = np.vstack([states[1:], segments.next_observations[i].numpy().astype(np.float64)[None]])
+            pis = np.array([sigmoid_policy(theta, state) for state in states])  # π_t as stored during the episode
+            rewards = segments.rewards[i, :n].numpy().astype(np.float64)
+            terms = (lr * (1 - pis))[:, None] * -next_observations * rewards[:, None]
+            # the listing's `theta += term` step by step is a running sum: cumulative, in the same order
+            theta[:] = np.cumsum(np.vstack([theta[None], terms]), axis=0)[-1]
+        return [{} for _ in seeds.agents]

@@ -66,20 +66,7 @@ class PolicyDiverged(ValueError):
     """The policy's outputs (or weights) are no longer finite numbers."""
 
 
-def check_finite(values: torch.Tensor, what: str):
-    if not bool(torch.isfinite(values).all()):
-        raise PolicyDiverged(f"its {what} are not finite")
-
-
-class _Head(nn.Module):
-    def act(self, distribution, greedy: bool):
-        """(the action for the environment, the action as the score function sees it)."""
-        check_finite(self.outputs(distribution), "outputs")
-        action = self.greedy(distribution) if greedy else distribution.sample()
-        return self.to_env_action(action), action
-
-
-class CategoricalHead(_Head):
+class CategoricalHead(nn.Module):
     """π(a|s) = softmax(W h(s) + b)_a for a DiscreteArray spec."""
 
     discrete = True
@@ -92,14 +79,8 @@ class CategoricalHead(_Head):
     def forward(self, features: torch.Tensor) -> Categorical:
         return Categorical(logits=self.logits(features), validate_args=False)
 
-    def outputs(self, distribution: Categorical) -> torch.Tensor:
-        return distribution.logits
-
     def greedy(self, distribution: Categorical) -> torch.Tensor:
         return distribution.logits.argmax(-1)
-
-    def to_env_action(self, action: torch.Tensor):
-        return int(action.item())
 
     def log_prob(self, distribution, actions):
         return distribution.log_prob(actions)
@@ -108,7 +89,7 @@ class CategoricalHead(_Head):
         return distribution.entropy()
 
 
-class GaussianHead(_Head):
+class GaussianHead(nn.Module):
     """π(u|s) = N(μ(s), diag σ²) with a learned log-std, mapped onto a BoundedArray's box."""
 
     discrete = False
@@ -131,14 +112,12 @@ class GaussianHead(_Head):
         mean = self.mean(features)
         return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
-    def outputs(self, distribution: Normal) -> torch.Tensor:
-        return torch.cat([distribution.mean.reshape(-1), distribution.stddev.reshape(-1)])
-
     def greedy(self, distribution: Normal) -> torch.Tensor:
         return distribution.mean
 
-    def to_env_action(self, action: torch.Tensor) -> np.ndarray:
-        u = np.clip(action.detach().numpy().astype(np.float64), -1.0, 1.0)
+    def to_env_action(self, action) -> np.ndarray:
+        """u (numpy, or a tensor) clipped to [−1, 1] and mapped onto the action box."""
+        u = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return np.clip(self._centre + self._half_range * u, self._centre - self._half_range,
                        self._centre + self._half_range).reshape(self.shape)
 
@@ -191,7 +170,3 @@ class Batch:
 
     def __len__(self):
         return len(self.rewards)
-
-
-def reduce(losses: torch.Tensor, how: str) -> torch.Tensor:
-    return losses.sum() if how == "sum" else losses.mean()

@@ -25,15 +25,15 @@ LOG_RATIO_MAX = 20.0  # ρ ≤ 4.9e8: finite in float32 times any advantage the 
 
 import dataclasses
 
-import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
+from pgmj.agents.actor_critic import ActorCritic
 from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
-from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, reduce
-from pgmj.agents.returns import gae_advantages, normalise
+from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
+from pgmj.agents.seeds import SeedAgent, Segments, seed_terms
+from pgmj.agents.stacked import own_params
 
 
 @dataclasses.dataclass
@@ -61,7 +61,7 @@ PRESETS = {"default": Config()}
 DEFAULT_PRESET = "default"
 
 
-class PPO(nn.Module):
+class PPO(SeedAgent):
     name = "ppo"
     Config, PRESETS, DEFAULT_PRESET = Config, PRESETS, DEFAULT_PRESET
     LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
@@ -74,59 +74,42 @@ class PPO(nn.Module):
         self.actor_trunk = mlp(observation_size, config.hidden, config.layers, activation)
         self.head = make_head(config.hidden, action_spec)
         self.value = nn.Linear(config.hidden, 1)
-        self.critic_trunk = mlp(observation_size, config.hidden, config.layers, activation)
+        self.critic_trunk, self.critic_prefix = mlp(observation_size, config.hidden, config.layers, activation), \
+            "critic_trunk."
         actor = list(self.actor_trunk.parameters()) + list(self.head.parameters())
         critic = list(self.critic_trunk.parameters()) + list(self.value.parameters())
         self.optimizer = adam([{"params": actor, "lr": config.lr}, {"params": critic, "lr": config.critic_lr}],
                               "torch", config.lr, config.adam_eps)
 
-    def distribution(self, observations: torch.Tensor):
-        return self.head(self.actor_trunk(observations))
-
-    def values(self, observations: torch.Tensor) -> torch.Tensor:
-        return self.value(self.critic_trunk(observations)).squeeze(-1)
+    values = ActorCritic.values
+    critic_loss = ActorCritic.critic_loss
+    gae = ActorCritic.gae
 
     @torch.no_grad()
-    def act(self, observation: np.ndarray, greedy: bool = False):
-        return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
-
-    @torch.no_grad()
-    def targets(self, batch: Batch):
-        """(advantages, critic targets, old log-probabilities), fixed for the segment's epochs."""
-        config = self.config
-        values = self.values(batch.observations)
-        bootstrap = float(self.values(batch.next_observation)) if batch.last_discount > 0 else 0.0
-        advantages = gae_advantages(batch.rewards, values, bootstrap, config.gamma, config.gae_lambda)
-        targets = advantages + values
-        old_log_probs = self.head.log_prob(self.distribution(batch.observations), batch.actions)
-        if config.normalise_advantages:
-            advantages = normalise(advantages)
+    def batch_targets(self, params, segments):
+        """(advantages, critic targets, old log-probabilities), (B, T) each, fixed for the segment's epochs."""
+        advantages, targets = self.gae(params, segments, self.values(params, segments.observations))
+        old_log_probs, _ = self.policy_terms(params, segments)
         return advantages, targets, old_log_probs
 
-    def loss(self, batch: Batch, advantages, targets, old_log_probs):
-        config = self.config
-        distribution = self.distribution(batch.observations)
-        ratio = (self.head.log_prob(distribution, batch.actions) - old_log_probs).clamp(max=LOG_RATIO_MAX).exp()
-        surrogate = torch.min(ratio * advantages,
-                              ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
-        policy_loss = -reduce(surrogate, config.loss_reduction)
-        values = self.values(batch.observations)
-        per_step = F.huber_loss(values, targets, reduction="none", delta=1.0) if config.critic_loss == "huber" \
-            else (values - targets) ** 2
-        value_loss = reduce(per_step, config.loss_reduction)
-        entropy = self.head.entropy(distribution)
-        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * reduce(entropy,
-                                                                                            config.loss_reduction)
-        return loss, {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                      "entropy": entropy.mean().detach().item()}
+    def targets(self, batch):
+        """`batch_targets` on one seed's `Batch`: (advantages, targets, old log-probabilities), each (T,)."""
+        return tuple(value[0] for value in self.batch_targets(own_params(self), Segments.of(batch)))
 
-    def update(self, batch: Batch) -> dict:
-        fixed = self.targets(batch)
+    def batch_loss(self, params, segments, agents, advantages, targets, old_log_probs):
+        config = self.config
+        log_probs, entropy = self.policy_terms(params, segments)
+        ratio = (log_probs - old_log_probs).clamp(max=LOG_RATIO_MAX).exp()
+        surrogate = torch.min(ratio * advantages, ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
+        policy_loss = -segments.reduce(surrogate, config.loss_reduction)
+        value_loss = self.critic_loss(segments, self.values(params, segments.observations), targets)
+        loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
+            entropy, config.loss_reduction)
+        return loss, seed_terms(segments, policy_loss, value_loss, entropy)
+
+    def batch_update(self, seeds, segments):
+        fixed = self.batch_targets(seeds.params, segments)
         for _ in range(self.config.epochs):
-            loss, terms = self.loss(batch, *fixed)
-            self.optimizer.zero_grad()
-            loss.backward()
-            if self.config.max_grad_norm > 0:
-                nn.utils.clip_grad_norm_(self.parameters(), self.config.max_grad_norm)
-            self.optimizer.step()
+            loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
+            seeds.descend(loss)
         return terms

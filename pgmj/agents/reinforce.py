@@ -17,14 +17,14 @@ with REINFORCE's loss and no critic; ``baseline``, a learned value baseline V_φ
 
 import dataclasses
 
-import numpy as np
 import torch
 from torch import nn
 
 from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam, glorot_uniform_
-from pgmj.agents.policies import ACTIVATIONS, Batch, make_head, mlp, reduce
-from pgmj.agents.returns import monte_carlo_targets
+from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
+from pgmj.agents.seeds import SeedAgent, seed_terms
+from pgmj.agents.stacked import forward
 
 RUNNING_BASELINE_DECAY = 0.9  # b ← 0.9 b + 0.1 mean G
 
@@ -69,7 +69,7 @@ PRESETS = {
 DEFAULT_PRESET = "baseline"
 
 
-class Reinforce(nn.Module):
+class Reinforce(SeedAgent):
     """A softmax (or Gaussian) MLP policy trained by Monte-Carlo policy gradient."""
 
     name = "reinforce"
@@ -94,42 +94,31 @@ class Reinforce(nn.Module):
             glorot_uniform_(self)
         self.optimizer = adam(groups, config.optimizer, config.lr, config.adam_eps)
 
-    def distribution(self, observations: torch.Tensor):
-        return self.head(self.trunk(observations))
+    def policy_trunk(self):
+        return self.trunk, "trunk."
 
-    @torch.no_grad()
-    def act(self, observation: np.ndarray, greedy: bool = False):
-        return self.head.act(self.distribution(torch.as_tensor(observation)), greedy)
-
-    def loss(self, batch: Batch):
+    def batch_loss(self, params, segments, agents):
         config = self.config
-        returns = monte_carlo_targets(batch.rewards, config.gamma, config.normalise_returns)
-        distribution = self.distribution(batch.observations)
-        log_probs = self.head.log_prob(distribution, batch.actions)
-        entropy = self.head.entropy(distribution)
-        value_loss = torch.zeros((), dtype=returns.dtype)
+        returns = segments.monte_carlo(config.gamma, config.normalise_returns)
+        log_probs, entropy = self.policy_terms(params, segments)
+        value_loss = torch.zeros(len(segments), dtype=returns.dtype)
         if config.baseline == "value":
-            values = self.critic(batch.observations).squeeze(-1)
-            value_loss = reduce((returns - values) ** 2, config.loss_reduction)
+            values = forward(self.critic, "critic.", segments.observations, params).squeeze(-1)
+            value_loss = segments.reduce((returns - values) ** 2, config.loss_reduction)
             advantages = returns - values.detach()
         elif config.baseline == "running":
-            advantages = returns - self.running_baseline
+            advantages = returns - torch.stack([agent.running_baseline for agent in agents]).unsqueeze(1)
         else:
             advantages = returns
-        policy_loss = -reduce(log_probs * advantages, config.loss_reduction)
-        loss = policy_loss - config.entropy_coef * reduce(entropy, config.loss_reduction) \
+        policy_loss = -segments.reduce(log_probs * advantages, config.loss_reduction)
+        loss = policy_loss - config.entropy_coef * segments.reduce(entropy, config.loss_reduction) \
             + config.value_coef * value_loss
-        return loss, {"policy_loss": policy_loss.detach().item(), "value_loss": value_loss.detach().item(),
-                      "entropy": entropy.mean().detach().item()}
+        return loss, seed_terms(segments, policy_loss, value_loss, entropy)
 
-    def update(self, batch: Batch) -> dict:
-        loss, terms = self.loss(batch)
-        if self.config.baseline == "running":
-            returns = monte_carlo_targets(batch.rewards, self.config.gamma, normalise=False)
-            self.running_baseline.mul_(RUNNING_BASELINE_DECAY).add_((1 - RUNNING_BASELINE_DECAY) * returns.mean())
-        self.optimizer.zero_grad()
-        loss.backward()
-        if self.config.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.parameters(), self.config.max_grad_norm)
-        self.optimizer.step()
+    def batch_update(self, seeds, segments):
+        terms = super().batch_update(seeds, segments)
+        if self.config.baseline == "running":  # b ← decay·b + (1 − decay)·mean G, after the step that used b
+            for agent, row, n in zip(seeds.agents, segments.returns(self.config.gamma), segments.lengths):
+                mean = torch.from_numpy(row[:n]).to(agent.running_baseline.dtype).mean()
+                agent.running_baseline.mul_(RUNNING_BASELINE_DECAY).add_((1 - RUNNING_BASELINE_DECAY) * mean)
         return terms

@@ -3,44 +3,54 @@
     G_t = r_{t+1} + γ G_{t+1},  G_T = bootstrap                       (discounted_returns)
     A_t = Σ_k (γλ)^k δ_{t+k},   δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t)  (gae_advantages)
 
-Both are one discounted cumulative sum, `scipy.signal.lfilter`, in float64;
-the results come back in the rewards' dtype.
+Both are one discounted cumulative sum, `discounted_cumsum`: the float64 recurrence
+y_t = x_t + c·y_{t+1}, vectorised over seeds (rows) and looping over the steps. It gives the
+bits of ``scipy.signal.lfilter([1], [1, −c], x[::-1])[::-1]`` (tests/test_agents.py checks it),
+without scipy's 1.7 s import. The results come back in the rewards' dtype.
 """
 
 import numpy as np
-import scipy.signal
 import torch
 
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  # the Keras example's eps: np.finfo(np.float32).eps
 
 
-def discounted_cumsum(values, discount: float, initial: float = 0.0) -> np.ndarray:
-    """y_t = x_t + discount · y_{t+1}, with y_T = initial, in float64 (one pass of `scipy.signal.lfilter`)."""
+def discounted_cumsum(values, discount: float, initial=0.0) -> np.ndarray:
+    """y_t = x_t + discount · y_{t+1} along the last axis, with y_T = initial (a number, or one a row), in float64.
+
+    Rows are independent: a row's result does not depend on the others (padding a row with zeros after its
+    end leaves it unchanged when `initial` is 0)."""
     values = np.asarray(values, dtype=np.float64)
-    if len(values) == 0:
-        return values
-    reversed_sum, _ = scipy.signal.lfilter([1.0], [1.0, -discount], values[::-1], zi=[discount * initial])
-    return reversed_sum[::-1]
+    out = np.empty_like(values)
+    if values.shape[-1] == 0:
+        return out
+    running = np.asarray(initial, dtype=np.float64)
+    running = discount * running  # lfilter's initial state zi = [discount · initial]
+    for t in range(values.shape[-1] - 1, -1, -1):
+        running = values[..., t] + running
+        out[..., t] = running
+        running = discount * running
+    return out
 
 
 def _dtype(values):
     return values.dtype if isinstance(values, torch.Tensor) else torch.float32
 
 
+def _numpy(rewards):
+    return rewards.detach().numpy() if isinstance(rewards, torch.Tensor) else np.asarray(rewards, dtype=np.float32)
+
+
 def discounted_returns(rewards, gamma: float, bootstrap: float = 0.0) -> torch.Tensor:
     """G_t = r_{t+1} + γ G_{t+1}, with G_T = bootstrap (0 for Monte-Carlo returns)."""
-    dtype = _dtype(rewards)
-    rewards = rewards.numpy() if isinstance(rewards, torch.Tensor) else np.asarray(rewards, dtype=np.float32)
-    return torch.from_numpy(discounted_cumsum(rewards, gamma, bootstrap).copy()).to(dtype)
+    return torch.from_numpy(discounted_cumsum(_numpy(rewards), gamma, bootstrap)).to(_dtype(rewards))
 
 
 def normalised_returns(rewards, gamma: float) -> torch.Tensor:
     """(G − mean G) / (std G + ε), population std, ε = float32 eps, computed in float64 as numpy does in the
     Keras example; a one-step episode gives 0."""
-    dtype = _dtype(rewards)
-    rewards = rewards.numpy() if isinstance(rewards, torch.Tensor) else np.asarray(rewards, dtype=np.float32)
-    returns = discounted_cumsum(rewards, gamma)
-    return torch.from_numpy((returns - np.mean(returns)) / (np.std(returns) + FLOAT32_EPS)).to(dtype)
+    returns = discounted_cumsum(_numpy(rewards), gamma)
+    return torch.from_numpy((returns - np.mean(returns)) / (np.std(returns) + FLOAT32_EPS)).to(_dtype(rewards))
 
 
 def monte_carlo_targets(rewards, gamma: float, normalise: bool) -> torch.Tensor:
@@ -53,7 +63,7 @@ def gae_advantages(rewards: torch.Tensor, values: torch.Tensor, bootstrap_value:
     """A_t = Σ_k (γλ)^k δ_{t+k}, δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t); V(s_T) = bootstrap_value."""
     next_values = torch.cat([values[1:], torch.tensor([bootstrap_value], dtype=values.dtype)])
     deltas = rewards + gamma * next_values - values
-    return torch.from_numpy(discounted_cumsum(deltas.numpy(), gamma * lam).copy()).to(values.dtype)
+    return torch.from_numpy(discounted_cumsum(deltas.numpy(), gamma * lam)).to(values.dtype)
 
 
 def normalise(values: torch.Tensor, eps: float = FLOAT32_EPS) -> torch.Tensor:

@@ -22,7 +22,7 @@ import json
 import os
 from pathlib import Path
 
-from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, ENGINE, FULL, GYM_CARTPOLE, PAPER_AGENTS,  # noqa: F401
+from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, FULL, GYM_CARTPOLE, PAPER_AGENTS,  # noqa: F401
                              PLAN, QUICK,
                              QUICK_LEFT_OUT, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET, Budget, run_folder,
                              training_jobs, transfer_jobs)

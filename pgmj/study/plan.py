@@ -87,7 +87,6 @@ QUICK = Budget(
     left_out=QUICK_LEFT_OUT)
 
 
-ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.training.lockstep)
 
 
 def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train") -> Path:
@@ -106,7 +105,7 @@ def training_jobs(out, budget, seeds):
         for agent in agents:
             for seed in range(seeds):
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
-                                     criterion=criterion, until_solved=True, engine=ENGINE, **_checkpoints(budget))
+                                     criterion=criterion, until_solved=True, **_checkpoints(budget))
                 jobs.append((config, run_folder(out, task, agent, seed)))
     return jobs
 
@@ -126,7 +125,7 @@ def transfer_jobs(out, budget, seeds, require_source=True):
             for kind, init_from in (("finetune", str(source)), ("scratch", None)):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
                                      episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
-                                     env_wrapper=WRAPPERS["limits"], init_from=init_from, engine=ENGINE,
+                                     env_wrapper=WRAPPERS["limits"], init_from=init_from,
                                      **_checkpoints(budget))
                 jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
     return jobs

@@ -193,7 +193,7 @@ def plot_learning_curves(curves: dict, png, metric: str = "running_reward", titl
 
 def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: str = "paper",
             until_solved: bool = False, workers: int = 2, overrides: dict | None = None, first_seed: int = 0,
-            log=print, engine: str = "sequential", tensorboard=None) -> list[dict]:
+            log=print, tensorboard=None) -> list[dict]:
     """Trains every (agent, preset) over `seeds` seeds in `out`, writes the table and curves, returns the rows."""
     out = Path(out)
     if seeds <= 0:
@@ -205,7 +205,7 @@ def compare(task: str, agents, seeds: int, out, episodes: int = 500, criterion: 
         for seed in range(first_seed, first_seed + seeds):
             config = TrainConfig(task=task, agent=agent, preset=preset, seed=seed, episodes=episodes,
                                  criterion=criterion, until_solved=until_solved,
-                                 hyper_parameters=dict(overrides or {}), engine=engine)
+                                 hyper_parameters=dict(overrides or {}))
             folder = out / f"{config.agent}-{config.preset}" / f"seed{seed}"
             jobs.append((config, folder))
             groups.setdefault(f"{config.agent} ({config.preset})", []).append(folder)
@@ -232,8 +232,6 @@ def add_arguments(parser):
     parser.add_argument("--criterion", default="paper")
     parser.add_argument("--until-solved", action="store_true")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
-    parser.add_argument("--sequential", action="store_true",
-                        help="each seed alone in the one-seed loop, pgmj.training.loop (default: seeds in lockstep, pgmj.training.lockstep)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
     add_hyper_parameter_arguments(parser)
@@ -243,7 +241,6 @@ def run(args) -> int:
     overrides = hyper_parameters_from_args(args)
     rows = compare(args.task, parse_agents(args.agents), args.seeds, args.out, episodes=args.episodes,
                    criterion=args.criterion, until_solved=args.until_solved, workers=args.workers,
-                   engine="sequential" if args.sequential else "lockstep",
                    overrides=overrides, first_seed=args.first_seed, tensorboard=args.tensorboard)
     print((Path(args.out) / "table.md").read_text(), end="")
     return 0

@@ -40,7 +40,6 @@ class TrainConfig:
     env_wrapper: str | None = None
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
-    engine: str = "sequential"  # "lockstep": pgmj.training.lockstep (seeds batched); a folder without it is sequential
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -77,8 +76,6 @@ class TrainConfig:
                                       f"got {self.seed!r}")
         if not isinstance(self.until_solved, bool):
             raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
-        if not isinstance(self.engine, str) or self.engine not in ENGINES:
-            raise ConfigError("engine", f"must be one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.env_wrapper is not None and (not isinstance(self.env_wrapper, str) or ":" not in self.env_wrapper):
             raise ConfigError("env_wrapper", f"must be written 'module:function', got {self.env_wrapper!r}")
         if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from):
@@ -112,14 +109,17 @@ def naming_field(field: str):
 
 
 SEED_LIMIT = 2**32  # the task's RandomState (dm_control) takes seeds below this; torch's range is wider
-IDENTITY_FIELDS = ("task", "agent", "preset", "seed", "hyper_parameters", "env_wrapper", "init_from", "engine")
+IDENTITY_FIELDS = ("task", "agent", "preset", "seed", "hyper_parameters", "env_wrapper", "init_from")
+# Until issue 23 a run named its engine; every run since is the one loop's, which was the "lockstep" engine's
+# (the same noise draws, the same checkpoints), so the hash keeps that value and those runs resume.
+FINGERPRINT_ENGINE = "lockstep"
 
 
 def fingerprint(fields: dict) -> str:
     """What makes a run the run it is (`IDENTITY_FIELDS` of `dataclasses.asdict(config)`), hashed: a
     checkpoint carries it, and resume refuses one of another run. The episodes, criterion and checkpoint
     interval are left out: they say when a run stops, not what it learns, and ``--resume --episodes`` extends a run."""
-    identity = {name: fields.get(name) for name in IDENTITY_FIELDS}
+    identity = {name: fields.get(name) for name in IDENTITY_FIELDS} | {"engine": FINGERPRINT_ENGINE}
     return hashlib.sha256(json.dumps(identity, sort_keys=True, default=repr).encode()).hexdigest()[:16]
 
 
@@ -129,7 +129,23 @@ def identity_differences(stored: dict, current: dict) -> list[str]:
             if stored.get(name) != current.get(name)]
 
 
-ENGINES = ("sequential", "lockstep")
+def without_engine(fields: dict, path) -> dict:
+    """A stored run's config fields without the "engine" that runs made before issue 23 name: "lockstep" (the
+    one loop since: the same noise draws and checkpoints) is dropped; "sequential" is refused in one sentence,
+    since its actions were drawn by another loop and its checkpoint cannot continue in this one."""
+    if "engine" not in fields:
+        return fields
+    engine = fields["engine"]
+    if engine == FINGERPRINT_ENGINE:
+        return {k: v for k, v in fields.items() if k != "engine"}
+    if engine == RETIRED_ENGINE:
+        raise ValueError(f"{path} was trained by the sequential engine, which issue 23 removed (one training loop "
+                         "remains, whose action noise differs); train the run again in a new folder")
+    raise ValueError(f"{path}: field 'engine' is {engine!r}; runs have had no engine since issue 23 (one loop), "
+                     "and those before it were 'lockstep' or 'sequential'")
+
+
+RETIRED_ENGINE = "sequential"
 
 
 def hyper_parameter_fields() -> dict:
@@ -223,6 +239,7 @@ def read_config_json(path: Path) -> dict:
     if not isinstance(stored, dict) or not isinstance(stored.get("config"), dict):
         raise ValueError(f"{path} has no \"config\" mapping: it is not a pgmj run's config.json")
     fields = stored["config"]
+    fields = without_engine(fields, path)
     known = {field.name for field in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(fields) - known)
     if unknown:

@@ -60,9 +60,8 @@ def _evaluation_seeds(seed: int, budget: int, episodes: int) -> tuple:
 def greedy_returns(policy, config, seeds) -> list[float]:
     """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed.
 
-    A `Policy` acts through `pgmj.training.greedy.GreedyActor` (numpy, the same actions as its
-    ``act(observation, greedy=True)`` without torch's per-step dispatch); any other object through
-    its own ``act``."""
+    Any object with ``act(observation, greedy=True)``; a `Policy`'s is its agent's, the numpy
+    `pgmj.agents.stacked.ActionSampler` with one seed (no torch dispatch a step)."""
     env = make_environment(config, config.seed)
     act = greedy_act(policy)
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
@@ -80,14 +79,8 @@ def episode_return(env, act, seed) -> float:
 
 
 def greedy_act(policy):
-    """``act(observation)``: the greedy action of `policy`, through `GreedyActor` when it is a `Policy`."""
-    from pgmj.training.greedy import GreedyActor  # lazy: torch and the agents load only when evaluating
-    from pgmj.training.policy_io import Policy
-
-    actor = GreedyActor.of(policy.agent) if isinstance(policy, Policy) else None
-    if actor is None:
-        return lambda observation: policy.act(observation, greedy=True)
-    return lambda observation: actor(policy.vector(observation))
+    """``act(observation)``: the greedy action of `policy`."""
+    return lambda observation: policy.act(observation, greedy=True)
 
 
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:

@@ -1,201 +1,385 @@
-"""``pgmj train``: train one agent on one task, with metrics, checkpoints and exact resume.
+"""The training loop: B seeds of one agent and task in one process, one round at a time; one seed is B = 1.
 
     pgmj train --task cartpole/balance_v0 --agent ppo --seed 0 --episodes 1000 --out runs/ppo0
-    pgmj train --agent actor-critic:paper --help     # that agent's own flags
-    pgmj train --resume runs/ppo0
+
+A round: every seed steps its own environment, one batched policy forward for
+all seeds per step (`pgmj.agents.stacked.ActionSampler`), until its next update
+point (its agent's `update_every` steps, or its episode's end); then every
+seed's segment goes into one batched update (`pgmj.agents.seeds`). So each seed
+sees exactly the sequence of (segment, update) that it would alone: a seed's
+metrics do not depend on which seeds share its batch, nor on how it was run
+(`pgmj train`, `pgmj compare`, `pgmj study`).
 
 A run is a folder: ``config.json`` (the run's settings, the agent's
 hyper-parameters that it uses and only those, and the package versions),
-``metrics.csv`` (one row an episode), ``checkpoint.pt`` (model, optimiser,
-torch RNG, metrics; every `checkpoint_every` episodes, written atomically),
-``policy.pt`` (the weights, for `load_policy`) and ``summary.json``.
+``checkpoint.pt`` (weights, optimiser, samplers, metrics; every
+`checkpoint_every` episodes, written atomically: `--resume` and `load_policy`
+need nothing else), and, when the run ends, ``metrics.csv`` (one row an
+episode), ``policy.pt`` (the weights) and ``summary.json``. `wall_time` is the
+batch's wall clock (the seeds run together).
 
-Bad input is one sentence (ValueError) before anything is written: a flag the
-agent does not use, a meaningless combination, a checkpoint with missing or
-misfitting entries. A policy whose outputs or weights stop being finite ends the
-run with "the policy diverged at episode N" (`PolicyDiverged`, a ValueError),
-leaving the last checkpoint written, which was finite, in place.
+Randomness: torch is seeded with the seed before the agent is built; seed s's
+actions are drawn from its own generator, PCG64 seeded with (s, `SAMPLER_STREAM`),
+T numbers a round (T fixed per agent and task); episode i's start state from a
+seed derived from (s, i). The generators' states are in the checkpoint, so
+`--resume` continues exactly. On CPU the same config gives bit-identical
+metrics (wall_time aside).
 
-Determinism: torch is seeded once from `seed`; episode i's start state is drawn
-from a seed derived from (seed, i), so a resumed run replays the same starts.
-On CPU the same config gives bit-identical metrics (wall_time aside).
-
-A task is ``domain/task`` (`pgmj.tasks.load`) or ``gym:ID`` (`gymnasium.make`,
-e.g. ``gym:CartPole-v1`` for Gym's analytic original, ``gym:pgmj/CartPole-v1``).
+Bad input is one sentence (ValueError) before anything is written. A policy
+whose outputs or weights stop being finite ends its run with "the policy
+diverged at episode N" (`PolicyDiverged`), leaving the last checkpoint, which
+was finite, in place; the other seeds go on.
 """
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from pgmj.agents.policies import Batch, PolicyDiverged, spec_to_dict
+from pgmj.agents.policies import PolicyDiverged, spec_to_dict
+from pgmj.agents.seeds import Segments, Seeds
+from pgmj.agents.stacked import ActionSampler
 from pgmj.training import evaluation, tensorboard_scalars
 from pgmj.training.adapters import episode_seed
-from pgmj.training.config import (RUNNING_REWARD_ALPHA, TrainConfig, criterion_met, fingerprint, parse_criterion,
-                                  run_name)
+from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, fingerprint, parse_criterion, run_name
 from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
-from pgmj.training.policy_io import load_agent_state, non_finite_parameter
+from pgmj.training.policy_io import load_agent_state
 from pgmj.training.progress import progress_bar
 from pgmj.training.run_files import (METRIC_COLUMNS, build_run, finished_summary, judge_folder, open_run,
                                      record_episodes, run_done, run_summary, write_metrics)
 
-__all__ = ["train", "check_weights_finite"]
+__all__ = ["train", "train_seeds", "group_key"]
 
-# ---------------------------------------------------------------------------------------------------------------------
-# The training loop
-# ---------------------------------------------------------------------------------------------------------------------
-
-def check_weights_finite(agent):
-    broken = non_finite_parameter(agent)
-    if broken is not None:
-        raise PolicyDiverged(f"its weights {broken} are not finite after an update")
+SAMPLER_STREAM = 0x10C5  # seed s's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
 
 
-def _restore(checkpoint: dict, agent, path, what: str = "agent"):
-    """The agent, its optimiser and torch's RNG as the checkpoint saved them; one sentence if they do not fit.
-    `open_run` calls it on a copy of the agent first (its `check`), before anything is written."""
-    load_agent_state(agent, checkpoint["agent"], path, what)
+def group_key(config) -> tuple:
+    """Seeds of one batch share the architecture, the update and the task."""
+    return (config.task, config.agent, config.preset, json.dumps(config.hyper_parameters, sort_keys=True),
+            config.env_wrapper)
+
+
+def checked_seed_optimizer(saved: dict, agent, path) -> dict | None:
+    """A checkpoint's optimiser state ({"step", name: {exp_avg, exp_avg_sq}}, as
+    `pgmj.agents.optim.Optimizer.seed_state` writes it; its key is "lockstep", the engine's name until issue 23), checked against `agent`'s parameters; one sentence otherwise."""
+    state = saved.get("lockstep")
+    if not state:
+        return None
+    problem = None
+    if not isinstance(state, dict) or not isinstance(state.get("step"), (int, float)) \
+            or not 0 <= state["step"] < math.inf:
+        problem = "has no step count"
+    else:
+        parameters = dict(agent.named_parameters())
+        for name, moments in state.items():
+            if name == "step":
+                continue
+            if name not in parameters or not isinstance(moments, dict) or any(
+                    not isinstance(moments.get(key), torch.Tensor) or moments[key].shape != parameters[name].shape
+                    for key in ("exp_avg", "exp_avg_sq")):
+                problem = f"does not fit parameter {name}"
+                break
+        groups = agent.optimizer.param_groups if agent.optimizer is not None else ()
+        optimised = {id(p) for group in groups for p in group["params"]}
+        missing = [n for n, p in parameters.items() if id(p) in optimised and n not in state]
+        if problem is None and missing and not (agent.optimizer is not None and agent.optimizer.kind == "sgd"):
+            problem = f"lacks parameter {missing[0]}"
+    if problem is not None:
+        raise ValueError(f"{path}: its optimiser state {problem}; it is not this run's checkpoint")
+    return state
+
+
+def sampler_state(checkpoint: dict, path) -> dict:
+    """The checkpoint's action sampler, a PCG64 state; one sentence otherwise."""
     try:
-        if agent.optimizer is not None:
-            agent.optimizer.load_state_dict(checkpoint["optimizer"])
-        torch.Generator().set_state(checkpoint["torch_rng"])  # tried on a generator of its own first
-        torch.set_rng_state(checkpoint["torch_rng"])
-    except (RuntimeError, TypeError, ValueError, KeyError, AttributeError, IndexError) as error:
-        raise ValueError(f"{path}: the saved optimiser or random state does not fit this {what} "
-                         f"({type(error).__name__})") from None
+        state = json.loads(checkpoint["sampler_rng"])
+        np.random.PCG64().state = state  # tried on a generator of its own
+    except (TypeError, ValueError, KeyError) as error:
+        raise ValueError(f"{path}: its sampler_rng is not a PCG64 state ({type(error).__name__})") from None
+    return state
 
 
-def train(config: TrainConfig, out, progress: bool = True, position: int | None = None,
-          evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False) -> dict:
-    """Trains (or resumes) the run `config` in folder `out`; returns its summary.
+def check_seed_checkpoint(checkpoint: dict, agent, path):
+    """`open_run`'s check of the sampler and the optimiser, before anything is written."""
+    sampler_state(checkpoint, path)
+    checked_seed_optimizer(checkpoint["optimizer"], agent, path)
 
-    `position` puts the progress bar on that terminal line (one per parallel
-    worker) and clears it when the run ends; when stderr is not a terminal,
-    progress is one line every >= 10 s instead (`pgmj.training.progress`). The summary
-    holds the final policy's greedy evaluation (`pgmj.training.evaluation`);
-    `evaluate_checkpoints` evaluates it at every checkpoint too, into
-    ``evaluation.csv``. `tensorboard`, a folder, gets the metrics of every
-    episode as TensorBoard scalars (`pgmj.training.tensorboard_scalars`). While it
-    writes, the run holds ``out/.lock``: a second process on the same folder
-    is refused with one sentence (FileExistsError). The folder is judged
-    (`pgmj.training.run_files.open_run`) holding the lock, so two runs started
-    on one fresh folder cannot both pass. `extend`: the folder's run may have
-    other episodes than `config` (``pgmj train --resume DIR --episodes N``)."""
-    out = Path(out)
-    if config.engine == "lockstep":  # pgmj.training.lockstep: the same run files, seeds batched
-        from pgmj.training.lockstep import train_lanes
 
-        (result,) = train_lanes([(config, out)], progress=progress, position=position,
-                                evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard, extend=extend)
-        if isinstance(result, Exception):
-            raise result
-        return result
-    torch.set_num_threads(1)
-    what = f"{config.agent}:{config.preset} agent"
+class SeedRun:
+    """One seed's run: its folder, agent, environment, sampler and metrics."""
 
-    # A new run: everything that can fail on bad input fails before the folder is made. Judged once without
-    # the lock, so that a foreign folder gets no lock file; judged again holding it, which is the verdict.
-    built = build_run(config, tensorboard) if judge_folder(config, out, extend) is None else None
-    with RunLock(out):
-        checkpoint, stored = open_run(config, out, extend=extend, check=_restore)
-        if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
-            record_episodes(out, config, stored)
-            return finished_summary(config, out, checkpoint, evaluate_checkpoints)
-        env, agent = build_run(config, tensorboard, checkpoint is not None) \
-            if built is None or checkpoint is not None else built
-        criterion = parse_criterion(config.criterion)
-        columns = METRIC_COLUMNS + agent.LOSS_NAMES
-        rows, running_reward, solved_at, start, wall_before = [], 0.0, None, 0, 0.0
+    def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False):
+        self.config, self.out = config, Path(out)
+        self.evaluate_checkpoints = evaluate_checkpoints
+        self.summary, self.lock, self.scalars = None, None, None
+        # A new run's bad input fails before its folder is made; the folder is judged without the lock (a foreign one gets no lock file), then again holding it: that is the verdict.
+        built = build_run(config, tensorboard) if judge_folder(config, self.out, extend) is None else None
+        self.lock = RunLock(self.out)  # held until the run finishes or fails (`release`)
+        self.lock.__enter__()
+        try:
+            checkpoint, stored = open_run(config, self.out, ("sampler_rng",), extend, check=check_seed_checkpoint)
+            if checkpoint is not None and run_done(config, checkpoint["metrics"], checkpoint["solved_at"]):
+                record_episodes(self.out, config, stored)
+                self.summary = finished_summary(config, self.out, checkpoint, evaluate_checkpoints)
+                self.release()
+                return
+            if built is None or checkpoint is not None:
+                built = build_run(config, tensorboard, checkpoint is not None)
+            self.env, self.agent = built
+            self.start(config, checkpoint, tensorboard)
+            if stored is not None:
+                record_episodes(self.out, config, stored)
+        except BaseException:
+            self.release()
+            raise
+
+    def start(self, config, checkpoint, tensorboard):
+        """The seed's state: fresh (config.json written), or the checkpoint's (checked by `open_run`)."""
+        path = self.out / "checkpoint.pt"
+        self.criterion = parse_criterion(config.criterion)
+        self.columns = METRIC_COLUMNS + self.agent.LOSS_NAMES
+        self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([config.seed, SAMPLER_STREAM])))
+        self.rows, self.running_reward, self.solved_at, self.wall_before = [], 0.0, None, 0.0
+        self.saved_optimizer = None
         if checkpoint is not None:
-            _restore(checkpoint, agent, out / "checkpoint.pt", what)
-            rows = [list(row) for row in checkpoint["metrics"]]
-            running_reward = checkpoint["running_reward"]
-            solved_at = checkpoint["solved_at"]
-            start, wall_before = len(rows), checkpoint["wall_time"]
-        if stored is not None:
-            record_episodes(out, config, stored)
+            load_agent_state(self.agent, checkpoint["agent"], path, f"{config.agent}:{config.preset} agent")
+            self.rows = [list(row) for row in checkpoint["metrics"]]
+            self.running_reward, self.solved_at = checkpoint["running_reward"], checkpoint["solved_at"]
+            self.wall_before = checkpoint["wall_time"]
+            self.rng.bit_generator.state = sampler_state(checkpoint, path)
+            self.saved_optimizer = checked_seed_optimizer(checkpoint["optimizer"], self.agent, path)
         else:
-            atomic_write_text(out / "config.json", json.dumps(
+            atomic_write_text(self.out / "config.json", json.dumps(
                 {"config": dataclasses.asdict(config), "versions": versions()}, indent=2) + "\n")
+        self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
+        self.returns = [row[1] for row in self.rows]
+        self.episode = len(self.rows)
+        self.checkpointed = len(self.rows)
+        self.finished = (self.solved_at is not None and config.until_solved) or self.episode >= config.episodes
 
-        def save(finished: bool, wall_time: float):
-            state = {"agent": agent.state_dict(), "config": dataclasses.asdict(config),
-                     "observation_size": env.observation_size, "action_spec": spec_to_dict(env.action_spec)}
-            atomic_torch_save({"format": "pgmj-policy", **state}, out / "policy.pt")
-            write_metrics(out / "metrics.csv", columns, rows)
-            optimizer = agent.optimizer.state_dict() if agent.optimizer is not None else {}
-            atomic_torch_save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
-                               "optimizer": optimizer,
-                               "torch_rng": torch.get_rng_state(), "metrics": rows, "running_reward": running_reward,
-                               "solved_at": solved_at, "wall_time": wall_time, "finished": finished},
-                              out / "checkpoint.pt")
-            if evaluate_checkpoints:
-                evaluation.record_checkpoint(out, config, len(rows))
+    def begin_episode(self) -> np.ndarray:
+        self.episode_return, self.length = 0.0, 0
+        self.losses = {name: [] for name in self.agent.LOSS_NAMES}
+        return self.env.reset(episode_seed(self.config.seed, self.episode))
 
-        returns = [row[1] for row in rows]
-        checkpointed = list(rows)  # the rows of the last checkpoint written
-        clock = time.perf_counter()
-        bar = progress_bar(total=config.episodes, initial=start, disable=not progress, unit="ep", position=position,
-                           desc=f"{config.agent}:{config.preset} {config.task} s{config.seed}")
-        scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
-        finished = solved_at is not None and config.until_solved
-        episode = start
-        while not finished and episode < config.episodes:
-            # Roll out one episode; update every `agent.update_every` steps and at its end.
-            observation = env.reset(episode_seed(config.seed, episode))
-            segment_obs, segment_actions, segment_rewards = [], [], []
-            episode_return, length, losses = 0.0, 0, {name: [] for name in agent.LOSS_NAMES}
-            try:
-                while True:
-                    env_action, action = agent.act(observation)
-                    next_observation, reward, discount, last = env.step(env_action)
-                    segment_obs.append(observation)
-                    segment_actions.append(action)
-                    segment_rewards.append(reward)
-                    episode_return += reward
-                    length += 1
-                    if last or (agent.update_every and len(segment_rewards) >= agent.update_every):
-                        batch = Batch(segment_obs, segment_actions, segment_rewards, next_observation,
-                                      discount, last)
-                        for name, value in agent.update(batch).items():
-                            losses[name].append(value)
-                        check_weights_finite(agent)
-                        segment_obs, segment_actions, segment_rewards = [], [], []
-                    if last:
-                        break
-                    observation = next_observation
-            except PolicyDiverged as error:
-                bar.close()
-                scalars.close()
-                kept = f"the last good checkpoint, episode {len(checkpointed)}, is kept" if checkpointed \
-                    else "no checkpoint was written"
-                raise PolicyDiverged(f"the policy diverged at episode {episode + 1} ({error}); {kept} in {out}") from None
+    def end_episode(self, wall: float, optimizer_state):
+        config = self.config
+        self.episode += 1
+        self.returns.append(self.episode_return)
+        alpha = RUNNING_REWARD_ALPHA
+        self.running_reward = alpha * self.episode_return + (1 - alpha) * self.running_reward
+        mean100 = float(np.mean(self.returns[-100:]))
+        wall_time = self.wall_before + wall
+        self.rows.append([self.episode, self.episode_return, self.length, self.running_reward, mean100, wall_time]
+                         + [float(np.mean(self.losses[n])) if self.losses[n] else 0.0 for n in self.agent.LOSS_NAMES])
+        self.scalars.write(dict(zip(self.columns, self.rows[-1])))
+        if self.solved_at is None and criterion_met(self.criterion, self.running_reward, mean100,
+                                                               self.episode):
+            self.solved_at = self.episode
+            self.finished = config.until_solved
+        self.finished = self.finished or self.episode >= config.episodes
+        if self.finished or self.episode % config.checkpoint_every == 0:
+            self.save(wall_time, optimizer_state())
 
-            episode += 1
-            returns.append(episode_return)
-            running_reward = RUNNING_REWARD_ALPHA * episode_return + (1 - RUNNING_REWARD_ALPHA) * running_reward
-            mean100 = float(np.mean(returns[-100:]))
-            wall_time = wall_before + time.perf_counter() - clock
-            rows.append([episode, episode_return, length, running_reward, mean100, wall_time]
-                        + [float(np.mean(losses[name])) if losses[name] else 0.0 for name in agent.LOSS_NAMES])
-            if solved_at is None and criterion_met(criterion, running_reward, mean100, episode):
-                solved_at = episode
-                finished = config.until_solved
-            finished = finished or episode >= config.episodes
-            bar.update(1)
-            bar.set_postfix(running_reward=f"{running_reward:.1f}", mean100=f"{mean100:.1f}")
-            scalars.write(dict(zip(columns, rows[-1])))
-            if finished or episode % config.checkpoint_every == 0:
-                save(finished, wall_time)
-                checkpointed[:] = rows
-        bar.close()
-        scalars.close()
-        wall_time = wall_before + time.perf_counter() - clock
-        summary = run_summary(config, rows, solved_at, rows[-1][5] if rows else wall_time)
-        summary["evaluation"] = evaluation.evaluate_run(out, config)
-        atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-        return summary
+    def save(self, wall_time: float, optimizer_state):
+        """checkpoint.pt (everything `--resume` and `load_policy` need); policy.pt and metrics.csv too at the end."""
+        config, agent = self.config, self.agent
+        state = {"agent": {k: v.clone() for k, v in agent.state_dict().items()}, "config": dataclasses.asdict(config),
+                 "observation_size": self.env.observation_size, "action_spec": spec_to_dict(self.env.action_spec)}
+        if self.finished:
+            atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
+            write_metrics(self.out / "metrics.csv", self.columns, self.rows)
+        atomic_torch_save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
+                           "optimizer": {"lockstep": optimizer_state},
+                           "torch_rng": torch.get_rng_state(), "metrics": self.rows,
+                           "running_reward": self.running_reward, "solved_at": self.solved_at,
+                           "wall_time": wall_time, "finished": self.finished,
+                           "sampler_rng": json.dumps(self.rng.bit_generator.state)}, self.out / "checkpoint.pt")
+        self.checkpointed = len(self.rows)
+        if self.evaluate_checkpoints:
+            result = evaluation.record_checkpoint(self.out, config, len(self.rows), source=self.out / "checkpoint.pt")
+            if self.finished:  # the final policy's: `finish` reuses it rather than play the same episodes again
+                self.final_evaluation = result
+
+    def finish(self) -> dict:
+        rows = self.rows
+        self.summary = run_summary(self.config, rows, self.solved_at,
+                                           rows[-1][5] if rows else self.wall_before)
+        final = getattr(self, "final_evaluation", None)
+        self.summary["evaluation"] = final if final is not None else evaluation.evaluate_run(self.out, self.config)
+        atomic_write_text(self.out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
+        self.release()
+        return self.summary
+
+    def release(self):
+        """Closes the TensorBoard file and lets go of the run folder's lock (idempotent)."""
+        if self.scalars is not None:
+            self.scalars.close()
+        if self.lock is not None:
+            self.lock.__exit__(None, None, None)
+            self.lock = None
+
+    def diverged(self, error) -> PolicyDiverged:
+        self.release()
+        kept = f"the last good checkpoint, episode {self.checkpointed}, is kept" if self.checkpointed \
+            else "no checkpoint was written"
+        return PolicyDiverged(f"the policy diverged at episode {self.episode + 1} ({error}); {kept} in {self.out}")
+
+
+def train(config, out, progress: bool = True, position: int | None = None, evaluate_checkpoints: bool = False,
+          tensorboard=None, extend: bool = False) -> dict:
+    """Trains (or resumes) the run `config` in folder `out` (`train_seeds` with one seed); returns its summary.
+
+    `position` puts the progress bar on that terminal line (one per parallel worker); when stderr is not a
+    terminal, progress is one line every >= 10 s instead (`pgmj.training.progress`). The summary holds the
+    final policy's greedy evaluation (`pgmj.training.evaluation`); `evaluate_checkpoints` evaluates it at
+    every checkpoint too, into ``evaluation.csv``. `tensorboard`, a folder, gets every episode's metrics as
+    TensorBoard scalars. While it writes, the run holds ``out/.lock``: a second process on the same folder
+    is refused with one sentence (FileExistsError). `extend`: the folder's run may have other episodes than
+    `config` (``pgmj train --resume DIR --episodes N``)."""
+    (result,) = train_seeds([(config, Path(out))], progress=progress, position=position,
+                            evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard, extend=extend)
+    if isinstance(result, Exception):
+        raise result
+    return result
+
+
+def train_seeds(jobs, progress: bool = True, position: int | None = None, evaluate_checkpoints: bool = False,
+                tensorboard=None, extend: bool = False) -> list:
+    """Trains (or resumes) the runs [(TrainConfig, folder)] of one `group_key` together.
+
+    Returns, in order, each run's summary, or the exception that stopped that run (a bad folder, a diverged
+    policy); the other runs go on. `evaluate_checkpoints`, `tensorboard` and `extend` as in `train`; each run
+    holds its folder's lock while it trains, and its folder is judged holding it."""
+    torch.set_num_threads(1)
+    keys = {group_key(config) for config, _ in jobs}
+    if len(keys) > 1:
+        raise ValueError("one batch of seeds trains one agent on one task; got several (agent, task) pairs")
+    results, active = [None] * len(jobs), []
+    for index, (config, out) in enumerate(jobs):
+        try:
+            run = SeedRun(config, out, evaluate_checkpoints, tensorboard, extend)
+        except (ValueError, OSError) as error:
+            results[index] = error
+            continue
+        if run.summary is not None:
+            results[index] = run.summary
+        elif run.finished:
+            results[index] = run.finish()
+        else:
+            run.index = index
+            active.append(run)
+    created = list(active)
+    try:
+        if active:
+            rounds(active, results, len(jobs), progress, position)
+        return results
+    finally:  # a run that did not finish (an error escaped) lets go of its folder
+        for run in created:
+            run.release()
+
+
+def rounds(active, results, total_runs, progress, position):
+    """The rounds of the seeds `active` (SeedRuns) until every one has finished or failed, into `results`."""
+    first = active[0]
+    T = first.agent.update_every or first.env.step_limit
+    if not T:
+        raise ValueError(f"a Monte-Carlo agent's episodes are stored padded to the task's step limit, and "
+                         f"{first.config.task} has none; give the task a time limit")
+    discrete = not hasattr(first.agent, "head") or first.agent.head.discrete
+    size = first.env.observation_size
+
+    seeds = Seeds([run.agent for run in active])
+    for i, run in enumerate(active):
+        seeds.load_seed(i, run.saved_optimizer)
+    sampler = ActionSampler(first.agent, seeds.stack.arrays)
+    observations = np.stack([run.begin_episode() for run in active]).astype(np.float32)
+    numbers = [run.config.seed for run in active]
+    bar = progress_bar(total=sum(run.config.episodes for run in active),
+                       initial=sum(run.episode for run in active), disable=not progress, unit="ep", position=position,
+                       desc=f"{first.config.agent}:{first.config.preset} {first.config.task} "
+                            + (f"s{numbers[0]}" if len(numbers) == 1 else
+                               f"s{min(numbers)}-{max(numbers)} ×{len(numbers)}"))
+    clock = time.perf_counter()
+
+    def narrow(keep):
+        nonlocal seeds, sampler, observations
+        seeds = seeds.select(keep)
+        sampler = ActionSampler(first.agent, seeds.stack.arrays)
+        observations = observations[keep]
+
+    while active:
+        B = len(active)
+        noise = np.stack([sampler.draw(run.rng, T) for run in active])
+        action_shape = () if discrete else sampler.noise_shape
+        segment_obs = np.zeros((B, T, size), np.float32)
+        segment_actions = np.zeros((B, T) + action_shape, np.int64 if discrete else np.float32)
+        rewards = np.zeros((B, T), np.float32)
+        lengths = np.zeros(B, np.int64)
+        next_obs = np.zeros((B, size), np.float32)
+        discounts, over = np.ones(B), np.zeros(B, bool)
+        failed = {}
+        stepping, t = list(range(B)), 0
+        while stepping:
+            env_actions, actions, finite = sampler.act(observations, noise[:, t])
+            still = []
+            for i in stepping:
+                if not finite[i]:
+                    failed[i] = PolicyDiverged("its outputs are not finite")
+                    continue
+                run = active[i]
+                segment_obs[i, t] = observations[i]
+                segment_actions[i, t] = actions[i]
+                observation, reward, discount, last = run.env.step(env_actions[i])
+                rewards[i, t] = reward
+                run.episode_return += reward
+                run.length += 1
+                if last or t + 1 == T:
+                    lengths[i], next_obs[i], discounts[i], over[i] = t + 1, observation, discount, last
+                    if not last:
+                        observations[i] = observation
+                else:
+                    observations[i] = observation
+                    still.append(i)
+            stepping, t = still, t + 1
+        if failed:  # a seed whose policy diverged leaves the batch before the update
+            keep = [i for i in range(B) if i not in failed]
+            for i, error in failed.items():
+                results[active[i].index] = active[i].diverged(error)
+            active = [active[k] for k in keep]
+            if not active:
+                break
+            narrow(keep)
+            segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over = (
+                a[keep] for a in (segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over))
+        # the agent's own update, on every seed's segment (`pgmj.agents.seeds.SeedAgent.update`)
+        terms = seeds.agents[0].update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts))
+        finite_weights = seeds.stack.finite_rows()
+        wall = time.perf_counter() - clock
+        for i, run in enumerate(active):
+            if not finite_weights[i]:
+                results[run.index] = run.diverged("its weights are not finite after an update")
+                run.finished = True
+                continue
+            for name, value in terms[i].items():
+                run.losses[name].append(value)
+            if over[i]:
+                run.end_episode(wall, lambda i=i: seeds.seed_state(i))
+                bar.update(1)
+                if run.finished:
+                    results[run.index] = run.finish()
+                else:
+                    observations[i] = run.begin_episode()
+        keep = [i for i, run in enumerate(active) if not run.finished]
+        if len(keep) < len(active):
+            active = [active[k] for k in keep]
+            if active:
+                narrow(keep)
+        if progress and over.any():  # refresh=False: tqdm redraws at its own pace, not every round
+            solved = sum(isinstance(r, dict) and r["solved"] for r in results)
+            bar.set_postfix(solved=f"{solved}/{total_runs}", refresh=False)
+    bar.close()

@@ -9,7 +9,7 @@ import torch
 
 from pgmj.agents import make_agent
 from pgmj.agents.policies import observation_vector, spec_from_dict
-from pgmj.training.config import TrainConfig, fingerprint, identity_differences
+from pgmj.training.config import TrainConfig, fingerprint, identity_differences, without_engine
 from pgmj.training.files import load_pgmj_file
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -86,7 +86,7 @@ def check_checkpoint(checkpoint: dict, config, columns, path):
     stored, current = checkpoint["config"], dataclasses.asdict(config)
     if not isinstance(stored, dict):
         raise ValueError(f"{path} holds no run configuration: it is not a complete pgmj checkpoint")
-    stored = {"engine": "sequential", **stored}  # checkpoints from before the lockstep engine
+    stored = without_engine(stored, path)
     differences = identity_differences(stored, current)
     if differences or checkpoint.get("fingerprint", fingerprint(stored)) != fingerprint(current):
         raise ValueError(f"{path} belongs to another run ({'; '.join(differences) or 'its fingerprint differs'}); "
@@ -116,7 +116,8 @@ def agent_from_file(path):
     saved = load_pgmj_file(path, "pgmj-policy|pgmj-checkpoint")
     require_keys(saved, POLICY_KEYS, path)
     try:
-        config = TrainConfig(**saved["config"])
+        # a policy's weights act the same whichever engine (before issue 23) trained them
+        config = TrainConfig(**{k: v for k, v in saved["config"].items() if k != "engine"})
         action_spec = spec_from_dict(saved["action_spec"])
         observation_size = int(saved["observation_size"])
     except (TypeError, KeyError, ValueError) as error:

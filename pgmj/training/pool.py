@@ -1,9 +1,9 @@
 """The one process pool: where many training runs execute, local processes or Ray tasks.
 
 ``pgmj compare`` (`pgmj.training.compare.run_seeds`) and ``pgmj study`` both run their jobs here.
-Each job is one (TrainConfig, folder) pair, run by `pgmj.training.loop.train` (or, for the lockstep
-engine, a chunk of seeds by `pgmj.training.lockstep.groups.run_chunk`), which resumes a folder that
-holds the same run and returns at once for a finished one. A job that raises is reported as failed
+Each job is one (TrainConfig, folder) pair. Jobs of one agent and task are grouped into chunks
+(`chunks`), each trained together by `pgmj.training.loop.train_seeds` in one process, which resumes a
+folder that holds the same run and returns at once for a finished one. A job that raises is reported as failed
 (its result holds the error); the others go on.
 
 | backend | how                                                                                  |
@@ -16,7 +16,7 @@ Runs are deterministic per seed on CPU, so both backends give the same metrics.
 A Ray node that dies (its raylet, its machine) takes its running tasks with it; Ray runs each again
 elsewhere, up to `RAY_TASK_RETRIES` times, and the run folders make that safe: a run resumes from its
 checkpoint, or starts again where it had none, and one stopped after its final checkpoint is finished
-(`pgmj.training.lockstep.engine`); the temp files of a write it was killed in are ignored. A task run
+(`pgmj.training.loop`); the temp files of a write it was killed in are ignored. A task run
 again first waits, up to `DEAD_WRITER_WAIT` s, for the locks of its folders (a flock: the kernel
 releases it when the process that held it dies) so that a worker of the dead node still exiting is not
 taken for another writer. A task that fails on every try is reported as its runs' failure.
@@ -25,6 +25,7 @@ taken for another writer. A task that fails on every try is reported as its runs
 import concurrent.futures
 import dataclasses
 import functools
+import math
 import multiprocessing
 import os
 import time
@@ -64,17 +65,40 @@ def _failed(folder, error) -> dict:
     return {"folder": folder, "ok": False, "error": f"{type(error).__name__}: {error}", "exception": error}
 
 
+def chunks(jobs, workers: int) -> list[list[int]]:
+    """Indices into `jobs` [(TrainConfig, folder)]: the seeds of each (agent, task) group (`loop.group_key`),
+    split when there are fewer groups than two a worker. Groups (and seeds that stop once solved) differ in
+    length, and with one chunk a worker the shorter one's worker idles while the longer runs (the full study's
+    transfer: two groups of 20 seeds, 523 s and 385 s). More chunks than that would cost batching: more seeds
+    a process means fewer forwards and updates a step."""
+    from pgmj.training.loop import group_key
+
+    groups = {}
+    for index, (config, _) in enumerate(jobs):
+        groups.setdefault(group_key(config), []).append(index)
+    pieces = max(1, math.ceil(2 * workers / len(groups))) if groups and workers > 1 else 1
+    out = []
+    for members in groups.values():
+        count = min(pieces, len(members))  # chunks of this group, their sizes as even as they can be
+        bounds = [round(k * len(members) / count) for k in range(count + 1)]
+        out += [members[bounds[k]:bounds[k + 1]] for k in range(count)]
+    return out
+
+
 def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = False, tensorboard=None,
                   positions=None) -> list[dict]:
-    """A lockstep chunk of runs (`pgmj.training.lockstep.groups`) in one process; each result as `run_job` gives it.
+    """A chunk of runs [(config fields, folder)] of one agent and task (`chunks`), trained together in one process
+    (`pgmj.training.loop.train_seeds`); each result as `run_job` gives it.
 
     `positions`: a queue of free terminal lines (1, 2, ...), one per worker; the chunk's bars take one while it runs."""
-    from pgmj.training.lockstep.groups import run_chunk
+    from pgmj.training.config import TrainConfig
+    from pgmj.training.loop import train_seeds
 
     position = positions.get() if positions is not None else None
     try:
-        results = run_chunk(payload, progress=progress, position=position,
-                            evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
+        configs = [(TrainConfig(**fields), folder) for fields, folder in payload]
+        results = train_seeds(configs, progress=progress, position=position,
+                              evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
     except Exception as error:  # noqa: BLE001  (every run of the chunk is reported failed)
         results = [error] * len(payload)
     finally:
@@ -113,9 +137,7 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         bar.update(1)
         report(result)
 
-    # Lockstep: each chunk of seeds is one task of the pool (or of Ray), and reports each of its runs.
-    from pgmj.training.lockstep.groups import chunks
-
+    # Each chunk of seeds is one task of the pool (or of Ray), and reports each of its runs.
     pieces = chunks(jobs, workers)
     task, items = functools.partial(run_chunk_job, **options), [[payload[i] for i in piece] for piece in pieces]
 

@@ -1,4 +1,4 @@
-"""A run folder's files, as both training engines write them: ``metrics.csv`` (written, repaired and read
+"""A run folder's files, as the training loop writes them: ``metrics.csv`` (written, repaired and read
 here only), ``summary.json``'s content, and the verdict on a folder: empty, or this very run."""
 
 import csv
@@ -55,7 +55,6 @@ def judge_folder(config: TrainConfig, out: Path, extend: bool = False, owned: bo
                                   "choose another output folder")
         return None
     stored = read_config_json(config_path)
-    stored.setdefault("engine", "sequential")  # folders from before the lockstep engine
     current = dataclasses.asdict(config)
     differing = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
     if extend:
@@ -148,7 +147,7 @@ def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False
 
 
 def build_run(config: TrainConfig, tensorboard=None, resuming: bool = False):
-    """(environment, agent) of run `config`, as both engines start it: torch seeded with the seed before the
+    """(environment, agent) of run `config`, as the loop starts it: torch seeded with the seed before the
     agent draws its weights; `config.init_from`'s weights copied in unless `resuming` (the checkpoint's
     replace them). Every bad input of a new run (a wrapper, an init_from file, TensorBoard) fails here."""
     env = make_environment(config, config.seed)

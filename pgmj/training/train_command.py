@@ -80,8 +80,6 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--tensorboard", metavar="DIR",
                         help="also write each episode's metrics as TensorBoard scalars under DIR (pgmj[tensorboard])")
-    parser.add_argument("--sequential", action="store_true", default=None,
-                        help="the one-seed loop of pgmj.training.loop (default: the lockstep engine, pgmj.training.lockstep)")
     add_hyper_parameter_arguments(parser, agent_name)
 
 
@@ -105,8 +103,7 @@ RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "
 def config_from_args(args) -> TrainConfig:
     fields = {name: getattr(args, name) for name in RUN_FLAGS if getattr(args, name, None) is not None}
     try:
-        return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args),
-                           engine="sequential" if getattr(args, "sequential", None) else "lockstep")
+        return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args))
     except ConfigError as error:
         raise ValueError(error.as_flag()) from None
 
@@ -122,8 +119,6 @@ def resumed_config(args) -> TrainConfig:
     if args.out is not None and Path(args.out).resolve() != run.resolve():
         raise ValueError(f"--resume {run} writes that run's folder; drop --out {args.out}")
     stored = dataclasses.asdict(config)
-    if args.sequential is not None and config.engine != "sequential":
-        raise ValueError(f"{run} was trained by the {config.engine} engine; drop --sequential to resume it")
     for name in RUN_FLAGS:
         value = getattr(args, name, None)
         if value is None or name == "episodes":
