@@ -11,7 +11,7 @@ seeds, 1 unless given) with every section timed, then prints
 2. the quick study's wall time, seed count, the share of its training runs that
    reached their criterion and whether every (task, agent) has a solved seed
    (goal ≤ 10 min, ≥ 3 seeds, ≥ 80 %, every pair; measured on the plan that ran);
-3. training throughput, lockstep against the sequential loop, every agent on
+3. training throughput, seeds batched against seeds alone, every agent on
    ``cartpole/balance`` (`bench_throughput`; goal ≥ 3× each);
 4. the car's ``lane`` task real-time factor (`bench_car.lane_seconds`; goal ≥ 100×).
 
@@ -120,7 +120,7 @@ def main(argv=None):
             print(f"| {name:12} | {seconds:8.1f} | {100 * seconds / total:5.1f}% |")
         print(f"| {'total':12} | {total:8.1f} | {100.0:5.1f}% |")
 
-    print("\nthroughput (goal 3): every agent on cartpole/balance, lockstep vs sequential, one process")
+    print("\nthroughput (goal 3): every agent on cartpole/balance, batched vs alone, one process")
     rows = bench_throughput.throughput_table(episodes=args.throughput_episodes, repeats=1)
     worst = min(rows, key=lambda r: r["ratio"])
     rtf = lane_real_time_factor()

@@ -1,13 +1,14 @@
-"""Benchmark: training throughput, env steps per second per core, today's sequential loop beside lockstep.
+"""Benchmark: training throughput, env steps per second per core, seeds trained alone beside seeds batched.
 
     python scripts/bench_throughput.py [--seeds 5] [--episodes 200] [--repeats 2] [--task cartpole/balance]
 
 For every agent of `AGENTS`, in this one process (torch on one thread, so one
 core), interleaved and best of `--repeats`: the `--seeds` runs trained one
-after another by `pgmj.training.loop` (engine "sequential", today's path), then the
-same runs trained together by `pgmj.training.lockstep` (engine "lockstep"). Both write
-their run folders and checkpoints as usual (criterion none, `--episodes` each).
-It prints env steps/s for each and the ratio lockstep/sequential.
+after another by `pgmj.training.loop.train` (B = 1 each, "alone"), then the same runs
+trained together by `pgmj.training.loop.train_seeds` (B = seeds, "batched"): one loop since
+issue 23 (before it, "alone" was the sequential engine). Both write their run folders and
+checkpoints as usual (criterion none, `--episodes` each), with the same metrics. It prints env
+steps/s for each and the ratio batched/alone.
 
 Both paths pay the same fixed costs per run, outside the training loop: the environment and agent
 built, the final 20-episode greedy evaluation (`pgmj.training.evaluation`), the run files. At 40
@@ -25,9 +26,8 @@ from pathlib import Path
 
 import torch
 
-from pgmj.training.lockstep import train_lanes
 from pgmj.training.config import TrainConfig
-from pgmj.training.loop import train
+from pgmj.training.loop import train, train_seeds
 from pgmj.training.run_files import read_metrics
 
 AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
@@ -42,16 +42,16 @@ def _steps(folders) -> int:
 
 
 def measure(agent, task, seeds, episodes, engine, root) -> tuple[float, int]:
-    """(env steps/s, env steps) of `seeds` fresh runs of `agent` with `engine`."""
+    """(env steps/s, env steps) of `seeds` fresh runs of `agent`, `engine` "alone" or "batched"."""
     folder = Path(tempfile.mkdtemp(dir=root))
-    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none", engine=engine),
+    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none"),
              folder / f"seed{seed}") for seed in range(seeds)]
     start = time.perf_counter()
-    if engine == "sequential":
+    if engine == "alone":
         for config, out in jobs:
             train(config, out, progress=False)
     else:
-        for result in train_lanes(jobs, progress=False):
+        for result in train_seeds(jobs, progress=False):
             if isinstance(result, Exception):
                 raise result
     elapsed = time.perf_counter() - start
@@ -63,22 +63,22 @@ def measure(agent, task, seeds, episodes, engine, root) -> tuple[float, int]:
 def throughput_table(task="cartpole/balance", seeds=5, episodes=200, repeats=2, agents=AGENTS, print=print) -> list:
     torch.set_num_threads(1)
     root = tempfile.mkdtemp(prefix="pgmj_throughput_")
-    measure(agents[0], task, 1, 2, "sequential", root)  # imports and first-call costs, outside the timings
-    measure(agents[0], task, 1, 2, "lockstep", root)
+    measure(agents[0], task, 1, 2, "alone", root)  # imports and first-call costs, outside the timings
+    measure(agents[0], task, 1, 2, "batched", root)
     rows = []
     print(f"training throughput on {task}: {seeds} seeds × {episodes} episodes, one process, torch threads 1, "
           f"best of {repeats}")
-    print(f"| {'agent':28} | {'sequential steps/s':>18} | {'lockstep steps/s':>16} | {'ratio':>6} | "
-          f"{'steps seq / lock':>17} |")
+    print(f"| {'agent':28} | {'alone steps/s':>18} | {'batched steps/s':>16} | {'ratio':>6} | "
+          f"{'steps alone/batch':>17} |")
     print(f"|{'-' * 30}|{'-' * 20}|{'-' * 18}|{'-' * 8}|{'-' * 19}|")
     for agent in agents:
-        best = {"sequential": (0.0, 0), "lockstep": (0.0, 0)}
+        best = {"alone": (0.0, 0), "batched": (0.0, 0)}
         for _ in range(repeats):
             for engine in best:
                 rate, steps = measure(agent, task, seeds, episodes, engine, root)
                 best[engine] = max(best[engine], (rate, steps))
-        (old, old_steps), (new, new_steps) = best["sequential"], best["lockstep"]
-        rows.append({"agent": agent, "sequential": old, "lockstep": new, "ratio": new / old})
+        (old, old_steps), (new, new_steps) = best["alone"], best["batched"]
+        rows.append({"agent": agent, "alone": old, "batched": new, "ratio": new / old})
         print(f"| {agent:28} | {old:18.0f} | {new:16.0f} | {new / old:6.2f} | {old_steps:>8}/{new_steps:<8} |",
               flush=True)
     shutil.rmtree(root, ignore_errors=True)

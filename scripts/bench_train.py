@@ -103,13 +103,13 @@ def main(argv=None):
     parser.add_argument("--out", default="runs/bench_train")
     parser.add_argument("--issue", action="store_true", help="issue 10's table (ISSUE_AGENTS on ISSUE_TASKS)")
     parser.add_argument("--throughput", action="store_true",
-                        help="only issue 14's table: env steps/s, the sequential loop beside lockstep, every agent")
+                        help="only issue 14's table: env steps/s, seeds alone beside seeds batched, every agent")
     parser.add_argument("--table-only", action="store_true", help="with --issue: print the table of the runs "
                         "finished so far, run nothing")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(args.out)
-    if args.throughput:  # issue 14: today's sequential path beside lockstep (scripts/bench_throughput.py)
+    if args.throughput:  # issue 14: seeds alone beside batched (scripts/bench_throughput.py)
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from bench_throughput import throughput_table
 
@@ -150,7 +150,7 @@ def main(argv=None):
     rest = wall - sum(totals.values())
     print(f"  {'loop, metrics, files':24} {rest:7.2f} s {100 * rest / wall:5.1f}%")
     print()
-    return main(["--throughput"])  # issue 14: the sequential loop beside lockstep
+    return main(["--throughput"])  # issue 14: seeds alone beside batched
 
 
 def _cell(row):

@@ -187,3 +187,19 @@ def test_ppo_log_ratio_is_clamped_so_an_overflowing_ratio_leaves_the_loss_and_gr
     assert torch.isfinite(loss) and all(np.isfinite(v) for v in terms.values())
     assert all(bool(torch.isfinite(p.grad).all()) for p in model.parameters() if p.grad is not None)
     assert terms["policy_loss"] == pytest.approx(np.exp(LOG_RATIO_MAX), rel=1e-5)  # −mean(ρ_max · −1)
+
+
+def test_the_numpy_discounted_cumsum_gives_scipy_lfilters_bits():
+    """y_t = x_t + c·y_{t+1} in float64 is scipy.signal.lfilter([1], [1, −c]) on the reversed x, bit for bit
+    (with and without an initial state), row by row over a batch."""
+    scipy_signal = pytest.importorskip("scipy.signal")
+    rng = np.random.default_rng(0)
+    for c in (0.99, 0.99 * 0.95, 0.5, 1.0, 0.0):
+        for n in (1, 2, 17, 500):
+            x, initial = rng.normal(size=(3, n)) * 10, rng.normal()
+            for row in x:
+                theirs, _ = scipy_signal.lfilter([1.0], [1.0, -c], row[::-1], zi=[c * initial])
+                assert np.array_equal(discounted_cumsum(row, c, initial), theirs[::-1])
+            theirs = scipy_signal.lfilter([1.0], [1.0, -c], x[:, ::-1], axis=1)[:, ::-1]
+            assert np.array_equal(discounted_cumsum(x, c), theirs)
+

@@ -76,33 +76,23 @@ def test_a_resumed_run_replaces_the_rows_from_its_checkpoint_on(tmp_path):
     assert [(row["episode"], row["n"]) for row in evaluation.read_checkpoints(tmp_path / "run")] == [(3, 2)]
 
 
-@pytest.mark.parametrize("agent,task", [("reinforce:baseline", "cartpole/balance"), ("ppo", "cartpole/balance_continuous"),
-                                        ("actor-critic:paper", "cartpole/balance_v0"),
-                                        ("linear-reinforce:right", "cartpole/balance"),
-                                        ("linear-reinforce:as-written", "cartpole/balance"),
-                                        ("ppo", "f1tenth/lane_continuous")])
-def test_the_numpy_greedy_actor_takes_the_agents_own_greedy_actions_along_whole_episodes(tmp_path, agent, task):
+@pytest.mark.parametrize("agent", ["ppo", "reinforce:paper", "linear-reinforce:right"])
+def test_a_policys_greedy_action_is_the_argmax_of_its_own_logits(tmp_path, agent):
+    """The one sampler's greedy action (`ActionSampler`, numpy) against the policy's torch distribution."""
     import numpy as np
-    from pgmj.training.adapters import make_environment
-    from pgmj.training.greedy import GreedyActor
-    from pgmj.agents.policies import observation_vector
+    import torch
 
-    config = TrainConfig(task=task, agent=agent, episodes=8, seed=1)
-    train(config, tmp_path / "run", progress=False)  # trained a little, so the weights are not the initial ones
+    from pgmj.agents.stacked import own_params
+
+    config = TrainConfig(task="cartpole/balance", agent=agent, episodes=3, seed=1)
+    train(config, tmp_path / "run", progress=False)
     policy = load_policy(tmp_path / "run")
-    actor = GreedyActor.of(policy.agent)
-    env = make_environment(config, 0)
-    steps = 0
-    for seed in range(3):
-        observation, last = env.reset(seed), False
-        while not last:
-            torch_action = policy.act(observation, greedy=True)
-            numpy_action = actor(observation_vector(observation))
-            if np.ndim(torch_action):  # the Gaussian's mean: float32 matmuls in numpy and torch round alike to ~1 ulp
-                np.testing.assert_allclose(numpy_action, torch_action, rtol=1e-6, atol=1e-7)
-            else:
-                assert numpy_action == torch_action and type(numpy_action) is type(torch_action)
-            observation, _, _, last = env.step(torch_action)
-            steps += 1
-    print(agent, task, steps, "steps, every action equal")
-    assert steps >= 3 * 8  # cart-pole's shortest episodes are 8-10 steps
+    agent_ = policy.agent
+    observations = np.random.default_rng(0).normal(0, 0.5, (50, policy.observation_size)).astype(np.float32)
+    for observation in observations:
+        action, _ = agent_.act(observation, greedy=True)
+        if hasattr(agent_, "head"):
+            logits = agent_.policy_distribution(own_params(agent_), torch.from_numpy(observation)[None, None]).logits
+            assert action == int(logits.argmax())
+        else:
+            assert action == int(float(torch.from_numpy(observation) @ agent_.theta) >= 0)

@@ -69,10 +69,9 @@ def metrics_without_wall_time(folder):
 
 @pytest.fixture(scope="module")
 def finished_runs(tmp_path_factory):
-    """A finished tiny run of each engine, to be copied by the tests that damage one."""
+    """A finished tiny run (in root/"lockstep", the one loop's), to be copied by the tests that damage one."""
     root = tmp_path_factory.mktemp("runs")
-    for engine in ("sequential", "lockstep"):
-        train(TrainConfig(**TINY, engine=engine), root / engine, progress=False)
+    train(TrainConfig(**TINY), root / "lockstep", progress=False)
     return root
 
 
@@ -181,14 +180,14 @@ class FullDisk:
         monkeypatch.setattr(files.os, "fdopen", lambda fd, mode="r", *a, **k: FullFile(real_fdopen(fd, mode, *a, **k)))
 
 
-@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+@pytest.mark.parametrize("engine", ["lockstep"])
 def test_a_full_disk_mid_run_is_one_sentence_and_the_kept_checkpoint_resumes_exactly(tmp_path, capsys, monkeypatch,
                                                                                      engine):
-    flags = [*TINY_FLAGS, "--episodes", "6"] + (["--sequential"] if engine == "sequential" else [])
+    flags = [*TINY_FLAGS, "--episodes", "6"]
     straight = tmp_path / "straight"
     assert pgmj(capsys, "train", *flags, "--out", straight)[0] == 0
-    # The first checkpoint's writes fit (config.json, then 3 files sequential or 1 lockstep); the next do not.
-    FullDisk(monkeypatch, allowed=4 if engine == "sequential" else 2)
+    # The first checkpoint's writes fit (config.json, then checkpoint.pt); the next do not.
+    FullDisk(monkeypatch, allowed=2)
     out = tmp_path / "run"
     status, lines = pgmj(capsys, "train", *flags, "--out", out)
     assert status == 2
@@ -365,7 +364,7 @@ def test_no_figure_table_or_report_writer_bypasses_the_atomic_write():
 def test_another_runs_checkpoint_copied_in_is_refused_in_one_sentence(finished_runs, tmp_path, capsys):
     out = copy_run(finished_runs, tmp_path)
     other = tmp_path / "other"
-    train(TrainConfig(**{**TINY, "seed": 7}, engine="lockstep"), other, progress=False)
+    train(TrainConfig(**{**TINY, "seed": 7}), other, progress=False)
     shutil.copy(other / "checkpoint.pt", out / "checkpoint.pt")
     before = snapshot(out)
     status, lines = pgmj(capsys, "train", "--resume", out, "--no-progress")
@@ -378,7 +377,7 @@ def test_another_runs_checkpoint_copied_in_is_refused_in_one_sentence(finished_r
 
 @pytest.mark.parametrize("flags,named", [(["--agent", "reinforce", "--episodes", "40"], "--agent"),
                                          (["--seed", "3"], "--seed"), (["--task", "cartpole/balance"], "--task"),
-                                         (["--sequential"], "--sequential"), (["--lr", "0.1"], "--lr"),
+                                         (["--lr", "0.1"], "--lr"),
                                          (["--out", "elsewhere"], "--out"), (["--episodes", "2"], "at least")])
 def test_resume_with_a_flag_that_disagrees_with_the_run_is_refused_and_changes_nothing(finished_runs, tmp_path,
                                                                                        capsys, flags, named):
@@ -391,10 +390,10 @@ def test_resume_with_a_flag_that_disagrees_with_the_run_is_refused_and_changes_n
     assert snapshot(out) == before
 
 
-@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+@pytest.mark.parametrize("engine", ["lockstep"])
 def test_resume_episodes_extends_a_finished_run_exactly_and_records_it(finished_runs, tmp_path, capsys, engine):
     straight = tmp_path / "straight"
-    train(TrainConfig(**{**TINY, "episodes": 7}, engine=engine), straight, progress=False)
+    train(TrainConfig(**{**TINY, "episodes": 7}), straight, progress=False)
     out = copy_run(finished_runs, tmp_path, engine)
     agreeing = ["--seed", "0", "--agent", "ppo"]  # flags that agree with the run are harmless
     assert pgmj(capsys, "train", "--resume", out, "--episodes", "7", "--no-progress", *agreeing)[0] == 0
@@ -415,7 +414,7 @@ def test_a_new_run_command_with_more_episodes_on_a_run_folder_says_how_to_extend
 
 def test_raising_episodes_in_a_finished_runs_config_json_extends_it(finished_runs, tmp_path, capsys):
     straight = tmp_path / "straight"
-    train(TrainConfig(**{**TINY, "episodes": 6}, engine="lockstep"), straight, progress=False)
+    train(TrainConfig(**{**TINY, "episodes": 6}), straight, progress=False)
     out = copy_run(finished_runs, tmp_path)
     document = json.loads((out / "config.json").read_text())
     document["config"]["episodes"] = 6
@@ -473,7 +472,7 @@ LOCKSTEP_DAMAGES = {
 }
 
 
-@pytest.mark.parametrize("engine,damage", [("sequential", d) for d in DAMAGES] + [("lockstep", d) for d in DAMAGES]
+@pytest.mark.parametrize("engine,damage", [("lockstep", d) for d in DAMAGES]
                          + [("lockstep", d) for d in LOCKSTEP_DAMAGES])
 def test_a_checkpoint_with_entries_of_the_wrong_type_is_one_sentence(finished_runs, tmp_path, capsys, engine, damage):
     changes, said = {**DAMAGES, **LOCKSTEP_DAMAGES}[damage]
@@ -487,7 +486,7 @@ def test_a_checkpoint_with_entries_of_the_wrong_type_is_one_sentence(finished_ru
     assert snapshot(out) == before
 
 
-@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+@pytest.mark.parametrize("engine", ["lockstep"])
 def test_a_checkpoint_with_nan_weights_is_refused_and_never_called_good(finished_runs, tmp_path, capsys, engine):
     out = copy_run(finished_runs, tmp_path, engine)
     state = torch.load(out / "checkpoint.pt", weights_only=True)
@@ -605,10 +604,10 @@ def test_a_run_that_passed_the_first_look_is_judged_again_holding_the_lock(tmp_p
     def another_run_got_there_first(lock):
         if not (out / "config.json").exists():
             monkeypatch.setattr(files.RunLock, "__enter__", real_enter)
-            train(TrainConfig(**{**TINY, "seed": 5}, engine="lockstep"), out, progress=False)
+            train(TrainConfig(**{**TINY, "seed": 5}), out, progress=False)
         return real_enter(lock)
 
-    for engine_flags in ([], ["--sequential"]):
+    for engine_flags in ([],):
         out = tmp_path / f"run{len(engine_flags)}"
         monkeypatch.setattr(files.RunLock, "__enter__", another_run_got_there_first)
         status, lines = pgmj(capsys, "train", *TINY_FLAGS, *engine_flags, "--out", out)
@@ -645,14 +644,14 @@ def assert_consistent(run):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("engine", ["sequential", "lockstep"])
+@pytest.mark.parametrize("engine", ["lockstep"])
 def test_sigterm_at_a_seeded_random_write_removes_its_temp_file_and_resume_is_exact(tmp_path, capsys, monkeypatch,
                                                                                    engine, seed):
     """SIGTERM under ``pgmj train`` is KeyboardInterrupt (`pgmj.cli`); here it arrives in the middle of the
     k-th atomic write, k drawn from `seed`, before or after its rename."""
     import random
 
-    flags = [*TINY_FLAGS, "--episodes", "6"] + (["--sequential"] if engine == "sequential" else [])
+    flags = [*TINY_FLAGS, "--episodes", "6"]
     straight = tmp_path / "straight"
     assert pgmj(capsys, "train", *flags, "--out", straight)[0] == 0
     draw = random.Random(seed)
@@ -840,7 +839,7 @@ CHECKPOINT_ENTRIES = ("agent", "config", "observation_size", "action_spec", "opt
 
 
 @hypothesis.settings(FUZZ, max_examples=24)  # each example resumes a run: ~0.6 s
-@hypothesis.given(engine=strategies.sampled_from(["sequential", "lockstep"]),
+@hypothesis.given(engine=strategies.sampled_from(["lockstep"]),
                   edits=strategies.dictionaries(strategies.sampled_from(CHECKPOINT_ENTRIES), CHECKPOINT_VALUES,
                                                 min_size=1, max_size=3))
 def test_fuzzed_checkpoint_contents_resume_or_give_one_sentence_never_a_traceback(finished_runs, capsys, engine,

@@ -23,7 +23,7 @@ LAYERS = (
     ("rendering",),  # GL backend, renderer, ghost
     ("tasks",),  # dm_control domains and the Gymnasium ids
     ("agents",),  # one algorithm a file
-    ("training",),  # config, loop, policy files, run files, evaluation, statistics, the process pool, lockstep
+    ("training",),  # config, loop, policy files, run files, evaluation, statistics, the process pool
     ("scripted",),  # scripted controllers (LQR, swing-up, figure of eight, lane keeper)
     ("video",),  # the video export: recorder, writer, ``pgmj video``
     ("checks",),  # validation against the references
@@ -160,7 +160,7 @@ THIRD_PARTY_PRIVATE = {
     ("pgmj.rendering.contexts", "_free_unconditionally"),  # dm_control's GL context, freed at exit
     ("pgmj.training.train_command", "_optionals"),  # argparse: --help replaced by the agent-aware one
     ("pgmj.study.transfer", "_replace"),  # a namedtuple's public copy method (dm_env.TimeStep)
-} | {("pgmj.training.lockstep.learners", name) for name in (  # torch's fused multi-tensor ops (Adam, batched)
+} | {("pgmj.agents.optim", name) for name in (  # torch's fused multi-tensor ops (Adam, batched)
     "_foreach_mul_", "_foreach_addcmul_", "_foreach_sqrt", "_foreach_add_", "_foreach_mul", "_foreach_div_",
     "_foreach_sub_", "_foreach_lerp_")}
 

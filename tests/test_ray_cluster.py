@@ -34,7 +34,7 @@ from pgmj.study import study
 from pgmj.training import pool
 from pgmj.training.config import TrainConfig
 from pgmj.training.files import RunLock
-from pgmj.training.lockstep import train_lanes
+from pgmj.training.loop import train_seeds
 
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                reason="ray is not installed (pip install 'pgmj[ray]')")
@@ -260,31 +260,30 @@ def test_a_lock_held_by_a_killed_process_is_free_at_once(tmp_path):
 
 
 def tiny(seed=0):
-    return TrainConfig(task="cartpole/balance_v0", agent="linear-reinforce", seed=seed, episodes=3,
-                       engine="lockstep")
+    return TrainConfig(task="cartpole/balance_v0", agent="linear-reinforce", seed=seed, episodes=3)
 
 
 def test_a_run_killed_after_its_final_checkpoint_is_finished_as_it_would_have_been(tmp_path):
     """The window of `evaluating`: the final checkpoint written, its evaluation and summary.json not."""
-    (whole,) = train_lanes([(tiny(), tmp_path / "whole")], progress=False, evaluate_checkpoints=True)
+    (whole,) = train_seeds([(tiny(), tmp_path / "whole")], progress=False, evaluate_checkpoints=True)
     cut = tmp_path / "cut"
     shutil.copytree(tmp_path / "whole", cut)
     (cut / "summary.json").unlink()
     (cut / "evaluation.csv").unlink()
-    (again,) = train_lanes([(tiny(), cut)], progress=False, evaluate_checkpoints=True)
+    (again,) = train_seeds([(tiny(), cut)], progress=False, evaluate_checkpoints=True)
     assert again == whole and summary(cut) == summary(tmp_path / "whole")
     assert run_rows(cut, "evaluation.csv") == run_rows(tmp_path / "whole", "evaluation.csv")
 
 
 def test_a_write_killed_before_config_json_landed_leaves_a_folder_that_is_trained(tmp_path):
-    (whole,) = train_lanes([(tiny(), tmp_path / "whole")], progress=False)
+    (whole,) = train_seeds([(tiny(), tmp_path / "whole")], progress=False)
     (tmp_path / "cut").mkdir()
     (tmp_path / "cut" / ".lock").write_text("12345")
     (tmp_path / "cut" / ".config.json.k1l2m3.tmp").write_text('{"config": {"ta')
-    (again,) = train_lanes([(tiny(), tmp_path / "cut")], progress=False)
+    (again,) = train_seeds([(tiny(), tmp_path / "cut")], progress=False)
     assert not isinstance(again, Exception), again
     assert run_rows(tmp_path / "cut", "metrics.csv") == run_rows(tmp_path / "whole", "metrics.csv")
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("not a run")
-    (refused,) = train_lanes([(tiny(), tmp_path / "other")], progress=False)
+    (refused,) = train_seeds([(tiny(), tmp_path / "other")], progress=False)
     assert isinstance(refused, FileExistsError) and "not an empty folder" in str(refused)

@@ -439,20 +439,18 @@ def test_a_policy_file_with_missing_or_wrong_keys_is_one_sentence(tmp_path):
 def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch,
                                                                                           capsys, how):
     from pgmj.agents.ppo import PPO
+    from pgmj.training.loop import SeedRun
 
-    train(TrainConfig(seed=1, episodes=5), tmp_path / "five", progress=False)
-    steps_in_five_episodes = sum(int(row["length"]) for row in metrics_without_wall_time(tmp_path / "five"))
-    original_act, original_update, acts = PPO.act, PPO.update, [0]
+    original_end, original_update = SeedRun.end_episode, PPO.update
 
-    def act(self, observation, greedy=False):  # episode 6's first action comes from broken weights
-        acts[0] += 1
-        if acts[0] == steps_in_five_episodes + 1:
+    def end_episode(self, *args):  # after episode 5 (and its checkpoint) the weights break
+        original_end(self, *args)
+        if self.episode == 5:
             with torch.no_grad():
                 if how.startswith("nan"):
-                    self._break_at_next_update = True
+                    self.agent._break_at_next_update = True
                 else:
-                    self.head.logits.weight.fill_(3e38)  # finite; the logits overflow to inf
-        return original_act(self, observation, greedy)
+                    self.agent.head.logits.weight.fill_(3e38)  # finite; the logits overflow to inf
 
     def update(self, batch):
         result = original_update(self, batch)
@@ -461,11 +459,11 @@ def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good
                 self.actor_trunk[0].weight.fill_(float("nan"))
         return result
 
-    monkeypatch.setattr(PPO, "act", act)
+    monkeypatch.setattr(SeedRun, "end_episode", end_episode)
     monkeypatch.setattr(PPO, "update", update)
     out = tmp_path / "run"
     assert cli.main(["train", "--seed", "1", "--episodes", "20", "--checkpoint-every", "5", "--no-progress",
-                     "--sequential", "--out", str(out)]) == 2  # the patches above are the sequential loop's
+                     "--out", str(out)]) == 2
     message = capsys.readouterr().err.strip().splitlines()
     assert len(message) == 1 and "the policy diverged at episode 6" in message[0]
     checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)

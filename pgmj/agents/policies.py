@@ -117,6 +117,8 @@ class GaussianHead(nn.Module):
 
     def to_env_action(self, action) -> np.ndarray:
         """u (numpy, or a tensor) clipped to [−1, 1] and mapped onto the action box."""
+        if isinstance(action, torch.Tensor):
+            action = action.detach().numpy()
         u = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return np.clip(self._centre + self._half_range * u, self._centre - self._half_range,
                        self._centre + self._half_range).reshape(self.shape)

@@ -180,6 +180,11 @@ class SeedAgent(nn.Module):
         """(env action, the action as the score function sees it), `pgmj.agents.stacked.ActionSampler` alone."""
         return act_alone(self, observation, greedy)
 
+    def distribution(self, observations):
+        """π(·|s) of this one seed, from its own modules."""
+        trunk, _ = self.policy_trunk()
+        return self.head(trunk(observations))
+
     def policy_distribution(self, params, observations):
         """π(·|s) of every seed and step, from stacked `params`."""
         trunk, prefix = self.policy_trunk()
