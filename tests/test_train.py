@@ -93,26 +93,28 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
     monkeypatch.undo()
     checkpoint = torch.load(tmp_path / "partial" / "checkpoint.pt", weights_only=True)
     assert not checkpoint["finished"] and len(checkpoint["metrics"]) == 8
-    assert len(metrics_without_wall_time(tmp_path / "partial")) == 8
+    # mid-run only checkpoint.pt is written (it holds the metrics); metrics.csv comes at the end
+    assert not (tmp_path / "partial" / "metrics.csv").exists()
     assert not (tmp_path / "partial" / "summary.json").exists()
     def wall_times(folder):
         with open(folder / "metrics.csv", newline="") as file:
             return [row["wall_time"] for row in csv.DictReader(file)]
 
-    before = wall_times(tmp_path / "partial")
+    before = [row[5] for row in checkpoint["metrics"]]  # wall_time
     resumed = train(config, tmp_path / "partial", progress=False)
     assert resumed["episodes"] == 12
-    assert wall_times(tmp_path / "partial")[:8] == before  # episodes 1-8 kept from the checkpoint, not retrained
+    assert [float(w) for w in wall_times(tmp_path / "partial")[:8]] == before  # episodes 1-8 kept from the checkpoint, not retrained
     assert metrics_without_wall_time(tmp_path / "partial") == metrics_without_wall_time(tmp_path / "run")
 
 
 def test_short_training_reaches_running_reward_100_within_the_measured_bound(tmp_path):
-    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s). The budget is well past
+    # Measured: seed 0 of the default preset crosses 100 at episode 113 (the one loop's noise draws, since
+    # issue 23; the sequential engine's draws crossed at 52). The budget is well past
     # the bound, so a slower learner shows as a failure rather than as the budget running out.
     start = time.monotonic()
     summary = train(TrainConfig(seed=0, episodes=200, criterion="running_reward>100", until_solved=True),
                     tmp_path / "run", progress=False)
-    assert summary["solved"] and summary["episodes_to_solve"] <= 60, summary["episodes_to_solve"]
+    assert summary["solved"] and summary["episodes_to_solve"] <= 125, summary["episodes_to_solve"]
     assert time.monotonic() - start < 60
 
 
