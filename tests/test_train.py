@@ -325,11 +325,12 @@ class Killed(BaseException):
 
 
 def _optimizer_steps(monkeypatch, kill_at=None):
-    """Counts every optimiser step (torch's Adam and SGD, Keras's Adam); raises Killed at step `kill_at`."""
-    from pgmj.agents.keras import KerasAdam
+    """Counts every optimiser step (the one optimiser: torch's Adam, Keras's Adam, SGD); raises Killed at step
+    `kill_at`."""
+    from pgmj.agents.optim import Optimizer
 
     count = [0]
-    for cls in (torch.optim.Adam, torch.optim.SGD, KerasAdam):
+    for cls in (Optimizer,):
         original = cls.step
 
         def step(self, *args, _original=original, **kwargs):
