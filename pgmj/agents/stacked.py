@@ -4,10 +4,9 @@
 (B, ...) whose row i *is* seed i's parameter (the agent's own Parameter is
 re-pointed at that row), so each agent's `state_dict` and policy files keep
 working while one op serves all B seeds. Stacked weights with `torch.baddbmm`
-per layer were measured against `torch.func.functional_call` + `vmap`
-(docs/ARCHITECTURE.md, the agents): they are the faster of the two at the
-sizes pgmj trains (B ≤ 64, 64-128 units), and their rounding per seed does not
-depend on B, which vmap's batched kernels do not promise.
+per layer are the lockstep engine's (issue 14), kept because their rounding per
+seed is tested not to depend on B (a one-output layer is a sum, see `linear`);
+`torch.func.functional_call` + `vmap` has not been measured against them.
 
 `ActionSampler` acts in numpy on views of the same memory (no torch dispatch
 per step): inverse-CDF sampling from each seed's own uniforms (or normals),
