@@ -93,26 +93,28 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
     monkeypatch.undo()
     checkpoint = torch.load(tmp_path / "partial" / "checkpoint.pt", weights_only=True)
     assert not checkpoint["finished"] and len(checkpoint["metrics"]) == 8
-    assert len(metrics_without_wall_time(tmp_path / "partial")) == 8
+    # mid-run only checkpoint.pt is written (it holds the metrics); metrics.csv comes at the end
+    assert not (tmp_path / "partial" / "metrics.csv").exists()
     assert not (tmp_path / "partial" / "summary.json").exists()
     def wall_times(folder):
         with open(folder / "metrics.csv", newline="") as file:
             return [row["wall_time"] for row in csv.DictReader(file)]
 
-    before = wall_times(tmp_path / "partial")
+    before = [row[5] for row in checkpoint["metrics"]]  # wall_time
     resumed = train(config, tmp_path / "partial", progress=False)
     assert resumed["episodes"] == 12
-    assert wall_times(tmp_path / "partial")[:8] == before  # episodes 1-8 kept from the checkpoint, not retrained
+    assert [float(w) for w in wall_times(tmp_path / "partial")[:8]] == before  # episodes 1-8 kept from the checkpoint, not retrained
     assert metrics_without_wall_time(tmp_path / "partial") == metrics_without_wall_time(tmp_path / "run")
 
 
 def test_short_training_reaches_running_reward_100_within_the_measured_bound(tmp_path):
-    # Measured: seed 0 of the default preset crosses 100 at episode 52 (~2.5 s). The budget is well past
+    # Measured: seed 0 of the default preset crosses 100 at episode 113 (the one loop's noise draws, since
+    # issue 23; the sequential engine's draws crossed at 52). The budget is well past
     # the bound, so a slower learner shows as a failure rather than as the budget running out.
     start = time.monotonic()
     summary = train(TrainConfig(seed=0, episodes=200, criterion="running_reward>100", until_solved=True),
                     tmp_path / "run", progress=False)
-    assert summary["solved"] and summary["episodes_to_solve"] <= 60, summary["episodes_to_solve"]
+    assert summary["solved"] and summary["episodes_to_solve"] <= 125, summary["episodes_to_solve"]
     assert time.monotonic() - start < 60
 
 
@@ -323,11 +325,12 @@ class Killed(BaseException):
 
 
 def _optimizer_steps(monkeypatch, kill_at=None):
-    """Counts every optimiser step (torch's Adam and SGD, Keras's Adam); raises Killed at step `kill_at`."""
-    from pgmj.agents.keras import KerasAdam
+    """Counts every optimiser step (the one optimiser: torch's Adam, Keras's Adam, SGD); raises Killed at step
+    `kill_at`."""
+    from pgmj.agents.optim import Optimizer
 
     count = [0]
-    for cls in (torch.optim.Adam, torch.optim.SGD, KerasAdam):
+    for cls in (Optimizer,):
         original = cls.step
 
         def step(self, *args, _original=original, **kwargs):
@@ -439,20 +442,18 @@ def test_a_policy_file_with_missing_or_wrong_keys_is_one_sentence(tmp_path):
 def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch,
                                                                                           capsys, how):
     from pgmj.agents.ppo import PPO
+    from pgmj.training.loop import SeedRun
 
-    train(TrainConfig(seed=1, episodes=5), tmp_path / "five", progress=False)
-    steps_in_five_episodes = sum(int(row["length"]) for row in metrics_without_wall_time(tmp_path / "five"))
-    original_act, original_update, acts = PPO.act, PPO.update, [0]
+    original_end, original_update = SeedRun.end_episode, PPO.update
 
-    def act(self, observation, greedy=False):  # episode 6's first action comes from broken weights
-        acts[0] += 1
-        if acts[0] == steps_in_five_episodes + 1:
+    def end_episode(self, *args):  # after episode 5 (and its checkpoint) the weights break
+        original_end(self, *args)
+        if self.episode == 5:
             with torch.no_grad():
                 if how.startswith("nan"):
-                    self._break_at_next_update = True
+                    self.agent._break_at_next_update = True
                 else:
-                    self.head.logits.weight.fill_(3e38)  # finite; the logits overflow to inf
-        return original_act(self, observation, greedy)
+                    self.agent.head.logits.weight.fill_(3e38)  # finite; the logits overflow to inf
 
     def update(self, batch):
         result = original_update(self, batch)
@@ -461,11 +462,11 @@ def test_a_diverging_policy_ends_the_run_in_one_sentence_and_keeps_the_last_good
                 self.actor_trunk[0].weight.fill_(float("nan"))
         return result
 
-    monkeypatch.setattr(PPO, "act", act)
+    monkeypatch.setattr(SeedRun, "end_episode", end_episode)
     monkeypatch.setattr(PPO, "update", update)
     out = tmp_path / "run"
     assert cli.main(["train", "--seed", "1", "--episodes", "20", "--checkpoint-every", "5", "--no-progress",
-                     "--sequential", "--out", str(out)]) == 2  # the patches above are the sequential loop's
+                     "--out", str(out)]) == 2
     message = capsys.readouterr().err.strip().splitlines()
     assert len(message) == 1 and "the policy diverged at episode 6" in message[0]
     checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)
