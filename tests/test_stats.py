@@ -16,6 +16,19 @@ def test_t_values_are_students_not_the_normal_1_96():
     assert math.isnan(stats.t_value(1))
 
 
+def test_the_t_quantile_without_scipy_is_scipys_to_rounding():
+    from scipy import stats as scipy_stats
+
+    worst = 0.0
+    for dof in (*range(1, 60), 99, 100, 499, 1000):
+        for p in (0.6, 0.9, 0.95, 0.975, 0.995, 0.9995):
+            ours, theirs = stats._t_quantile(p, dof), float(scipy_stats.t.ppf(p, dof))
+            worst = max(worst, abs(ours / theirs - 1))
+            assert stats.t_central_probability(theirs, dof) == pytest.approx(2 * p - 1, rel=1e-12, abs=1e-14)
+    print(f"largest relative difference from scipy.stats.t.ppf: {worst:.2e}")
+    assert worst < 1e-11
+
+
 def test_mean_ci_is_t_times_the_standard_error():
     ci = stats.mean_ci([1.0, 2.0, 6.0, None, math.nan])
     assert ci.n == 3 and ci.mean == 3.0

@@ -320,6 +320,28 @@ def test_budget_is_frozen():
         TINY.seeds = 3
 
 
+def test_the_full_budget_trains_50_seeds_an_agent_on_the_mujoco_gym_comparison_and_10_elsewhere(monkeypatch, tmp_path):
+    from collections import Counter
+
+    from pgmj.cli import main
+
+    from pgmj.study import plan
+
+    jobs = Counter(config.task for config, _ in plan.training_jobs(Path("OUT"), plan.FULL, plan.FULL.seeds))
+    for task, _, agents in plan.PLAN:
+        assert jobs[task] == len(agents) * (50 if task in plan.COMPARISON_TASKS else 10), task
+    assert plan.QUICK.seeds_for("cartpole/balance_v0", 3) == 3  # the quick study has no comparison
+    budgets = []
+    monkeypatch.setattr(study, "run_study", lambda out, budget, seeds, *a, **k: budgets.append((budget, seeds)) or 1 / 0)
+    for argv, expected in ((["--seeds", "3"], (3, 3)), (["--comparison-seeds", "20"], (10, 20)),
+                           (["--seeds", "4", "--comparison-seeds", "8"], (4, 8))):
+        with pytest.raises(ZeroDivisionError):
+            main(["study", "--out", str(tmp_path / "never-written"), *argv])
+        budget, seeds = budgets.pop()
+        assert (seeds, budget.seeds_for("gym:CartPole-v0", seeds)) == expected, argv
+    assert main(["study", "--out", str(tmp_path / "never-written"), "--comparison-seeds", "0"]) == 2
+
+
 def test_paper_figures_stand_beside_the_presets_they_describe():
     from pgmj.study import report
 

@@ -24,8 +24,11 @@ import torch
 KINDS = ("torch", "keras", "sgd")
 
 
-class Optimizer(torch.optim.Optimizer):
-    """`kind` (`KINDS`) with per-seed step counts; param groups as torch's (lr, betas, eps per group)."""
+class Optimizer:
+    """`kind` (`KINDS`) with per-seed step counts; param groups as torch's (lr, betas, eps per group).
+
+    Not a `torch.optim.Optimizer`: building one of those imports torch._dynamo (2.3 s of every command's
+    start, measured), and nothing of its machinery is used here (checkpoints hold `seed_state`)."""
 
     def __init__(self, params, kind: str = "torch", lr: float = 0.001, betas=(0.9, 0.999), eps: float = 1e-8,
                  seeds: int | None = None):
@@ -33,7 +36,11 @@ class Optimizer(torch.optim.Optimizer):
             raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
         self.kind, self.seeds = kind, seeds
         self.steps = np.zeros(() if seeds is None else seeds)
-        super().__init__(params, dict(lr=lr, betas=betas, eps=eps))
+        self.defaults = dict(lr=lr, betas=betas, eps=eps)
+        params = list(params)
+        groups = params if params and isinstance(params[0], dict) else [{"params": params}]
+        self.param_groups = [{**self.defaults, **group, "params": list(group["params"])} for group in groups]
+        self.state = {}  # parameter -> {"exp_avg", "exp_avg_sq"}; tensors hash by identity
 
     def stacked(self, names: dict, stacked: dict, seeds: int) -> "Optimizer":
         """This optimiser's groups over `stacked` {name: (seeds, ...) tensor}, `names` {id(parameter): name}."""
@@ -42,7 +49,7 @@ class Optimizer(torch.optim.Optimizer):
         return Optimizer(groups, self.kind, seeds=seeds)
 
     def moments(self, p) -> dict:
-        state = self.state[p]
+        state = self.state.setdefault(p, {})
         if not state:
             state["exp_avg"], state["exp_avg_sq"] = torch.zeros_like(p), torch.zeros_like(p)
         return state
@@ -108,7 +115,7 @@ class Optimizer(torch.optim.Optimizer):
         new.steps = self.steps[keep]
         for old_group, group in zip(self.param_groups, new.param_groups):
             for old, p in zip(old_group["params"], group["params"]):
-                if self.state[old]:
+                if self.state.get(old):
                     new.state[p] = {k: v[keep].clone() for k, v in self.state[old].items()}
         return new
 

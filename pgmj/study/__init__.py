@@ -1,14 +1,17 @@
 """``pgmj study``: the comparison study, end to end, written up as ``OUT/report.md``.
 
-    pgmj study [--quick] [--seeds N] [--backend local|ray] [--ray-address ADDR] [--workers W] --out reports/NAME
+    pgmj study [--quick] [--seeds N] [--comparison-seeds M] [--backend local|ray] [--ray-address ADDR] [--workers W]
+               --out reports/NAME
 
 | section     | what it does                                                                      |
 |-------------|-----------------------------------------------------------------------------------|
-| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`) |
+| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`; M on MuJoCo's and Gym's paper cart-poles) |
 | validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
 | videos      | the best policy of each system exported to ``OUT/videos/``                        |
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
-| transfer    | cart-pole policies zero-shot on the lane; fine-tuning against training from scratch |
+| zero-shot   | cart-pole policies on the lane through both views and the flipped control; the controls |
+| race-transfer | cart-pole policies steering the race on held-out tracks, the pure pursuit's throttle; the references |
+| transfer    | fine-tuning against training from scratch on the lane                              |
 
 Everything lands under ``OUT``: ``runs/`` (one `pgmj.training.loop` run folder per (task,
 agent, seed)), ``sections/`` (each finished section's results as JSON), the
@@ -18,6 +21,7 @@ in the table and the others go on. The command exits 1 when any validation
 check fails a goal (the report is written all the same).
 """
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -32,6 +36,9 @@ from pgmj.training.pool import BACKENDS
 def add_arguments(parser):
     parser.add_argument("--quick", action="store_true", help="a small budget: 3 seeds, the quick plan and caps (README: its measured duration)")
     parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 3 quick, 10 full)")
+    parser.add_argument("--comparison-seeds", type=int,
+                        help="seeds per agent on MuJoCo's and Gym's paper cart-poles (default: 50 full; with --seeds,"
+                             " that number)")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
@@ -48,6 +55,10 @@ def run(args) -> int:
     seeds = budget.seeds if args.seeds is None else args.seeds
     if seeds <= 0:
         raise ValueError(f"--seeds must be a positive integer, got {seeds}")
+    if args.comparison_seeds is not None and args.comparison_seeds <= 0:
+        raise ValueError(f"--comparison-seeds must be a positive integer, got {args.comparison_seeds}")
+    if args.comparison_seeds is not None or args.seeds is not None:  # --seeds alone sets every task's seeds
+        budget = dataclasses.replace(budget, comparison_seeds=args.comparison_seeds)
     if args.workers <= 0:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
     out = Path(args.out)

@@ -84,7 +84,7 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
         parts = []
         for task in (gym_task, mujoco_task):
             cap = budget.episodes[task]
-            _, raw = episodes(out, task, agent, seeds, cap)
+            _, raw = episodes(out, task, agent, budget.seeds_for(task, seeds), cap)
             if not raw:
                 continue
             ci = stats.censored_median_ci(raw, cap)
@@ -105,8 +105,8 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
     for as_written, done_right in DONE_RIGHT:
         task = mujoco_task
         cap = budget.episodes[task]
-        a, ra = episodes(out, task, done_right, seeds, cap)
-        b, rb = episodes(out, task, as_written, seeds, cap)
+        a, ra = episodes(out, task, done_right, budget.seeds_for(task, seeds), cap)
+        b, rb = episodes(out, task, as_written, budget.seeds_for(task, seeds), cap)
         if len(a) and len(b):
             diff, low, high = stats.median_difference(a, b)
             right.append(f"`{done_right}` against `{as_written}` on `{task}`: {_fmt(diff)} episodes"
@@ -158,8 +158,8 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
              "|---|---|---|---|---|---|---|---|"]
     comparisons, arms, names = [], {}, []
     for agent in agents:
-        _, ra = episodes(out, mujoco_task, agent, seeds, cap_m)
-        _, rb = episodes(out, gym_task, agent, seeds, cap_g)
+        _, ra = episodes(out, mujoco_task, agent, budget.seeds_for(mujoco_task, seeds), cap_m)
+        _, rb = episodes(out, gym_task, agent, budget.seeds_for(gym_task, seeds), cap_g)
         if len(ra) < 2 or len(rb) < 2:
             continue
         comparisons.append(equivalence.compare(ra, rb, cap_m, cap_g))
@@ -176,7 +176,7 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
     counts = {v: [a for a, c in zip(names, decided) if c.verdict == v] for v in ("equivalent", "different", "inconclusive")}
     summary = "; ".join(f"{v}: " + ", ".join(f"`{a}`" for a in found) for v, found in counts.items() if found)
     lines += ["", f"Verdicts — {summary}."]
-    lines += _design(arms, names, cap_g, seeds, len(names)) + [""]
+    lines += _design(arms, names, cap_g, len(names)) + [""]
     if max(cap_m, cap_g) > 0 and arms:
         png = out / "profiles-cartpole-mujoco-vs-gym.png"
         profiles.plot(arms, max(cap_m, cap_g), png, f"{mujoco_task} against {gym_task}: fraction of seeds solved by τ")
@@ -189,7 +189,7 @@ def _arm_text(raw, cap) -> str:
     return f"{_solved(raw)}, {stats.censored_median_ci(raw, cap).median}, {stats.iqm_ci([values], [censored])}"
 
 
-def _design(arms, names, cap, seeds, family) -> list[str]:
+def _design(arms, names, cap, family) -> list[str]:
     """What this design can detect: the 80%-power shift at its seed count and the seeds that the margin needs,
     simulated from each agent's Gym seeds at Holm's strictest step (α/k)."""
     from pgmj.training import equivalence
@@ -334,13 +334,15 @@ def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task):
     censored = total = 0
     for task, _, agents_of_task in plan:
         for agent in agents_of_task:
-            _, raw = episodes(out, task, agent, seeds, budget.episodes[task])
+            _, raw = episodes(out, task, agent, budget.seeds_for(task, seeds), budget.episodes[task])
             total += len(raw)
             censored += raw.count(None)
-    planned = sum(len(a) for _, _, a in plan) * seeds
+    planned = sum(len(a) * budget.seeds_for(task, seeds) for task, _, a in plan)
     lines = ["### What would change a verdict", ""]
     if gym_task in budget.episodes:
-        lines.append(f"- **Seeds:** {seeds} seeds a row. An inconclusive verdict is a design too small for its margin:"
+        comparison = budget.seeds_for(gym_task, seeds)
+        lines.append(f"- **Seeds:** {seeds} seeds a row ({comparison} on MuJoCo's and Gym's paper cart-poles)."
+                     " An inconclusive verdict is a design too small for its margin:"
                      " the seeds an arm that would resolve the margin are given under MuJoCo against Gym, simulated"
                      " from the measured spread, and the plausible shifts narrow as 1/√n.")
     else:

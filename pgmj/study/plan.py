@@ -24,9 +24,15 @@ class Budget:
     plan: tuple | None = None  # (task, criterion, agents) rows; None: `PLAN`
     checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
     left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
+    comparison_seeds: int | None = None  # seeds of each agent on `COMPARISON_TASKS`; None: as every task
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
+
+    def seeds_for(self, task: str, seeds: int) -> int:
+        """The seeds each agent trains on `task`: `comparison_seeds` on MuJoCo's and Gym's paper cart-poles (the
+        comparison that needs them to decide), `seeds` elsewhere."""
+        return self.comparison_seeds if self.comparison_seeds and task in COMPARISON_TASKS else seeds
 
 
 FULL = Budget(
@@ -39,11 +45,15 @@ FULL = Budget(
     video_seconds=10.0,
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
-    checkpoint_every=1000)
+    checkpoint_every=1000,
+    # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
+    # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
+    comparison_seeds=50)
 
 # (task, criterion, agents): the paper's setting first, on MuJoCo's cart-pole and on Gym's own (its Euler
 # equations, `gymnasium.make("CartPole-v0")`), then both systems at 500 steps, Gym's criterion.
 GYM_CARTPOLE = "gym:CartPole-v0"
+COMPARISON_TASKS = ("cartpole/balance_v0", GYM_CARTPOLE)  # MuJoCo's RK4 against Gym's Euler, the paper's criterion
 PLAN = (
     ("cartpole/balance_v0", "paper", PAPER_AGENTS + DISCRETE_AGENTS),
     (GYM_CARTPOLE, "paper", PAPER_AGENTS + DISCRETE_AGENTS),
@@ -103,7 +113,7 @@ def training_jobs(out, budget, seeds):
     jobs = []
     for task, criterion, agents in budget.training_plan():
         for agent in agents:
-            for seed in range(seeds):
+            for seed in range(budget.seeds_for(task, seeds)):
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
                                      criterion=criterion, until_solved=True, **_checkpoints(budget))
                 jobs.append((config, run_folder(out, task, agent, seed)))

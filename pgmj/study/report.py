@@ -288,7 +288,13 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     versions = ", ".join(f"{k} {v}" for k, v in machine["versions"].items())
     lines = [f"# pgmj study{' (quick)' if meta['quick'] else ''}", ""]
     lines += _provenance(meta)
-    lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent); backend {meta['backend']} with"
+    from pgmj.study.plan import COMPARISON_TASKS
+
+    comparison = {budget.seeds_for(task, meta["seeds"]) for task in COMPARISON_TASKS if task in budget.episodes}
+    tasks = ", ".join(f"`{task}`" for task in COMPARISON_TASKS)
+    counts = ", ".join(map(str, sorted(comparison)))
+    comparison = "" if comparison <= {meta["seeds"]} else f" ({counts} on {tasks}: the MuJoCo–Gym comparison)"
+    lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent){comparison}; backend {meta['backend']} with"
              f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
              f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs"
              f" (torch's {machine['kernels']} kernels), Python {machine['python']}. Versions: {versions}. A seed's"

@@ -106,7 +106,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     from pgmj.training.compare import plot_learning_curves
 
     for task, criterion, agents in budget.training_plan():
-        curves = {agent: [run_folder(out, task, agent, s) for s in range(seeds)
+        curves = {agent: [run_folder(out, task, agent, s) for s in range(budget.seeds_for(task, seeds))
                           if (run_folder(out, task, agent, s) / "metrics.csv").is_file()] for agent in agents}
         curves = {k: v for k, v in curves.items() if v}
         if not curves:

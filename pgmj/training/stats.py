@@ -41,11 +41,37 @@ def t_value(n: int, confidence: float = CONFIDENCE) -> float:
     return _t_quantile(0.5 + confidence / 2, int(n) - 1)
 
 
+def t_central_probability(t: float, dof: int) -> float:
+    """P(|T| ≤ t) for Student's T with an integer `dof`: the finite series of Abramowitz & Stegun 26.7.3–4,
+    θ = atan(t/√ν) (exact up to rounding; scipy.stats takes 0.7 s to import for this one number)."""
+    theta = math.atan(t / math.sqrt(dof))
+    cos2, term, total = math.cos(theta) ** 2, 1.0, 1.0
+    if dof % 2 == 0:  # sin θ · [1 + ½cos²θ + (1·3)/(2·4)cos⁴θ + … up to cos^(ν−2)θ]
+        for k in range(1, dof // 2):
+            term *= cos2 * (2 * k - 1) / (2 * k)
+            total += term
+        return math.sin(theta) * total
+    if dof == 1:
+        return 2 * theta / math.pi
+    # (2/π)·[θ + sin θ cos θ · (1 + (2/3)cos²θ + (2·4)/(3·5)cos⁴θ + … up to cos^(ν−3)θ)]
+    for k in range(1, (dof - 1) // 2):
+        term *= cos2 * (2 * k) / (2 * k + 1)
+        total += term
+    return 2 / math.pi * (theta + math.sin(theta) * math.cos(theta) * total)
+
+
 @functools.lru_cache(maxsize=256)
 def _t_quantile(p: float, dof: int) -> float:
-    from scipy import stats as scipy_stats  # imported on first use: scipy.stats is slow to import
-
-    return float(scipy_stats.t.ppf(p, dof))
+    """The p-quantile (p > ½) of Student's T: `t_central_probability` = 2p − 1 solved by bisection to rounding."""
+    target, low, high = 2 * p - 1, 0.0, 1.0
+    while t_central_probability(high, dof) < target:
+        high *= 2
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if middle in (low, high):
+            break
+        low, high = (middle, high) if t_central_probability(middle, dof) < target else (low, middle)
+    return high
 
 
 @dataclasses.dataclass(frozen=True)
