@@ -179,6 +179,20 @@ def act_alone(agent, observation, greedy: bool):
     return (int(env_actions[0]) if np.ndim(env_actions[0]) == 0 else env_actions[0]), torch.as_tensor(action)
 
 
+def greedy_actor(agent):
+    """``act(observation vector) -> env action``: the agent's greedy action, its `ActionSampler` built once (a
+    fixed policy's; the evaluations' inner loop). `PolicyDiverged` if not finite."""
+    sampler = ActionSampler(agent, own_arrays(agent))
+
+    def act(observation):
+        env_actions, _, finite = sampler.act(np.asarray(observation, dtype=np.float32)[None], None)
+        if not finite[0]:
+            raise PolicyDiverged("its outputs are not finite")
+        return int(env_actions[0]) if np.ndim(env_actions[0]) == 0 else env_actions[0]
+
+    return act
+
+
 def diverged_seeds(finite: np.ndarray, what: str) -> dict:
     """{seed index: PolicyDiverged} for the seeds whose `what` are not finite."""
     return {int(i): PolicyDiverged(f"its {what} are not finite") for i in np.flatnonzero(~finite)}
