@@ -69,12 +69,12 @@ def _mean(mean, half_width) -> str:
     return f"{mean:.1f} ± {half_width:.1f}"
 
 
-def _solved(raw) -> str:
+def solved_text(raw) -> str:
     return f"{sum(v is not None for v in raw)}/{len(raw)} solved"
 
 
 def _median_text(raw, cap):
-    return f"{stats.censored_median_ci(raw, cap)}, {_solved(raw)}"
+    return f"{stats.censored_median_ci(raw, cap)}, {solved_text(raw)}"
 
 
 def paper_claims(out, budget, seeds, mujoco_task, gym_task):
@@ -95,7 +95,7 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
             inside = interval.contains(claim)
             verdict = ("one more run landing there is consistent with these seeds" if inside else
                        "outside where one more run lands" + (" (faster)" if claim < interval.low else " (slower)"))
-            parts.append(f"on `{task}` a median {ci.median} episodes [95% CI {ci.low}, {ci.high}], {_solved(raw)};"
+            parts.append(f"on `{task}` a median {ci.median} episodes [95% CI {ci.low}, {ci.high}], {solved_text(raw)};"
                          f" a single run's prediction interval {interval}: {claim} is {verdict}")
         if parts:
             sentences.append(f"The paper reports one run of ≈{claim} episodes for {what} (`{agent}`); a single run is"
@@ -110,7 +110,7 @@ def paper_claims(out, budget, seeds, mujoco_task, gym_task):
         if len(a) and len(b):
             diff, low, high = stats.median_difference(a, b)
             right.append(f"`{done_right}` against `{as_written}` on `{task}`: {_fmt(diff)} episodes"
-                         f" [{_fmt(low)}, {_fmt(high)}] ({_solved(ra)} against {_solved(rb)})")
+                         f" [{_fmt(low)}, {_fmt(high)}] ({solved_text(ra)} against {solved_text(rb)})")
     if right:
         sentences.append("Done right (median difference, bootstrap 95% CI, unsolved seeds at the cap): "
                          + "; ".join(right) + ".")
@@ -121,7 +121,7 @@ def _shift(value) -> str:
     return "−∞" if value == -math.inf else "∞" if value == math.inf else _fmt(round(value, 1))
 
 
-def _excluded_text(c) -> str:
+def excluded_text(c) -> str:
     """What the data exclude, in words: both ways ("beyond ±X", as % of Gym's median) or one way."""
     if c.excluded_low > 0 or c.excluded_high < 0:
         size = sorted(abs(v) for v in (c.excluded_low, c.excluded_high))
@@ -170,7 +170,7 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
         ra, rb = arms[agent]["MuJoCo"], arms[agent]["Gym"]
         lines.append(f"| {agent} | {_arm_text(ra, cap_m)} | {_arm_text(rb, cap_g)} | ±{_fmt(round(c.margin, 1))} |"
                      f" [{_shift(c.excluded_low)}, {_shift(c.excluded_high)}] | {c.p_difference_holm:.3f} |"
-                     f" {c.p_equivalence_holm:.3f} | **{c.verdict}**; {_excluded_text(c)} |")
+                     f" {c.p_equivalence_holm:.3f} | **{c.verdict}**; {excluded_text(c)} |")
     if not decided:
         return lines + ["", "No agent has two or more seeds on both.", ""]
     counts = {v: [a for a, c in zip(names, decided) if c.verdict == v] for v in ("equivalent", "different", "inconclusive")}
@@ -186,7 +186,7 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
 
 def _arm_text(raw, cap) -> str:
     values, censored = stats.at_cap(raw, cap)
-    return f"{_solved(raw)}, {stats.censored_median_ci(raw, cap).median}, {stats.iqm_ci([values], [censored])}"
+    return f"{solved_text(raw)}, {stats.censored_median_ci(raw, cap).median}, {stats.iqm_ci([values], [censored])}"
 
 
 def _design(arms, names, cap, family) -> list[str]:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import findings, race_transfer
+from pgmj.study import findings, race_transfer, summary
 from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
@@ -305,6 +305,8 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _plan(budget, meta["seeds"], meta["quick"])
     from pgmj.study.plan import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS
 
+    lines += summary.lines(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
+                           PAPER_AGENTS + DISCRETE_AGENTS)
     lines += findings.section(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
                               PAPER_AGENTS + DISCRETE_AGENTS)
     lines += _training(parts["training"])
