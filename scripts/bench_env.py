@@ -8,7 +8,9 @@ resets counted. The ratio column is against the model's own limit: its
 loop, nothing else. Issue 23's goals: cart-pole (dm_env and Gymnasium id)
 ≥ 0.8× the limit, the lane ≥ 100× real time. The limit replays the controls that
 the task applied on the same actions, from the same episode starts, so both
-rows step the same trajectory. The column "5e15184" holds the figures issue 23
+rows step the same trajectory. The bicycle rows (``bicycle/lane`` on the
+kinematic and single-track equations, `pgmj.tasks.bicycle`) step the lane's
+actions on the equations, against the same MuJoCo limit. The column "5e15184" holds the figures issue 23
 measured before (idle machine); this script uses only the public API, so
 running it with PYTHONPATH at an older checkout measures that code. Best of
 --repeats runs, interleaved. On a shared machine ``--clock cpu`` (this
@@ -34,6 +36,9 @@ BEFORE = {  # issue 23, measured at 5e15184 on an idle machine
     "mj_step limit cartpole": "34–38k/s",
     "pgmj.load('f1tenth', 'lane').step": "82× real time",
     "gymnasium.make('pgmj/F1TenthLane-v0')": "48× real time",
+    # measured in this script (cpu clock, 8000 steps) with PYTHONPATH at dbefdf9, before the plain-float RK4
+    "pgmj.load('bicycle', 'lane', model=ks).step": "dbefdf9: 1.1k/s",
+    "pgmj.load('bicycle', 'lane', model=st).step": "dbefdf9: 0.50k/s",
 }
 
 
@@ -142,6 +147,9 @@ def main():
     shimmy = shimmy_env("f1tenth", "lane")
     if shimmy is not None:
         car.append(("Shimmy over pgmj.load (5e15184's id layer)", gym_run(shimmy, car_actions)))
+    for model in ("ks", "st"):  # the equations as the lane's physics (pgmj.tasks.bicycle), the same actions
+        bicycle = pgmj.load("bicycle", "lane", task_kwargs={"model": model, "random": 0})
+        car.append((f"pgmj.load('bicycle', 'lane', model={model}).step", dm_run(bicycle, car_actions)))
     rates = best_rates([run for _, run in pole + car], args.repeats,
                        time.process_time if args.clock == "cpu" else time.perf_counter)
     pole_rows = [(name, rate) for (name, _), rate in zip(pole, rates)]

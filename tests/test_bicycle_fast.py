@@ -74,3 +74,21 @@ def test_the_rollouts_cover_both_branches_and_the_ends():
     assert speed.min() < 0.5 < speed.max()
     for task, model in CASES:
         assert (recorded[f"{task}-{model}-discount"] == 0).sum() >= 2, (task, model)
+
+
+def test_the_float_rk4_is_the_batch_rk4_bit_for_bit():
+    """`rk4_floats` of the tuple rates against `rk4_step` of the batch derivatives, on random states of both ST
+    branches (|v| either side of the 0.5 m/s switch) and random inputs."""
+    from pgmj.reference import bicycle as equations
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        st = rng.uniform(-1, 1, 7) * (5, 5, 0.42, 6, 3.2, 4, 0.3)
+        ks = rng.uniform(-1, 1, 4) * (5, 5, 3.2, 6)
+        rate, accel, steer = rng.uniform(-3.2, 3.2), rng.uniform(-9.5, 9.5), rng.uniform(-0.42, 0.42)
+        batch = equations.rk4_step(equations.single_track_derivative, st, 0.0025, rate, accel)
+        floats = equations.rk4_floats(equations.single_track_rates, tuple(st.tolist()), 0.0025, rate, accel)
+        assert np.array_equal(batch, floats)
+        batch = equations.rk4_step(equations.kinematic_derivative, ks, 0.0025, accel, steer)
+        floats = equations.rk4_floats(equations.kinematic_rates, tuple(ks.tolist()), 0.0025, accel, steer)
+        assert np.array_equal(batch, floats)

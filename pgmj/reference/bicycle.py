@@ -16,6 +16,8 @@ C_Sf, C_Sr scaled by μ and the axle loads (with load transfer by a·h). Below
 there). Its steering-rate input is the car's rate-limited servo toward φ.
 """
 
+import math
+
 import numpy as np
 
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
@@ -94,6 +96,35 @@ def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1T
                      np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
 
 
+def kinematic_rates(state, accel, steer, p: VehicleParameters = F1TENTH) -> tuple:
+    """`kinematic_derivative` of one state of plain floats (x, y, θ, s): a tuple, the same operations in the same
+    order (math's cos, sin and tan are numpy's, bit for bit), without numpy's per-call cost."""
+    _, _, theta, s = state
+    return s * math.cos(theta), s * math.sin(theta), s * math.tan(steer) / p.wheelbase, accel
+
+
+def single_track_rates(state, steer_rate, accel, p: VehicleParameters = F1TENTH) -> tuple:
+    """`single_track_derivative` of one state of plain floats (x, y, δ, v, ψ, ψ̇, β): a tuple, the same operations in
+    the same order as the branch that the batch version keeps (``v*v`` where it squares an array, ``c ** 2``, C's pow,
+    where it squares a numpy scalar), so the result is equal bit for bit."""
+    _, _, delta, v, psi, r, beta = state
+    lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
+    L = lf + lr
+    if abs(v) < KINEMATIC_SWITCH:  # f1tenth_gym's kinematic branch
+        r_dot = accel / L * math.tan(delta) + v / (L * math.cos(delta) ** 2) * steer_rate
+        return (v * math.cos(psi), v * math.sin(psi), steer_rate, accel, v * math.tan(delta) / L, r_dot, 0.0)
+    load_f = G * lr - accel * h
+    load_r = G * lf + accel * h
+    r_dot = (-mu * m / (v * I * L) * (lf ** 2 * p.C_Sf * load_f + lr ** 2 * p.C_Sr * load_r) * r
+             + mu * m / (I * L) * (lr * p.C_Sr * load_r - lf * p.C_Sf * load_f) * beta
+             + mu * m / (I * L) * lf * p.C_Sf * load_f * delta)
+    beta_dot = ((mu / (v * v * L) * (p.C_Sr * load_r * lr - p.C_Sf * load_f * lf) - 1) * r
+                - mu / (v * L) * (p.C_Sr * load_r + p.C_Sf * load_f) * beta
+                + mu / (v * L) * p.C_Sf * load_f * delta)
+    heading = psi + beta
+    return v * math.cos(heading), v * math.sin(heading), steer_rate, accel, r, r_dot, beta_dot
+
+
 def steady_state_yaw_rate(speed, steer, p: VehicleParameters = F1TENTH):
     """The ST model's linear steady state with the car's exact steering geometry:
     r = v·tan φ / (L + K·v²/g), K = `VehicleParameters.understeer_gradient` (rad/g).
@@ -135,6 +166,18 @@ def rk4_step(derivative, state, dt, *inputs):
     k3 = derivative(state + 0.5 * dt * k2, *inputs)
     k4 = derivative(state + dt * k3, *inputs)
     return state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def rk4_floats(rates, state: tuple, dt: float, *inputs) -> tuple:
+    """`rk4_step` on a tuple of plain floats with a `rates` function of tuples (`kinematic_rates`,
+    `single_track_rates`): the same operations, element by element, so the same bits."""
+    half = 0.5 * dt
+    k1 = rates(state, *inputs)
+    k2 = rates(tuple([q + half * k for q, k in zip(state, k1)]), *inputs)
+    k3 = rates(tuple([q + half * k for q, k in zip(state, k2)]), *inputs)
+    k4 = rates(tuple([q + dt * k for q, k in zip(state, k3)]), *inputs)
+    sixth = dt / 6.0
+    return tuple([q + sixth * (a + 2 * b + 2 * c + d) for q, a, b, c, d in zip(state, k1, k2, k3, k4)])
 
 
 def _series(values, batch_shape):

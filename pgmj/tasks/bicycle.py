@@ -12,7 +12,8 @@ and gives the same named readings and commands (``planar_state``, ``speed``, ``s
 | ``st``| the single-track model (CommonRoad; f1tenth_gym's ``vehicle_dynamics_st``), linear tyres | CoG (x, y, δ, v, ψ, ψ̇, β); δ driven toward the servo's reference at ≤ 3.2 rad/s |
 
 One more model is one more entry of `MODELS`: a class with ``size``, ``place``, ``step``, ``planar`` and
-``steer_angle`` as below. Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
+``steer_angle`` as below, on a state that is a tuple of plain floats (`pgmj.reference.bicycle.rk4_floats`: the
+batch equations' arithmetic, bit for bit, at about a tenth of their cost a step; ``scripts/bench_env.py``). Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
 The episode ends with discount 0 if the state stops being finite (`BicycleEnvironment`).
 """
 
@@ -39,11 +40,11 @@ class Kinematic:
 
     @staticmethod
     def place(x, y, theta, speed, steer):
-        return np.array((x, y, theta, speed))
+        return float(x), float(y), float(theta), float(speed)
 
     @staticmethod
     def step(state, steer, accel, dt):
-        return equations.rk4_step(equations.kinematic_derivative, state, dt, accel, steer)
+        return equations.rk4_floats(equations.kinematic_rates, state, dt, accel, steer, CAR)
 
     @staticmethod
     def planar(state, steer):
@@ -64,19 +65,19 @@ class SingleTrack:
     def place(x, y, theta, speed, steer):
         state = equations.single_track_from_rear_axle((x, y, theta, speed), steer)
         state[3] = speed / math.cos(state[6])  # rolling without slip, the CoG moves faster than the rear axle
-        return state
+        return tuple(state.tolist())
 
     @staticmethod
     def step(state, steer, accel, dt):
         """The rate that brings δ to the reference within the step, at most steer_rate_max, held over the step
         (`pgmj.reference.bicycle.simulate_single_track`'s rule)."""
-        rate = float(np.clip((steer - state[2]) / dt, -CAR.steer_rate_max, CAR.steer_rate_max))
-        return equations.rk4_step(equations.single_track_derivative, state, dt, rate, accel)
+        rate = min(max((steer - state[2]) / dt, -CAR.steer_rate_max), CAR.steer_rate_max)
+        return equations.rk4_floats(equations.single_track_rates, state, dt, rate, accel, CAR)
 
     @staticmethod
     def planar(state, steer):
         """The rear axle's (x, y, θ, ẋ, ẏ, θ̇): the CoG's velocity v(cos(ψ+β), sin(ψ+β)) plus ψ̇ẑ × (−lr ê_ψ)."""
-        x, y, delta, v, psi, r, beta = state.tolist()
+        x, y, delta, v, psi, r, beta = state
         if abs(v) < equations.KINEMATIC_SWITCH:  # the model's kinematic branch: β = 0, ψ̇ = v tan δ / L
             beta, r = 0.0, v * math.tan(delta) / CAR.wheelbase
         c, s = math.cos(psi), math.sin(psi)
@@ -85,7 +86,7 @@ class SingleTrack:
 
     @staticmethod
     def steer_angle(state, steer):
-        return float(state[2])
+        return state[2]
 
 
 MODELS = {"ks": Kinematic, "st": SingleTrack}
@@ -98,16 +99,21 @@ class BicyclePhysics(control.Physics):
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
         self.model, self._equations, self._timestep = model, MODELS[model], float(timestep)
-        self._state = np.zeros(self._equations.size)
-        self._steer = self._accel = self._time = 0.0
+        self.reset()
 
     # --- dm_control's Physics ---------------------------------------------
     def step(self, n_sub_steps=1):
-        eq, dt = self._equations, self._timestep
+        eq, dt, state, steer, command = self._equations, self._timestep, self._state, self._steer, self._accel
         for _ in range(n_sub_steps):
-            accel = equations.limit_accel(float(self.speed()), self._accel, CAR)
-            self._state = eq.step(self._state, self._steer, accel, dt)
+            try:
+                _, _, theta, vx, vy, _ = eq.planar(state, steer)
+                accel = equations.limit_accel(vx * math.cos(theta) + vy * math.sin(theta), command, CAR)
+                state = eq.step(state, steer, accel, dt)
+            except (ValueError, OverflowError, ZeroDivisionError):  # math's domain errors, where numpy gave NaN
+                state = (math.nan,) * eq.size
             self._time += dt
+        # a blow-up (an inf too, which math's functions refuse) reads as NaN: `BicycleEnvironment` ends the episode
+        self._state = state if all(map(math.isfinite, state)) else (math.nan,) * eq.size
 
     def time(self):
         return self._time
@@ -116,7 +122,7 @@ class BicyclePhysics(control.Physics):
         return self._timestep
 
     def reset(self):
-        self._state = np.zeros(self._equations.size)
+        self._state = (0.0,) * self._equations.size
         self._steer = self._accel = self._time = 0.0
 
     def after_reset(self):
@@ -132,11 +138,11 @@ class BicyclePhysics(control.Physics):
         """Nothing to free (Shimmy's close calls it on MuJoCo's Physics)."""
 
     def finite(self) -> bool:
-        return bool(np.isfinite(self._state).all())
+        return all(math.isfinite(q) for q in self._state)
 
     # --- the car's readings and commands (`pgmj.tasks.f1tenth.Physics`'s names) ---
     def planar_state(self) -> tuple:
-        return tuple(float(v) for v in self._equations.planar(self._state, self._steer))
+        return tuple(self._equations.planar(self._state, self._steer))
 
     def rear_axle_pose(self) -> np.ndarray:
         return np.array(self.planar_state()[:3])
@@ -149,7 +155,7 @@ class BicyclePhysics(control.Physics):
         return float(self._equations.steer_angle(self._state, self._steer))
 
     def place(self, x, y, theta, speed, steer):
-        self._state = np.asarray(self._equations.place(x, y, theta, speed, steer), dtype=float)
+        self._state = self._equations.place(x, y, theta, speed, steer)
         self._steer, self._accel = float(steer), 0.0
 
     def command(self, steer_ref: float, accel: float, speed_ref: float):
