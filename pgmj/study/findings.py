@@ -18,6 +18,7 @@ import re
 
 import numpy as np
 
+from pgmj.study import cross
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
 from pgmj.training import stats
@@ -371,5 +372,6 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
     lines += analogy(parts["analogy"])
     lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += kinematic_domain(parts["validation"])
+    lines += cross.findings(parts.get("cross"))
     lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
     return lines

@@ -12,6 +12,17 @@ TRANSFER_AGENTS = ("ppo", "linear-reinforce")
 
 
 @dataclasses.dataclass(frozen=True)
+class CrossBudget:
+    """The cross matrix's share (`pgmj.study.cross`, which declares its worlds, agents and criteria): seeds per
+    (world, agent), the episode cap per setting (``"lane@2"``; a setting without one is left out), and the greedy
+    episodes per (policy, world)."""
+
+    seeds: int
+    episodes: dict
+    evaluation_episodes: int
+
+
+@dataclasses.dataclass(frozen=True)
 class Budget:
     """How much the study runs. `episodes` is the cap per run (runs stop once solved)."""
 
@@ -24,6 +35,7 @@ class Budget:
     plan: tuple | None = None  # (task, criterion, agents) rows; None: `PLAN`
     checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
     left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
+    cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -39,7 +51,8 @@ FULL = Budget(
     video_seconds=10.0,
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
-    checkpoint_every=1000)
+    checkpoint_every=1000,
+    cross=CrossBudget(seeds=10, episodes={"lane@2": 300, "lane@4": 300}, evaluation_episodes=20))
 
 # (task, criterion, agents): the paper's setting first, on MuJoCo's cart-pole and on Gym's own (its Euler
 # equations, `gymnasium.make("CartPole-v0")`), then both systems at 500 steps, Gym's criterion.
@@ -84,7 +97,8 @@ QUICK = Budget(
     # Above every cap: one checkpoint, at the end, so only the final policy gets its greedy evaluation
     # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
     checkpoint_every=1000,
-    left_out=QUICK_LEFT_OUT)
+    left_out=QUICK_LEFT_OUT,
+    cross=CrossBudget(seeds=2, episodes={"lane@2": 150}, evaluation_episodes=5))
 
 
 ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.training.lockstep)

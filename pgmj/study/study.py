@@ -357,7 +357,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
-    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer", "report"]
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "transfer"]
+    steps += ["cross"] * (budget.cross is not None) + ["report"]
     parts = {}
 
     timings = provenance.Timings(out)
@@ -376,6 +377,10 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("zero-shot", lambda: sections.get("zero-shot", lambda: zero_shot_section(out, budget, seeds, workers)))
     section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
+    if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
+        from pgmj.study import cross
+
+        section("cross", lambda: sections.get("cross", lambda: cross.section(out, budget, backend, workers, ray_address)))
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
             "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),

@@ -1,0 +1,261 @@
+"""The cross matrix: agents trained on the equations and on MuJoCo, each policy evaluated greedily on every world.
+
+The mission's question, *does replacing the equations change what the agent learns?*, asked directly: train
+on one world, act greedily on the others. Declared here before any run:
+
+| what              | value                                                                                   |
+|-------------------|-----------------------------------------------------------------------------------------|
+| worlds            | `MODELS`: the MuJoCo car (``f1tenth/lane``, slip tyre), the kinematic bicycle and the single-track model (``bicycle/lane``, ``model`` ks / st, `pgmj.tasks.bicycle`) |
+| settings          | `SETTINGS`: the lane at 2 and 4 m/s (its ``speed``); every world of a setting is trained on and evaluated on, 3 × 3 cells |
+| agents            | `AGENTS`: PPO and REINFORCE with a value baseline (`pgmj.agents`, default presets)       |
+| seeds, caps       | the budget's `pgmj.study.plan.CrossBudget` (FULL: 10 seeds)                             |
+| training          | the gym criterion (mean of 100 returns ≥ 475) stops a run; the cap stops it otherwise   |
+| evaluation        | greedy, `CrossBudget.evaluation_episodes` episodes from the run's own evaluation starts (`pgmj.training.evaluation`: the same starts on every world) |
+| a seed keeps it   | its mean greedy return ≥ `KEEP` (475 of 500, `pgmj.study.transfer.KEEP_LANE`)            |
+| per cell          | the seeds kept, k of n, with a Wilson 95% CI (`pgmj.training.stats.wilson_ci`), and the median greedy return |
+
+The race (``f1tenth/race`` against ``bicycle/race``) is left out of the matrix: measured in docs/ARCHITECTURE.md's
+budget note and the study's report, one PPO seed does not learn to finish a lap in the budget a cell has.
+
+A world other than the MuJoCo lane at its default speed is its task with ``task_kwargs``, which `TrainConfig` does
+not carry: the run's ``env_wrapper`` is ``pgmj.study.cross:NAME`` (`World.wrapper`), which builds the world's
+environment on the task's own RandomState (the episodes' seeds reach it as they reach the task).
+"""
+
+import dataclasses
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from pgmj.study.plan import ENGINE, run_folder
+from pgmj.study.transfer import KEEP_LANE
+from pgmj.training import pool, stats
+
+MODELS = ("mujoco", "ks", "st")  # the MuJoCo car, the kinematic bicycle, the single-track model
+MODEL_TASK = {"mujoco": "f1tenth", "ks": "bicycle", "st": "bicycle"}  # the domain each is a task of
+LANE_DEFAULT_SPEED = 2.0  # m/s: `pgmj.tasks.f1tenth.Lane`'s default, where the MuJoCo lane needs no kwargs
+SETTINGS = (("lane", 2.0), ("lane", 4.0))  # (road, speed m/s): each one a 3 × 3 block of the matrix
+AGENTS = ("ppo", "reinforce")
+CRITERION = "gym"
+KEEP = KEEP_LANE
+
+
+@dataclasses.dataclass(frozen=True)
+class World:
+    """One training world: a model of the car on a road at a speed."""
+
+    road: str
+    model: str
+    speed: float
+
+    @property
+    def name(self) -> str:
+        """An identifier: ``lane_ks_4`` (the env_wrapper's function name, `__getattr__`)."""
+        return f"{self.road}_{self.model}_{self.speed:g}".replace(".", "p")
+
+    @property
+    def label(self) -> str:
+        return {"mujoco": "MuJoCo", "ks": "KS", "st": "ST"}[self.model]
+
+    @property
+    def task(self) -> str:
+        return f"{MODEL_TASK[self.model]}/{self.road}"
+
+    @property
+    def task_kwargs(self) -> dict:
+        kwargs = {} if self.model == "mujoco" else {"model": self.model}
+        if self.speed != LANE_DEFAULT_SPEED:
+            kwargs["speed"] = self.speed
+        return kwargs
+
+    @property
+    def wrapper(self) -> str | None:
+        return f"{__name__}:{self.name}" if self.task_kwargs else None
+
+
+def setting_key(road: str, speed: float) -> str:
+    """The budget's key of a setting: ``lane@2``."""
+    return f"{road}@{speed:g}"
+
+
+def worlds(road: str, speed: float) -> tuple:
+    return tuple(World(road, model, speed) for model in MODELS)
+
+
+def every_world() -> tuple:
+    return tuple(world for road, speed in SETTINGS for world in worlds(road, speed))
+
+
+def build(world: World, env):
+    """`world`'s environment in place of `env` (its task built without kwargs), on env's own RandomState."""
+    from pgmj.tasks import load, parse_task
+
+    return load(*parse_task(world.task), task_kwargs={**world.task_kwargs, "random": env.task.random})
+
+
+def __getattr__(name):
+    """``pgmj.study.cross:lane_ks_4`` and the like: each world's env_wrapper (`build`)."""
+    for world in every_world():
+        if world.name == name and world.wrapper is not None:
+            return functools.partial(build, world)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def train_config(world: World, agent: str, seed: int, episodes: int, checkpoint_every: int | None = None):
+    from pgmj.training.config import TrainConfig
+
+    checkpoints = {} if checkpoint_every is None else {"checkpoint_every": checkpoint_every}
+    return TrainConfig(task=world.task, agent=agent, seed=seed, episodes=episodes, criterion=CRITERION,
+                       until_solved=True, env_wrapper=world.wrapper, engine=ENGINE, **checkpoints)
+
+
+def on_world(config, world: World):
+    """The run `config` with its world swapped for `world`: the same seed and budget, so the same evaluation starts."""
+    from pgmj.training.config import TrainConfig
+
+    fields = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    return TrainConfig(**{**fields, "task": world.task, "env_wrapper": world.wrapper})
+
+
+def folder(out: Path, world: World, agent: str, seed: int) -> Path:
+    return run_folder(out, world.name, agent, seed, kind="cross")
+
+
+def plan(cross_budget) -> list:
+    """[(setting, train world, agent, seed)] of a `pgmj.study.plan.CrossBudget`: every setting it gives a cap for."""
+    return [((road, speed), world, agent, seed) for road, speed in SETTINGS
+            if setting_key(road, speed) in cross_budget.episodes
+            for world in worlds(road, speed) for agent in AGENTS for seed in range(cross_budget.seeds)]
+
+
+def jobs(out: Path, budget) -> list:
+    cross = budget.cross
+    return [(train_config(world, agent, seed, cross.episodes[setting_key(*setting)], budget.checkpoint_every),
+             folder(out, world, agent, seed)) for setting, world, agent, seed in plan(cross)]
+
+
+def greedy_on_worlds(run: str, targets: list, episodes: int) -> dict:
+    """{world name: mean greedy return} of the policy in `run` on each of `targets` (World fields), from the run's
+    own evaluation starts."""
+    import torch
+
+    from pgmj.training.config import load_config
+    from pgmj.training.evaluation import evaluate
+    from pgmj.training.policy_io import load_policy
+
+    torch.set_num_threads(1)  # one process a core
+    config, policy = load_config(run), load_policy(run)
+    returns = {}
+    for fields in targets:
+        world = World(**fields)
+        returns[world.name] = float(evaluate(policy, on_world(config, world), episodes)["mean"])
+    return returns
+
+
+def evaluate_runs(runs: list, workers: int, episodes: int) -> list:
+    """`greedy_on_worlds` of each (folder, targets) in `workers` processes; the results in order."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from pgmj.training.progress import progress_bar
+
+    bar = progress_bar(total=len(runs), desc="cross evaluation", unit="policy")
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as executor:
+        futures = [executor.submit(greedy_on_worlds, str(run), [dataclasses.asdict(t) for t in targets], episodes)
+                   for run, targets in runs]
+        results = []
+        for future in futures:
+            results.append(future.result())
+            bar.update(1)
+    bar.close()
+    return results
+
+
+def cell(returns: list) -> dict:
+    """A cell's figures from the seeds' mean greedy returns on its world."""
+    kept, n = sum(r >= KEEP for r in returns), len(returns)
+    low, high = stats.wilson_ci(kept, n) if n else (float("nan"), float("nan"))
+    return {"n": n, "kept": int(kept), "wilson": [low, high],
+            "median": float(np.median(returns)) if n else float("nan"), "returns": returns}
+
+
+def section(out: Path, budget, backend="local", workers=1, ray_address=None) -> dict:
+    """Trains every run of the budget's matrix (`pgmj.training.pool`), evaluates each finished policy on every world
+    of its setting, and tabulates the cells: a JSON-ready dict."""
+    out = Path(out)
+    planned = plan(budget.cross)
+    results = pool.run_jobs(jobs(out, budget), backend, workers, ray_address, description="cross")
+    done = [(item, result) for item, result in zip(planned, results) if result["ok"]]
+    from pgmj.training.evaluation import EPISODES
+
+    # A run's own world at the training's evaluation length is the greedy evaluation it wrote (summary.json):
+    # the same policy, config and starts (tests/test_cross.py holds them equal), so it is read, not redone.
+    own_written = budget.cross.evaluation_episodes == EPISODES
+    evaluated = evaluate_runs([(result["folder"], [t for t in worlds(*setting) if not (own_written and t == world)])
+                               for (setting, world, _, _), result in done], workers, budget.cross.evaluation_episodes)
+    per_run = {}
+    for ((setting, world, agent, seed), result), returns in zip(done, evaluated):
+        if own_written:
+            returns[world.name] = float(result["summary"]["evaluation"]["mean"])
+        per_run[(setting_key(*setting), world.name, agent, seed)] = {"solved": bool(result["summary"]["solved"]),
+                                                                     "returns": returns}
+    cells = []
+    for road, speed in SETTINGS:
+        key = setting_key(road, speed)
+        if key not in budget.cross.episodes:
+            continue
+        for agent in AGENTS:
+            for trained in worlds(road, speed):
+                runs = [per_run[(key, trained.name, agent, s)] for s in range(budget.cross.seeds)
+                        if (key, trained.name, agent, s) in per_run]
+                for target in worlds(road, speed):
+                    cells.append({"setting": key, "agent": agent, "trained": trained.name, "evaluated": target.name,
+                                  "solved_in_training": sum(r["solved"] for r in runs),
+                                  **cell([r["returns"][target.name] for r in runs])})
+    failures = [{"folder": r["folder"], "error": r["error"]} for r in results if not r["ok"]]
+    return {"cells": cells, "failures": failures, "seeds": budget.cross.seeds,
+            "episodes": dict(budget.cross.episodes), "evaluation_episodes": budget.cross.evaluation_episodes}
+
+
+def _label(name: str) -> str:
+    return next(world.label for world in every_world() if world.name == name)
+
+
+def _cell_text(c: dict) -> str:
+    if not c["n"]:
+        return "–"
+    low, high = c["wilson"]
+    return f"{c['kept']}/{c['n']} [{low:.2f}, {high:.2f}] · {c['median']:.0f}"
+
+
+def findings(part) -> list:
+    """The report's lines for the cross matrix (a ``###`` finding with one table a setting); none without it."""
+    if not part:
+        return []
+    lines = ["### Does replacing the equations change what the agent learns? (the cross matrix)", "",
+             f"Each agent trained on each world ({part['seeds']} seeds, the gym criterion stops a run, caps"
+             f" {part['episodes']} episodes), then each policy greedy on every world of its setting"
+             f" ({part['evaluation_episodes']} episodes from its own evaluation starts). A cell: the seeds whose"
+             f" mean greedy return is ≥ {KEEP:.0f} of 500, k/n with a Wilson 95% CI, · the median greedy return."
+             " Rows: trained on; columns: evaluated on; \"solved\": the seeds that met the criterion in training.", ""]
+    for road, speed in SETTINGS:
+        key = setting_key(road, speed)
+        for agent in AGENTS:
+            rows = [c for c in part["cells"] if c["setting"] == key and c["agent"] == agent]
+            if not rows:
+                continue
+            targets = list(dict.fromkeys(c["evaluated"] for c in rows))
+            lines += [f"{agent} on the {road} at {speed:g} m/s:", "",
+                      "| trained on | solved | " + " | ".join(f"on {_label(t)}" for t in targets) + " |",
+                      "|---|---|" + "---|" * len(targets)]
+            for trained in dict.fromkeys(c["trained"] for c in rows):
+                mine = {c["evaluated"]: c for c in rows if c["trained"] == trained}
+                first = mine[targets[0]]
+                lines.append(f"| {_label(trained)} | {first['solved_in_training']}/{first['n']} | "
+                             + " | ".join(_cell_text(mine[t]) for t in targets) + " |")
+            lines.append("")
+    if part["failures"]:
+        lines += [f"{len(part['failures'])} runs failed: "
+                  + "; ".join(f"{f['folder']}: {f['error']}" for f in part["failures"]), ""]
+    return lines
