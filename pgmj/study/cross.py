@@ -7,15 +7,17 @@ on one world, act greedily on the others. Declared here before any run:
 |-------------------|-----------------------------------------------------------------------------------------|
 | worlds            | `MODELS`: the MuJoCo car (``f1tenth/lane``, slip tyre), the kinematic bicycle and the single-track model (``bicycle/lane``, ``model`` ks / st, `pgmj.tasks.bicycle`) |
 | settings          | `SETTINGS`: the lane at 2 and 4 m/s (its ``speed``); every world of a setting is trained on and evaluated on, 3 × 3 cells |
-| agents            | `AGENTS`: PPO and REINFORCE with a value baseline (`pgmj.agents`, default presets)       |
+| agents            | `AGENTS`: PPO and REINFORCE with a value baseline (`pgmj.agents`, default presets); REINFORCE over actor-critic by measurement (120 episodes, 2 seeds each on KS at 2 and 4 m/s: REINFORCE kept the lane greedily in 4 of 4 at 8–11 CPU s a run, actor-critic 3 of 4 at 7) |
 | seeds, caps       | the budget's `pgmj.study.plan.CrossBudget` (FULL: 10 seeds)                             |
 | training          | the gym criterion (mean of 100 returns ≥ 475) stops a run; the cap stops it otherwise   |
 | evaluation        | greedy, `CrossBudget.evaluation_episodes` episodes from the run's own evaluation starts (`pgmj.training.evaluation`: the same starts on every world) |
 | a seed keeps it   | its mean greedy return ≥ `KEEP` (475 of 500, `pgmj.study.transfer.KEEP_LANE`)            |
 | per cell          | the seeds kept, k of n, with a Wilson 95% CI (`pgmj.training.stats.wilson_ci`), and the median greedy return |
 
-The race (``f1tenth/race`` against ``bicycle/race``) is left out of the matrix: measured in docs/ARCHITECTURE.md's
-budget note and the study's report, one PPO seed does not learn to finish a lap in the budget a cell has.
+The race (``f1tenth/race`` against ``bicycle/race``) is left out of the matrix, measured infeasible in a cell's
+budget (about 10 CPU s, 15–30 thousand steps, a seed in the lane's cells): 60 episodes of PPO (3.9 thousand steps,
+5–6 CPU s) took its progress from 2–3 m an episode to 8–11 m (greedy 7.8 m on KS, 10.3 m on MuJoCo), where a lap
+of the default track is 78.1 m and an episode two laps; every episode ended off the track within about 1.3 s.
 
 A world other than the MuJoCo lane at its default speed is its task with ``task_kwargs``, which `TrainConfig` does
 not carry: the run's ``env_wrapper`` is ``pgmj.study.cross:NAME`` (`World.wrapper`), which builds the world's

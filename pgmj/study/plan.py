@@ -52,7 +52,12 @@ FULL = Budget(
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
-    cross=CrossBudget(seeds=10, episodes={"lane@2": 300, "lane@4": 300}, evaluation_episodes=20))
+    # The cross matrix, from measurements (lockstep, 2 seeds a group, this 2-core machine under load; CPU s a run at
+    # 120 episodes): PPO 21-23 s (MuJoCo@4 23, ST@4 22, KS@4 21), REINFORCE 8-11 s; the greedy policy then kept the
+    # lane in 9 of 12 such PPO runs and 4 of 4 REINFORCE, few of them met the gym criterion (which needs 100
+    # episodes). 60 runs of each at 120: ~31 CPU-min of training, ~10 of greedy evaluation (2 other worlds x 20
+    # episodes a policy), ~20 min on 2 cores.
+    cross=CrossBudget(seeds=10, episodes={"lane@2": 120, "lane@4": 120}, evaluation_episodes=20))
 
 # (task, criterion, agents): the paper's setting first, on MuJoCo's cart-pole and on Gym's own (its Euler
 # equations, `gymnasium.make("CartPole-v0")`), then both systems at 500 steps, Gym's criterion.
@@ -98,7 +103,8 @@ QUICK = Budget(
     # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
     checkpoint_every=1000,
     left_out=QUICK_LEFT_OUT,
-    cross=CrossBudget(seeds=2, episodes={"lane@2": 150}, evaluation_episodes=5))
+    # the cross matrix's pipeline at 2 m/s: 2 seeds, 80 episodes (~45% of the steps of 120, measured), ~1.5 min
+    cross=CrossBudget(seeds=2, episodes={"lane@2": 80}, evaluation_episodes=5))
 
 
 ENGINE = "lockstep"  # the study's seeds of one (task, agent) train together (pgmj.training.lockstep)
