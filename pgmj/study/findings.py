@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from pgmj.study import cross
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
 from pgmj.study import race_transfer
@@ -367,5 +368,6 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
     lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.verdict(parts.get("race-transfer"))
     lines += kinematic_domain(parts["validation"])
+    lines += cross.findings(parts.get("cross"))
     lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
     return lines

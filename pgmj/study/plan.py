@@ -12,6 +12,17 @@ TRANSFER_AGENTS = ("ppo", "linear-reinforce")
 
 
 @dataclasses.dataclass(frozen=True)
+class CrossBudget:
+    """The cross matrix's share (`pgmj.study.cross`, which declares its worlds, agents and criteria): seeds per
+    (world, agent), the episode cap per setting (``"lane@2"``; a setting without one is left out), and the greedy
+    episodes per (policy, world)."""
+
+    seeds: int
+    episodes: dict
+    evaluation_episodes: int
+
+
+@dataclasses.dataclass(frozen=True)
 class Budget:
     """How much the study runs. `episodes` is the cap per run (runs stop once solved)."""
 
@@ -25,6 +36,7 @@ class Budget:
     checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
     left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
     comparison_seeds: int | None = None  # seeds of each agent on `COMPARISON_TASKS`; None: as every task
+    cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -48,7 +60,13 @@ FULL = Budget(
     checkpoint_every=1000,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
-    comparison_seeds=50)
+    comparison_seeds=50,
+    # The cross matrix, from measurements (lockstep, 2 seeds a group, this 2-core machine under load; CPU s a run at
+    # 120 episodes): PPO 21-23 s (MuJoCo@4 23, ST@4 22, KS@4 21), REINFORCE 8-11 s; the greedy policy then kept the
+    # lane in 9 of 12 such PPO runs and 4 of 4 REINFORCE, few of them met the gym criterion (which needs 100
+    # episodes). 60 runs of each at 120: ~31 CPU-min of training, ~10 of greedy evaluation (2 other worlds x 20
+    # episodes a policy), ~20 min on 2 cores.
+    cross=CrossBudget(seeds=10, episodes={"lane@2": 120, "lane@4": 120}, evaluation_episodes=20))
 
 # (task, criterion, agents): the paper's setting first, on MuJoCo's cart-pole and on Gym's own (its Euler
 # equations, `gymnasium.make("CartPole-v0")`), then both systems at 500 steps, Gym's criterion.
@@ -94,7 +112,9 @@ QUICK = Budget(
     # Above every cap: one checkpoint, at the end, so only the final policy gets its greedy evaluation
     # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
     checkpoint_every=1000,
-    left_out=QUICK_LEFT_OUT)
+    left_out=QUICK_LEFT_OUT,
+    # the cross matrix's pipeline at 2 m/s: 2 seeds, 80 episodes (~45% of the steps of 120, measured), ~1.5 min
+    cross=CrossBudget(seeds=2, episodes={"lane@2": 80}, evaluation_episodes=5))
 
 
 
