@@ -59,3 +59,28 @@ def test_figures_are_read_as_a_reader_sees_them():
     assert figures("within 2.4e-8 m of F1TENTH's 8.") == ["2.4e-8", "8"]
     assert anchor("The paper's claims") == "the-papers-claims"
     assert anchor("MuJoCo against Gym's Euler") == "mujoco-against-gyms-euler"
+
+
+def test_the_readme_summary_is_the_committed_reports_own_copied_not_written():
+    from pgmj.study import summary as study_summary
+
+    expected = study_summary.readme_block(REPORT.read_text(), "reports/full/report.md")
+    assert summary().strip() == expected.strip(), ("README.md's 'What it measured' is not reports/full's summary: "
+                                                   "run `python -m pgmj.study.summary reports/full`")
+
+
+def test_the_readme_block_is_the_reports_summary_with_its_links_into_the_report(tmp_path):
+    from pgmj.study import summary as study_summary
+
+    report = ("# pgmj study\n\nMade by `pgmj study --out X` from commit abc. Wall time 1.0 min.\n\n## Summary\n\n"
+              "- **[The transfer](#the-transfer).** 3/10 seeds.\n\n## Findings\n\n### The transfer\n\ntext\n")
+    block = study_summary.readme_block(report, "reports/x/report.md")
+    assert block.startswith("## What it measured\n") and "Wall time 1.0 min." in block
+    assert "- **[The transfer](reports/x/report.md#the-transfer).** 3/10 seeds." in block
+    readme = tmp_path / "README.md"
+    readme.write_text("# pgmj\n\n## What it measured\n\nold, by hand\n\n## The tasks\n\nkept\n")
+    (tmp_path / "reports" / "x").mkdir(parents=True)
+    (tmp_path / "reports" / "x" / "report.md").write_text(report)
+    study_summary.write_readme(readme, tmp_path / "reports" / "x" / "report.md")
+    text = readme.read_text()
+    assert "old, by hand" not in text and "3/10 seeds." in text and text.endswith("## The tasks\n\nkept\n")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgmj.study import PLAN, Budget, analogy, report, study, transfer
+from pgmj.study import PLAN, Budget, analogy, report, study, summary, transfer
 from pgmj.training import pool as runner
 from pgmj.tasks import cartpole, f1tenth, load
 from pgmj.training.config import TrainConfig
@@ -228,6 +228,9 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
     assert "The kinematic bicycle's path error first passes 1 cm per metre on the rigid car" in text  # read, not parsed
     assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
+    headings = {summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
+    links = re.findall(r"^- \*\*\[[^]]+\]\(#([^)]+)\)", text[text.index("## Summary"):text.index("## Findings")], re.M)
+    assert len(links) >= 6 and all(link in headings for link in links), links  # each summary line links its finding
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study.plan import ENGINE, run_folder
+from pgmj.study.plan import run_folder
 from pgmj.study.transfer import KEEP_LANE
 from pgmj.training import pool, stats
 
@@ -39,6 +39,7 @@ MODEL_TASK = {"mujoco": "f1tenth", "ks": "bicycle", "st": "bicycle"}  # the doma
 LANE_DEFAULT_SPEED = 2.0  # m/s: `pgmj.tasks.f1tenth.Lane`'s default, where the MuJoCo lane needs no kwargs
 SETTINGS = (("lane", 2.0), ("lane", 4.0))  # (road, speed m/s): each one a 3 × 3 block of the matrix
 AGENTS = ("ppo", "reinforce")
+TITLE = "Does replacing the equations change what the agent learns? (the cross matrix)"
 CRITERION = "gym"
 KEEP = KEEP_LANE
 
@@ -109,7 +110,7 @@ def train_config(world: World, agent: str, seed: int, episodes: int, checkpoint_
 
     checkpoints = {} if checkpoint_every is None else {"checkpoint_every": checkpoint_every}
     return TrainConfig(task=world.task, agent=agent, seed=seed, episodes=episodes, criterion=CRITERION,
-                       until_solved=True, env_wrapper=world.wrapper, engine=ENGINE, **checkpoints)
+                       until_solved=True, env_wrapper=world.wrapper, **checkpoints)
 
 
 def on_world(config, world: World):
@@ -235,7 +236,7 @@ def findings(part) -> list:
     """The report's lines for the cross matrix (a ``###`` finding with one table a setting); none without it."""
     if not part:
         return []
-    lines = ["### Does replacing the equations change what the agent learns? (the cross matrix)", "",
+    lines = [f"### {TITLE}", "",
              f"Each agent trained on each world ({part['seeds']} seeds, the gym criterion stops a run, caps"
              f" {part['episodes']} episodes), then each policy greedy on every world of its setting"
              f" ({part['evaluation_episodes']} episodes from its own evaluation starts). A cell: the seeds whose"
@@ -261,3 +262,22 @@ def findings(part) -> list:
         lines += [f"{len(part['failures'])} runs failed: "
                   + "; ".join(f"{f['folder']}: {f['error']}" for f in part["failures"]), ""]
     return lines
+
+
+def verdict(part) -> str:
+    """One sentence: per (setting, agent), the seeds kept on the world they trained on against the other worlds."""
+    if not part or not part.get("cells"):
+        return ""
+    parts = []
+    for road, speed in SETTINGS:
+        key = setting_key(road, speed)
+        for agent in AGENTS:
+            rows = [c for c in part["cells"] if c["setting"] == key and c["agent"] == agent and c["n"]]
+            own = [c for c in rows if c["trained"] == c["evaluated"]]
+            other = [c for c in rows if c["trained"] != c["evaluated"]]
+            if own and other:
+                parts.append(f"{agent} at {speed:g} m/s keeps the lane in {sum(c['kept'] for c in own)}/"
+                             f"{sum(c['n'] for c in own)} evaluations on the world it trained on and"
+                             f" {sum(c['kept'] for c in other)}/{sum(c['n'] for c in other)} on the others")
+    return ("Trained on MuJoCo's car, the kinematic bicycle or the single track and evaluated greedily on all three: "
+            + "; ".join(parts) + ".") if parts else ""

@@ -115,6 +115,11 @@ def lines(out, budget, seeds, parts, mujoco_task, gym_task, agents) -> list[str]
     race = race_transfer.verdict(parts.get("race-transfer"))
     if race:
         bullets.append(_bullet("Transfer to the race", race[0]))
+    from pgmj.study import cross
+
+    matrix = cross.verdict(parts.get("cross"))
+    if matrix:
+        bullets.append(_bullet(cross.TITLE, matrix))
     bullets.append(_bullet("The kinematic model's domain", kinematic_domain(parts["validation"])))
     bullets.append(_bullet("Validation: the models against their references", validation(parts["validation"])))
     return [HEADING, "", *bullets, ""]
