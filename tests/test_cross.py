@@ -29,7 +29,7 @@ def test_the_quick_budget_keeps_the_matrix_small():
 
 @pytest.mark.parametrize("world", cross.every_world(), ids=lambda w: w.name)
 def test_each_world_is_its_task_with_its_kwargs(world):
-    """The run's env_wrapper builds the world: its model, its speed; the episodes' seeds reach its starts."""
+    """The run's task_kwargs build the world: its model, its speed; the episodes' seeds reach its starts."""
     config = cross.train_config(world, "ppo", 3, 10)
     env = make_environment(config, config.seed)
     expected = DmEnvironment(load(*world.task.split("/"), task_kwargs={**world.task_kwargs, "random": 0}))
@@ -39,12 +39,7 @@ def test_each_world_is_its_task_with_its_kwargs(world):
         assert env.env.physics.model == world.model
     for seed in (5, 6):
         assert np.array_equal(env.reset(seed), expected.reset(seed))
-    assert (world.wrapper is None) == (world.model == "mujoco" and world.speed == cross.LANE_DEFAULT_SPEED)
-
-
-def test_an_unknown_wrapper_name_is_an_attribute_error():
-    with pytest.raises(AttributeError, match="lane_mb_2"):
-        cross.lane_mb_2  # noqa: B018
+    assert (config.task_kwargs == {}) == (world.model == "mujoco" and world.speed == cross.LANE_DEFAULT_SPEED)
 
 
 def test_cells_count_kept_seeds_with_wilson_intervals():
@@ -69,7 +64,7 @@ def test_a_tiny_matrix_end_to_end(tmp_path):
     lines = cross.findings(part)
     table = [line for line in lines if line.startswith("| ") and "trained on" not in line]
     assert len(table) == len(cross.AGENTS) * len(names) and all(line.count("|") == 2 + len(names) + 1 for line in table)
-    world = cross.worlds("lane", 2.0)[1]  # KS: its own world built through the wrapper
+    world = cross.worlds("lane", 2.0)[1]  # KS: its own world built from its task_kwargs
     run = cross.folder(tmp_path, world, "ppo", 1)
     written = json.loads((run / "summary.json").read_text())["evaluation"]
     again = cross.greedy_on_worlds(str(run), [dataclasses.asdict(world)], len(written["returns"]))

@@ -1,6 +1,7 @@
 """pgmj train: determinism, exact resume after SIGKILL, policies, bad input, a short training run."""
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -534,3 +535,19 @@ def test_a_second_train_on_a_folder_being_written_is_refused(tmp_path):
     finally:
         first.kill()
         first.wait()
+
+
+def test_task_kwargs_reach_the_task_and_are_part_of_the_runs_identity(tmp_path):
+    from pgmj.training.adapters import make_environment
+    from pgmj.training.config import ConfigError, TrainConfig, fingerprint
+
+    config = TrainConfig(task="f1tenth/lane", agent="ppo", task_kwargs={"speed": 4.0})
+    assert make_environment(config, 0).env.task.speed == 4.0
+    plain = dataclasses.asdict(TrainConfig(task="f1tenth/lane", agent="ppo"))
+    assert fingerprint(dataclasses.asdict(config)) != fingerprint(plain)
+    assert fingerprint({k: v for k, v in plain.items() if k != "task_kwargs"}) == fingerprint(plain)  # old runs' hash
+    for bad in ({"random": 3}, {"speed": [4]}, [("speed", 4)]):
+        with pytest.raises(ConfigError, match="task_kwargs"):
+            TrainConfig(task="f1tenth/lane", task_kwargs=bad)
+    with pytest.raises(ConfigError, match="takes none"):
+        TrainConfig(task="gym:CartPole-v1", task_kwargs={"speed": 4.0})

@@ -19,13 +19,11 @@ budget (about 10 CPU s, 15–30 thousand steps, a seed in the lane's cells): 60 
 5–6 CPU s) took its progress from 2–3 m an episode to 8–11 m (greedy 7.8 m on KS, 10.3 m on MuJoCo), where a lap
 of the default track is 78.1 m and an episode two laps; every episode ended off the track within about 1.3 s.
 
-A world other than the MuJoCo lane at its default speed is its task with ``task_kwargs``, which `TrainConfig` does
-not carry: the run's ``env_wrapper`` is ``pgmj.study.cross:NAME`` (`World.wrapper`), which builds the world's
-environment on the task's own RandomState (the episodes' seeds reach it as they reach the task).
+A world is its task with its ``task_kwargs`` (`World.task_kwargs`: the model and the speed), which the run's
+`TrainConfig` carries.
 """
 
 import dataclasses
-import functools
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +52,7 @@ class World:
 
     @property
     def name(self) -> str:
-        """An identifier: ``lane_ks_4`` (the env_wrapper's function name, `__getattr__`)."""
+        """An identifier: ``lane_ks_4`` (its run folders')."""
         return f"{self.road}_{self.model}_{self.speed:g}".replace(".", "p")
 
     @property
@@ -72,10 +70,6 @@ class World:
             kwargs["speed"] = self.speed
         return kwargs
 
-    @property
-    def wrapper(self) -> str | None:
-        return f"{__name__}:{self.name}" if self.task_kwargs else None
-
 
 def setting_key(road: str, speed: float) -> str:
     """The budget's key of a setting: ``lane@2``."""
@@ -90,27 +84,12 @@ def every_world() -> tuple:
     return tuple(world for road, speed in SETTINGS for world in worlds(road, speed))
 
 
-def build(world: World, env):
-    """`world`'s environment in place of `env` (its task built without kwargs), on env's own RandomState."""
-    from pgmj.tasks import load, parse_task
-
-    return load(*parse_task(world.task), task_kwargs={**world.task_kwargs, "random": env.task.random})
-
-
-def __getattr__(name):
-    """``pgmj.study.cross:lane_ks_4`` and the like: each world's env_wrapper (`build`)."""
-    for world in every_world():
-        if world.name == name and world.wrapper is not None:
-            return functools.partial(build, world)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def train_config(world: World, agent: str, seed: int, episodes: int, checkpoint_every: int | None = None):
     from pgmj.training.config import TrainConfig
 
     checkpoints = {} if checkpoint_every is None else {"checkpoint_every": checkpoint_every}
     return TrainConfig(task=world.task, agent=agent, seed=seed, episodes=episodes, criterion=CRITERION,
-                       until_solved=True, env_wrapper=world.wrapper, **checkpoints)
+                       until_solved=True, task_kwargs=world.task_kwargs, **checkpoints)
 
 
 def on_world(config, world: World):
@@ -118,7 +97,7 @@ def on_world(config, world: World):
     from pgmj.training.config import TrainConfig
 
     fields = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
-    return TrainConfig(**{**fields, "task": world.task, "env_wrapper": world.wrapper})
+    return TrainConfig(**{**fields, "task": world.task, "task_kwargs": world.task_kwargs})
 
 
 def folder(out: Path, world: World, agent: str, seed: int) -> Path:

@@ -1,5 +1,6 @@
 """``report.md``: the study's numbers as tables, with its figures beside it."""
 
+import json
 import math
 from pathlib import Path
 
@@ -240,6 +241,7 @@ def train_command(config, folder) -> str:
              f"--episodes {config.episodes}", f"--criterion {config.criterion}"]
     flags += ["--until-solved"] if config.until_solved else []
     flags += [f"--env-wrapper {config.env_wrapper}"] if config.env_wrapper else []
+    flags += [f"--task-kwargs '{json.dumps(config.task_kwargs)}'"] if config.task_kwargs else []
     flags += [f"--init-from {config.init_from}"] if config.init_from else []
     flags += [f"--checkpoint-every {config.checkpoint_every}", f"--out {folder}"]
     return "pgmj train " + " ".join(flags)

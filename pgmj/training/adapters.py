@@ -103,7 +103,7 @@ def make_environment(config, seed: int = 0):
         return GymEnvironment(config.task[4:])
     from pgmj.tasks import load, parse_task
 
-    env = load(*parse_task(config.task), task_kwargs={"random": seed})
+    env = load(*parse_task(config.task), task_kwargs={**config.task_kwargs, "random": seed})
     if config.env_wrapper is not None:
         env = wrapped(env, config.env_wrapper)
     return DmEnvironment(env)

@@ -40,6 +40,7 @@ class TrainConfig:
     env_wrapper: str | None = None
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
+    task_kwargs: dict = dataclasses.field(default_factory=dict)  # `pgmj.load(..., task_kwargs=)`, e.g. {"speed": 4.0}
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -78,6 +79,13 @@ class TrainConfig:
             raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
         if self.env_wrapper is not None and (not isinstance(self.env_wrapper, str) or ":" not in self.env_wrapper):
             raise ConfigError("env_wrapper", f"must be written 'module:function', got {self.env_wrapper!r}")
+        if not isinstance(self.task_kwargs, dict) or not all(
+                isinstance(k, str) and k != "random" and (v is None or isinstance(v, (bool, int, float, str)))
+                for k, v in self.task_kwargs.items()):
+            raise ConfigError("task_kwargs", "must map names (not 'random': the seed sets it) to numbers, strings or"
+                                             f" booleans, got {self.task_kwargs!r}")
+        if self.task_kwargs and self.task.startswith("gym:"):
+            raise ConfigError("task_kwargs", f"are a dm_control task's; {self.task} takes none")
         if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from):
             raise ConfigError("init_from", f"must be a run folder or a policy file, got {self.init_from!r}")
 
@@ -120,13 +128,18 @@ def fingerprint(fields: dict) -> str:
     checkpoint carries it, and resume refuses one of another run. The episodes, criterion and checkpoint
     interval are left out: they say when a run stops, not what it learns, and ``--resume --episodes`` extends a run."""
     identity = {name: fields.get(name) for name in IDENTITY_FIELDS} | {"engine": FINGERPRINT_ENGINE}
+    if fields.get("task_kwargs"):  # hashed only when given: runs without (all before it existed) keep their hash
+        identity["task_kwargs"] = fields["task_kwargs"]
     return hashlib.sha256(json.dumps(identity, sort_keys=True, default=repr).encode()).hexdigest()[:16]
 
 
 def identity_differences(stored: dict, current: dict) -> list[str]:
     """'seed 1, not 0': the identity fields in which `stored` differs from `current`."""
-    return [f"{name} {stored.get(name)!r}, not {current.get(name)!r}" for name in IDENTITY_FIELDS
-            if stored.get(name) != current.get(name)]
+    differences = [f"{name} {stored.get(name)!r}, not {current.get(name)!r}" for name in IDENTITY_FIELDS
+                   if stored.get(name) != current.get(name)]
+    if (stored.get("task_kwargs") or {}) != (current.get("task_kwargs") or {}):
+        differences.append(f"task_kwargs {stored.get('task_kwargs') or {}!r}, not {current.get('task_kwargs') or {}!r}")
+    return differences
 
 
 def without_engine(fields: dict, path) -> dict:

@@ -60,7 +60,7 @@ SAMPLER_STREAM = 0x10C5  # seed s's sampler: PCG64(SeedSequence([seed, SAMPLER_S
 def group_key(config) -> tuple:
     """Seeds of one batch share the architecture, the update and the task."""
     return (config.task, config.agent, config.preset, json.dumps(config.hyper_parameters, sort_keys=True),
-            config.env_wrapper)
+            config.env_wrapper, json.dumps(config.task_kwargs, sort_keys=True))
 
 
 def checked_seed_optimizer(saved: dict, agent, path) -> dict | None:

@@ -74,6 +74,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
                         help=f"default {TrainConfig.checkpoint_every}")
     parser.add_argument("--env-wrapper", default=None, metavar="MODULE:FUNCTION")
+    parser.add_argument("--task-kwargs", type=task_kwargs_argument, default=None, metavar="JSON",
+                        help='the task\'s keyword arguments as a JSON object, e.g. \'{"speed": 4.0}\'')
     parser.add_argument("--init-from", default=None, metavar="RUN_OR_POLICY")
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
@@ -97,7 +99,20 @@ def hyper_parameters_from_args(args) -> dict:
 
 
 RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "checkpoint_every", "env_wrapper",
-             "init_from")
+             "init_from", "task_kwargs")
+
+
+def task_kwargs_argument(text: str) -> dict:
+    """``--task-kwargs``: a JSON object."""
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not JSON ({error.msg}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object, e.g. '{{\"speed\": 4.0}}', got {text!r}")
+    return value
 
 
 def config_from_args(args) -> TrainConfig:
