@@ -96,9 +96,7 @@ def kinematic_domain(validation) -> str:
 
 
 def validation(part) -> str:
-    from pgmj.study.report import check_passed
-
-    checks = [f"`{name}` {'PASS' if check_passed(check) else 'FAIL'} ({sum(v['passed'] for v in check['verdicts'])}"
+    checks = [f"`{name}` {'PASS' if check['passed'] else 'FAIL'} ({sum(v['passed'] for v in check['verdicts'])}"
               f" of {len(check['verdicts'])} goals)" for name, check in part.items()]
     return "The checks against the references: " + "; ".join(checks) + "."
 
