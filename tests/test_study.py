@@ -226,7 +226,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert_every_check_passed(out)
     assert_report_medians_are_the_seeds(out)
     assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
-    assert "The kinematic bicycle's path error first passes 1 cm per metre on the rigid car" in text  # read, not parsed
+    assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
+                     r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
     headings = {summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
     links = re.findall(r"^- \*\*\[[^]]+\]\(#([^)]+)\)", text[text.index("## Summary"):text.index("## Findings")], re.M)

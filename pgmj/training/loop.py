@@ -66,7 +66,10 @@ def group_key(config) -> tuple:
 def checked_seed_optimizer(saved: dict, agent, path) -> dict | None:
     """A checkpoint's optimiser state ({"step", name: {exp_avg, exp_avg_sq}}, as
     `pgmj.agents.optim.Optimizer.seed_state` writes it; its key is "lockstep", the engine's name until issue 23), checked against `agent`'s parameters; one sentence otherwise."""
-    state = saved.get("lockstep")
+    if "lockstep" not in saved:
+        raise ValueError(f"{path}: its optimiser state is not one this training loop writes (keys "
+                         f"{', '.join(map(str, saved)) or 'none'}); it is not this run's checkpoint")
+    state = saved["lockstep"]
     if not state:
         return None
     problem = None
@@ -224,6 +227,8 @@ class SeedRun:
             self.lock = None
 
     def diverged(self, error) -> PolicyDiverged:
+        if self.checkpointed:  # the metrics of the episodes the kept checkpoint holds, readable beside it
+            write_metrics(self.out / "metrics.csv", self.columns, self.rows[:self.checkpointed])
         self.release()
         kept = f"the last good checkpoint, episode {self.checkpointed}, is kept" if self.checkpointed \
             else "no checkpoint was written"
