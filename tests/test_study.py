@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgmj.study import PLAN, Budget, analogy, report, study, summary, transfer
+from pgmj.study import PLAN, Budget, analogy, report, study, transfer
+from pgmj.study import summary as study_summary
 from pgmj.training import pool as runner
 from pgmj.tasks import cartpole, f1tenth, load
 from pgmj.training.config import TrainConfig
@@ -229,7 +230,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
-    headings = {summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
+    headings = {study_summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
     links = re.findall(r"^- \*\*\[[^]]+\]\(#([^)]+)\)", text[text.index("## Summary"):text.index("## Findings")], re.M)
     assert len(links) >= 6 and all(link in headings for link in links), links  # each summary line links its finding
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
