@@ -1,30 +1,61 @@
-"""CleanRL's ppo.py (discrete actions) over pgmj's native vector env: the fast path, as a CleanRL user writes it.
+"""CleanRL's PPO over pgmj's vector envs: ``ppo.py`` for discrete actions, ``ppo_continuous_action.py`` for boxes.
 
     python scripts/cleanrl_ppo.py --env-id pgmj/CartPole-v1 --num-envs 8 --total-timesteps 100000
+    python scripts/cleanrl_ppo.py --env-id pgmj/F1TenthRace-v0 --num-envs 6 --num-steps 512 --learning-rate 3e-4 \
+        --num-minibatches 16 --update-epochs 10 --ent-coef 0 --total-timesteps 3000000 \
+        --save race.pt --evaluate race.json --curve race.csv
 
-The algorithm is CleanRL's ``ppo.py`` (Huang et al., "The 37 Implementation Details of PPO"), line for line:
-orthogonal init, GAE, advantage normalisation, clipped surrogate and value losses, entropy bonus, global
-gradient clipping, learning-rate annealing. Two changes, both for Gymnasium 1.x: the envs come from
-``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`), and
-episode returns are read from `gymnasium.wrappers.vector.RecordEpisodeStatistics`'s ``infos["episode"]`` with
-its ``"_episode"`` mask; with next-step autoreset the step after an episode's end is a reset step, whose
-transition is masked out of the losses as CleanRL's later Gymnasium 1.x versions do. ``--vectorization-mode sync``
-runs the same loop on Gymnasium's SyncVectorEnv, for comparison. Prints SPS as CleanRL does. Torch runs on
-one thread (CleanRL leaves torch's default): its networks are 64 wide, and on a small machine torch's
-intra-op threads contend with the vector env's.
+The algorithm is CleanRL's (Huang et al., "The 37 Implementation Details of PPO"), line for line: orthogonal
+init, GAE, advantage normalisation, clipped surrogate and value losses, entropy bonus, global gradient clipping,
+learning-rate annealing. A box action space gets ``ppo_continuous_action.py``'s agent and wrappers: a Gaussian
+with a state-independent log-std, observations normalised by their running mean and variance and clipped to ±10,
+rewards scaled by the running std of the discounted return and clipped to ±10. Changes, each for a reason:
+
+- the envs come from ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``
+  (`pgmj.tasks.vector.TaskVectorEnv`); ``--vectorization-mode sync`` runs the same loop on Gymnasium's
+  SyncVectorEnv. The race has no batched rules, so its ids always run on SyncVectorEnv, env i on the i-th track
+  of ``--tracks`` (cycled; default the train split, `pgmj.tasks.race.TRAIN_TRACKS`): a policy never sees the
+  test tracks it is judged on.
+- episode returns are read from `gymnasium.wrappers.vector.RecordEpisodeStatistics`'s ``infos["episode"]``
+  with its ``"_episode"`` mask; with next-step autoreset the step after an episode's end is a reset step, whose
+  transition is masked out of the losses as CleanRL's later Gymnasium 1.x versions do.
+- the Gaussian acts in [−1, 1] per axis, mapped affinely onto the env's bounds and clipped there (CleanRL clips
+  in the env's units, where MuJoCo's benchmarks are ±1 anyway; the race's (a, φ) spans ±9.51 m/s² and ±0.42 rad).
+- a truncated episode (the time limit; the race's last lap, which ends with discount 1) is bootstrapped:
+  γ·V(final observation) is added to its last reward (Pardo et al. 2018, "Time Limits in Reinforcement
+  Learning"), since the race's observation holds neither the time nor the laps driven. Discrete runs keep
+  ``ppo.py``'s rule (``--bootstrap-truncated false``), so they learn as CleanRL's does.
+
+Prints SPS as CleanRL does. Torch runs on one thread (CleanRL leaves torch's default): its networks are 64
+wide, and on a small machine torch's intra-op threads contend with the envs. On the race ids, ``--save`` writes
+the agent's state_dict (its observation statistics included, as buffers), ``--evaluate`` drives the mean action
+greedily on every test track (`pgmj.tasks.race.TEST_TRACKS`) beside the tuned pure pursuit and writes their
+laps and lap times as JSON, and ``--curve`` writes each training episode's progress and laps as CSV;
+``--load`` starts from a saved state_dict (``--total-timesteps 0`` only evaluates it).
 """
 
 import argparse
 import dataclasses
+import functools
+import json
+import math
 import time
+from pathlib import Path
 
 import gymnasium
 import numpy as np
 import torch
 from torch import nn, optim
 from torch.distributions.categorical import Categorical
+from torch.distributions.normal import Normal
 
 import pgmj  # noqa: F401  (registers the ids)
+from pgmj.tasks.gym_ids import GYM_IDS
+from pgmj.training.files import atomic_torch_save, atomic_write_text
+
+# The race baseline's pair, chosen by scripts/sweep_pure_pursuit.py's sweep on the train tracks (issue 22)
+TUNED_PURE_PURSUIT = {"c": 0.5, "lookahead": 3.0}
+OBSERVATION_CLIP = REWARD_CLIP = 10.0  # ppo_continuous_action.py's clips of the normalised values
 
 
 @dataclasses.dataclass
@@ -48,17 +79,24 @@ class Args:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     torch_deterministic: bool = True
+    bootstrap_truncated: bool | None = None  # None: for box actions (see the module doc)
+    tracks: str = "train"  # the race's: train, test, or names of pgmj.tasks.race.RACE_TRACKS joined by commas
+    save: str = ""  # a path for the trained agent's state_dict
+    load: str = ""  # a state_dict to start from
+    evaluate: str = ""  # the race's: a JSON path for the greedy laps on the test tracks
+    eval_seeds: int = 1  # starts per test track (reset seeds 0, 1, ...)
+    curve: str = ""  # the race's: a CSV path for each training episode's progress and laps
 
 
-def parse_args() -> Args:
+def parse_args(argv=None) -> Args:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for field in dataclasses.fields(Args):
         flag = "--" + field.name.replace("_", "-")
-        if field.type is bool:
+        if field.type in (bool, bool | None):
             parser.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=field.default)
         else:
             parser.add_argument(flag, type=field.type, default=field.default)
-    return Args(**vars(parser.parse_args()))
+    return Args(**vars(parser.parse_args(argv)))
 
 
 def layer_init(layer, std=np.sqrt(2), bias_const=0.0):
@@ -67,14 +105,20 @@ def layer_init(layer, std=np.sqrt(2), bias_const=0.0):
     return layer
 
 
+def mlp(size, out, std):
+    """CleanRL's 64-64 tanh network, its last layer initialised with `std`."""
+    return nn.Sequential(layer_init(nn.Linear(size, 64)), nn.Tanh(), layer_init(nn.Linear(64, 64)), nn.Tanh(),
+                         layer_init(nn.Linear(64, out), std=std))
+
+
 class Agent(nn.Module):
+    """ppo.py's: a categorical policy and a value, on the raw observation."""
+
     def __init__(self, envs):
         super().__init__()
         size = int(np.prod(envs.single_observation_space.shape))
-        self.critic = nn.Sequential(layer_init(nn.Linear(size, 64)), nn.Tanh(), layer_init(nn.Linear(64, 64)),
-                                    nn.Tanh(), layer_init(nn.Linear(64, 1), std=1.0))
-        self.actor = nn.Sequential(layer_init(nn.Linear(size, 64)), nn.Tanh(), layer_init(nn.Linear(64, 64)),
-                                   nn.Tanh(), layer_init(nn.Linear(64, envs.single_action_space.n), std=0.01))
+        self.critic = mlp(size, 1, std=1.0)
+        self.actor = mlp(size, envs.single_action_space.n, std=0.01)
 
     def get_value(self, x):
         return self.critic(x)
@@ -86,25 +130,163 @@ class Agent(nn.Module):
         return action, probs.log_prob(action), probs.entropy(), self.critic(x)
 
 
-def main():
-    args = parse_args()
+class ContinuousAgent(nn.Module):
+    """ppo_continuous_action.py's: a Gaussian in [−1, 1] per action axis and a value, on the normalised observation.
+    The normaliser's statistics ride along as buffers, so a saved state_dict acts on raw observations (`greedy`)."""
+
+    def __init__(self, envs):
+        super().__init__()
+        size, actions = int(np.prod(envs.single_observation_space.shape)), int(np.prod(envs.single_action_space.shape))
+        self.critic = mlp(size, 1, std=1.0)
+        self.actor_mean = mlp(size, actions, std=0.01)
+        self.actor_logstd = nn.Parameter(torch.zeros(1, actions))
+        self.register_buffer("obs_mean", torch.zeros(size, dtype=torch.float64))
+        self.register_buffer("obs_var", torch.ones(size, dtype=torch.float64))
+
+    def get_value(self, x):
+        return self.critic(x)
+
+    def get_action_and_value(self, x, action=None):
+        mean = self.actor_mean(x)
+        probs = Normal(mean, self.actor_logstd.expand_as(mean).exp())
+        if action is None:
+            action = probs.sample()
+        return action, probs.log_prob(action).sum(1), probs.entropy().sum(1), self.critic(x)
+
+    def greedy(self, observation) -> np.ndarray:
+        """The mean action, in [−1, 1], for raw observations (N, size)."""
+        x = (torch.as_tensor(observation, dtype=torch.float64) - self.obs_mean) / torch.sqrt(self.obs_var + 1e-8)
+        with torch.no_grad():
+            return self.actor_mean(x.clamp(-OBSERVATION_CLIP, OBSERVATION_CLIP).float()).clamp(-1.0, 1.0).numpy()
+
+
+def env_actions(action, space):
+    """The policy's actions as the env's: a Box's from [−1, 1] onto its bounds (then clipped), a Discrete's as is."""
+    if isinstance(space, gymnasium.spaces.Discrete):
+        return action
+    low, high = space.low, space.high
+    return np.clip(low + 0.5 * (np.asarray(action, dtype=np.float64) + 1.0) * (high - low), low, high)
+
+
+def race_tracks(tracks: str) -> tuple:
+    """``--tracks``: the train or test split, or benchmark names joined by commas."""
+    from pgmj.tasks.race import RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS
+
+    if tracks in ("train", "test"):
+        return TRAIN_TRACKS if tracks == "train" else TEST_TRACKS
+    names = tuple(name for name in tracks.split(",") if name)
+    unknown = [name for name in names if name not in RACE_TRACKS]
+    if unknown or not names:
+        raise SystemExit(f"--tracks must be train, test or names of {', '.join(RACE_TRACKS)}, got {tracks!r}")
+    return names
+
+
+def is_race(env_id: str) -> bool:
+    return env_id in GYM_IDS and GYM_IDS[env_id][1] == "race"
+
+
+def make_envs(args: Args):
+    """The vector env (with its episode statistics, and ppo_continuous_action.py's normalisers for a box) and,
+    per env, its race track (None off the race)."""
+    if is_race(args.env_id):
+        tracks = race_tracks(args.tracks)
+        names = [tracks[i % len(tracks)] for i in range(args.num_envs)]
+        envs = gymnasium.vector.SyncVectorEnv([functools.partial(gymnasium.make, args.env_id, track=name)
+                                               for name in names])
+    else:
+        names = [None] * args.num_envs
+        envs = gymnasium.make_vec(args.env_id, num_envs=args.num_envs, vectorization_mode=args.vectorization_mode)
+    envs = gymnasium.wrappers.vector.RecordEpisodeStatistics(envs)
+    if isinstance(envs.single_action_space, gymnasium.spaces.Box):
+        envs = gymnasium.wrappers.vector.NormalizeObservation(envs)
+        envs = gymnasium.wrappers.vector.TransformObservation(
+            envs, lambda obs: np.clip(obs, -OBSERVATION_CLIP, OBSERVATION_CLIP))
+        envs = gymnasium.wrappers.vector.NormalizeReward(envs, gamma=args.gamma)
+        envs = gymnasium.wrappers.vector.TransformReward(envs, lambda r: np.clip(r, -REWARD_CLIP, REWARD_CLIP))
+    elif not isinstance(envs.single_action_space, gymnasium.spaces.Discrete):
+        raise SystemExit(f"{args.env_id}: this PPO is for Discrete or Box actions; its action space is "
+                         f"{envs.single_action_space}")
+    return envs, names
+
+
+def keep_statistics(agent, envs):
+    """The observation normaliser's running mean and variance into the agent's buffers, for `ContinuousAgent.greedy`."""
+    while not isinstance(envs, gymnasium.wrappers.vector.NormalizeObservation):
+        envs = envs.env
+    agent.obs_mean.copy_(torch.as_tensor(envs.obs_rms.mean, dtype=torch.float64))
+    agent.obs_var.copy_(torch.as_tensor(envs.obs_rms.var, dtype=torch.float64))
+
+
+def drive_laps(env_id, track, seed, act) -> dict:
+    """One episode on `track` from reset seed `seed`, `act` mapping each observation to the env's action: its laps,
+    lap times (s; the first from rest), whether it left the track, its progress (m) and time (s)."""
+    env = gymnasium.make(env_id, track=track)
+    observation, info = env.reset(seed=seed)
+    done = False
+    while not done:
+        observation, _, terminated, truncated, info = env.step(act(observation, env.action_space))
+        done = terminated or truncated
+    env.close()
+    return {"track": track, "seed": seed, "laps": int(info["laps"]), "lap_times": [float(t) for t in info["lap_times"]],
+            "off_track": bool(info["off_track"]), "progress": float(info["progress"]), "time": float(info["time"])}
+
+
+def median_lap(rows, lap) -> float:
+    """The median over `rows` of lap `lap`'s time (s), a lap not finished counting as infinitely slow."""
+    return float(np.median([row["lap_times"][lap] if len(row["lap_times"]) > lap else math.inf for row in rows]))
+
+
+def evaluate_race(agent, env_id, seeds) -> dict:
+    """The agent's mean action and the tuned pure pursuit, each driven on every test track from each seed."""
+    from pgmj.scripted import PurePursuit
+    from pgmj.tasks.race import TEST_TRACKS
+
+    pursuit = PurePursuit(**TUNED_PURE_PURSUIT)
+    policies = {"ppo": lambda obs, space: env_actions(agent.greedy(obs[None])[0], space),
+                "pure_pursuit": lambda obs, space: pursuit.act({"state": obs})}
+    rows = {name: [drive_laps(env_id, track, seed, act) for track in TEST_TRACKS for seed in range(seeds)]
+            for name, act in policies.items()}
+    medians = {name: [median_lap(rows[name], lap) for lap in (0, 1)] for name in rows}
+    print("\n| track | seed | policy | laps | lap 1 (s) | lap 2 (s) | off track | progress (m) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in rows:
+        for row in rows[name]:
+            laps = [f"{t:.2f}" for t in row["lap_times"]] + ["-"] * (2 - len(row["lap_times"]))
+            print(f"| {row['track']} | {row['seed']} | {name} | {row['laps']} | {laps[0]} | {laps[1]} |"
+                  f" {'yes' if row['off_track'] else 'no'} | {row['progress']:.1f} |")
+    for lap in (0, 1):
+        ratio = medians["ppo"][lap] / medians["pure_pursuit"][lap]
+        print(f"median lap {lap + 1} (unfinished = slowest): PPO {medians['ppo'][lap]:.2f} s, pure pursuit "
+              f"{medians['pure_pursuit'][lap]:.2f} s, ratio {ratio:.3f}")
+    finite = lambda x: x if math.isfinite(x) else None  # noqa: E731  (JSON has no infinity)
+    return {"tracks": list(TEST_TRACKS), "seeds": seeds, "pure_pursuit": TUNED_PURE_PURSUIT, "rows": rows,
+            "median_lap_times": {name: [finite(m) for m in medians[name]] for name in medians}}
+
+
+def main(argv=None):
+    args = parse_args(argv)
     batch_size = args.num_envs * args.num_steps
     minibatch_size = batch_size // args.num_minibatches
     num_iterations = args.total_timesteps // batch_size
+    if (args.evaluate or args.curve) and not is_race(args.env_id):
+        raise SystemExit(f"--evaluate and --curve are for the race ids; {args.env_id} is not one")
+    if args.load and args.total_timesteps:
+        raise SystemExit("--load evaluates a saved agent: pass --total-timesteps 0 with it")
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
     torch.backends.cudnn.deterministic = args.torch_deterministic
     torch.set_num_threads(1)  # 64-wide layers: torch's intra-op threads only contend with the envs' (and cost 10x)
     device = torch.device("cpu")
 
-    envs = gymnasium.make_vec(args.env_id, num_envs=args.num_envs, vectorization_mode=args.vectorization_mode)
-    envs = gymnasium.wrappers.vector.RecordEpisodeStatistics(envs)
-    if not isinstance(envs.single_action_space, gymnasium.spaces.Discrete):
-        raise SystemExit(f"{args.env_id}: CleanRL's ppo.py is for discrete actions; its action space is "
-                         f"{envs.single_action_space}")
-    print(f"{args.env_id}: {type(envs.unwrapped).__name__} of {args.num_envs} envs")
+    envs, tracks = make_envs(args)
+    continuous = isinstance(envs.single_action_space, gymnasium.spaces.Box)
+    bootstrap = continuous if args.bootstrap_truncated is None else args.bootstrap_truncated
+    print(f"{args.env_id}: {type(envs.unwrapped).__name__} of {args.num_envs} envs"
+          + (f" on {', '.join(dict.fromkeys(tracks))}" if tracks[0] else ""))
 
-    agent = Agent(envs).to(device)
+    agent = (ContinuousAgent if continuous else Agent)(envs).to(device)
+    if args.load:
+        agent.load_state_dict(torch.load(args.load, weights_only=True))
     optimizer = optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
     obs = torch.zeros((args.num_steps, args.num_envs) + envs.single_observation_space.shape).to(device)
@@ -115,7 +297,7 @@ def main():
     values = torch.zeros((args.num_steps, args.num_envs)).to(device)
     valid = torch.ones((args.num_steps, args.num_envs)).to(device)  # 0 on next-step autoreset steps
 
-    global_step, returns = 0, []
+    global_step, returns, episodes = 0, [], []
     start_time = time.time()
     next_obs, _ = envs.reset(seed=args.seed)
     next_obs = torch.Tensor(next_obs).to(device)
@@ -133,14 +315,23 @@ def main():
                 values[step] = value.flatten()
             actions[step] = action
             logprobs[step] = logprob
-            next_obs, reward, terminations, truncations, infos = envs.step(action.cpu().numpy())
+            next_obs, reward, terminations, truncations, infos = envs.step(
+                env_actions(action.cpu().numpy(), envs.single_action_space))
             next_done = np.logical_or(terminations, truncations)
             rewards[step] = torch.tensor(reward).to(device).view(-1)
             next_obs, next_done = torch.Tensor(next_obs).to(device), torch.Tensor(next_done).to(device)
+            cut = torch.as_tensor(truncations & ~terminations)
+            if bootstrap and cut.any():  # the final observation's value, since no state shows the time left
+                with torch.no_grad():
+                    rewards[step] += args.gamma * agent.get_value(next_obs).flatten() * cut
             if "episode" in infos:
                 for i in np.flatnonzero(infos["_episode"]):
                     returns.append(float(infos["episode"]["r"][i]))
                     print(f"global_step={global_step}, episodic_return={returns[-1]:.1f}")
+                    if tracks[i]:
+                        episodes.append((global_step, i, tracks[i], returns[-1], int(infos["episode"]["l"][i]),
+                                         float(infos["progress"][i]), int(infos["laps"][i]),
+                                         bool(infos["off_track"][i])))
 
         with torch.no_grad():
             next_value = agent.get_value(next_obs).reshape(1, -1)
@@ -157,6 +348,7 @@ def main():
 
         b_obs = obs.reshape((-1,) + envs.single_observation_space.shape)
         b_logprobs, b_actions = logprobs.reshape(-1), actions.reshape((-1,) + envs.single_action_space.shape)
+        b_actions = b_actions if continuous else b_actions.long()
         b_advantages, b_returns, b_values = advantages.reshape(-1), returns_.reshape(-1), values.reshape(-1)
         b_valid = valid.reshape(-1)
         b_inds = np.arange(batch_size)
@@ -166,8 +358,7 @@ def main():
                 mb_inds = b_inds[start:start + minibatch_size]
                 mask = b_valid[mb_inds]
                 count = mask.sum().clamp(min=1.0)
-                _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb_inds],
-                                                                              b_actions.long()[mb_inds])
+                _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb_inds], b_actions[mb_inds])
                 ratio = (newlogprob - b_logprobs[mb_inds]).exp()
                 mb_advantages = b_advantages[mb_inds]
                 if args.norm_adv:
@@ -189,10 +380,26 @@ def main():
                 nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
                 optimizer.step()
         print(f"SPS: {int(global_step / (time.time() - start_time))}")
+        if episodes:
+            recent = episodes[-2 * args.num_envs:]
+            print(f"iteration {iteration}, step {global_step}: {len(episodes)} episodes; the last {len(recent)}: "
+                  f"progress {np.mean([e[5] for e in recent]):.1f} m, laps {np.mean([e[6] for e in recent]):.2f}, "
+                  f"off track {np.mean([e[7] for e in recent]):.2f}")
+    wall = time.time() - start_time
+    if continuous and not args.load:
+        keep_statistics(agent, envs)
+    if args.save:
+        atomic_torch_save(agent.state_dict(), Path(args.save))
     envs.close()
     recent = returns[-20:]
-    print(f"{global_step} steps in {time.time() - start_time:.1f} s; "
+    print(f"{global_step} steps in {wall:.1f} s; "
           f"mean episodic return of the last {len(recent)} episodes: {np.mean(recent) if recent else float('nan'):.1f}")
+    if args.curve:
+        header = "global_step,env,track,return,length,progress_m,laps,off_track\n"
+        atomic_write_text(Path(args.curve), header + "".join(",".join(map(str, e)) + "\n" for e in episodes))
+    if args.evaluate:
+        result = evaluate_race(agent, args.env_id, args.eval_seeds)
+        atomic_write_text(Path(args.evaluate), json.dumps({"steps": global_step, "wall_s": wall, **result}, indent=1))
 
 
 if __name__ == "__main__":
