@@ -86,6 +86,7 @@ class Args:
     evaluate: str = ""  # the race's: a JSON path for the greedy laps on the test tracks
     eval_seeds: int = 1  # starts per test track (reset seeds 0, 1, ...)
     curve: str = ""  # the race's: a CSV path for each training episode's progress and laps
+    checkpoint_every: int = 0  # iterations between writes of --save and --curve during training (0: at the end)
 
 
 def parse_args(argv=None) -> Args:
@@ -217,6 +218,17 @@ def keep_statistics(agent, envs):
     agent.obs_var.copy_(torch.as_tensor(envs.obs_rms.var, dtype=torch.float64))
 
 
+def write_outputs(args, agent, envs, episodes, continuous):
+    """``--save`` (the state_dict, with the observation statistics of now) and ``--curve``, each written atomically."""
+    if continuous and not args.load:
+        keep_statistics(agent, envs)
+    if args.save:
+        atomic_torch_save(agent.state_dict(), Path(args.save))
+    if args.curve:
+        header = "global_step,env,track,return,length,progress_m,laps,off_track\n"
+        atomic_write_text(Path(args.curve), header + "".join(",".join(map(str, e)) + "\n" for e in episodes))
+
+
 def drive_laps(env_id, track, seed, act) -> dict:
     """One episode on `track` from reset seed `seed`, `act` mapping each observation to the env's action: its laps,
     lap times (s; the first from rest), whether it left the track, its progress (m) and time (s)."""
@@ -302,101 +314,100 @@ def main(argv=None):
     next_obs, _ = envs.reset(seed=args.seed)
     next_obs = torch.Tensor(next_obs).to(device)
     next_done = torch.zeros(args.num_envs).to(device)
-    for iteration in range(1, num_iterations + 1):
-        if args.anneal_lr:
-            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
-        for step in range(0, args.num_steps):
-            global_step += args.num_envs
-            obs[step] = next_obs
-            valid[step] = 1.0 - next_done  # the env resets on this step: its transition is not one
-            dones[step] = next_done
-            with torch.no_grad():
-                action, logprob, _, value = agent.get_action_and_value(next_obs)
-                values[step] = value.flatten()
-            actions[step] = action
-            logprobs[step] = logprob
-            next_obs, reward, terminations, truncations, infos = envs.step(
-                env_actions(action.cpu().numpy(), envs.single_action_space))
-            next_done = np.logical_or(terminations, truncations)
-            rewards[step] = torch.tensor(reward).to(device).view(-1)
-            next_obs, next_done = torch.Tensor(next_obs).to(device), torch.Tensor(next_done).to(device)
-            cut = torch.as_tensor(truncations & ~terminations)
-            if bootstrap and cut.any():  # the final observation's value, since no state shows the time left
+    try:  # Ctrl-C (SIGINT) ends training early: the agent as it is then is saved and evaluated
+        for iteration in range(1, num_iterations + 1):
+            if args.anneal_lr:
+                optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
+            for step in range(0, args.num_steps):
+                global_step += args.num_envs
+                obs[step] = next_obs
+                valid[step] = 1.0 - next_done  # the env resets on this step: its transition is not one
+                dones[step] = next_done
                 with torch.no_grad():
-                    rewards[step] += args.gamma * agent.get_value(next_obs).flatten() * cut
-            if "episode" in infos:
-                for i in np.flatnonzero(infos["_episode"]):
-                    returns.append(float(infos["episode"]["r"][i]))
-                    print(f"global_step={global_step}, episodic_return={returns[-1]:.1f}")
-                    if tracks[i]:
-                        episodes.append((global_step, i, tracks[i], returns[-1], int(infos["episode"]["l"][i]),
-                                         float(infos["progress"][i]), int(infos["laps"][i]),
-                                         bool(infos["off_track"][i])))
+                    action, logprob, _, value = agent.get_action_and_value(next_obs)
+                    values[step] = value.flatten()
+                actions[step] = action
+                logprobs[step] = logprob
+                next_obs, reward, terminations, truncations, infos = envs.step(
+                    env_actions(action.cpu().numpy(), envs.single_action_space))
+                next_done = np.logical_or(terminations, truncations)
+                rewards[step] = torch.tensor(reward).to(device).view(-1)
+                next_obs, next_done = torch.Tensor(next_obs).to(device), torch.Tensor(next_done).to(device)
+                cut = torch.as_tensor(truncations & ~terminations)
+                if bootstrap and cut.any():  # the final observation's value, since no state shows the time left
+                    with torch.no_grad():
+                        rewards[step] += args.gamma * agent.get_value(next_obs).flatten() * cut
+                if "episode" in infos:
+                    for i in np.flatnonzero(infos["_episode"]):
+                        returns.append(float(infos["episode"]["r"][i]))
+                        print(f"global_step={global_step}, episodic_return={returns[-1]:.1f}")
+                        if tracks[i]:
+                            episodes.append((global_step, i, tracks[i], returns[-1], int(infos["episode"]["l"][i]),
+                                             float(infos["progress"][i]), int(infos["laps"][i]),
+                                             bool(infos["off_track"][i])))
 
-        with torch.no_grad():
-            next_value = agent.get_value(next_obs).reshape(1, -1)
-            advantages = torch.zeros_like(rewards).to(device)
-            lastgaelam = 0
-            for t in reversed(range(args.num_steps)):
-                if t == args.num_steps - 1:
-                    nextnonterminal, nextvalues = 1.0 - next_done, next_value
-                else:
-                    nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
-                delta = rewards[t] + args.gamma * nextvalues * nextnonterminal - values[t]
-                advantages[t] = lastgaelam = delta + args.gamma * args.gae_lambda * nextnonterminal * lastgaelam
-            returns_ = advantages + values
+            with torch.no_grad():
+                next_value = agent.get_value(next_obs).reshape(1, -1)
+                advantages = torch.zeros_like(rewards).to(device)
+                lastgaelam = 0
+                for t in reversed(range(args.num_steps)):
+                    if t == args.num_steps - 1:
+                        nextnonterminal, nextvalues = 1.0 - next_done, next_value
+                    else:
+                        nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
+                    delta = rewards[t] + args.gamma * nextvalues * nextnonterminal - values[t]
+                    advantages[t] = lastgaelam = delta + args.gamma * args.gae_lambda * nextnonterminal * lastgaelam
+                returns_ = advantages + values
 
-        b_obs = obs.reshape((-1,) + envs.single_observation_space.shape)
-        b_logprobs, b_actions = logprobs.reshape(-1), actions.reshape((-1,) + envs.single_action_space.shape)
-        b_actions = b_actions if continuous else b_actions.long()
-        b_advantages, b_returns, b_values = advantages.reshape(-1), returns_.reshape(-1), values.reshape(-1)
-        b_valid = valid.reshape(-1)
-        b_inds = np.arange(batch_size)
-        for _ in range(args.update_epochs):
-            np.random.shuffle(b_inds)
-            for start in range(0, batch_size, minibatch_size):
-                mb_inds = b_inds[start:start + minibatch_size]
-                mask = b_valid[mb_inds]
-                count = mask.sum().clamp(min=1.0)
-                _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb_inds], b_actions[mb_inds])
-                ratio = (newlogprob - b_logprobs[mb_inds]).exp()
-                mb_advantages = b_advantages[mb_inds]
-                if args.norm_adv:
-                    mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + 1e-8)
-                pg_loss = (torch.max(-mb_advantages * ratio,
-                                     -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef))
-                           * mask).sum() / count
-                newvalue = newvalue.view(-1)
-                if args.clip_vloss:
-                    v_clipped = b_values[mb_inds] + torch.clamp(newvalue - b_values[mb_inds], -args.clip_coef,
-                                                                args.clip_coef)
-                    v_loss = 0.5 * (torch.max((newvalue - b_returns[mb_inds]) ** 2,
-                                              (v_clipped - b_returns[mb_inds]) ** 2) * mask).sum() / count
-                else:
-                    v_loss = 0.5 * (((newvalue - b_returns[mb_inds]) ** 2) * mask).sum() / count
-                loss = pg_loss - args.ent_coef * (entropy * mask).sum() / count + v_loss * args.vf_coef
-                optimizer.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
-                optimizer.step()
-        print(f"SPS: {int(global_step / (time.time() - start_time))}")
-        if episodes:
-            recent = episodes[-2 * args.num_envs:]
-            print(f"iteration {iteration}, step {global_step}: {len(episodes)} episodes; the last {len(recent)}: "
-                  f"progress {np.mean([e[5] for e in recent]):.1f} m, laps {np.mean([e[6] for e in recent]):.2f}, "
-                  f"off track {np.mean([e[7] for e in recent]):.2f}")
+            b_obs = obs.reshape((-1,) + envs.single_observation_space.shape)
+            b_logprobs, b_actions = logprobs.reshape(-1), actions.reshape((-1,) + envs.single_action_space.shape)
+            b_actions = b_actions if continuous else b_actions.long()
+            b_advantages, b_returns, b_values = advantages.reshape(-1), returns_.reshape(-1), values.reshape(-1)
+            b_valid = valid.reshape(-1)
+            b_inds = np.arange(batch_size)
+            for _ in range(args.update_epochs):
+                np.random.shuffle(b_inds)
+                for start in range(0, batch_size, minibatch_size):
+                    mb_inds = b_inds[start:start + minibatch_size]
+                    mask = b_valid[mb_inds]
+                    count = mask.sum().clamp(min=1.0)
+                    _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb_inds], b_actions[mb_inds])
+                    ratio = (newlogprob - b_logprobs[mb_inds]).exp()
+                    mb_advantages = b_advantages[mb_inds]
+                    if args.norm_adv:
+                        mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + 1e-8)
+                    pg_loss = (torch.max(-mb_advantages * ratio,
+                                         -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef))
+                               * mask).sum() / count
+                    newvalue = newvalue.view(-1)
+                    if args.clip_vloss:
+                        v_clipped = b_values[mb_inds] + torch.clamp(newvalue - b_values[mb_inds], -args.clip_coef,
+                                                                    args.clip_coef)
+                        v_loss = 0.5 * (torch.max((newvalue - b_returns[mb_inds]) ** 2,
+                                                  (v_clipped - b_returns[mb_inds]) ** 2) * mask).sum() / count
+                    else:
+                        v_loss = 0.5 * (((newvalue - b_returns[mb_inds]) ** 2) * mask).sum() / count
+                    loss = pg_loss - args.ent_coef * (entropy * mask).sum() / count + v_loss * args.vf_coef
+                    optimizer.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
+                    optimizer.step()
+            print(f"SPS: {int(global_step / (time.time() - start_time))}")
+            if episodes:
+                recent = episodes[-2 * args.num_envs:]
+                print(f"iteration {iteration}, step {global_step}: {len(episodes)} episodes; the last {len(recent)}: "
+                      f"progress {np.mean([e[5] for e in recent]):.1f} m, laps {np.mean([e[6] for e in recent]):.2f}, "
+                      f"off track {np.mean([e[7] for e in recent]):.2f}")
+            if args.checkpoint_every and iteration % args.checkpoint_every == 0:
+                write_outputs(args, agent, envs, episodes, continuous)
+    except KeyboardInterrupt:
+        print(f"interrupted at step {global_step}")
     wall = time.time() - start_time
-    if continuous and not args.load:
-        keep_statistics(agent, envs)
-    if args.save:
-        atomic_torch_save(agent.state_dict(), Path(args.save))
+    write_outputs(args, agent, envs, episodes, continuous)
     envs.close()
     recent = returns[-20:]
     print(f"{global_step} steps in {wall:.1f} s; "
           f"mean episodic return of the last {len(recent)} episodes: {np.mean(recent) if recent else float('nan'):.1f}")
-    if args.curve:
-        header = "global_step,env,track,return,length,progress_m,laps,off_track\n"
-        atomic_write_text(Path(args.curve), header + "".join(",".join(map(str, e)) + "\n" for e in episodes))
     if args.evaluate:
         result = evaluate_race(agent, args.env_id, args.eval_seeds)
         atomic_write_text(Path(args.evaluate), json.dumps({"steps": global_step, "wall_s": wall, **result}, indent=1))

@@ -100,3 +100,17 @@ def test_load_requires_evaluation_only(cleanrl_ppo):
         cleanrl_ppo.main(["--env-id", "pgmj/F1TenthRace-v0", "--load", "x.pt", "--total-timesteps", "10"])
     with pytest.raises(SystemExit, match="race ids"):
         cleanrl_ppo.main(["--env-id", "pgmj/CartPole-v1", "--evaluate", "x.json"])
+
+
+def test_curve_table_bins_episodes_by_step():
+    spec = importlib.util.spec_from_file_location("race_curve", SCRIPT.parent / "race_curve.py")
+    race_curve = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(race_curve)
+    rows = [{"global_step": "100", "progress_m": "10.0", "laps": "0", "off_track": "True", "length": "100"},
+            {"global_step": "200", "progress_m": "70.0", "laps": "1", "off_track": "True", "length": "500"},
+            {"global_step": "400", "progress_m": "130.0", "laps": "2", "off_track": "False", "length": "900"}]
+    table = race_curve.curve_table(rows, bins=2, control_timestep=0.02).splitlines()
+    print("\n".join(table))
+    assert table[2] == "| 0k–0k | 2 | 40.0 | 0.50 | 0.00 | 1.00 | 6.67 |"  # 80 m over 600 steps of 20 ms
+    assert table[3] == "| 0k–0k | 1 | 130.0 | 1.00 | 1.00 | 0.00 | 7.22 |"
+    assert len(table) == 4
