@@ -31,7 +31,8 @@ wide, and on a small machine torch's intra-op threads contend with the envs. On 
 the agent's state_dict (its observation statistics included, as buffers), ``--evaluate`` drives the mean action
 greedily on every test track (`pgmj.tasks.race.TEST_TRACKS`) beside the tuned pure pursuit and writes their
 laps and lap times as JSON, and ``--curve`` writes each training episode's progress and laps as CSV;
-``--load`` starts from a saved state_dict (``--total-timesteps 0`` only evaluates it).
+``--load`` starts from a saved state_dict, its observation statistics included (``--total-timesteps 0`` only
+evaluates it).
 """
 
 import argparse
@@ -80,7 +81,7 @@ class Args:
     max_grad_norm: float = 0.5
     torch_deterministic: bool = True
     bootstrap_truncated: bool | None = None  # None: for box actions (see the module doc)
-    tracks: str = "train"  # the race's: train, test, or names of pgmj.tasks.race.RACE_TRACKS joined by commas
+    tracks: str = "train"  # the race's: train, test, seeds:A-B, or RACE_TRACKS names joined by commas
     save: str = ""  # a path for the trained agent's state_dict
     load: str = ""  # a state_dict to start from
     evaluate: str = ""  # the race's: a JSON path for the greedy laps on the test tracks
@@ -143,6 +144,7 @@ class ContinuousAgent(nn.Module):
         self.actor_logstd = nn.Parameter(torch.zeros(1, actions))
         self.register_buffer("obs_mean", torch.zeros(size, dtype=torch.float64))
         self.register_buffer("obs_var", torch.ones(size, dtype=torch.float64))
+        self.register_buffer("obs_count", torch.tensor(0.0, dtype=torch.float64))  # observations behind them
 
     def get_value(self, x):
         return self.critic(x)
@@ -170,15 +172,26 @@ def env_actions(action, space):
 
 
 def race_tracks(tracks: str) -> tuple:
-    """``--tracks``: the train or test split, or benchmark names joined by commas."""
+    """``--tracks``: the train or test split, benchmark names joined by commas, or ``seeds:A-B``, the tracks that
+    `pgmj.tasks.track.generated_centreline` makes from seeds A to B (no test track's among them)."""
     from pgmj.tasks.race import RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS
 
     if tracks in ("train", "test"):
         return TRAIN_TRACKS if tracks == "train" else TEST_TRACKS
+    if tracks.startswith("seeds:"):
+        first, _, last = tracks[len("seeds:"):].partition("-")
+        if not (first.isdigit() and last.isdigit() and int(first) <= int(last)):
+            raise SystemExit(f"--tracks seeds:A-B needs two integers A <= B, got {tracks!r}")
+        seeds = tuple(range(int(first), int(last) + 1))
+        held_out = sorted(set(seeds) & {RACE_TRACKS[name] for name in TEST_TRACKS})
+        if held_out:
+            raise SystemExit(f"--tracks {tracks} holds the test tracks' seeds {held_out}")
+        return seeds
     names = tuple(name for name in tracks.split(",") if name)
     unknown = [name for name in names if name not in RACE_TRACKS]
     if unknown or not names:
-        raise SystemExit(f"--tracks must be train, test or names of {', '.join(RACE_TRACKS)}, got {tracks!r}")
+        raise SystemExit(f"--tracks must be train, test, seeds:A-B or names of {', '.join(RACE_TRACKS)},"
+                         f" got {tracks!r}")
     return names
 
 
@@ -210,17 +223,31 @@ def make_envs(args: Args):
     return envs, names
 
 
-def keep_statistics(agent, envs):
-    """The observation normaliser's running mean and variance into the agent's buffers, for `ContinuousAgent.greedy`."""
+def observation_normaliser(envs):
     while not isinstance(envs, gymnasium.wrappers.vector.NormalizeObservation):
         envs = envs.env
-    agent.obs_mean.copy_(torch.as_tensor(envs.obs_rms.mean, dtype=torch.float64))
-    agent.obs_var.copy_(torch.as_tensor(envs.obs_rms.var, dtype=torch.float64))
+    return envs.obs_rms
+
+
+def keep_statistics(agent, envs):
+    """The observation normaliser's running mean and variance into the agent's buffers, for `ContinuousAgent.greedy`."""
+    statistics = observation_normaliser(envs)
+    agent.obs_mean.copy_(torch.as_tensor(statistics.mean, dtype=torch.float64))
+    agent.obs_var.copy_(torch.as_tensor(statistics.var, dtype=torch.float64))
+    agent.obs_count.fill_(float(statistics.count))
+
+
+def resume_statistics(agent, envs):
+    """A loaded agent's statistics into the normaliser, so that training goes on from them (the reward scale's
+    are not saved: it re-estimates them within its first episodes)."""
+    statistics = observation_normaliser(envs)
+    statistics.mean, statistics.var = agent.obs_mean.numpy().copy(), agent.obs_var.numpy().copy()
+    statistics.count = float(agent.obs_count)
 
 
 def write_outputs(args, agent, envs, episodes, continuous):
     """``--save`` (the state_dict, with the observation statistics of now) and ``--curve``, each written atomically."""
-    if continuous and not args.load:
+    if continuous and (args.total_timesteps or not args.load):
         keep_statistics(agent, envs)
     if args.save:
         atomic_torch_save(agent.state_dict(), Path(args.save))
@@ -282,8 +309,6 @@ def main(argv=None):
     num_iterations = args.total_timesteps // batch_size
     if (args.evaluate or args.curve) and not is_race(args.env_id):
         raise SystemExit(f"--evaluate and --curve are for the race ids; {args.env_id} is not one")
-    if args.load and args.total_timesteps:
-        raise SystemExit("--load evaluates a saved agent: pass --total-timesteps 0 with it")
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
     torch.backends.cudnn.deterministic = args.torch_deterministic
@@ -294,11 +319,13 @@ def main(argv=None):
     continuous = isinstance(envs.single_action_space, gymnasium.spaces.Box)
     bootstrap = continuous if args.bootstrap_truncated is None else args.bootstrap_truncated
     print(f"{args.env_id}: {type(envs.unwrapped).__name__} of {args.num_envs} envs"
-          + (f" on {', '.join(dict.fromkeys(tracks))}" if tracks[0] else ""))
+          + (f" on {', '.join(map(str, dict.fromkeys(tracks)))}" if tracks[0] is not None else ""))
 
     agent = (ContinuousAgent if continuous else Agent)(envs).to(device)
     if args.load:
         agent.load_state_dict(torch.load(args.load, weights_only=True))
+        if continuous:
+            resume_statistics(agent, envs)
     optimizer = optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
     obs = torch.zeros((args.num_steps, args.num_envs) + envs.single_observation_space.shape).to(device)
@@ -341,7 +368,7 @@ def main(argv=None):
                     for i in np.flatnonzero(infos["_episode"]):
                         returns.append(float(infos["episode"]["r"][i]))
                         print(f"global_step={global_step}, episodic_return={returns[-1]:.1f}")
-                        if tracks[i]:
+                        if tracks[i] is not None:
                             episodes.append((global_step, i, tracks[i], returns[-1], int(infos["episode"]["l"][i]),
                                              float(infos["progress"][i]), int(infos["laps"][i]),
                                              bool(infos["off_track"][i])))

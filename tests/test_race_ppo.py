@@ -29,9 +29,14 @@ def test_tracks_flag_picks_a_split_or_names_and_rejects_others(cleanrl_ppo):
     assert cleanrl_ppo.race_tracks("train") == TRAIN_TRACKS
     assert cleanrl_ppo.race_tracks("test") == TEST_TRACKS
     assert cleanrl_ppo.race_tracks("birch,ivy") == ("birch", "ivy")
+    assert cleanrl_ppo.race_tracks("seeds:1000-1002") == (1000, 1001, 1002)
     for bad in ("monza", "", "birch,monza"):
         with pytest.raises(SystemExit, match="--tracks must be"):
             cleanrl_ppo.race_tracks(bad)
+    with pytest.raises(SystemExit, match="two integers"):
+        cleanrl_ppo.race_tracks("seeds:9-3")
+    with pytest.raises(SystemExit, match=r"test tracks' seeds \[107, 108\]"):  # ginkgo's and hazel's
+        cleanrl_ppo.race_tracks("seeds:100-108")
 
 
 def test_box_actions_map_from_the_unit_cube_onto_the_bounds(cleanrl_ppo):
@@ -79,6 +84,10 @@ def test_two_updates_on_the_race_save_a_loadable_agent_and_evaluate_lap_times(cl
     assert action.shape == (3, 2) and np.all(np.abs(action) <= 1.0)
 
     result = json.loads(paths["json"].read_text())
+    again = tmp_path / "again.json"  # the saved agent, loaded and evaluated alone, drives the same laps
+    cleanrl_ppo.main(["--env-id", "pgmj/F1TenthRace-v0", "--load", str(paths["pt"]), "--total-timesteps", "0",
+                      "--evaluate", str(again)])
+    assert json.loads(again.read_text())["rows"] == result["rows"]
     assert result["steps"] == 768 and result["tracks"] == list(TEST_TRACKS)
     for policy in ("ppo", "pure_pursuit"):
         rows = result["rows"][policy]
@@ -95,9 +104,19 @@ def test_two_updates_on_the_race_save_a_loadable_agent_and_evaluate_lap_times(cl
     assert sum(r["laps"] for r in pursuit) >= 3  # the tuned baseline laps most test tracks
 
 
-def test_load_requires_evaluation_only(cleanrl_ppo):
-    with pytest.raises(SystemExit, match="--total-timesteps 0"):
-        cleanrl_ppo.main(["--env-id", "pgmj/F1TenthRace-v0", "--load", "x.pt", "--total-timesteps", "10"])
+def test_a_loaded_agent_resumes_its_observation_statistics(cleanrl_ppo):
+    args = cleanrl_ppo.parse_args(["--env-id", "pgmj/F1TenthRace-v0", "--num-envs", "2"])
+    envs, _ = cleanrl_ppo.make_envs(args)
+    agent = cleanrl_ppo.ContinuousAgent(envs)
+    agent.obs_mean.copy_(torch.arange(16.0))
+    agent.obs_var.fill_(4.0)
+    agent.obs_count.fill_(1e5)
+    cleanrl_ppo.resume_statistics(agent, envs)
+    envs.reset(seed=0)
+    statistics = cleanrl_ppo.observation_normaliser(envs)
+    print(f"normaliser after one reset: count {statistics.count}, mean[3] {statistics.mean[3]:.4f}")
+    assert statistics.count == 1e5 + 2 and abs(statistics.mean[3] - 3.0) < 1e-3  # resumed, then 2 observations more
+    envs.close()
     with pytest.raises(SystemExit, match="race ids"):
         cleanrl_ppo.main(["--env-id", "pgmj/CartPole-v1", "--evaluate", "x.json"])
 
