@@ -294,9 +294,9 @@ def evaluate_race(agent, env_id, seeds) -> dict:
             print(f"| {row['track']} | {row['seed']} | {name} | {row['laps']} | {laps[0]} | {laps[1]} |"
                   f" {'yes' if row['off_track'] else 'no'} | {row['progress']:.1f} |")
     for lap in (0, 1):
-        ratio = medians["ppo"][lap] / medians["pure_pursuit"][lap]
-        print(f"median lap {lap + 1} (unfinished = slowest): PPO {medians['ppo'][lap]:.2f} s, pure pursuit "
-              f"{medians['pure_pursuit'][lap]:.2f} s, ratio {ratio:.3f}")
+        ppo, pursuit = medians["ppo"][lap], medians["pure_pursuit"][lap]
+        ratio = f"ratio {ppo / pursuit:.3f}" if math.isfinite(pursuit) else "no ratio: pure pursuit's is unfinished"
+        print(f"median lap {lap + 1} (unfinished = slowest): PPO {ppo:.2f} s, pure pursuit {pursuit:.2f} s, {ratio}")
     finite = lambda x: x if math.isfinite(x) else None  # noqa: E731  (JSON has no infinity)
     return {"tracks": list(TEST_TRACKS), "seeds": seeds, "pure_pursuit": TUNED_PURE_PURSUIT, "rows": rows,
             "median_lap_times": {name: [finite(m) for m in medians[name]] for name in medians}}
