@@ -2,8 +2,9 @@
 
     python scripts/cleanrl_ppo.py --env-id pgmj/CartPole-v1 --num-envs 8 --total-timesteps 100000
     python scripts/cleanrl_ppo.py --env-id pgmj/F1TenthRace-v0 --num-envs 6 --num-steps 512 --learning-rate 3e-4 \
-        --num-minibatches 16 --update-epochs 10 --ent-coef 0 --total-timesteps 3000000 \
+        --num-minibatches 16 --update-epochs 10 --ent-coef 0 --total-timesteps 1200000 \
         --save race.pt --evaluate race.json --curve race.csv
+    python scripts/cleanrl_ppo.py ...the same... --learning-rate 1e-4 --total-timesteps 800000 --load race.pt ...
 
 The algorithm is CleanRL's (Huang et al., "The 37 Implementation Details of PPO"), line for line: orthogonal
 init, GAE, advantage normalisation, clipped surrogate and value losses, entropy bonus, global gradient clipping,
@@ -27,8 +28,10 @@ rewards scaled by the running std of the discounted return and clipped to ±10. 
   ``ppo.py``'s rule (``--bootstrap-truncated false``), so they learn as CleanRL's does.
 
 Prints SPS as CleanRL does. Torch runs on one thread (CleanRL leaves torch's default): its networks are 64
-wide, and on a small machine torch's intra-op threads contend with the envs. On the race ids, ``--save`` writes
-the agent's state_dict (its observation statistics included, as buffers), ``--evaluate`` drives the mean action
+wide, and on a small machine torch's intra-op threads contend with the envs. ``--save`` writes the agent's
+state_dict (a box agent's observation statistics included, as buffers), at the end and every
+``--checkpoint-every`` iterations; Ctrl-C ends training early with the agent saved (and evaluated). On the race
+ids ``--evaluate`` drives the mean action
 greedily on every test track (`pgmj.tasks.race.TEST_TRACKS`) beside the tuned pure pursuit and writes their
 laps and lap times as JSON, and ``--curve`` writes each training episode's progress and laps as CSV;
 ``--load`` starts from a saved state_dict, its observation statistics included (``--total-timesteps 0`` only
