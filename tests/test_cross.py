@@ -71,3 +71,16 @@ def test_a_tiny_matrix_end_to_end(tmp_path):
     print(f"own world, written {written['mean']!r}, evaluated again {again[world.name]!r}")
     assert again[world.name] == written["mean"]
     assert cells[("ppo", world.name, world.name)]["returns"][1] == written["mean"]
+
+
+def test_the_verdict_names_the_training_world_whose_policies_lose_most_elsewhere():
+    def c(agent, trained, evaluated, kept):
+        return {"setting": "lane@4", "agent": agent, "trained": trained, "evaluated": evaluated, "kept": kept, "n": 10}
+
+    names = [w.name for w in cross.worlds("lane", 4.0)]  # MuJoCo, KS, ST
+    kept = {(names[1], names[1]): 10, (names[1], names[0]): 2, (names[1], names[2]): 2}
+    cells = [c("ppo", t, e, kept.get((t, e), 9)) for t in names for e in names]
+    text = cross.verdict({"cells": cells})
+    print(text)
+    assert "ppo at 4 m/s keeps the lane in 28/30 evaluations on its own world and 40/60 on the others" in text
+    assert "(trained on KS: 10/10 on it, 4/20 elsewhere)" in text and cross.verdict({}) == ""

@@ -244,7 +244,8 @@ def findings(part) -> list:
 
 
 def verdict(part) -> str:
-    """One sentence: per (setting, agent), the seeds kept on the world they trained on against the other worlds."""
+    """One sentence: per (setting, agent), the seeds kept on the world they trained on against the other worlds, and
+    the training world whose policies lose the most on the others."""
     if not part or not part.get("cells"):
         return ""
     parts = []
@@ -252,11 +253,22 @@ def verdict(part) -> str:
         key = setting_key(road, speed)
         for agent in AGENTS:
             rows = [c for c in part["cells"] if c["setting"] == key and c["agent"] == agent and c["n"]]
-            own = [c for c in rows if c["trained"] == c["evaluated"]]
-            other = [c for c in rows if c["trained"] != c["evaluated"]]
-            if own and other:
-                parts.append(f"{agent} at {speed:g} m/s keeps the lane in {sum(c['kept'] for c in own)}/"
-                             f"{sum(c['n'] for c in own)} evaluations on the world it trained on and"
-                             f" {sum(c['kept'] for c in other)}/{sum(c['n'] for c in other)} on the others")
+            own = {c["trained"]: c for c in rows if c["trained"] == c["evaluated"]}
+            other = {}
+            for c in rows:
+                if c["trained"] != c["evaluated"]:
+                    kept, n = other.get(c["trained"], (0, 0))
+                    other[c["trained"]] = (kept + c["kept"], n + c["n"])
+            if not own or not other:
+                continue
+            text = (f"{agent} at {speed:g} m/s keeps the lane in {sum(c['kept'] for c in own.values())}/"
+                    f"{sum(c['n'] for c in own.values())} evaluations on its own world and"
+                    f" {sum(k for k, _ in other.values())}/{sum(n for _, n in other.values())} on the others")
+            drop = {w: own[w]["kept"] / own[w]["n"] - other[w][0] / other[w][1] for w in own if w in other}
+            worst = max(drop, key=drop.get)
+            if drop[worst] > 0:
+                text += (f" (trained on {_label(worst)}: {own[worst]['kept']}/{own[worst]['n']} on it,"
+                         f" {other[worst][0]}/{other[worst][1]} elsewhere)")
+            parts.append(text)
     return ("Trained on MuJoCo's car, the kinematic bicycle or the single track and evaluated greedily on all three: "
             + "; ".join(parts) + ".") if parts else ""
