@@ -172,12 +172,15 @@ class PurePursuit:
         phi = math.atan(2 * self.car.wheelbase * left / max(distance, 1e-6) ** 2)  # 2L·sin α / ℓ, sin α = left/ℓ
         return float(np.clip(phi, -self.car.steer_max, self.car.steer_max))
 
+    def throttle(self, observation) -> float:
+        """The speed loop alone: a = `speed_gain`·(v_target − s), within the friction the profile leaves."""
+        state = np.asarray(observation["state"], dtype=np.float64)
+        limit = min(self.grip, self.car.accel_max)  # the friction the profile leaves, spent either way
+        return float(np.clip(self.speed_gain * (self.target_speed(state[8:]) - state[4]), -limit, limit))
+
     def act(self, observation, greedy=True):
         state = np.asarray(observation["state"], dtype=np.float64)
-        e_y, e_psi, speed, curvatures = state[0], state[2], state[4], state[8:]
-        limit = min(self.grip, self.car.accel_max)  # the friction the profile leaves, spent either way
-        accel = np.clip(self.speed_gain * (self.target_speed(curvatures) - speed), -limit, limit)
-        return np.array([accel, self.steer(e_y, e_psi, curvatures)])
+        return np.array([self.throttle(observation), self.steer(state[0], state[2], state[8:])])
 
 
 def scripted_policy(domain: str, task: str, action_spec, control_timestep: float):

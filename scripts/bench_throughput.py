@@ -108,10 +108,7 @@ def timed_command(argv, pythonpath, folder) -> tuple[float, int]:
     subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - start
-    steps = sum(int(line.split(",")[header.index("length")]) for path in Path(folder).rglob("metrics.csv")
-                for header in [path.read_text().splitlines()[0].split(",")]
-                for line in path.read_text().splitlines()[1:] if line)
-    return wall, steps
+    return wall, _steps(path.parent for path in Path(folder).rglob("metrics.csv"))
 
 
 def checkout(revision, root) -> Path:

@@ -54,7 +54,7 @@ class RaceView(CartPoleView):
     def lane_action(self, action):
         """The race's (a, φ): the steering from cart-pole's action, the acceleration from the pure pursuit."""
         steer = f1tenth.LANE_STEER_BY_ACTION[int(action)] if not self._continuous else super().lane_action(action)[0]
-        accel = self._throttle.act(self._observation)[0]
+        accel = self._throttle.throttle(self._observation)  # the speed loop only: the steering is the policy's
         return np.array([accel, steer])
 
     def view_observation(self, observation) -> dict:
