@@ -381,3 +381,23 @@ def test_the_reports_train_commands_make_the_studys_own_configs():
             train_command.add_arguments(parser, config.agent)
             args = parser.parse_args(words[2:])
             assert train_command.config_from_args(args) == config and args.out == str(folder)
+
+
+def test_fine_tuning_meets_scratch_on_the_declared_harder_setting():
+    """Both starts of the transfer train on the lane at TRANSFER_SPEED through TRANSFER_VIEW's wrapper, and the
+    report's heading says where (a section cached before the change says 2 m/s, limits)."""
+    from pathlib import Path
+
+    from pgmj.study import findings
+    from pgmj.study.plan import FULL, TRANSFER_SPEED, TRANSFER_VIEW, transfer_jobs
+    from pgmj.study.transfer import WRAPPERS
+
+    jobs = transfer_jobs(Path("OUT"), FULL, 3, require_source=False)
+    assert {folder.parent.parent.parent.name for _, folder in jobs} == {"finetune", "scratch"}
+    assert TRANSFER_SPEED > 2.0
+    for config, _ in jobs:
+        assert config.task_kwargs == {"speed": TRANSFER_SPEED}
+        assert config.env_wrapper == WRAPPERS[TRANSFER_VIEW]
+    assert findings.finetune_setting({"speed": 4.0, "view": "identity"}) == \
+        "the lane at 4 m/s, both on the identity view"
+    assert findings.finetune_setting({}) == "the lane at 2 m/s, both on the limits view"

@@ -280,8 +280,14 @@ def transfer(zero_shot, part, controls=()):
                     f" episodes against {sc['median_episodes_to_solve']}; greedy, the lane kept by"
                     f" {kept_text(ft.get('greedy_per_seed'))} fine-tuned against {kept_text(sc.get('greedy_per_seed'))}")
     if more:
-        text += " Fine-tuning against scratch: " + "; ".join(more) + "."
+        text += f" Fine-tuning against scratch ({finetune_setting(part)}): " + "; ".join(more) + "."
     return lines + [text, "", verdict(part["rows"]), ""]
+
+
+def finetune_setting(part) -> str:
+    """Where fine-tuning met scratch: the lane's speed and the view (a section cached before issue 22's change
+    ran at 2 m/s on the limits view)."""
+    return f"the lane at {part.get('speed', 2.0):g} m/s, both on the {part.get('view', 'limits')} view"
 
 
 def verdict(rows) -> str:

@@ -81,6 +81,12 @@ PLAN = (
     ("f1tenth/lane_continuous", "gym", CONTINUOUS_AGENTS),
 )
 TRANSFER_SOURCE, TRANSFER_TARGET = "cartpole/balance", "f1tenth/lane"
+# Fine-tuning against scratch where a head start can matter (issue 22): the lane at 4 m/s, where its tightest bend
+# needs about 0.69·μ·g and sign(e_ψ + 0.05·ė_ψ) keeps it in 0 of 20 episodes, through the identity view, the view
+# that kept it zero-shot there (reports/full at 49c7da7: PPO 4/10 seeds identity, 0/10 limits). At 2 m/s scratch
+# solved it in a median 147 episodes and fine-tuning's head start was gone by the last 10 (the same report).
+# Declared before the run.
+TRANSFER_SPEED, TRANSFER_VIEW = 4.0, "identity"
 
 # The quick plan and caps, from measurements (lockstep, 3 seeds, this 2-core machine; the runs' episodes
 # to solve do not depend on the cap or on the checkpoints, so a cap only cuts an unsolved seed short):
@@ -141,8 +147,8 @@ def training_jobs(out, budget, seeds):
 
 
 def transfer_jobs(out, budget, seeds, require_source=True):
-    """Fine-tuning from each cart-pole run, and from scratch, on the lane seen as a cart-pole; with
-    `require_source`, only for the seeds whose cart-pole run finished."""
+    """Fine-tuning from each cart-pole run, and from scratch, on the lane at `TRANSFER_SPEED` seen as a cart-pole
+    through `TRANSFER_VIEW`; with `require_source`, only for the seeds whose cart-pole run finished."""
     from pgmj.study.transfer import WRAPPERS
     from pgmj.training.config import TrainConfig
 
@@ -155,7 +161,7 @@ def transfer_jobs(out, budget, seeds, require_source=True):
             for kind, init_from in (("finetune", str(source)), ("scratch", None)):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
                                      episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
-                                     env_wrapper=WRAPPERS["limits"], init_from=init_from,
-                                     **_checkpoints(budget))
+                                     env_wrapper=WRAPPERS[TRANSFER_VIEW], init_from=init_from,
+                                     task_kwargs={"speed": TRANSFER_SPEED}, **_checkpoints(budget))
                 jobs.append((config, run_folder(out, TRANSFER_TARGET, agent, seed, kind)))
     return jobs

@@ -15,7 +15,8 @@ import numpy as np
 
 from pgmj.study import gifs, provenance, race_transfer, report
 from pgmj.study import seeds as seeds_file
-from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
+from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_SPEED,
+                             TRANSFER_TARGET, TRANSFER_VIEW,
                              run_folder, training_jobs, transfer_jobs)
 from pgmj.training import pool, progress, stats
 from pgmj.training.files import atomic_write_text
@@ -332,9 +333,11 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
     figure = None
     if curves:
         plot_learning_curves(curves, out / "transfer-curves.png", metric="mean100",
-                             title=f"{TRANSFER_TARGET} seen as a cart-pole: fine-tuned vs scratch")
+                             title=f"{TRANSFER_TARGET} at {TRANSFER_SPEED:g} m/s seen as a cart-pole ({TRANSFER_VIEW}"
+                                   " view): fine-tuned vs scratch")
         figure = "transfer-curves.png"
-    return {"rows": rows, "figure": figure, "failures": _failures(results)}
+    return {"rows": rows, "figure": figure, "failures": _failures(results), "speed": TRANSFER_SPEED,
+            "view": TRANSFER_VIEW}
 
 
 def processor() -> str:

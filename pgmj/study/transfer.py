@@ -25,7 +25,9 @@ greedy return is at least `KEEP_LANE`.
 Zero-shot: a policy trained on ``cartpole/balance`` acts on the view. Fine-tuning
 trains from its weights on the view (``TrainConfig.init_from``); the scratch
 baseline trains on the same view from random weights, so that both see the
-same inputs and only the initial weights differ.
+same inputs and only the initial weights differ. Both run on the lane at
+`pgmj.study.plan.TRANSFER_SPEED` through `pgmj.study.plan.TRANSFER_VIEW`
+(4 m/s, identity: where scratch is slow enough for a head start to matter).
 """
 
 import dm_env
