@@ -171,13 +171,19 @@ def rk4_step(derivative, state, dt, *inputs):
 def rk4_floats(rates, state: tuple, dt: float, *inputs) -> tuple:
     """`rk4_step` on a tuple of plain floats with a `rates` function of tuples (`kinematic_rates`,
     `single_track_rates`): the same operations, element by element, so the same bits."""
+    return rk4_floats_from(rates, state, dt, *inputs)[0]
+
+
+def rk4_floats_from(rates, state: tuple, dt: float, *inputs) -> tuple:
+    """`rk4_floats` and the rates at the step's start, k1 (the saturating single track's load transfer reads its
+    v̇_x, `pgmj.reference.single_track.simulate`): (the new state, k1)."""
     half = 0.5 * dt
     k1 = rates(state, *inputs)
     k2 = rates(tuple([q + half * k for q, k in zip(state, k1)]), *inputs)
     k3 = rates(tuple([q + half * k for q, k in zip(state, k2)]), *inputs)
     k4 = rates(tuple([q + dt * k for q, k in zip(state, k3)]), *inputs)
     sixth = dt / 6.0
-    return tuple([q + sixth * (a + 2 * b + 2 * c + d) for q, a, b, c, d in zip(state, k1, k2, k3, k4)])
+    return tuple([q + sixth * (a + 2 * b + 2 * c + d) for q, a, b, c, d in zip(state, k1, k2, k3, k4)]), k1
 
 
 def _series(values, batch_shape):

@@ -24,7 +24,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from pgmj.reference import bicycle as equations
+from pgmj.reference import bicycle as equations, single_track
 from pgmj.tasks import base as pgmj_base, f1tenth
 from pgmj.tasks.race import RACE_TIME_LIMIT, Race
 
@@ -37,6 +37,7 @@ class Kinematic:
     """The seed's kinematic bicycle, rear-axle state (x, y, θ, s); the steering is the servo's reference φ."""
 
     size = 4
+    speed_servo = False  # the speed is the integral of a, limited at the car's speed (`BicyclePhysics.step`)
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -60,6 +61,7 @@ class SingleTrack:
     """The single-track model, CoG state (x, y, δ, v, ψ, ψ̇, β); δ follows the servo's reference at its rate."""
 
     size = 7
+    speed_servo = False
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -89,7 +91,50 @@ class SingleTrack:
         return state[2]
 
 
-MODELS = {"ks": Kinematic, "st": SingleTrack}
+class SaturatingSingleTrack:
+    """The single track at the limit (`pgmj.reference.single_track`, the ``"linear"`` law): CoG state
+    (x, y, ψ, v_x, v_y, r, s_ref) and two carried values, the steering angle δ and the load transfer's a_x.
+
+    Each substep, `pgmj.reference.single_track.simulate`'s rules: δ moves toward the servo's reference by at most
+    steer_rate_max·dt (`pgmj.reference.bicycle.steer_rate_step`) and is held over the substep; a_x = v̇_x − v_y·r at
+    the substep's start sets the next substep's axle loads. The drive is the MuJoCo car's: the feed-forward a as the
+    task applies it (no second limit here) and the rear speed servo k_v·(s_ref − v_x) toward the task's reference
+    (`speed_servo`, `BicyclePhysics.step`)."""
+
+    size = 9
+    speed_servo = True  # the drive takes the task's speed reference (`BicyclePhysics.command`)
+
+    @staticmethod
+    def place(x, y, theta, speed, steer):
+        """Rolling without slip on the kinematic circle of `steer` (`pgmj.reference.single_track.from_rear_axle`)."""
+        state = single_track.from_rear_axle((x, y, theta, speed), steer, CAR)
+        return (*state.tolist(), float(steer), 0.0)
+
+    @staticmethod
+    def with_speed_reference(state, speed_ref):
+        return (*state[:6], speed_ref, *state[7:])
+
+    @staticmethod
+    def step(state, steer, accel, dt):
+        delta = equations.steer_rate_step(state[7], steer, dt, CAR)
+        body, start = equations.rk4_floats_from(single_track.saturating_rates, state[:7], dt, accel, delta, state[8],
+                                                CAR)
+        return (*body, delta, start[3] - state[4] * state[5])
+
+    @staticmethod
+    def planar(state, steer):
+        """The rear axle's (x, y, θ, ẋ, ẏ, θ̇): its body-frame velocity is (v_x, v_y − l_r·r)."""
+        x, y, psi, vx, vy, r = state[:6]
+        c, s = math.cos(psi), math.sin(psi)
+        vy_rear = vy - CAR.lr * r
+        return x - CAR.lr * c, y - CAR.lr * s, psi, vx * c - vy_rear * s, vx * s + vy_rear * c, r
+
+    @staticmethod
+    def steer_angle(state, steer):
+        return state[7]
+
+
+MODELS = {"ks": Kinematic, "st": SingleTrack, "stl": SaturatingSingleTrack}
 
 
 class BicyclePhysics(control.Physics):
@@ -104,10 +149,18 @@ class BicyclePhysics(control.Physics):
     # --- dm_control's Physics ---------------------------------------------
     def step(self, n_sub_steps=1):
         eq, dt, state, steer, command = self._equations, self._timestep, self._state, self._steer, self._accel
+        if eq.speed_servo and self._speed_ref is not None:
+            # a new command: s_ref from its mid-step value, so that ṡ_ref = a over these substeps (the task's ramp,
+            # `pgmj.tasks.f1tenth.servo_references`) passes through it halfway
+            state = eq.with_speed_reference(state, self._speed_ref - 0.5 * command * n_sub_steps * dt)
+            self._speed_ref = None
         for _ in range(n_sub_steps):
             try:
-                _, _, theta, vx, vy, _ = eq.planar(state, steer)
-                accel = equations.limit_accel(vx * math.cos(theta) + vy * math.sin(theta), command, CAR)
+                if eq.speed_servo:  # the car's drive: a as the task limited it, at its reference speed
+                    accel = command
+                else:
+                    _, _, theta, vx, vy, _ = eq.planar(state, steer)
+                    accel = equations.limit_accel(vx * math.cos(theta) + vy * math.sin(theta), command, CAR)
                 state = eq.step(state, steer, accel, dt)
             except (ValueError, OverflowError, ZeroDivisionError):  # math's domain errors, where numpy gave NaN
                 state = (math.nan,) * eq.size
@@ -124,6 +177,7 @@ class BicyclePhysics(control.Physics):
     def reset(self):
         self._state = (0.0,) * self._equations.size
         self._steer = self._accel = self._time = 0.0
+        self._speed_ref = None  # the last command's, until a step takes it (models with a speed servo)
 
     def after_reset(self):
         pass
@@ -156,12 +210,13 @@ class BicyclePhysics(control.Physics):
 
     def place(self, x, y, theta, speed, steer):
         self._state = self._equations.place(x, y, theta, speed, steer)
-        self._steer, self._accel = float(steer), 0.0
+        self._steer, self._accel, self._speed_ref = float(steer), 0.0, None
 
     def command(self, steer_ref: float, accel: float, speed_ref: float):
-        """The servo's reference φ and the acceleration; the speed reference is the MuJoCo car's drive servo's,
-        which these models have no use for (their speed is the integral of a)."""
-        self._steer, self._accel = float(steer_ref), float(accel)
+        """The servo's reference φ, the acceleration and the drive servo's mid-step reference speed (the MuJoCo
+        car's, `pgmj.tasks.f1tenth.servo_references`): ``stl`` drives toward it, ``ks`` and ``st`` have no use for
+        it (their speed is the integral of a)."""
+        self._steer, self._accel, self._speed_ref = float(steer_ref), float(accel), float(speed_ref)
 
 
 class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
