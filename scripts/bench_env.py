@@ -9,7 +9,7 @@ loop, nothing else. Issue 23's goals: cart-pole (dm_env and Gymnasium id)
 ≥ 0.8× the limit, the lane ≥ 100× real time. The limit replays the controls that
 the task applied on the same actions, from the same episode starts, so both
 rows step the same trajectory. The bicycle rows (``bicycle/lane`` on the
-kinematic and single-track equations, `pgmj.tasks.bicycle`) step the lane's
+kinematic, single-track and saturating single-track equations, `pgmj.tasks.bicycle`'s ks, st and stl) step the lane's
 actions on the equations, against the same MuJoCo limit. The column "5e15184" holds the figures issue 23
 measured before (idle machine); this script uses only the public API, so
 running it with PYTHONPATH at an older checkout measures that code. Best of
@@ -147,7 +147,7 @@ def main():
     shimmy = shimmy_env("f1tenth", "lane")
     if shimmy is not None:
         car.append(("Shimmy over pgmj.load (5e15184's id layer)", gym_run(shimmy, car_actions)))
-    for model in ("ks", "st"):  # the equations as the lane's physics (pgmj.tasks.bicycle), the same actions
+    for model in ("ks", "st", "stl"):  # the equations as the lane's physics (pgmj.tasks.bicycle), the same actions
         bicycle = pgmj.load("bicycle", "lane", task_kwargs={"model": model, "random": 0})
         car.append((f"pgmj.load('bicycle', 'lane', model={model}).step", dm_run(bicycle, car_actions)))
     rates = best_rates([run for _, run in pole + car], args.repeats,

@@ -14,7 +14,7 @@ from pgmj.training.adapters import DmEnvironment, make_environment
 
 def test_every_setting_is_a_full_block_of_worlds():
     """Each setting trains on every model and evaluates on every model: 3 × 3 cells, declared before a run."""
-    assert cross.MODELS == ("mujoco", "ks", "st")
+    assert cross.MODELS == ("mujoco", "ks", "stl")  # ST: the saturating single track (issue 22)
     for road, speed in cross.SETTINGS:
         names = [w.name for w in cross.worlds(road, speed)]
         assert len(set(names)) == len(cross.MODELS)

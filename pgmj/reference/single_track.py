@@ -79,23 +79,29 @@ def derivative(state, accel, steer, p: VehicleParameters = F1TENTH, law="linear"
                      np.broadcast_to(accel, vx.shape)], axis=-1)
 
 
+def _clip(value, bound):
+    """np.clip(value, −bound, bound) of floats (bound ≥ 0), NaN passing through, faster than min(max())."""
+    return bound if value > bound else -bound if value < -bound else value
+
+
 def saturating_rates(state, accel, steer, accel_x, p: VehicleParameters = F1TENTH) -> tuple:
     """`derivative` with the ``"linear"`` law of one state of plain floats (x, y, ψ, v_x, v_y, r, s_ref): a tuple,
-    the same operations in the same order (np.clip as min of max), without numpy's per-call cost."""
+    the same operations in the same order (np.clip and np.maximum as comparisons), without numpy's per-call cost."""
     _, _, psi, vx, vy, r, s_ref = state
     m, I, lf, lr, h, mu = p.mass, p.yaw_inertia, p.lf, p.lr, p.h, p.mu
     L = lf + lr
     vxs = 1e-3 if abs(vx) < 1e-3 else vx
     alpha_f = steer - math.atan2(vy + lf * r, vxs)
     alpha_r = -math.atan2(vy - lr * r, vxs)
-    load_f = max(m * (G * lr - accel_x * h) / L, 0.0)
-    load_r = max(m * (G * lf + accel_x * h) / L, 0.0)
+    load_f = m * (G * lr - accel_x * h) / L
+    load_r = m * (G * lf + accel_x * h) / L
+    load_f, load_r = (0.0 if load_f < 0.0 else load_f), (0.0 if load_r < 0.0 else load_r)  # NaN passes, as in numpy
     grip_f, grip_r = mu * load_f, mu * load_r
-    fx_f = min(max(0.5 * m * accel, -grip_f), grip_f)
-    fx_r = min(max(0.5 * m * accel + p.speed_kv * (s_ref - vx), -grip_r), grip_r)
+    fx_f = _clip(0.5 * m * accel, grip_f)
+    fx_r = _clip(0.5 * m * accel + p.speed_kv * (s_ref - vx), grip_r)
     room_f, room_r = math.sqrt(grip_f * grip_f - fx_f * fx_f), math.sqrt(grip_r * grip_r - fx_r * fx_r)
-    fy_f = min(max(mu * p.C_Sf * load_f * alpha_f, -room_f), room_f)
-    fy_r = min(max(mu * p.C_Sr * load_r * alpha_r, -room_r), room_r)
+    fy_f = _clip(mu * p.C_Sf * load_f * alpha_f, room_f)
+    fy_r = _clip(mu * p.C_Sr * load_r * alpha_r, room_r)
     c, s = math.cos(steer), math.sin(steer)
     vx_dot = (fx_r + fx_f * c - fy_f * s) / m + vy * r
     vy_dot = (fy_r + fx_f * s + fy_f * c) / m - vx * r

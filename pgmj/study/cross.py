@@ -5,7 +5,7 @@ on one world, act greedily on the others. Declared here before any run:
 
 | what              | value                                                                                   |
 |-------------------|-----------------------------------------------------------------------------------------|
-| worlds            | `MODELS`: the MuJoCo car (``f1tenth/lane``, slip tyre), the kinematic bicycle and the single-track model (``bicycle/lane``, ``model`` ks / st, `pgmj.tasks.bicycle`) |
+| worlds            | `MODELS`: the MuJoCo car (``f1tenth/lane``, slip tyre), the kinematic bicycle and the single track at the limit (``bicycle/lane``, ``model`` ks / stl, `pgmj.tasks.bicycle`; labelled ST: `pgmj.reference.single_track`'s saturating tyre, load transfer and the car's drive servo, not f1tenth_gym's linear ST) |
 | settings          | `SETTINGS`: the lane at 2 and 4 m/s (its ``speed``); every world of a setting is trained on and evaluated on, 3 × 3 cells |
 | agents            | `AGENTS`: PPO and REINFORCE with a value baseline (`pgmj.agents`, default presets); REINFORCE over actor-critic by measurement (120 episodes, 2 seeds each on KS at 2 and 4 m/s: REINFORCE kept the lane greedily in 4 of 4 at 8–11 CPU s a run, actor-critic 3 of 4 at 7) |
 | seeds, caps       | the budget's `pgmj.study.plan.CrossBudget` (FULL: 10 seeds)                             |
@@ -32,8 +32,8 @@ from pgmj.study.plan import run_folder
 from pgmj.study.transfer import KEEP_LANE
 from pgmj.training import pool, stats
 
-MODELS = ("mujoco", "ks", "st")  # the MuJoCo car, the kinematic bicycle, the single-track model
-MODEL_TASK = {"mujoco": "f1tenth", "ks": "bicycle", "st": "bicycle"}  # the domain each is a task of
+MODELS = ("mujoco", "ks", "stl")  # the MuJoCo car, the kinematic bicycle, the single track with saturating tyres
+MODEL_TASK = {"mujoco": "f1tenth", "ks": "bicycle", "stl": "bicycle"}  # the domain each is a task of
 LANE_DEFAULT_SPEED = 2.0  # m/s: `pgmj.tasks.f1tenth.Lane`'s default, where the MuJoCo lane needs no kwargs
 SETTINGS = (("lane", 2.0), ("lane", 4.0))  # (road, speed m/s): each one a 3 × 3 block of the matrix
 AGENTS = ("ppo", "reinforce")
@@ -57,7 +57,7 @@ class World:
 
     @property
     def label(self) -> str:
-        return {"mujoco": "MuJoCo", "ks": "KS", "st": "ST"}[self.model]
+        return {"mujoco": "MuJoCo", "ks": "KS", "stl": "ST"}[self.model]  # ST: the saturating single track
 
     @property
     def task(self) -> str:
