@@ -2,18 +2,26 @@
 
 The tasks are the MuJoCo car's own classes (`pgmj.tasks.f1tenth.Lane`, `pgmj.tasks.race.Race`): the same
 observation, action, reward, termination, track, servo rate limit (3.2 rad/s, `CarTask`) and 50 Hz control.
-Only the physics differs: `BicyclePhysics` integrates one of `MODELS` with RK4 at the MuJoCo car's 2 ms step
+Only the physics differs: `BicyclePhysics` integrates one of `MODELS` with RK4 at the MuJoCo car's 2.5 ms step
 and gives the same named readings and commands (``planar_state``, ``speed``, ``steer_angle``, ``place``,
 ``command``). ``task_kwargs={"model": NAME}`` picks the model:
 
 | model | equations (`pgmj.reference.bicycle`)                                | state                       |
 |-------|---------------------------------------------------------------------|-----------------------------|
 | ``ks``| the seed's kinematic bicycle: ẋ = s cos θ, ẏ = s sin θ, θ̇ = s tan φ / L, ṡ = a | rear axle (x, y, θ, s); φ the servo's reference |
-| ``st``| the single-track model (CommonRoad; f1tenth_gym's ``vehicle_dynamics_st``), linear tyres | CoG (x, y, δ, v, ψ, ψ̇, β); δ driven toward the servo's reference at ≤ 3.2 rad/s |
+| ``st``| the single-track model (CommonRoad; f1tenth_gym's ``vehicle_dynamics_st``), linear tyres without a friction cap | CoG (x, y, δ, v, ψ, ψ̇, β); δ driven toward the servo's reference at ≤ 3.2 rad/s |
+| ``stl``| the single track at the limit (`pgmj.reference.single_track`, law ``"linear"``): ST's axles and C_α, each axle's force clipped to the friction ellipse's room, load transfer from the previous substep's a_x, the car's drive (feed-forward m·a on both axles, rear speed servo k_v·(s_ref − v_x) toward the task's reference) | CoG (x, y, ψ, v_x, v_y, r, s_ref), then δ (toward the servo's reference by ≤ 3.2 rad/s·dt a substep, held over it) and a_x |
 
-One more model is one more entry of `MODELS`: a class with ``size``, ``place``, ``step``, ``planar`` and
-``steer_angle`` as below, on a state that is a tuple of plain floats (`pgmj.reference.bicycle.rk4_floats`: the
-batch equations' arithmetic, bit for bit, at about a tenth of their cost a step; ``scripts/bench_env.py``). Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
+``st`` is a reference below about 0.4·μ·g only: at full lock its lateral acceleration grows as v² (27 m/s² at 5 m/s,
+2.7·μ·g), where ``stl``'s levels off at 9.4–9.7 m/s² (0.92–0.94·μ·g) and the car spins from about 2.9 m/s
+(tests/test_bicycle_saturating.py). ``ks`` and ``st`` integrate a, limited at the car's speed each substep; ``stl``
+takes a and the speed reference as the task gives them to the MuJoCo car's motors (`BicyclePhysics.command`).
+
+One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``step``, ``planar``
+and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on a state that is a tuple of plain
+floats (`pgmj.reference.bicycle.rk4_floats`: the batch equations' arithmetic, bit for bit for ks and st, to 1e-12 for
+stl's `pgmj.reference.single_track.saturating_rates`, at a tenth to a twentieth of their cost a step;
+``scripts/bench_env.py``). Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
 The episode ends with discount 0 if the state stops being finite (`BicycleEnvironment`).
 """
 
