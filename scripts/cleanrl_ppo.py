@@ -8,9 +8,10 @@
 
 The algorithm is CleanRL's (Huang et al., "The 37 Implementation Details of PPO"), line for line: orthogonal
 init, GAE, advantage normalisation, clipped surrogate and value losses, entropy bonus, global gradient clipping,
-learning-rate annealing. A box action space gets ``ppo_continuous_action.py``'s agent and wrappers: a Gaussian
-with a state-independent log-std, observations normalised by their running mean and variance and clipped to ±10,
-rewards scaled by the running std of the discounted return and clipped to ±10. Changes, each for a reason:
+learning-rate annealing. A box action space gets ``ppo_continuous_action.py``'s agent
+(`pgmj.study.race_ppo.ContinuousAgent`) and wrappers: a Gaussian with a state-independent log-std, observations
+normalised by their running mean and variance and clipped to ±10, rewards scaled by the running std of the
+discounted return and clipped to ±10. Changes, each for a reason:
 
 - the envs come from ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``
   (`pgmj.tasks.vector.TaskVectorEnv`); ``--vectorization-mode sync`` runs the same loop on Gymnasium's
@@ -31,9 +32,9 @@ Prints SPS as CleanRL does. Torch runs on one thread (CleanRL leaves torch's def
 wide, and on a small machine torch's intra-op threads contend with the envs. ``--save`` writes the agent's
 state_dict (a box agent's observation statistics included, as buffers), at the end and every
 ``--checkpoint-every`` iterations; Ctrl-C ends training early with the agent saved (and evaluated). On the race
-ids ``--evaluate`` drives the mean action
-greedily on every test track (`pgmj.tasks.race.TEST_TRACKS`) beside the tuned pure pursuit and writes their
-laps and lap times as JSON, and ``--curve`` writes each training episode's progress and laps as CSV;
+ids ``--evaluate`` drives the mean action greedily on every test track (`pgmj.tasks.race.TEST_TRACKS`) beside the
+tuned pure pursuit (`pgmj.study.race_ppo.evaluate_race`, which the study runs on the committed policy) and writes
+their laps, lap times and peak a_y as JSON, and ``--curve`` writes each training episode's progress and laps as CSV;
 ``--load`` starts from a saved state_dict, its observation statistics included (``--total-timesteps 0`` only
 evaluates it).
 """
@@ -42,7 +43,6 @@ import argparse
 import dataclasses
 import functools
 import json
-import math
 import time
 from pathlib import Path
 
@@ -51,15 +51,13 @@ import numpy as np
 import torch
 from torch import nn, optim
 from torch.distributions.categorical import Categorical
-from torch.distributions.normal import Normal
 
 import pgmj  # noqa: F401  (registers the ids)
+from pgmj.study.race_ppo import OBSERVATION_CLIP, ContinuousAgent, env_actions, evaluate_race, mlp, table
 from pgmj.tasks.gym_ids import GYM_IDS
-from pgmj.training.files import atomic_torch_save, atomic_write_text
+from pgmj.training.files import atomic_torch_save, atomic_write_text, load_torch_file
 
-# The race baseline's pair, chosen by scripts/sweep_pure_pursuit.py's sweep on the train tracks (issue 22)
-TUNED_PURE_PURSUIT = {"c": 0.5, "lookahead": 3.0}
-OBSERVATION_CLIP = REWARD_CLIP = 10.0  # ppo_continuous_action.py's clips of the normalised values
+REWARD_CLIP = 10.0  # ppo_continuous_action.py's clip of the scaled reward (its observation's: OBSERVATION_CLIP)
 
 
 @dataclasses.dataclass
@@ -104,18 +102,6 @@ def parse_args(argv=None) -> Args:
     return Args(**vars(parser.parse_args(argv)))
 
 
-def layer_init(layer, std=np.sqrt(2), bias_const=0.0):
-    torch.nn.init.orthogonal_(layer.weight, std)
-    torch.nn.init.constant_(layer.bias, bias_const)
-    return layer
-
-
-def mlp(size, out, std):
-    """CleanRL's 64-64 tanh network, its last layer initialised with `std`."""
-    return nn.Sequential(layer_init(nn.Linear(size, 64)), nn.Tanh(), layer_init(nn.Linear(64, 64)), nn.Tanh(),
-                         layer_init(nn.Linear(64, out), std=std))
-
-
 class Agent(nn.Module):
     """ppo.py's: a categorical policy and a value, on the raw observation."""
 
@@ -133,45 +119,6 @@ class Agent(nn.Module):
         if action is None:
             action = probs.sample()
         return action, probs.log_prob(action), probs.entropy(), self.critic(x)
-
-
-class ContinuousAgent(nn.Module):
-    """ppo_continuous_action.py's: a Gaussian in [−1, 1] per action axis and a value, on the normalised observation.
-    The normaliser's statistics ride along as buffers, so a saved state_dict acts on raw observations (`greedy`)."""
-
-    def __init__(self, envs):
-        super().__init__()
-        size, actions = int(np.prod(envs.single_observation_space.shape)), int(np.prod(envs.single_action_space.shape))
-        self.critic = mlp(size, 1, std=1.0)
-        self.actor_mean = mlp(size, actions, std=0.01)
-        self.actor_logstd = nn.Parameter(torch.zeros(1, actions))
-        self.register_buffer("obs_mean", torch.zeros(size, dtype=torch.float64))
-        self.register_buffer("obs_var", torch.ones(size, dtype=torch.float64))
-        self.register_buffer("obs_count", torch.tensor(0.0, dtype=torch.float64))  # observations behind them
-
-    def get_value(self, x):
-        return self.critic(x)
-
-    def get_action_and_value(self, x, action=None):
-        mean = self.actor_mean(x)
-        probs = Normal(mean, self.actor_logstd.expand_as(mean).exp())
-        if action is None:
-            action = probs.sample()
-        return action, probs.log_prob(action).sum(1), probs.entropy().sum(1), self.critic(x)
-
-    def greedy(self, observation) -> np.ndarray:
-        """The mean action, in [−1, 1], for raw observations (N, size)."""
-        x = (torch.as_tensor(observation, dtype=torch.float64) - self.obs_mean) / torch.sqrt(self.obs_var + 1e-8)
-        with torch.no_grad():
-            return self.actor_mean(x.clamp(-OBSERVATION_CLIP, OBSERVATION_CLIP).float()).clamp(-1.0, 1.0).numpy()
-
-
-def env_actions(action, space):
-    """The policy's actions as the env's: a Box's from [−1, 1] onto its bounds (then clipped), a Discrete's as is."""
-    if isinstance(space, gymnasium.spaces.Discrete):
-        return action
-    low, high = space.low, space.high
-    return np.clip(low + 0.5 * (np.asarray(action, dtype=np.float64) + 1.0) * (high - low), low, high)
 
 
 def race_tracks(tracks: str) -> tuple:
@@ -259,52 +206,6 @@ def write_outputs(args, agent, envs, episodes, continuous):
         atomic_write_text(Path(args.curve), header + "".join(",".join(map(str, e)) + "\n" for e in episodes))
 
 
-def drive_laps(env_id, track, seed, act) -> dict:
-    """One episode on `track` from reset seed `seed`, `act` mapping each observation to the env's action: its laps,
-    lap times (s; the first from rest), whether it left the track, its progress (m) and time (s)."""
-    env = gymnasium.make(env_id, track=track)
-    observation, info = env.reset(seed=seed)
-    done = False
-    while not done:
-        observation, _, terminated, truncated, info = env.step(act(observation, env.action_space))
-        done = terminated or truncated
-    env.close()
-    return {"track": track, "seed": seed, "laps": int(info["laps"]), "lap_times": [float(t) for t in info["lap_times"]],
-            "off_track": bool(info["off_track"]), "progress": float(info["progress"]), "time": float(info["time"])}
-
-
-def median_lap(rows, lap) -> float:
-    """The median over `rows` of lap `lap`'s time (s), a lap not finished counting as infinitely slow."""
-    return float(np.median([row["lap_times"][lap] if len(row["lap_times"]) > lap else math.inf for row in rows]))
-
-
-def evaluate_race(agent, env_id, seeds) -> dict:
-    """The agent's mean action and the tuned pure pursuit, each driven on every test track from each seed."""
-    from pgmj.scripted import PurePursuit
-    from pgmj.tasks.race import TEST_TRACKS
-
-    pursuit = PurePursuit(**TUNED_PURE_PURSUIT)
-    policies = {"ppo": lambda obs, space: env_actions(agent.greedy(obs[None])[0], space),
-                "pure_pursuit": lambda obs, space: pursuit.act({"state": obs})}
-    rows = {name: [drive_laps(env_id, track, seed, act) for track in TEST_TRACKS for seed in range(seeds)]
-            for name, act in policies.items()}
-    medians = {name: [median_lap(rows[name], lap) for lap in (0, 1)] for name in rows}
-    print("\n| track | seed | policy | laps | lap 1 (s) | lap 2 (s) | off track | progress (m) |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name in rows:
-        for row in rows[name]:
-            laps = [f"{t:.2f}" for t in row["lap_times"]] + ["-"] * (2 - len(row["lap_times"]))
-            print(f"| {row['track']} | {row['seed']} | {name} | {row['laps']} | {laps[0]} | {laps[1]} |"
-                  f" {'yes' if row['off_track'] else 'no'} | {row['progress']:.1f} |")
-    for lap in (0, 1):
-        ppo, pursuit = medians["ppo"][lap], medians["pure_pursuit"][lap]
-        ratio = f"ratio {ppo / pursuit:.3f}" if math.isfinite(pursuit) else "no ratio: pure pursuit's is unfinished"
-        print(f"median lap {lap + 1} (unfinished = slowest): PPO {ppo:.2f} s, pure pursuit {pursuit:.2f} s, {ratio}")
-    finite = lambda x: x if math.isfinite(x) else None  # noqa: E731  (JSON has no infinity)
-    return {"tracks": list(TEST_TRACKS), "seeds": seeds, "pure_pursuit": TUNED_PURE_PURSUIT, "rows": rows,
-            "median_lap_times": {name: [finite(m) for m in medians[name]] for name in medians}}
-
-
 def main(argv=None):
     args = parse_args(argv)
     batch_size = args.num_envs * args.num_steps
@@ -324,9 +225,16 @@ def main(argv=None):
     print(f"{args.env_id}: {type(envs.unwrapped).__name__} of {args.num_envs} envs"
           + (f" on {', '.join(map(str, dict.fromkeys(tracks)))}" if tracks[0] is not None else ""))
 
-    agent = (ContinuousAgent if continuous else Agent)(envs).to(device)
+    if continuous:
+        agent = ContinuousAgent(int(np.prod(envs.single_observation_space.shape)),
+                                int(np.prod(envs.single_action_space.shape))).to(device)
+    else:
+        agent = Agent(envs).to(device)
     if args.load:
-        agent.load_state_dict(torch.load(args.load, weights_only=True))
+        try:
+            agent.load_state_dict(load_torch_file(args.load))  # torch.load(weights_only=True), one sentence if bad
+        except (ValueError, FileNotFoundError, RuntimeError, TypeError) as error:
+            raise SystemExit(f"--load {args.load}: {str(error).splitlines()[0]}") from None
         if continuous:
             resume_statistics(agent, envs)
     optimizer = optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
@@ -440,6 +348,7 @@ def main(argv=None):
           f"mean episodic return of the last {len(recent)} episodes: {np.mean(recent) if recent else float('nan'):.1f}")
     if args.evaluate:
         result = evaluate_race(agent, args.env_id, args.eval_seeds)
+        print("\n" + "\n".join(table(result)))
         atomic_write_text(Path(args.evaluate), json.dumps({"steps": global_step, "wall_s": wall, **result}, indent=1))
 
 

@@ -2,8 +2,8 @@
 and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then driven two laps on every
 benchmark track. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
-one that the tyres' total friction bounds by μg), from the velocity's change over 0.1 s (5 control
-steps; a single 20 ms step shows the rigid contacts' chatter), its max and 95th percentile, in μg.
+one that the tyres' total friction bounds by μg; `pgmj.tasks.race.lateral_accelerations`), its max and 95th
+percentile, in μg.
 
     PYTHONPATH=. python scripts/sweep_pure_pursuit.py [--world f1tenth:slip|f1tenth:rigid|bicycle:ks|bicycle:st] [--quick]
 """
@@ -15,21 +15,13 @@ import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
-AY_WINDOW = 5  # control steps (0.1 s) over which a_y is measured
-
-
-def centre_of_mass_velocity(planar):
-    """The CoG's (ẋ, ẏ) from the rear axle's: v + θ̇ ẑ × lr ê_θ."""
-    from pgmj.tasks.race import CAR
-
-    _, _, theta, vx, vy, yaw_rate = planar
-    return np.array((vx - yaw_rate * CAR.lr * math.sin(theta), vy + yaw_rate * CAR.lr * math.cos(theta)))
 
 
 def drive(track, c, lookahead, world, laps, seed=0):
     """One episode of the pure pursuit: (lap times, |a_y| per step (m/s²), finished)."""
     from pgmj.scripted import PurePursuit
     from pgmj.tasks import load
+    from pgmj.tasks.race import centre_of_mass_velocity, lateral_accelerations
 
     domain, variant = world.split(":")
     kwargs = {"tyre": variant} if domain == "f1tenth" else {"model": variant}
@@ -41,15 +33,9 @@ def drive(track, c, lookahead, world, laps, seed=0):
     while not timestep.last():
         timestep = env.step(policy.act(timestep.observation))
         velocities.append(centre_of_mass_velocity(env.physics.planar_state()))
-    v = np.array(velocities)
-    window = AY_WINDOW
-    accel = (v[window:] - v[:-window]) / (window * dt)
-    middle = 0.5 * (v[window:] + v[:-window])
-    speed = np.hypot(middle[:, 0], middle[:, 1])
-    lateral = np.where(speed > 0.5, np.abs(middle[:, 0] * accel[:, 1] - middle[:, 1] * accel[:, 0])
-                       / np.maximum(speed, 0.5), 0.0)
+    lateral = lateral_accelerations(velocities, dt)
     info = env.task.step_info()
-    return info["lap_times"], lateral if len(lateral) else np.zeros(1), info["laps"] >= laps
+    return info["lap_times"], lateral, info["laps"] >= laps
 
 
 def main():

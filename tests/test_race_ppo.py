@@ -76,10 +76,8 @@ def test_two_updates_on_the_race_save_a_loadable_agent_and_evaluate_lap_times(cl
     state = torch.load(paths["pt"], weights_only=True)
     assert state["actor_logstd"].shape == (1, 2) and state["obs_mean"].shape == (16,)
     assert not torch.all(state["obs_var"] == 1.0)  # the normaliser's statistics, not the initial ones
-    envs, _ = cleanrl_ppo.make_envs(cleanrl_ppo.parse_args(["--env-id", "pgmj/F1TenthRace-v0", "--num-envs", "1"]))
-    agent = cleanrl_ppo.ContinuousAgent(envs)
+    agent = cleanrl_ppo.ContinuousAgent(16, 2)
     agent.load_state_dict(state)
-    envs.close()
     action = agent.greedy(np.zeros((3, 16)))
     assert action.shape == (3, 2) and np.all(np.abs(action) <= 1.0)
 
@@ -107,7 +105,7 @@ def test_two_updates_on_the_race_save_a_loadable_agent_and_evaluate_lap_times(cl
 def test_a_loaded_agent_resumes_its_observation_statistics(cleanrl_ppo):
     args = cleanrl_ppo.parse_args(["--env-id", "pgmj/F1TenthRace-v0", "--num-envs", "2"])
     envs, _ = cleanrl_ppo.make_envs(args)
-    agent = cleanrl_ppo.ContinuousAgent(envs)
+    agent = cleanrl_ppo.ContinuousAgent(16, 2)
     agent.obs_mean.copy_(torch.arange(16.0))
     agent.obs_var.fill_(4.0)
     agent.obs_count.fill_(1e5)
@@ -119,6 +117,14 @@ def test_a_loaded_agent_resumes_its_observation_statistics(cleanrl_ppo):
     envs.close()
     with pytest.raises(SystemExit, match="race ids"):
         cleanrl_ppo.main(["--env-id", "pgmj/CartPole-v1", "--evaluate", "x.json"])
+
+
+def test_a_corrupt_load_is_one_sentence(cleanrl_ppo, tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit, match=r"^--load .*bad\.pt: .* is corrupt or truncated and cannot be loaded"):
+        cleanrl_ppo.main(["--env-id", "pgmj/F1TenthRace-v0", "--num-envs", "1", "--load", str(bad),
+                          "--total-timesteps", "0"])
 
 
 def test_curve_table_bins_episodes_by_step():

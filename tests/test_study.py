@@ -27,7 +27,7 @@ TINY = Budget(seeds=1,
               validation_args={"cartpole": ["--starts", "3", "--episodes", "5"],
                                "car": ["--quick", "--fuzz-steps", "50"],
                                "video": ["--width", "320", "--height", "240", "--seconds", "0.5"]},
-              video_seconds=0.3)
+              video_seconds=0.3, race_starts=1)
 
 
 @pytest.fixture(scope="module")
@@ -230,6 +230,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
+    assert "### The race PPO against the pure pursuit" in text and "On the race's held-out tracks" in text
     headings = {study_summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
     links = re.findall(r"^- \*\*\[[^]]+\]\(#([^)]+)\)", text[text.index("## Summary"):text.index("## Findings")], re.M)
     assert len(links) >= 6 and all(link in headings for link in links), links  # each summary line links its finding
@@ -253,7 +254,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
     timings = json.loads((out / "sections" / "timings.json").read_text())
     assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer",
-                            "transfer"}
+                            "race", "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)

@@ -20,7 +20,7 @@ import numpy as np
 from pgmj.study import cross
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
-from pgmj.study import race_transfer
+from pgmj.study import race_ppo, race_transfer
 from pgmj.training import stats
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
@@ -367,6 +367,7 @@ def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
     lines += analogy(parts["analogy"])
     lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.verdict(parts.get("race-transfer"))
+    lines += race_ppo.verdict(parts.get("race"))
     lines += kinematic_domain(parts["validation"])
     lines += cross.findings(parts.get("cross"))
     lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)

@@ -37,6 +37,9 @@ class Budget:
     left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
     comparison_seeds: int | None = None  # seeds of each agent on `COMPARISON_TASKS`; None: as every task
     cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
+    # starts (reset seeds) per test track of the race PPO and the pure pursuit (`pgmj.study.race_ppo`): 3 cost
+    # ~15 s on this 2-core machine (~0.6 s an episode of two laps, measured), so both budgets take them
+    race_starts: int = 3
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan

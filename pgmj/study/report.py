@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import findings, race_transfer, summary
+from pgmj.study import findings, race_ppo, race_transfer, summary
 from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
@@ -315,6 +315,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.finding(parts.get("race-transfer"))
+    lines += race_ppo.finding(parts.get("race"))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])
     lines += _run_folders(budget, meta["seeds"])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import gifs, provenance, race_transfer, report
+from pgmj.study import gifs, provenance, race_ppo, race_transfer, report
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_TARGET,
                              run_folder, training_jobs, transfer_jobs)
@@ -366,7 +366,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
-    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer", "transfer"]
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer", "race",
+             "transfer"]
     steps += ["cross"] * (budget.cross is not None) + ["report"]
     parts = {}
 
@@ -387,6 +388,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
     section("race-transfer", lambda: sections.get("race-transfer", lambda: race_transfer.section(out, budget, seeds,
                                                                                                  workers)))
+    section("race", lambda: sections.get("race", lambda: race_ppo.section(budget)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross

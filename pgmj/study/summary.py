@@ -12,7 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from pgmj.study import findings, race_transfer
+from pgmj.study import findings, race_ppo, race_transfer
 from pgmj.training import stats
 
 HEADING = "## Summary"
@@ -113,6 +113,9 @@ def lines(out, budget, seeds, parts, mujoco_task, gym_task, agents) -> list[str]
     race = race_transfer.verdict(parts.get("race-transfer"))
     if race:
         bullets.append(_bullet("Transfer to the race", race[0]))
+    ppo = race_ppo.verdict(parts.get("race"))
+    if ppo:
+        bullets.append(_bullet(race_ppo.TITLE, ppo[0]))
     from pgmj.study import cross
 
     matrix = cross.verdict(parts.get("cross"))

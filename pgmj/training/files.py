@@ -143,8 +143,8 @@ class RunLock:
             self._file = None
 
 
-def load_pgmj_file(path, expected_format: str) -> dict:
-    """torch.load(weights_only=True) with one clear sentence for a missing, truncated or foreign file."""
+def load_torch_file(path):
+    """torch.load(weights_only=True) with one clear sentence for a missing, truncated or corrupt file."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a folder, not a pgmj file; move it away or choose another path")
@@ -158,6 +158,13 @@ def load_pgmj_file(path, expected_format: str) -> dict:
         obj = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for bad files
         raise ValueError(f"{path} is corrupt or truncated and cannot be loaded ({type(error).__name__})") from None
+    return obj
+
+
+def load_pgmj_file(path, expected_format: str) -> dict:
+    """`load_torch_file`, and one clear sentence for a foreign file (not a dict of the expected ``format``)."""
+    path = Path(path)
+    obj = load_torch_file(path)
     if not isinstance(obj, dict) or obj.get("format") not in expected_format.split("|"):
         raise ValueError(f"{path} is not a pgmj {expected_format.replace('pgmj-', '')} file")
     return obj
