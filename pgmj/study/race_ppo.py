@@ -91,7 +91,7 @@ def load_agent(path=POLICY) -> ContinuousAgent:
 
     try:
         state = load_torch_file(path)
-    except FileNotFoundError as error:
+    except (FileNotFoundError, ValueError) as error:  # load_torch_file's sentence, naming the argument
         raise ValueError(f"path: {error}") from None
     shapes = {key: tuple(value.shape) for key, value in state.items()} if isinstance(state, dict) else {}
     if len(shapes.get("obs_mean", ())) != 1 or len(shapes.get("actor_logstd", ())) != 2:
@@ -249,7 +249,8 @@ def verdict(section) -> list[str]:
     goals = []
     for lap, label in ((0, "lap 1 (from rest)"), (1, "lap 2 (flying)")):
         ppo, pursuit = (medians[name][lap] for name in POLICIES)
-        goals.append(f"{label} {_seconds(ppo)} s against {_seconds(pursuit)} s, {lap_goal(ppo, pursuit)[2]}")
+        ppo_s, pursuit_s = (f"{m:.2f} s" if m is not None else "unfinished" for m in (ppo, pursuit))
+        goals.append(f"{label} {ppo_s} against {pursuit_s}, {lap_goal(ppo, pursuit)[2]}")
     laps = "; ".join(f"{POLICIES[name]} {sum(r['laps'] for r in rows[name])}/{RACE_LAPS * len(rows[name])}"
                      for name in POLICIES)
     peaks = [peak_ay(rows["pure_pursuit"], track, section["mu_g"]) for track in section["tracks"]]

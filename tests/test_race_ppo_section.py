@@ -1,0 +1,104 @@
+"""pgmj.study.race_ppo: the committed race PPO loads and laps a held-out track as its evaluation recorded, a bad
+file is refused in one sentence, the CoG's lateral acceleration reads v²/r on a circle, and the study's table,
+finding and summary line render from a section's dict."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pgmj.scripted import PURE_PURSUIT_TUNED
+from pgmj.study import race_ppo
+from pgmj.tasks.race import lateral_accelerations
+
+EVALUATION = race_ppo.POLICY.parent / "ppo_race_eval.json"  # made by scripts/cleanrl_ppo.py --evaluate with this file
+
+
+def test_the_committed_policy_laps_ginkgo_as_its_evaluation_recorded():
+    agent = race_ppo.load_agent(race_ppo.POLICY)
+    torch.set_num_threads(1)
+    row = race_ppo.drive_laps(race_ppo.RACE_ID, "ginkgo", 0,
+                              lambda obs, space: race_ppo.env_actions(agent.greedy(obs[None])[0], space))
+    recorded = next(r for r in json.loads(EVALUATION.read_text())["rows"]["ppo"] if (r["track"], r["seed"]) == ("ginkgo", 0))
+    errors = np.abs(np.subtract(row["lap_times"], recorded["lap_times"]))
+    print(f"ginkgo, seed 0: laps {row['lap_times']} against the recorded {recorded['lap_times']} (|error| {errors.max():.2e} s);"
+          f" peak a_y {row['peak_ay']:.2f} m/s²")
+    assert row["laps"] == 2 and not row["off_track"]
+    assert errors.max() < 0.05  # the same code and weights; torch's kernels may round differently on another CPU
+    assert 0.0 < row["ay_95"] <= row["peak_ay"]
+
+
+def test_a_missing_corrupt_or_foreign_file_is_one_sentence(tmp_path):
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x80\x02not a torch file")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    misfit = tmp_path / "misfit.pt"
+    state = race_ppo.ContinuousAgent(16, 2).state_dict()
+    state["extra"] = torch.zeros(1)
+    torch.save(state, misfit)
+    for path, message in ((tmp_path / "absent.pt", "does not exist"), (corrupt, "is corrupt or truncated"),
+                          (foreign, "is not a state_dict of the race PPO"), (misfit, "does not fit")):
+        with pytest.raises(ValueError, match=message) as error:
+            race_ppo.load_agent(path)
+        print(error.value)
+        assert str(error.value).startswith("path: ") and "\n" not in str(error.value)
+
+
+def test_lateral_acceleration_on_a_circle_is_v_squared_over_r():
+    speed, radius, dt = 4.0, 2.5, 0.02
+    t = np.arange(200) * dt
+    omega = speed / radius
+    velocities = speed * np.stack([-np.sin(omega * t), np.cos(omega * t)], axis=1)
+    measured = lateral_accelerations(velocities, dt)
+    error = np.max(np.abs(measured / (speed ** 2 / radius) - 1.0))
+    print(f"a_y on a circle: {measured.mean():.4f} m/s² against v²/r = {speed ** 2 / radius:.4f} (max rel. error {error:.1e})")
+    assert error < 0.01  # the 0.1 s window's chord: 1 − (ωΔt)²/24 ≈ 0.9993
+    assert lateral_accelerations(velocities[:3], dt).tolist() == [0.0]
+
+
+def row(track, seed, lap_times, peak, laps=2):
+    return {"track": track, "seed": seed, "laps": len(lap_times), "lap_times": lap_times, "off_track": len(lap_times) < laps,
+            "progress": 1.0, "time": sum(lap_times), "peak_ay": peak, "ay_95": 0.8 * peak}
+
+
+def fake_section():
+    """Two tracks, two starts: PPO 8 s laps on both; the pure pursuit 10 s on one and off the other's second lap."""
+    rows = {"ppo": [row(t, s, [8.0 + s, 7.5], 9.0) for t in ("ginkgo", "hazel") for s in (0, 1)],
+            "pure_pursuit": [row("ginkgo", s, [10.0, 9.5], 7.0) for s in (0, 1)]
+            + [row("hazel", s, [11.0], 6.0) for s in (0, 1)]}
+    result = {"tracks": ["ginkgo", "hazel"], "seeds": 2, "pure_pursuit": PURE_PURSUIT_TUNED, "mu_g": 10.0, "rows": rows,
+              "median_lap_times": {"ppo": [8.5, 7.5], "pure_pursuit": [10.5, math.inf]}}
+    result["median_lap_times"] = {name: [m if math.isfinite(m) else None for m in medians]
+                                  for name, medians in result["median_lap_times"].items()}
+    return {"policy": "docs/race_ppo/ppo_race.pt", "policy_bytes": 48_000, **result}
+
+
+def test_the_finding_tabulates_each_track_and_the_medians_against_the_goal():
+    section = fake_section()
+    for name in race_ppo.POLICIES:  # the medians the fake gives are those `median_lap` computes from its rows
+        recomputed = [race_ppo.median_lap(section["rows"][name], lap) for lap in (0, 1)]
+        assert [m if m is not None else math.inf for m in section["median_lap_times"][name]] == recomputed
+    text = race_ppo.finding(section)
+    print("\n".join(text))
+    assert text[0] == "### The race PPO against the pure pursuit" and "docs/race_ppo/README.md" in text[2]
+    assert "| ginkgo | 4/4 | 4/4 | 8.50 | 10.00 | 7.50 | 9.50 | 0.90 | 0.70 | 0.56 |" in text
+    assert "| hazel | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | 0.60 | 0.48 |" in text
+    assert "| median lap 1, from rest | 8.50 | 10.50 | met (ratio 0.810) |" in text
+    assert "| median lap 2, flying | 7.50 | — | met (the pure pursuit's unfinished) |" in text
+    summary = race_ppo.verdict(section)[0]
+    print(summary)
+    assert "lap 1 (from rest) 8.50 s against 10.50 s, met (ratio 0.810)" in summary
+    assert "Laps finished: PPO 8/8; pure pursuit 6/8" in summary
+    assert "peak a_y 0.60–0.70·μg over the tracks (≥ 0.7·μg on 1 of 2)" in summary
+
+
+def test_the_goal_words_and_an_absent_section():
+    assert race_ppo.lap_goal(10.6, 10.0)[:2] == (pytest.approx(1.06), False)
+    assert race_ppo.lap_goal(10.4, 10.0)[1] and race_ppo.lap_goal(None, None)[1:] == (False, "both unfinished: undecided")
+    assert race_ppo.lap_goal(None, 10.0)[1:] == (False, "not met (PPO's unfinished)")
+    assert race_ppo.finding(None) == [] and race_ppo.verdict({}) == []
+    missing = {"missing": "/nowhere/ppo_race.pt"}
+    assert race_ppo.verdict(missing) == [] and "Not evaluated" in race_ppo.finding(missing)[2]
