@@ -156,6 +156,23 @@ def test_verdict_reads_confidence_intervals():
 
     text = findings.verdict(rows)
     assert "helps in the first 10" in text and "no significant difference by the last 10" in text
+    assert "solve" not in text.split("last 10")[-1]  # a section cached without per-seed counts: no such sentence
+
+
+def test_verdict_tests_the_episodes_to_solve_with_unsolved_seeds_above_the_cap():
+    """Mann–Whitney on the episodes to solve, an unsolved seed ranked above the cap: sooner, later or neither."""
+    from pgmj.study import findings
+
+    def row(start, episodes):
+        return {"agent": "a", "start": start, "first10": (300.0, 10.0), "last10": (450.0, 10.0), "cap": 200,
+                "median_episodes_to_solve": "m", "episodes_per_seed": episodes}
+
+    quick, slow = [100, 102, 104, 106, 108, 110, 112, 114], [150, 170, 190, None, None, None, None, None]
+    assert "a: the fine-tuned seeds solve sooner" in findings.verdict([row("finetune", quick), row("scratch", slow)])
+    text = findings.verdict([row("finetune", slow), row("scratch", quick)])
+    assert "solve later" in text and "3/8 solved against 8/8 within 200" in text and "p < 0.001" in text
+    same = findings.verdict([row("finetune", quick), row("scratch", quick[::-1])])
+    assert "no significantly different episodes" in same and "p = 1.000" in same
 
 
 def test_a_failing_run_is_reported_and_the_others_finish(tmp_path):
@@ -402,3 +419,20 @@ def test_fine_tuning_meets_scratch_on_the_declared_harder_setting():
     assert findings.finetune_setting({"speed": 4.0, "view": "identity"}) == \
         "the lane at 4 m/s, both on the identity view"
     assert findings.finetune_setting({}) == "the lane at 2 m/s, both on the limits view"
+
+
+def test_the_summary_gives_fine_tuning_where_it_was_run():
+    from pgmj.study import findings, summary
+
+    def row(start, episodes, kept):
+        return {"agent": "ppo", "start": start, "first10": (300.0, 10.0), "last10": (450.0, 10.0), "cap": 200,
+                "median_episodes_to_solve": "m", "episodes_per_seed": episodes, "greedy_per_seed": kept}
+
+    part = {"speed": 4.0, "view": "identity",
+            "rows": [row("finetune", [100, 101, 102, 103], [500.0] * 4), row("scratch", [None] * 4, [500.0, 10.0, 9, 8])]}
+    text = summary.fine_tuning(part)
+    assert text.startswith("ppo: the fine-tuned seeds solve sooner") and text.endswith(
+        "greedy, the lane kept by 4/4 seeds [51%, 100%] fine-tuned against 1/4 seeds [5%, 70%]).")
+    assert findings.finetune_heading(part) == \
+        "Fine-tuning against training from scratch (the lane at 4 m/s, both on the identity view)"
+    assert summary.fine_tuning({"rows": [row("finetune", [100], [500.0])]}) is None

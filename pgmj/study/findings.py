@@ -5,7 +5,7 @@
 | the paper's claims   | the seed's agents on MuJoCo's and Gym's CartPole-v0    | the paper's single run against a prediction interval for one more run |
 | MuJoCo against Gym   | each agent's episodes-to-solve on both (``seeds.csv``)  | equivalent / different / inconclusive: TOST at ±10% of Gym's median and Gehan's Mann–Whitney, Holm across agents (`pgmj.training.equivalence`), with the shifts the data exclude |
 | the analogy          | the analogy section (slip and rigid car)               | the pole's unstable mode against the car's modes |
-| the transfer         | zero-shot, fine-tuned and scratch on the lane          | seeds keeping the lane (≥ 475) with Wilson CIs; fine-tuning by non-overlapping Student-t CIs |
+| the transfer         | zero-shot, fine-tuned and scratch on the lane          | seeds keeping the lane (≥ 475) with Wilson CIs; fine-tuning by non-overlapping Student-t CIs of the returns and Mann–Whitney on the episodes to solve |
 | the kinematic domain | ``pgmj validate car``                                  | where KS first errs by 1 cm/m, against Polack's 0.5 μg |
 | what would change    | the seed counts, caps and tyres above                  | one sentence each                            |
 
@@ -290,6 +290,33 @@ def finetune_setting(part) -> str:
     return f"the lane at {part.get('speed', 2.0):g} m/s, both on the {part.get('view', 'limits')} view"
 
 
+def solving_sentence(agent, finetune, scratch, alpha=0.05, more: str = "") -> str | None:
+    """Whether the fine-tuned seeds solve sooner than the scratch ones: episodes to solve (gym criterion), an unsolved
+    seed above the cap, by Mann–Whitney with ties (`pgmj.training.equivalence.common_cap_z`; normal approximation,
+    two-sided); `more` goes inside its parentheses. None for a section cached before the per-seed counts were kept."""
+    from pgmj.training.equivalence import common_cap_z
+    from pgmj.training.stats import at_cap
+
+    if "episodes_per_seed" not in finetune or "episodes_per_seed" not in scratch:
+        return None
+    cap = finetune["cap"]
+    (a, ca), (b, cb) = at_cap(finetune["episodes_per_seed"], cap), at_cap(scratch["episodes_per_seed"], cap)
+    z = float(common_cap_z(a[None], ca[None], b[None], cb[None], cap)[0])
+    p = math.erfc(abs(z) / math.sqrt(2))
+    shown = "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+    counts = (f"a median {finetune['median_episodes_to_solve']} episodes against {scratch['median_episodes_to_solve']},"
+              f" {sum(ca == 0)}/{len(a)} solved against {sum(cb == 0)}/{len(b)} within {cap}; Mann–Whitney, an unsolved"
+              f" seed above the cap, two-sided {shown}{more}")
+    if p >= alpha:
+        return f"{agent}: fine-tuned and scratch seeds solve in no significantly different episodes ({counts})."
+    return f"{agent}: the fine-tuned seeds solve {'sooner' if z < 0 else 'later'} than the scratch ones ({counts})."
+
+
+def finetune_heading(part) -> str:
+    """The report's heading of the fine-tuning table (`pgmj.study.report`), which the summary links to."""
+    return f"Fine-tuning against training from scratch ({finetune_setting(part)})"
+
+
 def verdict(rows) -> str:
     """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
     sentences = []
@@ -312,6 +339,9 @@ def verdict(rows) -> str:
             label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
             sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
                              f" ({ft:.1f} vs {sc:.1f} from scratch).")
+        solving = solving_sentence(agent, pair["finetune"], pair["scratch"])
+        if solving:
+            sentences.append(solving)
     return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 

@@ -189,7 +189,7 @@ def _transfer(zero_shot, part, controls=()):
             lines += ["", f"Zero-shot at {speed:g} m/s through the `{scale}` view, {findings.kept_text(per_seed)} of"
                       " every agent together kept the lane without a single episode on the car."]
     lines += _controls(controls)
-    lines += ["", f"### Fine-tuning against training from scratch ({findings.finetune_setting(part)})", "",
+    lines += ["", f"### {findings.finetune_heading(part)}", "",
               "Episodes to solve under the gym criterion are at least 100, since it averages the last 100"
               " returns: 100 means solved from the first episode on.", "",
               "| agent | start | seeds | return, first 10 episodes | return, last 10 episodes | greedy return |"

@@ -328,7 +328,8 @@ def transfer_section(out, budget, seeds, backend, workers, ray_address, tensorbo
             rows.append({"agent": agent, "start": kind, "seeds": len(done),
                          "first10": mean_ci(first), "last10": mean_ci(last),
                          "median_episodes_to_solve": str(median), "solved": median.solved,
-                         "greedy": (greedy.mean, greedy.half_width),
+                         "greedy": (greedy.mean, greedy.half_width), "cap": budget.transfer_episodes,
+                         "episodes_per_seed": [s["episodes_to_solve"] if s["solved"] else None for s in summaries],
                          "greedy_per_seed": [s["evaluation"]["mean"] for s in summaries if s.get("evaluation")]})
     figure = None
     if curves:

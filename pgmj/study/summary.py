@@ -90,6 +90,23 @@ def transfer(zero_shot, controls) -> str:
             + (". One line of code: " + "; ".join(best.values()) + " episodes" if best else "") + ".")
 
 
+def fine_tuning(part) -> str | None:
+    """Each transfer agent's fine-tuned seeds against its scratch ones: the episodes to solve and the greedy lane."""
+    pairs = {}
+    for row in part["rows"]:
+        pairs.setdefault(row["agent"], {})[row["start"]] = row
+    sentences = []
+    for agent, pair in pairs.items():
+        if set(pair) != {"finetune", "scratch"}:
+            continue
+        greedy = (f"; greedy, the lane kept by {findings.kept_text(pair['finetune'].get('greedy_per_seed'))} fine-tuned"
+                  f" against {findings.kept_text(pair['scratch'].get('greedy_per_seed'))}")
+        solving = findings.solving_sentence(agent, pair["finetune"], pair["scratch"], more=greedy)
+        if solving:
+            sentences.append(solving)
+    return " ".join(sentences) or None
+
+
 def kinematic_domain(validation) -> str:
     first = findings.kinematic_domain(validation)[2].split(". ")[0]
     return first if first.endswith(".") else first + "."
@@ -110,6 +127,9 @@ def lines(out, budget, seeds, parts, mujoco_task, gym_task, agents) -> list[str]
                                mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)))
     bullets.append(_bullet("The analogy", analogy(parts["analogy"])))
     bullets.append(_bullet("The transfer", transfer(parts["zero-shot"], parts.get("controls", ()))))
+    tuning = fine_tuning(parts["transfer"])
+    if tuning:
+        bullets.append(_bullet(findings.finetune_heading(parts["transfer"]), tuning))
     race = race_transfer.verdict(parts.get("race-transfer"))
     if race:
         bullets.append(_bullet("Transfer to the race", race[0]))
