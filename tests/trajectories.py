@@ -1,8 +1,15 @@
-"""Reference trajectories of every task's step, recorded at commit 5e15184 (before the step was made the one fast
-path) and replayed by tests/test_trajectories.py, which holds today's step to them with `np.array_equal`.
+"""Reference trajectories of every task's step, replayed by tests/test_trajectories.py, which holds today's step to
+them with `np.array_equal`.
 
-The fixture (``tests/fixtures/trajectories_5e15184.npz``) was written by ``python tests/trajectories.py`` at that
-commit. The models it was recorded on are copies in ``tests/fixtures/`` (`FIXTURE_MODELS`), loaded through
+Each domain has its own recording (`RECORDED_AT`, `fixture`):
+
+| domain   | recorded at | why then                                                                          |
+|----------|-------------|-----------------------------------------------------------------------------------|
+| cartpole | 5e15184     | before the step was made the one fast path (issue 23)                             |
+| f1tenth  | 05b94ce     | the car as issue 21 left it (load-following slip tyre, its rigid twin), `pgmj validate car` PASS on every goal; 5e15184's car is kept for tests/test_car_validation.py, which shows it failing where it was wrong |
+
+A fixture (``tests/fixtures/trajectories_<commit>.npz``) is written by ``python tests/trajectories.py DOMAIN`` at
+its commit. The models it was recorded on are copies in ``tests/fixtures/`` (`FIXTURE_MODELS`), loaded through
 `fixture_models`, so that a later change to ``models/*.xml`` does not invalidate it; the car's parameter table
 (`pgmj.reference.vehicle.F1TENTH`, which the task reads as well as the XML) is tied by its hash
 (`vehicle_hash`): when it changes, the car's cases are skipped, saying so.
@@ -16,9 +23,9 @@ import pathlib
 import numpy as np
 
 FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
-FIXTURE = FIXTURES / "trajectories_5e15184.npz"
-FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_5e15184.xml",
-                  "f1tenth_slip.xml": "f1tenth_slip_5e15184.xml"}
+RECORDED_AT = {"cartpole": "5e15184", "f1tenth": "05b94ce"}  # domain: the commit its trajectories were recorded at
+FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_05b94ce.xml",
+                  "f1tenth_slip.xml": "f1tenth_slip_05b94ce.xml"}
 SEEDS = (3, 4, None, 5, 6, None)  # an episode's reset seed; None: the task's generator goes on
 
 # name: (domain, task, task_kwargs, view scale or None)
@@ -39,6 +46,15 @@ GYM_CASES = {
     "gym CartPoleContinuous-v1": ("pgmj/CartPoleContinuous-v1", {}),
     "gym F1TenthLane-v0": ("pgmj/F1TenthLane-v0", {}),
 }
+
+
+def fixture(domain: str) -> pathlib.Path:
+    """The recording of `domain`'s cases (`RECORDED_AT`)."""
+    return FIXTURES / f"trajectories_{RECORDED_AT[domain]}.npz"
+
+
+def gym_domain(gym_id: str) -> str:
+    return "f1tenth" if "F1Tenth" in gym_id else "cartpole"
 
 
 def vehicle_hash() -> str:
@@ -151,14 +167,17 @@ def recorded_choice(actions, discrete):
     return choose
 
 
-def record():
+def record(domain: str):
+    """Records `domain`'s cases (dm_env and Gymnasium) into its fixture, on the fixture's models."""
     import gymnasium
 
     import pgmj  # noqa: F401  (registers the ids)
 
     arrays = {"vehicle_hash": np.array(vehicle_hash())}
     with fixture_models():
-        for name, (domain, *_rest) in DM_CASES.items():
+        for name, (case_domain, *_rest) in DM_CASES.items():
+            if case_domain != domain:
+                continue
             env = dm_environment(name)
             kind, bound = spec_kind(env.action_spec())
             act = policy(kind, bound, -1.0 if domain == "f1tenth" and DM_CASES[name][3] is None else 1.0)
@@ -166,17 +185,23 @@ def record():
             arrays.update({f"{name}/{key}": value for key, value in result.items()})
             print(f"{name}: {len(result['actions'])} steps, ends {result['discounts'][result['kinds'] == 2].tolist()}")
         for name, (gym_id, kwargs) in GYM_CASES.items():
+            if gym_domain(gym_id) != domain:
+                continue
             env = gymnasium.make(gym_id, **kwargs)
             space = env.action_space
             kind = "discrete" if isinstance(space, gymnasium.spaces.Discrete) else "bounded"
             bound = None if kind == "discrete" else float(space.high[0])
-            act = policy(kind, bound, -1.0 if "F1Tenth" in gym_id else 1.0)
+            act = policy(kind, bound, -1.0 if domain == "f1tenth" else 1.0)
             result = run_gym(env, lambda obs, episode, t: act(obs, episode))
             arrays.update({f"{name}/{key}": value for key, value in result.items()})
             print(f"{name}: {len(result['actions'])} steps, {int(result['terminated'].sum())} terminated, "
                   f"{int(result['truncated'].sum())} truncated")
-    np.savez_compressed(FIXTURE, **arrays)
+    np.savez_compressed(fixture(domain), **arrays)
 
 
 if __name__ == "__main__":
-    record()
+    import sys
+
+    if len(sys.argv) != 2 or sys.argv[1] not in RECORDED_AT:
+        sys.exit(f"usage: python tests/trajectories.py {{{'|'.join(RECORDED_AT)}}}")
+    record(sys.argv[1])
