@@ -91,8 +91,27 @@ def test_a_policys_greedy_action_is_the_argmax_of_its_own_logits(tmp_path, agent
     observations = np.random.default_rng(0).normal(0, 0.5, (50, policy.observation_size)).astype(np.float32)
     for observation in observations:
         action, _ = agent_.act(observation, greedy=True)
+        assert policy.act(observation, greedy=True) == action  # the policy's own sampler, built once
         if hasattr(agent_, "head"):
             logits = agent_.policy_distribution(own_params(agent_), torch.from_numpy(observation)[None, None]).logits
             assert action == int(logits.argmax())
         else:
             assert action == int(float(torch.from_numpy(observation) @ agent_.theta) >= 0)
+
+
+def test_a_policy_builds_its_greedy_sampler_once(tmp_path, monkeypatch):
+    """`Policy.act(greedy=True)` builds its agent's sampler at the first call only (the video's and the closed loop's
+    inner loop), and gives the agent's own greedy action on a continuous head too."""
+    import numpy as np
+
+    from pgmj.agents import stacked
+
+    config = TrainConfig(task="cartpole/balance_continuous", agent="ppo", episodes=2, seed=0)
+    train(config, tmp_path / "run", progress=False)
+    policy = load_policy(tmp_path / "run")
+    built = []
+    original = stacked.ActionSampler.__init__
+    monkeypatch.setattr(stacked.ActionSampler, "__init__", lambda self, *a: (built.append(1), original(self, *a))[1])
+    for observation in np.random.default_rng(1).normal(0, 0.5, (20, policy.observation_size)).astype(np.float32):
+        assert np.array_equal(policy.act(observation), policy.agent.act(observation, greedy=True)[0])
+    assert len(built) == 1 + 20  # the policy's one, and one in each of the agent's own calls

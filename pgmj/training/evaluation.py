@@ -79,15 +79,9 @@ def episode_return(env, act, seed) -> float:
 
 
 def greedy_act(policy):
-    """``act(observation)``: the greedy action of `policy`; a `Policy`'s through its agent's sampler, built once
-    (`pgmj.agents.stacked.greedy_actor`: no torch dispatch and no rebuilt sampler a step)."""
-    from pgmj.agents.stacked import greedy_actor  # lazy: torch and the agents load only when evaluating
-    from pgmj.training.policy_io import Policy
-
-    if not isinstance(policy, Policy):
-        return lambda observation: policy.act(observation, greedy=True)
-    actor = greedy_actor(policy.agent)
-    return lambda observation: actor(policy.vector(observation))
+    """``act(observation)``: the greedy action of `policy` (a `Policy`'s through its agent's sampler, built once:
+    `Policy.act`)."""
+    return lambda observation: policy.act(observation, greedy=True)
 
 
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:

@@ -25,9 +25,18 @@ class Policy:
         self.task = config["task"]
         self.observation_size = observation_size
         self.action_spec = action_spec
+        self._greedy = None  # the greedy actor, its sampler built at the first greedy act (the weights are fixed)
 
     def act(self, observation, greedy: bool = True):
-        action, _ = self.agent.act(self.vector(observation), greedy=greedy)
+        """The env action for `observation`: greedy (argmax, or the Gaussian's mean) through a sampler built once
+        (`pgmj.agents.stacked.greedy_actor`), or sampled from the agent's own generator."""
+        if greedy:
+            if self._greedy is None:
+                from pgmj.agents.stacked import greedy_actor
+
+                self._greedy = greedy_actor(self.agent)
+            return self._greedy(self.vector(observation))
+        action, _ = self.agent.act(self.vector(observation), greedy=False)
         return action
 
     def vector(self, observation):
