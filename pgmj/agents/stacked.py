@@ -107,7 +107,8 @@ def forward_numpy(module: nn.Module, prefix: str, x: np.ndarray, arrays) -> np.n
 def sigmoid_policies(theta: np.ndarray, observations: np.ndarray) -> tuple:
     """(σ(θᵀs), θᵀs) of every seed (theta (B, n)): `pgmj.agents.linear.sigmoid_policy`, batched."""
     logits = (theta * observations).sum(-1)
-    return 1 / (1 + np.exp(-logits)), logits
+    with np.errstate(over="ignore"):  # exp(−θᵀs) → inf past θᵀs ≈ −709: σ = 1/(1 + inf) = 0, as torch.sigmoid gives
+        return 1 / (1 + np.exp(-logits)), logits
 
 
 class ActionSampler:
