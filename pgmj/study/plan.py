@@ -122,8 +122,10 @@ QUICK = Budget(
     # (20 episodes: 11 s on the lane, 1.4 s on balance, measured), not one every 50 episodes.
     checkpoint_every=1000,
     left_out=QUICK_LEFT_OUT,
-    # the cross matrix's pipeline at 2 m/s: 2 seeds, 80 episodes (~45% of the steps of 120, measured), ~1.5 min
-    cross=CrossBudget(seeds=2, episodes={"lane@2": 80}, evaluation_episodes=5))
+    # the cross matrix's pipeline at 2 m/s: 2 seeds, 60 episodes (80 took 1.1 min of a 10.0-min quick study at
+    # 05b94ce, idle; fewer episodes leave the ≤ 10 min goal a margin, and no quick run meets the gym criterion's 100
+    # episodes anyway: the quick matrix shows the pipeline, not a verdict)
+    cross=CrossBudget(seeds=2, episodes={"lane@2": 60}, evaluation_episodes=5))
 
 
 
