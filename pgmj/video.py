@@ -65,9 +65,11 @@ class Episode:
 
 
 def car_inputs_of(task, action) -> tuple:
-    """The bicycle inputs (a, φ) that an f1tenth task applies for `action`."""
+    """The bicycle inputs (a, φ) that an f1tenth task applies for `action`: the drive's and the race's are (a, φ)
+    themselves, the lane's a steering alone."""
     from pgmj.tasks.f1tenth import Drive, LANE_STEER_BY_ACTION
-    if isinstance(task, Drive):
+    from pgmj.tasks.race import Race
+    if isinstance(task, (Drive, Race)):
         accel, steer = np.asarray(action, dtype=np.float64)
         return float(accel), float(steer)
     if getattr(task, "continuous", False):

@@ -175,3 +175,18 @@ def test_default_exports_of_every_scripted_task(tmp_path):
         out = tmp_path / f"{domain}_{task}.mp4"
         result = video.export_video(f"{domain}/{task}", out, width=320, height=240, progress=False)
         assert Path(result["path"]).stat().st_size > 10_000
+
+
+def test_the_race_and_the_drive_give_their_actions_as_the_bicycle_inputs():
+    """(a, φ) as the task applies it, for every f1tenth task the video exporter drives (the race's too)."""
+    import numpy as np
+
+    from pgmj.tasks import load
+    from pgmj.video import car_inputs_of
+
+    for task, action, expected in (("race", np.array([8.25, 0.0625]), (8.25, 0.0625)),
+                                   ("drive", np.array([-1.5, 0.25]), (-1.5, 0.25)),
+                                   ("lane_continuous", np.array([0.125]), (0.0, 0.125))):
+        assert car_inputs_of(load("f1tenth", task).task, action) == expected, task
+    lane = load("f1tenth", "lane").task
+    assert car_inputs_of(lane, 0)[1] == -car_inputs_of(lane, 1)[1] != 0.0
