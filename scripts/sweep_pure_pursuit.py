@@ -2,8 +2,8 @@
 and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then driven two laps on every
 benchmark track. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
-one that the tyres' total friction bounds by μg; `pgmj.tasks.race.lateral_accelerations`), its max and 95th
-percentile, in μg.
+one that the tyres' total friction bounds by μg; `pgmj validate car`'s measure,
+`pgmj.checks.car_measure.lateral_acceleration`), its max and 95th percentile, in μg.
 
     PYTHONPATH=. python scripts/sweep_pure_pursuit.py [--world f1tenth:slip|f1tenth:rigid|bicycle:ks|bicycle:st] [--quick]
 """
@@ -21,7 +21,7 @@ def drive(track, c, lookahead, world, laps, seed=0):
     """One episode of the pure pursuit: (lap times, |a_y| per step (m/s²), finished)."""
     from pgmj.scripted import PurePursuit
     from pgmj.tasks import load
-    from pgmj.tasks.race import centre_of_mass_velocity, lateral_accelerations
+    from pgmj.checks.car_measure import centre_of_mass_xy, lateral_acceleration
 
     domain, variant = world.split(":")
     kwargs = {"tyre": variant} if domain == "f1tenth" else {"model": variant}
@@ -29,11 +29,11 @@ def drive(track, c, lookahead, world, laps, seed=0):
     policy = PurePursuit(lookahead=lookahead, c=c)
     timestep = env.reset()
     dt = env.task.control_timestep
-    velocities = [centre_of_mass_velocity(env.physics.planar_state())]
+    positions = [centre_of_mass_xy(env.physics)]
     while not timestep.last():
         timestep = env.step(policy.act(timestep.observation))
-        velocities.append(centre_of_mass_velocity(env.physics.planar_state()))
-    lateral = lateral_accelerations(velocities, dt)
+        positions.append(centre_of_mass_xy(env.physics))
+    lateral = np.abs(lateral_acceleration(np.array(positions), dt))
     info = env.task.step_info()
     return info["lap_times"], lateral, info["laps"] >= laps
 

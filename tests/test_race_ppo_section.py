@@ -1,5 +1,6 @@
 """pgmj.study.race_ppo: the committed race PPO loads and laps a held-out track as its evaluation recorded, a bad
-file is refused in one sentence, the CoG's lateral acceleration reads v²/r on a circle, and the study's table,
+file is refused in one sentence, the centre of mass's lateral acceleration (the car check's measure) reads v²/r on a
+circle, the peak a_y goal is bounded on both sides, and the study's table,
 finding and summary line render from a section's dict."""
 
 import json
@@ -11,7 +12,7 @@ import torch
 
 from pgmj.scripted import PURE_PURSUIT_TUNED
 from pgmj.study import race_ppo
-from pgmj.tasks.race import lateral_accelerations
+from pgmj.checks.car_measure import SMOOTHING, lateral_acceleration
 
 EVALUATION = race_ppo.POLICY.parent / "ppo_race_eval.json"  # made by scripts/cleanrl_ppo.py --evaluate with this file
 
@@ -48,15 +49,25 @@ def test_a_missing_corrupt_or_foreign_file_is_one_sentence(tmp_path):
 
 
 def test_lateral_acceleration_on_a_circle_is_v_squared_over_r():
+    """`pgmj.checks.car_measure.lateral_acceleration` of CoM positions sampled at the race's 50 Hz, both ways round:
+    ±v²/r away from the ends (where np.gradient is one-sided), so the race's |a_y| is the car check's."""
     speed, radius, dt = 4.0, 2.5, 0.02
     t = np.arange(200) * dt
     omega = speed / radius
-    velocities = speed * np.stack([-np.sin(omega * t), np.cos(omega * t)], axis=1)
-    measured = lateral_accelerations(velocities, dt)
-    error = np.max(np.abs(measured / (speed ** 2 / radius) - 1.0))
-    print(f"a_y on a circle: {measured.mean():.4f} m/s² against v²/r = {speed ** 2 / radius:.4f} (max rel. error {error:.1e})")
-    assert error < 0.01  # the 0.1 s window's chord: 1 − (ωΔt)²/24 ≈ 0.9993
-    assert lateral_accelerations(velocities[:3], dt).tolist() == [0.0]
+    for sign in (1.0, -1.0):
+        positions = radius * np.stack([np.sin(omega * t), sign * (1 - np.cos(omega * t))], axis=1)  # sign: left
+        inner = lateral_acceleration(positions, dt)[20:-20]
+        error = np.max(np.abs(sign * inner / (speed ** 2 / radius) - 1.0))
+        print(f"a_y on a circle ({'left' if sign > 0 else 'right'}): {inner.mean():+.4f} m/s² against"
+              f" ±v²/r = {speed ** 2 / radius:.4f} (max rel. error {error:.1e}, window {SMOOTHING} s)")
+        assert error < 0.01  # central differences: 1 − (ωΔt)²/12 per gradient ≈ 0.9983
+
+
+def test_the_pure_pursuits_peak_a_y_is_judged_on_both_sides_on_the_starts_that_stayed_on():
+    rows = [row("ginkgo", 0, [10.0, 9.5], 7.0), row("ginkgo", 1, [10.0], 12.0), row("hazel", 0, [11.0], 9.0)]
+    assert race_ppo.peak_ay(rows, "ginkgo", 10.0) == pytest.approx(0.7)  # the start that left the track is not judged
+    assert race_ppo.peak_ay(rows, "hazel", 10.0) is None
+    assert [race_ppo.peak_ay_met(p) for p in (None, 0.69, 0.7, 1.02, 1.03)] == [False, False, True, True, False]
 
 
 def row(track, seed, lap_times, peak, laps=2):
@@ -85,14 +96,14 @@ def test_the_finding_tabulates_each_track_and_the_medians_against_the_goal():
     print("\n".join(text))
     assert text[0] == "### The race PPO against the pure pursuit" and "docs/race_ppo/README.md" in text[2]
     assert "| ginkgo | 4/4 | 4/4 | 8.50 | 10.00 | 7.50 | 9.50 | 0.90 | 0.70 | 0.56 |" in text
-    assert "| hazel | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | 0.60 | 0.48 |" in text
+    assert "| hazel | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | — | — |" in text  # no pure pursuit start stayed on
     assert "| median lap 1, from rest | 8.50 | 10.50 | met (ratio 0.810) |" in text
     assert "| median lap 2, flying | 7.50 | — | met (the pure pursuit's unfinished) |" in text
     summary = race_ppo.verdict(section)[0]
     print(summary)
     assert "lap 1 (from rest) 8.50 s against 10.50 s, met (ratio 0.810)" in summary
     assert "Laps finished: PPO 8/8; pure pursuit 6/8" in summary
-    assert "peak a_y 0.60–0.70·μg over the tracks (≥ 0.7·μg on 1 of 2)" in summary
+    assert "peak a_y 0.70–0.70·μg on the tracks it stayed on (between 0.7 and 1.02·μg on 1 of 2 tracks)" in summary
 
 
 def test_the_goal_words_and_an_absent_section():

@@ -96,7 +96,7 @@ GOALS = (
     Goal("slip.rise_time", "slip: step steer, worst |yaw-rate 10–90 % rise time / ST's − 1|", "<=", 20.0, "%"),
 ) + _both("skid_plateau_low", "skid pad plateau (1 s window, at breakaway), not lost grip (Coulomb full "
           "lock: 0.90)", ">=", 0.85, "μg") \
-  + _both("skid_plateau_high", "skid pad plateau, not above the friction limit", "<=", 1.02, "μg") \
+  + _both("skid_plateau_high", "skid pad plateau, not above the friction limit", "<=", friction_limit.FRICTION_CEILING, "μg") \
   + _both("skid_wheels_down", "skid pad up to breakaway, physics steps with four wheels touching", ">=", 99.9, "%") \
   + _both("skid_max_tilt", "skid pad, the chassis's largest tilt (flat ground: it cannot roll)", "<=", TILT_LIMIT, "°") \
   + _both("skid_slide", "skid pad, slides out upright: median |R/(L/tan φ) − 1| of the path from 0.5 s after "

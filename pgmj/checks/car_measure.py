@@ -133,6 +133,17 @@ def _smooth(values, window):
     return np.convolve(values, kernel, mode="same") / np.convolve(np.ones(len(values)), kernel, mode="same")
 
 
+def centre_of_mass_xy(physics) -> np.ndarray:
+    """The car's centre of mass in the plane (m): MuJoCo's chassis subtree CoM, as the checks read it, or on a
+    reference model's Physics (`pgmj.tasks.bicycle`, which has no MuJoCo data) the rear axle plus l_r along the
+    heading."""
+    data = getattr(physics, "data", None)
+    if data is not None:
+        return data.subtree_com[physics.model.name2id("chassis", "body")][:2].copy()
+    x, y, theta = physics.rear_axle_pose()
+    return np.array((x + CAR.lr * math.cos(theta), y + CAR.lr * math.sin(theta)))
+
+
 def lateral_acceleration(positions, dt, window=SMOOTHING):
     """Lateral acceleration (v × a)_z / |v| of a planar path sampled every dt, averaged over window."""
     v = np.gradient(positions[:, :2], dt, axis=0)

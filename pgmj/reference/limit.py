@@ -16,6 +16,9 @@ import math
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
 G = 9.81  # m/s², f1tenth_gym's and MuJoCo's
+# a_y/(μg) above which a measured acceleration is not the tyres' (the whole car's friction bounds it by μg; 2% for
+# MuJoCo's soft contacts and the measures' averaging windows): `pgmj validate car`'s skid pad, the race's pure pursuit
+FRICTION_CEILING = 1.02
 
 
 def full_lock_coulomb_limit(p: VehicleParameters = F1TENTH):

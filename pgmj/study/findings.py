@@ -267,14 +267,8 @@ def transfer(zero_shot, part, controls=()):
             f" the seeds whose policy kept the lane (mean return ≥ {KEEP_LANE:.0f} of 500), with a Wilson 95% CI —"
             " the per-seed returns are bimodal, so a count says what a mean ± t-CI hides — " + "; ".join(sentences)
             + ".") if sentences else "No zero-shot evaluation finished."
-    pairs = {}
-    for row in part["rows"]:
-        pairs.setdefault(row["agent"], {})[row["start"]] = row
     more = []
-    for agent, pair in pairs.items():
-        if set(pair) != {"finetune", "scratch"}:
-            continue
-        ft, sc = pair["finetune"], pair["scratch"]
+    for agent, ft, sc in finetune_pairs(part["rows"]):
         more.append(f"`{agent}` fine-tuned starts at {_mean(*ft['first10'])} (first 10 episodes) against"
                     f" {_mean(*sc['first10'])} from scratch, and solves in a median {ft['median_episodes_to_solve']}"
                     f" episodes against {sc['median_episodes_to_solve']}; greedy, the lane kept by"
@@ -282,6 +276,15 @@ def transfer(zero_shot, part, controls=()):
     if more:
         text += f" Fine-tuning against scratch ({finetune_setting(part)}): " + "; ".join(more) + "."
     return lines + [text, "", verdict(part["rows"]), ""]
+
+
+def finetune_pairs(rows) -> list:
+    """[(agent, fine-tuned row, scratch row)] of the transfer section's rows, for each agent that has both."""
+    by_agent = {}
+    for row in rows:
+        by_agent.setdefault(row["agent"], {})[row["start"]] = row
+    return [(agent, pair["finetune"], pair["scratch"]) for agent, pair in by_agent.items()
+            if set(pair) == {"finetune", "scratch"}]
 
 
 def finetune_setting(part) -> str:
@@ -305,7 +308,7 @@ def solving_sentence(agent, finetune, scratch, alpha=0.05, more: str = "") -> st
     p = math.erfc(abs(z) / math.sqrt(2))
     shown = "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
     counts = (f"a median {finetune['median_episodes_to_solve']} episodes against {scratch['median_episodes_to_solve']},"
-              f" {sum(ca == 0)}/{len(a)} solved against {sum(cb == 0)}/{len(b)} within {cap}; Mann–Whitney, an unsolved"
+              f" {int((~ca).sum())}/{len(a)} solved against {int((~cb).sum())}/{len(b)} within {cap}; Mann–Whitney, an unsolved"
               f" seed above the cap, two-sided {shown}{more}")
     if p >= alpha:
         return f"{agent}: fine-tuned and scratch seeds solve in no significantly different episodes ({counts})."
@@ -320,14 +323,9 @@ def finetune_heading(part) -> str:
 def verdict(rows) -> str:
     """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
     sentences = []
-    by_agent = {}
-    for row in rows:
-        by_agent.setdefault(row["agent"], {})[row["start"]] = row
-    for agent, pair in by_agent.items():
-        if set(pair) != {"finetune", "scratch"}:
-            continue
+    for agent, finetune, scratch in finetune_pairs(rows):
         for window in ("first10", "last10"):
-            (ft, ft_ci), (sc, sc_ci) = pair["finetune"][window], pair["scratch"][window]
+            (ft, ft_ci), (sc, sc_ci) = finetune[window], scratch[window]
             if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
                 outcome = "cannot be judged (too few seeds for a CI)"
             elif ft - ft_ci > sc + sc_ci:
@@ -339,7 +337,7 @@ def verdict(rows) -> str:
             label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
             sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
                              f" ({ft:.1f} vs {sc:.1f} from scratch).")
-        solving = solving_sentence(agent, pair["finetune"], pair["scratch"])
+        solving = solving_sentence(agent, finetune, scratch)
         if solving:
             sentences.append(solving)
     return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."

@@ -5,13 +5,14 @@ policy, trained on the `TRAIN_TRACKS` by the commands of ``docs/race_ppo/README.
 than the study's budget), is committed as `POLICY`, and the study only evaluates it. `evaluate_race` drives
 its mean action greedily and the tuned pure pursuit (`pgmj.scripted.PURE_PURSUIT_TUNED`) from the same starts
 (reset seeds 0, 1, ...) on every test track, two laps each (`pgmj.tasks.race.RACE_LAPS`: lap 1 from rest,
-lap 2 flying), and measures each episode's peak lateral acceleration a_y
-(`pgmj.tasks.race.lateral_accelerations`). Declared before the evaluation:
+lap 2 flying), and measures each episode's lateral acceleration a_y as `pgmj validate car` does
+(`pgmj.checks.car_measure.lateral_acceleration` of the centre of mass, over its 0.2 s window). Declared before the
+evaluation:
 
 | goal                                                    | judged by                                         |
 |---------------------------------------------------------|---------------------------------------------------|
 | PPO's median lap time within 5% of the pure pursuit's, or better (`LAP_TIME_GOAL`) | the medians over (track, start) of lap 1 and of lap 2, an unfinished lap the slowest |
-| the pure pursuit's peak a_y ≥ 0.7·μ·g (`PEAK_AY_GOAL`)   | per test track, its fastest start's episode       |
+| the pure pursuit's peak a_y between 0.7·μ·g (`PEAK_AY_GOAL`) and the friction ceiling (`pgmj.reference.limit.FRICTION_CEILING`, 1.02·μ·g) | per test track, the highest over its starts that stayed on the track (a start that left it is judged on nothing: its slide is no cornering) |
 
 The agent's spaces on ``pgmj/F1TenthRace-v0``:
 
@@ -29,6 +30,7 @@ import torch
 from torch import nn
 from torch.distributions.normal import Normal
 
+from pgmj.reference.limit import FRICTION_CEILING
 from pgmj.tasks.race import RACE_LAPS
 
 RACE_ID = "pgmj/F1TenthRace-v0"
@@ -120,18 +122,18 @@ def drive_laps(env_id, track, seed, act) -> dict:
     95th percentile of its |a_y| (m/s²)."""
     import gymnasium
 
-    from pgmj.tasks.race import centre_of_mass_velocity, lateral_accelerations
+    from pgmj.checks.car_measure import centre_of_mass_xy, lateral_acceleration
 
     env = gymnasium.make(env_id, track=track)
     observation, info = env.reset(seed=seed)
     physics = env.unwrapped.physics
-    velocities = [centre_of_mass_velocity(physics.planar_state())]
+    positions = [centre_of_mass_xy(physics)]
     done = False
     while not done:
         observation, _, terminated, truncated, info = env.step(act(observation, env.action_space))
-        velocities.append(centre_of_mass_velocity(physics.planar_state()))
+        positions.append(centre_of_mass_xy(physics))
         done = terminated or truncated
-    lateral = lateral_accelerations(velocities, env.unwrapped.dt)
+    lateral = np.abs(lateral_acceleration(np.array(positions), env.unwrapped.dt))
     env.close()
     return {"track": track, "seed": seed, "laps": int(info["laps"]), "lap_times": [float(t) for t in info["lap_times"]],
             "off_track": bool(info["off_track"]), "progress": float(info["progress"]), "time": float(info["time"]),
@@ -182,9 +184,21 @@ def _seconds(value) -> str:
     return "—" if value is None or not math.isfinite(value) else f"{value:.2f}"
 
 
-def peak_ay(rows, track, mu_g, key="peak_ay") -> float:
-    """A track's peak a_y over its starts (or, with ``key="ay_95"``, the largest 95th percentile), in μg."""
-    return max(row[key] for row in rows if row["track"] == track) / mu_g
+def peak_ay(rows, track, mu_g, key="peak_ay") -> float | None:
+    """A track's peak a_y over its starts that stayed on the track (or, with ``key="ay_95"``, the largest 95th
+    percentile), in μg; None where every start left it."""
+    kept = [row[key] for row in rows if row["track"] == track and not row["off_track"]]
+    return max(kept) / mu_g if kept else None
+
+
+def peak_ay_met(peak) -> bool:
+    """The pure pursuit's goal: PEAK_AY_GOAL ≤ peak ≤ the friction ceiling (a peak above it is a measure or a
+    contact gone wrong, not cornering)."""
+    return peak is not None and PEAK_AY_GOAL <= peak <= FRICTION_CEILING
+
+
+def _mu_g(value) -> str:
+    return "—" if value is None else f"{value:.2f}"
 
 
 def table(result) -> list[str]:
@@ -198,8 +212,8 @@ def table(result) -> list[str]:
         mine = {name: [row for row in rows[name] if row["track"] == track] for name in POLICIES}
         laps = [f"{sum(r['laps'] for r in mine[name])}/{RACE_LAPS * len(mine[name])}" for name in POLICIES]
         times = [_seconds(median_lap(mine[name], lap)) for lap in (0, 1) for name in POLICIES]
-        peaks = [f"{peak_ay(rows[name], track, mu_g):.2f}" for name in POLICIES]
-        peaks.append(f"{peak_ay(rows['pure_pursuit'], track, mu_g, 'ay_95'):.2f}")
+        peaks = [_mu_g(peak_ay(rows[name], track, mu_g)) for name in POLICIES]
+        peaks.append(_mu_g(peak_ay(rows['pure_pursuit'], track, mu_g, 'ay_95')))
         lines.append(f"| {track} | " + " | ".join(laps + times + peaks) + " |")
     lines += ["", "| median over tracks × starts | PPO (s) | pure pursuit (s) | within 5% or better |", "|---|---|---|---|"]
     for lap, label in ((0, "lap 1, from rest"), (1, "lap 2, flying")):
@@ -233,12 +247,13 @@ def finding(section) -> list[str]:
             f" study. Its mean action and the tuned pure pursuit ({pursuit} m) drive {RACE_LAPS} laps (lap 1 from rest,"
             f" lap 2 flying) from the same {section['seeds']} starts (reset seeds 0–{section['seeds'] - 1}) on each"
             f" held-out track. Laps: finished over the starts; lap times: medians over the starts, — where fewer"
-            f" than half finished it. Peak a_y: the largest lateral acceleration of the CoG over the starts"
-            f" (0.1 s windows, `pgmj.tasks.race.lateral_accelerations`; an episode that leaves the track includes"
-            f" its slide), in μg = {section['mu_g']:.2f} m/s²; the 95th percentile shows the level held in the"
-            f" bends. The goals: PPO's median lap within"
+            f" than half finished it. Peak a_y: the largest lateral acceleration of the centre of mass over the"
+            f" starts that stayed on the track, — where none did (`pgmj validate car`'s measure,"
+            f" `pgmj.checks.car_measure.lateral_acceleration`, 0.2 s window), in μg = {section['mu_g']:.2f} m/s²;"
+            f" the 95th percentile shows the level held in the bends. The goals: PPO's median lap within"
             f" {100 * (LAP_TIME_GOAL - 1):.0f}% of the pure pursuit's or better, an unfinished lap the slowest;"
-            f" the pure pursuit's peak a_y ≥ {PEAK_AY_GOAL}·μg.", "", *table(section), ""]
+            f" the pure pursuit's peak a_y between {PEAK_AY_GOAL}·μg and the friction ceiling"
+            f" {FRICTION_CEILING}·μg.", "", *table(section), ""]
 
 
 def verdict(section) -> list[str]:
@@ -254,8 +269,10 @@ def verdict(section) -> list[str]:
     laps = "; ".join(f"{POLICIES[name]} {sum(r['laps'] for r in rows[name])}/{RACE_LAPS * len(rows[name])}"
                      for name in POLICIES)
     peaks = [peak_ay(rows["pure_pursuit"], track, section["mu_g"]) for track in section["tracks"]]
+    judged = [p for p in peaks if p is not None]
+    span = f"{min(judged):.2f}–{max(judged):.2f}·μg" if judged else "not measured"
     return [f"On the race's held-out tracks ({', '.join(section['tracks'])}; {section['seeds']} starts each), the"
             f" committed race PPO's median laps against the tuned pure pursuit's (the goal: within 5% or better): "
-            + "; ".join(goals) + f". Laps finished: {laps}. The pure pursuit's peak a_y"
-            f" {min(peaks):.2f}–{max(peaks):.2f}·μg over the tracks (≥ {PEAK_AY_GOAL}·μg on"
-            f" {sum(p >= PEAK_AY_GOAL for p in peaks)} of {len(peaks)}).", ""]
+            + "; ".join(goals) + f". Laps finished: {laps}. The pure pursuit's peak a_y {span} on the tracks"
+            f" it stayed on (between {PEAK_AY_GOAL} and {FRICTION_CEILING}·μg on {sum(map(peak_ay_met, peaks))} of"
+            f" {len(peaks)} tracks).", ""]

@@ -89,12 +89,9 @@ def drive(act, track, scale, continuous, seed) -> dict:
 
 
 def drive_policy(policy, track, scale, seed) -> dict:
-    """`drive` with a trained cart-pole policy, greedy (`pgmj.training.evaluation.greedy_act`)."""
-    from pgmj.training.evaluation import greedy_act
-
-    act = greedy_act(policy)
+    """`drive` with a trained cart-pole policy, greedy (`pgmj.training.policy_io.Policy.act`)."""
     continuous = not isinstance(policy.action_spec, specs.DiscreteArray)
-    return drive(lambda state: act(np.asarray(state, dtype=np.float32)), track, scale, continuous, seed)
+    return drive(lambda state: policy.act(np.asarray(state, dtype=np.float32)), track, scale, continuous, seed)
 
 
 def pure_pursuit(track, seed) -> dict:

@@ -92,16 +92,11 @@ def transfer(zero_shot, controls) -> str:
 
 def fine_tuning(part) -> str | None:
     """Each transfer agent's fine-tuned seeds against its scratch ones: the episodes to solve and the greedy lane."""
-    pairs = {}
-    for row in part["rows"]:
-        pairs.setdefault(row["agent"], {})[row["start"]] = row
     sentences = []
-    for agent, pair in pairs.items():
-        if set(pair) != {"finetune", "scratch"}:
-            continue
-        greedy = (f"; greedy, the lane kept by {findings.kept_text(pair['finetune'].get('greedy_per_seed'))} fine-tuned"
-                  f" against {findings.kept_text(pair['scratch'].get('greedy_per_seed'))}")
-        solving = findings.solving_sentence(agent, pair["finetune"], pair["scratch"], more=greedy)
+    for agent, finetune, scratch in findings.finetune_pairs(part["rows"]):
+        greedy = (f"; greedy, the lane kept by {findings.kept_text(finetune.get('greedy_per_seed'))} fine-tuned"
+                  f" against {findings.kept_text(scratch.get('greedy_per_seed'))}")
+        solving = findings.solving_sentence(agent, finetune, scratch, more=greedy)
         if solving:
             sentences.append(solving)
     return " ".join(sentences) or None

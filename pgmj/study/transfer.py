@@ -150,15 +150,18 @@ WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study
 def evaluate(policy, task, episodes=10, seed=0, scale="limits", greedy=True, tyre=None, speed=None):
     """Returns of `policy` on ``task`` (e.g. "f1tenth/lane") seen through `CartPoleView`; a list.
 
-    The episodes start from the task's generator seeded once with `seed`. A `Policy` acts greedily
-    through `pgmj.training.evaluation.greedy_act`; any other object by ``act(observation, greedy)``, on
+    The episodes start from the task's generator seeded once with `seed`. `policy` acts by
+    ``act(observation, greedy)`` (a `Policy`'s greedy action through its sampler, built once), on
     the flat float32 observation vector that training reads. `tyre` picks the car's tyre (None: the
     task's default, slip), `speed` the lane's (None: its default, 2 m/s)."""
     from pgmj.tasks import load, parse_task
     from pgmj.training.adapters import DmEnvironment
-    from pgmj.training.evaluation import episode_return, greedy_act
+    from pgmj.training.evaluation import episode_return
 
     kwargs = {"random": seed, **({} if tyre is None else {"tyre": tyre}), **({} if speed is None else {"speed": speed})}
     env = DmEnvironment(CartPoleView(load(*parse_task(task), task_kwargs=kwargs), scale))
-    act = greedy_act(policy) if greedy else (lambda observation: policy.act(observation, greedy=False))
+
+    def act(observation):
+        return policy.act(observation, greedy=greedy)
+
     return [episode_return(env, act, None) for _ in range(episodes)]  # the task's generator, seeded once

@@ -31,7 +31,6 @@ LIDAR_MOUNT = (0.275, 0.0, 0.1)  # m in the chassis frame (rear-axle origin): th
 LIDAR_FIELD = math.radians(270.0)  # a Hokuyo UST-10LX's field of view, centred ahead
 LIDAR_RANGE = 10.0  # m: its range; a ray that hits nothing reads this
 RACE_LAPS = 2  # the episode ends (discount 1) when this many laps are done
-AY_WINDOW = 5  # control steps (0.1 s) over which the lateral acceleration is measured: one 20 ms step shows chatter
 
 
 def race_track(track) -> Track:
@@ -45,26 +44,6 @@ def race_track(track) -> Track:
     if isinstance(track, str) and track.endswith(".csv"):
         return Track.from_csv(track)
     raise ValueError(f"track must be one of {', '.join(RACE_TRACKS)}, a seed, a .csv path or a Track, got {track!r}")
-
-
-def centre_of_mass_velocity(planar) -> np.ndarray:
-    """The CoG's (ẋ, ẏ) from a ``planar_state`` (the rear axle's): v + θ̇ ẑ × lr ê_θ."""
-    _, _, theta, vx, vy, yaw_rate = planar
-    return np.array((vx - yaw_rate * CAR.lr * math.sin(theta), vy + yaw_rate * CAR.lr * math.cos(theta)))
-
-
-def lateral_accelerations(velocities, dt, window=AY_WINDOW) -> np.ndarray:
-    """|a_y| (m/s²) along a run of CoG velocities (N, 2) taken every `dt` s: the acceleration normal to the
-    velocity, the one the tyres' total friction bounds by μg, from the velocity's change over `window` steps
-    (|v × Δv/Δt| / |v|; 0 below 0.5 m/s, where the heading is ill-defined). One 0 for a run shorter than that."""
-    v = np.asarray(velocities, dtype=np.float64)
-    if len(v) <= window:
-        return np.zeros(1)
-    accel = (v[window:] - v[:-window]) / (window * dt)
-    middle = 0.5 * (v[window:] + v[:-window])
-    speed = np.hypot(middle[:, 0], middle[:, 1])
-    return np.where(speed > 0.5, np.abs(middle[:, 0] * accel[:, 1] - middle[:, 1] * accel[:, 0])
-                    / np.maximum(speed, 0.5), 0.0)
 
 
 class Race(f1tenth.CarTask):

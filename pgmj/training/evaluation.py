@@ -60,10 +60,12 @@ def _evaluation_seeds(seed: int, budget: int, episodes: int) -> tuple:
 def greedy_returns(policy, config, seeds) -> list[float]:
     """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed.
 
-    Any object with ``act(observation, greedy=True)``; a `Policy`'s is its agent's, the numpy
-    `pgmj.agents.stacked.ActionSampler` with one seed (no torch dispatch a step)."""
+    Any object with ``act(observation, greedy=True)``; a `Policy`'s is its agent's numpy
+    `pgmj.agents.stacked.ActionSampler`, built once (`Policy.act`: no torch dispatch a step)."""
     env = make_environment(config, config.seed)
-    act = greedy_act(policy)
+
+    def act(observation):
+        return policy.act(observation, greedy=True)
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
         return [episode_return(env, act, seed) for seed in seeds]
 
@@ -76,12 +78,6 @@ def episode_return(env, act, seed) -> float:
         observation, reward, _, last = env.step(act(observation))
         total += reward
     return total
-
-
-def greedy_act(policy):
-    """``act(observation)``: the greedy action of `policy` (a `Policy`'s through its agent's sampler, built once:
-    `Policy.act`)."""
-    return lambda observation: policy.act(observation, greedy=True)
 
 
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:
@@ -130,5 +126,5 @@ def read_checkpoints(folder) -> list[dict]:
                 for row in csv.DictReader(file)]
 
 
-__all__ = ["EPISODES", "episode_return", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_act", "greedy_returns", "read_checkpoints",
+__all__ = ["EPISODES", "episode_return", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints",
            "record_checkpoint"]
