@@ -279,6 +279,14 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert path.stat().st_mtime_ns > 0
     # the resume keeps the first invocation's section times
     assert json.loads((out / "sections" / "timings.json").read_text()) == timings
+    # a section whose cache is removed is computed, and timed, again; the others keep theirs
+    (out / "sections" / "controls.json").unlink()
+    stale = {**timings, "controls": {**timings["controls"], "seconds": -1.0, "date": "before"}}
+    (out / "sections" / "timings.json").write_text(json.dumps(stale))
+    study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)
+    again = json.loads((out / "sections" / "timings.json").read_text())
+    assert again["controls"]["seconds"] >= 0.0 and again["controls"]["date"] != "before"
+    assert {k: v for k, v in again.items() if k != "controls"} == {k: v for k, v in timings.items() if k != "controls"}
 
 
 def test_a_failing_goal_fails_the_validation_and_the_end_to_end_assertion(tmp_path, monkeypatch):

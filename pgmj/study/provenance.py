@@ -37,15 +37,17 @@ def command() -> str:
 
 
 class Timings:
-    """``OUT/sections/timings.json``: {section: {"seconds", "commit", "command", "date"}}; the first record wins."""
+    """``OUT/sections/timings.json``: {section: {"seconds", "commit", "command", "date"}}: the invocation that did a
+    section's work (a resume that reads its cache or its finished runs keeps that record)."""
 
     def __init__(self, out: Path):
         self.path = Path(out) / "sections" / "timings.json"
         self.records = json.loads(self.path.read_text()) if self.path.is_file() else {}
 
-    def record(self, section: str, seconds: float):
-        """Keeps `seconds` for `section` unless an earlier invocation already finished it."""
-        if section in self.records:
+    def record(self, section: str, seconds: float, replace: bool = False):
+        """Keeps `seconds` for `section` unless an earlier invocation already finished it and this one did not
+        compute it again (`replace`)."""
+        if section in self.records and not replace:
             return
         self.records[section] = {"seconds": float(seconds), "commit": commit(),
                                  "command": command(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}

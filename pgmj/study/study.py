@@ -36,11 +36,13 @@ class Sections:
     def __init__(self, out: Path):
         self.folder = out / "sections"
         self.folder.mkdir(parents=True, exist_ok=True)
+        self.computed = set()  # the sections this invocation computed (not read from their cache)
 
     def get(self, name, compute):
         path = self.folder / f"{name}.json"
         if path.is_file():
             return json.loads(path.read_text())
+        self.computed.add(name)
         result = compute()
         atomic_write_text(path, json.dumps(result, indent=2, default=str) + "\n")
         return result
@@ -382,7 +384,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
                    " so far)")
         began = time.perf_counter()
         parts[name] = compute()
-        timings.record(name, time.perf_counter() - began)
+        # a section computed again (its cache removed) is timed again: its figures are this invocation's
+        timings.record(name, time.perf_counter() - began, replace=name in sections.computed)
 
     section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
