@@ -1,5 +1,5 @@
 """Reference trajectories of every task's step, replayed by tests/test_trajectories.py, which holds today's step to
-them with `np.array_equal`.
+them within `tolerance` (the episode ends exactly), and holds two runs in one process to each other bit for bit.
 
 Each domain has its own recording (`RECORDED_AT`, `fixture`):
 
@@ -13,11 +13,31 @@ its commit. The models it was recorded on are copies in ``tests/fixtures/`` (`FI
 `fixture_models`, so that a later change to ``models/*.xml`` does not invalidate it; the car's parameter table
 (`pgmj.reference.vehicle.F1TENTH`, which the task reads as well as the XML) is tied by its hash
 (`vehicle_hash`): when it changes, the car's cases are skipped, saying so.
+
+Why a tolerance and not the recorded bits: a fixture is recorded on one CPU, and numpy picks its kernels
+(`numpy.show_runtime()`: X86_V3 is AVX2, X86_V4 and AVX512_ICL are AVX-512) by the CPU it runs on. Two conforming
+kernels of one transcendental function (arctan2, cos, exp) may differ in the last bits: numpy holds each float64
+kernel within 2 ulp of the true value (its own `test_umath_accuracy` tables), so two of them differ by at most
+`KERNEL_ULPS` = 4 ulp. On an AVX-512 machine the car's ė_ψ came out up to 6e-14 away from the AVX2 recording, and
+the swing-up's reward 1.4e-17 (numpy 2.4.6, MuJoCo unchanged); with `NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL"`
+the same machine gives the recorded bits. `tolerance` bounds what such differences can become:
+
+    |Δ| ≤ KERNEL_ULPS · eps · (S · (1 + n · G) + R)
+
+- S: the array's scale, max(1, max |recorded value|): an ulp is relative to it.
+- n · G: a difference that enters the state at a step grows along the rest of the episode by at most G, the
+  rollout's own amplification, measured by `growth` (a second rollout of the recorded actions with every episode's
+  first velocities moved by h = 1e-9: max |Δ| / h); n steps (the longest episode) each add one. This is the
+  Lyapunov term: 8.8e6 on balance (open-loop replay of an unstable pole over 4 s), below 1 on the car's lane.
+- R: the reading's own condition, for a task on a track (`reading_condition`): its curvature κ is a heading
+  difference over a sample spacing ds, so a heading's 4 ulp of π become 2 · 4 ulp · π / ds in κ, and v times that
+  in ė_ψ = θ̇ − κ·ṡ: R = 2π · v / ds_min (times the cart-pole view's largest factor).
 """
 
 import contextlib
 import dataclasses
 import hashlib
+import math
 import pathlib
 
 import numpy as np
@@ -26,7 +46,11 @@ FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
 RECORDED_AT = {"cartpole": "5e15184", "f1tenth": "05b94ce"}  # domain: the commit its trajectories were recorded at
 FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_05b94ce.xml",
                   "f1tenth_slip.xml": "f1tenth_slip_05b94ce.xml"}
-SEEDS = (3, 4, None, 5, 6, None)  # an episode's reset seed; None: the task's generator goes on
+SEEDS = (3, 4, None, 5, 6, None)
+KERNEL_ULPS = 4  # two float64 kernels of one function, each within 2 ulp of the true value (numpy's accuracy tables)
+EPS = float(np.finfo(np.float64).eps)
+KICK = 1e-9  # `growth`'s velocity perturbation: far above rounding, far below the dynamics' nonlinear scale
+FLOAT_KEYS = ("observations", "rewards")  # compared within `tolerance`; every other array exactly  # an episode's reset seed; None: the task's generator goes on
 
 # name: (domain, task, task_kwargs, view scale or None)
 DM_CASES = {
@@ -159,6 +183,51 @@ def run_gym(env, choose, seeds=(3, 4)):
             done, t = term or trunc, t + 1
     return {"actions": np.array(actions), "observations": np.array(observations), "rewards": np.array(rewards),
             "terminated": np.array(terminated), "truncated": np.array(truncated)}
+
+
+def kicked(choose, physics):
+    """`choose`, moving the velocities by `KICK` before each episode's first step (`growth`'s twin rollout)."""
+    kicked_episodes = set()
+
+    def choose_kicked(observation, episode, t):
+        if episode not in kicked_episodes:
+            kicked_episodes.add(episode)
+            physics().data.qvel[:] += KICK
+        return choose(observation, episode, t)
+    return choose_kicked
+
+
+def growth(reference, twin) -> float:
+    """G: max |twin − reference| / KICK over the float arrays, the twin being `kicked`; infinite when the kick changed
+    an episode's length (then no rounding-level bound holds, and the comparison is exact)."""
+    worst = 0.0
+    for key in FLOAT_KEYS:
+        if twin[key].shape != reference[key].shape:
+            return math.inf
+        worst = max(worst, float(np.nanmax(np.abs(twin[key] - reference[key]), initial=0.0)))
+    return worst / KICK
+
+
+def longest_episode(rewards) -> int:
+    """n: the most steps an episode of the recording took (an episode's first entry has no reward: NaN)."""
+    starts = np.flatnonzero(np.isnan(rewards))
+    return int(np.max(np.diff(np.append(starts, len(rewards))))) - 1
+
+
+def reading_condition(env) -> float:
+    """R (module doc): 2π · v / ds_min for a task on a track, scaled by a cart-pole view's largest factor; else 0."""
+    task = env.task
+    track, speed = getattr(task, "track", None), getattr(task, "speed", None)
+    if track is None or speed is None:
+        return 0.0
+    factor = float(np.max(np.abs(env.view_state(np.ones(4))))) if hasattr(env, "view_state") else 1.0
+    return 2 * math.pi * float(speed) / float(np.min(track.seg_length)) * factor
+
+
+def tolerance(recorded, steps: int, amplification: float, reading: float = 0.0) -> float:
+    """KERNEL_ULPS · eps · (S · (1 + n · G) + R): the module doc's bound on `recorded`'s difference."""
+    scale = max(1.0, float(np.nanmax(np.abs(recorded), initial=0.0)))
+    return KERNEL_ULPS * EPS * (scale * (1 + steps * amplification) + reading)
 
 
 def recorded_choice(actions, discrete):
