@@ -7,6 +7,7 @@
 | which shifts do the data exclude?     | `compare` (`excluded_*`)   | the one-sided tests inverted over shifts (a Hodges–Lehmann/Moses-type interval) |
 | many agents at once                   | `holm`, `decide`           | Holm's step-down adjustment of either family of p-values  |
 | what a design can detect              | `power`, `minimum_detectable_shift`, `seeds_needed` | the Mann–Whitney test simulated on draws from a reference arm |
+| the same, looked at as seeds are added | `SequentialDesign`, `decide_sequentially` | both families at each look against group-sequential boundaries (`pgmj.training.sequential`: α spent by O'Brien–Fleming), Holm across agents |
 
 **Censoring.** An unsolved seed needed more than its cap (`stats.at_cap`). Gehan's pair score counts
 x > y only where that is certain (y solved and x above it, or x unsolved at or above a solved y),
@@ -123,17 +124,19 @@ class Comparison:
 
 
 def compare(a, b, cap_a: int, cap_b: int, margin_fraction: float = EQUIVALENCE_MARGIN,
-            alpha: float = ALPHA) -> Comparison:
-    """Episodes to solve of arm a (None: unsolved) against reference arm b: Gehan, TOST at ±margin, exclusion limits.
+            alpha: float = ALPHA, margin: float | None = None) -> Comparison:
+    """Episodes to solve of arm a (None: unsolved) against reference arm b: Gehan, TOST at ±margin, exclusion limits
+    (each one-sided test at `alpha`).
 
-    The margin is `margin_fraction` of b's median (its censored median, a lower bound when half of b is unsolved)."""
+    The margin is `margin` episodes, or else `margin_fraction` of b's median (its censored median, a lower bound
+    when half of b is unsolved)."""
     from pgmj.training.stats import at_cap
 
     va, ca = at_cap(a, cap_a)
     vb, cb = at_cap(b, cap_b)
     if len(va) < 2 or len(vb) < 2:
         raise ValueError(f"each arm needs at least 2 seeds, got {len(va)} and {len(vb)}")
-    margin = margin_fraction * float(np.median(vb))
+    margin = margin_fraction * float(np.median(vb)) if margin is None else float(margin)
     z0 = float(gehan_z(va, ca, vb, cb))
     p_difference = float(min(1.0, 2 * _normal_sf(abs(z0))))
     p_equivalence = float(max(one_sided_p(va, ca, vb, cb, -margin, "greater")[0],
@@ -143,15 +146,24 @@ def compare(a, b, cap_a: int, cap_b: int, margin_fraction: float = EQUIVALENCE_M
     knots = np.unique((va[:, None] - vb[None, :]).ravel())
     grid = np.concatenate([[knots[0] - 1.0], knots, (knots[:-1] + knots[1:]) / 2, [knots[-1] + 1.0]])
     grid.sort()
-    low_rejected = np.flatnonzero(one_sided_p(va, ca, vb, cb, grid, "greater") < alpha)
-    high_rejected = np.flatnonzero(one_sided_p(va, ca, vb, cb, grid, "less") < alpha)
-    # the boundary is the first grid point past the rejected ones (the statistics are constant between knots)
-    excluded_low = (-math.inf if len(low_rejected) == 0 else math.inf if low_rejected[-1] == len(grid) - 1
-                    else float(grid[low_rejected[-1] + 1]))
-    excluded_high = (math.inf if len(high_rejected) == 0 else -math.inf if high_rejected[0] == 0
-                     else float(grid[high_rejected[0] - 1]))
+    # p("greater") rises with the shift and p("less") falls (b + d moves past a), so each boundary is found by
+    # bisection over the grid: the first grid point past the rejected ones (the statistics are constant between knots)
+    kept_low = _first(len(grid), lambda i: one_sided_p(va, ca, vb, cb, grid[i], "greater")[0] >= alpha)
+    rejected_high = _first(len(grid), lambda i: one_sided_p(va, ca, vb, cb, grid[i], "less")[0] < alpha)
+    excluded_low = -math.inf if kept_low == 0 else math.inf if kept_low == len(grid) else float(grid[kept_low])
+    excluded_high = (math.inf if rejected_high == len(grid) else -math.inf if rejected_high == 0
+                     else float(grid[rejected_high - 1]))
     return Comparison(float(np.median(va)), float(np.median(vb)), margin, p_difference, p_equivalence,
                       excluded_low, excluded_high, len(va), len(vb), int(ca.sum()), int(cb.sum()))
+
+
+def _first(n: int, holds) -> int:
+    """The first index in range(n) where the monotone predicate `holds` (False … False True … True); n if none."""
+    low, high = 0, n
+    while low < high:
+        middle = (low + high) // 2
+        low, high = (low, middle) if holds(middle) else (middle + 1, high)
+    return low
 
 
 def holm(p_values) -> np.ndarray:
@@ -230,5 +242,122 @@ def seeds_needed(reference, cap: int, fraction: float, alpha: float = ALPHA, tar
     return math.inf
 
 
-__all__ = ["ALPHA", "Comparison", "EQUIVALENCE_MARGIN", "POWER", "common_cap_z", "compare", "decide", "gehan_z", "holm",
-           "minimum_detectable_shift", "one_sided_p", "pair_scores", "power", "seeds_needed"]
+@dataclasses.dataclass(frozen=True)
+class SequentialDesign:
+    """A group-sequential comparison, declared before any run: looks at `looks` seeds an arm, equivalence at
+    ±`margin_fraction` of the reference arm's median at the first look (held for the later looks, so that the
+    hypotheses do not move), α spent over the looks by `spending` (`pgmj.training.sequential`) in each family
+    (difference, two-sided; equivalence, each arm of the TOST one-sided), Holm across the agents."""
+
+    looks: tuple
+    margin_fraction: float = EQUIVALENCE_MARGIN
+    alpha: float = ALPHA
+    spending: str = "obrien-fleming"
+
+    @property
+    def fractions(self) -> tuple:
+        from pgmj.training.sequential import fractions_of
+
+        return fractions_of(self.looks)
+
+    def boundary(self, look: int, level: float, sides: int) -> float:
+        """The z boundary at `look` (0-based) for a hypothesis tested at `level`."""
+        from pgmj.training.sequential import boundaries
+
+        return boundaries(self.fractions, level, sides, self.spending)[look]
+
+
+@dataclasses.dataclass(frozen=True)
+class SequentialVerdict:
+    """One agent's course through a `SequentialDesign`: its verdict, the look (1-based) at which it fell (None
+    while open or when inconclusive at the end), and its comparison at every look it reached, whose exclusion
+    limits are repeated confidence limits (each one-sided test at the look's boundary for level α / m)."""
+
+    verdict: str  # "equivalent", "different", "inconclusive" (every look reached, none rejected) or "open"
+    look: int | None
+    seeds: int  # seeds an arm at the last look it reached
+    looks: tuple  # Comparison at each look reached
+    margin: float
+
+    @property
+    def open(self) -> bool:
+        return self.verdict == "open"
+
+
+def _z_of_p(p: float) -> float:
+    from scipy.special import ndtri
+
+    return float(-ndtri(min(max(p, 1e-300), 1.0)))
+
+
+def _holm_look(z, rejected, m, design, look, alpha, sides):
+    """Holm's step-down at one look (`pgmj.training.sequential.holm_at_looks`): `z` {name: statistic} of the
+    hypotheses tested there, `rejected` {name: look} so far (updated)."""
+    while True:
+        level = alpha / (m - len(rejected))
+        c = design.boundary(look, level, sides)
+        new = [name for name, value in z.items() if name not in rejected and value >= c]
+        if not new:
+            return
+        rejected.update({name: look for name in new})
+        if len(rejected) == m:
+            return
+
+
+def decide_sequentially(arms: dict, cap_a: int, cap_b: int, design: SequentialDesign) -> dict:
+    """{name: SequentialVerdict} of arms {name: (a, b)} (episodes to solve per seed, None unsolved, by seed) under
+    `design`. Look k takes the first looks[k] seeds of each arm; an agent stops at the look where either family
+    rejects (equivalence first: a shift within the margin that is not zero is equivalent), and is "open" at a look
+    it has not the seeds for. A pure function of the seeds: the study's runner and the report call it alike."""
+    m = len(arms)
+    first = design.looks[0]
+    margins = {}
+    for name, (a, b) in arms.items():
+        if len(a) >= first and len(b) >= first:
+            from pgmj.training.stats import at_cap
+
+            margins[name] = design.margin_fraction * float(np.median(at_cap(b[:first], cap_b)[0]))
+    comparisons = {name: [] for name in arms}
+    equivalent, different, stopped = {}, {}, {}
+    for k, n in enumerate(design.looks):
+        live = [name for name in margins if name not in stopped and len(arms[name][0]) >= n and len(arms[name][1]) >= n]
+        if not live:
+            break
+        repeated = 1 - float(_normal_cdf(design.boundary(k, design.alpha / m, 1)))  # the RCI's one-sided level
+        z_equivalence, z_difference = {}, {}
+        for name in live:
+            a, b = arms[name]
+            c = compare(a[:n], b[:n], cap_a, cap_b, alpha=repeated, margin=margins[name])
+            comparisons[name].append(c)
+            z_difference[name] = abs(_z_of_p(c.p_difference / 2))
+            z_equivalence[name] = _z_of_p(c.p_equivalence)
+        _holm_look(z_equivalence, equivalent, m, design, k, design.alpha, 1)
+        _holm_look(z_difference, different, m, design, k, design.alpha, 2)
+        for name in live:
+            if name in equivalent or name in different:
+                stopped[name] = k
+    verdicts = {}
+    for name in arms:
+        looks = tuple(comparisons[name])
+        seeds = looks[-1].n_a if looks else min(len(arms[name][0]), len(arms[name][1]))
+        if name in equivalent:
+            verdict, look = "equivalent", equivalent[name] + 1
+        elif name in different:
+            verdict, look = "different", different[name] + 1
+        elif len(looks) == len(design.looks):
+            verdict, look = "inconclusive", None
+        else:
+            verdict, look = "open", None
+        verdicts[name] = SequentialVerdict(verdict, look, seeds, looks, margins.get(name, math.nan))
+    return verdicts
+
+
+def _normal_cdf(z):
+    from scipy.special import ndtr
+
+    return ndtr(z)
+
+
+__all__ = ["ALPHA", "Comparison", "EQUIVALENCE_MARGIN", "POWER", "SequentialDesign", "SequentialVerdict", "common_cap_z",
+           "compare", "decide", "decide_sequentially", "gehan_z", "holm", "minimum_detectable_shift", "one_sided_p",
+           "pair_scores", "power", "seeds_needed"]
