@@ -117,3 +117,48 @@ def test_verdicts_fall_at_a_look_and_open_agents_wait_for_their_seeds():
     fixed = equivalence.compare(arms["noisy"][0], arms["noisy"][1], 1000, 1000, margin=verdicts["noisy"].margin)
     last = verdicts["noisy"].looks[-1]
     assert last.excluded_low <= fixed.excluded_low and last.excluded_high >= fixed.excluded_high
+
+
+def test_the_study_trains_more_seeds_only_for_the_agents_whose_verdict_is_open(tmp_path):
+    """`pgmj.study.comparison.run_looks` on a budget with looks at 4 and 8 seeds: an agent decided at the first look
+    gets no more seeds, an open one gets seeds 4–7 on both cart-poles, and the full budget declares 50/100/200/400."""
+    import dataclasses
+
+    from pgmj.study import comparison, plan, seeds
+
+    budget = dataclasses.replace(plan.FULL, comparison_seeds=4, comparison_looks=(4, 8))
+    assert plan.FULL.comparison_design(10).looks == (50, 100, 200, 400)
+    assert plan.FULL.comparison_design(10).spending == "obrien-fleming" and plan.FULL.comparison_design(10).margin_fraction == 0.10
+    assert dataclasses.replace(plan.FULL, comparison_seeds=20).comparison_design(10).looks == (20,)  # a fixed design
+    assert plan.QUICK.comparison_design(3) is None  # the quick plan has no Gym cart-pole
+    cap = budget.episodes["cartpole/balance_v0"]
+    # every agent's arms as far apart as seeds go: at 4 seeds |z| ≤ 2.3, under the first look's boundary (t = 1/2,
+    # α/7: 4.0), so every verdict is open; at 8 seeds |z| = 3.4 passes the last look's 2.7
+    table = {agent: ([100, 101, 102, 103], [900, 901, 902, 903]) for agent in budget.comparison_agents()}
+
+    def write():
+        rows = []
+        for agent, (mujoco, gym) in table.items():
+            name, preset = seeds.agent_preset(agent)
+            for task, values in zip(plan.COMPARISON_TASKS, (mujoco, gym)):
+                rows += [{"task": task, "agent": name, "preset": preset, "seed": k, "cap": cap, "episodes_to_solve": v,
+                          "solved": 1, "greedy_return": ""} for k, v in enumerate(values)]
+        seeds.write(tmp_path, rows)
+
+    write()
+    trained = []
+
+    def train(jobs):
+        trained.extend(jobs)
+        for config, _ in jobs:  # each new seed lands where its arm's others did
+            agent = next(a for a in table if seeds.agent_preset(a) == (config.agent, config.preset))
+            arm = table[agent][plan.COMPARISON_TASKS.index(config.task)]
+            arm.append(arm[-1] + 1)
+        return []
+
+    looks = comparison.run_looks(tmp_path, budget, 10, train, lambda jobs, results: write())
+    assert [look["look"] for look in looks] == [2] and set(looks[0]["agents"]) == set(budget.comparison_agents())
+    assert sorted({config.seed for config, _ in trained}) == [4, 5, 6, 7]
+    assert {config.task for config, _ in trained} == set(plan.COMPARISON_TASKS)
+    final = comparison.verdicts(tmp_path, budget, 10)
+    assert {v.verdict for v in final.values()} == {"different"} and {v.look for v in final.values()} == {2}

@@ -4,6 +4,8 @@
 import dataclasses
 from pathlib import Path
 
+from pgmj.training.equivalence import SequentialDesign
+
 # Each name says what it runs (pgmj.agents): REINFORCE with a value baseline, A2C, PPO, the linear policy done right.
 DISCRETE_AGENTS = ("reinforce", "actor-critic", "ppo", "linear-reinforce")
 CONTINUOUS_AGENTS = ("reinforce", "actor-critic", "ppo")  # Gaussian heads; the linear baseline is Bernoulli
@@ -36,6 +38,8 @@ class Budget:
     checkpoint_every: int | None = None  # episodes between checkpoints (each one greedily evaluated); None: 10
     left_out: tuple = ()  # (task, agent, why) for the pairs of `PLAN` that this budget's plan leaves out
     comparison_seeds: int | None = None  # seeds of each agent on `COMPARISON_TASKS`; None: as every task
+    # the comparison's looks (seeds an arm), the first being `comparison_seeds`; None: one look at those seeds
+    comparison_looks: tuple | None = None
     cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
     # starts (reset seeds) per test track of the race PPO and the pure pursuit (`pgmj.study.race_ppo`): 3 cost
     # ~15 s on this 2-core machine (~0.6 s an episode of two laps, measured), so both budgets take them
@@ -48,6 +52,32 @@ class Budget:
         """The seeds each agent trains on `task`: `comparison_seeds` on MuJoCo's and Gym's paper cart-poles (the
         comparison that needs them to decide), `seeds` elsewhere."""
         return self.comparison_seeds if self.comparison_seeds and task in COMPARISON_TASKS else seeds
+
+    def comparison_design(self, seeds: int) -> SequentialDesign | None:
+        """The MuJoCo–Gym comparison's design (`COMPARISON_DESIGN`) at this budget: its declared looks where they
+        start at this budget's comparison seeds, else one look at them (a fixed design: `--comparison-seeds N`,
+        `--seeds N`); None where the plan has no comparison."""
+        planned = {task for task, _, _ in self.training_plan()}
+        if not all(task in planned for task in COMPARISON_TASKS):
+            return None
+        first = self.seeds_for(COMPARISON_TASKS[0], seeds)
+        looks = self.comparison_looks if self.comparison_looks and self.comparison_looks[0] == first else (first,)
+        return dataclasses.replace(COMPARISON_DESIGN, looks=tuple(looks))
+
+    def comparison_agents(self) -> tuple:
+        """The agents that train on both of `COMPARISON_TASKS`, in the plan's order."""
+        rows = {task: agents for task, _, agents in self.training_plan()}
+        return tuple(a for a in rows.get(COMPARISON_TASKS[0], ()) if a in rows.get(COMPARISON_TASKS[1], ()))
+
+
+# The MuJoCo–Gym comparison (issue 32), declared before any run: looks at 50, 100, 200 and 400 seeds an arm; at
+# each, TOST at ±10% of Gym's median at the first look and a two-sided Gehan test, each family spending α = 0.05
+# over the looks by Lan–DeMets' O'Brien–Fleming-type function, Holm across the agents
+# (`pgmj.training.equivalence.decide_sequentially`); an agent gets more seeds only while its verdict is open
+# (`pgmj.study.comparison`). At 50 seeds all 7 verdicts were inconclusive (issue 32), and the power simulation asked
+# for 40 (actor-critic), 80 (ppo) and more than 200 seeds an arm for the others.
+COMPARISON_DESIGN = SequentialDesign(looks=(50, 100, 200, 400), margin_fraction=0.10, alpha=0.05,
+                                     spending="obrien-fleming")
 
 
 FULL = Budget(
@@ -64,6 +94,7 @@ FULL = Budget(
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
     comparison_seeds=50,
+    comparison_looks=COMPARISON_DESIGN.looks,
     # The cross matrix, from measurements (lockstep, 2 seeds a group, this 2-core machine under load; CPU s a run at
     # 120 episodes): PPO 21-23 s (MuJoCo@4 23, ST@4 22, KS@4 21), REINFORCE 8-11 s; the greedy policy then kept the
     # lane in 9 of 12 such PPO runs and 4 of 4 REINFORCE, few of them met the gym criterion (which needs 100
@@ -136,6 +167,16 @@ def run_folder(out: Path, task: str, agent: str, seed: int, kind: str = "train")
 
 def _checkpoints(budget) -> dict:
     return {} if budget.checkpoint_every is None else {"checkpoint_every": budget.checkpoint_every}
+
+
+def comparison_jobs(out, budget, agents, first: int, last: int):
+    """The runs of seeds first … last − 1 of `agents` on both of `COMPARISON_TASKS` (a look's new seeds)."""
+    from pgmj.training.config import TrainConfig
+
+    return [(TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task], criterion=criterion,
+                         until_solved=True, **_checkpoints(budget)), run_folder(out, task, agent, seed))
+            for task, criterion, planned in budget.training_plan() if task in COMPARISON_TASKS
+            for agent in planned if agent in agents for seed in range(first, last)]
 
 
 def training_jobs(out, budget, seeds):

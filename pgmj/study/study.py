@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import gifs, provenance, race_ppo, race_transfer, report
+from pgmj.study import comparison, gifs, provenance, race_ppo, race_transfer, report
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_SPEED,
                              TRANSFER_TARGET, TRANSFER_VIEW,
@@ -99,18 +99,25 @@ def longest_first(jobs):
 
 def training_section(out, budget, seeds, backend, workers, ray_address, tensorboard=None):
     jobs = training_jobs(out, budget, seeds)
-    results = pool.run_jobs(longest_first(jobs), backend, workers, ray_address,
-                            description="training", evaluate_checkpoints=True, tensorboard=tensorboard)
+    train = lambda jobs: pool.run_jobs(longest_first(jobs), backend, workers, ray_address, description="training",
+                                       evaluate_checkpoints=True, tensorboard=tensorboard)
+    results = train(jobs)
+
+    def record(more_jobs, more_results):  # a look's runs join the table and seeds.csv
+        jobs.extend(more_jobs), results.extend(more_results)
+        seeds_file.write(out, seeds_file.rows_from_runs(jobs, {str(r["folder"]): r["summary"] for r in results if r["ok"]}))
+
+    record([], [])
+    looks = comparison.run_looks(out, budget, seeds, train, record)  # MuJoCo against Gym: the open agents' seeds
     order = {str(folder): k for k, (_, folder) in enumerate(jobs)}
     results = sorted(results, key=lambda r: order.get(str(r["folder"]), len(order)))  # the report's order: the plan's
     rows, failures = training_table(results)
-    seeds_file.write(out, seeds_file.rows_from_runs(jobs, {str(r["folder"]): r["summary"] for r in results if r["ok"]}))
     figures = {}
     from pgmj.training.compare import plot_learning_curves
 
     for task, criterion, agents in budget.training_plan():
-        curves = {agent: [run_folder(out, task, agent, s) for s in range(budget.seeds_for(task, seeds))
-                          if (run_folder(out, task, agent, s) / "metrics.csv").is_file()] for agent in agents}
+        curves = {agent: [folder for _, folder in jobs if folder.parent == run_folder(out, task, agent, 0).parent
+                          and (folder / "metrics.csv").is_file()] for agent in agents}
         curves = {k: v for k, v in curves.items() if v}
         if not curves:
             continue
@@ -118,7 +125,7 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
         png = out / f"curves-{task.replace('/', '-').replace(':', '-')}.png"
         plot_learning_curves(curves, png, metric=metric, title=f"{task}: {metric}, mean ± t 95% CI over seeds")
         figures[task] = png.name
-    return {"rows": rows, "failures": failures, "figures": figures}
+    return {"rows": rows, "failures": failures, "figures": figures, "looks": looks}
 
 
 def validate_one(name, argv, out) -> dict:
