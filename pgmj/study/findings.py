@@ -1,26 +1,30 @@
-"""The report's findings: each a short paragraph with its figure, its CI and a verdict, drawn from the sections.
+"""The report's findings: each a question, its verdict, one or two sentences and a small table or a figure, drawn
+from the sections; the Summary (`pgmj.study.summary`) is made from the same `Finding`s, never from their text.
 
-| finding              | from                                                   | verdict on                                   |
-|----------------------|--------------------------------------------------------|----------------------------------------------|
-| the paper's claims   | the seed's agents on MuJoCo's and Gym's CartPole-v0    | the paper's single run against a prediction interval for one more run |
-| MuJoCo against Gym   | each agent's episodes-to-solve on both (``seeds.csv``)  | equivalent / different / inconclusive: TOST at ±10% of Gym's median and Gehan's Mann–Whitney, Holm across agents (`pgmj.training.equivalence`), with the shifts the data exclude |
-| the analogy          | the analogy section (slip and rigid car)               | the pole's unstable mode against the car's modes |
-| the transfer         | zero-shot, fine-tuned and scratch on the lane          | seeds keeping the lane (≥ 475) with Wilson CIs; fine-tuning by non-overlapping Student-t CIs of the returns and Mann–Whitney on the episodes to solve |
-| the kinematic domain | ``pgmj validate car``                                  | where KS first errs by 1 cm/m, against Polack's 0.5 μg |
-| what would change    | the seed counts, caps and tyres above                  | one sentence each                            |
+| finding                  | from                                                   | verdict on                                   |
+|--------------------------|--------------------------------------------------------|----------------------------------------------|
+| the paper's claims       | the seed's agents on MuJoCo's and Gym's CartPole-v0    | the paper's single run against a prediction interval for one more run |
+| MuJoCo against Gym       | each agent's episodes-to-solve on both (``seeds.csv``)  | equivalent / different / inconclusive at the look where it fell (`pgmj.study.comparison`, `plan.COMPARISON_DESIGN`) |
+| the analogy              | the analogy section (slip and rigid car)               | the pole's unstable mode against the car's modes |
+| the transfer             | zero-shot on the lane, beside the controls             | seeds keeping the lane (≥ 475) with Wilson CIs |
+| fine-tuning              | fine-tuned and scratch runs on the lane                | Mann–Whitney on the episodes to solve        |
+| the race                 | the race transfer and the race PPO sections            | laps finished; median laps against the pure pursuit's |
+| the cross matrix         | policies trained on each world, greedy on every world  | seeds keeping the lane on their own world and on the others |
+| the kinematic domain     | ``pgmj validate car``                                  | where KS first errs by 1 cm/m, against Polack's 0.5 μg |
 
-An unsolved seed is censored at its cap (it needed more): the medians and IQMs that take one in are
-lower bounds and say so, and the rank tests count a pair only where its order is certain (Gehan).
+An unsolved seed is censored at its cap (it needed more): the medians that take one in are lower bounds and say
+so, and the rank tests count a pair only where its order is certain (Gehan).
 """
 
+import dataclasses
 import math
 
 import numpy as np
 
-from pgmj.study import cross
+from pgmj.study import cross as cross_matrix
+from pgmj.study import race_ppo, race_transfer
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
-from pgmj.study import race_ppo, race_transfer
 from pgmj.training import stats
 
 PAPER_CLAIMS = (("actor-critic:paper", 190, "its actor-critic (the Keras example run exactly)"),
@@ -29,6 +33,49 @@ DONE_RIGHT = (("actor-critic:paper", "actor-critic"), ("linear-reinforce:as-writ
               ("reinforce:paper", "reinforce"))
 SIGNIFICANCE = 0.05
 POLACK_LIMIT = 0.5  # μg: Polack et al.'s consistency limit of the kinematic bicycle
+FOREST = "forest-mujoco-vs-gym.png"
+COUNTS = "transfer-counts.png"
+HEAT_MAPS = "cross-heat-maps.png"
+LAP_TIMES = "race-lap-times.png"
+RACE_MAP = "race-laps.png"
+
+
+@dataclasses.dataclass(frozen=True)
+class Finding:
+    """One finding: its heading, the question the Summary asks, the verdict it gives (a phrase), one or two
+    sentences, a small Markdown table, a figure (a PNG beside the report) and the figures it rests on."""
+
+    title: str
+    question: str
+    verdict: str
+    text: str
+    table: tuple = ()
+    figure: str | None = None
+    results: dict = dataclasses.field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        lines = [f"### {self.title}", "", self.text, ""]
+        lines += [*self.table, ""] if self.table else []
+        lines += [f"![{self.title}]({self.figure})", ""] if self.figure else []
+        return lines
+
+
+def number(value, digits: int = 1) -> str:
+    """A figure as a reader wants it: `digits` decimals, whole numbers bare, no signed zero, "–" for none."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if math.isinf(value):
+        return "∞" if value > 0 else "−∞"
+    value = float(value)
+    text = str(int(round(value))) if value == round(value) else f"{value:.{digits}f}"
+    return "0" if float(text) == 0 else text
+
+
+def _write_png(figure, path) -> None:
+    from pgmj.rendering.figures import png
+    from pgmj.training.files import atomic_write_bytes
+
+    atomic_write_bytes(path, png(figure))
 
 
 def control_name(row) -> str:
@@ -36,9 +83,12 @@ def control_name(row) -> str:
     return row["policy"].replace("k·", f"{row['k']:g}·") if row.get("k") is not None else row["policy"]
 
 
-def _wilson(row) -> str:
-    low, high = stats.wilson_ci(row["kept"], row["episodes"])
-    return f"[{100 * low:.0f}%, {100 * high:.0f}%]"
+def _count(kept, n) -> str:
+    """"k/n [Wilson 95% CI]"."""
+    if not n:
+        return "–"
+    low, high = stats.wilson_ci(kept, n)
+    return f"{kept}/{n} [{100 * low:.0f}%, {100 * high:.0f}%]"
 
 
 def kept_text(per_seed) -> str:
@@ -59,223 +109,255 @@ def episodes(out, task, agent, seeds, cap):
     return np.array([cap if v is None else v for v in raw], dtype=float), raw
 
 
-def _fmt(x):
-    return f"{x:.0f}" if float(x) == int(x) else f"{x:.1f}"
-
-
-def _mean(mean, half_width) -> str:
-    """"m ± h", or "m (one seed)" where there is no interval."""
-    if half_width is None or not math.isfinite(half_width):
-        return f"{mean:.1f} (no CI: one seed)"
-    return f"{mean:.1f} ± {half_width:.1f}"
-
-
 def solved_text(raw) -> str:
     return f"{sum(v is not None for v in raw)}/{len(raw)} solved"
 
 
-def _median_text(raw, cap):
-    return f"{stats.censored_median_ci(raw, cap)}, {solved_text(raw)}"
-
-
-def paper_claims(out, budget, seeds, mujoco_task, gym_task):
-    lines = ["### The paper's claims", ""]
-    sentences = []
-    for agent, claim, what in PAPER_CLAIMS:
-        parts = []
+def paper_claims(out, budget, seeds, mujoco_task, gym_task) -> Finding:
+    """The paper's single runs against where one more run of ours lands (a distribution-free prediction interval)."""
+    rows, where = [], {}
+    for agent, claim, _ in PAPER_CLAIMS:
         for task in (gym_task, mujoco_task):
             cap = budget.episodes[task]
             _, raw = episodes(out, task, agent, budget.seeds_for(task, seeds), cap)
-            if not raw:
-                continue
-            ci = stats.censored_median_ci(raw, cap)
             values, censored = stats.at_cap(raw, cap)
             if len(values) < 2:
                 continue
-            interval = stats.prediction_interval(values, censored)
+            ci, interval = stats.censored_median_ci(raw, cap), stats.prediction_interval(values, censored)
             inside = interval.contains(claim)
-            verdict = ("one more run landing there is consistent with these seeds" if inside else
-                       "outside where one more run lands" + (" (faster)" if claim < interval.low else " (slower)"))
-            parts.append(f"on `{task}` a median {ci.median} episodes [95% CI {ci.low}, {ci.high}], {solved_text(raw)};"
-                         f" a single run's prediction interval {interval}: {claim} is {verdict}")
-        if parts:
-            sentences.append(f"The paper reports one run of ≈{claim} episodes for {what} (`{agent}`); a single run is"
-                             " judged against where one more run of ours would land (order statistics,"
-                             " distribution-free), not against the median's CI: " + "; ".join(parts) + ".")
-    right = []
-    for as_written, done_right in DONE_RIGHT:
-        task = mujoco_task
-        cap = budget.episodes[task]
-        a, ra = episodes(out, task, done_right, budget.seeds_for(task, seeds), cap)
-        b, rb = episodes(out, task, as_written, budget.seeds_for(task, seeds), cap)
+            side = "inside" if inside else "outside, faster" if claim < interval.low else "outside, slower"
+            where.setdefault(agent, []).append((task, side))
+            rows.append(f"| `{agent}` | ≈{claim} | `{task}` | {ci.median} [{ci.low}, {ci.high}] | {solved_text(raw)} |"
+                        f" {interval} | {side} |")
+    title, question = "The paper's claims", "Does the paper's single run land where one more of ours would?"
+    if not rows:
+        return Finding(title, question, "no run of the seed's agents finished", "No run of the seed's agents finished.")
+    verdict = "; ".join(f"`{agent}` " + ", ".join(f"{side} on `{task}`" for task, side in found)
+                        for agent, found in where.items())
+    text = ("The paper reports one run each: ≈190 episodes for its actor-critic and ≈500 for its REINFORCE listing."
+            " A single run is judged against where one more of ours would land (order statistics, distribution-free),"
+            " not against the median's CI.")
+    table = ("| the paper's agent | its run | task | median [95% CI] | solved | one more run lands in | the paper's"
+             " run |", "|---|---|---|---|---|---|---|", *rows)
+    return Finding(title, question, verdict, text, table, results={"where": where})
+
+
+def done_right(out, budget, seeds, mujoco_task) -> list[str]:
+    """The seed's agents against the same algorithms done right (median difference, bootstrap 95% CI): a table."""
+    rows = []
+    cap = budget.episodes[mujoco_task]
+    for as_written, right in DONE_RIGHT:
+        a, ra = episodes(out, mujoco_task, right, budget.seeds_for(mujoco_task, seeds), cap)
+        b, rb = episodes(out, mujoco_task, as_written, budget.seeds_for(mujoco_task, seeds), cap)
         if len(a) and len(b):
             diff, low, high = stats.median_difference(a, b)
-            right.append(f"`{done_right}` against `{as_written}` on `{task}`: {_fmt(diff)} episodes"
-                         f" [{_fmt(low)}, {_fmt(high)}] ({solved_text(ra)} against {solved_text(rb)})")
-    if right:
-        sentences.append("Done right (median difference, bootstrap 95% CI, unsolved seeds at the cap): "
-                         + "; ".join(right) + ".")
-    return lines + [" ".join(sentences) or "No run of the seed's agents finished.", ""]
-
-
-def _shift(value) -> str:
-    return "−∞" if value == -math.inf else "∞" if value == math.inf else _fmt(round(value, 1))
+            rows.append(f"| `{right}` | `{as_written}` | {number(diff)} [{number(low)}, {number(high)}] |"
+                        f" {solved_text(ra)} | {solved_text(rb)} |")
+    if not rows:
+        return []
+    return ["### The seed's agents done right", "",
+            f"On `{mujoco_task}`: the median difference in episodes to solve, done right minus as written, with its"
+            " bootstrap 95% CI (an unsolved seed at the cap).", "",
+            "| done right | as written | median difference [95% CI] | solved, done right | solved, as written |",
+            "|---|---|---|---|---|", *rows, ""]
 
 
 def excluded_text(c) -> str:
     """What the data exclude, in words: both ways ("beyond ±X", as % of Gym's median) or one way."""
     if c.excluded_low > 0 or c.excluded_high < 0:
         size = sorted(abs(v) for v in (c.excluded_low, c.excluded_high))
-        return (f"MuJoCo {'slower' if c.excluded_low > 0 else 'faster'} by {_shift(size[0])} to {_shift(size[1])}"
-                " episodes; other shifts excluded")
+        return f"MuJoCo {'slower' if c.excluded_low > 0 else 'faster'} by {number(size[0])} to {number(size[1])}"
     if math.isfinite(c.excluded_low) and math.isfinite(c.excluded_high):
-        return (f"excludes shifts beyond ±{_fmt(round(c.excluded_beyond, 1))}"
-                f" ({100 * c.excluded_beyond / c.median_b:.0f}% of Gym's median)")
+        return f"beyond ±{number(c.excluded_beyond)} ({100 * c.excluded_beyond / c.median_b:.0f}% of Gym's median)"
     if math.isfinite(c.excluded_low):
-        return f"excludes shifts below {_shift(c.excluded_low)} only"
+        return f"below {number(c.excluded_low)} only"
     if math.isfinite(c.excluded_high):
-        return f"excludes shifts above {_shift(c.excluded_high)} only"
-    return "excludes no shift"
+        return f"above {number(c.excluded_high)} only"
+    return "none"
 
 
-def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task):
-    """Each agent's verdict (`pgmj.training.equivalence`), the IQMs, what this design can detect, the profiles."""
-    from pgmj.study import profiles
+def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task) -> Finding:
+    """Each agent's sequential verdict (`pgmj.study.comparison.verdicts`), the look it fell at, the forest plot."""
+    from pgmj.rendering.figures import forest
+    from pgmj.study import comparison
+
+    title, question = "MuJoCo against Gym's Euler", "Does an agent learn as fast on MuJoCo's cart-pole as on Gym's?"
+    verdicts = comparison.verdicts(out, budget, seeds, agents)
+    verdicts = {agent: v for agent, v in verdicts.items() if v.looks}
+    if not verdicts:
+        return Finding(title, question, "no verdict: too few seeds",
+                       "No agent has two or more seeds on both cart-poles, so there is no verdict.")
+    design = budget.comparison_design(seeds)
+    looks = ", ".join(map(str, design.looks))
+    text = (f"Declared before the runs (`pgmj.study.plan.COMPARISON_DESIGN`): looks at {looks} seeds an arm; a shift"
+            f" within ±{100 * design.margin_fraction:.0f}% of Gym's median at the first look is equivalence (TOST);"
+            f" each family spends α = {design.alpha} over the looks by Lan–DeMets' O'Brien–Fleming function, with"
+            f" Holm across the {len(verdicts)} agents. An agent stops at the look where its verdict falls.")
+    rows = ["| agent | verdict | at look (seeds an arm) | MuJoCo: solved, median | Gym: solved, median |"
+            " margin (episodes) | shifts excluded (repeated CI) |", "|---|---|---|---|---|---|---|"]
+    plotted = []
+    for agent, v in verdicts.items():
+        last = v.looks[-1]
+        arms = comparison.arms(out, budget, seeds, [agent])[agent]
+        fell = f"{v.look} ({design.looks[v.look - 1]})" if v.look else f"– ({v.seeds})"
+        rows.append(f"| `{agent}` | **{v.verdict}** | {fell} | {solved_text(arms[0][:v.seeds])}, {number(last.median_a)} |"
+                    f" {solved_text(arms[1][:v.seeds])}, {number(last.median_b)} | ±{number(v.margin)} |"
+                    f" {excluded_text(last)} |")
+        plotted.append((agent, [(f"look {k + 1} ({c.n_a} seeds)", c.median_a - c.median_b, c.excluded_low,
+                                 c.excluded_high) for k, c in enumerate(v.looks)]))
+    _write_png(forest(plotted, {agent: v.margin for agent, v in verdicts.items()},
+                      f"{mujoco_task} − {gym_task}: median shift and repeated CI at each look, ±margin dashed",
+                      "episodes to solve, MuJoCo − Gym"), out / FOREST)
+    found = {kind: [a for a, v in verdicts.items() if v.verdict == kind]
+             for kind in ("equivalent", "different", "inconclusive", "open")}
+    decided = len(found["equivalent"]) + len(found["different"])
+    verdict = f"{decided} of {len(verdicts)} decided: " + "; ".join(
+        f"{kind} " + ", ".join(f"`{a}`" + (f" (look {verdicts[a].look})" if verdicts[a].look else "") for a in names)
+        for kind, names in found.items() if names)
+    results = {agent: {"verdict": v.verdict, "look": v.look, "seeds": v.seeds, "margin": v.margin}
+               for agent, v in verdicts.items()}
+    return Finding(title, question, verdict, text, tuple(rows), FOREST, results)
+
+
+def design_table(out, budget, seeds, agents, gym_task) -> list[str]:
+    """What a fixed design at the first look's seeds can detect: the 80%-power shift and the seeds an arm that
+    the margin would need, simulated from each agent's Gym seeds at Holm's strictest step (α/k)."""
     from pgmj.training import equivalence
 
-    cap_m, cap_g = budget.episodes[mujoco_task], budget.episodes[gym_task]
-    margin = equivalence.EQUIVALENCE_MARGIN
-    lines = ["### MuJoCo against Gym's Euler", "",
-             f"Episodes to solve under the paper's criterion, `{mujoco_task}` against `{gym_task}` (MuJoCo's exact"
-             " RK4 physics against Gym's 0.02 s Euler step). The shift is MuJoCo minus Gym. Declared before the"
-             f" runs (`pgmj.training.equivalence`): equivalence is a shift within ±{100 * margin:.0f}% of Gym's"
-             " median, tested by TOST; difference by a two-sided Gehan test (Mann–Whitney for censored seeds:"
-             " an unsolved seed is known only to exceed its cap); both families Holm-corrected across the"
-             f" {len(agents)} agents at α = {equivalence.ALPHA}. The plausible shifts are those neither one-sided"
-             " test rejects (a 90% interval). IQM: the interquartile mean with its stratified-bootstrap 95% CI,"
-             " \"≥\" where unsolved seeds reach the middle half.", "",
-             "| agent | MuJoCo: solved, median, IQM [95% CI] | Gym: solved, median, IQM [95% CI] | margin (episodes) |"
-             " plausible shifts (90%) | p difference (Holm) | p equivalence (Holm) | verdict |",
-             "|---|---|---|---|---|---|---|---|"]
-    comparisons, arms, names = [], {}, []
+    cap = budget.episodes[gym_task]
+    rows = []
+    first = budget.seeds_for(gym_task, seeds)
     for agent in agents:
-        _, ra = episodes(out, mujoco_task, agent, budget.seeds_for(mujoco_task, seeds), cap_m)
-        _, rb = episodes(out, gym_task, agent, budget.seeds_for(gym_task, seeds), cap_g)
-        if len(ra) < 2 or len(rb) < 2:
-            continue
-        comparisons.append(equivalence.compare(ra, rb, cap_m, cap_g))
-        arms[agent] = {"MuJoCo": ra, "Gym": rb}
-        names.append(agent)
-    decided = equivalence.decide(comparisons)
-    for agent, c in zip(names, decided):
-        ra, rb = arms[agent]["MuJoCo"], arms[agent]["Gym"]
-        lines.append(f"| {agent} | {_arm_text(ra, cap_m)} | {_arm_text(rb, cap_g)} | ±{_fmt(round(c.margin, 1))} |"
-                     f" [{_shift(c.excluded_low)}, {_shift(c.excluded_high)}] | {c.p_difference_holm:.3f} |"
-                     f" {c.p_equivalence_holm:.3f} | **{c.verdict}**; {excluded_text(c)} |")
-    if not decided:
-        return lines + ["", "No agent has two or more seeds on both.", ""]
-    counts = {v: [a for a, c in zip(names, decided) if c.verdict == v] for v in ("equivalent", "different", "inconclusive")}
-    summary = "; ".join(f"{v}: " + ", ".join(f"`{a}`" for a in found) for v, found in counts.items() if found)
-    lines += ["", f"Verdicts — {summary}."]
-    lines += _design(arms, names, cap_g, len(names)) + [""]
-    if max(cap_m, cap_g) > 0 and arms:
-        png = out / "profiles-cartpole-mujoco-vs-gym.png"
-        profiles.plot(arms, max(cap_m, cap_g), png, f"{mujoco_task} against {gym_task}: fraction of seeds solved by τ")
-        lines += [f"![performance profiles]({png.name})", ""]
-    return lines
-
-
-def _arm_text(raw, cap) -> str:
-    values, censored = stats.at_cap(raw, cap)
-    return f"{solved_text(raw)}, {stats.censored_median_ci(raw, cap).median}, {stats.iqm_ci([values], [censored])}"
-
-
-def _design(arms, names, cap, family) -> list[str]:
-    """What this design can detect: the 80%-power shift at its seed count and the seeds that the margin needs,
-    simulated from each agent's Gym seeds at Holm's strictest step (α/k)."""
-    from pgmj.training import equivalence
-
-    alpha = equivalence.ALPHA / family
-    parts = []
-    for agent in names:
-        reference = arms[agent]["Gym"]
+        _, reference = episodes(out, gym_task, agent, first, cap)
         if sum(v is not None for v in reference) < 2:
             continue
+        alpha = equivalence.ALPHA / len(agents)
         mdd = equivalence.minimum_detectable_shift(reference, cap, len(reference), alpha)
         needed = equivalence.seeds_needed(reference, cap, equivalence.EQUIVALENCE_MARGIN, alpha)
-        parts.append(f"`{agent}` {'none within the cap' if math.isinf(mdd) else f'{100 * mdd:.0f}%'} with"
-                     f" {len(reference)} seeds, {'more than 200' if math.isinf(needed) else needed} seeds an arm for"
-                     f" {100 * equivalence.EQUIVALENCE_MARGIN:.0f}%")
-    if not parts:
+        rows.append(f"| `{agent}` | {len(reference)} | {'none within the cap' if math.isinf(mdd) else f'{100 * mdd:.0f}%'}"
+                    f" | {'more than 200' if math.isinf(needed) else needed} |")
+    if not rows:
         return []
-    return ["", f"What the design can detect (80% power, α = {alpha:.4f}, Holm's first step over {family} agents; the"
-            " Gehan test simulated on draws from each agent's Gym seeds): the smallest detectable shift as a fraction"
-            " of Gym's median, and the seeds an arm that a shift of the margin would need — " + "; ".join(parts) + "."]
+    return ["### What a fixed design can detect", "",
+            f"Simulated from each agent's Gym seeds (Gehan's test, 80% power, α = {equivalence.ALPHA}/{len(agents)},"
+            " Holm's first step): the smallest shift detected at the first look's seeds, and the seeds an arm that"
+            f" a shift of {100 * equivalence.EQUIVALENCE_MARGIN:.0f}% would need.", "",
+            "| agent | seeds an arm | detectable shift (% of Gym's median) | seeds an arm for 10% |", "|---|---|---|---|",
+            *rows, ""]
 
 
-def analogy(part):
-    lines = ["### The analogy", ""]
+def analogy(part) -> Finding:
+    title, question = "The analogy", "Is the car's lane a cart-pole?"
     if "lane_max_real" not in part:
-        return lines + ["(This study's analogy section predates the structured figures; see its section.)", ""]
-    slip, rigid = part["slip_modes"], part["rigid_modes"]
-    text = (f"The pole has an unstable mode at {part['pole_unstable']:+.2f} 1/s (a tilt doubles every"
-            f" {part['pole_doubling_ms']:.0f} ms); the car's lane errors (e_y, e_ψ) have none: their eigenvalues are"
-            f" {part['lane_eigenvalues']} 1/s, a double integrator. With tyres that slip, the car gains yaw and"
-            f" sideslip modes, and both are stable and fast: {slip} 1/s on the slip car"
-            f" (the single-track model: {part['single_track_modes']}); on the rigid car they are faster than a"
-            f" control step resolves ({rigid} 1/s: algebraic, as in the kinematic bicycle)."
-            f" Heading and course differ by the rear sideslip β_r = {part['beta_slip_deg']:+.3f}° on the slip car"
-            f" at the lane's typical curvature (a_y {part['typical_ay']:.2f} m/s²), {part['beta_rigid_deg']:+.3f}°"
-            " on the rigid car. ")
+        return Finding(title, question, "see the analogy section",
+                       "This study's analogy section predates the structured figures; see its section.")
     marginal = abs(part["lane_max_real"]) < MARGINAL and part["slip_max_real"] < 0
-    if part["pole_unstable"] > 0 and marginal:
-        text += ("Verdict: the analogy holds for the sign structure and the observation layout, not for the"
-                 " dynamics: the pole's angle must be caught before it falls, while the car's heading stays where"
-                 " it is put, on either tyre.")
-    else:
-        text += (f"Verdict: the measured modes do not fit that reading (pole {part['pole_unstable']:+.2f} 1/s,"
-                 f" lane {part['lane_max_real']:+.3f} 1/s, slip modes up to {part['slip_max_real']:+.2f} 1/s);"
-                 " see the analogy section.")
-    text += closed_loop_finding(part.get("closed_loop"))  # issue 22 item 5
-    return lines + [text, ""]
+    holds = part["pole_unstable"] > 0 and marginal
+    verdict = ("in its signs and observations, not its dynamics" if holds else
+               "the measured modes do not fit the reading; see the analogy section")
+    text = (f"The pole has an unstable mode at {number(part['pole_unstable'], 2)} 1/s (a tilt doubles every"
+            f" {number(part['pole_doubling_ms'], 0)} ms), while the car's lane errors are a marginal double integrator"
+            " on either tyre. " + ("So the analogy holds for the sign structure and the observation layout, not for"
+                                   " the dynamics: the pole must be caught, the car's heading stays where it is put."
+                                   if holds else "The measured modes do not fit that reading."))
+    table = ("| system | eigenvalues (1/s) |", "|---|---|",
+             f"| the pole, upright | {number(part['pole_unstable'], 2)} |",
+             f"| the lane errors (e_y, e_ψ) | {part['lane_eigenvalues']} |",
+             f"| the slip car's yaw and sideslip | {part['slip_modes']} |",
+             f"| the single-track model | {part['single_track_modes']} |",
+             f"| the rigid car | {part['rigid_modes']} (faster than a control step) |")
+    return Finding(title, question, verdict, text, table, part.get("figure"),
+                   {"pole_unstable": part["pole_unstable"], "holds": holds})
 
 
-def closed_loop_finding(part):
+def closed_loop_finding(part) -> str:
+    """The closed-loop check's sentences (`pgmj.study.closed_loop.finding`), a space before them; "" without one."""
     from pgmj.study.closed_loop import finding
 
     sentence = finding(part)
     return " " + sentence if sentence else ""
 
 
-def transfer(zero_shot, part, controls=()):
-    lines = ["### The transfer", ""]
-    by_speed = {}
+def transfer(out, zero_shot, controls=()) -> Finding:
+    """Zero-shot on the lane: every agent's seeds together per (speed, view), beside the controls; the figure."""
+    from pgmj.rendering.figures import counts_beside_controls
+
+    title, question = "The transfer", "Does a cart-pole policy keep the car's lane zero-shot?"
+    pooled = {}
     for row in zero_shot:
-        if row["seeds"]:
-            by_speed.setdefault(row.get("speed", 2.0), {}).setdefault((row["agent"], row["source"]), []).append(row)
-    sentences = []
-    for speed, pairs in by_speed.items():
-        agents = "; ".join(f"`{agent}` " + ", ".join(
-            f"{row['scale']}{' (negative control)' if row['scale'] == NEGATIVE_CONTROL else ''}"
-            f" {kept_text(row.get('per_seed'))}" for row in rows)
-            + (f" ({rows[0]['dropped']} dropped: their cart-pole run did not solve)" if rows[0].get("dropped") else "")
-            for (agent, _), rows in pairs.items())
-        mine = [c for c in controls if c["speed"] == speed]
-        reference = "; ".join(f"{control_name(c)} {c['kept']}/{c['episodes']} episodes {_wilson(c)}" for c in mine)
-        sentences.append(f"at {speed:g} m/s, {agents}" + (f" — against the controls: {reference}" if mine else ""))
-    text = ("Zero-shot on the lane (greedy; the views and speeds declared before the run, `pgmj.study.transfer`):"
-            f" the seeds whose policy kept the lane (mean return ≥ {KEEP_LANE:.0f} of 500), with a Wilson 95% CI —"
-            " the per-seed returns are bimodal, so a count says what a mean ± t-CI hides — " + "; ".join(sentences)
-            + ".") if sentences else "No zero-shot evaluation finished."
-    more = []
-    for agent, ft, sc in finetune_pairs(part["rows"]):
-        more.append(f"`{agent}` fine-tuned starts at {_mean(*ft['first10'])} (first 10 episodes) against"
-                    f" {_mean(*sc['first10'])} from scratch, and solves in a median {ft['median_episodes_to_solve']}"
-                    f" episodes against {sc['median_episodes_to_solve']}; greedy, the lane kept by"
-                    f" {kept_text(ft.get('greedy_per_seed'))} fine-tuned against {kept_text(sc.get('greedy_per_seed'))}")
-    if more:
-        text += f" Fine-tuning against scratch ({finetune_setting(part)}): " + "; ".join(more) + "."
-    return lines + [text, "", verdict(part["rows"]), ""]
+        kept = [r >= KEEP_LANE for r in row.get("per_seed") or []]
+        total = pooled.setdefault((row.get("speed", 2.0), row["scale"]), [0, 0])
+        total[0] += sum(kept)
+        total[1] += len(kept)
+    if not any(n for _, n in pooled.values()):
+        return Finding(title, question, "no zero-shot evaluation finished", "No zero-shot evaluation finished.")
+    best = {}
+    for c in controls:
+        if c["kept"] > best.get(c["speed"], {"kept": -1})["kept"]:
+            best[c["speed"]] = c
+    rows = ["| speed (m/s) | view | seeds keeping the lane, every agent [Wilson 95% CI] | the best control: episodes |",
+            "|---|---|---|---|"]
+    for (speed, scale), (kept, n) in sorted(pooled.items()):
+        label = f"{scale} (negative control)" if scale == NEGATIVE_CONTROL else scale
+        control = best.get(speed)
+        shown = f"{control_name(control)}: {control['kept']}/{control['episodes']}" if control else "–"
+        rows.append(f"| {speed:g} | {label} | {_count(kept, n)} | {shown} |")
+    groups = []
+    for speed in sorted({speed for speed, _ in pooled}):
+        bars = []
+        for row in zero_shot:
+            if row.get("speed", 2.0) == speed and row.get("per_seed"):
+                kept = sum(r >= KEEP_LANE for r in row["per_seed"])
+                bars.append((f"{row['agent']} {row['scale']}", kept, len(row["per_seed"]),
+                             *stats.wilson_ci(kept, len(row["per_seed"])), False))
+        for c in controls:
+            if c["speed"] == speed:
+                bars.append((control_name(c), c["kept"], c["episodes"], *stats.wilson_ci(c["kept"], c["episodes"]), True))
+        groups.append((f"{speed:g} m/s", bars))
+    text = (f"Greedy on the lane, never trained there: a seed keeps it when its mean return is ≥ {KEEP_LANE:.0f} of"
+            " 500, and only seeds that solved their own cart-pole count. The controls (grey) are one-line rules on the"
+            " same lane.")
+    figure = None
+    if any(bars for _, bars in groups):
+        figure = COUNTS
+        _write_png(counts_beside_controls(groups, "zero-shot seeds keeping the lane, beside the controls"),
+                   out / COUNTS)
+    verdict = "; ".join(f"{scale} at {speed:g} m/s {kept}/{n}" for (speed, scale), (kept, n) in sorted(pooled.items()))
+    return Finding(title, question, verdict, text, tuple(rows), figure,
+                   {"kept": {f"{scale}@{speed:g}": counts for (speed, scale), counts in pooled.items()}})
+
+
+def solving_test(finetune, scratch):
+    """(z, two-sided p) of Mann–Whitney on the episodes to solve, fine-tuned against scratch, an unsolved seed above
+    the cap (`pgmj.training.equivalence.common_cap_z`); None for a section cached before the per-seed counts."""
+    from pgmj.training.equivalence import common_cap_z
+
+    if "episodes_per_seed" not in finetune or "episodes_per_seed" not in scratch:
+        return None
+    cap = finetune["cap"]
+    (a, ca), (b, cb) = stats.at_cap(finetune["episodes_per_seed"], cap), stats.at_cap(scratch["episodes_per_seed"], cap)
+    z = float(common_cap_z(a[None], ca[None], b[None], cb[None], cap)[0])
+    return z, math.erfc(abs(z) / math.sqrt(2))
+
+
+def _p(p) -> str:
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
+def solving_sentence(agent, finetune, scratch, alpha=SIGNIFICANCE) -> str | None:
+    """Whether the fine-tuned seeds solve sooner than the scratch ones (`solving_test`), in one sentence."""
+    test = solving_test(finetune, scratch)
+    if test is None:
+        return None
+    z, p = test
+    cap = finetune["cap"]
+    (_, ca), (_, cb) = stats.at_cap(finetune["episodes_per_seed"], cap), stats.at_cap(scratch["episodes_per_seed"], cap)
+    counts = (f"a median {finetune['median_episodes_to_solve']} episodes against {scratch['median_episodes_to_solve']},"
+              f" {int((~ca).sum())}/{len(ca)} solved against {int((~cb).sum())}/{len(cb)} within {cap}; Mann–Whitney,"
+              f" two-sided {_p(p)}")
+    if p >= alpha:
+        return f"{agent}: fine-tuned and scratch seeds solve in no significantly different episodes ({counts})."
+    return f"{agent}: the fine-tuned seeds solve {'sooner' if z < 0 else 'later'} than the scratch ones ({counts})."
 
 
 def finetune_pairs(rows) -> list:
@@ -293,116 +375,218 @@ def finetune_setting(part) -> str:
     return f"the lane at {part.get('speed', 2.0):g} m/s, both on the {part.get('view', 'limits')} view"
 
 
-def solving_sentence(agent, finetune, scratch, alpha=0.05, more: str = "") -> str | None:
-    """Whether the fine-tuned seeds solve sooner than the scratch ones: episodes to solve (gym criterion), an unsolved
-    seed above the cap, by Mann–Whitney with ties (`pgmj.training.equivalence.common_cap_z`; normal approximation,
-    two-sided); `more` goes inside its parentheses. None for a section cached before the per-seed counts were kept."""
-    from pgmj.training.equivalence import common_cap_z
-    from pgmj.training.stats import at_cap
-
-    if "episodes_per_seed" not in finetune or "episodes_per_seed" not in scratch:
-        return None
-    cap = finetune["cap"]
-    (a, ca), (b, cb) = at_cap(finetune["episodes_per_seed"], cap), at_cap(scratch["episodes_per_seed"], cap)
-    z = float(common_cap_z(a[None], ca[None], b[None], cb[None], cap)[0])
-    p = math.erfc(abs(z) / math.sqrt(2))
-    shown = "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
-    counts = (f"a median {finetune['median_episodes_to_solve']} episodes against {scratch['median_episodes_to_solve']},"
-              f" {int((~ca).sum())}/{len(a)} solved against {int((~cb).sum())}/{len(b)} within {cap}; Mann–Whitney, an unsolved"
-              f" seed above the cap, two-sided {shown}{more}")
-    if p >= alpha:
-        return f"{agent}: fine-tuned and scratch seeds solve in no significantly different episodes ({counts})."
-    return f"{agent}: the fine-tuned seeds solve {'sooner' if z < 0 else 'later'} than the scratch ones ({counts})."
-
-
 def finetune_heading(part) -> str:
-    """The report's heading of the fine-tuning table (`pgmj.study.report`), which the summary links to."""
+    """The report's heading of the fine-tuning table (`pgmj.study.report`)."""
     return f"Fine-tuning against training from scratch ({finetune_setting(part)})"
 
 
+def _window_outcome(finetune, scratch, window) -> str:
+    (ft, ft_ci), (sc, sc_ci) = finetune[window], scratch[window]
+    if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
+        return "cannot be judged (too few seeds for a CI)"
+    if ft - ft_ci > sc + sc_ci:
+        return "helps"
+    if ft + ft_ci < sc - sc_ci:
+        return "hurts"
+    return "makes no significant difference"
+
+
 def verdict(rows) -> str:
-    """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs."""
+    """Whether fine-tuning helped, hurt or did nothing, judged on non-overlapping 95% CIs; a sentence a judgement."""
     sentences = []
     for agent, finetune, scratch in finetune_pairs(rows):
-        for window in ("first10", "last10"):
-            (ft, ft_ci), (sc, sc_ci) = finetune[window], scratch[window]
-            if any(math.isnan(v) for v in (ft, ft_ci, sc, sc_ci)):
-                outcome = "cannot be judged (too few seeds for a CI)"
-            elif ft - ft_ci > sc + sc_ci:
-                outcome = "helps"
-            elif ft + ft_ci < sc - sc_ci:
-                outcome = "hurts"
-            else:
-                outcome = "makes no significant difference"
-            label = "in the first 10 episodes" if window == "first10" else "by the last 10 episodes"
-            sentences.append(f"{agent}: starting from the cart-pole policy {outcome} {label}"
-                             f" ({ft:.1f} vs {sc:.1f} from scratch).")
+        for window, label in (("first10", "in the first 10 episodes"), ("last10", "by the last 10 episodes")):
+            sentences.append(f"{agent}: starting from the cart-pole policy {_window_outcome(finetune, scratch, window)}"
+                             f" {label} ({finetune[window][0]:.1f} vs {scratch[window][0]:.1f} from scratch).")
         solving = solving_sentence(agent, finetune, scratch)
         if solving:
             sentences.append(solving)
     return "Verdict: " + " ".join(sentences) if sentences else "Verdict: no fine-tuning pair finished."
 
 
-def kinematic_domain(validation):
+def fine_tuning(part) -> Finding | None:
+    """Fine-tuned against scratch: a row an agent (returns, episodes to solve, Mann–Whitney, the greedy lane)."""
+    pairs = finetune_pairs(part["rows"])
+    if not pairs:
+        return None
+    rows = ["| agent | first 10 episodes: fine-tuned, scratch | median episodes to solve: fine-tuned, scratch |"
+            " Mann–Whitney | greedy, keeping the lane: fine-tuned, scratch |", "|---|---|---|---|---|"]
+    verdicts = {}
+    for agent, ft, sc in pairs:
+        test = solving_test(ft, sc)
+        if test is None:
+            verdicts[agent] = f"first 10 episodes: {_window_outcome(ft, sc, 'first10')}"
+            shown = "–"
+        else:
+            z, p = test
+            verdicts[agent] = ("solves in no different episodes" if p >= SIGNIFICANCE
+                               else f"solves {'sooner' if z < 0 else 'later'}")
+            shown = _p(p)
+        rows.append(f"| `{agent}` | {number(ft['first10'][0])}, {number(sc['first10'][0])} |"
+                    f" {ft['median_episodes_to_solve']}, {sc['median_episodes_to_solve']} | {shown} |"
+                    f" {kept_text(ft.get('greedy_per_seed'))}, {kept_text(sc.get('greedy_per_seed'))} |")
+    text = (f"Fine-tuning the cart-pole policy against training from scratch on {finetune_setting(part)}: the"
+            " episodes to solve compared by Mann–Whitney, an unsolved seed ranked above the cap.")
+    return Finding("Fine-tuning", "Does a cart-pole policy give the car's training a head start?",
+                   "; ".join(f"`{agent}` {v}" for agent, v in verdicts.items()), text, tuple(rows),
+                   results={"verdicts": verdicts})
+
+
+def race(transfer_part, ppo_part, out) -> Finding | None:
+    """The race: the cart-pole policies' laps by view beside the references, and the race PPO's median laps
+    against the pure pursuit's; its lap-time figure where the section has the floors."""
+    rows, verdicts = [], []
+    if transfer_part and transfer_part.get("rows"):
+        for scale in race_transfer.RACE_TRANSFER:
+            mine = [r for r in transfer_part["rows"] if r["scale"] == scale]
+            k, n = sum(r["finished"] for r in mine), sum(r["drives"] for r in mine)
+            label = f"{scale} (negative control)" if scale == NEGATIVE_CONTROL else scale
+            rows.append(f"| cart-pole policies, {label} view | {_count(k, n) if n else 'no source solved'} | – |")
+            if n:
+                verdicts.append(f"cart-pole policies through the {label} view finished {k}/{n}")
+        for name in ("pure pursuit",) + race_transfer.CONTROLS:
+            mine = [r for r in transfer_part["references"] if r["policy"] == name]
+            rows.append(f"| {name} | {_count(sum(r['finished'] for r in mine), len(mine))} | – |")
+    figure = None
+    if ppo_part and "missing" not in ppo_part and ppo_part.get("median_lap_times"):
+        medians = ppo_part["median_lap_times"]
+        for name, label in race_ppo.POLICIES.items():
+            laps = sum(r["laps"] for r in ppo_part["rows"][name])
+            times = ", ".join(number(t, 2) if t is not None else "unfinished" for t in medians[name])
+            rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) | {laps} laps | {times} |")
+        ppo, pursuit = (medians[name][0] for name in race_ppo.POLICIES)
+        verdicts.append(f"PPO's first lap {race_ppo.lap_goal(ppo, pursuit)[2]} against the pure pursuit's")
+        figure = lap_time_figure(ppo_part, out)
+    if not rows:
+        return None
+    text = ("On the held-out tracks: laps finished from rest (the cart-pole policies steer through the lane's views,"
+            " the pure pursuit's throttle drives), and the committed race PPO's median lap times against the tuned"
+            " pure pursuit's.")
+    table = ("| driver | laps finished [Wilson 95% CI] | median lap times, from rest and flying (s) |",
+             "|---|---|---|", *rows)
+    return Finding("The race", "Does a cart-pole policy, or a PPO trained on the race, drive the race?",
+                   "; ".join(verdicts), text, table, figure)
+
+
+def lap_time_figure(part, out):
+    """Lap times against the track's floor (`pgmj.rendering.figures.lap_times`) where the race section has the
+    floors ({track: {"from_rest": s, "flying": s}}) and each drive's lap times; None where it has not."""
+    from pgmj.rendering.figures import lap_times
+
+    floors = part.get("floors")
+    if not floors:
+        return None
+    tracks = list(part["tracks"])
+    drivers = {}
+    for name, label in race_ppo.POLICIES.items():
+        mine = {track: [r for r in part["rows"][name] if r["track"] == track] for track in tracks}
+        drivers[label] = [race_ppo.median_lap(mine[track], 0) if mine[track] else None for track in tracks]
+        drivers[label] = [t if t is not None and math.isfinite(t) else None for t in drivers[label]]
+    _write_png(lap_times(tracks, drivers, [floors[t]["from_rest"] for t in tracks], "lap 1 from rest against the floor"),
+               out / LAP_TIMES)
+    return LAP_TIMES
+
+
+def cross(part, out) -> Finding | None:
+    """The cross matrix as heat maps (one panel a setting and agent) and the seeds kept on their own world and on
+    the others."""
+    from pgmj.rendering.figures import heat_maps
+
+    if not part or not part.get("cells"):
+        return None
+    labels = {world.name: world.label for world in cross_matrix.every_world()}
+    panels, rows = [], []
+    for road, speed in cross_matrix.SETTINGS:
+        key = cross_matrix.setting_key(road, speed)
+        for agent in cross_matrix.AGENTS:
+            cells = [c for c in part["cells"] if c["setting"] == key and c["agent"] == agent]
+            if not cells:
+                continue
+            trained = list(dict.fromkeys(c["trained"] for c in cells))
+            evaluated = list(dict.fromkeys(c["evaluated"] for c in cells))
+            by = {(c["trained"], c["evaluated"]): c for c in cells}
+            matrix = [[by[t, e]["kept"] / by[t, e]["n"] if (t, e) in by and by[t, e]["n"] else math.nan
+                       for e in evaluated] for t in trained]
+            texts = [[f"{by[t, e]['kept']}/{by[t, e]['n']}" if (t, e) in by else "" for e in evaluated] for t in trained]
+            panels.append((f"{agent}, {road} at {speed:g} m/s", [labels.get(t, t) for t in trained],
+                           [labels.get(e, e) for e in evaluated], matrix, texts))
+            own = [c for c in cells if c["trained"] == c["evaluated"]]
+            other = [c for c in cells if c["trained"] != c["evaluated"]]
+            rows.append((f"{road} at {speed:g} m/s", agent, sum(c["kept"] for c in own), sum(c["n"] for c in own),
+                         sum(c["kept"] for c in other), sum(c["n"] for c in other)))
+    if not panels:
+        return None
+    _write_png(heat_maps(panels, "seeds keeping the lane: trained on (rows), evaluated on (columns)",
+                         label="fraction of seeds"), out / HEAT_MAPS)
+    text = (f"Each agent trained on MuJoCo's car, the kinematic bicycle and the single track, then greedy on all"
+            f" three; a cell is the fraction of seeds whose mean return is ≥ {KEEP_LANE:.0f} of 500.")
+    table = ("| setting | agent | kept on its own world | kept on the others |", "|---|---|---|---|",
+             *(f"| {setting} | `{agent}` | {_count(k, n)} | {_count(ko, no)} |" for setting, agent, k, n, ko, no in rows))
+    verdict = "; ".join(f"`{agent}` at {setting}: own world {k}/{n}, the others {ko}/{no}"
+                        for setting, agent, k, n, ko, no in rows)
+    return Finding("The cross matrix", "Does replacing the equations change what the agent learns?", verdict, text,
+                   table, HEAT_MAPS, {"rows": rows})
+
+
+def kinematic_domain(validation) -> Finding:
     """The car check's KS limits: its returned figures ``TYRE.ks_limit`` (`pgmj.checks.goals.recording`)."""
-    lines = ["### The kinematic model's domain", ""]
+    title, question = "The kinematic model's domain", "Up to what lateral acceleration is the car kinematic?"
     figures = validation.get("car", {}).get("measured", {})
     limits = {key.split(".")[0]: value for key, value in figures.items()
               if key.endswith(".ks_limit") and value is not None}
     if not limits:
-        return lines + ["The car check returned no KS limit.", ""]
+        return Finding(title, question, "the car check returned no KS limit", "The car check returned no KS limit.")
     parts = [f"on the {tyre} car at {value:.2f} μg" for tyre, value in limits.items()]
     below = [tyre for tyre, value in limits.items() if value < POLACK_LIMIT]
-    text = ("The kinematic bicycle's path error first passes 1 cm per metre " + " and ".join(parts)
-            + f" (`pgmj validate car`), against Polack et al.'s {POLACK_LIMIT} μg. ")
-    text += (("On the " + " and ".join(below) + " car it stops matching well below Polack's limit: its tyres"
-              " slip at every lateral acceleration, so the kinematic model's error grows from the start. ")
-             if below else "Both cars stay kinematic beyond Polack's limit. ")
     above = [tyre for tyre in limits if tyre not in below]
+    text = ("The kinematic bicycle's path error first passes 1 cm per metre " + " and ".join(parts)
+            + f" (`pgmj validate car`), against Polack et al.'s {POLACK_LIMIT} μg.")
+    if below:
+        text += (" On the " + " and ".join(below) + " car it stops matching well below Polack's limit: its tyres slip"
+                 " at every lateral acceleration.")
     if above:
-        text += ("On the " + " and ".join(above) + " car, whose contacts roll without slip until they slide, it"
-                 " holds past Polack's limit, up to where the car slides.")
-    return lines + [text, ""]
+        text += (" On the " + " and ".join(above) + " car, whose contacts roll until they slide, it holds past"
+                 " Polack's limit.")
+    verdict = "; ".join(f"{tyre} car to {value:.2f} μg" for tyre, value in limits.items())
+    return Finding(title, question, verdict + f" (Polack: {POLACK_LIMIT} μg)", text, results={"limits": limits})
 
 
-def what_would_change(out, budget, seeds, plan, mujoco_task, gym_task):
+def what_would_change(out, budget, seeds, plan, gym_task) -> list[str]:
     censored = total = 0
     for task, _, agents_of_task in plan:
         for agent in agents_of_task:
-            _, raw = episodes(out, task, agent, budget.seeds_for(task, seeds), budget.episodes[task])
+            _, raw = episodes(out, task, agent, 10 ** 9, budget.episodes[task])
             total += len(raw)
             censored += raw.count(None)
-    planned = sum(len(a) * budget.seeds_for(task, seeds) for task, _, a in plan)
     lines = ["### What would change a verdict", ""]
     if gym_task in budget.episodes:
-        comparison = budget.seeds_for(gym_task, seeds)
-        lines.append(f"- **Seeds:** {seeds} seeds a row ({comparison} on MuJoCo's and Gym's paper cart-poles)."
-                     " An inconclusive verdict is a design too small for its margin:"
-                     " the seeds an arm that would resolve the margin are given under MuJoCo against Gym, simulated"
-                     " from the measured spread, and the plausible shifts narrow as 1/√n.")
+        lines.append(f"- **Seeds:** {seeds} seed{'s' * (seeds != 1)} a row, and the MuJoCo–Gym comparison's looks. An open or"
+                     " inconclusive verdict is a design too small for its margin; its repeated CI narrows as 1/√n.")
     else:
-        lines.append(f"- **Seeds:** {seeds} seeds a row; this budget has no MuJoCo–Gym comparison.")
-    lines += [f"- **Budget:** {censored} of the {total} training runs that finished did not solve within their cap"
-              f" ({planned - total} of {planned} did not finish: see the failures in the table) and count as the cap;"
-              " a larger cap would replace those bounds by counts at or above the cap, which can only raise the"
-              " medians that take them in.",
-              "- **Tyre:** the analogy's verdict rests on the lane's marginal double integrator, which both tyres"
-              " share (measured above); the transfer was measured on the slip car only, the default, and is"
-              " not measured here on the rigid car.", ""]
+        lines.append(f"- **Seeds:** {seeds} seed{'s' * (seeds != 1)} a row; this budget has no MuJoCo–Gym comparison.")
+    lines += [f"- **Budget:** {censored} of the {total} training runs did not solve within their cap and count as"
+              " the cap. A larger cap can only raise the medians that take them in.",
+              "- **Tyre:** the analogy rests on the lane's marginal double integrator, which both tyres share. The"
+              " transfer was measured on the slip car only.", ""]
     return lines
 
 
-def section(out, budget, seeds, parts, mujoco_task, gym_task, agents):
-    """The ``## Findings`` lines of the report."""
-    lines = ["## Findings", ""]
+def collect(out, budget, seeds, parts, mujoco_task, gym_task, agents) -> list[Finding]:
+    """Every finding of the report, in its order (the Summary's rows and the Findings' sections)."""
+    found = []
     if gym_task in budget.episodes:
-        lines += paper_claims(out, budget, seeds, mujoco_task, gym_task)
-        lines += mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)
-    lines += analogy(parts["analogy"])
-    lines += transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
-    lines += race_transfer.verdict(parts.get("race-transfer"))
-    lines += race_ppo.verdict(parts.get("race"))
-    lines += kinematic_domain(parts["validation"])
-    lines += cross.findings(parts.get("cross"))
-    lines += what_would_change(out, budget, seeds, budget.training_plan(), mujoco_task, gym_task)
-    return lines
+        found += [paper_claims(out, budget, seeds, mujoco_task, gym_task),
+                  mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)]
+    found += [analogy(parts["analogy"]), transfer(out, parts["zero-shot"], parts.get("controls", ()))]
+    found += [f for f in (fine_tuning(parts["transfer"]), race(parts.get("race-transfer"), parts.get("race"), out),
+                          cross(parts.get("cross"), out)) if f is not None]
+    found.append(kinematic_domain(parts["validation"]))
+    return found
+
+
+def section(found, out, budget, seeds, gym_task) -> list[str]:
+    """The ``## Findings`` lines of the report: each finding, then what would change a verdict."""
+    lines = ["## Findings", ""]
+    for finding in found:
+        lines += finding.lines()
+    return lines + what_would_change(out, budget, seeds, budget.training_plan(), gym_task)

@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,9 @@ def _training(part):
     return lines
 
 
+VALIDATION = "Validation: the models against their references"
+
+
 def check_passed(check) -> bool:
     """A check passes when it ran, exited 0 and judged at least one goal, every one PASS (`pgmj.checks.goals`)."""
     verdicts = check.get("verdicts") or []
@@ -89,7 +93,7 @@ def _check_verdict(check) -> str:
 def _validation(part):
     from pgmj.checks.goals import format_verdicts, from_json
 
-    lines = ["## Validation: the models against their references", "",
+    lines = [f"## {VALIDATION}", "",
              "Each check declares its goals in code (`GOALS` in `pgmj.checks.NAME`) and passes only when every"
              " goal does; the tables below are those verdicts, then the check's own output.", "",
              "| check | verdict |", "|---|---|"]
@@ -104,8 +108,9 @@ def _validation(part):
             table = format_verdicts(from_json(check["verdicts"]))
             lines += [table, ""]
             output = output.replace(table, "(the goal table above)")  # the check printed the same table
-        if output:
-            lines += ["<details><summary>the check's output</summary>", "", output, "", "</details>", ""]
+        if output:  # fenced: a check's own headings ("## Tyre") stay its text, not the report's outline
+            lines += ["<details><summary>the check's output</summary>", "", "```text", output.replace("```", "` ` `"),
+                      "```", "", "</details>", ""]
         for figure in check.get("figures", []):
             lines += [f"![{Path(figure).stem}]({figure})", ""]
     return lines
@@ -130,8 +135,8 @@ def _videos(part):
 
 def _analogy(part):
     closed = part.get("closed_loop", {}).get("text")  # issue 22 item 5 (pgmj.study.closed_loop)
-    return ["## The analogy, measured", "", part["text"], "", f"![impulse responses]({part['figure']})", "",
-            *(["### The closed-loop check", "", closed, ""] if closed else [])]
+    return ["## The analogy, measured", "", part["text"], "", "The impulse responses are plotted under the analogy's"
+            " finding.", "", *(["### The closed-loop check", "", closed, ""] if closed else [])]
 
 
 def _dropped(row) -> str:
@@ -247,22 +252,39 @@ def train_command(config, folder) -> str:
     return "pgmj train " + " ".join(flags)
 
 
-def _run_folders(budget, seeds) -> list[str]:
-    """Where each run lives under OUT, and the `pgmj train` command that remakes it alone (the study's own
-    runs train seeds in lockstep, which gives the same metrics: `pgmj.training.lockstep`), made from the
-    study's own jobs."""
+def seed_ranges(seeds) -> str:
+    """Seeds as ranges: [0, 1, 2, 5] -> "0–2, 5"."""
+    parts = []
+    for seed in sorted(set(seeds)):
+        if parts and seed == parts[-1][1] + 1:
+            parts[-1][1] = seed
+        else:
+            parts.append([seed, seed])
+    return ", ".join(str(a) if a == b else f"{a}–{b}" for a, b in parts)
+
+
+def _run_folders(out, budget, seeds) -> list[str]:
+    """One row a (task, agent) and kind: where its runs live under OUT, their seeds (those the study ran), and the
+    `pgmj train` command that remakes one alone (the study's own runs train seeds in lockstep, which gives the
+    same metrics: `pgmj.training.lockstep`), made from the study's own jobs."""
+    from pgmj.study import seeds as seed_rows
     from pgmj.study.plan import training_jobs, transfer_jobs
 
-    last = seeds - 1
+    ran = {}
+    for row in seed_rows.read(out):
+        ran.setdefault((row["task"], row["agent"], row["preset"]), []).append(row["seed"])
     lines = ["## Run folders and how to remake them", "",
-             f"The run folders are not part of the published report; `pgmj study --out OUT` remakes them all"
-             f" (and resumes where it stopped). Each holds config.json, metrics.csv, summary.json, policy.pt and"
-             f" evaluation.csv. One run alone, for seed N in 0–{last}:", "",
-             "| runs | command |", "|---|---|"]
-    jobs = training_jobs(Path("OUT"), budget, 1) + transfer_jobs(Path("OUT"), budget, 1, require_source=False)
-    for config, folder in jobs:
+             "The run folders are not part of the published report; `pgmj study --out OUT` remakes them all"
+             " (and resumes where it stopped). Each holds config.json, metrics.csv, summary.json, policy.pt and"
+             " evaluation.csv. One run alone, for seed N of the row's seeds:", "",
+             "| runs | seeds | command |", "|---|---|---|"]
+    jobs = [(config, folder, ran.get((config.task, config.agent, config.preset))
+             or range(budget.seeds_for(config.task, seeds))) for config, folder in training_jobs(Path("OUT"), budget, 1)]
+    jobs += [(config, folder, range(seeds))
+             for config, folder in transfer_jobs(Path("OUT"), budget, 1, require_source=False)]
+    for config, folder, found in jobs:
         command = train_command(config, folder).replace("seed0", "seedN").replace("--seed 0", "--seed N")
-        lines.append(f"| `{folder.parent}/seed0–{last}` | `{command}` |")
+        lines.append(f"| `{folder.parent}/` | {seed_ranges(found)} | `{command}` |")
     return lines + [""]
 
 
@@ -280,6 +302,44 @@ def _provenance(meta) -> list[str]:
             lines += ["The sections were computed by " + "; ".join(f"`{c}` at commit {h}" for h, c in made)
                       + " (a resumed study reuses finished runs and sections)."]
     return [" ".join(lines), ""]
+
+
+SIGNED_ZERO = re.compile(r"(?<![\w.])[-+−](0(?:\.0+)?)(?![\d.]*[1-9])(?![\d.])")
+
+
+def unsigned_zeros(text: str) -> str:
+    """"-0.000", "+0.00" and "−0" written as the zeros they are (a rounded eigenvalue, a shift of nothing)."""
+    return SIGNED_ZERO.sub(r"\1", text)
+
+
+def validation_row(part) -> tuple:
+    """The Summary's validation row (question, verdict, figure, heading): each check PASS or FAIL with its goals."""
+    checks = [f"`{name}` {'PASS' if check_passed(check) else 'FAIL'} ({sum(v['passed'] for v in check['verdicts'])}"
+              f" of {len(check['verdicts'])} goals)" for name, check in part.items()]
+    return "Do the models match their references?", "; ".join(checks), None, VALIDATION
+
+
+def _comparison_section(out, budget, seeds, agents, gym_task) -> list[str]:
+    """Under the episodes to solve: the MuJoCo–Gym profiles and what a fixed design could detect."""
+    from pgmj.study import comparison, profiles
+
+    lines = findings.design_table(out, budget, seeds, agents, gym_task)
+    arms = {agent: dict(zip(("MuJoCo", "Gym"), pair)) for agent, pair in comparison.arms(out, budget, seeds, agents).items()
+            if all(len(arm) >= 2 for arm in pair)}
+    if arms:
+        png = out / "profiles-cartpole-mujoco-vs-gym.png"
+        cap = max(budget.episodes[task] for task in ("cartpole/balance_v0", gym_task))
+        profiles.plot(arms, cap, png, f"cartpole/balance_v0 against {gym_task}: fraction of seeds solved by τ")
+        lines += ["### Performance profiles, MuJoCo against Gym", "", f"![performance profiles]({png.name})", ""]
+    return lines
+
+
+def _cross(part) -> list[str]:
+    """The cross matrix's tables (`pgmj.study.cross.findings`), cell by cell, under a section of their own."""
+    from pgmj.study import cross
+
+    lines = cross.findings(part)
+    return ["## The cross matrix, cell by cell", "", *lines] if lines else []
 
 
 def write(out: Path, meta: dict, parts: dict) -> Path:
@@ -302,25 +362,30 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
              f" (torch's {machine['kernels']} kernels), Python {machine['python']}. Versions: {versions}. A seed's"
              " run repeats bit for bit with these versions on such a CPU; another release or CPU can move it"
              " (README, Versions).", "",
-             f"Budget: episode caps {budget.episodes}; transfer {budget.transfer_episodes} episodes;"
-             f" {budget.evaluation_episodes} evaluation episodes per policy.", ""]
+             "Budget: episode caps " + ", ".join(f"`{task}` {cap}" for task, cap in budget.episodes.items())
+             + f"; transfer {budget.transfer_episodes} episodes; {budget.evaluation_episodes} evaluation episodes"
+             " per policy.", ""]
     lines += _plan(budget, meta["seeds"], meta["quick"])
     from pgmj.study.plan import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS
 
-    lines += summary.lines(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
-                           PAPER_AGENTS + DISCRETE_AGENTS)
-    lines += findings.section(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE,
-                              PAPER_AGENTS + DISCRETE_AGENTS)
+    agents = PAPER_AGENTS + DISCRETE_AGENTS
+    found = findings.collect(out, budget, meta["seeds"], parts, "cartpole/balance_v0", GYM_CARTPOLE, agents)
+    lines += summary.lines(found, [validation_row(parts["validation"])])
+    lines += findings.section(found, out, budget, meta["seeds"], GYM_CARTPOLE)
     lines += _training(parts["training"])
+    if GYM_CARTPOLE in budget.episodes:
+        lines += findings.done_right(out, budget, meta["seeds"], "cartpole/balance_v0")
+        lines += _comparison_section(out, budget, meta["seeds"], agents, GYM_CARTPOLE)
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.finding(parts.get("race-transfer"))
     lines += race_ppo.finding(parts.get("race"))
+    lines += _cross(parts.get("cross"))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])
-    lines += _run_folders(budget, meta["seeds"])
+    lines += _run_folders(out, budget, meta["seeds"])
     path = out / "report.md"
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, unsigned_zeros("\n".join(lines) + "\n"))
     return path
 
 
