@@ -107,7 +107,7 @@ def test_findings_statistics():
     diff, low, high = stats.median_difference(a, b)
     assert diff == -100 and low <= -100 <= high < 0
     figures = {"slip.ks_limit": 0.14, "slip.servo_excess": 3.0, "rigid.ks_limit": 0.97}
-    paragraph = " ".join(findings.kinematic_domain({"car": {"measured": figures, "output": "printed text is not read"}}))
+    paragraph = " ".join(findings.kinematic_domain({"car": {"measured": figures, "output": "printed text is not read"}}).lines())
     assert "slip car at 0.14 μg" in paragraph and "rigid car at 0.97 μg" in paragraph
     assert "On the slip car it stops matching well below Polack's limit" in paragraph
 
@@ -130,23 +130,76 @@ def test_mujoco_against_gym_gives_a_verdict_and_what_the_data_exclude(tmp_path):
 
     rng = np.random.default_rng(0)
     same = list(np.round(rng.normal(300, 10, 40)).astype(int))
+    wide = list(np.round(rng.uniform(100, 900, 40)).astype(int))
     arms = {("cartpole/balance_v0", "ppo"): same[:20], ("gym:CartPole-v0", "ppo"): same[20:],
-            ("cartpole/balance_v0", "reinforce"): [150, 160, 170, 180, 190, 200] * 3,
-            ("gym:CartPole-v0", "reinforce"): [400, 420, 440, 460, 480, None] * 3,
-            ("cartpole/balance_v0", "actor-critic:paper"): [200, 500, None],
-            ("gym:CartPole-v0", "actor-critic:paper"): [300, 250, 700]}
+            ("cartpole/balance_v0", "reinforce"): [150, 160, 170, 180, 190, 200] * 3 + [150, 160],
+            ("gym:CartPole-v0", "reinforce"): [400, 420, 440, 460, 480, None] * 3 + [400, 420],
+            ("cartpole/balance_v0", "actor-critic:paper"): wide[:20], ("gym:CartPole-v0", "actor-critic:paper"): wide[20:],
+            ("cartpole/balance_v0", "linear-reinforce:as-written"): [200, 500, None],
+            ("gym:CartPole-v0", "linear-reinforce:as-written"): [300, 250, 700]}
     fake_seeds(tmp_path, arms)
-    assert [r["episodes_to_solve"] for r in seeds.select(seeds.read(tmp_path), "gym:CartPole-v0", "reinforce")][-1] is None
-    budget = dataclasses.replace(TINY, episodes={"cartpole/balance_v0": 1000, "gym:CartPole-v0": 1000})
-    text = "\n".join(findings.mujoco_against_gym(tmp_path, budget, 20, ("ppo", "reinforce", "actor-critic:paper"),
-                                                 "cartpole/balance_v0", "gym:CartPole-v0"))
+    assert [r["episodes_to_solve"] for r in seeds.select(seeds.read(tmp_path), "gym:CartPole-v0", "reinforce")][-3] is None
+    budget = dataclasses.replace(TINY, episodes={"cartpole/balance_v0": 1000, "gym:CartPole-v0": 1000},
+                                 comparison_seeds=20)  # one look at 20 seeds an arm
+    agents = ("ppo", "reinforce", "actor-critic:paper")
+    finding = findings.mujoco_against_gym(tmp_path, budget, 20, agents, "cartpole/balance_v0", "gym:CartPole-v0")
+    text = "\n".join(finding.lines())
     print(text)
-    assert "| ppo |" in text and "**equivalent**; excludes shifts beyond ±" in text
-    assert "| reinforce |" in text and "**different**" in text
-    assert "| actor-critic:paper |" in text and "**inconclusive**" in text
-    assert "seeds an arm for 10%" in text and (tmp_path / "profiles-cartpole-mujoco-vs-gym.png").is_file()
-    claims = " ".join(findings.paper_claims(tmp_path, budget, 20, "cartpole/balance_v0", "gym:CartPole-v0"))
-    assert "a single run's prediction interval [250, 700] (50% coverage, 3 seeds): 190 is outside" in claims
+    assert "| `ppo` | **equivalent** | 1 (20) |" in text and "beyond ±" in text
+    assert "| `reinforce` | **different** | 1 (20) |" in text and "MuJoCo faster by" in text
+    assert "| `actor-critic:paper` | **inconclusive** | – (20) |" in text
+    assert finding.verdict.startswith("2 of 3 decided: equivalent `ppo` (look 1); different `reinforce` (look 1)")
+    assert finding.results["ppo"] == {"verdict": "equivalent", "look": 1, "seeds": 20, "margin": finding.results["ppo"]["margin"]}
+    assert (tmp_path / findings.FOREST).is_file() and finding.figure == findings.FOREST
+    design = "\n".join(findings.design_table(tmp_path, budget, 20, agents, "gym:CartPole-v0"))
+    assert "seeds an arm for 10%" in design and "| `ppo` | 20 |" in design
+    claims = findings.paper_claims(tmp_path, budget, 20, "cartpole/balance_v0", "gym:CartPole-v0")
+    row = next(line for line in claims.table if "linear-reinforce:as-written" in line and "gym:CartPole-v0" in line)
+    assert "| [250, 700] (50% coverage, 3 seeds) | inside |" in row, row  # ≈500 lies inside
+
+
+def test_the_forest_plot_the_heat_maps_and_the_lap_times_draw(tmp_path):
+    from pgmj.rendering import figures
+
+    rows = [("ppo", [("look 1 (50 seeds)", -4.0, -30.0, 20.0), ("look 2 (100 seeds)", -2.0, -12.0, 8.0)]),
+            ("reinforce", [("look 1 (50 seeds)", 120.0, 60.0, math.inf)])]
+    images = {"forest": figures.forest(rows, {"ppo": 25.0, "reinforce": 30.0}, "shifts", "episodes"),
+              "heat": figures.heat_maps([("ppo", ["MuJoCo", "KS"], ["MuJoCo", "KS"], [[1.0, 0.5], [math.nan, 0.0]],
+                                          [["2/2", "1/2"], ["", "0/2"]])], "kept"),
+              "laps": figures.lap_times(["a", "b"], {"PPO": [8.2, None], "pure pursuit": [9.0, 9.5]}, [7.0, 7.5], "lap 1"),
+              "map": figures.laps_on_track(np.stack([np.cos(np.linspace(0, 6.28, 50)), np.sin(np.linspace(0, 6.28, 50))], 1),
+                                           0.2, {"lap 1": np.zeros((5, 2))}, "track"),
+              "counts": figures.counts_beside_controls([("2 m/s", [("ppo limits", 3, 5, 0.2, 0.9, False),
+                                                                    ("sign(e_ψ)", 0, 5, 0.0, 0.4, True)])], "kept")}
+    for name, figure in images.items():
+        data = figures.png(figure)
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
+
+
+def test_a_checks_own_headings_stay_inside_its_output():
+    check = {"status": 0, "output": "## Tyre: slip\n\nsome table\n", "error": None, "seconds": 1.0, "argv": [],
+             "verdicts": [{"key": "k", "description": "d", "sense": "<=", "limit": 1.0, "unit": "", "measured": 0.5,
+                           "passed": True}]}
+    lines = "\n".join(report._validation({"car": check})).splitlines()
+    assert "## Tyre: slip" in lines and "## Tyre: slip" not in list(_outside_fences(lines))
+
+
+def _outside_fences(lines):
+    fenced = False
+    for line in lines:
+        if line.startswith("```"):
+            fenced = not fenced
+        elif not fenced:
+            yield line
+
+
+def test_numbers_read_as_numbers():
+    from pgmj.study import findings
+
+    assert [findings.number(v) for v in (-0.0001, 3.0, 2.25, -1e-9, None, math.inf, float("nan"))] == \
+        ["0", "3", "2.2", "0", "–", "∞", "–"]
+    assert report.unsigned_zeros("eigenvalues -0.000, +0.000, -0.001; x-0.0") == "eigenvalues 0.000, 0.000, -0.001; x-0.0"
+    assert report.seed_ranges([0, 1, 2, 5, 7, 8]) == "0–2, 5, 7–8"
 
 
 def test_verdict_reads_confidence_intervals():
@@ -230,6 +283,38 @@ def test_the_published_reports_medians_are_its_seeds():
     assert_report_medians_are_the_seeds(out)
 
 
+def sentences(markdown: str):
+    """The sentences of a Markdown part: its prose lines and its table cells (headings, figures and rules left out)."""
+    for line in _outside_fences(markdown.splitlines()):
+        if not line.strip() or line.startswith(("#", "![", "|---")):
+            continue
+        cells = line.strip().strip("|").split(" | ") if line.startswith("|") else [line]
+        for cell in cells:
+            yield from (s for s in re.split(r"(?<=[.!?])\s+(?=[A-Z`*\[(])", cell) if s.strip())
+
+
+def assert_reads_like_a_paper(text):
+    """The Summary a table linked to the findings; no sentence of the Summary or the Findings over 60 words; no
+    repr, no signed zero; no heading but the report's own; one home a figure; one run-folder row a (task, agent)."""
+    summary = text[text.index("## Summary"):text.index("## Findings")]
+    findings_part = text[text.index("## Findings"):text.index("\n## ", text.index("## Findings") + 1)]
+    rows = [line for line in summary.splitlines() if line.startswith("| ") and not line.startswith("| question")]
+    assert summary.splitlines()[2] == "| question | verdict | figure | section |" and len(rows) >= 8, summary
+    headings = {study_summary.anchor(line.lstrip("#")) for line in _outside_fences(text.splitlines())
+                if line.startswith("#")}
+    links = [re.search(r"\]\(#([^)]+)\) \|$", row).group(1) for row in rows]
+    assert all(link in headings for link in links), links
+    longest = max(sentences(summary + findings_part), key=lambda s: len(s.split()))
+    print(f"the longest sentence of the Summary and Findings: {len(longest.split())} words")
+    assert len(longest.split()) <= 60, longest
+    assert not re.search(r"(?<![\w.])[-+−]0\.0+(?![\d.]*[1-9])(?![\d])", text) and "{'" not in text and "Budget(" not in text
+    assert not any(line.startswith("## Tyre") for line in _outside_fences(text.splitlines()))
+    embedded = re.findall(r"!\[[^]]*\]\(([^)]+\.png)\)", text)
+    assert len(embedded) == len(set(embedded)), [f for f in embedded if embedded.count(f) > 1]
+    runs = re.findall(r"^\| `(OUT/runs/[^`]+)/` \| ([^|]+) \|", text, re.M)
+    assert runs and len(runs) == len({folder for folder, _ in runs}) and "seed0–" not in text
+
+
 def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_path):
     out = tmp_path / "study"
     path = study.run_study(out, TINY, 1, "local", 2, None, out / "videos", quick=True)
@@ -246,11 +331,9 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
-    assert "### Transfer to the race" in text and "On the race (held-out tracks" in text
-    assert "### The race PPO against the pure pursuit" in text and "On the race's held-out tracks" in text
-    headings = {study_summary.anchor(line.lstrip("#")) for line in text.splitlines() if line.startswith("#")}
-    links = re.findall(r"^- \*\*\[[^]]+\]\(#([^)]+)\)", text[text.index("## Summary"):text.index("## Findings")], re.M)
-    assert len(links) >= 6 and all(link in headings for link in links), links  # each summary line links its finding
+    assert "### Transfer to the race" in text and "| cart-pole policies, limits view |" in text
+    assert "### The race PPO against the pure pursuit" in text and "| PPO on its own (laps of 2) |" in text
+    assert_reads_like_a_paper(text)
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)
@@ -438,9 +521,12 @@ def test_the_summary_gives_fine_tuning_where_it_was_run():
 
     part = {"speed": 4.0, "view": "identity",
             "rows": [row("finetune", [100, 101, 102, 103], [500.0] * 4), row("scratch", [None] * 4, [500.0, 10.0, 9, 8])]}
-    text = summary.fine_tuning(part)
-    assert text.startswith("ppo: the fine-tuned seeds solve sooner") and text.endswith(
-        "greedy, the lane kept by 4/4 seeds [51%, 100%] fine-tuned against 1/4 seeds [5%, 70%]).")
+    finding = findings.fine_tuning(part)
+    assert finding.verdict == "`ppo` solves sooner" and "the lane at 4 m/s, both on the identity view" in finding.text
+    assert finding.table[-1].endswith("| 4/4 seeds [51%, 100%], 1/4 seeds [5%, 70%] |")
+    row_of_summary = summary.lines([finding])[-2]
+    assert row_of_summary == ("| Does a cart-pole policy give the car's training a head start? | `ppo` solves sooner | – |"
+                              " [Fine-tuning](#fine-tuning) |")
     assert findings.finetune_heading(part) == \
         "Fine-tuning against training from scratch (the lane at 4 m/s, both on the identity view)"
-    assert summary.fine_tuning({"rows": [row("finetune", [100], [500.0])]}) is None
+    assert findings.fine_tuning({"rows": [row("finetune", [100], [500.0])]}) is None

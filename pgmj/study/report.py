@@ -143,6 +143,12 @@ def _dropped(row) -> str:
     return f" ({row['dropped']} dropped: unsolved source)" if row.get("dropped") else ""
 
 
+def _lane(kwargs) -> str:
+    """A lane's task_kwargs as words ("track_pinch 0.25"), not a dict's repr."""
+    return " ".join(f"{key} {value:g}" if isinstance(value, float) else f"{key} {value}" for key, value in kwargs.items()) \
+        if isinstance(kwargs, dict) else str(kwargs)
+
+
 def _controls(controls) -> list[str]:
     """The reference policies' table (`pgmj.study.controls`)."""
     if not controls:
@@ -152,7 +158,7 @@ def _controls(controls) -> list[str]:
     lines = ["", "### The controls", "",
              "What simple rules score on the same lane (`pgmj.study.controls`): episodes keeping the lane (return"
              f" ≥ {findings.KEEP_LANE:.0f} of 500) with a Wilson 95% CI; k tuned per speed on the lanes"
-             f" {', '.join(str(lane) for lane in TRAINING_LANES)}, not the one evaluated.", "",
+             f" {', '.join(_lane(lane) for lane in TRAINING_LANES)}, not the one evaluated.", "",
              "| speed (m/s) | policy | episodes keeping the lane [Wilson 95% CI] | mean return |", "|---|---|---|---|"]
     for row in controls:
         low, high = stats.wilson_ci(row["kept"], row["episodes"])
