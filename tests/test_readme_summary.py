@@ -84,3 +84,13 @@ def test_the_readme_block_is_the_reports_summary_with_its_links_into_the_report(
     study_summary.write_readme(readme, tmp_path / "reports" / "x" / "report.md")
     text = readme.read_text()
     assert "old, by hand" not in text and "3/10 seeds." in text and text.endswith("## The tasks\n\nkept\n")
+
+
+def test_the_readme_block_of_a_summary_table_points_its_figures_and_links_into_the_report():
+    from pgmj.study import summary as study_summary
+
+    report = ("# pgmj study\n\nMade by `pgmj study --out X` from commit abc. Wall time 1.0 min.\n\n## Summary\n\n"
+              "| question | verdict | figure | section |\n|---|---|---|---|\n"
+              "| Same? | 4 of 7 decided | [forest.png](forest.png) | [MuJoCo](#mujoco) |\n\n## Findings\n\ntext\n")
+    block = study_summary.readme_block(report, "reports/x/report.md")
+    assert "| Same? | 4 of 7 decided | [forest.png](reports/x/forest.png) | [MuJoCo](reports/x/report.md#mujoco) |" in block

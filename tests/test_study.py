@@ -530,3 +530,15 @@ def test_the_summary_gives_fine_tuning_where_it_was_run():
     assert findings.finetune_heading(part) == \
         "Fine-tuning against training from scratch (the lane at 4 m/s, both on the identity view)"
     assert findings.fine_tuning({"rows": [row("finetune", [100], [500.0])]}) is None
+
+
+def test_lap_times_against_the_floor_and_the_laps_on_the_map_where_the_race_section_has_them(tmp_path):
+    from pgmj.study import findings, race_ppo
+
+    rows = {name: [{"track": "ginkgo", "lap_times": [8.0 + k, 7.0]}] for k, name in enumerate(race_ppo.POLICIES)}
+    part = {"tracks": ["ginkgo"], "rows": rows}
+    assert findings.lap_time_figure(part, tmp_path) is None and findings.track_map_figure(part, tmp_path) is None
+    part["floors"] = {"ginkgo": {"from_rest": 6.5, "flying": 5.9}}
+    assert findings.lap_time_figure(part, tmp_path) == findings.LAP_TIMES and (tmp_path / findings.LAP_TIMES).is_file()
+    part["paths"] = {"ginkgo": {"PPO": [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]]}}
+    assert findings.track_map_figure(part, tmp_path) == findings.RACE_MAP and (tmp_path / findings.RACE_MAP).is_file()

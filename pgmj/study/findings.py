@@ -456,7 +456,7 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
             rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) | {laps} laps | {times} |")
         ppo, pursuit = (medians[name][0] for name in race_ppo.POLICIES)
         verdicts.append(f"PPO's first lap {race_ppo.lap_goal(ppo, pursuit)[2]} against the pure pursuit's")
-        figure = lap_time_figure(ppo_part, out)
+        figure = lap_time_figure(ppo_part, out) or track_map_figure(ppo_part, out)
     if not rows:
         return None
     text = ("On the held-out tracks: laps finished from rest (the cart-pole policies steer through the lane's views,"
@@ -485,6 +485,21 @@ def lap_time_figure(part, out):
     _write_png(lap_times(tracks, drivers, [floors[t]["from_rest"] for t in tracks], "lap 1 from rest against the floor"),
                out / LAP_TIMES)
     return LAP_TIMES
+
+
+def track_map_figure(part, out):
+    """The race laps drawn on the track map (`pgmj.rendering.figures.laps_on_track`) where the race section has
+    each driver's path on a track ({"paths": {track: {driver: [[x, y], ...]}}}); None where it has not."""
+    from pgmj.rendering.figures import laps_on_track
+    from pgmj.tasks.race import race_track
+
+    paths = part.get("paths")
+    if not paths:
+        return None
+    name, drivers = next(iter(paths.items()))
+    track = race_track(name)
+    _write_png(laps_on_track(track.points, track.half_width, drivers, f"{name}: each driver's laps"), out / RACE_MAP)
+    return RACE_MAP
 
 
 def cross(part, out) -> Finding | None:

@@ -48,7 +48,7 @@ def readme_block(report_text: str, report_link: str) -> str:
     body = re.sub(r"\]\((?![#/]|[a-z]+://|" + re.escape(report_link) + r")([^)]+)\)", rf"]({folder}/\1)", body)
     return (f"{README_HEADING}\n\nThe summary of the published study, [`{report_link}`]({report_link}), copied from its"
             f" first section by `python -m pgmj.study.summary {Path(report_link).parent}` (never edited by hand). "
-            f"{first} Each row links to its section, which gives the CIs, the tests and the commands.\n\n{body}\n")
+            f"{first} Each line links to its section, which gives the CIs, the tests and the commands.\n\n{body}\n")
 
 
 def write_readme(readme: Path, report: Path) -> None:
