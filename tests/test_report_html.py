@@ -55,11 +55,14 @@ def _small_report(folder: Path) -> Path:
     (folder / "table.csv").write_text("a,b\n1,2\n")
     report = folder / "report.md"
     report.write_text("\n".join([
-        "# pgmj study: tiny", "", "## Training", "",
+        "# pgmj study: tiny", "", "## Summary", "", "| question | verdict | figure | section |", "|---|---|---|---|",
+        "| Does it train? | 3 of 3 solved | [curves.png](curves.png) | [Training](#training) |", "",
+        "## Training", "",
         "| agent | median | 95% CI |", "|---|---|---|", "| ppo | 135 | 120–150 |", "",
         "![curves](curves.png)", "",
         "- [cart-pole, 500 steps, return 500](videos/cartpole.mp4)",
-        "- ![car](videos/car.gif)", "", "[the table](table.csv), [back to training](#training)", ""]))
+        "- ![car](videos/car.gif)", "", "[the table](table.csv), [back to training](#training)", "",
+        "<details><summary>the check's output</summary>", "", "```text", "## Tyre: slip", "```", "", "</details>", ""]))
     return report
 
 
@@ -81,7 +84,9 @@ def test_page_has_videos_inline_no_network_and_no_broken_link(tmp_path):
     page = report_html.write(_small_report(tmp_path))
     text = page.read_text()
     assert '<video controls' in text and 'src="videos/cartpole.mp4"' in text
-    assert '<img alt="car" src="videos/car.gif"' in text and "<table>" in text
+    assert '<img alt="car" src="videos/car.gif"' in text and text.count("<table>") == 2
+    assert '<a href="curves.png">curves.png</a>' in text and '<a href="#training">Training</a>' in text  # the Summary
+    assert "<h2" not in text.split("<details>")[1] and "## Tyre: slip" in text  # a check's headings stay its text
     assert not re.search(r"(src|href)=\"(https?:)?//", text), "the page must fetch nothing from the network"
     links = _Links()
     links.feed(text)

@@ -27,7 +27,9 @@ TINY = Budget(seeds=1,
               validation_args={"cartpole": ["--starts", "3", "--episodes", "5"],
                                "car": ["--quick", "--fuzz-steps", "50"],
                                "video": ["--width", "320", "--height", "240", "--seconds", "0.5"]},
-              video_seconds=0.3, race_starts=1)
+              video_seconds=0.3, race_starts=1,
+              # a tiny sequential MuJoCo–Gym design: a look at 2 seeds an arm, then 3 for the agents still open
+              comparison_seeds=2, comparison_looks=(2, 3))
 
 
 @pytest.fixture(scope="module")
@@ -328,7 +330,11 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
     assert_report_medians_are_the_seeds(out)
-    assert "seeds keeping the lane" in text and "No agent has two or more seeds on both" in text  # 1 seed: no verdict
+    assert "seeds keeping the lane" in text
+    # 4 episodes solve nothing: every verdict stays open at 2 seeds and is inconclusive at the last look, 3 seeds
+    assert text.count("| **inconclusive** | – (3) |") == 7, text[text.index("### MuJoCo against Gym"):]
+    assert "![MuJoCo against Gym's Euler](forest-mujoco-vs-gym.png)" in text and (out / "forest-mujoco-vs-gym.png").is_file()
+    assert "| `OUT/runs/train/gym-CartPole-v0/ppo/` | 0–2 |" in text
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "| cart-pole policies, limits view |" in text
@@ -345,7 +351,9 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     page = (out / "report.html").read_text()
     assert page.count("<video controls") == 2 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
-    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 4  # the plan's runs, the transfer pairs
+    comparison = sum(len(agents) for task, _, agents in PLAN if task in ("cartpole/balance_v0", "gym:CartPole-v0"))
+    # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs
+    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()

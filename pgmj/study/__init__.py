@@ -38,8 +38,9 @@ def add_arguments(parser):
     parser.add_argument("--quick", action="store_true", help="a small budget: 3 seeds, the quick plan and caps (README: its measured duration)")
     parser.add_argument("--seeds", type=int, help="seeds per (task, agent) (default: 3 quick, 10 full)")
     parser.add_argument("--comparison-seeds", type=int,
-                        help="seeds per agent on MuJoCo's and Gym's paper cart-poles (default: 50 full; with --seeds,"
-                             " that number)")
+                        help="seeds per agent on MuJoCo's and Gym's paper cart-poles, one look (default, full: the"
+                             " sequential design's looks at 50, 100, 200 and 400 while an agent's verdict is open,"
+                             " plan.COMPARISON_DESIGN; with --seeds, that number)")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="an existing Ray cluster (default: RAY_ADDRESS, else a local Ray)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,

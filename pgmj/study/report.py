@@ -285,7 +285,8 @@ def _run_folders(out, budget, seeds) -> list[str]:
              " evaluation.csv. One run alone, for seed N of the row's seeds:", "",
              "| runs | seeds | command |", "|---|---|---|"]
     jobs = [(config, folder, ran.get((config.task, config.agent, config.preset))
-             or range(budget.seeds_for(config.task, seeds))) for config, folder in training_jobs(Path("OUT"), budget, 1)]
+             or range(budget.seeds_for(config.task, seeds))) for config, folder in training_jobs(Path("OUT"), budget, 1)
+            if config.seed == 0]  # one row a (task, agent): the comparison's tasks make more than one seed
     jobs += [(config, folder, range(seeds))
              for config, folder in transfer_jobs(Path("OUT"), budget, 1, require_source=False)]
     for config, folder, found in jobs:
@@ -358,10 +359,12 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _provenance(meta)
     from pgmj.study.plan import COMPARISON_TASKS
 
-    comparison = {budget.seeds_for(task, meta["seeds"]) for task in COMPARISON_TASKS if task in budget.episodes}
+    design = budget.comparison_design(meta["seeds"])
     tasks = ", ".join(f"`{task}`" for task in COMPARISON_TASKS)
-    counts = ", ".join(map(str, sorted(comparison)))
-    comparison = "" if comparison <= {meta["seeds"]} else f" ({counts} on {tasks}: the MuJoCo–Gym comparison)"
+    looks = "" if design is None else ", ".join(map(str, design.looks))
+    comparison = ("" if design is None or design.looks == (meta["seeds"],) else
+                  f" (on {tasks}, the MuJoCo–Gym comparison: {looks} seeds an agent, while its verdict is open)"
+                  if len(design.looks) > 1 else f" ({looks} on {tasks}: the MuJoCo–Gym comparison)")
     lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent){comparison}; backend {meta['backend']} with"
              f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
              f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs"
