@@ -71,6 +71,17 @@ def number(value, digits: int = 1) -> str:
     return "0" if float(text) == 0 else text
 
 
+def counted(n: int, noun: str) -> str:
+    """"1 seed", "3 seeds"."""
+    return f"{n} {noun}{'s' * (n != 1)}"
+
+
+def listed(items) -> str:
+    """"50, 100, 200 and 400"."""
+    items = [str(item) for item in items]
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
 def _write_png(figure, path) -> None:
     from pgmj.rendering.figures import png
     from pgmj.training.files import atomic_write_bytes
@@ -188,7 +199,7 @@ def mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task) -> Fin
         return Finding(title, question, "no verdict: too few seeds",
                        "No agent has two or more seeds on both cart-poles, so there is no verdict.")
     design = budget.comparison_design(seeds)
-    looks = ", ".join(map(str, design.looks))
+    looks = listed(design.looks)
     text = (f"Declared before the runs (`pgmj.study.plan.COMPARISON_DESIGN`): looks at {looks} seeds an arm; a shift"
             f" within ±{100 * design.margin_fraction:.0f}% of Gym's median at the first look is equivalence (TOST);"
             f" each family spends α = {design.alpha} over the looks by Lan–DeMets' O'Brien–Fleming function, with"
@@ -453,7 +464,8 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
         for name, label in race_ppo.POLICIES.items():
             laps = sum(r["laps"] for r in ppo_part["rows"][name])
             times = ", ".join(number(t, 2) if t is not None else "unfinished" for t in medians[name])
-            rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) | {laps} laps | {times} |")
+            rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) |"
+                        f" {_count(laps, race_ppo.RACE_LAPS * len(ppo_part['rows'][name]))} | {times} |")
         ppo, pursuit = (medians[name][0] for name in race_ppo.POLICIES)
         verdicts.append(f"PPO's first lap {race_ppo.lap_goal(ppo, pursuit)[2]} against the pure pursuit's")
         figure = lap_time_figure(ppo_part, out) or track_map_figure(ppo_part, out)
@@ -575,10 +587,10 @@ def what_would_change(out, budget, seeds, plan, gym_task) -> list[str]:
             censored += raw.count(None)
     lines = ["### What would change a verdict", ""]
     if gym_task in budget.episodes:
-        lines.append(f"- **Seeds:** {seeds} seed{'s' * (seeds != 1)} a row, and the MuJoCo–Gym comparison's looks. An open or"
+        lines.append(f"- **Seeds:** {counted(seeds, 'seed')} a row, and the MuJoCo–Gym comparison's looks. An open or"
                      " inconclusive verdict is a design too small for its margin; its repeated CI narrows as 1/√n.")
     else:
-        lines.append(f"- **Seeds:** {seeds} seed{'s' * (seeds != 1)} a row; this budget has no MuJoCo–Gym comparison.")
+        lines.append(f"- **Seeds:** {counted(seeds, 'seed')} a row; this budget has no MuJoCo–Gym comparison.")
     lines += [f"- **Budget:** {censored} of the {total} training runs did not solve within their cap and count as"
               " the cap. A larger cap can only raise the medians that take them in.",
               "- **Tyre:** the analogy rests on the lane's marginal double integrator, which both tyres share. The"

@@ -361,19 +361,20 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
 
     design = budget.comparison_design(meta["seeds"])
     tasks = ", ".join(f"`{task}`" for task in COMPARISON_TASKS)
-    looks = "" if design is None else ", ".join(map(str, design.looks))
+    looks = "" if design is None else findings.listed(design.looks)
     comparison = ("" if design is None or design.looks == (meta["seeds"],) else
                   f" (on {tasks}, the MuJoCo–Gym comparison: {looks} seeds an agent, while its verdict is open)"
                   if len(design.looks) > 1 else f" ({looks} on {tasks}: the MuJoCo–Gym comparison)")
-    lines += [f"{meta['date']}; {meta['seeds']} seeds per (task, agent){comparison}; backend {meta['backend']} with"
-             f" {meta['workers']} workers; this invocation took {meta['wall_time'] / 60:.1f} min.", "",
+    lines += [f"{meta['date']}; {findings.counted(meta['seeds'], 'seed')} per (task, agent){comparison}; backend"
+             f" {meta['backend']} with {findings.counted(meta['workers'], 'worker')}; this invocation took"
+             f" {meta['wall_time'] / 60:.1f} min.", "",
              f"Machine: {machine['platform']}, {machine['processor']}, {machine['cpus']} CPUs"
              f" (torch's {machine['kernels']} kernels), Python {machine['python']}. Versions: {versions}. A seed's"
              " run repeats bit for bit with these versions on such a CPU; another release or CPU can move it"
              " (README, Versions).", "",
              "Budget: episode caps " + ", ".join(f"`{task}` {cap}" for task, cap in budget.episodes.items())
-             + f"; transfer {budget.transfer_episodes} episodes; {budget.evaluation_episodes} evaluation episodes"
-             " per policy.", ""]
+             + f"; transfer {findings.counted(budget.transfer_episodes, 'episode')};"
+             f" {findings.counted(budget.evaluation_episodes, 'evaluation episode')} per policy.", ""]
     lines += _plan(budget, meta["seeds"], meta["quick"])
     from pgmj.study.plan import DISCRETE_AGENTS, GYM_CARTPOLE, PAPER_AGENTS
 
