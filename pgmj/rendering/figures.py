@@ -28,7 +28,7 @@ def forest(rows, margins, title: str, unit: str = "episodes"):
     import math
 
     height = 0.5 + 0.32 * sum(max(1, len(looks)) for _, looks in rows)
-    figure, ax = subplots(figsize=(7.0, max(2.0, height)), dpi=100)
+    figure, ax = subplots(figsize=(8.5, max(2.0, height)), dpi=100)
     y, ticks, labels = 0.0, [], []
     colours = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
     finite = [v for _, looks in rows for _, e, lo, hi in looks for v in (e, lo, hi) if math.isfinite(v)]
@@ -60,7 +60,7 @@ def forest(rows, margins, title: str, unit: str = "episodes"):
     ax.set_xlabel(unit, fontsize=9)
     ax.set_title(title, fontsize=10)
     if rows and rows[0][1]:
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     figure.tight_layout()
     return figure
 
