@@ -290,25 +290,13 @@ def _z_of_p(p: float) -> float:
     return float(-ndtri(min(max(p, 1e-300), 1.0)))
 
 
-def _holm_look(z, rejected, m, design, look, alpha, sides):
-    """Holm's step-down at one look (`pgmj.training.sequential.holm_at_looks`): `z` {name: statistic} of the
-    hypotheses tested there, `rejected` {name: look} so far (updated)."""
-    while True:
-        level = alpha / (m - len(rejected))
-        c = design.boundary(look, level, sides)
-        new = [name for name, value in z.items() if name not in rejected and value >= c]
-        if not new:
-            return
-        rejected.update({name: look for name in new})
-        if len(rejected) == m:
-            return
-
-
 def decide_sequentially(arms: dict, cap_a: int, cap_b: int, design: SequentialDesign) -> dict:
     """{name: SequentialVerdict} of arms {name: (a, b)} (episodes to solve per seed, None unsolved, by seed) under
     `design`. Look k takes the first looks[k] seeds of each arm; an agent stops at the look where either family
     rejects (equivalence first: a shift within the margin that is not zero is equivalent), and is "open" at a look
     it has not the seeds for. A pure function of the seeds: the study's runner and the report call it alike."""
+    from pgmj.training.sequential import holm_step
+
     m = len(arms)
     first = design.looks[0]
     margins = {}
@@ -331,8 +319,8 @@ def decide_sequentially(arms: dict, cap_a: int, cap_b: int, design: SequentialDe
             comparisons[name].append(c)
             z_difference[name] = abs(_z_of_p(c.p_difference / 2))
             z_equivalence[name] = _z_of_p(c.p_equivalence)
-        _holm_look(z_equivalence, equivalent, m, design, k, design.alpha, 1)
-        _holm_look(z_difference, different, m, design, k, design.alpha, 2)
+        holm_step(z_equivalence, equivalent, m, design.fractions, k, design.alpha, 1, design.spending)
+        holm_step(z_difference, different, m, design.fractions, k, design.alpha, 2, design.spending)
         for name in live:
             if name in equivalent or name in different:
                 stopped[name] = k

@@ -4,7 +4,7 @@
 |---------------------------------------------|----------------------|----------------------------------------------------------|
 | how much α may be spent by information t?   | `spent`              | Lan & DeMets (1983), one side at level a: O'Brien–Fleming-type 2 − 2Φ(z₁₋ₐ/₂/√t), or Pocock-type a·ln(1 + (e − 1)t) |
 | the z boundary at each look                 | `boundaries`         | the looks' z statistics as Brownian motion (independent increments), integrated numerically look by look (Armitage, McPherson & Rowe 1969; Jennison & Turnbull 2000, ch. 19) |
-| many hypotheses, each looked at repeatedly  | `holm_at_looks`      | the sequentially rejective Holm procedure for group-sequential designs (Maurer & Bretz 2013; Ye et al. 2013): hypothesis i tested at level α/(number not yet rejected), its boundaries those of the whole design at that level |
+| many hypotheses, each looked at repeatedly  | `holm_step`, `holm_at_looks` | the sequentially rejective Holm procedure for group-sequential designs (Maurer & Bretz 2013; Ye et al. 2013): hypothesis i tested at level α/(number not yet rejected), its boundaries those of the whole design at that level |
 
 A look k at n_k seeds an arm of at most n_K has information fraction t_k = n_k / n_K. The boundary c_k is
 the z a statistic must reach at look k, given that it stayed below c_1 … c_{k−1}, so that the probability of
@@ -114,29 +114,29 @@ def crossing_probability(fractions: tuple, bounds, sides: int = 2, draws: int = 
     return float(np.mean(hit.any(axis=1)))
 
 
+def holm_step(statistics: dict, rejected: dict, m: int, fractions: tuple, look: int, alpha: float, sides: int,
+              spending: str = "obrien-fleming") -> None:
+    """Holm's step-down at one look (Maurer & Bretz 2013): every hypothesis of `statistics` {name: z} not yet in
+    `rejected` {name: look} is tested against its boundary at level α / (m − r), r the rejections so far; a
+    rejection raises the others' level, and the look is tested again until nothing more falls (`rejected` updated).
+    For `sides=1`, rejection is z ≥ c; for 2, |z| ≥ c."""
+    while len(rejected) < m:
+        c = boundaries(tuple(fractions), alpha / (m - len(rejected)), sides, spending)[look]
+        new = [name for name, z in statistics.items() if name not in rejected and (abs(z) if sides == 2 else z) >= c]
+        if not new:
+            return
+        rejected.update({name: look for name in new})
+
+
 def holm_at_looks(statistics, fractions: tuple, alpha: float, sides: int, spending: str = "obrien-fleming"):
-    """Holm's step-down over m hypotheses, each looked at at `fractions` (Maurer & Bretz 2013).
-
-    `statistics[i]` is hypothesis i's z at each look it reached (a shorter list: it stopped there, say because
-    its agent was decided by another test); for `sides=1`, rejection is z ≥ c. At each look every hypothesis not
-    yet rejected is tested against its boundary at level α / (m − r), r the rejections so far; a rejection raises
-    the others' level, and the look is tested again, until nothing more falls. Returns, per hypothesis, the look
-    (0-based) at which it was rejected, or None."""
-    m = len(statistics)
-    rejected_at = [None] * m
+    """`holm_step` at every look over m hypotheses: `statistics[i]` is hypothesis i's z at each look it reached
+    (a shorter list: it stopped there). Returns, per hypothesis, the look (0-based) at which it was rejected, or
+    None."""
+    rejected = {}
     for k in range(len(fractions)):
-        while True:
-            level = alpha / (m - sum(r is not None for r in rejected_at))
-            c = boundaries(tuple(fractions), level, sides, spending)[k]
-            new = [i for i, z in enumerate(statistics) if rejected_at[i] is None and len(z) > k
-                   and (abs(z[k]) if sides == 2 else z[k]) >= c]
-            if not new:
-                break
-            for i in new:
-                rejected_at[i] = k
-            if all(r is not None for r in rejected_at):
-                return rejected_at
-    return rejected_at
+        holm_step({i: z[k] for i, z in enumerate(statistics) if len(z) > k}, rejected, len(statistics), fractions, k,
+                  alpha, sides, spending)
+    return [rejected.get(i) for i in range(len(statistics))]
 
 
-__all__ = ["SPENDING", "boundaries", "crossing_probability", "fractions_of", "holm_at_looks", "spent"]
+__all__ = ["SPENDING", "boundaries", "crossing_probability", "fractions_of", "holm_at_looks", "holm_step", "spent"]
