@@ -319,11 +319,13 @@ def transfer(out, zero_shot, controls=()) -> Finding:
         for row in zero_shot:
             if row.get("speed", 2.0) == speed and row.get("per_seed"):
                 kept = sum(r >= KEEP_LANE for r in row["per_seed"])
-                bars.append((f"{row['agent']} {row['scale']}", kept, len(row["per_seed"]),
-                             *stats.wilson_ci(kept, len(row["per_seed"])), False))
+                n = len(row["per_seed"])
+                label = f"{row['agent']} from {row['source'].split('/')[-1]}, {row['scale']}"
+                bars.append((label, kept, n, *stats.wilson_ci(kept, n), False))
         for c in controls:
             if c["speed"] == speed:
-                bars.append((control_name(c), c["kept"], c["episodes"], *stats.wilson_ci(c["kept"], c["episodes"]), True))
+                kept, n = c["kept"], c["episodes"]
+                bars.append((control_name(c), kept, n, *stats.wilson_ci(kept, n), True))
         groups.append((f"{speed:g} m/s", bars))
     text = (f"Greedy on the lane, never trained there: a seed keeps it when its mean return is ≥ {KEEP_LANE:.0f} of"
             " 500, and only seeds that solved their own cart-pole count. The controls (grey) are one-line rules on the"
@@ -467,7 +469,10 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
             rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) |"
                         f" {_count(laps, race_ppo.RACE_LAPS * len(ppo_part['rows'][name]))} | {times} |")
         ppo, pursuit = (medians[name][0] for name in race_ppo.POLICIES)
-        verdicts.append(f"PPO's first lap {race_ppo.lap_goal(ppo, pursuit)[2]} against the pure pursuit's")
+        ratio, met, _ = race_ppo.lap_goal(ppo, pursuit)
+        shown = f"{ratio:.2f} × the pure pursuit's" if ratio is not None else "against an unfinished one"
+        verdicts.append(f"the race PPO's median first lap {shown}: within {100 * (race_ppo.LAP_TIME_GOAL - 1):.0f}%"
+                        f" or better {'met' if met else 'not met'}")
         figure = lap_time_figure(ppo_part, out) or track_map_figure(ppo_part, out)
     if not rows:
         return None
@@ -494,8 +499,8 @@ def lap_time_figure(part, out):
         mine = {track: [r for r in part["rows"][name] if r["track"] == track] for track in tracks}
         drivers[label] = [race_ppo.median_lap(mine[track], 0) if mine[track] else None for track in tracks]
         drivers[label] = [t if t is not None and math.isfinite(t) else None for t in drivers[label]]
-    _write_png(lap_times(tracks, drivers, [floors[t]["from_rest"] for t in tracks], "lap 1 from rest against the floor"),
-               out / LAP_TIMES)
+    floor = [floors[t]["from_rest"] for t in tracks]
+    _write_png(lap_times(tracks, drivers, floor, "lap 1 from rest against the floor"), out / LAP_TIMES)
     return LAP_TIMES
 
 
@@ -534,7 +539,8 @@ def cross(part, out) -> Finding | None:
             by = {(c["trained"], c["evaluated"]): c for c in cells}
             matrix = [[by[t, e]["kept"] / by[t, e]["n"] if (t, e) in by and by[t, e]["n"] else math.nan
                        for e in evaluated] for t in trained]
-            texts = [[f"{by[t, e]['kept']}/{by[t, e]['n']}" if (t, e) in by else "" for e in evaluated] for t in trained]
+            texts = [[f"{by[t, e]['kept']}/{by[t, e]['n']}" if (t, e) in by else "" for e in evaluated]
+                     for t in trained]
             panels.append((f"{agent}, {road} at {speed:g} m/s", [labels.get(t, t) for t in trained],
                            [labels.get(e, e) for e in evaluated], matrix, texts))
             own = [c for c in cells if c["trained"] == c["evaluated"]]
@@ -548,7 +554,8 @@ def cross(part, out) -> Finding | None:
     text = (f"Each agent trained on MuJoCo's car, the kinematic bicycle and the single track, then greedy on all"
             f" three; a cell is the fraction of seeds whose mean return is ≥ {KEEP_LANE:.0f} of 500.")
     table = ("| setting | agent | kept on its own world | kept on the others |", "|---|---|---|---|",
-             *(f"| {setting} | `{agent}` | {_count(k, n)} | {_count(ko, no)} |" for setting, agent, k, n, ko, no in rows))
+             *(f"| {setting} | `{agent}` | {_count(k, n)} | {_count(ko, no)} |"
+               for setting, agent, k, n, ko, no in rows))
     verdict = "; ".join(f"`{agent}` at {setting}: own world {k}/{n}, the others {ko}/{no}"
                         for setting, agent, k, n, ko, no in rows)
     return Finding("The cross matrix", "Does replacing the equations change what the agent learns?", verdict, text,
