@@ -308,7 +308,7 @@ def transfer(out, zero_shot, controls=()) -> Finding:
             best[c["speed"]] = c
     rows = ["| speed (m/s) | view | seeds keeping the lane, every agent [Wilson 95% CI] | the best control: episodes |",
             "|---|---|---|---|"]
-    for (speed, scale), (kept, n) in sorted(pooled.items()):
+    for (speed, scale), (kept, n) in sorted(pooled.items(), key=lambda item: item[0][0]):
         label = f"{scale} (negative control)" if scale == NEGATIVE_CONTROL else scale
         control = best.get(speed)
         shown = f"{control_name(control)}: {control['kept']}/{control['episodes']}" if control else "–"
@@ -335,7 +335,7 @@ def transfer(out, zero_shot, controls=()) -> Finding:
         figure = COUNTS
         _write_png(counts_beside_controls(groups, "zero-shot seeds keeping the lane, beside the controls"),
                    out / COUNTS)
-    verdict = "; ".join(f"{scale} at {speed:g} m/s {kept}/{n}" for (speed, scale), (kept, n) in sorted(pooled.items()))
+    verdict = "; ".join(f"{scale} at {speed:g} m/s {kept}/{n}" for (speed, scale), (kept, n) in sorted(pooled.items(), key=lambda item: item[0][0]))
     return Finding(title, question, verdict, text, tuple(rows), figure,
                    {"kept": {f"{scale}@{speed:g}": counts for (speed, scale), counts in pooled.items()}})
 
