@@ -70,10 +70,10 @@ def heat_maps(panels, title: str, vmin: float = 0.0, vmax: float = 1.0, label: s
     cell coloured by its value (NaN blank) and written with its text."""
     import numpy as np
 
-    figure, axes = subplots(1, max(1, len(panels)), figsize=(3.6 * max(1, len(panels)), 3.2), dpi=100,
-                            squeeze=False)
+    figure, axes = subplots(1, max(1, len(panels)), figsize=(3.8 * max(1, len(panels)), 3.2), dpi=100,
+                            squeeze=False, gridspec_kw={"wspace": 0.45})
     image = None
-    for ax, (name, row_labels, column_labels, matrix, texts) in zip(axes[0], panels):
+    for k, (ax, (name, row_labels, column_labels, matrix, texts)) in enumerate(zip(axes[0], panels)):
         matrix = np.asarray(matrix, dtype=float)
         image = ax.imshow(np.ma.masked_invalid(matrix), cmap="viridis", vmin=vmin, vmax=vmax)
         ax.set_xticks(range(len(column_labels)))
@@ -81,7 +81,8 @@ def heat_maps(panels, title: str, vmin: float = 0.0, vmax: float = 1.0, label: s
         ax.set_yticks(range(len(row_labels)))
         ax.set_yticklabels(row_labels, fontsize=8)
         ax.set_xlabel("evaluated on", fontsize=8)
-        ax.set_ylabel("trained on", fontsize=8)
+        if k == 0:
+            ax.set_ylabel("trained on", fontsize=8)
         ax.set_title(name, fontsize=9)
         for i in range(matrix.shape[0]):
             for j in range(matrix.shape[1]):

@@ -556,7 +556,7 @@ def cross(part, out) -> Finding | None:
     table = ("| setting | agent | kept on its own world | kept on the others |", "|---|---|---|---|",
              *(f"| {setting} | `{agent}` | {_count(k, n)} | {_count(ko, no)} |"
                for setting, agent, k, n, ko, no in rows))
-    verdict = "; ".join(f"`{agent}` at {setting}: own world {k}/{n}, the others {ko}/{no}"
+    verdict = "; ".join(f"`{agent}` on the {setting}: its own world {k}/{n}, the others {ko}/{no}"
                         for setting, agent, k, n, ko, no in rows)
     return Finding("The cross matrix", "Does replacing the equations change what the agent learns?", verdict, text,
                    table, HEAT_MAPS, {"rows": rows})
