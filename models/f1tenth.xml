@@ -59,21 +59,23 @@
     </body>
   </worldbody>
   <tendon>
-    <fixed name="all_wheel_spin">
+    <fixed name="drive_shaft" actuatorfrcrange="-2 2">
       <joint joint="spin_rear_left" coef="0.25"/>
       <joint joint="spin_rear_right" coef="0.25"/>
       <joint joint="spin_front_left" coef="0.25"/>
       <joint joint="spin_front_right" coef="0.25"/>
     </fixed>
-    <fixed name="rear_axle_spin">
-      <joint joint="spin_rear_left" coef="0.5"/>
-      <joint joint="spin_rear_right" coef="0.5"/>
+    <fixed name="centre_differential" damping="0.02">
+      <joint joint="spin_front_left" coef="0.5"/>
+      <joint joint="spin_front_right" coef="0.5"/>
+      <joint joint="spin_rear_left" coef="-0.5"/>
+      <joint joint="spin_rear_right" coef="-0.5"/>
     </fixed>
   </tendon>
   <actuator>
     <position name="steer_left" joint="steer_front_left" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
     <position name="steer_right" joint="steer_front_right" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
-    <motor name="drive_accel" tendon="all_wheel_spin" gear="0.195" ctrlrange="-9.51 9.51"/>
-    <velocity name="drive_speed" tendon="rear_axle_spin" gear="0.05" kv="200" ctrlrange="-5 20"/>
+    <general name="drive_accel" tendon="drive_shaft" gainprm="0.195" ctrlrange="-9.51 9.51"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="10" biastype="affine" biasprm="0 0 -0.5" ctrlrange="-5 20"/>
   </actuator>
 </mujoco>

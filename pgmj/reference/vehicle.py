@@ -97,6 +97,14 @@ class VehicleParameters:
     steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
+    drive_force_limit: float = 40.0    # N at the tyres: the motor's current limit (VESC), m_eff·μ·g rounded up: the
+                                       # feed-forward m_eff·a plus the speed servo's correction never exceeds it
+    speed_lead: float = 0.15           # m/s: the speed reference never runs further ahead of (or behind) the car
+                                       # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
+                                       # servo on the four wheels' mean it bounds a spinning axle's rim speed to
+                                       # s + 2·lead + (the servo's own error)
+    centre_diff_damping: float = 0.02  # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
+                                       # between the front and the rear axle's mean wheel speeds
     timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
                                        # lane step) the no-slip pass below made the lane 11 % slower than before
                                        # issue 21; at 2.5 ms it is as fast (scripts/bench_car.py). At 1 ms it ran 2x slower
@@ -329,7 +337,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     wheels = "\n".join(wheels)
     rear, front = "spin_rear_left spin_rear_right".split(), "spin_front_left spin_front_right".split()
     all_wheels = "\n".join(f'      <joint joint="{j}" coef="0.25"/>' for j in rear + front)
-    rear_axle = "\n".join(f'      <joint joint="{j}" coef="0.5"/>' for j in rear)
+    centre = "\n".join(f'      <joint joint="{j}" coef="{c}"/>' for j, c in zip(front + rear, (0.5, 0.5, -0.5, -0.5)))
     steer_servo = "\n".join(
         f'    <position name="steer_{side}" joint="steer_front_{side}" kp="{_f(p.steer_kp)}" kv="{_f(p.steer_kv)}" '
         f'ctrlrange="{_f((-steer_range, steer_range))}"/>' for side in ("left", "right"))
@@ -376,17 +384,17 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     </body>
   </worldbody>
   <tendon>
-    <fixed name="all_wheel_spin">
+    <fixed name="drive_shaft" actuatorfrcrange="{_f((-p.drive_force_limit * R, p.drive_force_limit * R))}">
 {all_wheels}
     </fixed>
-    <fixed name="rear_axle_spin">
-{rear_axle}
+    <fixed name="centre_differential" damping="{_f(p.centre_diff_damping)}">
+{centre}
     </fixed>
   </tendon>
   <actuator>
 {steer_servo}
-    <motor name="drive_accel" tendon="all_wheel_spin" gear="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
-    <velocity name="drive_speed" tendon="rear_axle_spin" gear="{_f(R)}" kv="{_f(p.speed_kv)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
+    <general name="drive_accel" tendon="drive_shaft" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="{_f(p.speed_kv * R)}" biastype="affine" biasprm="0 0 {_f(-p.speed_kv * R * R)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
   </actuator>{tyre_load}
 </mujoco>
 """

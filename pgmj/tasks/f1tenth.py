@@ -91,13 +91,20 @@ def planar_state_of(qpos, qvel) -> tuple:
     return x, y, _heading(w, qx, qy, qz), vx, vy, _yaw_rate(w, qx, qy, qz, wx, wy, wz)
 
 
-def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float) -> tuple:
+def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float, speed=None) -> tuple:
     """One control step of the bicycle inputs (a, φ) (see the module doc): (φ_ref, the motor's a, the speed
-    servo's mid-step reference, the new s_ref)."""
+    servo's mid-step reference, the new s_ref). With the car's `speed` s, the new s_ref stays within
+    ``speed_lead`` of it (no wind-up: the reference never runs ahead of a car that cannot follow); with a = 0, an
+    s_ref within ``speed_lead`` of 0 is 0 (a stopped car stays stopped and reverses only when told)."""
     steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
     accel = bicycle.limit_accel(speed_ref, float(accel), CAR)
     new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
-    return steer_ref, (new_speed - speed_ref) / dt, 0.5 * (speed_ref + new_speed), new_speed
+    motor = (new_speed - speed_ref) / dt
+    if speed is not None and accel != 0.0:
+        new_speed = min(max(new_speed, speed - CAR.speed_lead), speed + CAR.speed_lead)
+    if accel == 0.0 and abs(new_speed) <= CAR.speed_lead:
+        new_speed = 0.0
+    return steer_ref, motor, 0.5 * (speed_ref + new_speed), new_speed
 
 
 def off_lane(e_y, e_psi, half_width, heading_limit):
@@ -219,7 +226,7 @@ class _Car(pgmj_base.Task):
 
     def _apply(self, physics, accel, steer):
         self._steer_ref, accel, speed, self._speed_ref = servo_references(self._speed_ref, self._steer_ref, accel,
-                                                                          steer, self.control_timestep)
+                                                                          steer, self.control_timestep, physics.speed())
         physics.command(self._steer_ref, accel, speed)
 
 
