@@ -73,7 +73,7 @@
       <joint joint="spin_front_left" coef="0.25"/>
       <joint joint="spin_front_right" coef="0.25"/>
     </fixed>
-    <fixed name="centre_differential" damping="0.02">
+    <fixed name="centre_differential" damping="0.1">
       <joint joint="spin_front_left" coef="0.5"/>
       <joint joint="spin_front_right" coef="0.5"/>
       <joint joint="spin_rear_left" coef="-0.5"/>
@@ -93,9 +93,9 @@
     <touch name="load_front_right" site="contact_front_right"/>
   </sensor>
   <custom>
-    <numeric name="slip_stiffness_per_newton_rear_left" data="0.0715376 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_rear_right" data="0.0715376 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_front_left" data="0.0618589 2 25 0.05 0.7848"/>
-    <numeric name="slip_stiffness_per_newton_front_right" data="0.0618589 2 25 0.05 0.7848"/>
+    <numeric name="slip_stiffness_per_newton_rear_left" data="0.0715376 2 25 0.05 0.7848 0.0125 1.0489 0.05"/>
+    <numeric name="slip_stiffness_per_newton_rear_right" data="0.0715376 2 25 0.05 0.7848 0.0125 1.0489 0.05"/>
+    <numeric name="slip_stiffness_per_newton_front_left" data="0.0618589 2 25 0.05 0.7848 0.0125 1.0489 0.05"/>
+    <numeric name="slip_stiffness_per_newton_front_right" data="0.0618589 2 25 0.05 0.7848 0.0125 1.0489 0.05"/>
   </custom>
 </mujoco>

@@ -162,9 +162,9 @@ def _crossing(time, speed, level, indices):
 
 
 def straight_braking(tyre="slip", xml=None, initial_speed=None, decel=None):
-    """a = −decel (default a_max) from `initial_speed` (default the top speed) with φ = 0 until the car
+    """a = −decel (default a_max) from `initial_speed` (default the car's top speed, ``speed_cap``) with φ = 0 until the car
     stops. Returns the largest |heading change| (°), the stop's time and the speeds."""
-    initial_speed = CAR.speed_max if initial_speed is None else initial_speed
+    initial_speed = CAR.speed_cap if initial_speed is None else initial_speed
     decel = CAR.accel_max if decel is None else decel
     steps = int(round((initial_speed / decel * 2 + 1) / DT))
     env = drive_env(tyre, xml, (steps + 0.5) * DT, initial_speed=initial_speed)
@@ -333,10 +333,10 @@ def reverse(tyre="slip", xml=None, speed=-1.0, steer=0.2, duration=3.0, window=1
 # --- top speed --------------------------------------------------------------------
 
 def top_speed_hinges(tyre="slip", xml=None, speed=None, pulse=0.02, pulse_time=0.05, duration=2.0, window=1.0):
-    """At `speed` (default the top speed), a steering pulse of `pulse` rad for `pulse_time` s, then φ = 0:
+    """At `speed` (default the car's top speed, ``speed_cap``), a steering pulse of `pulse` rad for `pulse_time` s, then φ = 0:
     the slip hinges' largest half peak-to-peak angle (°) over the last `window` s (0 on the rigid car, which
     has none), and the chassis yaw rate's (rad/s)."""
-    speed = CAR.speed_max if speed is None else speed
+    speed = CAR.speed_cap if speed is None else speed
     dt = float(compiled(tyre, xml).opt.timestep)
     steps = int(round(duration / dt))
     env = drive_env(tyre, xml, (steps + 0.5) * dt, initial_speed=speed, control_timestep=dt)

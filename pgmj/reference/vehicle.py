@@ -97,13 +97,16 @@ class VehicleParameters:
     steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
+    speed_cap: float = 16.0            # m/s: the MuJoCo car's top speed, below f1tenth_gym's 20: the slip tyre's hinge
+                                       # is a caster stepped explicitly, and from 18 m/s on it holds a 0.77° limit
+                                       # cycle (0.006° at 17, 0.005° at 16, decaying); the speed reference stops here
     drive_force_limit: float = 40.0    # N at the tyres: the motor's current limit (VESC), m_eff·μ·g rounded up: the
                                        # feed-forward m_eff·a plus the speed servo's correction never exceeds it
     speed_lead: float = 0.15           # m/s: the speed reference never runs further ahead of (or behind) the car
                                        # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
                                        # servo on the four wheels' mean it bounds a spinning axle's rim speed to
                                        # s + 2·lead + (the servo's own error)
-    centre_diff_damping: float = 0.02  # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
+    centre_diff_damping: float = 0.1   # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
                                        # between the front and the rear axle's mean wheel speeds
     timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
                                        # lane step) the no-slip pass below made the lane 11 % slower than before
@@ -346,7 +349,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     if tyre == "slip":  # the load-following hinge springs (`slip_hinge_stiffness_per_newton`, `pgmj.tasks.tyre`)
         names = list(p.wheel_positions())
         tyre_data = lambda n: (p.slip_hinge_stiffness_per_newton(n), p.tyre_min_load, p.tyre_max_load, p.tyre_load_lag,
-                               p.wheel_mass * p.gravity)
+                               p.wheel_mass * p.gravity, p.tyre_trail, p.mu, R)
         tyre_load = ("\n  <sensor>\n" + "\n".join(f'    <touch name="load_{n}" site="contact_{n}"/>' for n in names)
                      + "\n  </sensor>\n  <custom>\n"
                      + "\n".join(f'    <numeric name="slip_stiffness_per_newton_{n}" data="{_f(tyre_data(n))}"/>'

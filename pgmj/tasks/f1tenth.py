@@ -98,7 +98,7 @@ def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float
     s_ref within ``speed_lead`` of 0 is 0 (a stopped car stays stopped and reverses only when told)."""
     steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
     accel = bicycle.limit_accel(speed_ref, float(accel), CAR)
-    new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
+    new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_cap)
     motor = (new_speed - speed_ref) / dt
     if speed is not None and accel != 0.0:
         new_speed = min(max(new_speed, speed - CAR.speed_lead), speed + CAR.speed_lead)

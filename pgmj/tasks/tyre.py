@@ -22,12 +22,15 @@ model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_pa
   so the model carries its tyre and a model without them (the rigid car) gets no tyre object.
 """
 
+import math
+
 import numpy as np
 
 from pgmj.reference.vehicle import F1TENTH
 
 WHEELS = tuple(F1TENTH.wheel_positions())
 NUMERIC = "slip_stiffness_per_newton_"
+SPIN_SCALE = 2.0      # rad/s: below this spin the drag torque fades linearly to 0 (no chatter at rest)
 
 
 class LoadFollowingTyre:
@@ -48,6 +51,12 @@ class LoadFollowingTyre:
         self._weight = [float(r[4]) for r in rows]
         self._static = [float(self._stiffness[j]) for j in self._joints]  # the generator's k at the static load
         self._data = data
+        # the slide's drag and the reverse lock (models from issue 29 on: the numerics carry t, μ and R)
+        self._drag = len(rows[0]) >= 8
+        if self._drag:
+            self._trail, self._mu, self._radius = float(rows[0][5]), float(rows[0][6]), float(rows[0][7])
+            self._hinge_qpos = [int(model.jnt_qposadr[j]) for j in self._joints]
+            self._spin_dof = [int(model.jnt_dofadr[model.joint(f"spin_{w}").id]) for w in WHEELS]
         self.reset()
 
     @classmethod
@@ -62,6 +71,8 @@ class LoadFollowingTyre:
             self._stiffness[j] = k
         self._load = [k / c + w for k, c, w in zip(self._static, self._per_newton, self._weight)]
         self._time = self._data.time
+        if self._drag:
+            self._data.qfrc_applied[self._spin_dof] = 0.0
 
     def update(self):
         """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1);
@@ -77,6 +88,23 @@ class LoadFollowingTyre:
         for j, f, c, lo, hi, w in zip(self._joints, self._load, self._per_newton, self._min_load, self._max_load,
                                       self._weight):
             stiffness[j] = c * ((lo if f < lo else hi if f > hi else f) - w)
+        if self._drag:
+            self._slide_drag()
+
+    def _slide_drag(self):
+        """The hinge turns the wheel into its own velocity, so the contact's force F_y stays square to it; a tyre's
+        force is square to its knuckle, which adds a drag F_y·sin α along the wheel (α the hinge's angle). It is a
+        torque R·F_y·sin α against the wheel's spin (the contact then carries it, inside its friction ellipse),
+        F_y = min(k·|α|/t, μ·F̄_z), held until the next update."""
+        data, qpos, qvel, radius = self._data, self._data.qpos, self._data.qvel, self._radius
+        spin = [float(qvel[d]) for d in self._spin_dof]
+        applied = data.qfrc_applied
+        for j, adr, dof, omega, f in zip(self._joints, self._hinge_qpos, self._spin_dof, spin, self._load):
+            alpha = abs(float(qpos[adr]))
+            force = min(self._stiffness[j] * alpha / self._trail, self._mu * f)
+            roll = omega / SPIN_SCALE
+            roll = -1.0 if roll < -1.0 else 1.0 if roll > 1.0 else roll
+            applied[dof] = -roll * radius * force * math.sin(alpha)
 
     def loads(self) -> np.ndarray:
         """The four wheels' normal forces F_z (N) of the last substep, in `WHEELS` order."""
