@@ -73,7 +73,7 @@
       <joint joint="spin_front_left" coef="0.25"/>
       <joint joint="spin_front_right" coef="0.25"/>
     </fixed>
-    <fixed name="centre_differential" damping="0.1">
+    <fixed name="centre_differential" damping="0.15">
       <joint joint="spin_front_left" coef="0.5"/>
       <joint joint="spin_front_right" coef="0.5"/>
       <joint joint="spin_rear_left" coef="-0.5"/>

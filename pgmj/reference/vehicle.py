@@ -106,8 +106,11 @@ class VehicleParameters:
                                        # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
                                        # servo on the four wheels' mean it bounds a spinning axle's rim speed to
                                        # s + 2·lead + (the servo's own error)
-    centre_diff_damping: float = 0.1   # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
-                                       # between the front and the rear axle's mean wheel speeds
+    centre_diff_damping: float = 0.15  # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
+                                       # between the front and the rear axle's mean wheel speeds. Open (0), braking
+                                       # locks the rear axle at 6.7 m/s² (0.65 μg: equal torques, the load moved
+                                       # forward); 0.1: 9.1 m/s², a stop 1.05 × v²/2a; 0.15: 9.47, 1.01. The skid
+                                       # pad's plateau barely moves (slip 0.898, rigid 0.876 μg at 0.15)
     timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
                                        # lane step) the no-slip pass below made the lane 11 % slower than before
                                        # issue 21; at 2.5 ms it is as fast (scripts/bench_car.py). At 1 ms it ran 2x slower
@@ -237,6 +240,15 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
     import numpy as np
     t = np.tan(phi)
     return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
+
+
+def drive_shaft_ratio(phi: float, params: VehicleParameters = F1TENTH) -> float:
+    """The drive shaft's speed (the four wheels' mean rim speed ω·R, what the motor's speed servo reads) over the
+    rear axle's speed s when the car rolls without slip at the bicycle angle φ: the rear wheels turn at
+    s·(1 ∓ k·tan φ), the front ones at s·√((1 ∓ k·tan φ)² + tan²φ), k = W/(2L); 1 straight ahead, 1.047 at
+    full lock. The speed servo's reference is s_ref times this, so that in a turn it holds the car at s_ref."""
+    k, t = params.track_width / (2 * params.wheelbase), math.tan(phi)
+    return 0.5 + 0.25 * (math.sqrt((1 - k * t) ** 2 + t * t) + math.sqrt((1 + k * t) ** 2 + t * t))
 
 
 def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):

@@ -93,7 +93,7 @@ def planar_state_of(qpos, qvel) -> tuple:
 
 def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float, speed=None) -> tuple:
     """One control step of the bicycle inputs (a, φ) (see the module doc): (φ_ref, the motor's a, the speed
-    servo's mid-step reference, the new s_ref). With the car's `speed` s, the new s_ref stays within
+    servo's mid-step reference on the drive shaft, s_ref·`vehicle.drive_shaft_ratio`(φ_ref), the new s_ref). With the car's `speed` s, the new s_ref stays within
     ``speed_lead`` of it (no wind-up: the reference never runs ahead of a car that cannot follow); with a = 0, an
     s_ref within ``speed_lead`` of 0 is 0 (a stopped car stays stopped and reverses only when told)."""
     steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
@@ -104,7 +104,7 @@ def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float
         new_speed = min(max(new_speed, speed - CAR.speed_lead), speed + CAR.speed_lead)
     if accel == 0.0 and abs(new_speed) <= CAR.speed_lead:
         new_speed = 0.0
-    return steer_ref, motor, 0.5 * (speed_ref + new_speed), new_speed
+    return steer_ref, motor, 0.5 * (speed_ref + new_speed) * vehicle.drive_shaft_ratio(steer_ref, CAR), new_speed
 
 
 def off_lane(e_y, e_psi, half_width, heading_limit):
@@ -193,7 +193,7 @@ class Physics(pgmj_base.Physics):
         for dof, (wx, wy), delta in zip(self._spin_qvel, CAR.wheel_positions().values(), (0, 0, dl, dr)):
             vx, vy = speed - yaw_rate * wy, yaw_rate * wx
             self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
-        self.command(steer, 0.0, speed)
+        self.command(steer, 0.0, speed * vehicle.drive_shaft_ratio(float(steer), CAR))
         if self.tyre is not None:
             self.tyre.reset()
 
@@ -258,8 +258,8 @@ class Drive(_Car):
         pose = np.asarray(initial_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise ValueError(f"initial_pose must be three finite numbers (x, y, θ), got {initial_pose!r}")
-        if not CAR.speed_min <= initial_speed <= CAR.speed_max:
-            raise ValueError(f"initial_speed must be in [{CAR.speed_min}, {CAR.speed_max}] m/s, got {initial_speed!r}")
+        if not CAR.speed_min <= initial_speed <= CAR.speed_cap:
+            raise ValueError(f"initial_speed must be in [{CAR.speed_min}, {CAR.speed_cap}] m/s, got {initial_speed!r}")
         if not abs(initial_steer) <= CAR.steer_max:
             raise ValueError(f"initial_steer must be within ±{CAR.steer_max} rad, got {initial_steer!r}")
         self._initial = (*pose.tolist(), float(initial_speed), float(initial_steer))
@@ -315,8 +315,8 @@ class Lane(_Car):
     def __init__(self, continuous=False, speed=2.0, lane_half_width=0.4, heading_limit=LANE_HEADING_LIMIT,
                  track_radius=4.0, track_pinch=0.35, centreline=None, start_arc=0.0,
                  start_range=0.05, random=None):
-        if not (math.isfinite(speed) and 0 < speed <= CAR.speed_max):
-            raise ValueError(f"speed must be in (0, {CAR.speed_max}] m/s, got {speed!r}")
+        if not (math.isfinite(speed) and 0 < speed <= CAR.speed_cap):
+            raise ValueError(f"speed must be in (0, {CAR.speed_cap}] m/s, got {speed!r}")
         if not (math.isfinite(heading_limit) and 0 < heading_limit <= math.pi):
             raise ValueError(f"heading_limit must be in (0, π] rad, got {heading_limit!r}")
         if centreline is None:
