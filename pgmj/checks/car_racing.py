@@ -212,14 +212,15 @@ def single_track_coast_loss(speed=3.0, steer=0.2, duration=3.0, law="linear"):
 
 # --- the tyre in a slide ---------------------------------------------------------
 
-def tyre_law(tyre, load, slip_angle, mu=CAR.mu):
-    """The force magnitude (N) the tyre law gives a free-rolling wheel at slip angle α (rad) and load F_z:
-    rigid, Coulomb: μ·F_z once it slides; slip, the saturating linear law min(μ·C_S·F_z·|α|, μ·F_z) of its
-    axle's C_S (`pgmj.reference.single_track.lateral_force`). Its direction is the negative slip velocity."""
+def tyre_law(tyre, load, slip_angle, wheel, mu=CAR.mu):
+    """The force magnitude (N) the tyre law gives a free-rolling wheel (index `wheel` in `WHEELS`) at slip angle α
+    (rad) and load F_z: rigid, Coulomb: μ·F_z once it slides; slip, the saturating linear law
+    min(μ·C_S·F_z·|α|, μ·F_z) of its axle's C_S (`pgmj.reference.single_track.lateral_force`). Its direction is
+    the negative slip velocity."""
     if tyre == "rigid":
         return mu * load
-    stiffness = mu * np.where(np.arange(len(load)) >= 2, CAR.C_Sf, CAR.C_Sr) * load
-    return np.abs(single_track.lateral_force(np.abs(slip_angle), stiffness, mu * load))
+    c_s = CAR.C_Sf if WHEELS[wheel].startswith("front") else CAR.C_Sr
+    return float(abs(single_track.lateral_force(abs(slip_angle), mu * c_s * load, mu * load)))
 
 
 def _knuckle(physics, wheel):
@@ -256,12 +257,14 @@ def _contact_forces(physics):
     return total
 
 
-def slide_forces(sideslip, tyre="slip", xml=None, speed=3.0, settle=0.02, duration=0.06):
-    """The car put at `speed` with its velocity `sideslip` rad left of its heading (yaw rate 0, φ = 0, the
-    wheels rolling at their own speed along the knuckle), the motor at zero current, the controller at the
-    physics step. From `settle` s to `duration` s, at each physics step and wheel: the slip angle α of the
-    knuckle, F_z, the horizontal contact force against `tyre_law`. Returns the worst |F/F_law − 1| and the
-    worst angle (°) between the force and the negative slip velocity, with the per-step arrays."""
+def slide_forces(sideslip, tyre="slip", xml=None, speed=3.0, settle=0.3, duration=0.4, slip_floor=0.05):
+    """A tyre rig: the chassis held at `speed` with its velocity `sideslip` rad left of its heading and no yaw
+    (reset after every physics step; heave, roll and pitch free, so the loads transfer), φ = 0, the motor at
+    zero current, the wheels free to spin. From `settle` s to `duration` s, at each physics step and wheel
+    sliding faster than `slip_floor` m/s: the knuckle's slip angle α, F_z and the horizontal contact force against
+    `tyre_law`. Returns the worst |F/F_law − 1| and the worst angle (°) between the force and the knuckle's
+    negative slip velocity (Pacejka's (V_x − Ω·R, V_y) in the knuckle's frame; on the slip car the wheel rolls
+    along its hinge's angle α_h, so its rolling speed along the knuckle is ω·R·cos α_h), with the per-step arrays."""
     dt = float(compiled(tyre, xml).opt.timestep)
     steps = int(round(duration / dt))
     env = drive_env(tyre, xml, (steps + 0.5) * dt, control_timestep=dt)
@@ -269,7 +272,9 @@ def slide_forces(sideslip, tyre="slip", xml=None, speed=3.0, settle=0.02, durati
     physics = env.physics
     coast_physics(physics)
     data = physics.data
-    data.qvel[0:2] = speed * math.cos(sideslip), speed * math.sin(sideslip)
+    hinges = [int(physics.model.jnt_qposadr[h]) for h in _slip_hinges(physics.model)]
+    held = speed * math.cos(sideslip), speed * math.sin(sideslip)
+    data.qvel[0:2] = held
     for dof in _spin_dofs(physics):  # rolling along the wheel at the speed's component along it
         data.qvel[dof] = speed * math.cos(sideslip) / CAR.wheel_radius
     mujoco.mj_forward(physics.model.ptr, data.ptr)
@@ -278,31 +283,32 @@ def slide_forces(sideslip, tyre="slip", xml=None, speed=3.0, settle=0.02, durati
         warnings.simplefilter("error", pgmj_base.PhysicsBlowupWarning)
         for k in range(steps):
             env.step((0.0, 0.0))
-            if (k + 1) * dt < settle - 1e-12:
-                continue
-            forces = _contact_forces(physics)
-            spin = physics.data.qvel[_spin_dofs(physics)]
-            for j, w in enumerate(WHEELS):
-                heading, v = _knuckle(physics, w)
-                lateral = np.array((-heading[1], heading[0]))
-                v_long, v_lat = float(v @ heading), float(v @ lateral)
-                slip = np.array((v_long - spin[j] * CAR.wheel_radius, v_lat))  # in (heading, lateral)
-                alpha = math.atan2(v_lat, abs(v_long))
-                f = forces[j]
-                f_plane = np.array((f[:2] @ heading, f[:2] @ lateral))
-                rows.append((j, alpha, f[2], float(np.hypot(*f_plane)), f_plane, slip))
-    loads = np.array([r[2] for r in rows])
-    alphas = np.array([r[1] for r in rows])
-    magnitude = np.array([r[3] for r in rows])
-    index = np.array([r[0] for r in rows])
-    law = np.array([float(tyre_law(tyre, np.where(np.arange(4) == j, z, 1.0), np.full(4, a))[j])
-                    for j, z, a in zip(index, loads, alphas)])
-    angle = np.array([math.degrees(abs(math.atan2(r[4][0] * (-r[5][1]) - r[4][1] * (-r[5][0]),
-                                                  r[4] @ (-r[5])))) for r in rows])
-    down = loads > 0.5
-    return {"sideslip": sideslip, "alpha": alphas, "load": loads, "force": magnitude, "law": law, "angle": angle,
-            "magnitude_error": float(np.max(np.abs(magnitude[down] / law[down] - 1))) if down.any() else math.inf,
-            "direction_error": float(np.max(angle[down])) if down.any() else math.inf}
+            if (k + 1) * dt >= settle - 1e-12:
+                forces = _contact_forces(physics)
+                spin = data.qvel[_spin_dofs(physics)] * np.cos(data.qpos[hinges]) if hinges else data.qvel[_spin_dofs(physics)]
+                for j, w in enumerate(WHEELS):
+                    heading, v = _knuckle(physics, w)
+                    lateral = np.array((-heading[1], heading[0]))
+                    v_long, v_lat = float(v @ heading), float(v @ lateral)
+                    slip = np.array((v_long - spin[j] * CAR.wheel_radius, v_lat))  # along (heading, lateral)
+                    f = forces[j]
+                    rows.append((j, math.atan2(v_lat, abs(v_long)), f[2], np.array((f[:2] @ heading, f[:2] @ lateral)),
+                                 slip))
+            data.qvel[0:2] = held
+            data.qvel[5] = 0.0
+    keep = [r for r in rows if r[2] > 0.5 and float(np.hypot(*r[4])) > slip_floor]
+    if not keep:
+        return {"sideslip": sideslip, "magnitude_error": math.inf, "direction_error": math.inf}
+    index = np.array([r[0] for r in keep])
+    alpha = np.array([r[1] for r in keep])
+    load = np.array([r[2] for r in keep])
+    force = np.array([float(np.hypot(*r[3])) for r in keep])
+    law = np.array([tyre_law(tyre, z, a, j) for j, z, a in zip(index, load, alpha)])
+    angle = np.array([math.degrees(abs(math.atan2(r[3][0] * -r[4][1] + r[3][1] * r[4][0], -(r[3] @ r[4]))))
+                      for r in keep])
+    return {"sideslip": sideslip, "wheel": index, "alpha": alpha, "load": load, "force": force, "law": law,
+            "angle": angle, "magnitude_error": float(np.max(np.abs(force / law - 1))),
+            "direction_error": float(np.max(angle))}
 
 
 # --- reverse ------------------------------------------------------------------------

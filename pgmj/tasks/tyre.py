@@ -95,13 +95,15 @@ class LoadFollowingTyre:
         """The hinge turns the wheel into its own velocity, so the contact's force F_y stays square to it; a tyre's
         force is square to its knuckle, which adds a drag F_y·sin α along the wheel (α the hinge's angle). It is a
         torque R·F_y·sin α against the wheel's spin (the contact then carries it, inside its friction ellipse),
-        F_y = min(k·|α|/t, μ·F̄_z), held until the next update."""
+        F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z) (the contact's lateral force: the spring's k·α/t plus what accelerates the
+        wheel's own mass), held until the next update."""
         data, qpos, qvel, radius = self._data, self._data.qpos, self._data.qvel, self._radius
         spin = [float(qvel[d]) for d in self._spin_dof]
         applied = data.qfrc_applied
-        for j, adr, dof, omega, f in zip(self._joints, self._hinge_qpos, self._spin_dof, spin, self._load):
+        for adr, dof, omega, f, c, lo, hi in zip(self._hinge_qpos, self._spin_dof, spin, self._load, self._per_newton,
+                                                 self._min_load, self._max_load):
             alpha = abs(float(qpos[adr]))
-            force = min(self._stiffness[j] * alpha / self._trail, self._mu * f)
+            force = min(c * (lo if f < lo else hi if f > hi else f) * alpha / self._trail, self._mu * f)
             roll = omega / SPIN_SCALE
             roll = -1.0 if roll < -1.0 else 1.0 if roll > 1.0 else roll
             applied[dof] = -roll * radius * force * math.sin(alpha)
