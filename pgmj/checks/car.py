@@ -44,7 +44,7 @@ import pathlib
 import numpy as np
 
 from pgmj.reference import limit as friction_limit, vehicle
-from pgmj.checks import car_limit
+from pgmj.checks import car_limit, car_racing
 from pgmj.checks.car_limit import fuzz
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
@@ -119,7 +119,8 @@ GOALS = (
           "<=", 2.0, "cm/m"),
      Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
      Goal("slip.breakaway_speed", "slip: skid pad, |speed where the rear breaks away (|β_r| > 1/C_Sr) / the "
-          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%"))
+          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%")) \
+  + car_racing.goals("slip") + car_racing.goals("rigid")
 
 
 def goals_for(tyre):
@@ -231,6 +232,8 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                      f"{pad['radius'][i]:.3f}", f"{pad['radius_kinematic'][i]:.3f}",
                      f"{math.degrees(pad['run']['rear_sideslip'][i]):+.1f}"))
     _table(["s_ref m/s", "s m/s", "a_y (1 s) μg", "radius car m", "kinematic m", "β_r °"], rows)
+
+    figures.update(car_racing.section(tyre, pad, car_limit.reference_pad(pad)["plateau"], xml, mu))
 
     table_run = car_limit.tilt_table(tyre=tyre, xml=xml)
     upright = table_run["max_tilt"] <= TILT_LIMIT

@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from pgmj.checks.car_measure import CAR, DT, G, compiled, drive_env
+from pgmj.checks.goals import Goal
 from pgmj.reference import single_track
 from pgmj.tasks import base as pgmj_base
 
@@ -366,3 +367,101 @@ def top_speed_hinges(tyre="slip", xml=None, speed=None, pulse=0.02, pulse_time=0
 
 
 MU_G = CAR.mu * G
+
+
+# --- the goals of `pgmj validate car` (issue 29) ------------------------------------
+
+BRAKING_COMMANDS = (2.0, 4.0, 6.0, 8.0, CAR.accel_max)  # m/s²: the stopping distance is judged at each
+SLIDE_ANGLES = (5.0, 10.0, 15.0, 20.0, 35.0)            # °: the tyre rig's sideslips
+FRICTION_CEILING = 1.02                                  # a deceleration above 1.02·min(a_max, μg) is not the tyres'
+
+
+def braking_limit(mu=CAR.mu):
+    """min(a_max, μ·g) (m/s²): the most the car can brake, by its command or its tyres."""
+    return min(CAR.accel_max, mu * G)
+
+
+def goals(tyre):
+    """`pgmj.checks.goals.Goal`s of `tyre` for the racing section (keys ``<tyre>.racing_*``)."""
+    rows = [
+        ("launch_rim_speed", "launch at full throttle from rest, every wheel's rim speed / the car's after 0.3 s",
+         "<=", 1.3, "×"),
+        ("launch_wheel_energy", "launch, the wheels' rotational energy / the car's translational energy", "<=", 10.0, "%"),
+        ("braking_decel_low", "braking at a_max from 7 m/s, mean deceleration 6.5 → 0.5 m/s / min(a_max, μg)",
+         ">=", 0.95, ""),
+        ("braking_decel_high", "braking, not above the command or the friction limit", "<=", FRICTION_CEILING, ""),
+        ("braking_distance", "stops at a = 2, 4, 6, 8, a_max from 7 m/s, worst |distance / (v²/2a) − 1|", "<=", 5.0, "%"),
+        ("stopped_drift", "stopped by braking, then a = 0 for 5 s: largest distance moved", "<=", 0.05, "m"),
+        ("straight_braking_heading", "a_max from the top speed (speed_cap), φ = 0: largest heading change", "<=", 2.0, "°"),
+        ("coast_loss", "coast (zero motor current) in a φ = 0.2 circle from 3 m/s, 3 s: |speed lost / the "
+         "saturating single track's − 1|", "<=", 10.0, "%"),
+        ("skid_plateau_vs_single_track", "skid pad plateau / the single track's measured the same way, |ratio − 1|",
+         "<=", 3.0, "%"),
+        ("skid_plateau_band", "skid pad plateau below 0.95 μg (issue 29's band 0.85–0.95)", "<=", 0.95, "μg"),
+        ("slide_force_magnitude", "tyre rig at 5–35° sideslip, each wheel's force, worst |F / tyre law − 1|",
+         "<=", 5.0, "%"),
+        ("slide_force_direction", "tyre rig, worst angle from the knuckle's negative slip velocity", "<=", 2.0, "°"),
+        ("reverse_yaw_error", "reversing at −1 m/s, φ = ±0.2: worst |yaw rate / (s·tan φ/L) − 1|", "<=", 5.0, "%"),
+        ("top_speed_yaw", "at the top speed after a 0.02 rad steering pulse, yaw-rate oscillation in the last 1 s",
+         "<=", 0.005, "rad/s"),
+    ]
+    if tyre == "slip":
+        rows += [("reverse_hinges", "reversing, the slip hinges' largest |angle| / their stop (inside them)", "<=", 0.99, ""),
+                 ("top_speed_hinges", "at the top speed, the slip hinges' oscillation in the last 1 s", "<=", 0.05, "°")]
+    return tuple(Goal(f"{tyre}.racing_{k}", f"{tyre}: {d}", s, lim, u) for k, d, s, lim, u in rows)
+
+
+def section(tyre, pad, reference_plateau, xml=None, mu=CAR.mu):
+    """Runs issue 29's measurements on `tyre`, prints them, and returns their figures (keys of `goals`). `pad` is
+    `car_measure.skid_pad`'s run and `reference_plateau` the single track's plateau (m/s²) measured the same way."""
+    mu_g, limit = mu * G, braking_limit(mu)
+    f = {}
+    run = launch(tyre, xml)
+    f["launch_rim_speed"], f["launch_wheel_energy"] = run["rim_ratio"], 100 * run["energy_ratio"]
+    print(f"Launch, a = {CAR.accel_max} m/s² from rest: worst rim/road speed after 0.3 s {run['rim_ratio']:.3f}; "
+          f"wheels' energy {100 * run['energy_ratio']:.1f} % of the car's; after 1 s the car does "
+          f"{run['speed'][-1]:.2f} m/s, the wheels hold {run['wheel_energy'][-1]:.1f} J against "
+          f"{run['car_energy'][-1]:.1f} J\n")
+    stops = [braking(a, tyre, xml) for a in BRAKING_COMMANDS]
+    hardest = stops[-1]
+    f["braking_decel_low"] = f["braking_decel_high"] = hardest["mean_decel"] / limit
+    f["braking_distance"] = 100 * max(abs(b["distance_ratio"] - 1) for b in stops)
+    f["stopped_drift"] = max(b["drift"] for b in stops)
+    print(f"Braking from 7 m/s (min(a_max, μg) = {limit:.2f} m/s²), then a = 0 for 5 s:")
+    for b in stops:
+        print(f"  a = {b['decel']:5.2f}: mean decel 6.5→0.5 m/s {b['mean_decel']:.3f} m/s², distance "
+              f"{b['distance']:.3f} m = {b['distance_ratio']:.3f} × v²/2a, stopped car moved {100 * b['drift']:.2f} cm")
+    straight = straight_braking(tyre, xml)
+    f["straight_braking_heading"] = straight["heading_change"]
+    print(f"Straight braking at a_max from {CAR.speed_cap:g} m/s (the car's top speed): heading change "
+          f"{straight['heading_change']:.3f}°, stopped in {straight['stop_time']:.2f} s\n")
+    c = coast(tyre, xml)
+    f["coast_loss"] = 100 * abs(c["loss"] / c["single_track_loss"] - 1)
+    print(f"Coast, zero motor current, φ = 0.2 from 3 m/s for 3 s: the car loses {100 * c['loss']:.1f} % of its "
+          f"speed; the saturating single track (drive off) {100 * c['single_track_loss']:.1f} %; the kinematic "
+          f"bicycle 0 %\n")
+    f["skid_plateau_vs_single_track"] = 100 * abs(pad["plateau"] / reference_plateau - 1)
+    f["skid_plateau_band"] = pad["plateau"] / mu_g
+    print(f"Skid pad plateau {pad['plateau'] / mu_g:.3f} μg; the single track's, measured the same way, "
+          f"{reference_plateau / mu_g:.3f} μg\n")
+    rig = [slide_forces(math.radians(b), tyre, xml) for b in SLIDE_ANGLES]
+    f["slide_force_magnitude"] = 100 * max(r["magnitude_error"] for r in rig)
+    f["slide_force_direction"] = max(r["direction_error"] for r in rig)
+    print("Tyre rig (chassis held at a sideslip, 3 m/s, wheels free): each wheel's force against the tyre law")
+    for b, r in zip(SLIDE_ANGLES, rig):
+        print(f"  β = {b:4.1f}°: worst |F/F_law − 1| {100 * r['magnitude_error']:.2f} %, worst direction "
+              f"{r['direction_error']:.2f}°")
+    back = [reverse(tyre, xml, steer=s) for s in (0.2, -0.2)]
+    f["reverse_yaw_error"] = 100 * max(abs(r["yaw_error"]) for r in back)
+    print("\nReverse at −1 m/s: yaw rate against s·tan φ/L = {:.4f} rad/s: ".format(back[0]["kinematic"])
+          + ", ".join(f"φ = {s:+.1f}: {r['yaw_rate']:+.4f} ({100 * r['yaw_error']:+.1f} %)"
+                      for s, r in zip((0.2, -0.2), back)))
+    top = top_speed_hinges(tyre, xml)
+    f["top_speed_yaw"] = top["yaw_amplitude"]
+    if tyre == "slip":
+        f["reverse_hinges"] = max(r["hinge_max"] / r["hinge_stop"] for r in back)
+        f["top_speed_hinges"] = top["hinge_amplitude"]
+        print(f"  slip hinges up to {max(r['hinge_max'] for r in back):.3f} rad (stops ±{back[0]['hinge_stop']:g})")
+    print(f"Top speed {top['speed']:g} m/s, a 0.02 rad pulse of 0.05 s: in the last 1 s the slip hinges swing "
+          f"±{top['hinge_amplitude']:.4f}°, the yaw rate ±{top['yaw_amplitude']:.5f} rad/s\n")
+    return {f"{tyre}.racing_{k}": v for k, v in f.items()}
