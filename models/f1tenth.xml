@@ -76,6 +76,6 @@
     <position name="steer_left" joint="steer_front_left" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
     <position name="steer_right" joint="steer_front_right" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
     <general name="drive_accel" tendon="drive_shaft" gainprm="0.195" ctrlrange="-9.51 9.51"/>
-    <general name="drive_speed" tendon="drive_shaft" gainprm="10" biastype="affine" biasprm="0 0 -0.5" ctrlrange="-5 20"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="30" biastype="affine" biasprm="0 0 -1.5" ctrlrange="-5 20"/>
   </actuator>
 </mujoco>

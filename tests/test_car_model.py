@@ -57,9 +57,10 @@ def test_slip_hinge_springs_follow_the_load_less_the_wheels_weight_from_referenc
         assert math.isclose(m.dof_damping[joint.dofadr[0]], P.tyre_hinge_damping)
         np.testing.assert_allclose(joint.pos, (P.tyre_trail, 0, 0))
         np.testing.assert_allclose(joint.range, (-P.tyre_slip_range, P.tyre_slip_range))
-        per_newton, low, high, lag, wheel_weight = m.numeric(f"slip_stiffness_per_newton_{wheel}").data
+        per_newton, low, high, lag, wheel_weight, trail, mu, radius = m.numeric(f"slip_stiffness_per_newton_{wheel}").data
         assert math.isclose(per_newton, P.mu * c_s * P.tyre_trail, rel_tol=1e-5) and wheel_weight == pytest.approx(weight)
         assert (low, high, lag) == pytest.approx((P.tyre_min_load, P.tyre_max_load, P.tyre_load_lag))
+        assert (trail, mu, radius) == pytest.approx((P.tyre_trail, P.mu, P.wheel_radius))  # the slide drag's
         assert m.sensor(f"load_{wheel}").type == mujoco.mjtSensor.mjSENS_TOUCH
     rigid = _model(P)
     assert not any(rigid.joint(j).name.startswith("slip_") for j in range(rigid.njnt))

@@ -96,7 +96,13 @@ class VehicleParameters:
     steer_kv: float = 0.4              # steering servo damping (N m s / rad), about critical: 2·√(kp·I)
     steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
-    speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
+    speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error) of the single track's rear-axle
+                                       # drive (`pgmj.reference.single_track`)
+    motor_kv: float = 600.0            # the MuJoCo car's motor speed loop (VESC), N at the tyres per m/s of the drive
+                                       # shaft's speed error. The centre coupling dissipates b·Δω² in a turn, which a
+                                       # P loop pays with a speed error: at 200 the rigid car ran 0.28 % slow at full
+                                       # lock; at 600, 0.11 %. Higher fights the braking (a locking rear slows the
+                                       # shaft and the loop pushes): 1000 cut it to 8.9 m/s²
     speed_cap: float = 16.0            # m/s: the MuJoCo car's top speed, below f1tenth_gym's 20: the slip tyre's hinge
                                        # is a caster stepped explicitly, and from 18 m/s on it holds a 0.77° limit
                                        # cycle (0.006° at 17, 0.005° at 16, decaying); the speed reference stops here
@@ -409,7 +415,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
   <actuator>
 {steer_servo}
     <general name="drive_accel" tendon="drive_shaft" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
-    <general name="drive_speed" tendon="drive_shaft" gainprm="{_f(p.speed_kv * R)}" biastype="affine" biasprm="0 0 {_f(-p.speed_kv * R * R)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="{_f(p.motor_kv * R)}" biastype="affine" biasprm="0 0 {_f(-p.motor_kv * R * R)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
   </actuator>{tyre_load}
 </mujoco>
 """
