@@ -73,7 +73,7 @@
       <joint joint="spin_front_left" coef="0.25"/>
       <joint joint="spin_front_right" coef="0.25"/>
     </fixed>
-    <fixed name="centre_differential" damping="0.15">
+    <fixed name="centre_differential">
       <joint joint="spin_front_left" coef="0.5"/>
       <joint joint="spin_front_right" coef="0.5"/>
       <joint joint="spin_rear_left" coef="-0.5"/>
@@ -84,7 +84,8 @@
     <position name="steer_left" joint="steer_front_left" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
     <position name="steer_right" joint="steer_front_right" kp="80" kv="0.4" ctrlrange="-0.548492 0.548492"/>
     <general name="drive_accel" tendon="drive_shaft" gainprm="0.195" ctrlrange="-9.51 9.51"/>
-    <general name="drive_speed" tendon="drive_shaft" gainprm="30" biastype="affine" biasprm="0 0 -1.5" ctrlrange="-5 20"/>
+    <general name="drive_split" tendon="centre_differential" gainprm="0.195" ctrlrange="-9.51 9.51"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="10" biastype="affine" biasprm="0 0 -0.5" ctrlrange="-5 20"/>
   </actuator>
   <sensor>
     <touch name="load_rear_left" site="contact_rear_left"/>

@@ -98,25 +98,26 @@ class VehicleParameters:
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
     speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error) of the single track's rear-axle
                                        # drive (`pgmj.reference.single_track`)
-    motor_kv: float = 600.0            # the MuJoCo car's motor speed loop (VESC), N at the tyres per m/s of the drive
+    motor_kv: float = 200.0            # the MuJoCo car's motor speed loop (VESC), N at the tyres per m/s of the drive
                                        # shaft's speed error. The centre coupling dissipates b·Δω² in a turn, which a
                                        # P loop pays with a speed error: at 200 the rigid car ran 0.28 % slow at full
                                        # lock; at 600, 0.11 %. Higher fights the braking (a locking rear slows the
                                        # shaft and the loop pushes): 1000 cut it to 8.9 m/s²
-    speed_cap: float = 16.0            # m/s: the MuJoCo car's top speed, below f1tenth_gym's 20: the slip tyre's hinge
-                                       # is a caster stepped explicitly, and from 18 m/s on it holds a 0.77° limit
-                                       # cycle (0.006° at 17, 0.005° at 16, decaying); the speed reference stops here
+    speed_cap: float = 12.0            # m/s: the MuJoCo car's top speed, below f1tenth_gym's 20: the slip tyre's hinge
+                                       # is a caster stepped explicitly (stable while s·dt/t < 2 undamped). At 18 m/s it
+                                       # holds a 0.77° limit cycle; braking at a_max in a straight line turns it by
+                                       # 11.8° from 16 m/s, 0.88° from 14, 0.06° from 12. The speed reference stops here
     drive_force_limit: float = 40.0    # N at the tyres: the motor's current limit (VESC), m_eff·μ·g rounded up: the
                                        # feed-forward m_eff·a plus the speed servo's correction never exceeds it
     speed_lead: float = 0.15           # m/s: the speed reference never runs further ahead of (or behind) the car
                                        # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
                                        # servo on the four wheels' mean it bounds a spinning axle's rim speed to
                                        # s + 2·lead + (the servo's own error)
-    centre_diff_damping: float = 0.15  # N m s/rad: the centre differential's viscous coupling (an oil-filled diff)
-                                       # between the front and the rear axle's mean wheel speeds. Open (0), braking
-                                       # locks the rear axle at 6.7 m/s² (0.65 μg: equal torques, the load moved
-                                       # forward); 0.1: 9.1 m/s², a stop 1.05 × v²/2a; 0.15: 9.47, 1.01. The skid
-                                       # pad's plateau barely moves (slip 0.898, rigid 0.876 μg at 0.15)
+    centre_diff_damping: float = 0.0   # N m s/rad: a viscous coupling of the front and rear axles' mean wheel speeds
+                                       # (none: the split is torque-sensing, `front_drive_share`). A viscous coupling
+                                       # braked as well (0.15: 9.47 m/s²) but circulates torque in every turn (the
+                                       # front wheels roll 9.5 % faster at full lock): the rigid car ran 0.28 % slow,
+                                       # the slip car's rear no longer broke away on the skid pad
     timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
                                        # lane step) the no-slip pass below made the lane 11 % slower than before
                                        # issue 21; at 2.5 ms it is as fast (scripts/bench_car.py). At 1 ms it ran 2x slower
@@ -246,6 +247,14 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
     import numpy as np
     t = np.tan(phi)
     return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
+
+
+def front_drive_share(accel: float, params: VehicleParameters = F1TENTH) -> float:
+    """χ, the front axle's share of the drive (or braking) force at the car's acceleration a (m/s², + forward): its
+    share of the load, (l_r − a·h/g)/L (`pgmj.reference.limit`'s load transfer of a rigid body), the split a
+    torque-sensing centre differential gives when one axle reaches its grip. At a = 0: l_r/L = 0.519; braking at
+    a_max: 0.73; full throttle: 0.31."""
+    return (params.lr - accel * params.h / params.gravity) / params.wheelbase
 
 
 def drive_shaft_ratio(phi: float, params: VehicleParameters = F1TENTH) -> float:
@@ -408,13 +417,14 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     <fixed name="drive_shaft" actuatorfrcrange="{_f((-p.drive_force_limit * R, p.drive_force_limit * R))}">
 {all_wheels}
     </fixed>
-    <fixed name="centre_differential" damping="{_f(p.centre_diff_damping)}">
+    <fixed name="centre_differential"{f' damping="{_f(p.centre_diff_damping)}"' if p.centre_diff_damping else ""}>
 {centre}
     </fixed>
   </tendon>
   <actuator>
 {steer_servo}
     <general name="drive_accel" tendon="drive_shaft" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
+    <general name="drive_split" tendon="centre_differential" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
     <general name="drive_speed" tendon="drive_shaft" gainprm="{_f(p.motor_kv * R)}" biastype="affine" biasprm="0 0 {_f(-p.motor_kv * R * R)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
   </actuator>{tyre_load}
 </mujoco>

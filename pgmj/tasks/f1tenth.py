@@ -126,6 +126,9 @@ class Physics(pgmj_base.Physics):
         act = lambda name: model.name2id(name, "actuator")
         self._act_steer = (act("steer_left"), act("steer_right"))
         self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+        # the centre differential's torque split (models from issue 29 on; None on older ones)
+        names = {model.id2name(i, "actuator") for i in range(model.nu)}
+        self._act_split = act("drive_split") if "drive_split" in names else None
         self._ride_height = float(model.body_pos[model.name2id("chassis", "body")][2])  # wheel centres at rest
         self.tyre = LoadFollowingTyre.of(model.ptr, raw)  # the slip car's load-following springs; None: rigid
 
@@ -175,6 +178,8 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
         ctrl[self._act_accel] = accel
         ctrl[self._act_speed] = speed_ref
+        if self._act_split is not None:  # the front axle's share χ of m·a: χ − ½ of it moved from the rear (a = 0: none)
+            ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - 0.5) * accel
         if self.tyre is not None:
             self.tyre.update()
 
