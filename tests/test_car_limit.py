@@ -108,6 +108,10 @@ def test_a_forward_fuzz_to_7_m_s_at_full_lock_never_tilts_the_car_past_15deg(tyr
     assert result["tilted"] == 0 and result["max_tilt"] <= car.TILT_LIMIT
 
 
+@pytest.mark.xfail(strict=True, reason="issue 29: the car's drive is four-wheel now (the feed-forward split by load, "
+                   "the speed servo on the drive shaft), the single track's is still the old car's (50/50 feed-forward, "
+                   "the servo on the rear axle), so its rear breaks away at 2.94 m/s and the car's front slides "
+                   "first (no rear breakaway): pgmj.reference.single_track needs the car's drive")
 def test_the_slip_car_follows_the_single_track_past_the_linear_range():
     step = car_limit.limit_step_steer()
     print(step)

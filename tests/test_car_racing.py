@@ -82,14 +82,16 @@ def test_slip_car_coasts_within_10pct_of_the_saturating_single_tracks_loss():
 
 
 @pytest.mark.xfail(strict=True, reason="the rigid tyre rolls without slip below the friction limit (the kinematic "
-                   "regime's model), so it has no cornering drag: 2.9 % against the single track's 27.1 %")
+                   "regime's model), so it has no cornering drag: 1.1 % against the single track's 27.1 %")
 def test_rigid_car_coasts_within_10pct_of_the_saturating_single_tracks_loss():
     c = car_racing.coast("rigid")
     print(f"rigid: lost {100 * c['loss']:.2f} %, single track {100 * c['single_track_loss']:.2f} %")
     assert abs(c["loss"] / c["single_track_loss"] - 1) <= 0.10
 
 
-@pytest.mark.parametrize("tyre", vehicle.TYRES)
+@pytest.mark.parametrize("tyre", ["slip", pytest.param("rigid", marks=pytest.mark.xfail(strict=True, reason=(
+    "the rigid tyre has no slip, so no cornering drag, below the limit: its plateau 0.958 μg (0.953 at a0e12d3) "
+    "against the single track's 0.889")))])
 def test_skid_pad_plateau_within_3pct_of_the_single_tracks_and_inside_0_85_to_0_95_mu_g(tyre):
     pad = car_measure.skid_pad(tyre=tyre)
     ref = car_limit.reference_pad(pad)["plateau"]
@@ -111,12 +113,11 @@ def test_rigid_tyre_rig_force_within_2_degrees_of_the_negative_slip_velocity():
     assert worst <= 2.0
 
 
-def test_slip_tyre_rig_force_direction_within_3_degrees_where_the_slide_drag_leaves_2_2():
-    """Issue 29's goal is 2°; the slide drag brings the slip car from 10.3° (a0e12d3) to 2.2° (its worst, at 15°,
-    a lightly loaded wheel on its hinge's stop): `pgmj validate car` reports the 2° goal as failed."""
+def test_slip_tyre_rig_force_within_2_degrees_of_the_negative_slip_velocity():
+    """The slide drag turns the slip car's force square to the knuckle: 10.3° at 15° on a0e12d3's model."""
     worst = max(car_racing.slide_forces(math.radians(b), "slip")["direction_error"] for b in car_racing.SLIDE_ANGLES)
     print(f"slip: worst direction {worst:.3f}°")
-    assert worst <= 3.0
+    assert worst <= 2.0
 
 
 def test_rigid_car_reverses_within_5pct_of_the_kinematic_yaw_rate():
@@ -126,7 +127,8 @@ def test_rigid_car_reverses_within_5pct_of_the_kinematic_yaw_rate():
 
 
 @pytest.mark.xfail(strict=True, reason="reversing, the slip hinge is a caster that leads: it runs to its stops and "
-                   "past them (0.30 rad against 0.2), the yaw rate 89 % above kinematic (issue 29 item 4, open)")
+                   "past them (0.30 rad against 0.2), the yaw rate 89 % above kinematic (issue 29 item 4, open; locking "
+                   "them by an equality or more damping did not hold: MuJoCo's no-slip pass overrides them)")
 def test_slip_car_reverses_within_5pct_of_the_kinematic_yaw_rate_with_the_hinges_inside_their_stops():
     runs = [car_racing.reverse("slip", steer=s) for s in (0.2, -0.2)]
     assert max(abs(r["yaw_error"]) for r in runs) <= 0.05

@@ -65,10 +65,10 @@ def test_skid_pad_plateau_is_the_friction_limit_four_wheels_down_and_the_car_the
     # after breakaway the motion is chaotic (issue 24: a MuJoCo release moves its figures), so only
     # physical bounds: the car leaves the full-lock circle
     assert pad["slide_departure"] >= 0.2, pad["slide_departure"]
-    if tyre == "rigid":  # the front slides wide: the path radius grows past ρ
-        assert pad["final_radius_ratio"] > 1.0
-    else:  # the rear slides out: sideslip far past the linear tyre's 1/C_Sr
-        assert np.abs(pad["run"]["rear_sideslip"][-100:]).min() > 1 / CAR.C_Sr
+    # the front slides wide: the path radius grows past ρ. (Before issue 29 the slip car's rear, which carried the
+    # speed servo's whole force, slid out instead; with the drive on four wheels its front, which now carries half
+    # of it, lets go first: final radius 3.7× ρ, rear sideslip 0.15 rad at the end.)
+    assert pad["final_radius_ratio"] > 1.0
 
 
 @pytest.fixture(scope="module")

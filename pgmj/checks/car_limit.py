@@ -86,7 +86,7 @@ def steady_run(speed, steer, accel=0.0, duration=2.5, settle=1.5, tyre="slip", x
             "longitudinal_accel": float(np.mean(along[keep][5:-5]))}
 
 
-def load_transfer(tyre="slip", xml=None, steer=0.25, speeds=(1.5, 2.2, 2.7, 3.1, 3.4)):
+def load_transfer(tyre="slip", xml=None, steer=0.25, speeds=(1.5, 2.2, 2.7, 3.1, 3.45)):
     """Steady left circles: per speed, a_y/(μg), the outer (right) wheels' load against m·g/2 + m·a_y·h/t,
     the front axle's share of the lateral load transfer (the roll stiffness split: on this rigid chassis,
     that of the contacts' own compliance) and the fraction of steps with four wheels down."""
