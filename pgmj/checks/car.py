@@ -35,6 +35,12 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
 - The KS model's limits: its path error (cm/m) against peak a_y/(μg) for both tyres
   (manoeuvres.png, with Polack et al.'s 0.5·μg line), and where it first passes 1 cm/m.
 
+- At racing speed (issue 29, `pgmj.checks.car_racing`, both tyres): launch (rim/road speed, wheel energy),
+  braking (deceleration two-sided, stopping distance at five commands, the stopped car's drift), straight
+  braking from the top speed, a coast at zero motor current against the single track, the skid-pad plateau
+  against the single track's and below 0.95·μg, a tyre rig's per-wheel force against the tyre law, reverse,
+  and the hinges at the top speed.
+
 Every figure comes from a run here; the same functions back tests/test_car_*.py.
 """
 

@@ -23,13 +23,19 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   under the hub); a cylinder is drawn. Wheels collide with the floor only.
 - Steering: two position servos, one per front wheel, whose targets are the
   Ackermann angles of the bicycle angle φ (`ackermann_angles`).
-- Drive: all-wheel drive through open differentials, modelled by fixed
-  tendons (equal torque on the coupled wheels, free wheel speeds).
-  ``drive_accel``: a motor on the four-wheel tendon whose control is the
-  bicycle's acceleration a in m/s² (gear = effective mass × wheel radius, so
-  the tyres' total longitudinal force is m_eff·a). ``drive_speed``: a velocity
-  servo on the rear-axle tendon whose control is the reference speed in m/s
-  (the integral of a), which removes the drift of the feed-forward.
+- Drive (issue 29): one motor under speed control with a current limit, driving the four wheels through a
+  centre and two axle differentials, modelled by fixed tendons. ``drive_shaft`` (¼ of each wheel's spin: the
+  motor's shaft through open differentials, so equal torques and free wheel speeds) carries the motor:
+  ``drive_accel``, the feed-forward m_eff·a (control: the bicycle's a in m/s²), and ``drive_speed``, the speed
+  servo (control: the shaft's reference speed, s_ref·`drive_shaft_ratio`(φ), m/s at the rim; gain
+  ``motor_kv``); the tendon's ``actuatorfrcrange`` is the current limit (``drive_force_limit`` N at the
+  tyres). ``centre_differential`` (½ of each front wheel less ½ of each rear one) carries ``drive_split``: the
+  centre differential's torque split, which moves χ − ½ of the feed-forward to the front, χ =
+  `front_drive_share`(a) = (l_r − a·h/g)/L (a torque-sensing differential at its bias: each axle's share of
+  the load). So the split is 52/48 at a = 0, 73/27 braking at a_max and 31/69 at full throttle, and nothing
+  circulates between the axles in a steady turn. Front wheels cannot spin up: the servo reads the
+  four wheels' mean and its reference stays within ``speed_lead`` of the car
+  (`pgmj.tasks.f1tenth.servo_references`). The motor at zero current (the drive's actuators off) coasts.
 - Tyres, two models (`TYRES`; ``mjcf(p, tyre)``, ``models/f1tenth.xml`` is
   "rigid", ``models/f1tenth_slip.xml`` is "slip"):
   - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone).
@@ -49,11 +55,15 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
     linear ST tyre per wheel. It saturates where the contact does, at μ·F_z, and
     shares the friction ellipse with the drive force there (the hinge stops at
-    ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its angle relaxes
+    ±``tyre_slip_range``, about 1/C_S). The wheel turned into its velocity would take no drag: a tyre's force
+    is square to its knuckle, so `pgmj.tasks.tyre` adds a torque R·F_y·sin α against the wheel's spin
+    (F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z); the numerics carry t, μ and R), which the contact carries inside its
+    friction ellipse: a slide costs energy (issue 29). The hinge is a caster: its angle relaxes
     over a length t (6 ms at 2 m/s), stepped explicitly, so stably only while
     s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse it leads and
     is unstable, so it runs against its stops at ±0.2 rad (finite, but a reversing
-    car scrubs). Longitudinal slip stays rigid.
+    car scrubs: its yaw rate 89 % above kinematic at −1 m/s). Longitudinal slip stays rigid. The car's top speed is
+    ``speed_cap`` (12 m/s), where the caster stays stable braking at a_max.
 - No suspension: a rigid chassis on four contacts whose compliance (0.6–0.75 mm
   of static depth) is the only roll stiffness; both axles take about half the
   lateral load transfer. On flat ground the car stays upright (issue 21).

@@ -14,10 +14,12 @@ How the bicycle inputs (a, φ) drive the car, each control step of dt:
   (`pgmj.reference.bicycle.limit_steer_rate`'s rule); the two front-wheel position servos
   get its Ackermann angles. The reported ``steer`` is the φ recovered from
   the actual wheel angles (`pgmj.reference.vehicle.bicycle_angle`).
-- Drive (all-wheel, open differentials): a = `pgmj.reference.bicycle.limit_accel(s_ref, a)`
-  goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
-  s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
-  servo (its mid-step value, so the servo does not lead the feed-forward).
+- Drive (one motor, four wheels; `pgmj.reference.vehicle`'s module doc): a =
+  `pgmj.reference.bicycle.limit_accel(s_ref, a)` goes to the motor's feed-forward (tyre force m_eff·a, split
+  front/rear by `vehicle.front_drive_share`), and the reference speed s_ref, the integral of a clipped to
+  [−5, 12] m/s (``speed_cap``) and kept within ``speed_lead`` of the car (no wind-up; at a = 0 a reference
+  that close to 0 is 0, so a stopped car stays stopped), to the drive shaft's speed servo as
+  s_ref·`vehicle.drive_shaft_ratio`(φ_ref) (its mid-step value, so the servo does not lead the feed-forward).
 - Tyre (slip car): each wheel's hinge spring is set from its own load, once a
   control step, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
   None on the rigid car).
