@@ -16,7 +16,8 @@ row gives a rate and its ratio to the goal measured against in the same run:
 - the lane before and after issue 21 (the car at the limit), in this process and in CPU time (this
   machine is shared): `lane` on today's slip model against the one kept from before it
   (tests/fixtures/f1tenth_slip_5e15184.xml, which has no load-following tyre), through the
-  public step, the one every caller uses (the lockstep lanes' private step is gone). Goal: ≥ 1.0.
+  public step, the one every caller uses (the lockstep lanes' private step is gone). Goal: ≥ 1.0. And against
+  the model from before issue 29 (tests/fixtures/f1tenth_slip_a0e12d3.xml: no drive split, no slide drag).
 - the kinematic bicycle on a batch of states: state-steps/s (goal ≥ 1e6), and
   the single-track model on the same batch.
 Best of --repeats.
@@ -39,6 +40,7 @@ from pgmj.tasks import base as pgmj_base  # noqa: E402
 from pgmj.tasks.track import track_meshes  # noqa: E402
 
 BEFORE_LIMIT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_5e15184.xml"
+BEFORE_RACING = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_a0e12d3.xml"
 
 DRIVE_DT = f1tenth.DRIVE_CONTROL_TIMESTEP
 
@@ -150,7 +152,7 @@ def main():
     lane = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps))
     lane_rigid = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane", lane_steps, "rigid"))
     lane_c = lane_steps / best_of(args.repeats, lambda: lane_seconds("lane_continuous", lane_steps))
-    before_after = {"before": lane_on(BEFORE_LIMIT.read_text()),
+    before_after = {"before": lane_on(BEFORE_LIMIT.read_text()), "racing": lane_on(BEFORE_RACING.read_text()),
                     "after": lane_on(model_path(vehicle.model_filename("slip")).read_text())}
     best = {key: float("inf") for key in before_after}
     for _ in range(args.repeats):  # interleaved, so both see the same load
@@ -177,9 +179,12 @@ def main():
          f"{lane_c * lane_dt / 30:.2f} of 30x"),
         ("f1tenth/lane public step, before issue 21 (CPU time)", f"{lane_rate['before']:,.0f} steps/s",
          f"{lane_rate['before'] * lane_dt:.1f}x real time", "reference"),
+        ("f1tenth/lane public step, before issue 29 (a0e12d3's model, CPU time)", f"{lane_rate['racing']:,.0f} steps/s",
+         f"{lane_rate['racing'] * lane_dt:.1f}x real time", "reference"),
         ("f1tenth/lane public step, today's model (CPU time)", f"{lane_rate['after']:,.0f} steps/s",
          f"{lane_rate['after'] * lane_dt:.1f}x real time",
-         f"{lane_rate['after'] / lane_rate['before']:.3f} of before (goal >= 1.0)"),
+         f"{lane_rate['after'] / lane_rate['before']:.3f} of before issue 21 (goal >= 1.0); "
+         f"{lane_rate['after'] / lane_rate['racing']:.3f} of before issue 29"),
         (f"kinematic bicycle, batch {args.batch}, RK4", f"{kin:,.0f} state-steps/s", "",
          f"{kin / 1e6:.2f} of goal 1e6"),
         (f"single-track model, batch {args.batch}, RK4", f"{st:,.0f} state-steps/s", "",
