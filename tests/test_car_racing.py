@@ -128,7 +128,8 @@ def test_rigid_car_reverses_within_5pct_of_the_kinematic_yaw_rate():
 
 @pytest.mark.xfail(strict=True, reason="reversing, the slip hinge is a caster that leads: it runs to its stops and "
                    "past them (0.30 rad against 0.2), the yaw rate 89 % above kinematic (issue 29 item 4, open; locking "
-                   "them by an equality or more damping did not hold: MuJoCo's no-slip pass overrides them)")
+                   "them by an equality did not hold: MuJoCo's no-slip pass overrides it; holding them by an implicit damper of 50 N m "
+                   "s/rad while reversing gave 0.02 % in this run but 10–30 blow-ups in 10⁴ fuzz steps, so it is not in)")
 def test_slip_car_reverses_within_5pct_of_the_kinematic_yaw_rate_with_the_hinges_inside_their_stops():
     runs = [car_racing.reverse("slip", steer=s) for s in (0.2, -0.2)]
     assert max(abs(r["yaw_error"]) for r in runs) <= 0.05
