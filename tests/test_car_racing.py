@@ -179,3 +179,17 @@ def test_the_slip_model_of_a0e12d3_fails_the_coast_and_the_slide_direction():
                                   "slip.racing_slide_force_direction": rig["direction_error"]})
     assert not verdicts["coast_loss"]               # 0.4 % against 27.1 %
     assert not verdicts["slide_force_direction"]    # 10.3°
+
+
+def test_drive_split_follows_the_axle_loads_and_the_shaft_ratio_the_wheel_paths():
+    """`vehicle.front_drive_share` is each axle's share of the rigid body's load (`pgmj.reference.limit`'s transfer);
+    `vehicle.drive_shaft_ratio` the four wheels' mean rolling speed over the rear axle's, from the wheels' own paths."""
+    for accel in (-CAR.accel_max, 0.0, 5.0, CAR.accel_max):
+        rear = CAR.mass * (CAR.gravity * CAR.lf + accel * CAR.h) / CAR.wheelbase
+        assert vehicle.front_drive_share(accel) == pytest.approx(1 - rear / (CAR.mass * CAR.gravity))
+    assert vehicle.drive_shaft_ratio(0.0) == 1.0
+    phi = CAR.steer_max
+    r = math.tan(phi) / CAR.wheelbase  # yaw rate per unit rear-axle speed
+    speeds = [math.hypot(1 - r * y, r * x) for x, y in CAR.wheel_positions().values()]
+    assert vehicle.drive_shaft_ratio(phi) == pytest.approx(sum(speeds) / 4, rel=1e-12)
+    assert vehicle.drive_shaft_ratio(-phi) == pytest.approx(vehicle.drive_shaft_ratio(phi))
