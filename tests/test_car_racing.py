@@ -57,7 +57,7 @@ def test_a_stopped_car_reverses_only_when_told(tyre):
         env.step((-2.0, 0.0))
     print(f"{tyre}: moved {100 * held:.3f} cm in 3 s at a = 0; after 1 s at a = −2: {env.physics.speed():.3f} m/s")
     assert held <= 0.05
-    assert -2.2 <= env.physics.speed() <= -1.5  # the slip car reverses a little behind its reference (its hinges)
+    assert -2.2 <= env.physics.speed() <= -1.7
 
 
 def test_the_lane_servo_rule_is_the_same_with_and_without_the_car_speed_at_a_0():
@@ -126,12 +126,11 @@ def test_rigid_car_reverses_within_5pct_of_the_kinematic_yaw_rate():
     assert max(abs(r["yaw_error"]) for r in runs) <= 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="reversing, the slip hinge is a caster that leads: it runs to its stops and "
-                   "past them (0.30 rad against 0.2), the yaw rate 89 % above kinematic (issue 29 item 4, open; locking "
-                   "them by an equality did not hold: MuJoCo's no-slip pass overrides it; holding them by an implicit damper of 50 N m "
-                   "s/rad while reversing gave 0.02 % in this run but 10–30 blow-ups in 10⁴ fuzz steps, so it is not in)")
 def test_slip_car_reverses_within_5pct_of_the_kinematic_yaw_rate_with_the_hinges_inside_their_stops():
+    """Reversing, the hinges' axes move behind the contacts (`pgmj.tasks.tyre`): at a0e12d3 the yaw rate was 113 %
+    and 82 % off and the hinges at 0.37 rad, past their 0.2 rad stops."""
     runs = [car_racing.reverse("slip", steer=s) for s in (0.2, -0.2)]
+    print("slip: yaw errors", [f"{100 * r['yaw_error']:+.3f} %" for r in runs], "hinges", [r["hinge_max"] for r in runs])
     assert max(abs(r["yaw_error"]) for r in runs) <= 0.05
     assert max(r["hinge_max"] / r["hinge_stop"] for r in runs) <= 0.99
 

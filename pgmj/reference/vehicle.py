@@ -60,9 +60,9 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     (F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z); the numerics carry t, μ and R), which the contact carries inside its
     friction ellipse: a slide costs energy (issue 29). The hinge is a caster: its angle relaxes
     over a length t (6 ms at 2 m/s), stepped explicitly, so stably only while
-    s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse it leads and
-    is unstable, so it runs against its stops at ±0.2 rad (finite, but a reversing
-    car scrubs: its yaw rate 89 % above kinematic at −1 m/s). Longitudinal slip stays rigid. The car's top speed is
+    s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse a caster leads and
+    is unstable (it ran past its ±0.2 rad stops, the yaw rate 89 % above kinematic at −1 m/s), so while the car
+    reverses `pgmj.tasks.tyre` moves the hinges' axes t behind the contacts, where they trail again. Longitudinal slip stays rigid. The car's top speed is
     ``speed_cap`` (12 m/s), where the caster stays stable braking at a_max.
 - No suspension: a rigid chassis on four contacts whose compliance (0.6–0.75 mm
   of static depth) is the only roll stiffness; both axles take about half the

@@ -30,6 +30,7 @@ from pgmj.reference.vehicle import F1TENTH
 
 WHEELS = tuple(F1TENTH.wheel_positions())
 NUMERIC = "slip_stiffness_per_newton_"
+REVERSE_SPEED = 0.05  # m/s: the wheels' mean rim speed past which the hinges' axes move behind (reverse) or ahead
 SPIN_SCALE = 2.0      # rad/s: below this spin the drag torque fades linearly to 0 (no chatter at rest)
 
 
@@ -57,6 +58,7 @@ class LoadFollowingTyre:
             self._trail, self._mu, self._radius = float(rows[0][5]), float(rows[0][6]), float(rows[0][7])
             self._hinge_qpos = [int(model.jnt_qposadr[j]) for j in self._joints]
             self._spin_dof = [int(model.jnt_dofadr[model.joint(f"spin_{w}").id]) for w in WHEELS]
+            self._anchor = model.jnt_pos  # the hinges' axes: ``trail`` ahead of the contact, or behind it reversing
         self.reset()
 
     @classmethod
@@ -73,6 +75,7 @@ class LoadFollowingTyre:
         self._time = self._data.time
         if self._drag:
             self._data.qfrc_applied[self._spin_dof] = 0.0
+            self._set_trail(1.0)
 
     def update(self):
         """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1);
@@ -96,9 +99,15 @@ class LoadFollowingTyre:
         force is square to its knuckle, which adds a drag F_y·sin α along the wheel (α the hinge's angle). It is a
         torque R·F_y·sin α against the wheel's spin (the contact then carries it, inside its friction ellipse),
         F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z) (the contact's lateral force: the spring's k·α/t plus what accelerates the
-        wheel's own mass), held until the next update."""
+        wheel's own mass), held until the next update. Reversing, the hinges' axes move behind the contacts
+        (`_set_trail`)."""
         data, qpos, qvel, radius = self._data, self._data.qpos, self._data.qvel, self._radius
         spin = [float(qvel[d]) for d in self._spin_dof]
+        rim = radius * sum(spin) / len(spin)
+        if rim < -REVERSE_SPEED and self._sense > 0:
+            self._set_trail(-1.0)
+        elif rim > REVERSE_SPEED and self._sense < 0:
+            self._set_trail(1.0)
         applied = data.qfrc_applied
         for adr, dof, omega, f, c, lo, hi in zip(self._hinge_qpos, self._spin_dof, spin, self._load, self._per_newton,
                                                  self._min_load, self._max_load):
@@ -107,6 +116,16 @@ class LoadFollowingTyre:
             roll = omega / SPIN_SCALE
             roll = -1.0 if roll < -1.0 else 1.0 if roll > 1.0 else roll
             applied[dof] = -roll * radius * force * math.sin(alpha)
+
+    def _set_trail(self, sense):
+        """The hinges' axes ``sense``·t ahead of the contacts: a caster trails its contact, stable, only when its axis
+        leads in the direction of travel; reversing with the axis ahead it ran past its stops (the yaw rate 89 %
+        above kinematic at −1 m/s, φ = 0.2), so the axis moves behind the contact while the wheels' mean rim speed
+        is below −REVERSE_SPEED, and back above +REVERSE_SPEED (the wheel's position jumps by 2·t·sin α, at most
+        5 mm at the stop). The spring, μ·C_S·t·F_z, is the same."""
+        self._sense = sense
+        for j in self._joints:
+            self._anchor[j][0] = sense * self._trail
 
     def loads(self) -> np.ndarray:
         """The four wheels' normal forces F_z (N) of the last substep, in `WHEELS` order."""
