@@ -8,7 +8,7 @@ import pytest
 
 from pgmj.checks import car_limit, car_measure, car_racing
 from pgmj.checks.goals import judge
-from pgmj.reference import vehicle
+from pgmj.reference import limit, vehicle
 from pgmj.tasks import f1tenth
 
 FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
@@ -81,18 +81,36 @@ def test_slip_car_coasts_within_10pct_of_the_saturating_single_tracks_loss():
     assert abs(c["loss"] / c["single_track_loss"] - 1) <= 0.10
 
 
-@pytest.mark.xfail(strict=True, reason="the rigid tyre rolls without slip below the friction limit (the kinematic "
-                   "regime's model), so it has no cornering drag: 1.1 % against the single track's 27.1 %")
-def test_rigid_car_coasts_within_10pct_of_the_saturating_single_tracks_loss():
+def test_rigid_car_coasts_as_the_kinematic_bicycle_within_2pct():
+    """The rigid tyre rolls without slip below the friction limit (the kinematic regime's model): no cornering drag,
+    so its reference is the kinematic bicycle (no loss), not the single track (27.1 %)."""
     c = car_racing.coast("rigid")
     print(f"rigid: lost {100 * c['loss']:.2f} %, single track {100 * c['single_track_loss']:.2f} %")
-    assert abs(c["loss"] / c["single_track_loss"] - 1) <= 0.10
+    assert abs(c["loss"]) <= 0.02
 
 
-@pytest.mark.parametrize("tyre", ["slip", pytest.param("rigid", marks=pytest.mark.xfail(strict=True, reason=(
-    "the rigid tyre has no slip, so no cornering drag, below the limit: its plateau 0.958 μg (0.953 at a0e12d3) "
-    "against the single track's 0.889")))])
-def test_skid_pad_plateau_within_3pct_of_the_single_tracks_and_inside_0_85_to_0_95_mu_g(tyre):
+def test_rigid_skid_pad_plateau_within_0_95_to_1_of_the_four_wheel_drive_coulomb_limit():
+    pad = car_measure.skid_pad(tyre="rigid")
+    coulomb = min(limit.full_lock_coulomb_limit_four_wheel(CAR))
+    print(f"rigid: plateau {pad['plateau'] / car_racing.MU_G:.4f} μg, Coulomb (four-wheel drive) {coulomb:.4f} μg")
+    assert 0.95 <= pad["plateau"] / car_racing.MU_G / coulomb <= 1.0
+
+
+def test_four_wheel_drive_coulomb_limit_balances_the_car_at_full_lock():
+    """The closed form against the force and yaw balances solved directly for the rear-limited case."""
+    front, rear = limit.full_lock_coulomb_limit_four_wheel(CAR)
+    d, m, g = CAR.steer_max, CAR.mass, CAR.gravity
+    f_yf = rear * CAR.mu * m * g * CAR.lr / CAR.wheelbase  # m·a_y = F_yf·L/l_r at the rear's limit
+    x = f_yf * math.tan(d / 2)
+    f_yr = CAR.lf / CAR.lr * f_yf
+    assert x * (1 + math.cos(d)) == pytest.approx(f_yf * math.sin(d))
+    assert CAR.lf * (f_yf * math.cos(d) + x * math.sin(d)) == pytest.approx(CAR.lr * f_yr)
+    assert math.hypot(f_yr, x) == pytest.approx(CAR.mu * m * g * CAR.lf / CAR.wheelbase)
+    assert (round(front, 3), round(rear, 3)) == (0.978, 0.975)
+
+
+def test_slip_skid_pad_plateau_within_3pct_of_the_single_tracks_and_inside_0_85_to_0_95_mu_g():
+    tyre = "slip"
     pad = car_measure.skid_pad(tyre=tyre)
     ref = car_limit.reference_pad(pad)["plateau"]
     print(f"{tyre}: plateau {pad['plateau'] / car_racing.MU_G:.4f} μg, single track {ref / car_racing.MU_G:.4f} μg")

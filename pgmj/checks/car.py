@@ -23,8 +23,9 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
   acceleration held over a 1 s window (breakaway), between 0.85 and 1.02·μg (the full-lock Coulomb
   limit, `pgmj.reference.limit`, printed beside it), four wheels down in ≥ 99.9 % of the steps before
   breakaway, the chassis never past 15°; the car slides out, upright, if its path radius R then leaves the
-  full-lock circle ρ = L/tan φ (rigid: the front slides wide; slip: the rear, which also drives, lets go
-  and the car spins). Load transfer in steady circles to 0.8·μg and at ±5 m/s² against the rigid body's,
+  full-lock circle ρ = L/tan φ (both: the front slides wide, the drive on four wheels since issue 29; before,
+  the slip car's rear, which carried the speed servo's force, let go and the car spun). Load transfer in steady
+  circles to 0.8·μg and at ±5 m/s² against the rigid body's,
   four wheels down there and in the step steer; the tilt table (slides at arctan μ ± 2°, upright); the
   steering servo; a fuzz of random actions (reverse at full lock included) and a forward one to 7 m/s at
   full lock both ways, counting non-finite states, blow-ups, steps tilted past 15° and lifted wheels.

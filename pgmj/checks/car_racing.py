@@ -26,7 +26,7 @@ import numpy as np
 
 from pgmj.checks.car_measure import CAR, DT, G, compiled, drive_env
 from pgmj.checks.goals import Goal
-from pgmj.reference import single_track
+from pgmj.reference import limit, single_track
 from pgmj.tasks import base as pgmj_base
 
 WHEELS = tuple(CAR.wheel_positions())
@@ -111,12 +111,12 @@ def launch(tyre="slip", xml=None, duration=1.0, accel=None, after=0.3):
 
 # --- braking and the stopped car ------------------------------------------------
 
-def braking(decel, tyre="slip", xml=None, initial_speed=7.0, hold=5.0, limit=20.0):
+def braking(decel, tyre="slip", xml=None, initial_speed=7.0, hold=5.0, time_limit=20.0):
     """a = −decel from `initial_speed` (φ = 0) until the car's speed reaches 0, then a = 0 for `hold` s.
     Returns the mean deceleration from 6.5 to 0.5 m/s (nan if it never gets there), the stopping distance
     and its ratio to v²/(2·decel), the stop's time, and the largest distance the car moves from where it
     stopped during the hold (m)."""
-    steps = int(round(limit / DT))
+    steps = int(round(time_limit / DT))
     env = drive_env(tyre, xml, (steps + 0.5) * DT, initial_speed=initial_speed)
     trace = {"speed": [], "xy": []}
     state = {"stopped_at": None}
@@ -393,11 +393,23 @@ def goals(tyre):
         ("braking_distance", "stops at a = 2, 4, 6, 8, a_max from 7 m/s, worst |distance / (v²/2a) − 1|", "<=", 5.0, "%"),
         ("stopped_drift", "stopped by braking, then a = 0 for 5 s: largest distance moved", "<=", 0.05, "m"),
         ("straight_braking_heading", "a_max from the top speed (speed_cap), φ = 0: largest heading change", "<=", 2.0, "°"),
-        ("coast_loss", "coast (zero motor current) in a φ = 0.2 circle from 3 m/s, 3 s: |speed lost / the "
-         "saturating single track's − 1|", "<=", 10.0, "%"),
-        ("skid_plateau_vs_single_track", "skid pad plateau / the single track's measured the same way, |ratio − 1|",
-         "<=", 3.0, "%"),
-        ("skid_plateau_band", "skid pad plateau below 0.95 μg (issue 29's band 0.85–0.95)", "<=", 0.95, "μg"),
+    ]
+    if tyre == "slip":  # a slip tyre: the saturating single track is its reference (the same tyre law, drag included)
+        rows += [
+            ("coast_loss", "coast (zero motor current) in a φ = 0.2 circle from 3 m/s, 3 s: |speed lost / the "
+             "saturating single track's − 1|", "<=", 10.0, "%"),
+            ("skid_plateau_vs_single_track", "skid pad plateau / the single track's measured the same way, "
+             "|ratio − 1|", "<=", 3.0, "%"),
+            ("skid_plateau_band", "skid pad plateau below 0.95 μg (issue 29's band 0.85–0.95)", "<=", 0.95, "μg")]
+    else:  # no slip below the limit: the kinematic bicycle, and at the limit Coulomb's full-lock figure of its drive
+        rows += [
+            ("coast_loss", "coast (zero motor current) in a φ = 0.2 circle from 3 m/s, 3 s: speed lost (the "
+             "kinematic bicycle's reference: 0; a car that rolls without slip dissipates nothing), |loss|", "<=", 2.0, "%"),
+            ("skid_plateau_vs_coulomb_low", "skid pad plateau / the four-wheel-drive Coulomb full-lock limit "
+             "(pgmj.reference.limit, 0.975 μg)", ">=", 0.95, ""),
+            ("skid_plateau_vs_coulomb_high", "skid pad plateau / the four-wheel-drive Coulomb full-lock limit",
+             "<=", 1.0, "")]
+    rows += [
         ("slide_force_magnitude", "tyre rig at 5–35° sideslip, each wheel's force, worst |F / tyre law − 1|",
          "<=", 5.0, "%"),
         ("slide_force_direction", "tyre rig, worst angle from the knuckle's negative slip velocity", "<=", 2.0, "°"),
@@ -414,7 +426,7 @@ def goals(tyre):
 def section(tyre, pad, reference_plateau, xml=None, mu=CAR.mu):
     """Runs issue 29's measurements on `tyre`, prints them, and returns their figures (keys of `goals`). `pad` is
     `car_measure.skid_pad`'s run and `reference_plateau` the single track's plateau (m/s²) measured the same way."""
-    mu_g, limit = mu * G, braking_limit(mu)
+    mu_g, most = mu * G, braking_limit(mu)
     f = {}
     run = launch(tyre, xml)
     f["launch_rim_speed"], f["launch_wheel_energy"] = run["rim_ratio"], 100 * run["energy_ratio"]
@@ -424,10 +436,10 @@ def section(tyre, pad, reference_plateau, xml=None, mu=CAR.mu):
           f"{run['car_energy'][-1]:.1f} J\n")
     stops = [braking(a, tyre, xml) for a in BRAKING_COMMANDS]
     hardest = stops[-1]
-    f["braking_decel_low"] = f["braking_decel_high"] = hardest["mean_decel"] / limit
+    f["braking_decel_low"] = f["braking_decel_high"] = hardest["mean_decel"] / most
     f["braking_distance"] = 100 * max(abs(b["distance_ratio"] - 1) for b in stops)
     f["stopped_drift"] = max(b["drift"] for b in stops)
-    print(f"Braking from 7 m/s (min(a_max, μg) = {limit:.2f} m/s²), then a = 0 for 5 s:")
+    print(f"Braking from 7 m/s (min(a_max, μg) = {most:.2f} m/s²), then a = 0 for 5 s:")
     for b in stops:
         print(f"  a = {b['decel']:5.2f}: mean decel 6.5→0.5 m/s {b['mean_decel']:.3f} m/s², distance "
               f"{b['distance']:.3f} m = {b['distance_ratio']:.3f} × v²/2a, stopped car moved {100 * b['drift']:.2f} cm")
@@ -436,14 +448,20 @@ def section(tyre, pad, reference_plateau, xml=None, mu=CAR.mu):
     print(f"Straight braking at a_max from {CAR.speed_cap:g} m/s (the car's top speed): heading change "
           f"{straight['heading_change']:.3f}°, stopped in {straight['stop_time']:.2f} s\n")
     c = coast(tyre, xml)
-    f["coast_loss"] = 100 * abs(c["loss"] / c["single_track_loss"] - 1)
+    f["coast_loss"] = 100 * (abs(c["loss"] / c["single_track_loss"] - 1) if tyre == "slip" else abs(c["loss"]))
     print(f"Coast, zero motor current, φ = 0.2 from 3 m/s for 3 s: the car loses {100 * c['loss']:.1f} % of its "
           f"speed; the saturating single track (drive off) {100 * c['single_track_loss']:.1f} %; the kinematic "
           f"bicycle 0 %\n")
-    f["skid_plateau_vs_single_track"] = 100 * abs(pad["plateau"] / reference_plateau - 1)
-    f["skid_plateau_band"] = pad["plateau"] / mu_g
+    coulomb = min(limit.full_lock_coulomb_limit_four_wheel(CAR))
+    if tyre == "slip":
+        f["skid_plateau_vs_single_track"] = 100 * abs(pad["plateau"] / reference_plateau - 1)
+        f["skid_plateau_band"] = pad["plateau"] / mu_g
+    else:
+        f["skid_plateau_vs_coulomb_low"] = f["skid_plateau_vs_coulomb_high"] = pad["plateau"] / mu_g / coulomb
     print(f"Skid pad plateau {pad['plateau'] / mu_g:.3f} μg; the single track's, measured the same way, "
-          f"{reference_plateau / mu_g:.3f} μg\n")
+          f"{reference_plateau / mu_g:.3f} μg; the Coulomb full-lock limit with the drive on both axles "
+          f"{coulomb:.3f} μg (judges the {'rigid' if tyre == 'rigid' else 'slip'} car: "
+          f"{'no slip below the limit' if tyre == 'rigid' else 'the single track, the same tyre law'})\n")
     rig = [slide_forces(math.radians(b), tyre, xml) for b in SLIDE_ANGLES]
     f["slide_force_magnitude"] = 100 * max(r["magnitude_error"] for r in rig)
     f["slide_force_direction"] = max(r["direction_error"] for r in rig)

@@ -5,6 +5,8 @@
   the front alone limits at a_y = μ·g·cos δ; the rear, which also carries the drive force
   balancing the front force's drag F_f·sin δ, at
   a_y = μ·g·(l_f/l_r)·cos δ / √((l_f/l_r)²·cos²δ + sin²δ). The car's limit is the lower.
+- The same with the drive shared equally by the axles (`full_lock_coulomb_limit_four_wheel`): front
+  μ·g·cos(δ/2), rear μ·g·r/√(r² + tan²(δ/2)), r = l_f/l_r: 0.978 and 0.975 at the F1TENTH's full lock.
 - Static rollover threshold on flat ground: a_y/g = (t/2)/h; a car with μ below it slides first.
 - Tilt table (gravity tilted about the long axis): slides at tan θ = μ, tips at tan θ = (t/2)/h.
 - Load transfer of a rigid body: the outer wheels together carry m·g/2 + m·a_y·h/t; the rear
@@ -19,6 +21,17 @@ G = 9.81  # m/s², f1tenth_gym's and MuJoCo's
 # a_y/(μg) above which a measured acceleration is not the tyres' (the whole car's friction bounds it by μg; 2% for
 # MuJoCo's soft contacts and the measures' averaging windows): `pgmj validate car`'s skid pad, the race's pure pursuit
 FRICTION_CEILING = 1.02
+
+
+def full_lock_coulomb_limit_four_wheel(p: VehicleParameters = F1TENTH):
+    """(front, rear) lateral-acceleration limits at full lock in units of μ·g when both axles carry the same drive
+    force X (the MuJoCo car's drive shaft through open differentials, issue 29), steady, sideslip neglected.
+    Balance along the car: X·(1 + cos δ) = F_yf·sin δ, so X = F_yf·tan(δ/2); the yaw balance then gives
+    F_yr = (l_f/l_r)·F_yf and m·a_y = F_yf·L/l_r. The front saturates at √(F_yf² + X²) = μ·F_zf:
+    a_y = μ·g·cos(δ/2); the rear at √(F_yr² + X²) = μ·F_zr: a_y = μ·g·r/√(r² + tan²(δ/2)), r = l_f/l_r."""
+    half = p.steer_max / 2
+    ratio = p.lf / p.lr
+    return math.cos(half), ratio / math.sqrt(ratio ** 2 + math.tan(half) ** 2)
 
 
 def full_lock_coulomb_limit(p: VehicleParameters = F1TENTH):
