@@ -123,6 +123,13 @@ class VehicleParameters:
                                        # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
                                        # servo on the four wheels' mean it bounds a spinning axle's rim speed to
                                        # s + 2·lead + (the servo's own error)
+    drive_rear_share: float = 0.5      # the drive shaft's split to the rear axle (the servo reads the wheels' speeds with
+                                       # these weights and drives them so); the feed-forward's split is then moved to
+                                       # `front_drive_share` by ``drive_split``. On the skid pad at 0.5 the slip car's
+                                       # front lets go first, where the single track (its servo on the rear) breaks
+                                       # away at the rear; at 0.9 or 1.0 the car's rear breaks away at 3.01 m/s (single
+                                       # track 2.94), but braking at a = 8 m/s² then reaches only 6.1–7.3 m/s² (the front,
+                                       # given its load share before the load has moved, locks and nothing reads it)
     centre_diff_damping: float = 0.0   # N m s/rad: a viscous coupling of the front and rear axles' mean wheel speeds
                                        # (none: the split is torque-sensing, `front_drive_share`). A viscous coupling
                                        # braked as well (0.15: 9.47 m/s²) but circulates torque in every turn (the
@@ -273,7 +280,8 @@ def drive_shaft_ratio(phi: float, params: VehicleParameters = F1TENTH) -> float:
     s·(1 ∓ k·tan φ), the front ones at s·√((1 ∓ k·tan φ)² + tan²φ), k = W/(2L); 1 straight ahead, 1.047 at
     full lock. The speed servo's reference is s_ref times this, so that in a turn it holds the car at s_ref."""
     k, t = params.track_width / (2 * params.wheelbase), math.tan(phi)
-    return 0.5 + 0.25 * (math.sqrt((1 - k * t) ** 2 + t * t) + math.sqrt((1 + k * t) ** 2 + t * t))
+    w = params.drive_rear_share
+    return w + (1 - w) / 2 * (math.sqrt((1 - k * t) ** 2 + t * t) + math.sqrt((1 + k * t) ** 2 + t * t))
 
 
 def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):
@@ -376,7 +384,8 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
       </body>""")
     wheels = "\n".join(wheels)
     rear, front = "spin_rear_left spin_rear_right".split(), "spin_front_left spin_front_right".split()
-    all_wheels = "\n".join(f'      <joint joint="{j}" coef="0.25"/>' for j in rear + front)
+    all_wheels = "\n".join(f'      <joint joint="{j}" coef="{_f(c)}"/>' for j, c in
+                           zip(rear + front, (p.drive_rear_share / 2,) * 2 + ((1 - p.drive_rear_share) / 2,) * 2))
     centre = "\n".join(f'      <joint joint="{j}" coef="{c}"/>' for j, c in zip(front + rear, (0.5, 0.5, -0.5, -0.5)))
     steer_servo = "\n".join(
         f'    <position name="steer_{side}" joint="steer_front_{side}" kp="{_f(p.steer_kp)}" kv="{_f(p.steer_kv)}" '

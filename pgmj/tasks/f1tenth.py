@@ -181,7 +181,7 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_accel] = accel
         ctrl[self._act_speed] = speed_ref
         if self._act_split is not None:  # the front axle's share χ of m·a: χ − ½ of it moved from the rear (a = 0: none)
-            ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - 0.5) * accel
+            ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - (1 - CAR.drive_rear_share)) * accel
         if self.tyre is not None:
             self.tyre.update()
 
