@@ -23,8 +23,9 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
   acceleration held over a 1 s window (breakaway), between 0.85 and 1.02·μg (the full-lock Coulomb
   limit, `pgmj.reference.limit`, printed beside it), four wheels down in ≥ 99.9 % of the steps before
   breakaway, the chassis never past 15°; the car slides out, upright, if its path radius R then leaves the
-  full-lock circle ρ = L/tan φ (rigid: the front slides wide; slip: the rear, which also drives, lets go
-  and the car spins). Load transfer in steady circles to 0.8·μg and at ±5 m/s² against the rigid body's,
+  full-lock circle ρ = L/tan φ (both: the front slides wide, the drive on four wheels since issue 29; before,
+  the slip car's rear, which carried the speed servo's force, let go and the car spun). Load transfer in steady
+  circles to 0.8·μg and at ±5 m/s² against the rigid body's,
   four wheels down there and in the step steer; the tilt table (slides at arctan μ ± 2°, upright); the
   steering servo; a fuzz of random actions (reverse at full lock included) and a forward one to 7 m/s at
   full lock both ways, counting non-finite states, blow-ups, steps tilted past 15° and lifted wheels.
@@ -35,6 +36,12 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
 - The KS model's limits: its path error (cm/m) against peak a_y/(μg) for both tyres
   (manoeuvres.png, with Polack et al.'s 0.5·μg line), and where it first passes 1 cm/m.
 
+- At racing speed (issue 29, `pgmj.checks.car_racing`, both tyres): launch (rim/road speed, wheel energy),
+  braking (deceleration two-sided, stopping distance at five commands, the stopped car's drift), straight
+  braking from the top speed, a coast at zero motor current against the single track, the skid-pad plateau
+  against the single track's and below 0.95·μg, a tyre rig's per-wheel force against the tyre law, reverse,
+  and the hinges at the top speed.
+
 Every figure comes from a run here; the same functions back tests/test_car_*.py.
 """
 
@@ -44,7 +51,7 @@ import pathlib
 import numpy as np
 
 from pgmj.reference import limit as friction_limit, vehicle
-from pgmj.checks import car_limit
+from pgmj.checks import car_limit, car_racing
 from pgmj.checks.car_limit import fuzz
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
@@ -119,7 +126,8 @@ GOALS = (
           "<=", 2.0, "cm/m"),
      Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
      Goal("slip.breakaway_speed", "slip: skid pad, |speed where the rear breaks away (|β_r| > 1/C_Sr) / the "
-          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%"))
+          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%")) \
+  + car_racing.goals("slip") + car_racing.goals("rigid")
 
 
 def goals_for(tyre):
@@ -231,6 +239,8 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
                      f"{pad['radius'][i]:.3f}", f"{pad['radius_kinematic'][i]:.3f}",
                      f"{math.degrees(pad['run']['rear_sideslip'][i]):+.1f}"))
     _table(["s_ref m/s", "s m/s", "a_y (1 s) μg", "radius car m", "kinematic m", "β_r °"], rows)
+
+    figures.update(car_racing.section(tyre, pad, car_limit.reference_pad(pad)["plateau"], xml, mu))
 
     table_run = car_limit.tilt_table(tyre=tyre, xml=xml)
     upright = table_run["max_tilt"] <= TILT_LIMIT

@@ -23,13 +23,19 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
   under the hub); a cylinder is drawn. Wheels collide with the floor only.
 - Steering: two position servos, one per front wheel, whose targets are the
   Ackermann angles of the bicycle angle φ (`ackermann_angles`).
-- Drive: all-wheel drive through open differentials, modelled by fixed
-  tendons (equal torque on the coupled wheels, free wheel speeds).
-  ``drive_accel``: a motor on the four-wheel tendon whose control is the
-  bicycle's acceleration a in m/s² (gear = effective mass × wheel radius, so
-  the tyres' total longitudinal force is m_eff·a). ``drive_speed``: a velocity
-  servo on the rear-axle tendon whose control is the reference speed in m/s
-  (the integral of a), which removes the drift of the feed-forward.
+- Drive (issue 29): one motor under speed control with a current limit, driving the four wheels through a
+  centre and two axle differentials, modelled by fixed tendons. ``drive_shaft`` (¼ of each wheel's spin: the
+  motor's shaft through open differentials, so equal torques and free wheel speeds) carries the motor:
+  ``drive_accel``, the feed-forward m_eff·a (control: the bicycle's a in m/s²), and ``drive_speed``, the speed
+  servo (control: the shaft's reference speed, s_ref·`drive_shaft_ratio`(φ), m/s at the rim; gain
+  ``motor_kv``); the tendon's ``actuatorfrcrange`` is the current limit (``drive_force_limit`` N at the
+  tyres). ``centre_differential`` (½ of each front wheel less ½ of each rear one) carries ``drive_split``: the
+  centre differential's torque split, which moves χ − ½ of the feed-forward to the front, χ =
+  `front_drive_share`(a) = (l_r − a·h/g)/L (a torque-sensing differential at its bias: each axle's share of
+  the load). So the split is 52/48 at a = 0, 73/27 braking at a_max and 31/69 at full throttle, and nothing
+  circulates between the axles in a steady turn. Front wheels cannot spin up: the servo reads the
+  four wheels' mean and its reference stays within ``speed_lead`` of the car
+  (`pgmj.tasks.f1tenth.servo_references`). The motor at zero current (the drive's actuators off) coasts.
 - Tyres, two models (`TYRES`; ``mjcf(p, tyre)``, ``models/f1tenth.xml`` is
   "rigid", ``models/f1tenth_slip.xml`` is "slip"):
   - "rigid": Coulomb friction μ at one point contact (condim 3, elliptic cone).
@@ -49,11 +55,15 @@ Model structure (all angles in radians, ``<compiler angle="radian"/>``):
     from the knuckle: the knuckle (and the chassis) slip by α, f1tenth_gym's
     linear ST tyre per wheel. It saturates where the contact does, at μ·F_z, and
     shares the friction ellipse with the drive force there (the hinge stops at
-    ±``tyre_slip_range``, about 1/C_S). The hinge is a caster: its angle relaxes
+    ±``tyre_slip_range``, about 1/C_S). The wheel turned into its velocity would take no drag: a tyre's force
+    is square to its knuckle, so `pgmj.tasks.tyre` adds a torque R·F_y·sin α against the wheel's spin
+    (F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z); the numerics carry t, μ and R), which the contact carries inside its
+    friction ellipse: a slide costs energy (issue 29). The hinge is a caster: its angle relaxes
     over a length t (6 ms at 2 m/s), stepped explicitly, so stably only while
-    s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse it leads and
-    is unstable, so it runs against its stops at ±0.2 rad (finite, but a reversing
-    car scrubs). Longitudinal slip stays rigid.
+    s·dt/t < 2: below 10 m/s at dt = 2.5 ms and t = 12.5 mm. In reverse a caster leads and
+    is unstable (it ran past its ±0.2 rad stops, the yaw rate 89 % above kinematic at −1 m/s), so while the car
+    reverses `pgmj.tasks.tyre` moves the hinges' axes t behind the contacts, where they trail again. Longitudinal slip stays rigid. The car's top speed is
+    ``speed_cap`` (12 m/s), where the caster stays stable braking at a_max.
 - No suspension: a rigid chassis on four contacts whose compliance (0.6–0.75 mm
   of static depth) is the only roll stiffness; both axles take about half the
   lateral load transfer. On flat ground the car stays upright (issue 21).
@@ -96,7 +106,35 @@ class VehicleParameters:
     steer_kv: float = 0.4              # steering servo damping (N m s / rad), about critical: 2·√(kp·I)
     steer_armature: float = 5e-4       # steering hinge reflected inertia (kg m²): √(kp/I) = 400 rad/s, 0.8 rad a
                                        # 2 ms step (1e-4 kg m²: 1.8 rad, and the slip car blew up braking at 8 m/s²)
-    speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error)
+    speed_kv: float = 200.0            # speed servo gain (N per m/s of speed error) of the single track's rear-axle
+                                       # drive (`pgmj.reference.single_track`)
+    motor_kv: float = 200.0            # the MuJoCo car's motor speed loop (VESC), N at the tyres per m/s of the drive
+                                       # shaft's speed error. The centre coupling dissipates b·Δω² in a turn, which a
+                                       # P loop pays with a speed error: at 200 the rigid car ran 0.28 % slow at full
+                                       # lock; at 600, 0.11 %. Higher fights the braking (a locking rear slows the
+                                       # shaft and the loop pushes): 1000 cut it to 8.9 m/s²
+    speed_cap: float = 12.0            # m/s: the MuJoCo car's top speed, below f1tenth_gym's 20: the slip tyre's hinge
+                                       # is a caster stepped explicitly (stable while s·dt/t < 2 undamped). At 18 m/s it
+                                       # holds a 0.77° limit cycle; braking at a_max in a straight line turns it by
+                                       # 11.8° from 16 m/s, 0.88° from 14, 0.06° from 12. The speed reference stops here
+    drive_force_limit: float = 40.0    # N at the tyres: the motor's current limit (VESC), m_eff·μ·g rounded up: the
+                                       # feed-forward m_eff·a plus the speed servo's correction never exceeds it
+    speed_lead: float = 0.15           # m/s: the speed reference never runs further ahead of (or behind) the car
+                                       # than this (`pgmj.tasks.f1tenth.servo_references`): no wind-up. With the
+                                       # servo on the four wheels' mean it bounds a spinning axle's rim speed to
+                                       # s + 2·lead + (the servo's own error)
+    drive_rear_share: float = 0.5      # the drive shaft's split to the rear axle (the servo reads the wheels' speeds with
+                                       # these weights and drives them so); the feed-forward's split is then moved to
+                                       # `front_drive_share` by ``drive_split``. On the skid pad at 0.5 the slip car's
+                                       # front lets go first, where the single track (its servo on the rear) breaks
+                                       # away at the rear; at 0.9 or 1.0 the car's rear breaks away at 3.01 m/s (single
+                                       # track 2.94), but braking at a = 8 m/s² then reaches only 6.1–7.3 m/s² (the front,
+                                       # given its load share before the load has moved, locks and nothing reads it)
+    centre_diff_damping: float = 0.0   # N m s/rad: a viscous coupling of the front and rear axles' mean wheel speeds
+                                       # (none: the split is torque-sensing, `front_drive_share`). A viscous coupling
+                                       # braked as well (0.15: 9.47 m/s²) but circulates torque in every turn (the
+                                       # front wheels roll 9.5 % faster at full lock): the rigid car ran 0.28 % slow,
+                                       # the slip car's rear no longer broke away on the skid pad
     timestep: float = 0.0025           # s: 8 physics steps per lane control step, 4 per drive step. At 2 ms (10 per
                                        # lane step) the no-slip pass below made the lane 11 % slower than before
                                        # issue 21; at 2.5 ms it is as fast (scripts/bench_car.py). At 1 ms it ran 2x slower
@@ -228,6 +266,24 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
     return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
 
 
+def front_drive_share(accel: float, params: VehicleParameters = F1TENTH) -> float:
+    """χ, the front axle's share of the drive (or braking) force at the car's acceleration a (m/s², + forward): its
+    share of the load, (l_r − a·h/g)/L (`pgmj.reference.limit`'s load transfer of a rigid body), the split a
+    torque-sensing centre differential gives when one axle reaches its grip. At a = 0: l_r/L = 0.519; braking at
+    a_max: 0.73; full throttle: 0.31."""
+    return (params.lr - accel * params.h / params.gravity) / params.wheelbase
+
+
+def drive_shaft_ratio(phi: float, params: VehicleParameters = F1TENTH) -> float:
+    """The drive shaft's speed (the four wheels' mean rim speed ω·R, what the motor's speed servo reads) over the
+    rear axle's speed s when the car rolls without slip at the bicycle angle φ: the rear wheels turn at
+    s·(1 ∓ k·tan φ), the front ones at s·√((1 ∓ k·tan φ)² + tan²φ), k = W/(2L); 1 straight ahead, 1.047 at
+    full lock. The speed servo's reference is s_ref times this, so that in a turn it holds the car at s_ref."""
+    k, t = params.track_width / (2 * params.wheelbase), math.tan(phi)
+    w = params.drive_rear_share
+    return w + (1 - w) / 2 * (math.sqrt((1 - k * t) ** 2 + t * t) + math.sqrt((1 + k * t) ** 2 + t * t))
+
+
 def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):
     """The bicycle angle φ recovered from the two wheel angles: the mean of
     the φ each wheel implies through the inverse of `ackermann_angles`."""
@@ -328,8 +384,9 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
       </body>""")
     wheels = "\n".join(wheels)
     rear, front = "spin_rear_left spin_rear_right".split(), "spin_front_left spin_front_right".split()
-    all_wheels = "\n".join(f'      <joint joint="{j}" coef="0.25"/>' for j in rear + front)
-    rear_axle = "\n".join(f'      <joint joint="{j}" coef="0.5"/>' for j in rear)
+    all_wheels = "\n".join(f'      <joint joint="{j}" coef="{_f(c)}"/>' for j, c in
+                           zip(rear + front, (p.drive_rear_share / 2,) * 2 + ((1 - p.drive_rear_share) / 2,) * 2))
+    centre = "\n".join(f'      <joint joint="{j}" coef="{c}"/>' for j, c in zip(front + rear, (0.5, 0.5, -0.5, -0.5)))
     steer_servo = "\n".join(
         f'    <position name="steer_{side}" joint="steer_front_{side}" kp="{_f(p.steer_kp)}" kv="{_f(p.steer_kv)}" '
         f'ctrlrange="{_f((-steer_range, steer_range))}"/>' for side in ("left", "right"))
@@ -338,7 +395,7 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     if tyre == "slip":  # the load-following hinge springs (`slip_hinge_stiffness_per_newton`, `pgmj.tasks.tyre`)
         names = list(p.wheel_positions())
         tyre_data = lambda n: (p.slip_hinge_stiffness_per_newton(n), p.tyre_min_load, p.tyre_max_load, p.tyre_load_lag,
-                               p.wheel_mass * p.gravity)
+                               p.wheel_mass * p.gravity, p.tyre_trail, p.mu, R)
         tyre_load = ("\n  <sensor>\n" + "\n".join(f'    <touch name="load_{n}" site="contact_{n}"/>' for n in names)
                      + "\n  </sensor>\n  <custom>\n"
                      + "\n".join(f'    <numeric name="slip_stiffness_per_newton_{n}" data="{_f(tyre_data(n))}"/>'
@@ -376,17 +433,18 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
     </body>
   </worldbody>
   <tendon>
-    <fixed name="all_wheel_spin">
+    <fixed name="drive_shaft" actuatorfrcrange="{_f((-p.drive_force_limit * R, p.drive_force_limit * R))}">
 {all_wheels}
     </fixed>
-    <fixed name="rear_axle_spin">
-{rear_axle}
+    <fixed name="centre_differential"{f' damping="{_f(p.centre_diff_damping)}"' if p.centre_diff_damping else ""}>
+{centre}
     </fixed>
   </tendon>
   <actuator>
 {steer_servo}
-    <motor name="drive_accel" tendon="all_wheel_spin" gear="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
-    <velocity name="drive_speed" tendon="rear_axle_spin" gear="{_f(R)}" kv="{_f(p.speed_kv)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
+    <general name="drive_accel" tendon="drive_shaft" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
+    <general name="drive_split" tendon="centre_differential" gainprm="{_f(p.effective_mass * R)}" ctrlrange="{_f((-p.accel_max, p.accel_max))}"/>
+    <general name="drive_speed" tendon="drive_shaft" gainprm="{_f(p.motor_kv * R)}" biastype="affine" biasprm="0 0 {_f(-p.motor_kv * R * R)}" ctrlrange="{_f((p.speed_min, p.speed_max))}"/>
   </actuator>{tyre_load}
 </mujoco>
 """

@@ -14,10 +14,12 @@ How the bicycle inputs (a, φ) drive the car, each control step of dt:
   (`pgmj.reference.bicycle.limit_steer_rate`'s rule); the two front-wheel position servos
   get its Ackermann angles. The reported ``steer`` is the φ recovered from
   the actual wheel angles (`pgmj.reference.vehicle.bicycle_angle`).
-- Drive (all-wheel, open differentials): a = `pgmj.reference.bicycle.limit_accel(s_ref, a)`
-  goes to the feed-forward motor (tyre force m_eff·a), and the reference speed
-  s_ref, the integral of a clipped to [−5, 20] m/s, to the rear-axle speed
-  servo (its mid-step value, so the servo does not lead the feed-forward).
+- Drive (one motor, four wheels; `pgmj.reference.vehicle`'s module doc): a =
+  `pgmj.reference.bicycle.limit_accel(s_ref, a)` goes to the motor's feed-forward (tyre force m_eff·a, split
+  front/rear by `vehicle.front_drive_share`), and the reference speed s_ref, the integral of a clipped to
+  [−5, 12] m/s (``speed_cap``) and kept within ``speed_lead`` of the car (no wind-up; at a = 0 a reference
+  that close to 0 is 0, so a stopped car stays stopped), to the drive shaft's speed servo as
+  s_ref·`vehicle.drive_shaft_ratio`(φ_ref) (its mid-step value, so the servo does not lead the feed-forward).
 - Tyre (slip car): each wheel's hinge spring is set from its own load, once a
   control step, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
   None on the rigid car).
@@ -91,13 +93,20 @@ def planar_state_of(qpos, qvel) -> tuple:
     return x, y, _heading(w, qx, qy, qz), vx, vy, _yaw_rate(w, qx, qy, qz, wx, wy, wz)
 
 
-def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float) -> tuple:
+def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float, speed=None) -> tuple:
     """One control step of the bicycle inputs (a, φ) (see the module doc): (φ_ref, the motor's a, the speed
-    servo's mid-step reference, the new s_ref)."""
+    servo's mid-step reference on the drive shaft, s_ref·`vehicle.drive_shaft_ratio`(φ_ref), the new s_ref). With the car's `speed` s, the new s_ref stays within
+    ``speed_lead`` of it (no wind-up: the reference never runs ahead of a car that cannot follow); with a = 0, an
+    s_ref within ``speed_lead`` of 0 is 0 (a stopped car stays stopped and reverses only when told)."""
     steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
     accel = bicycle.limit_accel(speed_ref, float(accel), CAR)
-    new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_max)
-    return steer_ref, (new_speed - speed_ref) / dt, 0.5 * (speed_ref + new_speed), new_speed
+    new_speed = min(max(speed_ref + accel * dt, CAR.speed_min), CAR.speed_cap)
+    motor = (new_speed - speed_ref) / dt
+    if speed is not None and accel != 0.0:
+        new_speed = min(max(new_speed, speed - CAR.speed_lead), speed + CAR.speed_lead)
+    if accel == 0.0 and abs(new_speed) <= CAR.speed_lead:
+        new_speed = 0.0
+    return steer_ref, motor, 0.5 * (speed_ref + new_speed) * vehicle.drive_shaft_ratio(steer_ref, CAR), new_speed
 
 
 def off_lane(e_y, e_psi, half_width, heading_limit):
@@ -119,6 +128,9 @@ class Physics(pgmj_base.Physics):
         act = lambda name: model.name2id(name, "actuator")
         self._act_steer = (act("steer_left"), act("steer_right"))
         self._act_accel, self._act_speed = act("drive_accel"), act("drive_speed")
+        # the centre differential's torque split (models from issue 29 on; None on older ones)
+        names = {model.id2name(i, "actuator") for i in range(model.nu)}
+        self._act_split = act("drive_split") if "drive_split" in names else None
         self._ride_height = float(model.body_pos[model.name2id("chassis", "body")][2])  # wheel centres at rest
         self.tyre = LoadFollowingTyre.of(model.ptr, raw)  # the slip car's load-following springs; None: rigid
 
@@ -168,6 +180,8 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
         ctrl[self._act_accel] = accel
         ctrl[self._act_speed] = speed_ref
+        if self._act_split is not None:  # the front axle's share χ of m·a: χ − ½ of it moved from the rear (a = 0: none)
+            ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - (1 - CAR.drive_rear_share)) * accel
         if self.tyre is not None:
             self.tyre.update()
 
@@ -186,7 +200,7 @@ class Physics(pgmj_base.Physics):
         for dof, (wx, wy), delta in zip(self._spin_qvel, CAR.wheel_positions().values(), (0, 0, dl, dr)):
             vx, vy = speed - yaw_rate * wy, yaw_rate * wx
             self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
-        self.command(steer, 0.0, speed)
+        self.command(steer, 0.0, speed * vehicle.drive_shaft_ratio(float(steer), CAR))
         if self.tyre is not None:
             self.tyre.reset()
 
@@ -219,7 +233,7 @@ class _Car(pgmj_base.Task):
 
     def _apply(self, physics, accel, steer):
         self._steer_ref, accel, speed, self._speed_ref = servo_references(self._speed_ref, self._steer_ref, accel,
-                                                                          steer, self.control_timestep)
+                                                                          steer, self.control_timestep, physics.speed())
         physics.command(self._steer_ref, accel, speed)
 
 
@@ -251,8 +265,8 @@ class Drive(_Car):
         pose = np.asarray(initial_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise ValueError(f"initial_pose must be three finite numbers (x, y, θ), got {initial_pose!r}")
-        if not CAR.speed_min <= initial_speed <= CAR.speed_max:
-            raise ValueError(f"initial_speed must be in [{CAR.speed_min}, {CAR.speed_max}] m/s, got {initial_speed!r}")
+        if not CAR.speed_min <= initial_speed <= CAR.speed_cap:
+            raise ValueError(f"initial_speed must be in [{CAR.speed_min}, {CAR.speed_cap}] m/s, got {initial_speed!r}")
         if not abs(initial_steer) <= CAR.steer_max:
             raise ValueError(f"initial_steer must be within ±{CAR.steer_max} rad, got {initial_steer!r}")
         self._initial = (*pose.tolist(), float(initial_speed), float(initial_steer))
@@ -308,8 +322,8 @@ class Lane(_Car):
     def __init__(self, continuous=False, speed=2.0, lane_half_width=0.4, heading_limit=LANE_HEADING_LIMIT,
                  track_radius=4.0, track_pinch=0.35, centreline=None, start_arc=0.0,
                  start_range=0.05, random=None):
-        if not (math.isfinite(speed) and 0 < speed <= CAR.speed_max):
-            raise ValueError(f"speed must be in (0, {CAR.speed_max}] m/s, got {speed!r}")
+        if not (math.isfinite(speed) and 0 < speed <= CAR.speed_cap):
+            raise ValueError(f"speed must be in (0, {CAR.speed_cap}] m/s, got {speed!r}")
         if not (math.isfinite(heading_limit) and 0 < heading_limit <= math.pi):
             raise ValueError(f"heading_limit must be in (0, π] rad, got {heading_limit!r}")
         if centreline is None:

@@ -22,12 +22,16 @@ model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_pa
   so the model carries its tyre and a model without them (the rigid car) gets no tyre object.
 """
 
+import math
+
 import numpy as np
 
 from pgmj.reference.vehicle import F1TENTH
 
 WHEELS = tuple(F1TENTH.wheel_positions())
 NUMERIC = "slip_stiffness_per_newton_"
+REVERSE_SPEED = 0.05  # m/s: the wheels' mean rim speed past which the hinges' axes move behind (reverse) or ahead
+SPIN_SCALE = 2.0      # rad/s: below this spin the drag torque fades linearly to 0 (no chatter at rest)
 
 
 class LoadFollowingTyre:
@@ -48,6 +52,13 @@ class LoadFollowingTyre:
         self._weight = [float(r[4]) for r in rows]
         self._static = [float(self._stiffness[j]) for j in self._joints]  # the generator's k at the static load
         self._data = data
+        # the slide's drag and the reverse lock (models from issue 29 on: the numerics carry t, μ and R)
+        self._drag = len(rows[0]) >= 8
+        if self._drag:
+            self._trail, self._mu, self._radius = float(rows[0][5]), float(rows[0][6]), float(rows[0][7])
+            self._hinge_qpos = [int(model.jnt_qposadr[j]) for j in self._joints]
+            self._spin_dof = [int(model.jnt_dofadr[model.joint(f"spin_{w}").id]) for w in WHEELS]
+            self._anchor = model.jnt_pos  # the hinges' axes: ``trail`` ahead of the contact, or behind it reversing
         self.reset()
 
     @classmethod
@@ -62,6 +73,9 @@ class LoadFollowingTyre:
             self._stiffness[j] = k
         self._load = [k / c + w for k, c, w in zip(self._static, self._per_newton, self._weight)]
         self._time = self._data.time
+        if self._drag:
+            self._data.qfrc_applied[self._spin_dof] = 0.0
+            self._set_trail(1.0)
 
     def update(self):
         """F̄_z moves toward the last substep's normal forces by min(Δt/τ, 1);
@@ -77,6 +91,41 @@ class LoadFollowingTyre:
         for j, f, c, lo, hi, w in zip(self._joints, self._load, self._per_newton, self._min_load, self._max_load,
                                       self._weight):
             stiffness[j] = c * ((lo if f < lo else hi if f > hi else f) - w)
+        if self._drag:
+            self._slide_drag()
+
+    def _slide_drag(self):
+        """The hinge turns the wheel into its own velocity, so the contact's force F_y stays square to it; a tyre's
+        force is square to its knuckle, which adds a drag F_y·sin α along the wheel (α the hinge's angle). It is a
+        torque R·F_y·sin α against the wheel's spin (the contact then carries it, inside its friction ellipse),
+        F_y = min(μ·C_S·F̄_z·|α|, μ·F̄_z) (the contact's lateral force: the spring's k·α/t plus what accelerates the
+        wheel's own mass), held until the next update. Reversing, the hinges' axes move behind the contacts
+        (`_set_trail`)."""
+        data, qpos, qvel, radius = self._data, self._data.qpos, self._data.qvel, self._radius
+        spin = [float(qvel[d]) for d in self._spin_dof]
+        rim = radius * sum(spin) / len(spin)
+        if rim < -REVERSE_SPEED and self._sense > 0:
+            self._set_trail(-1.0)
+        elif rim > REVERSE_SPEED and self._sense < 0:
+            self._set_trail(1.0)
+        applied = data.qfrc_applied
+        for adr, dof, omega, f, c, lo, hi in zip(self._hinge_qpos, self._spin_dof, spin, self._load, self._per_newton,
+                                                 self._min_load, self._max_load):
+            alpha = abs(float(qpos[adr]))
+            force = min(c * (lo if f < lo else hi if f > hi else f) * alpha / self._trail, self._mu * f)
+            roll = omega / SPIN_SCALE
+            roll = -1.0 if roll < -1.0 else 1.0 if roll > 1.0 else roll
+            applied[dof] = -roll * radius * force * math.sin(alpha)
+
+    def _set_trail(self, sense):
+        """The hinges' axes ``sense``·t ahead of the contacts: a caster trails its contact, stable, only when its axis
+        leads in the direction of travel; reversing with the axis ahead it ran past its stops (the yaw rate 89 %
+        above kinematic at −1 m/s, φ = 0.2), so the axis moves behind the contact while the wheels' mean rim speed
+        is below −REVERSE_SPEED, and back above +REVERSE_SPEED (the wheel's position jumps by 2·t·sin α, at most
+        5 mm at the stop). The spring, μ·C_S·t·F_z, is the same."""
+        self._sense = sense
+        for j in self._joints:
+            self._anchor[j][0] = sense * self._trail
 
     def loads(self) -> np.ndarray:
         """The four wheels' normal forces F_z (N) of the last substep, in `WHEELS` order."""
