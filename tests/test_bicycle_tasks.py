@@ -66,7 +66,7 @@ def test_pure_pursuit_laps_the_kinematic_race_and_the_state_blowup_ends_with_dis
     timestep = env.reset()
     while not timestep.last():
         timestep = env.step(policy.act(timestep.observation))
-    assert timestep.discount == 1.0 and env.task.step_info()["laps"] == 1
+    assert timestep.discount == 0.0 and env.task.step_info()["laps"] == 1 and env.task.step_info()["is_success"]
     env.reset()
     env.physics.place(0.0, 0.0, math.nan, 1.0, 0.0)
     timestep = env.step(np.array([0.0, 0.0]))

@@ -90,7 +90,7 @@ def test_pure_pursuit_at_2_mps_laps_with_the_lap_time_the_speed_gives():
     info = env.task.step_info()
     expected = env.task.track.length / 2.0  # at 2 m/s, plus the run-up from rest
     print(f"lap {info['lap_times'][0]:.2f} s on {env.task.track.length:.1f} m at 2 m/s")
-    assert timestep.discount == 1.0 and info["laps"] == 1
+    assert timestep.discount == 0.0 and info["laps"] == 1 and info["is_success"]  # finished: the race is over
     assert expected < info["lap_times"][0] < expected + 1.5
     assert info["time"] == pytest.approx(info["lap_times"][0], abs=0.021)  # the episode ends on the lap line
 

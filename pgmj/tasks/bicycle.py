@@ -34,7 +34,7 @@ from dm_control.utils import containers
 
 from pgmj.reference import bicycle as equations, single_track
 from pgmj.tasks import base as pgmj_base, f1tenth
-from pgmj.tasks.race import RACE_TIME_LIMIT, Race
+from pgmj.tasks.race import Race
 
 SUITE = containers.TaggedTasks()
 CAR = f1tenth.CAR
@@ -269,8 +269,9 @@ def lane_continuous(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTE
 
 
 @SUITE.add("equations")
-def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
+def race(time_limit=None, random=None, environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
     """`f1tenth/race` on a reference model (no ``lidar``: the equations have no walls to cast rays at)."""
     if task_kwargs.get("lidar"):
         raise ValueError("lidar needs the MuJoCo car (f1tenth/race): the bicycle models have no scene to cast rays in")
-    return _environment(Race(random=random, **task_kwargs), model, time_limit, environment_kwargs)
+    task = Race(random=random, **task_kwargs)
+    return _environment(task, model, task.time_limit if time_limit is None else time_limit, environment_kwargs)

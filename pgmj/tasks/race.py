@@ -10,6 +10,7 @@ The task drives any physics that gives the car's named readings and commands (``
 reference models (`pgmj.tasks.bicycle`) run this one class.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -26,11 +27,15 @@ TRAIN_TRACKS = ("alder", "birch", "cedar", "dogwood", "elm", "fir")
 TEST_TRACKS = ("ginkgo", "hazel", "ivy", "juniper")
 DEFAULT_TRACK = "alder"
 CURVATURE_LOOKAHEAD = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0)  # m ahead along the centreline
-RACE_TIME_LIMIT = 60.0  # s
+RACE_TIME_LIMIT = 60.0  # s: the shortest time limit; a longer track's (or more laps') is what it needs at...
+RACE_TIME_LIMIT_SPEED = 2.0  # m/s: ...this mean speed (the lane's): a real map's two laps of 554 m get 554 s
 LIDAR_MOUNT = (0.275, 0.0, 0.1)  # m in the chassis frame (rear-axle origin): the scanner sits over the front axle
 LIDAR_FIELD = math.radians(270.0)  # a Hokuyo UST-10LX's field of view, centred ahead
 LIDAR_RANGE = 10.0  # m: its range; a ray that hits nothing reads this
 RACE_LAPS = 2  # the episode ends (discount 1) when this many laps are done
+
+
+TRAIN = "train"  # ``track="train"``: a train track drawn at each reset
 
 
 def race_track(track) -> Track:
@@ -38,12 +43,49 @@ def race_track(track) -> Track:
     if isinstance(track, Track):
         return track
     if isinstance(track, str) and track in RACE_TRACKS:
-        return Track(generated_centreline(RACE_TRACKS[track]), RACE_HALF_WIDTH)
+        return _generated_track(RACE_TRACKS[track])
     if isinstance(track, (int, np.integer)) and not isinstance(track, bool):
-        return Track(generated_centreline(int(track)), RACE_HALF_WIDTH)
+        return _generated_track(int(track))
     if isinstance(track, str) and track.endswith(".csv"):
         return Track.from_csv(track)
-    raise ValueError(f"track must be one of {', '.join(RACE_TRACKS)}, a seed, a .csv path or a Track, got {track!r}")
+    raise ValueError(f"track must be one of {', '.join(RACE_TRACKS)}, {TRAIN!r}, a seed, a .csv path or a Track,"
+                     f" got {track!r}")
+
+
+@functools.lru_cache(maxsize=32)
+def _generated_track(seed: int) -> Track:
+    return Track(generated_centreline(seed), RACE_HALF_WIDTH)
+
+
+def footprint_corners() -> dict:
+    """The car's footprint, the body's box (`CAR.body_length` × `CAR.body_width`) centred between the axles: its
+    corners (x forward, y left; m) in the rear-axle frame, by name. The race judges the track by these."""
+    front, rear = CAR.wheelbase / 2 + CAR.body_length / 2, CAR.wheelbase / 2 - CAR.body_length / 2
+    half = CAR.body_width / 2
+    return {"front left": (front, half), "front right": (front, -half), "rear left": (rear, half),
+            "rear right": (rear, -half)}
+
+
+FOOTPRINT = footprint_corners()
+
+
+def off_track_corner(track: Track, x, y, theta, hint=None):
+    """The first corner of the footprint at rear-axle pose (x, y, θ) beyond an edge, as (corner name, "left" or
+    "right", its arc length along the centreline m); None when all four are on the track."""
+    cos_t, sin_t = math.cos(theta), math.sin(theta)
+    for name, (cx, cy) in FOOTPRINT.items():
+        point = (x + cx * cos_t - cy * sin_t, y + cx * sin_t + cy * cos_t)
+        e_y, i, arc = track.lateral_offset(point, hint)
+        right, left = track.widths[i]
+        if e_y > left or e_y < -right:
+            return name, "left" if e_y > left else "right", arc
+    return None
+
+
+def time_limit_for(track: Track, laps: int) -> float:
+    """The time limit (s) `laps` laps of `track` need: `RACE_TIME_LIMIT`, or the laps at `RACE_TIME_LIMIT_SPEED`
+    where that takes longer."""
+    return max(RACE_TIME_LIMIT, laps * track.length / RACE_TIME_LIMIT_SPEED)
 
 
 class Race(f1tenth.CarTask):
@@ -68,18 +110,26 @@ class Race(f1tenth.CarTask):
 
     | Reward      | metres of progress along the centreline this step (negative backwards)        |
     | Start       | on the centreline at arc 0, e_y and e_ψ each U(−0.05, 0.05) (m, rad), at ``start_speed`` (default 0) |
-    | Termination | discount 0 when the rear axle leaves the track (e_y beyond either edge); discount 1 after ``laps`` laps |
-    | Truncation  | discount 1 at ``time_limit`` (60 s); control at 50 Hz, as the lane              |
+    | Termination | discount 0 when any corner of the car's footprint (`FOOTPRINT`) crosses an edge, and discount 0 too after ``laps`` laps: the race is over (``is_success`` tells the two apart) |
+    | Truncation  | discount 1 at ``time_limit`` (`time_limit_for`: 60 s, or the laps at 2 m/s where longer); control at 50 Hz, as the lane |
 
-    `step_info()` gives the laps completed, each lap's time (s, interpolated to the step) and the progress.
+    ``track="train"`` draws one of `TRAIN_TRACKS` at each reset from the task's random state (the car's paint
+    is left out then, being one track's; no ``lidar``, whose walls are one track's too).
+
+    `step_info()` gives the laps completed, each lap's time (s, interpolated to the step), the progress, whether
+    the car is off the track and where it left (``left_track``: the corner, the edge and the arc), and
+    ``is_success`` (every lap finished), Gymnasium's key.
     """
 
     control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
 
     def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, lidar=0, random=None):
-        self.track = race_track(track)
+        self.draws_train_tracks = isinstance(track, str) and track == TRAIN
+        self.track = race_track(TRAIN_TRACKS[0] if self.draws_train_tracks else track)
         if isinstance(lidar, bool) or not isinstance(lidar, (int, np.integer)) or lidar < 0:
             raise ValueError(f"lidar must be a non-negative integer (rays), got {lidar!r}")
+        if lidar and self.draws_train_tracks:
+            raise ValueError("lidar needs one track (its walls are built into the model), not track='train'")
         self.lidar = int(lidar)
         if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
             raise ValueError(f"laps must be a positive integer, got {laps!r}")
@@ -93,7 +143,15 @@ class Race(f1tenth.CarTask):
             self._observation_spec["lidar"] = specs.Array((self.lidar,), np.float64, name="lidar")
         super().__init__(random=random)
 
+    @property
+    def time_limit(self) -> float:
+        """The time limit these laps need (s): `time_limit_for` on the longest track this task may drive."""
+        tracks = [race_track(name) for name in TRAIN_TRACKS] if self.draws_train_tracks else [self.track]
+        return max(time_limit_for(track, self.laps) for track in tracks)
+
     def initialize_episode(self, physics):
+        if self.draws_train_tracks:
+            self.track = race_track(TRAIN_TRACKS[int(self.random.randint(len(TRAIN_TRACKS)))])
         x, y, heading, kappa = self.track.pose_at(0.0)
         e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)
         steer = float(np.clip(math.atan(CAR.wheelbase * kappa), -CAR.steer_max, CAR.steer_max))
@@ -102,6 +160,7 @@ class Race(f1tenth.CarTask):
         self._reset_references(self.start_speed, steer)
         self._nearest, self._time, self._progress, self._lap_times = None, 0.0, 0.0, []
         self._arc = self._seen = None
+        self._left_track = None
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
@@ -127,7 +186,10 @@ class Race(f1tenth.CarTask):
             self._lap_times.append(now - dt * (1 - fraction))
         right, left = self.track.widths[self._nearest]
         e_y = float(errors[0])
-        self._off_track = e_y > left or e_y < -right
+        corner = off_track_corner(self.track, x, y, theta, self._nearest)
+        self._off_track = corner is not None
+        if corner is not None and self._left_track is None:
+            self._left_track = {"corner": corner[0], "edge": corner[1], "arc": corner[2], "time": now}
         kappa = self.track.curvature_ahead(arc, CURVATURE_LOOKAHEAD)
         self._state = np.concatenate((errors, (physics.speed(), physics.steer_angle(), left - e_y, right + e_y),
                                       kappa))
@@ -144,17 +206,17 @@ class Race(f1tenth.CarTask):
 
     def get_termination(self, physics):
         self._update(physics)
-        if self._off_track:
-            return 0.0
-        if len(self._lap_times) >= self.laps:
-            return 1.0
+        if self._off_track or len(self._lap_times) >= self.laps:
+            return 0.0  # off the track, or the race finished: either way nothing follows
         return None
 
     def step_info(self) -> dict:
-        """Laps completed, each lap's time (s, from the start for the first), progress (m), time (s)."""
+        """Laps completed, each lap's time (s, from the start for the first), progress (m), time (s), whether the
+        car is off the track, where it left it (None, or its corner, edge, arc m and time s), `is_success`."""
         times = np.diff([0.0] + self._lap_times).tolist()
         return {"laps": len(self._lap_times), "lap_times": times, "progress": self._progress, "time": self._time,
-                "off_track": bool(self._off_track)}
+                "off_track": bool(self._off_track), "left_track": self._left_track,
+                "is_success": len(self._lap_times) >= self.laps and not self._off_track}
 
 
 def lidar_xml(xml: str, track: Track, rays: int) -> str:
@@ -190,9 +252,10 @@ class LidarPhysics(f1tenth.Physics):
 
 
 @f1tenth.SUITE.add("race")
-def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, tyre=f1tenth.DEFAULT_TYRE, **task_kwargs):
-    """Lap a generated track (``track``: a name of `RACE_TRACKS`, a seed or a CSV path) by (a, φ); ``lidar=N`` adds
-    N rangefinder rays and the walls they see."""
+def race(time_limit=None, random=None, environment_kwargs=None, tyre=f1tenth.DEFAULT_TYRE, **task_kwargs):
+    """Lap a generated track (``track``: a name of `RACE_TRACKS`, ``"train"``, a seed or a CSV path) by (a, φ);
+    ``lidar=N`` adds N rangefinder rays and the walls they see. `time_limit` (s): None, what the laps need
+    (`Race.time_limit`)."""
     from pgmj.reference import vehicle
 
     vehicle.model_filename(tyre)
@@ -200,6 +263,6 @@ def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, tyre=
     if task.lidar:
         physics = LidarPhysics.from_xml_string(lidar_xml(f1tenth.car_xml(task.track, tyre), task.track, task.lidar))
     else:
-        physics = f1tenth.car_physics(task.track, tyre)
-    return pgmj_base.Environment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
-                                 **(environment_kwargs or {}))
+        physics = f1tenth.car_physics(None if task.draws_train_tracks else task.track, tyre)
+    return pgmj_base.Environment(physics, task, time_limit=task.time_limit if time_limit is None else time_limit,
+                                 control_timestep=task.control_timestep, **(environment_kwargs or {}))

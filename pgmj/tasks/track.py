@@ -11,9 +11,14 @@ dashed centreline as two visual-only meshes.
 
 import functools
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
+
+from pgmj.reference.vehicle import F1TENTH
+
+FULL_LOCK_RADIUS = F1TENTH.wheelbase / math.tan(F1TENTH.steer_max)  # m: ρ = L / tan φ_max, about 0.74 m
 
 
 class Track:
@@ -54,6 +59,13 @@ class Track:
                                   self.tangent[:, 1].tolist(), self.seg_length.tolist()))
         self._heading_list, self._curvature_list = self.heading.tolist(), self.curvature.tolist()
         self._arc_list = self.arc.tolist()
+        problem = shape_problem(self.points, self.widths)
+        if problem:
+            raise ValueError(problem)
+        tightest = float(np.abs(self.curvature).max())
+        if tightest * FULL_LOCK_RADIUS > 1.0:
+            warnings.warn(f"the centreline bends at a radius of {1 / tightest:.2f} m somewhere, tighter than the car's"
+                          f" full-lock radius of {FULL_LOCK_RADIUS:.2f} m: no car can follow it there", stacklevel=2)
 
     NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
 
@@ -76,6 +88,22 @@ class Track:
                 return i
         d = xy - self.points
         return int(np.argmin(d[:, 0] ** 2 + d[:, 1] ** 2))
+
+    def lateral_offset(self, xy, hint=None) -> tuple:
+        """(e_y m, left positive; the nearest sample; the arc length m there) of a point: the offset from the nearer
+        of the two segments meeting at the nearest sample, as `frenet`'s. `hint` as `nearest`'s."""
+        i = self.nearest(xy, hint)
+        x, y = float(xy[0]), float(xy[1])
+        best = None
+        for j in ((i - 1) % len(self._segments), i):
+            px, py, tx, ty, length = self._segments[j]
+            dx, dy = x - px, y - py
+            along = min(max(dx * tx + dy * ty, 0.0), length)
+            ox, oy = dx - along * tx, dy - along * ty
+            dist = ox * ox + oy * oy
+            if best is None or dist < best[0]:
+                best = (dist, dy * tx - dx * ty, self._arc_list[j] + along)
+        return best[1], i, best[2]
 
     def frenet(self, xy, velocity, yaw_rate, theta, nearest=None):
         """(e_y, ė_y, e_ψ, ė_ψ) of a point at xy moving with velocity, heading θ; also its arc length and
@@ -230,6 +258,61 @@ def generated_centreline(seed: int, half_width: float = RACE_HALF_WIDTH, spacing
     out = np.stack((np.interp(samples, arc, closed[:, 0]), np.interp(samples, arc, closed[:, 1])), axis=1)
     out.flags.writeable = False  # cached: shared by every task on this track
     return out
+
+
+def shape_problem(points, widths) -> str | None:
+    """Why a closed centreline with (right, left) `widths` is no track, in one sentence, or None: the line
+    crosses itself, or the edges of two parts that are apart along it overlap (nearer than their widths)."""
+    return _shape_problem(np.ascontiguousarray(points, float).tobytes(), np.ascontiguousarray(widths, float).tobytes(),
+                          len(points))
+
+
+@functools.lru_cache(maxsize=64)
+def _shape_problem(point_bytes: bytes, width_bytes: bytes, n: int) -> str | None:
+    points = np.frombuffer(point_bytes).reshape(n, 2)
+    widths = np.frombuffer(width_bytes).reshape(n, 2)
+    closed = np.vstack((points, points[:1]))
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))))
+    length = arc[-1]
+    step = max(0.25, length / 1000)  # m: every ~0.25 m, at most 1000 samples
+    pick = np.unique(np.minimum(np.searchsorted(arc[:-1], np.arange(0.0, length, step)), n - 1))
+    coarse, along, room = points[pick], arc[pick], widths[pick]
+    m = len(coarse)
+    # self-intersection: any two non-adjacent segments of the coarse line that cross
+    a, b = coarse, np.roll(coarse, -1, axis=0)
+    for start in range(0, m, 256):
+        rows = np.arange(start, min(start + 256, m))
+        p, r = a[rows, None, :], (b - a)[rows, None, :]
+        q, t = a[None, :, :], (b - a)[None, :, :]
+        cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]  # noqa: E731
+        denominator = cross(r, t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cross(q - p, t) / denominator
+            v = cross(q - p, r) / denominator
+        apart = np.abs(rows[:, None] - np.arange(m)[None, :])
+        hits = (np.minimum(apart, m - apart) > 1) & (denominator != 0) & (u > 0) & (u < 1) & (v > 0) & (v < 1)
+        if hits.any():
+            i = int(rows[np.argwhere(hits)[0][0]])
+            return (f"the track's centreline crosses itself (near ({coarse[i, 0]:.2f}, {coarse[i, 1]:.2f}) m, "
+                    f"{along[i]:.1f} m along it)")
+    # overlapping edges: two parts farther apart along the line than a U-turn within its widths, nearer than the
+    # sum of the widths that face each other
+    tangent = b - np.roll(coarse, 1, axis=0)
+    normal = np.stack((-tangent[:, 1], tangent[:, 0]), axis=1) / np.hypot(*tangent.T)[:, None]
+    separation = np.abs(along[:, None] - along[None, :])
+    separation = np.minimum(separation, length - separation)
+    offset = coarse[None, :, :] - coarse[:, None, :]  # [i, j]: j seen from i
+    distance = np.hypot(offset[..., 0], offset[..., 1])
+    j_left_of_i = (offset * normal[:, None, :]).sum(-1) > 0
+    facing_i = np.where(j_left_of_i, room[:, None, 1], room[:, None, 0])
+    facing_j = np.where(j_left_of_i.T, room[None, :, 1], room[None, :, 0])  # i left of j: j's left width faces it
+    reach = facing_i + facing_j
+    overlap = (separation > math.pi * reach) & (distance < reach)
+    if overlap.any():
+        i, j = np.argwhere(overlap)[0]
+        return (f"the track's edges overlap: the parts {along[i]:.1f} m and {along[j]:.1f} m along the centreline are"
+                f" {distance[i, j]:.2f} m apart, less than their widths ({reach[i, j]:.2f} m)")
+    return None
 
 
 def strip_mesh(name, quads, height=0.002) -> str:
