@@ -23,6 +23,7 @@ COMMANDS = (
     ("train", "pgmj.training.train_command", "train one agent on one task (or a Gymnasium id)"),
     ("compare", "pgmj.training.compare", "train several agents over several seeds and compare episodes-to-solve"),
     ("video", "pgmj.video", "export a video of a policy headless (MP4 or GIF)"),
+    ("race", "pgmj.race_command", "drive a classical driver or a trained policy on race tracks, beside each track's floor"),
     ("validate", "pgmj.checks", "check the MJCF models and the videos against the analytic references"),
     ("study", "pgmj.study", "run the whole comparison study and write a report"),
     ("doctor", "pgmj.doctor", "check this machine: the GL backend, what is missing, versions, torch threads, Ray"),

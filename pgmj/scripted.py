@@ -1,12 +1,18 @@
 """Scripted controllers, the ``--policy scripted`` of ``pgmj video`` and the policies the checks film:
 `CartPoleLQR` (LQR on Gym's linearised equations; bang-bang for the discrete push) for the balance
 tasks, `CartPoleSwingup` (energy pumping, then the LQR) for swingup, `FigureEight` for f1tenth/drive,
-`LaneKeeper` for the lane tasks and `PurePursuit` (with a curvature speed profile) for the race. Each has ``act(observation, greedy=True)`` like a trained policy.
+`pgmj.drivers.lane.LaneKeeper` for the lane tasks and the best classical racer (`pgmj.drivers.BASELINE`) for the race. Each has ``act(observation, greedy=True)`` like a trained policy.
 """
 
 import math
 
 import numpy as np
+
+from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit
+from pgmj.drivers.lane import LaneKeeper
+
+__all__ = ["CartPoleLQR", "CartPoleSwingup", "FigureEight", "LaneKeeper", "CentrelinePurePursuit", "PURE_PURSUIT_TUNED",
+           "scripted_policy"]
 
 
 class CartPoleLQR:
@@ -99,95 +105,17 @@ class FigureEight:
         return np.array([accel, self.steer_at(t)])
 
 
-class LaneKeeper:
-    """A linear state feedback on the lane state (e_y, ė_y, e_ψ, ė_ψ): steer right when it is positive.
-
-    With `pgmj.tasks.f1tenth`'s conventions a positive lane state means left of
-    the lane or turning left; discrete action 1 steers right, and the
-    continuous φ is −gain·state, clipped to the steering limit.
-    """
-
-    def __init__(self, action_spec, gain=(2.0, 0.6, 2.5, 0.3)):
-        from pgmj.tasks.f1tenth import CAR
-        self.gain = np.asarray(gain)
-        self.discrete = hasattr(action_spec, "num_values")
-        self.steer_max = CAR.steer_max
-
-    def act(self, observation, greedy=True):
-        u = float(self.gain @ observation["state"])
-        if self.discrete:
-            return 1 if u > 0 else 0
-        return np.array([np.clip(-u, -self.steer_max, self.steer_max)])
-
-
-PURE_PURSUIT_STEP = 0.05  # m: the step that integrates the centreline ahead from its curvature samples
-# The race baseline as tuned by `scripts/sweep_pure_pursuit.py` on the train tracks (the slip car): the factor c
-# of the speed profile and the look-ahead (m) of its best mean lap time
-PURE_PURSUIT_TUNED = {"c": 0.5, "lookahead": 3.0}
-
-
-class PurePursuit:
-    """Pure pursuit on the race's own observation, with the speed profile v = √(c·μ·g/|κ|).
-
-    The centreline ahead is rebuilt from the observed curvatures κ(d) (`pgmj.tasks.race.CURVATURE_LOOKAHEAD`,
-    linear between samples): heading Ψ(d) = ∫κ, position ∫(cos Ψ, sin Ψ), in the frame of the car's
-    projection on it, where the rear axle sits at (0, e_y) heading e_ψ. The target is the point `lookahead`
-    metres ahead; the rear axle steers onto the arc through it: φ = atan(2L·sin α / ℓ) (Coulter 1992), α its
-    bearing, ℓ its distance. The speed target is the corner speed √(c·μ·g/|κ(d)|) of every sample ahead,
-    less what braking at c·μ·g over d can shed (√(v² + 2·c·μ·g·d)), and a = `speed_gain`·(v_target − s),
-    clipped to ±c·μ·g too (a tyre's friction spent on throttle is not there for the bend).
-    """
-
-    def __init__(self, action_spec=None, lookahead=1.0, c=0.8, speed_gain=4.0, speed_limit=None):
-        from pgmj.reference.bicycle import G
-        from pgmj.tasks.race import CAR, CURVATURE_LOOKAHEAD
-
-        if not (lookahead > 0 and c > 0):
-            raise ValueError(f"lookahead and c must be positive, got {lookahead!r} and {c!r}")
-        self.lookahead, self.c, self.speed_gain = float(lookahead), float(c), float(speed_gain)
-        self.grip = c * CAR.mu * G  # m/s²: the lateral (and braking) acceleration the profile allows
-        self.distances = np.asarray(CURVATURE_LOOKAHEAD)
-        if lookahead > self.distances[-1]:
-            raise ValueError(f"lookahead must be within the observed {self.distances[-1]} m, got {lookahead!r}")
-        self.car = CAR
-        self.speed_limit = CAR.speed_max if speed_limit is None else float(speed_limit)
-        self._along = np.arange(0.0, self.lookahead + 0.5 * PURE_PURSUIT_STEP, PURE_PURSUIT_STEP)
-
-    def reset(self):
-        pass
-
-    def target_speed(self, curvatures) -> float:
-        corner = np.sqrt(self.grip / np.maximum(np.abs(curvatures), 1e-6))
-        return float(min(self.speed_limit, np.min(np.sqrt(corner ** 2 + 2 * self.grip * self.distances))))
-
-    def steer(self, e_y, e_psi, curvatures) -> float:
-        kappa = np.interp(self._along, self.distances, curvatures)
-        heading = np.concatenate(([0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * PURE_PURSUIT_STEP)))
-        x = np.sum(np.cos(0.5 * (heading[1:] + heading[:-1]))) * PURE_PURSUIT_STEP
-        y = np.sum(np.sin(0.5 * (heading[1:] + heading[:-1]))) * PURE_PURSUIT_STEP
-        dx, dy = x, y - e_y  # the target from the rear axle, in the centreline's frame
-        ahead = dx * math.cos(e_psi) + dy * math.sin(e_psi)
-        left = -dx * math.sin(e_psi) + dy * math.cos(e_psi)
-        distance = math.hypot(ahead, left)
-        phi = math.atan(2 * self.car.wheelbase * left / max(distance, 1e-6) ** 2)  # 2L·sin α / ℓ, sin α = left/ℓ
-        return float(np.clip(phi, -self.car.steer_max, self.car.steer_max))
-
-    def throttle(self, observation) -> float:
-        """The speed loop alone: a = `speed_gain`·(v_target − s), within the friction the profile leaves."""
-        state = np.asarray(observation["state"], dtype=np.float64)
-        limit = min(self.grip, self.car.accel_max)  # the friction the profile leaves, spent either way
-        return float(np.clip(self.speed_gain * (self.target_speed(state[8:]) - state[4]), -limit, limit))
-
-    def act(self, observation, greedy=True):
-        state = np.asarray(observation["state"], dtype=np.float64)
-        return np.array([self.throttle(observation), self.steer(state[0], state[2], state[8:])])
-
-
-def scripted_policy(domain: str, task: str, action_spec, control_timestep: float):
+def scripted_policy(domain: str, task: str, action_spec, control_timestep: float, env=None):
+    """The scripted policy of a task; the race's is the best classical driver (`pgmj.drivers.BASELINE`), which
+    drives `env` (its track and the car's pose)."""
     if domain == "cartpole":
         return CartPoleSwingup(action_spec) if task == "swingup" else CartPoleLQR(action_spec)
     if task == "race":
-        return PurePursuit(action_spec)
+        if env is None:
+            raise ValueError("the race's scripted driver needs the env it drives (its track and the car's pose)")
+        from pgmj.drivers import make_driver
+
+        return make_driver("baseline", env)
     if domain == "f1tenth" and task == "drive":
         return FigureEight(action_spec, control_timestep=control_timestep)
     if domain == "f1tenth":

@@ -207,7 +207,7 @@ def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | 
             raise ValueError("--task is needed with --policy scripted")
         domain, task = tasks.parse_task(task_name)
         env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
-        return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep())
+        return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep(), env=env)
     from pgmj.training.policy_io import load_policy
     run = Path(policy)
     if not run.exists():

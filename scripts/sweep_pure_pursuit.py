@@ -1,11 +1,18 @@
-"""The race baseline, tuned and measured: `pgmj.scripted.PurePursuit` swept over its speed-profile factor c
-and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then driven two laps on every
-benchmark track. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
+"""The race's classical drivers, tuned on the TRAIN tracks only and measured.
+
+``--driver centreline`` (the default): `pgmj.drivers.centreline.CentrelinePurePursuit` swept over its
+speed-profile factor c and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then
+driven two laps on every benchmark track.
+
+``--driver racing-line``: `pgmj.drivers.racing_line.RacingLineFollower` swept over its grip factor, margin,
+Stanley gain and speed limit on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
+±0.3 m, heading ±0.1 rad); the score is the laps finished, then the mean ratio to the floor. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
 one that the tyres' total friction bounds by μg; `pgmj validate car`'s measure,
 `pgmj.checks.car_measure.lateral_acceleration`), its max and 95th percentile, in μg.
 
     PYTHONPATH=. python scripts/sweep_pure_pursuit.py [--world f1tenth:slip|f1tenth:rigid|bicycle:ks|bicycle:st] [--quick]
+    PYTHONPATH=. python scripts/sweep_pure_pursuit.py --driver racing-line
 """
 
 import argparse
@@ -14,12 +21,14 @@ import math
 import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+RACING_LINE_GRID = {"grip": (0.8, 0.85, 0.9), "margin": (0.25, 0.3), "gain": (4.0, 5.0), "speed_limit": (9.0, 10.0)}
+STARTS = 2  # reset seeds 0, 1 of each train track, at the held-out evaluation's start ranges
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
 
 
 def drive(track, c, lookahead, world, laps, seed=0):
     """One episode of the pure pursuit: (lap times, |a_y| per step (m/s²), finished)."""
-    from pgmj.scripted import PurePursuit
+    from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
     from pgmj.tasks import load
     from pgmj.checks.car_measure import centre_of_mass_xy, lateral_acceleration
 
@@ -38,11 +47,35 @@ def drive(track, c, lookahead, world, laps, seed=0):
     return info["lap_times"], lateral, info["laps"] >= laps
 
 
+def sweep_racing_line():
+    """The racing-line follower's grid on the train tracks: a table, and the chosen settings."""
+    import itertools
+
+    from pgmj.drivers.evaluate import race_rows
+    from pgmj.tasks.race import TRAIN_TRACKS
+
+    print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts, two laps\n")
+    print("| " + " | ".join(RACING_LINE_GRID) + " | laps | mean lap / floor |")
+    print("|" + "---|" * (len(RACING_LINE_GRID) + 2))
+    best = None
+    for values in itertools.product(*RACING_LINE_GRID.values()):
+        settings = dict(zip(RACING_LINE_GRID, values))
+        rows = race_rows("racing-line", TRAIN_TRACKS, range(STARTS), settings=settings)
+        laps = sum(row["laps"] for row in rows)
+        ratios = [r for row in rows for r in row["ratios"]]
+        mean = float(np.mean(ratios)) if ratios else math.inf
+        print("| " + " | ".join(f"{v:g}" for v in values) + f" | {laps}/{2 * len(rows)} | {mean:.3f} |", flush=True)
+        if best is None or (-laps, mean) < best[0]:
+            best = ((-laps, mean), settings)
+    print(f"\nChosen (most laps, then the lowest mean ratio): {best[1]}")
+
+
 def main():
     from pgmj.reference.bicycle import G
     from pgmj.tasks.race import CAR, TRAIN_TRACKS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--driver", default="centreline", choices=("centreline", "racing-line"))
     parser.add_argument("--world", default="f1tenth:slip",
                         choices=("f1tenth:slip", "f1tenth:rigid", "bicycle:ks", "bicycle:st"))
     parser.add_argument("--quick", action="store_true", help="three c values and two look-aheads")
@@ -51,6 +84,9 @@ def main():
     parser.add_argument("--chosen", nargs=2, type=float, metavar=("C", "LOOKAHEAD"),
                         help="skip the sweep: drive the benchmark with this pair (one a sweep chose)")
     args = parser.parse_args()
+    if args.driver == "racing-line":
+        sweep_racing_line()
+        return
     c_values, lookaheads = ((0.3, 0.5, 0.7), (1.5, 2.0)) if args.quick else (C_VALUES, LOOKAHEADS)
     c_values, lookaheads = args.c or c_values, args.lookaheads or lookaheads
     mu_g = CAR.mu * G

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401  (registers the ids)
-from pgmj.scripted import PurePursuit
+from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
 from pgmj.tasks import bicycle, load
 
 

@@ -22,13 +22,14 @@ LAYERS = (
     ("reference",),  # the equations pgmj is checked against: nothing else of pgmj
     ("rendering",),  # GL backend, renderer, ghost
     ("tasks",),  # dm_control domains and the Gymnasium ids
+    ("drivers",),  # the classical drivers (race and lane) and the one lap driver
     ("agents",),  # one algorithm a file
     ("training",),  # config, loop, policy files, run files, evaluation, statistics, the process pool
     ("scripted",),  # scripted controllers (LQR, swing-up, figure of eight, lane keeper)
     ("video",),  # the video export: recorder, writer, ``pgmj video``
     ("checks",),  # validation against the references
     ("study",),  # the study and its report
-    ("doctor", "analogy"),  # the commands over the study: pgmj doctor, pgmj analogy
+    ("doctor", "analogy", "race_command"),  # the commands over the study: pgmj doctor, pgmj analogy, pgmj race
     ("cli",),
 )
 RANK = {part: rank for rank, parts in enumerate(LAYERS) for part in parts}
@@ -159,7 +160,7 @@ THIRD_PARTY_PRIVATE = {
     ("pgmj.rendering.contexts", "_register_atexit"),  # threading: free GL contexts before thread pools stop
     ("pgmj.rendering.contexts", "_free_unconditionally"),  # dm_control's GL context, freed at exit
     ("pgmj.training.train_command", "_optionals"),  # argparse: --help replaced by the agent-aware one
-    ("pgmj.study.transfer", "_replace"),  # a namedtuple's public copy method (dm_env.TimeStep)
+    ("pgmj.tasks.views", "_replace"),  # a namedtuple's public copy method (dm_env.TimeStep)
 } | {("pgmj.agents.optim", name) for name in (  # torch's fused multi-tensor ops (Adam, batched)
     "_foreach_mul_", "_foreach_addcmul_", "_foreach_sqrt", "_foreach_add_", "_foreach_mul", "_foreach_div_",
     "_foreach_sub_", "_foreach_lerp_")}

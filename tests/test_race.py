@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pgmj  # noqa: F401  (registers the ids)
-from pgmj.scripted import PurePursuit
+from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
 from pgmj.tasks import load
 from pgmj.tasks.race import CURVATURE_LOOKAHEAD, RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS, race_track
 from pgmj.tasks.track import RACE_HALF_WIDTH, RACE_RADII, Track, generated_centreline, peanut_centreline

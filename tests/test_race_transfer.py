@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from pgmj.scripted import PURE_PURSUIT_TUNED, PurePursuit
+from pgmj.drivers.centreline import PURE_PURSUIT_TUNED
+from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
 from pgmj.study import race_transfer
-from pgmj.study.transfer import limits_scale
+from pgmj.tasks.views import limits_scale
 from pgmj.tasks import cartpole, f1tenth
 from pgmj.tasks.track import RACE_HALF_WIDTH
 
@@ -19,7 +20,7 @@ def pushes(state):
 
 def test_the_view_reads_the_race_state_scaled_and_maps_the_action_to_steering_with_the_pure_pursuits_throttle():
     env = race_transfer.race_env("ginkgo", seed=0)
-    view = race_transfer.RaceView(env, "limits", continuous=True)
+    view = race_transfer.race_view(env, "limits", continuous=True)
     timestep = view.reset()
     raw = env.task.get_observation(env.physics)["state"]
     factors = limits_scale(RACE_HALF_WIDTH, f1tenth.LANE_HEADING_LIMIT)
@@ -31,7 +32,7 @@ def test_the_view_reads_the_race_state_scaled_and_maps_the_action_to_steering_wi
     assert accel == throttle and steer == pytest.approx(-f1tenth.CAR.steer_max)  # push +x: full right
     with pytest.raises(ValueError):
         view.lane_action(np.array([np.nan]))
-    discrete = race_transfer.RaceView(race_transfer.race_env("ginkgo", seed=0), "identity", continuous=False)
+    discrete = race_transfer.race_view(race_transfer.race_env("ginkgo", seed=0), "identity", continuous=False)
     discrete.reset()
     assert [discrete.lane_action(a)[1] for a in (0, 1)] == list(f1tenth.LANE_STEER_BY_ACTION)
 

@@ -138,11 +138,12 @@ def _line_curvature_residuals(points, normal):
     return residuals
 
 
-def minimum_curvature_line(centreline, widths, keep_in, spacing=LINE_SPACING) -> RacingLine:
+def minimum_curvature_line(centreline, widths, keep_in, spacing=LINE_SPACING, through_start=False) -> RacingLine:
     """The minimum-curvature line of the closed `centreline` (N, 2), whose edges lie `widths` (N, 2) (right, left)
     m from it, the line staying `keep_in` m (the car's half-width and a margin) inside both edges; resampled
     every ~`spacing` m by a periodic cubic spline. Where a stretch is narrower than 2·`keep_in` the line keeps
-    to the middle of what room there is."""
+    to the middle of what room there is. `through_start`: the line passes through the centreline's first point
+    (where a race starts), so that a car starting there is on it."""
     from scipy import sparse
     from scipy.interpolate import CubicSpline
     from scipy.optimize import least_squares
@@ -158,6 +159,8 @@ def minimum_curvature_line(centreline, widths, keep_in, spacing=LINE_SPACING) ->
     squeezed = low >= high  # narrower than the car and its margins: the middle of the room
     middle = 0.5 * (room[:, 1] - room[:, 0])
     low, high = np.where(squeezed, middle - 1e-6, low), np.where(squeezed, middle + 1e-6, high)
+    if through_start:
+        low[0], high[0] = -1e-6, 1e-6
     index = np.arange(n)
     # the first guess: the problem linearised about the centreline, κ_line ≈ κ + κ²·α + α″
     second = sparse.csr_matrix((np.tile([1.0, -2.0, 1.0], n) / h ** 2,

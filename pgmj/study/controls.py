@@ -1,11 +1,7 @@
 """The transfer's controls: what simple rules score on the lane, beside what the cart-pole policies score.
 
-| policy                 | action (``f1tenth/lane``: 0 steers full left, 1 full right)                        |
-|------------------------|-------------------------------------------------------------------------------------|
-| random                 | 0 or 1 with probability ½ each                                                      |
-| constant left / right  | always 0 / always 1                                                                 |
-| sign(e_ψ)              | 1 when e_ψ > 0 (heading left of the lane: steer right)                              |
-| sign(e_ψ + k·ė_ψ)      | the same with the heading error's rate, k tuned per speed on the `TRAINING_LANES`   |
+The rules are `pgmj.drivers.lane`'s (random, constant left / right, sign(e_ψ), sign(e_ψ + k·ė_ψ)), k tuned per
+speed on the `TRAINING_LANES`.
 
 The gain k is chosen from `K_GRID` on two lanes that are not the one evaluated (`TRAINING_LANES`: the default
 loop's pinch 0.35 is held out), so the rule is judged on a lane it was not tuned on. An episode keeps the
@@ -15,25 +11,13 @@ of episodes that did, with a Wilson 95% CI (`pgmj.training.stats.wilson_ci`).
 
 import numpy as np
 
+from pgmj.drivers.lane import K_GRID, RULES, rule
+from pgmj.drivers.lane import tune_k as best_k
 from pgmj.study.transfer import KEEP_LANE, ZERO_SHOT
 
-POLICIES = ("random", "constant left", "constant right", "sign(e_ψ)", "sign(e_ψ + k·ė_ψ)")
-K_GRID = (0.0, 0.05, 0.1, 0.2, 0.4)  # s
+POLICIES = RULES  # the rules of `pgmj.drivers.lane`, each scored here
 TRAINING_LANES = ({"track_pinch": 0.25}, {"track_pinch": 0.45})  # the evaluated lane's 0.35 held out
 TUNING_SEED, EVALUATION_SEED = 500, 2000  # the episodes' start states: neither the training nor the zero-shot's
-
-
-def rule(name, k=0.0, seed=0):
-    """``act(state)`` of a control on the lane state (e_y, ė_y, e_ψ, ė_ψ)."""
-    rng = np.random.default_rng(seed)
-    rules = {"random": lambda state: int(rng.integers(2)),
-             "constant left": lambda state: 0,
-             "constant right": lambda state: 1,
-             "sign(e_ψ)": lambda state: int(state[2] > 0),
-             "sign(e_ψ + k·ė_ψ)": lambda state: int(state[2] + k * state[3] > 0)}
-    if name not in rules:
-        raise ValueError(f"unknown control {name!r}; valid: {', '.join(rules)}")
-    return rules[name]
 
 
 def returns(act, speed, episodes, seed, **lane_kwargs) -> list[float]:
@@ -52,11 +36,10 @@ def returns(act, speed, episodes, seed, **lane_kwargs) -> list[float]:
 
 
 def tune_k(speed, episodes) -> float:
-    """The k of `K_GRID` with the highest mean return over the `TRAINING_LANES` (the first on a tie)."""
-    scores = [np.mean([r for lane in TRAINING_LANES
-                       for r in returns(rule("sign(e_ψ + k·ė_ψ)", k), speed, episodes, TUNING_SEED, **lane)])
-              for k in K_GRID]
-    return K_GRID[int(np.argmax(scores))]
+    """The k of `K_GRID` with the highest mean return over the `TRAINING_LANES` (`pgmj.drivers.lane.tune_k`)."""
+    return best_k(lambda k: np.mean([r for lane in TRAINING_LANES
+                                     for r in returns(rule("sign(e_ψ + k·ė_ψ)", k), speed, episodes, TUNING_SEED,
+                                                      **lane)]), K_GRID)
 
 
 def measure(episodes: int, tuning_episodes: int) -> list[dict]:

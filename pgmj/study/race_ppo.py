@@ -149,7 +149,8 @@ def evaluate_race(agent, env_id=RACE_ID, seeds=1) -> dict:
     """The agent's mean action and the tuned pure pursuit, each driven on every test track from each seed; the
     medians of each lap (None: unfinished, as JSON has no infinity)."""
     from pgmj.reference.bicycle import G
-    from pgmj.scripted import PURE_PURSUIT_TUNED, PurePursuit
+    from pgmj.drivers.centreline import PURE_PURSUIT_TUNED
+    from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
     from pgmj.tasks.race import CAR, TEST_TRACKS
 
     pursuit = PurePursuit(**PURE_PURSUIT_TUNED)

@@ -1,9 +1,9 @@
 """Transfer to the race: a cart-pole policy steers ``f1tenth/race`` while the race baseline holds the speed.
 
 The policy sees the race's (e_y, ė_y, e_ψ, ė_ψ) as cart-pole's (x, ẋ, θ, θ̇), through the lane transfer's
-views (`pgmj.study.transfer`), and its action becomes the steering target; the throttle is the tuned pure
-pursuit's (`pgmj.scripted.PurePursuit` at `pgmj.scripted.PURE_PURSUIT_TUNED`: its curvature speed profile
-and speed loop), so that the cart-pole policy only steers:
+views (`pgmj.tasks.views.RaceView`), and its action becomes the steering target; the throttle is the tuned
+centreline pure pursuit's (`pgmj.drivers.centreline.CentrelinePurePursuit` at `PURE_PURSUIT_TUNED`: its
+curvature speed profile and speed loop), so that the cart-pole policy only steers:
 
 | cart-pole                | race (``f1tenth/race``)                                                  |
 |--------------------------|--------------------------------------------------------------------------|
@@ -15,7 +15,7 @@ and speed loop), so that the cart-pole policy only steers:
 Declared before any run (`RACE_TRANSFER`): both views and the sign-flipped negative control, on the
 held-out `TEST_TRACKS`, one lap from rest (`RACE_TRANSFER_LAPS`), the 60 s time limit. Beside the
 cart-pole policies, the controls steer through the same mapping with the same throttle (`CONTROLS`: the
-rules of `pgmj.study.controls`, k tuned on the `TRAIN_TRACKS`) and the pure pursuit drives alone. The
+rules of `pgmj.drivers.lane`, k tuned on the `TRAIN_TRACKS`) and the pure pursuit drives alone. The
 outcome of a policy on a track: finished (the lap done, the track never left), the progress along the
 centreline before it left (a fraction of the lap) and the lap time.
 """
@@ -23,9 +23,12 @@ centreline before it left (a fraction of the lap) and the lap time.
 import numpy as np
 from dm_env import specs
 
-from pgmj.study.controls import K_GRID, rule
-from pgmj.study.transfer import NEGATIVE_CONTROL, VIEWS, CartPoleView, limits_scale
-from pgmj.tasks import cartpole, f1tenth
+from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit
+from pgmj.drivers.lane import K_GRID, rule
+from pgmj.drivers.lane import tune_k as best_k
+from pgmj.drivers.laps import drive_race
+from pgmj.study.transfer import NEGATIVE_CONTROL, VIEWS
+from pgmj.tasks.views import RaceView
 
 RACE_TRANSFER = VIEWS + (NEGATIVE_CONTROL,)  # the views, declared before the runs
 RACE_TRANSFER_LAPS = 1  # a lap from rest a track: the question is whether it is finished at all
@@ -33,36 +36,9 @@ CONTROLS = ("random", "constant left", "sign(e_ψ)", "sign(e_ψ + k·ė_ψ)")
 CONTROL_SEED = 3000  # the random control's draws and every episode's start: neither training's nor the lane's
 
 
-class RaceView(CartPoleView):
-    """``f1tenth/race`` with cart-pole's observation and action; the throttle is the pure pursuit's."""
-
-    def __init__(self, env, scale="limits", continuous=False):
-        from pgmj.scripted import PURE_PURSUIT_TUNED, PurePursuit
-
-        self._env = env
-        self._scale = limits_scale(env.task.track.half_width, f1tenth.LANE_HEADING_LIMIT, scale)
-        self._continuous = bool(continuous)
-        self._throttle = PurePursuit(**PURE_PURSUIT_TUNED)
-        self._observation = None
-        if self._continuous:
-            force = cartpole.GYM.force_mag
-            self._action_spec = specs.BoundedArray((1,), np.float64, -force, force, name="force")
-            self._steer_per_newton = f1tenth.CARTPOLE_FORCE_SIGN_OF_STEER * f1tenth.CAR.steer_max / force
-        else:
-            self._action_spec = specs.DiscreteArray(2, name="steer")
-
-    def lane_action(self, action):
-        """The race's (a, φ): the steering from cart-pole's action, the acceleration from the pure pursuit."""
-        steer = f1tenth.LANE_STEER_BY_ACTION[int(action)] if not self._continuous else super().lane_action(action)[0]
-        accel = self._throttle.throttle(self._observation)  # the speed loop only: the steering is the policy's
-        return np.array([accel, steer])
-
-    def view_observation(self, observation) -> dict:
-        self._observation = observation  # the pure pursuit's throttle reads the whole race observation
-        return {"state": self.view_state(observation["state"][:4])}
-
-    def observation_spec(self):
-        return {"state": specs.Array((4,), np.float64, name="state")}
+def race_view(env, scale="limits", continuous=False) -> RaceView:
+    """`env` through cart-pole's eyes, the tuned centreline pure pursuit's speed loop on the throttle."""
+    return RaceView(env, CentrelinePurePursuit(**PURE_PURSUIT_TUNED).throttle, scale, continuous)
 
 
 def race_env(track, seed, laps=RACE_TRANSFER_LAPS):
@@ -71,9 +47,9 @@ def race_env(track, seed, laps=RACE_TRANSFER_LAPS):
     return load("f1tenth", "race", task_kwargs={"track": track, "laps": laps, "random": seed})
 
 
-def outcome(env) -> dict:
-    """A finished episode's outcome from the race's `step_info`."""
-    info = env.task.step_info()
+def outcome(env, row=None) -> dict:
+    """A finished episode's outcome from the race's `step_info` (or `drive_race`'s `row` of it)."""
+    info = env.task.step_info() if row is None else row
     laps = env.task.laps
     return {"finished": info["laps"] >= laps, "progress": info["progress"] / (laps * env.task.track.length),
             "lap_time": info["lap_times"][0] if info["lap_times"] else None}
@@ -81,11 +57,8 @@ def outcome(env) -> dict:
 
 def drive(act, track, scale, continuous, seed) -> dict:
     """One lap of `track` steered by ``act(view observation)`` through `RaceView`; its `outcome`."""
-    view = RaceView(race_env(track, seed), scale, continuous)
-    timestep = view.reset()
-    while not timestep.last():
-        timestep = view.step(act(timestep.observation["state"]))
-    return outcome(view.lane_env)
+    view = race_view(race_env(track, seed), scale, continuous)
+    return outcome(view.lane_env, drive_race(view, lambda observation: act(observation["state"])))
 
 
 def drive_policy(policy, track, scale, seed) -> dict:
@@ -95,25 +68,19 @@ def drive_policy(policy, track, scale, seed) -> dict:
 
 
 def pure_pursuit(track, seed) -> dict:
-    """The tuned pure pursuit alone (steering and throttle): the reference lap."""
-    from pgmj.scripted import PURE_PURSUIT_TUNED, PurePursuit
-
-    env, policy = race_env(track, seed), PurePursuit(**PURE_PURSUIT_TUNED)
-    timestep = env.reset()
-    while not timestep.last():
-        timestep = env.step(policy.act(timestep.observation))
-    return outcome(env)
+    """The tuned centreline pure pursuit alone (steering and throttle): the reference lap."""
+    env = race_env(track, seed)
+    return outcome(env, drive_race(env, CentrelinePurePursuit(**PURE_PURSUIT_TUNED).act))
 
 
 def control(name, track, k=0.0) -> dict:
-    """A rule of `pgmj.study.controls` steering on the unscaled race state, with the pure pursuit's throttle."""
+    """A rule of `pgmj.drivers.lane` steering on the unscaled race state, with the pure pursuit's throttle."""
     return drive(rule(name, k, seed=CONTROL_SEED), track, "identity", False, CONTROL_SEED)
 
 
 def tune_k(tracks) -> float:
-    """The k of `controls.K_GRID` with the most mean progress over `tracks` (the first on a tie)."""
-    scores = [np.mean([control("sign(e_ψ + k·ė_ψ)", track, k)["progress"] for track in tracks]) for k in K_GRID]
-    return K_GRID[int(np.argmax(scores))]
+    """The k of `K_GRID` with the most mean progress over `tracks` (`pgmj.drivers.lane.tune_k`)."""
+    return best_k(lambda k: np.mean([control("sign(e_ψ + k·ė_ψ)", track, k)["progress"] for track in tracks]), K_GRID)
 
 
 def references(train_tracks, test_tracks) -> list[dict]:

@@ -32,7 +32,8 @@ RACE_TIME_LIMIT_SPEED = 2.0  # m/s: ...this mean speed (the lane's): a real map'
 LIDAR_MOUNT = (0.275, 0.0, 0.1)  # m in the chassis frame (rear-axle origin): the scanner sits over the front axle
 LIDAR_FIELD = math.radians(270.0)  # a Hokuyo UST-10LX's field of view, centred ahead
 LIDAR_RANGE = 10.0  # m: its range; a ray that hits nothing reads this
-RACE_LAPS = 2  # the episode ends (discount 1) when this many laps are done
+RACE_LAPS = 2  # the episode ends when this many laps are done
+EVALUATION_STARTS = {"start_range": 0.3, "start_heading": 0.1}  # m, rad: held-out starts that really differ
 
 
 TRAIN = "train"  # ``track="train"``: a train track drawn at each reset
@@ -109,7 +110,7 @@ class Race(f1tenth.CarTask):
     | (a, φ) | (2,)  | [−9.51, 9.51] m/s², [−0.4189, 0.4189] rad  | acceleration and steering target (left +), through the car's limits and 3.2 rad/s servo |
 
     | Reward      | metres of progress along the centreline this step (negative backwards)        |
-    | Start       | on the centreline at arc 0, e_y and e_ψ each U(−0.05, 0.05) (m, rad), at ``start_speed`` (default 0) |
+    | Start       | at arc 0, e_y ~ U(±``start_range``) m and e_ψ ~ U(±``start_heading``) rad (both 0.05 by default), at ``start_speed`` (default 0) |
     | Termination | discount 0 when any corner of the car's footprint (`FOOTPRINT`) crosses an edge, and discount 0 too after ``laps`` laps: the race is over (``is_success`` tells the two apart) |
     | Truncation  | discount 1 at ``time_limit`` (`time_limit_for`: 60 s, or the laps at 2 m/s where longer); control at 50 Hz, as the lane |
 
@@ -123,7 +124,8 @@ class Race(f1tenth.CarTask):
 
     control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
 
-    def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, lidar=0, random=None):
+    def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, lidar=0, random=None,
+                 start_heading=None):
         self.draws_train_tracks = isinstance(track, str) and track == TRAIN
         self.track = race_track(TRAIN_TRACKS[0] if self.draws_train_tracks else track)
         if isinstance(lidar, bool) or not isinstance(lidar, (int, np.integer)) or lidar < 0:
@@ -136,6 +138,10 @@ class Race(f1tenth.CarTask):
         if not (math.isfinite(start_speed) and 0 <= start_speed <= CAR.speed_max):
             raise ValueError(f"start_speed must be in [0, {CAR.speed_max}] m/s, got {start_speed!r}")
         self.laps, self.start_speed, self.start_range = int(laps), float(start_speed), float(start_range)
+        self.start_heading = self.start_range if start_heading is None else float(start_heading)
+        if not (math.isfinite(self.start_range) and math.isfinite(self.start_heading) and self.start_range >= 0
+                and self.start_heading >= 0):
+            raise ValueError(f"start_range and start_heading must be non-negative, got {start_range!r}, {start_heading!r}")
         self._action_spec = specs.BoundedArray((2,), np.float64, [-CAR.accel_max, -CAR.steer_max],
                                                [CAR.accel_max, CAR.steer_max], name="accel_steer")
         self._observation_spec = {"state": specs.Array((8 + len(CURVATURE_LOOKAHEAD),), np.float64, name="state")}
@@ -153,7 +159,8 @@ class Race(f1tenth.CarTask):
         if self.draws_train_tracks:
             self.track = race_track(TRAIN_TRACKS[int(self.random.randint(len(TRAIN_TRACKS)))])
         x, y, heading, kappa = self.track.pose_at(0.0)
-        e_y, e_psi = self.random.uniform(-self.start_range, self.start_range, size=2)
+        bounds = np.array((self.start_range, self.start_heading))
+        e_y, e_psi = self.random.uniform(-bounds, bounds)
         steer = float(np.clip(math.atan(CAR.wheelbase * kappa), -CAR.steer_max, CAR.steer_max))
         physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading + e_psi,
                       self.start_speed, steer)
