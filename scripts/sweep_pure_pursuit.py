@@ -5,7 +5,7 @@ speed-profile factor c and its look-ahead on the TRAIN tracks (one lap from rest
 driven two laps on every benchmark track.
 
 ``--driver racing-line``: `pgmj.drivers.racing_line.RacingLineFollower` swept over its grip factor, margin,
-Stanley gain and speed limit on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
+drive grip and speed limit on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
 ±0.3 m, heading ±0.1 rad); the score is the laps finished, then the mean ratio to the floor. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
 one that the tyres' total friction bounds by μg; `pgmj validate car`'s measure,
@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
-RACING_LINE_GRID = {"grip": (0.8, 0.85, 0.9), "margin": (0.25, 0.3), "gain": (4.0, 5.0), "speed_limit": (9.0, 10.0)}
-STARTS = 2  # reset seeds 0, 1 of each train track, at the held-out evaluation's start ranges
+RACING_LINE_GRID = {"grip": (0.85, 0.9), "drive_grip": (0.5, 0.6), "margin": (0.25, 0.3), "speed_limit": (9.0, 10.0)}
+STARTS = 5  # the held-out evaluation's starts (`pgmj.tasks.race.EVALUATION_STARTS`), here on the train tracks
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
 
 

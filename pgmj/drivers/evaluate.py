@@ -1,7 +1,7 @@
 """A race driver on tracks × starts, each lap beside its track's floor: the rows `pgmj race` prints and the study
 reads.
 
-A row: ``track``, ``start`` (the reset seed), ``laps``, ``lap_times`` (s), ``off_track``, ``left_track`` (where and
+A row: ``track``, ``start`` (the index of `pgmj.tasks.race.EVALUATION_STARTS`), ``laps``, ``lap_times`` (s), ``off_track``, ``left_track`` (where and
 why: the corner, the edge, the arc m and the time s), ``floor`` {``from_rest``, ``flying``} (s,
 `pgmj.reference.lap_time`), ``ratios`` (each lap over its floor: the first from rest, the others flying).
 """
@@ -23,17 +23,18 @@ def race_row(env, act, reset=None, track_name=None, start=None) -> dict:
             "ratios": floor_ratios(row["lap_times"], floor)}
 
 
-def race_env(track, start, laps=None, world=None, starts=None):
-    """The dm_control race on `track` from reset seed `start`: `laps` laps (None: the race's default), `world`
-    {"domain": "f1tenth"|"bicycle", and its ``tyre`` or ``model``}, `starts` the start ranges (None: the held-out
-    evaluation's, `pgmj.tasks.race.EVALUATION_STARTS`)."""
+def race_env(track, start, laps=None, world=None):
+    """The dm_control race on `track` from start `start`: the `pgmj.tasks.race.EVALUATION_STARTS` (e_y, e_ψ) of that
+    index (past the last, reset seed `start`'s draw within ±0.3 m, ±0.1 rad); `laps` laps (None: the race's
+    default), `world` {"domain": "f1tenth"|"bicycle", and its ``tyre`` or ``model``}."""
     from pgmj.tasks import load
     from pgmj.tasks.race import EVALUATION_STARTS, RACE_LAPS
 
     world = dict(world or {"domain": "f1tenth"})
     domain = world.pop("domain")
-    kwargs = {"track": track, "random": start, "laps": RACE_LAPS if laps is None else laps,
-              **(EVALUATION_STARTS if starts is None else starts), **world}
+    pose = ({"start": EVALUATION_STARTS[start]} if start < len(EVALUATION_STARTS)
+            else {"start_range": 0.3, "start_heading": 0.1})
+    kwargs = {"track": track, "random": start, "laps": RACE_LAPS if laps is None else laps, **pose, **world}
     return load(domain, "race", task_kwargs=kwargs)
 
 

@@ -21,7 +21,7 @@ from pgmj.reference.bicycle import G
 
 MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
 TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 4.0, "preview": 0.1, "join_time": 0.5,
-         "integral_gain": 0.5, "speed_limit": 9.0, "margin": MARGIN}
+         "integral_gain": 0.5, "speed_limit": 9.0, "margin": MARGIN, "drive_grip": 0.5}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
@@ -55,7 +55,8 @@ class RacingLineFollower:
 
     def __init__(self, env, grip=TUNED["grip"], gain=TUNED["gain"], softening=TUNED["softening"],
                  speed_gain=TUNED["speed_gain"], preview=TUNED["preview"], join_time=TUNED["join_time"],
-                 integral_gain=TUNED["integral_gain"], margin=TUNED["margin"], speed_limit=TUNED["speed_limit"]):
+                 integral_gain=TUNED["integral_gain"], margin=TUNED["margin"], speed_limit=TUNED["speed_limit"],
+                 drive_grip=TUNED["drive_grip"]):
         from pgmj.tasks.race import CAR
 
         if not (0 < grip <= 1.0 and gain > 0 and softening > 0 and speed_gain > 0 and preview >= 0):
@@ -67,6 +68,7 @@ class RacingLineFollower:
         self.join_time, self.integral_gain = float(join_time), float(integral_gain)
         self.sideslip = 1 / (CAR.mu * CAR.C_Sr)  # rad of rear-axle sideslip per g of lateral acceleration
         self.speed_limit = CAR.speed_max if speed_limit is None else float(speed_limit)
+        self.drive_limit = min(CAR.accel_max, float(drive_grip) * CAR.mu * G)  # m/s²: the throttle's (and the profile's)
         self.understeer = 1 / (CAR.mu * CAR.C_Sf) - 1 / (CAR.mu * CAR.C_Sr)  # rad per g (docs/REFERENCE.md)
         self._track = None
         self.reset()
@@ -78,7 +80,8 @@ class RacingLineFollower:
         if track is not self._track:
             self._track = track
             self.line = track_line(track, self.margin)
-            car = dataclasses.replace(self.car, speed_max=min(self.car.speed_max, self.speed_limit))
+            car = dataclasses.replace(self.car, speed_max=min(self.car.speed_max, self.speed_limit),
+                                      accel_max=self.drive_limit)
             self.speed = speed_profile(self.line.curvature, self.line.spacing, car, grip_factor=self.grip)
             following = np.roll(self.speed, -1)
             self.accel = (following ** 2 - self.speed ** 2) / (2 * self.line.spacing)  # the profile's a along it
@@ -135,6 +138,6 @@ class RacingLineFollower:
         # what the friction circle leaves beside the bend's lateral acceleration
         lateral = speed * speed * abs(self.line.curvature[i])
         room = math.sqrt(max(grip * grip - lateral * lateral, 0.1 * grip * grip))
-        accel = min(max(accel, -room), room)
+        accel = min(max(accel, -room), min(room, self.drive_limit))
         return np.array([float(np.clip(accel, -self.car.accel_max, self.car.accel_max)),
                          float(np.clip(steer, -self.car.steer_max, self.car.steer_max))])

@@ -33,7 +33,9 @@ LIDAR_MOUNT = (0.275, 0.0, 0.1)  # m in the chassis frame (rear-axle origin): th
 LIDAR_FIELD = math.radians(270.0)  # a Hokuyo UST-10LX's field of view, centred ahead
 LIDAR_RANGE = 10.0  # m: its range; a ray that hits nothing reads this
 RACE_LAPS = 2  # the episode ends when this many laps are done
-EVALUATION_STARTS = {"start_range": 0.3, "start_heading": 0.1}  # m, rad: held-out starts that really differ
+# (e_y m, e_ψ rad) of the held-out evaluation's starts: the corners and the middle of ±0.3 m × ±0.1 rad, so that
+# they really differ (reset seeds 0-2 draw e_y within ±0.05 m of ±0.3 from numpy's RandomState)
+EVALUATION_STARTS = ((0.0, 0.0), (0.3, -0.1), (-0.3, 0.1), (0.3, 0.1), (-0.3, -0.1))
 
 
 TRAIN = "train"  # ``track="train"``: a train track drawn at each reset
@@ -110,7 +112,7 @@ class Race(f1tenth.CarTask):
     | (a, φ) | (2,)  | [−9.51, 9.51] m/s², [−0.4189, 0.4189] rad  | acceleration and steering target (left +), through the car's limits and 3.2 rad/s servo |
 
     | Reward      | metres of progress along the centreline this step (negative backwards)        |
-    | Start       | at arc 0, e_y ~ U(±``start_range``) m and e_ψ ~ U(±``start_heading``) rad (both 0.05 by default), at ``start_speed`` (default 0) |
+    | Start       | at arc 0, e_y ~ U(±``start_range``) m and e_ψ ~ U(±``start_heading``) rad (both 0.05 by default), or ``start`` = (e_y, e_ψ) given, at ``start_speed`` (default 0) |
     | Termination | discount 0 when any corner of the car's footprint (`FOOTPRINT`) crosses an edge, and discount 0 too after ``laps`` laps: the race is over (``is_success`` tells the two apart) |
     | Truncation  | discount 1 at ``time_limit`` (`time_limit_for`: 60 s, or the laps at 2 m/s where longer); control at 50 Hz, as the lane |
 
@@ -125,7 +127,7 @@ class Race(f1tenth.CarTask):
     control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
 
     def __init__(self, track=DEFAULT_TRACK, laps=RACE_LAPS, start_speed=0.0, start_range=0.05, lidar=0, random=None,
-                 start_heading=None):
+                 start_heading=None, start=None):
         self.draws_train_tracks = isinstance(track, str) and track == TRAIN
         self.track = race_track(TRAIN_TRACKS[0] if self.draws_train_tracks else track)
         if isinstance(lidar, bool) or not isinstance(lidar, (int, np.integer)) or lidar < 0:
@@ -142,6 +144,9 @@ class Race(f1tenth.CarTask):
         if not (math.isfinite(self.start_range) and math.isfinite(self.start_heading) and self.start_range >= 0
                 and self.start_heading >= 0):
             raise ValueError(f"start_range and start_heading must be non-negative, got {start_range!r}, {start_heading!r}")
+        self.start = None if start is None else tuple(float(v) for v in start)
+        if self.start is not None and (len(self.start) != 2 or not all(map(math.isfinite, self.start))):
+            raise ValueError(f"start must be (e_y m, e_ψ rad), two finite numbers, got {start!r}")
         self._action_spec = specs.BoundedArray((2,), np.float64, [-CAR.accel_max, -CAR.steer_max],
                                                [CAR.accel_max, CAR.steer_max], name="accel_steer")
         self._observation_spec = {"state": specs.Array((8 + len(CURVATURE_LOOKAHEAD),), np.float64, name="state")}
@@ -160,7 +165,7 @@ class Race(f1tenth.CarTask):
             self.track = race_track(TRAIN_TRACKS[int(self.random.randint(len(TRAIN_TRACKS)))])
         x, y, heading, kappa = self.track.pose_at(0.0)
         bounds = np.array((self.start_range, self.start_heading))
-        e_y, e_psi = self.random.uniform(-bounds, bounds)
+        e_y, e_psi = self.random.uniform(-bounds, bounds) if self.start is None else self.start
         steer = float(np.clip(math.atan(CAR.wheelbase * kappa), -CAR.steer_max, CAR.steer_max))
         physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading + e_psi,
                       self.start_speed, steer)

@@ -27,8 +27,11 @@ class Track:
 
     def __init__(self, centreline, half_width, widths=None):
         points = np.asarray(centreline, dtype=np.float64)
-        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 8 or not np.isfinite(points).all():
-            raise ValueError(f"centreline must be a finite (N, 2) array of N >= 8 points, got shape {points.shape}")
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 8:
+            raise ValueError(f"centreline must be an (N, 2) array of at least 8 points, got shape {points.shape}")
+        if not np.isfinite(points).all():
+            bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+            raise ValueError(f"centreline point {bad} is not finite ({points[bad].tolist()}): every x and y must be a number")
         if not (math.isfinite(half_width) and half_width > 0):
             raise ValueError(f"lane_half_width must be a positive number, got {half_width!r}")
         self.points = points
@@ -37,7 +40,8 @@ class Track:
         self.widths = np.full((len(points), 2), self.half_width) if widths is None else np.asarray(widths, float)
         if self.widths.shape != (len(points), 2) or not (np.isfinite(self.widths).all() and (self.widths > 0).all()):
             raise ValueError(f"widths must be positive (N, 2) (right, left) per centreline point, got shape"
-                             f" {self.widths.shape}")
+                             f" {self.widths.shape}" + ("" if self.widths.shape != (len(points), 2) else
+                                                       f", {self.widths.min()!r} at the smallest"))
         seg = np.roll(points, -1, axis=0) - points
         self.seg_length = np.hypot(seg[:, 0], seg[:, 1])
         if np.any(self.seg_length <= 0):
@@ -153,6 +157,11 @@ class Track:
             if len(values) != 4:
                 raise ValueError(f"{path}:{number}: expected four numbers x_m, y_m, w_tr_right_m, w_tr_left_m,"
                                  f" got {len(values)}")
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"{path}:{number}: every value must be a finite number, got {line!r}")
+            if min(values[2:]) <= 0:
+                raise ValueError(f"{path}:{number}: the widths w_tr_right_m and w_tr_left_m must be positive, got"
+                                 f" {values[2]!r} and {values[3]!r}")
             rows.append(values)
         table = np.array(rows, dtype=float).reshape(-1, 4)
         if len(table) > 1 and np.allclose(table[0, :2], table[-1, :2]):
