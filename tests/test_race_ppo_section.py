@@ -17,17 +17,18 @@ from pgmj.checks.car_measure import SMOOTHING, lateral_acceleration
 EVALUATION = race_ppo.POLICY.parent / "ppo_race_eval.json"  # made by scripts/cleanrl_ppo.py --evaluate with this file
 
 
-def test_the_committed_policy_laps_ginkgo_as_its_evaluation_recorded():
+def test_the_committed_policy_recorded_two_laps_of_ginkgo_by_the_rear_axle_and_leaves_it_by_the_whole_car():
+    # The recorded evaluation judged the rear axle alone; the race now judges the car's footprint
+    # (pgmj.tasks.race.FOOTPRINT), and the committed policy's front corner crosses ginkgo's left edge at ~13 m.
     agent = race_ppo.load_agent(race_ppo.POLICY)
     torch.set_num_threads(1)
     row = race_ppo.drive_laps(race_ppo.RACE_ID, "ginkgo", 0,
                               lambda obs, space: race_ppo.env_actions(agent.greedy(obs[None])[0], space))
     recorded = next(r for r in json.loads(EVALUATION.read_text())["rows"]["ppo"] if (r["track"], r["seed"]) == ("ginkgo", 0))
-    errors = np.abs(np.subtract(row["lap_times"], recorded["lap_times"]))
-    print(f"ginkgo, seed 0: laps {row['lap_times']} against the recorded {recorded['lap_times']} (|error| {errors.max():.2e} s);"
-          f" peak a_y {row['peak_ay']:.2f} m/s²")
-    assert row["laps"] == 2 and not row["off_track"]
-    assert errors.max() < 0.05  # the same code and weights; torch's kernels may round differently on another CPU
+    print(f"ginkgo, seed 0: recorded laps {recorded['lap_times']} (rear axle); now {row['laps']} laps, off the track after"
+          f" {row['progress']:.1f} m; peak a_y {row['peak_ay']:.2f} m/s²")
+    assert recorded["laps"] == 2 and not recorded["off_track"]
+    assert row["off_track"] and row["laps"] == 0 and 5.0 < row["progress"] < 30.0
     assert 0.0 < row["ay_95"] <= row["peak_ay"]
 
 

@@ -34,10 +34,10 @@ def test_the_race_ends_when_a_corner_leaves_the_track_and_says_where():
     env.physics.place(x - e_y * math.sin(heading), y + e_y * math.cos(heading), heading, 1.0, 0.0)
     timestep = env.step(np.zeros(2))
     info = env.task.step_info()
-    print(info["left_track"])
+    print(env.task.left_track)
     assert timestep.last() and timestep.discount == 0.0 and info["off_track"] and not info["is_success"]
-    assert info["left_track"]["edge"] == "left" and info["left_track"]["corner"].endswith("left")
-    assert 2.5 < info["left_track"]["arc"] < 4.0
+    assert info["left_edge"] == "left" and info["left_corner"].endswith("left") and 2.5 < info["left_arc"] < 4.0
+    assert env.task.left_track["arc"] == info["left_arc"] and env.task.left_track["time"] > 0
 
 
 def test_finishing_is_success_and_a_timeout_is_not():

@@ -3,7 +3,7 @@ the study read from it.
 
 `drive_race(env, act)`: ``act(observation)`` gives each action (a driver's `act` on the observation, or a trained
 policy's); the row has the laps, the lap times (s; the first from rest), whether and where the car left the track
-(`pgmj.tasks.race.Race.step_info`'s ``left_track``), the progress (m) and the time (s).
+(`pgmj.tasks.race.Race.left_track`), the progress (m) and the time (s).
 """
 
 
@@ -17,7 +17,7 @@ def drive_race(env, act, reset=None) -> dict:
         timestep = env.step(act(timestep.observation))
     info = env.task.step_info()
     return {"laps": int(info["laps"]), "lap_times": [float(t) for t in info["lap_times"]],
-            "off_track": bool(info["off_track"]), "left_track": info["left_track"],
+            "off_track": bool(info["off_track"]), "left_track": env.task.left_track,
             "progress": float(info["progress"]), "time": float(info["time"]), "finished": bool(info["is_success"])}
 
 

@@ -120,8 +120,8 @@ class Race(f1tenth.CarTask):
     is left out then, being one track's; no ``lidar``, whose walls are one track's too).
 
     `step_info()` gives the laps completed, each lap's time (s, interpolated to the step), the progress, whether
-    the car is off the track and where it left (``left_track``: the corner, the edge and the arc), and
-    ``is_success`` (every lap finished), Gymnasium's key.
+    the car is off the track and where it left (``left_corner``, ``left_edge``, ``left_arc``; the task's
+    `left_track` has the time too), and ``is_success`` (every lap finished), Gymnasium's key.
     """
 
     control_timestep = f1tenth.LANE_CONTROL_TIMESTEP
@@ -224,11 +224,19 @@ class Race(f1tenth.CarTask):
 
     def step_info(self) -> dict:
         """Laps completed, each lap's time (s, from the start for the first), progress (m), time (s), whether the
-        car is off the track, where it left it (None, or its corner, edge, arc m and time s), `is_success`."""
+        car is off the track, `is_success`, and where it left it (its corner, edge and arc m; "", "" and nan)."""
         times = np.diff([0.0] + self._lap_times).tolist()
+        left = self._left_track
         return {"laps": len(self._lap_times), "lap_times": times, "progress": self._progress, "time": self._time,
-                "off_track": bool(self._off_track), "left_track": self._left_track,
-                "is_success": len(self._lap_times) >= self.laps and not self._off_track}
+                "off_track": bool(self._off_track), "is_success": len(self._lap_times) >= self.laps and not self._off_track,
+                # where the car left (flat, so that Gymnasium's vector envs can stack them): "" and nan while on it
+                "left_corner": left["corner"] if left else "", "left_edge": left["edge"] if left else "",
+                "left_arc": left["arc"] if left else math.nan}
+
+    @property
+    def left_track(self) -> dict | None:
+        """Where the car left the track this episode: its corner, the edge, the arc (m) and the time (s); None."""
+        return self._left_track
 
 
 def lidar_xml(xml: str, track: Track, rays: int) -> str:

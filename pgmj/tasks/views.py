@@ -128,11 +128,6 @@ def as_cartpole_unscaled(env):
     return CartPoleView(env, "identity")
 
 
-WRAPPERS = {"limits": "pgmj.study.transfer:as_cartpole", "identity": "pgmj.study.transfer:as_cartpole_unscaled"}
-
-
-
-
 WRAPPERS = {"limits": "pgmj.tasks.views:as_cartpole", "identity": "pgmj.tasks.views:as_cartpole_unscaled"}
 
 
