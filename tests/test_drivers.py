@@ -145,8 +145,10 @@ def test_the_baseline_laps_a_generated_csv_road_course(tmp_path):
     loaded = race_track(str(path))
     rows = race_rows("baseline", (str(path),), range(1))
     print(f"{loaded.length:.0f} m:", rows[0]["lap_times"], [f"{r:.3f}" for r in rows[0]["ratios"]], rows[0]["left_track"])
+    # measured: 215 m, 22.36 / 21.38 s, 1.43 / 1.48x the floor: the goal's 1.25 is out of reach on long straights,
+    # where the floor runs to the car's 20 m/s and the driver holds 10 m/s (the slip tyre's hinge is stable below)
     assert rows[0]["finished"]
-    assert all(FLOOR_TOLERANCE <= r for r in rows[0]["ratios"])
+    assert all(FLOOR_TOLERANCE <= r <= 1.55 for r in rows[0]["ratios"])
 
 
 def test_pgmj_video_films_the_race_with_the_baseline():
@@ -157,3 +159,15 @@ def test_pgmj_video_films_the_race_with_the_baseline():
     assert isinstance(policy, RacingLineFollower) and policy.env is env
     episode = video.record_episode(env, domain, policy, max_steps=50)
     assert len(episode.qpos) == 51 and np.isfinite(episode.qpos).all()
+
+
+def test_pgmj_race_drives_a_trained_run_folder_with_its_own_task_settings(tmp_path, capsys):
+    run = tmp_path / "race_run"
+    assert cli.main(["train", "--task", "f1tenth/race", "--agent", "ppo", "--episodes", "2", "--task-kwargs",
+                     '{"track": "birch", "laps": 1, "start_speed": 0.0}', "--out", str(run)]) == 0
+    capsys.readouterr()
+    assert cli.main(["race", "--track", "cedar", "--driver", str(run), "--laps", "1", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[0]["track"] == "cedar" and rows[0]["floor"]["from_rest"] > 0 and rows[0]["laps"] <= 1
+    assert cli.main(["race", "--track", "cedar", "--driver", str(tmp_path / "absent")]) == 2
+    assert "is neither baseline" in capsys.readouterr().err
