@@ -6,7 +6,7 @@ driven two laps on every benchmark track.
 
 ``--driver racing-line``: `pgmj.drivers.racing_line.RacingLineFollower` swept over its grip factor, margin,
 drive grip and speed limit on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
-±0.3 m, heading ±0.1 rad); the score is the laps finished, then the mean ratio to the floor. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
+±0.3 m, heading ±0.1 rad); the score is the laps finished within `GOAL` of the floor, then the mean ratio to it. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
 one that the tyres' total friction bounds by μg; `pgmj validate car`'s measure,
 `pgmj.checks.car_measure.lateral_acceleration`), its max and 95th percentile, in μg.
@@ -21,7 +21,10 @@ import math
 import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
-RACING_LINE_GRID = {"grip": (0.85, 0.9), "drive_grip": (0.5, 0.6), "margin": (0.25, 0.3), "speed_limit": (9.0, 10.0)}
+# the second round (the first, grip 0.85-0.9 × drive 0.5-0.6 × margin 0.25-0.3 × 9-10 m/s, chose 0.85, 0.5, 0.3 m,
+# 10 m/s at 59/60 laps); the margin and the speed limit held there
+RACING_LINE_GRID = {"grip": (0.85, 0.87), "drive_grip": (0.5, 0.6), "preview": (0.1, 0.25)}
+GOAL = 1.25  # issue 31: a lap within 1.25x its floor
 STARTS = 5  # the held-out evaluation's starts (`pgmj.tasks.race.EVALUATION_STARTS`), here on the train tracks
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
 
@@ -55,8 +58,8 @@ def sweep_racing_line():
     from pgmj.tasks.race import TRAIN_TRACKS
 
     print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts, two laps\n")
-    print("| " + " | ".join(RACING_LINE_GRID) + " | laps | mean lap / floor |")
-    print("|" + "---|" * (len(RACING_LINE_GRID) + 2))
+    print("| " + " | ".join(RACING_LINE_GRID) + f" | laps | laps within {GOAL}x the floor | mean lap / floor |")
+    print("|" + "---|" * (len(RACING_LINE_GRID) + 3))
     best = None
     for values in itertools.product(*RACING_LINE_GRID.values()):
         settings = dict(zip(RACING_LINE_GRID, values))
@@ -64,10 +67,12 @@ def sweep_racing_line():
         laps = sum(row["laps"] for row in rows)
         ratios = [r for row in rows for r in row["ratios"]]
         mean = float(np.mean(ratios)) if ratios else math.inf
-        print("| " + " | ".join(f"{v:g}" for v in values) + f" | {laps}/{2 * len(rows)} | {mean:.3f} |", flush=True)
-        if best is None or (-laps, mean) < best[0]:
-            best = ((-laps, mean), settings)
-    print(f"\nChosen (most laps, then the lowest mean ratio): {best[1]}")
+        within = sum(r <= GOAL for r in ratios)
+        print("| " + " | ".join(f"{v:g}" for v in values) + f" | {laps}/{2 * len(rows)} | {within} | {mean:.3f} |",
+              flush=True)
+        if best is None or (-within, mean) < best[0]:
+            best = ((-within, mean), settings)
+    print(f"\nChosen (most laps within {GOAL}x the floor, then the lowest mean ratio): {best[1]}")
 
 
 def main():

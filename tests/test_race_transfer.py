@@ -55,16 +55,20 @@ def test_the_table_counts_only_solved_sources_and_gives_wilson_intervals():
 
     results = {("cartpole/balance", "ppo", 0): result(True, finished), ("cartpole/balance", "ppo", 1): result(True, off),
                ("cartpole/balance", "ppo", 2): result(False, finished)}
-    rows = race_transfer.summarise(results, [("cartpole/balance", "ppo")], 3, tracks)
+    floors = {"ginkgo": {"from_rest": 8.0, "flying": 7.5}, "hazel": {"from_rest": 10.0, "flying": 9.0}}
+    rows = race_transfer.summarise(results, [("cartpole/balance", "ppo")], 3, tracks, floors)
     assert [r["scale"] for r in rows] == list(race_transfer.RACE_TRANSFER)
     row = rows[0]
     assert (row["seeds"], row["dropped"], row["drives"], row["finished"]) == (3, 1, 4, 2)
     assert row["progress"] == pytest.approx(0.625) and row["lap_time"] == 12.0  # progress capped at one lap
+    assert row["lap_ratio"] == pytest.approx(np.median([12 / 8, 12 / 10]))
     references = [{"policy": name, "k": 0.1 if "k·" in name else None, "track": t, **off}
                   for name in ("pure pursuit",) + race_transfer.CONTROLS for t in tracks]
-    text = "\n".join(race_transfer.finding({"tracks": list(tracks), "rows": rows, "references": references}))
+    text = "\n".join(race_transfer.finding({"tracks": list(tracks), "rows": rows, "references": references,
+                                             "floors": floors}))
     print(text)
-    assert "| `ppo` from `cartpole/balance` | limits | 2 (1) | 2/4 [15%, 85%] | 0.62 | 12.00 |" in text
+    assert "| `ppo` from `cartpole/balance` | limits | 2 (1) | 2/4 [15%, 85%] | 0.62 | 12.00 | 1.35 |" in text
+    assert "floor from rest" in text and "ginkgo 8.00 s, hazel 10.00 s" in text
     assert "k = 0.1 s (tuned on the train tracks)" in text and "| pure pursuit | — | — | 0/2" in text
     assert race_transfer.finding({}) == [] and race_transfer.verdict(None) == []
     summary = race_transfer.verdict({"tracks": list(tracks), "rows": rows, "references": references})[0]

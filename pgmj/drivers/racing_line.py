@@ -1,12 +1,14 @@
 """The racing-line follower: what F1TENTH teams run, on the car's pose (their localisation; here the physics').
 
-A minimum-curvature line (`pgmj.reference.racing_line`) kept `MARGIN` m more inside the edges than the car's
-half-width, a forward–backward speed profile on it at `grip`·μ·g (`pgmj.reference.lap_time.speed_profile`),
-Stanley steering onto it from the front axle, φ = atan(L·κ) + ψ_e + atan(k·e / (k_s + s)) (Thrun et al. 2006;
-the bend's curvature fed forward), and a
-speed loop a = a_profile + k_v·(v_profile − s): the profile's own acceleration fed forward, so the loop
-tracks the profile without having to lag it (and without overshoot: a first-order loop, no integrator).
-The profile is read `preview` s ahead, the time the drive and the servo take to answer.
+| part          | what                                                                                          |
+|---------------|-----------------------------------------------------------------------------------------------|
+| line          | minimum curvature (`pgmj.reference.racing_line`), the car's half-width and `margin` inside the edges, through the start |
+| speed profile | forward–backward (`pgmj.reference.lap_time.speed_profile`) at `grip`·μ·g, the drive at `drive_grip`·μ·g, ≤ `speed_limit` |
+| steering      | Stanley at the front axle (Thrun et al. 2006): φ = atan(L·κ) + K·v²κ/g + ψ_e + atan(k·e/(k_s + s)), plus a small integral of e |
+| heading       | ψ_e against the heading the car holds on the line: the nose (v²κ/g)/(μ·C_Sr) inside, the rear axle's sideslip |
+| start         | the start's offset from the line faded out over `JOIN_LENGTH`; off the line, no faster than rejoining it allows |
+| speed loop    | a = a_profile + k_v·(v_target − s), the profile read `preview` s ahead: its acceleration fed forward, first order (no overshoot) |
+| friction      | the throttle and brake within √((grip·μg)² − a_y²)                                            |
 
 Tuned on the `TRAIN_TRACKS` only (`scripts/sweep_pure_pursuit.py --driver racing-line`): `TUNED`.
 """
@@ -108,8 +110,6 @@ class RacingLineFollower:
         j = self._nearest(fx, fy)
         heading = self._heading[j]
         e = -(fx - self._x[j]) * math.sin(heading) + (fy - self._y[j]) * math.cos(heading)  # the front left of it
-        # the bend's curvature fed forward with the understeer it needs; the tyres' sideslip, which turns the heading
-        # off the path, would hold the car off the line: the integral of e takes it out
         # joining the line from the start: the offset the car starts at, faded out over `JOIN_LENGTH` (a cosine), so
         # that it rejoins without the overshoot a full-lock dive at a line up to 0.8 m away would give
         if self._join is None:
@@ -121,6 +121,8 @@ class RacingLineFollower:
         # tyre, docs/REFERENCE.md), so the nose points that much inward of the line's heading
         kappa = self.line.curvature[j]
         psi_e = math.remainder(heading - theta, 2 * math.pi) + self.sideslip * speed * speed * kappa / G
+        # the bend's curvature fed forward with the understeer it needs (K = 1/(μC_Sf) − 1/(μC_Sr) rad per g); what
+        # the linear tyre leaves unexplained would hold the car off the line: a small integral of e takes it out
         dt = self.env.control_timestep()
         self._integral = min(max(self._integral + e * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
         steer = (math.atan(self.car.wheelbase * kappa) + self.understeer * speed * speed * kappa / G + psi_e

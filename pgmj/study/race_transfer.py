@@ -112,8 +112,9 @@ def policy_outcomes(folder, tracks) -> dict:
     return {"outcomes": outcomes, "solved": solved}
 
 
-def summarise(results, pairs, seeds, tracks) -> list[dict]:
-    """Rows (source, agent, view): finished laps of the solved sources' policies over `tracks`, counted."""
+def summarise(results, pairs, seeds, tracks, floors=None) -> list[dict]:
+    """Rows (source, agent, view): finished laps of the solved sources' policies over `tracks`, counted; with
+    `floors` ({track: {"from_rest": s, ...}}), the median of each finished lap over its track's floor from rest."""
     rows = []
     for source, agent in pairs:
         done = [results[(source, agent, seed)] for seed in range(seeds) if (source, agent, seed) in results]
@@ -121,11 +122,14 @@ def summarise(results, pairs, seeds, tracks) -> list[dict]:
         for scale in RACE_TRANSFER:
             drives = [r["outcomes"][f"{scale}@{track}"] for r in kept for track in tracks]
             times = [d["lap_time"] for d in drives if d["finished"]]
+            ratios = [r["outcomes"][f"{scale}@{track}"]["lap_time"] / floors[track]["from_rest"]
+                      for r in kept for track in tracks if floors and r["outcomes"][f"{scale}@{track}"]["finished"]]
             rows.append({"source": source, "agent": agent, "scale": scale, "seeds": len(done),
                          "dropped": len(done) - len(kept), "drives": len(drives),
                          "finished": sum(d["finished"] for d in drives),
                          "progress": float(np.median([min(d["progress"], 1.0) for d in drives])) if drives else None,
-                         "lap_time": float(np.median(times)) if times else None})
+                         "lap_time": float(np.median(times)) if times else None,
+                         "lap_ratio": float(np.median(ratios)) if ratios else None})
     return rows
 
 
@@ -151,22 +155,36 @@ def finding(section) -> list[str]:
              " rest each, through the lane transfer's views, while the tuned pure pursuit's speed profile drives the"
              " throttle (`pgmj.study.race_transfer`). Finished: the lap done without leaving the track, over"
              " policies × tracks, with a Wilson 95% CI; only policies that solved their own cart-pole count (the"
-             " others are dropped, and counted). Progress: the median fraction of the lap before the car left.", "",
-             "| policy | view | seeds (dropped) | finished [95% CI] | median progress | median lap time (s) |",
-             "|---|---|---|---|---|---|"]
+             " others are dropped, and counted). Progress: the median fraction of the lap before the car left."
+             + floors_sentence(section.get("floors")), "",
+             "| policy | view | seeds (dropped) | finished [95% CI] | median progress | median lap time (s) |"
+             " median lap / floor |",
+             "|---|---|---|---|---|---|---|"]
     for row in section["rows"]:
         lines.append(f"| `{row['agent']}` from `{row['source']}` | {row['scale']} | {row['seeds'] - row['dropped']}"
                      f" ({row['dropped']}) | {count(row['finished'], row['drives'])} | "
-                     f"{decimals(row['progress'])} | {decimals(row['lap_time'])} |")
+                     f"{decimals(row['progress'])} | {decimals(row['lap_time'])} | {decimals(row.get('lap_ratio'))} |")
     for name in ("pure pursuit",) + CONTROLS:
         mine = [r for r in section["references"] if r["policy"] == name]
         times = [r["lap_time"] for r in mine if r["finished"]]
+        floors = section.get("floors") or {}
+        ratios = [r["lap_time"] / floors[r["track"]]["from_rest"] for r in mine if r["finished"] and r["track"] in floors]
         k = next((r["k"] for r in mine if r["k"] is not None), None)
         label = name if k is None else f"{name}, k = {k:g} s (tuned on the train tracks)"
         lines.append(f"| {label} | — | — | {count(sum(r['finished'] for r in mine), len(mine))} | "
                      f"{decimals(float(np.median([min(r['progress'], 1.0) for r in mine])))} | "
-                     f"{decimals(float(np.median(times)) if times else None)} |")
+                     f"{decimals(float(np.median(times)) if times else None)} |"
+                     f" {decimals(float(np.median(ratios)) if ratios else None)} |")
     return lines + [""]
+
+
+def floors_sentence(floors) -> str:
+    """The floors the lap times are set beside, as a sentence ('' without them)."""
+    if not floors:
+        return ""
+    listed = ", ".join(f"{track} {floor['from_rest']:.2f} s" for track, floor in floors.items())
+    return (" Each lap is set beside its track's floor from rest (`pgmj.reference.lap_time`: a point mass on the"
+            f" minimum-curvature line): {listed}.")
 
 
 def section(out, budget, seeds, workers=1) -> dict:
@@ -177,7 +195,8 @@ def section(out, budget, seeds, workers=1) -> dict:
     from multiprocessing import get_context
 
     from pgmj.study.plan import CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_SOURCE, run_folder
-    from pgmj.tasks.race import TEST_TRACKS, TRAIN_TRACKS
+    from pgmj.drivers.racing_line import track_floor
+    from pgmj.tasks.race import TEST_TRACKS, TRAIN_TRACKS, race_track
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, agent) for agent in DISCRETE_AGENTS]
@@ -190,8 +209,9 @@ def section(out, budget, seeds, workers=1) -> dict:
         references_future = executor.submit(references, TRAIN_TRACKS, TEST_TRACKS)
         results = {job: future.result() for job, future in futures.items()}
         reference_rows = references_future.result()
-    return {"tracks": list(TEST_TRACKS), "rows": summarise(results, pairs, seeds, TEST_TRACKS),
-            "references": reference_rows}
+    floors = {track: track_floor(race_track(track)).as_dict() for track in TEST_TRACKS}
+    return {"tracks": list(TEST_TRACKS), "rows": summarise(results, pairs, seeds, TEST_TRACKS, floors),
+            "references": reference_rows, "floors": floors}
 
 
 def verdict(section) -> list[str]:
