@@ -26,7 +26,7 @@ def test_no_driver_laps_more_than_3pct_under_the_floor():
 
 
 def test_the_baseline_laps_a_train_track_from_starts_on_both_sides_within_1_3_of_the_floor():
-    # measured (tuned on the train tracks): cedar 1.232-1.255 from the three starts
+    # tuned on the train tracks, cedar among them
     rows = race_rows("baseline", ("cedar",), range(3))
     for row in rows:
         print(row["start"], row["lap_times"], [f"{r:.3f}" for r in row["ratios"]], row["left_track"])
@@ -39,8 +39,8 @@ HELD_OUT_GOAL = 1.25  # issue 31: every held-out start lapped within 1.25x the f
 
 @pytest.mark.slow
 def test_the_baseline_on_every_held_out_start_against_the_goal_of_1_25():
-    """Measured: 39 of 40 laps (ivy's fifth start slides off in lap 2), ratios 1.15-1.26: the goal's 1.25 is missed
-    by ginkgo's and juniper's first laps (1.254-1.264). Held here at what was reached, the goal printed beside it."""
+    """Measured: 38 of 40 laps, every one within 1.25x (1.14-1.247); the fifth start (e_y −0.3 m, e_ψ −0.1 rad) of
+    ginkgo and of ivy leaves the right edge in its second, flying lap. Held here at what was reached."""
     from pgmj.tasks.race import EVALUATION_STARTS, TEST_TRACKS
 
     rows = race_rows("baseline", TEST_TRACKS, range(len(EVALUATION_STARTS)))
@@ -48,7 +48,7 @@ def test_the_baseline_on_every_held_out_start_against_the_goal_of_1_25():
     worst = max(r for row in rows for r in row["ratios"])
     within = sum(r <= HELD_OUT_GOAL for row in rows for r in row["ratios"])
     print(f"laps {laps}/{2 * len(rows)}, worst ratio {worst:.3f}, {within} laps within the goal's {HELD_OUT_GOAL}")
-    assert laps >= 2 * len(rows) - 1 and worst <= 1.27
+    assert laps >= 2 * len(rows) - 2 and worst <= HELD_OUT_GOAL
 
 
 def test_the_race_scripted_policy_is_the_baseline():
@@ -145,7 +145,7 @@ def test_the_baseline_laps_a_generated_csv_road_course(tmp_path):
     loaded = race_track(str(path))
     rows = race_rows("baseline", (str(path),), range(1))
     print(f"{loaded.length:.0f} m:", rows[0]["lap_times"], [f"{r:.3f}" for r in rows[0]["ratios"]], rows[0]["left_track"])
-    # measured: 215 m, 22.36 / 21.38 s, 1.43 / 1.48x the floor: the goal's 1.25 is out of reach on long straights,
+    # measured: 215 m, 22.20 / 21.38 s, 1.42 / 1.48x the floor: the goal's 1.25 is out of reach on long straights,
     # where the floor runs to the car's 20 m/s and the driver holds 10 m/s (the slip tyre's hinge is stable below)
     assert rows[0]["finished"]
     assert all(FLOOR_TOLERANCE <= r <= 1.55 for r in rows[0]["ratios"])

@@ -23,7 +23,7 @@ from pgmj.reference.bicycle import G
 
 MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
 TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 4.0, "preview": 0.1, "join_time": 0.5,
-         "integral_gain": 0.5, "speed_limit": 10.0, "margin": MARGIN, "drive_grip": 0.5}
+         "integral_gain": 0.5, "speed_limit": 10.0, "margin": MARGIN, "drive_grip": 0.6}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
