@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pgmj.reference.bicycle import G
-from pgmj.reference.lap_time import FLOOR_MARGIN, brake_limit, floor, lap_time, speed_profile
+from pgmj.reference.lap_time import FLOOR_MARGIN, brake_limit, floor, lap_time, speed_profile, top_speed
 from pgmj.reference.racing_line import minimum_curvature_line
 from pgmj.reference.vehicle import F1TENTH
 
@@ -22,7 +22,7 @@ def circle(radius, samples=600):
 def test_speed_profile_on_a_circle_is_the_friction_limit_sqrt_mu_g_r():
     for radius in (1.0, 5.0, 20.0):
         speed = speed_profile(np.full(1000, 1.0 / radius), 2 * math.pi * radius / 1000)
-        expected = min(math.sqrt(MU_G * radius), F1TENTH.speed_max)
+        expected = min(math.sqrt(MU_G * radius), top_speed(F1TENTH))
         error = np.abs(speed / expected - 1).max()
         print(f"R = {radius} m: v = {speed.mean():.4f} m/s, √(μgR) = {expected:.4f}, error {error:.1e}")
         assert error < 1e-9

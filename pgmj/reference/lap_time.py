@@ -13,7 +13,7 @@ so this is a floor, not a prediction.
 | grip         | μ·g (the friction circle, lateral and longitudinal) | `vehicle.F1TENTH.mu`, `bicycle.G`              |
 | drive        | a_max, and a_max·v_switch/v above v_switch         | `bicycle.limit_accel` (CommonRoad's power limit) |
 | brake        | min(a_max, μ·g)                                    | the car's |a| limit `F1TENTH.accel_max`; μg once braking reaches every wheel's grip |
-| top speed    | v_max                                             | `F1TENTH.speed_max`                              |
+| top speed    | min(v_max, the MuJoCo car's cap)                   | `F1TENTH.speed_max` (20), `F1TENTH.speed_cap` (12) |
 | line         | the edges less the car's half-width and `FLOOR_MARGIN` | `F1TENTH.body_width` / 2                    |
 """
 
@@ -79,13 +79,18 @@ def _backward(cap, kappa, ds, grip, brake):
     return out
 
 
+def top_speed(p: VehicleParameters = F1TENTH) -> float:
+    """The floor's top speed (m/s): CommonRoad's v_max or the MuJoCo car's stable cap, whichever is lower."""
+    return min(p.speed_max, p.speed_cap)
+
+
 def speed_profile(kappa, ds, p: VehicleParameters = F1TENTH, g: float = G, grip_factor: float = 1.0) -> np.ndarray:
     """The flying lap's speed (m/s) at each sample of a closed line of curvature `kappa` (N,) every `ds` m, with
     the friction circle scaled by `grip_factor` (1: the whole μ·g; a driver's profile may keep a reserve)."""
     kappa = np.asarray(kappa, float)
     grip = grip_factor * p.mu * g
     brake = min(brake_limit(p, g), grip)
-    cap = np.minimum(np.sqrt(grip / np.maximum(np.abs(kappa), 1e-9)), p.speed_max)
+    cap = np.minimum(np.sqrt(grip / np.maximum(np.abs(kappa), 1e-9)), top_speed(p))
     start = int(np.argmin(cap))  # the slowest bend: its speed is its cap, whatever came before
     order = np.r_[start:len(cap), 0:start]
     twice = np.concatenate((order, order))

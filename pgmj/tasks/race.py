@@ -137,8 +137,8 @@ class Race(f1tenth.CarTask):
         self.lidar = int(lidar)
         if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
             raise ValueError(f"laps must be a positive integer, got {laps!r}")
-        if not (math.isfinite(start_speed) and 0 <= start_speed <= CAR.speed_max):
-            raise ValueError(f"start_speed must be in [0, {CAR.speed_max}] m/s, got {start_speed!r}")
+        if not (math.isfinite(start_speed) and 0 <= start_speed <= CAR.speed_cap):
+            raise ValueError(f"start_speed must be in [0, {CAR.speed_cap}] m/s, got {start_speed!r}")
         self.laps, self.start_speed, self.start_range = int(laps), float(start_speed), float(start_range)
         self.start_heading = self.start_range if start_heading is None else float(start_heading)
         if not (math.isfinite(self.start_range) and math.isfinite(self.start_heading) and self.start_range >= 0
