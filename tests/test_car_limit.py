@@ -108,25 +108,35 @@ def test_a_forward_fuzz_to_7_m_s_at_full_lock_never_tilts_the_car_past_15deg(tyr
     assert result["tilted"] == 0 and result["max_tilt"] <= car.TILT_LIMIT
 
 
-@pytest.mark.xfail(strict=True, reason="issue 29: the car's drive is four-wheel now (the feed-forward split by load, "
-                   "the speed servo on the drive shaft), the single track's is still the old car's (50/50 feed-forward, "
-                   "the servo on the rear axle), so its rear breaks away at 2.94 m/s and the car's front slides "
-                   "first (no rear breakaway): pgmj.reference.single_track needs the car's drive")
 def test_the_slip_car_follows_the_single_track_past_the_linear_range():
+    """The step steer to 0.6 μg, and the skid pad's first axle to saturate: since issue 29's four-wheel drive the
+    car's front washes out first (its rear never passes 1/C_Sr) and so does the single track's, within 10 %."""
     step = car_limit.limit_step_steer()
     print(step)
     assert step["steady_state_ay"] == pytest.approx(0.6)
-    assert step["path"] <= 2.0 and step["heading"] <= 2.0  # measured 0.39 cm/m, 1.93°
+    assert step["path"] <= 2.0 and step["heading"] <= 2.0  # measured 0.51 cm/m, 1.31°
     assert step["wheels_down"] >= 0.999
     pad = car.skid_pad(tyre="slip")
     ref = car_limit.reference_pad(pad)
-    car_v = car_limit.breakaway_speed(pad["time"], pad["speed_ref"], pad["run"]["rear_sideslip"])
-    ref_v = car_limit.breakaway_speed(ref["time"], ref["speed_ref"], ref["rear_sideslip"])
+    (car_v, car_axle), (ref_v, ref_axle) = car_limit.pad_saturation(pad), car_limit.pad_saturation(ref)
+    rear_v = car_limit.breakaway_speed(pad["time"], pad["speed_ref"], pad["run"]["rear_sideslip"])
+    print(f"first saturation: the car's {car_axle} at {car_v:.3f} m/s, the single track's {ref_axle} at {ref_v:.3f} "
+          f"(the car's rear breaks away at {rear_v})")
+    assert car_axle == ref_axle == "front" and rear_v == math.inf
+    assert abs(car_v / ref_v - 1) <= 0.10  # measured 2.706 vs 2.918 m/s: 7.3 %
+
+
+@pytest.mark.xfail(strict=True, reason="the car's handling diagram leaves the single track's at 0.8 μg, where the "
+                   "car's front is within 2 % of its saturation (at 2.71 m/s, the single track's at 2.92): φ − L/R "
+                   "measured 0.20/1.10/2.75° at 0.4/0.6/0.8 μg against 0.43/1.20/2.05°. Giving the single track the "
+                   "car's drive (feed-forward split χ/(1−χ), the servo on the axles' mean rim speed) made it worse: "
+                   "0.26/0.81/1.34°")
+def test_the_slip_car_handling_diagram_follows_the_single_track_to_0_8_mu_g():
+    pad = car.skid_pad(tyre="slip")
+    ref = car_limit.reference_pad(pad)
     levels = np.array((0.4, 0.6, 0.8)) * MU_G
     car_x = np.degrees(car_limit.excess_steer_at(car_limit.handling_curve(pad), levels))
     ref_x = np.degrees(car_limit.excess_steer_at(car_limit.handling_curve(ref), levels))
-    print(f"breakaway at {car_v:.2f} m/s (single track {ref_v:.2f}); φ − L/R at 0.4/0.6/0.8 μg: {car_x} vs {ref_x}")
-    assert abs(car_v / ref_v - 1) <= 0.10  # measured 2.79 vs 2.94 m/s
+    print(f"φ − L/R at 0.4/0.6/0.8 μg: {car_x} vs {ref_x}")
     assert np.all(np.diff(car_x) > 0) and np.all(np.diff(ref_x) > 0)  # both understeer
-    assert np.all(np.abs(car_x - ref_x) <= 0.5)  # measured 0.19–0.27°
-
+    assert np.all(np.abs(car_x - ref_x) <= 0.5)

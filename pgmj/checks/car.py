@@ -16,7 +16,7 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
   this sweep measures); transients (`car_measure.TRANSIENTS`, the controller at every physics step) vs an
   ST integration, path (RMS per metre) and heading, and the yaw-rate 10–90 % rise time of the step steers.
   Past the linear range (`pgmj.checks.car_limit`), against the single track with saturating tyres: a step
-  steer to 0.6·μg (path, heading), the speed where the rear breaks away on the skid pad, the handling
+  steer to 0.6·μg (path, heading), the speed where the skid pad's first axle saturates (and which), the handling
   diagram (handling_slip.png), and each wheel's cornering stiffness against μ·C_S·F_z at three loads.
 - Both, at the friction limit (issue 21), every goal able to fail both ways: the skid pad (full lock,
   speed rising 0.25 m/s², the controller at every physics step): the plateau, the highest lateral
@@ -125,8 +125,8 @@ GOALS = (
      Goal("slip.limit_step_path", "slip: step steer to 0.6 μg vs the single track with saturating tyres, RMS path",
           "<=", 2.0, "cm/m"),
      Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
-     Goal("slip.breakaway_speed", "slip: skid pad, |speed where the rear breaks away (|β_r| > 1/C_Sr) / the "
-          "single track's − 1| (inf if only one breaks away)", "<=", 10.0, "%")) \
+     Goal("slip.breakaway_speed", "slip: skid pad, |speed where the first axle saturates (front |α_f| > 1/C_Sf, "
+          "rear |β_r| > 1/C_Sr) / the single track's − 1| (inf if the axles differ)", "<=", 10.0, "%")) \
   + car_racing.goals("slip") + car_racing.goals("rigid")
 
 
@@ -336,14 +336,14 @@ def limit_section(tyre, pad, mu_g, xml=None, out=None, fuzz_steps=100_000, seed=
              f"{100 * (r['measured'] / r['reference'] - 1):+.2f}") for r in stiffness])
     figures["slip.limit_step_path"], figures["slip.limit_step_heading"] = step["path"], step["heading"]
     ref = car_limit.reference_pad(pad)
-    car_v = car_limit.breakaway_speed(pad["time"], pad["speed_ref"], pad["run"]["rear_sideslip"])
-    ref_v = car_limit.breakaway_speed(ref["time"], ref["speed_ref"], ref["rear_sideslip"])
-    figures["slip.breakaway_speed"] = 100 * abs(car_v / ref_v - 1) if math.isfinite(car_v + ref_v) else math.inf
+    (car_v, car_axle), (ref_v, ref_axle) = car_limit.pad_saturation(pad), car_limit.pad_saturation(ref)
+    same = car_axle == ref_axle and math.isfinite(car_v + ref_v)
+    figures["slip.breakaway_speed"] = 100 * abs(car_v / ref_v - 1) if same else math.inf
     print(f"Against the single track with saturating tyres (pgmj.reference.single_track, law \"linear\"): a step "
           f"steer at 3 m/s to φ = {step['steer']:.3f} rad (linear steady state 0.6 μg; the car peaks at "
           f"{step['peak_ay']:.3f} μg): RMS path {step['path']:.3f} cm/m, heading {step['heading']:.3f}°, four wheels "
-          f"down {100 * step['wheels_down']:.2f} %. Skid pad: the rear breaks away (|β_r| > 1/C_Sr) at "
-          f"s_ref = {car_v:.2f} m/s (single track {ref_v:.2f}); plateaus {pad['plateau'] / mu_g:.3f} and "
+          f"down {100 * step['wheels_down']:.2f} %. Skid pad: the {car_axle} axle saturates first at "
+          f"s_ref = {car_v:.2f} m/s (single track: the {ref_axle}, {ref_v:.2f}); plateaus {pad['plateau'] / mu_g:.3f} and "
           f"{ref['plateau'] / mu_g:.3f} μg. Handling diagram (handling_slip.png), φ − L/R where a_y first reaches:\n")
     levels = np.array((0.2, 0.4, 0.6, 0.8))
     car_x = car_limit.excess_steer_at(car_limit.handling_curve(pad), levels * mu_g)

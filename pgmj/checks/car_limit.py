@@ -10,8 +10,10 @@ that every step's contacts are seen.
   force over its hinge's slip angle, against μ·C_S·F_z at its own load.
 - The tilt table (`tilt_table`); the fuzz of random actions, reverse at full lock included (`fuzz`), and
   a forward fuzz to 7 m/s at full lock both ways (`fuzz_forward`).
-- Against `pgmj.reference.single_track` (slip tyre): the skid pad's handling diagram and breakaway
-  (`reference_pad`, `handling_curve`, `breakaway_speed`) and a step steer at 0.6·μ·g (`limit_step_steer`).
+- Against `pgmj.reference.single_track` (slip tyre): the skid pad's handling diagram and the first axle to
+  saturate (`reference_pad`, `handling_curve`, `pad_saturation`; since issue 29's four-wheel drive both the car
+  and the single track saturate the front first, so the rear's `breakaway_speed` is inf on the car)
+  and a step steer at 0.6·μ·g (`limit_step_steer`).
 """
 
 import math
@@ -241,7 +243,7 @@ def fuzz_forward(steps=20_000, seed=0, tyre="slip", xml=None, top_speed=7.0, epi
 def reference_pad(pad, law="linear"):
     """`single_track`'s run of the skid pad `pad` (`car_measure.skid_pad`'s: the same ramp, steering and dt):
     its time, reference speed, CoM lateral acceleration (0.2 s and 1 s windows), plateau, rear-axle path
-    radius and rear sideslip."""
+    radius, rear sideslip and front slip angle."""
     time = pad["time"]
     dt = float(time[1] - time[0])
     steps = len(time) - 1
@@ -252,7 +254,8 @@ def reference_pad(pad, law="linear"):
     return {"time": time, "speed_ref": pad["speed_ref"], "lateral_accel": lateral_acceleration(run[:, :2], dt),
             "lateral_accel_held": held, "plateau": float(held[plateau_index(held, dt)]),
             "radius": path_radius(single_track.rear_axle(run), dt),
-            "rear_sideslip": single_track.rear_sideslip(run), "run": run}
+            "rear_sideslip": single_track.rear_sideslip(run), "run": run,
+            "front_slip": front_slip(CAR.steer_max, run[:, 3], single_track.rear_sideslip(run), run[:, 5])}
 
 
 def handling_curve(pad):
@@ -268,6 +271,34 @@ def excess_steer_at(curve, levels):
     """φ − L/R (rad) where the handling curve first reaches each a_y in `levels` (m/s²; nan if never)."""
     excess, ay = curve
     return [float(excess[np.argmax(ay >= level)]) if (ay >= level).any() else math.nan for level in levels]
+
+
+def front_slip(steer, speed, rear_sideslip, yaw_rate):
+    """α_f, the bicycle's front slip angle (rad): φ − atan2(v_y,r + L·r, v_x), the rear axle's lateral velocity
+    v_y,r = v_x·tan β_r (of the car's run or `single_track`'s states: there v_y,r + L·r = v_y + l_f·r)."""
+    speed = np.asarray(speed, float)
+    return np.asarray(steer) - np.arctan2(speed * np.tan(rear_sideslip) + CAR.wheelbase * np.asarray(yaw_rate), speed)
+
+
+def first_saturation(time, speed_ref, alpha_f, beta_r):
+    """(s_ref in m/s, axle): where the skid pad's first axle passes its linear tyre's saturation slip, the front
+    |α_f| > 1/C_Sf (it washes out) or the rear |β_r| > 1/C_Sr (it breaks away); (inf, "none") if neither does."""
+    found = [(np.nonzero(np.abs(x) > limit)[0], axle) for x, limit, axle in
+             ((alpha_f, 1 / CAR.C_Sf, "front"), (beta_r, 1 / CAR.C_Sr, "rear"))]
+    found = [(int(past[0]), axle) for past, axle in found if len(past)]
+    if not found:
+        return math.inf, "none"
+    index, axle = min(found)
+    return float(np.interp(time[index], time, speed_ref)), axle
+
+
+def pad_saturation(pad):
+    """`first_saturation` of a skid pad: the car's (`car_measure.skid_pad`) or `reference_pad`'s."""
+    run = pad["run"]
+    if isinstance(run, dict):
+        alpha_f = front_slip(run["steer"], run["speed"], run["rear_sideslip"], run["yaw_rate"])
+        return first_saturation(pad["time"], pad["speed_ref"], alpha_f, run["rear_sideslip"])
+    return first_saturation(pad["time"], pad["speed_ref"], pad["front_slip"], pad["rear_sideslip"])
 
 
 def breakaway_speed(time, speed_ref, beta):
