@@ -36,22 +36,64 @@ def test_native_vector_env_steps_as_sync_vector_env_bit_for_bit(gym_id, threads,
             actions = sync.action_space.sample()
             result, expected = native.step(actions), sync.step(actions)
             assert data_equivalence(result[:4], expected[:4], exact=True)
-            assert result[0].dtype == expected[0].dtype and result[2].dtype == bool
+            if not isinstance(expected[0], dict):
+                assert result[0].dtype == expected[0].dtype
+            assert result[2].dtype == bool
             ends += int(np.sum(result[2] | result[3]))
         assert ends >= num_envs  # autoresets were compared
     native.close()
     sync.close()
 
 
-def test_make_vec_defaults_to_the_native_env_and_to_sync_for_the_dict_observed_drive():
-    for gym_id in ("pgmj/CartPole-v1", "pgmj/F1TenthLane-v0"):
-        envs = gymnasium.make_vec(gym_id, num_envs=4)
-        assert isinstance(envs.unwrapped, TaskVectorEnv) and envs.unwrapped.max_episode_steps == 500
-        assert envs.spec.max_episode_steps == 500
+def test_make_vec_defaults_to_the_native_env_for_every_id():
+    for gym_id, (*_, max_steps, _threshold) in GYM_IDS.items():
+        envs = gymnasium.make_vec(gym_id, num_envs=2, vectorization_mode="vector_entry_point")
+        assert isinstance(envs.unwrapped, TaskVectorEnv) and envs.unwrapped.max_episode_steps == max_steps
+        assert envs.spec.max_episode_steps == max_steps
+        observations, _ = envs.reset(seed=[5, 6])
+        assert envs.observation_space.contains(observations)
+        envs.step(envs.action_space.sample())
         envs.close()
-    drive = gymnasium.make_vec("pgmj/F1TenthDrive-v0", num_envs=2)
-    assert isinstance(drive, gymnasium.vector.SyncVectorEnv)
-    drive.close()
+    default = gymnasium.make_vec("pgmj/CartPole-v1", num_envs=2)
+    assert isinstance(default.unwrapped, TaskVectorEnv)
+    default.close()
+
+
+@pytest.mark.parametrize("gym_id", ["pgmj/CartPole-v1", "pgmj/BicycleRace-v0"])
+def test_a_list_of_seeds_seeds_each_env_as_sync_vector_env_does(gym_id):
+    native = gymnasium.make_vec(gym_id, num_envs=3, vectorization_mode="vector_entry_point")
+    sync = gymnasium.make_vec(gym_id, num_envs=3, vectorization_mode="sync")
+    first, expected = native.reset(seed=[5, 6, 7])[0], sync.reset(seed=[5, 6, 7])[0]
+    assert data_equivalence(first, expected, exact=True)
+    assert not np.array_equal(first[0], first[1])  # each env its own seed
+    assert data_equivalence(native.reset(seed=5)[0], first, exact=True)  # s: s, s + 1, s + 2, as SyncVectorEnv
+    with pytest.raises(ValueError, match="3 ints"):
+        native.reset(seed=[1, 2])
+    native.close()
+    sync.close()
+
+
+def test_each_race_env_drives_its_own_track_as_the_single_env_on_that_track():
+    from pgmj.tasks.gym_env import TaskEnv
+
+    tracks = ["alder", "ginkgo"]
+    envs = TaskVectorEnv("f1tenth", "race", num_envs=2, max_episode_steps=50, tracks=tracks)
+    singles = [TaskEnv("f1tenth", "race", track=track) for track in tracks]
+    observations, _ = envs.reset(seed=[3, 4])
+    for i, single in enumerate(singles):
+        np.testing.assert_array_equal(observations[i], single.reset(seed=3 + i)[0])
+    actions = np.array([[2.0, 0.1], [2.0, -0.1]])
+    for _ in range(20):
+        observations, rewards, *_ = envs.step(actions)
+        for i, single in enumerate(singles):
+            alone = single.step(actions[i])
+            np.testing.assert_array_equal(observations[i], alone[0])
+            assert rewards[i] == alone[1]
+    # the curvature ahead (indices 8-15) differs between the two tracks' starts
+    assert not np.array_equal(observations[0][8:], observations[1][8:])
+    with pytest.raises(ValueError, match="2 tracks"):
+        TaskVectorEnv("f1tenth", "race", num_envs=2, tracks=["alder"])
+    envs.close()
 
 
 def test_returned_arrays_are_not_reused_between_steps():
@@ -72,18 +114,13 @@ def test_bad_actions_raise_value_error(actions):
     envs.close()
 
 
-def test_a_task_without_batched_rules_is_refused_with_the_mode_to_use():
-    with pytest.raises(ValueError, match="sync"):
-        TaskVectorEnv("f1tenth", "drive", num_envs=2)
-
-
 def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite_observation():
     from pgmj.tasks.base import PhysicsBlowupWarning
 
     envs = TaskVectorEnv("cartpole", "balance", num_envs=3, max_episode_steps=500, threads=1)
     observations, _ = envs.reset(seed=0)
     observations, *_ = envs.step(np.ones(3, np.int64))
-    envs._datas[1].qvel[1] = np.inf  # noqa: SLF001  (the physics of env 1, broken from outside)
+    envs._batch.engine._datas[1].qvel[1] = np.inf  # noqa: SLF001  (the physics of env 1, broken from outside)
     with pytest.warns(PhysicsBlowupWarning):
         after, rewards, terminated, truncated, _ = envs.step(np.ones(3, np.int64))
     assert terminated.tolist() == [False, True, False] and rewards[1] == 0.0
@@ -91,15 +128,15 @@ def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite
     envs.close()
 
 
-def test_the_ids_registered_for_the_native_env_are_those_whose_task_has_batched_rules_on_mujoco():
+def test_the_batched_engine_steps_the_tasks_with_batched_rules_on_mujoco_and_the_others_env_by_env():
     from pgmj.tasks import base, load
+    from pgmj.tasks.vector import BatchedEngine, EnvBatch
 
-    def native(domain, task):  # the vector env steps MjData: the bicycle domain's equations have none
+    for domain, task, *_ in GYM_IDS.values():
         env = load(domain, task)
-        return isinstance(env, base.Environment) and env.task.batched
-
-    batched = {gym_id for gym_id, (domain, task, *_) in GYM_IDS.items() if native(domain, task)}
-    assert batched == set(VECTOR_IDS)
+        batch = EnvBatch(domain, task, num_envs=2)
+        assert isinstance(batch.engine, BatchedEngine) == (isinstance(env, base.Environment) and env.task.batched)
+        batch.close()
 
 
 def test_cleanrl_ppo_script_learns_the_same_on_the_native_and_the_sync_vector_env():

@@ -32,10 +32,10 @@ the task's RandomState. A task with ``step_info()`` (the race: laps, lap times,
 progress) adds it to every reset's and step's info.
 
 A batch of environments, the fast way: ``gymnasium.make_vec(id, num_envs=N,
-vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`: N
-MuJoCo datas stepped together, the task's rules batched; the default mode for the
-ids in `VECTOR_IDS`: every task but F1TenthDrive, whose observation is a Dict); ``"sync"`` and ``"async"`` give Gymnasium's
-SyncVectorEnv and AsyncVectorEnv of `TaskEnv`, for every id. A dm_env user gets a batch by
+vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`, the
+default mode of every id: N MuJoCo datas stepped together with the task's rules batched where the task has batched
+rules, else N of its environments; ``reset(seed=[...])`` seeds each env, ``tracks=[...]`` gives each race env its
+track); ``"sync"`` and ``"async"`` give Gymnasium's SyncVectorEnv and AsyncVectorEnv of `TaskEnv`, for every id. A dm_env user gets a batch by
 ``[pgmj.load(domain, task, task_kwargs={"random": seed}) for seed in seeds]``.
 """
 
@@ -55,9 +55,8 @@ GYM_IDS = {
     "pgmj/BicycleLaneContinuous-v0": ("bicycle", "lane_continuous", 500, 475.0),
     "pgmj/BicycleRace-v0": ("bicycle", "race", 3000, None),
 }
-# the ids whose task has batched rules (`pgmj.tasks.base.Task.batched`): make_vec's default mode steps them natively
-VECTOR_IDS = ("pgmj/CartPole-v0", "pgmj/CartPole-v1", "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0",
-              "pgmj/F1TenthLane-v0", "pgmj/F1TenthLaneContinuous-v0")
+# every id has the native vector env (`pgmj.tasks.vector.TaskVectorEnv`): make_vec's default mode
+VECTOR_IDS = tuple(GYM_IDS)
 ENTRY_POINT = "pgmj.tasks.gym_env:TaskEnv"
 VECTOR_ENTRY_POINT = "pgmj.tasks.vector:TaskVectorEnv"
 

@@ -1,27 +1,27 @@
-"""A native Gymnasium vector env: N copies of a pgmj task, their physics stepped together, their rules batched.
+"""N environments of one task stepped as one batch: the training loop's step and a native Gymnasium vector env.
 
     envs = gymnasium.make_vec("pgmj/CartPole-v1", num_envs=64, vectorization_mode="vector_entry_point")
 
-Each control step is one call for all N environments:
+`EnvBatch` is the step, written once: the training loop (`pgmj.training.loop`, B seeds × N envs of one task)
+and `TaskVectorEnv` (Gymnasium's face, with its autoreset) both call it. Each control step is one call for the
+envs that step:
 
 | part                | how                                                                                  |
 |---------------------|--------------------------------------------------------------------------------------|
-| actions -> controls | the task's `batch_controls`, over arrays (N, ...)                                    |
-| physics             | N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each `mujoco.mj_step` (the task's substeps) released from the GIL, split over a persistent thread pool |
-| observation, reward, termination | the task's `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
-| resets              | the task's own reset (`pgmj.tasks.base.Environment.reset`) on a template environment, copied into the env's MjData (`mj_copyData`) |
-| time limit          | ``max_episode_steps`` (the id's): ``truncated`` when an episode reaches it, as Gymnasium's TimeLimit |
-| autoreset           | Gymnasium 1.x's next-step mode (``metadata["autoreset_mode"]``): the step after an episode ends resets that env, with reward 0 |
-| seeds               | ``reset(seed=s)`` seeds env i's task stream with s + i, as SyncVectorEnv seeds its envs |
+| engine, batched     | a task with batched rules (``task.batched``) on MuJoCo: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs, updated before each step as the single env's `Physics.command` does), each `mujoco.mj_step` released from the GIL over a persistent thread pool; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
+| engine, per env     | any other task (the race, the bicycle worlds, a per-env track): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`) |
+| blow-ups            | the single env's test (a MuJoCo instability warning since the episode began, or a non-finite state): discount 0, reward 0, the last finite observation, a `PhysicsBlowupWarning` |
+| time limit          | ``max_episode_steps``: ``truncated`` when an episode reaches it, as Gymnasium's TimeLimit (a termination on that step is ``terminated`` too: the training loop's discount 0, dm_control's order) |
+| resets              | env i's start from its own RandomState: ``reset_env(i, seed)`` seeds it (the training loop: `episode_seed(seed, episode)`); the task's own reset, on a template environment copied into env i's MjData (`mj_copyData`) for the batched engine |
 
-So each env's trajectory is that of `pgmj.tasks.gym_env.TaskEnv` under Gymnasium's SyncVectorEnv, bit for bit
-(tests/test_vector.py). Why not `mujoco.rollout`: it returns the state but not the solver's warm start, so a
-model with contacts (the car) would not step as the single env does; and per env, the Python call of mj_step
-costs under a microsecond against 10-150 µs of physics (scripts/bench_vector.py measures both).
+`TaskVectorEnv`: Gymnasium 1.x's next-step autoreset (``metadata["autoreset_mode"]``: the step after an episode
+ends resets that env, with reward 0); ``reset(seed=s)`` seeds env i with s + i, ``reset(seed=[s_0, ..., s_N-1])``
+each with its own, as SyncVectorEnv does; ``tracks=[...]`` gives env i the race track ``tracks[i]``. Each env's
+trajectory is that of `pgmj.tasks.gym_env.TaskEnv` under Gymnasium's SyncVectorEnv, bit for bit (tests/test_vector.py).
 
-Tasks with batched rules (``task.batched``) on MuJoCo: cartpole's ``balance``, ``balance_v0``,
-``balance_continuous``, ``swingup``, and f1tenth's ``lane`` and ``lane_continuous`` (`pgmj.tasks.gym_ids.VECTOR_IDS`).
-Any other task raises ValueError; Gymnasium's ``"sync"`` mode steps it.
+Why not `mujoco.rollout`: it returns the state but not the solver's warm start, so a model with contacts (the car)
+would not step as the single env does; and per env, the Python call of mj_step costs under a microsecond against
+10-150 µs of physics (scripts/bench_vector.py measures both).
 """
 
 import copy
@@ -36,7 +36,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pgmj.tasks.base import INSTABILITY_SLICE, PhysicsBlowupWarning
+from pgmj.tasks.base import INSTABILITY_SLICE, Environment, PhysicsBlowupWarning, check_actions
 from pgmj.tasks.gym_env import space_of
 from pgmj.tasks.tyre import LoadFollowingTyre
 
@@ -46,160 +46,313 @@ _QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 POOL_MIN_ENVS = 8
 
 
-class TaskVectorEnv(VectorEnv):
-    """N environments of ``domain/task`` as one `gymnasium.vector.VectorEnv` (see the module doc).
+def flat_observation(observation) -> np.ndarray:
+    """A dm_env observation (a mapping of arrays) as one float64 vector, in its keys' order."""
+    values = list(observation.values())
+    if len(values) == 1:
+        return np.asarray(values[0], dtype=np.float64).ravel()
+    return np.concatenate([np.asarray(value, dtype=np.float64).ravel() for value in values])
 
-    Args:
-      domain, task: as `pgmj.tasks.load`.
-      num_envs: N.
-      max_episode_steps: the episode length (None: no time limit); the id passes its own.
-      threads: the pool's size (default: the CPUs this process may use); 1 steps in the calling thread.
-      **task_kwargs: the task's keyword arguments, as `TaskEnv`'s.
-    """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+class BatchedEngine:
+    """The N envs of a task with batched rules on MuJoCo (see the module doc)."""
 
-    def __init__(self, domain: str, task: str, num_envs: int, max_episode_steps=None, threads=None, render_mode=None,
-                 **task_kwargs):
-        from pgmj.tasks import load
-
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-        if render_mode is not None:
-            raise ValueError("TaskVectorEnv does not render; make_vec(..., vectorization_mode='sync') renders each env")
-        task_kwargs.setdefault("time_limit", math.inf)
-        self._template = template = load(domain, task, task_kwargs=task_kwargs)
-        if not template.task.batched:
-            raise ValueError(f"{domain}/{task} has no batched rules; use vectorization_mode='sync'")
-        self.num_envs = num_envs
-        self.max_episode_steps = max_episode_steps
-        self.render_mode = None
-        self.metadata = {**TaskVectorEnv.metadata, "render_fps": 1.0 / template.control_timestep()}
-        observation_spec = template.observation_spec()
-        if len(observation_spec) != 1:
-            raise ValueError(f"{domain}/{task} has several observations; TaskVectorEnv batches one array")
-        (self._key,) = observation_spec
-        self.single_observation_space = space_of(observation_spec[self._key])
-        self.single_action_space = space_of(template.action_spec())
-        self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self.action_space = batch_space(self.single_action_space, num_envs)
-
+    def __init__(self, template, num_envs: int, threads: int):
+        self.template = template
         physics = template.physics
         self._model, self._template_data = physics.model.ptr, physics.data.ptr
         self._sub_steps = template.n_sub_steps
-        # A model whose parameters follow its state (the slip tyre's springs, `pgmj.tasks.tyre`) is one per env,
-        # each with its own tyre updated before each step as the single env's `Physics.command` does.
         has_tyre = getattr(physics, "tyre", None) is not None
         self._models = [copy.copy(self._model) if has_tyre else self._model for _ in range(num_envs)]
         self._datas = [mujoco.MjData(model) for model in self._models]
         self._tyres = [LoadFollowingTyre(m, d) for m, d in zip(self._models, self._datas)] if has_tyre else None
-        self._randoms = [np.random.RandomState() for _ in range(num_envs)]
         self._variables = [[] for _ in range(num_envs)]  # each env's task.episode_variables()
         model = self._model
         # qpos and qvel of every env, side by side: one mj_getState a step writes an env's row
         self._state = np.zeros((num_envs, model.nq + model.nv))
         self._qpos, self._qvel = self._state[:, :model.nq], self._state[:, model.nq:]
         self._ctrl = np.zeros((num_envs, model.nu))
-        # each env's MuJoCo instability counters (views) and their total at its episode's start
         self._counters = [data.warning.number[INSTABILITY_SLICE] for data in self._datas]
         self._instabilities = [0] * num_envs
         self._unstable = np.zeros(num_envs, bool)
-        self._observations = np.zeros((num_envs, *self.single_observation_space.shape))
-        self._steps = np.zeros(num_envs, np.int64)
-        self._autoreset = np.zeros(num_envs, bool)
-        threads = len(os.sched_getaffinity(0)) if threads is None else int(threads)
         use_pool = threads > 1 and num_envs >= POOL_MIN_ENVS
-        self._chunks = [range(k, num_envs, threads) for k in range(threads)] if use_pool else [range(num_envs)]
+        self._threads = threads if use_pool else 1
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="pgmj-vector") if use_pool else None
-        self._has_reset = False
 
-    def _reset_env(self, i: int) -> None:
-        """Env i's next episode, started by the task's own reset from env i's stream."""
-        template = self._template
-        template.task.random = self._randoms[i]
-        observation = template.reset().observation[self._key]
+    def reset_env(self, i: int, random) -> np.ndarray:
+        template = self.template
+        template.task.random = random
+        observation = flat_observation(template.reset().observation)
         mujoco.mj_copyData(self._datas[i], self._model, self._template_data)
         if self._tyres is not None:
             self._tyres[i].reset()  # the springs at the static load, as the template's reset left its own
-        self._observations[i] = observation
         self._variables[i] = template.task.episode_variables()
         mujoco.mj_getState(self._model, self._datas[i], self._state[i], _QPOS_QVEL)
         self._instabilities[i] = sum(self._counters[i].tolist())
-        self._steps[i] = 0
+        return observation
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed must be an int or {self.num_envs} ints, got {len(seeds)}")
-            for random, value in zip(self._randoms, seeds):
-                random.seed(value)
-        for i in range(self.num_envs):
-            self._reset_env(i)
-        self._autoreset[:] = False
-        self._has_reset = True
-        return self._observations.copy(), {}
-
-    def _step_chunk(self, chunk, stepping):
-        """Steps the envs of `chunk` that are `stepping`: controls in, the task's substeps, qpos and qvel out, and
-        the single env's instability test (a MuJoCo instability warning since the episode began)."""
+    def _step_rows(self, rows):
         models, sub_steps, datas, ctrl, state = self._models, self._sub_steps, self._datas, self._ctrl, self._state
         counters, instabilities, unstable, tyres = self._counters, self._instabilities, self._unstable, self._tyres
         set_state, get_state, step = mujoco.mj_setState, mujoco.mj_getState, mujoco.mj_step
-        for i in chunk:
-            if stepping[i]:
-                model, data = models[i], datas[i]
-                if tyres is not None:
-                    tyres[i].update()
-                set_state(model, data, ctrl[i], _CTRL)
-                step(model, data, sub_steps)
-                get_state(model, data, state[i], _QPOS_QVEL)
-                count = sum(counters[i].tolist())
-                if count > instabilities[i]:
-                    instabilities[i], unstable[i] = count, True
+        for i in rows:
+            model, data = models[i], datas[i]
+            if tyres is not None:
+                tyres[i].update()
+            set_state(model, data, ctrl[i], _CTRL)
+            step(model, data, sub_steps)
+            get_state(model, data, state[i], _QPOS_QVEL)
+            count = sum(counters[i].tolist())
+            if count > instabilities[i]:
+                instabilities[i], unstable[i] = count, True
+
+    def step(self, rows: np.ndarray, actions):
+        """(observations, rewards, terminated, ended by the task with discount 1: none) of the envs `rows` after one
+        control step by `actions`."""
+        task = self.template.task
+        variables = [self._variables[i] for i in rows.tolist()]
+        ctrl = self._ctrl[rows]
+        task.batch_controls(actions, ctrl, variables, self.template.physics)
+        self._ctrl[rows] = ctrl
+        listed = rows.tolist()
+        if self._pool is None or len(listed) < POOL_MIN_ENVS:
+            self._step_rows(listed)
+        else:
+            chunks = [listed[k::self._threads] for k in range(self._threads)]
+            for future in [self._pool.submit(self._step_rows, chunk) for chunk in chunks]:
+                future.result()
+        observations, rewards, terminated = task.batch_outcome(self._qpos[rows], self._qvel[rows], ctrl, variables)
+        observations, rewards = observations.reshape(len(rows), -1), np.array(rewards, np.float64)
+        blown = self._unstable[rows] | ~np.isfinite(self._state[rows]).all(axis=1)
+        self._unstable[rows] = False
+        if blown.any():  # the single env's rule: discount 0, reward 0, the last finite observation
+            observations[blown] = self.last_observations[rows[blown]]
+            rewards[blown], terminated = 0.0, terminated | blown
+            warnings.warn(f"physics blow-up in envs {rows[blown].tolist()}: the state is not finite or MuJoCo "
+                          "reported an instability; those episodes end", PhysicsBlowupWarning, stacklevel=3)
+        return observations, rewards, terminated, np.zeros(len(rows), bool)
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+class EnvEngine:
+    """N of the task's own environments, each stepped by its control step (see the module doc)."""
+
+    def __init__(self, envs):
+        self.envs = envs
+        self.template = envs[0]
+
+    def reset_env(self, i: int, random) -> np.ndarray:
+        env = self.envs[i]
+        env.task.random = random
+        return flat_observation(env.reset().observation)
+
+    def step(self, rows: np.ndarray, actions):
+        """(observations, rewards, terminated, ended by the task with discount 1) of the envs `rows`; a blow-up is
+        the env's own (`pgmj.tasks.base.Environment.transition`: discount 0, reward 0, the last finite observation)."""
+        envs, discrete = self.envs, not self.template.action_spec().shape
+        n = len(rows)
+        observations, rewards = None, np.zeros(n)
+        terminated, finished = np.zeros(n, bool), np.zeros(n, bool)
+        for k, i in enumerate(rows.tolist()):
+            action = actions[k]
+            if discrete and isinstance(action, np.integer):
+                action = int(action)
+            reward, discount, observation = envs[i].transition(action)
+            flat = flat_observation(observation)
+            if observations is None:
+                observations = np.empty((n, flat.size))
+            observations[k] = flat
+            rewards[k] = reward
+            terminated[k], finished[k] = discount == 0.0, discount == 1.0
+        return observations, rewards, terminated, finished
+
+    def step_info(self, i: int) -> dict:
+        """Env i's task's ``step_info()`` (the race's laps, lap times, progress), {} for a task without one."""
+        step_info = getattr(self.envs[i].task, "step_info", None)
+        return step_info() if step_info is not None else {}
+
+    def close(self):
+        for env in self.envs:
+            env.close()
+
+
+class EnvBatch:
+    """N environments of ``domain/task``, stepped together (see the module doc).
+
+    Args:
+      domain, task: as `pgmj.tasks.load`.
+      num_envs: N.
+      max_episode_steps: the episode length in control steps (None: no time limit).
+      threads: the batched engine's pool size (default: the CPUs this process may use); 1 steps in this thread.
+      env_kwargs: N dicts of task keyword arguments, one an env, over `task_kwargs` (e.g. each env's ``track``);
+        an env of its own kwargs is stepped by the per-env engine.
+      **task_kwargs: the task's keyword arguments (its own time limit is replaced by `max_episode_steps`).
+    """
+
+    def __init__(self, domain: str, task: str, num_envs: int, max_episode_steps=None, threads=None,
+                 env_kwargs=None, **task_kwargs):
+        from pgmj.tasks import load
+
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or
+                                              not isinstance(max_episode_steps, (int, np.integer)) or
+                                              max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+        if env_kwargs is not None and len(env_kwargs) != num_envs:
+            raise ValueError(f"env_kwargs must give {num_envs} envs' keyword arguments, got {len(env_kwargs)}")
+        self.num_envs, self.max_episode_steps = int(num_envs), max_episode_steps
+        task_kwargs = {**task_kwargs, "time_limit": math.inf}  # the limit is this batch's (`max_episode_steps`)
+        template = load(domain, task, task_kwargs=task_kwargs)
+        self.action_spec, self.observation_spec = template.action_spec(), template.observation_spec()
+        self.control_timestep = template.control_timestep()
+        if env_kwargs is None and template.task.batched and isinstance(template, Environment):
+            threads = len(os.sched_getaffinity(0)) if threads is None else int(threads)
+            self.engine = BatchedEngine(template, self.num_envs, threads)
+        else:
+            kwargs = env_kwargs or [{}] * self.num_envs
+            self.engine = EnvEngine([template if not kwargs[0] else load(domain, task, task_kwargs={
+                **task_kwargs, **kwargs[0]})] + [load(domain, task, task_kwargs={**task_kwargs, **extra})
+                                                 for extra in kwargs[1:]])
+        self.randoms = [np.random.RandomState() for _ in range(self.num_envs)]
+        self.steps = np.zeros(self.num_envs, np.int64)
+        self.observations = None  # each env's last observation (N, d), float64 (the batched engine's too)
+        self.steps_taken = 0  # env steps since the batch was made (the benchmarks' count)
+
+    @property
+    def template(self):
+        """An environment of the task (the batched engine's template, the per-env engine's first)."""
+        return self.engine.template
+
+    def reset_env(self, i: int, seed=None) -> np.ndarray:
+        """Env i's next episode from its own RandomState (seeded with `seed` unless None); its first observation."""
+        if seed is not None:
+            self.randoms[i].seed(seed)
+        observation = self.engine.reset_env(i, self.randoms[i])
+        if self.observations is None:
+            self.observations = np.zeros((self.num_envs, observation.size))
+            self.engine.last_observations = self.observations
+        self.observations[i] = observation
+        self.steps[i] = 0
+        return observation
+
+    def step(self, rows, actions):
+        """One control step of the envs `rows` (indices) by `actions` (one a row, as the action spec):
+        (observations (n, d) float64, rewards (n,), terminated (n,), truncated (n,)). Raises ValueError for a bad
+        action, before any env steps (the batched engine; the per-env one checks each env's before it steps)."""
+        rows = np.asarray(rows, dtype=np.intp)
+        observations, rewards, terminated, finished = self.engine.step(rows, actions)
+        self.steps[rows] += 1
+        self.steps_taken += len(rows)
+        limit = self.max_episode_steps
+        truncated = finished | (self.steps[rows] >= limit) if limit is not None else finished  # with a termination, as TimeLimit
+        self.observations[rows] = observations
+        return observations, rewards, terminated, truncated
+
+    def close(self):
+        self.engine.close()
+
+
+class TaskVectorEnv(VectorEnv):
+    """N environments of ``domain/task`` as one `gymnasium.vector.VectorEnv` over an `EnvBatch` (see the module doc).
+
+    Args:
+      domain, task: as `pgmj.tasks.load`.
+      num_envs: N.
+      max_episode_steps: the episode length (None: no time limit); the id passes its own.
+      threads: the pool's size (default: the CPUs this process may use); 1 steps in the calling thread.
+      tracks: N race tracks (names, seeds, CSV paths or `Track`s), env i's ``track`` (tasks that take one).
+      **task_kwargs: the task's keyword arguments, as `TaskEnv`'s.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, domain: str, task: str, num_envs: int, max_episode_steps=None, threads=None, render_mode=None,
+                 tracks=None, **task_kwargs):
+        if render_mode is not None:
+            raise ValueError("TaskVectorEnv does not render; make_vec(..., vectorization_mode='sync') renders each env")
+        task_kwargs.pop("time_limit", None)
+        env_kwargs = None
+        if tracks is not None:
+            if isinstance(tracks, (str, bytes)) or not hasattr(tracks, "__len__") or len(tracks) != num_envs:
+                raise ValueError(f"tracks must be a list of {num_envs} tracks, one an env, got {tracks!r}")
+            env_kwargs = [{"track": track} for track in tracks]
+        self._batch = EnvBatch(domain, task, num_envs, max_episode_steps, threads, env_kwargs, **task_kwargs)
+        self.num_envs, self.max_episode_steps = num_envs, max_episode_steps
+        self.render_mode = None
+        self.metadata = {**TaskVectorEnv.metadata, "render_fps": 1.0 / self._batch.control_timestep}
+        spec = self._batch.observation_spec
+        self._keys = list(spec) if len(spec) > 1 else None
+        self.single_observation_space = space_of(spec if self._keys else next(iter(spec.values())))
+        self.single_action_space = space_of(self._batch.action_spec)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        if self._keys:  # a Dict observation: each key's slice of the flat vector
+            sizes = [int(np.prod(spec[key].shape)) for key in self._keys]
+            ends = np.cumsum(sizes)
+            self._slices = {key: (slice(end - size, end), spec[key].shape, spec[key].dtype)
+                            for key, size, end in zip(self._keys, sizes, ends)}
+        self._step_info = getattr(self._batch.engine, "step_info", None)
+        if self._step_info is not None and not hasattr(self._batch.template.task, "step_info"):
+            self._step_info = None
+        self._autoreset = np.zeros(num_envs, bool)
+        self._has_reset = False
+
+    def _observation(self, flat):
+        if self._keys is None:
+            return flat.reshape((len(flat), *self.single_observation_space.shape)).astype(
+                self.single_observation_space.dtype, copy=False)
+        return {key: flat[:, where].reshape((len(flat), *shape)).astype(dtype, copy=False)
+                for key, (where, shape, dtype) in self._slices.items()}
+
+    def reset(self, *, seed=None, options=None):
+        seeds = None
+        if seed is not None:
+            if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+                seeds = [int(seed) + i for i in range(self.num_envs)]
+            else:
+                seeds = list(seed)
+                if len(seeds) != self.num_envs:
+                    raise ValueError(f"seed must be an int or a list of {self.num_envs} ints, got {len(seeds)}")
+        super().reset(seed=None if seeds is None else seeds[0])
+        for i in range(self.num_envs):
+            self._batch.reset_env(i, None if seeds is None else seeds[i])
+        self._autoreset[:] = False
+        self._has_reset = True
+        return self._observation(self._batch.observations.copy()), self._infos()
+
+    def _infos(self) -> dict:
+        """Gymnasium's vector info of every env's ``step_info()`` (each key with its ``_key`` mask), or {}."""
+        infos = {}
+        if self._step_info is not None:
+            for i in range(self.num_envs):
+                infos = self._add_info(infos, self._step_info(i), i)
+        return infos
 
     def step(self, actions):
         if not self._has_reset:
             raise gymnasium.error.ResetNeeded("call reset() before step()")
-        task = self._template.task
-        stepping = ~self._autoreset
-        # every env's row: an env about to reset has its controls and variables set again by its reset
-        task.batch_controls(actions, self._ctrl, self._variables, self._template.physics)
-        if self._pool is None:
-            self._step_chunk(self._chunks[0], stepping)
-        else:
-            for future in [self._pool.submit(self._step_chunk, chunk, stepping) for chunk in self._chunks]:
-                future.result()
-        observations, rewards, terminated = task.batch_outcome(self._qpos, self._qvel, self._ctrl, self._variables)
-        rewards = np.where(stepping, rewards, 0.0)
-        terminated = terminated & stepping
-        blown = self._blown_up(stepping)
-        if blown.any():
-            observations[blown] = self._observations[blown]
-            rewards[blown], terminated[blown] = 0.0, True
-        self._steps += stepping
-        limit = self.max_episode_steps
-        truncated = (self._steps >= limit) & stepping if limit is not None else np.zeros(self.num_envs, bool)
-        for i in np.flatnonzero(self._autoreset):
-            self._reset_env(i)
-            observations[i] = self._observations[i]
-        self._observations[stepping] = observations[stepping]
+        batch = self._batch
+        stepping = np.flatnonzero(~self._autoreset)
+        if isinstance(actions, dict) or len(actions) != self.num_envs:
+            raise ValueError(f"actions must hold {self.num_envs} actions, one an env")
+        observations = np.empty_like(batch.observations)
+        rewards = np.zeros(self.num_envs)
+        terminated, truncated = np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool)
+        if len(stepping):
+            if isinstance(batch.engine, BatchedEngine):
+                check_actions(actions, batch.action_spec, self.num_envs)  # every env's, as before any steps
+            step_actions = np.asarray(actions)[stepping]
+            stepped = batch.step(stepping, step_actions)
+            observations[stepping], rewards[stepping], terminated[stepping], truncated[stepping] = stepped
+        for i in np.flatnonzero(self._autoreset).tolist():
+            observations[i] = batch.reset_env(i)
         self._autoreset = terminated | truncated
-        return observations, rewards, terminated, truncated, {}
-
-    def _blown_up(self, stepping) -> np.ndarray:
-        """The single env's test on each stepped env: a new instability warning or a non-finite state."""
-        blown = (self._unstable | ~np.isfinite(self._state).all(axis=1)) & stepping
-        self._unstable[:] = False
-        if blown.any():
-            warnings.warn(f"physics blow-up in envs {np.flatnonzero(blown).tolist()}: the state is not finite or "
-                          "MuJoCo reported an instability; those episodes end", PhysicsBlowupWarning, stacklevel=3)
-        return blown
+        return self._observation(observations), rewards, terminated, truncated, self._infos()
 
     def close_extras(self, **kwargs):
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        self._batch.close()
