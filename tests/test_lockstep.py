@@ -158,3 +158,44 @@ def test_the_same_seed_gives_the_same_metrics_by_train_compare_and_the_study_poo
     for folder in ("compare1/reinforce-paper/seed2", "compare2/reinforce-paper/seed2", "study/seed2", "job"):
         assert _metrics(tmp_path / folder) == expected, folder
     assert _metrics(tmp_path / "study" / "seed3") != expected
+
+
+@pytest.mark.parametrize("agent,task", [(a, "cartpole/balance") for a in AGENTS]
+                         + [("ppo", "cartpole/balance_continuous"), ("reinforce", "cartpole/balance_continuous"),
+                            ("actor-critic:tuned", "f1tenth/lane"), ("ppo", "bicycle/lane_continuous")])
+def test_with_three_envs_a_seed_seed_alone_equals_that_seed_in_a_batch_of_3_bit_for_bit(tmp_path, agent, task):
+    batch = train_seeds([(_config(agent, seed, task, envs=3), tmp_path / f"batch{seed}") for seed in range(3)],
+                        progress=False)
+    alone = train_seeds([(_config(agent, 1, task, envs=3), tmp_path / "alone")], progress=False)
+    assert all(isinstance(s, dict) for s in batch + alone)
+    assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "batch1")
+    assert len(_metrics(tmp_path / "alone")) == 6
+    train_seeds([(_config(agent, 1, task), tmp_path / "one_env")], progress=False)
+    assert _metrics(tmp_path / "one_env") != _metrics(tmp_path / "alone")  # three envs a seed: another learner
+
+
+def test_three_envs_start_the_seeds_episodes_0_1_2_then_each_the_next_as_it_ends(tmp_path, monkeypatch):
+    from pgmj.training import adapters
+
+    seeds = []
+    original = adapters.TaskRows.reset
+
+    def reset(self, row, seed):
+        seeds.append((row, seed))
+        return original(self, row, seed)
+
+    monkeypatch.setattr(adapters.TaskRows, "reset", reset)
+    train_seeds([(_config("reinforce:paper", 4, envs=3), tmp_path / "run")], progress=False)
+    episode_seeds = [adapters.episode_seed(4, episode) for episode in range(8)]
+    assert [seed for _, seed in seeds] == episode_seeds[:len(seeds)] and len(seeds) >= 6
+    assert [row for row, _ in seeds[:3]] == [0, 1, 2]
+
+
+def test_envs_is_part_of_the_runs_identity_and_one_env_keeps_the_hash_of_runs_before_the_field():
+    from pgmj.training.config import fingerprint
+
+    one, three = dataclasses.asdict(_config("ppo", 0)), dataclasses.asdict(_config("ppo", 0, envs=3))
+    assert fingerprint(one) != fingerprint(three)
+    assert fingerprint({k: v for k, v in one.items() if k != "envs"}) == fingerprint(one)
+    with pytest.raises(ValueError, match="envs"):
+        _config("ppo", 0, envs=0)

@@ -9,6 +9,13 @@ the agent's `update_every`, or the task's step limit for Monte-Carlo agents.
 the sum of the seeds' losses, so each seed's gradient is its own loss's; no op
 mixes seeds, so a seed's numbers do not depend on the others in its batch.
 
+With N envs a seed (`pgmj.training.config.TrainConfig.envs`), a round's `Segments` hold B·N rows, seed-major
+(seed b's env n is row b·N + n), and ``segments.envs`` is N. `SeedAgent.update` then hands the agent `EnvRows`,
+the `Seeds` seen row by row: its ``params`` {name: (B·N, ...)} repeat each seed's weights N times, its ``agents``
+each seed's agent N times, and its ``descend`` takes each seed's loss as the mean of its N rows' losses. An agent
+written over rows (its ``batch_loss`` and ``batch_update`` as they are) so trains on N envs a seed unchanged; at
+N = 1 `EnvRows` is not used, and nothing changes.
+
 `SeedAgent` is what every agent builds on: an agent's file writes
 ``batch_loss(params, segments, agents) -> (loss (B,), [terms per seed])`` over
 stacked `params` {name: (B, ...)}, once; ``loss(batch)`` and ``update(batch)``
@@ -28,7 +35,8 @@ from pgmj.agents.stacked import Stack, act_alone, forward, linear, own_params
 class Segments:
     """One round's segments of B seeds, padded to T steps: observations (B, T, d), actions, rewards (B, T), ..."""
 
-    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts):
+    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, envs: int = 1):
+        self.envs = int(envs)  # rows a seed: B·N rows, seed-major (see the module doc)
         self.observations = torch.as_tensor(observations)
         self.actions = torch.as_tensor(actions)
         self.rewards = torch.as_tensor(rewards)
@@ -53,7 +61,7 @@ class Segments:
         """Seeds `seeds` (indices), padded to `steps` instead of T."""
         index = torch.from_numpy(seeds)
         return Segments(self.observations[index, :steps], self.actions[index, :steps], self.rewards[index, :steps],
-                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds])
+                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds], self.envs)
 
     def reduce(self, values, how: str):
         """Each seed's sum (or mean) of the per-step `values` (B, T) over its own steps."""
@@ -164,6 +172,34 @@ class Seeds:
         self.optimizer.step()
 
 
+class EnvRows:
+    """`Seeds` with N envs a seed, seen row by row (see the module doc): B·N rows, seed-major."""
+
+    def __init__(self, seeds: Seeds, envs: int):
+        self.seeds, self.envs = seeds, int(envs)
+        self.agents = [agent for agent in seeds.agents for _ in range(self.envs)]
+        self.optimizer = seeds.optimizer
+
+    def __len__(self):
+        return len(self.agents)
+
+    @property
+    def params(self) -> dict:
+        """{name: (B·N, ...)}: each seed's weights N times, as they are now (re-read after each step)."""
+        return {name: p.repeat_interleave(self.envs, 0) for name, p in self.seeds.params.items()}
+
+    def zero_grad(self):
+        self.seeds.zero_grad()
+
+    def row_losses(self, loss):
+        """Each row's share of its seed's loss: the seed's loss is the mean of its N rows'."""
+        return loss / self.envs
+
+    def descend(self, loss=None):
+        """`Seeds.descend` on each seed's loss, the mean of its rows' `loss` (B·N,)."""
+        self.seeds.descend(None if loss is None else loss.view(-1, self.envs).mean(1))
+
+
 class SeedAgent(nn.Module):
     """The base of every agent: ``act``, ``loss`` and ``update`` through the batched code (see the module)."""
 
@@ -208,7 +244,7 @@ class SeedAgent(nn.Module):
 
     def update(self, batch):
         """One update: on this seed's `Batch` (it is then trained alone), or on `Segments` of every seed it is
-        trained with (`Seeds`); returns {loss name: value}, or one such dict a seed."""
+        trained with (`Seeds`); returns {loss name: value}, or one such dict a seed (a row: `EnvRows`)."""
         if isinstance(batch, Batch):
             seeds = self.__dict__.get("seeds")
             if seeds is None:
@@ -216,7 +252,8 @@ class SeedAgent(nn.Module):
             if len(seeds) != 1:
                 raise ValueError(f"this agent trains with {len(seeds) - 1} other seeds: update it on their Segments")
             return seeds.agents[0].batch_update(seeds, Segments.of(batch))[0]
-        return self.batch_update(self.__dict__["seeds"], batch)
+        seeds = self.__dict__["seeds"]
+        return self.batch_update(seeds if batch.envs == 1 else EnvRows(seeds, batch.envs), batch)
 
     def batch_update(self, seeds: Seeds, segments: Segments) -> list[dict]:
         """One gradient step for every seed on its segment."""
@@ -233,6 +270,8 @@ class SeedAgent(nn.Module):
             params = {name: p[torch.from_numpy(rows)] for name, p in seeds.params.items()}
             loss, bucket_terms = self.batch_loss(params, segments.subset(rows, int(steps)),
                                                  [seeds.agents[i] for i in rows])
+            if isinstance(seeds, EnvRows):
+                loss = seeds.row_losses(loss)
             loss.sum().backward()  # each seed's rows get its gradient exactly once (others add exact zeros)
             for i, seed_terms_ in zip(rows, bucket_terms):
                 terms[i] = seed_terms_

@@ -7,6 +7,14 @@
 
 Both give ``reset(seed) -> observation vector`` and ``step(action) ->
 (observation vector, reward, discount, last)``, with the task's action spec.
+
+The training loop steps its B seeds × N envs through `env_rows`: ``reset(row, seed) -> observation`` and
+``step(rows, actions) -> (observations, rewards, discounts, lasts)`` over arrays, one call a step:
+
+| task string                    | rows                                                                     |
+|--------------------------------|--------------------------------------------------------------------------|
+| ``domain/task``                | `TaskRows`: one `pgmj.tasks.vector.EnvBatch` of B·N envs (batched rules on N MjData where the task has them) |
+| ``gym:ID``, or an env_wrapper  | `AdapterRows`: B·N of the adapters above, stepped one by one             |
 """
 
 import importlib
@@ -84,6 +92,56 @@ class GymEnvironment:
             action = action.astype(self.env.action_space.dtype)
         observation, reward, terminated, truncated, _ = self.env.step(action)
         return self._vector(observation), float(reward), 0.0 if terminated else 1.0, bool(terminated or truncated)
+
+
+class TaskRows:
+    """B·N envs of one pgmj task for the training loop, as one `pgmj.tasks.vector.EnvBatch`."""
+
+    def __init__(self, config, num_envs: int, step_limit: int | None):
+        from pgmj.tasks import parse_task
+        from pgmj.tasks.vector import EnvBatch
+
+        self.batch = EnvBatch(*parse_task(config.task), num_envs, max_episode_steps=step_limit, **config.task_kwargs)
+
+    def reset(self, row: int, seed: int | None) -> np.ndarray:
+        return self.batch.reset_env(row, seed).astype(np.float32)
+
+    def step(self, rows, actions):
+        observations, rewards, terminated, truncated = self.batch.step(rows, actions)
+        return observations.astype(np.float32), rewards, np.where(terminated, 0.0, 1.0), terminated | truncated
+
+    def close(self):
+        self.batch.close()
+
+
+class AdapterRows:
+    """B·N adapters (`DmEnvironment`, `GymEnvironment`) stepped one by one, behind `TaskRows`'s interface."""
+
+    def __init__(self, adapters):
+        self.adapters = adapters
+
+    def reset(self, row: int, seed: int | None) -> np.ndarray:
+        return self.adapters[row].reset(seed)
+
+    def step(self, rows, actions):
+        results = [self.adapters[row].step(action) for row, action in zip(np.asarray(rows).tolist(), actions)]
+        observations, rewards, discounts, lasts = zip(*results)
+        return np.stack(observations), np.array(rewards), np.array(discounts), np.array(lasts, bool)
+
+    def close(self):
+        pass
+
+
+def env_rows(configs, environments, envs: int, step_limit: int | None):
+    """The loop's B·N envs (row b·N + n: seed b's env n) of `configs` (B TrainConfigs of one group), whose
+    `environments` (their runs' adapters, `make_environment`) serve as each seed's env 0 where adapters step."""
+    first = configs[0]
+    if not first.task.startswith("gym:") and first.env_wrapper is None:
+        return TaskRows(first, len(configs) * envs, step_limit)
+    adapters = []
+    for config, environment in zip(configs, environments):
+        adapters += [environment] + [make_environment(config, config.seed) for _ in range(envs - 1)]
+    return AdapterRows(adapters)
 
 
 def import_function(dotted: str):

@@ -41,6 +41,7 @@ class TrainConfig:
     init_from: str | None = None
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
     task_kwargs: dict = dataclasses.field(default_factory=dict)  # `pgmj.load(..., task_kwargs=)`, e.g. {"speed": 4.0}
+    envs: int = 1  # envs a seed, stepped together; each update on all N envs' segments (`pgmj.training.loop`)
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -68,7 +69,7 @@ class TrainConfig:
             check_task_name(self.task)
         with naming_field("criterion"):
             parse_criterion(self.criterion)
-        for name in ("episodes", "checkpoint_every"):
+        for name in ("episodes", "checkpoint_every", "envs"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ConfigError(name, f"must be a positive integer, got {value!r}")
@@ -130,6 +131,8 @@ def fingerprint(fields: dict) -> str:
     identity = {name: fields.get(name) for name in IDENTITY_FIELDS} | {"engine": FINGERPRINT_ENGINE}
     if fields.get("task_kwargs"):  # hashed only when given: runs without (all before it existed) keep their hash
         identity["task_kwargs"] = fields["task_kwargs"]
+    if fields.get("envs", 1) != 1:  # likewise: one env a seed, as every run before the field, keeps its hash
+        identity["envs"] = fields["envs"]
     return hashlib.sha256(json.dumps(identity, sort_keys=True, default=repr).encode()).hexdigest()[:16]
 
 
@@ -137,6 +140,8 @@ def identity_differences(stored: dict, current: dict) -> list[str]:
     """'seed 1, not 0': the identity fields in which `stored` differs from `current`."""
     differences = [f"{name} {stored.get(name)!r}, not {current.get(name)!r}" for name in IDENTITY_FIELDS
                    if stored.get(name) != current.get(name)]
+    if stored.get("envs", 1) != current.get("envs", 1):
+        differences.append(f"envs {stored.get('envs', 1)!r}, not {current.get('envs', 1)!r}")
     if (stored.get("task_kwargs") or {}) != (current.get("task_kwargs") or {}):
         differences.append(f"task_kwargs {stored.get('task_kwargs') or {}!r}, not {current.get('task_kwargs') or {}!r}")
     return differences

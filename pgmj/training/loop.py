@@ -2,13 +2,18 @@
 
     pgmj train --task cartpole/balance_v0 --agent ppo --seed 0 --episodes 1000 --out runs/ppo0
 
-A round: every seed steps its own environment, one batched policy forward for
-all seeds per step (`pgmj.agents.stacked.ActionSampler`), until its next update
-point (its agent's `update_every` steps, or its episode's end); then every
-seed's segment goes into one batched update (`pgmj.agents.seeds`). So each seed
-sees exactly the sequence of (segment, update) that it would alone: a seed's
-metrics do not depend on which seeds share its batch, nor on how it was run
-(`pgmj train`, `pgmj compare`, `pgmj study`).
+A round: the B seeds × N envs of the batch (N = `TrainConfig.envs`, 1 by
+default) step as one batch (`pgmj.training.adapters.env_rows`: one
+`pgmj.tasks.vector.EnvBatch` for a pgmj task, N MjData a seed, the task's rules
+over arrays), one batched policy forward for all rows per step
+(`pgmj.agents.stacked.ActionSampler`), each row until its next update point
+(its agent's `update_every` steps, or its episode's end); then every seed's
+segments go into one batched update (`pgmj.agents.seeds`). So each seed sees
+exactly the sequence of (segment, update) that it would alone: a seed's metrics
+do not depend on which seeds share its batch, nor on how it was run (`pgmj
+train`, `pgmj compare`, `pgmj study`). A seed's episodes are numbered as they
+start (its N envs in order), and each starts from `episode_seed(seed, episode)`;
+an env whose episode ended starts the next after the round's update.
 
 A run is a folder: ``config.json`` (the run's settings, the agent's
 hyper-parameters that it uses and only those, and the package versions),
@@ -20,10 +25,12 @@ batch's wall clock (the seeds run together).
 
 Randomness: torch is seeded with the seed before the agent is built; seed s's
 actions are drawn from its own generator, PCG64 seeded with (s, `SAMPLER_STREAM`),
-T numbers a round (T fixed per agent and task); episode i's start state from a
+N·T numbers a round (T fixed per agent and task); episode i's start state from a
 seed derived from (s, i). The generators' states are in the checkpoint, so
-`--resume` continues exactly. On CPU the same config gives bit-identical
-metrics (wall_time aside).
+`--resume` continues exactly at N = 1 (a checkpoint is written at an episode's
+end, where the one env starts afresh; at N > 1 the other envs' episodes under way
+are not saved, and a resumed run starts them again). On CPU the same config
+gives bit-identical metrics (wall_time aside).
 
 Bad input is one sentence (ValueError) before anything is written. A policy
 whose outputs or weights stop being finite ends its run with "the policy
@@ -44,7 +51,7 @@ from pgmj.agents.policies import PolicyDiverged, spec_to_dict
 from pgmj.agents.seeds import Segments, Seeds
 from pgmj.agents.stacked import ActionSampler
 from pgmj.training import evaluation, tensorboard_scalars
-from pgmj.training.adapters import episode_seed
+from pgmj.training.adapters import env_rows, episode_seed
 from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, fingerprint, parse_criterion, run_name
 from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
 from pgmj.training.policy_io import load_agent_state
@@ -60,7 +67,7 @@ SAMPLER_STREAM = 0x10C5  # seed s's sampler: PCG64(SeedSequence([seed, SAMPLER_S
 def group_key(config) -> tuple:
     """Seeds of one batch share the architecture, the update and the task."""
     return (config.task, config.agent, config.preset, json.dumps(config.hyper_parameters, sort_keys=True),
-            config.env_wrapper, json.dumps(config.task_kwargs, sort_keys=True))
+            config.env_wrapper, json.dumps(config.task_kwargs, sort_keys=True), config.envs)
 
 
 def checked_seed_optimizer(saved: dict, agent, path) -> dict | None:
@@ -112,6 +119,16 @@ def check_seed_checkpoint(checkpoint: dict, agent, path):
     checked_seed_optimizer(checkpoint["optimizer"], agent, path)
 
 
+class Episode:
+    """One env's episode under way: its number among the seed's episodes, return, length and losses."""
+
+    __slots__ = ("index", "episode_return", "length", "losses")
+
+    def __init__(self, index: int, loss_names):
+        self.index, self.episode_return, self.length = index, 0.0, 0
+        self.losses = {name: [] for name in loss_names}
+
+
 class SeedRun:
     """One seed's run: its folder, agent, environment, sampler and metrics."""
 
@@ -161,24 +178,30 @@ class SeedRun:
         self.scalars = tensorboard_scalars.EpisodeScalars(tensorboard, run_name(config))
         self.returns = [row[1] for row in self.rows]
         self.episode = len(self.rows)
+        self.started = self.episode  # episodes begun (numbered from 0; each env's in turn)
+        self.episodes = {}  # env row -> its Episode under way
         self.checkpointed = len(self.rows)
         self.finished = (self.solved_at is not None and config.until_solved) or self.episode >= config.episodes
 
-    def begin_episode(self) -> np.ndarray:
-        self.episode_return, self.length = 0.0, 0
-        self.losses = {name: [] for name in self.agent.LOSS_NAMES}
-        return self.env.reset(episode_seed(self.config.seed, self.episode))
+    def begin_episode(self, envs, row: int) -> np.ndarray:
+        """The seed's next episode on env `row` of `envs` (`pgmj.training.adapters.env_rows`): its first
+        observation."""
+        episode = Episode(self.started, self.agent.LOSS_NAMES)
+        self.episodes[row] = episode
+        self.started += 1
+        return envs.reset(row, episode_seed(self.config.seed, episode.index))
 
-    def end_episode(self, wall: float, optimizer_state):
+    def end_episode(self, episode, wall: float, optimizer_state):
         config = self.config
         self.episode += 1
-        self.returns.append(self.episode_return)
+        self.returns.append(episode.episode_return)
         alpha = RUNNING_REWARD_ALPHA
-        self.running_reward = alpha * self.episode_return + (1 - alpha) * self.running_reward
+        self.running_reward = alpha * episode.episode_return + (1 - alpha) * self.running_reward
         mean100 = float(np.mean(self.returns[-100:]))
         wall_time = self.wall_before + wall
-        self.rows.append([self.episode, self.episode_return, self.length, self.running_reward, mean100, wall_time]
-                         + [float(np.mean(self.losses[n])) if self.losses[n] else 0.0 for n in self.agent.LOSS_NAMES])
+        self.rows.append([self.episode, episode.episode_return, episode.length, self.running_reward, mean100,
+                          wall_time] + [float(np.mean(episode.losses[n])) if episode.losses[n] else 0.0
+                                        for n in self.agent.LOSS_NAMES])
         self.scalars.write(dict(zip(self.columns, self.rows[-1])))
         if self.solved_at is None and criterion_met(self.criterion, self.running_reward, mean100,
                                                                self.episode):
@@ -289,8 +312,12 @@ def train_seeds(jobs, progress: bool = True, position: int | None = None, evalua
 
 
 def rounds(active, results, total_runs, progress, position):
-    """The rounds of the seeds `active` (SeedRuns) until every one has finished or failed, into `results`."""
+    """The rounds of the seeds `active` (SeedRuns) until every one has finished or failed, into `results`.
+
+    Row r = b·N + n of the batch is seed b's env n (b its place in the first batch); seeds that finish or fail
+    leave, and their rows stand still."""
     first = active[0]
+    N = first.config.envs
     T = first.agent.update_every or first.env.step_limit
     if not T:
         raise ValueError(f"a Monte-Carlo agent's episodes are stored padded to the task's step limit, and "
@@ -298,93 +325,124 @@ def rounds(active, results, total_runs, progress, position):
     discrete = not hasattr(first.agent, "head") or first.agent.head.discrete
     size = first.env.observation_size
 
+    envs = env_rows([run.config for run in active], [run.env for run in active], N, first.env.step_limit)
     seeds = Seeds([run.agent for run in active])
     for i, run in enumerate(active):
         seeds.load_seed(i, run.saved_optimizer)
-    sampler = ActionSampler(first.agent, seeds.stack.arrays)
-    observations = np.stack([run.begin_episode() for run in active]).astype(np.float32)
+
+    def row_sampler():
+        arrays = seeds.stack.arrays  # views of the weights: each update is seen at once
+        if N > 1:  # a copy, each seed's weights N times: made again after each update
+            arrays = {name: np.repeat(array, N, axis=0) for name, array in arrays.items()}
+        return ActionSampler(first.agent, arrays)
+
+    sampler = row_sampler()
+    rows = np.arange(len(active) * N).reshape(len(active), N)  # each active seed's rows
+    observations = np.zeros((rows.size, size), np.float32)
+    for run, own in zip(active, rows):
+        for row in own.tolist():
+            observations[row] = run.begin_episode(envs, row)
     numbers = [run.config.seed for run in active]
     bar = progress_bar(total=sum(run.config.episodes for run in active),
                        initial=sum(run.episode for run in active), disable=not progress, unit="ep", position=position,
                        desc=f"{first.config.agent}:{first.config.preset} {first.config.task} "
                             + (f"s{numbers[0]}" if len(numbers) == 1 else
-                               f"s{min(numbers)}-{max(numbers)} ×{len(numbers)}"))
+                               f"s{min(numbers)}-{max(numbers)} ×{len(numbers)}")
+                            + (f" ×{N} envs" if N > 1 else ""))
     clock = time.perf_counter()
 
     def narrow(keep):
-        nonlocal seeds, sampler, observations
+        nonlocal seeds, sampler, rows
         seeds = seeds.select(keep)
-        sampler = ActionSampler(first.agent, seeds.stack.arrays)
-        observations = observations[keep]
+        rows = rows[keep]
+        sampler = row_sampler()
 
     while active:
         B = len(active)
-        noise = np.stack([sampler.draw(run.rng, T) for run in active])
+        R = B * N
+        flat = rows.reshape(R)  # the batch's rows of the active seeds, seed-major
+        noise = np.stack([sampler.draw(run.rng, N * T).reshape((N, T) + sampler.noise_shape) for run in active])
+        noise = noise.reshape((R, T) + sampler.noise_shape)
         action_shape = () if discrete else sampler.noise_shape
-        segment_obs = np.zeros((B, T, size), np.float32)
-        segment_actions = np.zeros((B, T) + action_shape, np.int64 if discrete else np.float32)
-        rewards = np.zeros((B, T), np.float32)
-        lengths = np.zeros(B, np.int64)
-        next_obs = np.zeros((B, size), np.float32)
-        discounts, over = np.ones(B), np.zeros(B, bool)
+        segment_obs = np.zeros((R, T, size), np.float32)
+        segment_actions = np.zeros((R, T) + action_shape, np.int64 if discrete else np.float32)
+        rewards = np.zeros((R, T), np.float32)
+        lengths = np.zeros(R, np.int64)
+        next_obs = np.zeros((R, size), np.float32)
+        discounts, over = np.ones(R), np.zeros(R, bool)
         failed = {}
-        stepping, t = list(range(B)), 0
-        while stepping:
-            env_actions, actions, finite = sampler.act(observations, noise[:, t])
-            still = []
-            for i in stepping:
-                if not finite[i]:
-                    failed[i] = PolicyDiverged("its outputs are not finite")
-                    continue
-                run = active[i]
-                segment_obs[i, t] = observations[i]
-                segment_actions[i, t] = actions[i]
-                observation, reward, discount, last = run.env.step(env_actions[i])
-                rewards[i, t] = reward
-                run.episode_return += reward
-                run.length += 1
-                if last or t + 1 == T:
-                    lengths[i], next_obs[i], discounts[i], over[i] = t + 1, observation, discount, last
-                    if not last:
-                        observations[i] = observation
-                else:
-                    observations[i] = observation
-                    still.append(i)
-            stepping, t = still, t + 1
+        stepping, t = np.arange(R), 0  # indices into the active rows
+        while len(stepping):
+            env_actions, actions, finite = sampler.act(observations[flat], noise[:, t])
+            if not finite[stepping].all():  # a seed whose outputs are not finite stops stepping, all its envs
+                for k in stepping[~finite[stepping]].tolist():
+                    failed.setdefault(k // N, PolicyDiverged("its outputs are not finite"))
+                stepping = np.array([k for k in stepping.tolist() if k // N not in failed], np.intp)
+                if not len(stepping):
+                    break
+            segment_obs[stepping, t] = observations[flat[stepping]]
+            segment_actions[stepping, t] = actions[stepping]
+            step_actions = (env_actions[stepping] if isinstance(env_actions, np.ndarray)
+                            else [env_actions[k] for k in stepping.tolist()])
+            stepped, step_rewards, step_discounts, lasts = envs.step(flat[stepping], step_actions)
+            rewards[stepping, t] = step_rewards
+            ends = lasts | (t + 1 == T)
+            for k, reward in zip(stepping.tolist(), step_rewards.tolist()):
+                episode = active[k // N].episodes[flat[k]]
+                episode.episode_return += reward
+                episode.length += 1
+            observations[flat[stepping]] = stepped
+            done = stepping[ends]
+            lengths[done], next_obs[done] = t + 1, stepped[ends]
+            discounts[done], over[done] = step_discounts[ends], lasts[ends]
+            stepping, t = stepping[~ends], t + 1
         if failed:  # a seed whose policy diverged leaves the batch before the update
-            keep = [i for i in range(B) if i not in failed]
-            for i, error in failed.items():
-                results[active[i].index] = active[i].diverged(error)
-            active = [active[k] for k in keep]
+            keep = [b for b in range(B) if b not in failed]
+            for b, error in failed.items():
+                results[active[b].index] = active[b].diverged(error)
+            active = [active[b] for b in keep]
             if not active:
                 break
+            kept_rows = (np.asarray(keep)[:, None] * N + np.arange(N)).reshape(-1)
             narrow(keep)
             segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over = (
-                a[keep] for a in (segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over))
-        # the agent's own update, on every seed's segment (`pgmj.agents.seeds.SeedAgent.update`)
-        terms = seeds.agents[0].update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts))
+                a[kept_rows] for a in (segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over))
+        # the agent's own update, on every seed's segments (`pgmj.agents.seeds.SeedAgent.update`)
+        terms = seeds.agents[0].update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts,
+                                                envs=N))
+        if N > 1:
+            sampler = row_sampler()
         finite_weights = seeds.stack.finite_rows()
         wall = time.perf_counter() - clock
-        for i, run in enumerate(active):
-            if not finite_weights[i]:
+        ended = False
+        for b, run in enumerate(active):
+            if not finite_weights[b]:
                 results[run.index] = run.diverged("its weights are not finite after an update")
                 run.finished = True
                 continue
-            for name, value in terms[i].items():
-                run.losses[name].append(value)
-            if over[i]:
-                run.end_episode(wall, lambda i=i: seeds.seed_state(i))
+            for n, row in enumerate(rows[b].tolist()):
+                episode = run.episodes[row]
+                for name, value in terms[b * N + n].items():
+                    episode.losses[name].append(value)
+            for n, row in enumerate(rows[b].tolist()):
+                if not over[b * N + n] or run.finished:
+                    continue
+                ended = True
+                run.end_episode(run.episodes.pop(row), wall, lambda b=b: seeds.seed_state(b))
                 bar.update(1)
-                if run.finished:
-                    results[run.index] = run.finish()
-                else:
-                    observations[i] = run.begin_episode()
-        keep = [i for i, run in enumerate(active) if not run.finished]
+            if run.finished:
+                results[run.index] = run.finish()
+                continue
+            for n, row in enumerate(rows[b].tolist()):
+                if over[b * N + n]:
+                    observations[row] = run.begin_episode(envs, row)
+        keep = [b for b, run in enumerate(active) if not run.finished]
         if len(keep) < len(active):
-            active = [active[k] for k in keep]
+            active = [active[b] for b in keep]
             if active:
                 narrow(keep)
-        if progress and over.any():  # refresh=False: tqdm redraws at its own pace, not every round
+        if progress and ended:  # refresh=False: tqdm redraws at its own pace, not every round
             solved = sum(isinstance(r, dict) and r["solved"] for r in results)
             bar.set_postfix(solved=f"{solved}/{total_runs}", refresh=False)
     bar.close()
+    envs.close()

@@ -76,6 +76,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--env-wrapper", default=None, metavar="MODULE:FUNCTION")
     parser.add_argument("--task-kwargs", type=task_kwargs_argument, default=None, metavar="JSON",
                         help='the task\'s keyword arguments as a JSON object, e.g. \'{"speed": 4.0}\'')
+    parser.add_argument("--envs", type=int, default=None, metavar="N",
+                        help=f"envs a seed, stepped together, each update on all N; default {TrainConfig.envs}")
     parser.add_argument("--init-from", default=None, metavar="RUN_OR_POLICY")
     parser.add_argument("--out", default=None, help="the run folder (e.g. runs/NAME)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
@@ -99,7 +101,7 @@ def hyper_parameters_from_args(args) -> dict:
 
 
 RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "checkpoint_every", "env_wrapper",
-             "init_from", "task_kwargs")
+             "init_from", "task_kwargs", "envs")
 
 
 def task_kwargs_argument(text: str) -> dict:
