@@ -97,11 +97,12 @@ class GymEnvironment:
 class TaskRows:
     """B·N envs of one pgmj task for the training loop, as one `pgmj.tasks.vector.EnvBatch`."""
 
-    def __init__(self, config, num_envs: int, step_limit: int | None):
+    def __init__(self, config, num_envs: int, step_limit: int | None, threads: int | None = None):
         from pgmj.tasks import parse_task
         from pgmj.tasks.vector import EnvBatch
 
-        self.batch = EnvBatch(*parse_task(config.task), num_envs, max_episode_steps=step_limit, **config.task_kwargs)
+        self.batch = EnvBatch(*parse_task(config.task), num_envs, max_episode_steps=step_limit, threads=threads,
+                              **config.task_kwargs)
 
     def reset(self, row: int, seed: int | None) -> np.ndarray:
         return self.batch.reset_env(row, seed).astype(np.float32)
@@ -132,12 +133,12 @@ class AdapterRows:
         pass
 
 
-def env_rows(configs, environments, envs: int, step_limit: int | None):
+def env_rows(configs, environments, envs: int, step_limit: int | None, threads: int | None = None):
     """The loop's B·N envs (row b·N + n: seed b's env n) of `configs` (B TrainConfigs of one group), whose
     `environments` (their runs' adapters, `make_environment`) serve as each seed's env 0 where adapters step."""
     first = configs[0]
     if not first.task.startswith("gym:") and first.env_wrapper is None:
-        return TaskRows(first, len(configs) * envs, step_limit)
+        return TaskRows(first, len(configs) * envs, step_limit, threads)
     adapters = []
     for config, environment in zip(configs, environments):
         adapters += [environment] + [make_environment(config, config.seed) for _ in range(envs - 1)]

@@ -277,12 +277,14 @@ def train(config, out, progress: bool = True, position: int | None = None, evalu
 
 
 def train_seeds(jobs, progress: bool = True, position: int | None = None, evaluate_checkpoints: bool = False,
-                tensorboard=None, extend: bool = False) -> list:
+                tensorboard=None, extend: bool = False, threads: int | None = None) -> list:
     """Trains (or resumes) the runs [(TrainConfig, folder)] of one `group_key` together.
 
     Returns, in order, each run's summary, or the exception that stopped that run (a bad folder, a diverged
     policy); the other runs go on. `evaluate_checkpoints`, `tensorboard` and `extend` as in `train`; each run
-    holds its folder's lock while it trains, and its folder is judged holding it."""
+    holds its folder's lock while it trains, and its folder is judged holding it. `threads`: the physics'
+    threads (`pgmj.tasks.vector.EnvBatch`; None: the CPUs this process may use; a pool of W workers gives each
+    its share)."""
     torch.set_num_threads(1)
     keys = {group_key(config) for config, _ in jobs}
     if len(keys) > 1:
@@ -304,14 +306,14 @@ def train_seeds(jobs, progress: bool = True, position: int | None = None, evalua
     created = list(active)
     try:
         if active:
-            rounds(active, results, len(jobs), progress, position)
+            rounds(active, results, len(jobs), progress, position, threads)
         return results
     finally:  # a run that did not finish (an error escaped) lets go of its folder
         for run in created:
             run.release()
 
 
-def rounds(active, results, total_runs, progress, position):
+def rounds(active, results, total_runs, progress, position, threads=None):
     """The rounds of the seeds `active` (SeedRuns) until every one has finished or failed, into `results`.
 
     Row r = b·N + n of the batch is seed b's env n (b its place in the first batch); seeds that finish or fail
@@ -325,7 +327,7 @@ def rounds(active, results, total_runs, progress, position):
     discrete = not hasattr(first.agent, "head") or first.agent.head.discrete
     size = first.env.observation_size
 
-    envs = env_rows([run.config for run in active], [run.env for run in active], N, first.env.step_limit)
+    envs = env_rows([run.config for run in active], [run.env for run in active], N, first.env.step_limit, threads)
     seeds = Seeds([run.agent for run in active])
     for i, run in enumerate(active):
         seeds.load_seed(i, run.saved_optimizer)

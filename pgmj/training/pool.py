@@ -86,11 +86,12 @@ def chunks(jobs, workers: int) -> list[list[int]]:
 
 
 def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = False, tensorboard=None,
-                  positions=None) -> list[dict]:
+                  positions=None, threads: int | None = None) -> list[dict]:
     """A chunk of runs [(config fields, folder)] of one agent and task (`chunks`), trained together in one process
     (`pgmj.training.loop.train_seeds`); each result as `run_job` gives it.
 
-    `positions`: a queue of free terminal lines (1, 2, ...), one per worker; the chunk's bars take one while it runs."""
+    `positions`: a queue of free terminal lines (1, 2, ...), one per worker; the chunk's bars take one while it runs.
+    `threads`: the physics' threads (`pgmj.training.loop.train_seeds`)."""
     from pgmj.training.config import TrainConfig
     from pgmj.training.loop import train_seeds
 
@@ -98,7 +99,7 @@ def run_chunk_job(payload, progress: bool = True, evaluate_checkpoints: bool = F
     try:
         configs = [(TrainConfig(**fields), folder) for fields, folder in payload]
         results = train_seeds(configs, progress=progress, position=position,
-                              evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard)
+                              evaluate_checkpoints=evaluate_checkpoints, tensorboard=tensorboard, threads=threads)
     except Exception as error:  # noqa: BLE001  (every run of the chunk is reported failed)
         results = [error] * len(payload)
     finally:
@@ -118,6 +119,18 @@ def _describe(result) -> str:
     return f"{result['folder']}: {solved}, {summary['episodes']} episodes{greedy}, {summary['wall_time']:.1f} s"
 
 
+def physics_threads(backend: str, workers: int) -> int | None:
+    """Each chunk's physics threads (`pgmj.tasks.vector.EnvBatch`): a Ray task's one CPU, a local worker's share
+    of this machine's CPUs (more threads than cores hand the GIL over through a busy scheduler: 2 workers of 2
+    threads each on 2 cores ran the cart-pole's 50-seed compare 2.6× slower than 1 thread each, measured), or
+    (one process) None, every CPU."""
+    if backend == "ray":
+        return 1
+    if workers <= 1:
+        return None
+    return max(1, len(os.sched_getaffinity(0)) // workers)
+
+
 def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
              evaluate_checkpoints=False, tensorboard=None, progress=True, report=None) -> list[dict]:
     """Runs [(TrainConfig, folder)]; returns their results in order (dicts: folder, ok, summary or error).
@@ -126,7 +139,8 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
     bar (or log lines). `report(result)` is called as each run ends (default: one line, `_describe`)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
-    options = {"evaluate_checkpoints": evaluate_checkpoints, "tensorboard": tensorboard, "progress": progress}
+    options = {"evaluate_checkpoints": evaluate_checkpoints, "tensorboard": tensorboard, "progress": progress,
+               "threads": physics_threads(backend, workers)}
     payload = [(dataclasses.asdict(config), str(folder)) for config, folder in jobs]
     results = [None] * len(payload)
     bar = progress_bar(total=len(payload), desc=description, unit="run", disable=description is None)
