@@ -13,37 +13,6 @@ CAR = bicycle.CAR
 MODEL = bicycle.MODELS["stl"]
 
 
-def random_inputs(rng, count):
-    """States (x, y, ψ, v_x, v_y, r, s_ref) and inputs (a, δ, a_x) across the model's branches: v_x near 0 (the
-    1e-3 m/s floor) in a tenth of them, large slip (saturated axles), load transfer past an unloaded axle (a_x·h >
-    g·l_r) in a fifth."""
-    for i in range(count):
-        q = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-4, 4), rng.uniform(-1, 6), rng.uniform(-3, 3),
-                      rng.uniform(-8, 8), 0.0])
-        if i % 10 == 0:
-            q[3] = rng.uniform(-2e-3, 2e-3)
-        q[6] = q[3] + rng.uniform(-2, 2)
-        accel_x = rng.uniform(-30, 30) if i % 5 == 0 else rng.uniform(-10, 10)
-        yield q, rng.uniform(-CAR.accel_max, CAR.accel_max), rng.uniform(-CAR.steer_max, CAR.steer_max), accel_x
-
-
-def test_the_float_rates_are_the_numpy_derivative():
-    """`single_track.saturating_rates` against `single_track.derivative` (law "linear"): 1e-12 relative (to
-    max(|ḟ|, 1)), over 2000 random states: a third or more with the rear axle past its saturation slip 1/C_Sr,
-    a tenth or more short of it."""
-    rng = np.random.default_rng(0)
-    worst, equal, saturated, count = 0.0, 0, 0, 2000
-    for q, accel, steer, accel_x in random_inputs(rng, count):
-        batch = single_track.derivative(q, accel, steer, CAR, "linear", accel_x)
-        floats = np.array(single_track.saturating_rates(tuple(q.tolist()), accel, steer, accel_x, CAR))
-        worst = max(worst, float(np.max(np.abs(floats - batch) / np.maximum(np.abs(batch), 1.0))))
-        equal += np.array_equal(floats, batch)
-        saturated += abs(float(single_track.rear_sideslip(q, CAR))) > 1 / CAR.C_Sr
-    print(f"max relative |floats − numpy| {worst:.2g} (bit-equal in {equal}/{count}); rear saturated in "
-          f"{saturated}/{count}")
-    assert worst <= 1e-12 and saturated >= count // 3 and count - saturated >= count // 10
-
-
 def drive(physics, steps, steer, accel, speed):
     """The task's commands, one control step each: φ_ref, a and the drive servo's mid-step reference (the task's
     ramp of s_ref by a, `pgmj.tasks.f1tenth.servo_references`); the planar state after each."""
@@ -60,19 +29,19 @@ def drive(physics, steps, steer, accel, speed):
 def test_the_world_steps_single_track_simulate():
     """The same inputs through the world (`BicyclePhysics("stl")`) and `single_track.simulate` at the world's
     substep: 3 s from 2.5 m/s, throttle then brake, the steering swept to full lock both ways (into the
-    saturated range and a spin). The planar states agree to 1e-6 (m, rad, m/s, rad/s): rounding (the
-    float rates against numpy's, s_ref from its mid-step value) grown through the spin."""
+    saturated range and a spin). The planar states agree to 1e-6 (m, rad, m/s, rad/s): rounding (s_ref from its
+    mid-step value, the world's time from its substeps) grown through the spin."""
     steps = 150
     t = np.arange(steps) * 0.02
     steer = CAR.steer_max * np.clip(np.sin(2.2 * t) * 1.6, -1, 1)
     accel = np.where(t < 1.0, 1.5, np.where(t < 2.0, 0.0, -1.5))
-    physics = bicycle.BicyclePhysics("stl")
+    physics = bicycle.BicyclePhysics("stl").env(0)
     physics.place(0.0, 0.0, 0.0, 2.5, steer[0])
     world, substeps = drive(physics, steps, steer, accel, 2.5)
     start = single_track.from_rear_axle(np.array((0.0, 0.0, 0.0, 2.5)), steer[0], CAR)
     run = single_track.simulate(start, np.repeat(accel, substeps), np.repeat(steer, substeps), physics.timestep(),
                                 CAR, "linear")[substeps::substeps]
-    reference = np.array([MODEL.planar(tuple(q.tolist()), None) for q in run])
+    reference = np.array(MODEL.planar(run.T, None)).T
     error = np.abs(world - reference).max(axis=0)
     beta = np.abs(single_track.rear_sideslip(run, CAR)).max()
     print("max |world − single_track.simulate| (x, y, θ, ẋ, ẏ, θ̇):", " ".join(f"{e:.2g}" for e in error),
@@ -104,7 +73,7 @@ def test_the_skid_pad_saturates_where_the_linear_single_track_keeps_growing():
     (`pgmj.reference.limit.full_lock_coulomb_limit`, 0.90·μ·g), where ``st``'s grows as v²; in the linear range
     (1.5 m/s, 0.29·μ·g) the two agree within 5%."""
     speeds = (1.5, 2.5, 3.0, 4.0, 5.0)
-    peak = {model: [cog_acceleration(bicycle.BicyclePhysics(model), s) for s in speeds] for model in ("st", "stl")}
+    peak = {model: [cog_acceleration(bicycle.BicyclePhysics(model).env(0), s) for s in speeds] for model in ("st", "stl")}
     mu_g, coulomb = CAR.mu * G, min(limit.full_lock_coulomb_limit(CAR)) * CAR.mu * G
     print(f"μ·g {mu_g:.2f} m/s², full-lock Coulomb limit {coulomb:.2f} m/s²")
     for k, s in enumerate(speeds):

@@ -26,7 +26,7 @@ def test_unknown_model_names_the_valid_ones():
 
 @pytest.mark.parametrize("model", sorted(bicycle.MODELS))
 def test_a_placed_car_rolls_without_slip_on_every_model(model):
-    physics = bicycle.BicyclePhysics(model)
+    physics = bicycle.BicyclePhysics(model).env(0)
     physics.place(1.0, 2.0, 0.3, 2.0, 0.2)
     x, y, theta, vx, vy, yaw_rate = physics.planar_state()
     assert (x, y, theta) == pytest.approx((1.0, 2.0, 0.3))

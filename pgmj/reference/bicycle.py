@@ -1,7 +1,8 @@
 """Reference models of the car: the seed's kinematic bicycle and the dynamic single-track model.
 
-Both are numpy-vectorised over a batch of states, integrated with RK4 at a
-chosen dt from a time series of inputs (a, φ), and see the car's input limits
+Both are numpy-vectorised over a batch of states (one function each, `kinematic_derivative` and
+`single_track_derivative`: the training worlds of `pgmj.tasks.bicycle` step them too), integrated with the one RK4
+(`rk4_step`) at a chosen dt from a time series of inputs (a, φ), and see the car's input limits
 (`limit_accel`, `limit_steer_rate`, |φ| ≤ steer_max) through the same
 functions the MJCF task uses.
 
@@ -96,35 +97,6 @@ def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1T
                      np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
 
 
-def kinematic_rates(state, accel, steer, p: VehicleParameters = F1TENTH) -> tuple:
-    """`kinematic_derivative` of one state of plain floats (x, y, θ, s): a tuple, the same operations in the same
-    order (math's cos, sin and tan are numpy's, bit for bit), without numpy's per-call cost."""
-    _, _, theta, s = state
-    return s * math.cos(theta), s * math.sin(theta), s * math.tan(steer) / p.wheelbase, accel
-
-
-def single_track_rates(state, steer_rate, accel, p: VehicleParameters = F1TENTH) -> tuple:
-    """`single_track_derivative` of one state of plain floats (x, y, δ, v, ψ, ψ̇, β): a tuple, the same operations in
-    the same order as the branch that the batch version keeps (``v*v`` where it squares an array, ``c ** 2``, C's pow,
-    where it squares a numpy scalar), so the result is equal bit for bit."""
-    _, _, delta, v, psi, r, beta = state
-    lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
-    L = lf + lr
-    if abs(v) < KINEMATIC_SWITCH:  # f1tenth_gym's kinematic branch
-        r_dot = accel / L * math.tan(delta) + v / (L * math.cos(delta) ** 2) * steer_rate
-        return (v * math.cos(psi), v * math.sin(psi), steer_rate, accel, v * math.tan(delta) / L, r_dot, 0.0)
-    load_f = G * lr - accel * h
-    load_r = G * lf + accel * h
-    r_dot = (-mu * m / (v * I * L) * (lf ** 2 * p.C_Sf * load_f + lr ** 2 * p.C_Sr * load_r) * r
-             + mu * m / (I * L) * (lr * p.C_Sr * load_r - lf * p.C_Sf * load_f) * beta
-             + mu * m / (I * L) * lf * p.C_Sf * load_f * delta)
-    beta_dot = ((mu / (v * v * L) * (p.C_Sr * load_r * lr - p.C_Sf * load_f * lf) - 1) * r
-                - mu / (v * L) * (p.C_Sr * load_r + p.C_Sf * load_f) * beta
-                + mu / (v * L) * p.C_Sf * load_f * delta)
-    heading = psi + beta
-    return v * math.cos(heading), v * math.sin(heading), steer_rate, accel, r, r_dot, beta_dot
-
-
 def steady_state_yaw_rate(speed, steer, p: VehicleParameters = F1TENTH):
     """The ST model's linear steady state with the car's exact steering geometry:
     r = v·tan φ / (L + K·v²/g), K = `VehicleParameters.understeer_gradient` (rad/g).
@@ -159,31 +131,15 @@ def linear_single_track(speed, p: VehicleParameters = F1TENTH):
     return a, np.array([[0.0], [0.0], [b_vy], [b_r]])
 
 
-def rk4_step(derivative, state, dt, *inputs):
-    """One classical Runge-Kutta step with the inputs held over the step."""
-    k1 = derivative(state, *inputs)
+def rk4_step(derivative, state, dt, *inputs, k1=None):
+    """One classical Runge-Kutta step with the inputs held over the step; `k1`: the rates at the step's start, if
+    the caller has them already (the saturating single track reads them for its load transfer)."""
+    if k1 is None:
+        k1 = derivative(state, *inputs)
     k2 = derivative(state + 0.5 * dt * k1, *inputs)
     k3 = derivative(state + 0.5 * dt * k2, *inputs)
     k4 = derivative(state + dt * k3, *inputs)
     return state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-def rk4_floats(rates, state: tuple, dt: float, *inputs) -> tuple:
-    """`rk4_step` on a tuple of plain floats with a `rates` function of tuples (`kinematic_rates`,
-    `single_track_rates`): the same operations, element by element, so the same bits."""
-    return rk4_floats_from(rates, state, dt, *inputs)[0]
-
-
-def rk4_floats_from(rates, state: tuple, dt: float, *inputs) -> tuple:
-    """`rk4_floats` and the rates at the step's start, k1 (the saturating single track's load transfer reads its
-    v̇_x, `pgmj.reference.single_track.simulate`): (the new state, k1)."""
-    half = 0.5 * dt
-    k1 = rates(state, *inputs)
-    k2 = rates(tuple([q + half * k for q, k in zip(state, k1)]), *inputs)
-    k3 = rates(tuple([q + half * k for q, k in zip(state, k2)]), *inputs)
-    k4 = rates(tuple([q + dt * k for q, k in zip(state, k3)]), *inputs)
-    sixth = dt / 6.0
-    return tuple([q + sixth * (a + 2 * b + 2 * c + d) for q, a, b, c, d in zip(state, k1, k2, k3, k4)]), k1
 
 
 def _series(values, batch_shape):
@@ -207,21 +163,10 @@ def simulate_kinematic(state0, accel, steer, dt, p: VehicleParameters = F1TENTH,
     steer_ref = limit_steer_rate(steer, dt, steer[0] if steer0 is None else steer0, p)
     out = np.empty((steps + 1,) + state.shape)
     out[0] = state
-    L = p.wheelbase
-    x, y, theta, s = (state[..., i].copy() for i in range(4))
     for k in range(steps):
-        a = limit_accel(s, accel[k], p)
-        w = np.tan(steer_ref[k]) / L
-        # RK4 of the seed eq. written out: s is linear in time over the step, so is θ̇
-        s2, s4 = s + 0.5 * dt * a, s + dt * a
-        t2 = theta + 0.5 * dt * s * w
-        t3 = theta + 0.5 * dt * s2 * w
-        t4 = theta + dt * s2 * w
-        x = x + dt / 6 * (s * np.cos(theta) + 2 * s2 * np.cos(t2) + 2 * s2 * np.cos(t3) + s4 * np.cos(t4))
-        y = y + dt / 6 * (s * np.sin(theta) + 2 * s2 * np.sin(t2) + 2 * s2 * np.sin(t3) + s4 * np.sin(t4))
-        theta = theta + dt / 6 * w * (s + 4 * s2 + s4)
-        s = s4
-        out[k + 1, ..., 0], out[k + 1, ..., 1], out[k + 1, ..., 2], out[k + 1, ..., 3] = x, y, theta, s
+        a = limit_accel(state[..., 3], accel[k], p)
+        state = rk4_step(kinematic_derivative, state, dt, a, steer_ref[k], p)
+        out[k + 1] = state
     return out
 
 

@@ -26,9 +26,8 @@ F_y,max = √((μ·F_z)² − F_x²), and follows one of `TYRE_LAWS`:
   linear law gives F_max. The slip car's hinge is the linear law, so ``"linear"`` is its reference; Fiala's
   is there to show how much the tyre law matters.
 
-Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the given dt. `saturating_rates` is
-`derivative` with the ``"linear"`` law on one state of plain floats, for the ``stl`` training world
-(`pgmj.tasks.bicycle`); tests/test_bicycle_saturating.py holds the two together.
+Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the given dt (`pgmj.reference.bicycle.rk4_step`).
+`derivative` with the ``"linear"`` law is also the ``stl`` training world's (`pgmj.tasks.bicycle`), batched over its envs.
 """
 
 import math
@@ -79,37 +78,6 @@ def derivative(state, accel, steer, p: VehicleParameters = F1TENTH, law="linear"
                      np.broadcast_to(accel, vx.shape)], axis=-1)
 
 
-def _clip(value, bound):
-    """np.clip(value, −bound, bound) of floats (bound ≥ 0), NaN passing through, faster than min(max())."""
-    return bound if value > bound else -bound if value < -bound else value
-
-
-def saturating_rates(state, accel, steer, accel_x, p: VehicleParameters = F1TENTH) -> tuple:
-    """`derivative` with the ``"linear"`` law of one state of plain floats (x, y, ψ, v_x, v_y, r, s_ref): a tuple,
-    the same operations in the same order (np.clip and np.maximum as comparisons), without numpy's per-call cost."""
-    _, _, psi, vx, vy, r, s_ref = state
-    m, I, lf, lr, h, mu = p.mass, p.yaw_inertia, p.lf, p.lr, p.h, p.mu
-    L = lf + lr
-    vxs = 1e-3 if abs(vx) < 1e-3 else vx
-    alpha_f = steer - math.atan2(vy + lf * r, vxs)
-    alpha_r = -math.atan2(vy - lr * r, vxs)
-    load_f = m * (G * lr - accel_x * h) / L
-    load_r = m * (G * lf + accel_x * h) / L
-    load_f, load_r = (0.0 if load_f < 0.0 else load_f), (0.0 if load_r < 0.0 else load_r)  # NaN passes, as in numpy
-    grip_f, grip_r = mu * load_f, mu * load_r
-    fx_f = _clip(0.5 * m * accel, grip_f)
-    fx_r = _clip(0.5 * m * accel + p.speed_kv * (s_ref - vx), grip_r)
-    room_f, room_r = math.sqrt(grip_f * grip_f - fx_f * fx_f), math.sqrt(grip_r * grip_r - fx_r * fx_r)
-    fy_f = _clip(mu * p.C_Sf * load_f * alpha_f, room_f)
-    fy_r = _clip(mu * p.C_Sr * load_r * alpha_r, room_r)
-    c, s = math.cos(steer), math.sin(steer)
-    vx_dot = (fx_r + fx_f * c - fy_f * s) / m + vy * r
-    vy_dot = (fy_r + fx_f * s + fy_f * c) / m - vx * r
-    r_dot = (lf * (fy_f * c + fx_f * s) - lr * fy_r) / I
-    cp, sp = math.cos(psi), math.sin(psi)
-    return vx * cp - vy * sp, vx * sp + vy * cp, r, vx_dot, vy_dot, r_dot, accel
-
-
 def from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
     """State for a car at rear-axle (x, y, θ) and speed s rolling on the kinematic circle of `steer`."""
     x, y, theta, speed = np.moveaxis(np.asarray(pose_speed, float), -1, 0)
@@ -143,8 +111,8 @@ def simulate(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, law="line
     for k in range(len(accel)):
         def f(q, a=accel[k], d=steer_ref[k]):
             return derivative(q, a, d, p, law, accel_x)
-        new = rk4_step(lambda q: f(q), state, dt)
         d = f(state)
+        new = rk4_step(lambda q: f(q), state, dt, k1=d)
         accel_x = d[..., 3] - state[..., 4] * state[..., 5]
         state = new
         out[k + 1] = state

@@ -18,11 +18,12 @@ and gives the same named readings and commands (``planar_state``, ``speed``, ``s
 takes a and the speed reference as the task gives them to the MuJoCo car's motors (`BicyclePhysics.command`).
 
 One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``step``, ``planar``
-and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on a state that is a tuple of plain
-floats (`pgmj.reference.bicycle.rk4_floats`: the batch equations' arithmetic, bit for bit for ks and st, to 1e-12 for
-stl's `pgmj.reference.single_track.saturating_rates`, at a tenth to a twentieth of their cost a step;
-``scripts/bench_env.py``). Tasks: ``lane``, ``lane_continuous`` and ``race``, with their ``task_kwargs``.
-The episode ends with discount 0 if the state stops being finite (`BicycleEnvironment`).
+and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs, one row a
+variable: (size, N), each row contiguous. Each model's equations are one function of `pgmj.reference` over arrays,
+integrated by its one RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code, and
+`BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
+``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0 if the state stops
+being finite (`BicycleEnvironment`).
 """
 
 import contextlib
@@ -41,24 +42,33 @@ CAR = f1tenth.CAR
 DEFAULT_MODEL = "st"
 
 
+def by_rows(derivative, *parameters):
+    """A `pgmj.reference` derivative of states (..., size) as one of states (size, N), each row contiguous (so that
+    numpy's kernels see every variable as one contiguous array, whatever N is)."""
+    def rates(state, *inputs):
+        return np.ascontiguousarray(derivative(state.T, *inputs, *parameters).T)
+    return rates
+
+
 class Kinematic:
     """The seed's kinematic bicycle, rear-axle state (x, y, θ, s); the steering is the servo's reference φ."""
 
     size = 4
     speed_servo = False  # the speed is the integral of a, limited at the car's speed (`BicyclePhysics.step`)
+    rates = staticmethod(by_rows(equations.kinematic_derivative, CAR))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
-        return float(x), float(y), float(theta), float(speed)
+        return np.array((x, y, theta, speed), dtype=float)
 
-    @staticmethod
-    def step(state, steer, accel, dt):
-        return equations.rk4_floats(equations.kinematic_rates, state, dt, accel, steer, CAR)
+    @classmethod
+    def step(cls, state, steer, accel, dt):
+        return equations.rk4_step(cls.rates, state, dt, accel, steer)
 
     @staticmethod
     def planar(state, steer):
         x, y, theta, s = state
-        return x, y, theta, s * math.cos(theta), s * math.sin(theta), s * math.tan(steer) / CAR.wheelbase
+        return x, y, theta, s * np.cos(theta), s * np.sin(theta), s * np.tan(steer) / CAR.wheelbase
 
     @staticmethod
     def steer_angle(state, steer):
@@ -70,29 +80,31 @@ class SingleTrack:
 
     size = 7
     speed_servo = False
+    rates = staticmethod(by_rows(equations.single_track_derivative, CAR))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
         state = equations.single_track_from_rear_axle((x, y, theta, speed), steer)
         state[3] = speed / math.cos(state[6])  # rolling without slip, the CoG moves faster than the rear axle
-        return tuple(state.tolist())
+        return state
 
-    @staticmethod
-    def step(state, steer, accel, dt):
+    @classmethod
+    def step(cls, state, steer, accel, dt):
         """The rate that brings δ to the reference within the step, at most steer_rate_max, held over the step
         (`pgmj.reference.bicycle.simulate_single_track`'s rule)."""
-        rate = min(max((steer - state[2]) / dt, -CAR.steer_rate_max), CAR.steer_rate_max)
-        return equations.rk4_floats(equations.single_track_rates, state, dt, rate, accel, CAR)
+        rate = np.clip((steer - state[2]) / dt, -CAR.steer_rate_max, CAR.steer_rate_max)
+        return equations.rk4_step(cls.rates, state, dt, rate, accel)
 
     @staticmethod
     def planar(state, steer):
         """The rear axle's (x, y, θ, ẋ, ẏ, θ̇): the CoG's velocity v(cos(ψ+β), sin(ψ+β)) plus ψ̇ẑ × (−lr ê_ψ)."""
         x, y, delta, v, psi, r, beta = state
-        if abs(v) < equations.KINEMATIC_SWITCH:  # the model's kinematic branch: β = 0, ψ̇ = v tan δ / L
-            beta, r = 0.0, v * math.tan(delta) / CAR.wheelbase
-        c, s = math.cos(psi), math.sin(psi)
-        return (x - CAR.lr * c, y - CAR.lr * s, psi, v * math.cos(psi + beta) + r * CAR.lr * s,
-                v * math.sin(psi + beta) - r * CAR.lr * c, r)
+        kinematic = np.abs(v) < equations.KINEMATIC_SWITCH  # the model's kinematic branch: β = 0, ψ̇ = v tan δ / L
+        beta = np.where(kinematic, 0.0, beta)
+        r = np.where(kinematic, v * np.tan(delta) / CAR.wheelbase, r)
+        c, s = np.cos(psi), np.sin(psi)
+        return (x - CAR.lr * c, y - CAR.lr * s, psi, v * np.cos(psi + beta) + r * CAR.lr * s,
+                v * np.sin(psi + beta) - r * CAR.lr * c, r)
 
     @staticmethod
     def steer_angle(state, steer):
@@ -113,27 +125,32 @@ class SaturatingSingleTrack:
     speed_servo = True  # the drive takes the task's speed reference (`BicyclePhysics.command`)
 
     @staticmethod
+    def rates(body, accel, steer, accel_x):
+        return np.ascontiguousarray(single_track.derivative(body.T, accel, steer, CAR, "linear", accel_x).T)
+
+    @staticmethod
     def place(x, y, theta, speed, steer):
         """Rolling without slip on the kinematic circle of `steer` (`pgmj.reference.single_track.from_rear_axle`)."""
         state = single_track.from_rear_axle((x, y, theta, speed), steer, CAR)
-        return (*state.tolist(), float(steer), 0.0)
+        return np.array((*state.tolist(), float(steer), 0.0))
 
     @staticmethod
     def with_speed_reference(state, speed_ref):
-        return (*state[:6], speed_ref, *state[7:])
+        state[6] = speed_ref
 
-    @staticmethod
-    def step(state, steer, accel, dt):
+    @classmethod
+    def step(cls, state, steer, accel, dt):
         delta = equations.steer_rate_step(state[7], steer, dt, CAR)
-        body, start = equations.rk4_floats_from(single_track.saturating_rates, state[:7], dt, accel, delta, state[8],
-                                                CAR)
-        return (*body, delta, start[3] - state[4] * state[5])
+        body = np.ascontiguousarray(state[:7])
+        start = cls.rates(body, accel, delta, state[8])
+        body = equations.rk4_step(cls.rates, body, dt, accel, delta, state[8], k1=start)
+        return np.concatenate((body, delta[None], (start[3] - state[4] * state[5])[None]))
 
     @staticmethod
     def planar(state, steer):
         """The rear axle's (x, y, θ, ẋ, ẏ, θ̇): its body-frame velocity is (v_x, v_y − l_r·r)."""
         x, y, psi, vx, vy, r = state[:6]
-        c, s = math.cos(psi), math.sin(psi)
+        c, s = np.cos(psi), np.sin(psi)
         vy_rear = vy - CAR.lr * r
         return x - CAR.lr * c, y - CAR.lr * s, psi, vx * c - vy_rear * s, vx * s + vy_rear * c, r
 
@@ -145,47 +162,82 @@ class SaturatingSingleTrack:
 MODELS = {"ks": Kinematic, "st": SingleTrack, "stl": SaturatingSingleTrack}
 
 
-class BicyclePhysics(control.Physics):
-    """A reference model stepped by RK4 at the MuJoCo car's physics step, with the car's readings and commands."""
+class BicyclePhysics:
+    """N envs of a reference model, each stepped by RK4 at the MuJoCo car's physics step: states (size, N), the
+    servo's reference φ, a and the pending speed reference (N,) each. `env(i)` is env i's `BicycleEnvPhysics`
+    (dm_control's Physics with the car's readings and commands); `step(n_sub_steps, rows)` steps the envs `rows`
+    in one call; the readings of a stepped env are computed for all of them at once (`planar`)."""
 
-    def __init__(self, model: str = DEFAULT_MODEL, timestep: float = CAR.timestep):
+    def __init__(self, model: str = DEFAULT_MODEL, num_envs: int = 1, timestep: float = CAR.timestep):
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-        self.model, self._equations, self._timestep = model, MODELS[model], float(timestep)
-        self.reset()
+        self.model, self.equations, self.timestep = model, MODELS[model], float(timestep)
+        self.num_envs = int(num_envs)
+        self.state = np.zeros((self.equations.size, self.num_envs))
+        self.steer, self.accel = np.zeros(self.num_envs), np.zeros(self.num_envs)
+        self.speed_ref = np.full(self.num_envs, math.nan)  # the last command's, until a step takes it (NaN: none)
+        self.time = np.zeros(self.num_envs)
+        self.planar = np.zeros((6, self.num_envs))  # each env's rear-axle (x, y, θ, ẋ, ẏ, θ̇)
+        self.steer_angles = np.zeros(self.num_envs)
 
-    # --- dm_control's Physics ---------------------------------------------
-    def step(self, n_sub_steps=1):
-        eq, dt, state, steer, command = self._equations, self._timestep, self._state, self._steer, self._accel
-        if eq.speed_servo and self._speed_ref is not None:
-            # a new command: s_ref from its mid-step value, so that ṡ_ref = a over these substeps (the task's ramp,
-            # `pgmj.tasks.f1tenth.servo_references`) passes through it halfway
-            state = eq.with_speed_reference(state, self._speed_ref - 0.5 * command * n_sub_steps * dt)
-            self._speed_ref = None
-        for _ in range(n_sub_steps):
-            try:
+    def env(self, i: int) -> "BicycleEnvPhysics":
+        return BicycleEnvPhysics(self, i)
+
+    def read(self, rows):
+        """The readings of the envs `rows`, from their states."""
+        state, steer = self.state[:, rows], self.steer[rows]
+        with np.errstate(all="ignore"):
+            self.planar[:, rows] = np.asarray(self.equations.planar(state, steer), dtype=float)
+            self.steer_angles[rows] = self.equations.steer_angle(state, steer)
+
+    def step(self, n_sub_steps: int, rows) -> None:
+        eq, dt = self.equations, self.timestep
+        rows = np.asarray(rows, dtype=np.intp)
+        state, steer, command = self.state[:, rows], self.steer[rows], self.accel[rows]
+        with np.errstate(all="ignore"):  # a blow-up reads as NaN: `BicycleEnvironment` ends that episode
+            if eq.speed_servo:
+                # a new command: s_ref from its mid-step value, so that ṡ_ref = a over these substeps (the task's
+                # ramp, `pgmj.tasks.f1tenth.servo_references`) passes through it halfway
+                pending = self.speed_ref[rows]
+                new = ~np.isnan(pending)
+                eq.with_speed_reference(state, np.where(new, pending - 0.5 * command * n_sub_steps * dt, state[6]))
+                self.speed_ref[rows] = math.nan
+            for _ in range(n_sub_steps):
                 if eq.speed_servo:  # the car's drive: a as the task limited it, at its reference speed
                     accel = command
                 else:
                     _, _, theta, vx, vy, _ = eq.planar(state, steer)
-                    accel = equations.limit_accel(vx * math.cos(theta) + vy * math.sin(theta), command, CAR)
+                    accel = equations.limit_accel(vx * np.cos(theta) + vy * np.sin(theta), command, CAR)
                 state = eq.step(state, steer, accel, dt)
-            except (ValueError, OverflowError, ZeroDivisionError):  # math's domain errors, where numpy gave NaN
-                state = (math.nan,) * eq.size
-            self._time += dt
-        # a blow-up (an inf too, which math's functions refuse) reads as NaN: `BicycleEnvironment` ends the episode
-        self._state = state if all(map(math.isfinite, state)) else (math.nan,) * eq.size
+        self.state[:, rows] = np.where(np.isfinite(state).all(axis=0), state, math.nan)
+        self.time[rows] += n_sub_steps * dt  # the substeps' time, as dt added once a substep
+        self.read(rows)
+
+
+class BicycleEnvPhysics(control.Physics):
+    """Env i of a `BicyclePhysics`, with the MuJoCo car's named readings and commands (`pgmj.tasks.f1tenth`)."""
+
+    def __init__(self, batch: BicyclePhysics, i: int):
+        self.batch, self.i = batch, i
+        self.model = batch.model
+        self.reset()
+
+    # --- dm_control's Physics ---------------------------------------------
+    def step(self, n_sub_steps=1):
+        self.batch.step(n_sub_steps, [self.i])
 
     def time(self):
-        return self._time
+        return float(self.batch.time[self.i])
 
     def timestep(self):
-        return self._timestep
+        return self.batch.timestep
 
     def reset(self):
-        self._state = (0.0,) * self._equations.size
-        self._steer = self._accel = self._time = 0.0
-        self._speed_ref = None  # the last command's, until a step takes it (models with a speed servo)
+        batch, i = self.batch, self.i
+        batch.state[:, i] = 0.0
+        batch.steer[i] = batch.accel[i] = batch.time[i] = 0.0
+        batch.speed_ref[i] = math.nan
+        batch.read([i])
 
     def after_reset(self):
         pass
@@ -200,77 +252,95 @@ class BicyclePhysics(control.Physics):
         """Nothing to free (Shimmy's close calls it on MuJoCo's Physics)."""
 
     def finite(self) -> bool:
-        return all(math.isfinite(q) for q in self._state)
+        return bool(np.isfinite(self.batch.state[:, self.i]).all())
 
     # --- the car's readings and commands (`pgmj.tasks.f1tenth.Physics`'s names) ---
     def planar_state(self) -> tuple:
-        return tuple(self._equations.planar(self._state, self._steer))
+        return tuple(self.batch.planar[:, self.i].tolist())
 
     def rear_axle_pose(self) -> np.ndarray:
-        return np.array(self.planar_state()[:3])
+        return self.batch.planar[:3, self.i].copy()
 
     def speed(self) -> float:
         _, _, theta, vx, vy, _ = self.planar_state()
         return vx * math.cos(theta) + vy * math.sin(theta)
 
     def steer_angle(self) -> float:
-        return float(self._equations.steer_angle(self._state, self._steer))
+        return float(self.batch.steer_angles[self.i])
 
     def place(self, x, y, theta, speed, steer):
-        self._state = self._equations.place(x, y, theta, speed, steer)
-        self._steer, self._accel, self._speed_ref = float(steer), 0.0, None
+        batch, i = self.batch, self.i
+        batch.state[:, i] = batch.equations.place(x, y, theta, speed, steer)
+        batch.steer[i], batch.accel[i], batch.speed_ref[i] = float(steer), 0.0, math.nan
+        batch.read([i])
 
     def command(self, steer_ref: float, accel: float, speed_ref: float):
         """The servo's reference φ, the acceleration and the drive servo's mid-step reference speed (the MuJoCo
         car's, `pgmj.tasks.f1tenth.servo_references`): ``stl`` drives toward it, ``ks`` and ``st`` have no use for
         it (their speed is the integral of a)."""
-        self._steer, self._accel, self._speed_ref = float(steer_ref), float(accel), float(speed_ref)
+        batch, i = self.batch, self.i
+        batch.steer[i], batch.accel[i], batch.speed_ref[i] = float(steer_ref), float(accel), float(speed_ref)
 
 
 class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
     """dm_control's Environment over the equations, with pgmj's order at the end of a step (termination before
     the time limit) and its blow-up rule: a state that stops being finite ends the episode with discount 0,
-    reward 0 and the last finite observation (`pgmj.tasks.base.Environment`)."""
+    reward 0 and the last finite observation (`pgmj.tasks.base.Environment`). Its physics is one env of a
+    `BicyclePhysics`: `pgmj.tasks.vector.EnvBatch` steps N of them as one batch (`command`, then the batch's
+    step, then `outcome`)."""
 
     def reset(self):
         timestep = super().reset()
         self._last_observation = timestep.observation
         return timestep
 
+    def command(self, action):
+        """The first half of `transition`: the task's action to the physics' commands (ValueError if bad)."""
+        self._task.before_step(action, self._physics)
+
+    def outcome(self):
+        """The second half of `transition`, once the physics stepped: (reward, discount, observation)."""
+        self._step_count += 1
+        if not self._physics.finite():
+            return 0.0, 0.0, self._last_observation
+        return self._outcome(self._task, self._physics)
+
     def transition(self, action):
         """One control step: (reward, discount, observation), as `pgmj.tasks.base.Environment.transition`."""
-        task, physics = self._task, self._physics
-        task.before_step(action, physics)
-        physics.step(self._n_sub_steps)
-        self._step_count += 1
-        if not physics.finite():
-            return 0.0, 0.0, self._last_observation
-        return self._outcome(task, physics)
+        self.command(action)
+        self._physics.step(self._n_sub_steps)
+        return self.outcome()
 
 
-def _environment(task, model, time_limit, environment_kwargs):
-    return BicycleEnvironment(BicyclePhysics(model), task, time_limit=time_limit,
-                              control_timestep=task.control_timestep, **(environment_kwargs or {}))
+def _environment(task, model, time_limit, environment_kwargs, physics=None):
+    if physics is None:
+        physics = BicyclePhysics(model).env(0)
+    elif not isinstance(physics, BicycleEnvPhysics) or physics.model != model:
+        raise ValueError(f"physics must be an env of a BicyclePhysics of model {model!r}, got {physics!r}")
+    return BicycleEnvironment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
+                              **(environment_kwargs or {}))
 
 
 @SUITE.add("equations")
 def lane(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTEP, random=None, environment_kwargs=None,
-         model=DEFAULT_MODEL, **task_kwargs):
-    """`f1tenth/lane` on a reference model: full-left / full-right steering, 500 steps at 50 Hz."""
-    return _environment(f1tenth.Lane(random=random, **task_kwargs), model, time_limit, environment_kwargs)
+         model=DEFAULT_MODEL, physics=None, **task_kwargs):
+    """`f1tenth/lane` on a reference model: full-left / full-right steering, 500 steps at 50 Hz. ``physics``: env i
+    of a `BicyclePhysics` of N (`pgmj.tasks.vector.EnvBatch`), else one of its own."""
+    return _environment(f1tenth.Lane(random=random, **task_kwargs), model, time_limit, environment_kwargs, physics)
 
 
 @SUITE.add("equations")
 def lane_continuous(time_limit=f1tenth.LANE_STEPS * f1tenth.LANE_CONTROL_TIMESTEP, random=None,
-                    environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
+                    environment_kwargs=None, model=DEFAULT_MODEL, physics=None, **task_kwargs):
     """`f1tenth/lane_continuous` on a reference model."""
     return _environment(f1tenth.Lane(continuous=True, random=random, **task_kwargs), model, time_limit,
-                        environment_kwargs)
+                        environment_kwargs, physics)
 
 
 @SUITE.add("equations")
-def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, model=DEFAULT_MODEL, **task_kwargs):
+def race(time_limit=RACE_TIME_LIMIT, random=None, environment_kwargs=None, model=DEFAULT_MODEL, physics=None,
+         **task_kwargs):
     """`f1tenth/race` on a reference model (no ``lidar``: the equations have no walls to cast rays at)."""
     if task_kwargs.get("lidar"):
         raise ValueError("lidar needs the MuJoCo car (f1tenth/race): the bicycle models have no scene to cast rays in")
-    return _environment(Race(random=random, **task_kwargs), model, time_limit, environment_kwargs)
+    return _environment(Race(random=random, **task_kwargs), model, time_limit, environment_kwargs, physics)

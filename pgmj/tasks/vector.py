@@ -9,7 +9,8 @@ envs that step:
 | part                | how                                                                                  |
 |---------------------|--------------------------------------------------------------------------------------|
 | engine, batched     | a task with batched rules (``task.batched``) on MuJoCo: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs, updated before each step as the single env's `Physics.command` does), each `mujoco.mj_step` released from the GIL over a persistent thread pool; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
-| engine, per env     | any other task (the race, the bicycle worlds, a per-env track): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`) |
+| engine, bicycle     | the ``bicycle`` worlds: N envs of the task whose physics are the N envs of one `pgmj.tasks.bicycle.BicyclePhysics`, the equations of all N stepped by one RK4 over arrays (N, ...); each env's task sets its commands and reads its outcome |
+| engine, per env     | any other task (the race, a per-env track): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`) |
 | blow-ups            | the single env's test (a MuJoCo instability warning since the episode began, or a non-finite state): discount 0, reward 0, the last finite observation, a `PhysicsBlowupWarning` |
 | time limit          | ``max_episode_steps``: ``truncated`` when an episode reaches it, as Gymnasium's TimeLimit (a termination on that step is ``terminated`` too: the training loop's discount 0, dm_control's order) |
 | resets              | env i's start from its own RandomState: ``reset_env(i, seed)`` seeds it (the training loop: `episode_seed(seed, episode)`); the task's own reset, on a template environment copied into env i's MjData (`mj_copyData`) for the batched engine |
@@ -180,6 +181,34 @@ class EnvEngine:
             env.close()
 
 
+class BicycleEngine(EnvEngine):
+    """N envs of a ``bicycle`` task whose physics are the N envs of one `pgmj.tasks.bicycle.BicyclePhysics`: each
+    env's task sets its commands and reads its outcome, and one call steps the equations of all of them."""
+
+    def __init__(self, envs, physics):
+        super().__init__(envs)
+        self.physics = physics
+
+    def step(self, rows: np.ndarray, actions):
+        envs, discrete = self.envs, not self.template.action_spec().shape
+        listed = rows.tolist()
+        for k, i in enumerate(listed):
+            action = actions[k]
+            envs[i].command(int(action) if discrete and isinstance(action, np.integer) else action)
+        self.physics.step(self.template.n_sub_steps, rows)
+        n = len(listed)
+        observations, rewards = None, np.zeros(n)
+        terminated, finished = np.zeros(n, bool), np.zeros(n, bool)
+        for k, i in enumerate(listed):
+            reward, discount, observation = envs[i].outcome()
+            flat = flat_observation(observation)
+            if observations is None:
+                observations = np.empty((n, flat.size))
+            observations[k], rewards[k] = flat, reward
+            terminated[k], finished[k] = discount == 0.0, discount == 1.0
+        return observations, rewards, terminated, finished
+
+
 class EnvBatch:
     """N environments of ``domain/task``, stepped together (see the module doc).
 
@@ -210,11 +239,17 @@ class EnvBatch:
         template = load(domain, task, task_kwargs=task_kwargs)
         self.action_spec, self.observation_spec = template.action_spec(), template.observation_spec()
         self.control_timestep = template.control_timestep()
+        kwargs = env_kwargs or [{}] * self.num_envs
         if env_kwargs is None and template.task.batched and isinstance(template, Environment):
             threads = len(os.sched_getaffinity(0)) if threads is None else int(threads)
             self.engine = BatchedEngine(template, self.num_envs, threads)
+        elif domain == "bicycle":
+            from pgmj.tasks.bicycle import DEFAULT_MODEL, BicyclePhysics
+
+            physics = BicyclePhysics(task_kwargs.get("model", DEFAULT_MODEL), self.num_envs)
+            self.engine = BicycleEngine([load(domain, task, task_kwargs={**task_kwargs, **extra, "physics": physics.env(i)})
+                                         for i, extra in enumerate(kwargs)], physics)
         else:
-            kwargs = env_kwargs or [{}] * self.num_envs
             self.engine = EnvEngine([template if not kwargs[0] else load(domain, task, task_kwargs={
                 **task_kwargs, **kwargs[0]})] + [load(domain, task, task_kwargs={**task_kwargs, **extra})
                                                  for extra in kwargs[1:]])

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.training.adapters import GYM_SEED_MODULUS, episode_seed, make_environment
+from pgmj.training.adapters import GYM_SEED_MODULUS, env_rows, episode_seed, make_environment
 from pgmj.training.files import atomic_write_text
 from pgmj.training.stats import mean_ci
 
@@ -61,13 +61,44 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     """The return of each greedy episode of `policy` on `config`'s task (and env_wrapper), one per seed.
 
     Any object with ``act(observation, greedy=True)``; a `Policy`'s is its agent's numpy
-    `pgmj.agents.stacked.ActionSampler`, built once (`Policy.act`: no torch dispatch a step)."""
+    `pgmj.agents.stacked.ActionSampler`, built once (`Policy.act`: no torch dispatch a step). A `Policy` on a pgmj
+    task (no env_wrapper) plays its episodes side by side, one batch (`batched_greedy_returns`)."""
     env = make_environment(config, config.seed)
+    if getattr(policy, "agent", None) is not None and not config.task.startswith("gym:") \
+            and config.env_wrapper is None and seeds:
+        with torch.no_grad(), torch.random.fork_rng(devices=[]):
+            return batched_greedy_returns(policy.agent, config, env, seeds)
 
     def act(observation):
         return policy.act(observation, greedy=True)
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
         return [episode_return(env, act, seed) for seed in seeds]
+
+
+def batched_greedy_returns(agent, config, env, seeds) -> list[float]:
+    """`greedy_returns` of `agent`, its episodes (one a seed) stepped as one batch of envs
+    (`pgmj.training.adapters.env_rows`) and acted on by one `ActionSampler` call a step: each episode's return
+    is the one it has alone (no op mixes the envs)."""
+    from pgmj.agents.policies import PolicyDiverged
+    from pgmj.agents.stacked import ActionSampler, own_arrays
+
+    rows = env_rows([config], [env], len(seeds), env.step_limit)
+    try:
+        sampler = ActionSampler(agent, own_arrays(agent))
+        observations = np.stack([rows.reset(i, seed) for i, seed in enumerate(seeds)])
+        totals, active = [0.0] * len(seeds), np.arange(len(seeds))
+        while len(active):
+            env_actions, _, finite = sampler.act(observations[active], None)
+            if not finite.all():
+                raise PolicyDiverged("its outputs are not finite")
+            stepped, rewards, _, lasts = rows.step(active, env_actions)
+            for i, reward in zip(active.tolist(), rewards.tolist()):
+                totals[i] += reward
+            observations[active] = stepped
+            active = active[~lasts]
+    finally:
+        rows.close()
+    return totals
 
 
 def episode_return(env, act, seed) -> float:
