@@ -1,188 +1,237 @@
-"""Benchmark: training throughput, env steps per second per core, seeds trained alone beside seeds batched.
+"""Benchmark: training throughput against the physics' own limit, and against the code of a reference revision.
 
-    python scripts/bench_throughput.py [--seeds 5] [--episodes 200] [--repeats 2] [--task cartpole/balance]
-    python scripts/bench_throughput.py --commands [--reference ababf19] [--comparison]
+    python scripts/bench_throughput.py [--episodes-scale 1.0] [--reference a0e12d3] [--repeats 1] [--comparison]
+                                       [--goals train,compare-ppo,compare-reinforce,compare-lane,vector,compare-4]
 
-``--commands`` times users' commands whole, each in a fresh process (imports, set-up and the final
-evaluation included), beside the same commands of the code at ``--reference`` (a git revision, checked
-out into a temp folder and run with its own PYTHONPATH, in the same venv), interleaved, best of
-``--repeats``: ``pgmj train --episodes 1`` (wall) and a 4-seed ``pgmj compare`` of ``reinforce:paper``,
-150 episodes on cartpole/balance (env steps/s: the steps of its metrics.csv files over its wall time).
-``--comparison`` also times the study's MuJoCo–Gym comparison, 7 agents × 2 cart-poles × 50 seeds to the
-paper's criterion (`pgmj.study.plan`), through the study's own pool with 2 workers.
+Each goal of issue 30 is one row, measured in this one run on this machine, this checkout beside the code at
+``--reference`` (today's figure: a git revision checked out into a temp folder and run with its own PYTHONPATH in
+the same venv), the commands interleaved, in fresh processes, start-up and the final evaluation included:
 
-For every agent of `AGENTS`, in this one process (torch on one thread, so one
-core), interleaved and best of `--repeats`: the `--seeds` runs trained one
-after another by `pgmj.training.loop.train` (B = 1 each, "alone"), then the same runs
-trained together by `pgmj.training.loop.train_seeds` (B = seeds, "batched"): one loop since
-issue 23 (before it, "alone" was the sequential engine). Both write their run folders and
-checkpoints as usual (criterion none, `--episodes` each), with the same metrics. It prints env
-steps/s for each and the ratio batched/alone.
+| goal              | what is timed                                                                  | goal              |
+|-------------------|--------------------------------------------------------------------------------|-------------------|
+| compare-ppo       | ``pgmj compare`` of 50 seeds of ``ppo`` on cartpole/balance_v0, 300 episodes   | ≥ 0.5× the limit  |
+| compare-reinforce | the same of ``reinforce:paper``                                                | ≥ 0.6× the limit  |
+| compare-lane      | 20 seeds of ``ppo`` on f1tenth/lane, 60 episodes                               | ≥ 0.5× the limit  |
+| vector            | the native vector env against SyncVectorEnv at 64 envs, lane and cart-pole     | ≥ 1.7×            |
+| compare-4         | the 4-seed ``pgmj compare`` of ``reinforce:paper``, 150 episodes, cartpole/balance, against ababf19 too | ≥ 3× ababf19 |
+| train             | ``pgmj train --episodes 1`` (wall s)                                           | ≤ 3 s             |
+| comparison        | (``--comparison``) the study's MuJoCo–Gym comparison, 7 agents × 2 cart-poles × 50 seeds, 2 workers | ≤ 4 min |
 
-Both paths pay the same fixed costs per run, outside the training loop: the environment and agent
-built, the final 20-episode greedy evaluation (`pgmj.training.evaluation`), the run files. At 40
-episodes a run those are most of its time (linear-reinforce:right: 1.41x at 40 episodes, 3.36x at
-200, measured in one session), so the default is 200 episodes, nearer the study's runs (hundreds of
-episodes each).
+A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
+same batch (the command's seeds, each the task's start state, random controls) for the task's substeps, with as
+many threads as this process may use: physics alone, no rules, no policy, no learning. ``--episodes-scale``
+shortens the compare rows' episodes (on a machine shared with others, say so: at 60 episodes instead of 300 the
+cart-pole's ratios are lower, the start-up and the short first episodes weighing more). Ratios measured in one run
+are robust to the machine's load; the rates themselves are not.
 """
 
 import argparse
+import csv
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import torch
-
-from pgmj.training.config import TrainConfig
-from pgmj.training.loop import train, train_seeds
-from pgmj.training.run_files import read_metrics
-
-AGENTS = ("reinforce:baseline", "reinforce:paper", "actor-critic:tuned", "actor-critic:paper", "ppo",
-          "linear-reinforce:right", "linear-reinforce:as-written")
-
-
-def _steps(folders) -> int:
-    total = 0
-    for folder in folders:
-        total += int(read_metrics(folder, "length").sum())
-    return total
-
-
-def measure(agent, task, seeds, episodes, engine, root) -> tuple[float, int]:
-    """(env steps/s, env steps) of `seeds` fresh runs of `agent`, `engine` "alone" or "batched"."""
-    folder = Path(tempfile.mkdtemp(dir=root))
-    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none"),
-             folder / f"seed{seed}") for seed in range(seeds)]
-    start = time.perf_counter()
-    if engine == "alone":
-        for config, out in jobs:
-            train(config, out, progress=False)
-    else:
-        for result in train_seeds(jobs, progress=False):
-            if isinstance(result, Exception):
-                raise result
-    elapsed = time.perf_counter() - start
-    steps = _steps(out for _, out in jobs)
-    shutil.rmtree(folder, ignore_errors=True)
-    return steps / elapsed, steps
-
-
-def throughput_table(task="cartpole/balance", seeds=5, episodes=200, repeats=2, agents=AGENTS, print=print) -> list:
-    torch.set_num_threads(1)
-    root = tempfile.mkdtemp(prefix="pgmj_throughput_")
-    measure(agents[0], task, 1, 2, "alone", root)  # imports and first-call costs, outside the timings
-    measure(agents[0], task, 1, 2, "batched", root)
-    rows = []
-    print(f"training throughput on {task}: {seeds} seeds × {episodes} episodes, one process, torch threads 1, "
-          f"best of {repeats}")
-    print(f"| {'agent':28} | {'alone steps/s':>18} | {'batched steps/s':>16} | {'ratio':>6} | "
-          f"{'steps alone/batch':>17} |")
-    print(f"|{'-' * 30}|{'-' * 20}|{'-' * 18}|{'-' * 8}|{'-' * 19}|")
-    for agent in agents:
-        best = {"alone": (0.0, 0), "batched": (0.0, 0)}
-        for _ in range(repeats):
-            for engine in best:
-                rate, steps = measure(agent, task, seeds, episodes, engine, root)
-                best[engine] = max(best[engine], (rate, steps))
-        (old, old_steps), (new, new_steps) = best["alone"], best["batched"]
-        rows.append({"agent": agent, "alone": old, "batched": new, "ratio": new / old})
-        print(f"| {agent:28} | {old:18.0f} | {new:16.0f} | {new / old:6.2f} | {old_steps:>8}/{new_steps:<8} |",
-              flush=True)
-    shutil.rmtree(root, ignore_errors=True)
-    return rows
-
-
-COMPARE = ("compare", "--task", "cartpole/balance", "--agents", "reinforce:paper", "--seeds", "4", "--episodes", "150",
-           "--criterion", "none", "--workers", "2")
-
-
-def timed_command(argv, pythonpath, folder) -> tuple[float, int]:
-    """(wall s, env steps written under `folder`) of ``python -m pgmj.cli ARGV --out FOLDER``, fresh process."""
-    import os
-    import subprocess
-
-    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
-    start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wall = time.perf_counter() - start
-    return wall, _steps(path.parent for path in Path(folder).rglob("metrics.csv"))
+HERE = Path(__file__).resolve().parents[1]
+CORES = len(os.sched_getaffinity(0))
+COMPARES = {  # goal -> (task, agent, seeds, episodes, the goal as a ratio to the limit)
+    "compare-ppo": ("cartpole/balance_v0", "ppo", 50, 300, 0.5),
+    "compare-reinforce": ("cartpole/balance_v0", "reinforce:paper", 50, 300, 0.6),
+    "compare-lane": ("f1tenth/lane", "ppo", 20, 60, 0.5),
+}
+GOALS = ("train", "compare-ppo", "compare-reinforce", "compare-lane", "vector", "compare-4")
 
 
 def checkout(revision, root) -> Path:
     """The tree of `revision` (this repository's) in a folder under `root`."""
-    import subprocess
-
-    repo = Path(__file__).resolve().parents[1]
     folder = Path(root) / f"pgmj-{revision}"
-    folder.mkdir()
-    archive = subprocess.run(["git", "-C", str(repo), "archive", revision], check=True, capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    if not folder.exists():
+        folder.mkdir()
+        archive = subprocess.run(["git", "-C", str(HERE), "archive", revision], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
     return folder
 
 
-def commands_table(reference, repeats, comparison, print=print) -> list:
-    root = Path(tempfile.mkdtemp(prefix="pgmj_commands_"))
-    here = Path(__file__).resolve().parents[1]
-    trees = {"this checkout": here, reference: checkout(reference, root)}
-    rows = []
-    print(f"commands timed whole (fresh processes, best of {repeats}), this checkout against {reference}")
-    print("| command | this checkout | " + reference + " | ratio |")
-    print("|---|---|---|---|")
-    for label, argv, rate in (("pgmj train --episodes 1 (wall s)", ("train", "--episodes", "1"), False),
-                              ("pgmj compare, 4 seeds reinforce:paper, 150 episodes (env steps/s)", COMPARE, True)):
-        best = {}
-        for k in range(repeats):
-            for name, tree in trees.items():
-                folder = root / f"{name.replace(' ', '-')}-{label[:10].replace(' ', '-')}-{k}"
-                wall, steps = timed_command(argv, tree, folder)
-                value = steps / wall if rate else wall
-                best[name] = max(best.get(name, -1), value) if rate else min(best.get(name, float("inf")), value)
-                shutil.rmtree(folder, ignore_errors=True)
-        ours, theirs = best["this checkout"], best[reference]
-        ratio = ours / theirs if rate else theirs / ours  # > 1: this checkout is faster
-        rows.append({"command": label, "ours": ours, "reference": theirs, "speed-up": ratio})
-        print(f"| {label} | {ours:.1f} | {theirs:.1f} | {ratio:.2f}× faster |", flush=True)
-    if comparison:
-        rows.append(time_comparison(root, print))
-    shutil.rmtree(root, ignore_errors=True)
-    return rows
+def steps_under(folder) -> int:
+    total = 0
+    for path in Path(folder).rglob("metrics.csv"):
+        with open(path, newline="") as file:
+            total += sum(int(row["length"]) for row in csv.DictReader(file))
+    return total
 
 
-def time_comparison(root, print=print) -> dict:
-    """Wall time of the study's comparison jobs (`plan.COMPARISON_TASKS`, the FULL budget's seeds), 2 workers."""
-    from pgmj.study import plan
-    from pgmj.training import pool
-
-    jobs = [job for job in plan.training_jobs(Path(root) / "comparison", plan.FULL, plan.FULL.seeds)
-            if job[0].task in plan.COMPARISON_TASKS]
+def timed(argv, tree, folder) -> tuple[float, int]:
+    """(wall s, env steps under `folder`) of ``python -m pgmj.cli ARGV --out FOLDER`` with `tree` on the path."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
     start = time.perf_counter()
-    results = pool.run_jobs(jobs, "local", 2, None, description="comparison", evaluate_checkpoints=True)
-    wall = time.perf_counter() - start
-    failed = sum(not r["ok"] for r in results)
-    print(f"| the study's MuJoCo–Gym comparison: {len(jobs)} runs (7 agents × 2 cart-poles × "
-          f"{plan.FULL.comparison_seeds} seeds, paper criterion), 2 workers | {wall / 60:.1f} min | goal 15 min | "
-          f"{failed} failed |", flush=True)
-    return {"command": "comparison", "minutes": wall / 60, "runs": len(jobs), "failed": failed}
+    subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
+    return time.perf_counter() - start, steps_under(folder)
+
+
+def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
+    """Env steps/s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its substeps, CORES
+    threads (a control step of every env a call, as the training loop steps them)."""
+    import numpy as np
+
+    import pgmj
+    import mujoco
+    from mujoco import rollout
+
+    env = pgmj.load(*task.split("/"), task_kwargs={"random": 0})
+    env.reset()
+    model, data = env.physics.model.ptr, env.physics.data.ptr
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty((batch, mujoco.mj_stateSize(model, spec)))
+    for i in range(batch):
+        mujoco.mj_getState(model, data, state[i], spec)
+    substeps = env.n_sub_steps
+    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    control = np.random.default_rng(0).uniform(low, high, size=(batch, substeps, model.nu))
+    out = np.empty((batch, substeps, state.shape[1]))
+    models, datas = [model] * batch, [mujoco.MjData(model) for _ in range(CORES)]
+    pool = rollout.Rollout(nthread=CORES if CORES > 1 else 0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        pool.rollout(models, datas, state, control, nstep=substeps, state=out, skip_checks=True)
+        state = np.ascontiguousarray(out[:, -1])
+        steps += batch
+    return steps / (time.perf_counter() - start)
+
+
+VECTOR_SNIPPET = """
+import sys, time, gymnasium, numpy as np
+import pgmj
+rates = []
+for mode in ("vector_entry_point", "sync"):
+    envs = gymnasium.make_vec(sys.argv[1], num_envs=64, vectorization_mode=mode)
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    actions = [envs.action_space.sample() for _ in range(64)]
+    best = 0.0
+    for _ in range(3):
+        steps, start, k = 0, time.perf_counter(), 0
+        while time.perf_counter() - start < float(sys.argv[2]):
+            envs.step(actions[k % 64])
+            steps, k = steps + 64, k + 1
+        best = max(best, steps / (time.perf_counter() - start))
+    rates.append(best)
+    envs.close()
+print(rates[0], rates[1])
+"""
+
+
+def vector_ratio(gym_id, tree, seconds=1.0) -> tuple[float, float]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, "-c", VECTOR_SNIPPET, gym_id, str(seconds)], env=env, check=True,
+                         capture_output=True, text=True, cwd=tempfile.gettempdir()).stdout.split()
+    return float(out[0]), float(out[1])
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--commands", action="store_true", help="time whole commands against --reference")
-    parser.add_argument("--reference", default="ababf19", help="the git revision the commands are timed against")
-    parser.add_argument("--comparison", action="store_true", help="with --commands: time the study's comparison")
-    parser.add_argument("--task", default="cartpole/balance")
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--agents", default=",".join(AGENTS))
+    parser.add_argument("--reference", default="a0e12d3", help="the revision beside this checkout (today's code)")
+    parser.add_argument("--episodes-scale", type=float, default=1.0, help="the compare rows' episodes × this")
+    parser.add_argument("--repeats", type=int, default=1, help="best of this many, interleaved")
+    parser.add_argument("--goals", default=",".join(GOALS))
+    parser.add_argument("--comparison", action="store_true", help="also time the study's MuJoCo–Gym comparison")
     args = parser.parse_args(argv)
-    if args.commands:
-        commands_table(args.reference, args.repeats, args.comparison)
-        return 0
-    throughput_table(args.task, args.seeds, args.episodes, args.repeats, tuple(args.agents.split(",")))
+    goals = args.goals.split(",")
+    unknown = [g for g in goals if g not in GOALS]
+    if unknown or not 0 < args.episodes_scale <= 1:
+        parser.error(f"unknown goals {unknown}" if unknown else "--episodes-scale must be in (0, 1]")
+    root = Path(tempfile.mkdtemp(prefix="pgmj_throughput_"))
+    trees = {"this checkout": HERE, args.reference: checkout(args.reference, root)}
+    if "compare-4" in goals and args.reference != "ababf19":
+        trees["ababf19"] = checkout("ababf19", root)
+    names = list(trees)
+    print(f"{CORES} cores; commands in fresh processes, best of {args.repeats}, interleaved; "
+          f"compare rows at {args.episodes_scale:g}× their episodes; load average {os.getloadavg()[0]:.1f}")
+    print("| goal | " + " | ".join(names) + " | goal |")
+    print("|---|" + "---|" * len(names) + "---|")
+
+    def best_of(measure, better=max):
+        values = {}
+        for _ in range(args.repeats):
+            for name in names:
+                value = measure(name, trees[name])
+                if value is not None:
+                    values[name] = better(values.get(name, value), value)
+        return values
+
+    def row(label, values, goal, fmt):
+        cells = [fmt(values[name]) if name in values else "—" for name in names]
+        print(f"| {label} | " + " | ".join(cells) + f" | {goal} |", flush=True)
+
+    if "train" in goals:
+        def train(name, tree):
+            folder = root / f"train-{len(list(root.iterdir()))}"
+            wall, _ = timed(("train", "--episodes", "1", "--no-progress"), tree, folder)
+            shutil.rmtree(folder, ignore_errors=True)
+            return wall
+        row("`pgmj train --episodes 1` (wall s)", best_of(train, min), "≤ 3 s", lambda v: f"{v:.2f} s")
+    for goal in (g for g in goals if g in COMPARES):
+        task, agent, seeds, episodes, target = COMPARES[goal]
+        episodes = max(1, round(episodes * args.episodes_scale))
+        argv = ("compare", "--task", task, "--agents", agent, "--seeds", str(seeds), "--episodes", str(episodes),
+                "--criterion", "none", "--workers", str(CORES))
+
+        def compare(name, tree):
+            if name == "ababf19":
+                return None
+            folder = root / f"{goal}-{len(list(root.iterdir()))}"
+            limit = rollout_limit(task, seeds)
+            wall, steps = timed(argv, tree, folder)
+            shutil.rmtree(folder, ignore_errors=True)
+            return steps / wall / limit, steps / wall, limit
+        values = best_of(compare)
+        row(f"{seeds} seeds of `{agent}` on {task}, {episodes} episodes: env steps/s of the command "
+            f"÷ `mujoco.rollout` of the batch, {CORES} threads", values, f"≥ {target}×",
+            lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k)")
+    if "vector" in goals:
+        for gym_id in ("pgmj/F1TenthLane-v0", "pgmj/CartPole-v1"):
+            def vector(name, tree):
+                if name == "ababf19":
+                    return None
+                native, sync = vector_ratio(gym_id, tree)
+                return native / sync, native, sync
+            row(f"{gym_id} vector env ÷ SyncVectorEnv, 64 envs", best_of(vector), "≥ 1.7×",
+                lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k)")
+    if "compare-4" in goals:
+        argv = ("compare", "--task", "cartpole/balance", "--agents", "reinforce:paper", "--seeds", "4",
+                "--episodes", "150", "--criterion", "none", "--workers", str(CORES))
+
+        def compare4(name, tree):
+            folder = root / f"compare4-{len(list(root.iterdir()))}"
+            wall, steps = timed(argv, tree, folder)
+            shutil.rmtree(folder, ignore_errors=True)
+            return steps / wall
+        values = best_of(compare4)
+        if "ababf19" in values:
+            values = {name: (value, value / values["ababf19"]) for name, value in values.items()}
+            row("4-seed `pgmj compare` of reinforce:paper, 150 episodes, cartpole/balance: env steps/s (× ababf19)",
+                values, "≥ 3× ababf19", lambda v: f"{v[0] / 1e3:.1f}k ({v[1]:.2f}×)")
+    if args.comparison:
+        def comparison(name, tree):
+            if name == "ababf19":
+                return None
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            code = ("import sys, time; from pathlib import Path; from pgmj.study import plan; "
+                    "from pgmj.training import pool; "
+                    "jobs = [j for j in plan.training_jobs(Path(sys.argv[1]), plan.FULL, plan.FULL.seeds) "
+                    "if j[0].task in plan.COMPARISON_TASKS]; t = time.perf_counter(); "
+                    "pool.run_jobs(jobs, 'local', 2, None, description=None, evaluate_checkpoints=True, "
+                    "progress=False, report=lambda r: None); print(time.perf_counter() - t)")
+            out = subprocess.run([sys.executable, "-c", code, str(root / f"comparison-{name.replace(' ', '-')}")],
+                                 env=env, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
+            return float(out.stdout.split()[-1]) / 60
+        row("the study's MuJoCo–Gym comparison, 7 × 2 × 50 runs, 2 workers (min)", best_of(comparison, min),
+            "≤ 4 min", lambda v: f"{v:.1f} min")
+    shutil.rmtree(root, ignore_errors=True)
     return 0
 
 
