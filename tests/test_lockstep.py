@@ -186,8 +186,8 @@ def test_three_envs_start_the_seeds_episodes_0_1_2_then_each_the_next_as_it_ends
 
     monkeypatch.setattr(adapters.TaskRows, "reset", reset)
     train_seeds([(_config("reinforce:paper", 4, envs=3), tmp_path / "run")], progress=False)
-    episode_seeds = [adapters.episode_seed(4, episode) for episode in range(8)]
-    assert [seed for _, seed in seeds] == episode_seeds[:len(seeds)] and len(seeds) >= 6
+    episode_seeds = [adapters.episode_seed(4, episode) for episode in range(6)]
+    assert [seed for _, seed in seeds[:6]] == episode_seeds  # (the greedy evaluation's 20 resets follow)
     assert [row for row, _ in seeds[:3]] == [0, 1, 2]
 
 

@@ -153,3 +153,20 @@ def test_cleanrl_ppo_script_learns_the_same_on_the_native_and_the_sync_vector_en
         assert "SPS:" in result.stdout
         outputs.append([line for line in result.stdout.splitlines() if "episodic_return" in line])
     assert outputs[0] and outputs[0] == outputs[1]  # the same envs, step for step: the same learning
+
+
+def test_the_batch_gives_each_race_env_its_own_step_info():
+    from pgmj.tasks.gym_env import TaskEnv
+    from pgmj.tasks.vector import EnvBatch
+
+    batch = EnvBatch("f1tenth", "race", 2, max_episode_steps=100)
+    single = TaskEnv("f1tenth", "race")
+    batch.reset_env(0, 1)
+    batch.reset_env(1, 2)
+    single.reset(seed=2)
+    for _ in range(30):
+        batch.step([1], np.array([[3.0, 0.0]]))  # env 1 drives, env 0 stands
+        info = single.step(np.array([3.0, 0.0]))[4]
+    assert batch.step_info(1) == info and batch.step_info(1)["progress"] > 0.5
+    assert batch.step_info(0)["progress"] == 0.0
+    batch.close()

@@ -288,6 +288,12 @@ class EnvBatch:
         self.observations[rows] = observations
         return observations, rewards, terminated, truncated
 
+    def step_info(self, i: int) -> dict:
+        """Env i's task's ``step_info()`` after its last step (the race's laps, lap times, progress); {} for a task
+        without one."""
+        step_info = getattr(self.engine, "step_info", None)
+        return step_info(i) if step_info is not None else {}
+
     def close(self):
         self.engine.close()
 

@@ -111,6 +111,10 @@ class TaskRows:
         observations, rewards, terminated, truncated = self.batch.step(rows, actions)
         return observations.astype(np.float32), rewards, np.where(terminated, 0.0, 1.0), terminated | truncated
 
+    def info(self, row: int) -> dict:
+        """Env `row`'s task's ``step_info()`` after its last step ({} for a task without one)."""
+        return self.batch.step_info(row)
+
     def close(self):
         self.batch.close()
 
@@ -128,6 +132,12 @@ class AdapterRows:
         results = [self.adapters[row].step(action) for row, action in zip(np.asarray(rows).tolist(), actions)]
         observations, rewards, discounts, lasts = zip(*results)
         return np.stack(observations), np.array(rewards), np.array(discounts), np.array(lasts, bool)
+
+    def info(self, row: int) -> dict:
+        """Adapter `row`'s task's ``step_info()`` after its last step ({} for a task without one)."""
+        adapter = self.adapters[row]
+        step_info = getattr(getattr(getattr(adapter, "env", None), "task", None), "step_info", None)
+        return dict(step_info()) if step_info is not None else {}
 
     def close(self):
         pass

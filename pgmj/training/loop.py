@@ -120,13 +120,15 @@ def check_seed_checkpoint(checkpoint: dict, agent, path):
 
 
 class Episode:
-    """One env's episode under way: its number among the seed's episodes, return, length and losses."""
+    """One env's episode under way: its number among the seed's episodes, return, length, losses, and at its end
+    its env's ``step_info()`` (the race's laps, lap times, progress; {} for a task without one)."""
 
-    __slots__ = ("index", "episode_return", "length", "losses")
+    __slots__ = ("index", "episode_return", "length", "losses", "info")
 
     def __init__(self, index: int, loss_names):
         self.index, self.episode_return, self.length = index, 0.0, 0
         self.losses = {name: [] for name in loss_names}
+        self.info = {}
 
 
 class SeedRun:
@@ -430,7 +432,9 @@ def rounds(active, results, total_runs, progress, position, threads=None):
                 if not over[b * N + n] or run.finished:
                     continue
                 ended = True
-                run.end_episode(run.episodes.pop(row), wall, lambda b=b: seeds.seed_state(b))
+                episode = run.episodes.pop(row)
+                episode.info = envs.info(row)
+                run.end_episode(episode, wall, lambda b=b: seeds.seed_state(b))
                 bar.update(1)
             if run.finished:
                 results[run.index] = run.finish()
