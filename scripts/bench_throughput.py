@@ -18,7 +18,7 @@ the same venv), the commands interleaved, in fresh processes, start-up and the f
 | comparison        | (``--comparison``) the study's MuJoCo–Gym comparison, 7 agents × 2 cart-poles × 50 seeds, 2 workers | ≤ 4 min |
 
 A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
-same batch (the command's seeds, each the task's start state, random controls) for the task's substeps, with as
+same batch (the command's seeds, each the task's start state, its first step's controls) for the task's substeps, with as
 many threads as this process may use: physics alone, no rules, no policy, no learning. ``--episodes-scale``
 shortens the compare rows' episodes (on a machine shared with others, say so: at 60 episodes instead of 300 the
 cart-pole's ratios are lower, the start-up and the short first episodes weighing more). Ratios measured in one run
@@ -90,8 +90,9 @@ def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
     for i in range(batch):
         mujoco.mj_getState(model, data, state[i], spec)
     substeps = env.n_sub_steps
-    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    control = np.random.default_rng(0).uniform(low, high, size=(batch, substeps, model.nu))
+    # the start's own controls (the car's servo references; random ones drive its servos unstable)
+    env.step(np.zeros(env.action_spec().shape) if env.action_spec().shape else 0)
+    control = np.broadcast_to(np.array(data.ctrl), (batch, substeps, model.nu)).copy()
     out = np.empty((batch, substeps, state.shape[1]))
     models, datas = [model] * batch, [mujoco.MjData(model) for _ in range(CORES)]
     pool = rollout.Rollout(nthread=CORES if CORES > 1 else 0)
