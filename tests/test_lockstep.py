@@ -162,7 +162,8 @@ def test_the_same_seed_gives_the_same_metrics_by_train_compare_and_the_study_poo
 
 @pytest.mark.parametrize("agent,task", [(a, "cartpole/balance") for a in AGENTS]
                          + [("ppo", "cartpole/balance_continuous"), ("reinforce", "cartpole/balance_continuous"),
-                            ("actor-critic:tuned", "f1tenth/lane"), ("ppo", "bicycle/lane_continuous")])
+                            ("actor-critic:tuned", "f1tenth/lane"), ("ppo", "bicycle/lane_continuous"),
+                            ("reinforce:paper", "gym:pgmj/CartPole-v1")])
 def test_with_three_envs_a_seed_seed_alone_equals_that_seed_in_a_batch_of_3_bit_for_bit(tmp_path, agent, task):
     batch = train_seeds([(_config(agent, seed, task, envs=3), tmp_path / f"batch{seed}") for seed in range(3)],
                         progress=False)
@@ -199,3 +200,17 @@ def test_envs_is_part_of_the_runs_identity_and_one_env_keeps_the_hash_of_runs_be
     assert fingerprint({k: v for k, v in one.items() if k != "envs"}) == fingerprint(one)
     with pytest.raises(ValueError, match="envs"):
         _config("ppo", 0, envs=0)
+
+
+def test_cli_envs_flag_trains_that_many_envs_a_seed_and_resume_keeps_it(tmp_path, capsys):
+    from pgmj.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--task", "cartpole/balance", "--agent", "reinforce:paper", "--episodes", "4", "--envs", "2",
+                 "--no-progress", "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["config"]["envs"] == 2
+    assert main(["train", "--resume", str(out), "--envs", "3", "--no-progress"]) != 0
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "--envs" in error[0]
+    assert main(["train", "--task", "cartpole/balance", "--envs", "0", "--out", str(tmp_path / "bad")]) != 0
+    assert "--envs" in capsys.readouterr().err
