@@ -35,7 +35,7 @@ from pgmj.agents.stacked import Stack, act_alone, forward, linear, own_params
 class Segments:
     """One round's segments of B seeds, padded to T steps: observations (B, T, d), actions, rewards (B, T), ..."""
 
-    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, envs: int = 1):
+    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, *, envs: int = 1):
         self.envs = int(envs)  # rows a seed: B·N rows, seed-major (see the module doc)
         self.observations = torch.as_tensor(observations)
         self.actions = torch.as_tensor(actions)
@@ -61,7 +61,7 @@ class Segments:
         """Seeds `seeds` (indices), padded to `steps` instead of T."""
         index = torch.from_numpy(seeds)
         return Segments(self.observations[index, :steps], self.actions[index, :steps], self.rewards[index, :steps],
-                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds], self.envs)
+                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds], envs=self.envs)
 
     def reduce(self, values, how: str):
         """Each seed's sum (or mean) of the per-step `values` (B, T) over its own steps."""
