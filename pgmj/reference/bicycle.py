@@ -17,7 +17,6 @@ C_Sf, C_Sr scaled by μ and the axle loads (with load transfer by a·h). Below
 there). Its steering-rate input is the car's rate-limited servo toward φ.
 """
 
-
 import numpy as np
 
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
