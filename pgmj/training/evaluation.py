@@ -82,7 +82,8 @@ def batched_greedy_returns(agent, config, env, seeds) -> list[float]:
     from pgmj.agents.policies import PolicyDiverged
     from pgmj.agents.stacked import ActionSampler, own_arrays
 
-    rows = env_rows([config], [env], len(seeds), env.step_limit)
+    # in the calling thread: a pool's hand-offs beside a busy training pool's workers cost more than they save
+    rows = env_rows([config], [env], len(seeds), env.step_limit, threads=1)
     try:
         sampler = ActionSampler(agent, own_arrays(agent))
         observations = np.stack([rows.reset(i, seed) for i, seed in enumerate(seeds)])

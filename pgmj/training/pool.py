@@ -121,9 +121,9 @@ def _describe(result) -> str:
 
 def physics_threads(backend: str, workers: int) -> int | None:
     """Each chunk's physics threads (`pgmj.tasks.vector.EnvBatch`): a Ray task's one CPU, a local worker's share
-    of this machine's CPUs (more threads than cores hand the GIL over through a busy scheduler: 2 workers of 2
-    threads each on 2 cores ran the cart-pole's 50-seed compare 2.6× slower than 1 thread each, measured), or
-    (one process) None, every CPU."""
+    of this machine's CPUs (more threads than cores hand the GIL over through a busy scheduler: with 2 threads in
+    each of 2 workers on 2 cores, the cart-pole's 50-seed, 100-episode compare of ppo took 137 s, where a0e12d3's
+    loop, one env at a time, took 53 s), or (one process) None, every CPU."""
     if backend == "ray":
         return 1
     if workers <= 1:
