@@ -5,7 +5,8 @@
 | `reinforce`        | reinforce.py    | Monte-Carlo policy gradient, MLP softmax/Gaussian policy    | baseline, paper           |
 | `actor-critic`     | actor_critic.py | advantage actor-critic: A2C (GAE, one step a segment); the  | tuned, paper              |
 |                    |                 | seed's Keras example exactly (`paper`)                      |                           |
-| `ppo`              | ppo.py          | proximal policy optimisation, clipped surrogate, GAE        | default                   |
+| `ppo`              | ppo.py          | proximal policy optimisation, clipped surrogate, GAE; the   | default, race             |
+|                    |                 | race's is CleanRL's ppo_continuous_action.py (`race`)       |                           |
 | `linear-reinforce` | linear.py       | the paper's σ(θᵀs) policy, 4 weights: REINFORCE done right, | right, as-written         |
 |                    |                 | or the seed's numpy listing as written                      |                           |
 

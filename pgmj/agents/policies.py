@@ -130,12 +130,12 @@ class GaussianHead(nn.Module):
         return distribution.entropy().sum(-1)
 
 
-def make_head(in_features: int, action_spec):
-    """The distribution head for a task's action spec."""
+def make_head(in_features: int, action_spec, initial_std: float = 0.5):
+    """The distribution head for a task's action spec (`initial_std`: a Gaussian's σ at the start)."""
     if isinstance(action_spec, specs.DiscreteArray):
         return CategoricalHead(in_features, action_spec)
     if isinstance(action_spec, specs.BoundedArray):
-        return GaussianHead(in_features, action_spec)
+        return GaussianHead(in_features, action_spec, initial_std)
     raise ValueError(f"pgmj's agents support DiscreteArray and BoundedArray action specs, got {action_spec!r}")
 
 

@@ -1,4 +1,4 @@
-"""Proximal policy optimisation (Schulman et al. 2017), clipped surrogate, one worker.
+"""Proximal policy optimisation (Schulman et al. 2017), clipped surrogate, one worker a seed.
 
 Separate actor and critic networks. Every `update_every` steps (and at each
 episode's end) the segment's GAE(λ) advantages and λ-return targets are
@@ -7,12 +7,35 @@ computed once with the networks as they are,
     δ_t = r_{t+1} + γ V(s_{t+1}) − V(s_t),  A_t = δ_t + γλ A_{t+1}   (V(s_T) = 0 only when
     R_t = A_t + V_old(s_t)                                          terminated)
 
-then `epochs` Adam steps descend
+then `epochs` passes over the segment, each in `minibatches` random parts (one Adam step a part), descend
 
     −Σ_t min(ρ_t A_t, clip(ρ_t, 1 − ε, 1 + ε) A_t) + c_V Σ_t (V(s_t) − R_t)² − c_H Σ_t H[π(·|s_t)],
     ρ_t = π(a_t|s_t) / π_old(a_t|s_t).
 
-This was pgmj's `actor-critic:tuned` until issue 10; with epochs = 1 it is A2C.
+This was pgmj's `actor-critic:tuned` until issue 10; with epochs = 1 it is A2C. The preset ``race`` is
+CleanRL's ``ppo_continuous_action.py`` (Huang et al. 2022, "The 37 implementation details of PPO") as
+Config fields, each off in ``default``:
+
+| field                    | CleanRL's                 | here                                                       |
+|--------------------------|---------------------------|------------------------------------------------------------|
+| `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps permuted by its own generator and cut into `minibatches` parts |
+| `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
+| `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return (0 at each episode's start), its variance updated a step at a time |
+| `clip_value_loss`        | clip_vloss                | max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²)          |
+| `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update |
+| `init`                   | layer_init                | orthogonal weights (gain √2, the policy's mean 0.01, the value 1), zero biases |
+
+One difference, for exactness: the observation statistics that act during a segment are the ones that the
+update then uses (frozen within a segment; updated with the segment's observations after its update,
+as Brax's PPO does once a batch), so the update is on-policy and a seed's acting and learning read one set of
+statistics. All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
+seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
+
+Each update also reports CleanRL's diagnostics, from the last minibatch of the last epoch: approx_kl
+(E[(ρ − 1) − log ρ]), clip_fraction (the share of |ρ − 1| > ε), and explained_variance of the critic on the
+segment, 1 − Var[R − V_old]/Var[R] (0 where Var[R] = 0, e.g. a one-step segment, so that every metric is
+finite).
 
 One guard: log ρ_t is clamped at `LOG_RATIO_MAX` before the exp. In float32 exp overflows past
 88.7, and a Gaussian policy's log-ratio can pass that within one segment's epochs when its mean
@@ -22,9 +45,13 @@ but passes no gradient, as a clipped one does.
 """
 
 LOG_RATIO_MAX = 20.0  # ρ ≤ 4.9e8: finite in float32 times any advantage the critic can produce
+STATISTICS_COUNT = 1e-4  # Gymnasium's RunningMeanStd's initial count (its mean 0, variance 1)
+REWARD_CLIP = 10.0  # ppo_continuous_action.py's clip of the scaled reward (of the observation: OBSERVATION_CLIP)
 
 import dataclasses
+import math
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -33,7 +60,7 @@ from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
 from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
 from pgmj.agents.seeds import SeedAgent, Segments, seed_terms
-from pgmj.agents.stacked import own_params
+from pgmj.agents.stacked import STATISTICS_EPS, normalised_observations, own_params
 
 
 @dataclasses.dataclass
@@ -41,30 +68,82 @@ class Config(HyperParameters):
     hidden: int = hp(64, "units in each hidden layer (actor and critic)")
     layers: int = hp(1, "hidden layers")
     activation: str = hp("tanh", "hidden activation", choices=("relu", "tanh"))
+    init: str = hp("torch", "torch: nn.Linear's default; orthogonal: CleanRL's layer_init", choices=("torch", "orthogonal"))
+    initial_std: float = hp(0.5, "the Gaussian policy's initial σ in the normalised action space [−1, 1]")
     lr: float = hp(3e-3, "the actor's Adam learning rate")
     critic_lr: float = hp(1e-2, "the critic's Adam learning rate")
     adam_eps: float = hp(1e-8, "Adam's ε")
+    lr_anneal_steps: int = hp(0, "anneal both learning rates linearly to 0 over this many env steps (0: constant)",
+                              bounds="non-negative")
     gamma: float = hp(0.99, "discount γ", bounds="unit")
     gae_lambda: float = hp(0.95, "GAE λ", bounds="unit")
     update_every: int = hp(20, "steps per update (and one at each episode's end)")
-    epochs: int = hp(4, "Adam steps on each segment")
+    epochs: int = hp(4, "passes over each segment")
+    minibatches: int = hp(1, "Adam steps a pass: each segment's steps cut at random into this many parts")
     clip_ratio: float = hp(0.2, "ε of clip(ρ, 1 − ε, 1 + ε)", bounds="non-negative")
+    clip_value_loss: bool = hp(False, "clip V's change to ±ε around V_old and take the larger squared error")
     normalise_advantages: bool = hp(False, "normalise each segment's advantages")
+    normalise_observations: bool = hp(False, "normalise observations by their running mean and std, clipped at ±10")
+    normalise_rewards: bool = hp(False, "scale rewards by the running std of the discounted return, clipped at ±10")
     critic_loss: str = hp("mse", "per-step critic loss: mse or huber (δ = 1)", choices=("mse", "huber"))
     loss_reduction: str = hp("mean", "sum or mean the per-step terms", choices=("sum", "mean"))
     value_coef: float = hp(1.0, "weight of the critic loss", bounds="non-negative")
     entropy_coef: float = hp(0.0, "weight of the entropy bonus", bounds="non-negative")
     max_grad_norm: float = hp(0.5, "clip the gradient's norm (0: no clipping)", bounds="non-negative")
 
+    def check(self):
+        if self.minibatches > self.update_every:
+            raise ValueError(f"--minibatches {self.minibatches} is more than the {self.update_every} steps of a "
+                             f"segment (--update-every)")
+        if self.clip_value_loss and self.critic_loss != "mse":
+            raise ValueError("--clip-value-loss clips a squared error: it needs --critic-loss mse")
 
-PRESETS = {"default": Config()}
+
+PRESETS = {
+    "default": Config(),
+    # ppo_continuous_action.py's defaults (its MuJoCo settings: 1 env, 2048 steps, 32 minibatches, 10 epochs,
+    # lr 3e-4 annealed, ent 0, vf 0.5 on ½·(V − R)², so c_V 0.25 here) with two 64-unit tanh layers; the
+    # annealing spans 2M steps, the race's budget (issue 30)
+    "race": Config(hidden=64, layers=2, activation="tanh", init="orthogonal", initial_std=1.0, lr=3e-4,
+                   critic_lr=3e-4, adam_eps=1e-5, lr_anneal_steps=2_000_000, gamma=0.99, gae_lambda=0.95,
+                   update_every=2048, epochs=10, minibatches=32, clip_ratio=0.2, clip_value_loss=True,
+                   normalise_advantages=True, normalise_observations=True, normalise_rewards=True,
+                   critic_loss="mse", loss_reduction="mean", value_coef=0.25, entropy_coef=0.0, max_grad_norm=0.5),
+}
 DEFAULT_PRESET = "default"
+
+
+class Minibatch:
+    """Part `index` (B, S) of every seed's segment (`mask` 0 on padding): what `PPO.batch_loss` reads of a
+    `Segments`, with the fixed targets of those steps."""
+
+    def __init__(self, segments, fixed, index, mask):
+        rows = torch.arange(len(index)).unsqueeze(1)
+        self.observations = segments.observations[rows, index]
+        self.actions = segments.actions[rows, index]
+        self.fixed = [None if value is None else value[rows, index] for value in fixed]
+        self.mask = mask.to(segments.rewards.dtype)
+        self.count = self.mask.sum(1).clamp(min=1.0)  # an empty part (a segment shorter than the parts) adds 0
+
+    def reduce(self, values, how: str):
+        total = (values * self.mask).sum(1)
+        return total if how == "sum" else total / self.count
+
+
+def running_update(mean, var, count, batch_mean, batch_var, batch_count):
+    """Chan et al.'s parallel update of a running mean and (population) variance, as Gymnasium's
+    RunningMeanStd.update_from_moments; float64 numpy, any leading shape."""
+    delta = batch_mean - mean
+    total = count + batch_count
+    new_mean = mean + delta * batch_count / total
+    m2 = var * count + batch_var * batch_count + delta ** 2 * count * batch_count / total
+    return new_mean, m2 / total, total
 
 
 class PPO(SeedAgent):
     name = "ppo"
     Config, PRESETS, DEFAULT_PRESET = Config, PRESETS, DEFAULT_PRESET
-    LOSS_NAMES = ("policy_loss", "value_loss", "entropy")
+    LOSS_NAMES = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "explained_variance")
 
     def __init__(self, config: Config, observation_size: int, action_spec):
         super().__init__()
@@ -72,14 +151,43 @@ class PPO(SeedAgent):
         self.update_every = config.update_every
         activation = ACTIVATIONS[config.activation]
         self.actor_trunk = mlp(observation_size, config.hidden, config.layers, activation)
-        self.head = make_head(config.hidden, action_spec)
+        self.head = make_head(config.hidden, action_spec, config.initial_std)
         self.value = nn.Linear(config.hidden, 1)
         self.critic_trunk, self.critic_prefix = mlp(observation_size, config.hidden, config.layers, activation), \
             "critic_trunk."
+        if config.init == "orthogonal":
+            self.orthogonal_init()
         actor = list(self.actor_trunk.parameters()) + list(self.head.parameters())
         critic = list(self.critic_trunk.parameters()) + list(self.value.parameters())
         self.optimizer = adam([{"params": actor, "lr": config.lr}, {"params": critic, "lr": config.critic_lr}],
                               "torch", config.lr, config.adam_eps)
+        # Buffers only where a feature needs them: the default preset's state_dict is what it has always been.
+        double = dict(dtype=torch.float64)
+        if config.normalise_observations:
+            self.register_buffer("obs_mean", torch.zeros(observation_size, **double))
+            self.register_buffer("obs_var", torch.ones(observation_size, **double))
+            self.register_buffer("obs_count", torch.tensor(STATISTICS_COUNT, **double))
+        if config.normalise_rewards:
+            self.register_buffer("return_running", torch.zeros((), **double))  # G of the episode under way
+            self.register_buffer("return_mean", torch.zeros((), **double))
+            self.register_buffer("return_var", torch.ones((), **double))
+            self.register_buffer("return_count", torch.tensor(STATISTICS_COUNT, **double))
+        if config.lr_anneal_steps:
+            self.register_buffer("env_steps", torch.zeros((), **double))
+        if config.minibatches > 1:  # drawn last, from torch's seeded generator: the weights are those without it
+            self.register_buffer("minibatch_key", torch.randint(0, 2**62, (), dtype=torch.int64))
+            self.register_buffer("updates", torch.zeros((), dtype=torch.int64))
+
+    @torch.no_grad()
+    def orthogonal_init(self):
+        """CleanRL's layer_init: orthogonal weights, gain √2 in the trunks, 0.01 for the policy's output, 1 for
+        the value's; zero biases."""
+        output = self.head.logits if self.head.discrete else self.head.mean
+        layers = [(m, math.sqrt(2)) for trunk in (self.actor_trunk, self.critic_trunk) for m in trunk
+                  if isinstance(m, nn.Linear)] + [(output, 0.01), (self.value, 1.0)]
+        for layer, gain in layers:
+            nn.init.orthogonal_(layer.weight, gain)
+            nn.init.zeros_(layer.bias)
 
     values = ActorCritic.values
     critic_loss = ActorCritic.critic_loss
@@ -87,29 +195,140 @@ class PPO(SeedAgent):
 
     @torch.no_grad()
     def batch_targets(self, params, segments):
-        """(advantages, critic targets, old log-probabilities), (B, T) each, fixed for the segment's epochs."""
-        advantages, targets = self.gae(params, segments, self.values(params, segments.observations))
+        """(advantages, critic targets, old log-probabilities, old values), (B, T) each, fixed for the segment's
+        epochs."""
+        old_values = self.values(params, segments.observations)
+        advantages, targets = self.gae(params, segments, old_values)
         old_log_probs, _ = self.policy_terms(params, segments)
-        return advantages, targets, old_log_probs
+        return advantages, targets, old_log_probs, old_values
 
     def targets(self, batch):
         """`batch_targets` on one seed's `Batch`: (advantages, targets, old log-probabilities), each (T,)."""
-        return tuple(value[0] for value in self.batch_targets(own_params(self), Segments.of(batch)))
+        return tuple(value[0] for value in self.batch_targets(own_params(self), Segments.of(batch))[:3])
 
-    def batch_loss(self, params, segments, agents, advantages, targets, old_log_probs):
+    def batch_loss(self, params, segments, agents, advantages, targets, old_log_probs, old_values=None):
         config = self.config
         log_probs, entropy = self.policy_terms(params, segments)
-        ratio = (log_probs - old_log_probs).clamp(max=LOG_RATIO_MAX).exp()
+        log_ratio = (log_probs - old_log_probs).clamp(max=LOG_RATIO_MAX)
+        ratio = log_ratio.exp()
         surrogate = torch.min(ratio * advantages, ratio.clamp(1 - config.clip_ratio, 1 + config.clip_ratio) * advantages)
         policy_loss = -segments.reduce(surrogate, config.loss_reduction)
-        value_loss = self.critic_loss(segments, self.values(params, segments.observations), targets)
+        values = self.values(params, segments.observations)
+        if config.clip_value_loss:
+            clipped = old_values + (values - old_values).clamp(-config.clip_ratio, config.clip_ratio)
+            value_loss = segments.reduce(torch.max((values - targets) ** 2, (clipped - targets) ** 2),
+                                         config.loss_reduction)
+        else:
+            value_loss = self.critic_loss(segments, values, targets)
         loss = policy_loss + config.value_coef * value_loss - config.entropy_coef * segments.reduce(
             entropy, config.loss_reduction)
-        return loss, seed_terms(segments, policy_loss, value_loss, entropy)
+        terms = seed_terms(segments, policy_loss, value_loss, entropy)
+        with torch.no_grad():  # CleanRL's diagnostics, over each seed's own steps (the clamped ρ: finite)
+            approx_kl = segments.reduce((ratio - 1) - log_ratio, "mean").tolist()
+            clipped_share = segments.reduce(((ratio - 1).abs() > config.clip_ratio).to(ratio.dtype), "mean").tolist()
+        for seed, kl, share in zip(terms, approx_kl, clipped_share):
+            seed["approx_kl"], seed["clip_fraction"] = kl, share
+        return loss, terms
 
     def batch_update(self, seeds, segments):
+        config = self.config
+        buffers = seeds.stack.buffers
+        raw = segments
+        if config.normalise_observations or config.normalise_rewards:
+            segments = self.normalised(buffers, segments)
         fixed = self.batch_targets(seeds.params, segments)
-        for _ in range(self.config.epochs):
-            loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
-            seeds.descend(loss)
+        if config.lr_anneal_steps:
+            fraction = np.maximum(0.0, 1.0 - buffers["env_steps"].numpy() / config.lr_anneal_steps)
+            for group, base in zip(seeds.optimizer.param_groups, (config.lr, config.critic_lr)):
+                group["lr"] = base * fraction  # one a seed (`pgmj.agents.optim.Optimizer` takes an array)
+        for epoch in range(config.epochs):
+            if config.minibatches == 1:
+                loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
+                seeds.descend(loss)
+                continue
+            index, mask = self.minibatch_parts(buffers, segments, epoch)
+            for part in range(config.minibatches):
+                minibatch = Minibatch(segments, fixed, index[:, part], mask[:, part])
+                loss, terms = self.batch_loss(seeds.params, minibatch, seeds.agents, *minibatch.fixed)
+                seeds.descend(loss)
+        for seed, explained in zip(terms, self.explained_variance(segments, fixed[1], fixed[3])):
+            seed["explained_variance"] = explained
+        self.after_update(buffers, raw)
         return terms
+
+    # --- the statistics, seed by seed (float64 numpy on the stacked buffers' memory) -------------------------------
+
+    @torch.no_grad()
+    def normalised(self, buffers, segments) -> Segments:
+        """`segments` with observations normalised by the statistics that acted on them, and rewards scaled by
+        the running std of the discounted return (that running std updated step by step, as CleanRL's env wrapper
+        does)."""
+        config = self.config
+        observations, next_observations, rewards = segments.observations, segments.next_observations, segments.rewards
+        if config.normalise_observations:
+            mean, var = buffers["obs_mean"].numpy(), buffers["obs_var"].numpy()
+            observations = torch.from_numpy(normalised_observations(observations.numpy(), mean[:, None],
+                                                                    var[:, None]))
+            next_observations = torch.from_numpy(normalised_observations(next_observations.numpy(), mean, var))
+        if config.normalise_rewards:
+            rewards = torch.from_numpy(self.scaled_rewards(buffers, segments)).to(rewards.dtype)
+        return Segments(observations, segments.actions, rewards, segments.lengths, next_observations,
+                        segments.last_discounts, segments.episode_over)
+
+    def scaled_rewards(self, buffers, segments) -> np.ndarray:
+        """r_t / √(Var[G] + ε), clipped at ±`REWARD_CLIP`, G_t = γ G_{t−1} + r_t; the buffers advanced over the
+        segment (G back to 0 after an episode's end)."""
+        gamma = self.config.gamma
+        rewards = segments.rewards.detach().numpy().astype(np.float64)
+        running, mean = buffers["return_running"].numpy(), buffers["return_mean"].numpy()
+        var, count = buffers["return_var"].numpy(), buffers["return_count"].numpy()
+        scaled = np.zeros_like(rewards)
+        for t in range(rewards.shape[1]):
+            live = t < segments.lengths
+            running[live] = running[live] * gamma + rewards[live, t]
+            new = running_update(mean[live], var[live], count[live], running[live], 0.0, 1.0)
+            mean[live], var[live], count[live] = new
+            scaled[live, t] = np.clip(rewards[live, t] / np.sqrt(var[live] + STATISTICS_EPS), -REWARD_CLIP, REWARD_CLIP)
+        running[segments.episode_over] = 0.0
+        return scaled
+
+    def minibatch_parts(self, buffers, segments, epoch: int):
+        """(index, mask), each (B, minibatches, S), S = ⌈T/minibatches⌉: seed i's L_i steps in the order of a
+        permutation drawn from PCG64(key_i, update_i, epoch), cut into parts of ⌈L_i/minibatches⌉."""
+        parts, T = self.config.minibatches, segments.rewards.shape[1]
+        size = -(-T // parts)
+        index = np.zeros((len(segments), parts, size), np.int64)
+        mask = np.zeros((len(segments), parts, size), bool)
+        keys, updates = buffers["minibatch_key"].numpy(), buffers["updates"].numpy()
+        for i, length in enumerate(segments.lengths):
+            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(keys[i]), int(updates[i]), epoch])))
+            order, own = rng.permutation(int(length)), -(-int(length) // parts)
+            for part in range(parts):
+                chunk = order[part * own:(part + 1) * own]
+                index[i, part, :len(chunk)], mask[i, part, :len(chunk)] = chunk, True
+        return torch.from_numpy(index), torch.from_numpy(mask)
+
+    @staticmethod
+    def explained_variance(segments, targets, old_values) -> list[float]:
+        """1 − Var[R − V_old]/Var[R] over each seed's own steps (0 where Var[R] = 0)."""
+        out = []
+        for row, values, n in zip(targets.numpy(), old_values.numpy(), segments.lengths):
+            spread = np.var(row[:n].astype(np.float64))
+            out.append(0.0 if spread == 0 else float(1 - np.var((row[:n] - values[:n]).astype(np.float64)) / spread))
+        return out
+
+    @torch.no_grad()
+    def after_update(self, buffers, raw):
+        """The observation statistics take in the segment's raw observations; the counters advance."""
+        config = self.config
+        if config.normalise_observations:
+            mean, var, count = buffers["obs_mean"].numpy(), buffers["obs_var"].numpy(), buffers["obs_count"].numpy()
+            observations = raw.observations.numpy()
+            for i, n in enumerate(raw.lengths):
+                seen = observations[i, :n].astype(np.float64)
+                mean[i], var[i], count[i] = running_update(mean[i], var[i], count[i], seen.mean(0), seen.var(0), n)
+        if config.lr_anneal_steps:
+            buffers["env_steps"].add_(torch.from_numpy(raw.lengths.astype(np.float64)))
+        if config.minibatches > 1:
+            buffers["updates"].add_(1)
+

@@ -28,13 +28,16 @@ from pgmj.agents.stacked import Stack, act_alone, forward, linear, own_params
 class Segments:
     """One round's segments of B seeds, padded to T steps: observations (B, T, d), actions, rewards (B, T), ..."""
 
-    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts):
+    def __init__(self, observations, actions, rewards, lengths, next_observations, last_discounts, episode_over=None):
         self.observations = torch.as_tensor(observations)
         self.actions = torch.as_tensor(actions)
         self.rewards = torch.as_tensor(rewards)
         self.lengths = np.asarray(lengths)
         self.next_observations = torch.as_tensor(next_observations)
         self.last_discounts = np.asarray(last_discounts, dtype=np.float64)
+        # (B,) bool: the segment ended its episode (None: those shorter than T did, the loop cuts at T otherwise)
+        self.episode_over = np.asarray(self.lengths < self.rewards.shape[1] if episode_over is None else episode_over,
+                                       dtype=bool)
         steps = np.arange(self.rewards.shape[1])
         dtype = self.rewards.dtype
         self.mask = torch.from_numpy(steps[None, :] < self.lengths[:, None]).to(dtype)
@@ -44,7 +47,7 @@ class Segments:
     def of(cls, batch: Batch) -> "Segments":
         """A one-seed `Batch` as B = 1 (its own length T, nothing padded)."""
         return cls(batch.observations[None], batch.actions[None], batch.rewards[None], [len(batch)],
-                   batch.next_observation[None], [batch.last_discount])
+                   batch.next_observation[None], [batch.last_discount], [batch.episode_over])
 
     def __len__(self):
         return len(self.lengths)
@@ -53,7 +56,8 @@ class Segments:
         """Seeds `seeds` (indices), padded to `steps` instead of T."""
         index = torch.from_numpy(seeds)
         return Segments(self.observations[index, :steps], self.actions[index, :steps], self.rewards[index, :steps],
-                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds])
+                        self.lengths[seeds], self.next_observations[index], self.last_discounts[seeds],
+                        self.episode_over[seeds])
 
     def reduce(self, values, how: str):
         """Each seed's sum (or mean) of the per-step `values` (B, T) over its own steps."""

@@ -3,7 +3,9 @@
 `Stack` keeps, for each parameter name of an agent, one leaf tensor of shape
 (B, ...) whose row i *is* seed i's parameter (the agent's own Parameter is
 re-pointed at that row), so each agent's `state_dict` and policy files keep
-working while one op serves all B seeds. Stacked weights with `torch.baddbmm`
+working while one op serves all B seeds. Buffers (PPO's running observation and return statistics) are
+stacked the same way, so that they too are updated for every seed in one op and saved in each agent's
+`state_dict`. Stacked weights with `torch.baddbmm`
 per layer are the lockstep engine's (issue 14), kept because their rounding per
 seed is tested not to depend on B (a one-output layer is a sum, see `linear`);
 `torch.func.functional_call` + `vmap` has not been measured against them.
@@ -24,6 +26,15 @@ from torch import nn
 from pgmj.agents.policies import PolicyDiverged
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+STATISTICS_EPS = 1e-8  # Gymnasium's NormalizeObservation/NormalizeReward ε under the square root
+OBSERVATION_CLIP = 10.0  # ppo_continuous_action.py's clip of the normalised observation
+
+
+def normalised_observations(observations: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """clip((s − μ)/√(σ² + ε), ±`OBSERVATION_CLIP`) in float64, as float32: the one normalisation, in acting
+    (`ActionSampler`) and in PPO's loss."""
+    scaled = (observations.astype(np.float64) - mean) / np.sqrt(var + STATISTICS_EPS)
+    return np.clip(scaled, -OBSERVATION_CLIP, OBSERVATION_CLIP).astype(np.float32)
 
 
 class Stack:
@@ -39,6 +50,14 @@ class Stack:
                 agent.get_parameter(name).data = stacked.detach()[i]
             self.params[name] = stacked
             self.arrays[name] = stacked.detach().numpy()
+        self.buffers = {}
+        for name, _ in agents[0].named_buffers():
+            stacked = torch.stack([agent.get_buffer(name) for agent in agents])
+            for i, agent in enumerate(agents):
+                module_name, _, leaf = name.rpartition(".")
+                setattr(agent.get_submodule(module_name), leaf, stacked[i])  # a registered buffer: re-pointed
+            self.buffers[name] = stacked
+            self.arrays[name] = stacked.numpy()
 
     def __len__(self):
         return len(self.agents)
@@ -60,9 +79,15 @@ def own_params(agent) -> dict:
     return {name: p.unsqueeze(0) for name, p in agent.named_parameters()}
 
 
+def own_buffers(agent) -> dict:
+    """One agent's buffers as a stack of one seed, {name: (1, ...)}: views of its own."""
+    return {name: b.unsqueeze(0) for name, b in agent.named_buffers()}
+
+
 def own_arrays(agent) -> dict:
-    """One agent's parameters as numpy views {name: (1, ...)} (what `ActionSampler` reads)."""
-    return {name: p.detach().numpy()[None] for name, p in agent.named_parameters()}
+    """One agent's parameters and buffers as numpy views {name: (1, ...)} (what `ActionSampler` reads)."""
+    arrays = {name: p.detach().numpy()[None] for name, p in agent.named_parameters()}
+    return arrays | {name: b.numpy()[None] for name, b in agent.named_buffers()}
 
 
 def linear(x, weight, bias):
@@ -138,6 +163,8 @@ class ActionSampler:
         """(env actions, the actions as the score function sees them (B,) or (B, k), finite (B,) bool).
         `noise` None: the greedy actions."""
         arrays = self.arrays
+        if "obs_mean" in arrays:  # the agent normalises what it sees (PPO's normalise_observations)
+            observations = normalised_observations(observations, arrays["obs_mean"], arrays["obs_var"])
         if self.linear_policy:
             theta = arrays["theta"]
             if self.as_written:  # the listing: a = 1 if σ(θᵀs) ≥ 0.5, in float64, greedy or not
