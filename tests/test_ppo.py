@@ -10,12 +10,13 @@ from dm_env import specs
 
 from pgmj.agents import make_agent
 from pgmj.agents.policies import Batch
+from pgmj.agents.rollouts import gather, gae, minibatch_parts, scale_rewards, update_observation_statistics
 from pgmj.agents.seeds import Seeds, Segments
 from pgmj.training import loop
 from pgmj.training.config import TrainConfig
 from pgmj.training.loop import train_seeds
 
-EVERY_FEATURE = dict(minibatches=4, update_every=32, epochs=3, normalise_observations=True, normalise_rewards=True,
+EVERY_FEATURE = dict(minibatches=4, update_every=32, rollout_steps=48, epochs=3, normalise_observations=True, normalise_rewards=True,
                      clip_value_loss=True, lr_anneal_steps=3000, init="orthogonal", normalise_advantages=True)
 
 
@@ -92,43 +93,61 @@ def _segments(agent, rng, steps=32, length=32, over=False):
 
 def test_the_running_statistics_are_gymnasiums_running_mean_std_within_1e_12():
     utils = pytest.importorskip("gymnasium.wrappers.utils")
-    agent, rng = _agent(), np.random.default_rng(0)
-    seeds = Seeds([agent])
+    agent, rng = _agent(rollout_steps=0), np.random.default_rng(0)
+    buffers = Seeds([agent]).stack.buffers
     reference_obs, reference_return = utils.RunningMeanStd(shape=(3,)), utils.RunningMeanStd(shape=())
     running, expected_rewards, got_rewards = 0.0, [], []
-    for update, length in enumerate((32, 17, 32, 5)):
-        segments = _segments(agent, rng, length=length, over=length < 32)
-        scaled = agent.normalised(seeds.stack.buffers, segments).rewards[0, :length].numpy()
-        for r in segments.rewards[0, :length].numpy().astype(np.float64):  # NormalizeReward's step, then its scale
+    for length in (32, 17, 32, 5):
+        rollout = gather(buffers, _segments(agent, rng, length=length, over=length < 32), 0, 32)
+        got_rewards += scale_rewards(buffers, rollout, agent.config.gamma)[0, :length].tolist()
+        for r in rollout.rewards[0, :length].numpy().astype(np.float64):  # NormalizeReward's step, then its scale
             running = running * agent.config.gamma + r
             reference_return.update(np.array([running]))
             expected_rewards.append(np.clip(r / np.sqrt(reference_return.var + 1e-8), -10, 10))
-        got_rewards += scaled.tolist()
         if length < 32:
             running = 0.0
-        agent.after_update(seeds.stack.buffers, segments)
-        reference_obs.update(segments.observations[0, :length].numpy().astype(np.float64))
+        update_observation_statistics(buffers, rollout.observations.numpy(), rollout.lengths, rollout.ready)
+        reference_obs.update(rollout.observations[0, :length].numpy().astype(np.float64))
     error = np.max(np.abs(np.array(got_rewards) - np.array(expected_rewards)) / np.abs(expected_rewards))
     obs_error = np.max(np.abs(agent.obs_mean.numpy() - reference_obs.mean)) + \
         np.max(np.abs(agent.obs_var.numpy() / reference_obs.var - 1))
     print(f"scaled rewards: max relative error {error:.2e}; observation statistics {obs_error:.2e}")
-    assert error < 1e-6 and obs_error < 1e-12  # the rewards are float32
+    assert error < 1e-12 and obs_error < 1e-12
     assert float(agent.obs_count) == pytest.approx(reference_obs.count, abs=1e-9)
 
 
-def test_each_epoch_visits_every_step_once_in_minibatches_of_the_seeds_own_length():
-    agent = _agent(minibatches=4)
-    seeds = Seeds([agent])
-    segments = _segments(agent, np.random.default_rng(1), length=21, over=True)
-    first, mask = agent.minibatch_parts(seeds.stack.buffers, segments, 0)
-    steps = first[0][mask[0]].tolist()
-    assert sorted(steps) == list(range(21)) and mask[0].sum(1).tolist() == [6, 6, 6, 3]
-    second, _ = agent.minibatch_parts(seeds.stack.buffers, segments, 1)
+def test_a_seed_gathers_segments_across_episodes_until_its_rollout_is_complete():
+    agent = _agent(rollout_steps=48)
+    buffers = Seeds([agent]).stack.buffers
+    rng = np.random.default_rng(4)
+    first, second = _segments(agent, rng, length=20, over=True), _segments(agent, rng, length=32)
+    kept = gather(buffers, first, 48, 32 + 47)
+    assert not kept.ready[0] and int(agent.pending_count) == 20
+    rollout = gather(buffers, second, 48, 32 + 47)
+    assert rollout.ready[0] and int(agent.pending_count) == 0 and rollout.lengths[0] == 52
+    assert torch.equal(rollout.observations[0, :20], first.observations[0, :20])
+    assert torch.equal(rollout.observations[0, 20:52], second.observations[0, :32])
+    assert np.flatnonzero(rollout.ends[0]).tolist() == [19, 51] and rollout.episode_over[0, 19]
+    # GAE stops at the episode's end: the advantage of step 19 is its own δ with V(s') bootstrapped
+    values, boots = rng.normal(size=(1, 79)), rng.normal(size=(1, 79))
+    advantages, _ = gae(rollout, values, boots, 0.9, 0.8)
+    r = rollout.rewards.numpy().astype(np.float64)
+    assert advantages[0, 19] == pytest.approx(r[0, 19] + 0.9 * boots[0, 19] - values[0, 19], rel=1e-12)
+    assert advantages[0, 18] == pytest.approx(r[0, 18] + 0.9 * values[0, 19] - values[0, 18]
+                                              + 0.9 * 0.8 * advantages[0, 19], rel=1e-12)
+
+
+def test_each_epoch_visits_every_step_once_in_parts_as_even_as_they_can_be():
+    lengths, ready = np.array([21, 9]), np.array([True, False])
+    first, mask = minibatch_parts(np.array([5, 6]), np.array([0, 0]), lengths, ready, 4, 0, 32)
+    assert sorted(first[0][mask[0]].tolist()) == list(range(21)) and mask[0].sum(1).tolist() == [6, 5, 5, 5]
+    assert not mask[1].any()  # a seed still gathering has no part
+    second, _ = minibatch_parts(np.array([5, 6]), np.array([0, 0]), lengths, ready, 4, 1, 32)
     assert not torch.equal(first, second)  # another permutation each epoch
 
 
 def test_the_learning_rates_anneal_linearly_with_the_seeds_own_env_steps():
-    agent = _agent(lr_anneal_steps=100, update_every=32, minibatches=1)
+    agent = _agent(lr_anneal_steps=100, update_every=32, minibatches=1, rollout_steps=0)
     seeds = Seeds([agent])
     rng = np.random.default_rng(2)
     for expected in (1.0, 1 - 32 / 100, 1 - 64 / 100, 1 - 96 / 100, 0.0):
@@ -139,7 +158,7 @@ def test_the_learning_rates_anneal_linearly_with_the_seeds_own_env_steps():
 
 def test_value_clipping_bounds_the_critics_step_around_its_old_values():
     """With the clip, a step that moves V further than ε from V_old past its target earns no gradient."""
-    agent = _agent(minibatches=1, normalise_observations=False, normalise_rewards=False)
+    agent = _agent(minibatches=1, normalise_observations=False, normalise_rewards=False, rollout_steps=0)
     segments = _segments(agent, np.random.default_rng(3))
     params = {name: p.unsqueeze(0) for name, p in agent.named_parameters()}
     advantages, targets, old_log_probs, old_values = agent.batch_targets(params, segments)
@@ -170,5 +189,6 @@ def test_a_normalising_policy_acts_on_the_normalised_observation_when_loaded(tmp
         mean = agent.distribution(torch.as_tensor(normalised, dtype=torch.float32)[None]).mean[0].numpy()
     expected = agent.head.to_env_action(mean)
     np.testing.assert_allclose(policy.act(observation), expected, rtol=1e-5, atol=1e-6)
-    batch = Batch(observation[None], [torch.zeros(1)], [0.0], observation, 1.0, True)  # a Batch still updates alone
-    assert set(make_agent("ppo", agent.config, 4, policy.action_spec).update(batch)) == set(agent.LOSS_NAMES)
+    batch = Batch(observation[None], [torch.zeros(1)], [0.0], observation, 1.0, True)  # a Batch updates alone:
+    fresh = make_agent("ppo", agent.config, 4, policy.action_spec)
+    assert fresh.update(batch) == {} and int(fresh.pending_count) == 1  # one step of a 48-step rollout, kept

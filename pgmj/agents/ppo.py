@@ -18,6 +18,7 @@ Config fields, each off in ``default``:
 
 | field                    | CleanRL's                 | here                                                       |
 |--------------------------|---------------------------|------------------------------------------------------------|
+| `rollout_steps`          | num_steps                 | a seed learns once it holds this many steps, across episodes (`pgmj.agents.rollouts`: the loop cuts a segment at each episode's end) |
 | `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps permuted by its own generator and cut into `minibatches` parts |
 | `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
 | `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return (0 at each episode's start), its variance updated a step at a time |
@@ -25,10 +26,13 @@ Config fields, each off in ``default``:
 | `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update |
 | `init`                   | layer_init                | orthogonal weights (gain √2, the policy's mean 0.01, the value 1), zero biases |
 
-One difference, for exactness: the observation statistics that act during a segment are the ones that the
-update then uses (frozen within a segment; updated with the segment's observations after its update,
-as Brax's PPO does once a batch), so the update is on-policy and a seed's acting and learning read one set of
-statistics. All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+Two differences, for exactness: the observation statistics that act during a rollout are the ones that the
+update then uses (frozen within a rollout; updated with its observations after its update, as Brax's PPO
+does once a batch), so the update is on-policy and a seed's acting and learning read one set of
+statistics; and a rollout holds at least `rollout_steps` steps (the loop's segments end at `update_every`
+steps or an episode's end; the one that completes the rollout is taken whole), so the parts are of about
+rollout/`minibatches` steps. A seed of a batch that is still gathering is left exactly as it was by the
+batch's optimiser steps (`left_as_they_were`). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
 are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
 seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
 
@@ -45,9 +49,8 @@ but passes no gradient, as a clipped one does.
 """
 
 LOG_RATIO_MAX = 20.0  # ρ ≤ 4.9e8: finite in float32 times any advantage the critic can produce
-STATISTICS_COUNT = 1e-4  # Gymnasium's RunningMeanStd's initial count (its mean 0, variance 1)
-REWARD_CLIP = 10.0  # ppo_continuous_action.py's clip of the scaled reward (of the observation: OBSERVATION_CLIP)
 
+import contextlib
 import dataclasses
 import math
 
@@ -60,7 +63,9 @@ from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
 from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
 from pgmj.agents.seeds import SeedAgent, Segments, seed_terms
-from pgmj.agents.stacked import STATISTICS_EPS, normalised_observations, own_params
+from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, gae, gather, minibatch_parts,
+                                  normalised_advantages, scale_rewards, update_observation_statistics)
+from pgmj.agents.stacked import normalised_observations, own_params
 
 
 @dataclasses.dataclass
@@ -78,8 +83,10 @@ class Config(HyperParameters):
     gamma: float = hp(0.99, "discount γ", bounds="unit")
     gae_lambda: float = hp(0.95, "GAE λ", bounds="unit")
     update_every: int = hp(20, "steps per update (and one at each episode's end)")
-    epochs: int = hp(4, "passes over each segment")
-    minibatches: int = hp(1, "Adam steps a pass: each segment's steps cut at random into this many parts")
+    rollout_steps: int = hp(0, "steps a seed gathers, across episodes, before it learns from them all (0: it "
+                               "learns from each segment)", bounds="non-negative")
+    epochs: int = hp(4, "passes over each segment (or rollout)")
+    minibatches: int = hp(1, "Adam steps a pass: the steps cut at random into this many parts")
     clip_ratio: float = hp(0.2, "ε of clip(ρ, 1 − ε, 1 + ε)", bounds="non-negative")
     clip_value_loss: bool = hp(False, "clip V's change to ±ε around V_old and take the larger squared error")
     normalise_advantages: bool = hp(False, "normalise each segment's advantages")
@@ -106,38 +113,11 @@ PRESETS = {
     # annealing spans 2M steps, the race's budget (issue 30)
     "race": Config(hidden=64, layers=2, activation="tanh", init="orthogonal", initial_std=1.0, lr=3e-4,
                    critic_lr=3e-4, adam_eps=1e-5, lr_anneal_steps=2_000_000, gamma=0.99, gae_lambda=0.95,
-                   update_every=2048, epochs=10, minibatches=32, clip_ratio=0.2, clip_value_loss=True,
+                   update_every=2048, rollout_steps=2048, epochs=10, minibatches=32, clip_ratio=0.2, clip_value_loss=True,
                    normalise_advantages=True, normalise_observations=True, normalise_rewards=True,
                    critic_loss="mse", loss_reduction="mean", value_coef=0.25, entropy_coef=0.0, max_grad_norm=0.5),
 }
 DEFAULT_PRESET = "default"
-
-
-class Minibatch:
-    """Part `index` (B, S) of every seed's segment (`mask` 0 on padding): what `PPO.batch_loss` reads of a
-    `Segments`, with the fixed targets of those steps."""
-
-    def __init__(self, segments, fixed, index, mask):
-        rows = torch.arange(len(index)).unsqueeze(1)
-        self.observations = segments.observations[rows, index]
-        self.actions = segments.actions[rows, index]
-        self.fixed = [None if value is None else value[rows, index] for value in fixed]
-        self.mask = mask.to(segments.rewards.dtype)
-        self.count = self.mask.sum(1).clamp(min=1.0)  # an empty part (a segment shorter than the parts) adds 0
-
-    def reduce(self, values, how: str):
-        total = (values * self.mask).sum(1)
-        return total if how == "sum" else total / self.count
-
-
-def running_update(mean, var, count, batch_mean, batch_var, batch_count):
-    """Chan et al.'s parallel update of a running mean and (population) variance, as Gymnasium's
-    RunningMeanStd.update_from_moments; float64 numpy, any leading shape."""
-    delta = batch_mean - mean
-    total = count + batch_count
-    new_mean = mean + delta * batch_count / total
-    m2 = var * count + batch_var * batch_count + delta ** 2 * count * batch_count / total
-    return new_mean, m2 / total, total
 
 
 class PPO(SeedAgent):
@@ -174,6 +154,10 @@ class PPO(SeedAgent):
             self.register_buffer("return_count", torch.tensor(STATISTICS_COUNT, **double))
         if config.lr_anneal_steps:
             self.register_buffer("env_steps", torch.zeros((), **double))
+        if config.rollout_steps:
+            discrete = self.head.discrete
+            Pending.register(self, config.rollout_steps, observation_size, () if discrete else (self.head.mean.out_features,),
+                             discrete)
         if config.minibatches > 1:  # drawn last, from torch's seeded generator: the weights are those without it
             self.register_buffer("minibatch_key", torch.randint(0, 2**62, (), dtype=torch.int64))
             self.register_buffer("updates", torch.zeros((), dtype=torch.int64))
@@ -232,103 +216,113 @@ class PPO(SeedAgent):
 
     def batch_update(self, seeds, segments):
         config = self.config
-        buffers = seeds.stack.buffers
-        raw = segments
-        if config.normalise_observations or config.normalise_rewards:
-            segments = self.normalised(buffers, segments)
+        if config.rollout_steps or config.minibatches > 1 or config.normalise_observations or config.normalise_rewards:
+            return self.rollout_update(seeds, segments)
         fixed = self.batch_targets(seeds.params, segments)
-        if config.lr_anneal_steps:
-            fraction = np.maximum(0.0, 1.0 - buffers["env_steps"].numpy() / config.lr_anneal_steps)
-            for group, base in zip(seeds.optimizer.param_groups, (config.lr, config.critic_lr)):
-                group["lr"] = base * fraction  # one a seed (`pgmj.agents.optim.Optimizer` takes an array)
-        for epoch in range(config.epochs):
-            if config.minibatches == 1:
-                loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
-                seeds.descend(loss)
-                continue
-            index, mask = self.minibatch_parts(buffers, segments, epoch)
-            for part in range(config.minibatches):
-                minibatch = Minibatch(segments, fixed, index[:, part], mask[:, part])
-                loss, terms = self.batch_loss(seeds.params, minibatch, seeds.agents, *minibatch.fixed)
-                seeds.descend(loss)
-        for seed, explained in zip(terms, self.explained_variance(segments, fixed[1], fixed[3])):
+        self.anneal(seeds, np.ones(len(segments), bool))
+        for _ in range(config.epochs):
+            loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
+            seeds.descend(loss)
+        for seed, explained in zip(terms, explained_variance(segments.mask.numpy() > 0, fixed[1], fixed[3])):
             seed["explained_variance"] = explained
-        self.after_update(buffers, raw)
+        if config.lr_anneal_steps:
+            seeds.stack.buffers["env_steps"].add_(torch.from_numpy(segments.lengths.astype(np.float64)))
         return terms
 
-    # --- the statistics, seed by seed (float64 numpy on the stacked buffers' memory) -------------------------------
+    def anneal(self, seeds, ready):
+        """Both learning rates × max(0, 1 − n/`lr_anneal_steps`), n each seed's env steps so far, one a seed
+        (`pgmj.agents.optim.Optimizer` takes an array)."""
+        if not self.config.lr_anneal_steps:
+            return
+        fraction = np.maximum(0.0, 1.0 - seeds.stack.buffers["env_steps"].numpy() / self.config.lr_anneal_steps)
+        for group, base in zip(seeds.optimizer.param_groups, (self.config.lr, self.config.critic_lr)):
+            group["lr"] = base * fraction
 
-    @torch.no_grad()
-    def normalised(self, buffers, segments) -> Segments:
-        """`segments` with observations normalised by the statistics that acted on them, and rewards scaled by
-        the running std of the discounted return (that running std updated step by step, as CleanRL's env wrapper
-        does)."""
-        config = self.config
-        observations, next_observations, rewards = segments.observations, segments.next_observations, segments.rewards
-        if config.normalise_observations:
-            mean, var = buffers["obs_mean"].numpy(), buffers["obs_var"].numpy()
-            observations = torch.from_numpy(normalised_observations(observations.numpy(), mean[:, None],
-                                                                    var[:, None]))
-            next_observations = torch.from_numpy(normalised_observations(next_observations.numpy(), mean, var))
+    def rollout_update(self, seeds, segments):
+        """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes, normalised),
+        `epochs` passes of `minibatches` parts; a seed still gathering keeps its segment and is left as it was."""
+        config, buffers, params = self.config, seeds.stack.buffers, seeds.params
+        length = config.update_every + max(config.rollout_steps - 1, 0)  # the config's, never the batch's
+        rollout = gather(buffers, segments, config.rollout_steps, length)
+        if not rollout.ready.any():
+            return [{} for _ in range(len(segments))]
+        raw_observations = rollout.observations
         if config.normalise_rewards:
-            rewards = torch.from_numpy(self.scaled_rewards(buffers, segments)).to(rewards.dtype)
-        return Segments(observations, segments.actions, rewards, segments.lengths, next_observations,
-                        segments.last_discounts, segments.episode_over)
-
-    def scaled_rewards(self, buffers, segments) -> np.ndarray:
-        """r_t / √(Var[G] + ε), clipped at ±`REWARD_CLIP`, G_t = γ G_{t−1} + r_t; the buffers advanced over the
-        segment (G back to 0 after an episode's end)."""
-        gamma = self.config.gamma
-        rewards = segments.rewards.detach().numpy().astype(np.float64)
-        running, mean = buffers["return_running"].numpy(), buffers["return_mean"].numpy()
-        var, count = buffers["return_var"].numpy(), buffers["return_count"].numpy()
-        scaled = np.zeros_like(rewards)
-        for t in range(rewards.shape[1]):
-            live = t < segments.lengths
-            running[live] = running[live] * gamma + rewards[live, t]
-            new = running_update(mean[live], var[live], count[live], running[live], 0.0, 1.0)
-            mean[live], var[live], count[live] = new
-            scaled[live, t] = np.clip(rewards[live, t] / np.sqrt(var[live] + STATISTICS_EPS), -REWARD_CLIP, REWARD_CLIP)
-        running[segments.episode_over] = 0.0
-        return scaled
-
-    def minibatch_parts(self, buffers, segments, epoch: int):
-        """(index, mask), each (B, minibatches, S), S = ⌈T/minibatches⌉: seed i's L_i steps in the order of a
-        permutation drawn from PCG64(key_i, update_i, epoch), cut into parts of ⌈L_i/minibatches⌉."""
-        parts, T = self.config.minibatches, segments.rewards.shape[1]
-        size = -(-T // parts)
-        index = np.zeros((len(segments), parts, size), np.int64)
-        mask = np.zeros((len(segments), parts, size), bool)
-        keys, updates = buffers["minibatch_key"].numpy(), buffers["updates"].numpy()
-        for i, length in enumerate(segments.lengths):
-            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(keys[i]), int(updates[i]), epoch])))
-            order, own = rng.permutation(int(length)), -(-int(length) // parts)
-            for part in range(parts):
-                chunk = order[part * own:(part + 1) * own]
-                index[i, part, :len(chunk)], mask[i, part, :len(chunk)] = chunk, True
-        return torch.from_numpy(index), torch.from_numpy(mask)
-
-    @staticmethod
-    def explained_variance(segments, targets, old_values) -> list[float]:
-        """1 − Var[R − V_old]/Var[R] over each seed's own steps (0 where Var[R] = 0)."""
+            rollout.rewards = torch.from_numpy(scale_rewards(buffers, rollout, config.gamma)).float()
+        if config.normalise_observations:
+            mean, var = buffers["obs_mean"].numpy()[:, None], buffers["obs_var"].numpy()[:, None]
+            rollout.observations = torch.from_numpy(normalised_observations(raw_observations.numpy(), mean, var))
+            rollout.next_observations = torch.from_numpy(
+                normalised_observations(rollout.next_observations.numpy(), mean, var))
+        mask = rollout.mask.numpy() > 0
+        with torch.no_grad():
+            old_values = self.values(params, rollout.observations)
+            bootstraps = self.values(params, rollout.next_observations)
+            advantages, targets = gae(rollout, old_values.numpy(), bootstraps.numpy(), config.gamma,
+                                               config.gae_lambda)
+            if config.normalise_advantages:
+                advantages = normalised_advantages(advantages, mask)
+            old_log_probs, _ = self.policy_terms(params, rollout)
+        fixed = (torch.from_numpy(advantages).float(), torch.from_numpy(targets).float(), old_log_probs, old_values)
+        self.anneal(seeds, rollout.ready)
+        with left_as_they_were(seeds, ~rollout.ready):
+            for epoch in range(config.epochs):
+                if config.minibatches == 1:
+                    loss, terms = self.batch_loss(params, rollout, seeds.agents, *fixed)
+                    seeds.descend(loss)
+                    parts = [terms]
+                    continue
+                index, part_mask = minibatch_parts(buffers["minibatch_key"].numpy(),
+                                                            buffers["updates"].numpy(), rollout.lengths, rollout.ready,
+                                                            config.minibatches, epoch, length)
+                parts = []
+                for part in range(config.minibatches):
+                    minibatch = Minibatch(rollout, fixed, index[:, part], part_mask[:, part])
+                    loss, terms = self.batch_loss(params, minibatch, seeds.agents, *minibatch.fixed)
+                    seeds.descend(loss)
+                    parts.append([terms_ if minibatch.mask[i].any() else None for i, terms_ in enumerate(terms)])
+        explained = explained_variance(mask, fixed[1], fixed[3])
         out = []
-        for row, values, n in zip(targets.numpy(), old_values.numpy(), segments.lengths):
-            spread = np.var(row[:n].astype(np.float64))
-            out.append(0.0 if spread == 0 else float(1 - np.var((row[:n] - values[:n]).astype(np.float64)) / spread))
+        for i in range(len(segments)):
+            seen = [part[i] for part in parts if part[i] is not None]
+            if not rollout.ready[i] or not seen:
+                out.append({})
+                continue
+            out.append({name: float(np.mean([terms_[name] for terms_ in seen])) for name in seen[0]}
+                       | {"explained_variance": explained[i]})
+        ready = torch.from_numpy(rollout.ready)
+        if config.normalise_observations:
+            update_observation_statistics(buffers, raw_observations.numpy(), rollout.lengths, rollout.ready)
+        if config.lr_anneal_steps:
+            buffers["env_steps"].add_(torch.from_numpy(rollout.lengths.astype(np.float64)) * ready)
+        if config.minibatches > 1:
+            buffers["updates"].add_(ready.to(torch.int64))
         return out
 
-    @torch.no_grad()
-    def after_update(self, buffers, raw):
-        """The observation statistics take in the segment's raw observations; the counters advance."""
-        config = self.config
-        if config.normalise_observations:
-            mean, var, count = buffers["obs_mean"].numpy(), buffers["obs_var"].numpy(), buffers["obs_count"].numpy()
-            observations = raw.observations.numpy()
-            for i, n in enumerate(raw.lengths):
-                seen = observations[i, :n].astype(np.float64)
-                mean[i], var[i], count[i] = running_update(mean[i], var[i], count[i], seen.mean(0), seen.var(0), n)
-        if config.lr_anneal_steps:
-            buffers["env_steps"].add_(torch.from_numpy(raw.lengths.astype(np.float64)))
-        if config.minibatches > 1:
-            buffers["updates"].add_(1)
 
+def explained_variance(mask, targets, old_values) -> list[float]:
+    """1 − Var[R − V_old]/Var[R] over each seed's own steps (0 where Var[R] = 0)."""
+    out = []
+    for own, row, values in zip(mask, targets.numpy().astype(np.float64), old_values.numpy().astype(np.float64)):
+        spread = np.var(row[own]) if own.any() else 0.0
+        out.append(0.0 if spread == 0 else float(1 - np.var(row[own] - values[own]) / spread))
+    return out
+
+
+@contextlib.contextmanager
+def left_as_they_were(seeds, idle):
+    """The seeds `idle` (B,) bool come out with their weights, Adam moments and step counts as they went in (the
+    optimiser steps every seed of the batch; those had no loss, but Adam's momentum would move them)."""
+    if not idle.any():
+        yield
+        return
+    rows = torch.from_numpy(np.flatnonzero(idle))
+    params = list(seeds.params.values())
+    moments = [tensor for p in params for tensor in seeds.optimizer.moments(p).values()]
+    saved = [tensor.detach()[rows].clone() for tensor in params + moments]
+    steps = seeds.optimizer.steps[idle].copy()
+    yield
+    with torch.no_grad():
+        for tensor, values in zip(params + moments, saved):
+            tensor[rows] = values
+    seeds.optimizer.steps[idle] = steps
