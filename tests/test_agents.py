@@ -128,10 +128,11 @@ def test_one_update_on_a_fake_episode_changes_the_policy_and_reports_finite_loss
     torch.manual_seed(0)
     config = TrainConfig(agent=name)
     model = make_agent(config.agent, config.agent_config, 4, specs.DiscreteArray(2))
-    observations = np.random.default_rng(0).normal(size=(30, 4)).astype(np.float32)
+    steps = max(30, getattr(config.agent_config, "rollout_steps", 0))  # a PPO rollout is learnt from once whole
+    observations = np.random.default_rng(0).normal(size=(steps, 4)).astype(np.float32)
     actions = [model.act(o)[1] for o in observations]
     before = [p.detach().clone() for p in model.parameters()]
-    losses = model.update(Batch(observations, actions, np.ones(30), observations[-1], 0.0, True))
+    losses = model.update(Batch(observations, actions, np.ones(steps), observations[-1], 0.0, True))
     assert set(losses) == set(model.LOSS_NAMES) and all(np.isfinite(v) for v in losses.values())
     assert any(not torch.equal(b, p) for b, p in zip(before, model.parameters()))
 
