@@ -83,10 +83,10 @@ def test_a_finished_run_returns_at_once_and_resume_continues_a_partial_one(tmp_p
     # A partial run: interrupted in episode 10, after the checkpoint of episode 8.
     real_criterion_met = pgmj.training.loop.criterion_met
 
-    def interrupted_in_episode_10(criterion, running_reward, mean100, episodes):
+    def interrupted_in_episode_10(criterion, running_reward, mean100, episodes, **statistics):
         if episodes == 10:
             raise KeyboardInterrupt
-        return real_criterion_met(criterion, running_reward, mean100, episodes)
+        return real_criterion_met(criterion, running_reward, mean100, episodes, **statistics)
 
     monkeypatch.setattr(pgmj.training.loop, "criterion_met", interrupted_in_episode_10)
     with pytest.raises(KeyboardInterrupt):

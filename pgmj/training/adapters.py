@@ -50,6 +50,15 @@ class DmEnvironment:
         timestep = self.env.step(action)
         return observation_vector(timestep.observation), float(timestep.reward), float(timestep.discount), timestep.last()
 
+    def info(self) -> dict:
+        """The task's `step_info()` of the last step (the race's laps, lap times, progress), with ``is_success``
+        (every lap driven) where the task counts laps; {} for a task without one."""
+        task = self.env.task
+        info = dict(getattr(task, "step_info", dict)())
+        if "is_success" not in info and "laps" in info and hasattr(task, "laps"):
+            info["is_success"] = info["laps"] >= task.laps
+        return info
+
 
 class GymEnvironment:
     def __init__(self, gym_id: str):
@@ -82,8 +91,12 @@ class GymEnvironment:
     def step(self, action):
         if isinstance(action, np.ndarray):
             action = action.astype(self.env.action_space.dtype)
-        observation, reward, terminated, truncated, _ = self.env.step(action)
+        observation, reward, terminated, truncated, self._info = self.env.step(action)
         return self._vector(observation), float(reward), 0.0 if terminated else 1.0, bool(terminated or truncated)
+
+    def info(self) -> dict:
+        """The last step's Gymnasium info."""
+        return dict(getattr(self, "_info", {}))
 
 
 def import_function(dotted: str):

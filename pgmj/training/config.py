@@ -67,7 +67,10 @@ class TrainConfig:
         with naming_field("task"):
             check_task_name(self.task)
         with naming_field("criterion"):
-            parse_criterion(self.criterion)
+            criterion = parse_criterion(self.criterion)
+        if criterion is not None and criterion[0] == "finished_streak" and not race_task(self.task):
+            raise ConfigError("criterion", f"{self.criterion} counts finished races, and {self.task} is not a race; "
+                                           "use paper, gym, none or a running_reward/mean100 threshold")
         for name in ("episodes", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
@@ -194,21 +197,37 @@ def check_task_name(task: str):
 # ---------------------------------------------------------------------------------------------------------------------
 
 RUNNING_REWARD_ALPHA = 0.05  # the paper's EMA: r ← 0.05·R + 0.95·r, from 0
+RACE_STREAK = 12  # the "laps" criterion: this many races in a row finished (each train track twice, on average)
 CRITERIA = {  # name -> (statistic, comparison, threshold)
     "paper": ("running_reward", ">", 195.0),
     "gym": ("mean100", ">=", 475.0),
+    "laps": ("finished_streak", ">=", float(RACE_STREAK)),  # the race's: every lap of the last 12 episodes driven
 }
+STATISTICS = ("running_reward", "mean100", "finished_streak")
+CRITERIA_HELP = ("paper, gym, laps (a race: the last 12 episodes each finished every lap), none, or a threshold "
+                 "such as running_reward>195, mean100>=475 or finished_streak>=20")
+
+
+def race_task(task: str) -> bool:
+    """`task` is a race (``domain/race``, or the Gymnasium id of one): its episodes have laps."""
+    if task.startswith("gym:"):
+        from pgmj.tasks.gym_ids import GYM_IDS
+
+        entry = GYM_IDS.get(task[4:])
+        return entry is not None and entry[1] == "race"
+    return task.partition("/")[2] == "race"
 
 
 def parse_criterion(text: str):
-    """'paper', 'gym', 'none', or a threshold form 'running_reward>195' / 'mean100>=475'."""
+    """A name of `CRITERIA`, 'none', or a threshold form 'running_reward>195' / 'mean100>=475' /
+    'finished_streak>=20'."""
     if not isinstance(text, str):
-        raise ValueError(f"a criterion is a string, got {text!r}; use paper, gym, none, or e.g. running_reward>195")
+        raise ValueError(f"a criterion is a string, got {text!r}; use {CRITERIA_HELP}")
     if text == "none":
         return None
     if text in CRITERIA:
         return CRITERIA[text]
-    for statistic in ("running_reward", "mean100"):
+    for statistic in STATISTICS:
         for comparison in (">=", ">"):
             prefix = statistic + comparison
             if isinstance(text, str) and text.startswith(prefix):
@@ -218,17 +237,30 @@ def parse_criterion(text: str):
                     break
                 if math.isfinite(threshold):
                     return statistic, comparison, threshold
-    raise ValueError(f"unknown criterion {text!r}; use paper, gym, none, or e.g. running_reward>195 or mean100>=475")
+    raise ValueError(f"unknown criterion {text!r}; use {CRITERIA_HELP}")
 
 
-def criterion_met(criterion, running_reward: float, mean100: float, episodes: int) -> bool:
+def criterion_met(criterion, running_reward: float, mean100: float, episodes: int, finished_streak: int = 0) -> bool:
+    """`finished_streak`: the episodes in a row, up to this one, that finished the race (`finished_streak`)."""
     if criterion is None:
         return False
     statistic, comparison, threshold = criterion
     if statistic == "mean100" and episodes < 100:
         return False  # Gym's criterion is over 100 consecutive episodes
-    value = running_reward if statistic == "running_reward" else mean100
+    value = {"running_reward": running_reward, "mean100": mean100, "finished_streak": finished_streak}[statistic]
     return value > threshold if comparison == ">" else value >= threshold
+
+
+def finished_streak(rows, columns) -> int:
+    """How many of the last metrics `rows` in a row have ``finished`` 1 (0 without that column)."""
+    if "finished" not in columns:
+        return 0
+    column, streak = list(columns).index("finished"), 0
+    for row in reversed(rows):
+        if row[column] != 1:
+            break
+        streak += 1
+    return streak
 
 
 def run_name(config: TrainConfig) -> str:

@@ -45,12 +45,13 @@ from pgmj.agents.seeds import Segments, Seeds
 from pgmj.agents.stacked import ActionSampler
 from pgmj.training import evaluation, tensorboard_scalars
 from pgmj.training.adapters import episode_seed
-from pgmj.training.config import RUNNING_REWARD_ALPHA, criterion_met, fingerprint, parse_criterion, run_name
+from pgmj.training.config import (RUNNING_REWARD_ALPHA, criterion_met, finished_streak, fingerprint, parse_criterion,
+                                  run_name)
 from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
 from pgmj.training.policy_io import load_agent_state
-from pgmj.training.progress import progress_bar
-from pgmj.training.run_files import (METRIC_COLUMNS, build_run, finished_summary, judge_folder, open_run,
-                                     record_episodes, run_done, run_summary, write_metrics)
+from pgmj.training.progress import progress_bar, progress_postfix
+from pgmj.training.run_files import (build_run, finished_summary, judge_folder, metric_columns, open_run,
+                                     record_episodes, run_done, run_summary, task_columns, task_values, write_metrics)
 
 __all__ = ["train", "train_seeds", "group_key"]
 
@@ -144,7 +145,8 @@ class SeedRun:
         """The seed's state: fresh (config.json written), or the checkpoint's (checked by `open_run`)."""
         path = self.out / "checkpoint.pt"
         self.criterion = parse_criterion(config.criterion)
-        self.columns = METRIC_COLUMNS + self.agent.LOSS_NAMES
+        self.columns = metric_columns(config, self.agent)
+        self.task_columns = task_columns(config.task)  # the race's laps, lap times, ... from the env's info
         self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([config.seed, SAMPLER_STREAM])))
         self.rows, self.running_reward, self.solved_at, self.wall_before = [], 0.0, None, 0.0
         self.saved_optimizer = None
@@ -178,10 +180,11 @@ class SeedRun:
         mean100 = float(np.mean(self.returns[-100:]))
         wall_time = self.wall_before + wall
         self.rows.append([self.episode, self.episode_return, self.length, self.running_reward, mean100, wall_time]
+                         + task_values(self.task_columns, self.env.info() if self.task_columns else {})
                          + [float(np.mean(self.losses[n])) if self.losses[n] else 0.0 for n in self.agent.LOSS_NAMES])
         self.scalars.write(dict(zip(self.columns, self.rows[-1])))
-        if self.solved_at is None and criterion_met(self.criterion, self.running_reward, mean100,
-                                                               self.episode):
+        if self.solved_at is None and criterion_met(self.criterion, self.running_reward, mean100, self.episode,
+                                                    finished_streak=finished_streak(self.rows, self.columns)):
             self.solved_at = self.episode
             self.finished = config.until_solved
         self.finished = self.finished or self.episode >= config.episodes
@@ -386,5 +389,5 @@ def rounds(active, results, total_runs, progress, position):
                 narrow(keep)
         if progress and over.any():  # refresh=False: tqdm redraws at its own pace, not every round
             solved = sum(isinstance(r, dict) and r["solved"] for r in results)
-            bar.set_postfix(solved=f"{solved}/{total_runs}", refresh=False)
+            bar.set_postfix(progress_postfix(active, solved, total_runs), refresh=False)
     bar.close()

@@ -9,6 +9,8 @@ at most every `LOG_INTERVAL` seconds, plus a last line when it closes:
     with progress_bar(total=500, desc="ppo cartpole/balance s0") as bar:
         for episode in ...:
             bar.update(1); bar.set_postfix(mean100=f"{m:.1f}")
+
+The training loop's postfix (`progress_postfix`) shows the seeds solved and the last return.
 """
 
 import sys
@@ -95,3 +97,17 @@ def write(message: str):
         tqdm.write(message)
     else:
         print(message, flush=True)
+
+
+def progress_postfix(runs, solved: int, total: int) -> dict:
+    """The bar's postfix for training `runs` (each with ``rows`` and ``columns`` of its metrics): the seeds solved,
+    and the last episode's return (the median over the seeds of a batch), with its laps on a race."""
+    rows = [run.rows[-1] for run in runs if run.rows]
+    postfix = {"solved": f"{solved}/{total}"}
+    if not rows:
+        return postfix
+    column = list(runs[0].columns).index
+    postfix["return"] = f"{sorted(row[1] for row in rows)[len(rows) // 2]:.1f}"
+    if "laps" in runs[0].columns:
+        postfix["laps"] = f"{sorted(row[column('laps')] for row in rows)[len(rows) // 2]:g}"
+    return postfix

@@ -12,13 +12,39 @@ import torch
 
 from pgmj.agents import make_agent
 from pgmj.agents.policies import spec_from_dict
-from pgmj.training.config import TrainConfig, read_config_json
+from pgmj.training.config import TrainConfig, race_task, read_config_json
 from pgmj.training.files import TEMP_SUFFIX, atomic_write_text, load_pgmj_file, remove_stale_temp_files
 from pgmj.training import tensorboard_scalars
 from pgmj.training.adapters import make_environment
 from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, check_checkpoint, load_agent_state, require_keys
 
 METRIC_COLUMNS = ("episode", "return", "length", "running_reward", "mean100", "wall_time")
+# A race's episode, from its last step's info (`pgmj.tasks.race.Race.step_info`): the laps completed, the first
+# lap's time (from rest) and the best lap's (s; 0 where no lap was completed), finished (1: every lap driven, the
+# info's is_success), off_track (1: it ended off the track) and the progress along the centreline (m).
+RACE_COLUMNS = ("laps", "first_lap_time", "best_lap_time", "finished", "off_track", "progress")
+
+
+def task_columns(task: str) -> tuple:
+    """The metrics columns that `task`'s episodes add (after `METRIC_COLUMNS`, before the agent's losses)."""
+    return RACE_COLUMNS if race_task(task) else ()
+
+
+def metric_columns(config, agent) -> tuple:
+    """metrics.csv's columns for run `config` with `agent`."""
+    return METRIC_COLUMNS + task_columns(config.task) + tuple(agent.LOSS_NAMES)
+
+
+def task_values(columns, info: dict) -> list:
+    """The `task_columns` of an episode whose last step's info is `info`, as finite numbers."""
+    if not columns:
+        return []
+    lap_times = list(info.get("lap_times", ()))
+    values = {"laps": int(info.get("laps", 0)), "first_lap_time": float(lap_times[0]) if lap_times else 0.0,
+              "best_lap_time": float(min(lap_times)) if lap_times else 0.0,
+              "finished": float(bool(info.get("is_success", False))), "off_track": float(bool(info.get("off_track"))),
+              "progress": float(info.get("progress", 0.0))}
+    return [values[name] for name in columns]
 
 
 def run_summary(config, rows, solved_at, wall_time) -> dict:
@@ -135,7 +161,7 @@ def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False
         checkpoint = load_pgmj_file(path, "pgmj-checkpoint")
         require_keys(checkpoint, CHECKPOINT_KEYS + tuple(extra_keys), path)
         agent = saved_agent(config, checkpoint, path)
-        columns = METRIC_COLUMNS + agent.LOSS_NAMES
+        columns = metric_columns(config, agent)
         check_checkpoint(checkpoint, config, columns, path)
         if check is not None:
             check(checkpoint, agent, path)

@@ -3,6 +3,7 @@
     pgmj train --task cartpole/balance_v0 --agent ppo --seed 0 --episodes 1000 --out runs/ppo0
     pgmj train --agent actor-critic:paper --help     # that agent's own flags
     pgmj train --resume runs/ppo0
+    pgmj train --task f1tenth/race --agent ppo:race --out runs/race   # its train tracks, until it laps (--criterion laps)
 """
 
 import argparse
@@ -11,7 +12,8 @@ from pathlib import Path
 
 from pgmj.agents import AGENTS, agent_class
 from pgmj.agents.hyper import field_help, flag
-from pgmj.training.config import HYPER_PARAMETERS, ConfigError, TrainConfig, load_config
+from pgmj.training import race_tracks
+from pgmj.training.config import CRITERIA_HELP, HYPER_PARAMETERS, ConfigError, TrainConfig, load_config, race_task
 from pgmj.training.loop import train
 
 SIGTERM_INTERRUPTS = True  # pgmj.cli: SIGTERM ends a run as Ctrl-C does, its temp files removed, its checkpoint kept
@@ -69,7 +71,7 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--seed", type=int, default=None, help=f"default {TrainConfig.seed}")
     parser.add_argument("--episodes", type=int, default=None,
                         help=f"default {TrainConfig.episodes}; with --resume, the run's new budget")
-    parser.add_argument("--criterion", default=None, help="paper (default), gym, none, or e.g. running_reward>195")
+    parser.add_argument("--criterion", default=None, help=f"{CRITERIA_HELP}; default paper (laps on a race)")
     parser.add_argument("--until-solved", action="store_true", default=None, help="stop at the criterion")
     parser.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
                         help=f"default {TrainConfig.checkpoint_every}")
@@ -115,8 +117,22 @@ def task_kwargs_argument(text: str) -> dict:
     return value
 
 
+def race_defaults(fields: dict) -> dict:
+    """A race's own defaults: the "laps" criterion (the cart-pole's 195 cannot be met), and its train tracks
+    (`pgmj.training.race_tracks`) unless a track is named."""
+    task = fields.get("task", TrainConfig.task)
+    if not race_task(task):
+        return fields
+    fields = {"criterion": "laps", **fields}
+    if not task.startswith("gym:") and "track" not in fields.get("task_kwargs", {}) \
+            and fields.get("env_wrapper") is None:
+        fields["env_wrapper"] = race_tracks.WRAPPER
+    return fields
+
+
 def config_from_args(args) -> TrainConfig:
     fields = {name: getattr(args, name) for name in RUN_FLAGS if getattr(args, name, None) is not None}
+    fields = race_defaults(fields)
     try:
         return TrainConfig(**fields, hyper_parameters=hyper_parameters_from_args(args))
     except ConfigError as error:
