@@ -1,51 +1,36 @@
-"""pgmj.study.race_ppo: the committed race PPO loads and laps a held-out track as its evaluation recorded, a bad
-file is refused in one sentence, the centre of mass's lateral acceleration (the car check's measure) reads v²/r on a
-circle, the peak a_y goal is bounded on both sides, and the study's table,
-finding and summary line render from a section's dict."""
+"""pgmj.study.race_ppo: the study trains pgmj's ppo:race on the train tracks and evaluates its greedy policy beside
+the pure pursuit on the held-out ones; the centre of mass's lateral acceleration (the car check's measure) reads
+v²/r on a circle, the peak a_y goal is bounded on both sides, and the study's table, finding and summary line
+render from a section's dict."""
 
-import json
 import math
 
 import numpy as np
 import pytest
-import torch
 
 from pgmj.scripted import PURE_PURSUIT_TUNED
 from pgmj.study import race_ppo
 from pgmj.checks.car_measure import SMOOTHING, lateral_acceleration
-
-EVALUATION = race_ppo.POLICY.parent / "ppo_race_eval.json"  # made by scripts/cleanrl_ppo.py --evaluate with this file
-
-
-def test_the_committed_policy_laps_ginkgo_as_its_evaluation_recorded():
-    agent = race_ppo.load_agent(race_ppo.POLICY)
-    torch.set_num_threads(1)
-    row = race_ppo.drive_laps(race_ppo.RACE_ID, "ginkgo", 0,
-                              lambda obs, space: race_ppo.env_actions(agent.greedy(obs[None])[0], space))
-    recorded = next(r for r in json.loads(EVALUATION.read_text())["rows"]["ppo"] if (r["track"], r["seed"]) == ("ginkgo", 0))
-    errors = np.abs(np.subtract(row["lap_times"], recorded["lap_times"]))
-    print(f"ginkgo, seed 0: laps {row['lap_times']} against the recorded {recorded['lap_times']} (|error| {errors.max():.2e} s);"
-          f" peak a_y {row['peak_ay']:.2f} m/s²")
-    assert row["laps"] == 2 and not row["off_track"]
-    assert errors.max() < 0.05  # the same code and weights; torch's kernels may round differently on another CPU
-    assert 0.0 < row["ay_95"] <= row["peak_ay"]
+from pgmj.tasks.race import TEST_TRACKS
 
 
-def test_a_missing_corrupt_or_foreign_file_is_one_sentence(tmp_path):
-    corrupt = tmp_path / "corrupt.pt"
-    corrupt.write_bytes(b"\x80\x02not a torch file")
-    foreign = tmp_path / "foreign.pt"
-    torch.save({"weights": torch.zeros(3)}, foreign)
-    misfit = tmp_path / "misfit.pt"
-    state = race_ppo.ContinuousAgent(16, 2).state_dict()
-    state["extra"] = torch.zeros(1)
-    torch.save(state, misfit)
-    for path, message in ((tmp_path / "absent.pt", "does not exist"), (corrupt, "is corrupt or truncated"),
-                          (foreign, "is not a state_dict of the race PPO"), (misfit, "does not fit")):
-        with pytest.raises(ValueError, match=message) as error:
-            race_ppo.load_agent(path)
-        print(error.value)
-        assert str(error.value).startswith("path: ") and "\n" not in str(error.value)
+@pytest.mark.slow  # ~70 s on 2 shared cores: the run's greedy evaluation (20 episodes) and 8 held-out races
+def test_the_section_trains_ppo_race_on_the_train_tracks_and_drives_every_test_track(tmp_path):
+    budget = type("Budget", (), {"race_episodes": 3, "race_starts": 1})()
+    section = race_ppo.section(tmp_path, budget)
+    assert section["run"] == "race/ppo_race_s0" and section["episodes"] == 3 and section["steps"] > 0
+    config = race_ppo.race_config(3)
+    assert (config.agent, config.preset, config.criterion) == ("ppo", "race", "laps")
+    assert config.env_wrapper == "pgmj.training.race_tracks:train_tracks"  # the train tracks, drawn per episode
+    assert section["tracks"] == list(TEST_TRACKS)
+    for name in race_ppo.POLICIES:
+        assert [row["track"] for row in section["rows"][name]] == list(TEST_TRACKS)
+    ginkgo = next(row for row in section["rows"]["pure_pursuit"] if row["track"] == "ginkgo")
+    assert ginkgo["laps"] == 2  # the tuned pure pursuit laps ginkgo (reports/full)
+    again = race_ppo.section(tmp_path, budget)  # the run is resumed, finished: the same policy, the same laps
+    assert again["rows"] == section["rows"] and again["steps"] == section["steps"]
+    text = race_ppo.finding(section)
+    assert "trained by the study on the train tracks (`race/ppo_race_s0`: 3 episodes" in text[2]
 
 
 def test_lateral_acceleration_on_a_circle_is_v_squared_over_r():
@@ -84,7 +69,8 @@ def fake_section():
               "median_lap_times": {"ppo": [8.5, 7.5], "pure_pursuit": [10.5, math.inf]}}
     result["median_lap_times"] = {name: [m if math.isfinite(m) else None for m in medians]
                                   for name, medians in result["median_lap_times"].items()}
-    return {"policy": "docs/race_ppo/ppo_race.pt", "policy_bytes": 48_000, **result}
+    return {"run": "race/ppo_race_s0", "agent": "ppo:race", "episodes": 900, "steps": 1_900_000, "wall_time": 580.0,
+            "solved_at": 870, "train_laps": 1.0, **result}
 
 
 def test_the_finding_tabulates_each_track_and_the_medians_against_the_goal():
@@ -94,7 +80,9 @@ def test_the_finding_tabulates_each_track_and_the_medians_against_the_goal():
         assert [m if m is not None else math.inf for m in section["median_lap_times"][name]] == recomputed
     text = race_ppo.finding(section)
     print("\n".join(text))
-    assert text[0] == "### The race PPO against the pure pursuit" and "docs/race_ppo/README.md" in text[2]
+    assert text[0] == "### The race PPO against the pure pursuit"
+    assert "(`race/ppo_race_s0`: 900 episodes, 1,900,000 steps, 580 s; it met the laps criterion at episode 870)" \
+        in text[2]
     assert "| ginkgo | 4/4 | 4/4 | 8.50 | 10.00 | 7.50 | 9.50 | 0.90 | 0.70 | 0.56 |" in text
     assert "| hazel | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | — | — |" in text  # no pure pursuit start stayed on
     assert "| median lap 1, from rest | 8.50 | 10.50 | met (ratio 0.810) |" in text
@@ -111,5 +99,3 @@ def test_the_goal_words_and_an_absent_section():
     assert race_ppo.lap_goal(10.4, 10.0)[1] and race_ppo.lap_goal(None, None)[1:] == (False, "both unfinished: undecided")
     assert race_ppo.lap_goal(None, 10.0)[1:] == (False, "not met (PPO's unfinished)")
     assert race_ppo.finding(None) == [] and race_ppo.verdict({}) == []
-    missing = {"missing": "/nowhere/ppo_race.pt"}
-    assert race_ppo.verdict(missing) == [] and "Not evaluated" in race_ppo.finding(missing)[2]

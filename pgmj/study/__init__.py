@@ -11,7 +11,7 @@
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
 | zero-shot   | cart-pole policies on the lane through both views and the flipped control; the controls |
 | race-transfer | cart-pole policies steering the race on held-out tracks, the pure pursuit's throttle; the references |
-| race        | the committed race PPO (`docs/race_ppo/ppo_race.pt`, evaluated, not trained) against the tuned pure pursuit on the held-out tracks: laps, lap times, a_y |
+| race        | pgmj's PPO (`ppo:race`) trained on the race's train tracks (up to the budget's episodes, until it laps), against the tuned pure pursuit on the held-out tracks: laps, lap times, a_y |
 | transfer    | fine-tuning against training from scratch on the lane                              |
 
 Everything lands under ``OUT``: ``runs/`` (one `pgmj.training.loop` run folder per (task,

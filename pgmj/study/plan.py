@@ -40,6 +40,9 @@ class Budget:
     # starts (reset seeds) per test track of the race PPO and the pure pursuit (`pgmj.study.race_ppo`): 3 cost
     # ~15 s on this 2-core machine (~0.6 s an episode of two laps, measured), so both budgets take them
     race_starts: int = 3
+    # episodes of the race PPO's training (`pgmj.study.race_ppo`), a cap: it stops once it laps (the laps
+    # criterion); the default is a tiny training (its first update, ~10 s), the full study's the goal's
+    race_episodes: int = 20
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -61,6 +64,7 @@ FULL = Budget(
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
+    race_episodes=4000,  # the race PPO until it laps (issue 30: ≈2M steps, ≤ 10 min on 2 cores as the goal)
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
     comparison_seeds=50,

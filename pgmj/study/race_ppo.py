@@ -1,25 +1,22 @@
-"""The race PPO against the tuned pure pursuit on the held-out tracks (issue 22, item 1).
+"""The race PPO against the tuned pure pursuit on the held-out tracks (issues 22 and 30).
 
-CleanRL's continuous PPO (``scripts/cleanrl_ppo.py``, which trains it) acts through `ContinuousAgent`; its
-policy, trained on the `TRAIN_TRACKS` by the commands of ``docs/race_ppo/README.md`` (~35 CPU-minutes, more
-than the study's budget), is committed as `POLICY`, and the study only evaluates it. `evaluate_race` drives
-its mean action greedily and the tuned pure pursuit (`pgmj.scripted.PURE_PURSUIT_TUNED`) from the same starts
-(reset seeds 0, 1, ...) on every test track, two laps each (`pgmj.tasks.race.RACE_LAPS`: lap 1 from rest,
-lap 2 flying), and measures each episode's lateral acceleration a_y as `pgmj validate car` does
-(`pgmj.checks.car_measure.lateral_acceleration` of the centre of mass, over its 0.2 s window). Declared before the
-evaluation:
+The study trains pgmj's own PPO (`pgmj.agents.ppo`, preset ``ppo:race``: CleanRL's ppo_continuous_action.py
+as Config fields) on the race's `TRAIN_TRACKS`, exactly as
+
+    pgmj train --task f1tenth/race --agent ppo:race --seed 0 --episodes N --until-solved --out OUT/race/ppo_race_s0
+
+does (a train track drawn at each episode's start, `pgmj.training.race_tracks`; the "laps" criterion; `N` the
+budget's `race_episodes`), resumable like every run. `evaluate_race` then drives its greedy policy (the
+Gaussian's mean, on the observation normalised by the run's own statistics) and the tuned pure pursuit
+(`pgmj.scripted.PURE_PURSUIT_TUNED`) from the same starts (reset seeds 0, 1, ...) on every test track, two laps
+each (`pgmj.tasks.race.RACE_LAPS`: lap 1 from rest, lap 2 flying), and measures each episode's lateral
+acceleration a_y as `pgmj validate car` does (`pgmj.checks.car_measure.lateral_acceleration` of the centre of
+mass, over its 0.2 s window). Declared before the evaluation:
 
 | goal                                                    | judged by                                         |
 |---------------------------------------------------------|---------------------------------------------------|
 | PPO's median lap time within 5% of the pure pursuit's, or better (`LAP_TIME_GOAL`) | the medians over (track, start) of lap 1 and of lap 2, an unfinished lap the slowest |
 | the pure pursuit's peak a_y between 0.7·μ·g (`PEAK_AY_GOAL`) and the friction ceiling (`pgmj.reference.limit.FRICTION_CEILING`, 1.02·μ·g) | per test track, the highest over its starts that stayed on the track (a start that left it is judged on nothing: its slide is no cornering) |
-
-The agent's spaces on ``pgmj/F1TenthRace-v0``:
-
-| space       | shape | meaning                                                                              |
-|-------------|-------|--------------------------------------------------------------------------------------|
-| observation | (16,) | the race's state, raw: normalised inside by the saved running mean and variance, clipped to ±10 |
-| action      | (2,)  | (a, φ) in [−1, 1] each, mapped affinely onto the env's bounds (`env_actions`)         |
 """
 
 import math
@@ -27,93 +24,34 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
-from torch.distributions.normal import Normal
 
 from pgmj.reference.limit import FRICTION_CEILING
 from pgmj.tasks.race import RACE_LAPS
 
 RACE_ID = "pgmj/F1TenthRace-v0"
-POLICY = Path(__file__).resolve().parents[2] / "docs" / "race_ppo" / "ppo_race.pt"
-TRAINING = ("`scripts/cleanrl_ppo.py` on the train tracks, 1,198,080 steps from scratch, then 798,720 steps more"
-            " at a lower learning rate (the two commands of `docs/race_ppo/README.md`)")
+RACE_TASK, RACE_AGENT, RACE_SEED = "f1tenth/race", "ppo:race", 0
 LAP_TIME_GOAL = 1.05  # PPO's median lap time at most 5% above the pure pursuit's (issue 22)
 PEAK_AY_GOAL = 0.7  # the pure pursuit's peak a_y, in μg (issue 22)
-OBSERVATION_CLIP = 10.0  # ppo_continuous_action.py's clip of the normalised observation
 POLICIES = {"ppo": "PPO", "pure_pursuit": "pure pursuit"}
 
 
-def layer_init(layer, std=np.sqrt(2), bias_const=0.0):
-    """CleanRL's orthogonal initialisation."""
-    torch.nn.init.orthogonal_(layer.weight, std)
-    torch.nn.init.constant_(layer.bias, bias_const)
-    return layer
+def race_config(episodes: int):
+    """The study's race run: `pgmj train`'s on a race (its train tracks, the laps criterion), until it laps."""
+    from pgmj.training.config import TrainConfig
+    from pgmj.training.train_command import race_defaults
+
+    return TrainConfig(**race_defaults({"task": RACE_TASK, "agent": RACE_AGENT, "seed": RACE_SEED,
+                                        "episodes": episodes, "until_solved": True}))
 
 
-def mlp(size, out, std):
-    """CleanRL's 64-64 tanh network, its last layer initialised with `std`."""
-    return nn.Sequential(layer_init(nn.Linear(size, 64)), nn.Tanh(), layer_init(nn.Linear(64, 64)), nn.Tanh(),
-                         layer_init(nn.Linear(64, out), std=std))
+def train_race(out: Path, episodes: int):
+    """(the trained policy, the run's summary, its folder): trained, or resumed, in ``out/race``."""
+    from pgmj.training.loop import train
+    from pgmj.training.policy_io import load_policy
 
-
-class ContinuousAgent(nn.Module):
-    """ppo_continuous_action.py's: a Gaussian in [−1, 1] per action axis and a value, on the normalised observation.
-    The normaliser's statistics ride along as buffers, so a saved state_dict acts on raw observations (`greedy`)."""
-
-    def __init__(self, observation_size: int, action_size: int):
-        super().__init__()
-        self.critic = mlp(observation_size, 1, std=1.0)
-        self.actor_mean = mlp(observation_size, action_size, std=0.01)
-        self.actor_logstd = nn.Parameter(torch.zeros(1, action_size))
-        self.register_buffer("obs_mean", torch.zeros(observation_size, dtype=torch.float64))
-        self.register_buffer("obs_var", torch.ones(observation_size, dtype=torch.float64))
-        self.register_buffer("obs_count", torch.tensor(0.0, dtype=torch.float64))  # observations behind them
-
-    def get_value(self, x):
-        return self.critic(x)
-
-    def get_action_and_value(self, x, action=None):
-        mean = self.actor_mean(x)
-        probs = Normal(mean, self.actor_logstd.expand_as(mean).exp())
-        if action is None:
-            action = probs.sample()
-        return action, probs.log_prob(action).sum(1), probs.entropy().sum(1), self.critic(x)
-
-    def greedy(self, observation) -> np.ndarray:
-        """The mean action, in [−1, 1], for raw observations (N, size)."""
-        x = (torch.as_tensor(observation, dtype=torch.float64) - self.obs_mean) / torch.sqrt(self.obs_var + 1e-8)
-        with torch.no_grad():
-            return self.actor_mean(x.clamp(-OBSERVATION_CLIP, OBSERVATION_CLIP).float()).clamp(-1.0, 1.0).numpy()
-
-
-def load_agent(path=POLICY) -> ContinuousAgent:
-    """A `ContinuousAgent` from its saved state_dict (``torch.load(weights_only=True)``), sized by the file; a
-    missing, corrupt or foreign file is one sentence (ValueError)."""
-    from pgmj.training.files import load_torch_file
-
-    try:
-        state = load_torch_file(path)
-    except (FileNotFoundError, ValueError) as error:  # load_torch_file's sentence, naming the argument
-        raise ValueError(f"path: {error}") from None
-    shapes = {key: tuple(value.shape) for key, value in state.items()} if isinstance(state, dict) else {}
-    if len(shapes.get("obs_mean", ())) != 1 or len(shapes.get("actor_logstd", ())) != 2:
-        raise ValueError(f"path: {path} is not a state_dict of the race PPO's ContinuousAgent")
-    agent = ContinuousAgent(shapes["obs_mean"][0], shapes["actor_logstd"][1])
-    try:
-        agent.load_state_dict(state)
-    except RuntimeError:
-        raise ValueError(f"path: {path} does not fit the race PPO's ContinuousAgent (its keys or shapes differ)") from None
-    return agent
-
-
-def env_actions(action, space):
-    """The policy's actions as the env's: a Box's from [−1, 1] onto its bounds (then clipped), a Discrete's as is."""
-    import gymnasium
-
-    if isinstance(space, gymnasium.spaces.Discrete):
-        return action
-    low, high = space.low, space.high
-    return np.clip(low + 0.5 * (np.asarray(action, dtype=np.float64) + 1.0) * (high - low), low, high)
+    folder = Path(out) / "race" / f"ppo_race_s{RACE_SEED}"
+    summary = train(race_config(episodes), folder, extend=True)
+    return load_policy(folder), summary, folder
 
 
 def drive_laps(env_id, track, seed, act) -> dict:
@@ -145,15 +83,15 @@ def median_lap(rows, lap) -> float:
     return float(np.median([row["lap_times"][lap] if len(row["lap_times"]) > lap else math.inf for row in rows]))
 
 
-def evaluate_race(agent, env_id=RACE_ID, seeds=1) -> dict:
-    """The agent's mean action and the tuned pure pursuit, each driven on every test track from each seed; the
-    medians of each lap (None: unfinished, as JSON has no infinity)."""
+def evaluate_race(policy, env_id=RACE_ID, seeds=1) -> dict:
+    """A pgmj policy's greedy action (`pgmj.training.policy_io.Policy`) and the tuned pure pursuit, each driven on
+    every test track from each seed; the medians of each lap (None: unfinished, as JSON has no infinity)."""
     from pgmj.reference.bicycle import G
     from pgmj.scripted import PURE_PURSUIT_TUNED, PurePursuit
     from pgmj.tasks.race import CAR, TEST_TRACKS
 
     pursuit = PurePursuit(**PURE_PURSUIT_TUNED)
-    policies = {"ppo": lambda obs, space: env_actions(agent.greedy(obs[None])[0], space),
+    policies = {"ppo": lambda obs, space: policy.act(obs, greedy=True),
                 "pure_pursuit": lambda obs, space: pursuit.act({"state": obs})}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # 64-wide layers: torch's intra-op threads only cost here
@@ -222,13 +160,17 @@ def table(result) -> list[str]:
     return lines
 
 
-def section(budget) -> dict:
-    """The study's race PPO: `POLICY` and the pure pursuit from `budget.race_starts` starts on each test track
-    (or why it is not evaluated)."""
-    if not POLICY.is_file():
-        return {"missing": str(POLICY)}
-    return {"policy": POLICY.relative_to(POLICY.parents[2]).as_posix(), "policy_bytes": POLICY.stat().st_size,
-            **evaluate_race(load_agent(POLICY), RACE_ID, budget.race_starts)}
+def section(out: Path, budget) -> dict:
+    """The study's race PPO: trained for up to `budget.race_episodes` episodes on the train tracks (`train_race`),
+    then it and the pure pursuit from `budget.race_starts` starts on each test track."""
+    from pgmj.training.run_files import read_metrics
+
+    policy, summary, folder = train_race(out, budget.race_episodes)
+    steps = int(read_metrics(folder, "length").sum())
+    return {"run": folder.relative_to(out).as_posix(), "agent": RACE_AGENT, "episodes": summary["episodes"],
+            "steps": steps, "wall_time": summary["wall_time"], "solved_at": summary["episodes_to_solve"],
+            "train_laps": float(read_metrics(folder, "finished")[-20:].mean()),
+            **evaluate_race(policy, RACE_ID, budget.race_starts)}
 
 
 TITLE = "The race PPO against the pure pursuit"
@@ -238,13 +180,11 @@ def finding(section) -> list[str]:
     """The report's paragraph and table for `section` (`section`'s dict)."""
     if not section:
         return []
-    if "missing" in section:
-        return [f"### {TITLE}", "", f"Not evaluated: the race PPO's policy `{section['missing']}` is not there.", ""]
     pursuit = ", ".join(f"{k} = {v:g}" for k, v in section["pure_pursuit"].items())
     return [f"### {TITLE}", "",
-            f"CleanRL's continuous PPO on `{RACE_ID}` (`pgmj.study.race_ppo`): the committed policy"
-            f" `{section['policy']}` ({section['policy_bytes']:,} bytes), trained by {TRAINING}, not trained by the"
-            f" study. Its mean action and the tuned pure pursuit ({pursuit} m) drive {RACE_LAPS} laps (lap 1 from rest,"
+            f"pgmj's PPO (`{section['agent']}`, CleanRL's ppo_continuous_action.py as Config fields), trained by the"
+            f" study on the train tracks (`{section['run']}`: {section['episodes']:,} episodes, {section['steps']:,}"
+            f" steps, {section['wall_time']:.0f} s; {_solved(section)}). Its greedy action and the tuned pure pursuit ({pursuit} m) drive {RACE_LAPS} laps (lap 1 from rest,"
             f" lap 2 flying) from the same {section['seeds']} starts (reset seeds 0–{section['seeds'] - 1}) on each"
             f" held-out track. Laps: finished over the starts; lap times: medians over the starts, — where fewer"
             f" than half finished it. Peak a_y: the largest lateral acceleration of the centre of mass over the"
@@ -256,9 +196,16 @@ def finding(section) -> list[str]:
             f" {FRICTION_CEILING}·μg.", "", *table(section), ""]
 
 
+def _solved(section) -> str:
+    if section["solved_at"] is not None:
+        return f"it met the laps criterion at episode {section['solved_at']:,}"
+    return (f"the laps criterion not met; {100 * section['train_laps']:.0f}% of its last 20 training episodes"
+            " finished")
+
+
 def verdict(section) -> list[str]:
     """The finding in one paragraph: the medians against the goal, the laps finished, the pure pursuit's a_y."""
-    if not section or "missing" in section:
+    if not section:
         return []
     medians, rows = section["median_lap_times"], section["rows"]
     goals = []
@@ -272,7 +219,7 @@ def verdict(section) -> list[str]:
     judged = [p for p in peaks if p is not None]
     span = f"{min(judged):.2f}–{max(judged):.2f}·μg" if judged else "not measured"
     return [f"On the race's held-out tracks ({', '.join(section['tracks'])}; {section['seeds']} starts each), the"
-            f" committed race PPO's median laps against the tuned pure pursuit's (the goal: within 5% or better): "
+            f" race PPO's ({section['steps']:,} steps of training) median laps against the tuned pure pursuit's (the goal: within 5% or better): "
             + "; ".join(goals) + f". Laps finished: {laps}. The pure pursuit's peak a_y {span} on the tracks"
             f" it stayed on (between {PEAK_AY_GOAL} and {FRICTION_CEILING}·μg on {sum(map(peak_ay_met, peaks))} of"
             f" {len(peaks)} tracks).", ""]

@@ -395,7 +395,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
     section("race-transfer", lambda: sections.get("race-transfer", lambda: race_transfer.section(out, budget, seeds,
                                                                                                  workers)))
-    section("race", lambda: sections.get("race", lambda: race_ppo.section(budget)))
+    section("race", lambda: sections.get("race", lambda: race_ppo.section(out, budget)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross
