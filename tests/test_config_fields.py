@@ -39,11 +39,22 @@ def flipped(field: dataclasses.Field, value):
 _weights = {}
 
 
-def weights(tmp_path, agent, preset, overrides) -> dict:
-    key = (agent, preset, tuple(sorted(overrides.items())))
+# Fields that only a Gaussian head reads, checked on a continuous task
+FIELD_TASKS = {"initial_std": "gym:pgmj/CartPoleContinuous-v1"}
+
+
+def episodes_for(agent, preset) -> int:
+    """`EPISODES`, or, for a PPO preset that learns once it holds a rollout, enough for one (every episode of
+    a random policy is at least 8 steps)."""
+    rollout = getattr(AGENTS[agent].PRESETS[preset], "rollout_steps", 0)
+    return EPISODES + rollout // 8
+
+
+def weights(tmp_path, agent, preset, overrides, task=TASK) -> dict:
+    key = (agent, preset, tuple(sorted(overrides.items())), task)
     if key not in _weights:
-        config = TrainConfig(task=TASK, agent=agent, preset=preset, seed=0, episodes=EPISODES, criterion="none",
-                             hyper_parameters=overrides)
+        config = TrainConfig(task=task, agent=agent, preset=preset, seed=0, episodes=episodes_for(agent, preset),
+                             criterion="none", hyper_parameters=overrides)
         folder = tmp_path / f"{agent}-{preset}-{len(_weights)}"
         train(config, folder, progress=False)
         _weights[key] = torch.load(folder / "policy.pt", weights_only=True)["agent"]
@@ -67,5 +78,6 @@ def test_every_config_field_changes_the_trajectory_or_is_refused(tmp_path_factor
         return
     root = tmp_path_factory.getbasetemp() / "fields"
     root.mkdir(exist_ok=True)
-    base, changed = weights(root, agent, preset, {}), weights(root, agent, preset, {name: value})
+    task = FIELD_TASKS.get(name, TASK)
+    base, changed = weights(root, agent, preset, {}, task), weights(root, agent, preset, {name: value}, task)
     assert not same(base, changed), f"{agent}:{preset} --{name} {value} changed nothing"
