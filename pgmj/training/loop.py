@@ -365,7 +365,8 @@ def rounds(active, results, total_runs, progress, position):
             segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over = (
                 a[keep] for a in (segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over))
         # the agent's own update, on every seed's segment (`pgmj.agents.seeds.SeedAgent.update`)
-        terms = seeds.agents[0].update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts, over))
+        terms = seeds.agents[0].update(Segments(segment_obs, segment_actions, rewards, lengths, next_obs, discounts,
+                                                over))
         finite_weights = seeds.stack.finite_rows()
         wall = time.perf_counter() - clock
         for i, run in enumerate(active):
