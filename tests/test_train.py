@@ -291,7 +291,7 @@ def test_a_flag_the_agent_does_not_use_is_one_sentence_naming_it_and_writes_noth
 
 
 @pytest.mark.parametrize("agent,listed,absent", [
-    ("ppo", ["--clip-ratio", "--epochs", "--gae-lambda"], ["--baseline", "--rule", "--init"]),
+    ("ppo", ["--clip-ratio", "--epochs", "--gae-lambda", "--minibatches"], ["--baseline", "--rule", "--shared-trunk"]),
     ("actor-critic:paper", ["--value-in-actor-loss", "--init", "--adam-eps"], ["--epochs", "--baseline"]),
     ("reinforce", ["--baseline", "--normalise-returns"], ["--clip-ratio", "--gae-lambda"]),
     ("linear-reinforce", ["--rule", "--lr"], ["--hidden", "--epochs"]),
@@ -374,8 +374,14 @@ RESUME_CASES = [(f"{name}:{preset}", task) for name, agent in __import__("pgmj.a
 
 @pytest.mark.parametrize("agent,task", RESUME_CASES)
 def test_a_run_killed_mid_update_cycle_resumes_bit_identically(tmp_path, monkeypatch, agent, task):
+    # a preset that learns from rollouts (ppo:race's 2048 steps) gets 48-step ones: updates within five
+    # episodes, and steps pending in every checkpoint
+    rollout = {"rollout_steps": 48, "update_every": 32} if getattr(
+        TrainConfig(agent=agent).agent_config, "rollout_steps", 0) else {}
+
     def config(episodes):
-        return TrainConfig(task=task, agent=agent, seed=2, episodes=episodes, checkpoint_every=4)
+        return TrainConfig(task=task, agent=agent, seed=2, episodes=episodes, checkpoint_every=4,
+                           hyper_parameters=rollout)
 
     counter = _updates if agent == "linear-reinforce:as-written" else _optimizer_steps
     with monkeypatch.context() as patch:  # how many steps five episodes take
