@@ -305,7 +305,7 @@ def test_train_help_lists_the_chosen_agents_flags_only(capsys, agent, listed, ab
 
 @pytest.mark.parametrize("agent,unused", [("actor-critic:paper", {"gae_lambda", "update_every", "critic_lr", "epochs"}),
                                           ("actor-critic:tuned", {"normalise_returns", "value_in_actor_loss"}),
-                                          ("ppo:default", {"baseline", "normalise_returns", "init"}),
+                                          ("ppo:default", {"baseline", "normalise_returns", "shared_trunk"}),
                                           ("reinforce:paper", {"critic_lr", "value_coef", "epochs"}),
                                           ("linear-reinforce:as-written", {"gamma", "normalise_returns", "hidden"})])
 def test_config_json_holds_only_what_the_agent_uses(tmp_path, agent, unused):
