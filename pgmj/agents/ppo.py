@@ -301,12 +301,18 @@ class PPO(SeedAgent):
 
 
 def explained_variance(mask, targets, old_values) -> list[float]:
-    """1 − Var[R − V_old]/Var[R] over each seed's own steps (0 where Var[R] = 0)."""
-    out = []
-    for own, row, values in zip(mask, targets.numpy().astype(np.float64), old_values.numpy().astype(np.float64)):
-        spread = np.var(row[own]) if own.any() else 0.0
-        out.append(0.0 if spread == 0 else float(1 - np.var(row[own] - values[own]) / spread))
-    return out
+    """1 − Var[R − V_old]/Var[R] over each seed's own steps (`mask` (B, T) bool; 0 where Var[R] = 0), in float64,
+    row by row (a row's sums do not depend on the others)."""
+    weights = mask.astype(np.float64)
+    count = np.maximum(weights.sum(1), 1.0)
+
+    def variance(x):
+        mean = (x * weights).sum(1) / count
+        return (((x - mean[:, None]) * weights) ** 2).sum(1) / count
+
+    targets = targets.numpy().astype(np.float64)
+    spread, residual = variance(targets), variance(targets - old_values.numpy().astype(np.float64))
+    return np.where(spread > 0, 1 - residual / np.where(spread > 0, spread, 1.0), 0.0).tolist()
 
 
 @contextlib.contextmanager
