@@ -241,6 +241,9 @@ class PPO(SeedAgent):
     def rollout_update(self, seeds, segments):
         """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes, normalised),
         `epochs` passes of `minibatches` parts; a seed still gathering keeps its segment and is left as it was."""
+        if getattr(segments, "envs", 1) != 1:  # the rows would be a seed's envs, its buffers one a seed
+            raise ValueError("ppo's rollout_steps, minibatches and normalisation keep their statistics and pending "
+                             "steps one a seed: train them with one env a seed")
         config, buffers, params = self.config, seeds.stack.buffers, seeds.params
         length = config.update_every + max(config.rollout_steps - 1, 0)  # the config's, never the batch's
         rollout = gather(buffers, segments, config.rollout_steps, length)
