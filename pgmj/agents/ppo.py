@@ -110,9 +110,11 @@ PRESETS = {
     "default": Config(),
     # ppo_continuous_action.py's defaults (its MuJoCo settings: 1 env, 2048 steps, 32 minibatches, 10 epochs,
     # lr 3e-4 annealed, ent 0, vf 0.5 on ½·(V − R)², so c_V 0.25 here) with two 64-unit tanh layers; the
-    # annealing spans 2M steps, the race's budget (issue 30)
+    # annealing spans 2M steps, the race's budget (issue 30). γ 0.995, not 0.99: measured on seed 0, γ 0.99 never
+    # met the laps criterion in 1.82M steps (34% of its last 100 races finished) and its greedy policy lapped 2
+    # of the 4 held-out tracks at 1.27M; γ 0.995 met it at 265k steps and laps all 4 from each of 3 starts.
     "race": Config(hidden=64, layers=2, activation="tanh", init="orthogonal", initial_std=1.0, lr=3e-4,
-                   critic_lr=3e-4, adam_eps=1e-5, lr_anneal_steps=2_000_000, gamma=0.99, gae_lambda=0.95,
+                   critic_lr=3e-4, adam_eps=1e-5, lr_anneal_steps=2_000_000, gamma=0.995, gae_lambda=0.95,
                    update_every=2048, rollout_steps=2048, epochs=10, minibatches=32, clip_ratio=0.2, clip_value_loss=True,
                    normalise_advantages=True, normalise_observations=True, normalise_rewards=True,
                    critic_loss="mse", loss_reduction="mean", value_coef=0.25, entropy_coef=0.0, max_grad_norm=0.5),
