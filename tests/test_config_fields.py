@@ -1,6 +1,6 @@
 """Every Config field of every agent either changes the update or is refused (issue 23).
 
-For each agent, preset and field: the field flipped (a bool negated, another choice, an int + 1, a
+For each agent, preset and field: the field flipped (a bool negated, another choice, an int + 1 (halved past 1000), a
 rate tripled, a coefficient switched between 0 and 0.1, a discount halved) is either refused by
 `pgmj.agents.hyper.resolve` (unused under the preset, or an incoherent combination) or gives other
 weights after three short episodes of training than the preset's own: no field is silently ignored.
@@ -27,8 +27,8 @@ def flipped(field: dataclasses.Field, value):
         return not value
     if choices is not None:
         return next(choice for choice in choices if choice != value)
-    if field.type is int:
-        return value + 1
+    if field.type is int:  # a step count in the millions moves the learning rate by less than float32 sees at + 1
+        return value + 1 if value < 1000 else value // 2
     if bounds == "unit":
         return value * 0.5
     if bounds == "non-negative":
