@@ -28,12 +28,18 @@ def timed(run) -> tuple:
     return steps, time.perf_counter() - wall, time.process_time() - cpu
 
 
-def env_alone(steps: int) -> int:
+def race_env():
     from pgmj.tasks import load
-    from pgmj.training.adapters import DmEnvironment, episode_seed
+    from pgmj.training.adapters import DmEnvironment
     from pgmj.training.race_tracks import train_tracks
 
-    env = DmEnvironment(train_tracks(load("f1tenth", "race", task_kwargs={"random": 0})))
+    return DmEnvironment(train_tracks(load("f1tenth", "race", task_kwargs={"random": 0})))
+
+
+def env_alone(env, steps: int) -> int:
+    """`steps` steps of the race (built beforehand: its tracks' generation is start-up, not stepping)."""
+    from pgmj.training.adapters import episode_seed
+
     done, episode = 0, 0
     action = np.array([1.0, 0.0])  # gently ahead: episodes of a few hundred steps
     while done < steps:
@@ -48,7 +54,8 @@ def env_alone(steps: int) -> int:
 
 def training(steps: int) -> tuple:
     """(steps, wall s, CPU s) of ppo:race's training up to the first episode's end past `steps` (the loop counts
-    episodes: the run's budget is set to that episode when it starts), its final greedy evaluation left out."""
+    episodes: the run's budget is set to that episode when it starts), its start-up (the tracks' generation)
+    included, its final greedy evaluation left out."""
     import pgmj.training.loop as loop
     from pgmj.training.config import TrainConfig
     from pgmj.training.train_command import race_defaults
@@ -83,7 +90,8 @@ def main():
     import torch
 
     torch.set_num_threads(1)
-    rows = [("env alone", *timed(lambda: env_alone(args.steps))), ("ppo:race", *training(args.steps))]
+    env = race_env()
+    rows = [("env alone", *timed(lambda: env_alone(env, args.steps))), ("ppo:race", *training(args.steps))]
     reference = rows[0][1] / rows[0][3]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores\n")
     print("| row | steps | wall s | CPU s | steps/s (wall) | steps/s (CPU) | ratio to env alone (CPU) |")
