@@ -224,14 +224,15 @@ class Race(f1tenth.CarTask):
 
     def step_info(self) -> dict:
         """Laps completed, each lap's time (s, from the start for the first), progress (m), time (s), whether the
-        car is off the track, `is_success`, and where it left it (its corner, edge and arc m; "", "" and nan)."""
+        car is off the track, `is_success`, and where it left it (its corner, edge and arc m; "", "" and −1 while on it)."""
         times = np.diff([0.0] + self._lap_times).tolist()
         left = self._left_track
         return {"laps": len(self._lap_times), "lap_times": times, "progress": self._progress, "time": self._time,
                 "off_track": bool(self._off_track), "is_success": len(self._lap_times) >= self.laps and not self._off_track,
-                # where the car left (flat, so that Gymnasium's vector envs can stack them): "" and nan while on it
+                # where the car left (flat, so that Gymnasium's vector envs can stack them): "", "" and -1 while on it
+                # (not nan: nan equals nothing, so two identical infos would compare unequal)
                 "left_corner": left["corner"] if left else "", "left_edge": left["edge"] if left else "",
-                "left_arc": left["arc"] if left else math.nan}
+                "left_arc": left["arc"] if left else -1.0}
 
     @property
     def left_track(self) -> dict | None:
