@@ -69,7 +69,11 @@ def check_discrete_action(action, spec: specs.DiscreteArray) -> int:
 
 
 def check_bounded_action(action, spec: specs.BoundedArray) -> np.ndarray:
-    """Returns `action` as a float64 array of `spec.shape` within bounds, or raises ValueError."""
+    """Returns `action` as a float64 array of `spec.shape` within bounds, or raises ValueError.
+
+    An action within one float32 ulp of a bound is taken as the bound: ``np.float32(9.51)`` is 9.510000228, above
+    the float64 bound 9.51, and a float32 policy's ``tanh(x) * high`` lands there. Farther out is an error.
+    """
     try:
         array = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
@@ -78,9 +82,15 @@ def check_bounded_action(action, spec: specs.BoundedArray) -> np.ndarray:
         raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action must be finite, got {array.tolist()}")
-    if np.any(array < spec.minimum) or np.any(array > spec.maximum):
-        raise ValueError(f"action {array.tolist()} is outside the bounds "
-                         f"[{np.asarray(spec.minimum).tolist()}, {np.asarray(spec.maximum).tolist()}]")
+    low, high = spec.minimum, spec.maximum
+    if np.any(array < low) or np.any(array > high):
+        # one float32 ulp at each bound (np.spacing of the float32 bound's magnitude)
+        low_ulp = np.spacing(np.abs(np.asarray(low, dtype=np.float32))).astype(np.float64)
+        high_ulp = np.spacing(np.abs(np.asarray(high, dtype=np.float32))).astype(np.float64)
+        if np.any(array < low - low_ulp) or np.any(array > high + high_ulp):
+            raise ValueError(f"action {array.tolist()} is outside the bounds "
+                             f"[{np.asarray(low).tolist()}, {np.asarray(high).tolist()}]")
+        array = np.clip(array, low, high)
     return array
 
 

@@ -31,6 +31,10 @@ otherwise (``F1TenthDrive``: pose, speed, steer). ``seed`` in ``reset`` reseeds
 the task's RandomState. A task with ``step_info()`` (the race: laps, lap times,
 progress) adds it to every reset's and step's info.
 
+Each Box id has a variant with a float32 action in [-1, 1] (`NORMALIZED_IDS`, e.g.
+``pgmj/F1TenthRaceNormalized-v0``: `NormalizedAction` maps u to the raw bounds, centre + u·half range), the
+action space SB3's ``check_env`` asks for. On any id, an action within one float32 ulp of a bound is the bound.
+
 A batch of environments, the fast way: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector.TaskVectorEnv`: N
 MuJoCo datas stepped together, the task's rules batched; the default mode for the
@@ -40,6 +44,7 @@ SyncVectorEnv and AsyncVectorEnv of `TaskEnv`, for every id. A dm_env user gets 
 """
 
 import gymnasium
+import numpy as np
 
 # id -> (domain, task, max_episode_steps, reward_threshold)
 GYM_IDS = {
@@ -58,6 +63,12 @@ GYM_IDS = {
 # the ids whose task has batched rules (`pgmj.tasks.base.Task.batched`): make_vec's default mode steps them natively
 VECTOR_IDS = ("pgmj/CartPole-v0", "pgmj/CartPole-v1", "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0",
               "pgmj/F1TenthLane-v0", "pgmj/F1TenthLaneContinuous-v0")
+# the ids with a Box action, each with a variant whose action is a float32 in [-1, 1] (`NormalizedAction` as the
+# spec's additional wrapper: what SB3's check_env asks for, and what a float32 policy's tanh(x) fills)
+NORMALIZED_IDS = {f"{gym_id.rsplit('-v', 1)[0]}Normalized-v{gym_id.rsplit('-v', 1)[1]}": gym_id for gym_id in (
+    "pgmj/CartPoleContinuous-v1", "pgmj/CartPoleSwingup-v0", "pgmj/F1TenthDrive-v0",
+    "pgmj/F1TenthLaneContinuous-v0", "pgmj/F1TenthRace-v0", "pgmj/BicycleLaneContinuous-v0", "pgmj/BicycleRace-v0")}
+NORMALIZED_ACTION = "pgmj.tasks.gym_ids:NormalizedAction"
 ENTRY_POINT = "pgmj.tasks.gym_env:TaskEnv"
 VECTOR_ENTRY_POINT = "pgmj.tasks.vector:TaskVectorEnv"
 
@@ -76,6 +87,43 @@ def register_all():
             disable_env_checker=True,  # check_env is run in the tests instead
             order_enforce=True,
         )
+    register_normalized()
+
+
+class NormalizedAction(gymnasium.ActionWrapper, gymnasium.utils.RecordConstructorArgs):
+    """A Box-action env's action as float32 in [-1, 1]: u ↦ centre + u·half_range of the env's bounds (float64; at
+    symmetric bounds ±1 is ±high exactly). An action outside [-1, 1] is a ValueError in one sentence."""
+
+    def __init__(self, env: gymnasium.Env):
+        gymnasium.utils.RecordConstructorArgs.__init__(self)
+        gymnasium.ActionWrapper.__init__(self, env)
+        space = env.action_space
+        if not isinstance(space, gymnasium.spaces.Box):
+            raise ValueError(f"NormalizedAction needs a Box action space, got {space}")
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        self._centre, self._half_range = (high + low) / 2, (high - low) / 2
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, space.shape, np.float32)
+
+    def action(self, action) -> np.ndarray:
+        unit = np.asarray(action, dtype=np.float64)
+        if unit.shape != self._centre.shape or not np.all(np.abs(unit) <= 1.0):
+            raise ValueError(f"action must be {self._centre.shape} values in [-1, 1], got {unit.tolist()}")
+        return self._centre + unit * self._half_range
+
+
+def register_normalized():
+    """The `NORMALIZED_IDS`: each its Box id's spec with `NormalizedAction` added (no vector entry point:
+    Gymnasium's make_vec refuses one beside additional wrappers, and steps these as ``"sync"``)."""
+    from gymnasium.envs.registration import WrapperSpec
+
+    rescale = WrapperSpec("NormalizedAction", NORMALIZED_ACTION, {})
+    for gym_id, raw_id in NORMALIZED_IDS.items():
+        if gym_id in gymnasium.registry:
+            continue
+        domain, task, max_steps, threshold = GYM_IDS[raw_id]
+        gymnasium.register(id=gym_id, entry_point=ENTRY_POINT, kwargs={"domain": domain, "task": task},
+                           max_episode_steps=max_steps, reward_threshold=threshold, disable_env_checker=True,
+                           order_enforce=True, additional_wrappers=(rescale,))
 
 
 register_all()
