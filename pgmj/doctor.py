@@ -4,8 +4,8 @@
 
 Prints the GL backend that works (a frame is really rendered, as `pgmj video`
 would), what is missing with the command that installs it, the versions pgmj
-runs on, torch's threads, ffmpeg, and whether the optional extras (Ray,
-TensorBoard) are installed. Exits 1 when offscreen rendering cannot work, 0
+runs on, torch's threads, ffmpeg, and whether the optional packages (Ray,
+TensorBoard, moviepy, Stable-Baselines3) are installed. Exits 1 when offscreen rendering cannot work, 0
 otherwise.
 """
 
@@ -17,9 +17,12 @@ import sys
 
 DISTRIBUTIONS = ("pgmj", "mujoco", "dm-control", "gymnasium", "shimmy", "torch", "numpy", "imageio",
                  "imageio-ffmpeg", "matplotlib", "tqdm", "scipy")
-# extra -> (distribution, what it is for)
-EXTRAS = {"ray": ("ray", "pgmj study --backend ray"),
-          "tensorboard": ("tensorboard", "pgmj train|compare|study --tensorboard DIR")}
+# optional package -> (its module, the command that installs it, what it is for)
+EXTRAS = {"ray": ("ray", "pip install 'pgmj[ray]'", "pgmj study --backend ray"),
+          "tensorboard": ("tensorboard", "pip install 'pgmj[tensorboard]'", "pgmj train|compare|study --tensorboard DIR"),
+          "moviepy": ("moviepy", "pip install 'pgmj[video]'", "Gymnasium's RecordVideo (pgmj video needs only imageio)"),
+          "stable-baselines3": ("stable_baselines3", "pip install stable-baselines3",
+                                "scripts/sb3_ppo.py, SB3's make_vec_env and check_env on the ids")}
 INSTALL = {"egl": "apt-get install libegl1 libgl1-mesa-dri",
            "osmesa": "apt-get install libosmesa6   (then MUJOCO_GL=osmesa)"}
 
@@ -93,11 +96,11 @@ def run(args) -> int:
     print(f"  torch threads    {torch.get_num_threads()} (intra-op), {torch.get_num_interop_threads()} (inter-op)")
     print(f"  CUDA             {'available: ' + torch.cuda.get_device_name(0) if torch.cuda.is_available() else 'not available (pgmj trains on the CPU)'}")
 
-    print("\nOptional extras")
-    for extra, (distribution, purpose) in EXTRAS.items():
-        present = importlib.util.find_spec(distribution) is not None
-        state = f"installed ({_version(distribution)})" if present else f"absent: pip install 'pgmj[{extra}]'"
-        print(f"  {extra:15s}  {state}   for {purpose}")
+    print("\nOptional packages")
+    for distribution, (module, install, purpose) in EXTRAS.items():
+        present = importlib.util.find_spec(module) is not None
+        state = f"installed ({_version(distribution)})" if present else f"absent: {install}"
+        print(f"  {distribution:17s}  {state}   for {purpose}")
 
     if problem is not None:
         print("\npgmj doctor: offscreen rendering cannot work here; videos and the video check will fail.",

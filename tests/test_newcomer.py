@@ -61,8 +61,24 @@ def test_doctor_reports_the_working_backend_and_exits_0():
                             env=HEADLESS, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "render           OK with MUJOCO_GL=egl" in result.stdout
-    for word in ("mujoco", "torch threads", "ray", "tensorboard"):
+    for word in ("mujoco", "torch threads", "ray", "tensorboard", "moviepy", "stable-baselines3"):
         assert word in result.stdout
+
+
+def test_doctor_names_the_install_command_of_an_absent_moviepy_or_sb3(monkeypatch, capsys):
+    import importlib.util
+
+    from pgmj import doctor
+
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(doctor, "render_problem", lambda: None)
+    monkeypatch.setattr(doctor.importlib.util, "find_spec",
+                        lambda name, *args: None if name in ("moviepy", "stable_baselines3") else real_find_spec(name, *args))
+    assert doctor.run(None) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    print(lines["moviepy"], lines["stable-baselines3"], sep="\n")
+    assert "absent: pip install 'pgmj[video]'" in lines["moviepy"] and "RecordVideo" in lines["moviepy"]
+    assert "absent: pip install stable-baselines3" in lines["stable-baselines3"]
 
 
 def test_doctor_exits_1_and_names_the_install_command_without_egl():
@@ -78,3 +94,35 @@ def test_doctor_exits_1_and_names_the_install_command_without_egl():
     assert "apt-get install libegl1 libgl1-mesa-dri" in result.stdout
     assert "apt-get install libosmesa6" in result.stdout
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("name, hint", [
+    ("pgmj/F1TenthRace-v0", "pgmj/F1TenthRace-v0 is the Gymnasium id of the task f1tenth/race "
+                            "(pgmj train takes the id as gym:pgmj/F1TenthRace-v0)"),
+    ("pgmj/F1TenthRaceNormalized-v0", "the task f1tenth/race (pgmj train takes the id as "
+                                      "gym:pgmj/F1TenthRaceNormalized-v0)"),
+    ("CartPole-v1", "CartPole-v1 is a Gymnasium id (pgmj train takes it as gym:CartPole-v1)"),
+])
+def test_a_gymnasium_id_given_as_a_task_is_refused_with_the_task_and_the_gym_prefix(name, hint):
+    from pgmj.tasks import parse_task
+
+    with pytest.raises(ValueError) as error:
+        parse_task(name)
+    print(error.value)
+    assert hint in str(error.value) and str(error.value).count(". ") == 0
+
+
+def test_an_unknown_domain_that_is_no_gymnasium_id_gets_no_hint():
+    from pgmj.tasks import parse_task
+
+    with pytest.raises(ValueError, match=r"^unknown domain 'foo'; valid domains: bicycle, cartpole, f1tenth$"):
+        parse_task("foo/bar")
+
+
+def test_pgmj_train_refuses_the_race_id_as_a_task_in_one_sentence_naming_gym_and_the_task(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "pgmj.cli", "train", "--task", "pgmj/F1TenthRace-v0",
+                             "--out", str(tmp_path / "run")], capture_output=True, text=True, env=HEADLESS,
+                            timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "gym:pgmj/F1TenthRace-v0" in result.stderr and "f1tenth/race" in result.stderr
+    assert not (tmp_path / "run").exists()

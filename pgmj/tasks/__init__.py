@@ -58,16 +58,32 @@ def parse_task(name: str) -> tuple[str, str]:
     """``"cartpole/balance"`` -> ``("cartpole", "balance")``, checked against ALL_TASKS."""
     domain, _, task = name.partition("/")
     if not task:
-        raise ValueError(f"a task is written DOMAIN/TASK, got {name!r}; valid tasks: "
+        raise ValueError(f"a task is written DOMAIN/TASK, got {name!r}{_gym_id_hint(name)}; valid tasks: "
                          + ", ".join(f"{d}/{t}" for d, t in all_tasks()))
     _check(domain, task)
     return domain, task
 
 
+def _gym_id_hint(name: str) -> str:
+    """For a Gymnasium id given as a task: which task it is, and how ``pgmj train`` takes the id itself."""
+    import gymnasium
+
+    from pgmj.tasks.gym_ids import GYM_IDS, NORMALIZED_IDS
+
+    raw = NORMALIZED_IDS.get(name, name)
+    if raw in GYM_IDS:
+        domain, task = GYM_IDS[raw][:2]
+        return f"; {name} is the Gymnasium id of the task {domain}/{task} (pgmj train takes the id as gym:{name})"
+    if name in gymnasium.registry:
+        return f"; {name} is a Gymnasium id (pgmj train takes it as gym:{name})"
+    return ""
+
+
 def _check(domain: str, task: str):
     domains = sorted({d for d, _ in all_tasks()})
     if domain not in domains:
-        raise ValueError(f"unknown domain {domain!r}; valid domains: {', '.join(domains)}")
+        raise ValueError(f"unknown domain {domain!r}{_gym_id_hint(f'{domain}/{task}')}; "
+                         f"valid domains: {', '.join(domains)}")
     tasks = [t for d, t in all_tasks() if d == domain]
     if task not in tasks:
         raise ValueError(f"unknown task {task!r} in domain {domain!r}; valid tasks: {', '.join(tasks)}")
