@@ -33,9 +33,12 @@ from pgmj import tasks
 from pgmj.rendering.encoder import AtomicVideoWriter
 from pgmj.rendering.ghost import BicycleGhost
 from pgmj.rendering import renderer as render
+from pgmj.rendering import track_view
 from pgmj.scripted import scripted_policy
 
-DEFAULT_CAMERAS = {"cartpole": "fixed", "f1tenth": "top_down"}
+DEFAULT_CAMERAS = {"cartpole": "fixed", "f1tenth": "top_down", "bicycle": "top_down"}  # by domain; the race: below
+RACE_CAMERA = track_view.FOLLOW_CAMERA  # the race's default: the camera that follows the car
+CAR_DOMAINS = ("f1tenth", "bicycle")  # the MuJoCo car, and the reference worlds drawn as the car posed at their state
 GIF_MAX_FPS = 50.0
 SIGTERM_INTERRUPTS = True  # pgmj.cli turns SIGTERM into KeyboardInterrupt while ``pgmj video`` runs
 
@@ -78,9 +81,15 @@ def car_inputs_of(task, action) -> tuple:
 
 
 def _truth(domain, physics):
-    if domain == "f1tenth":
+    if domain in CAR_DOMAINS:
         return physics.rear_axle_pose()
     return np.array((physics.cart_position(), physics.pole_angle()))
+
+
+def scene_physics(physics):
+    """The MuJoCo physics a frame shows: the env's own, or for a reference world (``bicycle/*``, no MuJoCo model of
+    its own) the MuJoCo car posed at the model's state (`pgmj.tasks.bicycle.BicyclePhysics.posed`)."""
+    return physics.posed() if hasattr(physics, "posed") else physics
 
 
 def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Episode:
@@ -89,23 +98,24 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
     timestep = env.reset()
     if hasattr(policy, "reset"):
         policy.reset()
-    qpos, returns, truth, inputs = [physics.data.qpos.copy()], [0.0], [_truth(domain, physics)], []
+    qpos, returns, truth, inputs = [scene_physics(physics).data.qpos.copy()], [0.0], [_truth(domain, physics)], []
     start = None
-    if domain == "f1tenth":
+    car = domain in CAR_DOMAINS
+    if car:
         start = np.array((*physics.rear_axle_pose(), physics.speed(), physics.steer_angle()))
     total, steps = 0.0, 0
     while not timestep.last() and (max_steps is None or steps < max_steps):
         action = policy.act(timestep.observation, greedy=True)
-        if domain == "f1tenth":
+        if car:
             inputs.append(car_inputs_of(env.task, action))
         timestep = env.step(action)
         total += float(timestep.reward or 0.0)
         steps += 1
-        qpos.append(physics.data.qpos.copy())
+        qpos.append(scene_physics(physics).data.qpos.copy())
         returns.append(total)
         truth.append(_truth(domain, physics))
     return Episode(np.array(qpos), np.array(returns), np.array(truth),
-                   np.array(inputs).reshape(-1, 2) if domain == "f1tenth" else None, start)
+                   np.array(inputs).reshape(-1, 2) if car else None, start)
 
 
 def single_track_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
@@ -200,13 +210,40 @@ def _car_kwargs(domain: str, tyre: str | None) -> dict:
     return {"tyre": tyre}
 
 
-def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | None = None):
-    """(domain, task, env, policy object) for `--task` and `--policy` (a run folder or ``scripted``)."""
+def _given_kwargs(domain: str, tyre: str | None, task_kwargs: dict | None) -> dict:
+    if task_kwargs is not None and not isinstance(task_kwargs, dict):
+        raise ValueError(f"--task-kwargs must be a JSON object, e.g. '{{\"track\": \"ginkgo\"}}', got {task_kwargs!r}")
+    if task_kwargs and "random" in task_kwargs:
+        raise ValueError("--task-kwargs cannot set 'random': --seed sets it")
+    return {**(task_kwargs or {}), **_car_kwargs(domain, tyre)}
+
+
+def override_warning(run: str, run_kwargs: dict, given: dict) -> str | None:
+    """One sentence when `given` (--task-kwargs, --tyre) changes a task setting of the run `run`, else None."""
+    changed = {name: value for name, value in given.items() if run_kwargs.get(name, _UNSET) != value}
+    if not changed:
+        return None
+    parts = ", ".join(f"{name}={value!r} (the run: {run_kwargs[name]!r})" if name in run_kwargs
+                      else f"{name}={value!r} (the run: the task's default)" for name, value in changed.items())
+    return f"pgmj video: warning: filming {run} with {parts}, not the settings it was trained with"
+
+
+_UNSET = object()
+
+
+def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | None = None,
+                     task_kwargs: dict | None = None, warn=None):
+    """(domain, task, env, policy object) for `--task` and `--policy` (a run folder or ``scripted``).
+
+    A run is filmed with its own task settings (config.json's ``task_kwargs``: its track, lidar, speed, tyre);
+    `task_kwargs` (``--task-kwargs``) and `tyre` are laid over them, and `warn` (a function of one sentence, e.g.
+    print to stderr) hears of each setting they change. A scripted driver takes them as they are.
+    """
     if policy == "scripted":
         if task_name is None:
             raise ValueError("--task is needed with --policy scripted")
         domain, task = tasks.parse_task(task_name)
-        env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
+        env = tasks.load(domain, task, task_kwargs={"random": seed, **_given_kwargs(domain, tyre, task_kwargs)})
         return domain, task, env, scripted_policy(domain, task, env.action_spec(), env.control_timestep())
     from pgmj.training.policy_io import load_policy
     run = Path(policy)
@@ -219,17 +256,29 @@ def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | 
         raise ValueError(f"the run {policy!r} trained on the Gymnasium id {trained.task!r}; "
                          "pgmj video renders pgmj's own tasks (domain/task)")
     domain, task = tasks.parse_task(trained.task)
-    env = tasks.load(domain, task, task_kwargs={"random": seed, **_car_kwargs(domain, tyre)})
+    run_kwargs = dict(trained.config.get("task_kwargs") or {})
+    given = _given_kwargs(domain, tyre, task_kwargs)
+    message = override_warning(policy, run_kwargs, given)
+    if message is not None and warn is not None:
+        warn(message)
+    env = tasks.load(domain, task, task_kwargs={**run_kwargs, **given, "random": seed})
     return domain, task, env, trained
+
+
+def default_camera(domain: str, task: str) -> str:
+    """The camera a task is filmed from when ``--camera`` is not given: the race's follows the car."""
+    return RACE_CAMERA if task == "race" else DEFAULT_CAMERAS[domain]
 
 
 def export_video(task: str | None, out, policy: str = "scripted", episodes: int = 1, camera=None,
                  width: int = 640, height: int = 480, fps: float | None = None, seed: int = 0,
                  preset: str = "fast", overlay: bool = True, ghost: bool = True, max_steps: int | None = None,
-                 progress: bool = True, tyre: str | None = None) -> dict:
+                 progress: bool = True, tyre: str | None = None, task_kwargs: dict | None = None,
+                 warn=None) -> dict:
     """Exports `episodes` episodes of `policy` on `task` to `out` (.mp4 or .gif).
 
-    Returns a dict: path, frames, fps, width, height, returns (one per episode, as filmed), and
+    `task_kwargs` are the task's settings (over a run's own, of which `warn` hears each one changed; see
+    `load_task_policy`). Returns a dict: path, frames, fps, width, height, returns (one per episode, as filmed), and
     filmed_steps, episode_lengths and episode_returns: the whole episodes, which `max_steps` may
     have cut short on film.
     Raises ValueError / FileNotFoundError for bad arguments (one sentence each).
@@ -252,9 +301,10 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     if not out.parent.is_dir():
         raise FileNotFoundError(f"the output folder {str(out.parent)!r} does not exist")
     render.check_available()
-    domain, _, env, actor = load_task_policy(task, policy, seed, tyre)
-    camera = DEFAULT_CAMERAS[domain] if camera is None else camera
-    render.camera_id(env.physics.model.ptr, camera)
+    domain, task_name, env, actor = load_task_policy(task, policy, seed, tyre, task_kwargs, warn)
+    camera = default_camera(domain, task_name) if camera is None else camera
+    model = scene_physics(env.physics).model.ptr
+    render.camera_id(model, camera)
     control_timestep = env.control_timestep()
     frame_stride = 1
     if fps is None:
@@ -263,13 +313,14 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
             frame_stride = math.ceil(fps / GIF_MAX_FPS)
             fps = fps / frame_stride
     recorded = [record_episode(env, domain, actor, max_steps) for _ in range(episodes)]
-    result = write_episodes(out, env.physics.model.ptr, recorded, camera, width, height, fps, control_timestep,
+    # the reference worlds have no ghost: the car shown is the reference model itself
+    result = write_episodes(out, model, recorded, camera, width, height, fps, control_timestep,
                             preset=preset, overlay=overlay, ghost=ghost and domain == "f1tenth",
                             frame_stride=frame_stride, progress=progress)
     # The whole episodes, when --max-steps cut the film short: the same seed replays them (no frames).
     whole = recorded
     if max_steps is not None:
-        _, _, full_env, full_actor = load_task_policy(task, policy, seed, tyre)
+        _, _, full_env, full_actor = load_task_policy(task, policy, seed, tyre, task_kwargs)
         whole = [record_episode(full_env, domain, full_actor, None) for _ in range(episodes)]
     result["filmed_steps"] = [len(episode.returns) - 1 for episode in recorded]
     result["episode_lengths"] = [len(episode.returns) - 1 for episode in whole]
@@ -284,7 +335,8 @@ def add_arguments(parser):
     parser.add_argument("--task", help="DOMAIN/TASK, e.g. cartpole/balance (default: the run's task)")
     parser.add_argument("--policy", default="scripted", help="a training run folder, or 'scripted' (default)")
     parser.add_argument("--episodes", type=int, default=1)
-    parser.add_argument("--camera", help="a camera of the model (default: fixed for cartpole, top_down for f1tenth)")
+    parser.add_argument("--camera", help=f"a camera of the model (default: fixed for cartpole, {RACE_CAMERA} for the "
+                                         "race, top_down for the other car tasks)")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--fps", type=float, help="frames per second (default: 1 / control period, real time)")
@@ -298,7 +350,24 @@ def add_arguments(parser):
                         help="leave out the ghost in car videos (the single-track model's car, the kinematic path as a line)")
     parser.add_argument("--tyre", choices=("slip", "rigid"),
                         help="the car's tyre, for f1tenth tasks (default: the task's, slip)")
+    parser.add_argument("--task-kwargs", type=_task_kwargs_argument, default=None, metavar="JSON",
+                        help="the task's settings as a JSON object, e.g. '{\"track\": \"ginkgo\", \"lidar\": 8}' "
+                             "(default: a run's own, from its config.json; a setting given here overrides the run's, "
+                             "with a warning)")
     parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
+
+
+def _task_kwargs_argument(text: str) -> dict:
+    import argparse
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not JSON ({error.msg}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object, e.g. '{{\"track\": \"ginkgo\"}}', got {text!r}")
+    return value
 
 
 def run(args) -> int:
@@ -306,7 +375,8 @@ def run(args) -> int:
         result = export_video(args.task, args.out, policy=args.policy, episodes=args.episodes, camera=args.camera,
                               width=args.width, height=args.height, fps=args.fps, seed=args.seed,
                               preset=args.preset, overlay=not args.no_overlay, ghost=not args.no_ghost,
-                              max_steps=args.max_steps, tyre=args.tyre)
+                              max_steps=args.max_steps, tyre=args.tyre, task_kwargs=args.task_kwargs,
+                              warn=lambda message: print(message, file=sys.stderr))
     except render.RenderingUnavailableError as error:
         print(f"pgmj video: error: {error}", file=sys.stderr)
         return 2

@@ -170,8 +170,8 @@ def test_policy_from_a_training_run(tmp_path, capsys):
 def test_default_exports_of_every_scripted_task(tmp_path):
     os.makedirs(tmp_path, exist_ok=True)
     for domain, task in tasks.ALL_TASKS:
-        if domain == "bicycle":
-            continue  # the reference equations have no MuJoCo scene to film
+        if (domain, task) in (("bicycle", "lane"), ("bicycle", "lane_continuous")):
+            continue  # no scripted driver (tests/test_video_tasks.py films bicycle/race, the car posed at its state)
         out = tmp_path / f"{domain}_{task}.mp4"
         result = video.export_video(f"{domain}/{task}", out, width=320, height=240, progress=False)
         assert Path(result["path"]).stat().st_size > 10_000

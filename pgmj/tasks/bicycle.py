@@ -28,6 +28,7 @@ The episode ends with discount 0 if the state stops being finite (`BicycleEnviro
 import contextlib
 import math
 
+import mujoco
 import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
@@ -152,6 +153,7 @@ class BicyclePhysics(control.Physics):
         if model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
         self.model, self._equations, self._timestep = model, MODELS[model], float(timestep)
+        self.track, self._posed = None, None  # the task's track, where the frames pose the MuJoCo car (`posed`)
         self.reset()
 
     # --- dm_control's Physics ---------------------------------------------
@@ -202,6 +204,20 @@ class BicyclePhysics(control.Physics):
     def finite(self) -> bool:
         return all(math.isfinite(q) for q in self._state)
 
+    def posed(self) -> f1tenth.Physics:
+        """The MuJoCo car on the task's track, posed at this model's state (rear-axle pose, speed and steering),
+        its kinematics computed: what a frame of a reference world shows (`render`, ``pgmj video``)."""
+        if self._posed is None:
+            self._posed = f1tenth.car_physics(self.track)
+        x, y, theta = self.rear_axle_pose().tolist()
+        self._posed.place(x, y, theta, self.speed(), self.steer_angle())
+        mujoco.mj_forward(self._posed.model.ptr, self._posed.data.ptr)
+        return self._posed
+
+    def render(self, *args, **kwargs) -> np.ndarray:
+        """dm_control's ``Physics.render`` of the MuJoCo car `posed` at this model's state."""
+        return self.posed().render(*args, **kwargs)
+
     # --- the car's readings and commands (`pgmj.tasks.f1tenth.Physics`'s names) ---
     def planar_state(self) -> tuple:
         return tuple(self._equations.planar(self._state, self._steer))
@@ -249,8 +265,10 @@ class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
 
 
 def _environment(task, model, time_limit, environment_kwargs):
-    return BicycleEnvironment(BicyclePhysics(model), task, time_limit=time_limit,
-                              control_timestep=task.control_timestep, **(environment_kwargs or {}))
+    physics = BicyclePhysics(model)
+    physics.track = task.track  # drawn under the posed MuJoCo car
+    return BicycleEnvironment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
+                              **(environment_kwargs or {}))
 
 
 @SUITE.add("equations")

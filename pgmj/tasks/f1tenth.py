@@ -193,9 +193,12 @@ class Physics(pgmj_base.Physics):
 
 def car_xml(track: Track, tyre: str = "slip") -> str:
     """The car's MJCF with `track`'s paint in it (two visual-only meshes)."""
+    from pgmj.rendering import track_view
+
     assets, geoms = track_meshes(track)
     xml = model_path(vehicle.model_filename(tyre)).read_text().replace("  </asset>", assets + "\n  </asset>", 1)
-    return xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+    return track_view.track_scene(xml, track.points, float(track.widths.max()), CAR.wheelbase / 2)
 
 
 def _physics(track: Track = None, tyre: str = "slip") -> Physics:

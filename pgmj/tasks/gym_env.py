@@ -10,7 +10,7 @@ behind Gymnasium's API, with no adapter layer in between.
 | reset(seed=s)         | reseeds the task's RandomState with s (dm_control tasks draw their starts from it) |
 | metadata render_fps   | 1 / control_timestep, this instance's own (no class-level value shared by ids)  |
 | info                  | the task's ``step_info()`` where it has one (the race: laps, lap times, progress), else empty |
-| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)` |
+| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)`, by default from the car's ``follow_car`` camera where the model has one; a reference world (``bicycle/*``) draws the MuJoCo car posed at its state |
 
 Shimmy (`shimmy.DmControlCompatibilityV0`) adapts any dm_env; this class is the same mapping for pgmj's
 tasks without Shimmy's per-step conversions (measured by scripts/bench_env.py), and with an episode length
@@ -23,6 +23,8 @@ import math
 import gymnasium
 import numpy as np
 from dm_env import specs
+
+from pgmj.rendering import track_view
 
 RENDER_MODES = ("rgb_array", "depth_array")
 
@@ -106,7 +108,12 @@ class TaskEnv(gymnasium.Env):
         if self.render_mode is None:
             gymnasium.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array' to make")
             return None
-        return self._env.physics.render(depth=self.render_mode == "depth_array", **self.render_kwargs)
+        physics = self._env.physics
+        kwargs = self.render_kwargs
+        if "camera_id" not in kwargs:  # the car on a track: the camera that follows it (`pgmj.rendering.track_view`)
+            scene = physics.posed() if hasattr(physics, "posed") else physics  # a reference world: the posed car
+            kwargs = {**kwargs, "camera_id": track_view.default_camera(scene.model.ptr)}
+        return physics.render(depth=self.render_mode == "depth_array", **kwargs)
 
     def close(self):
         self._env.close()

@@ -1,0 +1,72 @@
+"""How a car on a track is seen: the camera that follows it, the floor's picture under the whole track, the sun
+without shadows, and which camera a frame of a task is drawn from by default (`track_scene` makes the first three
+edits to the car's MJCF).
+
+``follow_car`` rides on the car's chassis, heading up: it looks straight down from `follow_height` over a point
+ahead of the car, so that the car sits in the frame's lower half with the track ahead of it and both of the
+track's edges in view (the frame's short side spans `FOLLOW_VIEW_WIDTHS` track widths). At Gymnasium's default
+320 x 240 the car's body is a few hundred pixels (tests/test_render.py measures it).
+
+The car's MJCF floor is a plane 120 m square about the origin; a map (an f1tenth_racetracks CSV) can reach past
+it, where a frame showed the background's black. `floor_under` sizes the plane's picture to the track (a plane
+collides over its whole infinite extent whatever its size, and its origin stays put: the physics is unchanged).
+The sun casts no shadow: the paint's 2 mm strips alias in its shadow map as dark speckles along the track (86 of
+a 320 x 240 frame's pixels, measured on alder), and straight overhead it hides the car's own shadow under the car.
+"""
+
+import math
+
+import mujoco
+import numpy as np
+
+FOLLOW_CAMERA = "follow_car"
+FOLLOW_FOVY = 45.0  # degrees: MuJoCo's default vertical field of view
+FOLLOW_VIEW_WIDTHS = 2.4  # track widths (edge to edge, at the widest) across the frame's short side
+FOLLOW_HEIGHT_RANGE = (3.0, 30.0)  # m
+FOLLOW_AHEAD = 0.2  # of the view's height: the car sits this far below the frame's centre
+FLOOR_HALF_SIZE = 60.0  # m: the car model's floor plane, half its side
+FLOOR_MARGIN = 20.0  # m of floor beyond the track's farthest point
+
+
+def follow_height(half_width: float) -> float:
+    """The follow camera's height (m) over the floor for a track `half_width` m from centreline to edge."""
+    view = FOLLOW_VIEW_WIDTHS * 2 * half_width
+    height = view / (2 * math.tan(math.radians(FOLLOW_FOVY) / 2))
+    return min(max(height, FOLLOW_HEIGHT_RANGE[0]), FOLLOW_HEIGHT_RANGE[1])
+
+
+def follow_camera_xml(half_width: float, body_centre: float) -> str:
+    """The ``follow_car`` camera as an MJCF element for the chassis body (whose x axis is the car's heading), over
+    the point `body_centre` m ahead of the chassis origin plus `FOLLOW_AHEAD` of the view."""
+    height = follow_height(half_width)
+    ahead = body_centre + FOLLOW_AHEAD * 2 * height * math.tan(math.radians(FOLLOW_FOVY) / 2)
+    # xyaxes: the image's x is the car's right (-y), its up the car's heading (+x): the camera looks down -z
+    return (f'      <camera name="{FOLLOW_CAMERA}" pos="{ahead:.4f} 0 {height:.4f}" xyaxes="0 -1 0 1 0 0" '
+            f'fovy="{FOLLOW_FOVY:g}"/>')
+
+
+def default_camera(model: mujoco.MjModel) -> int:
+    """The camera a task's frames are drawn from when none is asked for: the model's ``follow_car`` camera where it
+    has one (the car on a track), else MuJoCo's free camera (-1), dm_control's default."""
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, FOLLOW_CAMERA)
+
+
+def floor_under(points) -> str:
+    """The floor plane's MJCF ``size`` attribute: a square about the origin reaching `FLOOR_MARGIN` past every
+    point of the track (and at least the model's own `FLOOR_HALF_SIZE`)."""
+    reach = float(np.max(np.abs(np.asarray(points, dtype=np.float64)))) + FLOOR_MARGIN
+    half = max(FLOOR_HALF_SIZE, math.ceil(reach))
+    return f'size="{half:g} {half:g} 0.1"'
+
+
+def track_scene(xml: str, points, half_width: float, body_centre: float) -> str:
+    """The car's MJCF `xml` with the ``follow_car`` camera on its chassis (`follow_camera_xml`), the floor's
+    picture under every one of the track's `points` (`floor_under`) and a sun that casts no shadow."""
+    edits = (('      <site name="rear_axle"', follow_camera_xml(half_width, body_centre) + '\n      <site name="rear_axle"'),
+             ('size="60 60 0.1"', floor_under(points)),
+             ('directional="true"/>', 'directional="true" castshadow="false"/>'))
+    for old, new in edits:
+        if old not in xml:
+            raise ValueError(f"the car's MJCF has no {old!r} to edit for the track's view")
+        xml = xml.replace(old, new, 1)
+    return xml
