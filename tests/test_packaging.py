@@ -47,6 +47,9 @@ def test_models_found_from_a_wheel_in_a_fresh_venv(tmp_path):
     wheels = tmp_path / "wheels"
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", wheels, source])
     wheel = next(wheels.glob("pgmj-*.whl"))
+    import zipfile
+
+    assert "pgmj/py.typed" in zipfile.ZipFile(wheel).namelist()  # PEP 561: type checkers read pgmj's hints
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", venv])
     python = venv / "bin" / "python"

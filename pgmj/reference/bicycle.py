@@ -17,8 +17,10 @@ there). Its steering-rate input is the car's rate-limited servo toward φ.
 """
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
@@ -26,7 +28,7 @@ G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
 KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1tenth_gym)
 
 
-def limit_accel(speed, accel, p: VehicleParameters = F1TENTH):
+def limit_accel(speed: ArrayLike, accel: ArrayLike, p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The acceleration the car applies: |a| ≤ a_max, a_max·v_switch/v above v_switch
     (CommonRoad's power limit), and none beyond the speed limits."""
     if isinstance(speed, float) and isinstance(accel, float):  # the task's per-step call, without numpy
@@ -42,7 +44,7 @@ def limit_accel(speed, accel, p: VehicleParameters = F1TENTH):
     return np.where((speed <= p.speed_min) & (a < 0), 0.0, a)
 
 
-def steer_rate_step(current, steer, dt, p: VehicleParameters = F1TENTH):
+def steer_rate_step(current: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The steering-rate rule, its one home: the reference one control step on, toward ``steer`` by at most
     steer_rate_max·dt (the car's servo reference, `pgmj.tasks.f1tenth`, and `limit_steer_rate`)."""
     step = p.steer_rate_max * dt
@@ -51,7 +53,7 @@ def steer_rate_step(current, steer, dt, p: VehicleParameters = F1TENTH):
     return current + np.clip(steer - current, -step, step)
 
 
-def limit_steer_rate(steer, dt, steer0=0.0, p: VehicleParameters = F1TENTH):
+def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """The steering reference the car follows for a commanded series ``steer`` (T, ...):
     clipped to ±steer_max and moving at most steer_rate_max·dt a step, from steer0."""
     steer = np.clip(np.asarray(steer, float), -p.steer_max, p.steer_max)
@@ -63,14 +65,14 @@ def limit_steer_rate(steer, dt, steer0=0.0, p: VehicleParameters = F1TENTH):
     return out
 
 
-def kinematic_derivative(state, accel, steer, p: VehicleParameters = F1TENTH):
+def kinematic_derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Seed eq.: (ẋ, ẏ, θ̇, ṡ) = (s cos θ, s sin θ, s tan φ / L, a); state (..., 4)."""
     x, y, theta, s = np.moveaxis(state, -1, 0)
     return np.stack([s * np.cos(theta), s * np.sin(theta), s * np.tan(steer) / p.wheelbase,
                      np.broadcast_to(accel, s.shape)], axis=-1)
 
 
-def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1TENTH):
+def single_track_derivative(state: np.ndarray, steer_rate: ArrayLike, accel: ArrayLike, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """f1tenth_gym's ``vehicle_dynamics_st``; state (..., 7) = (x, y, δ, v, ψ, ψ̇, β)."""
     x, y, delta, v, psi, r, beta = np.moveaxis(state, -1, 0)
     lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
@@ -96,14 +98,14 @@ def single_track_derivative(state, steer_rate, accel, p: VehicleParameters = F1T
                      np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
 
 
-def kinematic_rates(state, accel, steer, p: VehicleParameters = F1TENTH) -> tuple:
+def kinematic_rates(state: tuple, accel: float, steer: float, p: VehicleParameters = F1TENTH) -> tuple:
     """`kinematic_derivative` of one state of plain floats (x, y, θ, s): a tuple, the same operations in the same
     order (math's cos, sin and tan are numpy's, bit for bit), without numpy's per-call cost."""
     _, _, theta, s = state
     return s * math.cos(theta), s * math.sin(theta), s * math.tan(steer) / p.wheelbase, accel
 
 
-def single_track_rates(state, steer_rate, accel, p: VehicleParameters = F1TENTH) -> tuple:
+def single_track_rates(state: tuple, steer_rate: float, accel: float, p: VehicleParameters = F1TENTH) -> tuple:
     """`single_track_derivative` of one state of plain floats (x, y, δ, v, ψ, ψ̇, β): a tuple, the same operations in
     the same order as the branch that the batch version keeps (``v*v`` where it squares an array, ``c ** 2``, C's pow,
     where it squares a numpy scalar), so the result is equal bit for bit."""
@@ -125,7 +127,7 @@ def single_track_rates(state, steer_rate, accel, p: VehicleParameters = F1TENTH)
     return v * math.cos(heading), v * math.sin(heading), steer_rate, accel, r, r_dot, beta_dot
 
 
-def steady_state_yaw_rate(speed, steer, p: VehicleParameters = F1TENTH):
+def steady_state_yaw_rate(speed: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The ST model's linear steady state with the car's exact steering geometry:
     r = v·tan φ / (L + K·v²/g), K = `VehicleParameters.understeer_gradient` (rad/g).
     (ST's own small-angle form has φ for tan φ.) Works on arrays."""
@@ -133,13 +135,13 @@ def steady_state_yaw_rate(speed, steer, p: VehicleParameters = F1TENTH):
     return speed * np.tan(steer) / (p.wheelbase + p.understeer_gradient() * speed ** 2 / G)
 
 
-def steady_state_rear_sideslip(lateral_accel, p: VehicleParameters = F1TENTH):
+def steady_state_rear_sideslip(lateral_accel: ArrayLike, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """|β_r| = (|a_y|/g)/(μ·C_Sr): the rear axle's slip angle in the linear range (rad); its
     velocity points outward of its heading (β_r has the sign opposite to the yaw rate's)."""
     return np.abs(np.asarray(lateral_accel, float)) / G / (p.mu * p.C_Sr)
 
 
-def linear_single_track(speed, p: VehicleParameters = F1TENTH):
+def linear_single_track(speed: float, p: VehicleParameters = F1TENTH) -> tuple[np.ndarray, np.ndarray]:
     """The ST model linearised about straight driving at `speed` (> 0), in lane coordinates of the
     rear axle: state (e_y, e_ψ, v_y, r) with v_y the rear axle's lateral velocity in the body frame
     (v_y/v = β_r) and r the yaw rate; input φ. Continuous (A, B). Linear tyres at static load:
@@ -159,7 +161,7 @@ def linear_single_track(speed, p: VehicleParameters = F1TENTH):
     return a, np.array([[0.0], [0.0], [b_vy], [b_r]])
 
 
-def rk4_step(derivative, state, dt, *inputs):
+def rk4_step(derivative: Callable[..., np.ndarray], state: np.ndarray, dt: float, *inputs: ArrayLike) -> np.ndarray:
     """One classical Runge-Kutta step with the inputs held over the step."""
     k1 = derivative(state, *inputs)
     k2 = derivative(state + 0.5 * dt * k1, *inputs)
@@ -168,13 +170,13 @@ def rk4_step(derivative, state, dt, *inputs):
     return state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def rk4_floats(rates, state: tuple, dt: float, *inputs) -> tuple:
+def rk4_floats(rates: Callable[..., tuple], state: tuple, dt: float, *inputs: float) -> tuple:
     """`rk4_step` on a tuple of plain floats with a `rates` function of tuples (`kinematic_rates`,
     `single_track_rates`): the same operations, element by element, so the same bits."""
     return rk4_floats_from(rates, state, dt, *inputs)[0]
 
 
-def rk4_floats_from(rates, state: tuple, dt: float, *inputs) -> tuple:
+def rk4_floats_from(rates: Callable[..., tuple], state: tuple, dt: float, *inputs: float) -> tuple:
     """`rk4_floats` and the rates at the step's start, k1 (the saturating single track's load transfer reads its
     v̇_x, `pgmj.reference.single_track.simulate`): (the new state, k1)."""
     half = 0.5 * dt
@@ -196,7 +198,8 @@ def _series(values, batch_shape):
     return np.broadcast_to(values, (values.shape[0],) + tuple(batch_shape))
 
 
-def simulate_kinematic(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, steer0=None):
+def simulate_kinematic(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH,
+                       steer0: ArrayLike | None = None) -> np.ndarray:
     """Rolls the kinematic bicycle from state0 (..., 4) = (x, y, θ, s) through the input
     series accel, steer of shape (T,) or (T, ...batch). φ passes through the car's
     rate limit from steer0 (default: the first command, i.e. no initial transient).
@@ -225,7 +228,7 @@ def simulate_kinematic(state0, accel, steer, dt, p: VehicleParameters = F1TENTH,
     return out
 
 
-def single_track_from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
+def single_track_from_rear_axle(pose_speed: ArrayLike, steer: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """ST state for a car at rear-axle (x, y, θ) and speed s, rolling without slip."""
     pose_speed = np.asarray(pose_speed, float)
     x, y, theta, s = np.moveaxis(pose_speed, -1, 0)
@@ -235,13 +238,13 @@ def single_track_from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1
                      s * np.tan(steer) / p.wheelbase, beta], axis=-1)
 
 
-def rear_axle_from_single_track(state, p: VehicleParameters = F1TENTH):
+def rear_axle_from_single_track(state: np.ndarray, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Rear-axle (x, y, θ) of ST states (..., 7): the CoG less lr along the heading ψ."""
     x, y, psi = state[..., 0], state[..., 1], state[..., 4]
     return np.stack([x - p.lr * np.cos(psi), y - p.lr * np.sin(psi), psi], axis=-1)
 
 
-def simulate_single_track(state0, accel, steer, dt, p: VehicleParameters = F1TENTH):
+def simulate_single_track(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Rolls the ST model from ST state0 (..., 7) through (accel, steer) series (T, ...).
     The steering rate is the car's servo: toward φ at up to steer_rate_max, reaching it
     within a step when it can. Returns the states (T + 1, ...batch, 7)."""

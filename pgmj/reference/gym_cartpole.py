@@ -8,6 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,7 +29,7 @@ class GymCartPole:
 GYM = GymCartPole()
 
 
-def gym_state_derivative(state, force, c=GYM):
+def gym_state_derivative(state: np.ndarray, force: ArrayLike, c: GymCartPole = GYM) -> np.ndarray:
     """d/dt (x, ẋ, θ, θ̇) by Gym's equations, for a batch of states (..., 4) and forces (...)."""
     _, x_dot, theta, theta_dot = np.moveaxis(state, -1, 0)
     total_mass = c.masscart + c.masspole
@@ -40,7 +41,7 @@ def gym_state_derivative(state, force, c=GYM):
     return np.stack((x_dot, x_acc, theta_dot, theta_acc), axis=-1)
 
 
-def gym_linearisation(c=GYM):
+def gym_linearisation(c: GymCartPole = GYM) -> tuple[np.ndarray, np.ndarray]:
     """Continuous A, B of Gym's equations about upright at rest: state (x, ẋ, θ, θ̇), input F in N.
 
     With M = m_c + m_p and D = l (4/3 − m_p/M): θ̈ = (g θ − F/M) / D, ẍ = F/M − m_p l θ̈ / M.
@@ -55,7 +56,7 @@ def gym_linearisation(c=GYM):
     return a, b
 
 
-def zero_order_hold(a, b, tau=GYM.tau):
+def zero_order_hold(a: np.ndarray, b: np.ndarray, tau: float = GYM.tau) -> tuple[np.ndarray, np.ndarray]:
     """The discrete map of ẋ = A x + B u with u held over tau: (A_d, B_d)."""
     import scipy.linalg
 
@@ -66,7 +67,7 @@ def zero_order_hold(a, b, tau=GYM.tau):
     return e[:n, :n], e[:n, n:]
 
 
-def gym_euler_rollout(start, forces, tau=GYM.tau):
+def gym_euler_rollout(start: ArrayLike, forces: ArrayLike, tau: float = GYM.tau) -> np.ndarray:
     """Gym's own integrator: explicit Euler at tau, positions updated with the old velocities."""
     state = np.array(start, dtype=np.float64)
     states = [state]

@@ -21,7 +21,7 @@ G = 9.81  # m/s², f1tenth_gym's and MuJoCo's
 FRICTION_CEILING = 1.02
 
 
-def full_lock_coulomb_limit(p: VehicleParameters = F1TENTH):
+def full_lock_coulomb_limit(p: VehicleParameters = F1TENTH) -> tuple[float, float]:
     """(front, rear) lateral-acceleration limits at full lock, in units of μ·g."""
     delta = p.steer_max
     ratio = p.lf / p.lr
@@ -45,11 +45,11 @@ def tilt_table_tip_angle(p: VehicleParameters = F1TENTH) -> float:
     return math.atan(rollover_threshold(p))
 
 
-def outer_wheels_load(lateral_accel, p: VehicleParameters = F1TENTH, g: float = G) -> float:
+def outer_wheels_load(lateral_accel: float, p: VehicleParameters = F1TENTH, g: float = G) -> float:
     """N carried by the two outer wheels together in steady cornering at |a_y|: m·g/2 + m·|a_y|·h/t."""
     return p.mass * g / 2 + p.mass * abs(lateral_accel) * p.h / p.track_width
 
 
-def rear_axle_load(longitudinal_accel, p: VehicleParameters = F1TENTH, g: float = G) -> float:
+def rear_axle_load(longitudinal_accel: float, p: VehicleParameters = F1TENTH, g: float = G) -> float:
     """N on the rear axle under a_x (forward +): m·g·l_f/L + m·a_x·h/L."""
     return p.mass * g * p.lf / p.wheelbase + p.mass * longitudinal_accel * p.h / p.wheelbase

@@ -34,6 +34,7 @@ Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the give
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pgmj.reference.bicycle import G, limit_steer_rate, rk4_step
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
@@ -41,7 +42,7 @@ from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 TYRE_LAWS = ("linear", "fiala")
 
 
-def lateral_force(alpha, stiffness, limit, law="linear"):
+def lateral_force(alpha: ArrayLike, stiffness: ArrayLike, limit: ArrayLike, law: str = "linear") -> np.ndarray:
     """F_y of an axle at slip angle α (rad) with cornering stiffness C_α (N/rad) and friction room F_max (N)."""
     if law == "linear":
         return np.clip(stiffness * alpha, -limit, limit)
@@ -53,7 +54,8 @@ def lateral_force(alpha, stiffness, limit, law="linear"):
     raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
 
 
-def derivative(state, accel, steer, p: VehicleParameters = F1TENTH, law="linear", accel_x=0.0):
+def derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH, law: str = "linear",
+               accel_x: ArrayLike = 0.0) -> np.ndarray:
     """d/dt of state (..., 7) = (x, y, ψ, v_x, v_y, r, s_ref) under (a, δ); accel_x the longitudinal
     acceleration that sets the load transfer (the previous step's)."""
     x, y, psi, vx, vy, r, s_ref = np.moveaxis(state, -1, 0)
@@ -84,7 +86,7 @@ def _clip(value, bound):
     return bound if value > bound else -bound if value < -bound else value
 
 
-def saturating_rates(state, accel, steer, accel_x, p: VehicleParameters = F1TENTH) -> tuple:
+def saturating_rates(state: tuple, accel: float, steer: float, accel_x: float, p: VehicleParameters = F1TENTH) -> tuple:
     """`derivative` with the ``"linear"`` law of one state of plain floats (x, y, ψ, v_x, v_y, r, s_ref): a tuple,
     the same operations in the same order (np.clip and np.maximum as comparisons), without numpy's per-call cost."""
     _, _, psi, vx, vy, r, s_ref = state
@@ -110,7 +112,7 @@ def saturating_rates(state, accel, steer, accel_x, p: VehicleParameters = F1TENT
     return vx * cp - vy * sp, vx * sp + vy * cp, r, vx_dot, vy_dot, r_dot, accel
 
 
-def from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
+def from_rear_axle(pose_speed: ArrayLike, steer: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """State for a car at rear-axle (x, y, θ) and speed s rolling on the kinematic circle of `steer`."""
     x, y, theta, speed = np.moveaxis(np.asarray(pose_speed, float), -1, 0)
     r = speed * np.tan(steer) / p.wheelbase
@@ -118,18 +120,18 @@ def from_rear_axle(pose_speed, steer=0.0, p: VehicleParameters = F1TENTH):
                      p.lr * r, r, speed], axis=-1)
 
 
-def rear_axle(state, p: VehicleParameters = F1TENTH):
+def rear_axle(state: np.ndarray, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Rear-axle (x, y, θ) of states (..., 7)."""
     x, y, psi = state[..., 0], state[..., 1], state[..., 2]
     return np.stack([x - p.lr * np.cos(psi), y - p.lr * np.sin(psi), psi], axis=-1)
 
 
-def rear_sideslip(state, p: VehicleParameters = F1TENTH):
+def rear_sideslip(state: np.ndarray, p: VehicleParameters = F1TENTH) -> np.ndarray:
     """β_r: the angle from the heading to the rear axle's velocity (rad), as `pgmj.checks.car_measure`'s."""
     return np.arctan2(state[..., 4] - p.lr * state[..., 5], state[..., 3])
 
 
-def simulate(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, law="linear"):
+def simulate(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH, law: str = "linear") -> np.ndarray:
     """Rolls states (..., 7) through input series (T,) with the car's steering-rate limit; RK4 at dt.
     Returns (T + 1, ..., 7)."""
     if law not in TYRE_LAWS:
@@ -151,8 +153,9 @@ def simulate(state0, accel, steer, dt, p: VehicleParameters = F1TENTH, law="line
     return out
 
 
-def full_lock_breakaway_speed(p: VehicleParameters = F1TENTH, law="linear", accel=0.25, speed_from=0.5,
-                              speed_to=5.0, dt=0.002):
+def full_lock_breakaway_speed(p: VehicleParameters = F1TENTH, law: str = "linear", accel: float = 0.25,
+                              speed_from: float = 0.5, speed_to: float = 5.0,
+                              dt: float = 0.002) -> tuple[float, np.ndarray]:
     """The skid pad (full lock, speed ramp `accel`) of this model: (the speed where the rear axle's sideslip
     first passes 1/C_Sr, or inf, and the run). A rough closed form for comparison:
     √(limit·μ·g·L/tan δ) with `pgmj.reference.limit.full_lock_coulomb_limit`."""

@@ -64,6 +64,8 @@ import math
 import pathlib
 import sys
 
+import numpy as np
+
 
 @dataclasses.dataclass(frozen=True)
 class VehicleParameters:
@@ -171,12 +173,12 @@ class VehicleParameters:
         """Mass seen by the drive: m + Σ I_spin / R² (four wheels)."""
         return self.mass + 4 * self.wheel_spin_inertia / self.wheel_radius ** 2
 
-    def axle_loads(self):
+    def axle_loads(self) -> tuple[float, float]:
         """Static (F_zf, F_zr) in N: m·g·lr/L and m·g·lf/L."""
         w = self.mass * self.gravity / self.wheelbase
         return w * self.lr, w * self.lf
 
-    def cornering_stiffness(self):
+    def cornering_stiffness(self) -> tuple[float, float]:
         """(C_αf, C_αr) per axle in N/rad: C_α = μ·C_S·F_z, f1tenth_gym's ST tyre at static load."""
         f, r = self.axle_loads()
         return self.mu * self.C_Sf * f, self.mu * self.C_Sr * r
@@ -202,7 +204,7 @@ class VehicleParameters:
         it each wheel was 9 % stiff)."""
         return self.mu * (self.C_Sf if wheel.startswith("front") else self.C_Sr) * self.tyre_trail
 
-    def wheel_positions(self):
+    def wheel_positions(self) -> dict[str, tuple[float, float]]:
         """name -> (x, y) in the chassis frame (rear-axle centre origin)."""
         L, half = self.wheelbase, self.track_width / 2
         return {"rear_left": (0.0, half), "rear_right": (0.0, -half),
@@ -212,7 +214,7 @@ class VehicleParameters:
 F1TENTH = VehicleParameters()
 
 
-def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
+def ackermann_angles(phi: float | np.ndarray, params: VehicleParameters = F1TENTH) -> tuple:
     """(δ_left, δ_right) for the bicycle angle φ (left positive).
 
     REFERENCE: tan δ_in = L/(ρ − W/2), tan δ_out = L/(ρ + W/2), ρ = L/tan φ;
@@ -223,12 +225,12 @@ def ackermann_angles(phi, params: VehicleParameters = F1TENTH):
     if isinstance(phi, float):  # the task's per-step call
         t = math.tan(phi)
         return math.atan(t / (1 - k * t)), math.atan(t / (1 + k * t))
-    import numpy as np
     t = np.tan(phi)
     return np.arctan(t / (1 - k * t)), np.arctan(t / (1 + k * t))
 
 
-def bicycle_angle(delta_left, delta_right, params: VehicleParameters = F1TENTH):
+def bicycle_angle(delta_left: float | np.ndarray, delta_right: float | np.ndarray,
+                  params: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The bicycle angle φ recovered from the two wheel angles: the mean of
     the φ each wheel implies through the inverse of `ackermann_angles`."""
     k = params.track_width / (2 * params.wheelbase)
@@ -252,7 +254,7 @@ def _f(x) -> str:
 TYRE_BODY_INERTIA = 1e-6  # kg m², each axis: the slip tyre's wheel body (its spin inertia is the spin joint's armature)
 
 
-def wheel_body_inertia(p: VehicleParameters, tyre: str = "rigid"):
+def wheel_body_inertia(p: VehicleParameters, tyre: str = "rigid") -> tuple[tuple, float]:
     """(side, spin, side) diagonal inertia of a wheel body, and its spin joint's armature.
 
     Rigid: a disc's inertia on the body. Slip: the body that swings on the compliant hinge
@@ -267,7 +269,7 @@ def wheel_body_inertia(p: VehicleParameters, tyre: str = "rigid"):
     return (side_i, spin_i, side_i), 0.0
 
 
-def chassis_inertial(p: VehicleParameters, tyre: str = "rigid"):
+def chassis_inertial(p: VehicleParameters, tyre: str = "rigid") -> tuple[float, tuple, tuple]:
     """Chassis mass, CoG position and diagonal inertia such that chassis plus wheels
     have the table's total mass, CoG (lr ahead of the rear axle, h above ground)
     and yaw inertia."""
@@ -392,7 +394,8 @@ def mjcf(p: VehicleParameters = F1TENTH, tyre: str = "rigid") -> str:
 """
 
 
-def write_mjcf(params: VehicleParameters = F1TENTH, path=None, tyre: str = "rigid") -> pathlib.Path:
+def write_mjcf(params: VehicleParameters = F1TENTH, path: str | pathlib.Path | None = None,
+               tyre: str = "rigid") -> pathlib.Path:
     """Writes `mjcf(params, tyre)` to `path` (default: models/`model_filename(tyre)` of this checkout)."""
     path = pathlib.Path(path) if path else (pathlib.Path(__file__).resolve().parent.parent / "models"
                                             / model_filename(tyre))

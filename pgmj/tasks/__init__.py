@@ -14,6 +14,10 @@ import importlib
 import importlib.util
 import math
 import numbers
+from collections.abc import Mapping
+from typing import Any
+
+import dm_env  # the return type of `load`: light (under 1 ms after numpy), unlike dm_control and MuJoCo
 
 from pgmj.tasks.models import model_path
 
@@ -40,7 +44,7 @@ def _all_tasks():
 _ALL_TASKS = None
 
 
-def all_tasks() -> tuple:
+def all_tasks() -> tuple[tuple[str, str], ...]:
     """Every (domain, task) pair; the domains (dm_control, MuJoCo) are imported at the first call."""
     global _ALL_TASKS
     if _ALL_TASKS is None:
@@ -89,8 +93,9 @@ def _check(domain: str, task: str):
         raise ValueError(f"unknown task {task!r} in domain {domain!r}; valid tasks: {', '.join(tasks)}")
 
 
-def load(domain: str, task: str, task_kwargs=None, environment_kwargs=None):
-    """Returns the `dm_control.rl.control.Environment` for ``domain/task``.
+def load(domain: str, task: str, task_kwargs: Mapping[str, Any] | None = None,
+         environment_kwargs: Mapping[str, Any] | None = None) -> dm_env.Environment:
+    """Returns the `dm_control.rl.control.Environment` (a `dm_env.Environment`) for ``domain/task``.
 
     Args:
       domain: a domain name, e.g. ``"cartpole"``.

@@ -19,6 +19,7 @@ passed, so ``gymnasium.make(id, max_episode_steps=n)`` runs n steps.
 """
 
 import math
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -29,7 +30,7 @@ from pgmj.rendering import track_view
 RENDER_MODES = ("rgb_array", "depth_array")
 
 
-def space_of(spec):
+def space_of(spec: specs.Array | dict) -> gymnasium.spaces.Space:
     """The Gymnasium space of a dm_env spec (as Shimmy's ``dm_spec2gym_space``: the same bounds and dtypes)."""
     if isinstance(spec, dict):
         return gymnasium.spaces.Dict({name: space_of(value) for name, value in spec.items()})
@@ -55,7 +56,8 @@ class TaskEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": None}  # render_fps: set per instance
 
-    def __init__(self, domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
+    def __init__(self, domain: str, task: str, render_mode: str | None = None,
+                 render_kwargs: dict[str, Any] | None = None, **task_kwargs: Any):
         from pgmj.tasks import load
 
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -92,19 +94,19 @@ class TaskEnv(gymnasium.Env):
     def _observation(self, observation):
         return observation[self._key] if self._key is not None else dict(observation)
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         super().reset(seed=seed)
         if seed is not None:
             self._env.task.random.seed(seed)
         return self._observation(self._env.reset().observation), self._step_info()
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         reward, discount, observation = self._env.transition(action)
         if discount is None:
             return self._observation(observation), reward, False, False, self._step_info()
         return self._observation(observation), reward, discount == 0.0, discount != 0.0, self._step_info()
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gymnasium.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array' to make")
             return None
@@ -115,5 +117,5 @@ class TaskEnv(gymnasium.Env):
             kwargs = {**kwargs, "camera_id": track_view.default_camera(scene.model.ptr)}
         return physics.render(depth=self.render_mode == "depth_array", **kwargs)
 
-    def close(self):
+    def close(self) -> None:
         self._env.close()

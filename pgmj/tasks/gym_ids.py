@@ -104,14 +104,14 @@ class NormalizedAction(gymnasium.ActionWrapper, gymnasium.utils.RecordConstructo
         self._centre, self._half_range = (high + low) / 2, (high - low) / 2
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, space.shape, np.float32)
 
-    def action(self, action) -> np.ndarray:
+    def action(self, action: np.ndarray) -> np.ndarray:
         unit = np.asarray(action, dtype=np.float64)
         if unit.shape != self._centre.shape or not np.all(np.abs(unit) <= 1.0):
             raise ValueError(f"action must be {self._centre.shape} values in [-1, 1], got {unit.tolist()}")
         return self._centre + unit * self._half_range
 
 
-def register_normalized():
+def register_normalized() -> None:
     """The `NORMALIZED_IDS`: each its Box id's spec with `NormalizedAction` added (no vector entry point:
     Gymnasium's make_vec refuses one beside additional wrappers, and steps these as ``"sync"``)."""
     from gymnasium.envs.registration import WrapperSpec
