@@ -126,3 +126,36 @@ def test_reset_seed_reseeds_the_tasks_start_state():
     env.reset(seed=12)
     again, _ = env.reset(seed=11)
     np.testing.assert_array_equal(first, again)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None,
+                    reason="Gymnasium's RecordVideo needs moviepy (pip install 'pgmj[video]')")
+def test_record_video_films_the_race_from_the_camera_that_follows_the_car(tmp_path):
+    import imageio.v3 as iio
+    import imageio_ffmpeg
+
+    steps = 25
+    env = gymnasium.wrappers.RecordVideo(gymnasium.make("pgmj/F1TenthRace-v0", max_episode_steps=steps,
+                                                        render_mode="rgb_array"), str(tmp_path))
+    env.reset(seed=0)
+    for _ in range(steps):
+        env.step(np.array([2.0, 0.0], dtype=np.float32))
+    env.close()
+    (path,) = tmp_path.glob("*.mp4")
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+    last = iio.imread(path, index=frames - 1).astype(int)
+    red = int((last[..., 0] - last[..., 1] > 60).sum())  # the body's red (255, 118, 103 lit); the floor is grey
+    print(f"RecordVideo on the race: {frames} frames for {steps} steps, the car {red} red pixels of 320 x 240")
+    assert frames == steps + 1 and red > 150
+
+
+@pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None, reason="needs stable-baselines3")
+def test_sb3_takes_its_own_make_vec_env_of_the_race_and_refuses_gymnasiums_make_vec():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    envs = make_vec_env("pgmj/F1TenthRaceNormalized-v0", n_envs=2, seed=0, env_kwargs={"track": "ginkgo"})
+    assert envs.reset().shape == (2, 16) and envs.action_space == gymnasium.spaces.Box(-1, 1, (2,), np.float32)
+    PPO("MlpPolicy", envs, n_steps=32, batch_size=32, device="cpu").learn(64)
+    with pytest.raises(ValueError, match="not a Gymnasium environment"):
+        PPO("MlpPolicy", gymnasium.make_vec("pgmj/F1TenthRace-v0", num_envs=2), device="cpu")
