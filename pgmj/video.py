@@ -218,6 +218,9 @@ def _given_kwargs(domain: str, tyre: str | None, task_kwargs: dict | None) -> di
     return {**(task_kwargs or {}), **_car_kwargs(domain, tyre)}
 
 
+_UNSET = object()
+
+
 def override_warning(run: str, run_kwargs: dict, given: dict) -> str | None:
     """One sentence when `given` (--task-kwargs, --tyre) changes a task setting of the run `run`, else None."""
     changed = {name: value for name, value in given.items() if run_kwargs.get(name, _UNSET) != value}
@@ -227,8 +230,6 @@ def override_warning(run: str, run_kwargs: dict, given: dict) -> str | None:
                       else f"{name}={value!r} (the run: the task's default)" for name, value in changed.items())
     return f"pgmj video: warning: filming {run} with {parts}, not the settings it was trained with"
 
-
-_UNSET = object()
 
 
 def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | None = None,

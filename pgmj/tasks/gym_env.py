@@ -66,6 +66,7 @@ class TaskEnv(gymnasium.Env):
         self._env = load(domain, task, task_kwargs=task_kwargs)
         self.render_mode = render_mode
         self.render_kwargs = dict(render_kwargs or {})
+        self._default_camera = None  # found at the first render
         self.metadata = {**TaskEnv.metadata, "render_fps": 1.0 / self._env.control_timestep()}
         observation_spec = self._env.observation_spec()
         self._key = next(iter(observation_spec)) if len(observation_spec) == 1 else None
@@ -113,8 +114,10 @@ class TaskEnv(gymnasium.Env):
         physics = self._env.physics
         kwargs = self.render_kwargs
         if "camera_id" not in kwargs:  # the car on a track: the camera that follows it (`pgmj.rendering.track_view`)
-            scene = physics.posed() if hasattr(physics, "posed") else physics  # a reference world: the posed car
-            kwargs = {**kwargs, "camera_id": track_view.default_camera(scene.model.ptr)}
+            if self._default_camera is None:  # a reference world's frames show the MuJoCo car posed at its state
+                scene = physics.posed() if hasattr(physics, "posed") else physics
+                self._default_camera = track_view.default_camera(scene.model.ptr)
+            kwargs = {**kwargs, "camera_id": self._default_camera}
         return physics.render(depth=self.render_mode == "depth_array", **kwargs)
 
     def close(self) -> None:
