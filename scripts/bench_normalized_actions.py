@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     parser.add_argument("--env", default="pgmj/CartPoleContinuous-v1", choices=sorted(raw_ids))
     parser.add_argument("--timesteps", type=int, default=50_000)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=10)
     args = parser.parse_args(argv)
     arms = {"raw bounds": args.env, "[-1, 1]": raw_ids[args.env]}
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
     print(f"| seed | {' | '.join(f'{arm} ({env_id})' for arm, env_id in arms.items())} |")
     print("|---|" + "---|" * len(arms))
     results = {arm: [] for arm in arms}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         row = []
         for arm, env_id in arms.items():
             mean, seconds = train(env_id, seed, args.timesteps, args.eval_episodes)
