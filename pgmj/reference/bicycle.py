@@ -44,7 +44,8 @@ def limit_accel(speed: ArrayLike, accel: ArrayLike, p: VehicleParameters = F1TEN
     return np.where((speed <= p.speed_min) & (a < 0), 0.0, a)
 
 
-def steer_rate_step(current: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH) -> float | np.ndarray:
+def steer_rate_step(current: ArrayLike, steer: ArrayLike, dt: float,
+                    p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The steering-rate rule, its one home: the reference one control step on, toward ``steer`` by at most
     steer_rate_max·dt (the car's servo reference, `pgmj.tasks.f1tenth`, and `limit_steer_rate`)."""
     step = p.steer_rate_max * dt
@@ -53,7 +54,8 @@ def steer_rate_step(current: ArrayLike, steer: ArrayLike, dt: float, p: VehicleP
     return current + np.clip(steer - current, -step, step)
 
 
-def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
+def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0,
+                     p: VehicleParameters = F1TENTH) -> np.ndarray:
     """The steering reference the car follows for a commanded series ``steer`` (T, ...):
     clipped to ±steer_max and moving at most steer_rate_max·dt a step, from steer0."""
     steer = np.clip(np.asarray(steer, float), -p.steer_max, p.steer_max)
@@ -65,14 +67,16 @@ def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0, p: Ve
     return out
 
 
-def kinematic_derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH) -> np.ndarray:
+def kinematic_derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike,
+                         p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Seed eq.: (ẋ, ẏ, θ̇, ṡ) = (s cos θ, s sin θ, s tan φ / L, a); state (..., 4)."""
     x, y, theta, s = np.moveaxis(state, -1, 0)
     return np.stack([s * np.cos(theta), s * np.sin(theta), s * np.tan(steer) / p.wheelbase,
                      np.broadcast_to(accel, s.shape)], axis=-1)
 
 
-def single_track_derivative(state: np.ndarray, steer_rate: ArrayLike, accel: ArrayLike, p: VehicleParameters = F1TENTH) -> np.ndarray:
+def single_track_derivative(state: np.ndarray, steer_rate: ArrayLike, accel: ArrayLike,
+                            p: VehicleParameters = F1TENTH) -> np.ndarray:
     """f1tenth_gym's ``vehicle_dynamics_st``; state (..., 7) = (x, y, δ, v, ψ, ψ̇, β)."""
     x, y, delta, v, psi, r, beta = np.moveaxis(state, -1, 0)
     lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
@@ -228,7 +232,8 @@ def simulate_kinematic(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt
     return out
 
 
-def single_track_from_rear_axle(pose_speed: ArrayLike, steer: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
+def single_track_from_rear_axle(pose_speed: ArrayLike, steer: ArrayLike = 0.0,
+                                p: VehicleParameters = F1TENTH) -> np.ndarray:
     """ST state for a car at rear-axle (x, y, θ) and speed s, rolling without slip."""
     pose_speed = np.asarray(pose_speed, float)
     x, y, theta, s = np.moveaxis(pose_speed, -1, 0)
@@ -244,7 +249,8 @@ def rear_axle_from_single_track(state: np.ndarray, p: VehicleParameters = F1TENT
     return np.stack([x - p.lr * np.cos(psi), y - p.lr * np.sin(psi), psi], axis=-1)
 
 
-def simulate_single_track(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH) -> np.ndarray:
+def simulate_single_track(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float,
+                          p: VehicleParameters = F1TENTH) -> np.ndarray:
     """Rolls the ST model from ST state0 (..., 7) through (accel, steer) series (T, ...).
     The steering rate is the car's servo: toward φ at up to steer_rate_max, reaching it
     within a step when it can. Returns the states (T + 1, ...batch, 7)."""

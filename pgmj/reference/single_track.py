@@ -86,7 +86,8 @@ def _clip(value, bound):
     return bound if value > bound else -bound if value < -bound else value
 
 
-def saturating_rates(state: tuple, accel: float, steer: float, accel_x: float, p: VehicleParameters = F1TENTH) -> tuple:
+def saturating_rates(state: tuple, accel: float, steer: float, accel_x: float,
+                     p: VehicleParameters = F1TENTH) -> tuple:
     """`derivative` with the ``"linear"`` law of one state of plain floats (x, y, ψ, v_x, v_y, r, s_ref): a tuple,
     the same operations in the same order (np.clip and np.maximum as comparisons), without numpy's per-call cost."""
     _, _, psi, vx, vy, r, s_ref = state
@@ -131,7 +132,8 @@ def rear_sideslip(state: np.ndarray, p: VehicleParameters = F1TENTH) -> np.ndarr
     return np.arctan2(state[..., 4] - p.lr * state[..., 5], state[..., 3])
 
 
-def simulate(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH, law: str = "linear") -> np.ndarray:
+def simulate(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p: VehicleParameters = F1TENTH,
+             law: str = "linear") -> np.ndarray:
     """Rolls states (..., 7) through input series (T,) with the car's steering-rate limit; RK4 at dt.
     Returns (T + 1, ..., 7)."""
     if law not in TYRE_LAWS:
