@@ -14,6 +14,10 @@ import importlib
 import importlib.util
 import math
 import numbers
+from collections.abc import Mapping
+from typing import Any
+
+import dm_env  # the return type of `load`: light (under 1 ms after numpy), unlike dm_control and MuJoCo
 
 from pgmj.tasks.models import model_path
 
@@ -40,7 +44,7 @@ def _all_tasks():
 _ALL_TASKS = None
 
 
-def all_tasks() -> tuple:
+def all_tasks() -> tuple[tuple[str, str], ...]:
     """Every (domain, task) pair; the domains (dm_control, MuJoCo) are imported at the first call."""
     global _ALL_TASKS
     if _ALL_TASKS is None:
@@ -58,23 +62,40 @@ def parse_task(name: str) -> tuple[str, str]:
     """``"cartpole/balance"`` -> ``("cartpole", "balance")``, checked against ALL_TASKS."""
     domain, _, task = name.partition("/")
     if not task:
-        raise ValueError(f"a task is written DOMAIN/TASK, got {name!r}; valid tasks: "
+        raise ValueError(f"a task is written DOMAIN/TASK, got {name!r}{_gym_id_hint(name)}; valid tasks: "
                          + ", ".join(f"{d}/{t}" for d, t in all_tasks()))
     _check(domain, task)
     return domain, task
 
 
+def _gym_id_hint(name: str) -> str:
+    """For a Gymnasium id given as a task: which task it is, and how ``pgmj train`` takes the id itself."""
+    import gymnasium
+
+    from pgmj.tasks.gym_ids import GYM_IDS, NORMALIZED_IDS
+
+    raw = NORMALIZED_IDS.get(name, name)
+    if raw in GYM_IDS:
+        domain, task = GYM_IDS[raw][:2]
+        return f"; {name} is the Gymnasium id of the task {domain}/{task} (pgmj train takes the id as gym:{name})"
+    if name in gymnasium.registry:
+        return f"; {name} is a Gymnasium id (pgmj train takes it as gym:{name})"
+    return ""
+
+
 def _check(domain: str, task: str):
     domains = sorted({d for d, _ in all_tasks()})
     if domain not in domains:
-        raise ValueError(f"unknown domain {domain!r}; valid domains: {', '.join(domains)}")
+        raise ValueError(f"unknown domain {domain!r}{_gym_id_hint(f'{domain}/{task}')}; "
+                         f"valid domains: {', '.join(domains)}")
     tasks = [t for d, t in all_tasks() if d == domain]
     if task not in tasks:
         raise ValueError(f"unknown task {task!r} in domain {domain!r}; valid tasks: {', '.join(tasks)}")
 
 
-def load(domain: str, task: str, task_kwargs=None, environment_kwargs=None):
-    """Returns the `dm_control.rl.control.Environment` for ``domain/task``.
+def load(domain: str, task: str, task_kwargs: Mapping[str, Any] | None = None,
+         environment_kwargs: Mapping[str, Any] | None = None) -> dm_env.Environment:
+    """Returns the `dm_control.rl.control.Environment` (a `dm_env.Environment`) for ``domain/task``.
 
     Args:
       domain: a domain name, e.g. ``"cartpole"``.

@@ -29,6 +29,7 @@ being finite (`BicycleEnvironment`).
 import contextlib
 import math
 
+import mujoco
 import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
@@ -220,6 +221,7 @@ class BicycleEnvPhysics(control.Physics):
     def __init__(self, batch: BicyclePhysics, i: int):
         self.batch, self.i = batch, i
         self.model = batch.model
+        self.track, self._posed = None, None  # the task's track, where the frames pose the MuJoCo car (`posed`)
         self.reset()
 
     # --- dm_control's Physics ---------------------------------------------
@@ -253,6 +255,20 @@ class BicycleEnvPhysics(control.Physics):
 
     def finite(self) -> bool:
         return bool(np.isfinite(self.batch.state[:, self.i]).all())
+
+    def posed(self) -> f1tenth.Physics:
+        """The MuJoCo car on the task's track, posed at this model's state (rear-axle pose, speed and steering),
+        its kinematics computed: what a frame of a reference world shows (`render`, ``pgmj video``)."""
+        if self._posed is None:
+            self._posed = f1tenth.car_physics(self.track)
+        x, y, theta = self.rear_axle_pose().tolist()
+        self._posed.place(x, y, theta, self.speed(), self.steer_angle())
+        mujoco.mj_forward(self._posed.model.ptr, self._posed.data.ptr)
+        return self._posed
+
+    def render(self, *args, **kwargs) -> np.ndarray:
+        """dm_control's ``Physics.render`` of the MuJoCo car `posed` at this model's state."""
+        return self.posed().render(*args, **kwargs)
 
     # --- the car's readings and commands (`pgmj.tasks.f1tenth.Physics`'s names) ---
     def planar_state(self) -> tuple:
@@ -320,6 +336,7 @@ def _environment(task, model, time_limit, environment_kwargs, physics=None):
         physics = BicyclePhysics(model).env(0)
     elif not isinstance(physics, BicycleEnvPhysics) or physics.model != model:
         raise ValueError(f"physics must be an env of a BicyclePhysics of model {model!r}, got {physics!r}")
+    physics.track = task.track  # drawn under the posed MuJoCo car
     return BicycleEnvironment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
                               **(environment_kwargs or {}))
 

@@ -10,7 +10,7 @@ behind Gymnasium's API, with no adapter layer in between.
 | reset(seed=s)         | reseeds the task's RandomState with s (dm_control tasks draw their starts from it) |
 | metadata render_fps   | 1 / control_timestep, this instance's own (no class-level value shared by ids)  |
 | info                  | the task's ``step_info()`` where it has one (the race: laps, lap times, progress), else empty |
-| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)` |
+| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)`, by default from the car's ``follow_car`` camera where the model has one; a reference world (``bicycle/*``) draws the MuJoCo car posed at its state |
 
 Shimmy (`shimmy.DmControlCompatibilityV0`) adapts any dm_env; this class is the same mapping for pgmj's
 tasks without Shimmy's per-step conversions (measured by scripts/bench_env.py), and with an episode length
@@ -19,15 +19,18 @@ passed, so ``gymnasium.make(id, max_episode_steps=n)`` runs n steps.
 """
 
 import math
+from typing import Any
 
 import gymnasium
 import numpy as np
 from dm_env import specs
 
+from pgmj.rendering import track_view
+
 RENDER_MODES = ("rgb_array", "depth_array")
 
 
-def space_of(spec):
+def space_of(spec: specs.Array | dict) -> gymnasium.spaces.Space:
     """The Gymnasium space of a dm_env spec (as Shimmy's ``dm_spec2gym_space``: the same bounds and dtypes)."""
     if isinstance(spec, dict):
         return gymnasium.spaces.Dict({name: space_of(value) for name, value in spec.items()})
@@ -53,7 +56,8 @@ class TaskEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": None}  # render_fps: set per instance
 
-    def __init__(self, domain: str, task: str, render_mode=None, render_kwargs=None, **task_kwargs):
+    def __init__(self, domain: str, task: str, render_mode: str | None = None,
+                 render_kwargs: dict[str, Any] | None = None, **task_kwargs: Any):
         from pgmj.tasks import load
 
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -62,6 +66,7 @@ class TaskEnv(gymnasium.Env):
         self._env = load(domain, task, task_kwargs=task_kwargs)
         self.render_mode = render_mode
         self.render_kwargs = dict(render_kwargs or {})
+        self._default_camera = None  # found at the first render
         self.metadata = {**TaskEnv.metadata, "render_fps": 1.0 / self._env.control_timestep()}
         observation_spec = self._env.observation_spec()
         self._key = next(iter(observation_spec)) if len(observation_spec) == 1 else None
@@ -90,23 +95,30 @@ class TaskEnv(gymnasium.Env):
     def _observation(self, observation):
         return observation[self._key] if self._key is not None else dict(observation)
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         super().reset(seed=seed)
         if seed is not None:
             self._env.task.random.seed(seed)
         return self._observation(self._env.reset().observation), self._step_info()
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         reward, discount, observation = self._env.transition(action)
         if discount is None:
             return self._observation(observation), reward, False, False, self._step_info()
         return self._observation(observation), reward, discount == 0.0, discount != 0.0, self._step_info()
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gymnasium.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array' to make")
             return None
-        return self._env.physics.render(depth=self.render_mode == "depth_array", **self.render_kwargs)
+        physics = self._env.physics
+        kwargs = self.render_kwargs
+        if "camera_id" not in kwargs:  # the car on a track: the camera that follows it (`pgmj.rendering.track_view`)
+            if self._default_camera is None:  # a reference world's frames show the MuJoCo car posed at its state
+                scene = physics.posed() if hasattr(physics, "posed") else physics
+                self._default_camera = track_view.default_camera(scene.model.ptr)
+            kwargs = {**kwargs, "camera_id": self._default_camera}
+        return physics.render(depth=self.render_mode == "depth_array", **kwargs)
 
-    def close(self):
+    def close(self) -> None:
         self._env.close()
