@@ -63,14 +63,22 @@ def test_the_table_counts_only_solved_sources_and_gives_wilson_intervals():
     assert row["progress"] == pytest.approx(0.625) and row["lap_time"] == 12.0  # progress capped at one lap
     assert row["lap_ratio"] == pytest.approx(np.median([12 / 8, 12 / 10]))
     references = [{"policy": name, "k": 0.1 if "k·" in name else None, "track": t, **off}
-                  for name in ("pure pursuit",) + race_transfer.CONTROLS for t in tracks]
+                  for name in race_transfer.REFERENCES for t in tracks]
     text = "\n".join(race_transfer.finding({"tracks": list(tracks), "rows": rows, "references": references,
                                              "floors": floors}))
     print(text)
     assert "| `ppo` from `cartpole/balance` | limits | 2 (1) | 2/4 [15%, 85%] | 0.62 | 12.00 | 1.35 |" in text
     assert "floor from rest" in text and "ginkgo 8.00 s, hazel 10.00 s" in text
     assert "k = 0.1 s (tuned on the train tracks)" in text and "| pure pursuit | — | — | 0/2" in text
+    assert "| linear rule | — | — | 0/2" in text
     assert race_transfer.finding({}) == [] and race_transfer.verdict(None) == []
     summary = race_transfer.verdict({"tracks": list(tracks), "rows": rows, "references": references})[0]
     assert "limits 2/4 [15%, 85%]; identity 2/4" in summary and "flipped (negative control) 2/4" in summary
-    assert "pure pursuit 0/2" in summary
+    assert "pure pursuit 0/2" in summary and "linear rule 0/2" in summary
+
+
+def test_the_references_drive_the_linear_rule_alone_beside_the_pure_pursuit():
+    assert race_transfer.REFERENCES[:2] == ("pure pursuit", "linear rule")
+    lap = race_transfer.alone("linear rule", "ginkgo", race_transfer.CONTROL_SEED)
+    print(lap)
+    assert lap["finished"] and 10.0 < lap["lap_time"] < 15.0  # measured 12.7 s (1.70x the floor from rest)

@@ -457,7 +457,7 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
             rows.append(f"| cart-pole policies, {label} view | {_count(k, n) if n else 'no source solved'} | – |")
             if n:
                 verdicts.append(f"cart-pole policies through the {label} view finished {k}/{n}")
-        for name in ("pure pursuit",) + race_transfer.CONTROLS:
+        for name in race_transfer.REFERENCES:
             mine = [r for r in transfer_part["references"] if r["policy"] == name]
             rows.append(f"| {name} | {_count(sum(r['finished'] for r in mine), len(mine))} | – |")
     figure = None

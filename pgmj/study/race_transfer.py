@@ -15,7 +15,8 @@ curvature speed profile and speed loop), so that the cart-pole policy only steer
 Declared before any run (`RACE_TRANSFER`): both views and the sign-flipped negative control, on the
 held-out `TEST_TRACKS`, one lap from rest (`RACE_TRANSFER_LAPS`), the 60 s time limit. Beside the
 cart-pole policies, the controls steer through the same mapping with the same throttle (`CONTROLS`: the
-rules of `pgmj.drivers.lane`, k tuned on the `TRAIN_TRACKS`) and the pure pursuit drives alone. The
+rules of `pgmj.drivers.lane`, k tuned on the `TRAIN_TRACKS`), and two drivers drive alone (`ALONE`): the pure
+pursuit and the linear rule (`pgmj.drivers.centreline.LinearRule`, linear in the lane state). The
 outcome of a policy on a track: finished (the lap done, the track never left), the progress along the
 centreline before it left (a fraction of the lap) and the lap time.
 """
@@ -23,7 +24,7 @@ centreline before it left (a fraction of the lap) and the lap time.
 import numpy as np
 from dm_env import specs
 
-from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit
+from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit, LinearRule
 from pgmj.drivers.lane import K_GRID, rule
 from pgmj.drivers.lane import tune_k as best_k
 from pgmj.drivers.laps import drive_race
@@ -33,6 +34,8 @@ from pgmj.tasks.views import RaceView
 RACE_TRANSFER = VIEWS + (NEGATIVE_CONTROL,)  # the views, declared before the runs
 RACE_TRANSFER_LAPS = 1  # a lap from rest a track: the question is whether it is finished at all
 CONTROLS = ("random", "constant left", "sign(e_ψ)", "sign(e_ψ + k·ė_ψ)")
+ALONE = {"pure pursuit": lambda: CentrelinePurePursuit(**PURE_PURSUIT_TUNED), "linear rule": LinearRule}
+REFERENCES = tuple(ALONE) + CONTROLS  # the references' rows, in the tables' order
 CONTROL_SEED = 3000  # the random control's draws and every episode's start: neither training's nor the lane's
 
 
@@ -67,10 +70,10 @@ def drive_policy(policy, track, scale, seed) -> dict:
     return drive(lambda state: policy.act(np.asarray(state, dtype=np.float32)), track, scale, continuous, seed)
 
 
-def pure_pursuit(track, seed) -> dict:
-    """The tuned centreline pure pursuit alone (steering and throttle): the reference lap."""
+def alone(name, track, seed) -> dict:
+    """The driver `name` of `ALONE` (steering and throttle): a reference lap."""
     env = race_env(track, seed)
-    return outcome(env, drive_race(env, CentrelinePurePursuit(**PURE_PURSUIT_TUNED).act))
+    return outcome(env, drive_race(env, ALONE[name]().act))
 
 
 def control(name, track, k=0.0) -> dict:
@@ -84,9 +87,10 @@ def tune_k(tracks) -> float:
 
 
 def references(train_tracks, test_tracks) -> list[dict]:
-    """The pure pursuit and each control on every test track: rows {policy, k, track, outcome...}."""
+    """The drivers alone (`ALONE`) and each control on every test track: rows {policy, k, track, outcome...}."""
     k = tune_k(train_tracks)
-    rows = [{"policy": "pure pursuit", "k": None, "track": t, **pure_pursuit(t, CONTROL_SEED)} for t in test_tracks]
+    rows = [{"policy": name, "k": None, "track": t, **alone(name, t, CONTROL_SEED)} for name in ALONE
+            for t in test_tracks]
     for name in CONTROLS:
         gain = k if name == "sign(e_ψ + k·ė_ψ)" else 0.0
         rows += [{"policy": name, "k": gain if gain else None, "track": t, **control(name, t, gain)}
@@ -164,7 +168,7 @@ def finding(section) -> list[str]:
         lines.append(f"| `{row['agent']}` from `{row['source']}` | {row['scale']} | {row['seeds'] - row['dropped']}"
                      f" ({row['dropped']}) | {count(row['finished'], row['drives'])} | "
                      f"{decimals(row['progress'])} | {decimals(row['lap_time'])} | {decimals(row.get('lap_ratio'))} |")
-    for name in ("pure pursuit",) + CONTROLS:
+    for name in REFERENCES:
         mine = [r for r in section["references"] if r["policy"] == name]
         times = [r["lap_time"] for r in mine if r["finished"]]
         floors = section.get("floors") or {}
@@ -228,7 +232,7 @@ def verdict(section) -> list[str]:
         label = f"{scale} (negative control)" if scale == NEGATIVE_CONTROL else scale
         parts.append(f"{label} {k}/{n} [{100 * low:.0f}%, {100 * high:.0f}%]")
     references = []
-    for name in ("pure pursuit",) + CONTROLS:
+    for name in REFERENCES:
         mine = [r for r in section["references"] if r["policy"] == name]
         references.append(f"{name} {sum(r['finished'] for r in mine)}/{len(mine)}")
     return ["On the race (held-out tracks, one lap from rest, the pure pursuit's throttle; `pgmj.study.race_transfer`),"
