@@ -21,9 +21,14 @@ import math
 import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
-# the second round (the first, grip 0.85-0.9 × drive 0.5-0.6 × margin 0.25-0.3 × 9-10 m/s, chose 0.85, 0.5, 0.3 m,
-# 10 m/s at 59/60 laps); the margin and the speed limit held there
-RACING_LINE_GRID = {"grip": (0.85, 0.87), "drive_grip": (0.5, 0.6), "preview": (0.1, 0.25)}
+# the fourth round, on the issue-29 car (it brakes at μg and is stable to its 12 m/s cap): the speed limit raised
+# from the old hinge's 10 m/s to the cap, the drive 0.8 μg, the speed loop's gain 10 /s and the rejoining
+# look-ahead 1.5 s held from the third round (grip 0.85-0.9 × speed gain 4-10 × join time 0.5-1.5, every one 60/60
+# laps, chose 0.9, 10, 1.5: 60 within 1.25x, mean 1.152); the grip and the margin swept. (The first two rounds, on
+# the old car: grip 0.85-0.9 × drive 0.5-0.6 × margin 0.25-0.3 × 9-10 m/s, then grip 0.85-0.87 × drive 0.5-0.6 ×
+# preview 0.1-0.25, chose 0.85, 0.6, 0.3 m, 10 m/s.)
+RACING_LINE_HELD = {"speed_limit": 12.0, "drive_grip": 0.8, "speed_gain": 10.0, "join_time": 1.5}
+RACING_LINE_GRID = {"grip": (0.85, 0.9, 0.95), "margin": (0.2, 0.3)}
 GOAL = 1.25  # issue 31: a lap within 1.25x its floor
 STARTS = 5  # the held-out evaluation's starts (`pgmj.tasks.race.EVALUATION_STARTS`), here on the train tracks
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
@@ -57,12 +62,13 @@ def sweep_racing_line():
     from pgmj.drivers.evaluate import race_rows
     from pgmj.tasks.race import TRAIN_TRACKS
 
-    print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts, two laps\n")
+    print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts, two laps;"
+          f" held: {RACING_LINE_HELD}\n")
     print("| " + " | ".join(RACING_LINE_GRID) + f" | laps | laps within {GOAL}x the floor | mean lap / floor |")
     print("|" + "---|" * (len(RACING_LINE_GRID) + 3))
     best = None
     for values in itertools.product(*RACING_LINE_GRID.values()):
-        settings = dict(zip(RACING_LINE_GRID, values))
+        settings = {**RACING_LINE_HELD, **dict(zip(RACING_LINE_GRID, values))}
         rows = race_rows("racing-line", TRAIN_TRACKS, range(STARTS), settings=settings)
         laps = sum(row["laps"] for row in rows)
         ratios = [r for row in rows for r in row["ratios"]]

@@ -22,8 +22,8 @@ import numpy as np
 from pgmj.reference.bicycle import G
 
 MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
-TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 4.0, "preview": 0.1, "join_time": 0.5,
-         "integral_gain": 0.5, "speed_limit": 10.0, "margin": MARGIN, "drive_grip": 0.6}
+TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 10.0, "preview": 0.1, "join_time": 1.5,
+         "integral_gain": 0.5, "speed_limit": 12.0, "margin": MARGIN, "drive_grip": 0.8}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
@@ -91,7 +91,8 @@ class RacingLineFollower:
             segment = np.roll(self.line.points, -1, axis=0) - self.line.points
             self._heading = np.arctan2(segment[:, 1], segment[:, 0])
         self._index, self._integral = None, 0.0
-        self._join = None  # (start sample, the front axle's offset from the line there): set at the first act
+        self._join = None  # the front axle's offset from the line at the start: set at the first act
+        self._travelled = 0.0  # m of line covered since the start (not modulo the lap: the fade happens once)
 
     def _nearest(self, x, y) -> int:
         n = len(self._x)
@@ -107,16 +108,19 @@ class RacingLineFollower:
         speed = vx * math.cos(theta) + vy * math.sin(theta)
         # Stanley (Thrun et al. 2006) at the front axle: φ = atan(L·κ) + ψ_e + atan(k·e / (k_s + s))
         fx, fy = x + self.car.wheelbase * math.cos(theta), y + self.car.wheelbase * math.sin(theta)
+        previous = self._index
         j = self._nearest(fx, fy)
+        n, ds = len(self._x), self.line.spacing
+        if previous is not None:
+            self._travelled += ((j - previous + n // 2) % n - n // 2) * ds
         heading = self._heading[j]
         e = -(fx - self._x[j]) * math.sin(heading) + (fy - self._y[j]) * math.cos(heading)  # the front left of it
         # joining the line from the start: the offset the car starts at, faded out over `JOIN_LENGTH` (a cosine), so
         # that it rejoins without the overshoot a full-lock dive at a line up to 0.8 m away would give
         if self._join is None:
-            self._join = (j, e)
-        travelled = ((j - self._join[0]) % len(self._x)) * self.line.spacing
-        if travelled < JOIN_LENGTH and self._join[1]:
-            e -= self._join[1] * 0.5 * (1 + math.cos(math.pi * travelled / JOIN_LENGTH))
+            self._join = e
+        if self._travelled < JOIN_LENGTH:
+            e -= self._join * 0.5 * (1 + math.cos(math.pi * max(self._travelled, 0.0) / JOIN_LENGTH))
         # the heading the car holds on the line: its rear axle slips outward by β_r = (a_y/g)/(μ·C_Sr) (the linear
         # tyre, docs/REFERENCE.md), so the nose points that much inward of the line's heading
         kappa = self.line.curvature[j]
@@ -127,7 +131,6 @@ class RacingLineFollower:
         self._integral = min(max(self._integral + e * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
         steer = (math.atan(self.car.wheelbase * kappa) + self.understeer * speed * speed * kappa / G + psi_e
                  - math.atan2(self.gain * e, self.softening + max(speed, 0.0)) - self.integral_gain * self._integral)
-        n, ds = len(self._x), self.line.spacing
         i = (j - int(round(self.car.wheelbase / ds))) % n  # the rear axle's sample, for the speed profile
         k = (i + int(round(self.preview * max(speed, 0.0) / ds))) % n
         grip = self.grip * self.car.mu * G
