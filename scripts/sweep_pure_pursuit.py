@@ -21,16 +21,21 @@ import math
 import numpy as np
 
 C_VALUES = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
-# the fourth round, on the issue-29 car (it brakes at μg and is stable to its 12 m/s cap): the speed limit raised
-# from the old hinge's 10 m/s to the cap, the drive 0.8 μg, the speed loop's gain 10 /s and the rejoining
-# look-ahead 1.5 s held from the third round (grip 0.85-0.9 × speed gain 4-10 × join time 0.5-1.5, every one 60/60
-# laps, chose 0.9, 10, 1.5: 60 within 1.25x, mean 1.152); the grip and the margin swept. (The first two rounds, on
-# the old car: grip 0.85-0.9 × drive 0.5-0.6 × margin 0.25-0.3 × 9-10 m/s, then grip 0.85-0.87 × drive 0.5-0.6 ×
-# preview 0.1-0.25, chose 0.85, 0.6, 0.3 m, 10 m/s.)
-RACING_LINE_HELD = {"speed_limit": 12.0, "drive_grip": 0.8, "speed_gain": 10.0, "join_time": 1.5}
-RACING_LINE_GRID = {"grip": (0.85, 0.9, 0.95), "margin": (0.2, 0.3)}
+# the fourth round, on the issue-29 car (it brakes at μg and is stable to its 12 m/s cap), its speed target off
+# the line counting the angle the car moves at to it (`RacingLineFollower.act`): the speed limit raised from the old
+# hinge's 10 m/s to the cap, the drive 0.8 μg, the speed loop's gain 10 /s and the margin held from the third
+# round (grip 0.85-0.9 × speed gain 4-10 × join time 0.5-1.5 on the five starts: every setting 60/60 laps, 0.9,
+# 10, 1.5 the fastest at a mean 1.152x; then grip 0.9-0.95 × margin 0.2-0.3: 0.95 or 0.2 m lost laps); the grip
+# and the rejoining look-ahead swept with the stress starts. (The first two rounds, on the old car: grip 0.85-0.9
+# × drive 0.5-0.6 × margin 0.25-0.3 × 9-10 m/s, then grip 0.85-0.87 × drive 0.5-0.6 × preview 0.1-0.25, chose
+# 0.85, 0.6, 0.3 m, 10 m/s.)
+RACING_LINE_HELD = {"speed_limit": 12.0, "drive_grip": 0.8, "speed_gain": 10.0, "margin": 0.3}
+RACING_LINE_GRID = {"grip": (0.85, 0.9, 0.95), "join_time": (0.5, 1.5)}
 GOAL = 1.25  # issue 31: a lap within 1.25x its floor
 STARTS = 5  # the held-out evaluation's starts (`pgmj.tasks.race.EVALUATION_STARTS`), here on the train tracks
+# and, on the train tracks too, the corners of a box 1.5x the held-out one (±0.45 m, ±0.15 rad): a margin of
+# robustness the five starts alone did not measure (every setting of the third round lapped them all)
+STRESS_STARTS = tuple((y, psi) for y in (0.45, -0.45) for psi in (0.15, -0.15))
 LOOKAHEADS = (1.0, 1.5, 2.0, 3.0)
 
 
@@ -62,14 +67,15 @@ def sweep_racing_line():
     from pgmj.drivers.evaluate import race_rows
     from pgmj.tasks.race import TRAIN_TRACKS
 
-    print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts, two laps;"
+    print(f"## Racing-line follower on the train tracks ({', '.join(TRAIN_TRACKS)}), {STARTS} starts and the {len(STRESS_STARTS)}"
+          f" stress starts {STRESS_STARTS}, two laps;"
           f" held: {RACING_LINE_HELD}\n")
     print("| " + " | ".join(RACING_LINE_GRID) + f" | laps | laps within {GOAL}x the floor | mean lap / floor |")
     print("|" + "---|" * (len(RACING_LINE_GRID) + 3))
     best = None
     for values in itertools.product(*RACING_LINE_GRID.values()):
         settings = {**RACING_LINE_HELD, **dict(zip(RACING_LINE_GRID, values))}
-        rows = race_rows("racing-line", TRAIN_TRACKS, range(STARTS), settings=settings)
+        rows = race_rows("racing-line", TRAIN_TRACKS, (*range(STARTS), *STRESS_STARTS), settings=settings)
         laps = sum(row["laps"] for row in rows)
         ratios = [r for row in rows for r in row["ratios"]]
         mean = float(np.mean(ratios)) if ratios else math.inf

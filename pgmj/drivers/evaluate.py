@@ -25,16 +25,21 @@ def race_row(env, act, reset=None, track_name=None, start=None) -> dict:
 
 def race_env(track, start, laps=None, world=None):
     """The dm_control race on `track` from start `start`: the `pgmj.tasks.race.EVALUATION_STARTS` (e_y, e_ψ) of that
-    index (past the last, reset seed `start`'s draw within ±0.3 m, ±0.1 rad); `laps` laps (None: the race's
+    index (past the last, reset seed `start`'s draw within ±0.3 m, ±0.1 rad), or an (e_y m, e_ψ rad) pair given;
+    `laps` laps (None: the race's
     default), `world` {"domain": "f1tenth"|"bicycle", and its ``tyre`` or ``model``}."""
     from pgmj.tasks import load
     from pgmj.tasks.race import EVALUATION_STARTS, RACE_LAPS
 
     world = dict(world or {"domain": "f1tenth"})
     domain = world.pop("domain")
-    pose = ({"start": EVALUATION_STARTS[start]} if start < len(EVALUATION_STARTS)
-            else {"start_range": 0.3, "start_heading": 0.1})
-    kwargs = {"track": track, "random": start, "laps": RACE_LAPS if laps is None else laps, **pose, **world}
+    if isinstance(start, tuple):
+        pose, seed = {"start": start}, 0
+    else:
+        pose = ({"start": EVALUATION_STARTS[start]} if start < len(EVALUATION_STARTS)
+                else {"start_range": 0.3, "start_heading": 0.1})
+        seed = start
+    kwargs = {"track": track, "random": seed, "laps": RACE_LAPS if laps is None else laps, **pose, **world}
     return load(domain, "race", task_kwargs=kwargs)
 
 

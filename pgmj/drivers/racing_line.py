@@ -6,11 +6,14 @@
 | speed profile | forward–backward (`pgmj.reference.lap_time.speed_profile`) at `grip`·μ·g, the drive at `drive_grip`·μ·g, ≤ `speed_limit` |
 | steering      | Stanley at the front axle (Thrun et al. 2006): φ = atan(L·κ) + K·v²κ/g + ψ_e + atan(k·e/(k_s + s)), plus a small integral of e |
 | heading       | ψ_e against the heading the car holds on the line: the nose (v²κ/g)/(μ·C_Sr) inside, the rear axle's sideslip |
-| start         | the start's offset from the line faded out over `JOIN_LENGTH`; off the line, no faster than rejoining it allows |
+| start         | the start's offset from the line faded out (once) over `JOIN_LENGTH`                           |
+| off the line  | no faster than rejoining it over s·`join_time` allows, from the offset and the angle the car moves at to it |
 | speed loop    | a = a_profile + k_v·(v_target − s), the profile read `preview` s ahead: its acceleration fed forward, first order (no overshoot) |
 | friction      | the throttle and brake within √((grip·μg)² − a_y²)                                            |
 
-Tuned on the `TRAIN_TRACKS` only (`scripts/sweep_pure_pursuit.py --driver racing-line`): `TUNED`.
+Tuned on the `TRAIN_TRACKS` only (`scripts/sweep_pure_pursuit.py --driver racing-line`: their five starts and four
+stress starts 1.5x the held-out box): `TUNED`, on the issue-29 car (it brakes at μg, and is stable to its 12 m/s
+`speed_cap`, the speed limit here; the old car's hinge held the driver to 10 m/s).
 """
 
 import dataclasses
@@ -20,10 +23,11 @@ import math
 import numpy as np
 
 from pgmj.reference.bicycle import G
+from pgmj.reference.vehicle import F1TENTH
 
 MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
-TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 10.0, "preview": 0.1, "join_time": 1.5,
-         "integral_gain": 0.5, "speed_limit": 12.0, "margin": MARGIN, "drive_grip": 0.8}
+TUNED = {"grip": 0.9, "gain": 5.0, "softening": 1.0, "speed_gain": 10.0, "preview": 0.1, "join_time": 1.5,
+         "integral_gain": 0.5, "speed_limit": F1TENTH.speed_cap, "margin": MARGIN, "drive_grip": 0.8}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
@@ -135,9 +139,11 @@ class RacingLineFollower:
         k = (i + int(round(self.preview * max(speed, 0.0) / ds))) % n
         grip = self.grip * self.car.mu * G
         # off the line (joining it from the start, or after a slip), no faster than a bend of the curvature it takes
-        # to rejoin over the look-ahead s·`join_time` allows: κ_join = 2|e|/ℓ², within the profile's grip
+        # to rejoin over the look-ahead ℓ = s·`join_time` allows: from the offset e, the car's velocity at the angle
+        # θ to the line, the path e + θx + κx²/2 is back on it at x = ℓ for κ_join = 2|e + θℓ|/ℓ²; within the grip
         reach = max(speed, 1.0) * self.join_time
-        join = math.sqrt(grip / max(2 * abs(e) / reach ** 2 + abs(self.line.curvature[j]), 1e-6))
+        drift = math.remainder(math.atan2(vy, vx) - heading, 2 * math.pi) if speed > 1.0 else 0.0
+        join = math.sqrt(grip / max(2 * abs(e + drift * reach) / reach ** 2 + abs(self.line.curvature[j]), 1e-6))
         target = min(self.speed[k], join)
         accel = (self.accel[k] if target == self.speed[k] else 0.0) + self.speed_gain * (target - speed)
         # what the friction circle leaves beside the bend's lateral acceleration
