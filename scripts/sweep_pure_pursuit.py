@@ -4,9 +4,19 @@
 speed-profile factor c and its look-ahead on the TRAIN tracks (one lap from rest each), the best pair then
 driven two laps on every benchmark track.
 
-``--driver racing-line``: `pgmj.drivers.racing_line.RacingLineFollower` swept over its grip factor, margin,
-drive grip and speed limit on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
-±0.3 m, heading ±0.1 rad); the score is the laps finished within `GOAL` of the floor, then the mean ratio to it. Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
+``--driver racing-line``: `pgmj.drivers.racing_line.RacingLineFollower` swept over `RACING_LINE_GRID` (the rest
+held at `RACING_LINE_HELD`) on the TRAIN tracks, two laps from `STARTS` starts that really differ (lateral
+±0.3 m, heading ±0.1 rad) and the `STRESS_STARTS` (±0.45 m, ±0.15 rad); the score is the laps finished within
+`GOAL` of the floor, then the mean ratio to it. The fourth round's result (the issue-29 car, 2 cores, 76 s):
+
+    | grip | join_time | laps | laps within 1.25x the floor | mean lap / floor |
+    | 0.85 | 0.5 | 108/108 | 108 | 1.216 |
+    | 0.85 | 1.5 | 108/108 | 108 | 1.190 |
+    | 0.9 | 0.5 | 108/108 | 108 | 1.184 |
+    | 0.9 | 1.5 | 108/108 | 108 | 1.160 |   <- chosen: `pgmj.drivers.racing_line.TUNED`
+    | 0.95 | 0.5 | 90/108 | 90 | 1.169 |
+    | 0.95 | 1.5 | 88/108 | 88 | 1.150 |
+ Prints two tables: the sweep (laps finished, mean lap time) and, per track, the lap
 times and the lateral acceleration a_y: the centre of mass's acceleration normal to its velocity (the
 one that the tyres' total friction bounds by μg; `pgmj validate car`'s measure,
 `pgmj.checks.car_measure.lateral_acceleration`), its max and 95th percentile, in μg.
