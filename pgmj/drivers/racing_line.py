@@ -123,8 +123,11 @@ class RacingLineFollower:
         # that it rejoins without the overshoot a full-lock dive at a line up to 0.8 m away would give
         if self._join is None:
             self._join = e
+        slope = 0.0  # the faded path's angle to the line (rad)
         if self._travelled < JOIN_LENGTH:
-            e -= self._join * 0.5 * (1 + math.cos(math.pi * max(self._travelled, 0.0) / JOIN_LENGTH))
+            phase = math.pi * max(self._travelled, 0.0) / JOIN_LENGTH
+            e -= self._join * 0.5 * (1 + math.cos(phase))
+            slope = -self._join * 0.5 * math.pi / JOIN_LENGTH * math.sin(phase)
         # the heading the car holds on the line: its rear axle slips outward by β_r = (a_y/g)/(μ·C_Sr) (the linear
         # tyre, docs/REFERENCE.md), so the nose points that much inward of the line's heading
         kappa = self.line.curvature[j]
@@ -140,9 +143,10 @@ class RacingLineFollower:
         grip = self.grip * self.car.mu * G
         # off the line (joining it from the start, or after a slip), no faster than a bend of the curvature it takes
         # to rejoin over the look-ahead ℓ = s·`join_time` allows: from the offset e, the car's velocity at the angle
-        # θ to the line, the path e + θx + κx²/2 is back on it at x = ℓ for κ_join = 2|e + θℓ|/ℓ²; within the grip
+        # θ to the (faded) line, the path e + θx + κx²/2 is back on it at x = ℓ for κ_join = 2|e + θℓ|/ℓ²; within
+        # the grip
         reach = max(speed, 1.0) * self.join_time
-        drift = math.remainder(math.atan2(vy, vx) - heading, 2 * math.pi) if speed > 1.0 else 0.0
+        drift = math.remainder(math.atan2(vy, vx) - heading, 2 * math.pi) - slope if speed > 1.0 else 0.0
         join = math.sqrt(grip / max(2 * abs(e + drift * reach) / reach ** 2 + abs(self.line.curvature[j]), 1e-6))
         target = min(self.speed[k], join)
         accel = (self.accel[k] if target == self.speed[k] else 0.0) + self.speed_gain * (target - speed)
