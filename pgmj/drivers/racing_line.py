@@ -6,11 +6,14 @@
 | speed profile | forward–backward (`pgmj.reference.lap_time.speed_profile`) at `grip`·μ·g, the drive at `drive_grip`·μ·g, ≤ `speed_limit` |
 | steering      | Stanley at the front axle (Thrun et al. 2006): φ = atan(L·κ) + K·v²κ/g + ψ_e + atan(k·e/(k_s + s)), plus a small integral of e |
 | heading       | ψ_e against the heading the car holds on the line: the nose (v²κ/g)/(μ·C_Sr) inside, the rear axle's sideslip |
-| start         | the start's offset from the line faded out over `JOIN_LENGTH`; off the line, no faster than rejoining it allows |
+| start         | the start's offset from the line faded out (once) over `JOIN_LENGTH`                           |
+| off the line  | no faster than rejoining it over s·`join_time` allows, from the offset and the angle the car moves at to it |
 | speed loop    | a = a_profile + k_v·(v_target − s), the profile read `preview` s ahead: its acceleration fed forward, first order (no overshoot) |
 | friction      | the throttle and brake within √((grip·μg)² − a_y²)                                            |
 
-Tuned on the `TRAIN_TRACKS` only (`scripts/sweep_pure_pursuit.py --driver racing-line`): `TUNED`.
+Tuned on the `TRAIN_TRACKS` only (`scripts/sweep_pure_pursuit.py --driver racing-line`: their five starts and four
+stress starts 1.5x the held-out box): `TUNED`, on the issue-29 car (it brakes at μg, and is stable to its 12 m/s
+`speed_cap`, the speed limit here; the old car's hinge held the driver to 10 m/s).
 """
 
 import dataclasses
@@ -20,10 +23,11 @@ import math
 import numpy as np
 
 from pgmj.reference.bicycle import G
+from pgmj.reference.vehicle import F1TENTH
 
 MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
-TUNED = {"grip": 0.85, "gain": 5.0, "softening": 1.0, "speed_gain": 4.0, "preview": 0.1, "join_time": 0.5,
-         "integral_gain": 0.5, "speed_limit": 10.0, "margin": MARGIN, "drive_grip": 0.6}
+TUNED = {"grip": 0.9, "gain": 5.0, "softening": 1.0, "speed_gain": 10.0, "preview": 0.1, "join_time": 1.5,
+         "integral_gain": 0.5, "speed_limit": F1TENTH.speed_cap, "margin": MARGIN, "drive_grip": 0.8}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
@@ -91,7 +95,8 @@ class RacingLineFollower:
             segment = np.roll(self.line.points, -1, axis=0) - self.line.points
             self._heading = np.arctan2(segment[:, 1], segment[:, 0])
         self._index, self._integral = None, 0.0
-        self._join = None  # (start sample, the front axle's offset from the line there): set at the first act
+        self._join = None  # the front axle's offset from the line at the start: set at the first act
+        self._travelled = 0.0  # m of line covered since the start (not modulo the lap: the fade happens once)
 
     def _nearest(self, x, y) -> int:
         n = len(self._x)
@@ -107,16 +112,22 @@ class RacingLineFollower:
         speed = vx * math.cos(theta) + vy * math.sin(theta)
         # Stanley (Thrun et al. 2006) at the front axle: φ = atan(L·κ) + ψ_e + atan(k·e / (k_s + s))
         fx, fy = x + self.car.wheelbase * math.cos(theta), y + self.car.wheelbase * math.sin(theta)
+        previous = self._index
         j = self._nearest(fx, fy)
+        n, ds = len(self._x), self.line.spacing
+        if previous is not None:
+            self._travelled += ((j - previous + n // 2) % n - n // 2) * ds
         heading = self._heading[j]
         e = -(fx - self._x[j]) * math.sin(heading) + (fy - self._y[j]) * math.cos(heading)  # the front left of it
         # joining the line from the start: the offset the car starts at, faded out over `JOIN_LENGTH` (a cosine), so
         # that it rejoins without the overshoot a full-lock dive at a line up to 0.8 m away would give
         if self._join is None:
-            self._join = (j, e)
-        travelled = ((j - self._join[0]) % len(self._x)) * self.line.spacing
-        if travelled < JOIN_LENGTH and self._join[1]:
-            e -= self._join[1] * 0.5 * (1 + math.cos(math.pi * travelled / JOIN_LENGTH))
+            self._join = e
+        slope = 0.0  # the faded path's angle to the line (rad)
+        if self._travelled < JOIN_LENGTH:
+            phase = math.pi * max(self._travelled, 0.0) / JOIN_LENGTH
+            e -= self._join * 0.5 * (1 + math.cos(phase))
+            slope = -self._join * 0.5 * math.pi / JOIN_LENGTH * math.sin(phase)
         # the heading the car holds on the line: its rear axle slips outward by β_r = (a_y/g)/(μ·C_Sr) (the linear
         # tyre, docs/REFERENCE.md), so the nose points that much inward of the line's heading
         kappa = self.line.curvature[j]
@@ -127,14 +138,16 @@ class RacingLineFollower:
         self._integral = min(max(self._integral + e * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
         steer = (math.atan(self.car.wheelbase * kappa) + self.understeer * speed * speed * kappa / G + psi_e
                  - math.atan2(self.gain * e, self.softening + max(speed, 0.0)) - self.integral_gain * self._integral)
-        n, ds = len(self._x), self.line.spacing
         i = (j - int(round(self.car.wheelbase / ds))) % n  # the rear axle's sample, for the speed profile
         k = (i + int(round(self.preview * max(speed, 0.0) / ds))) % n
         grip = self.grip * self.car.mu * G
         # off the line (joining it from the start, or after a slip), no faster than a bend of the curvature it takes
-        # to rejoin over the look-ahead s·`join_time` allows: κ_join = 2|e|/ℓ², within the profile's grip
+        # to rejoin over the look-ahead ℓ = s·`join_time` allows: from the offset e, the car's velocity at the angle
+        # θ to the (faded) line, the path e + θx + κx²/2 is back on it at x = ℓ for κ_join = 2|e + θℓ|/ℓ²; within
+        # the grip
         reach = max(speed, 1.0) * self.join_time
-        join = math.sqrt(grip / max(2 * abs(e) / reach ** 2 + abs(self.line.curvature[j]), 1e-6))
+        drift = math.remainder(math.atan2(vy, vx) - heading, 2 * math.pi) - slope if speed > 1.0 else 0.0
+        join = math.sqrt(grip / max(2 * abs(e + drift * reach) / reach ** 2 + abs(self.line.curvature[j]), 1e-6))
         target = min(self.speed[k], join)
         accel = (self.accel[k] if target == self.speed[k] else 0.0) + self.speed_gain * (target - speed)
         # what the friction circle leaves beside the bend's lateral acceleration
