@@ -1,5 +1,5 @@
 """Every task's step, the dm_env one and the Gymnasium ids', against the trajectories recorded for its domain
-(tests/trajectories.py: the cart-pole's at 5e15184, the car's at 3a9ae5f): the same actions give the same episode
+(tests/trajectories.py: the cart-pole's at 5e15184, the car's at c802165): the same actions give the same episode
 ends exactly, and observations and rewards within `trajectories.tolerance`, KERNEL_ULPS · eps · (S · (1 + n · G) + R),
 the bound on what numpy's CPU-chosen kernels can change (the module doc derives it: S the array's scale, n the
 longest episode, G the rollout's amplification measured here by a kicked twin, R a track reading's condition).

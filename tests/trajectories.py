@@ -6,7 +6,7 @@ Each domain has its own recording (`RECORDED_AT`, `fixture`):
 | domain   | recorded at | why then                                                                          |
 |----------|-------------|-----------------------------------------------------------------------------------|
 | cartpole | 5e15184     | before the step was made the one fast path (issue 23)                             |
-| f1tenth  | 3a9ae5f     | the car as issue 29 left it (one motor through a torque-sensing centre split, the slip tyre's slide drag and trailing hinges in reverse, top speed 12 m/s); the cars of 5e15184 and a0e12d3 are kept for tests/test_car_validation.py and tests/test_car_racing.py, which show them failing where they were wrong |
+| f1tenth  | c802165     | the car as issue 29 left it (one motor through a torque-sensing centre split, the slip tyre's slide drag and trailing hinges in reverse, top speed 12 m/s); the cars of 5e15184 and a0e12d3 are kept for tests/test_car_validation.py and tests/test_car_racing.py, which show them failing where they were wrong |
 
 A fixture (``tests/fixtures/trajectories_<commit>.npz``) is written by ``python tests/trajectories.py DOMAIN`` at
 its commit. The models it was recorded on are copies in ``tests/fixtures/`` (`FIXTURE_MODELS`), loaded through
@@ -43,9 +43,9 @@ import pathlib
 import numpy as np
 
 FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
-RECORDED_AT = {"cartpole": "5e15184", "f1tenth": "3a9ae5f"}  # domain: the commit its trajectories were recorded at
-FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_3a9ae5f.xml",
-                  "f1tenth_slip.xml": "f1tenth_slip_3a9ae5f.xml"}
+RECORDED_AT = {"cartpole": "5e15184", "f1tenth": "c802165"}  # domain: the commit its trajectories were recorded at
+FIXTURE_MODELS = {"cartpole.xml": "cartpole_5e15184.xml", "f1tenth.xml": "f1tenth_rigid_c802165.xml",
+                  "f1tenth_slip.xml": "f1tenth_slip_c802165.xml"}
 SEEDS = (3, 4, None, 5, 6, None)  # an episode's reset seed; None: the task's generator goes on
 KERNEL_ULPS = 4  # two float64 kernels of one function, each within 2 ulp of the true value (numpy's accuracy tables)
 EPS = float(np.finfo(np.float64).eps)
