@@ -9,7 +9,7 @@ import pytest
 from dm_env import specs
 
 import pgmj  # noqa: F401  (registers the ids)
-from pgmj.tasks.base import check_bounded_action
+from pgmj.tasks.base import check_actions, check_bounded_action
 from pgmj.tasks.gym_ids import GYM_IDS, NORMALIZED_IDS
 
 RACE_SPEC = specs.BoundedArray((2,), np.float64, minimum=(-9.51, -0.4189), maximum=(9.51, 0.4189))
@@ -45,6 +45,21 @@ def test_an_action_beyond_one_float32_ulp_is_refused_in_one_sentence(ulps):
     with pytest.raises(ValueError, match="outside the bounds"):
         check_bounded_action([0.0, -0.4189 - ulps * float(np.spacing(np.float32(0.4189)))], RACE_SPEC)
 
+
+
+@pytest.mark.parametrize("gym_id", ["pgmj/F1TenthRace-v0", "pgmj/F1TenthLaneContinuous-v0", "pgmj/BicycleRace-v0"])
+def test_the_native_vector_env_takes_a_float32_action_at_the_bound_and_refuses_one_beyond(gym_id):
+    """The batched check (`check_actions`, the vector env's and training's) has the single env's rule."""
+    envs = gymnasium.make_vec(gym_id, num_envs=2)
+    envs.reset(seed=0)
+    high = envs.single_action_space.high.astype(np.float32)
+    envs.step(np.stack([high, -high]))  # one float32 ulp past the float64 bounds: the bounds
+    beyond = high.astype(np.float64) + 2 * np.spacing(high).astype(np.float64)
+    with pytest.raises(ValueError, match="outside the bounds"):  # the batched check or, per env, the single one
+        envs.step(np.stack([beyond, -high]))
+    envs.close()
+    spec = specs.BoundedArray((2,), np.float64, minimum=(-9.51, -0.4189), maximum=(9.51, 0.4189))
+    np.testing.assert_array_equal(check_actions(np.float32([[9.51, -0.4189]] * 3), spec, 3), [[9.51, -0.4189]] * 3)
 
 def test_the_normalized_variants_are_every_box_id():
     boxes = set()

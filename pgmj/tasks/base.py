@@ -82,16 +82,24 @@ def check_bounded_action(action, spec: specs.BoundedArray) -> np.ndarray:
         raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action must be finite, got {array.tolist()}")
+    clipped = within_float32_ulp(array, spec)
+    if clipped is None:
+        raise ValueError(f"action {array.tolist()} is outside the bounds "
+                         f"[{np.asarray(spec.minimum).tolist()}, {np.asarray(spec.maximum).tolist()}]")
+    return clipped
+
+
+def within_float32_ulp(array: np.ndarray, spec: specs.BoundedArray) -> np.ndarray | None:
+    """`array` (float64, any leading shape) with values within one float32 ulp of a bound taken as the bound (the
+    spacing of the float32 bound's magnitude), or None where any value is farther out."""
     low, high = spec.minimum, spec.maximum
-    if np.any(array < low) or np.any(array > high):
-        # one float32 ulp at each bound (np.spacing of the float32 bound's magnitude)
-        low_ulp = np.spacing(np.abs(np.asarray(low, dtype=np.float32))).astype(np.float64)
-        high_ulp = np.spacing(np.abs(np.asarray(high, dtype=np.float32))).astype(np.float64)
-        if np.any(array < low - low_ulp) or np.any(array > high + high_ulp):
-            raise ValueError(f"action {array.tolist()} is outside the bounds "
-                             f"[{np.asarray(low).tolist()}, {np.asarray(high).tolist()}]")
-        array = np.clip(array, low, high)
-    return array
+    if not (np.any(array < low) or np.any(array > high)):
+        return array
+    low_ulp = np.spacing(np.abs(np.asarray(low, dtype=np.float32))).astype(np.float64)
+    high_ulp = np.spacing(np.abs(np.asarray(high, dtype=np.float32))).astype(np.float64)
+    if np.any(array < low - low_ulp) or np.any(array > high + high_ulp):
+        return None
+    return np.clip(array, low, high)
 
 
 def check_action(action, spec):
@@ -189,10 +197,11 @@ def check_actions(actions, spec, num_envs: int) -> np.ndarray:
         raise ValueError(f"actions must have shape {(num_envs, *spec.shape)}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError("actions must be finite")
-    if np.any(array < spec.minimum) or np.any(array > spec.maximum):
+    clipped = within_float32_ulp(array, spec)  # the single env's rule (`check_bounded_action`)
+    if clipped is None:
         raise ValueError(f"actions are outside the bounds [{np.asarray(spec.minimum).tolist()}, "
                          f"{np.asarray(spec.maximum).tolist()}]")
-    return array
+    return clipped
 
 
 class TransitionSteps:
