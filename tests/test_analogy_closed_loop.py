@@ -156,3 +156,13 @@ def test_the_study_check_finds_solved_runs_and_its_finding_reads_the_counts(tiny
 def test_pgmj_analogy_names_a_missing_policy_folder(tmp_path, capsys):
     assert cli.main(["analogy", "--policies", str(tmp_path / "none")]) == 2
     assert "--policies: no run folder at" in capsys.readouterr().err
+
+
+def test_eigenvalues_print_no_signed_zeros():
+    """The report's eigenvalue lists (`analogy.format_eigenvalues`): rounded to the printed digits before the sign,
+    so a marginal mode of −4e-4 reads +0.000, and an imaginary part that rounds to 0 is left out."""
+    from pgmj.study.analogy import format_eigenvalues
+
+    text = format_eigenvalues([complex(1e-5, 1e-5), complex(-4e-4, -1e-5), complex(-24.05, 0), complex(-1.2, 3.4567)])
+    print(text)
+    assert text == "+0.000, +0.000, -1.200+3.457j, -24.050" and "-0.000" not in text

@@ -264,8 +264,11 @@ def _matrix(m, digits=4):
 
 def format_eigenvalues(values) -> str:
     """Eigenvalues, largest real part first, as "+a.aaa, -b.bbb+c.cccj"."""
+    def signed(x):  # to the printed digits first, so that −0.0004 reads +0.000, never a signed zero
+        return f"{round(float(x), 3) + 0.0:+.3f}"
+
     values = sorted(values, key=lambda z: -z.real)
-    return ", ".join(f"{z.real:+.3f}" + (f"{z.imag:+.3f}j" if abs(z.imag) > 1e-6 else "") for z in values)
+    return ", ".join(signed(z.real) + (signed(z.imag) + "j" if round(float(z.imag), 3) != 0 else "") for z in values)
 
 
 def _first_crossing(t, values, limit):
