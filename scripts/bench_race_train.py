@@ -31,9 +31,7 @@ def timed(run) -> tuple:
 def race_env():
     from pgmj.tasks import load
     from pgmj.training.adapters import DmEnvironment
-    from pgmj.training.race_tracks import train_tracks
-
-    return DmEnvironment(train_tracks(load("f1tenth", "race", task_kwargs={"random": 0})))
+    return DmEnvironment(load("f1tenth", "race", task_kwargs={"track": "train", "random": 0}))
 
 
 def env_alone(env, steps: int) -> int:

@@ -21,7 +21,7 @@ def test_the_section_trains_ppo_race_on_the_train_tracks_and_drives_every_test_t
     assert section["run"] == "race/ppo_race_s0" and section["episodes"] == 3 and section["steps"] > 0
     config = race_ppo.race_config(3)
     assert (config.agent, config.preset, config.criterion) == ("ppo", "race", "laps")
-    assert config.env_wrapper == "pgmj.training.race_tracks:train_tracks"  # the train tracks, drawn per episode
+    assert config.task_kwargs == {"track": "train"} and config.env_wrapper is None  # a train track each episode
     assert section["tracks"] == list(TEST_TRACKS)
     for name in race_ppo.POLICIES:
         assert [row["track"] for row in section["rows"][name]] == list(TEST_TRACKS)

@@ -10,7 +10,6 @@ import pytest
 from pgmj import cli
 from pgmj.tasks import load
 from pgmj.tasks.race import TRAIN_TRACKS, race_track
-from pgmj.training import race_tracks
 from pgmj.training.adapters import DmEnvironment, episode_seed
 from pgmj.training.config import ConfigError, TrainConfig, criterion_met, finished_streak, parse_criterion
 from pgmj.training.progress import progress_postfix
@@ -50,7 +49,9 @@ def test_a_races_episode_gives_its_laps_lap_times_and_whether_it_finished():
 
 
 def test_the_train_tracks_are_drawn_from_each_episodes_seed_and_are_train_tracks_only():
-    env = race_tracks.train_tracks(load("f1tenth", "race", task_kwargs={"random": 0}))
+    """`pgmj train`'s race (``track="train"``): the loop's adapter reseeds the task with the episode's seed, so the
+    same run draws the same tracks, and only train tracks."""
+    env = load("f1tenth", "race", task_kwargs={"track": "train", "random": 0})
     lengths = {race_track(name).length: name for name in TRAIN_TRACKS}
     adapter = DmEnvironment(env)
 
@@ -61,8 +62,8 @@ def test_the_train_tracks_are_drawn_from_each_episodes_seed_and_are_train_tracks
     first = [drawn(0, episode) for episode in range(60)]
     assert set(first) == set(TRAIN_TRACKS) and first == [drawn(0, episode) for episode in range(60)]
     assert first != [drawn(1, episode) for episode in range(60)]
-    with pytest.raises(ValueError, match="LiDAR"):
-        race_tracks.train_tracks(load("f1tenth", "race", task_kwargs={"lidar": 4, "random": 0}))
+    with pytest.raises(ValueError, match="lidar"):
+        load("f1tenth", "race", task_kwargs={"track": "train", "lidar": 4, "random": 0})
 
 
 def _rows(folder):
@@ -83,11 +84,11 @@ def test_pgmj_train_trains_the_race_on_its_train_tracks_resumably_and_the_same_s
     assert any(float(row["approx_kl"]) != 0 for row in rows)  # it learnt in these 6 episodes
     config = TrainConfig(**{k: v for k, v in __import__("json").loads(
         (tmp_path / "a" / "config.json").read_text())["config"].items()})
-    assert config.env_wrapper == race_tracks.WRAPPER and config.criterion == "laps"
-    # a named track is trained on as asked, with no train-track wrapper
+    assert config.task_kwargs["track"] == "train" and config.env_wrapper is None and config.criterion == "laps"
+    # a named track is trained on as asked, not the train tracks
     named = [*args[:-3], "--task-kwargs", '{"time_limit": 4.0, "track": "birch"}', "--no-progress"]
     assert cli.main([*named, "--episodes", "1", "--out", str(tmp_path / "d")]) == 0
-    assert '"env_wrapper": null' in (tmp_path / "d" / "config.json").read_text()
+    assert '"track": "birch"' in (tmp_path / "d" / "config.json").read_text()
 
 
 def test_the_progress_bar_shows_the_return_and_the_laps():

@@ -5,7 +5,7 @@ as Config fields) on the race's `TRAIN_TRACKS`, exactly as
 
     pgmj train --task f1tenth/race --agent ppo:race --seed 0 --episodes N --until-solved --out OUT/race/ppo_race_s0
 
-does (a train track drawn at each episode's start, `pgmj.training.race_tracks`; the "laps" criterion; `N` the
+does (a train track drawn at each episode's start, the task's ``track="train"``; the "laps" criterion; `N` the
 budget's `race_episodes`), resumable like every run. `evaluate_race` then drives its greedy policy (the
 Gaussian's mean, on the observation normalised by the run's own statistics) and the tuned pure pursuit
 (`pgmj.scripted.PURE_PURSUIT_TUNED`) from the same starts (reset seeds 0, 1, ...) on every test track, two laps

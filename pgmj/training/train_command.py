@@ -12,7 +12,6 @@ from pathlib import Path
 
 from pgmj.agents import AGENTS, agent_class
 from pgmj.agents.hyper import field_help, flag
-from pgmj.training import race_tracks
 from pgmj.training.config import CRITERIA_HELP, HYPER_PARAMETERS, ConfigError, TrainConfig, load_config, race_task
 from pgmj.training.loop import train
 
@@ -120,15 +119,16 @@ def task_kwargs_argument(text: str) -> dict:
 
 
 def race_defaults(fields: dict) -> dict:
-    """A race's own defaults: the "laps" criterion (the cart-pole's 195 cannot be met), and its train tracks
-    (`pgmj.training.race_tracks`) unless a track is named."""
+    """A race's own defaults: the "laps" criterion (the cart-pole's 195 cannot be met), and its train tracks (the
+    task's ``track="train"``: one of `pgmj.tasks.race.TRAIN_TRACKS` drawn at each reset from the RandomState the
+    loop seeds with the episode's seed) unless a track is named."""
     task = fields.get("task", TrainConfig.task)
     if not race_task(task):
         return fields
     fields = {"criterion": "laps", **fields}
-    if not task.startswith("gym:") and "track" not in fields.get("task_kwargs", {}) \
-            and fields.get("env_wrapper") is None:
-        fields["env_wrapper"] = race_tracks.WRAPPER
+    task_kwargs = fields.get("task_kwargs") or {}
+    if not task.startswith("gym:") and "track" not in task_kwargs and fields.get("env_wrapper") is None:
+        fields["task_kwargs"] = {**task_kwargs, "track": "train"}
     return fields
 
 
