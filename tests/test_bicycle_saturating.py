@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pgmj.reference import limit, single_track, vehicle
+from pgmj.reference import limit, single_track
 from pgmj.reference.bicycle import G
 from pgmj.tasks import bicycle, load
 
@@ -15,13 +15,11 @@ MODEL = bicycle.MODELS["stl"]
 
 def drive(physics, steps, steer, accel, speed):
     """The task's commands, one control step each: φ_ref, a and the drive servo's mid-step reference (the task's
-    ramp of s_ref by a, times the drive shaft's ratio, as `pgmj.tasks.f1tenth.servo_references` gives it); the
-    planar state after each."""
+    ramp of s_ref by a, `pgmj.tasks.f1tenth.servo_references`); the planar state after each."""
     substeps = round(0.02 / physics.timestep())
     out = []
     for k in range(steps):
-        shaft = vehicle.drive_shaft_ratio(steer[k], CAR)  # the task's reference is the drive shaft's
-        physics.command(steer[k], accel[k], (speed + 0.5 * accel[k] * 0.02) * shaft)
+        physics.command(steer[k], accel[k], speed + 0.5 * accel[k] * 0.02)
         speed += accel[k] * 0.02
         physics.step(substeps)
         out.append(physics.planar_state())
@@ -61,7 +59,7 @@ def cog_acceleration(physics, speed, seconds=3.0):
     physics.place(0.0, 0.0, 0.0, speed, CAR.steer_max)
     substeps, previous, out = round(0.02 / physics.timestep()), cog_velocity(), []
     for _ in range(int(seconds / 0.02)):
-        physics.command(CAR.steer_max, 0.0, speed * vehicle.drive_shaft_ratio(CAR.steer_max, CAR))  # the shaft's
+        physics.command(CAR.steer_max, 0.0, speed)
         physics.step(substeps)
         velocity = cog_velocity()
         out.append(float(np.linalg.norm(velocity - previous)) / 0.02)

@@ -34,7 +34,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from pgmj.reference import bicycle as equations, single_track, vehicle
+from pgmj.reference import bicycle as equations, single_track
 from pgmj.tasks import base as pgmj_base, f1tenth
 from pgmj.tasks.race import Race
 
@@ -293,12 +293,9 @@ class BicycleEnvPhysics(control.Physics):
     def command(self, steer_ref: float, accel: float, speed_ref: float):
         """The servo's reference φ, the acceleration and the drive servo's mid-step reference speed (the MuJoCo
         car's, `pgmj.tasks.f1tenth.servo_references`): ``stl`` drives toward it, ``ks`` and ``st`` have no use for
-        it (their speed is the integral of a). That reference is the car's drive shaft's, s_ref times
-        `vehicle.drive_shaft_ratio` (the four wheels' mean path speed over the car's); the equations' servo acts on
-        the body's speed, so the ratio comes off here."""
+        it (their speed is the integral of a)."""
         batch, i = self.batch, self.i
-        body_speed_ref = float(speed_ref) / vehicle.drive_shaft_ratio(float(steer_ref), CAR)
-        batch.steer[i], batch.accel[i], batch.speed_ref[i] = float(steer_ref), float(accel), body_speed_ref
+        batch.steer[i], batch.accel[i], batch.speed_ref[i] = float(steer_ref), float(accel), float(speed_ref)
 
 
 class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):

@@ -95,7 +95,9 @@ def planar_state_of(qpos, qvel) -> tuple:
 
 def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float, speed=None) -> tuple:
     """One control step of the bicycle inputs (a, φ) (see the module doc): (φ_ref, the motor's a, the speed
-    servo's mid-step reference on the drive shaft, s_ref·`vehicle.drive_shaft_ratio`(φ_ref), the new s_ref). With the car's `speed` s, the new s_ref stays within
+    servo's mid-step reference speed of the car's body, the new s_ref); `Physics.command` puts it on the drive shaft
+    as s_ref·`vehicle.drive_shaft_ratio`(φ_ref), a reference world takes it as it is. With the car's `speed` s, the
+    new s_ref stays within
     ``speed_lead`` of it (no wind-up: the reference never runs ahead of a car that cannot follow); with a = 0, an
     s_ref within ``speed_lead`` of 0 is 0 (a stopped car stays stopped and reverses only when told)."""
     steer_ref = float(bicycle.steer_rate_step(steer_ref, steer, dt, CAR))
@@ -106,7 +108,7 @@ def servo_references(speed_ref: float, steer_ref: float, accel, steer, dt: float
         new_speed = min(max(new_speed, speed - CAR.speed_lead), speed + CAR.speed_lead)
     if accel == 0.0 and abs(new_speed) <= CAR.speed_lead:
         new_speed = 0.0
-    return steer_ref, motor, 0.5 * (speed_ref + new_speed) * vehicle.drive_shaft_ratio(steer_ref, CAR), new_speed
+    return steer_ref, motor, 0.5 * (speed_ref + new_speed), new_speed
 
 
 def off_lane(e_y, e_psi, half_width, heading_limit):
@@ -179,7 +181,7 @@ class Physics(pgmj_base.Physics):
         ctrl = self._ctrl
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
         ctrl[self._act_accel] = accel
-        ctrl[self._act_speed] = speed_ref
+        ctrl[self._act_speed] = speed_ref * vehicle.drive_shaft_ratio(steer_ref, CAR)  # the four wheels' mean speed
         if self._act_split is not None:  # the front axle's share χ of m·a: χ − ½ of it moved from the rear (a = 0: none)
             ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - (1 - CAR.drive_rear_share)) * accel
         if self.tyre is not None:
@@ -200,7 +202,7 @@ class Physics(pgmj_base.Physics):
         for dof, (wx, wy), delta in zip(self._spin_qvel, CAR.wheel_positions().values(), (0, 0, dl, dr)):
             vx, vy = speed - yaw_rate * wy, yaw_rate * wx
             self._qvel[dof] = (vx * math.cos(delta) + vy * math.sin(delta)) / CAR.wheel_radius
-        self.command(steer, 0.0, speed * vehicle.drive_shaft_ratio(float(steer), CAR))
+        self.command(steer, 0.0, speed)
         if self.tyre is not None:
             self.tyre.reset()
 
@@ -406,7 +408,7 @@ class Lane(_Car):
                                                                     self.control_timestep)
             variable[1] = steer_ref
             row[left], row[right] = vehicle.ackermann_angles(steer_ref, CAR)
-            row[motor], row[servo] = accel, speed
+            row[motor], row[servo] = accel, speed * vehicle.drive_shaft_ratio(steer_ref, CAR)  # as `Physics.command`
 
     def batch_outcome(self, qpos, qvel, ctrl, variables):
         states = np.empty((len(qpos), 4))
