@@ -351,24 +351,11 @@ def add_arguments(parser):
                         help="leave out the ghost in car videos (the single-track model's car, the kinematic path as a line)")
     parser.add_argument("--tyre", choices=("slip", "rigid"),
                         help="the car's tyre, for f1tenth tasks (default: the task's, slip)")
-    parser.add_argument("--task-kwargs", type=_task_kwargs_argument, default=None, metavar="JSON",
+    parser.add_argument("--task-kwargs", type=tasks.task_kwargs_argument, default=None, metavar="JSON",
                         help="the task's settings as a JSON object, e.g. '{\"track\": \"ginkgo\", \"lidar\": 8}' "
                              "(default: a run's own, from its config.json; a setting given here overrides the run's, "
                              "with a warning)")
     parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
-
-
-def _task_kwargs_argument(text: str) -> dict:
-    import argparse
-    import json
-
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not JSON ({error.msg}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"must be a JSON object, e.g. '{{\"track\": \"ginkgo\"}}', got {text!r}")
-    return value
 
 
 def run(args) -> int:

@@ -11,27 +11,11 @@ import argparse
 import sys
 import time
 
-import gymnasium
 import numpy as np
 
 import pgmj  # noqa: F401  (registers the ids)
 from pgmj.tasks.gym_ids import NORMALIZED_IDS
-
-
-def greedy_return(model, env_id: str, episodes: int) -> float:
-    env = gymnasium.make(env_id)
-    returns = []
-    for episode in range(episodes):
-        observation, _ = env.reset(seed=10_000 + episode)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(observation, deterministic=True)
-            observation, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    env.close()
-    return float(np.mean(returns))
+from sb3_ppo import greedy_returns  # scripts/ is on sys.path when run as python scripts/...
 
 
 def train(env_id: str, seed: int, timesteps: int, episodes: int) -> tuple:
@@ -42,7 +26,7 @@ def train(env_id: str, seed: int, timesteps: int, episodes: int) -> tuple:
     envs = make_vec_env(env_id, n_envs=4, seed=seed)
     model = PPO("MlpPolicy", envs, seed=seed, verbose=0, device="cpu")
     model.learn(total_timesteps=timesteps)
-    return greedy_return(model, env_id, episodes), time.perf_counter() - start
+    return float(np.mean(greedy_returns(model, env_id, episodes))), time.perf_counter() - start
 
 
 def main(argv=None) -> int:

@@ -18,6 +18,23 @@ import numpy as np
 import pgmj  # noqa: F401  (registers the ids)
 
 
+def greedy_returns(model, env_id: str, episodes: int) -> list:
+    """The returns of `episodes` greedy episodes of an SB3 `model` on `env_id`, from held-out reset seeds 10000, ..."""
+    env = gymnasium.make(env_id)
+    returns = []
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=10_000 + episode)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            observation, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    return returns
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="pgmj/CartPole-v1", help="a Gymnasium id (pgmj/...)")
@@ -42,17 +59,7 @@ def main(argv=None) -> int:
     model.learn(total_timesteps=args.timesteps)
     model.save(args.out)
 
-    env = gymnasium.make(args.env)
-    returns = []
-    for episode in range(args.eval_episodes):
-        observation, _ = env.reset(seed=10_000 + episode)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(observation, deterministic=True)
-            observation, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
+    returns = greedy_returns(model, args.env, args.eval_episodes)
     print(f"{args.env}: PPO, {args.timesteps} steps, seed {args.seed}; mean return over {args.eval_episodes} "
           f"greedy episodes: {np.mean(returns):.1f} (min {np.min(returns):.0f}, max {np.max(returns):.0f})")
     print(f"saved {args.out}")

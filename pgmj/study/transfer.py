@@ -1,23 +1,8 @@
 """Transfer from cart-pole to car: the lane task seen through a cart-pole policy's eyes.
 
 The mapping is `pgmj.tasks.views.CartPoleView` (its table there; re-exported here, and the older run folders'
-``env_wrapper`` strings ``pgmj.study.transfer:as_cartpole`` still load); this module declares the study's use of it:
-
-| cart-pole         | car (``f1tenth/lane``)       | scale (default: the termination limits) |
-|-------------------|------------------------------|-----------------------------------------|
-| x [m]             | e_y [m], left positive       | x_threshold / lane_half_width = 2.4/0.4 |
-| ẋ [m/s]           | ė_y [m/s]                    | the same as e_y                         |
-| θ [rad]           | e_ψ [rad], left positive     | theta_threshold / heading_limit = 0.2094/0.5 |
-| θ̇ [rad/s]         | ė_ψ [rad/s]                  | the same as e_ψ                         |
-| action 0, push −x | action 0, full left steer    | (`f1tenth.LANE_STEER_BY_ACTION`)         |
-| action 1, push +x | action 1, full right steer   |                                         |
-| force F in ±10 N  | φ = −F/10 · 0.4189 rad        | (`f1tenth.CARTPOLE_FORCE_SIGN_OF_STEER`) |
-
-The signs are `f1tenth.CARTPOLE_STATE_SIGNS` (identity): the state that calls
-for a push toward +x calls for a steer to the right. With ``scale="identity"``
-the lane state is passed unscaled; ``scale="flipped"`` is the negative control, the
-limits scaling with every sign reversed, under which a policy that reads the
-view should fail.
+``env_wrapper`` strings ``pgmj.study.transfer:as_cartpole`` still load), with its signs, scales and the
+sign-flipped negative control; this module declares the study's use of it.
 
 The views and speeds are declared here before any run (`ZERO_SHOT`): both views at
 2, 3 and 4 m/s, the negative control at 2 m/s; a seed keeps the lane when its mean

@@ -21,7 +21,7 @@ import dm_env  # the return type of `load`: light (under 1 ms after numpy), unli
 
 from pgmj.tasks.models import model_path
 
-__all__ = ["ALL_TASKS", "DOMAINS", "load", "model_path", "parse_task"]
+__all__ = ["ALL_TASKS", "DOMAINS", "load", "model_path", "parse_task", "task_kwargs_argument"]
 
 DOMAINS = ("cartpole", "f1tenth", "bicycle")
 # modules that add tasks to a domain's SUITE, imported with it (`pgmj.tasks.race` imports the car's domain)
@@ -56,6 +56,21 @@ def __getattr__(name):
     if name == "ALL_TASKS":  # lazy, so that importing pgmj.tasks (and pgmj.tasks.gym_ids) stays cheap
         return all_tasks()
     raise AttributeError(f"module 'pgmj.tasks' has no attribute {name!r}")
+
+
+def task_kwargs_argument(text: str) -> dict:
+    """``--task-kwargs`` (`pgmj train` and `pgmj video`): a task's keyword arguments as a JSON object, or
+    argparse's one-sentence error."""
+    import argparse
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not JSON ({error.msg}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object, e.g. '{{\"track\": \"ginkgo\"}}', got {text!r}")
+    return value
 
 
 def parse_task(name: str) -> tuple[str, str]:

@@ -11,6 +11,7 @@ import dataclasses
 from pathlib import Path
 
 from pgmj.agents import AGENTS, agent_class
+from pgmj.tasks import task_kwargs_argument
 from pgmj.agents.hyper import field_help, flag
 from pgmj.training.config import CRITERIA_HELP, HYPER_PARAMETERS, ConfigError, TrainConfig, load_config, race_task
 from pgmj.training.loop import train
@@ -103,19 +104,6 @@ def hyper_parameters_from_args(args) -> dict:
 
 RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "checkpoint_every", "env_wrapper",
              "init_from", "task_kwargs", "envs")
-
-
-def task_kwargs_argument(text: str) -> dict:
-    """``--task-kwargs``: a JSON object."""
-    import json
-
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not JSON ({error.msg}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"must be a JSON object, e.g. '{{\"speed\": 4.0}}', got {text!r}")
-    return value
 
 
 def race_defaults(fields: dict) -> dict:
