@@ -83,8 +83,8 @@ def test_the_finding_tabulates_each_track_and_the_medians_against_the_goal():
     assert text[0] == "### The race PPO against the pure pursuit"
     assert "(`race/ppo_race_s0`: 900 episodes, 1,900,000 steps, 580 s; it met the laps criterion at episode 870)" \
         in text[2]
-    assert "| ginkgo | 4/4 | 4/4 | 8.50 | 10.00 | 7.50 | 9.50 | 0.90 | 0.70 | 0.56 |" in text
-    assert "| hazel | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | — | — |" in text  # no pure pursuit start stayed on
+    assert "| ginkgo | — | 4/4 | 4/4 | 8.50 | 10.00 | 7.50 | 9.50 | 0.90 | 0.70 | 0.56 |" in text  # no floors given
+    assert "| hazel | — | 4/4 | 2/4 | 8.50 | 11.00 | 7.50 | — | 0.90 | — | — |" in text  # no pure pursuit start stayed on
     assert "| median lap 1, from rest | 8.50 | 10.50 | met (ratio 0.810) |" in text
     assert "| median lap 2, flying | 7.50 | — | met (the pure pursuit's unfinished) |" in text
     summary = race_ppo.verdict(section)[0]
@@ -99,3 +99,13 @@ def test_the_goal_words_and_an_absent_section():
     assert race_ppo.lap_goal(10.4, 10.0)[1] and race_ppo.lap_goal(None, None)[1:] == (False, "both unfinished: undecided")
     assert race_ppo.lap_goal(None, 10.0)[1:] == (False, "not met (PPO's unfinished)")
     assert race_ppo.finding(None) == [] and race_ppo.verdict({}) == []
+
+
+def test_each_track_row_shows_its_floor_beside_the_laps():
+    """With the section's floors ({track: {"from_rest", "flying"}}, `drivers.racing_line.track_floors`), each
+    track's row gives them beside its laps."""
+    section = fake_section()
+    section["floors"] = {"ginkgo": {"from_rest": 7.45, "flying": 6.91}}
+    text = race_ppo.finding(section)
+    assert any(line.startswith("| ginkgo | 7.45 / 6.91 | 4/4 | 4/4 | 8.50 |") for line in text)
+    assert any(line.startswith("| hazel | — | ") for line in text)

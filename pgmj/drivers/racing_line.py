@@ -55,6 +55,14 @@ def track_floor(track):
     return floor(track.points, track.widths)
 
 
+
+def track_floors(names) -> dict:
+    """{name: {"from_rest": s, "flying": s}}: the floors of the benchmark tracks `names`, as the study prints them
+    beside each lap time."""
+    from pgmj.tasks.race import race_track
+
+    return {name: track_floor(race_track(name)).as_dict() for name in names}
+
 class RacingLineFollower:
     """Pure pursuit on the minimum-curvature line with a friction-limited speed profile (the module doc).
     `env`: the dm_control race whose car it drives (its track, read at each `reset`, and the car's pose)."""

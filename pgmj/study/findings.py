@@ -477,8 +477,8 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
     if not rows:
         return None
     text = ("On the held-out tracks: laps finished from rest (the cart-pole policies steer through the lane's views,"
-            " the pure pursuit's throttle drives), and the committed race PPO's median lap times against the tuned"
-            " pure pursuit's.")
+            " the pure pursuit's throttle drives), and the median lap times of the race PPO the study trained against"
+            " the centreline pure pursuit's, beside each track's floor where the section has it.")
     table = ("| driver | laps finished [Wilson 95% CI] | median lap times, from rest and flying (s) |",
              "|---|---|---|", *rows)
     return Finding("The race", "Does a cart-pole policy, or a PPO trained on the race, drive the race?",

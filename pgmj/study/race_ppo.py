@@ -89,6 +89,7 @@ def evaluate_race(policy, env_id=RACE_ID, seeds=1) -> dict:
     from pgmj.reference.bicycle import G
     from pgmj.drivers.centreline import PURE_PURSUIT_TUNED
     from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
+    from pgmj.drivers.racing_line import track_floors
     from pgmj.tasks.race import CAR, TEST_TRACKS
 
     pursuit = PurePursuit(**PURE_PURSUIT_TUNED)
@@ -104,7 +105,8 @@ def evaluate_race(policy, env_id=RACE_ID, seeds=1) -> dict:
     finite = lambda x: x if math.isfinite(x) else None  # noqa: E731
     return {"tracks": list(TEST_TRACKS), "seeds": seeds, "pure_pursuit": PURE_PURSUIT_TUNED, "mu_g": CAR.mu * G,
             "rows": rows, "median_lap_times": {name: [finite(median_lap(rows[name], lap)) for lap in (0, 1)]
-                                               for name in rows}}
+                                               for name in rows},
+            "floors": track_floors(TEST_TRACKS)}  # each track's lap-time floor, beside the laps
 
 
 def lap_goal(ppo, pursuit) -> tuple:
@@ -144,16 +146,19 @@ def table(result) -> list[str]:
     """The per-track table (laps finished over the starts; lap times the medians over them, — unfinished) and the
     medians against the goal, as Markdown lines."""
     rows, mu_g = result["rows"], result["mu_g"]
-    lines = ["| track | laps PPO | laps pure pursuit | lap 1 PPO (s) | lap 1 pure pursuit (s) | lap 2 PPO (s) |"
-             " lap 2 pure pursuit (s) | peak a_y PPO / μg | peak a_y pure pursuit / μg | 95th pct a_y pure pursuit / μg |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    floors = result.get("floors") or {}  # sections made before the floor have none
+    lines = ["| track | floor from rest / flying (s) | laps PPO | laps pure pursuit | lap 1 PPO (s) |"
+             " lap 1 pure pursuit (s) | lap 2 PPO (s) | lap 2 pure pursuit (s) | peak a_y PPO / μg |"
+             " peak a_y pure pursuit / μg | 95th pct a_y pure pursuit / μg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for track in result["tracks"]:
         mine = {name: [row for row in rows[name] if row["track"] == track] for name in POLICIES}
         laps = [f"{sum(r['laps'] for r in mine[name])}/{RACE_LAPS * len(mine[name])}" for name in POLICIES]
         times = [_seconds(median_lap(mine[name], lap)) for lap in (0, 1) for name in POLICIES]
         peaks = [_mu_g(peak_ay(rows[name], track, mu_g)) for name in POLICIES]
         peaks.append(_mu_g(peak_ay(rows['pure_pursuit'], track, mu_g, 'ay_95')))
-        lines.append(f"| {track} | " + " | ".join(laps + times + peaks) + " |")
+        floor = (f"{floors[track]['from_rest']:.2f} / {floors[track]['flying']:.2f}" if track in floors else "—")
+        lines.append(f"| {track} | {floor} | " + " | ".join(laps + times + peaks) + " |")
     lines += ["", "| median over tracks × starts | PPO (s) | pure pursuit (s) | within 5% or better |", "|---|---|---|---|"]
     for lap, label in ((0, "lap 1, from rest"), (1, "lap 2, flying")):
         ppo, pursuit = (result["median_lap_times"][name][lap] for name in POLICIES)

@@ -199,8 +199,8 @@ def section(out, budget, seeds, workers=1) -> dict:
     from multiprocessing import get_context
 
     from pgmj.study.plan import CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_SOURCE, run_folder
-    from pgmj.drivers.racing_line import track_floor
-    from pgmj.tasks.race import TEST_TRACKS, TRAIN_TRACKS, race_track
+    from pgmj.drivers.racing_line import track_floors
+    from pgmj.tasks.race import TEST_TRACKS, TRAIN_TRACKS
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
     pairs = [(TRANSFER_SOURCE, agent) for agent in DISCRETE_AGENTS]
@@ -213,7 +213,7 @@ def section(out, budget, seeds, workers=1) -> dict:
         references_future = executor.submit(references, TRAIN_TRACKS, TEST_TRACKS)
         results = {job: future.result() for job, future in futures.items()}
         reference_rows = references_future.result()
-    floors = {track: track_floor(race_track(track)).as_dict() for track in TEST_TRACKS}
+    floors = track_floors(TEST_TRACKS)
     return {"tracks": list(TEST_TRACKS), "rows": summarise(results, pairs, seeds, TEST_TRACKS, floors),
             "references": reference_rows, "floors": floors}
 
