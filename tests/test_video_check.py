@@ -63,6 +63,33 @@ def test_extraction_reports_nan_when_the_car_is_out_of_view():
     assert np.isnan(pose).all()
 
 
+def test_a_plate_cut_by_the_frame_edge_is_unseen_not_mismeasured():
+    # the car on top_down_close at x = -2.5 m (where the 7.2 m/s² eight ran wide of a camera over the origin):
+    # the frame's bottom edge cuts the plates, whose centroids would be pulled inward (1.20° heading RMS at d1a6abd)
+    model, markers = video_check.marked_car_model()
+    camera = video_check.PinholeCamera(model, video_check.CAR_CAMERA, 320, 240)
+    data = mujoco.MjData(model)
+    poses = []
+    for x in (-1.8, -2.55):
+        data.qpos[0:3] = (x, 0.0, 0.05)
+        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_forward(model, data)
+        with render.Renderer(model, 320, 240, "antialiased") as renderer:
+            poses.append(video_check.extract_car_poses(renderer.render(data, video_check.CAR_CAMERA)[None], camera,
+                                                       markers)[0])
+    inside, cut = poses
+    print("inside:", inside, "cut by the edge:", cut)
+    assert abs(inside[0] + 1.8) < 0.02 and np.isnan(cut).all()
+
+
+def test_the_check_centres_its_camera_over_the_recorded_path():
+    model, _ = video_check.marked_car_model()
+    truth = np.array([[-2.5, -2.28, 0.0], [1.7, 2.71, 1.0]])
+    video_check.centre_camera_over(model, video_check.CAR_CAMERA, truth)
+    position = video_check.PinholeCamera(model, video_check.CAR_CAMERA, 64, 48).position
+    assert np.allclose(position, (-0.4, 0.215, 6.2))
+
+
 @pytest.mark.parametrize("tyre", ["rigid", "slip"])
 def test_car_video_at_320x240_matches_truth_and_its_reference_model(tmp_path, tyre):
     result = video_check.check_car_video(320, 240, "antialiased", seconds=3.0, out_dir=tmp_path, tyre=tyre)
@@ -107,7 +134,7 @@ def test_validate_video_command_prints_the_goals_and_writes_the_table_png_and_js
                      "--presets", "fast", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("| car pose, slip tyre") == len(video_check.EIGHTS) == 3 and "| cart-pole θ" in printed
-    assert "7 of 7 goals PASS" in printed and "FAIL" not in printed
+    assert "10 of 10 goals PASS" in printed and "FAIL" not in printed
     assert (out / "car_paths_slip_320x240_fast_3.5.png").stat().st_size > 5_000
     summary = json.loads((out / "video_check.json").read_text())
     assert {"vs_truth", "vs_bicycle", "vs_single_track"} <= set(summary[0]) and "angle_rms_deg" in summary[-1]

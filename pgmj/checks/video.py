@@ -6,7 +6,9 @@ what the frames show by image processing alone, with the camera's intrinsics
 (fovy, frame size) and pose taken from the model:
 
 - Car (f1tenth/drive, slip tyre by default, `pgmj.scripted.FigureEight` at `EIGHTS`: nominal a_y 1.5, 3.5 and
-  7.2 m/s² (0.7·μ·g), top-down camera ``top_down_close``, `CAR_CAMERA`):
+  7.2 m/s² (0.7·μ·g), top-down camera ``top_down_close``, `CAR_CAMERA`, moved over the middle of the recorded
+  path, `centre_camera_over`; a frame where the frame's edge cuts a plate is unseen, and a goal asks every frame
+  seen):
   two flat marker plates on the chassis, blue over the rear half and green over
   the front half of the body's top face (added with `mujoco.MjSpec` at load
   time, see `marked_car_model`: no collision, no mass, emissive, no specular, so
@@ -52,6 +54,17 @@ from pgmj.checks.video_measure import (CAR_CAMERA, FRONT_RGBA, MARKER_THICKNESS,
 EIGHTS = (("eight_1.5", 1.5, 1.5), ("eight_3.5", 1.5, 2.29), ("eight_7.2", 1.2, 2.94))
 
 
+def centre_camera_over(model, camera: str, truth: np.ndarray) -> None:
+    """Moves the world-fixed `camera` of `model` (in place, keeping its height and axes) over the middle of the
+    recorded path's bounding box, so that the whole manoeuvre is in view: past the linear range the car runs wide
+    of the nominal circles (the slip car at 7.2 m/s² reaches x = −2.5 m, where the camera over the origin cuts it).
+    The camera is the video's own, known to the measurement through the model (`PinholeCamera`)."""
+    from pgmj.rendering.renderer import camera_id
+
+    xy = np.asarray(truth)[:, :2]
+    model.cam_pos[camera_id(model, camera), :2] = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+
+
 def _per_metre(errors, distance):
     errors["position_rms_per_metre"] = errors["position_rms_m"] / distance
     return errors
@@ -77,6 +90,7 @@ def check_car_video(width: int = 640, height: int = 480, preset: str = "antialia
     steps = round((seconds if seconds is not None else 2 * policy.circle_time) / dt)
     episode = video.record_episode(env, "f1tenth", policy, max_steps=steps)
     model, markers = marked_car_model(tyre)
+    centre_camera_over(model, CAR_CAMERA, episode.truth)
     out_dir = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="pgmj-video-check-"))
     path = out_dir / f"car_check_{tyre}_{width}x{height}_{preset}_{speed ** 2 / radius:.1f}.mp4"
     video.write_episodes(path, model, [episode], CAR_CAMERA, width, height, 1.0 / dt, dt, preset=preset,
@@ -234,7 +248,9 @@ GOALS = tuple(goal for name, radius, speed in EIGHTS for goal in (
     Goal(f"{name}.position", f"car, figure of eight at a_y {speed ** 2 / radius:.1f} m/s²: video vs MuJoCo, RMS position",
          "<=", 1.0, "cm"),
     Goal(f"{name}.heading", f"car, figure of eight at a_y {speed ** 2 / radius:.1f} m/s²: video vs MuJoCo, RMS heading",
-         "<=", 1.0, "°"))) + (
+         "<=", 1.0, "°"),
+    Goal(f"{name}.seen", f"car, figure of eight at a_y {speed ** 2 / radius:.1f} m/s²: frames with both plates"
+         " wholly in view", ">=", 100.0, "%"))) + (
     Goal("cartpole.angle", "cart-pole: video vs MuJoCo, RMS pole angle", "<=", 1.0, "°"),)
 
 
@@ -244,6 +260,7 @@ def figures(car_results, cartpole_result) -> dict:
     for (name, _, _), r in zip(EIGHTS, car_results):
         out[f"{name}.position"] = 100 * r["vs_truth"]["position_rms_m"]
         out[f"{name}.heading"] = r["vs_truth"]["heading_rms_deg"]
+        out[f"{name}.seen"] = 100 * r["vs_truth"]["frames_seen"] / r["vs_truth"]["frames"]
     if cartpole_result is not None:
         out["cartpole.angle"] = cartpole_result["angle_rms_deg"]
     return out

@@ -120,7 +120,9 @@ def decode_frames(path) -> np.ndarray:
 
 
 def _weighted_centroid(weight: np.ndarray, min_weight=0.12, seed_weight=0.5, margin=3):
-    """The weight-weighted pixel centroid (col, row) of the blob around the strong pixels, or None."""
+    """The weight-weighted pixel centroid (col, row) of the blob around the strong pixels, or None: where there
+    is no blob, or where the blob reaches the frame's edge (the frame cuts the plate, so its centroid would be
+    pulled inward: such a frame is unseen, not mismeasured)."""
     strong = np.nonzero(weight > seed_weight)
     if len(strong[0]) == 0:
         return None
@@ -128,13 +130,17 @@ def _weighted_centroid(weight: np.ndarray, min_weight=0.12, seed_weight=0.5, mar
     c0, c1 = max(strong[1].min() - margin, 0), min(strong[1].max() + margin + 1, weight.shape[1])
     w = weight[r0:r1, c0:c1]
     w = np.where(w > min_weight, np.minimum(w, 1.0), 0.0)
+    edges = ((r0 == 0, w[0]), (r1 == weight.shape[0], w[-1]), (c0 == 0, w[:, 0]), (c1 == weight.shape[1], w[:, -1]))
+    if any(at_frame and line.any() for at_frame, line in edges):
+        return None
     rows, cols = np.mgrid[r0:r1, c0:c1]
     total = w.sum()
     return (float((w * cols).sum() / total) + 0.5, float((w * rows).sum() / total) + 0.5)
 
 
 def extract_car_poses(frames: np.ndarray, camera: PinholeCamera, markers: Markers) -> np.ndarray:
-    """Rear-axle poses (N, 3) = (x, y, θ) measured from frames (N, H, W, 3); NaN where a plate is unseen."""
+    """Rear-axle poses (N, 3) = (x, y, θ) measured from frames (N, H, W, 3); NaN where a plate is unseen or cut by the
+    frame's edge."""
     poses = np.full((len(frames), 3), np.nan)
     for k, frame in enumerate(frames):
         rgb = frame.astype(np.float32)
