@@ -53,7 +53,9 @@ class Episode:
     qpos: (T+1, nq). returns: (T+1,) the return so far. car_inputs: (T, 2)
     the (a, φ) the car received, or None. car_start: (x, y, θ, s, φ) at the reset.
     truth: (T+1, ...) what the simulator says each frame shows: the car's
-    rear-axle pose (x, y, θ), or the cart-pole's (x, θ).
+    rear-axle pose (x, y, θ), or the cart-pole's (x, θ). decoration: the task's
+    ``decorate(scene)`` for this episode's frames (the race's racing line), or None.
+    info: the task's `step_info()` at the end (the race's laps and lap times), or None.
     """
 
     qpos: np.ndarray
@@ -61,6 +63,8 @@ class Episode:
     truth: np.ndarray
     car_inputs: np.ndarray | None = None
     car_start: np.ndarray | None = None
+    decoration: object = None
+    info: dict | None = None
 
     @property
     def frames(self) -> int:
@@ -103,6 +107,8 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
     car = domain in CAR_DOMAINS
     if car:
         start = np.array((*physics.rear_axle_pose(), physics.speed(), physics.steer_angle()))
+    # the race's racing line, drawn into each frame (the track is the episode's: a train track is drawn at reset)
+    decoration = env.task.scene_decoration() if hasattr(env.task, "scene_decoration") else None
     total, steps = 0.0, 0
     while not timestep.last() and (max_steps is None or steps < max_steps):
         action = policy.act(timestep.observation, greedy=True)
@@ -114,8 +120,9 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
         qpos.append(scene_physics(physics).data.qpos.copy())
         returns.append(total)
         truth.append(_truth(domain, physics))
+    info = env.task.step_info() if hasattr(env.task, "step_info") else None
     return Episode(np.array(qpos), np.array(returns), np.array(truth),
-                   np.array(inputs).reshape(-1, 2) if car else None, start)
+                   np.array(inputs).reshape(-1, 2) if car else None, start, decoration, info)
 
 
 def single_track_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
@@ -171,6 +178,20 @@ def _overlay_text(episode_index, episodes, step, ret):
     return left, right
 
 
+def _decorations(*decorations):
+    """One ``decorate(scene)`` calling each of `decorations` that is not None in order (the track's lines first, under
+    the ghost), or None."""
+    given = [d for d in decorations if d is not None]
+    if len(given) < 2:
+        return given[0] if given else None
+
+    def decorate(scene):
+        for each in given:
+            each(scene)
+
+    return decorate
+
+
 def write_episodes(path, model, episodes, camera, width, height, fps, control_timestep, preset="fast",
                    overlay=True, ghost=True, frame_stride=1, quality=8.0, progress=True) -> dict:
     """Renders recorded episodes into one video file (atomically). Returns what it wrote."""
@@ -189,7 +210,8 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
                         model, single_track_prediction(episode, control_timestep),
                         kinematic=bicycle_prediction(episode, control_timestep))
                 for step in range(episode.frames):
-                    decorate = bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None
+                    decorate = _decorations(episode.decoration,
+                                            bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None)
                     if step % frame_stride:
                         continue
                     text = _overlay_text(index, len(episodes), step, episode.returns[step]) if overlay else None

@@ -24,27 +24,21 @@ import numpy as np
 
 from pgmj.reference.bicycle import G
 from pgmj.reference.vehicle import F1TENTH
+from pgmj.tasks.track import RACING_LINE_MARGIN
 
-MARGIN = 0.3  # m between the car's side and an edge, on the line: room for the tracking error and the yaw
+MARGIN = RACING_LINE_MARGIN  # m between the car's side and an edge on the line (its home: the line's, which renders draw)
 TUNED = {"grip": 0.9, "gain": 5.0, "softening": 1.0, "speed_gain": 10.0, "preview": 0.1, "join_time": 1.5,
          "integral_gain": 0.5, "speed_limit": F1TENTH.speed_cap, "margin": MARGIN, "drive_grip": 0.8}
 JOIN_LENGTH = 3.0  # m of line over which the start's offset from it fades out
 INTEGRAL_LIMIT = 0.1  # m·s: the integral of e held within this (0.05 rad of steering at the tuned gain)
 
 
-@functools.lru_cache(maxsize=64)
-def _line(track, keep_in):
-    from pgmj.reference.racing_line import minimum_curvature_line
-
-    return minimum_curvature_line(track.points, track.widths, keep_in, through_start=True)
-
-
 def track_line(track, margin=MARGIN):
     """The racing line of a `pgmj.tasks.track.Track`, the car's half-width and `margin` inside, through the start
-    (the race starts the car on the centreline's first point), computed once."""
-    from pgmj.tasks.race import CAR
+    (the race starts the car on the centreline's first point), computed once (`pgmj.tasks.track.racing_line`)."""
+    from pgmj.tasks.track import racing_line
 
-    return _line(track, CAR.body_width / 2 + margin)
+    return racing_line(track, margin)
 
 
 @functools.lru_cache(maxsize=64)

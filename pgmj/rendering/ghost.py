@@ -1,4 +1,4 @@
-"""What pgmj draws into a MuJoCo scene besides the model: polylines, boxes, and `BicycleGhost`, a reference
+"""What pgmj draws into a MuJoCo scene besides the model: polylines, segments, boxes, and `BicycleGhost`, a reference
 model's predicted car drawn beside the MuJoCo car (``pgmj video`` on the car tasks)."""
 
 import dataclasses
@@ -7,12 +7,19 @@ import mujoco
 import numpy as np
 
 
-def _add_geom(scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
+def _add_geom(scene: mujoco.MjvScene, geoms=None) -> mujoco.MjvGeom | None:
+    """The scene's next free geom, counted in; None when it is full. `geoms`: `_all_geoms(scene)`, fetched once."""
     if scene.ngeom >= scene.maxgeom:
         return None
-    geom = scene.geoms[scene.ngeom]
+    geom = (_all_geoms(scene) if geoms is None else geoms)[scene.ngeom]
     scene.ngeom += 1
     return geom
+
+
+def _all_geoms(scene: mujoco.MjvScene):
+    """Every one of the scene's `maxgeom` geoms: MuJoCo's own property, since dm_control's scene (a
+    `dm_control.mujoco.wrapper.MjvScene`, what its ``scene_callback`` gets) shows only the first ``ngeom``."""
+    return mujoco.MjvScene.geoms.__get__(scene)
 
 
 def add_path(scene: mujoco.MjvScene, points: np.ndarray, rgba, width_px: float = 3.0, max_segments: int = 400):
@@ -22,13 +29,19 @@ def add_path(scene: mujoco.MjvScene, points: np.ndarray, rgba, width_px: float =
         return
     stride = max(1, int(np.ceil((len(points) - 1) / max_segments)))
     points = np.concatenate([points[::stride], points[-1:]])
+    add_segments(scene, points[:-1], points[1:], rgba, width_px)
+
+
+def add_segments(scene: mujoco.MjvScene, starts: np.ndarray, ends: np.ndarray, rgba, width_px: float = 2.0):
+    """Draws a line geom from each of `starts` (N, 3) to the same row of `ends`, as many as the scene has room for."""
     identity = np.eye(3).ravel()
-    for start, end in zip(points[:-1], points[1:]):
-        geom = _add_geom(scene)
+    rgba = np.asarray(rgba, dtype=np.float32)
+    geoms = _all_geoms(scene)
+    for start, end in zip(np.asarray(starts, dtype=np.float64), np.asarray(ends, dtype=np.float64)):
+        geom = _add_geom(scene, geoms)
         if geom is None:
             return
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), identity,
-                            np.asarray(rgba, dtype=np.float32))
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), identity, rgba)
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width_px, start, end)
         geom.category = mujoco.mjtCatBit.mjCAT_DECOR
 

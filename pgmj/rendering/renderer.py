@@ -74,13 +74,13 @@ class Renderer:
       model: a `mujoco.MjModel` (dm_control's ``physics.model.ptr``).
       width, height: the frame size in pixels.
       preset: ``"fast"`` or ``"quality"`` (see `PRESETS`).
-      max_extra_geoms: room in the scene for decorations (the bicycle ghost).
+      max_extra_geoms: room in the scene for decorations (the bicycle ghost's 901, the race's lines' <= 1800).
     Raises:
       ValueError: a bad size or preset. RenderingUnavailableError: no GL backend works.
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, preset: str = "fast",
-                 max_extra_geoms: int = 1000):
+                 max_extra_geoms: int = 3000):
         if preset not in PRESETS:
             raise ValueError(f"unknown render preset {preset!r}; valid presets: {', '.join(PRESETS)}")
         if not (isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))

@@ -1,6 +1,13 @@
 """How a car on a track is seen: the camera that follows it, the floor's picture under the whole track, the sun
-without shadows, and which camera a frame of a task is drawn from by default (`track_scene` makes the first three
-edits to the car's MJCF).
+without shadows, which camera a frame of a task is drawn from by default (`track_scene` makes the first three
+edits to the car's MJCF), and the racing line drawn over the paint (`track_lines`).
+
+The model paints the track's edges (white) and dashed centreline (yellow) as visual-only meshes
+(`pgmj.tasks.track.track_meshes`). The racing line is not in the model: computing it costs 0.5-1 s a track, some
+fifty times the model's compile, which every env would pay. `track_lines` draws it into a frame's scene instead
+(green, `RACING_LINE_RGBA`), as MuJoCo line geoms of the scene alone, so neither the model nor the physics knows of
+it; ``pgmj video`` and the race's Gymnasium render both draw it. Under a camera that looks down it draws only the
+line within the frame's reach (the follow camera sees ~10 m of it), so a frame costs a few dozen segments.
 
 ``follow_car`` rides on the car's chassis, heading up: it looks straight down from `follow_height` over a point
 ahead of the car, so that the car sits in the frame's lower half with the track ahead of it and both of the
@@ -19,6 +26,8 @@ import math
 import mujoco
 import numpy as np
 
+from pgmj.rendering.ghost import add_segments
+
 FOLLOW_CAMERA = "follow_car"
 FOLLOW_FOVY = 45.0  # degrees: MuJoCo's default vertical field of view
 FOLLOW_VIEW_WIDTHS = 2.4  # track widths (edge to edge, at the widest) across the frame's short side
@@ -26,6 +35,11 @@ FOLLOW_HEIGHT_RANGE = (3.0, 30.0)  # m
 FOLLOW_AHEAD = 0.2  # of the view's height: the car sits this far below the frame's centre
 FLOOR_HALF_SIZE = 60.0  # m: the car model's floor plane, half its side
 FLOOR_MARGIN = 20.0  # m of floor beyond the track's farthest point
+RACING_LINE_RGBA = (0.2, 0.9, 0.35, 1.0)  # green: apart from the paint's white and yellow and the ghost's colours
+EDGE_RGBA = (0.95, 0.95, 0.95, 1.0)  # the paint's white (`track_edge`), for edges drawn without the paint
+LINE_HEIGHT = 0.005  # m: over the paint's top (3 mm)
+LINE_WIDTH_PX = 2.0
+LINE_MAX_SEGMENTS = 600  # a line's segments in one frame at most (the whole line, seen from far off)
 
 
 def follow_height(half_width: float) -> float:
@@ -70,3 +84,44 @@ def track_scene(xml: str, points, half_width: float, body_centre: float) -> str:
             raise ValueError(f"the car's MJCF has no {old!r} to edit for the track's view")
         xml = xml.replace(old, new, 1)
     return xml
+
+
+def _in_reach(scene: mujoco.MjvScene, points: np.ndarray) -> np.ndarray:
+    """Which `points` (n, 2) a frame of `scene` may show: under a camera that looks (nearly) straight down, those
+    within the frame's half-diagonal (at any aspect up to 2:1, plus 1 m) of the point below its centre; else all."""
+    camera = scene.camera[0]
+    forward, position = np.asarray(camera.forward), np.asarray(camera.pos)
+    if forward[2] > -0.9 or camera.frustum_near <= 0 or position[2] <= 0:
+        return np.ones(len(points), dtype=bool)
+    distance = position[2] / -forward[2]
+    centre = position[:2] + distance * forward[:2]
+    reach = 2.5 * distance * max(abs(camera.frustum_top), abs(camera.frustum_bottom)) / camera.frustum_near + 1.0
+    return np.hypot(*(points - centre).T) <= reach
+
+
+def _add_closed_line(scene: mujoco.MjvScene, points: np.ndarray, rgba, height: float):
+    """Draws the segments of the closed line `points` (n, 2) that the frame may show."""
+    ends = np.roll(points, -1, axis=0)
+    shown = _in_reach(scene, points) | _in_reach(scene, ends)
+    stride = max(1, math.ceil(int(shown.sum()) / LINE_MAX_SEGMENTS))
+    index = np.flatnonzero(shown)
+    starts = index[::stride]
+    finish = np.minimum(starts + stride, len(points)) % len(points)
+    add_segments(scene, np.column_stack((points[starts], np.full(len(starts), height))),
+                 np.column_stack((points[finish], np.full(len(starts), height))), rgba, LINE_WIDTH_PX)
+
+
+def track_lines(line, edges=()):
+    """``decorate(scene)`` drawing the closed racing `line` (n, 2) m in `RACING_LINE_RGBA` and each closed line of
+    `edges` (for a track the model has no paint of, e.g. the race's ``track="train"``) in `EDGE_RGBA`; also a
+    dm_control ``scene_callback(physics, scene)``. The scene's geoms only: the model is untouched."""
+    line = np.asarray(line, dtype=np.float64)
+    edges = [np.asarray(edge, dtype=np.float64) for edge in edges]
+
+    def decorate(*args):
+        scene = args[-1]
+        _add_closed_line(scene, line, RACING_LINE_RGBA, LINE_HEIGHT)
+        for edge in edges:
+            _add_closed_line(scene, edge, EDGE_RGBA, LINE_HEIGHT)
+
+    return decorate

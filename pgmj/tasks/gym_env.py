@@ -10,7 +10,7 @@ behind Gymnasium's API, with no adapter layer in between.
 | reset(seed=s)         | reseeds the task's RandomState with s (dm_control tasks draw their starts from it) |
 | metadata render_fps   | 1 / control_timestep, this instance's own (no class-level value shared by ids)  |
 | info                  | the task's ``step_info()`` where it has one (the race: laps, lap times, progress), else empty |
-| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)`, by default from the car's ``follow_car`` camera where the model has one; a reference world (``bicycle/*``) draws the MuJoCo car posed at its state |
+| render                | ``rgb_array`` or ``depth_array``: `dm_control.mujoco.Physics.render(**render_kwargs)`, by default from the car's ``follow_car`` camera where the model has one; a reference world (``bicycle/*``) draws the MuJoCo car posed at its state; the race draws its racing line too (`Race.scene_decoration`) |
 
 Shimmy (`shimmy.DmControlCompatibilityV0`) adapts any dm_env; this class is the same mapping for pgmj's
 tasks without Shimmy's per-step conversions (measured by scripts/bench_env.py), and with an episode length
@@ -118,6 +118,9 @@ class TaskEnv(gymnasium.Env):
                 scene = physics.posed() if hasattr(physics, "posed") else physics
                 self._default_camera = track_view.default_camera(scene.model.ptr)
             kwargs = {**kwargs, "camera_id": self._default_camera}
+        task = self._env.task
+        if hasattr(task, "scene_decoration") and "scene_callback" not in kwargs:  # the race: its racing line
+            kwargs = {**kwargs, "scene_callback": task.scene_decoration()}
         return physics.render(depth=self.render_mode == "depth_array", **kwargs)
 
     def close(self) -> None:

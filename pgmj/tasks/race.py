@@ -239,6 +239,13 @@ class Race(f1tenth.CarTask):
         """Where the car left the track this episode: its corner, the edge, the arc (m) and the time (s); None."""
         return self._left_track
 
+    def scene_decoration(self):
+        """``decorate(scene)`` drawing this episode's track's racing line into a frame (its edges too on train
+        tracks, which the model has no paint of): `pgmj.tasks.track.track_decoration`; render-only."""
+        from pgmj.tasks.track import track_decoration
+
+        return track_decoration(self.track, painted=not self.draws_train_tracks)
+
 
 def lidar_xml(xml: str, track: Track, rays: int) -> str:
     """The car's MJCF with the track's walls and `rays` rangefinders at `LIDAR_MOUNT`, right to left."""

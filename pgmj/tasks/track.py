@@ -6,7 +6,7 @@ finds the nearest centreline sample, searching near the last answer first.
 `peanut_centreline` is the default loop; `generated_centreline` a race track from a seed
 (`pgmj.tasks.race` names the benchmark set); `Track.from_csv` reads a centreline with its
 widths (``# x_m, y_m, w_tr_right_m, w_tr_left_m``); `track_meshes` draws the edges and
-dashed centreline as two visual-only meshes.
+dashed centreline as two visual-only meshes; `racing_line` is the track's minimum-curvature line, computed once.
 """
 
 import functools
@@ -70,6 +70,11 @@ class Track:
         if tightest * FULL_LOCK_RADIUS > 1.0:
             warnings.warn(f"the centreline bends at a radius of {1 / tightest:.2f} m somewhere, tighter than the car's"
                           f" full-lock radius of {FULL_LOCK_RADIUS:.2f} m: no car can follow it there", stacklevel=2)
+
+    def edge_lines(self) -> tuple:
+        """The (left, right) edges as closed lines, each (N, 2) m: the centreline moved out by its widths."""
+        normal = np.stack((-self.tangent[:, 1], self.tangent[:, 0]), axis=1)
+        return self.points + self.widths[:, 1:] * normal, self.points - self.widths[:, :1] * normal
 
     NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
 
@@ -341,30 +346,57 @@ def strip_mesh(name, quads, height=0.002) -> str:
     return f'    <mesh name="{name}" vertex="{vertex}" face="{face}" inertia="shell"/>'
 
 
-def track_meshes(track: Track, segments=72) -> tuple:
-    """The lane's edges and dashed centreline, drawn as two visual-only meshes; returns (asset, worldbody)
-    XML. Two geoms rather than one box per dash: each geom costs MuJoCo's kinematics and broad phase every
-    physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
+PAINT_SPACING = 0.5  # m of edge between the paint's strip ends (at least 72 a line): smooth in the tightest bend
+PAINT_HALF_WIDTH = 0.02  # m: half the paint's width
+RACING_LINE_MARGIN = 0.3  # m between the car's side and an edge on the racing line: room for tracking error and yaw
+
+
+def track_meshes(track: Track, spacing=PAINT_SPACING) -> tuple:
+    """The track's two edges (at its own right and left widths) and dashed centreline, drawn as two visual-only
+    meshes; returns (asset, worldbody) XML. Two geoms rather than one box per dash: each geom costs MuJoCo's
+    kinematics and broad phase every physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
     n = len(track.points)
+    segments = max(72, 2 * math.ceil(track.length / (2 * spacing)))  # even: the dashes alternate around the loop
     idx = np.linspace(0, n, segments, endpoint=False).astype(int)
-    half_strip = 0.02  # m: half the paint's width
+    normal = np.stack((-track.tangent[:, 1], track.tangent[:, 0]), axis=1)
+    offsets = {1: track.widths[:, 1], -1: -track.widths[:, 0], 0: np.zeros(n)}  # left +, right −
     strips = {"track_edge": [], "track_centre": []}
     for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
         for k, i in enumerate(idx):
             if side == 0 and k % 2:
                 continue
             j = idx[(k + 1) % len(idx)]
-            ni = np.array((-track.tangent[i, 1], track.tangent[i, 0]))
-            nj = np.array((-track.tangent[j, 1], track.tangent[j, 0]))
-            a = track.points[i] + side * track.half_width * ni
-            b = track.points[j] + side * track.half_width * nj
+            a = track.points[i] + offsets[side][i] * normal[i]
+            b = track.points[j] + offsets[side][j] * normal[j]
             along = (b - a) / np.hypot(*(b - a))
-            across = np.array((-along[1], along[0])) * half_strip
+            across = np.array((-along[1], along[0])) * PAINT_HALF_WIDTH
             strips[material].append((a - across, b - across, b + across, a + across))
     assets = "\n".join(strip_mesh(material, quads) for material, quads in strips.items())
     geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
                       f'conaffinity="0" material="{material}"/>' for material in strips)
     return assets, geoms
+
+
+def racing_line(track: Track, margin=RACING_LINE_MARGIN):
+    """The track's minimum-curvature racing line (`pgmj.reference.racing_line.RacingLine`), the car's half-width
+    and `margin` inside both edges, through the start (where the race starts the car): the line the racing-line
+    follower drives (`pgmj.drivers.racing_line`) and the renders draw. Computed once a track (about 0.5-1 s)."""
+    return _racing_line(track, F1TENTH.body_width / 2 + float(margin))
+
+
+def track_decoration(track: Track, painted: bool = True):
+    """``decorate(scene)`` (also a dm_control ``scene_callback``) drawing `track`'s racing line into a frame, and its
+    edges too where the model has no paint of it (`painted` False): `pgmj.rendering.track_view.track_lines`."""
+    from pgmj.rendering import track_view
+
+    return track_view.track_lines(racing_line(track).points, () if painted else track.edge_lines())
+
+
+@functools.lru_cache(maxsize=64)
+def _racing_line(track: Track, keep_in: float):
+    from pgmj.reference.racing_line import minimum_curvature_line
+
+    return minimum_curvature_line(track.points, track.widths, keep_in, through_start=True)
 
 
 def wall_meshes(track: Track, height=0.3, thickness=0.05, spacing=0.5) -> tuple:
