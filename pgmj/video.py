@@ -303,7 +303,8 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     `task_kwargs` are the task's settings (over a run's own, of which `warn` hears each one changed; see
     `load_task_policy`). Returns a dict: path, frames, fps, width, height, returns (one per episode, as filmed), and
     filmed_steps, episode_lengths and episode_returns: the whole episodes, which `max_steps` may
-    have cut short on film.
+    have cut short on film; the race's also lap_times (s, a list an episode), finished, left_track (the arc m where
+    the car left it, or None) and rear_axle_paths ((x, y) m a step, an episode's list).
     Raises ValueError / FileNotFoundError for bad arguments (one sentence each).
     """
     if episodes < 1:
@@ -348,6 +349,11 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     result["filmed_steps"] = [len(episode.returns) - 1 for episode in recorded]
     result["episode_lengths"] = [len(episode.returns) - 1 for episode in whole]
     result["episode_returns"] = [float(episode.returns[-1]) for episode in whole]
+    if task_name == "race":  # each whole episode's laps, and the rear axle's path (x, y) m, a row a step
+        result["lap_times"] = [[float(t) for t in episode.info["lap_times"]] for episode in whole]
+        result["finished"] = [bool(episode.info["is_success"]) for episode in whole]
+        result["left_track"] = [episode.info["left_arc"] if episode.info["off_track"] else None for episode in whole]
+        result["rear_axle_paths"] = [np.round(episode.truth[:, :2], 4).tolist() for episode in whole]
     return result
 
 

@@ -117,26 +117,36 @@ def lap_times(tracks, drivers, floors, title: str):
     return figure
 
 
-def laps_on_track(centreline, half_width, laps, title: str):
-    """A track map: the centreline and both edges (`centreline` (n, 2) m, `half_width` m or per point), and each
-    lap's path {label: (m, 2) xy} drawn over it."""
+def laps_on_track(centreline, half_width, laps, title: str, racing_line=None):
+    """A track map: the centreline (dotted) and both edges (`centreline` (n, 2) m; `half_width` m, per point (n,),
+    or (right, left) per point (n, 2)), the `racing_line` (m, 2) m where given (green, as the renders draw it), and
+    each lap's path {label: (k, 2) xy} drawn over it, its start a dot."""
     import numpy as np
 
+    from pgmj.rendering.track_view import RACING_LINE_RGBA
+
     points = np.asarray(centreline, dtype=float)
-    tangent = np.gradient(points, axis=0)
+    tangent = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)  # closed: the first point's neighbours wrap
     normal = np.stack((-tangent[:, 1], tangent[:, 0]), axis=1) / np.linalg.norm(tangent, axis=1, keepdims=True)
-    width = np.broadcast_to(np.asarray(half_width, dtype=float), (len(points),))[:, None]
+    widths = np.asarray(half_width, dtype=float)
+    widths = np.broadcast_to(widths.reshape(-1, 1) if widths.ndim == 1 else widths, (len(points), 2))
+    closed = lambda line: np.vstack((line, line[:1]))  # noqa: E731
     figure, ax = subplots(figsize=(5.0, 5.0), dpi=100)
-    ax.plot(*points.T, color="grey", lw=0.8, ls=":")
-    for side in (-1, 1):
-        ax.plot(*(points + side * width * normal).T, color="black", lw=1)
+    ax.plot(*closed(points).T, color="grey", lw=0.8, ls=":")
+    for edge in (points - widths[:, :1] * normal, points + widths[:, 1:] * normal):
+        ax.plot(*closed(edge).T, color="black", lw=1)
+    if racing_line is not None:
+        ax.plot(*closed(np.asarray(racing_line, dtype=float)).T, color=RACING_LINE_RGBA[:3], lw=1.0, alpha=0.8,
+                label="racing line")
     for label, path in laps.items():
-        ax.plot(*np.asarray(path, dtype=float).T, lw=1.2, label=label)
+        path = np.asarray(path, dtype=float)
+        (drawn,) = ax.plot(*path.T, lw=1.2, label=label)
+        ax.plot(*path[0], "o", color=drawn.get_color(), ms=3)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)", fontsize=8)
     ax.set_ylabel("y (m)", fontsize=8)
     ax.set_title(title, fontsize=10)
-    if laps:
+    if laps or racing_line is not None:
         ax.legend(fontsize=7)
     return figure
 

@@ -505,17 +505,15 @@ def lap_time_figure(part, out):
 
 
 def track_map_figure(part, out):
-    """The race laps drawn on the track map (`pgmj.rendering.figures.laps_on_track`) where the race section has
-    each driver's path on a track ({"paths": {track: {driver: [[x, y], ...]}}}); None where it has not."""
-    from pgmj.rendering.figures import laps_on_track
-    from pgmj.tasks.race import race_track
+    """The race laps drawn on the track map with its racing line (`pgmj.study.race_films.lap_map`) where the race
+    section has each driver's path on a track ({"paths": {track: {driver: [[x, y], ...]}}}); None where it has not."""
+    from pgmj.study.race_films import lap_map
 
     paths = part.get("paths")
     if not paths:
         return None
     name, drivers = next(iter(paths.items()))
-    track = race_track(name)
-    _write_png(laps_on_track(track.points, track.half_width, drivers, f"{name}: each driver's laps"), out / RACE_MAP)
+    lap_map(out / RACE_MAP, name, drivers, f"{name}: each driver's laps")
     return RACE_MAP
 
 
