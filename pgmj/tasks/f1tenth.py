@@ -207,20 +207,23 @@ class Physics(pgmj_base.Physics):
             self.tyre.reset()
 
 
-def car_xml(track: Track, tyre: str = "slip") -> str:
-    """The car's MJCF with `track`'s paint in it (two visual-only meshes)."""
+def car_xml(track: Track, tyre: str = "slip", paint: bool = True) -> str:
+    """The car's MJCF seen on `track` (`pgmj.rendering.track_view.track_scene`), with the track's paint in it (two
+    visual-only meshes) unless `paint` is False (the race's train tracks, a different one each episode)."""
     from pgmj.rendering import track_view
 
-    assets, geoms = track_meshes(track)
-    xml = model_path(vehicle.model_filename(tyre)).read_text().replace("  </asset>", assets + "\n  </asset>", 1)
-    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+    xml = model_path(vehicle.model_filename(tyre)).read_text()
+    if paint:
+        assets, geoms = track_meshes(track)
+        xml = xml.replace("  </asset>", assets + "\n  </asset>", 1)
+        xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
     return track_view.track_scene(xml, track.points, float(track.widths.max()), CAR.wheelbase / 2)
 
 
-def _physics(track: Track = None, tyre: str = "slip") -> Physics:
+def _physics(track: Track = None, tyre: str = "slip", paint: bool = True) -> Physics:
     if track is None:
         return Physics.from_xml_path(str(model_path(vehicle.model_filename(tyre))))
-    return Physics.from_xml_string(car_xml(track, tyre))
+    return Physics.from_xml_string(car_xml(track, tyre, paint))
 
 
 class _Car(pgmj_base.Task):

@@ -117,7 +117,8 @@ class Race(f1tenth.CarTask):
     | Truncation  | discount 1 at ``time_limit`` (`time_limit_for`: 60 s, or the laps at 2 m/s where longer); control at 50 Hz, as the lane |
 
     ``track="train"`` draws one of `TRAIN_TRACKS` at each reset from the task's random state (the car's paint
-    is left out then, being one track's; no ``lidar``, whose walls are one track's too).
+    is left out then, being one track's, and a frame draws the episode's edges instead; no ``lidar``, whose walls
+    are one track's too).
 
     `step_info()` gives the laps completed, each lap's time (s, interpolated to the step), the progress, whether
     the car is off the track and where it left (``left_corner``, ``left_edge``, ``left_arc``; the task's
@@ -291,6 +292,7 @@ def race(time_limit=None, random=None, environment_kwargs=None, tyre=f1tenth.DEF
     if task.lidar:
         physics = LidarPhysics.from_xml_string(lidar_xml(f1tenth.car_xml(task.track, tyre), task.track, task.lidar))
     else:
-        physics = f1tenth.car_physics(None if task.draws_train_tracks else task.track, tyre)
+        # train tracks: the follow camera and floor of the first, no paint (`Race.scene_decoration` draws each one)
+        physics = f1tenth.car_physics(task.track, tyre, paint=not task.draws_train_tracks)
     return pgmj_base.Environment(physics, task, time_limit=task.time_limit if time_limit is None else time_limit,
                                  control_timestep=task.control_timestep, **(environment_kwargs or {}))
