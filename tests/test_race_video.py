@@ -157,7 +157,8 @@ def test_the_paint_follows_the_tracks_own_right_and_left_widths():
     track = Track(circle, 1.0, widths=np.column_stack((np.full(400, 0.6), np.full(400, 1.4))))
     assets, _ = track_meshes(track)
     edge = next(line for line in assets.splitlines() if 'name="track_edge"' in line)
-    vertices = np.array(edge.split('vertex="')[1].split('"')[0].split(), dtype=float).reshape(-1, 3)
+    scale = np.array(edge.split('scale="')[1].split('"')[0].split(), dtype=float)
+    vertices = np.array(edge.split('vertex="')[1].split('"')[0].split(), dtype=float).reshape(-1, 3) * scale
     radii = np.hypot(vertices[:, 0], vertices[:, 1])
     outer, inner = radii[radii > 4.0], radii[radii < 4.0]  # counter-clockwise: the left edge is the inner one
     print(f"edge paint radii: {inner.min():.3f}-{inner.max():.3f} m and {outer.min():.3f}-{outer.max():.3f} m")

@@ -40,6 +40,7 @@ EDGE_RGBA = (0.95, 0.95, 0.95, 1.0)  # the paint's white (`track_edge`), for edg
 LINE_HEIGHT = 0.005  # m: over the paint's top (3 mm)
 LINE_WIDTH_PX = 2.0
 LINE_MAX_SEGMENTS = 600  # a line's segments in one frame at most (the whole line, seen from far off)
+LINE_SPACING = 0.3  # m between a drawn line's vertices: within 1 cm of the line in a 1.2 m bend (sagitta L²/8r)
 
 
 def follow_height(half_width: float) -> float:
@@ -88,14 +89,14 @@ def track_scene(xml: str, points, half_width: float, body_centre: float) -> str:
 
 def _in_reach(scene: mujoco.MjvScene, points: np.ndarray) -> np.ndarray:
     """Which `points` (n, 2) a frame of `scene` may show: under a camera that looks (nearly) straight down, those
-    within the frame's half-diagonal (at any aspect up to 2:1, plus 1 m) of the point below its centre; else all."""
+    within the frame's half-diagonal (at any aspect up to 16:9, plus 1 m) of the point below its centre; else all."""
     camera = scene.camera[0]
     forward, position = np.asarray(camera.forward), np.asarray(camera.pos)
     if forward[2] > -0.9 or camera.frustum_near <= 0 or position[2] <= 0:
         return np.ones(len(points), dtype=bool)
     distance = position[2] / -forward[2]
     centre = position[:2] + distance * forward[:2]
-    reach = 2.5 * distance * max(abs(camera.frustum_top), abs(camera.frustum_bottom)) / camera.frustum_near + 1.0
+    reach = 2.05 * distance * max(abs(camera.frustum_top), abs(camera.frustum_bottom)) / camera.frustum_near + 1.0
     return np.hypot(*(points - centre).T) <= reach
 
 
@@ -111,12 +112,18 @@ def _add_closed_line(scene: mujoco.MjvScene, points: np.ndarray, rgba, height: f
                  np.column_stack((points[finish], np.full(len(starts), height))), rgba, LINE_WIDTH_PX)
 
 
+def _every(points) -> np.ndarray:
+    """A closed line's points about `LINE_SPACING` apart (every k-th of a line sampled more densely)."""
+    points = np.asarray(points, dtype=np.float64)
+    spacing = float(np.hypot(*np.diff(points, axis=0).T).mean())
+    return points[::max(1, int(LINE_SPACING / spacing))]
+
+
 def track_lines(line, edges=()):
     """``decorate(scene)`` drawing the closed racing `line` (n, 2) m in `RACING_LINE_RGBA` and each closed line of
     `edges` (for a track the model has no paint of, e.g. the race's ``track="train"``) in `EDGE_RGBA`; also a
     dm_control ``scene_callback(physics, scene)``. The scene's geoms only: the model is untouched."""
-    line = np.asarray(line, dtype=np.float64)
-    edges = [np.asarray(edge, dtype=np.float64) for edge in edges]
+    line, edges = _every(line), [_every(edge) for edge in edges]
 
     def decorate(*args):
         scene = args[-1]

@@ -330,8 +330,7 @@ def _shape_problem(point_bytes: bytes, width_bytes: bytes, n: int) -> str | None
 
 
 def strip_mesh(name, quads, height=0.002) -> str:
-    """One MJCF mesh of boxes `height` high, each given by its four ground corners (a strip of the lane's paint,
-    or a wall)."""
+    """One MJCF mesh of boxes `height` high, each given by its four ground corners (a wall)."""
     vertices, faces = [], []
     for corners in quads:
         base = len(vertices)
@@ -351,29 +350,45 @@ PAINT_HALF_WIDTH = 0.02  # m: half the paint's width
 RACING_LINE_MARGIN = 0.3  # m between the car's side and an edge on the racing line: room for tracking error and yaw
 
 
+PAINT_HEIGHT = 0.003  # m: the paint's top over the floor
+
+
+def paint_mesh(name, quads, height=PAINT_HEIGHT) -> str:
+    """One MJCF mesh of flat quads facing up at `height` m, each given by its four ground corners (Q, 4, 2)
+    counter-clockwise from above: the paint, drawn from the cameras above it. Written as integers of 0.1 mm with
+    the mesh's ``scale`` (formatting floats was most of the model's build)."""
+    quads = np.asarray(quads, dtype=np.float64)
+    vertices = np.concatenate((quads, np.full(quads.shape[:2] + (1,), height)), axis=2).reshape(-1, 3)
+    faces = (4 * np.arange(len(quads))[:, None, None] + np.array([[0, 1, 2], [0, 2, 3]])).ravel()
+    vertex = " ".join(map(str, np.rint(vertices * 1e4).astype(np.int64).ravel().tolist()))
+    face = " ".join(map(str, faces.tolist()))
+    return f'    <mesh name="{name}" vertex="{vertex}" face="{face}" scale="1e-4 1e-4 1e-4" inertia="shell"/>'
+
+
 def track_meshes(track: Track, spacing=PAINT_SPACING) -> tuple:
     """The track's two edges (at its own right and left widths) and dashed centreline, drawn as two visual-only
-    meshes; returns (asset, worldbody) XML. Two geoms rather than one box per dash: each geom costs MuJoCo's
-    kinematics and broad phase every physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
+    meshes of flat strips; returns (asset, worldbody) XML. Two geoms rather than one box per dash: each geom costs
+    MuJoCo's kinematics and broad phase every physics step (measured: 180 box geoms made the car's step 1.8x
+    slower)."""
     n = len(track.points)
     segments = max(72, 2 * math.ceil(track.length / (2 * spacing)))  # even: the dashes alternate around the loop
     idx = np.linspace(0, n, segments, endpoint=False).astype(int)
     normal = np.stack((-track.tangent[:, 1], track.tangent[:, 0]), axis=1)
-    offsets = {1: track.widths[:, 1], -1: -track.widths[:, 0], 0: np.zeros(n)}  # left +, right −
-    strips = {"track_edge": [], "track_centre": []}
-    for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
-        for k, i in enumerate(idx):
-            if side == 0 and k % 2:
-                continue
-            j = idx[(k + 1) % len(idx)]
-            a = track.points[i] + offsets[side][i] * normal[i]
-            b = track.points[j] + offsets[side][j] * normal[j]
-            along = (b - a) / np.hypot(*(b - a))
-            across = np.array((-along[1], along[0])) * PAINT_HALF_WIDTH
-            strips[material].append((a - across, b - across, b + across, a + across))
-    assets = "\n".join(strip_mesh(material, quads) for material, quads in strips.items())
-    geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
-                      f'conaffinity="0" material="{material}"/>' for material in strips)
+
+    def strips(offset, every=1):
+        """The quads of the line `offset` m left of the centreline, from each `every`-th sample of `idx` to the next."""
+        i, j = idx[::every], np.roll(idx, -1)[::every]
+        a = track.points[i] + offset[i, None] * normal[i]
+        b = track.points[j] + offset[j, None] * normal[j]
+        along = (b - a) / np.hypot(*(b - a).T)[:, None]
+        across = np.stack((-along[:, 1], along[:, 0]), axis=1) * PAINT_HALF_WIDTH
+        return np.stack((a - across, b - across, b + across, a + across), axis=1)
+
+    paint = {"track_edge": np.concatenate((strips(track.widths[:, 1]), strips(-track.widths[:, 0]))),
+             "track_centre": strips(np.zeros(n), every=2)}
+    assets = "\n".join(paint_mesh(material, quads) for material, quads in paint.items())
+    geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" contype="0" '
+                      f'conaffinity="0" material="{material}"/>' for material in paint)
     return assets, geoms
 
 
