@@ -3,6 +3,7 @@
     pgmj video --task cartpole/balance --policy scripted --out videos/cartpole.mp4
     pgmj video --task f1tenth/drive --policy scripted --camera top_down --out videos/eight.gif
     pgmj video --task cartpole/balance_v0 --policy runs/ac0 --episodes 3 --out videos/ac0.mp4
+    pgmj video --task f1tenth/race --track ginkgo --laps 1 --out videos/ginkgo.mp4
 
 An export first rolls the episodes out, recording the state of every control
 step, then renders the recorded states with one reused `pgmj.rendering.renderer.Renderer`
@@ -15,7 +16,8 @@ final name, nor replaces a good one.
 Playback is real time: fps = 1 / control period unless ``--fps`` is given
 (a GIF keeps real time by keeping every k-th frame, since GIF viewers do not
 play faster than 50 frames/s). Car videos draw the kinematic bicycle's
-prediction for the same inputs into the scene (`pgmj.rendering.ghost.BicycleGhost`).
+prediction for the same inputs into the scene (`pgmj.rendering.ghost.BicycleGhost`), and a race's frames
+its racing line (the task's `scene_decoration`, under the ghost; the edges are the model's paint).
 
 Scripted policies (``--policy scripted``) are those of `pgmj.scripted`.
 """
@@ -383,7 +385,25 @@ def add_arguments(parser):
                         help="the task's settings as a JSON object, e.g. '{\"track\": \"ginkgo\", \"lidar\": 8}' "
                              "(default: a run's own, from its config.json; a setting given here overrides the run's, "
                              "with a warning)")
+    parser.add_argument("--track", type=race_track_argument, metavar="NAME|SEED|FILE.csv",
+                        help="the race's track (a benchmark name, a generator seed or an f1tenth_racetracks CSV); "
+                             "short for --task-kwargs '{\"track\": ...}'")
+    parser.add_argument("--laps", type=int, help="the race's laps (default: the task's); short for --task-kwargs")
     parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
+
+
+def race_track_argument(text: str):
+    """``--track``: a generator seed as an int, else the name or CSV path as given (the race judges it)."""
+    return int(text) if text.lstrip("-").isdigit() else text
+
+
+def _flag_kwargs(args) -> dict | None:
+    """--task-kwargs with --track and --laps laid over it (None when none is given)."""
+    given = {name: getattr(args, name, None) for name in ("track", "laps")}
+    given = {name: value for name, value in given.items() if value is not None}
+    if not given:
+        return args.task_kwargs
+    return {**(args.task_kwargs or {}), **given}
 
 
 def run(args) -> int:
@@ -391,7 +411,7 @@ def run(args) -> int:
         result = export_video(args.task, args.out, policy=args.policy, episodes=args.episodes, camera=args.camera,
                               width=args.width, height=args.height, fps=args.fps, seed=args.seed,
                               preset=args.preset, overlay=not args.no_overlay, ghost=not args.no_ghost,
-                              max_steps=args.max_steps, tyre=args.tyre, task_kwargs=args.task_kwargs,
+                              max_steps=args.max_steps, tyre=args.tyre, task_kwargs=_flag_kwargs(args),
                               warn=lambda message: print(message, file=sys.stderr))
     except render.RenderingUnavailableError as error:
         print(f"pgmj video: error: {error}", file=sys.stderr)
@@ -399,4 +419,7 @@ def run(args) -> int:
     returns = ", ".join(f"{r:.1f}" for r in result["returns"])
     print(f"wrote {result['path']}: {result['frames']} frames, {result['width']}x{result['height']} "
           f"at {result['fps']:g} fps; episode returns {returns}")
+    for times, finished in zip(result.get("lap_times", ()), result.get("finished", ())):
+        laps = ", ".join(f"{t:.2f} s" for t in times) or "none"
+        print(f"  laps: {laps}{'' if finished else ' (unfinished: the car left the track or ran out of time)'}")
     return 0

@@ -208,3 +208,15 @@ def test_film_lap_of_a_bad_track_is_one_sentence_and_writes_nothing(tmp_path):
     with pytest.raises(ValueError, match="track must be one of"):
         film_lap(tmp_path / "x.mp4", "scripted", "nowhere", width=64, height=48)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_pgmj_video_takes_the_races_track_and_laps_and_prints_the_lap_times(tmp_path, capsys):
+    out = tmp_path / "lap.mp4"
+    # a seed (101: alder's) as --track; --max-steps films 3 steps, the whole lap is replayed for its time
+    assert cli.main(["video", "--task", "f1tenth/race", "--track", "101", "--laps", "1", "--max-steps", "3",
+                     "--width", "64", "--height", "48", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    print(printed)
+    assert "laps: " in printed and " s" in printed.split("laps: ")[1] and "unfinished" not in printed
+    assert cli.main(["video", "--task", "f1tenth/race", "--laps", "0", "--out", str(tmp_path / "x.mp4")]) == 2
+    assert "laps must be a positive integer" in capsys.readouterr().err and not (tmp_path / "x.mp4").exists()
