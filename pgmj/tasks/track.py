@@ -401,10 +401,18 @@ def racing_line(track: Track, margin=RACING_LINE_MARGIN):
 
 def track_decoration(track: Track, painted: bool = True):
     """``decorate(scene)`` (also a dm_control ``scene_callback``) drawing `track`'s racing line into a frame, and its
-    edges too where the model has no paint of it (`painted` False): `pgmj.rendering.track_view.track_lines`."""
+    edges too where the model has no paint of it (`painted` False): `pgmj.rendering.track_view.track_lines`. The
+    line is computed at the first frame drawn, so that an episode recorded and never drawn does not wait for it."""
     from pgmj.rendering import track_view
 
-    return track_view.track_lines(racing_line(track).points, () if painted else track.edge_lines())
+    lines = []
+
+    def decorate(*args):
+        if not lines:
+            lines.append(track_view.track_lines(racing_line(track).points, () if painted else track.edge_lines()))
+        lines[0](*args)
+
+    return decorate
 
 
 @functools.lru_cache(maxsize=64)
