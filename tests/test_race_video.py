@@ -189,7 +189,7 @@ def oval_csv(tmp_path_factory):
 
 
 def test_one_lap_of_the_baseline_is_filmed_and_drawn_over_the_track_map(oval_csv, tmp_path):
-    from pgmj.study.race_films import race_films
+    from pgmj.study.race_films import race_films, report_lines
 
     out = tmp_path / "report"
     made = race_films(out, out / "videos", str(oval_csv), {"baseline": "scripted"}, quick=True)
@@ -200,6 +200,12 @@ def test_one_lap_of_the_baseline_is_filmed_and_drawn_over_the_track_map(oval_csv
     assert (out / made["map"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     leftovers = [p.name for p in out.rglob("*") if p.name.startswith(".") or ".tmp" in p.name]
     assert leftovers == []
+    lines = "\n".join(report_lines(made))
+    ratio = film["lap_time"] / made["floor"]["from_rest"]
+    print(lines)
+    assert f"{ratio:.2f} × the floor" in lines and 1.0 < ratio < 1.5
+    assert f"]({made['map']})" in lines and f"]({film['gif']})" in lines and f"]({film['link']})" in lines
+    assert report_lines(None) == []
 
 
 def test_film_lap_of_a_bad_track_is_one_sentence_and_writes_nothing(tmp_path):

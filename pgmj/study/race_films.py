@@ -1,6 +1,6 @@
 """What the report shows of the race: one lap of a driver or trained policy on a track, filmed with its edges and
 racing line (`film_lap`), and given laps drawn over the track's map (`lap_map`); `race_films` does both for the
-best policy and the baseline.
+best policy and the baseline, and `report_lines` writes them up (each lap beside the track's floor).
 
     film = film_lap(out / "videos" / "ginkgo-ppo.mp4", "runs/race-ppo-3", "ginkgo")
     lap_map(out / "race-laps.png", "ginkgo", {"PPO": film["path_xy"]})
@@ -58,13 +58,15 @@ def race_films(out, videos, track, policies: dict, seed: int = 0, quick: bool = 
     "scripted"}) on `track` filmed into `videos` (``OUT.name-race-TRACK-LABEL.mp4``, with a short GIF beside it), and
     their laps drawn over the track map (``OUT/race-laps-TRACK.png``). `quick`: 320 x 240 frames, else 640 x 480.
 
-    Returns {"track", "map": the PNG's path relative to `out`, "films": [one dict a policy: label, policy, link and
-    gif (relative to `out`), lap_time, finished, left_track, frames; or label, policy, error]}: a failed film is
-    reported, and the others still made.
+    Returns {"track", "floor": {"from_rest": s, "flying": s}, "map": the PNG's path relative to `out`, "films":
+    [one dict a policy: label, policy, link and gif (relative to `out`), lap_time, finished, left_track, frames,
+    width, height; or label, policy, error]}: a failed film is reported, and the others still made.
     """
     import os
 
+    from pgmj.drivers.racing_line import track_floor
     from pgmj.study import gifs
+    from pgmj.tasks.race import race_track
 
     out, videos = Path(out), Path(videos)
     videos.mkdir(parents=True, exist_ok=True)
@@ -83,6 +85,34 @@ def race_films(out, videos, track, policies: dict, seed: int = 0, quick: bool = 
         laps[label] = film["path_xy"]
         films.append({"label": label, "policy": str(policy), "link": os.path.relpath(path, out),
                       "gif": os.path.relpath(gif, out), "lap_time": film["lap_time"], "finished": film["finished"],
-                      "left_track": film["left_track"], "frames": film["frames"]})
+                      "left_track": film["left_track"], "frames": film["frames"], "width": width, "height": height})
     figure = lap_map(out / f"race-laps-{stem}.png", track, laps)
-    return {"track": str(track), "map": os.path.relpath(figure, out), "films": films}
+    return {"track": str(track), "floor": track_floor(race_track(track)).as_dict(),
+            "map": os.path.relpath(figure, out), "films": films}
+
+
+def report_lines(part) -> list[str]:
+    """The report's lines for `race_films`'s result: each lap's film with its time beside the track's floor from
+    rest, the GIFs, and the map; none for an absent part."""
+    if not part:
+        return []
+    floor = part["floor"]["from_rest"]
+    lines = [f"## One lap of the race on {Path(part['track']).stem}", "",
+             f"From rest, filmed from the camera that follows the car: the track's edges white, its centreline dashed"
+             f" yellow, the racing line green. The track's floor from rest: {floor:.2f} s.", ""]
+    for film in part["films"]:
+        if "error" in film:
+            lines.append(f"- {film['label']} (`{film['policy']}`): not made ({film['error']})")
+            continue
+        if film["finished"]:
+            lap = f"lapped in {film['lap_time']:.2f} s, {film['lap_time'] / floor:.2f} × the floor"
+        elif film["left_track"] is not None:
+            lap = f"left the track {film['left_track']:.1f} m along the centreline"
+        else:
+            lap = "did not finish the lap in the time limit"
+        lines.append(f"- [{film['label']}: {lap}]({film['link']}) (`{film['policy']}`), {film['frames']} frames at"
+                     f" {film['width']}×{film['height']}")
+    gifs = [film for film in part["films"] if film.get("gif")]
+    if gifs:
+        lines += ["", " ".join(f"![{film['label']}, its first seconds]({film['gif']})" for film in gifs)]
+    return lines + ["", f"![each lap over the track map]({part['map']})", ""]
