@@ -37,7 +37,7 @@ from pgmj.reference import vehicle
 from pgmj.tasks import f1tenth, load  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
 from pgmj.tasks import base as pgmj_base  # noqa: E402
-from pgmj.tasks.track import track_meshes  # noqa: E402
+from pgmj.tasks.paint import track_meshes  # noqa: E402
 
 BEFORE_LIMIT = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_5e15184.xml"
 BEFORE_RACING = pathlib.Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "f1tenth_slip_a0e12d3.xml"

@@ -17,7 +17,8 @@ from pgmj.rendering.figures import laps_on_track
 from pgmj.tasks import base as pgmj_base
 from pgmj.tasks import f1tenth
 from pgmj.tasks.race import Race, race_track
-from pgmj.tasks.track import Track, racing_line, track_meshes
+from pgmj.tasks.paint import track_meshes
+from pgmj.tasks.track import Track, racing_line
 
 WIDTH, HEIGHT = 320, 240
 

@@ -3,8 +3,8 @@ without shadows, which camera a frame of a task is drawn from by default (`track
 edits to the car's MJCF), and the racing line drawn over the paint (`track_lines`).
 
 The model paints the track's edges (white) and dashed centreline (yellow) as visual-only meshes
-(`pgmj.tasks.track.track_meshes`). The racing line is not in the model: computing it costs 0.5-1 s a track, some
-fifty times the model's compile, which every env would pay. `track_lines` draws it into a frame's scene instead
+(`pgmj.tasks.paint.track_meshes`). The racing line is not in the model: computing it costs 0.5-2 s a track,
+hundreds of times the painted model's build (2-6 ms), which every env would pay. `track_lines` draws it into a frame's scene instead
 (green, `RACING_LINE_RGBA`), as MuJoCo line geoms of the scene alone, so neither the model nor the physics knows of
 it; ``pgmj video`` and the race's Gymnasium render both draw it. Under a camera that looks down it draws only the
 line within the frame's reach (the follow camera sees ~10 m of it), so a frame costs a few dozen segments.
@@ -116,7 +116,7 @@ def _every(points) -> np.ndarray:
     """A closed line's points about `LINE_SPACING` apart (every k-th of a line sampled more densely)."""
     points = np.asarray(points, dtype=np.float64)
     spacing = float(np.hypot(*np.diff(points, axis=0).T).mean())
-    return points[::max(1, int(LINE_SPACING / spacing))]
+    return points[::max(1, round(LINE_SPACING / spacing))]
 
 
 def track_lines(line, edges=()):

@@ -48,7 +48,8 @@ from dm_env import specs  # noqa: E402
 from pgmj.reference import bicycle, vehicle  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
 from pgmj.tasks.tyre import LoadFollowingTyre  # noqa: E402
-from pgmj.tasks.track import Track, peanut_centreline, track_meshes  # noqa: E402,F401  (Track: the lane's, public here too)
+from pgmj.tasks.paint import track_meshes  # noqa: E402
+from pgmj.tasks.track import Track, peanut_centreline  # noqa: E402,F401  (Track: the lane's, public here too)
 
 SUITE = containers.TaggedTasks()
 

@@ -242,15 +242,15 @@ class Race(f1tenth.CarTask):
 
     def scene_decoration(self):
         """``decorate(scene)`` drawing this episode's track's racing line into a frame (its edges too on train
-        tracks, which the model has no paint of): `pgmj.tasks.track.track_decoration`; render-only."""
-        from pgmj.tasks.track import track_decoration
+        tracks, which the model has no paint of): `pgmj.tasks.paint.track_decoration`; render-only."""
+        from pgmj.tasks.paint import track_decoration
 
         return track_decoration(self.track, painted=not self.draws_train_tracks)
 
 
 def lidar_xml(xml: str, track: Track, rays: int) -> str:
     """The car's MJCF with the track's walls and `rays` rangefinders at `LIDAR_MOUNT`, right to left."""
-    from pgmj.tasks.track import wall_meshes
+    from pgmj.tasks.paint import wall_meshes
 
     assets, geoms = wall_meshes(track)
     angles = np.linspace(-LIDAR_FIELD / 2, LIDAR_FIELD / 2, rays) if rays > 1 else np.zeros(1)
