@@ -3,6 +3,7 @@
     pgmj video --task cartpole/balance --policy scripted --out videos/cartpole.mp4
     pgmj video --task f1tenth/drive --policy scripted --camera top_down --out videos/eight.gif
     pgmj video --task cartpole/balance_v0 --policy runs/ac0 --episodes 3 --out videos/ac0.mp4
+    pgmj video --task f1tenth/race --track ginkgo --laps 1 --out videos/ginkgo.mp4
 
 An export first rolls the episodes out, recording the state of every control
 step, then renders the recorded states with one reused `pgmj.rendering.renderer.Renderer`
@@ -15,7 +16,8 @@ final name, nor replaces a good one.
 Playback is real time: fps = 1 / control period unless ``--fps`` is given
 (a GIF keeps real time by keeping every k-th frame, since GIF viewers do not
 play faster than 50 frames/s). Car videos draw the kinematic bicycle's
-prediction for the same inputs into the scene (`pgmj.rendering.ghost.BicycleGhost`).
+prediction for the same inputs into the scene (`pgmj.rendering.ghost.BicycleGhost`), and a race's frames
+its racing line (the task's `scene_decoration`, under the ghost; the edges are the model's paint).
 
 Scripted policies (``--policy scripted``) are those of `pgmj.scripted`.
 """
@@ -53,7 +55,9 @@ class Episode:
     qpos: (T+1, nq). returns: (T+1,) the return so far. car_inputs: (T, 2)
     the (a, φ) the car received, or None. car_start: (x, y, θ, s, φ) at the reset.
     truth: (T+1, ...) what the simulator says each frame shows: the car's
-    rear-axle pose (x, y, θ), or the cart-pole's (x, θ).
+    rear-axle pose (x, y, θ), or the cart-pole's (x, θ). decoration: the task's
+    ``decorate(scene)`` for this episode's frames (the race's racing line), or None.
+    info: the task's `step_info()` at the end (the race's laps and lap times), or None.
     """
 
     qpos: np.ndarray
@@ -61,6 +65,8 @@ class Episode:
     truth: np.ndarray
     car_inputs: np.ndarray | None = None
     car_start: np.ndarray | None = None
+    decoration: object = None
+    info: dict | None = None
 
     @property
     def frames(self) -> int:
@@ -103,6 +109,8 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
     car = domain in CAR_DOMAINS
     if car:
         start = np.array((*physics.rear_axle_pose(), physics.speed(), physics.steer_angle()))
+    # the race's racing line, drawn into each frame (the track is the episode's: a train track is drawn at reset)
+    decoration = env.task.scene_decoration() if hasattr(env.task, "scene_decoration") else None
     total, steps = 0.0, 0
     while not timestep.last() and (max_steps is None or steps < max_steps):
         action = policy.act(timestep.observation, greedy=True)
@@ -114,8 +122,9 @@ def record_episode(env, domain: str, policy, max_steps: int | None = None) -> Ep
         qpos.append(scene_physics(physics).data.qpos.copy())
         returns.append(total)
         truth.append(_truth(domain, physics))
+    info = env.task.step_info() if hasattr(env.task, "step_info") else None
     return Episode(np.array(qpos), np.array(returns), np.array(truth),
-                   np.array(inputs).reshape(-1, 2) if car else None, start)
+                   np.array(inputs).reshape(-1, 2) if car else None, start, decoration, info)
 
 
 def single_track_prediction(episode: Episode, control_timestep: float) -> np.ndarray:
@@ -171,6 +180,20 @@ def _overlay_text(episode_index, episodes, step, ret):
     return left, right
 
 
+def _decorations(*decorations):
+    """One ``decorate(scene)`` calling each of `decorations` that is not None in order (the track's lines first, under
+    the ghost), or None."""
+    given = [d for d in decorations if d is not None]
+    if len(given) < 2:
+        return given[0] if given else None
+
+    def decorate(scene):
+        for each in given:
+            each(scene)
+
+    return decorate
+
+
 def write_episodes(path, model, episodes, camera, width, height, fps, control_timestep, preset="fast",
                    overlay=True, ghost=True, frame_stride=1, quality=8.0, progress=True) -> dict:
     """Renders recorded episodes into one video file (atomically). Returns what it wrote."""
@@ -189,7 +212,8 @@ def write_episodes(path, model, episodes, camera, width, height, fps, control_ti
                         model, single_track_prediction(episode, control_timestep),
                         kinematic=bicycle_prediction(episode, control_timestep))
                 for step in range(episode.frames):
-                    decorate = bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None
+                    decorate = _decorations(episode.decoration,
+                                            bicycle_ghost.decorator(step, episode.truth[step]) if bicycle_ghost else None)
                     if step % frame_stride:
                         continue
                     text = _overlay_text(index, len(episodes), step, episode.returns[step]) if overlay else None
@@ -281,7 +305,8 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     `task_kwargs` are the task's settings (over a run's own, of which `warn` hears each one changed; see
     `load_task_policy`). Returns a dict: path, frames, fps, width, height, returns (one per episode, as filmed), and
     filmed_steps, episode_lengths and episode_returns: the whole episodes, which `max_steps` may
-    have cut short on film.
+    have cut short on film; the race's also lap_times (s, a list an episode), finished, left_track (the arc m where
+    the car left it, or None) and rear_axle_paths ((x, y) m a step, an episode's list).
     Raises ValueError / FileNotFoundError for bad arguments (one sentence each).
     """
     if episodes < 1:
@@ -326,6 +351,11 @@ def export_video(task: str | None, out, policy: str = "scripted", episodes: int 
     result["filmed_steps"] = [len(episode.returns) - 1 for episode in recorded]
     result["episode_lengths"] = [len(episode.returns) - 1 for episode in whole]
     result["episode_returns"] = [float(episode.returns[-1]) for episode in whole]
+    if task_name == "race":  # each whole episode's laps, and the rear axle's path (x, y) m, a row a step
+        result["lap_times"] = [[float(t) for t in episode.info["lap_times"]] for episode in whole]
+        result["finished"] = [bool(episode.info["is_success"]) for episode in whole]
+        result["left_track"] = [episode.info["left_arc"] if episode.info["off_track"] else None for episode in whole]
+        result["rear_axle_paths"] = [np.round(episode.truth[:, :2], 4).tolist() for episode in whole]
     return result
 
 
@@ -355,7 +385,25 @@ def add_arguments(parser):
                         help="the task's settings as a JSON object, e.g. '{\"track\": \"ginkgo\", \"lidar\": 8}' "
                              "(default: a run's own, from its config.json; a setting given here overrides the run's, "
                              "with a warning)")
+    parser.add_argument("--track", type=race_track_argument, metavar="NAME|SEED|FILE.csv",
+                        help="the race's track (a benchmark name, a generator seed or an f1tenth_racetracks CSV); "
+                             "short for --task-kwargs '{\"track\": ...}'")
+    parser.add_argument("--laps", type=int, help="the race's laps (default: the task's); short for --task-kwargs")
     parser.add_argument("--out", required=True, help="videos/NAME.mp4 or videos/NAME.gif")
+
+
+def race_track_argument(text: str):
+    """``--track``: a generator seed as an int, else the name or CSV path as given (the race judges it)."""
+    return int(text) if text.lstrip("-").isdigit() else text
+
+
+def _flag_kwargs(args) -> dict | None:
+    """--task-kwargs with --track and --laps laid over it (None when none is given)."""
+    given = {name: getattr(args, name, None) for name in ("track", "laps")}
+    given = {name: value for name, value in given.items() if value is not None}
+    if not given:
+        return args.task_kwargs
+    return {**(args.task_kwargs or {}), **given}
 
 
 def run(args) -> int:
@@ -363,7 +411,7 @@ def run(args) -> int:
         result = export_video(args.task, args.out, policy=args.policy, episodes=args.episodes, camera=args.camera,
                               width=args.width, height=args.height, fps=args.fps, seed=args.seed,
                               preset=args.preset, overlay=not args.no_overlay, ghost=not args.no_ghost,
-                              max_steps=args.max_steps, tyre=args.tyre, task_kwargs=args.task_kwargs,
+                              max_steps=args.max_steps, tyre=args.tyre, task_kwargs=_flag_kwargs(args),
                               warn=lambda message: print(message, file=sys.stderr))
     except render.RenderingUnavailableError as error:
         print(f"pgmj video: error: {error}", file=sys.stderr)
@@ -371,4 +419,7 @@ def run(args) -> int:
     returns = ", ".join(f"{r:.1f}" for r in result["returns"])
     print(f"wrote {result['path']}: {result['frames']} frames, {result['width']}x{result['height']} "
           f"at {result['fps']:g} fps; episode returns {returns}")
+    for times, finished in zip(result.get("lap_times", ()), result.get("finished", ())):
+        laps = ", ".join(f"{t:.2f} s" for t in times) or "none"
+        print(f"  laps: {laps}{'' if finished else ' (unfinished: the car left the track or ran out of time)'}")
     return 0

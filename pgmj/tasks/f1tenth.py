@@ -48,7 +48,8 @@ from dm_env import specs  # noqa: E402
 from pgmj.reference import bicycle, vehicle  # noqa: E402
 from pgmj.tasks.models import model_path  # noqa: E402
 from pgmj.tasks.tyre import LoadFollowingTyre  # noqa: E402
-from pgmj.tasks.track import Track, peanut_centreline, track_meshes  # noqa: E402,F401  (Track: the lane's, public here too)
+from pgmj.tasks.paint import track_meshes  # noqa: E402
+from pgmj.tasks.track import Track, peanut_centreline  # noqa: E402,F401  (Track: the lane's, public here too)
 
 SUITE = containers.TaggedTasks()
 
@@ -207,20 +208,23 @@ class Physics(pgmj_base.Physics):
             self.tyre.reset()
 
 
-def car_xml(track: Track, tyre: str = "slip") -> str:
-    """The car's MJCF with `track`'s paint in it (two visual-only meshes)."""
+def car_xml(track: Track, tyre: str = "slip", paint: bool = True) -> str:
+    """The car's MJCF seen on `track` (`pgmj.rendering.track_view.track_scene`), with the track's paint in it (two
+    visual-only meshes) unless `paint` is False (the race's train tracks, a different one each episode)."""
     from pgmj.rendering import track_view
 
-    assets, geoms = track_meshes(track)
-    xml = model_path(vehicle.model_filename(tyre)).read_text().replace("  </asset>", assets + "\n  </asset>", 1)
-    xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
+    xml = model_path(vehicle.model_filename(tyre)).read_text()
+    if paint:
+        assets, geoms = track_meshes(track)
+        xml = xml.replace("  </asset>", assets + "\n  </asset>", 1)
+        xml = xml.replace('    <body name="chassis"', geoms + '\n    <body name="chassis"', 1)
     return track_view.track_scene(xml, track.points, float(track.widths.max()), CAR.wheelbase / 2)
 
 
-def _physics(track: Track = None, tyre: str = "slip") -> Physics:
+def _physics(track: Track = None, tyre: str = "slip", paint: bool = True) -> Physics:
     if track is None:
         return Physics.from_xml_path(str(model_path(vehicle.model_filename(tyre))))
-    return Physics.from_xml_string(car_xml(track, tyre))
+    return Physics.from_xml_string(car_xml(track, tyre, paint))
 
 
 class _Car(pgmj_base.Task):

@@ -1,12 +1,12 @@
 """The tracks: a closed centreline with its Frenet errors, the lane's default loop, the race's generated
-tracks, the f1tenth_racetracks CSV format, and the paint as MJCF meshes.
+tracks, the f1tenth_racetracks CSV format, and the racing line.
 
 `Track.frenet` gives the lane state (e_y, ė_y, e_ψ, ė_ψ) of a pose; `Track.nearest`
 finds the nearest centreline sample, searching near the last answer first.
 `peanut_centreline` is the default loop; `generated_centreline` a race track from a seed
 (`pgmj.tasks.race` names the benchmark set); `Track.from_csv` reads a centreline with its
-widths (``# x_m, y_m, w_tr_right_m, w_tr_left_m``); `track_meshes` draws the edges and
-dashed centreline as two visual-only meshes.
+widths (``# x_m, y_m, w_tr_right_m, w_tr_left_m``); `racing_line` is the track's minimum-curvature line,
+computed once. The paint that draws a track in the car's model is `pgmj.tasks.paint`'s.
 """
 
 import functools
@@ -70,6 +70,11 @@ class Track:
         if tightest * FULL_LOCK_RADIUS > 1.0:
             warnings.warn(f"the centreline bends at a radius of {1 / tightest:.2f} m somewhere, tighter than the car's"
                           f" full-lock radius of {FULL_LOCK_RADIUS:.2f} m: no car can follow it there", stacklevel=2)
+
+    def edge_lines(self) -> tuple:
+        """The (left, right) edges as closed lines, each (N, 2) m: the centreline moved out by its widths."""
+        normal = np.stack((-self.tangent[:, 1], self.tangent[:, 0]), axis=1)
+        return self.points + self.widths[:, 1:] * normal, self.points - self.widths[:, :1] * normal
 
     NEAR_GAP = 64  # samples: `nearest` searches this far, plus its margin, around its hint
 
@@ -324,69 +329,21 @@ def _shape_problem(point_bytes: bytes, width_bytes: bytes, n: int) -> str | None
     return None
 
 
-def strip_mesh(name, quads, height=0.002) -> str:
-    """One MJCF mesh of boxes `height` high, each given by its four ground corners (a strip of the lane's paint,
-    or a wall)."""
-    vertices, faces = [], []
-    for corners in quads:
-        base = len(vertices)
-        for z in (0.0, height):
-            vertices += [(x, y, z) for x, y in corners]
-        # the box's 12 triangles (bottom, top, four sides), corners 0-3 below and 4-7 above
-        for a, b, c in ((0, 2, 1), (0, 3, 2), (4, 5, 6), (4, 6, 7), (0, 1, 5), (0, 5, 4),
-                        (1, 2, 6), (1, 6, 5), (2, 3, 7), (2, 7, 6), (3, 0, 4), (3, 4, 7)):
-            faces.append((base + a, base + b, base + c))
-    vertex = " ".join(f"{v:.4f}" for xyz in vertices for v in xyz)
-    face = " ".join(str(i) for f in faces for i in f)
-    return f'    <mesh name="{name}" vertex="{vertex}" face="{face}" inertia="shell"/>'
+RACING_LINE_MARGIN = 0.3  # m between the car's side and an edge on the racing line: room for tracking error and yaw
 
 
-def track_meshes(track: Track, segments=72) -> tuple:
-    """The lane's edges and dashed centreline, drawn as two visual-only meshes; returns (asset, worldbody)
-    XML. Two geoms rather than one box per dash: each geom costs MuJoCo's kinematics and broad phase every
-    physics step (measured: 180 box geoms made the car's step 1.8x slower)."""
-    n = len(track.points)
-    idx = np.linspace(0, n, segments, endpoint=False).astype(int)
-    half_strip = 0.02  # m: half the paint's width
-    strips = {"track_edge": [], "track_centre": []}
-    for side, material in ((1, "track_edge"), (-1, "track_edge"), (0, "track_centre")):
-        for k, i in enumerate(idx):
-            if side == 0 and k % 2:
-                continue
-            j = idx[(k + 1) % len(idx)]
-            ni = np.array((-track.tangent[i, 1], track.tangent[i, 0]))
-            nj = np.array((-track.tangent[j, 1], track.tangent[j, 0]))
-            a = track.points[i] + side * track.half_width * ni
-            b = track.points[j] + side * track.half_width * nj
-            along = (b - a) / np.hypot(*(b - a))
-            across = np.array((-along[1], along[0])) * half_strip
-            strips[material].append((a - across, b - across, b + across, a + across))
-    assets = "\n".join(strip_mesh(material, quads) for material, quads in strips.items())
-    geoms = "\n".join(f'    <geom name="{material}" type="mesh" mesh="{material}" pos="0 0 0.001" contype="0" '
-                      f'conaffinity="0" material="{material}"/>' for material in strips)
-    return assets, geoms
+def racing_line(track: Track, margin=RACING_LINE_MARGIN):
+    """The track's minimum-curvature racing line (`pgmj.reference.racing_line.RacingLine`), the car's half-width
+    and `margin` inside both edges, through the start (where the race starts the car): the line the racing-line
+    follower drives (`pgmj.drivers.racing_line`) and the renders draw. Computed once a track (about 0.5-1 s)."""
+    return _racing_line(track, F1TENTH.body_width / 2 + float(margin))
 
 
-def wall_meshes(track: Track, height=0.3, thickness=0.05, spacing=0.5) -> tuple:
-    """Walls along both edges (a box every ~`spacing` m, one mesh an edge) for the LiDAR's rays to hit;
-    visual-only (contype 0), as the paint. Returns (asset, worldbody) XML."""
-    n = len(track.points)
-    idx = np.linspace(0, n, max(8, int(track.length / spacing)), endpoint=False).astype(int)
-    normal = np.stack((-track.tangent[:, 1], track.tangent[:, 0]), axis=1)
-    walls = {}
-    for side, name, column in ((1, "wall_left", 1), (-1, "wall_right", 0)):
-        quads = []
-        for k, i in enumerate(idx):
-            j = idx[(k + 1) % len(idx)]
-            inner_i = track.points[i] + side * track.widths[i, column] * normal[i]
-            inner_j = track.points[j] + side * track.widths[j, column] * normal[j]
-            outer_i, outer_j = inner_i + side * thickness * normal[i], inner_j + side * thickness * normal[j]
-            quads.append((inner_i, inner_j, outer_j, outer_i))
-        walls[name] = quads
-    assets = "\n".join(strip_mesh(name, quads, height) for name, quads in walls.items())
-    geoms = "\n".join(f'    <geom name="{name}" type="mesh" mesh="{name}" contype="0" conaffinity="0" rgba="0.6 0.6 0.65 1"/>'
-                      for name in walls)
-    return assets, geoms
+@functools.lru_cache(maxsize=64)
+def _racing_line(track: Track, keep_in: float):
+    from pgmj.reference.racing_line import minimum_curvature_line
+
+    return minimum_curvature_line(track.points, track.widths, keep_in, through_start=True)
 
 
 def clearance(points: np.ndarray, gap: int) -> np.ndarray:
