@@ -227,3 +227,14 @@ def test_pgmj_video_takes_the_races_track_and_laps_and_prints_the_lap_times(tmp_
     assert "laps: " in printed and " s" in printed.split("laps: ")[1] and "unfinished" not in printed
     assert cli.main(["video", "--task", "f1tenth/race", "--laps", "0", "--out", str(tmp_path / "x.mp4")]) == 2
     assert "laps must be a positive integer" in capsys.readouterr().err and not (tmp_path / "x.mp4").exists()
+
+
+def test_a_reference_worlds_train_track_race_poses_the_car_unpainted_as_the_mujoco_race_does():
+    # track="train" changes the track at each reset: paint of the first would stand beside the scene lines' edges
+    from pgmj import tasks
+
+    drawn = tasks.load("bicycle", "race", task_kwargs={"track": "train", "random": 3})
+    named = tasks.load("bicycle", "race", task_kwargs={"track": "alder"})
+    drawn.reset(), named.reset()
+    assert not drawn.physics.paint and named.physics.paint
+    assert drawn.physics.posed().model.ngeom < named.physics.posed().model.ngeom

@@ -221,7 +221,7 @@ class BicycleEnvPhysics(control.Physics):
     def __init__(self, batch: BicyclePhysics, i: int):
         self.batch, self.i = batch, i
         self.model = batch.model
-        self.track, self._posed = None, None  # the task's track, where the frames pose the MuJoCo car (`posed`)
+        self.track, self.paint, self._posed = None, True, None  # the task's track, where the frames pose the MuJoCo car (`posed`)
         self.reset()
 
     # --- dm_control's Physics ---------------------------------------------
@@ -258,9 +258,11 @@ class BicycleEnvPhysics(control.Physics):
 
     def posed(self) -> f1tenth.Physics:
         """The MuJoCo car on the task's track, posed at this model's state (rear-axle pose, speed and steering),
-        its kinematics computed: what a frame of a reference world shows (`render`, ``pgmj video``)."""
+        its kinematics computed: what a frame of a reference world shows (`render`, ``pgmj video``). Unpainted
+        where the task draws a train track at each reset (``track="train"``: the task's scene decoration draws that
+        episode's edges), as the MuJoCo race's own train model is."""
         if self._posed is None:
-            self._posed = f1tenth.car_physics(self.track)
+            self._posed = f1tenth.car_physics(self.track, paint=self.paint)
         x, y, theta = self.rear_axle_pose().tolist()
         self._posed.place(x, y, theta, self.speed(), self.steer_angle())
         mujoco.mj_forward(self._posed.model.ptr, self._posed.data.ptr)
@@ -333,7 +335,8 @@ def _environment(task, model, time_limit, environment_kwargs, physics=None):
         physics = BicyclePhysics(model).env(0)
     elif not isinstance(physics, BicycleEnvPhysics) or physics.model != model:
         raise ValueError(f"physics must be an env of a BicyclePhysics of model {model!r}, got {physics!r}")
-    physics.track = task.track  # drawn under the posed MuJoCo car
+    physics.track = task.track  # drawn under the posed MuJoCo car...
+    physics.paint = not getattr(task, "draws_train_tracks", False)  # ...painted unless it changes at each reset
     return BicycleEnvironment(physics, task, time_limit=time_limit, control_timestep=task.control_timestep,
                               **(environment_kwargs or {}))
 
