@@ -10,13 +10,14 @@ import pytest
 import pgmj  # noqa: F401  (registers the ids)
 from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
 from pgmj.tasks import load
-from pgmj.tasks.race import CURVATURE_LOOKAHEAD, RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS, race_track
+from pgmj.tasks.race import CURVATURE_LOOKAHEAD, HELD_OUT_TRACKS, RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS, race_track
 from pgmj.tasks.track import RACE_HALF_WIDTH, RACE_RADII, Track, generated_centreline, peanut_centreline
 
 
 def test_the_benchmark_names_at_least_8_tracks_split_train_and_test():
     assert len(RACE_TRACKS) >= 8
-    assert set(TRAIN_TRACKS) | set(TEST_TRACKS) == set(RACE_TRACKS) and not set(TRAIN_TRACKS) & set(TEST_TRACKS)
+    assert set(TRAIN_TRACKS) | set(HELD_OUT_TRACKS) == set(RACE_TRACKS) and not set(TRAIN_TRACKS) & set(HELD_OUT_TRACKS)
+    assert set(TEST_TRACKS) <= set(HELD_OUT_TRACKS)
     assert len(TEST_TRACKS) >= 3
 
 

@@ -27,7 +27,7 @@ TINY = Budget(seeds=1,
               validation_args={"cartpole": ["--starts", "3", "--episodes", "5"],
                                "car": ["--quick", "--fuzz-steps", "50"],
                                "video": ["--width", "320", "--height", "240", "--seconds", "0.5"]},
-              video_seconds=0.3, race_starts=1,
+              video_seconds=0.3, race_episodes=3, race_tracks=1, race_starts=1,
               # a tiny sequential MuJoCo–Gym design: a look at 2 seeds an arm, then 3 for the agents still open
               comparison_seeds=2, comparison_looks=(2, 3))
 
@@ -325,7 +325,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
                     "### The transfer", "### The kinematic model's domain", "### What would change a verdict",
                     "## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
                     "### Zero-shot", "### The controls", "(negative control)", "### Fine-tuning", "## Validation", "validate car", "validate video",
-                    "## Videos of the best policies", "Machine:", "Versions:", "greedy return"):
+                    "## Videos of the best policies", "Machine:", "Versions:", "greedy return",
+                    "### The race policies against the floor", "| PPO seed 0 | ", "| racing-line | "):
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
@@ -541,12 +542,13 @@ def test_the_summary_gives_fine_tuning_where_it_was_run():
 
 
 def test_lap_times_against_the_floor_and_the_laps_on_the_map_where_the_race_section_has_them(tmp_path):
-    from pgmj.study import findings, race_ppo
+    from pgmj.study import findings
 
-    rows = {name: [{"track": "ginkgo", "lap_times": [8.0 + k, 7.0]}] for k, name in enumerate(race_ppo.POLICIES)}
-    part = {"tracks": ["ginkgo"], "rows": rows}
-    assert findings.lap_time_figure(part, tmp_path) is None and findings.track_map_figure(part, tmp_path) is None
-    part["floors"] = {"ginkgo": {"from_rest": 6.5, "flying": 5.9}}
+    rows = [{"track": "ginkgo", "lap_times": [8.0, 7.0]}, {"track": "ginkgo", "lap_times": []}]
+    part = {"tracks": ["ginkgo"], "floors": {"ginkgo": {"from_rest": 6.5, "flying": 5.9}},
+            "policies": [{"name": "racing-line", "kind": "driver", "rows": rows},
+                         {"name": "PPO seed 0", "kind": "ppo", "rows": rows}], "goal": {"best": "PPO seed 0"}}
+    assert findings.lap_time_figure(None, tmp_path) is None and findings.track_map_figure(part, tmp_path) is None
     assert findings.lap_time_figure(part, tmp_path) == findings.LAP_TIMES and (tmp_path / findings.LAP_TIMES).is_file()
     part["paths"] = {"ginkgo": {"PPO": [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]]}}
     assert findings.track_map_figure(part, tmp_path) == findings.RACE_MAP and (tmp_path / findings.RACE_MAP).is_file()

@@ -1,7 +1,7 @@
 """``pgmj study``: the comparison study, end to end, written up as ``OUT/report.md``.
 
     pgmj study [--quick] [--seeds N] [--comparison-seeds M] [--backend local|ray] [--ray-address ADDR] [--workers W]
-               --out reports/NAME
+               [--tracks DIR] --out reports/NAME
 
 | section     | what it does                                                                      |
 |-------------|-----------------------------------------------------------------------------------|
@@ -11,7 +11,7 @@
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
 | zero-shot   | cart-pole policies on the lane through both views and the flipped control; the controls |
 | race-transfer | cart-pole policies steering the race on held-out tracks, the pure pursuit's throttle; the references |
-| race        | pgmj's PPO (`ppo:race`) trained on the race's train tracks (up to the budget's episodes, until it laps), against the tuned pure pursuit on the held-out tracks: laps, lap times, a_y |
+| race        | the race policies (seeds of pgmj's `ppo:race`, trained in the training section on the train tracks until each laps) beside the racing-line baseline and the controls on the held-out tracks and the `--tracks` maps: laps finished, lap / floor (`pgmj.study.race_policies`) |
 | transfer    | fine-tuning against training from scratch on the lane                              |
 
 Everything lands under ``OUT``: ``runs/`` (one `pgmj.training.loop` run folder per (task,
@@ -48,6 +48,9 @@ def add_arguments(parser):
     parser.add_argument("--videos", help="folder for the exported videos (default: OUT/videos, linked from the report)")
     parser.add_argument("--out", required=True, help="the study's folder, e.g. reports/quick")
     parser.add_argument("--tensorboard", metavar="DIR", help="every run's metrics as TensorBoard scalars under DIR")
+    parser.add_argument("--tracks", metavar="DIR",
+                        help="every *.csv in DIR (f1tenth_racetracks centreline format) joins the race evaluation of"
+                             " every driver, judged apart from the generated held-out tracks")
 
 
 def run(args) -> int:
@@ -67,12 +70,17 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {str(out)!r} exists and is not a folder")
     videos = out / "videos" if args.videos is None else Path(args.videos)
+    maps = ()
+    if args.tracks is not None:  # checked now: a bad folder or map stops the study before any section runs
+        from pgmj.study.race_policies import map_tracks
+
+        maps = map_tracks(args.tracks)
     if args.tensorboard is not None:
         from pgmj.training.tensorboard_scalars import check_available
 
         check_available()
     report = study.run_study(out, budget, seeds, args.backend, args.workers, args.ray_address, videos,
-                             quick=args.quick, tensorboard=args.tensorboard)
+                             quick=args.quick, tensorboard=args.tensorboard, maps=maps)
     print(f"wrote {report}")
     failed = study.failed_checks(json.loads((out / "sections" / "validation.json").read_text()))
     if failed:

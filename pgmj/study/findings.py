@@ -8,7 +8,7 @@ from the sections; the Summary (`pgmj.study.summary`) is made from the same `Fin
 | the analogy              | the analogy section (slip and rigid car)               | the pole's unstable mode against the car's modes |
 | the transfer             | zero-shot on the lane, beside the controls             | seeds keeping the lane (≥ 475) with Wilson CIs |
 | fine-tuning              | fine-tuned and scratch runs on the lane                | Mann–Whitney on the episodes to solve        |
-| the race                 | the race transfer and the race PPO sections            | laps finished; median laps against the pure pursuit's |
+| the race                 | the race transfer and the race policies sections       | laps finished; lap / floor IQMs against the declared goal |
 | the cross matrix         | policies trained on each world, greedy on every world  | seeds keeping the lane on their own world and on the others |
 | the kinematic domain     | ``pgmj validate car``                                  | where KS first errs by 1 cm/m, against Polack's 0.5 μg |
 
@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from pgmj.study import cross as cross_matrix
-from pgmj.study import race_ppo, race_transfer
+from pgmj.study import race_policies, race_transfer
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
 from pgmj.training import stats
@@ -445,10 +445,10 @@ def fine_tuning(part) -> Finding | None:
                    results={"verdicts": verdicts})
 
 
-def race(transfer_part, ppo_part, out) -> Finding | None:
-    """The race: the cart-pole policies' laps by view beside the references, and the race PPO's median laps
-    against the pure pursuit's; its lap-time figure where the section has the floors."""
-    rows, verdicts = [], []
+def race(transfer_part, policies_part, out) -> Finding | None:
+    """The race: the cart-pole policies' laps by view beside the references, and the race policies' laps finished
+    and their lap / floor IQMs (`pgmj.study.race_policies`) against the declared goal; the lap-time figure."""
+    rows, verdicts, results = [], [], {}
     if transfer_part and transfer_part.get("rows"):
         for scale in race_transfer.RACE_TRANSFER:
             mine = [r for r in transfer_part["rows"] if r["scale"] == scale]
@@ -461,46 +461,48 @@ def race(transfer_part, ppo_part, out) -> Finding | None:
             mine = [r for r in transfer_part["references"] if r["policy"] == name]
             rows.append(f"| {name} | {_count(sum(r['finished'] for r in mine), len(mine))} | – |")
     figure = None
-    if ppo_part and "missing" not in ppo_part and ppo_part.get("median_lap_times"):
-        medians = ppo_part["median_lap_times"]
-        for name, label in race_ppo.POLICIES.items():
-            laps = sum(r["laps"] for r in ppo_part["rows"][name])
-            times = ", ".join(number(t, 2) if t is not None else "unfinished" for t in medians[name])
-            rows.append(f"| {label} on its own (laps of {race_ppo.RACE_LAPS}) |"
-                        f" {_count(laps, race_ppo.RACE_LAPS * len(ppo_part['rows'][name]))} | {times} |")
-        ppo, pursuit = (medians[name][0] for name in race_ppo.POLICIES)
-        ratio, met, _ = race_ppo.lap_goal(ppo, pursuit)
-        shown = f"{ratio:.2f} × the pure pursuit's" if ratio is not None else "against an unfinished one"
-        verdicts.append(f"the race PPO's median first lap {shown}: within {100 * (race_ppo.LAP_TIME_GOAL - 1):.0f}%"
-                        f" or better {'met' if met else 'not met'}")
-        figure = lap_time_figure(ppo_part, out) or track_map_figure(ppo_part, out)
+    if policies_part and policies_part.get("policies"):
+        for policy in policies_part["policies"]:
+            s = policy["held_out"]
+            iqm = "–" if s["iqm"] is None else f"{s['iqm']:.3f} [{s['iqm_ci'][0]:.3f}, {s['iqm_ci'][1]:.3f}]"
+            rows.append(f"| {policy['name']} (laps of {race_policies.RACE_LAPS}) |"
+                        f" {_count(s['finished'], s['attempted'])}, {s['unfinished']} unfinished | {iqm} |")
+        goal = policies_part.get("goal")
+        results = {"goal": goal}
+        verdicts.append(f"race PPO: {race_policies.goal_words(goal)}")
+        figure = lap_time_figure(policies_part, out)
     if not rows:
         return None
-    text = ("On the held-out tracks: laps finished from rest (the cart-pole policies steer through the lane's views,"
-            " the pure pursuit's throttle drives), and the median lap times of the race PPO the study trained against"
-            " the centreline pure pursuit's, beside each track's floor where the section has it.")
-    table = ("| driver | laps finished [Wilson 95% CI] | median lap times, from rest and flying (s) |",
-             "|---|---|---|", *rows)
+    text = ("On the held-out tracks: laps finished (the cart-pole policies steer through the lane's views, one lap"
+            " from rest), and each race policy's finished laps over the track's floor as an IQM, unfinished laps"
+            " counted apart.")
+    table = ("| driver | laps finished [Wilson 95% CI] | lap / floor, IQM [95% CI] |", "|---|---|---|", *rows)
     return Finding("The race", "Does a cart-pole policy, or a PPO trained on the race, drive the race?",
-                   "; ".join(verdicts), text, table, figure)
+                   "; ".join(verdicts), text, table, figure, results)
 
 
 def lap_time_figure(part, out):
-    """Lap times against the track's floor (`pgmj.rendering.figures.lap_times`) where the race section has the
-    floors ({track: {"from_rest": s, "flying": s}}) and each drive's lap times; None where it has not."""
+    """Lap 1 from rest against the track's floor (`pgmj.rendering.figures.lap_times`) on each held-out track: the
+    median over its starts of the finished first laps (None where none finished) of the baseline and of the best
+    PPO seed (`race_policies.judge`); None where the race section has no policies."""
     from pgmj.rendering.figures import lap_times
 
-    floors = part.get("floors")
-    if not floors:
+    policies = part.get("policies") if part else None
+    if not policies:
         return None
+    goal = part.get("goal") or {}
+    shown = [p for p in policies if p["kind"] == "driver" and p["name"] == "racing-line"]
+    shown += [p for p in policies if p["name"] == goal.get("best")]
     tracks = list(part["tracks"])
     drivers = {}
-    for name, label in race_ppo.POLICIES.items():
-        mine = {track: [r for r in part["rows"][name] if r["track"] == track] for track in tracks}
-        drivers[label] = [race_ppo.median_lap(mine[track], 0) if mine[track] else None for track in tracks]
-        drivers[label] = [t if t is not None and math.isfinite(t) else None for t in drivers[label]]
-    floor = [floors[t]["from_rest"] for t in tracks]
-    _write_png(lap_times(tracks, drivers, floor, "lap 1 from rest against the floor"), out / LAP_TIMES)
+    for policy in shown:
+        firsts = {track: [r["lap_times"][0] for r in policy["rows"] if r["track"] == track and r["lap_times"]]
+                  for track in tracks}
+        label = "racing line (baseline)" if policy["kind"] == "driver" else f"{policy['name']} (best)"
+        drivers[label] = [float(np.median(firsts[t])) if firsts[t] else None for t in tracks]
+    floor = [part["floors"][t]["from_rest"] for t in tracks]
+    _write_png(lap_times(tracks, drivers, floor, "lap 1 from rest against the floor (median over the finished starts)"),
+               out / LAP_TIMES)
     return LAP_TIMES
 
 
@@ -510,7 +512,7 @@ def track_map_figure(part, out):
     from pgmj.rendering.figures import laps_on_track
     from pgmj.tasks.race import race_track
 
-    paths = part.get("paths")
+    paths = part.get("paths") if part else None
     if not paths:
         return None
     name, drivers = next(iter(paths.items()))

@@ -41,12 +41,16 @@ class Budget:
     # the comparison's looks (seeds an arm), the first being `comparison_seeds`; None: one look at those seeds
     comparison_looks: tuple | None = None
     cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
-    # starts (reset seeds) per test track of the race PPO and the pure pursuit (`pgmj.study.race_ppo`): 3 cost
-    # ~15 s on this 2-core machine (~0.6 s an episode of two laps, measured), so both budgets take them
-    race_starts: int = 3
-    # episodes of the race PPO's training (`pgmj.study.race_ppo`), a cap: it stops once it laps (the laps
-    # criterion); the default is a tiny training (its first update, ~10 s), the full study's the goal's
+    # the study's race policies (`pgmj.study.race_policies`): seeds of `RACE_AGENT` on the race's train tracks, each
+    # run's episode cap (it stops once it laps: the laps criterion), and its held-out evaluation: the first
+    # `race_tracks` of `pgmj.tasks.race.HELD_OUT_TRACKS` (None: all) from the first `race_starts` of its
+    # `EVALUATION_STARTS` (None: all 5), the baseline beside them, and the controls (the linear rule, the centreline
+    # pure pursuit) where `race_controls`; the defaults are a tiny training (its first update, ~10 s)
+    race_seeds: int = 1
     race_episodes: int = 20
+    race_tracks: int | None = None
+    race_starts: int | None = None
+    race_controls: bool = False
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -94,7 +98,9 @@ FULL = Budget(
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
-    race_episodes=4000,  # the race PPO until it laps (issue 30: ≈2M steps, ≤ 10 min on 2 cores as the goal)
+    # 5 race PPO seeds until each laps (issue 31; measured at d1a6abd, loaded: one seed met the laps criterion at
+    # ~265k steps in ~350 s), judged on all 12 held-out tracks × 5 starts beside the baseline and both controls
+    race_seeds=5, race_episodes=4000, race_controls=True,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
     comparison_seeds=50,
@@ -160,7 +166,10 @@ QUICK = Budget(
     # the cross matrix's pipeline at 2 m/s: 2 seeds, 60 episodes (80 took 1.1 min of a 10.0-min quick study at
     # 05b94ce, idle; fewer episodes leave the ≤ 10 min goal a margin, and no quick run meets the gym criterion's 100
     # episodes anyway: the quick matrix shows the pipeline, not a verdict)
-    cross=CrossBudget(seeds=2, episodes={"lane@2": 60}, evaluation_episodes=5))
+    cross=CrossBudget(seeds=2, episodes={"lane@2": 60}, evaluation_episodes=5),
+    # the race's pipeline: 2 seeds of a tiny training (20 episodes, its first update), judged on the 4 test tracks
+    # × 5 starts beside the baseline (~2 s an episode of two laps, loaded); no controls
+    race_seeds=2, race_episodes=20, race_tracks=4)
 
 
 
@@ -183,7 +192,26 @@ def comparison_jobs(out, budget, agents, first: int, last: int):
             for agent in planned if agent in agents for seed in range(first, last)]
 
 
+# The study's race policies (`pgmj.study.race_policies`): pgmj's PPO at its race preset, trained as `pgmj train`
+# trains a race (`pgmj.training.train_command.race_defaults`: a train track drawn at each reset, the laps criterion).
+RACE_TASK, RACE_AGENT = "f1tenth/race", "ppo:race"
+
+
+def race_jobs(out, budget):
+    """The race policies' runs: `budget.race_seeds` seeds of `RACE_AGENT` on `RACE_TASK`'s train tracks, until each
+    meets the laps criterion or `budget.race_episodes`; ordinary training jobs (the training section's pool,
+    resumable, in seeds.csv)."""
+    from pgmj.training.config import TrainConfig
+    from pgmj.training.train_command import race_defaults
+
+    return [(TrainConfig(**race_defaults({"task": RACE_TASK, "agent": RACE_AGENT, "seed": seed,
+                                          "episodes": budget.race_episodes, "until_solved": True,
+                                          **_checkpoints(budget)})),
+             run_folder(out, RACE_TASK, RACE_AGENT, seed)) for seed in range(budget.race_seeds)]
+
+
 def training_jobs(out, budget, seeds):
+    """Every training run of the study's plan: `budget`'s plan over its seeds, then the race policies (`race_jobs`)."""
     from pgmj.training.config import TrainConfig
 
     jobs = []
@@ -193,7 +221,7 @@ def training_jobs(out, budget, seeds):
                 config = TrainConfig(task=task, agent=agent, seed=seed, episodes=budget.episodes[task],
                                      criterion=criterion, until_solved=True, **_checkpoints(budget))
                 jobs.append((config, run_folder(out, task, agent, seed)))
-    return jobs
+    return jobs + race_jobs(out, budget)
 
 
 def transfer_jobs(out, budget, seeds, require_source=True):

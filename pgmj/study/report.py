@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import findings, race_ppo, race_transfer, summary
+from pgmj.study import findings, race_policies, race_transfer, summary
 from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
@@ -389,7 +389,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.finding(parts.get("race-transfer"))
-    lines += race_ppo.finding(parts.get("race"))
+    lines += race_policies.finding(parts.get("race"), findings.track_map_figure(parts.get("race"), out))
     lines += _cross(parts.get("cross"))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])

@@ -3,6 +3,7 @@
 | column            | meaning                                                                 |
 |-------------------|-------------------------------------------------------------------------|
 | task              | the training task (``domain/task`` or ``gym:ID``)                       |
+| world             | the physics it trained in (`world_of`): ``mujoco`` (pgmj's MJCF models; the car's tyre beside it where the run named one), ``gym`` (Gymnasium's own equations), ``bicycle:MODEL`` (the reference models) |
 | agent, preset     | the agent's name and its resolved preset (``pgmj.agents``)              |
 | seed              | the run's seed                                                          |
 | cap               | the run's episode cap: an unsolved seed needed more than this           |
@@ -11,15 +12,32 @@
 | greedy_return     | the final policy's greedy mean return (`pgmj.training.evaluation`); empty if not evaluated |
 
 The findings read their seeds from this file, so a reader who has only the report and this file can
-recompute every median, IQM and verdict.
+recompute every median, IQM and verdict. Every training run of the study's plan has a row, the race policies'
+(``f1tenth/race``) included. A file written before the ``world`` column reads with each row's world from its task.
 """
 
 import csv
 import io
 from pathlib import Path
 
-COLUMNS = ("task", "agent", "preset", "seed", "cap", "episodes_to_solve", "solved", "greedy_return")
+COLUMNS = ("task", "world", "agent", "preset", "seed", "cap", "episodes_to_solve", "solved", "greedy_return")
 FILE = "seeds.csv"
+
+
+def world_of(task: str, task_kwargs=None) -> str:
+    """The physics a run of `task` trains in: ``gym`` for a Gymnasium id, ``bicycle:MODEL`` for the reference models
+    (`pgmj.tasks.bicycle`, ``model`` of `task_kwargs`, else its default), else ``mujoco`` (``mujoco:TYRE`` where
+    `task_kwargs` names the car's ``tyre``)."""
+    task_kwargs = task_kwargs or {}
+    if task.startswith("gym:"):
+        return "gym"
+    if task.startswith("bicycle/"):
+        if "model" not in task_kwargs:
+            from pgmj.tasks.bicycle import DEFAULT_MODEL
+
+            return f"bicycle:{DEFAULT_MODEL}"
+        return f"bicycle:{task_kwargs['model']}"
+    return f"mujoco:{task_kwargs['tyre']}" if "tyre" in task_kwargs else "mujoco"
 
 
 def rows_from_runs(jobs, summaries) -> list[dict]:
@@ -30,7 +48,7 @@ def rows_from_runs(jobs, summaries) -> list[dict]:
         if summary is None:
             continue  # failed: reported in the training table
         evaluation = summary.get("evaluation") or {}
-        rows.append({"task": config.task, "agent": config.agent, "preset": config.preset, "seed": config.seed,
+        rows.append({"task": config.task, "world": world_of(config.task, config.task_kwargs), "agent": config.agent, "preset": config.preset, "seed": config.seed,
                      "cap": config.episodes,
                      "episodes_to_solve": summary["episodes_to_solve"] if summary["solved"] else "",
                      "solved": int(bool(summary["solved"])),
@@ -57,7 +75,7 @@ def read(out: Path) -> list[dict]:
         return []
     rows = []
     for row in csv.DictReader(io.StringIO(path.read_text())):
-        rows.append({"task": row["task"], "agent": row["agent"], "preset": row["preset"], "seed": int(row["seed"]),
+        rows.append({"task": row["task"], "world": row.get("world") or world_of(row["task"]), "agent": row["agent"], "preset": row["preset"], "seed": int(row["seed"]),
                      "cap": int(row["cap"]),
                      "episodes_to_solve": int(row["episodes_to_solve"]) if row["episodes_to_solve"] else None,
                      "solved": row["solved"] == "1",
@@ -80,4 +98,4 @@ def select(rows, task: str, spec: str) -> list[dict]:
                   key=lambda r: r["seed"])
 
 
-__all__ = ["COLUMNS", "FILE", "agent_preset", "read", "rows_from_runs", "select", "write"]
+__all__ = ["COLUMNS", "FILE", "agent_preset", "read", "rows_from_runs", "select", "world_of", "write"]

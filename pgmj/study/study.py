@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import comparison, gifs, provenance, race_ppo, race_transfer, report
+from pgmj.study import comparison, gifs, provenance, race_policies, race_transfer, report
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_SPEED,
                              TRANSFER_TARGET, TRANSFER_VIEW,
@@ -37,6 +37,12 @@ class Sections:
         self.folder = out / "sections"
         self.folder.mkdir(parents=True, exist_ok=True)
         self.computed = set()  # the sections this invocation computed (not read from their cache)
+
+    def drop_unless(self, name, valid):
+        """Forgets section `name`'s cache where ``valid(cached result)`` is false (it was made for other inputs)."""
+        path = self.folder / f"{name}.json"
+        if path.is_file() and not valid(json.loads(path.read_text())):
+            path.unlink()
 
     def get(self, name, compute):
         path = self.folder / f"{name}.json"
@@ -373,7 +379,7 @@ def machine():
 
 
 def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
-              tensorboard=None) -> Path:
+              tensorboard=None, maps=()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if backend == "ray":
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
@@ -402,7 +408,11 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("controls", lambda: sections.get("controls", lambda: controls_section(budget)))
     section("race-transfer", lambda: sections.get("race-transfer", lambda: race_transfer.section(out, budget, seeds,
                                                                                                  workers)))
-    section("race", lambda: sections.get("race", lambda: race_ppo.section(out, budget)))
+    # the race policies (their runs trained in the training section) on the held-out tracks and `--tracks DIR`'s
+    # maps: a section cached for other maps, or by the section's earlier form, is re-made
+    maps = list(maps)
+    sections.drop_unless("race", lambda cached: "policies" in cached and cached.get("map_files", []) == maps)
+    section("race", lambda: sections.get("race", lambda: race_policies.section(out, budget, maps, workers)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross

@@ -1,8 +1,8 @@
 """The race: laps of a closed track as fast as the car can, registered as ``f1tenth/race``.
 
 The benchmark tracks are generated from seeds (`pgmj.tasks.track.generated_centreline`) and named here
-(`RACE_TRACKS`), split into `TRAIN_TRACKS` and `TEST_TRACKS` so that a policy is judged on tracks it
-never drove. ``track`` may also be a seed, a `Track`, or the path of an f1tenth_racetracks centreline
+(`RACE_TRACKS`), split into `TRAIN_TRACKS` and the held-out `HELD_OUT_TRACKS` (the first four of which are
+`TEST_TRACKS`) so that a policy is judged on tracks it never drove. ``track`` may also be a seed, a `Track`, or the path of an f1tenth_racetracks centreline
 CSV (`Track.from_csv`).
 
 The task drives any physics that gives the car's named readings and commands (``planar_state``,
@@ -22,9 +22,13 @@ from pgmj.tasks.track import RACE_HALF_WIDTH, Track, generated_centreline
 
 CAR = f1tenth.CAR
 RACE_TRACKS = {"alder": 101, "birch": 102, "cedar": 103, "dogwood": 104, "elm": 105, "fir": 106,
-               "ginkgo": 107, "hazel": 108, "ivy": 109, "juniper": 110}  # name -> generator seed
+               "ginkgo": 107, "hazel": 108, "ivy": 109, "juniper": 110, "kapok": 111, "larch": 112, "maple": 113,
+               "nutmeg": 114, "oak": 115, "pine": 116, "quince": 117, "rowan": 118}  # name -> generator seed
 TRAIN_TRACKS = ("alder", "birch", "cedar", "dogwood", "elm", "fir")
-TEST_TRACKS = ("ginkgo", "hazel", "ivy", "juniper")
+TEST_TRACKS = ("ginkgo", "hazel", "ivy", "juniper")  # the race transfer's held-out tracks (and `pgmj race --track test`)
+# the study's race policies are judged on these (issue 31: >= 10 held-out tracks): the test tracks and 8 more, none
+# a train track (tests/test_race.py)
+HELD_OUT_TRACKS = TEST_TRACKS + ("kapok", "larch", "maple", "nutmeg", "oak", "pine", "quince", "rowan")
 DEFAULT_TRACK = "alder"
 CURVATURE_LOOKAHEAD = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0)  # m ahead along the centreline
 RACE_TIME_LIMIT = 60.0  # s: the shortest time limit; a longer track's (or more laps') is what it needs at...
