@@ -235,3 +235,18 @@ def test_a_trained_seed_and_the_baseline_drive_a_held_out_track(tmp_path):
     assert baseline["held_out"]["finished"] == 2 * RACE_LAPS  # the baseline laps ginkgo from both starts
     assert 1.0 < baseline["held_out"]["iqm"] < 1.35
     assert len(section["paths"]["ginkgo"]["racing-line"]) > 100
+
+
+def test_a_race_section_cached_for_other_maps_or_by_the_earlier_form_is_made_again(tmp_path):
+    import json
+
+    from pgmj.study.study import Sections
+
+    sections = Sections(tmp_path)
+    path = sections.folder / "race.json"
+    for cached, maps, kept in (({"rows": {}}, [], False), ({"policies": [], "map_files": ["/a.csv"]}, [], False),
+                               ({"policies": [], "map_files": ["/a.csv"]}, ["/a.csv"], True),
+                               ({"policies": []}, [], True)):
+        path.write_text(json.dumps(cached))
+        sections.drop_unless("race", lambda c: "policies" in c and c.get("map_files", []) == maps)
+        assert path.is_file() == kept, (cached, maps)

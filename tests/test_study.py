@@ -339,7 +339,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "| cart-pole policies, limits view |" in text
-    assert "### The race PPO against the pure pursuit" in text and "| PPO on its own (laps of 2) |" in text
+    assert "### The race policies against the floor" in text and "| PPO seed 0 (laps of 2) |" in text
+    assert "| racing-line | 2/2 [34%, 100%] | 0 |" in text  # the baseline laps ginkgo from the first start
     assert_reads_like_a_paper(text)
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
@@ -353,8 +354,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert page.count("<video controls") == 2 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     comparison = sum(len(agents) for task, _, agents in PLAN if task in ("cartpole/balance_v0", "gym:CartPole-v0"))
-    # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs
-    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4
+    # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs, the race policies
+    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4 + TINY.race_seeds
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()

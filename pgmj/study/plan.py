@@ -98,8 +98,10 @@ FULL = Budget(
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
-    # 5 race PPO seeds until each laps (issue 31; measured at d1a6abd, loaded: one seed met the laps criterion at
-    # ~265k steps in ~350 s), judged on all 12 held-out tracks × 5 starts beside the baseline and both controls
+    # 5 race PPO seeds until each laps (issue 31), judged on all 12 held-out tracks × 5 starts beside the baseline and
+    # both controls. Measured at 31b85da on this 2-core machine under load (nice 19): seed 0 met the laps criterion at
+    # episode 1,232 (647k steps, 557 s), seed 1 at 259 (82k steps, 87 s), in lockstep; the section's evaluation of
+    # those 2 seeds and the 3 classical drivers took 208 s on 2 workers (~40 s a policy)
     race_seeds=5, race_episodes=4000, race_controls=True,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run

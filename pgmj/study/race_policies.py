@@ -22,7 +22,7 @@ map of ``pgmj study --tracks DIR``, judged apart. The rows are `pgmj.drivers.eva
 |--------------------|-----------------------------------------------------------------------------|
 | laps finished      | finished over attempted (`RACE_LAPS` a start), Wilson 95% CI (`pgmj.training.stats.wilson_ci`) |
 | unfinished laps    | a count; never a time                                                        |
-| lap / floor        | each finished lap's time over its floor (lap 1 from rest, then flying): IQM, 95% bootstrap CI stratified by track (`pgmj.training.stats.iqm_ci`) |
+| lap / floor        | each finished lap's time over its floor (lap 1 from rest, then flying): IQM, 95% bootstrap CI stratified by track (`pgmj.training.stats.iqm_ci`; a track's laps are resampled within it, so the CI is the spread of the laps driven, not of other tracks) |
 | starts within      | starts whose every lap finished within `GOAL_RATIO` (and `BEST_SEED_RATIO`) × its floor |
 
 The goal (issue 31), declared before the run and judged on the generated held-out tracks: the PPO seeds together
