@@ -5,7 +5,7 @@
 
 | section     | what it does                                                                      |
 |-------------|-----------------------------------------------------------------------------------|
-| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`; M on MuJoCo's and Gym's paper cart-poles) |
+| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`; M on MuJoCo's and Gym's paper cart-poles); the race policies' seeds of `ppo:race` (`plan.race_jobs`) |
 | validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
 | videos      | the best policy of each system exported to ``OUT/videos/``                        |
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |

@@ -237,6 +237,11 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
         lines += ["One checkpoint per run, its last, greedily evaluated (evaluation.csv)."]
     elif every is not None:
         lines += [f"Checkpoints, each with its greedy evaluation, every {every} episodes (evaluation.csv)."]
+    if getattr(budget, "race_seeds", 0):
+        lines += [f"Race policies: {findings.counted(budget.race_seeds, 'seed')} of `ppo:race` on the train tracks, each"
+                  f" until the laps criterion or {budget.race_episodes:,} episodes, judged on"
+                  f" {len(race_policies.held_out_tracks(budget))} held-out tracks ×"
+                  f" {len(race_policies.evaluation_starts(budget))} starts."]
     if quick or seeds < 10:
         lines += [f"Too small-sample to quote: with {seeds} seeds per row, every 95% CI here (the bootstrap CI"
                   " of the median episodes to solve, the Student-t CIs of the greedy and final returns, the"
