@@ -99,9 +99,10 @@ FULL = Budget(
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
     # 5 race PPO seeds until each laps (issue 31), judged on all 12 held-out tracks × 5 starts beside the baseline and
-    # both controls. Measured at 31b85da on this 2-core machine under load (nice 19): seed 0 met the laps criterion at
-    # episode 1,232 (647k steps, 557 s), seed 1 at 259 (82k steps, 87 s), in lockstep; the section's evaluation of
-    # those 2 seeds and the 3 classical drivers took 208 s on 2 workers (~40 s a policy)
+    # both controls. Measured at 31b85da on this 2-core machine under load (nice 19), 2 workers: seeds 0-1 met the laps
+    # criterion at episodes 1,232 and 259 (557 s and 87 s; 9.3 min wall together), seeds 2-4 at 526, 384 and 582
+    # (447, 355 and 401 s; 7.7 min wall together); the section's evaluation of the 5 seeds and the 3 classical
+    # drivers took 2.5 min
     race_seeds=5, race_episodes=4000, race_controls=True,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
@@ -170,7 +171,8 @@ QUICK = Budget(
     # episodes anyway: the quick matrix shows the pipeline, not a verdict)
     cross=CrossBudget(seeds=2, episodes={"lane@2": 60}, evaluation_episodes=5),
     # the race's pipeline: 2 seeds of a tiny training (20 episodes, its first update), judged on the 4 test tracks
-    # × 5 starts beside the baseline (~2 s an episode of two laps, loaded); no controls
+    # × 5 starts beside the baseline (~2 s an episode of two laps, loaded); no controls. Measured at 31b85da, loaded:
+    # training 17 s, evaluation 22 s on 2 workers
     race_seeds=2, race_episodes=20, race_tracks=4)
 
 
