@@ -331,6 +331,10 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
     assert_report_medians_are_the_seeds(out)
+    from pgmj.study import seeds as seeds_file
+
+    race = [r for r in seeds_file.read(out) if r["task"] == "f1tenth/race"]  # every training run, the race's included
+    assert [(r["agent"], r["preset"], r["world"], r["seed"]) for r in race] == [("ppo", "race", "mujoco", 0)]
     assert "seeds keeping the lane" in text
     # 4 episodes solve nothing: every verdict stays open at 2 seeds and is inconclusive at the last look, 3 seeds
     assert text.count("| **inconclusive** | – (3) |") == 7, text[text.index("### MuJoCo against Gym"):]
