@@ -140,7 +140,10 @@ def policy_stats(rows, tracks=None) -> dict:
     strata = [values for values in strata.values() if values]
     iqm = iqm_ci(strata) if strata else None
     low, high = wilson_ci(finished, attempted) if attempted else (math.nan, math.nan)
-    within = lambda limit: sum(len(row["ratios"]) == RACE_LAPS and max(row["ratios"]) <= limit for row in rows)  # noqa: E731
+
+    def within(limit):  # the starts whose every lap finished within `limit` × its floor
+        return sum(len(row["ratios"]) == RACE_LAPS and max(row["ratios"]) <= limit for row in rows)
+
     return {"starts": len(rows), "attempted": attempted, "finished": finished, "unfinished": attempted - finished,
             "finished_ci": [low, high], "iqm": None if iqm is None else float(iqm.iqm),
             "iqm_ci": None if iqm is None else [float(iqm.low), float(iqm.high)],
