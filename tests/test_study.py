@@ -27,7 +27,7 @@ TINY = Budget(seeds=1,
               validation_args={"cartpole": ["--starts", "3", "--episodes", "5"],
                                "car": ["--quick", "--fuzz-steps", "50"],
                                "video": ["--width", "320", "--height", "240", "--seconds", "0.5"]},
-              video_seconds=0.3, race_starts=1,
+              video_seconds=0.3, race_episodes=3, race_tracks=1, race_starts=1,
               # a tiny sequential MuJoCo–Gym design: a look at 2 seeds an arm, then 3 for the agents still open
               comparison_seeds=2, comparison_looks=(2, 3))
 
@@ -325,11 +325,16 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
                     "### The transfer", "### The kinematic model's domain", "### What would change a verdict",
                     "## Episodes to solve", "## The analogy, measured", "## Transfer from cart-pole to car",
                     "### Zero-shot", "### The controls", "(negative control)", "### Fine-tuning", "## Validation", "validate car", "validate video",
-                    "## Videos of the best policies", "Machine:", "Versions:", "greedy return"):
+                    "## Videos of the best policies", "Machine:", "Versions:", "greedy return",
+                    "### The race policies against the floor", "| PPO seed 0 | ", "| racing-line | "):
         assert heading in text, heading
     assert "FAILED" not in text and "nan" not in text.lower().replace("nanosecond", "")
     assert_every_check_passed(out)
     assert_report_medians_are_the_seeds(out)
+    from pgmj.study import seeds as seeds_file
+
+    race = [r for r in seeds_file.read(out) if r["task"] == "f1tenth/race"]  # every training run, the race's included
+    assert [(r["agent"], r["preset"], r["world"], r["seed"]) for r in race] == [("ppo", "race", "mujoco", 0)]
     assert "seeds keeping the lane" in text
     # 4 episodes solve nothing: every verdict stays open at 2 seeds and is inconclusive at the last look, 3 seeds
     assert text.count("| **inconclusive** | – (3) |") == 7, text[text.index("### MuJoCo against Gym"):]
@@ -338,7 +343,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert re.search(r"The kinematic bicycle's path error first passes 1 cm per metre on the slip car at [\d.]+ μg and"
                      r" on the rigid car at [\d.]+ μg", text)  # the check's returned figures, not its printed text
     assert "### Transfer to the race" in text and "| cart-pole policies, limits view |" in text
-    assert "### The race PPO against the pure pursuit" in text and "| PPO on its own (laps of 2) |" in text
+    assert "### The race policies against the floor" in text and "| PPO seed 0 (laps of 2) |" in text
+    assert "| racing-line | 2/2 [34%, 100%] | 0 |" in text  # the baseline laps ginkgo from the first start
     assert_reads_like_a_paper(text)
     assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
     assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
@@ -352,8 +358,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert page.count("<video controls") == 2 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     comparison = sum(len(agents) for task, _, agents in PLAN if task in ("cartpole/balance_v0", "gym:CartPole-v0"))
-    # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs
-    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4
+    # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs, the race policies
+    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4 + TINY.race_seeds
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
@@ -541,12 +547,13 @@ def test_the_summary_gives_fine_tuning_where_it_was_run():
 
 
 def test_lap_times_against_the_floor_and_the_laps_on_the_map_where_the_race_section_has_them(tmp_path):
-    from pgmj.study import findings, race_ppo
+    from pgmj.study import findings
 
-    rows = {name: [{"track": "ginkgo", "lap_times": [8.0 + k, 7.0]}] for k, name in enumerate(race_ppo.POLICIES)}
-    part = {"tracks": ["ginkgo"], "rows": rows}
-    assert findings.lap_time_figure(part, tmp_path) is None and findings.track_map_figure(part, tmp_path) is None
-    part["floors"] = {"ginkgo": {"from_rest": 6.5, "flying": 5.9}}
+    rows = [{"track": "ginkgo", "lap_times": [8.0, 7.0]}, {"track": "ginkgo", "lap_times": []}]
+    part = {"tracks": ["ginkgo"], "floors": {"ginkgo": {"from_rest": 6.5, "flying": 5.9}},
+            "policies": [{"name": "racing-line", "kind": "driver", "rows": rows},
+                         {"name": "PPO seed 0", "kind": "ppo", "rows": rows}], "goal": {"best": "PPO seed 0"}}
+    assert findings.lap_time_figure(None, tmp_path) is None and findings.track_map_figure(part, tmp_path) is None
     assert findings.lap_time_figure(part, tmp_path) == findings.LAP_TIMES and (tmp_path / findings.LAP_TIMES).is_file()
     part["paths"] = {"ginkgo": {"PPO": [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]]}}
     assert findings.track_map_figure(part, tmp_path) == findings.RACE_MAP and (tmp_path / findings.RACE_MAP).is_file()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import findings, race_ppo, race_transfer, summary
+from pgmj.study import findings, race_policies, race_transfer, summary
 from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
@@ -237,6 +237,11 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
         lines += ["One checkpoint per run, its last, greedily evaluated (evaluation.csv)."]
     elif every is not None:
         lines += [f"Checkpoints, each with its greedy evaluation, every {every} episodes (evaluation.csv)."]
+    if getattr(budget, "race_seeds", 0):
+        lines += [f"Race policies: {findings.counted(budget.race_seeds, 'seed')} of `ppo:race` on the train tracks, each"
+                  f" until the laps criterion or {budget.race_episodes:,} episodes, judged on"
+                  f" {len(race_policies.held_out_tracks(budget))} held-out tracks ×"
+                  f" {len(race_policies.evaluation_starts(budget))} starts."]
     if quick or seeds < 10:
         lines += [f"Too small-sample to quote: with {seeds} seeds per row, every 95% CI here (the bootstrap CI"
                   " of the median episodes to solve, the Student-t CIs of the greedy and final returns, the"
@@ -389,7 +394,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _analogy(parts["analogy"])
     lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.finding(parts.get("race-transfer"))
-    lines += race_ppo.finding(parts.get("race"))
+    lines += race_policies.finding(parts.get("race"), findings.track_map_figure(parts.get("race"), out))
     lines += _cross(parts.get("cross"))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])
