@@ -346,8 +346,12 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "### The race policies against the floor" in text and "| PPO seed 0 (laps of 2) |" in text
     assert "| racing-line | 2/2 [34%, 100%] | 0 |" in text  # the baseline laps ginkgo from the first start
     assert_reads_like_a_paper(text)
-    assert len(list((out / "videos").glob("*.mp4"))) == 2 and len(list((out / "videos").glob("*.gif"))) == 2
-    assert text.count("its first seconds](videos/") == 2  # the GIFs inline in the report
+    # the best policies' two videos and the race's two films (the best PPO seed and the baseline, one lap on ginkgo)
+    assert len(list((out / "videos").glob("*.mp4"))) == 4 and len(list((out / "videos").glob("*.gif"))) == 4
+    assert text.count("its first seconds](videos/") == 4  # the GIFs inline in the report
+    films = re.findall(r"^- \[(best PPO \(PPO seed 0\)|baseline): [^]]+\]\((videos/[^)]+\.mp4)\)", text, re.M)
+    assert [label for label, _ in films] == ["best PPO (PPO seed 0)", "baseline"], text[text.index("### One lap"):]
+    assert all((out / link).is_file() for _, link in films) and "![each lap over the track map](" in text
     # videos linked relative to the report, with the whole episode's length and return (even where the film is cut)
     links = re.findall(r"^- \[(f1tenth/lane|cartpole/balance): a (\d+)-step episode, return (\d+)\]\((videos/[^)]+)\)"
                        r" from `runs/[^`]+`: (?:the whole episode|its first \d+ steps)", text, re.M)
@@ -355,7 +359,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     for _, length, total, link in links:
         assert (out / link).is_file() and int(length) >= int(total) > 0
     page = (out / "report.html").read_text()
-    assert page.count("<video controls") == 2 and "<table>" in page
+    assert page.count("<video controls") == 4 and "<table>" in page
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     comparison = sum(len(agents) for task, _, agents in PLAN if task in ("cartpole/balance_v0", "gym:CartPole-v0"))
     # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs, the race policies

@@ -97,7 +97,7 @@ def report_lines(part) -> list[str]:
     if not part:
         return []
     floor = part["floor"]["from_rest"]
-    lines = [f"## One lap of the race on {Path(part['track']).stem}", "",
+    lines = [f"### One lap of the race on {Path(part['track']).stem}", "",
              f"From rest, filmed from the camera that follows the car: the track's edges white, its centreline dashed"
              f" yellow, the racing line green. The track's floor from rest: {floor:.2f} s.", ""]
     for film in part["films"]:

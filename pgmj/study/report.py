@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import findings, race_policies, race_transfer, summary
+from pgmj.study import findings, race_films, race_policies, race_transfer, summary
 from pgmj.training import stats
 
 # The seed paper's figures and the public references (docs/REFERENCE.md), keyed by the preset they describe:
@@ -395,6 +395,7 @@ def write(out: Path, meta: dict, parts: dict) -> Path:
     lines += _transfer(parts["zero-shot"], parts["transfer"], parts.get("controls", ()))
     lines += race_transfer.finding(parts.get("race-transfer"))
     lines += race_policies.finding(parts.get("race"), findings.track_map_figure(parts.get("race"), out))
+    lines += race_films.report_lines(parts.get("race-videos"))
     lines += _cross(parts.get("cross"))
     lines += _validation(parts["validation"])
     lines += _videos(parts["videos"])

@@ -378,6 +378,24 @@ def machine():
             "kernels": torch.backends.cpu.get_cpu_capability(), "cpus": os.cpu_count(), "versions": versions()}
 
 
+def race_film_policies(out: Path, race) -> dict:
+    """The race's films' drivers: the best PPO seed of the race section (`race_policies.judge`'s ``best``: the
+    most held-out starts within 1.05x the floor, then the lowest IQM), where one was evaluated, and the baseline."""
+    goal = (race or {}).get("goal")
+    best = next((p for p in race["policies"] if p["name"] == goal["best"]), None) if goal else None
+    return {**({f"best PPO ({best['name']})": str(out / best["run"])} if best else {}), "baseline": "scripted"}
+
+
+def race_videos_section(out: Path, race, videos: Path, quick: bool) -> dict:
+    """One lap from rest of the best race policy and of the baseline on the first test track, filmed, and their
+    laps drawn over the track map (`pgmj.study.race_films`)."""
+    from pgmj.study import race_films
+    from pgmj.tasks.race import TEST_TRACKS
+
+    policies = race_film_policies(out, race)
+    return {**race_films.race_films(out, videos, TEST_TRACKS[0], policies, quick=quick), "policies": policies}
+
+
 def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
               tensorboard=None, maps=()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
@@ -386,7 +404,7 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     sections = Sections(out)
     start = time.perf_counter()
     steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer", "race",
-             "transfer"]
+             "race-videos", "transfer"]
     steps += ["cross"] * (budget.cross is not None) + ["report"]
     parts = {}
 
@@ -413,6 +431,9 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     maps = list(maps)
     sections.drop_unless("race", lambda cached: "policies" in cached and cached.get("map_files", []) == maps)
     section("race", lambda: sections.get("race", lambda: race_policies.section(out, budget, maps, workers)))
+    sections.drop_unless("race-videos", lambda cached: cached.get("policies") == race_film_policies(out, parts["race"]))
+    section("race-videos", lambda: sections.get("race-videos", lambda: race_videos_section(out, parts["race"], videos,
+                                                                                           quick)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross
