@@ -179,6 +179,10 @@ def check_actions(actions, spec, num_envs: int) -> np.ndarray:
     """N actions as one array, each within `spec` (ints for a DiscreteArray, float64 otherwise), or ValueError."""
     if isinstance(spec, specs.DiscreteArray):
         array = np.asarray(actions)
+        if array.dtype.kind in "iu" and array.shape == (num_envs,) and num_envs:  # the training loop's: two reductions
+            if array.min() < 0 or array.max() >= spec.num_values:
+                raise ValueError(f"actions must be integers in [0, {spec.num_values - 1}], got {array.tolist()}")
+            return array
         if array.shape not in ((num_envs,), (num_envs, 1)) or not np.issubdtype(array.dtype, np.number):
             raise ValueError(f"actions must be {num_envs} integers in [0, {spec.num_values - 1}], got shape {array.shape}")
         array = array.reshape(num_envs)

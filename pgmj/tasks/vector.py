@@ -111,11 +111,11 @@ class BatchedEngine:
         """(observations, rewards, terminated, ended by the task with discount 1: none) of the envs `rows` after one
         control step by `actions`."""
         task = self.template.task
-        variables = [self._variables[i] for i in rows.tolist()]
+        listed = rows.tolist()
+        variables = [self._variables[i] for i in listed]
         ctrl = self._ctrl[rows]
         task.batch_controls(actions, ctrl, variables, self.template.physics)
         self._ctrl[rows] = ctrl
-        listed = rows.tolist()
         if self._pool is None or len(listed) < POOL_MIN_ENVS:
             self._step_rows(listed)
         else:
@@ -124,9 +124,12 @@ class BatchedEngine:
                 future.result()
         observations, rewards, terminated = task.batch_outcome(self._qpos[rows], self._qvel[rows], ctrl, variables)
         observations, rewards = observations.reshape(len(rows), -1), np.array(rewards, np.float64)
-        blown = self._unstable[rows] | ~np.isfinite(self._state[rows]).all(axis=1)
-        self._unstable[rows] = False
-        if blown.any():  # the single env's rule: discount 0, reward 0, the last finite observation
+        unstable = self._unstable[rows]
+        finite = np.isfinite(self._state[rows]).all()  # the whole batch's at once: one reduction a step
+        if unstable.any() or not finite:
+            blown = unstable | ~np.isfinite(self._state[rows]).all(axis=1)
+            self._unstable[rows] = False
+            # the single env's rule: discount 0, reward 0, the last finite observation
             observations[blown] = self.last_observations[rows[blown]]
             rewards[blown], terminated = 0.0, terminated | blown
             warnings.warn(f"physics blow-up in envs {rows[blown].tolist()}: the state is not finite or MuJoCo "
@@ -281,10 +284,11 @@ class EnvBatch:
         action, before any env steps (the batched engine; the per-env one checks each env's before it steps)."""
         rows = np.asarray(rows, dtype=np.intp)
         observations, rewards, terminated, finished = self.engine.step(rows, actions)
-        self.steps[rows] += 1
+        steps = self.steps[rows] + 1
+        self.steps[rows] = steps
         self.steps_taken += len(rows)
         limit = self.max_episode_steps
-        truncated = finished | (self.steps[rows] >= limit) if limit is not None else finished  # with a termination, as TimeLimit
+        truncated = finished | (steps >= limit) if limit is not None else finished  # with a termination, as TimeLimit
         self.observations[rows] = observations
         return observations, rewards, terminated, truncated
 

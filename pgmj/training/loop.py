@@ -39,9 +39,11 @@ was finite, in place; the other seeds go on.
 """
 
 import dataclasses
+import io
 import json
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +56,7 @@ from pgmj.training import evaluation, tensorboard_scalars
 from pgmj.training.adapters import env_rows, episode_seed
 from pgmj.training.config import (RUNNING_REWARD_ALPHA, criterion_met, finished_streak, fingerprint, parse_criterion,
                                   run_name)
-from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_text, versions
+from pgmj.training.files import RunLock, atomic_torch_save, atomic_write_bytes, atomic_write_text, versions
 from pgmj.training.policy_io import load_agent_state
 from pgmj.training.progress import progress_bar, progress_postfix
 from pgmj.training.run_files import (build_run, finished_summary, judge_folder, metric_columns, open_run,
@@ -121,8 +123,9 @@ def check_seed_checkpoint(checkpoint: dict, agent, path):
 
 
 class Episode:
-    """One env's episode under way: its number among the seed's episodes, return, length, losses, and at its end
-    its env's ``step_info()`` (the race's laps, lap times, progress; {} for a task without one)."""
+    """One env's episode under way: its number among the seed's episodes, losses, and at its end its return and
+    length (`rounds` adds them up over the batch's rows) and its env's ``step_info()`` (the race's laps, lap times,
+    progress; {} for a task without one)."""
 
     __slots__ = ("index", "episode_return", "length", "losses", "info")
 
@@ -133,12 +136,19 @@ class Episode:
 
 
 class SeedRun:
-    """One seed's run: its folder, agent, environment, sampler and metrics."""
+    """One seed's run: its folder, agent, environment, sampler and metrics.
 
-    def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False):
+    `writer`: a thread that writes the checkpoints the run takes on its way (`save`; serialised here, written
+    atomically there), so that the batch steps on while the disk syncs; the last one, and any that is read
+    back (`evaluate_checkpoints`), is written in this thread. `wait_for_writes` before anything reads the
+    folder: `finish`, `diverged`, `release`."""
+
+    def __init__(self, config, out, evaluate_checkpoints: bool = False, tensorboard=None, extend: bool = False,
+                 writer: ThreadPoolExecutor | None = None):
         self.config, self.out = config, Path(out)
         self.evaluate_checkpoints = evaluate_checkpoints
         self.summary, self.lock, self.scalars = None, None, None
+        self.writer, self.pending_write = writer, None
         # A new run's bad input fails before its folder is made; the folder is judged without the lock (a foreign one gets no lock file), then again holding it: that is the verdict.
         built = build_run(config, tensorboard) if judge_folder(config, self.out, extend) is None else None
         self.lock = RunLock(self.out)  # held until the run finishes or fails (`release`)
@@ -221,15 +231,22 @@ class SeedRun:
         config, agent = self.config, self.agent
         state = {"agent": {k: v.clone() for k, v in agent.state_dict().items()}, "config": dataclasses.asdict(config),
                  "observation_size": self.env.observation_size, "action_spec": spec_to_dict(self.env.action_spec)}
+        self.wait_for_writes()  # the previous checkpoint's write, and its error if it failed
         if self.finished:
             atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
             write_metrics(self.out / "metrics.csv", self.columns, self.rows)
-        atomic_torch_save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
-                           "optimizer": {"lockstep": optimizer_state},
-                           "torch_rng": torch.get_rng_state(), "metrics": self.rows,
-                           "running_reward": self.running_reward, "solved_at": self.solved_at,
-                           "wall_time": wall_time, "finished": self.finished,
-                           "sampler_rng": json.dumps(self.rng.bit_generator.state)}, self.out / "checkpoint.pt")
+        checkpoint = io.BytesIO()
+        torch.save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
+                    "optimizer": {"lockstep": optimizer_state},
+                    "torch_rng": torch.get_rng_state(), "metrics": self.rows,
+                    "running_reward": self.running_reward, "solved_at": self.solved_at,
+                    "wall_time": wall_time, "finished": self.finished,
+                    "sampler_rng": json.dumps(self.rng.bit_generator.state)}, checkpoint)
+        if self.writer is None or self.finished or self.evaluate_checkpoints:
+            atomic_write_bytes(self.out / "checkpoint.pt", checkpoint.getvalue())
+        else:
+            self.pending_write = self.writer.submit(atomic_write_bytes, self.out / "checkpoint.pt",
+                                                    checkpoint.getvalue())
         self.checkpointed = len(self.rows)
         if self.evaluate_checkpoints:
             result = evaluation.record_checkpoint(self.out, config, len(self.rows), source=self.out / "checkpoint.pt")
@@ -246,8 +263,20 @@ class SeedRun:
         self.release()
         return self.summary
 
+    def wait_for_writes(self):
+        """Until the checkpoint being written is on disk; its OSError, if the write failed."""
+        pending, self.pending_write = self.pending_write, None
+        if pending is not None:
+            pending.result()
+
     def release(self):
-        """Closes the TensorBoard file and lets go of the run folder's lock (idempotent)."""
+        """Closes the TensorBoard file and lets go of the run folder's lock once its writes are done (idempotent)."""
+        try:
+            self.wait_for_writes()
+        finally:
+            self._let_go()
+
+    def _let_go(self):
         if self.scalars is not None:
             self.scalars.close()
         if self.lock is not None:
@@ -255,6 +284,7 @@ class SeedRun:
             self.lock = None
 
     def diverged(self, error) -> PolicyDiverged:
+        self.wait_for_writes()
         if self.checkpointed:  # the metrics of the episodes the kept checkpoint holds, readable beside it
             write_metrics(self.out / "metrics.csv", self.columns, self.rows[:self.checkpointed])
         self.release()
@@ -295,9 +325,10 @@ def train_seeds(jobs, progress: bool = True, position: int | None = None, evalua
     if len(keys) > 1:
         raise ValueError("one batch of seeds trains one agent on one task; got several (agent, task) pairs")
     results, active = [None] * len(jobs), []
+    writer = ThreadPoolExecutor(1, thread_name_prefix="pgmj-checkpoints")  # the runs' checkpoints on their way
     for index, (config, out) in enumerate(jobs):
         try:
-            run = SeedRun(config, out, evaluate_checkpoints, tensorboard, extend)
+            run = SeedRun(config, out, evaluate_checkpoints, tensorboard, extend, writer)
         except (ValueError, OSError) as error:
             results[index] = error
             continue
@@ -313,9 +344,16 @@ def train_seeds(jobs, progress: bool = True, position: int | None = None, evalua
         if active:
             rounds(active, results, len(jobs), progress, position, threads)
         return results
-    finally:  # a run that did not finish (an error escaped) lets go of its folder
+    finally:  # a run that did not finish (an error escaped) lets go of its folder, its writes done
+        failed_writes = []
         for run in created:
-            run.release()
+            try:
+                run.release()
+            except OSError as error:
+                failed_writes.append(error)
+        writer.shutdown()
+        if failed_writes:
+            raise failed_writes[0]
 
 
 def rounds(active, results, total_runs, progress, position, threads=None):
@@ -346,6 +384,8 @@ def rounds(active, results, total_runs, progress, position, threads=None):
     sampler = row_sampler()
     rows = np.arange(len(active) * N).reshape(len(active), N)  # each active seed's rows
     observations = np.zeros((rows.size, size), np.float32)
+    # each env row's episode under way: its return (float64, the rewards added in step order) and length
+    episode_returns, episode_lengths = np.zeros(rows.size), np.zeros(rows.size, np.int64)
     for run, own in zip(active, rows):
         for row in own.tolist():
             observations[row] = run.begin_episode(envs, row)
@@ -394,11 +434,10 @@ def rounds(active, results, total_runs, progress, position, threads=None):
             stepped, step_rewards, step_discounts, lasts = envs.step(flat[stepping], step_actions)
             rewards[stepping, t] = step_rewards
             ends = lasts | (t + 1 == T)
-            for k, reward in zip(stepping.tolist(), step_rewards.tolist()):
-                episode = active[k // N].episodes[flat[k]]
-                episode.episode_return += reward
-                episode.length += 1
-            observations[flat[stepping]] = stepped
+            stepped_rows = flat[stepping]
+            episode_returns[stepped_rows] += step_rewards
+            episode_lengths[stepped_rows] += 1
+            observations[stepped_rows] = stepped
             done = stepping[ends]
             lengths[done], next_obs[done] = t + 1, stepped[ends]
             discounts[done], over[done] = step_discounts[ends], lasts[ends]
@@ -436,6 +475,7 @@ def rounds(active, results, total_runs, progress, position, threads=None):
                     continue
                 ended = True
                 episode = run.episodes.pop(row)
+                episode.episode_return, episode.length = float(episode_returns[row]), int(episode_lengths[row])
                 episode.info = envs.info(row)
                 run.end_episode(episode, wall, lambda b=b: seeds.seed_state(b))
                 bar.update(1)
@@ -445,6 +485,7 @@ def rounds(active, results, total_runs, progress, position, threads=None):
             for n, row in enumerate(rows[b].tolist()):
                 if over[b * N + n]:
                     observations[row] = run.begin_episode(envs, row)
+                    episode_returns[row], episode_lengths[row] = 0.0, 0
         keep = [b for b, run in enumerate(active) if not run.finished]
         if len(keep) < len(active):
             active = [active[b] for b in keep]
