@@ -1,10 +1,15 @@
 """Reference models of the car: the seed's kinematic bicycle and the dynamic single-track model.
 
-Both are numpy-vectorised over a batch of states (one function each, `kinematic_derivative` and
-`single_track_derivative`: the training worlds of `pgmj.tasks.bicycle` step them too), integrated with the one RK4
-(`rk4_step`) at a chosen dt from a time series of inputs (a, φ), and see the car's input limits
-(`limit_accel`, `limit_steer_rate`, |φ| ≤ steer_max) through the same
-functions the MJCF task uses.
+Each model's equations are one function, jitted by numba (`kinematic_rates`, `single_track_rates`: a loop over
+the rows of states (N, size), compiled once and cached on disk, as f1tenth_gym's ``@njit(cache=True)``
+``vehicle_dynamics_ks``/``_st``), so that one state (N = 1, the training worlds of `pgmj.tasks.bicycle`) costs about
+a microsecond rather than numpy's per-call overhead; `kinematic_derivative` and `single_track_derivative` call them on
+any batch shape (..., size). They are integrated with the one RK4 (`rk4_step`) at a chosen dt from a time series of
+inputs (a, φ), and see the car's input limits (`limit_accel`, `limit_steer_rate`, |φ| ≤ steer_max) through the
+same functions the MJCF task uses.
+
+numba's cache is the ``__pycache__`` beside this file, or, where that is read-only (an installed wheel), numba's
+user-wide cache folder; compiling costs about a second once per machine and Python, loading it a few ms.
 
 Kinematic bicycle (seed, rear-axle origin), state (x, y, θ, s):
     ẋ = s·cos θ,  ẏ = s·sin θ,  θ̇ = s·tan φ / L,  ṡ = a.
@@ -17,9 +22,11 @@ C_Sf, C_Sr scaled by μ and the axle loads (with load transfer by a·h). Below
 there). Its steering-rate input is the car's rate-limited servo toward φ.
 """
 
+import math
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
@@ -67,39 +74,72 @@ def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0,
     return out
 
 
+@njit(cache=True)
+def kinematic_rates(state, accel, steer, wheelbase):
+    """Seed eq.: (ẋ, ẏ, θ̇, ṡ) = (s cos θ, s sin θ, s tan φ / L, a) of states (N, 4) under accel, steer (N,)."""
+    out = np.empty((state.shape[0], 4))
+    for i in range(state.shape[0]):
+        theta, s = state[i, 2], state[i, 3]
+        out[i, 0] = s * math.cos(theta)
+        out[i, 1] = s * math.sin(theta)
+        out[i, 2] = s * math.tan(steer[i]) / wheelbase
+        out[i, 3] = accel[i]
+    return out
+
+
+@njit(cache=True)
+def single_track_rates(state, steer_rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr):
+    """f1tenth_gym's ``vehicle_dynamics_st`` of states (N, 7) = (x, y, δ, v, ψ, ψ̇, β) under steer_rate, accel (N,)."""
+    out = np.empty((state.shape[0], 7))
+    L = lf + lr
+    for i in range(state.shape[0]):
+        delta, v, psi, r, beta = state[i, 2], state[i, 3], state[i, 4], state[i, 5], state[i, 6]
+        sv, a = steer_rate[i], accel[i]
+        out[i, 2], out[i, 3] = sv, a
+        if abs(v) < KINEMATIC_SWITCH:
+            # kinematic branch (f1tenth_gym): (x, y) move along ψ, ψ̇ follows d/dt(v tan δ / L), β̇ = 0
+            out[i, 0], out[i, 1] = v * math.cos(psi), v * math.sin(psi)
+            out[i, 4] = v * math.tan(delta) / L
+            out[i, 5] = a / L * math.tan(delta) + v / (L * math.cos(delta) ** 2) * sv
+            out[i, 6] = 0.0
+        else:
+            load_f = G * lr - a * h
+            load_r = G * lf + a * h
+            out[i, 0], out[i, 1] = v * math.cos(psi + beta), v * math.sin(psi + beta)
+            out[i, 4] = r
+            out[i, 5] = (-mu * m / (v * I * L) * (lf ** 2 * C_Sf * load_f + lr ** 2 * C_Sr * load_r) * r
+                         + mu * m / (I * L) * (lr * C_Sr * load_r - lf * C_Sf * load_f) * beta
+                         + mu * m / (I * L) * lf * C_Sf * load_f * delta)
+            out[i, 6] = ((mu / (v ** 2 * L) * (C_Sr * load_r * lr - C_Sf * load_f * lf) - 1) * r
+                         - mu / (v * L) * (C_Sr * load_r + C_Sf * load_f) * beta
+                         + mu / (v * L) * C_Sf * load_f * delta)
+    return out
+
+
+def over_rows(rates, state: ArrayLike, inputs, constants) -> np.ndarray:
+    """`rates` (a jitted model over states (N, size) and inputs (N,)) on states (..., size), the inputs broadcast to
+    the batch's shape."""
+    state = np.asarray(state, dtype=float)
+    batch = state.shape[:-1]
+    rows = [np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), batch)).reshape(-1) for u in inputs]
+    return rates(state.reshape(-1, state.shape[-1]), *rows, *constants).reshape(state.shape)
+
+
 def kinematic_derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike,
                          p: VehicleParameters = F1TENTH) -> np.ndarray:
-    """Seed eq.: (ẋ, ẏ, θ̇, ṡ) = (s cos θ, s sin θ, s tan φ / L, a); state (..., 4)."""
-    x, y, theta, s = np.moveaxis(state, -1, 0)
-    return np.stack([s * np.cos(theta), s * np.sin(theta), s * np.tan(steer) / p.wheelbase,
-                     np.broadcast_to(accel, s.shape)], axis=-1)
+    """Seed eq. (`kinematic_rates`); state (..., 4)."""
+    return over_rows(kinematic_rates, state, (accel, steer), (p.wheelbase,))
+
+
+def single_track_constants(p: VehicleParameters = F1TENTH) -> tuple:
+    """`single_track_rates`'s parameters of the car `p`."""
+    return (p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu, p.C_Sf, p.C_Sr)
 
 
 def single_track_derivative(state: np.ndarray, steer_rate: ArrayLike, accel: ArrayLike,
                             p: VehicleParameters = F1TENTH) -> np.ndarray:
-    """f1tenth_gym's ``vehicle_dynamics_st``; state (..., 7) = (x, y, δ, v, ψ, ψ̇, β)."""
-    x, y, delta, v, psi, r, beta = np.moveaxis(state, -1, 0)
-    lf, lr, h, m, I, mu = p.lf, p.lr, p.h, p.mass, p.yaw_inertia, p.mu
-    L = lf + lr
-    kinematic = np.abs(v) < KINEMATIC_SWITCH
-    vd = np.where(kinematic, 1.0, v)  # any non-zero value: the dynamic branch is discarded there
-    load_f = G * lr - accel * h
-    load_r = G * lf + accel * h
-    r_dot_dyn = (-mu * m / (vd * I * L) * (lf ** 2 * p.C_Sf * load_f + lr ** 2 * p.C_Sr * load_r) * r
-                 + mu * m / (I * L) * (lr * p.C_Sr * load_r - lf * p.C_Sf * load_f) * beta
-                 + mu * m / (I * L) * lf * p.C_Sf * load_f * delta)
-    beta_dot_dyn = ((mu / (vd ** 2 * L) * (p.C_Sr * load_r * lr - p.C_Sf * load_f * lf) - 1) * r
-                    - mu / (vd * L) * (p.C_Sr * load_r + p.C_Sf * load_f) * beta
-                    + mu / (vd * L) * p.C_Sf * load_f * delta)
-    # kinematic branch (f1tenth_gym): (x, y) move along ψ, ψ̇ follows d/dt(v tan δ / L), β̇ = 0
-    r_dot_kin = accel / L * np.tan(delta) + v / (L * np.cos(delta) ** 2) * steer_rate
-    heading = np.where(kinematic, psi, psi + beta)
-    yaw_rate = np.where(kinematic, v * np.tan(delta) / L, r)
-    return np.stack([v * np.cos(heading), v * np.sin(heading),
-                     np.broadcast_to(steer_rate, v.shape), np.broadcast_to(accel, v.shape),
-                     yaw_rate,
-                     np.where(kinematic, r_dot_kin, r_dot_dyn),
-                     np.where(kinematic, 0.0, beta_dot_dyn)], axis=-1)
+    """f1tenth_gym's ``vehicle_dynamics_st`` (`single_track_rates`); state (..., 7) = (x, y, δ, v, ψ, ψ̇, β)."""
+    return over_rows(single_track_rates, state, (steer_rate, accel), single_track_constants(p))
 
 
 def steady_state_yaw_rate(speed: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH) -> float | np.ndarray:

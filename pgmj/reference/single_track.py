@@ -26,58 +26,95 @@ F_y,max = √((μ·F_z)² − F_x²), and follows one of `TYRE_LAWS`:
   linear law gives F_max. The slip car's hinge is the linear law, so ``"linear"`` is its reference; Fiala's
   is there to show how much the tyre law matters.
 
-Vectorised over a batch of states like `pgmj.reference.bicycle`; RK4 at the given dt (`pgmj.reference.bicycle.rk4_step`).
-`derivative` with the ``"linear"`` law is also the ``stl`` training world's (`pgmj.tasks.bicycle`), batched over its envs.
+The model is one function jitted by numba (`rates`, over states (N, 7), as `pgmj.reference.bicycle`'s), called on any
+batch shape by `derivative`; RK4 at the given dt (`pgmj.reference.bicycle.rk4_step`). `rates` with the ``"linear"``
+law is also the ``stl`` training world's (`pgmj.tasks.bicycle`), over its envs.
 """
 
 import math
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
-from pgmj.reference.bicycle import G, limit_steer_rate, rk4_step
+from pgmj.reference.bicycle import G, limit_steer_rate, over_rows, rk4_step
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
 TYRE_LAWS = ("linear", "fiala")
 
 
+@njit(cache=True)
+def clipped(value, low, high):
+    """np.clip's value for one number (NaN stays NaN: a blow-up is not hidden)."""
+    return low if value < low else (high if value > high else value)
+
+
+@njit(cache=True)
+def axle_force(alpha, stiffness, limit, fiala):
+    """F_y of an axle at slip angle α (rad) with cornering stiffness C_α (N/rad) and friction room F_max (N): the
+    linear law clipped at ±F_max, or (`fiala`) Fiala's brush tyre."""
+    if not fiala:
+        return clipped(stiffness * alpha, -limit, limit)
+    z = math.tan(alpha)
+    limit = 1e-9 if limit < 1e-9 else limit
+    u = clipped(stiffness * abs(z) / (3 * limit), 0.0, 1.0)  # 1 at full sliding
+    sign = 1.0 if z > 0 else (-1.0 if z < 0 else z)  # np.sign's (0 and NaN as they are)
+    return sign * limit * (1 - (1 - u) ** 3)
+
+
+def checked_law(law: str) -> bool:
+    """True for Fiala's law, False for the linear one; one sentence for any other."""
+    if law not in TYRE_LAWS:
+        raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
+    return law == "fiala"
+
+
 def lateral_force(alpha: ArrayLike, stiffness: ArrayLike, limit: ArrayLike, law: str = "linear") -> np.ndarray:
-    """F_y of an axle at slip angle α (rad) with cornering stiffness C_α (N/rad) and friction room F_max (N)."""
-    if law == "linear":
-        return np.clip(stiffness * alpha, -limit, limit)
-    if law == "fiala":
-        z = np.tan(alpha)
-        limit = np.maximum(limit, 1e-9)
-        u = np.clip(stiffness * np.abs(z) / (3 * limit), 0.0, 1.0)  # 1 at full sliding
-        return np.sign(z) * limit * (1 - (1 - u) ** 3)
-    raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
+    """`axle_force` of arrays (broadcast together), under the law named `law`."""
+    fiala = checked_law(law)
+    alpha, stiffness, limit = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (alpha, stiffness, limit)))
+    return np.array([axle_force(a, c, f, fiala) for a, c, f in zip(alpha.ravel().tolist(), stiffness.ravel().tolist(),
+                                                                   limit.ravel().tolist())]).reshape(alpha.shape)
+
+
+@njit(cache=True)
+def rates(state, accel, steer, accel_x, fiala, m, I, lf, lr, h, mu, C_Sf, C_Sr, speed_kv):
+    """d/dt of states (N, 7) = (x, y, ψ, v_x, v_y, r, s_ref) under accel, steer (N,) (a, δ); accel_x (N,) the
+    longitudinal acceleration that sets the load transfer (the previous step's)."""
+    out = np.empty((state.shape[0], 7))
+    L = lf + lr
+    for i in range(state.shape[0]):
+        psi, vx, vy, r, s_ref = state[i, 2], state[i, 3], state[i, 4], state[i, 5], state[i, 6]
+        a, steer_angle, ax = accel[i], steer[i], accel_x[i]
+        vxs = 1e-3 if abs(vx) < 1e-3 else vx
+        alpha_f = steer_angle - math.atan2(vy + lf * r, vxs)
+        alpha_r = -math.atan2(vy - lr * r, vxs)
+        load_f = m * (G * lr - ax * h) / L
+        load_r = m * (G * lf + ax * h) / L
+        load_f, load_r = (0.0 if load_f < 0 else load_f), (0.0 if load_r < 0 else load_r)
+        fx_f = clipped(0.5 * m * a, -mu * load_f, mu * load_f)
+        fx_r = clipped(0.5 * m * a + speed_kv * (s_ref - vx), -mu * load_r, mu * load_r)
+        fy_f = axle_force(alpha_f, mu * C_Sf * load_f, math.sqrt((mu * load_f) ** 2 - fx_f ** 2), fiala)
+        fy_r = axle_force(alpha_r, mu * C_Sr * load_r, math.sqrt((mu * load_r) ** 2 - fx_r ** 2), fiala)
+        c, s = math.cos(steer_angle), math.sin(steer_angle)
+        cp, sp = math.cos(psi), math.sin(psi)
+        out[i, 0], out[i, 1], out[i, 2] = vx * cp - vy * sp, vx * sp + vy * cp, r
+        out[i, 3] = (fx_r + fx_f * c - fy_f * s) / m + vy * r
+        out[i, 4] = (fy_r + fx_f * s + fy_f * c) / m - vx * r
+        out[i, 5] = (lf * (fy_f * c + fx_f * s) - lr * fy_r) / I
+        out[i, 6] = a
+    return out
+
+
+def constants(p: VehicleParameters = F1TENTH) -> tuple:
+    """`rates`'s parameters of the car `p`, after the law."""
+    return (p.mass, p.yaw_inertia, p.lf, p.lr, p.h, p.mu, p.C_Sf, p.C_Sr, p.speed_kv)
 
 
 def derivative(state: np.ndarray, accel: ArrayLike, steer: ArrayLike, p: VehicleParameters = F1TENTH, law: str = "linear",
                accel_x: ArrayLike = 0.0) -> np.ndarray:
-    """d/dt of state (..., 7) = (x, y, ψ, v_x, v_y, r, s_ref) under (a, δ); accel_x the longitudinal
-    acceleration that sets the load transfer (the previous step's)."""
-    x, y, psi, vx, vy, r, s_ref = np.moveaxis(state, -1, 0)
-    m, I, lf, lr, h, mu = p.mass, p.yaw_inertia, p.lf, p.lr, p.h, p.mu
-    L = lf + lr
-    vxs = np.where(np.abs(vx) < 1e-3, 1e-3, vx)
-    alpha_f = steer - np.arctan2(vy + lf * r, vxs)
-    alpha_r = -np.arctan2(vy - lr * r, vxs)
-    load_f = np.maximum(m * (G * lr - accel_x * h) / L, 0.0)
-    load_r = np.maximum(m * (G * lf + accel_x * h) / L, 0.0)
-    fx_f = 0.5 * m * accel * np.ones_like(vx)
-    fx_r = 0.5 * m * accel + p.speed_kv * (s_ref - vx)
-    fx_f = np.clip(fx_f, -mu * load_f, mu * load_f)
-    fx_r = np.clip(fx_r, -mu * load_r, mu * load_r)
-    fy_f = lateral_force(alpha_f, mu * p.C_Sf * load_f, np.sqrt((mu * load_f) ** 2 - fx_f ** 2), law)
-    fy_r = lateral_force(alpha_r, mu * p.C_Sr * load_r, np.sqrt((mu * load_r) ** 2 - fx_r ** 2), law)
-    c, s = np.cos(steer), np.sin(steer)
-    vx_dot = (fx_r + fx_f * c - fy_f * s) / m + vy * r
-    vy_dot = (fy_r + fx_f * s + fy_f * c) / m - vx * r
-    r_dot = (lf * (fy_f * c + fx_f * s) - lr * fy_r) / I
-    cp, sp = np.cos(psi), np.sin(psi)
-    return np.stack([vx * cp - vy * sp, vx * sp + vy * cp, r, vx_dot, vy_dot, r_dot,
-                     np.broadcast_to(accel, vx.shape)], axis=-1)
+    """`rates` of states (..., 7) under (a, δ) and the load transfer's accel_x, with the tyre law named `law`."""
+    return over_rows(rates, state, (accel, steer, accel_x), (checked_law(law), *constants(p)))
 
 
 def from_rear_axle(pose_speed: ArrayLike, steer: ArrayLike = 0.0, p: VehicleParameters = F1TENTH) -> np.ndarray:
@@ -103,8 +140,7 @@ def simulate(state0: ArrayLike, accel: ArrayLike, steer: ArrayLike, dt: float, p
              law: str = "linear") -> np.ndarray:
     """Rolls states (..., 7) through input series (T,) with the car's steering-rate limit; RK4 at dt.
     Returns (T + 1, ..., 7)."""
-    if law not in TYRE_LAWS:
-        raise ValueError(f"law must be one of {', '.join(TYRE_LAWS)}, got {law!r}")
+    checked_law(law)
     state = np.array(state0, dtype=float)
     accel, steer = np.asarray(accel, float), np.asarray(steer, float)
     steer_ref = limit_steer_rate(steer, dt, steer[0], p)

@@ -43,12 +43,12 @@ CAR = f1tenth.CAR
 DEFAULT_MODEL = "st"
 
 
-def by_rows(derivative, *parameters):
-    """A `pgmj.reference` derivative of states (..., size) as one of states (size, N), each row contiguous (so that
-    numpy's kernels see every variable as one contiguous array, whatever N is)."""
-    def rates(state, *inputs):
-        return np.ascontiguousarray(derivative(state.T, *inputs, *parameters).T)
-    return rates
+def by_rows(rates, *parameters):
+    """A `pgmj.reference` model's jitted rates of states (N, size) as rates of states (size, N), each row contiguous
+    (so that the RK4's numpy sums see every variable as one contiguous array, whatever N is); inputs (N,)."""
+    def rates_by_rows(state, *inputs):
+        return np.ascontiguousarray(rates(state.T, *inputs, *parameters).T)
+    return rates_by_rows
 
 
 class Kinematic:
@@ -56,7 +56,7 @@ class Kinematic:
 
     size = 4
     speed_servo = False  # the speed is the integral of a, limited at the car's speed (`BicyclePhysics.step`)
-    rates = staticmethod(by_rows(equations.kinematic_derivative, CAR))
+    rates = staticmethod(by_rows(equations.kinematic_rates, CAR.wheelbase))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -81,7 +81,7 @@ class SingleTrack:
 
     size = 7
     speed_servo = False
-    rates = staticmethod(by_rows(equations.single_track_derivative, CAR))
+    rates = staticmethod(by_rows(equations.single_track_rates, *equations.single_track_constants(CAR)))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -125,9 +125,7 @@ class SaturatingSingleTrack:
     size = 9
     speed_servo = True  # the drive takes the task's speed reference (`BicyclePhysics.command`)
 
-    @staticmethod
-    def rates(body, accel, steer, accel_x):
-        return np.ascontiguousarray(single_track.derivative(body.T, accel, steer, CAR, "linear", accel_x).T)
+    rates = staticmethod(by_rows(single_track.rates, False, *single_track.constants(CAR)))  # the linear law
 
     @staticmethod
     def place(x, y, theta, speed, steer):
