@@ -16,6 +16,10 @@ the same venv), the commands interleaved, in fresh processes, start-up and the f
 | compare-4         | the 4-seed ``pgmj compare`` of ``reinforce:paper``, 150 episodes, cartpole/balance, against ababf19 too | ≥ 3× ababf19 |
 | train             | ``pgmj train --episodes 1`` (wall s)                                           | ≤ 3 s             |
 | comparison        | (``--comparison``) the study's MuJoCo–Gym comparison, 7 agents × 2 cart-poles × 50 seeds, 2 workers | ≤ 4 min |
+| bicycle           | one env of each ``bicycle`` world (lane: ks, st, stl; race: stl) against the MuJoCo car's same task, steps/s | ≥ 1× the MuJoCo car (not an issue-30 goal: the single env's gap it names) |
+
+Every goal gets a row: one not measured in this run (not in ``--goals``, or the comparison without
+``--comparison``) says so in place of its figure.
 
 A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
 same batch (the command's seeds, each the task's start state, its first step's controls) for the task's substeps, with as
@@ -42,7 +46,8 @@ COMPARES = {  # goal -> (task, agent, seeds, episodes, the goal as a ratio to th
     "compare-reinforce": ("cartpole/balance_v0", "reinforce:paper", 50, 300, 0.6),
     "compare-lane": ("f1tenth/lane", "ppo", 20, 60, 0.5),
 }
-GOALS = ("train", "compare-ppo", "compare-reinforce", "compare-lane", "vector", "compare-4")
+GOALS = ("train", "compare-ppo", "compare-reinforce", "compare-lane", "vector", "compare-4", "bicycle")
+BICYCLE_WORLDS = (("lane", "ks"), ("lane", "st"), ("lane", "stl"), ("race", "stl"))
 
 
 def checkout(revision, root) -> Path:
@@ -126,6 +131,37 @@ print(rates[0], rates[1])
 """
 
 
+SINGLE_SNIPPET = """
+import sys, time, numpy as np
+import pgmj
+domain, task, model = sys.argv[1], sys.argv[2], sys.argv[3]
+env = pgmj.load(domain, task, task_kwargs={"random": 0, **({"model": model} if model != "-" else {})})
+spec = env.action_spec()
+rng = np.random.default_rng(0)
+actions = [int(rng.integers(spec.num_values)) if not spec.shape else rng.uniform(spec.minimum, spec.maximum)
+           for _ in range(64)]
+env.reset()
+for k in range(20):  # compiled and warm
+    env.step(actions[k % 64])
+best = 0.0
+for _ in range(3):
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < float(sys.argv[4]):
+        if env.step(actions[steps % 64]).last():
+            env.reset()
+        steps += 1
+    best = max(best, steps / (time.perf_counter() - start))
+print(best)
+"""
+
+
+def single_env_rate(domain, task, model, tree, seconds=1.0) -> float:
+    """Steps/s of one env of `domain/task` (`model` for a bicycle world, "-" otherwise), random actions."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    return float(subprocess.run([sys.executable, "-c", SINGLE_SNIPPET, domain, task, model, str(seconds)], env=env,
+                                check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()).stdout.split()[-1])
+
+
 def vector_ratio(gym_id, tree, seconds=1.0) -> tuple[float, float]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     out = subprocess.run([sys.executable, "-c", VECTOR_SNIPPET, gym_id, str(seconds)], env=env, check=True,
@@ -168,6 +204,21 @@ def main(argv=None):
         cells = [fmt(values[name]) if name in values else "—" for name in names]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |", flush=True)
 
+    def not_run(label, goal, why="not in --goals"):
+        print(f"| {label} | " + " | ".join(f"— ({why})" for _ in names) + f" | {goal} |", flush=True)
+
+    if "train" not in goals:
+        not_run("`pgmj train --episodes 1` (wall s)", "≤ 3 s")
+    for goal in (g for g in COMPARES if g not in goals):
+        task, agent, seeds, episodes, target = COMPARES[goal]
+        not_run(f"{seeds} seeds of `{agent}` on {task}, {episodes} episodes ÷ the limit", f"≥ {target}×")
+    if "vector" not in goals:
+        not_run("the lane's and the cart-pole's vector env ÷ SyncVectorEnv, 64 envs", "≥ 1.7×")
+    if "compare-4" not in goals:
+        not_run("4-seed `pgmj compare` of reinforce:paper, 150 episodes, cartpole/balance (× ababf19)", "≥ 3× ababf19")
+    if not args.comparison:
+        not_run("the study's MuJoCo–Gym comparison, 7 × 2 × 50 runs, 2 workers (min)", "≤ 4 min",
+                "--comparison: about 4–10 min a tree")
     if "train" in goals:
         def train(name, tree):
             folder = root / f"train-{len(list(root.iterdir()))}"
@@ -216,6 +267,15 @@ def main(argv=None):
             values = {name: (value, value / values["ababf19"]) for name, value in values.items()}
             row("4-seed `pgmj compare` of reinforce:paper, 150 episodes, cartpole/balance: env steps/s (× ababf19)",
                 values, "≥ 3× ababf19", lambda v: f"{v[0] / 1e3:.1f}k ({v[1]:.2f}×)")
+    if "bicycle" in goals:
+        for task, model in BICYCLE_WORLDS:
+            def bicycle(name, tree):
+                if name == "ababf19":
+                    return None
+                world, car = single_env_rate("bicycle", task, model, tree), single_env_rate("f1tenth", task, "-", tree)
+                return world / car, world, car
+            row(f"one bicycle/{task} env, model {model} ÷ one f1tenth/{task} env (steps/s)", best_of(bicycle),
+                "≥ 1× (the MuJoCo car's)", lambda v: f"{v[0]:.2f}× ({v[1]:.0f} / {v[2]:.0f})")
     if args.comparison:
         def comparison(name, tree):
             if name == "ababf19":
