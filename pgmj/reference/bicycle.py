@@ -26,7 +26,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
 from numpy.typing import ArrayLike
 
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
@@ -35,30 +35,51 @@ G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
 KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1tenth_gym)
 
 
+def applied_accel(speed, accel, accel_max, v_switch, speed_max, speed_min):
+    """`limit_accel`'s rule, one number at a time (NaN stays NaN); compiled by numba for numbers
+    (`ACCEL_OF_NUMBERS`) and as a ufunc over arrays (`ACCEL_OF_ARRAYS`)."""
+    upper = accel_max * v_switch / speed if speed > v_switch else accel_max
+    a = -accel_max if accel < -accel_max else (upper if accel > upper else accel)
+    if (speed >= speed_max and a > 0) or (speed <= speed_min and a < 0):
+        return 0.0
+    return a
+
+
+def stepped_toward(current, target, step):
+    """`steer_rate_step`'s rule, one number at a time: current + clip(target − current, −step, step); compiled as
+    `applied_accel` is."""
+    change = target - current
+    return current + (-step if change < -step else (step if change > step else change))
+
+
+# One rule each, two compilations: a call on numbers (the car's per-step servo, 0.2 µs) and a ufunc on arrays (the
+# bicycle worlds' batch, the lap-time profile), whose call on numbers costs ten times as much. Both are lazy: numba
+# compiles (or loads from its cache) at the first call.
+ACCEL_OF_NUMBERS, ACCEL_OF_ARRAYS = njit(cache=True)(applied_accel), vectorize(cache=True)(applied_accel)
+STEER_OF_NUMBERS, STEER_OF_ARRAYS = njit(cache=True)(stepped_toward), vectorize(cache=True)(stepped_toward)
+
+
+def numbers_or_arrays(of_numbers, of_arrays, *args):
+    """`of_numbers`(*args) (a float) when the first two are floats, else the ufunc `of_arrays`(*args) (an array, or a
+    float for 0-d arguments)."""
+    if isinstance(args[0], float) and isinstance(args[1], float):
+        return of_numbers(*args)
+    value = of_arrays(*args)
+    return value if isinstance(value, np.ndarray) else float(value)
+
+
 def limit_accel(speed: ArrayLike, accel: ArrayLike, p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The acceleration the car applies: |a| ≤ a_max, a_max·v_switch/v above v_switch
-    (CommonRoad's power limit), and none beyond the speed limits."""
-    if isinstance(speed, float) and isinstance(accel, float):  # the task's per-step call, without numpy
-        upper = p.accel_max * p.v_switch / speed if speed > p.v_switch else p.accel_max
-        a = min(max(accel, -p.accel_max), upper)
-        if (speed >= p.speed_max and a > 0) or (speed <= p.speed_min and a < 0):
-            return 0.0
-        return a
-    speed, accel = np.asarray(speed, float), np.asarray(accel, float)
-    upper = np.where(speed > p.v_switch, p.accel_max * p.v_switch / np.maximum(speed, p.v_switch), p.accel_max)
-    a = np.clip(accel, -p.accel_max, upper)
-    a = np.where((speed >= p.speed_max) & (a > 0), 0.0, a)
-    return np.where((speed <= p.speed_min) & (a < 0), 0.0, a)
+    (CommonRoad's power limit), and none beyond the speed limits (`applied_accel`)."""
+    return numbers_or_arrays(ACCEL_OF_NUMBERS, ACCEL_OF_ARRAYS, speed, accel, p.accel_max, p.v_switch, p.speed_max,
+                             p.speed_min)
 
 
 def steer_rate_step(current: ArrayLike, steer: ArrayLike, dt: float,
                     p: VehicleParameters = F1TENTH) -> float | np.ndarray:
     """The steering-rate rule, its one home: the reference one control step on, toward ``steer`` by at most
     steer_rate_max·dt (the car's servo reference, `pgmj.tasks.f1tenth`, and `limit_steer_rate`)."""
-    step = p.steer_rate_max * dt
-    if isinstance(current, float) and isinstance(steer, float):  # the task's per-step call, without numpy
-        return current + min(max(steer - current, -step), step)
-    return current + np.clip(steer - current, -step, step)
+    return numbers_or_arrays(STEER_OF_NUMBERS, STEER_OF_ARRAYS, current, steer, p.steer_rate_max * dt)
 
 
 def limit_steer_rate(steer: ArrayLike, dt: float, steer0: ArrayLike = 0.0,
