@@ -155,3 +155,40 @@ def test_linear_single_track_has_the_reference_yaw_modes_and_the_steady_state():
     v_y, r = np.linalg.solve(a[2:, 2:], -b[2:, 0] * 0.05)
     assert r == pytest.approx(2.0 * 0.05 / (L + P.understeer_gradient() * 4.0 / bicycle.G), rel=1e-9)
     assert v_y / 2.0 == pytest.approx(-float(bicycle.steady_state_rear_sideslip(2.0 * r)), rel=1e-9)
+
+
+def test_the_input_limits_give_numbers_and_arrays_one_rule():
+    """limit_accel and steer_rate_step: one rule each, compiled by numba for numbers and as a ufunc for arrays; both
+    give the rule's values (the power limit, the speed limits, the rate), NaN passed on."""
+    rng = np.random.default_rng(0)
+    speeds = np.r_[rng.uniform(-6, 25, 200), P.v_switch, P.speed_max, P.speed_min, 0.0]
+    accels = rng.uniform(-15, 15, speeds.size)
+    arrays = bicycle.limit_accel(speeds, accels)
+    numbers = np.array([bicycle.limit_accel(s, a) for s, a in zip(speeds.tolist(), accels.tolist())])
+    print("max |arrays − numbers| of limit_accel:", np.abs(arrays - numbers).max())
+    assert np.allclose(arrays, numbers, rtol=1e-14, atol=0.0)
+    assert bicycle.limit_accel(1.0, 100.0) == P.accel_max
+    assert bicycle.limit_accel(2 * P.v_switch, 100.0) == pytest.approx(P.accel_max / 2, rel=1e-12)
+    assert bicycle.limit_accel(P.speed_max, 1.0) == 0.0 and bicycle.limit_accel(P.speed_min, -1.0) == 0.0
+    assert math.isnan(bicycle.limit_accel(1.0, math.nan)) and np.isnan(bicycle.limit_accel(np.ones(2), math.nan)).all()
+    dt, current, target = 0.02, rng.uniform(-0.4, 0.4, 100), rng.uniform(-0.4, 0.4, 100)
+    arrays = bicycle.steer_rate_step(current, target, dt)
+    numbers = np.array([bicycle.steer_rate_step(c, t, dt) for c, t in zip(current.tolist(), target.tolist())])
+    assert np.allclose(arrays, numbers, rtol=1e-14, atol=1e-17)
+    assert np.all(np.abs(arrays - current) <= P.steer_rate_max * dt * (1 + 1e-12))
+    assert bicycle.steer_rate_step(0.0, 1e-3, dt) == 1e-3 and isinstance(bicycle.steer_rate_step(0.0, 1.0, dt), float)
+
+
+def test_one_state_and_a_batch_step_the_same_jitted_equations():
+    """The jitted models (numba, one function each) of one state and of a batch of 5: each row as alone, within
+    1e-15 relative (the same compiled loop; no test of bits between CPUs); and the ST model's kinematic branch."""
+    rng = np.random.default_rng(1)
+    states = bicycle.single_track_from_rear_axle(np.c_[rng.normal(size=(5, 3)), rng.uniform(0.1, 5, 5)],
+                                                 rng.uniform(-0.3, 0.3, 5))
+    rates, accel = rng.uniform(-3, 3, 5), rng.uniform(-5, 5, 5)
+    batch = bicycle.single_track_derivative(states, rates, accel)
+    for i in range(5):
+        alone = bicycle.single_track_derivative(states[i], rates[i], accel[i])
+        assert np.allclose(alone, batch[i], rtol=1e-15, atol=0.0)
+    assert batch.shape == (5, 7) and np.isfinite(batch).all()
+    assert bicycle.kinematic_derivative(np.zeros((2, 3, 4)), 1.0, 0.1).shape == (2, 3, 4)

@@ -214,3 +214,33 @@ def test_cli_envs_flag_trains_that_many_envs_a_seed_and_resume_keeps_it(tmp_path
     assert len(error) == 1 and "--envs" in error[0]
     assert main(["train", "--task", "cartpole/balance", "--envs", "0", "--out", str(tmp_path / "bad")]) != 0
     assert "--envs" in capsys.readouterr().err
+
+
+def test_a_checkpoint_that_cannot_be_written_ends_the_run_with_its_error(tmp_path, monkeypatch):
+    """Checkpoints on the way are written by a background thread (`loop.SeedRun`): a failed write is not lost but
+    raised (its OSError) at the run's next save, and the checkpoint before it stays as it was."""
+    original, written = loop.atomic_write_bytes, []
+
+    def disk_full_after_the_first(path, data):
+        if path.name == "checkpoint.pt" and written:
+            raise OSError(28, "No space left on device", str(path))
+        written.append(path)
+        original(path, data)
+
+    monkeypatch.setattr(loop, "atomic_write_bytes", disk_full_after_the_first)
+    out = tmp_path / "s0"
+    with pytest.raises(OSError, match="No space left"):
+        train_seeds([(_config("reinforce:paper", 0, episodes=9, checkpoint_every=3), out)], progress=False)
+    import torch
+
+    checkpoint = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert len(checkpoint["metrics"]) == 3 and not checkpoint["finished"]
+    assert not (out / "policy.pt").exists() and _lock_free(out)
+
+
+def _lock_free(out) -> bool:
+    """The run folder's lock is released: a new run lock can be taken."""
+    from pgmj.training.files import RunLock
+
+    with RunLock(out):
+        return True
