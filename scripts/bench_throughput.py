@@ -23,7 +23,11 @@ Every goal gets a row: one not measured in this run (not in ``--goals``, or the 
 
 A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
 same batch (the command's seeds, each the task's start state, its first step's controls) for the task's substeps, with as
-many threads as this process may use: physics alone, no rules, no policy, no learning. ``--episodes-scale``
+many threads as this process may use: physics alone, no rules, no policy, no learning. Beside it, the same ratio per
+CPU second (the command's and its workers' user + system time; the rollout threads'): on a machine that others load,
+the wall ratio follows their load (the limit, measured just before, can move by 2× from row to row at a load of 8 on
+2 cores), the CPU ratio much less; the goal is the wall ratio on an idle machine, which the CPU ratio bounds from above
+(a command's idle moments, its fsyncs and its single-process start, cost wall time but no CPU). ``--episodes-scale``
 shortens the compare rows' episodes (on a machine shared with others, say so: at 60 episodes instead of 300 the
 cart-pole's ratios are lower, the start-up and the short first episodes weighing more). Ratios measured in one run
 are robust to the machine's load; the rates themselves are not.
@@ -32,6 +36,7 @@ are robust to the machine's load; the rates themselves are not.
 import argparse
 import csv
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -69,18 +74,25 @@ def steps_under(folder) -> int:
     return total
 
 
-def timed(argv, tree, folder) -> tuple[float, int]:
-    """(wall s, env steps under `folder`) of ``python -m pgmj.cli ARGV --out FOLDER`` with `tree` on the path."""
+def children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished children, their children included."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(argv, tree, folder) -> tuple[float, int, float]:
+    """(wall s, env steps under `folder`, CPU s) of ``python -m pgmj.cli ARGV --out FOLDER`` with `tree` on the
+    path."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), children_cpu()
     subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
-    return time.perf_counter() - start, steps_under(folder)
+    return time.perf_counter() - start, steps_under(folder), children_cpu() - cpu
 
 
-def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
-    """Env steps/s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its substeps, CORES
-    threads (a control step of every env a call, as the training loop steps them)."""
+def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> tuple[float, float]:
+    """Env steps per wall s and per CPU s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its
+    substeps, CORES threads (a control step of every env a call, as the training loop steps them)."""
     import numpy as np
 
     import pgmj
@@ -101,12 +113,12 @@ def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
     out = np.empty((batch, substeps, state.shape[1]))
     models, datas = [model] * batch, [mujoco.MjData(model) for _ in range(CORES)]
     pool = rollout.Rollout(nthread=CORES if CORES > 1 else 0)
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         pool.rollout(models, datas, state, control, nstep=substeps, state=out, skip_checks=True)
         state = np.ascontiguousarray(out[:, -1])
         steps += batch
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
 
 
 VECTOR_SNIPPET = """
@@ -222,7 +234,7 @@ def main(argv=None):
     if "train" in goals:
         def train(name, tree):
             folder = root / f"train-{len(list(root.iterdir()))}"
-            wall, _ = timed(("train", "--episodes", "1", "--no-progress"), tree, folder)
+            wall, _, _ = timed(("train", "--episodes", "1", "--no-progress"), tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
             return wall
         row("`pgmj train --episodes 1` (wall s)", best_of(train, min), "≤ 3 s", lambda v: f"{v:.2f} s")
@@ -236,14 +248,14 @@ def main(argv=None):
             if name == "ababf19":
                 return None
             folder = root / f"{goal}-{len(list(root.iterdir()))}"
-            limit = rollout_limit(task, seeds)
-            wall, steps = timed(argv, tree, folder)
+            limit, cpu_limit = rollout_limit(task, seeds)
+            wall, steps, cpu = timed(argv, tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
-            return steps / wall / limit, steps / wall, limit
+            return steps / wall / limit, steps / wall, limit, steps / cpu / cpu_limit
         values = best_of(compare)
         row(f"{seeds} seeds of `{agent}` on {task}, {episodes} episodes: env steps/s of the command "
-            f"÷ `mujoco.rollout` of the batch, {CORES} threads", values, f"≥ {target}×",
-            lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k)")
+            f"÷ `mujoco.rollout` of the batch, {CORES} threads (wall; per CPU second beside it)", values,
+            f"≥ {target}×", lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k); CPU {v[3]:.2f}×")
     if "vector" in goals:
         for gym_id in ("pgmj/F1TenthLane-v0", "pgmj/CartPole-v1"):
             def vector(name, tree):
@@ -259,7 +271,7 @@ def main(argv=None):
 
         def compare4(name, tree):
             folder = root / f"compare4-{len(list(root.iterdir()))}"
-            wall, steps = timed(argv, tree, folder)
+            wall, steps, _ = timed(argv, tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
             return steps / wall
         values = best_of(compare4)

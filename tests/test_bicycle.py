@@ -170,7 +170,9 @@ def test_the_input_limits_give_numbers_and_arrays_one_rule():
     assert bicycle.limit_accel(1.0, 100.0) == P.accel_max
     assert bicycle.limit_accel(2 * P.v_switch, 100.0) == pytest.approx(P.accel_max / 2, rel=1e-12)
     assert bicycle.limit_accel(P.speed_max, 1.0) == 0.0 and bicycle.limit_accel(P.speed_min, -1.0) == 0.0
-    assert math.isnan(bicycle.limit_accel(1.0, math.nan)) and np.isnan(bicycle.limit_accel(np.ones(2), math.nan)).all()
+    with np.errstate(invalid="ignore"):  # numpy reports the ufunc's comparisons with NaN; the worlds ignore it too
+        assert math.isnan(bicycle.limit_accel(1.0, math.nan))
+        assert np.isnan(bicycle.limit_accel(np.ones(2), math.nan)).all()
     dt, current, target = 0.02, rng.uniform(-0.4, 0.4, 100), rng.uniform(-0.4, 0.4, 100)
     arrays = bicycle.steer_rate_step(current, target, dt)
     numbers = np.array([bicycle.steer_rate_step(c, t, dt) for c, t in zip(current.tolist(), target.tolist())])
