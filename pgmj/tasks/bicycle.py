@@ -19,8 +19,10 @@ takes a and the speed reference as the task gives them to the MuJoCo car's motor
 
 One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``step``, ``planar``
 and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs, one row a
-variable: (size, N), each row contiguous. Each model's equations are one function of `pgmj.reference` over arrays,
-integrated by its one RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code, and
+variable: (size, N), each row contiguous. Each model's equations are one numba-jitted function of `pgmj.reference`
+over the rows of states (N, size), here handed the (size, N) states' transposed view (`by_rows`), integrated by its one
+RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
+per-call overhead: one env of each world steps 3-10× faster than when the equations were numpy over arrays), and
 `BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
 ``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0 if the state stops
 being finite (`BicycleEnvironment`).
