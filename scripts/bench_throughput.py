@@ -16,10 +16,18 @@ the same venv), the commands interleaved, in fresh processes, start-up and the f
 | compare-4         | the 4-seed ``pgmj compare`` of ``reinforce:paper``, 150 episodes, cartpole/balance, against ababf19 too | ≥ 3× ababf19 |
 | train             | ``pgmj train --episodes 1`` (wall s)                                           | ≤ 3 s             |
 | comparison        | (``--comparison``) the study's MuJoCo–Gym comparison, 7 agents × 2 cart-poles × 50 seeds, 2 workers | ≤ 4 min |
+| bicycle           | one env of each ``bicycle`` world (lane: ks, st, stl; race: stl) against the MuJoCo car's same task, steps/s | ≥ 1× the MuJoCo car (not an issue-30 goal: the single env's gap it names) |
+
+Every goal gets a row: one not measured in this run (not in ``--goals``, or the comparison without
+``--comparison``) says so in place of its figure.
 
 A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
 same batch (the command's seeds, each the task's start state, its first step's controls) for the task's substeps, with as
-many threads as this process may use: physics alone, no rules, no policy, no learning. ``--episodes-scale``
+many threads as this process may use: physics alone, no rules, no policy, no learning. Beside it, the same ratio per
+CPU second (the command's and its workers' user + system time; the rollout threads'): on a machine that others load,
+the wall ratio follows their load (the limit, measured just before, can move by 2× from row to row at a load of 8 on
+2 cores), the CPU ratio much less; the goal is the wall ratio on an idle machine, which the CPU ratio bounds from above
+(a command's idle moments, its fsyncs and its single-process start, cost wall time but no CPU). ``--episodes-scale``
 shortens the compare rows' episodes (on a machine shared with others, say so: at 60 episodes instead of 300 the
 cart-pole's ratios are lower, the start-up and the short first episodes weighing more). Ratios measured in one run
 are robust to the machine's load; the rates themselves are not.
@@ -28,6 +36,7 @@ are robust to the machine's load; the rates themselves are not.
 import argparse
 import csv
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -42,7 +51,8 @@ COMPARES = {  # goal -> (task, agent, seeds, episodes, the goal as a ratio to th
     "compare-reinforce": ("cartpole/balance_v0", "reinforce:paper", 50, 300, 0.6),
     "compare-lane": ("f1tenth/lane", "ppo", 20, 60, 0.5),
 }
-GOALS = ("train", "compare-ppo", "compare-reinforce", "compare-lane", "vector", "compare-4")
+GOALS = ("train", "compare-ppo", "compare-reinforce", "compare-lane", "vector", "compare-4", "bicycle")
+BICYCLE_WORLDS = (("lane", "ks"), ("lane", "st"), ("lane", "stl"), ("race", "stl"))
 
 
 def checkout(revision, root) -> Path:
@@ -64,18 +74,25 @@ def steps_under(folder) -> int:
     return total
 
 
-def timed(argv, tree, folder) -> tuple[float, int]:
-    """(wall s, env steps under `folder`) of ``python -m pgmj.cli ARGV --out FOLDER`` with `tree` on the path."""
+def children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished children, their children included."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(argv, tree, folder) -> tuple[float, int, float]:
+    """(wall s, env steps under `folder`, CPU s) of ``python -m pgmj.cli ARGV --out FOLDER`` with `tree` on the
+    path."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), children_cpu()
     subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
-    return time.perf_counter() - start, steps_under(folder)
+    return time.perf_counter() - start, steps_under(folder), children_cpu() - cpu
 
 
-def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
-    """Env steps/s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its substeps, CORES
-    threads (a control step of every env a call, as the training loop steps them)."""
+def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> tuple[float, float]:
+    """Env steps per wall s and per CPU s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its
+    substeps, CORES threads (a control step of every env a call, as the training loop steps them)."""
     import numpy as np
 
     import pgmj
@@ -96,12 +113,12 @@ def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> float:
     out = np.empty((batch, substeps, state.shape[1]))
     models, datas = [model] * batch, [mujoco.MjData(model) for _ in range(CORES)]
     pool = rollout.Rollout(nthread=CORES if CORES > 1 else 0)
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         pool.rollout(models, datas, state, control, nstep=substeps, state=out, skip_checks=True)
         state = np.ascontiguousarray(out[:, -1])
         steps += batch
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
 
 
 VECTOR_SNIPPET = """
@@ -124,6 +141,37 @@ for mode in ("vector_entry_point", "sync"):
     envs.close()
 print(rates[0], rates[1])
 """
+
+
+SINGLE_SNIPPET = """
+import sys, time, numpy as np
+import pgmj
+domain, task, model = sys.argv[1], sys.argv[2], sys.argv[3]
+env = pgmj.load(domain, task, task_kwargs={"random": 0, **({"model": model} if model != "-" else {})})
+spec = env.action_spec()
+rng = np.random.default_rng(0)
+actions = [int(rng.integers(spec.num_values)) if not spec.shape else rng.uniform(spec.minimum, spec.maximum)
+           for _ in range(64)]
+env.reset()
+for k in range(20):  # compiled and warm
+    env.step(actions[k % 64])
+best = 0.0
+for _ in range(3):
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < float(sys.argv[4]):
+        if env.step(actions[steps % 64]).last():
+            env.reset()
+        steps += 1
+    best = max(best, steps / (time.perf_counter() - start))
+print(best)
+"""
+
+
+def single_env_rate(domain, task, model, tree, seconds=1.0) -> float:
+    """Steps/s of one env of `domain/task` (`model` for a bicycle world, "-" otherwise), random actions."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    return float(subprocess.run([sys.executable, "-c", SINGLE_SNIPPET, domain, task, model, str(seconds)], env=env,
+                                check=True, capture_output=True, text=True, cwd=tempfile.gettempdir()).stdout.split()[-1])
 
 
 def vector_ratio(gym_id, tree, seconds=1.0) -> tuple[float, float]:
@@ -168,10 +216,25 @@ def main(argv=None):
         cells = [fmt(values[name]) if name in values else "—" for name in names]
         print(f"| {label} | " + " | ".join(cells) + f" | {goal} |", flush=True)
 
+    def not_run(label, goal, why="not in --goals"):
+        print(f"| {label} | " + " | ".join(f"— ({why})" for _ in names) + f" | {goal} |", flush=True)
+
+    if "train" not in goals:
+        not_run("`pgmj train --episodes 1` (wall s)", "≤ 3 s")
+    for goal in (g for g in COMPARES if g not in goals):
+        task, agent, seeds, episodes, target = COMPARES[goal]
+        not_run(f"{seeds} seeds of `{agent}` on {task}, {episodes} episodes ÷ the limit", f"≥ {target}×")
+    if "vector" not in goals:
+        not_run("the lane's and the cart-pole's vector env ÷ SyncVectorEnv, 64 envs", "≥ 1.7×")
+    if "compare-4" not in goals:
+        not_run("4-seed `pgmj compare` of reinforce:paper, 150 episodes, cartpole/balance (× ababf19)", "≥ 3× ababf19")
+    if not args.comparison:
+        not_run("the study's MuJoCo–Gym comparison, 7 × 2 × 50 runs, 2 workers (min)", "≤ 4 min",
+                "--comparison: about 4–10 min a tree")
     if "train" in goals:
         def train(name, tree):
             folder = root / f"train-{len(list(root.iterdir()))}"
-            wall, _ = timed(("train", "--episodes", "1", "--no-progress"), tree, folder)
+            wall, _, _ = timed(("train", "--episodes", "1", "--no-progress"), tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
             return wall
         row("`pgmj train --episodes 1` (wall s)", best_of(train, min), "≤ 3 s", lambda v: f"{v:.2f} s")
@@ -185,14 +248,14 @@ def main(argv=None):
             if name == "ababf19":
                 return None
             folder = root / f"{goal}-{len(list(root.iterdir()))}"
-            limit = rollout_limit(task, seeds)
-            wall, steps = timed(argv, tree, folder)
+            limit, cpu_limit = rollout_limit(task, seeds)
+            wall, steps, cpu = timed(argv, tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
-            return steps / wall / limit, steps / wall, limit
+            return steps / wall / limit, steps / wall, limit, steps / cpu / cpu_limit
         values = best_of(compare)
         row(f"{seeds} seeds of `{agent}` on {task}, {episodes} episodes: env steps/s of the command "
-            f"÷ `mujoco.rollout` of the batch, {CORES} threads", values, f"≥ {target}×",
-            lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k)")
+            f"÷ `mujoco.rollout` of the batch, {CORES} threads (wall; per CPU second beside it)", values,
+            f"≥ {target}×", lambda v: f"{v[0]:.2f}× ({v[1] / 1e3:.1f}k / {v[2] / 1e3:.1f}k); CPU {v[3]:.2f}×")
     if "vector" in goals:
         for gym_id in ("pgmj/F1TenthLane-v0", "pgmj/CartPole-v1"):
             def vector(name, tree):
@@ -208,7 +271,7 @@ def main(argv=None):
 
         def compare4(name, tree):
             folder = root / f"compare4-{len(list(root.iterdir()))}"
-            wall, steps = timed(argv, tree, folder)
+            wall, steps, _ = timed(argv, tree, folder)
             shutil.rmtree(folder, ignore_errors=True)
             return steps / wall
         values = best_of(compare4)
@@ -216,6 +279,15 @@ def main(argv=None):
             values = {name: (value, value / values["ababf19"]) for name, value in values.items()}
             row("4-seed `pgmj compare` of reinforce:paper, 150 episodes, cartpole/balance: env steps/s (× ababf19)",
                 values, "≥ 3× ababf19", lambda v: f"{v[0] / 1e3:.1f}k ({v[1]:.2f}×)")
+    if "bicycle" in goals:
+        for task, model in BICYCLE_WORLDS:
+            def bicycle(name, tree):
+                if name == "ababf19":
+                    return None
+                world, car = single_env_rate("bicycle", task, model, tree), single_env_rate("f1tenth", task, "-", tree)
+                return world / car, world, car
+            row(f"one bicycle/{task} env, model {model} ÷ one f1tenth/{task} env (steps/s)", best_of(bicycle),
+                "≥ 1× (the MuJoCo car's)", lambda v: f"{v[0]:.2f}× ({v[1]:.0f} / {v[2]:.0f})")
     if args.comparison:
         def comparison(name, tree):
             if name == "ababf19":

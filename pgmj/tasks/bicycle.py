@@ -19,8 +19,10 @@ takes a and the speed reference as the task gives them to the MuJoCo car's motor
 
 One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``step``, ``planar``
 and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs, one row a
-variable: (size, N), each row contiguous. Each model's equations are one function of `pgmj.reference` over arrays,
-integrated by its one RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code, and
+variable: (size, N), each row contiguous. Each model's equations are one numba-jitted function of `pgmj.reference`
+over the rows of states (N, size), here handed the (size, N) states' transposed view (`by_rows`), integrated by its one
+RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
+per-call overhead: one env of each world steps 3-10× faster than when the equations were numpy over arrays), and
 `BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
 ``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0 if the state stops
 being finite (`BicycleEnvironment`).
@@ -43,12 +45,12 @@ CAR = f1tenth.CAR
 DEFAULT_MODEL = "st"
 
 
-def by_rows(derivative, *parameters):
-    """A `pgmj.reference` derivative of states (..., size) as one of states (size, N), each row contiguous (so that
-    numpy's kernels see every variable as one contiguous array, whatever N is)."""
-    def rates(state, *inputs):
-        return np.ascontiguousarray(derivative(state.T, *inputs, *parameters).T)
-    return rates
+def by_rows(rates, *parameters):
+    """A `pgmj.reference` model's jitted rates of states (N, size) as rates of states (size, N), each row contiguous
+    (so that the RK4's numpy sums see every variable as one contiguous array, whatever N is); inputs (N,)."""
+    def rates_by_rows(state, *inputs):
+        return np.ascontiguousarray(rates(state.T, *inputs, *parameters).T)
+    return rates_by_rows
 
 
 class Kinematic:
@@ -56,7 +58,7 @@ class Kinematic:
 
     size = 4
     speed_servo = False  # the speed is the integral of a, limited at the car's speed (`BicyclePhysics.step`)
-    rates = staticmethod(by_rows(equations.kinematic_derivative, CAR))
+    rates = staticmethod(by_rows(equations.kinematic_rates, CAR.wheelbase))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -81,7 +83,7 @@ class SingleTrack:
 
     size = 7
     speed_servo = False
-    rates = staticmethod(by_rows(equations.single_track_derivative, CAR))
+    rates = staticmethod(by_rows(equations.single_track_rates, *equations.single_track_constants(CAR)))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -125,9 +127,7 @@ class SaturatingSingleTrack:
     size = 9
     speed_servo = True  # the drive takes the task's speed reference (`BicyclePhysics.command`)
 
-    @staticmethod
-    def rates(body, accel, steer, accel_x):
-        return np.ascontiguousarray(single_track.derivative(body.T, accel, steer, CAR, "linear", accel_x).T)
+    rates = staticmethod(by_rows(single_track.rates, False, *single_track.constants(CAR)))  # the linear law
 
     @staticmethod
     def place(x, y, theta, speed, steer):
