@@ -41,6 +41,10 @@ with its measured figure and PASS or FAIL (`pgmj.checks.goals`) and exits 1 if a
   braking from the top speed, a coast at zero motor current against the single track, the skid-pad plateau
   against the single track's and below 0.95·μg, a tyre rig's per-wheel force against the tyre law, reverse,
   and the hinges at the top speed.
+- Sliding against two references (issue 29, `pgmj.checks.car_drift`, both tyres): braking in a turn, power
+  oversteer and a held drift, the car beside CommonRoad's STD (wheel dynamics, `pgmj.reference.drift`) and the
+  saturating single track, driven alike; each figure judged by one reference (named, with why) in a two-sided
+  band at least as wide as the references' own spread, which is printed beside it.
 
 Every figure comes from a run here; the same functions back tests/test_car_*.py.
 """
@@ -51,7 +55,7 @@ import pathlib
 import numpy as np
 
 from pgmj.reference import limit as friction_limit, vehicle
-from pgmj.checks import car_limit, car_racing
+from pgmj.checks import car_drift, car_limit, car_racing
 from pgmj.checks.car_limit import fuzz
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
@@ -127,7 +131,7 @@ GOALS = (
      Goal("slip.limit_step_heading", "slip: step steer to 0.6 μg, worst heading error", "<=", 2.0, "°"),
      Goal("slip.breakaway_speed", "slip: skid pad, |speed where the first axle saturates (front |α_f| > 1/C_Sf, "
           "rear |β_r| > 1/C_Sr) / the single track's − 1| (inf if the axles differ)", "<=", 10.0, "%")) \
-  + car_racing.goals("slip") + car_racing.goals("rigid")
+  + car_racing.goals("slip") + car_racing.goals("rigid") + car_drift.goals("slip") + car_drift.goals("rigid")
 
 
 def goals_for(tyre):
@@ -241,6 +245,7 @@ def check(tyre, out=None, quick=False, fuzz_steps=100_000, seed=0, xml=None):
     _table(["s_ref m/s", "s m/s", "a_y (1 s) μg", "radius car m", "kinematic m", "β_r °"], rows)
 
     figures.update(car_racing.section(tyre, pad, car_limit.reference_pad(pad)["plateau"], xml, mu))
+    figures.update(car_drift.section(tyre, xml))
 
     table_run = car_limit.tilt_table(tyre=tyre, xml=xml)
     upright = table_run["max_tilt"] <= TILT_LIMIT
