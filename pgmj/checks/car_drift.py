@@ -13,9 +13,10 @@ circle of the manoeuvre's φ at its speed and hold a = 0 for `SETTLE` s.
   (the yaw the car keeps while braking: above 1 it tucks in, below it ploughs).
 - `power_oversteer`: a circle at 3 m/s, φ = 0.2 (0.53·μ·g), then a = +a_max for 0.5 s with φ held: the rear
   sideslip and the yaw rate after 0.5 s.
-- `held_drift`: power oversteer's entry (full throttle at φ = 0.2 from a 3 m/s circle), then a drift driver
-  (`drift_driver`: countersteer on the rear sideslip's error, throttle on the speed's) holding β_r = −25° at
-  3.5 m/s for 2 s: the mean β_r, countersteer φ and path curvature over the last second.
+- `held_drift`: from the 3 m/s, φ = 0.2 circle, the driver that holds ST at β_r = −25° (`drift_driver`: an LQR
+  designed on ST's drift equilibrium at 3.5 m/s, with integral action on β_r) for 2 s: the mean β_r, φ, yaw rate
+  and speed over the last second. STD, with the car's drive, has no steady drift at β_r = 20–35° (docs/REFERENCE.md)
+  and neither car holds one under this driver: the figures say how far each gets.
 
 `figures` gives each manoeuvre's figures per model; `goals` judges the car against the manoeuvre's judging
 reference (`JUDGE`) in a band at least as wide as the references' own spread.
@@ -147,7 +148,7 @@ def braking_in_turn(model, xml=None):
     peak_sideslip: largest |β_r| meanwhile (°)}."""
     def driver(obs):
         return (0.0 if obs["time"] < SETTLE - 1e-9 else -CAR.accel_max, BRAKE_STEER)
-    r = run(model, driver, BRAKE_SPEED, BRAKE_STEER, SETTLE + 1.0, xml)
+    r = run(model, driver, BRAKE_SPEED, BRAKE_STEER, SETTLE + 2.0, xml)
     t, s = r["time"], r["speed"]
     start = int(round(SETTLE / DT))
     below = np.nonzero(s[start:] <= 1.0)[0]
@@ -268,22 +269,30 @@ JUDGE = {
                         "split takes its rear's grip and it spins"),
     "power_oversteer": ("STD", "it has the car's drive (31/69 at full throttle) and wheel spin; ST's 50/50 split "
                         "saturates its front and it ploughs"),
-    "held_drift": ("ST", "the slip car's tyre law, and the only reference the driver holds at β_r = −25° (STD stops at "
-                   "−11°, at full lock)"),
+    "held_drift": ("STD", "it has the car's drive; ST holds β_r = −25° only because its speed servo drives its rear "
+                   "axle alone (STD with the drive on the rear holds −30°; with the car's split no steady drift at "
+                   "20–35° is found)"),
 }
-# (manoeuvre, figure, unit, what, the band's floor): the band = max(|STD − ST|, floor, 10 % of the judge's |value|)
+# (manoeuvre, figure, what, the band's floor): the band = max(|STD − ST|, floor, 10 % of the judge's |value|)
 FIGURES = (
-    ("braking_in_turn", "decel", "m/s²", "mean deceleration 3.5 → 1 m/s", 0.5),
-    ("braking_in_turn", "yaw_ratio", "", "heading turned while braking / the kinematic bicycle's", 0.1),
-    ("power_oversteer", "sideslip", "°", "β_r after 0.5 s", 2.0),
-    ("power_oversteer", "yaw_gain", "", "yaw rate after 0.5 s / before", 0.1),
-    ("power_oversteer", "speed", "m/s", "v_x after 0.5 s", 0.3),
-    ("held_drift", "sideslip", "°", "mean β_r over the last 1 s", 2.0),
+    ("braking_in_turn", "decel", "mean deceleration 3.5 → 1 m/s", 0.5),
+    ("braking_in_turn", "yaw_ratio", "heading turned while braking / the kinematic bicycle's", 0.1),
+    ("power_oversteer", "sideslip", "β_r after 0.5 s", 2.0),
+    ("power_oversteer", "yaw_gain", "yaw rate after 0.5 s / before", 0.1),
+    ("held_drift", "sideslip", "mean β_r over the last 1 s", 2.0),
 )
 BAND_RELATIVE = 0.1
+UNITS = {"decel": "m/s²", "yaw_ratio": "", "peak_sideslip": "°", "sideslip": "°", "yaw_gain": "", "speed": "m/s",
+         "sideslip_swing": "°", "steer": "rad", "yaw_rate": "rad/s"}
+# figures printed and not judged, with why
+UNJUDGED = {
+    "power_oversteer": "speed (v_x after 0.5 s) is printed, not judged: a single track has one wheel an axle, and the "
+                       "car's open differentials let its unloaded inner rear wheel spin in the turn (slip car: rim "
+                       "4.9 m/s at 3.7 m/s), which the speed servo on the four wheels' mean then brakes",
+}
 TITLES = {"braking_in_turn": "braking in a turn (4 m/s, φ = 0.11, 0.54·μ·g, then a = −a_max)",
           "power_oversteer": "power oversteer (3 m/s, φ = 0.2, 0.55·μ·g, then a = +a_max for 0.5 s)",
-          "held_drift": "held drift (the LQR driver designed on ST's β_r = −25° equilibrium at 3.5 m/s, 2 s)"}
+          "held_drift": "held drift (from the 3 m/s, φ = 0.2 circle, 2 s of the LQR driver that holds ST at β_r = −25°)"}
 
 
 def band(manoeuvre, figure, floor, refs):
@@ -297,8 +306,9 @@ def goals(tyre):
     """Two `Goal`s a figure (keys ``<tyre>.drift_<manoeuvre>_<figure>_low`` and ``_high``): (car − judge)/band
     within ±1."""
     out = []
-    for manoeuvre, figure, unit, what, floor in FIGURES:
+    for manoeuvre, figure, what, floor in FIGURES:
         judge, why = JUDGE[manoeuvre]
+        unit = UNITS[figure]
         text = (f"{tyre}: {manoeuvre.replace('_', ' ')}, {what}: (car − {judge})/band, band = max(|STD − ST|, "
                 f"{floor:g}{' ' + unit if unit else ''}, 10 % of {judge}); {judge} judges: {why}")
         key = f"{tyre}.drift_{manoeuvre}_{figure}"
@@ -324,20 +334,20 @@ def section(tyre, xml=None):
         judge, why = JUDGE[manoeuvre]
         print(f"{TITLES[manoeuvre]}: {judge} judges ({why})\n")
         rows = []
-        shown = sorted(set(refs[manoeuvre]["STD"]))
-        goal_rows = {f: (u, fl) for m, f, u, _, fl in FIGURES if m == manoeuvre}
+        shown = sorted(refs[manoeuvre]["STD"])
+        floors = {f: fl for m, f, _, fl in FIGURES if m == manoeuvre}
         for figure in shown:
             std, st, mine = refs[manoeuvre]["STD"][figure], refs[manoeuvre]["ST"][figure], car[manoeuvre][figure]
-            if figure in goal_rows:
-                value, spread, width = band(manoeuvre, figure, goal_rows[figure][1], refs)
+            if figure in floors:
+                value, spread, width = band(manoeuvre, figure, floors[figure], refs)
                 score = (mine - value) / width
                 out[f"{tyre}.drift_{manoeuvre}_{figure}_low"] = out[f"{tyre}.drift_{manoeuvre}_{figure}_high"] = score
-                rows.append((figure, goal_rows[figure][0], f"{std:.3f}", f"{st:.3f}", f"{spread:.3f}",
+                rows.append((figure, UNITS[figure], f"{std:.3f}", f"{st:.3f}", f"{spread:.3f}",
                              f"{value:.3f} ± {width:.3f}", f"{mine:.3f}", f"{score:+.2f}"))
             else:
-                rows.append((figure, "", f"{std:.3f}", f"{st:.3f}", f"{abs(std - st):.3f}", "(printed)", f"{mine:.3f}", ""))
+                rows.append((figure, UNITS[figure], f"{std:.3f}", f"{st:.3f}", f"{abs(std - st):.3f}", "(printed)", f"{mine:.3f}", ""))
         _table(["figure", "unit", "STD", "ST", "|STD − ST|", f"{judge} ± band", tyre, "(car − judge)/band"], rows)
-        print()
+        print(f"\n{UNJUDGED[manoeuvre]}\n" if manoeuvre in UNJUDGED else "")
     return out
 
 
