@@ -73,7 +73,7 @@ def test_std_holds_a_drift_with_the_drive_on_the_rear_axle():
 
 def test_the_references_disagree_as_the_judges_say():
     """Braking in a turn, ST's 50/50 split takes its rear's grip: it spins (peak β_r past 45°), STD does not; at full
-    throttle ST's front saturates and its yaw rate collapses, STD's rear slides out; the driver holds ST in a
+    throttle ST's front saturates, its yaw rate collapses and its rear comes back in, where STD's slides out; the driver holds ST in a
     drift of 20–35° and STD stops short of 20°."""
     refs = car_drift.reference_figures()
     for name, models in refs.items():
@@ -82,7 +82,7 @@ def test_the_references_disagree_as_the_judges_say():
     brake, power, held = refs["braking_in_turn"], refs["power_oversteer"], refs["held_drift"]
     assert brake["ST"]["peak_sideslip"] > 45 and brake["STD"]["peak_sideslip"] < 25
     assert 0.6 * CAR.mu * car_drift.G < brake["STD"]["decel"] < CAR.mu * car_drift.G
-    assert power["ST"]["yaw_gain"] < 0.5 and power["STD"]["sideslip"] < -4.0
+    assert power["ST"]["yaw_gain"] < 0.5 and power["ST"]["sideslip_growth"] > 0 > power["STD"]["sideslip_growth"]
     assert -35 <= held["ST"]["sideslip"] <= -20 and held["ST"]["sideslip_swing"] < 3.0
     assert held["STD"]["sideslip"] > -20
 

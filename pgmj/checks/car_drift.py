@@ -8,11 +8,11 @@ reference) in front of each. ST keeps its own speed servo (ṡ_ref = a on the re
 feed-forward and the VESC loop on the wheels' mean rim speed, `drift.drive_input`). All start on the kinematic
 circle of the manoeuvre's φ at its speed and hold a = 0 for `SETTLE` s.
 
-- `braking_in_turn`: a circle at 4 m/s, φ = 0.11 (0.5·μ·g), then a = −a_max with φ held: the mean deceleration
+- `braking_in_turn`: a circle at 4 m/s, φ = 0.11 (0.52·μ·g), then a = −a_max with φ held: the mean deceleration
   from 3.5 to 1 m/s, and the heading turned from the brake's start to 1 m/s against the kinematic bicycle's
   (the yaw the car keeps while braking: above 1 it tucks in, below it ploughs).
-- `power_oversteer`: a circle at 3 m/s, φ = 0.2 (0.53·μ·g), then a = +a_max for 0.5 s with φ held: the rear
-  sideslip and the yaw rate after 0.5 s.
+- `power_oversteer`: a circle at 3 m/s, φ = 0.2 (0.54·μ·g), then a = +a_max for 0.5 s with φ held: the rear
+  sideslip's growth over the 0.5 s and the yaw rate after it.
 - `held_drift`: from the 3 m/s, φ = 0.2 circle, the driver that holds ST at β_r = −25° (`drift_driver`: an LQR
   designed on ST's drift equilibrium at 3.5 m/s, with integral action on β_r) for 2 s: the mean β_r, φ, yaw rate
   and speed over the last second. STD, with the car's drive, has no steady drift at β_r = 20–35° (docs/REFERENCE.md)
@@ -129,8 +129,8 @@ def run(model, driver, speed, steer, duration, xml=None):
 # --- the manoeuvres ------------------------------------------------------------
 
 
-BRAKE_SPEED, BRAKE_STEER = 4.0, 0.11    # m/s, rad: a_y = s²·tan φ/L = 0.54·μ·g on the kinematic circle
-OVERSTEER_SPEED, OVERSTEER_STEER = 3.0, 0.2  # 0.55·μ·g
+BRAKE_SPEED, BRAKE_STEER = 4.0, 0.11    # m/s, rad: a_y = s²·tan φ/L = 0.52·μ·g on the kinematic circle
+OVERSTEER_SPEED, OVERSTEER_STEER = 3.0, 0.2  # 0.54·μ·g
 OVERSTEER_TIME = 0.5                     # s of full throttle
 DRIFT_SIDESLIP = math.radians(-25.0)     # the held drift's rear sideslip (a left-hand drift: β_r < 0)
 DRIFT_SPEED = 3.5                        # m/s: the held drift's v_x
@@ -163,13 +163,15 @@ def braking_in_turn(model, xml=None):
 
 
 def power_oversteer(model, xml=None):
-    """A 3 m/s, φ = 0.2 circle, then a = +a_max for 0.5 s with φ held: {sideslip: β_r at the end (°), yaw_gain:
+    """A 3 m/s, φ = 0.2 circle, then a = +a_max for 0.5 s with φ held: {sideslip: β_r at the end (°),
+    sideslip_growth: β_r at the end less at the throttle's start (°; the rear sliding out), yaw_gain:
     the yaw rate at the end / at the throttle's start, speed: v_x at the end (m/s)}."""
     def driver(obs):
         return (0.0 if obs["time"] < SETTLE - 1e-9 else CAR.accel_max, OVERSTEER_STEER)
     r = run(model, driver, OVERSTEER_SPEED, OVERSTEER_STEER, SETTLE + OVERSTEER_TIME, xml)
     start = int(round(SETTLE / DT))
-    return {"sideslip": math.degrees(float(r["rear_sideslip"][-1])),
+    beta = np.degrees(r["rear_sideslip"])
+    return {"sideslip": float(beta[-1]), "sideslip_growth": float(beta[-1] - beta[start]),
             "yaw_gain": float(r["yaw_rate"][-1] / r["yaw_rate"][start]), "speed": float(r["speed"][-1])}
 
 
@@ -277,12 +279,13 @@ JUDGE = {
 FIGURES = (
     ("braking_in_turn", "decel", "mean deceleration 3.5 → 1 m/s", 0.5),
     ("braking_in_turn", "yaw_ratio", "heading turned while braking / the kinematic bicycle's", 0.1),
-    ("power_oversteer", "sideslip", "β_r after 0.5 s", 2.0),
+    ("power_oversteer", "sideslip_growth", "β_r's change in 0.5 s (the circle's own sideslip, judged on the "
+     "steady circles, taken off)", 2.0),
     ("power_oversteer", "yaw_gain", "yaw rate after 0.5 s / before", 0.1),
     ("held_drift", "sideslip", "mean β_r over the last 1 s", 2.0),
 )
 BAND_RELATIVE = 0.1
-UNITS = {"decel": "m/s²", "yaw_ratio": "", "peak_sideslip": "°", "sideslip": "°", "yaw_gain": "", "speed": "m/s",
+UNITS = {"decel": "m/s²", "yaw_ratio": "", "peak_sideslip": "°", "sideslip": "°", "sideslip_growth": "°", "yaw_gain": "", "speed": "m/s",
          "sideslip_swing": "°", "steer": "rad", "yaw_rate": "rad/s"}
 # figures printed and not judged, with why
 UNJUDGED = {
@@ -290,8 +293,8 @@ UNJUDGED = {
                        "car's open differentials let its unloaded inner rear wheel spin in the turn (slip car: rim "
                        "4.9 m/s at 3.7 m/s), which the speed servo on the four wheels' mean then brakes",
 }
-TITLES = {"braking_in_turn": "braking in a turn (4 m/s, φ = 0.11, 0.54·μ·g, then a = −a_max)",
-          "power_oversteer": "power oversteer (3 m/s, φ = 0.2, 0.55·μ·g, then a = +a_max for 0.5 s)",
+TITLES = {"braking_in_turn": "braking in a turn (4 m/s, φ = 0.11, 0.52·μ·g, then a = −a_max)",
+          "power_oversteer": "power oversteer (3 m/s, φ = 0.2, 0.54·μ·g, then a = +a_max for 0.5 s)",
           "held_drift": "held drift (from the 3 m/s, φ = 0.2 circle, 2 s of the LQR driver that holds ST at β_r = −25°)"}
 
 

@@ -24,7 +24,7 @@ single-track drift model (STD)"):
   (−p_ky1/p_dy1 of CommonRoad's tyre = 20.9 /rad) / C_Sr = 3.83 (r_bx1, r_by2, r_vy4 divided by it, the shifts
   r_by3, r_hx1 multiplied): a wheel at a given fraction of its lateral curve keeps the same share of its
   longitudinal force. Unstretched, 5° of slip angle (a third of the F1TENTH's lateral curve) halved the
-  longitudinal force (G_xα = cos(r_cx1·atan(r_bx1·α)) = 0.47), and braking at a_max in a 0.5·μ·g turn reached
+  longitudinal force (G_xα = cos(r_cx1·atan(r_bx1·α)) = 0.47), and braking at a_max in a 0.52·μ·g turn reached
   6.6 m/s²;
 - the drive: STD's engine and brake torques m·R_w·u (u its acceleration input) split front/rear by T_se and T_sb;
   `derivative` sets both to the car's torque-sensing centre differential, `vehicle.front_drive_share` of the
