@@ -18,7 +18,7 @@ circle of the manoeuvre's φ at its speed and hold a = 0 for `SETTLE` s.
   and speed over the last second. STD, with the car's drive, has no steady drift at β_r = 20–35° (docs/REFERENCE.md)
   and neither car holds one under this driver: the figures say how far each gets.
 
-`figures` gives each manoeuvre's figures per model; `goals` judges the car against the manoeuvre's judging
+`measure` gives each manoeuvre's figures per model; `goals` judges the car against the manoeuvre's judging
 reference (`JUDGE`) in a band at least as wide as the references' own spread.
 """
 

@@ -13,7 +13,7 @@ single-track drift model (STD)"):
   of its two wheels, 2·½·m_w·R²;
 - lateral tyre: D_y = p_dy1·F_z with p_dy1 = μ, and K_y = p_ky1·F_z (STD's own simplification, one p_ky1 for both
   axles) with p_ky1 = −μ·C_Sr: the rear axle's cornering stiffness is F1TENTH's exactly; the front's is
-  C_Sr/C_Sf − 1 = 15.6 % too stiff, so STD's understeer gradient is about 0 where F1TENTH's is 0.0273 rad/g
+  C_Sr/C_Sf − 1 = 15.6 % too stiff, so STD's understeer gradient is 0.0037 rad/g where the single track's is 0.0316
   (that cannot match: the F1TENTH's understeer comes wholly from C_Sf ≠ C_Sr). The shape p_cy1 = 1.3507 and
   curvature p_ey1 are CommonRoad's (the ADAMS handbook's full-size tyre; no F1TENTH source gives them): with the
   F1TENTH's low stiffness (B_y = C_Sr/p_cy1 = 4.04) the force peaks at α = tan(π/(2·p_cy1))/B_y = 33.5°, where
@@ -27,10 +27,10 @@ single-track drift model (STD)"):
   longitudinal force (G_xα = cos(r_cx1·atan(r_bx1·α)) = 0.47), and braking at a_max in a 0.52·μ·g turn reached
   6.6 m/s²;
 - the drive: STD's engine and brake torques m·R_w·u (u its acceleration input) split front/rear by T_se and T_sb;
-  `derivative` sets both to the car's torque-sensing centre differential, `vehicle.front_drive_share` of the
-  commanded acceleration (73/27 braking at a_max, 31/69 at full throttle). STD has no speed servo (its drive is
-  open loop: at u = 0 it slows from 3.0 to 2.7 m/s in 3 s on a circle); `derivative` puts the car's in front of
-  it: u = (m_eff·a_motor + k_v·(s_ref − R·(ω_f + ω_r)/2))/m, the motor's feed-forward and the VESC's speed loop
+  `simulate_step` sets both (in the parameter object it is given) to the car's torque-sensing centre
+  differential, `vehicle.front_drive_share` of the commanded acceleration (73/27 braking at a_max, 31/69 at full
+  throttle). STD has no speed servo (its drive is open loop: at u = 0 it slows from 3.0 to 2.91 m/s in 3 s on a
+  φ = 0.05 circle); `derivative` puts the car's in front of it: u = (m_eff·a_motor + k_v·(s_ref − R·(ω_f + ω_r)/2))/m, the motor's feed-forward and the VESC's speed loop
   on the wheels' mean rim speed (`pgmj.tasks.f1tenth`'s drive; its reference s_ref comes from the caller, the
   car's `servo_references`), within the current limit.
 
