@@ -132,6 +132,7 @@ def run(model, driver, speed, steer, duration, xml=None):
 BRAKE_SPEED, BRAKE_STEER = 4.0, 0.11    # m/s, rad: a_y = s²·tan φ/L = 0.52·μ·g on the kinematic circle
 OVERSTEER_SPEED, OVERSTEER_STEER = 3.0, 0.2  # 0.54·μ·g
 OVERSTEER_TIME = 0.5                     # s of full throttle
+THROTTLE_SWEEP = (2.0, 4.0, 6.0)         # m/s²: power oversteer's throttle below full, printed beside it
 DRIFT_SIDESLIP = math.radians(-25.0)     # the held drift's rear sideslip (a left-hand drift: β_r < 0)
 DRIFT_SPEED = 3.5                        # m/s: the held drift's v_x
 DRIFT_HOLD, DRIFT_WINDOW = 2.0, 1.0      # s of the drift driver; the figures are the last window's means
@@ -162,12 +163,14 @@ def braking_in_turn(model, xml=None):
             "peak_sideslip": math.degrees(float(np.max(np.abs(r["rear_sideslip"][start:lo + 1]))))}
 
 
-def power_oversteer(model, xml=None):
-    """A 3 m/s, φ = 0.2 circle, then a = +a_max for 0.5 s with φ held: {sideslip: β_r at the end (°),
+def power_oversteer(model, xml=None, accel=None):
+    """A 3 m/s, φ = 0.2 circle, then a = `accel` (default +a_max) for 0.5 s with φ held: {sideslip: β_r at the end (°),
     sideslip_growth: β_r at the end less at the throttle's start (°; the rear sliding out), yaw_gain:
     the yaw rate at the end / at the throttle's start, speed: v_x at the end (m/s)}."""
+    accel = CAR.accel_max if accel is None else accel
+
     def driver(obs):
-        return (0.0 if obs["time"] < SETTLE - 1e-9 else CAR.accel_max, OVERSTEER_STEER)
+        return (0.0 if obs["time"] < SETTLE - 1e-9 else accel, OVERSTEER_STEER)
     r = run(model, driver, OVERSTEER_SPEED, OVERSTEER_STEER, SETTLE + OVERSTEER_TIME, xml)
     start = int(round(SETTLE / DT))
     beta = np.degrees(r["rear_sideslip"])
@@ -325,6 +328,12 @@ def reference_figures():
     return measure(REFERENCES)
 
 
+@functools.lru_cache(maxsize=1)
+def reference_sweep():
+    """{a: {reference: `power_oversteer` at throttle a}} for a in `THROTTLE_SWEEP`."""
+    return {a: {m: power_oversteer(m, accel=a) for m in REFERENCES} for a in THROTTLE_SWEEP}
+
+
 def section(tyre, xml=None):
     """Runs the three manoeuvres on `tyre` (on the MJCF text `xml` if given) beside both references, prints a
     table a manoeuvre, and returns the figures of `goals`."""
@@ -351,7 +360,21 @@ def section(tyre, xml=None):
                 rows.append((figure, UNITS[figure], f"{std:.3f}", f"{st:.3f}", f"{abs(std - st):.3f}", "(printed)", f"{mine:.3f}", ""))
         _table(["figure", "unit", "STD", "ST", "|STD − ST|", f"{judge} ± band", tyre, "(car − judge)/band"], rows)
         print(f"\n{UNJUDGED[manoeuvre]}\n" if manoeuvre in UNJUDGED else "")
+        if manoeuvre == "power_oversteer":
+            _throttle_sweep(tyre, xml)
     return out
+
+
+def _throttle_sweep(tyre, xml=None):
+    """Prints power oversteer at the throttles of `THROTTLE_SWEEP` (not judged): β_r's growth and v_x after 0.5 s."""
+    refs = reference_sweep()
+    print("Power oversteer at less throttle (printed): β_r's growth (°) / v_x after 0.5 s (m/s)\n")
+    rows = []
+    for a in THROTTLE_SWEEP:
+        car = power_oversteer(tyre, xml, accel=a)
+        rows.append((f"{a:g}", *(f"{f['sideslip_growth']:+.2f} / {f['speed']:.2f}" for f in (*refs[a].values(), car))))
+    _table(["a m/s²", *REFERENCES, tyre], rows)
+    print()
 
 
 def _table(header, rows):
