@@ -118,3 +118,15 @@ def test_the_car_beside_the_references(tyre):
     print(f"0.8·μ: decel {low['decel']:.3f} m/s², (car − STD)/band {score:+.2f}")
     goal = next(g for g in car_drift.goals(tyre) if g.key.endswith("braking_in_turn_decel_low"))
     assert math.isfinite(score) and not goal.holds(score)
+
+
+def test_below_full_throttle_the_slip_car_follows_std_out_of_the_circle():
+    """At a = 2, 4, 6 m/s² from the 0.54·μ·g circle the slip car's rear slides out as STD's does (measured within 0.15°
+    and 0.06 m/s); at a_max, past the friction circle, it departs (the failing goal, docs/REFERENCE.md)."""
+    refs = car_drift.reference_sweep()
+    for a in car_drift.THROTTLE_SWEEP:
+        car_run, std = car_drift.power_oversteer("slip", accel=a), refs[a]["STD"]
+        print(f"a = {a}: β_r growth car {car_run['sideslip_growth']:+.3f}° STD {std['sideslip_growth']:+.3f}°; v_x car "
+              f"{car_run['speed']:.3f} STD {std['speed']:.3f} m/s")
+        assert abs(car_run["sideslip_growth"] - std["sideslip_growth"]) <= 0.3
+        assert abs(car_run["speed"] - std["speed"]) <= 0.1
