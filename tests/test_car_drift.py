@@ -51,7 +51,7 @@ def test_std_with_the_cars_drive_holds_its_speed_on_a_circle_near_the_kinematic_
     assert st[5] < x[5] < kinematic * 1.005
 
 
-def test_std_holds_a_drift_with_the_drive_on_the_rear_axle():
+def test_std_has_a_steady_drift_with_the_drive_on_the_rear_axle():
     """The reason the held drift's judge reached no drift: with the drive on the rear alone (T_se = 0) STD has a
     steady drift at β_r = −30° and 3.5 m/s (`pgmj.checks.car_drift.JUDGE`; docs/REFERENCE.md)."""
     q = drift.parameters()

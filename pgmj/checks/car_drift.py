@@ -275,8 +275,8 @@ JUDGE = {
     "power_oversteer": ("STD", "it has the car's drive (31/69 at full throttle) and wheel spin; ST's 50/50 split "
                         "saturates its front and it ploughs"),
     "held_drift": ("STD", "it has the car's drive; ST holds β_r = −25° only because its speed servo drives its rear "
-                   "axle alone (STD with the drive on the rear holds −30°; with the car's split no steady drift at "
-                   "20–35° is found)"),
+                   "axle alone (STD with the drive on the rear has a steady drift at −30°; with the car's split none "
+                   "at 20–35° is found)"),
 }
 # (manoeuvre, figure, what, the band's floor): the band = max(|STD − ST|, floor, 10 % of the judge's |value|)
 FIGURES = (
