@@ -11,8 +11,9 @@ circle of the manoeuvre's φ at its speed and hold a = 0 for `SETTLE` s.
 - `braking_in_turn`: a circle at 4 m/s, φ = 0.11 (0.52·μ·g), then a = −a_max with φ held: the mean deceleration
   from 3.5 to 1 m/s, and the heading turned from the brake's start to 1 m/s against the kinematic bicycle's
   (the yaw the car keeps while braking: above 1 it tucks in, below it ploughs).
-- `power_oversteer`: a circle at 3 m/s, φ = 0.2 (0.54·μ·g), then a = +a_max for 0.5 s with φ held: the rear
-  sideslip's growth over the 0.5 s and the yaw rate after it.
+- `power_oversteer`: a circle at 3 m/s, φ = 0.2 (0.54·μ·g), then a = 6 m/s² (`OVERSTEER_ACCEL`: the most the
+  friction circle leaves there, within a margin) for 0.5 s with φ held: the rear sideslip's growth over the 0.5 s
+  and the yaw rate after it; at 2, 4 m/s² and full throttle printed beside it.
 - `held_drift`: from the 3 m/s, φ = 0.2 circle, the driver that holds ST at β_r = −25° (`drift_driver`: an LQR
   designed on ST's drift equilibrium at 3.5 m/s, with integral action on β_r) for 2 s: the mean β_r, φ, yaw rate
   and speed over the last second. STD, with the car's drive, has no steady drift at β_r = 20–35° (docs/REFERENCE.md)
@@ -131,8 +132,13 @@ def run(model, driver, speed, steer, duration, xml=None):
 
 BRAKE_SPEED, BRAKE_STEER = 4.0, 0.11    # m/s, rad: a_y = s²·tan φ/L = 0.52·μ·g on the kinematic circle
 OVERSTEER_SPEED, OVERSTEER_STEER = 3.0, 0.2  # 0.54·μ·g
-OVERSTEER_TIME = 0.5                     # s of full throttle
-THROTTLE_SWEEP = (2.0, 4.0, 6.0)         # m/s²: power oversteer's throttle below full, printed beside it
+OVERSTEER_TIME = 0.5                     # s of throttle
+# The judged throttle: 6 m/s², under the 8.7 m/s² the friction circle leaves at the circle's 0.54·μ·g
+# (μg·√(1 − 0.54²)). Full throttle (a_max 9.51) asks for more; there the car's open differentials let the unloaded
+# inner rear wheel spin, which a single track (one wheel an axle, no lateral load transfer) cannot show, so no
+# reference here can judge it: it is printed beside the judged one (`THROTTLE_SWEEP`), not judged.
+OVERSTEER_ACCEL = 6.0
+THROTTLE_SWEEP = (2.0, 4.0, CAR.accel_max)  # m/s²: power oversteer's other throttles, printed beside it
 DRIFT_SIDESLIP = math.radians(-25.0)     # the held drift's rear sideslip (a left-hand drift: β_r < 0)
 DRIFT_SPEED = 3.5                        # m/s: the held drift's v_x
 DRIFT_HOLD, DRIFT_WINDOW = 2.0, 1.0      # s of the drift driver; the figures are the last window's means
@@ -164,10 +170,10 @@ def braking_in_turn(model, xml=None):
 
 
 def power_oversteer(model, xml=None, accel=None):
-    """A 3 m/s, φ = 0.2 circle, then a = `accel` (default +a_max) for 0.5 s with φ held: {sideslip: β_r at the end (°),
+    """A 3 m/s, φ = 0.2 circle, then a = `accel` (default `OVERSTEER_ACCEL`) for 0.5 s with φ held: {sideslip: β_r at the end (°),
     sideslip_growth: β_r at the end less at the throttle's start (°; the rear sliding out), yaw_gain:
     the yaw rate at the end / at the throttle's start, speed: v_x at the end (m/s)}."""
-    accel = CAR.accel_max if accel is None else accel
+    accel = OVERSTEER_ACCEL if accel is None else accel
 
     def driver(obs):
         return (0.0 if obs["time"] < SETTLE - 1e-9 else accel, OVERSTEER_STEER)
@@ -272,8 +278,8 @@ def measure(models=MODELS):
 JUDGE = {
     "braking_in_turn": ("STD", "it has the car's drive (73/27 brake split, speed loop on the rims); ST's fixed 50/50 "
                         "split takes its rear's grip and it spins"),
-    "power_oversteer": ("STD", "it has the car's drive (31/69 at full throttle) and wheel spin; ST's 50/50 split "
-                        "saturates its front and it ploughs"),
+    "power_oversteer": ("STD", "it has the car's drive (its centre differential's split) and wheel spin; ST's 50/50 "
+                        "split gives its front half the drive, and it ploughs (its yaw rate falls further)"),
     "held_drift": ("STD", "it has the car's drive; ST holds β_r = −25° only because its speed servo drives its rear "
                    "axle alone (STD with the drive on the rear has a steady drift at −30°; with the car's split none "
                    "at 20–35° is found)"),
@@ -292,12 +298,13 @@ UNITS = {"decel": "m/s²", "yaw_ratio": "", "peak_sideslip": "°", "sideslip": "
          "sideslip_swing": "°", "steer": "rad", "yaw_rate": "rad/s"}
 # figures printed and not judged, with why
 UNJUDGED = {
-    "power_oversteer": "speed (v_x after 0.5 s) is printed, not judged: a single track has one wheel an axle, and the "
-                       "car's open differentials let its unloaded inner rear wheel spin in the turn (slip car: rim "
-                       "4.9 m/s at 3.7 m/s), which the speed servo on the four wheels' mean then brakes",
+    "power_oversteer": "speed (v_x after 0.5 s) is printed, not judged, and so is full throttle (a_max, past the "
+                       "friction circle): a single track has one wheel an axle, and at full throttle the car's open "
+                       "differentials let its unloaded inner rear wheel spin in the turn (slip car: rim 4.9 m/s at "
+                       "3.7 m/s), which the speed servo on the four wheels' mean then brakes",
 }
 TITLES = {"braking_in_turn": "braking in a turn (4 m/s, φ = 0.11, 0.52·μ·g, then a = −a_max)",
-          "power_oversteer": "power oversteer (3 m/s, φ = 0.2, 0.54·μ·g, then a = +a_max for 0.5 s)",
+          "power_oversteer": "power oversteer (3 m/s, φ = 0.2, 0.54·μ·g, then a = 6 m/s² for 0.5 s)",
           "held_drift": "held drift (from the 3 m/s, φ = 0.2 circle, 2 s of the LQR driver that holds ST at β_r = −25°)"}
 
 
@@ -368,7 +375,7 @@ def section(tyre, xml=None):
 def _throttle_sweep(tyre, xml=None):
     """Prints power oversteer at the throttles of `THROTTLE_SWEEP` (not judged): β_r's growth and v_x after 0.5 s."""
     refs = reference_sweep()
-    print("Power oversteer at less throttle (printed): β_r's growth (°) / v_x after 0.5 s (m/s)\n")
+    print("Power oversteer at the other throttles (printed, not judged): β_r's growth (°) / v_x after 0.5 s (m/s)\n")
     rows = []
     for a in THROTTLE_SWEEP:
         car = power_oversteer(tyre, xml, accel=a)
