@@ -372,7 +372,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
     timings = json.loads((out / "sections" / "timings.json").read_text())
     assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer",
-                            "race", "transfer"}
+                            "race", "race-videos", "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)
