@@ -35,7 +35,8 @@ G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
 KINEMATIC_SWITCH = 0.5  # m/s: the ST model is kinematic below this speed (f1tenth_gym)
 
 
-def applied_accel(speed, accel, accel_max, v_switch, speed_max, speed_min):
+def applied_accel(speed: float, accel: float, accel_max: float, v_switch: float, speed_max: float,
+                  speed_min: float) -> float:
     """`limit_accel`'s rule, one number at a time (NaN stays NaN); compiled by numba for numbers
     (`ACCEL_OF_NUMBERS`) and as a ufunc over arrays (`ACCEL_OF_ARRAYS`)."""
     upper = accel_max * v_switch / speed if speed > v_switch else accel_max
@@ -45,7 +46,7 @@ def applied_accel(speed, accel, accel_max, v_switch, speed_max, speed_min):
     return a
 
 
-def stepped_toward(current, target, step):
+def stepped_toward(current: float, target: float, step: float) -> float:
     """`steer_rate_step`'s rule, one number at a time: current + clip(target − current, −step, step); compiled as
     `applied_accel` is."""
     change = target - current
@@ -59,7 +60,7 @@ ACCEL_OF_NUMBERS, ACCEL_OF_ARRAYS = njit(cache=True)(applied_accel), vectorize(c
 STEER_OF_NUMBERS, STEER_OF_ARRAYS = njit(cache=True)(stepped_toward), vectorize(cache=True)(stepped_toward)
 
 
-def numbers_or_arrays(of_numbers, of_arrays, *args):
+def numbers_or_arrays(of_numbers: Callable, of_arrays: Callable, *args: ArrayLike) -> float | np.ndarray:
     """`of_numbers`(*args) (a float) when the first two are floats, else the ufunc `of_arrays`(*args) (an array, or a
     float for 0-d arguments)."""
     if isinstance(args[0], float) and isinstance(args[1], float):
@@ -137,7 +138,7 @@ def single_track_rates(state, steer_rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr
     return out
 
 
-def over_rows(rates, state: ArrayLike, inputs, constants) -> np.ndarray:
+def over_rows(rates: Callable, state: ArrayLike, inputs: tuple, constants: tuple) -> np.ndarray:
     """`rates` (a jitted model over states (N, size) and inputs (N,)) on states (..., size), the inputs broadcast to
     the batch's shape."""
     state = np.asarray(state, dtype=float)
