@@ -194,3 +194,23 @@ def test_one_state_and_a_batch_step_the_same_jitted_equations():
         assert np.allclose(alone, batch[i], rtol=1e-15, atol=0.0)
     assert batch.shape == (5, 7) and np.isfinite(batch).all()
     assert bicycle.kinematic_derivative(np.zeros((2, 3, 4)), 1.0, 0.1).shape == (2, 3, 4)
+
+
+def test_the_rules_numba_caches_load_in_either_order(tmp_path):
+    # njit and vectorize of one function shared one cache entry: a process that loaded one after the other had
+    # compiled died of a segmentation fault. Each order, twice (compiled, then loaded), on a cache of its own.
+    import os
+    import subprocess
+    import sys
+
+    script = ("import numpy as np; from pgmj.reference import bicycle as b\n"
+              "calls = {'arrays': lambda: float(b.limit_accel(np.array([1.0]), np.array([2.0]))[0])"
+              " + float(b.steer_rate_step(np.zeros(1), np.ones(1), 0.1)[0]),"
+              " 'numbers': lambda: b.limit_accel(1.0, 2.0) + b.steer_rate_step(0.0, 1.0, 0.1)}\n"
+              "import sys; print(sum(calls[name]() for name in sys.argv[1:]))\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    for order in (("arrays", "numbers"), ("numbers", "arrays")) * 2:
+        done = subprocess.run([sys.executable, "-c", script, *order], env=env, capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, (order, done.returncode, done.stderr[-2000:])
+        assert abs(float(done.stdout) - 2 * (2.0 + 0.32)) < 1e-12

@@ -56,8 +56,20 @@ def stepped_toward(current: float, target: float, step: float) -> float:
 # One rule each, two compilations: a call on numbers (the car's per-step servo, 0.2 µs) and a ufunc on arrays (the
 # bicycle worlds' batch, the lap-time profile), whose call on numbers costs ten times as much. Both are lazy: numba
 # compiles (or loads from its cache) at the first call.
-ACCEL_OF_NUMBERS, ACCEL_OF_ARRAYS = njit(cache=True)(applied_accel), vectorize(cache=True)(applied_accel)
-STEER_OF_NUMBERS, STEER_OF_ARRAYS = njit(cache=True)(stepped_toward), vectorize(cache=True)(stepped_toward)
+# The ufuncs call the jitted rule through an element function of their own: numba names a cache entry by the
+# function's name and line, so njit and vectorize of one function would share one entry, each overwriting the
+# other's, and a process that loaded one after the other compiled crashed (a segmentation fault).
+ACCEL_OF_NUMBERS, STEER_OF_NUMBERS = njit(cache=True)(applied_accel), njit(cache=True)(stepped_toward)
+
+
+@vectorize(cache=True)
+def ACCEL_OF_ARRAYS(speed, accel, accel_max, v_switch, speed_max, speed_min):  # noqa: N802 (a ufunc)
+    return ACCEL_OF_NUMBERS(speed, accel, accel_max, v_switch, speed_max, speed_min)
+
+
+@vectorize(cache=True)
+def STEER_OF_ARRAYS(current, target, step):  # noqa: N802 (a ufunc)
+    return STEER_OF_NUMBERS(current, target, step)
 
 
 def numbers_or_arrays(of_numbers: Callable, of_arrays: Callable, *args: ArrayLike) -> float | np.ndarray:
