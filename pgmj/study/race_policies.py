@@ -280,7 +280,9 @@ def finding(section, figure=None) -> list[str]:
              f" classical drivers drive {section['laps']} laps from {starts} starts (`EVALUATION_STARTS`) on each of"
              f" {len(tracks)} held-out tracks ({', '.join(tracks)}).",
              f"A lap's ratio is its time over the track's floor (`pgmj.reference.lap_time`): lap 1 from rest, lap 2"
-             f" flying. Unfinished laps are counted, never timed. The goal: {goal_words(section['goal'])}.", "",
+             f" flying. Unfinished laps are counted, never timed. The goal, declared before the runs: ≥ {100 * GOAL_SHARE:.0f}% of"
+             f" the PPO seeds' starts within {GOAL_RATIO:.2f}× the floor, the best seed's within {BEST_SEED_RATIO:.2f}×."
+             f" Measured: {goal_words(section['goal'])}.", "",
              *HEADER, *(policy_line(p) for p in section["policies"]), ""]
     if section.get("missing"):
         lines += [f"Seeds without a finished run: {', '.join(map(str, section['missing']))}.", ""]

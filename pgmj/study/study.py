@@ -393,7 +393,11 @@ def race_videos_section(out: Path, race, videos: Path, quick: bool) -> dict:
     from pgmj.tasks.race import TEST_TRACKS
 
     policies = race_film_policies(out, race)
-    return {**race_films.race_films(out, videos, TEST_TRACKS[0], policies, quick=quick), "policies": policies}
+    part = race_films.race_films(out, videos, TEST_TRACKS[0], policies, quick=quick)
+    for film in part["films"]:  # the report names a run by its folder in the study, as its tables do
+        if Path(film["policy"]).is_relative_to(out):
+            film["policy"] = Path(film["policy"]).relative_to(out).as_posix()
+    return {**part, "policies": policies}
 
 
 def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
