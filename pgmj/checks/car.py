@@ -60,7 +60,7 @@ from pgmj.checks.car_limit import fuzz
 from pgmj.checks import car_plots
 from pgmj.checks.car_measure import (CAR, DT, G, MANOEUVRES, SERVO_STEPS, TRANSIENTS,  # noqa: F401
                                        TILT_LIMIT, circle_grid, drive_rollout, manoeuvre, manoeuvre_table,
-                                       model_friction,
+                                       model_friction, print_table,
                                        servo_step, skid_pad, steady_circle, transients,
                                        understeer_sweep)
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
@@ -139,12 +139,7 @@ def goals_for(tyre):
 
 
 def _table(header, rows):
-    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
-    line = lambda cells: "| " + " | ".join(str(c).rjust(w) for c, w in zip(cells, widths)) + " |"
-    print(line(header))
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for r in rows:
-        print(line(r))
+    print_table(header, rows)
     print()
 
 

@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 from scipy import linalg, optimize
 
-from pgmj.checks.car_measure import CAR, DT, G, drive_env, rear_sideslip as car_rear_sideslip
+from pgmj.checks.car_measure import CAR, DT, G, drive_env, print_table as _table, rear_sideslip as car_rear_sideslip
 from pgmj.checks.goals import Goal
 from pgmj.reference import drift, single_track
 from pgmj.reference.bicycle import rk4_step
@@ -382,12 +382,3 @@ def _throttle_sweep(tyre, xml=None):
         rows.append((f"{a:g}", *(f"{f['sideslip_growth']:+.2f} / {f['speed']:.2f}" for f in (*refs[a].values(), car))))
     _table(["a m/s²", *REFERENCES, tyre], rows)
     print()
-
-
-def _table(header, rows):
-    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
-    line = lambda cells: "| " + " | ".join(str(c).rjust(w) for c, w in zip(cells, widths)) + " |"
-    print(line(header))
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for r in rows:
-        print(line(r))

@@ -416,3 +416,13 @@ def servo_step(steer_from, steer_to, speed=2.0, duration=0.5, tolerance=math.rad
 
 SERVO_STEPS = ((0.0, 0.05), (0.0, 0.2), (0.0, CAR.steer_max), (-CAR.steer_max, CAR.steer_max),
                (CAR.steer_max, 0.0))
+
+
+def print_table(header, rows) -> None:
+    """Prints `rows` under `header` as a Markdown table, each column right-aligned to its widest cell."""
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
+    line = lambda cells: "| " + " | ".join(str(c).rjust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
+    print(line(header))
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in rows:
+        print(line(r))
