@@ -150,8 +150,12 @@ def test_record_video_films_the_race_from_the_camera_that_follows_the_car(tmp_pa
 
 
 @pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None, reason="needs stable-baselines3")
-def test_sb3_takes_its_own_make_vec_env_of_the_race_and_refuses_gymnasiums_make_vec():
+def test_sb3_takes_its_own_make_vec_env_of_the_race_and_refuses_gymnasiums_make_vec(tmp_path, monkeypatch):
+    import tempfile
+
     from stable_baselines3 import PPO
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's logger makes an SB3-<time> folder there
     from stable_baselines3.common.env_util import make_vec_env
 
     envs = make_vec_env("pgmj/F1TenthRaceNormalized-v0", n_envs=2, seed=0, env_kwargs={"track": "ginkgo"})

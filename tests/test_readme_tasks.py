@@ -76,6 +76,9 @@ def test_the_race_sections_sb3_and_record_video_example_runs(tmp_path, monkeypat
     code = code.replace('track="ginkgo")', 'track="ginkgo", max_episode_steps=40)')
     assert "n_steps=64" in code and "max_episode_steps=40" in code
     monkeypatch.chdir(tmp_path)
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's logger makes an SB3-<time> folder there
     exec(compile(code, "README.md", "exec"), {})
     (video,) = (tmp_path / "videos" / "race").glob("*.mp4")
     import imageio_ffmpeg
