@@ -2,9 +2,11 @@
 
     pgmj race --track ginkgo --driver baseline
     pgmj race --track test --driver centreline-pure-pursuit --starts 3 --json
+    pgmj race --track held-out --driver RUN_DIR --starts 5
     pgmj race --track my_map.csv --driver runs/race_ppo
 
-`--track`: a benchmark name (`pgmj.tasks.race.RACE_TRACKS`), ``train`` or ``test`` (each set's tracks), a generator
+`--track`: a benchmark name (`pgmj.tasks.race.RACE_TRACKS`), ``train``, ``test`` or ``held-out`` (each set's
+tracks: the 6 train tracks, the 4 test tracks, the study's 12 held-out tracks), a generator
 seed, or an f1tenth_racetracks centreline CSV; repeatable. `--driver`: ``baseline`` (the best classical racer,
 `pgmj.drivers.BASELINE`), a name of `pgmj.drivers.RACE_DRIVERS`, or a training run folder (its policy loaded by
 `pgmj.training.policy_io`, greedy). Per (track, start) it prints the laps, the lap times, where and why the car
@@ -19,7 +21,8 @@ from pathlib import Path
 
 def add_arguments(parser):
     parser.add_argument("--track", action="append", required=True,
-                        help="a benchmark track name, 'train', 'test', a seed, or an f1tenth_racetracks CSV (repeatable)")
+                        help="a benchmark track name, 'train', 'test', 'held-out', a seed, or an f1tenth_racetracks CSV"
+                             " (repeatable)")
     parser.add_argument("--driver", default="baseline",
                         help="baseline (the best classical racer), a classical driver's name, or a run folder")
     parser.add_argument("--starts", type=int, default=1, help="starts per track (reset seeds 0, 1, ...; default 1)")
@@ -29,12 +32,13 @@ def add_arguments(parser):
 
 def tracks_of(words) -> list:
     """The tracks `--track` names: set names expanded, seeds as ints, the rest as given (names and CSV paths)."""
-    from pgmj.tasks.race import RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS, race_track
+    from pgmj.tasks.race import HELD_OUT_TRACKS, RACE_TRACKS, TEST_TRACKS, TRAIN_TRACKS, race_track
 
+    sets = {"train": TRAIN_TRACKS, "test": TEST_TRACKS, "held-out": HELD_OUT_TRACKS}
     out = []
     for word in words:
-        if word in ("train", "test"):
-            out += list(TRAIN_TRACKS if word == "train" else TEST_TRACKS)
+        if word in sets:
+            out += list(sets[word])
         elif word.lstrip("-").isdigit():
             out.append(int(word))
         elif word in RACE_TRACKS or word.endswith(".csv"):
@@ -46,7 +50,8 @@ def tracks_of(words) -> list:
                 raise ValueError(f"--track {word}: {error}") from None
             out.append(word)
         else:
-            raise ValueError(f"--track {word!r} is none of {', '.join(RACE_TRACKS)}, 'train', 'test', a seed or a .csv")
+            raise ValueError(f"--track {word!r} is none of {', '.join(RACE_TRACKS)}, 'train', 'test', 'held-out', a seed or"
+                             " a .csv")
     return out
 
 

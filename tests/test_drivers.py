@@ -181,3 +181,13 @@ def test_pgmj_race_drives_a_trained_run_folder_with_its_own_task_settings(tmp_pa
     assert rows[0]["track"] == "cedar" and rows[0]["floor"]["from_rest"] > 0 and rows[0]["laps"] <= 1
     assert cli.main(["race", "--track", "cedar", "--driver", str(tmp_path / "absent")]) == 2
     assert "is neither baseline" in capsys.readouterr().err
+
+
+def test_pgmj_race_names_the_track_sets_the_study_uses():
+    from pgmj.race_command import tracks_of
+    from pgmj.tasks.race import HELD_OUT_TRACKS, TEST_TRACKS, TRAIN_TRACKS
+
+    assert tracks_of(["train"]) == list(TRAIN_TRACKS) and tracks_of(["test"]) == list(TEST_TRACKS)
+    assert tracks_of(["held-out", "7"]) == list(HELD_OUT_TRACKS) + [7] and len(HELD_OUT_TRACKS) == 12
+    with pytest.raises(ValueError, match="'held-out'"):
+        tracks_of(["heldout"])
