@@ -92,33 +92,12 @@ def timed(argv, tree, folder) -> tuple[float, int, float]:
 
 def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> tuple[float, float]:
     """Env steps per wall s and per CPU s of `mujoco.rollout` stepping `batch` copies of `task`'s start state by its
-    substeps, CORES threads (a control step of every env a call, as the training loop steps them)."""
-    import numpy as np
+    substeps, CORES threads (a control step of every env a call, as the training loop steps them):
+    bench_vector's `rollout_ceiling`."""
+    from bench_vector import rollout_ceiling
 
-    import pgmj
-    import mujoco
-    from mujoco import rollout
-
-    env = pgmj.load(*task.split("/"), task_kwargs={"random": 0})
-    env.reset()
-    model, data = env.physics.model.ptr, env.physics.data.ptr
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty((batch, mujoco.mj_stateSize(model, spec)))
-    for i in range(batch):
-        mujoco.mj_getState(model, data, state[i], spec)
-    substeps = env.n_sub_steps
-    # the start's own controls (the car's servo references; random ones drive its servos unstable)
-    env.step(np.zeros(env.action_spec().shape) if env.action_spec().shape else 0)
-    control = np.broadcast_to(np.array(data.ctrl), (batch, substeps, model.nu)).copy()
-    out = np.empty((batch, substeps, state.shape[1]))
-    models, datas = [model] * batch, [mujoco.MjData(model) for _ in range(CORES)]
-    pool = rollout.Rollout(nthread=CORES if CORES > 1 else 0)
-    steps, start, cpu = 0, time.perf_counter(), time.process_time()
-    while time.perf_counter() - start < seconds:
-        pool.rollout(models, datas, state, control, nstep=substeps, state=out, skip_checks=True)
-        state = np.ascontiguousarray(out[:, -1])
-        steps += batch
-    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
+    run, _ = rollout_ceiling(*task.split("/"), batch, CORES)
+    return run(seconds)
 
 
 VECTOR_SNIPPET = """

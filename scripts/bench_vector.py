@@ -3,14 +3,14 @@ ceiling beside them, in one process.
 
     python scripts/bench_vector.py [--ids pgmj/CartPole-v1] [--envs 1 8 64 256 1024] [--seconds 1.0]
 
-Rows, per id and N (env steps per second, random actions, autoresets counted):
+Rows, per id and N (env steps per second, random actions for the envs, autoresets counted):
 
 | column         | what                                                                                       |
 |----------------|--------------------------------------------------------------------------------------------|
 | sync           | ``gymnasium.make_vec(id, N, vectorization_mode="sync")`` (N `TaskEnv`s, one Python step each) |
 | native         | ``make_vec(id, N, vectorization_mode="vector_entry_point")`` (`pgmj.tasks.vector`), all CPUs |
 | native 1 thread | the same, stepped in the calling thread                                                   |
-| C loop ×1, ×2  | the ceiling: `mujoco.rollout` of the same N states for the task's substeps, 1 and 2 threads, nothing else |
+| C loop ×1, ×2  | the ceiling: `mujoco.rollout` of the same N states for the task's substeps, 1 and 2 threads, nothing else (`rollout_ceiling`) |
 
 Issue 23's goal: native ≥ 5× sync at N = 64 on the cart-pole and the lane. Best of --repeats, interleaved.
 """
@@ -44,9 +44,11 @@ def vector_run(envs, seconds):
     return run
 
 
-def c_loop_run(gym_id, num_envs, threads, seconds):
-    """`mujoco.rollout` of N copies of the task's start state, the task's substeps a call, random controls."""
-    domain, task = GYM_IDS[gym_id][:2]
+def rollout_ceiling(domain, task, num_envs, threads):
+    """`mujoco.rollout` of `num_envs` copies of the task's start state, the task's substeps a call, each with the
+    start's own controls (the car's servo references: random ones drive its servos unstable), `threads` threads:
+    ``run(seconds)`` gives (env steps per wall s, per CPU s). The physics' ceiling that bench_vector and
+    bench_throughput set the envs and the training beside."""
     env = pgmj.load(domain, task, task_kwargs={"random": 0})
     env.reset()
     model, data = env.physics.model.ptr, env.physics.data.ptr
@@ -55,19 +57,21 @@ def c_loop_run(gym_id, num_envs, threads, seconds):
     for i in range(num_envs):
         mujoco.mj_getState(model, data, state[i], spec)
     substeps = env.n_sub_steps
-    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    control = np.random.default_rng(0).uniform(low, high, size=(num_envs, substeps, model.nu))
+    env.step(np.zeros(env.action_spec().shape) if env.action_spec().shape else 0)
+    control = np.broadcast_to(np.array(data.ctrl), (num_envs, substeps, model.nu)).copy()
     out = np.empty((num_envs, substeps, state.shape[1]))
     pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
     datas = [mujoco.MjData(model) for _ in range(max(threads, 1))]
     models = [model] * num_envs
 
-    def run():
-        steps, start = 0, time.perf_counter()
+    def run(seconds):
+        nonlocal state
+        steps, start, cpu = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - start < seconds:
             pool.rollout(models, datas, state, control, nstep=substeps, state=out, skip_checks=True)
+            state = np.ascontiguousarray(out[:, -1])
             steps += num_envs
-        return steps / (time.perf_counter() - start)
+        return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
     return run, pool
 
 
@@ -101,8 +105,8 @@ def main():
                     runs[name] = vector_run(envs, args.seconds)
                     closers.append(envs)
             for threads in (1, 2):
-                run, pool = c_loop_run(gym_id, n, threads, args.seconds)
-                runs[f"C loop ×{threads}"] = run
+                ceiling, pool = rollout_ceiling(*GYM_IDS[gym_id][:2], n, threads)
+                runs[f"C loop ×{threads}"] = lambda ceiling=ceiling: ceiling(args.seconds)[0]
             best = {name: 0.0 for name in runs}
             for _ in range(args.repeats):
                 for name, run in runs.items():
