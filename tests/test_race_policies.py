@@ -250,3 +250,19 @@ def test_a_race_section_cached_for_other_maps_or_by_the_earlier_form_is_made_aga
         path.write_text(json.dumps(cached))
         sections.drop_unless("race", lambda c: "policies" in c and c.get("map_files", []) == maps)
         assert path.is_file() == kept, (cached, maps)
+
+
+def test_driving_a_policy_leaves_torchs_threads_as_it_found_them(monkeypatch):
+    # drive sets one torch thread for its 64-wide layers; in the study's own process (one worker) the
+    # sections after the race would otherwise train on one thread
+    import torch
+
+    seen = []
+    monkeypatch.setattr(race_policies, "_drive", lambda *args: seen.append(torch.get_num_threads()) or {"rows": []})
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        race_policies.drive({"kind": "driver", "name": "baseline"}, "ginkgo", [0])
+        assert seen == [1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -89,10 +89,18 @@ def drive(driver, track, starts, record=False) -> dict:
     `track`: {"rows": `race_row`s, "path": the rear axle's [x, y] of the first start where `record`}."""
     import torch
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # 64-wide layers: torch's intra-op threads only cost here
+    try:
+        return _drive(driver, track, starts, record)
+    finally:  # in the study's own process (one worker) the sections after this one keep their threads
+        torch.set_num_threads(threads)
+
+
+def _drive(driver, track, starts, record) -> dict:
     from pgmj.drivers import make_driver
     from pgmj.drivers.evaluate import race_env, race_row
 
-    torch.set_num_threads(1)  # 64-wide layers: torch's intra-op threads only cost here
     if driver["kind"] == "ppo":
         from pgmj.tasks import parse_task
         from pgmj.training.policy_io import load_policy
