@@ -27,14 +27,20 @@ def test_at_least_10_held_out_tracks_none_a_train_track_nor_the_same_course():
     assert len(EVALUATION_STARTS) == 5 and max(abs(e_y) for e_y, _ in EVALUATION_STARTS) == 0.3
 
 
-def test_the_full_budget_trains_5_race_seeds_as_training_jobs_of_the_plan_on_the_train_tracks():
+def test_the_full_budget_trains_5_race_seeds_a_world_as_training_jobs_of_the_plan_on_the_train_tracks():
     for budget, seeds in ((plan.FULL, 5), (plan.QUICK, 2)):
-        jobs = [(c, f) for c, f in plan.training_jobs(Path("OUT"), budget, budget.seeds) if c.task == plan.RACE_TASK]
-        assert len(jobs) == budget.race_seeds >= seeds
+        jobs = [(c, f) for c, f in plan.training_jobs(Path("OUT"), budget, budget.seeds)
+                if c.task in ("f1tenth/race", "bicycle/race")]
+        assert set(budget.race_worlds) == {"mujoco", "ks", "stl"}
+        assert len(jobs) == 3 * budget.race_seeds and budget.race_seeds >= seeds
         for config, folder in jobs:
-            assert (config.agent, config.preset, config.criterion, config.until_solved) == ("ppo", "race", "laps", True)
-            assert config.task_kwargs == {"track": "train"} and config.episodes == budget.race_episodes
-            assert folder == plan.run_folder(Path("OUT"), plan.RACE_TASK, plan.RACE_AGENT, config.seed)
+            # a fixed budget, every checkpoint's policy kept for the selection on the train tracks
+            assert (config.agent, config.preset, config.criterion, config.until_solved) == ("ppo", "race", "laps", False)
+            assert config.keep_policies and config.checkpoint_every == budget.race_checkpoint_every
+            assert config.task_kwargs["track"] == "train" and config.episodes == budget.race_episodes
+            world = {"f1tenth/race": "mujoco"}.get(config.task) or config.task_kwargs["model"]
+            assert folder == plan.race_folder(Path("OUT"), world, config.seed)
+        assert budget.race_episodes // budget.race_checkpoint_every >= 2  # something to choose among
     assert race_policies.held_out_tracks(plan.FULL) == list(HELD_OUT_TRACKS)
     assert race_policies.evaluation_starts(plan.FULL) == [0, 1, 2, 3, 4]
     assert plan.QUICK.race_episodes < 100 and len(race_policies.held_out_tracks(plan.QUICK)) == 4
@@ -55,6 +61,32 @@ def test_seeds_csv_gives_each_runs_world_and_reads_a_file_written_before_the_col
                                         "cartpole/balance,ppo,default,0,560,120,1,500.0\n")
     (old,) = seeds_file.read(tmp_path)
     assert old["world"] == "mujoco" and old["episodes_to_solve"] == 120
+
+
+def test_seeds_csv_adds_the_later_sections_runs_once_each_and_select_reads_the_plans_only(tmp_path):
+    import json
+
+    from pgmj.training.config import TrainConfig
+
+    def job(kind, task="f1tenth/lane", seed=0, **fields):
+        folder = plan.run_folder(tmp_path, task, "ppo", seed, kind)
+        folder.mkdir(parents=True)
+        (folder / "summary.json").write_text(json.dumps({"solved": kind != "cross", "episodes_to_solve": 5 + seed,
+                                                         "evaluation": {"mean": 1.0}}))
+        return TrainConfig(task=task, agent="ppo", seed=seed, **fields), folder
+
+    trained = [job("train", seed=s) for s in (0, 1)]
+    seeds_file.write(tmp_path, seeds_file.rows_from_runs(trained, {str(f): json.loads((f / "summary.json").read_text())
+                                                                   for _, f in trained}, tmp_path))
+    later = [job("finetune"), job("cross", "bicycle/lane", task_kwargs={"model": "ks"})]
+    later.append((TrainConfig(task="f1tenth/lane", agent="ppo", seed=7), tmp_path / "runs" / "scratch" / "never-ran"))
+    seeds_file.add_runs(tmp_path, later)
+    seeds_file.add_runs(tmp_path, later)  # again: the same rows, not twice
+    rows = seeds_file.read(tmp_path)
+    assert [r["run"] for r in rows] == ["runs/train/f1tenth-lane/ppo/seed0", "runs/train/f1tenth-lane/ppo/seed1",
+                                        "runs/finetune/f1tenth-lane/ppo/seed0", "runs/cross/bicycle-lane/ppo/seed0"]
+    assert rows[3]["world"] == "bicycle:ks" and not rows[3]["solved"]
+    assert [r["run"] for r in seeds_file.select(rows, "f1tenth/lane", "ppo")] == [r["run"] for r in rows[:2]]
 
 
 def row(track, start, lap_times, floor=(10.0, 9.0)):

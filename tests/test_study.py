@@ -28,6 +28,8 @@ TINY = Budget(seeds=1,
                                "car": ["--quick", "--fuzz-steps", "50"],
                                "video": ["--width", "320", "--height", "240", "--seconds", "0.5"]},
               video_seconds=0.3, race_episodes=3, race_tracks=1, race_starts=1,
+              # two worlds' race runs, each policy kept at episodes 2 and 3 (the selection's choice), one fine-tuning
+              race_checkpoint_every=2, race_worlds=("mujoco", "ks"), race_finetune_seeds=1, race_finetune_episodes=2,
               # a tiny sequential MuJoCo–Gym design: a look at 2 seeds an arm, then 3 for the agents still open
               comparison_seeds=2, comparison_looks=(2, 3))
 
@@ -268,7 +270,7 @@ def assert_report_medians_are_the_seeds(out):
     from pgmj.study import seeds
     from pgmj.training import stats
 
-    rows = seeds.read(out)
+    rows = seeds.plan_rows(seeds.read(out))  # the plan's runs: the transfers' and the cross's have rows too
     table = TABLE_ROW.findall((out / "report.md").read_text())
     assert rows and table
     for task, agent, preset, _, median, low, high, solved, n in table:
@@ -333,7 +335,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert_report_medians_are_the_seeds(out)
     from pgmj.study import seeds as seeds_file
 
-    race = [r for r in seeds_file.read(out) if r["task"] == "f1tenth/race"]  # every training run, the race's included
+    race = [r for r in seeds_file.read(out) if r["task"] == "f1tenth/race" and r["run"].startswith("runs/race/")]
     assert [(r["agent"], r["preset"], r["world"], r["seed"]) for r in race] == [("ppo", "race", "mujoco", 0)]
     assert "seeds keeping the lane" in text
     # 4 episodes solve nothing: every verdict stays open at 2 seeds and is inconclusive at the last look, 3 seeds
@@ -345,6 +347,18 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "### Transfer to the race" in text and "| cart-pole policies, limits view |" in text
     assert "### The race policies against the floor" in text and "| PPO seed 0 (laps of 2) |" in text
     assert "| racing-line | 2/2 [34%, 100%] | 0 |" in text  # the baseline laps ginkgo from the first start
+    # the race's cross matrix: each world's chosen policy (among episodes 2 and 3, on the train tracks) on each world
+    assert "### Does replacing the equations change what PPO learns on the race?" in text
+    assert "| trained on | on MuJoCo | on KS |" in text and "| KS | " in text
+    assert re.search(r"^- MuJoCo seed 0: episode [23] \(2: \d+/12[^,]*, 3: \d+/12", text, re.M), text
+    assert "### Fine-tuning on the race" in text and "| finetune | 1 | 0/1 (cap 2) |" in text
+    every = seeds_file.read(out)
+    bicycle = [r for r in every if r["task"] == "bicycle/race"]
+    assert [(r["world"], r["seed"], r["run"]) for r in bicycle] == [("bicycle:ks", 0, "runs/race/race-ks/ppo-race/seed0")]
+    # every training run has its row: the transfers' and the cross matrix's too, each folder once
+    kinds = {r["run"].split("/")[1] for r in every}
+    assert kinds == {"train", "race", "finetune", "scratch", "race-finetune", "race-scratch"}, kinds  # no cross here
+    assert len({r["run"] for r in every}) == len(every) == len(list(out.glob("runs/**/summary.json")))
     assert_reads_like_a_paper(text)
     # the best policies' two videos and the race's two films (the best PPO seed and the baseline, one lap on ginkgo)
     assert len(list((out / "videos").glob("*.mp4"))) == 4 and len(list((out / "videos").glob("*.gif"))) == 4
@@ -363,7 +377,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     metrics = sorted(out.glob("runs/**/metrics.csv"))
     comparison = sum(len(agents) for task, _, agents in PLAN if task in ("cartpole/balance_v0", "gym:CartPole-v0"))
     # the plan's runs, the comparison's 2 more seeds of each, the transfer pairs, the race policies
-    assert len(metrics) == sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4 + TINY.race_seeds
+    assert len(metrics) == (sum(len(agents) for _, _, agents in PLAN) + 2 * comparison + 4
+                            + TINY.race_seeds * len(TINY.race_worlds) + 2 * TINY.race_finetune_seeds)
     for folder in (m.parent for m in metrics):  # greedy evaluation after training and at each checkpoint
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["evaluation"]["episodes"] == 20 and (folder / "evaluation.csv").is_file()
@@ -372,7 +387,7 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert first.startswith("Made by `") and " from commit " in first and "by section: training " in first
     timings = json.loads((out / "sections" / "timings.json").read_text())
     assert set(timings) == {"training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer",
-                            "race", "race-videos", "transfer"}
+                            "race-selection", "race", "race-videos", "race-cross", "race-finetune", "transfer"}
     stamps = {p: p.stat().st_mtime_ns for p in metrics}
     os.utime(path, ns=(0, 0))
     study.run_study(out, TINY, 1, "local", 1, None, out / "videos", quick=True)

@@ -206,6 +206,30 @@ def test_run_folder_holds_config_metrics_checkpoint_and_policy(tmp_path):
     assert {"policy_loss", "value_loss", "entropy"} <= set(header)
 
 
+def test_keep_policies_keeps_each_checkpoints_policy_and_changes_nothing_the_run_learns(tmp_path):
+    from pgmj.training.config import fingerprint
+    from pgmj.training.loop import kept_policies
+
+    kept = TrainConfig(episodes=9, seed=2, checkpoint_every=4, keep_policies=True)
+    plain = dataclasses.replace(kept, keep_policies=False)
+    train(kept, tmp_path / "kept", progress=False)
+    train(plain, tmp_path / "plain", progress=False)
+    assert metrics_without_wall_time(tmp_path / "kept") == metrics_without_wall_time(tmp_path / "plain")
+    assert fingerprint(dataclasses.asdict(kept)) == fingerprint(dataclasses.asdict(plain))
+    assert not (tmp_path / "plain" / "policies").exists()
+    files = kept_policies(tmp_path / "kept")
+    assert sorted(files) == [4, 8, 9]  # every checkpoint's, the last one's at the run's end
+    observation = {"position": np.zeros(1), "velocity": np.zeros(3)}
+    final = load_policy(tmp_path / "kept")
+    for episode, path in files.items():
+        policy = load_policy(path)
+        assert policy.task == kept.task
+        same = all(torch.equal(a, b) for a, b in zip(policy.agent.state_dict().values(),
+                                                     final.agent.state_dict().values()))
+        assert same == (episode == 9), episode
+    assert final.act(observation, greedy=True) in (0, 1)
+
+
 def test_criteria_live_in_one_place():
     paper, gym = parse_criterion("paper"), parse_criterion("gym")
     assert criterion_met(paper, 195.01, 0, 1) and not criterion_met(paper, 195.0, 0, 1)

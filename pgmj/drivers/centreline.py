@@ -103,3 +103,18 @@ class LinearRule:
                               self.car.accel_max))
         steer = math.atan(self.car.wheelbase * kappa[0]) - LINEAR_RULE_GAINS[0] * e_y - LINEAR_RULE_GAINS[1] * e_psi
         return np.array([accel, float(np.clip(steer, -self.car.steer_max, self.car.steer_max))])
+
+
+def race_view(env, scale="limits", continuous=False):
+    """The dm_control race `env` through cart-pole's eyes (`pgmj.tasks.views.RaceView`), this module's tuned
+    centreline pure pursuit's speed loop on the throttle: the race transfer's view."""
+    from pgmj.tasks.views import RaceView
+
+    return RaceView(env, CentrelinePurePursuit(**PURE_PURSUIT_TUNED).throttle, scale, continuous)
+
+
+def race_as_cartpole(env):
+    """`TrainConfig.env_wrapper` entry point: `race_view` unscaled (the lane transfer's ``identity`` view), to train
+    or fine-tune a cart-pole policy's steering on the race."""
+    return race_view(env, "identity")
+

@@ -5,13 +5,17 @@
 
 | section     | what it does                                                                      |
 |-------------|-----------------------------------------------------------------------------------|
-| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`; M on MuJoCo's and Gym's paper cart-poles); the race policies' seeds of `ppo:race` (`plan.race_jobs`) |
+| training    | REINFORCE, A2C, PPO and the linear baseline on the cart-pole and the car, discrete and continuous, and the seed's three agents as written on balance_v0, over N seeds (`PLAN`; M on MuJoCo's and Gym's paper cart-poles); the race policies' seeds of `ppo:race` in each race world (`plan.race_jobs`) |
 | validation  | ``pgmj validate cartpole``, ``car`` and ``video``, their tables and plots          |
 | videos      | the best policy of each system exported to ``OUT/videos/``                        |
 | analogy     | both models linearised through MuJoCo beside the analytic ones; the same impulse  |
 | zero-shot   | cart-pole policies on the lane through both views and the flipped control; the controls |
 | race-transfer | cart-pole policies steering the race on held-out tracks, the pure pursuit's throttle; the references |
-| race        | the race policies (seeds of pgmj's `ppo:race`, trained in the training section on the train tracks until each laps) beside the racing-line baseline and the controls on the held-out tracks and the `--tracks` maps: laps finished, lap / floor (`pgmj.study.race_policies`) |
+| race-selection | each race run's policy chosen among its kept checkpoints on the train tracks (`pgmj.study.race_cross.select`) |
+| race        | the MuJoCo car's race policies (seeds of pgmj's `ppo:race`, trained in the training section on the train tracks) beside the racing-line baseline and the controls on the held-out tracks and the `--tracks` maps: laps finished, lap / floor (`pgmj.study.race_policies`) |
+| race-videos | one lap of the best race policy and of the baseline on a test track, filmed and drawn on the map |
+| race-cross  | `ppo:race` trained on MuJoCo, the kinematic bicycle and the single track, each evaluated on all three (`pgmj.study.race_cross`) |
+| race-finetune | cart-pole PPO policies fine-tuned on the race against training from scratch, through the race's cart-pole view |
 | transfer    | fine-tuning against training from scratch on the lane                              |
 
 Everything lands under ``OUT``: ``runs/`` (one `pgmj.training.loop` run folder per (task,

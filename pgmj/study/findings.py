@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from pgmj.study import cross as cross_matrix
-from pgmj.study import race_policies, race_transfer
+from pgmj.study import race_cross, race_policies, race_transfer
 from pgmj.study.analogy import MARGINAL
 from pgmj.study.transfer import KEEP_LANE, NEGATIVE_CONTROL
 from pgmj.training import stats
@@ -481,6 +481,15 @@ def race(transfer_part, policies_part, out) -> Finding | None:
                    "; ".join(verdicts), text, table, figure, results)
 
 
+def race_cross_findings(cross_part, finetune_part) -> list:
+    """The race's cross matrix and its fine-tuning (`pgmj.study.race_cross`) as findings (None where absent); the
+    fine-tuning's verdict with Mann–Whitney on the episodes to the laps criterion (`solving_test`)."""
+    starts = race_cross.finetune_starts(finetune_part)
+    test = solving_test(starts["finetune"], starts["scratch"]) if {"finetune", "scratch"} <= set(starts) else None
+    found = (race_cross.finding(cross_part), race_cross.finetune_finding(finetune_part, test))
+    return [None if fields is None else Finding(**fields) for fields in found]
+
+
 def lap_time_figure(part, out):
     """Lap 1 from rest against the track's floor (`pgmj.rendering.figures.lap_times`) on each held-out track: the
     median over its starts of the finished first laps (None where none finished) of the baseline and of the best
@@ -613,6 +622,7 @@ def collect(out, budget, seeds, parts, mujoco_task, gym_task, agents) -> list[Fi
                   mujoco_against_gym(out, budget, seeds, agents, mujoco_task, gym_task)]
     found += [analogy(parts["analogy"]), transfer(out, parts["zero-shot"], parts.get("controls", ()))]
     found += [f for f in (fine_tuning(parts["transfer"]), race(parts.get("race-transfer"), parts.get("race"), out),
+                          *race_cross_findings(parts.get("race-cross"), parts.get("race-finetune")),
                           cross(parts.get("cross"), out)) if f is not None]
     found.append(kinematic_domain(parts["validation"]))
     return found

@@ -41,16 +41,25 @@ class Budget:
     # the comparison's looks (seeds an arm), the first being `comparison_seeds`; None: one look at those seeds
     comparison_looks: tuple | None = None
     cross: CrossBudget | None = None  # the cross matrix (`pgmj.study.cross`); None: none
-    # the study's race policies (`pgmj.study.race_policies`): seeds of `RACE_AGENT` on the race's train tracks, each
-    # run's episode cap (it stops once it laps: the laps criterion), and its held-out evaluation: the first
-    # `race_tracks` of `pgmj.tasks.race.HELD_OUT_TRACKS` (None: all) from the first `race_starts` of its
-    # `EVALUATION_STARTS` (None: all 5), the baseline beside them, and the controls (the linear rule, the centreline
-    # pure pursuit) where `race_controls`; the defaults are a tiny training (its first update, ~10 s)
+    # the study's race policies (`pgmj.study.race_policies`, `pgmj.study.race_cross`): `race_seeds` seeds of
+    # `RACE_AGENT` on the race's train tracks in each of `race_worlds` (`RACE_WORLDS`), each `race_episodes` episodes
+    # (no early stop), its policy kept every `race_checkpoint_every` and chosen among them on the train tracks
+    # (`pgmj.study.race_cross.select`); judged on the first `race_tracks` of `pgmj.tasks.race.HELD_OUT_TRACKS` (None:
+    # all) from the first `race_starts` of its `EVALUATION_STARTS` (None: all 5) on MuJoCo, the baseline beside them,
+    # and the controls (the linear rule, the centreline pure pursuit) where `race_controls`; in the race's cross
+    # matrix from the first `race_cross_starts` starts on every world. `race_finetune_seeds` cart-pole PPO policies
+    # fine-tuned on the race, and as many from scratch, `race_finetune_episodes` each. The defaults are a tiny
+    # training (its first update, ~10 s)
     race_seeds: int = 1
     race_episodes: int = 20
+    race_checkpoint_every: int = 10
+    race_worlds: tuple = ("mujoco",)
     race_tracks: int | None = None
     race_starts: int | None = None
+    race_cross_starts: int = 1
     race_controls: bool = False
+    race_finetune_seeds: int = 0
+    race_finetune_episodes: int = 20
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -98,12 +107,14 @@ FULL = Budget(
     # one checkpoint, at the end: each checkpoint's greedy evaluation (20 episodes) costs more than the 10
     # training episodes between checkpoints once a policy balances, and the report reads the final one only
     checkpoint_every=1000,
-    # 5 race PPO seeds until each laps (issue 31), judged on all 12 held-out tracks × 5 starts beside the baseline and
-    # both controls. Measured at 31b85da on this 2-core machine under load (nice 19), 2 workers: seeds 0-1 met the laps
-    # criterion at episodes 1,232 and 259 (557 s and 87 s; 9.3 min wall together), seeds 2-4 at 526, 384 and 582
-    # (447, 355 and 401 s; 7.7 min wall together); the section's evaluation of the 5 seeds and the 3 classical
-    # drivers took 2.5 min
-    race_seeds=5, race_episodes=4000, race_controls=True,
+    # 5 race PPO seeds in each world (issue 31), 600 episodes each with its policy kept every 100 and chosen on the
+    # train tracks, judged on all 12 held-out tracks × 5 starts beside the baseline and both controls, and in the
+    # race's cross matrix from 2 starts on every world. Measured before (until the laps criterion, at 31b85da, 2
+    # loaded cores, 2 workers): the MuJoCo seeds met it at episodes 259-1,232 (82-647 thousand steps, 87-557 s);
+    # 600 episodes is about their median (526). 5 cart-pole PPO seeds fine-tuned on the race through the
+    # identity view, and 5 from scratch, 300 episodes each (40 episodes took 11 s, measured)
+    race_seeds=5, race_episodes=600, race_checkpoint_every=100, race_worlds=("mujoco", "ks", "stl"),
+    race_cross_starts=2, race_controls=True, race_finetune_seeds=5, race_finetune_episodes=300,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
     comparison_seeds=50,
@@ -173,7 +184,7 @@ QUICK = Budget(
     # the race's pipeline: 2 seeds of a tiny training (20 episodes, its first update), judged on the 4 test tracks
     # × 5 starts beside the baseline (~2 s an episode of two laps, loaded); no controls. Measured at 31b85da, loaded:
     # training 17 s, evaluation 22 s on 2 workers
-    race_seeds=2, race_episodes=20, race_tracks=4)
+    race_seeds=2, race_episodes=20, race_tracks=4, race_worlds=("mujoco", "ks", "stl"), race_finetune_seeds=2)
 
 
 
@@ -196,22 +207,60 @@ def comparison_jobs(out, budget, agents, first: int, last: int):
             for agent in planned if agent in agents for seed in range(first, last)]
 
 
-# The study's race policies (`pgmj.study.race_policies`): pgmj's PPO at its race preset, trained as `pgmj train`
-# trains a race (`pgmj.training.train_command.race_defaults`: a train track drawn at each reset, the laps criterion).
+# The study's race policies (`pgmj.study.race_policies`, `pgmj.study.race_cross`): pgmj's PPO at its race preset,
+# trained as `pgmj train` trains a race (`pgmj.training.train_command.race_defaults`: a train track drawn at each
+# reset, the laps criterion recorded) in each world of `RACE_WORLDS`: its task and task_kwargs.
 RACE_TASK, RACE_AGENT = "f1tenth/race", "ppo:race"
+RACE_WORLDS = {"mujoco": ("f1tenth/race", {}), "ks": ("bicycle/race", {"model": "ks"}),
+               "stl": ("bicycle/race", {"model": "stl"})}
+RACE_WORLD_LABELS = {"mujoco": "MuJoCo", "ks": "KS", "stl": "ST"}  # ST: the saturating single track, as the lane's
+
+
+def race_folder(out, world: str, seed: int) -> Path:
+    return run_folder(out, f"race-{world}", RACE_AGENT, seed, kind="race")
 
 
 def race_jobs(out, budget):
-    """The race policies' runs: `budget.race_seeds` seeds of `RACE_AGENT` on `RACE_TASK`'s train tracks, until each
-    meets the laps criterion or `budget.race_episodes`; ordinary training jobs (the training section's pool,
-    resumable, in seeds.csv)."""
+    """The race policies' runs: `budget.race_seeds` seeds of `RACE_AGENT` on the train tracks of each of
+    `budget.race_worlds`, `budget.race_episodes` episodes each, every `race_checkpoint_every`-th policy kept;
+    ordinary training jobs (the training section's pool, resumable, in seeds.csv)."""
     from pgmj.training.config import TrainConfig
     from pgmj.training.train_command import race_defaults
 
-    return [(TrainConfig(**race_defaults({"task": RACE_TASK, "agent": RACE_AGENT, "seed": seed,
-                                          "episodes": budget.race_episodes, "until_solved": True,
-                                          **_checkpoints(budget)})),
-             run_folder(out, RACE_TASK, RACE_AGENT, seed)) for seed in range(budget.race_seeds)]
+    jobs = []
+    for world in budget.race_worlds:
+        task, kwargs = RACE_WORLDS[world]
+        for seed in range(budget.race_seeds):
+            fields = race_defaults({"task": task, "agent": RACE_AGENT, "seed": seed, "episodes": budget.race_episodes,
+                                    "until_solved": False, "keep_policies": True,
+                                    "checkpoint_every": budget.race_checkpoint_every, "task_kwargs": dict(kwargs)})
+            jobs.append((TrainConfig(**fields), race_folder(out, world, seed)))
+    return jobs
+
+
+def race_finetune_jobs(out, budget, require_source=True):
+    """`budget.race_finetune_seeds` cart-pole policies (`TRANSFER_SOURCE`'s ppo) trained on the race's train tracks
+    through `pgmj.drivers.centreline.race_as_cartpole` (the identity view, the centreline pure pursuit's
+    throttle), and as many seeds from scratch through the same view, `race_finetune_episodes` each; with
+    `require_source`, only for the seeds whose cart-pole run finished."""
+    from pgmj.training.config import TrainConfig
+
+    jobs = []
+    for seed in range(budget.race_finetune_seeds):
+        source = run_folder(out, TRANSFER_SOURCE, RACE_FINETUNE_AGENT, seed)
+        if require_source and not (source / "policy.pt").is_file():
+            continue  # its source run failed; reported there
+        for kind, init_from in (("finetune", str(source)), ("scratch", None)):
+            config = TrainConfig(task=RACE_TASK, agent=RACE_FINETUNE_AGENT, seed=seed,
+                                 episodes=budget.race_finetune_episodes, criterion="laps", until_solved=False,
+                                 env_wrapper=RACE_FINETUNE_VIEW, init_from=init_from, task_kwargs={"track": "train"},
+                                 **_checkpoints(budget))
+            jobs.append((config, run_folder(out, RACE_TASK, RACE_FINETUNE_AGENT, seed, f"race-{kind}")))
+    return jobs
+
+
+RACE_FINETUNE_AGENT = "ppo"  # the cart-pole source's agent (default preset), as the lane's transfer
+RACE_FINETUNE_VIEW = "pgmj.drivers.centreline:race_as_cartpole"
 
 
 def training_jobs(out, budget, seeds):

@@ -1,16 +1,17 @@
 """The study's race policies on held-out tracks, each lap beside the track's floor (issue 31).
 
-The policies are `pgmj.study.plan.race_jobs`: `budget.race_seeds` seeds of pgmj's PPO (``ppo:race``), trained by
-the training section's pool as ordinary runs of the plan (resumable, each a row of seeds.csv), each exactly as
+The policies are the MuJoCo world's runs of `pgmj.study.plan.race_jobs`: `budget.race_seeds` seeds of pgmj's PPO
+(``ppo:race``), trained by the training section's pool as ordinary runs of the plan (resumable, each a row of
+seeds.csv), each exactly as
 
-    pgmj train --task f1tenth/race --agent ppo:race --seed N --episodes CAP --until-solved --criterion laps
-               --task-kwargs '{"track": "train"}' --out OUT/runs/train/f1tenth-race/ppo-race/seedN
+    pgmj train --task f1tenth/race --agent ppo:race --seed N --episodes 600 --criterion laps --keep-policies
+               --checkpoint-every 100 --task-kwargs '{"track": "train"}' --out OUT/runs/race/race-mujoco/ppo-race/seedN
 
-(a train track drawn at each reset). **Which policy of a run is kept** is decided on the train tracks only: the run
-stops at the laps criterion, judged on its own training episodes (every one on a train track), and its final
-policy is the one judged here; its greedy evaluation in seeds.csv is on train-track starts too
-(`pgmj.training.evaluation`, the run's own task). No test track is seen before this section, and every seed is
-reported (none is picked on a held-out track).
+(a train track drawn at each reset; no early stop). **Which policy of a run is kept** is decided on the train
+tracks only (`pgmj.study.race_cross.select`): each of its kept policies drives every train track, and the one with
+the most laps finished, then the lowest lap / floor IQM, is the one judged here. No test track is seen before this
+section, and every seed is reported (none is picked on a held-out track). The bicycle worlds' runs are the race's
+cross matrix's (`pgmj.study.race_cross`).
 
 Each policy (greedy: the Gaussian's mean on the run's own normalised observation), the baseline racing-line
 follower (`pgmj.drivers.BASELINE`) and, where `budget.race_controls`, the controls (`CONTROLS`: the linear rule and
@@ -42,6 +43,7 @@ GOAL_SHARE = 0.95  # of the held-out starts ...
 GOAL_RATIO = 1.10  # ... every lap within this × the floor, over the PPO seeds together (issue 31)
 BEST_SEED_RATIO = 1.05  # ... and the best seed's within this (issue 31)
 CONTROLS = ("linear-rule", "centreline-pure-pursuit")
+POLICY_WORLD = "mujoco"  # the fixed car's PPO seeds are this section's; the bicycle worlds' are the cross matrix's
 TITLE = "The race policies against the floor"
 PATH_STRIDE = 5  # the recorded laps keep every 5th step's position (0.1 s): the map's lines, not a trajectory
 
@@ -85,8 +87,9 @@ def track_name(track) -> str:
 
 
 def drive(driver, track, starts, record=False) -> dict:
-    """`driver` ({"kind": "ppo", "run": folder} or {"kind": "driver", "name": NAME}) from each of `starts` on
-    `track`: {"rows": `race_row`s, "path": the rear axle's [x, y] of the first start where `record`}."""
+    """`driver` ({"kind": "ppo", "run": a run folder or policy file, optionally "world": `race_env`'s world, else
+    the run's own} or {"kind": "driver", "name": NAME}) from each of `starts` on `track`: {"rows": `race_row`s,
+    "path": the rear axle's [x, y] of the first start where `record`}."""
     import torch
 
     threads = torch.get_num_threads()
@@ -107,8 +110,8 @@ def _drive(driver, track, starts, record) -> dict:
 
         policy = load_policy(driver["run"])
         domain, _ = parse_task(policy.task)
-        world = {"domain": domain, **{k: v for k, v in policy.config.get("task_kwargs", {}).items()
-                                      if k not in ("track", "laps")}}
+        world = driver.get("world") or {"domain": domain, **{k: v for k, v in policy.config.get("task_kwargs", {}).items()
+                                                            if k not in ("track", "laps")}}
     else:
         world = None
     rows, path = [], []
@@ -185,7 +188,13 @@ def _training(folder, out) -> dict:
             "train_greedy": evaluation.get("mean")}
 
 
-def section(out: Path, budget, maps=(), workers: int = 1) -> dict:
+def chosen_policy(out, selected: dict) -> str:
+    """The chosen policy file of one of `pgmj.study.race_cross.select`'s runs, as a path."""
+    path = Path(selected["policy"])
+    return str(path if path.is_absolute() else Path(out) / path)
+
+
+def section(out: Path, budget, maps=(), workers: int = 1, selection=None) -> dict:
     """The race policies of `budget` (`plan.race_jobs`, trained by the training section) that finished, the
     baseline and (where `budget.race_controls`) the controls, each on the held-out tracks and `maps`
     (`map_tracks`' CSVs) from the budget's starts, in `workers` processes; each policy's figures (`policy_stats`)
@@ -194,16 +203,23 @@ def section(out: Path, budget, maps=(), workers: int = 1) -> dict:
     from multiprocessing import get_context
 
     from pgmj.drivers import BASELINE
-    from pgmj.study.plan import race_jobs
+    from pgmj.study.plan import RACE_TASK, race_jobs
     from pgmj.training.progress import progress_bar
 
     out = Path(out)
     tracks, maps, starts = held_out_tracks(budget), list(maps), evaluation_starts(budget)
     policies, missing = [], []
+    chosen = {run["seed"]: run for run in (selection or {}).get("runs", ()) if run["world"] == POLICY_WORLD}
     for config, folder in race_jobs(out, budget):
+        if config.task != RACE_TASK:
+            continue  # the bicycle worlds' runs: the race's cross matrix (`pgmj.study.race_cross`)
         if (folder / "policy.pt").is_file() and (folder / "summary.json").is_file():
+            run = chosen.get(config.seed)
+            source = chosen_policy(out, run) if run else str(folder)
             policies.append({"name": f"PPO seed {config.seed}", "kind": "ppo", "seed": config.seed,
-                             "source": {"kind": "ppo", "run": str(folder)}, **_training(folder, out)})
+                             "source": {"kind": "ppo", "run": source}, **_training(folder, out),
+                             "chosen_episode": run["episode"] if run else None,
+                             "policy": run["policy"] if run else _training(folder, out)["run"]})
         else:
             missing.append(config.seed)  # its run failed: the training table says why
     for name in (BASELINE,) + (CONTROLS if budget.race_controls else ()):
@@ -255,6 +271,8 @@ def policy_line(policy, key="held_out") -> str:
         solved = (f"laps criterion at episode {policy['solved_at']:,}" if policy["solved_at"] is not None
                   else f"criterion not met in {policy['episodes']:,} episodes")
         training = f"{policy['steps']:,} steps, {policy['wall_time']:.0f} s; {solved}"
+        if policy.get("chosen_episode") is not None:
+            training += f"; chosen: episode {policy['chosen_episode']:,}"
     else:
         training = "baseline" if policy["name"] == "racing-line" else "control"
     return (f"| {policy['name']} | {s['finished']}/{s['attempted']} [{_percent(low)}, {_percent(high)}] |"
@@ -284,8 +302,8 @@ def finding(section, figure=None) -> list[str]:
         return []  # absent, or cached by the section's earlier form (re-made on the next run)
     starts, tracks = len(section["starts"]), section["tracks"]
     lines = [f"### {TITLE}", "",
-             f"Each PPO seed (`ppo:race`, trained by the study on the train tracks until the laps criterion) and the"
-             f" classical drivers drive {section['laps']} laps from {starts} starts (`EVALUATION_STARTS`) on each of"
+             f"Each PPO seed (`ppo:race`, trained by the study on the train tracks, its policy chosen among its"
+             f" checkpoints on the train tracks) and the classical drivers drive {section['laps']} laps from {starts} starts (`EVALUATION_STARTS`) on each of"
              f" {len(tracks)} held-out tracks ({', '.join(tracks)}).",
              f"A lap's ratio is its time over the track's floor (`pgmj.reference.lap_time`): lap 1 from rest, lap 2"
              f" flying. Unfinished laps are counted, never timed. The goal, declared before the runs: ≥ {100 * GOAL_SHARE:.0f}% of"

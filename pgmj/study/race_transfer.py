@@ -24,12 +24,11 @@ centreline before it left (a fraction of the lap) and the lap time.
 import numpy as np
 from dm_env import specs
 
-from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit, LinearRule
+from pgmj.drivers.centreline import PURE_PURSUIT_TUNED, CentrelinePurePursuit, LinearRule, race_view
 from pgmj.drivers.lane import K_GRID, rule
 from pgmj.drivers.lane import tune_k as best_k
 from pgmj.drivers.laps import drive_race
 from pgmj.study.transfer import NEGATIVE_CONTROL, VIEWS
-from pgmj.tasks.views import RaceView
 
 RACE_TRANSFER = VIEWS + (NEGATIVE_CONTROL,)  # the views, declared before the runs
 RACE_TRANSFER_LAPS = 1  # a lap from rest a track: the question is whether it is finished at all
@@ -37,11 +36,6 @@ CONTROLS = ("random", "constant left", "sign(e_ψ)", "sign(e_ψ + k·ė_ψ)")
 ALONE = {"pure pursuit": lambda: CentrelinePurePursuit(**PURE_PURSUIT_TUNED), "linear rule": LinearRule}
 REFERENCES = tuple(ALONE) + CONTROLS  # the references' rows, in the tables' order
 CONTROL_SEED = 3000  # the random control's draws and every episode's start: neither training's nor the lane's
-
-
-def race_view(env, scale="limits", continuous=False) -> RaceView:
-    """`env` through cart-pole's eyes, the tuned centreline pure pursuit's speed loop on the throttle."""
-    return RaceView(env, CentrelinePurePursuit(**PURE_PURSUIT_TUNED).throttle, scale, continuous)
 
 
 def race_env(track, seed, laps=RACE_TRANSFER_LAPS):

@@ -238,10 +238,18 @@ def _plan(budget, seeds: int, quick: bool) -> list[str]:
     elif every is not None:
         lines += [f"Checkpoints, each with its greedy evaluation, every {every} episodes (evaluation.csv)."]
     if getattr(budget, "race_seeds", 0):
-        lines += [f"Race policies: {findings.counted(budget.race_seeds, 'seed')} of `ppo:race` on the train tracks, each"
-                  f" until the laps criterion or {budget.race_episodes:,} episodes, judged on"
+        from pgmj.study.plan import RACE_WORLD_LABELS
+
+        worlds = ", ".join(RACE_WORLD_LABELS[w] for w in getattr(budget, "race_worlds", ("mujoco",)))
+        lines += [f"Race policies: {findings.counted(budget.race_seeds, 'seed')} of `ppo:race` a world ({worlds}) on"
+                  f" the train tracks, {budget.race_episodes:,} episodes each, the policy kept every"
+                  f" {budget.race_checkpoint_every:,} episodes and chosen on the train tracks; judged on"
                   f" {len(race_policies.held_out_tracks(budget))} held-out tracks ×"
-                  f" {len(race_policies.evaluation_starts(budget))} starts."]
+                  f" {len(race_policies.evaluation_starts(budget))} starts (MuJoCo), and every world on every world"
+                  f" from {findings.counted(budget.race_cross_starts, 'start')}."]
+        if getattr(budget, "race_finetune_seeds", 0):
+            lines += [f"Race fine-tuning: {findings.counted(budget.race_finetune_seeds, 'seed')} of cart-pole PPO"
+                      f" fine-tuned and as many from scratch, {budget.race_finetune_episodes:,} episodes each."]
     if quick or seeds < 10:
         lines += [f"Too small-sample to quote: with {seeds} seeds per row, every 95% CI here (the bootstrap CI"
                   " of the median episodes to solve, the Student-t CIs of the greedy and final returns, the"
@@ -259,6 +267,7 @@ def train_command(config, folder) -> str:
     flags += [f"--env-wrapper {config.env_wrapper}"] if config.env_wrapper else []
     flags += [f"--task-kwargs '{json.dumps(config.task_kwargs)}'"] if config.task_kwargs else []
     flags += [f"--init-from {config.init_from}"] if config.init_from else []
+    flags += ["--keep-policies"] if config.keep_policies else []
     flags += [f"--checkpoint-every {config.checkpoint_every}", f"--out {folder}"]
     return "pgmj train " + " ".join(flags)
 
@@ -279,10 +288,10 @@ def _run_folders(out, budget, seeds) -> list[str]:
     `pgmj train` command that remakes one alone (the study's own runs train seeds in lockstep, which gives the
     same metrics: `pgmj.training.lockstep`), made from the study's own jobs."""
     from pgmj.study import seeds as seed_rows
-    from pgmj.study.plan import training_jobs, transfer_jobs
+    from pgmj.study.plan import race_finetune_jobs, training_jobs, transfer_jobs
 
     ran = {}
-    for row in seed_rows.read(out):
+    for row in seed_rows.plan_rows(seed_rows.read(out)):
         ran.setdefault((row["task"], row["agent"], row["preset"]), []).append(row["seed"])
     lines = ["## Run folders and how to remake them", "",
              "The run folders are not part of the published report; `pgmj study --out OUT` remakes them all"
@@ -294,6 +303,8 @@ def _run_folders(out, budget, seeds) -> list[str]:
             if config.seed == 0]  # one row a (task, agent): the comparison's tasks make more than one seed
     jobs += [(config, folder, range(seeds))
              for config, folder in transfer_jobs(Path("OUT"), budget, 1, require_source=False)]
+    jobs += [(config, folder, range(budget.race_finetune_seeds))
+             for config, folder in race_finetune_jobs(Path("OUT"), budget, require_source=False) if config.seed == 0]
     for config, folder, found in jobs:
         command = train_command(config, folder).replace("seed0", "seedN").replace("--seed 0", "--seed N")
         lines.append(f"| `{folder.parent}/` | {seed_ranges(found)} | `{command}` |")

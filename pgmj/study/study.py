@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmj.study import comparison, gifs, provenance, race_policies, race_transfer, report
+from pgmj.study import comparison, gifs, provenance, race_cross, race_policies, race_transfer, report
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_SPEED,
                              TRANSFER_TARGET, TRANSFER_VIEW,
@@ -111,7 +111,8 @@ def training_section(out, budget, seeds, backend, workers, ray_address, tensorbo
 
     def record(more_jobs, more_results):  # a look's runs join the table and seeds.csv
         jobs.extend(more_jobs), results.extend(more_results)
-        seeds_file.write(out, seeds_file.rows_from_runs(jobs, {str(r["folder"]): r["summary"] for r in results if r["ok"]}))
+        seeds_file.write(out, seeds_file.rows_from_runs(jobs, {str(r["folder"]): r["summary"] for r in results if r["ok"]},
+                                                        out))
 
     record([], [])
     looks = comparison.run_looks(out, budget, seeds, train, record)  # MuJoCo against Gym: the open agents' seeds
@@ -383,7 +384,8 @@ def race_film_policies(out: Path, race) -> dict:
     most held-out starts within 1.05x the floor, then the lowest IQM), where one was evaluated, and the baseline."""
     goal = (race or {}).get("goal")
     best = next((p for p in race["policies"] if p["name"] == goal["best"]), None) if goal else None
-    return {**({f"best PPO ({best['name']})": str(out / best["run"])} if best else {}), "baseline": "scripted"}
+    return {**({f"best PPO ({best['name']})": str(out / best.get("policy", best["run"]))} if best else {}),
+            "baseline": "scripted"}
 
 
 def race_videos_section(out: Path, race, videos: Path, quick: bool) -> dict:
@@ -407,8 +409,8 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         pool.connect_ray(workers, ray_address)  # fail fast, before any section runs
     sections = Sections(out)
     start = time.perf_counter()
-    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer", "race",
-             "race-videos", "transfer"]
+    steps = ["training", "analogy", "validation", "videos", "zero-shot", "controls", "race-transfer",
+             "race-selection", "race", "race-videos", "race-cross", "race-finetune", "transfer"]
     steps += ["cross"] * (budget.cross is not None) + ["report"]
     parts = {}
 
@@ -433,16 +435,37 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     # the race policies (their runs trained in the training section) on the held-out tracks and `--tracks DIR`'s
     # maps: a section cached for other maps, or by the section's earlier form, is re-made
     maps = list(maps)
-    sections.drop_unless("race", lambda cached: "policies" in cached and cached.get("map_files", []) == maps)
-    section("race", lambda: sections.get("race", lambda: race_policies.section(out, budget, maps, workers)))
+    # the race runs' chosen policies (`race_cross.select`): a cache made for other finished runs is re-made
+    sections.drop_unless("race-selection", lambda cached: [(r["world"], r["seed"]) for r in cached.get("runs", ())]
+                         == [(r["world"], r["seed"]) for r in race_cross.finished_runs(out, budget)])
+    section("race-selection", lambda: sections.get("race-selection", lambda: race_cross.select(out, budget, workers)))
+    sections.drop_unless("race", lambda cached: "policies" in cached and cached.get("map_files", []) == maps
+                         and cached.get("selection") == parts["race-selection"])
+    section("race", lambda: sections.get("race", lambda: {
+        **race_policies.section(out, budget, maps, workers, parts["race-selection"]),
+        "selection": parts["race-selection"]}))
     sections.drop_unless("race-videos", lambda cached: cached.get("policies") == race_film_policies(out, parts["race"]))
     section("race-videos", lambda: sections.get("race-videos", lambda: race_videos_section(out, parts["race"], videos,
                                                                                            quick)))
+    sections.drop_unless("race-cross", lambda cached: cached.get("selection") == parts["race-selection"])
+    section("race-cross", lambda: sections.get("race-cross", lambda: race_cross.section(out, budget,
+                                                                                        parts["race-selection"], workers)))
+    section("race-finetune", lambda: sections.get("race-finetune", lambda: race_cross.finetune_section(
+        out, budget, backend, workers, ray_address)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross
 
         section("cross", lambda: sections.get("cross", lambda: cross.section(out, budget, backend, workers, ray_address)))
+    # seeds.csv: every training run of the study, the transfers' and the cross matrix's beside the plan's
+    from pgmj.study.plan import race_finetune_jobs
+
+    later = transfer_jobs(out, budget, seeds) + race_finetune_jobs(out, budget)
+    if budget.cross is not None:
+        from pgmj.study import cross
+
+        later += cross.jobs(out, budget)
+    seeds_file.add_runs(out, later)
     wall = time.perf_counter() - start
     meta = {"quick": quick, "seeds": seeds, "backend": backend, "workers": workers, "budget": budget,
             "wall_time": wall, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),

@@ -42,6 +42,7 @@ class TrainConfig:
     hyper_parameters: dict = dataclasses.field(default_factory=dict)
     task_kwargs: dict = dataclasses.field(default_factory=dict)  # `pgmj.load(..., task_kwargs=)`, e.g. {"speed": 4.0}
     envs: int = 1  # envs a seed, stepped together; each update on all N envs' segments (`pgmj.training.loop`)
+    keep_policies: bool = False  # each checkpoint's policy kept as policies/episode-N.pt, for checkpoint selection
 
     def __post_init__(self):
         if not isinstance(self.agent, str):
@@ -79,8 +80,9 @@ class TrainConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < SEED_LIMIT:
             raise ConfigError("seed", f"must be an integer from 0 to 2**32 - 1 (a RandomState's seeds), "
                                       f"got {self.seed!r}")
-        if not isinstance(self.until_solved, bool):
-            raise ConfigError("until_solved", f"must be true or false, got {self.until_solved!r}")
+        for name in ("until_solved", "keep_policies"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(name, f"must be true or false, got {getattr(self, name)!r}")
         if self.env_wrapper is not None and (not isinstance(self.env_wrapper, str) or ":" not in self.env_wrapper):
             raise ConfigError("env_wrapper", f"must be written 'module:function', got {self.env_wrapper!r}")
         if not isinstance(self.task_kwargs, dict) or not all(

@@ -20,8 +20,11 @@ hyper-parameters that it uses and only those, and the package versions),
 ``checkpoint.pt`` (weights, optimiser, samplers, metrics; every
 `checkpoint_every` episodes, written atomically: `--resume` and `load_policy`
 need nothing else), and, when the run ends, ``metrics.csv`` (one row an
-episode), ``policy.pt`` (the weights) and ``summary.json``. `wall_time` is the
-batch's wall clock (the seeds run together).
+episode), ``policy.pt`` (the weights) and ``summary.json``. With
+`TrainConfig.keep_policies` (``--keep-policies``) each checkpoint's policy is kept
+too, as ``policies/episode-N.pt`` (`kept_policies`), so that a run's policy can be
+chosen among them afterwards. `wall_time` is the batch's wall clock (the seeds
+run together).
 
 Randomness: torch is seeded with the seed before the agent is built; seed s's
 actions are drawn from its own generator, PCG64 seeded with (s, `SAMPLER_STREAM`),
@@ -62,9 +65,27 @@ from pgmj.training.progress import progress_bar, progress_postfix
 from pgmj.training.run_files import (build_run, finished_summary, judge_folder, metric_columns, open_run,
                                      record_episodes, run_done, run_summary, task_columns, task_values, write_metrics)
 
-__all__ = ["train", "train_seeds", "group_key"]
+__all__ = ["train", "train_seeds", "group_key", "kept_policies"]
 
 SAMPLER_STREAM = 0x10C5  # seed s's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
+
+
+KEPT_POLICIES = "policies"  # TrainConfig.keep_policies: OUT/policies/episode-N.pt, one a checkpoint
+
+
+def kept_policy(out, episode: int) -> Path:
+    return Path(out) / KEPT_POLICIES / f"episode-{episode:06d}.pt"
+
+
+def kept_policies(out) -> dict[int, Path]:
+    """{episode: policy file} of a run that kept its checkpoints' policies (`TrainConfig.keep_policies`)."""
+    folder = Path(out) / KEPT_POLICIES
+    found = {}
+    for path in sorted(folder.glob("episode-*.pt")) if folder.is_dir() else ():
+        number = path.stem.removeprefix("episode-")
+        if number.isdigit():
+            found[int(number)] = path
+    return found
 
 
 def group_key(config) -> tuple:
@@ -235,6 +256,9 @@ class SeedRun:
         if self.finished:
             atomic_torch_save({"format": "pgmj-policy", **state}, self.out / "policy.pt")
             write_metrics(self.out / "metrics.csv", self.columns, self.rows)
+        if config.keep_policies:  # `kept_policies` lists them, by episode
+            (self.out / KEPT_POLICIES).mkdir(exist_ok=True)
+            atomic_torch_save({"format": "pgmj-policy", **state}, kept_policy(self.out, len(self.rows)))
         checkpoint = io.BytesIO()
         torch.save({"format": "pgmj-checkpoint", **state, "fingerprint": fingerprint(state["config"]),
                     "optimizer": {"lockstep": optimizer_state},

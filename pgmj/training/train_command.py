@@ -75,6 +75,8 @@ def add_arguments(parser, agent_name: str | None = None):
     parser.add_argument("--until-solved", action="store_true", default=None, help="stop at the criterion")
     parser.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
                         help=f"default {TrainConfig.checkpoint_every}")
+    parser.add_argument("--keep-policies", action="store_true", default=None,
+                        help="keep each checkpoint's policy as OUT/policies/episode-N.pt (for checkpoint selection)")
     parser.add_argument("--env-wrapper", default=None, metavar="MODULE:FUNCTION")
     parser.add_argument("--task-kwargs", type=task_kwargs_argument, default=None, metavar="JSON",
                         help='the task\'s keyword arguments as a JSON object, e.g. \'{"speed": 4.0}\'')
@@ -103,7 +105,7 @@ def hyper_parameters_from_args(args) -> dict:
 
 
 RUN_FLAGS = ("task", "agent", "seed", "episodes", "criterion", "until_solved", "checkpoint_every", "env_wrapper",
-             "init_from", "task_kwargs", "envs")
+             "init_from", "task_kwargs", "envs", "keep_policies")
 
 
 def race_defaults(fields: dict) -> dict:
