@@ -230,6 +230,20 @@ def test_keep_policies_keeps_each_checkpoints_policy_and_changes_nothing_the_run
     assert final.act(observation, greedy=True) in (0, 1)
 
 
+def test_a_run_made_before_keep_policies_existed_is_still_the_same_run(tmp_path):
+    config = TrainConfig(episodes=3, seed=1)
+    train(config, tmp_path / "run", progress=False)
+    path = tmp_path / "run" / "config.json"
+    stored = json.loads(path.read_text())
+    del stored["config"]["keep_policies"], stored["config"]["envs"]  # as a run of an earlier pgmj wrote it
+    path.write_text(json.dumps(stored))
+    before = metrics_without_wall_time(tmp_path / "run")
+    assert train(config, tmp_path / "run", progress=False)["episodes"] == 3  # finished: read, not refused
+    assert metrics_without_wall_time(tmp_path / "run") == before
+    with pytest.raises(FileExistsError, match="keep_policies"):  # but asked to keep policies it never kept: refused
+        train(dataclasses.replace(config, keep_policies=True), tmp_path / "run", progress=False)
+
+
 def test_criteria_live_in_one_place():
     paper, gym = parse_criterion("paper"), parse_criterion("gym")
     assert criterion_met(paper, 195.01, 0, 1) and not criterion_met(paper, 195.0, 0, 1)

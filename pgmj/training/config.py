@@ -296,7 +296,12 @@ def read_config_json(path: Path) -> dict:
     unknown = sorted(set(fields) - known)
     if unknown:
         raise ValueError(f"{path}: unknown field {unknown[0]!r} in \"config\" (the fields: {', '.join(sorted(known))})")
-    return fields
+    return {**ADDED_FIELDS, **fields}
+
+
+# TrainConfig fields added after runs were made, with the value every run from before them had: a config.json that
+# lacks one reads as that run (`pgmj.training.run_files.judge_folder` then finds it the same run, as it is)
+ADDED_FIELDS = {"envs": 1, "keep_policies": False}
 
 
 def config_from_json(path: Path) -> TrainConfig:
