@@ -255,6 +255,14 @@ def finetune_starts(part) -> dict:
     return {r["start"]: r for r in (part or {}).get("rows", ()) if r["seeds"]}
 
 
+def criterion_median(row):
+    """The median episode at which a start's seeds met the laps criterion and its bootstrap 95% CI, an unmet seed
+    counted above the cap (`pgmj.training.stats.censored_median_ci`)."""
+    from pgmj.training.stats import censored_median_ci
+
+    return censored_median_ci(row["episodes_per_seed"], row["cap"])
+
+
 def finetune_verdict(part, test=None) -> str:
     """The fine-tuning's verdict in a phrase: the laps criterion's episodes and the held-out laps, each start, and
     `test` ((z, p) of fine-tuned against scratch on the episodes to the criterion) where given."""
@@ -263,9 +271,8 @@ def finetune_verdict(part, test=None) -> str:
         return ""
 
     def met(row):
-        hits = [e for e in row["episodes_per_seed"] if e is not None]
-        return f"{len(hits)}/{row['seeds']} met the laps criterion" + (
-            f" (median episode {np.median(hits):.0f})" if hits else "")
+        hits = sum(e is not None for e in row["episodes_per_seed"])
+        return f"{hits}/{row['seeds']} met the laps criterion (median episode {criterion_median(row)})"
 
     text = "; ".join(f"{kind}: {met(r)}, {r['finished']}/{r['drives']} held-out laps" for kind, r in rows.items())
     if test is not None:
@@ -285,13 +292,12 @@ def finetune_finding(part, test=None) -> dict | None:
             " view, the centreline pure pursuit's speed loop on the throttle (`pgmj.drivers.centreline."
             "race_as_cartpole`), against as many PPO seeds from scratch through the same view. Each final policy"
             f" then drives one lap from rest on each of {len(part['tracks'])} held-out tracks through the view.")
-    table = ["| start | seeds | met the laps criterion (median episode) | held-out laps finished [Wilson 95% CI] |"
+    table = ["| start | seeds | met the laps criterion (median episode [95% CI]) | held-out laps finished [Wilson 95% CI] |"
              " median progress | median lap / floor |", "|---|---|---|---|---|---|"]
     for row in part["rows"]:
-        hits = [e for e in row["episodes_per_seed"] if e is not None]
+        hits = sum(e is not None for e in row["episodes_per_seed"])
         low, high = wilson_ci(row["finished"], row["drives"]) if row["drives"] else (math.nan, math.nan)
-        criterion = f"{len(hits)}/{row['seeds']}" + (f" ({np.median(hits):.0f} of {row['cap']})" if hits
-                                                      else f" (cap {row['cap']})")
+        criterion = f"{hits}/{row['seeds']} ({criterion_median(row)} of {row['cap']})"
         progress = "–" if row["progress"] is None else f"{row['progress']:.2f}"
         ratio = "–" if row["lap_ratio"] is None else f"{row['lap_ratio']:.2f}"
         table.append(f"| {row['start']} | {row['seeds']} | {criterion} |"
