@@ -24,7 +24,8 @@ def add_arguments(parser):
                         help="a benchmark track name, 'train', 'test', 'held-out', a seed, or an f1tenth_racetracks CSV"
                              " (repeatable)")
     parser.add_argument("--driver", default="baseline",
-                        help="baseline (the best classical racer), a classical driver's name, or a run folder")
+                        help="baseline (the best classical racer), a classical driver's name, a run folder, or a policy "
+                             "file (policy.pt, policies/episode-N.pt)")
     parser.add_argument("--starts", type=int, default=1, help="starts per track (reset seeds 0, 1, ...; default 1)")
     parser.add_argument("--laps", type=int, default=None, help="laps per start (default: the race's 2)")
     parser.add_argument("--json", action="store_true", help="print the rows as a JSON list")
@@ -113,12 +114,12 @@ def run(args) -> int:
 
         name = BASELINE if args.driver == "baseline" else args.driver
         rows = race_rows(name, tracks, starts, laps=args.laps)
-    elif Path(args.driver).is_dir():
+    elif Path(args.driver).is_dir() or Path(args.driver).is_file():  # a run folder, or a policy.pt of one
         name = args.driver
         rows = policy_rows(args.driver, tracks, starts, args.laps)
     else:
-        raise ValueError(f"--driver {args.driver!r} is neither baseline, one of {', '.join(RACE_DRIVERS)}, nor a run"
-                         " folder")
+        raise ValueError(f"--driver {args.driver!r} is neither baseline, one of {', '.join(RACE_DRIVERS)}, a run"
+                         " folder nor a policy file")
     for row in rows:
         row["floor"] = {k: float(v) for k, v in row["floor"].items()}
     if args.json:

@@ -273,7 +273,7 @@ def load_task_policy(task_name: str | None, policy: str, seed: int, tyre: str | 
     from pgmj.training.policy_io import load_policy
     run = Path(policy)
     if not run.exists():
-        raise FileNotFoundError(f"--policy {policy!r} is neither 'scripted' nor an existing run folder")
+        raise FileNotFoundError(f"--policy {policy!r} is neither 'scripted' nor an existing run folder or policy file")
     trained = load_policy(run)
     if task_name is not None and task_name != trained.task:
         raise ValueError(f"the run {policy!r} was trained on {trained.task!r}, not {task_name!r}")

@@ -179,6 +179,9 @@ def test_pgmj_race_drives_a_trained_run_folder_with_its_own_task_settings(tmp_pa
     assert cli.main(["race", "--track", "cedar", "--driver", str(run), "--laps", "1", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert rows[0]["track"] == "cedar" and rows[0]["floor"]["from_rest"] > 0 and rows[0]["laps"] <= 1
+    # its policy file drives the same (a kept checkpoint's, policies/episode-N.pt, is one such file)
+    assert cli.main(["race", "--track", "cedar", "--driver", str(run / "policy.pt"), "--laps", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == rows
     assert cli.main(["race", "--track", "cedar", "--driver", str(tmp_path / "absent")]) == 2
     assert "is neither baseline" in capsys.readouterr().err
 
