@@ -62,7 +62,7 @@ from pgmj.agents.actor_critic import ActorCritic
 from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
 from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
-from pgmj.agents.seeds import SeedAgent, Segments, seed_terms
+from pgmj.agents.seeds import EnvRows, SeedAgent, Segments, seed_terms
 from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, gae, gather, minibatch_parts,
                                   normalised_advantages, scale_rewards, update_observation_statistics)
 from pgmj.agents.stacked import normalised_observations, own_params
@@ -164,6 +164,49 @@ class PPO(SeedAgent):
             self.register_buffer("minibatch_key", torch.randint(0, 2**62, (), dtype=torch.int64))
             self.register_buffer("updates", torch.zeros((), dtype=torch.int64))
 
+    def env_buffers(self, envs: int) -> dict:
+        """{name: (shape, dtype)} of the buffers whose shape follows N, the envs a seed: the running return G,
+        one an env (a scalar at N = 1), and the pending steps, N·`rollout_steps` of them."""
+        shapes = {}
+        if self.config.normalise_rewards:
+            shapes["return_running"] = ((() if envs == 1 else (envs,)), torch.float64)
+        if self.config.rollout_steps:
+            action_shape = tuple(self.pending_actions.shape[1:])
+            shapes |= {name: shape for name, shape in Pending.shapes(
+                envs * self.config.rollout_steps, self.pending_observations.shape[1], action_shape,
+                self.head.discrete).items() if name != "pending_count"}
+        return shapes
+
+    def buffer_envs(self) -> int | None:
+        """The N that the buffers are shaped for (None: none of them follows N)."""
+        if self.config.normalise_rewards:
+            return 1 if self.return_running.dim() == 0 else self.return_running.shape[0]
+        if self.config.rollout_steps:
+            return self.pending_observations.shape[0] // self.config.rollout_steps
+        return None
+
+    def fit_envs(self, envs: int):
+        """Shape the buffers for `envs` envs a seed (`pgmj.training.run_files.build_run` does, before the agent is
+        stacked or loaded): a buffer whose shape changes starts at zero (no pending steps, G = 0)."""
+        for name, (shape, dtype) in self.env_buffers(envs).items():
+            if tuple(getattr(self, name).shape) != shape:
+                setattr(self, name, torch.zeros(shape, dtype=dtype))
+
+    def _load_from_state_dict(self, state_dict, prefix, *args):
+        """A state_dict written at N envs a seed (a checkpoint, a policy.pt) loads into an agent built for
+        another N: the buffers are shaped for the saved N first (read off its G or its pending steps)."""
+        saved_running = state_dict.get(prefix + "return_running")
+        saved_pending = state_dict.get(prefix + "pending_observations")
+        envs = None
+        if self.config.normalise_rewards and isinstance(saved_running, torch.Tensor) and saved_running.dim() <= 1:
+            envs = 1 if saved_running.dim() == 0 else saved_running.shape[0]
+        elif self.config.rollout_steps and isinstance(saved_pending, torch.Tensor) and saved_pending.dim() == 2 \
+                and saved_pending.shape[0] % self.config.rollout_steps == 0:
+            envs = saved_pending.shape[0] // self.config.rollout_steps
+        if envs and envs != self.buffer_envs():  # else the loader judges the shapes as they are
+            self.fit_envs(envs)
+        super()._load_from_state_dict(state_dict, prefix, *args)
+
     @torch.no_grad()
     def orthogonal_init(self):
         """CleanRL's layer_init: orthogonal weights, gain √2 in the trunks, 0.01 for the policy's output, 1 for
@@ -221,19 +264,21 @@ class PPO(SeedAgent):
         if config.rollout_steps or config.minibatches > 1 or config.normalise_observations or config.normalise_rewards:
             return self.rollout_update(seeds, segments)
         fixed = self.batch_targets(seeds.params, segments)
-        self.anneal(seeds, np.ones(len(segments), bool))
+        own = own_seeds(seeds)
+        self.anneal(own, np.ones(len(own), bool))
         for _ in range(config.epochs):
             loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
             seeds.descend(loss)
         for seed, explained in zip(terms, explained_variance(segments.mask.numpy() > 0, fixed[1], fixed[3])):
             seed["explained_variance"] = explained
-        if config.lr_anneal_steps:
-            seeds.stack.buffers["env_steps"].add_(torch.from_numpy(segments.lengths.astype(np.float64)))
+        if config.lr_anneal_steps:  # a seed's env steps: over its N envs' rows
+            steps = segments.lengths.astype(np.float64).reshape(len(own), -1).sum(1)
+            own.stack.buffers["env_steps"].add_(torch.from_numpy(steps))
         return terms
 
     def anneal(self, seeds, ready):
-        """Both learning rates × max(0, 1 − n/`lr_anneal_steps`), n each seed's env steps so far, one a seed
-        (`pgmj.agents.optim.Optimizer` takes an array)."""
+        """Both learning rates × max(0, 1 − n/`lr_anneal_steps`), n each seed's env steps so far (over its N
+        envs), one a seed of `seeds` (`Seeds`; `pgmj.agents.optim.Optimizer` takes an array)."""
         if not self.config.lr_anneal_steps:
             return
         fraction = np.maximum(0.0, 1.0 - seeds.stack.buffers["env_steps"].numpy() / self.config.lr_anneal_steps)
@@ -241,14 +286,18 @@ class PPO(SeedAgent):
             group["lr"] = base * fraction
 
     def rollout_update(self, seeds, segments):
-        """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes, normalised),
-        `epochs` passes of `minibatches` parts; a seed still gathering keeps its segment and is left as it was."""
-        if getattr(segments, "envs", 1) != 1:  # the rows would be a seed's envs, its buffers one a seed
-            raise ValueError("ppo's rollout_steps, minibatches and normalisation keep their statistics and pending "
-                             "steps one a seed: train them with one env a seed")
+        """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes and across
+        its N envs, normalised), `epochs` passes of `minibatches` parts; a seed still gathering keeps its
+        segments and is left as it was. One dict a row of `segments`: each of a seed's N rows gets its update's."""
+        envs = getattr(segments, "envs", 1)
+        seeds = own_seeds(seeds)  # one row a seed: the rollout is the seed's, over its N envs
+        if self.buffer_envs() not in (None, envs):
+            raise ValueError(f"this ppo's buffers are shaped for {self.buffer_envs()} envs a seed, and its segments "
+                             f"come from {envs}: call fit_envs({envs}) before the agents are stacked")
         config, buffers, params = self.config, seeds.stack.buffers, seeds.params
-        length = config.update_every + max(config.rollout_steps - 1, 0)  # the config's, never the batch's
-        rollout = gather(buffers, segments, config.rollout_steps, length)
+        # the config's and N's, never the batch's: held < N·rollout_steps, plus a round's N segments
+        length = envs * config.update_every + max(envs * config.rollout_steps - 1, 0)
+        rollout = gather(buffers, segments, envs * config.rollout_steps, length, envs)
         if not rollout.ready.any():
             return [{} for _ in range(len(segments))]
         raw_observations = rollout.observations
@@ -288,13 +337,13 @@ class PPO(SeedAgent):
                     parts.append([terms_ if minibatch.mask[i].any() else None for i, terms_ in enumerate(terms)])
         explained = explained_variance(mask, fixed[1], fixed[3])
         out = []
-        for i in range(len(segments)):
+        for i in range(len(rollout)):
             seen = [part[i] for part in parts if part[i] is not None]
             if not rollout.ready[i] or not seen:
-                out.append({})
+                out += [{} for _ in range(envs)]
                 continue
-            out.append({name: float(np.mean([terms_[name] for terms_ in seen])) for name in seen[0]}
-                       | {"explained_variance": explained[i]})
+            terms_ = {name: float(np.mean([terms_[name] for terms_ in seen])) for name in seen[0]}
+            out += [terms_ | {"explained_variance": explained[i]} for _ in range(envs)]
         ready = torch.from_numpy(rollout.ready)
         if config.normalise_observations:
             update_observation_statistics(buffers, raw_observations.numpy(), rollout.lengths, rollout.ready)
@@ -303,6 +352,11 @@ class PPO(SeedAgent):
         if config.minibatches > 1:
             buffers["updates"].add_(ready.to(torch.int64))
         return out
+
+
+def own_seeds(seeds):
+    """The `Seeds` behind `seeds`: itself, or the seeds of `EnvRows` (N envs a seed seen row by row)."""
+    return seeds.seeds if isinstance(seeds, EnvRows) else seeds
 
 
 def explained_variance(mask, targets, old_values) -> list[float]:

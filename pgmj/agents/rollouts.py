@@ -16,9 +16,15 @@ GAE over a flat row, with the recursion cut at each segment's end (`gae`):
     δ_t = r_t + γ V_next(t) − V(s_t),   V_next(t) = V(s_{t+1}) inside a segment, at its end V(s') if its
     A_t = δ_t + γλ A_{t+1} [t not an end]            last discount > 0 (time limit, cut) else 0
 
+With N envs a seed (CleanRL's num_envs), a round hands the agent N segments a seed (rows b·N + n); the seed's
+row of a `Rollout` is one rollout of all of them, each round's N segments appended in env order, so GAE and
+its bootstraps follow each env's own trajectory (every segment ends with its own next observation), and the
+rollout is complete at N·``rollout_steps`` steps (num_envs × num_steps).
+
 The running statistics are Gymnasium's RunningMeanStd (`running_update`, Chan et al.'s parallel update) of
 the observations, and of the discounted return G_t = γ G_{t−1} + r_t for NormalizeReward's scale
-(`scale_rewards`), updated a step at a time in the order the steps were taken.
+(`scale_rewards`), updated in the order the steps were taken: at N > 1 one G an env, and at each tick the
+seed's one variance takes in its live envs' G as one batch, as NormalizeReward over a vector env does.
 """
 
 import numpy as np
@@ -42,16 +48,17 @@ def running_update(mean, var, count, batch_mean, batch_var, batch_count):
 
 
 class Rollout:
-    """Each seed's steps laid flat (see the module); `ready` (B,) bool: the seeds that learn from theirs now."""
+    """Each seed's steps laid flat (see the module); `ready` (B,) bool: the seeds that learn from theirs now;
+    `envs`: N, the envs whose segments each round appends, in env order."""
 
     def __init__(self, observations, actions, rewards, mask, ends, next_observations, last_discounts, episode_over,
-                 ready):
+                 ready, envs: int = 1):
         self.observations, self.actions = torch.as_tensor(observations), torch.as_tensor(actions)
         self.rewards = torch.as_tensor(rewards)
         self.mask = torch.as_tensor(mask).to(self.rewards.dtype)
         self.ends, self.next_observations = np.asarray(ends), torch.as_tensor(next_observations)
         self.last_discounts, self.episode_over = np.asarray(last_discounts), np.asarray(episode_over)
-        self.ready = np.asarray(ready)
+        self.ready, self.envs = np.asarray(ready), int(envs)
         self.lengths = self.mask.sum(1).numpy().astype(np.int64)
         self.count = self.mask.sum(1).clamp(min=1.0)
 
@@ -62,90 +69,136 @@ class Rollout:
         total = (values * self.mask).sum(1)
         return total if how == "sum" else total / self.count
 
+    def step_grid(self) -> np.ndarray:
+        """(B, K, N) int: the flat position of each seed's step at tick τ on env n (−1: none). A round's N
+        segments were stepped side by side, so a tick is the round's offset (the seed's longest segment of each
+        round before it) plus the step's place in its segment; at N = 1 a step's tick is its position."""
+        B, N = len(self), self.envs
+        ticks, envs, total = [], [], np.zeros(B, np.int64)
+        for i in range(B):
+            last = np.flatnonzero(self.ends[i, :self.lengths[i]])
+            lengths = np.diff(np.concatenate([[-1], last]))
+            first = last - lengths + 1  # the segments lie packed, one after another from position 0
+            round_ticks = lengths.reshape(-1, N).max(1)  # whole rounds only: a round appends its N segments at once
+            offsets = np.concatenate([[0], np.cumsum(round_ticks)])[:len(round_ticks)].repeat(N)
+            within = np.arange(self.lengths[i]) - np.repeat(first, lengths)
+            ticks.append(np.repeat(offsets, lengths) + within)
+            envs.append(np.repeat(np.arange(len(lengths)) % N, lengths))
+            total[i] = round_ticks.sum()
+        grid = np.full((B, int(total.max(initial=0)), N), -1, np.int64)
+        for i in range(B):
+            grid[i, ticks[i], envs[i]] = np.arange(self.lengths[i])
+        return grid
+
 
 class Pending:
     """The steps a seed holds until its rollout is complete: fixed-size buffers registered on `agent`
-    (`capacity` steps), so that they are stacked over seeds and saved with the weights."""
+    (`capacity` steps: rollout_steps·N, over the seed's N envs), so that they are stacked over seeds and saved
+    with the weights. The k-th is the `COLUMNS`[k] of the `Rollout` it will go into."""
 
-    NAMES = ("pending_observations", "pending_actions", "pending_rewards", "pending_ends", "pending_next_observations",
-             "pending_last_discounts", "pending_episode_over", "pending_count")
+    COLUMNS = ("observations", "actions", "rewards", "ends", "next_observations", "last_discounts", "episode_over")
+    NAMES = tuple(f"pending_{column}" for column in COLUMNS) + ("pending_count",)
 
     @staticmethod
     def register(agent, capacity: int, observation_size: int, action_shape: tuple, discrete: bool):
-        agent.register_buffer("pending_observations", torch.zeros(capacity, observation_size))
-        agent.register_buffer("pending_actions", torch.zeros((capacity,) + action_shape,
-                                                             dtype=torch.int64 if discrete else torch.float32))
-        agent.register_buffer("pending_rewards", torch.zeros(capacity))
-        agent.register_buffer("pending_ends", torch.zeros(capacity, dtype=torch.bool))
-        agent.register_buffer("pending_next_observations", torch.zeros(capacity, observation_size))
-        agent.register_buffer("pending_last_discounts", torch.zeros(capacity, dtype=torch.float64))
-        agent.register_buffer("pending_episode_over", torch.zeros(capacity, dtype=torch.bool))
-        agent.register_buffer("pending_count", torch.zeros((), dtype=torch.int64))
+        for name, (shape, dtype) in Pending.shapes(capacity, observation_size, action_shape, discrete).items():
+            agent.register_buffer(name, torch.zeros(shape, dtype=dtype))
+
+    @staticmethod
+    def shapes(capacity: int, observation_size: int, action_shape: tuple, discrete: bool) -> dict:
+        """{buffer name: (shape, dtype)}."""
+        return {"pending_observations": ((capacity, observation_size), torch.float32),
+                "pending_actions": ((capacity,) + action_shape, torch.int64 if discrete else torch.float32),
+                "pending_rewards": ((capacity,), torch.float32), "pending_ends": ((capacity,), torch.bool),
+                "pending_next_observations": ((capacity, observation_size), torch.float32),
+                "pending_last_discounts": ((capacity,), torch.float64),
+                "pending_episode_over": ((capacity,), torch.bool), "pending_count": ((), torch.int64)}
 
 
-def gather(buffers: dict, segments, rollout_steps: int, length: int) -> Rollout:
-    """This round's `Rollout`: each seed's pending steps (if it keeps any), then its new segment. A seed whose
-    steps reach `rollout_steps` (0: every seed, every segment) is ready, and its pending steps are cleared;
-    the others keep the segment. Rows are padded to `length` steps."""
-    B, T = segments.rewards.shape
+def gather(buffers: dict, segments, rollout_steps: int, length: int, envs: int = 1) -> Rollout:
+    """This round's `Rollout`, one row a seed: its pending steps (if it keeps any), then its new segments, those
+    of rows b·N ... b·N + N − 1 of `segments` (its N envs) in env order. A seed whose steps reach `rollout_steps`
+    (over its N envs; 0: every seed, every round) is ready, and its pending steps are cleared; the others keep
+    this round's segments. Rows are padded to `length` steps."""
+    B = len(segments) // envs
     size = segments.observations.shape[-1]
-    observations = np.zeros((B, length, size), np.float32)
-    actions = np.zeros((B, length) + tuple(segments.actions.shape[2:]), segments.actions.numpy().dtype)
-    rewards = np.zeros((B, length), np.float32)
-    mask, ends, over = np.zeros((B, length), bool), np.zeros((B, length), bool), np.zeros((B, length), bool)
-    next_observations = np.zeros((B, length, size), np.float32)
-    last_discounts = np.zeros((B, length))
-    ready = np.ones(B, bool)
+    out = {"observations": np.zeros((B, length, size), np.float32),
+           "actions": np.zeros((B, length) + tuple(segments.actions.shape[2:]), segments.actions.numpy().dtype),
+           "rewards": np.zeros((B, length), np.float32), "ends": np.zeros((B, length), bool),
+           "next_observations": np.zeros((B, length, size), np.float32), "last_discounts": np.zeros((B, length)),
+           "episode_over": np.zeros((B, length), bool)}
+    mask, ready = np.zeros((B, length), bool), np.ones(B, bool)
     seg_obs, seg_actions = segments.observations.numpy(), segments.actions.numpy()
     seg_rewards, seg_next = segments.rewards.numpy(), segments.next_observations.numpy()
-    pending = {name: buffers[name].numpy() for name in Pending.NAMES} if rollout_steps else None
-    for i, n in enumerate(segments.lengths):
-        n, held = int(n), int(pending["pending_count"][i]) if rollout_steps else 0
-        rows = [(observations, "pending_observations", seg_obs[i, :n]), (actions, "pending_actions", seg_actions[i, :n]),
-                (rewards, "pending_rewards", seg_rewards[i, :n])]
-        if rollout_steps and held + n < rollout_steps:  # kept for the next round
+    lengths = segments.lengths.astype(np.int64)
+    pending = {column: buffers[f"pending_{column}"].numpy() for column in Pending.COLUMNS} if rollout_steps else None
+    count = buffers["pending_count"].numpy() if rollout_steps else None
+
+    def put(columns, i, offset, row) -> int:
+        """Segment `row` into seed i's row of `columns` at `offset`, its end marked; the offset after it."""
+        n = int(lengths[row])
+        columns["observations"][i, offset:offset + n] = seg_obs[row, :n]
+        columns["actions"][i, offset:offset + n] = seg_actions[row, :n]
+        columns["rewards"][i, offset:offset + n] = seg_rewards[row, :n]
+        end = offset + n - 1
+        columns["ends"][i, end], columns["next_observations"][i, end] = True, seg_next[row]
+        columns["last_discounts"][i, end] = segments.last_discounts[row]
+        columns["episode_over"][i, end] = segments.episode_over[row]
+        return offset + n
+
+    for i in range(B):
+        own = range(i * envs, (i + 1) * envs)
+        held = int(count[i]) if rollout_steps else 0
+        if rollout_steps and held + int(lengths[own.start:own.stop].sum()) < rollout_steps:  # kept for the next round
             ready[i] = False
-            for _, name, values in rows:
-                pending[name][i, held:held + n] = values
-            pending["pending_ends"][i, held + n - 1] = True
-            pending["pending_next_observations"][i, held + n - 1] = seg_next[i]
-            pending["pending_last_discounts"][i, held + n - 1] = segments.last_discounts[i]
-            pending["pending_episode_over"][i, held + n - 1] = segments.episode_over[i]
-            pending["pending_count"][i] = held + n
+            for row in own:
+                held = put(pending, i, held, row)
+            count[i] = held
             continue
-        for target, name, values in rows:
-            if held:
-                target[i, :held] = pending[name][i, :held]
-            target[i, held:held + n] = values
         if held:
-            ends[i, :held] = pending["pending_ends"][i, :held]
-            next_observations[i, :held] = pending["pending_next_observations"][i, :held]
-            last_discounts[i, :held] = pending["pending_last_discounts"][i, :held]
-            over[i, :held] = pending["pending_episode_over"][i, :held]
-            for name in Pending.NAMES[3:7]:
-                pending[name][i] = 0
-            pending["pending_count"][i] = 0
-        mask[i, :held + n], ends[i, held + n - 1] = True, True
-        next_observations[i, held + n - 1] = seg_next[i]
-        last_discounts[i, held + n - 1], over[i, held + n - 1] = segments.last_discounts[i], segments.episode_over[i]
-    return Rollout(observations, actions, rewards, mask, ends, next_observations, last_discounts, over, ready)
+            for column in Pending.COLUMNS:
+                out[column][i, :held] = pending[column][i, :held]
+            for column in Pending.COLUMNS[3:]:
+                pending[column][i] = 0
+            count[i] = 0
+        for row in own:
+            held = put(out, i, held, row)
+        mask[i, :held] = True
+    return Rollout(out["observations"], out["actions"], out["rewards"], mask, out["ends"], out["next_observations"],
+                   out["last_discounts"], out["episode_over"], ready, envs)
 
 
 def scale_rewards(buffers: dict, rollout: Rollout, gamma: float) -> np.ndarray:
-    """r_t / √(Var[G] + ε), clipped at ±`REWARD_CLIP`, G_t = γ G_{t−1} + r_t updated and taken in (count 1)
-    before its step's reward is scaled, back to 0 after each episode's end; the ready seeds' buffers advanced."""
+    """r_t / √(Var[G] + ε), clipped at ±`REWARD_CLIP`, as NormalizeReward over N envs: at each tick
+    (`Rollout.step_grid`) each live env's G ← γG + r (one G an env, back to 0 after its episode's end), the
+    seed's one variance takes in those G (a batch: count the live envs), then their rewards are scaled; the
+    ready seeds' buffers advanced. At N = 1: one G, taken in a step at a time."""
     rewards = rollout.rewards.numpy().astype(np.float64)
-    running, mean = buffers["return_running"].numpy(), buffers["return_mean"].numpy()
-    var, count = buffers["return_var"].numpy(), buffers["return_count"].numpy()
+    B, N = len(rollout), rollout.envs
+    running = buffers["return_running"].numpy().reshape(B, N)  # a view: G of each env's episode under way
+    mean, var = buffers["return_mean"].numpy(), buffers["return_var"].numpy()
+    count = buffers["return_count"].numpy()
     scaled = np.zeros_like(rewards)
-    for t in range(rewards.shape[1]):
-        live = rollout.ready & (t < rollout.lengths)
-        if not live.any():
+    grid = rollout.step_grid()
+    rows = np.arange(B)[:, None]
+    for tick in range(grid.shape[1]):
+        at = grid[:, tick]
+        live = (at >= 0) & rollout.ready[:, None]
+        seeds = live.any(1)
+        if not seeds.any():
             break
-        running[live] = running[live] * gamma + rewards[live, t]
-        mean[live], var[live], count[live] = running_update(mean[live], var[live], count[live], running[live], 0.0, 1.0)
-        scaled[live, t] = np.clip(rewards[live, t] / np.sqrt(var[live] + STATISTICS_EPS), -REWARD_CLIP, REWARD_CLIP)
-        running[live & rollout.episode_over[:, t]] = 0.0
+        position = np.where(live, at, 0)
+        reward = rewards[rows, position]
+        running[live] = running[live] * gamma + reward[live]
+        taken = live[seeds].sum(1).astype(np.float64)
+        batch_mean = (running[seeds] * live[seeds]).sum(1) / taken
+        batch_var = (((running[seeds] - batch_mean[:, None]) * live[seeds]) ** 2).sum(1) / taken
+        mean[seeds], var[seeds], count[seeds] = running_update(mean[seeds], var[seeds], count[seeds], batch_mean,
+                                                               batch_var, taken)
+        seed, env = np.nonzero(live)
+        scaled[seed, at[seed, env]] = np.clip(reward[seed, env] / np.sqrt(var[seed] + STATISTICS_EPS),
+                                              -REWARD_CLIP, REWARD_CLIP)
+        running[live & rollout.episode_over[rows, position]] = 0.0
     return scaled
 
 

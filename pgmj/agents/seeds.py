@@ -212,6 +212,10 @@ class SeedAgent(nn.Module):
     # padded length 2^k ≥ their own length (each seed's bucket depends on its episode only), not all at T.
     MIN_BUCKET = 32
 
+    def fit_envs(self, envs: int):
+        """Shape the buffers that follow N, the envs a seed, for `envs` (before the agent is stacked): none here;
+        PPO's rollout buffers follow it (`pgmj.agents.ppo.PPO.fit_envs`)."""
+
     def policy_trunk(self):
         """(the policy's trunk module, its parameter prefix)."""
         return self.actor_trunk, "actor_trunk."

@@ -182,6 +182,7 @@ def build_run(config: TrainConfig, tensorboard=None, resuming: bool = False):
     if config.init_from is not None and not resuming:
         source, _, _ = agent_from_file(config.init_from)
         load_agent_state(agent, source.state_dict(), config.init_from, f"{config.agent}:{config.preset} agent")
+    agent.fit_envs(config.envs)  # buffers that hold one entry an env, or N envs' steps (PPO's rollouts)
     if tensorboard is not None:
         tensorboard_scalars.check_available()
     return env, agent
