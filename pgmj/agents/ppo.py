@@ -18,12 +18,12 @@ Config fields, each off in ``default``:
 
 | field                    | CleanRL's                 | here                                                       |
 |--------------------------|---------------------------|------------------------------------------------------------|
-| `rollout_steps`          | num_steps                 | a seed learns once it holds this many steps, across episodes (`pgmj.agents.rollouts`: the loop cuts a segment at each episode's end) |
-| `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps permuted by its own generator and cut into `minibatches` parts |
-| `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
-| `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return (0 at each episode's start), its variance updated a step at a time |
+| `rollout_steps`          | num_steps                 | a seed learns once it holds this many steps an env, across episodes: N·`rollout_steps` over its N envs (`pgmj train --envs N`; CleanRL's batch, num_envs·num_steps), GAE along each env's own trajectory (`pgmj.agents.rollouts`: the loop cuts a segment at each episode's end) |
+| `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps (all N envs') permuted by its own generator and cut into `minibatches` parts |
+| `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations, one set over its N envs; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
+| `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return, one an env (0 at each episode's start), its variance one a seed, updated a step at a time (at N > 1 with the live envs' G of each step as one batch) |
 | `clip_value_loss`        | clip_vloss                | max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²)          |
-| `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update |
+| `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update, over all its envs |
 | `init`                   | layer_init                | orthogonal weights (gain √2, the policy's mean 0.01, the value 1), zero biases |
 
 Two differences, for exactness: the observation statistics that act during a rollout are the ones that the
@@ -32,7 +32,10 @@ does once a batch), so the update is on-policy and a seed's acting and learning 
 statistics; and a rollout holds at least `rollout_steps` steps (the loop's segments end at `update_every`
 steps or an episode's end; the one that completes the rollout is taken whole), so the parts are of about
 rollout/`minibatches` steps. A seed of a batch that is still gathering is left exactly as it was by the
-batch's optimiser steps (`left_as_they_were`). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+batch's optimiser steps (`left_as_they_were`). With N envs a seed the rollout is the seed's, over its N envs
+(`pgmj.agents.rollouts`), and its update's losses go to each of its envs' episodes under way; the buffers that
+follow N (G, the pending steps) are shaped by `PPO.fit_envs` when the run builds the agent, and a state_dict
+of any N loads. All statistics, the step count and the minibatch generator's key are buffers of the agent: they
 are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
 seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
 
@@ -83,8 +86,8 @@ class Config(HyperParameters):
     gamma: float = hp(0.99, "discount γ", bounds="unit")
     gae_lambda: float = hp(0.95, "GAE λ", bounds="unit")
     update_every: int = hp(20, "steps per update (and one at each episode's end)")
-    rollout_steps: int = hp(0, "steps a seed gathers, across episodes, before it learns from them all (0: it "
-                               "learns from each segment)", bounds="non-negative")
+    rollout_steps: int = hp(0, "steps a seed gathers an env, across episodes, before it learns from them all (N "
+                               "envs: N times as many; 0: it learns from each round's segments)", bounds="non-negative")
     epochs: int = hp(4, "passes over each segment (or rollout)")
     minibatches: int = hp(1, "Adam steps a pass: the steps cut at random into this many parts")
     clip_ratio: float = hp(0.2, "ε of clip(ρ, 1 − ε, 1 + ε)", bounds="non-negative")
