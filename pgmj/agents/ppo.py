@@ -345,8 +345,8 @@ class PPO(SeedAgent):
             if not rollout.ready[i] or not seen:
                 out += [{} for _ in range(envs)]
                 continue
-            terms_ = {name: float(np.mean([terms_[name] for terms_ in seen])) for name in seen[0]}
-            out += [terms_ | {"explained_variance": explained[i]} for _ in range(envs)]
+            means = {name: float(np.mean([part_terms[name] for part_terms in seen])) for name in seen[0]}
+            out += [means | {"explained_variance": explained[i]} for _ in range(envs)]
         ready = torch.from_numpy(rollout.ready)
         if config.normalise_observations:
             update_observation_statistics(buffers, raw_observations.numpy(), rollout.lengths, rollout.ready)
