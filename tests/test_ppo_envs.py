@@ -45,17 +45,20 @@ def _state(folder):
     (3, "cartpole/balance_continuous", dict(RACE_LIKE, rollout_steps=0)),  # a rollout a round: N segments
     (2, "cartpole/balance_continuous", dict(lr_anneal_steps=3000)),  # the default path, annealed
 ])
-def test_at_every_n_ppo_race_like_a_seed_alone_equals_that_seed_in_a_batch_of_3_bit_for_bit(
+def test_at_every_n_ppo_race_like_a_seed_alone_equals_that_seed_in_batches_of_3_and_2_bit_for_bit(
         tmp_path, envs, task, hyper_parameters):
     episodes = 3 if task.startswith("f1tenth") else 8
     jobs = [(_config(seed, envs, task, episodes, hyper_parameters), tmp_path / f"b{seed}") for seed in range(3)]
     batch = train_seeds(jobs, progress=False)
+    pair = train_seeds([(_config(seed, envs, task, episodes, hyper_parameters), tmp_path / f"p{seed}")
+                        for seed in (1, 2)], progress=False)  # seed 1 first of two, not second of three
     alone = train_seeds([(_config(1, envs, task, episodes, hyper_parameters), tmp_path / "alone")], progress=False)
-    assert all(isinstance(result, dict) for result in batch + alone)
-    assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "b1")
+    assert all(isinstance(result, dict) for result in batch + pair + alone)
+    assert _metrics(tmp_path / "alone") == _metrics(tmp_path / "b1") == _metrics(tmp_path / "p1")
     assert _metrics(tmp_path / "b0") != _metrics(tmp_path / "b1")  # the seeds are different learners
-    ours, theirs = _state(tmp_path / "alone"), _state(tmp_path / "b1")
-    assert ours.keys() == theirs.keys() and all(torch.equal(ours[k], theirs[k]) for k in ours)
+    ours, theirs, pairs = _state(tmp_path / "alone"), _state(tmp_path / "b1"), _state(tmp_path / "p1")
+    assert ours.keys() == theirs.keys() == pairs.keys()
+    assert all(torch.equal(ours[k], theirs[k]) and torch.equal(ours[k], pairs[k]) for k in ours)
     updates = int(ours["updates"]) if "updates" in ours else None
     print(f"N = {envs}, {task}: {len(_metrics(tmp_path / 'alone'))} episodes, {updates} rollout updates, "
           f"{float(ours['env_steps']):.0f} env steps learnt from")
@@ -96,10 +99,6 @@ def test_with_two_envs_a_seed_gathers_both_envs_steps_into_one_rollout_of_2_roll
     assert int(agent.pending_count) == 0 and float(agent.env_steps) == 153 and int(agent.updates) == 1
     assert float(agent.obs_count) == pytest.approx(153 + 1e-4, abs=1e-9)
     assert agent.return_running.shape == (2,) and seeds.stack.buffers["return_running"].shape == (1, 2)
-
-
-def _three_rounds(envs_lengths, rng):
-    return [_round(rng, lengths, over) for lengths, over in envs_lengths]
 
 
 ROUNDS = [([20, 32], [True, False]), ([32, 5], [False, True]), ([7, 32], [True, False])]
