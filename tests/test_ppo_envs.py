@@ -170,6 +170,17 @@ def test_a_checkpoint_written_at_two_envs_holds_the_statistics_loads_and_resumes
         assert torch.equal(policy.agent.obs_mean, state["obs_mean"])
         assert policy.agent.return_running.shape == (2,)
         assert np.all(np.isfinite(policy.act(np.array([0.0, 1.0, 0.0, 0.0], np.float32))))
+    # loaded, each env starts a new episode: G is 0 from its next step on (after its pending steps, if any)
+    agent, count = load_policy(out / "checkpoint.pt").agent, int(state["pending_count"])
+    ends = np.flatnonzero(state["pending_ends"][:count].numpy())
+    for env in range(2):
+        own = ends[env::2]  # rounds of 2 segments, env 0's first
+        if len(own):
+            assert bool(agent.pending_episode_over[own[-1]])
+            assert float(agent.return_running[env]) == float(state["return_running"][env])
+        else:
+            assert float(agent.return_running[env]) == 0.0
+    assert torch.equal(agent.pending_observations, state["pending_observations"])
 
     original = loop.SeedRun.end_episode
 

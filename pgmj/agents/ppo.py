@@ -208,7 +208,28 @@ class PPO(SeedAgent):
             envs = saved_pending.shape[0] // self.config.rollout_steps
         if envs and envs != self.buffer_envs():  # else the loader judges the shapes as they are
             self.fit_envs(envs)
+        errors = args[-1]
+        before = len(errors)
         super()._load_from_state_dict(state_dict, prefix, *args)
+        if len(errors) == before:
+            self.restart_episodes()
+
+    @torch.no_grad()
+    def restart_episodes(self):
+        """Each env starts a new episode (a loaded agent's do: a resumed run starts its N envs afresh): its G
+        is 0 from its next step on, after its pending steps if it has some (their last segment is marked as its
+        episode's end). At N = 1 a checkpoint is taken at an episode's end, where this changes nothing."""
+        if not self.config.normalise_rewards:
+            return
+        running = self.return_running.view(-1)  # (N,): one G an env
+        envs = len(running)
+        ends = np.flatnonzero(self.pending_ends[:int(self.pending_count)].numpy()) if self.config.rollout_steps else []
+        for env in range(envs):
+            own = ends[env::envs]  # the pending segments lie in rounds of N, in env order
+            if len(own):
+                self.pending_episode_over[int(own[-1])] = True
+            else:
+                running[env] = 0.0
 
     @torch.no_grad()
     def orthogonal_init(self):
