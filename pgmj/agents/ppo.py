@@ -34,8 +34,8 @@ steps or an episode's end; the one that completes the rollout is taken whole), s
 rollout/`minibatches` steps. A seed of a batch that is still gathering is left exactly as it was by the
 batch's optimiser steps (`left_as_they_were`). With N envs a seed the rollout is the seed's, over its N envs
 (`pgmj.agents.rollouts`), and its update's losses go to each of its envs' episodes under way; the buffers that
-follow N (G, the pending steps) are shaped by `PPO.fit_envs` when the run builds the agent, and a state_dict
-of any N loads. All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+follow N (G, the pending steps) are shaped by `PPO.fit_envs` when the run builds the agent, a state_dict of
+any N loads, and a loaded agent's envs start new episodes (`PPO.restart_episodes`: a resumed run starts them afresh). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
 are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
 seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
 
