@@ -35,7 +35,7 @@ rollout/`minibatches` steps. A seed of a batch that is still gathering is left e
 batch's optimiser steps (`left_as_they_were`). With N envs a seed the rollout is the seed's, over its N envs
 (`pgmj.agents.rollouts`), and its update's losses go to each of its envs' episodes under way; the buffers that
 follow N (G, the pending steps) are shaped by `PPO.fit_envs` when the run builds the agent, a state_dict of
-any N loads, and a loaded agent's envs start new episodes (`PPO.restart_episodes`: a resumed run starts them afresh). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+any N loads, and a loaded agent's envs start new episodes (a resumed run starts them afresh). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
 are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
 seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
 
@@ -66,8 +66,9 @@ from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
 from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
 from pgmj.agents.seeds import EnvRows, SeedAgent, Segments, seed_terms
-from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, gae, gather, minibatch_parts,
-                                  normalised_advantages, scale_rewards, update_observation_statistics)
+from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, envs_of, gae, gather, minibatch_parts,
+                                  normalised_advantages, restart_episodes, saved_envs, scale_rewards, shape_for_envs,
+                                  update_observation_statistics)
 from pgmj.agents.stacked import normalised_observations, own_params
 
 
@@ -167,69 +168,22 @@ class PPO(SeedAgent):
             self.register_buffer("minibatch_key", torch.randint(0, 2**62, (), dtype=torch.int64))
             self.register_buffer("updates", torch.zeros((), dtype=torch.int64))
 
-    def env_buffers(self, envs: int) -> dict:
-        """{name: (shape, dtype)} of the buffers whose shape follows N, the envs a seed: the running return G,
-        one an env (a scalar at N = 1), and the pending steps, N·`rollout_steps` of them."""
-        shapes = {}
-        if self.config.normalise_rewards:
-            shapes["return_running"] = ((() if envs == 1 else (envs,)), torch.float64)
-        if self.config.rollout_steps:
-            action_shape = tuple(self.pending_actions.shape[1:])
-            shapes |= {name: shape for name, shape in Pending.shapes(
-                envs * self.config.rollout_steps, self.pending_observations.shape[1], action_shape,
-                self.head.discrete).items() if name != "pending_count"}
-        return shapes
-
-    def buffer_envs(self) -> int | None:
-        """The N that the buffers are shaped for (None: none of them follows N)."""
-        if self.config.normalise_rewards:
-            return 1 if self.return_running.dim() == 0 else self.return_running.shape[0]
-        if self.config.rollout_steps:
-            return self.pending_observations.shape[0] // self.config.rollout_steps
-        return None
-
     def fit_envs(self, envs: int):
-        """Shape the buffers for `envs` envs a seed (`pgmj.training.run_files.build_run` does, before the agent is
-        stacked or loaded): a buffer whose shape changes starts at zero (no pending steps, G = 0)."""
-        for name, (shape, dtype) in self.env_buffers(envs).items():
-            if tuple(getattr(self, name).shape) != shape:
-                setattr(self, name, torch.zeros(shape, dtype=dtype))
+        """Shape the buffers that follow N for `envs` envs a seed (`pgmj.agents.rollouts.shape_for_envs`);
+        `pgmj.training.run_files.build_run` does, before the agent is loaded or stacked."""
+        shape_for_envs(self, envs)
 
     def _load_from_state_dict(self, state_dict, prefix, *args):
-        """A state_dict written at N envs a seed (a checkpoint, a policy.pt) loads into an agent built for
-        another N: the buffers are shaped for the saved N first (read off its G or its pending steps)."""
-        saved_running = state_dict.get(prefix + "return_running")
-        saved_pending = state_dict.get(prefix + "pending_observations")
-        envs = None
-        if self.config.normalise_rewards and isinstance(saved_running, torch.Tensor) and saved_running.dim() <= 1:
-            envs = 1 if saved_running.dim() == 0 else saved_running.shape[0]
-        elif self.config.rollout_steps and isinstance(saved_pending, torch.Tensor) and saved_pending.dim() == 2 \
-                and saved_pending.shape[0] % self.config.rollout_steps == 0:
-            envs = saved_pending.shape[0] // self.config.rollout_steps
-        if envs and envs != self.buffer_envs():  # else the loader judges the shapes as they are
-            self.fit_envs(envs)
+        """A state_dict written at any N (a checkpoint, a policy.pt) loads: the buffers are shaped for the saved N
+        first; loaded, the agent's envs start new episodes (`pgmj.agents.rollouts.restart_episodes`)."""
+        envs = saved_envs(self.config, state_dict, prefix)
+        if envs and envs != envs_of(self):  # else the loader judges the shapes as they are
+            shape_for_envs(self, envs)
         errors = args[-1]
         before = len(errors)
         super()._load_from_state_dict(state_dict, prefix, *args)
         if len(errors) == before:
-            self.restart_episodes()
-
-    @torch.no_grad()
-    def restart_episodes(self):
-        """Each env starts a new episode (a loaded agent's do: a resumed run starts its N envs afresh): its G
-        is 0 from its next step on, after its pending steps if it has some (their last segment is marked as its
-        episode's end). At N = 1 a checkpoint is taken at an episode's end, where this changes nothing."""
-        if not self.config.normalise_rewards:
-            return
-        running = self.return_running.view(-1)  # (N,): one G an env
-        envs = len(running)
-        ends = np.flatnonzero(self.pending_ends[:int(self.pending_count)].numpy()) if self.config.rollout_steps else []
-        for env in range(envs):
-            own = ends[env::envs]  # the pending segments lie in rounds of N, in env order
-            if len(own):
-                self.pending_episode_over[int(own[-1])] = True
-            else:
-                running[env] = 0.0
+            restart_episodes(self)
 
     @torch.no_grad()
     def orthogonal_init(self):
@@ -315,8 +269,8 @@ class PPO(SeedAgent):
         segments and is left as it was. One dict a row of `segments`: each of a seed's N rows gets its update's."""
         envs = getattr(segments, "envs", 1)
         seeds = own_seeds(seeds)  # one row a seed: the rollout is the seed's, over its N envs
-        if self.buffer_envs() not in (None, envs):
-            raise ValueError(f"this ppo's buffers are shaped for {self.buffer_envs()} envs a seed, and its segments "
+        if envs_of(self) not in (None, envs):
+            raise ValueError(f"this ppo's buffers are shaped for {envs_of(self)} envs a seed, and its segments "
                              f"come from {envs}: call fit_envs({envs}) before the agents are stacked")
         config, buffers, params = self.config, seeds.stack.buffers, seeds.params
         # the config's and N's, never the batch's: held < N·rollout_steps, plus a round's N segments

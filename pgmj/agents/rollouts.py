@@ -19,7 +19,8 @@ GAE over a flat row, with the recursion cut at each segment's end (`gae`):
 With N envs a seed (CleanRL's num_envs), a round hands the agent N segments a seed (rows b·N + n); the seed's
 row of a `Rollout` is one rollout of all of them, each round's N segments appended in env order, so GAE and
 its bootstraps follow each env's own trajectory (every segment ends with its own next observation), and the
-rollout is complete at N·``rollout_steps`` steps (num_envs × num_steps).
+rollout is complete at N·``rollout_steps`` steps (num_envs × num_steps). The buffers that follow N (G, the
+pending steps) are shaped for it by `shape_for_envs`, and a saved state_dict says its own (`saved_envs`).
 
 The running statistics are Gymnasium's RunningMeanStd (`running_update`, Chan et al.'s parallel update) of
 the observations, and of the discounted return G_t = γ G_{t−1} + r_t for NormalizeReward's scale
@@ -113,6 +114,66 @@ class Pending:
                 "pending_next_observations": ((capacity, observation_size), torch.float32),
                 "pending_last_discounts": ((capacity,), torch.float64),
                 "pending_episode_over": ((capacity,), torch.bool), "pending_count": ((), torch.int64)}
+
+
+def env_buffer_shapes(agent, envs: int) -> dict:
+    """{name: (shape, dtype)} of `agent`'s buffers whose shape follows N, the envs a seed: the running return G,
+    one an env (a scalar at N = 1), and the pending steps, N·``rollout_steps`` of them."""
+    config, shapes = agent.config, {}
+    if config.normalise_rewards:
+        shapes["return_running"] = ((() if envs == 1 else (envs,)), torch.float64)
+    if config.rollout_steps:
+        pending = Pending.shapes(envs * config.rollout_steps, agent.pending_observations.shape[1],
+                                 tuple(agent.pending_actions.shape[1:]), agent.head.discrete)
+        shapes |= {name: shape for name, shape in pending.items() if name != "pending_count"}
+    return shapes
+
+
+def envs_of(agent) -> int | None:
+    """The N that `agent`'s buffers are shaped for (None: none of them follows N)."""
+    if agent.config.normalise_rewards:
+        return 1 if agent.return_running.dim() == 0 else agent.return_running.shape[0]
+    if agent.config.rollout_steps:
+        return agent.pending_observations.shape[0] // agent.config.rollout_steps
+    return None
+
+
+def shape_for_envs(agent, envs: int):
+    """`agent`'s buffers that follow N shaped for `envs` (before it is stacked): one whose shape changes starts
+    at zero (no pending steps, G = 0)."""
+    for name, (shape, dtype) in env_buffer_shapes(agent, envs).items():
+        if tuple(getattr(agent, name).shape) != shape:
+            setattr(agent, name, torch.zeros(shape, dtype=dtype))
+
+
+def saved_envs(config, state_dict: dict, prefix: str = "") -> int | None:
+    """The N a state_dict's buffers were shaped for, read off its G or its pending steps (None: it cannot say)."""
+    running, pending = state_dict.get(prefix + "return_running"), state_dict.get(prefix + "pending_observations")
+    if config.normalise_rewards and isinstance(running, torch.Tensor) and running.dim() <= 1:
+        return 1 if running.dim() == 0 else running.shape[0]
+    if config.rollout_steps and isinstance(pending, torch.Tensor) and pending.dim() == 2 \
+            and pending.shape[0] % config.rollout_steps == 0:
+        return pending.shape[0] // config.rollout_steps
+    return None
+
+
+@torch.no_grad()
+def restart_episodes(agent):
+    """Each of `agent`'s envs starts a new episode (a loaded agent's do: a resumed run starts its N envs afresh):
+    its G is 0 from its next step on, after its pending steps if it has some (their last segment is marked as
+    its episode's end). At N = 1 a checkpoint is taken at an episode's end, where this changes nothing."""
+    if not agent.config.normalise_rewards:
+        return
+    running = agent.return_running.view(-1)  # (N,): one G an env
+    envs = len(running)
+    held = int(agent.pending_count) if agent.config.rollout_steps else 0
+    ends = np.flatnonzero(agent.pending_ends[:held].numpy()) if held else np.zeros(0, np.int64)
+    for env in range(envs):
+        own = ends[env::envs]  # the pending segments lie in rounds of N, in env order
+        if len(own):
+            agent.pending_episode_over[int(own[-1])] = True
+        else:
+            running[env] = 0.0
 
 
 def gather(buffers: dict, segments, rollout_steps: int, length: int, envs: int = 1) -> Rollout:
