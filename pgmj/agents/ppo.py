@@ -18,12 +18,12 @@ Config fields, each off in ``default``:
 
 | field                    | CleanRL's                 | here                                                       |
 |--------------------------|---------------------------|------------------------------------------------------------|
-| `rollout_steps`          | num_steps                 | a seed learns once it holds this many steps, across episodes (`pgmj.agents.rollouts`: the loop cuts a segment at each episode's end) |
-| `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps permuted by its own generator and cut into `minibatches` parts |
-| `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
-| `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return (0 at each episode's start), its variance updated a step at a time |
+| `rollout_steps`          | num_steps                 | a seed learns once it holds this many steps an env, across episodes: N·`rollout_steps` over its N envs (`pgmj train --envs N`; CleanRL's batch, num_envs·num_steps), GAE along each env's own trajectory (`pgmj.agents.rollouts`: the loop cuts a segment at each episode's end) |
+| `minibatches`, `epochs`  | num_minibatches, update_epochs | each seed's own steps (all N envs') permuted by its own generator and cut into `minibatches` parts |
+| `normalise_observations` | NormalizeObservation + clip ±10 | running mean and variance (Chan's parallel update, count from 1e-4) of the seed's observations, one set over its N envs; s ← clip((s − μ)/√(σ² + 1e-8), ±10) in acting and in the loss |
+| `normalise_rewards`      | NormalizeReward + clip ±10 | r ← clip(r/√(Var[G] + 1e-8), ±10), G ← γG + r the running discounted return, one an env (0 at each episode's start), its variance one a seed, updated a step at a time (at N > 1 with the live envs' G of each step as one batch) |
 | `clip_value_loss`        | clip_vloss                | max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²)          |
-| `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update |
+| `lr_anneal_steps`        | anneal_lr                 | both learning rates × max(0, 1 − n/`lr_anneal_steps`), n the seed's env steps before the update, over all its envs |
 | `init`                   | layer_init                | orthogonal weights (gain √2, the policy's mean 0.01, the value 1), zero biases |
 
 Two differences, for exactness: the observation statistics that act during a rollout are the ones that the
@@ -32,7 +32,10 @@ does once a batch), so the update is on-policy and a seed's acting and learning 
 statistics; and a rollout holds at least `rollout_steps` steps (the loop's segments end at `update_every`
 steps or an episode's end; the one that completes the rollout is taken whole), so the parts are of about
 rollout/`minibatches` steps. A seed of a batch that is still gathering is left exactly as it was by the
-batch's optimiser steps (`left_as_they_were`). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
+batch's optimiser steps (`left_as_they_were`). With N envs a seed the rollout is the seed's, over its N envs
+(`pgmj.agents.rollouts`), and its update's losses go to each of its envs' episodes under way; the buffers that
+follow N (G, the pending steps) are shaped by `PPO.fit_envs` when the run builds the agent, a state_dict of
+any N loads, and a loaded agent's envs start new episodes (a resumed run starts them afresh). All statistics, the step count and the minibatch generator's key are buffers of the agent: they
 are in its ``state_dict`` (so in the checkpoint and policy.pt), restored exactly on resume, stacked over the
 seeds (`pgmj.agents.stacked.Stack`) like the weights, and every update of them is seed by seed.
 
@@ -62,9 +65,10 @@ from pgmj.agents.actor_critic import ActorCritic
 from pgmj.agents.hyper import HyperParameters, hp
 from pgmj.agents.keras import adam
 from pgmj.agents.policies import ACTIVATIONS, make_head, mlp
-from pgmj.agents.seeds import SeedAgent, Segments, seed_terms
-from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, gae, gather, minibatch_parts,
-                                  normalised_advantages, scale_rewards, update_observation_statistics)
+from pgmj.agents.seeds import EnvRows, SeedAgent, Segments, seed_terms
+from pgmj.agents.rollouts import (STATISTICS_COUNT, Minibatch, Pending, envs_of, gae, gather, minibatch_parts,
+                                  normalised_advantages, restart_episodes, saved_envs, scale_rewards, shape_for_envs,
+                                  update_observation_statistics)
 from pgmj.agents.stacked import normalised_observations, own_params
 
 
@@ -83,8 +87,8 @@ class Config(HyperParameters):
     gamma: float = hp(0.99, "discount γ", bounds="unit")
     gae_lambda: float = hp(0.95, "GAE λ", bounds="unit")
     update_every: int = hp(20, "steps per update (and one at each episode's end)")
-    rollout_steps: int = hp(0, "steps a seed gathers, across episodes, before it learns from them all (0: it "
-                               "learns from each segment)", bounds="non-negative")
+    rollout_steps: int = hp(0, "steps a seed gathers an env, across episodes, before it learns from them all (N "
+                               "envs: N times as many; 0: it learns from each round's segments)", bounds="non-negative")
     epochs: int = hp(4, "passes over each segment (or rollout)")
     minibatches: int = hp(1, "Adam steps a pass: the steps cut at random into this many parts")
     clip_ratio: float = hp(0.2, "ε of clip(ρ, 1 − ε, 1 + ε)", bounds="non-negative")
@@ -164,6 +168,23 @@ class PPO(SeedAgent):
             self.register_buffer("minibatch_key", torch.randint(0, 2**62, (), dtype=torch.int64))
             self.register_buffer("updates", torch.zeros((), dtype=torch.int64))
 
+    def fit_envs(self, envs: int):
+        """Shape the buffers that follow N for `envs` envs a seed (`pgmj.agents.rollouts.shape_for_envs`);
+        `pgmj.training.run_files.build_run` does, before the agent is loaded or stacked."""
+        shape_for_envs(self, envs)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args):
+        """A state_dict written at any N (a checkpoint, a policy.pt) loads: the buffers are shaped for the saved N
+        first; loaded, the agent's envs start new episodes (`pgmj.agents.rollouts.restart_episodes`)."""
+        envs = saved_envs(self.config, state_dict, prefix)
+        if envs and envs != envs_of(self):  # else the loader judges the shapes as they are
+            shape_for_envs(self, envs)
+        errors = args[-1]
+        before = len(errors)
+        super()._load_from_state_dict(state_dict, prefix, *args)
+        if len(errors) == before:
+            restart_episodes(self)
+
     @torch.no_grad()
     def orthogonal_init(self):
         """CleanRL's layer_init: orthogonal weights, gain √2 in the trunks, 0.01 for the policy's output, 1 for
@@ -221,19 +242,21 @@ class PPO(SeedAgent):
         if config.rollout_steps or config.minibatches > 1 or config.normalise_observations or config.normalise_rewards:
             return self.rollout_update(seeds, segments)
         fixed = self.batch_targets(seeds.params, segments)
-        self.anneal(seeds, np.ones(len(segments), bool))
+        own = own_seeds(seeds)
+        self.anneal(own, np.ones(len(own), bool))
         for _ in range(config.epochs):
             loss, terms = self.batch_loss(seeds.params, segments, seeds.agents, *fixed)
             seeds.descend(loss)
         for seed, explained in zip(terms, explained_variance(segments.mask.numpy() > 0, fixed[1], fixed[3])):
             seed["explained_variance"] = explained
-        if config.lr_anneal_steps:
-            seeds.stack.buffers["env_steps"].add_(torch.from_numpy(segments.lengths.astype(np.float64)))
+        if config.lr_anneal_steps:  # a seed's env steps: over its N envs' rows
+            steps = segments.lengths.astype(np.float64).reshape(len(own), -1).sum(1)
+            own.stack.buffers["env_steps"].add_(torch.from_numpy(steps))
         return terms
 
     def anneal(self, seeds, ready):
-        """Both learning rates × max(0, 1 − n/`lr_anneal_steps`), n each seed's env steps so far, one a seed
-        (`pgmj.agents.optim.Optimizer` takes an array)."""
+        """Both learning rates × max(0, 1 − n/`lr_anneal_steps`), n each seed's env steps so far (over its N
+        envs), one a seed of `seeds` (`Seeds`; `pgmj.agents.optim.Optimizer` takes an array)."""
         if not self.config.lr_anneal_steps:
             return
         fraction = np.maximum(0.0, 1.0 - seeds.stack.buffers["env_steps"].numpy() / self.config.lr_anneal_steps)
@@ -241,14 +264,18 @@ class PPO(SeedAgent):
             group["lr"] = base * fraction
 
     def rollout_update(self, seeds, segments):
-        """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes, normalised),
-        `epochs` passes of `minibatches` parts; a seed still gathering keeps its segment and is left as it was."""
-        if getattr(segments, "envs", 1) != 1:  # the rows would be a seed's envs, its buffers one a seed
-            raise ValueError("ppo's rollout_steps, minibatches and normalisation keep their statistics and pending "
-                             "steps one a seed: train them with one env a seed")
+        """The update on each ready seed's `pgmj.agents.rollouts.Rollout` (its steps across episodes and across
+        its N envs, normalised), `epochs` passes of `minibatches` parts; a seed still gathering keeps its
+        segments and is left as it was. One dict a row of `segments`: each of a seed's N rows gets its update's."""
+        envs = getattr(segments, "envs", 1)
+        seeds = own_seeds(seeds)  # one row a seed: the rollout is the seed's, over its N envs
+        if envs_of(self) not in (None, envs):
+            raise ValueError(f"this ppo's buffers are shaped for {envs_of(self)} envs a seed, and its segments "
+                             f"come from {envs}: call fit_envs({envs}) before the agents are stacked")
         config, buffers, params = self.config, seeds.stack.buffers, seeds.params
-        length = config.update_every + max(config.rollout_steps - 1, 0)  # the config's, never the batch's
-        rollout = gather(buffers, segments, config.rollout_steps, length)
+        # the config's and N's, never the batch's: held < N·rollout_steps, plus a round's N segments
+        length = envs * config.update_every + max(envs * config.rollout_steps - 1, 0)
+        rollout = gather(buffers, segments, envs * config.rollout_steps, length, envs)
         if not rollout.ready.any():
             return [{} for _ in range(len(segments))]
         raw_observations = rollout.observations
@@ -288,13 +315,13 @@ class PPO(SeedAgent):
                     parts.append([terms_ if minibatch.mask[i].any() else None for i, terms_ in enumerate(terms)])
         explained = explained_variance(mask, fixed[1], fixed[3])
         out = []
-        for i in range(len(segments)):
+        for i in range(len(rollout)):
             seen = [part[i] for part in parts if part[i] is not None]
             if not rollout.ready[i] or not seen:
-                out.append({})
+                out += [{} for _ in range(envs)]
                 continue
-            out.append({name: float(np.mean([terms_[name] for terms_ in seen])) for name in seen[0]}
-                       | {"explained_variance": explained[i]})
+            means = {name: float(np.mean([part_terms[name] for part_terms in seen])) for name in seen[0]}
+            out += [means | {"explained_variance": explained[i]} for _ in range(envs)]
         ready = torch.from_numpy(rollout.ready)
         if config.normalise_observations:
             update_observation_statistics(buffers, raw_observations.numpy(), rollout.lengths, rollout.ready)
@@ -303,6 +330,11 @@ class PPO(SeedAgent):
         if config.minibatches > 1:
             buffers["updates"].add_(ready.to(torch.int64))
         return out
+
+
+def own_seeds(seeds):
+    """The `Seeds` behind `seeds`: itself, or the seeds of `EnvRows` (N envs a seed seen row by row)."""
+    return seeds.seeds if isinstance(seeds, EnvRows) else seeds
 
 
 def explained_variance(mask, targets, old_values) -> list[float]:
