@@ -164,7 +164,9 @@ def finding(part) -> dict | None:
             f" ({', '.join(selection['tracks'])}; the most laps finished, then the lowest lap / floor IQM), then each"
             f" chosen policy greedy on every world: {len(part['tracks'])} held-out tracks × {len(part['starts'])}"
             f" starts × {part['laps']} laps. A cell: laps finished of attempted [Wilson 95% CI] · the finished laps'"
-            " time over the track's floor, IQM [bootstrap 95% CI]. Rows: trained on; columns: evaluated on.")
+            " time over the track's floor, IQM [bootstrap 95% CI]. Rows: trained on; columns: evaluated on. The floor"
+            " is the car's, under its friction circle: the kinematic bicycle has no tyre to saturate, so a policy can"
+            " lap it faster than the floor, which no car on tyres can.")
     table = ["| trained on | " + " | ".join(f"on {RACE_WORLD_LABELS[w]}" for w in worlds) + " |",
              "|---|" + "---|" * len(worlds)]
     for trained in worlds:
