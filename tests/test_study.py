@@ -30,6 +30,7 @@ TINY = Budget(seeds=1,
               video_seconds=0.3, race_episodes=3, race_tracks=1, race_starts=1,
               # two worlds' race runs, each policy kept at episodes 2 and 3 (the selection's choice), one fine-tuning
               race_checkpoint_every=2, race_worlds=("mujoco", "ks"), race_finetune_seeds=1, race_finetune_episodes=2,
+              race_finetune_every=1,
               # a tiny sequential MuJoCo–Gym design: a look at 2 seeds an arm, then 3 for the agents still open
               comparison_seeds=2, comparison_looks=(2, 3))
 
@@ -351,7 +352,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "### Does replacing the equations change what PPO learns on the race?" in text
     assert "| trained on | on MuJoCo | on KS |" in text and "| KS | " in text
     assert re.search(r"^- MuJoCo seed 0: episode [23] \(2: \d+/12[^,]*, 3: \d+/12", text, re.M), text
-    assert "### Fine-tuning on the race" in text and "| finetune | 1 | 0/1 (> 2 [> 2, > 2] of 2) |" in text
+    assert "### Fine-tuning on the race" in text and "| zero-shot | 1 | – | – |" in text
+    assert re.search(r"^\| finetune \| 1 \| 0/1 \(> 2 \[> 2, > 2\] of 2\) \| [12] \|", text, re.M)  # its kept 1 or 2
     every = seeds_file.read(out)
     bicycle = [r for r in every if r["task"] == "bicycle/race"]
     assert [(r["world"], r["seed"], r["run"]) for r in bicycle] == [("bicycle:ks", 0, "runs/race/race-ks/ppo-race/seed0")]

@@ -60,6 +60,7 @@ class Budget:
     race_controls: bool = False
     race_finetune_seeds: int = 0
     race_finetune_episodes: int = 20
+    race_finetune_every: int = 10  # episodes between the fine-tuning runs' kept policies (chosen on the train tracks)
 
     def training_plan(self) -> tuple:
         return PLAN if self.plan is None else self.plan
@@ -112,9 +113,11 @@ FULL = Budget(
     # race's cross matrix from 2 starts on every world. Measured before (until the laps criterion, at 31b85da, 2
     # loaded cores, 2 workers): the MuJoCo seeds met it at episodes 259-1,232 (82-647 thousand steps, 87-557 s);
     # 600 episodes is about their median (526). 5 cart-pole PPO seeds fine-tuned on the race through the
-    # identity view, and 5 from scratch, 300 episodes each (40 episodes took 11 s, measured)
+    # identity view, and 5 from scratch, 300 episodes each, a policy kept every 50 (40 episodes took 11 s,
+    # measured; the 10 runs of a first try at c2efdb8, final policies only, 2.9 min with their evaluation: the
+    # fine-tuned seeds met the laps criterion early, at episode 14, and then lost it, so the kept policies matter)
     race_seeds=5, race_episodes=600, race_checkpoint_every=100, race_worlds=("mujoco", "ks", "stl"),
-    race_cross_starts=2, race_controls=True, race_finetune_seeds=5, race_finetune_episodes=300,
+    race_cross_starts=2, race_controls=True, race_finetune_seeds=5, race_finetune_episodes=300, race_finetune_every=50,
     # MuJoCo against Gym needs 40–45 seeds an arm to resolve ±10% (issue 22: the published 10 had a power of
     # 0.26, and the design's own simulation asked for 20–150 by agent); 50, declared before the run
     comparison_seeds=50,
@@ -254,7 +257,7 @@ def race_finetune_jobs(out, budget, require_source=True):
             config = TrainConfig(task=RACE_TASK, agent=RACE_FINETUNE_AGENT, seed=seed,
                                  episodes=budget.race_finetune_episodes, criterion="laps", until_solved=False,
                                  env_wrapper=RACE_FINETUNE_VIEW, init_from=init_from, task_kwargs={"track": "train"},
-                                 **_checkpoints(budget))
+                                 keep_policies=True, checkpoint_every=budget.race_finetune_every)
             jobs.append((config, run_folder(out, RACE_TASK, RACE_FINETUNE_AGENT, seed, f"race-{kind}")))
     return jobs
 

@@ -11,7 +11,7 @@ Declared before any run:
 | evaluation          | each chosen policy greedy on every world: the budget's held-out tracks (`race_policies.held_out_tracks`) from the first `budget.race_cross_starts` of `EVALUATION_STARTS`, `RACE_LAPS` laps |
 | per cell            | laps finished of attempted, Wilson 95% CI; finished laps over their floor, IQM with a bootstrap 95% CI stratified by track (`race_policies.policy_stats`) |
 | fine-tuning         | `pgmj.study.plan.race_finetune_jobs`: the cart-pole PPO policies (``cartpole/balance``) trained on the race's train tracks through the identity view with the centreline pure pursuit's throttle (`pgmj.drivers.centreline.race_as_cartpole`), against as many seeds from scratch through the same view |
-| fine-tuning, judged | the episodes to the laps criterion (Mann–Whitney, an unmet seed ranked above the cap: `findings.solving_test`), and each final policy greedy, one lap from rest on each held-out track through the view (`race_transfer.drive_policy`, the race transfer's protocol) |
+| fine-tuning, judged | the episodes to the laps criterion (Mann–Whitney, an unmet seed ranked above the cap: `findings.solving_test`); each run's policy chosen among its kept ones on the train tracks (`view_score`), then greedy, one lap from rest on each held-out track through the view (`race_transfer.drive_policy`, the race transfer's protocol), beside the sources as they are (zero-shot) |
 """
 
 import json
@@ -204,8 +204,8 @@ def verdict(part) -> str:
 
 
 def finetune_outcomes(folder: str, tracks) -> dict:
-    """A fine-tuning (or scratch) run's final policy, greedy, one lap from rest through the race view on each of
-    `tracks` (`race_transfer.drive_policy`)."""
+    """A run's policy (a run folder or a policy file), greedy, one lap from rest through the race view on each of
+    `tracks` (`race_transfer.drive_policy`): {track: outcome}."""
     import torch
 
     from pgmj.study import race_transfer
@@ -217,11 +217,33 @@ def finetune_outcomes(folder: str, tracks) -> dict:
             for track in tracks}
 
 
+def view_score(outcomes: dict) -> tuple:
+    """What the fine-tuning's selection maximises over a policy's train-track laps: laps finished, then the mean
+    progress."""
+    return (sum(o["finished"] for o in outcomes.values()),
+            float(np.mean([min(o["progress"], 1.0) for o in outcomes.values()])))
+
+
+def drives_row(start, every: list, floors, **fields) -> dict:
+    """A fine-tuning row from `every` policy's {track: outcome}: laps finished, median progress and lap / floor."""
+    drives = [d for outcomes in every for d in outcomes.values()]
+    ratios = [d["lap_time"] / floors[t]["from_rest"] for outcomes in every for t, d in outcomes.items() if d["finished"]]
+    return {"start": start, "seeds": len(every), "drives": len(drives), "finished": sum(d["finished"] for d in drives),
+            "finished_per_seed": [sum(d["finished"] for d in outcomes.values()) for outcomes in every],
+            "lap_ratio": float(np.median(ratios)) if ratios else None,
+            "progress": float(np.median([min(d["progress"], 1.0) for d in drives])) if drives else None, **fields}
+
+
 def finetune_section(out, budget, backend="local", workers=1, ray_address=None) -> dict:
-    """Trains `plan.race_finetune_jobs` (the pool), then drives each finished run's final policy on the held-out
-    tracks (`finetune_outcomes`): per start (finetune, scratch) the episodes to the laps criterion and the laps."""
+    """Trains `plan.race_finetune_jobs` (the pool); chooses each run's policy among its kept ones on the train
+    tracks (`view_score` of one lap from rest on each through the view); drives each chosen policy, and each
+    source cart-pole policy as it is (zero-shot), on the held-out tracks (`finetune_outcomes`). Rows: the
+    sources, the fine-tuned and the scratch seeds, with the episodes to the laps criterion and the chosen
+    episodes."""
     from pgmj.drivers.racing_line import track_floors
+    from pgmj.tasks.race import TRAIN_TRACKS
     from pgmj.training import pool
+    from pgmj.training.loop import kept_policies
 
     out = Path(out)
     jobs = race_finetune_jobs(out, budget)
@@ -231,30 +253,36 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
                             evaluate_checkpoints=True)
     tracks = race_policies.held_out_tracks(budget)
     done = [(config, result) for (config, _), result in zip(jobs, results) if result["ok"]]
-    outcomes = _pool([(finetune_outcomes, (str(result["folder"]), tracks)) for _, result in done], workers,
-                     "race fine-tuning evaluation")
+    candidates = [sorted((kept_policies(result["folder"]) or {result["summary"]["episodes"]:
+                                                               Path(result["folder"]) / "policy.pt"}).items())
+                  for _, result in done]
+    scored = iter(_pool([(finetune_outcomes, (str(path), TRAIN_TRACKS)) for kept in candidates for _, path in kept],
+                        workers, "race fine-tuning selection"))
+    chosen = []
+    for kept in candidates:
+        scores = [(view_score(next(scored)), episode, path) for episode, path in kept]
+        chosen.append(max(scores, key=lambda item: (*item[0], item[1])))
+    sources = sorted({config.init_from for config, _ in done if config.init_from is not None})
+    evaluated = _pool([(finetune_outcomes, (str(path), tracks)) for _, _, path in chosen]
+                      + [(finetune_outcomes, (source, tracks)) for source in sources], workers,
+                      "race fine-tuning evaluation")
     floors = track_floors(tracks)
-    rows = []
+    rows = [drives_row("zero-shot", evaluated[len(chosen):], floors, cap=budget.race_finetune_episodes,
+                       episodes_per_seed=[])]
     for kind in ("finetune", "scratch"):
-        mine = [(config, result, drives) for (config, result), drives in zip(done, outcomes)
-                if (config.init_from is not None) == (kind == "finetune")]
-        drives = [d for _, _, every in mine for d in every.values()]
-        ratios = [d["lap_time"] / floors[t]["from_rest"] for _, _, every in mine for t, d in every.items()
-                  if d["finished"]]
-        summaries = [result["summary"] for _, result, _ in mine]
-        rows.append({"start": kind, "seeds": len(mine), "cap": budget.race_finetune_episodes,
-                     "episodes_per_seed": [s["episodes_to_solve"] if s["solved"] else None for s in summaries],
-                     "drives": len(drives), "finished": sum(d["finished"] for d in drives),
-                     "finished_per_seed": [sum(d["finished"] for d in every.values()) for _, _, every in mine],
-                     "lap_ratio": float(np.median(ratios)) if ratios else None,
-                     "progress": float(np.median([min(d["progress"], 1.0) for d in drives])) if drives else None})
+        mine = [k for k, (config, _) in enumerate(done) if (config.init_from is not None) == (kind == "finetune")]
+        summaries = [done[k][1]["summary"] for k in mine]
+        rows.append(drives_row(kind, [evaluated[k] for k in mine], floors, cap=budget.race_finetune_episodes,
+                               episodes_per_seed=[s["episodes_to_solve"] if s["solved"] else None for s in summaries],
+                               chosen_episodes=[chosen[k][1] for k in mine]))
     failures = [{"folder": str(r["folder"]), "error": r["error"]} for r in results if not r["ok"]]
-    return {"rows": rows, "tracks": tracks, "failures": failures, "view": "identity"}
+    return {"rows": rows, "tracks": tracks, "failures": failures, "view": "identity",
+            "selection_tracks": list(TRAIN_TRACKS)}
 
 
 def finetune_starts(part) -> dict:
-    """{"finetune": row, "scratch": row} of the fine-tuning section's rows that hold seeds."""
-    return {r["start"]: r for r in (part or {}).get("rows", ()) if r["seeds"]}
+    """{"finetune": row, "scratch": row} of the fine-tuning section's trained rows that hold seeds."""
+    return {r["start"]: r for r in (part or {}).get("rows", ()) if r["seeds"] and r["start"] != "zero-shot"}
 
 
 def criterion_median(row):
@@ -277,6 +305,9 @@ def finetune_verdict(part, test=None) -> str:
         return f"{hits}/{row['seeds']} met the laps criterion (median episode {criterion_median(row)})"
 
     text = "; ".join(f"{kind}: {met(r)}, {r['finished']}/{r['drives']} held-out laps" for kind, r in rows.items())
+    zero = next((r for r in part["rows"] if r["start"] == "zero-shot" and r["seeds"]), None)
+    if zero is not None:
+        text += f"; the sources before fine-tuning {zero['finished']}/{zero['drives']}"
     if test is not None:
         z, p = test
         text += f"; Mann–Whitney on the episodes to the criterion z = {z:+.2f}, p = {p:.2g}"
@@ -292,17 +323,23 @@ def finetune_finding(part, test=None) -> dict | None:
         return None
     text = ("The cart-pole PPO policies (`cartpole/balance`) trained on the race's train tracks through the identity"
             " view, the centreline pure pursuit's speed loop on the throttle (`pgmj.drivers.centreline."
-            "race_as_cartpole`), against as many PPO seeds from scratch through the same view. Each final policy"
-            f" then drives one lap from rest on each of {len(part['tracks'])} held-out tracks through the view.")
-    table = ["| start | seeds | met the laps criterion (median episode [95% CI]) | held-out laps finished [Wilson 95% CI] |"
-             " median progress | median lap / floor |", "|---|---|---|---|---|---|"]
+            "race_as_cartpole`), against as many PPO seeds from scratch through the same view. Each run's policy is"
+            " chosen among its kept checkpoints on the train tracks (one lap from rest on each through the view: the"
+            " most laps finished, then the most progress). Each chosen policy, and each source as it is"
+            f" (zero-shot), then drives one lap from rest on each of {len(part['tracks'])} held-out tracks through"
+            " the view.")
+    table = ["| start | seeds | met the laps criterion (median episode [95% CI]) | chosen episodes |"
+             " held-out laps finished [Wilson 95% CI] | median progress | median lap / floor |",
+             "|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         hits = sum(e is not None for e in row["episodes_per_seed"])
         low, high = wilson_ci(row["finished"], row["drives"]) if row["drives"] else (math.nan, math.nan)
-        criterion = f"{hits}/{row['seeds']} ({criterion_median(row)} of {row['cap']})"
+        criterion = (f"{hits}/{row['seeds']} ({criterion_median(row)} of {row['cap']})" if row["episodes_per_seed"]
+                     else "–")
+        chosen = ", ".join(map(str, row.get("chosen_episodes", ()))) or "–"
         progress = "–" if row["progress"] is None else f"{row['progress']:.2f}"
         ratio = "–" if row["lap_ratio"] is None else f"{row['lap_ratio']:.2f}"
-        table.append(f"| {row['start']} | {row['seeds']} | {criterion} |"
+        table.append(f"| {row['start']} | {row['seeds']} | {criterion} | {chosen} |"
                      f" {row['finished']}/{row['drives']} [{100 * low:.0f}%, {100 * high:.0f}%] | {progress} | {ratio} |")
     if part.get("failures"):
         table += ["", f"{len(part['failures'])} runs failed: "
