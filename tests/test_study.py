@@ -578,3 +578,20 @@ def test_lap_times_against_the_floor_and_the_laps_on_the_map_where_the_race_sect
     assert findings.lap_time_figure(part, tmp_path) == findings.LAP_TIMES and (tmp_path / findings.LAP_TIMES).is_file()
     part["paths"] = {"ginkgo": {"PPO": [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]]}}
     assert findings.track_map_figure(part, tmp_path) == findings.RACE_MAP and (tmp_path / findings.RACE_MAP).is_file()
+
+def test_a_resume_that_trains_more_runs_adds_its_time_to_the_section(tmp_path, monkeypatch):
+    from pgmj.study import provenance
+    from pgmj.study.report import _provenance
+
+    monkeypatch.setattr(provenance, "commit", lambda: "aaaa")
+    timings = provenance.Timings(tmp_path)
+    timings.record("training", 600.0)
+    timings.record("training", 5.0)  # a resume that found every run finished: the record stays
+    monkeypatch.setattr(provenance, "commit", lambda: "bbbb")
+    provenance.Timings(tmp_path).add("training", 120.0)  # one that trained new runs: its share is added
+    records = provenance.Timings(tmp_path).records
+    assert records["training"]["seconds"] == 720.0 and records["training"]["commit"] == "aaaa"
+    assert [m["seconds"] for m in records["training"]["more"]] == [120.0] and records["training"]["more"][0]["commit"] == "bbbb"
+    (line, _) = _provenance({"commit": "bbbb", "command": records["training"]["command"], "timings": records})
+    assert "Wall time 12.0 min in all, by section: training 12.0 min." in line
+    assert "at commit aaaa" in line and "at commit bbbb" in line

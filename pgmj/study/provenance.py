@@ -38,7 +38,8 @@ def command() -> str:
 
 class Timings:
     """``OUT/sections/timings.json``: {section: {"seconds", "commit", "command", "date"}}: the invocation that did a
-    section's work (a resume that reads its cache or its finished runs keeps that record)."""
+    section's work (a resume that reads its cache or its finished runs keeps that record; one that trains more of
+    its runs adds its time, `add`)."""
 
     def __init__(self, out: Path):
         self.path = Path(out) / "sections" / "timings.json"
@@ -54,6 +55,19 @@ class Timings:
         from pgmj.training.files import atomic_write_text
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")
+
+    def add(self, section: str, seconds: float):
+        """Adds `seconds` to `section`'s record (the first one made), for an invocation that did more of its work (a
+        resume that trained runs its first invocation had not): the commit and time of each share in "more"."""
+        if section not in self.records:
+            return self.record(section, seconds)
+        entry = self.records[section]
+        entry["seconds"] = float(entry["seconds"]) + float(seconds)
+        entry.setdefault("more", []).append({"seconds": float(seconds), "commit": commit(), "command": command(),
+                                             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")})
+        from pgmj.training.files import atomic_write_text
+
         atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")
 
     def total_seconds(self) -> float:

@@ -318,7 +318,8 @@ def _provenance(meta) -> list[str]:
     lines = [f"Made by `{meta.get('command', 'pgmj study')}` from commit {meta.get('commit', 'unknown')}."]
     if timings:
         total = sum(t["seconds"] for t in timings.values())
-        made = sorted({(t["commit"], t["command"]) for t in timings.values()})
+        made = sorted({(t["commit"], t["command"]) for t in timings.values()}
+                      | {(m["commit"], m["command"]) for t in timings.values() for m in t.get("more", ())})
         lines += [f"Wall time {total / 60:.1f} min in all, by section: "
                   + ", ".join(f"{name} {t['seconds'] / 60:.1f} min" for name, t in timings.items()) + "."]
         if made != [(meta.get("commit"), meta.get("command"))]:

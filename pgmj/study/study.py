@@ -402,6 +402,14 @@ def race_videos_section(out: Path, race, videos: Path, quick: bool) -> dict:
     return {**part, "policies": policies}
 
 
+TRAINING_SECTIONS = ("training", "transfer")  # the sections that train runs uncached: a resume may train more
+
+
+def finished_runs(out: Path) -> set:
+    """The run folders under OUT/runs that hold a summary.json (a finished run)."""
+    return {path.parent for path in (Path(out) / "runs").glob("**/summary.json")}
+
+
 def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: Path, quick: bool,
               tensorboard=None, maps=()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
@@ -420,9 +428,13 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         progress.write(f"[study {steps.index(name) + 1}/{len(steps)}] {name} ({(time.perf_counter() - start) / 60:.1f} min"
                    " so far)")
         began = time.perf_counter()
+        finished = finished_runs(out) if name in TRAINING_SECTIONS else None
         parts[name] = compute()
-        # a section computed again (its cache removed) is timed again: its figures are this invocation's
-        timings.record(name, time.perf_counter() - began, replace=name in sections.computed)
+        seconds = time.perf_counter() - began
+        if finished is not None and finished_runs(out) - finished:
+            timings.add(name, seconds)  # runs were trained: this invocation's share of the section's work
+        else:  # a section computed again (its cache removed) is timed again: its figures are this invocation's
+            timings.record(name, seconds, replace=name in sections.computed)
 
     section("training", lambda: training_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
     section("analogy", lambda: sections.get("analogy", lambda: analogy_section(out)))
