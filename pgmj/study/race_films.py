@@ -15,6 +15,11 @@ RACE_TASK = "f1tenth/race"
 BASELINE = "scripted"  # ``pgmj video``'s scripted race driver: `pgmj.drivers.BASELINE`, the best classical racer
 
 
+# the race's GIFs: the painted track's edges and racing line make each frame cost 5-6x a lane frame's (3 s at 320 px
+# wide came to 0.61 MB a GIF, measured at e8a39f4); 2 s at 213 px (every 3rd pixel of the 640-wide film) keep the
+# published report's files small
+RACE_GIF = {"seconds": 2.0, "width": 213}
+
 def film_lap(path, policy: str, track, seed: int = 0, width: int = 640, height: int = 480, start=None,
              progress: bool = False) -> dict:
     """Films one lap of `policy` (``"scripted"``: the baseline; or a training run's folder, on its own task's car)
@@ -78,7 +83,7 @@ def race_films(out, videos, track, policies: dict, seed: int = 0, quick: bool = 
         path = videos / f"{out.name}-race-{stem}-{slug}.mp4"
         try:
             film = film_lap(path, str(policy), track, seed=seed, width=width, height=height)
-            gif = gifs.short_gif(path, path.with_suffix(".gif"))
+            gif = gifs.short_gif(path, path.with_suffix(".gif"), **RACE_GIF)
         except Exception as error:  # noqa: BLE001  (reported in the report, the other films still made)
             films.append({"label": label, "policy": str(policy), "error": f"{type(error).__name__}: {error}"})
             continue
