@@ -250,16 +250,22 @@ def race_finetune_jobs(out, budget, require_source=True):
 
     jobs = []
     for seed in range(budget.race_finetune_seeds):
-        source = run_folder(out, TRANSFER_SOURCE, RACE_FINETUNE_AGENT, seed)
-        if require_source and not (source / "policy.pt").is_file():
-            continue  # its source run failed; reported there
-        for kind, init_from in (("finetune", str(source)), ("scratch", None)):
+        for kind, init_from in starts(out, RACE_FINETUNE_AGENT, seed, require_source):
             config = TrainConfig(task=RACE_TASK, agent=RACE_FINETUNE_AGENT, seed=seed,
                                  episodes=budget.race_finetune_episodes, criterion="laps", until_solved=False,
                                  env_wrapper=RACE_FINETUNE_VIEW, init_from=init_from, task_kwargs={"track": "train"},
                                  keep_policies=True, checkpoint_every=budget.race_finetune_every)
             jobs.append((config, run_folder(out, RACE_TASK, RACE_FINETUNE_AGENT, seed, f"race-{kind}")))
     return jobs
+
+
+def starts(out, agent: str, seed: int, require_source: bool) -> list:
+    """[(kind, init_from)] of a transfer's seed: fine-tuned from `agent`'s `TRANSFER_SOURCE` run of that seed, and
+    from scratch; none where `require_source` and the source run did not finish (its failure is reported there)."""
+    source = run_folder(out, TRANSFER_SOURCE, agent, seed)
+    if require_source and not (source / "policy.pt").is_file():
+        return []
+    return [("finetune", str(source)), ("scratch", None)]
 
 
 RACE_FINETUNE_AGENT = "ppo"  # the cart-pole source's agent (default preset), as the lane's transfer
@@ -289,10 +295,7 @@ def transfer_jobs(out, budget, seeds, require_source=True):
     jobs = []
     for agent in TRANSFER_AGENTS:
         for seed in range(seeds):
-            source = run_folder(out, TRANSFER_SOURCE, agent, seed)
-            if require_source and not (source / "policy.pt").is_file():
-                continue  # its source run failed; reported there
-            for kind, init_from in (("finetune", str(source)), ("scratch", None)):
+            for kind, init_from in starts(out, agent, seed, require_source):
                 config = TrainConfig(task=TRANSFER_TARGET, agent=agent, seed=seed,
                                      episodes=budget.transfer_episodes, criterion="gym", until_solved=False,
                                      env_wrapper=WRAPPERS[TRANSFER_VIEW], init_from=init_from,
