@@ -270,7 +270,8 @@ def policy_line(policy, key="held_out") -> str:
     if policy["kind"] == "ppo":
         solved = (f"laps criterion at episode {policy['solved_at']:,}" if policy["solved_at"] is not None
                   else f"criterion not met in {policy['episodes']:,} episodes")
-        training = f"{policy['steps']:,} steps, {policy['wall_time']:.0f} s; {solved}"
+        # the loop's wall_time is its batch's clock: the seeds of one (agent, task) group train together
+        training = f"{policy['steps']:,} steps ({policy['wall_time']:.0f} s, its batch's wall time); {solved}"
         if policy.get("chosen_episode") is not None:
             training += f"; chosen: episode {policy['chosen_episode']:,}"
     else:
