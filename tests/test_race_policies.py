@@ -186,8 +186,8 @@ def test_the_section_judges_every_seed_and_the_baseline_on_the_held_out_tracks_a
     text = race_policies.finding(section, "race-laps.png")
     print("\n".join(text))
     assert text[0] == f"### {race_policies.TITLE}" and "![laps on ginkgo](race-laps.png)" in text
-    assert ("| PPO seed 1 | 27/30 [74%, 97%] | 3 | 1.072 [1.065, 1.079] | 12/15 | 0/15 | 300,000 steps, 90 s;"
-            " laps criterion at episode 280 |") in text
+    assert ("| PPO seed 1 | 27/30 [74%, 97%] | 3 | 1.072 [1.065, 1.079] | 12/15 | 0/15 | 300,000 steps"
+            " (90 s, its batch's wall time); laps criterion at episode 280 |") in text
     assert "| racing-line | 30/30 [89%, 100%] | 0 | 1.200 [1.200, 1.200] | 0/15 | 0/15 | baseline |" in text
     assert any(line.startswith("On the maps of `--tracks` (road_course)") for line in text)
     found = findings.race(None, section, tmp_path)
