@@ -83,21 +83,28 @@ def test_every_chosen_policy_drives_every_world_and_the_race_section_judges_the_
 def test_the_fine_tuning_verdict_counts_the_criterion_and_the_held_out_laps_and_tests_them():
     part = {"rows": [{"start": "zero-shot", "seeds": 5, "cap": 300, "episodes_per_seed": [], "drives": 60,
                       "finished": 40, "finished_per_seed": [8] * 5, "lap_ratio": 1.6, "progress": 1.0},
-                     {"start": "finetune", "chosen_episodes": [50, 50, 100, 50, 300], "seeds": 5, "cap": 300, "episodes_per_seed": [40, 60, 50, None, 45],
+                     {"start": "finetune", "chosen_episodes": [50, 50, 100, 50, 300], "window": 50,
+                      "first_races": [13, 29, 11, 31, 32], "last_races": [3, 0, 4, 9, 14], "seeds": 5, "cap": 300,
+                      "episodes_per_seed": [40, 60, 50, None, 45],
                       "drives": 60, "finished": 50, "finished_per_seed": [12, 10, 12, 4, 12], "lap_ratio": 1.6,
                       "progress": 1.0},
-                     {"start": "scratch", "chosen_episodes": [300] * 5, "seeds": 5, "cap": 300, "episodes_per_seed": [None, 280, None, None, None],
+                     {"start": "scratch", "chosen_episodes": [300] * 5, "window": 50,
+                      "first_races": [1, 6, 1, 0, 0], "last_races": [0, 1, 3, 2, 0], "seeds": 5, "cap": 300,
+                      "episodes_per_seed": [None, 280, None, None, None],
                       "drives": 60, "finished": 9, "finished_per_seed": [0, 9, 0, 0, 0], "lap_ratio": 1.7,
                       "progress": 0.3}], "tracks": list(HELD_OUT_TRACKS), "failures": []}
     cross, fine_tuning = findings.race_cross_findings(None, part)
     assert cross is None
     assert fine_tuning.title == race_cross.FINETUNE_TITLE
-    assert "finetune: 4/5 met the laps criterion (median episode 50 [40, > 300]), 50/60 held-out laps" in fine_tuning.verdict
-    assert "scratch: 1/5 met the laps criterion (median episode > 300 [280, > 300]), 9/60 held-out laps" in fine_tuning.verdict
+    assert ("finetune: 4/5 met the laps criterion, 116/250 → 30/250 training races finished, 50/60 held-out laps"
+            in fine_tuning.verdict)
+    assert ("scratch: 1/5 met the laps criterion, 8/250 → 6/250 training races finished, 9/60 held-out laps"
+            in fine_tuning.verdict)
     assert "; the sources before fine-tuning 40/60" in fine_tuning.verdict
     z, p = findings.solving_test(part["rows"][1], part["rows"][2])
     assert z < 0 and p < 0.05 and f"z = {z:+.2f}" in fine_tuning.verdict
     table = "\n".join(fine_tuning.table)
-    assert "| finetune | 5 | 4/5 (50 [40, > 300] of 300) | 50, 50, 100, 50, 300 | 50/60 [" in table
-    assert "| zero-shot | 5 | – | – | 40/60 [" in table
+    assert ("| finetune | 5 | 4/5 (50 [40, > 300] of 300) | 13, 29, 11, 31, 32 / 3, 0, 4, 9, 14 of 50 |"
+            " 50, 50, 100, 50, 300 | 50/60 [") in table
+    assert "| zero-shot | 5 | – | – | – | 40/60 [" in table
     assert race_cross.finetune_finding({"rows": []}) is None and race_cross.finding(None) is None

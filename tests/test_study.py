@@ -353,7 +353,8 @@ def test_tiny_study_writes_every_section_and_resumes_without_redoing_runs(tmp_pa
     assert "| trained on | on MuJoCo | on KS |" in text and "| KS | " in text
     assert re.search(r"^- MuJoCo seed 0: episode [23] \(2: \d+/12[^,]*, 3: \d+/12", text, re.M), text
     assert "### Fine-tuning on the race" in text and "| zero-shot | 1 | – | – |" in text
-    assert re.search(r"^\| finetune \| 1 \| 0/1 \(> 2 \[> 2, > 2\] of 2\) \| [12] \|", text, re.M)  # its kept 1 or 2
+    # its training races finished of its first and last 2, and its kept policy 1 or 2
+    assert re.search(r"^\| finetune \| 1 \| 0/1 \(> 2 \[> 2, > 2\] of 2\) \| [0-2] / [0-2] of 2 \| [12] \|", text, re.M)
     every = seeds_file.read(out)
     bicycle = [r for r in every if r["task"] == "bicycle/race"]
     assert [(r["world"], r["seed"], r["run"]) for r in bicycle] == [("bicycle:ks", 0, "runs/race/race-ks/ppo-race/seed0")]

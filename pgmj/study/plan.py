@@ -223,22 +223,28 @@ def race_folder(out, world: str, seed: int) -> Path:
     return run_folder(out, f"race-{world}", RACE_AGENT, seed, kind="race")
 
 
-def race_jobs(out, budget):
-    """The race policies' runs: `budget.race_seeds` seeds of `RACE_AGENT` on the train tracks of each of
-    `budget.race_worlds`, `budget.race_episodes` episodes each, every `race_checkpoint_every`-th policy kept;
-    ordinary training jobs (the training section's pool, resumable, in seeds.csv)."""
+def race_runs(out, budget) -> list:
+    """[(world, TrainConfig, folder)] of the race policies' runs: `budget.race_seeds` seeds of `RACE_AGENT` on the
+    train tracks of each of `budget.race_worlds`, `budget.race_episodes` episodes each, every
+    `race_checkpoint_every`-th policy kept."""
     from pgmj.training.config import TrainConfig
     from pgmj.training.train_command import race_defaults
 
-    jobs = []
+    runs = []
     for world in budget.race_worlds:
         task, kwargs = RACE_WORLDS[world]
         for seed in range(budget.race_seeds):
             fields = race_defaults({"task": task, "agent": RACE_AGENT, "seed": seed, "episodes": budget.race_episodes,
                                     "until_solved": False, "keep_policies": True,
                                     "checkpoint_every": budget.race_checkpoint_every, "task_kwargs": dict(kwargs)})
-            jobs.append((TrainConfig(**fields), race_folder(out, world, seed)))
-    return jobs
+            runs.append((world, TrainConfig(**fields), race_folder(out, world, seed)))
+    return runs
+
+
+def race_jobs(out, budget):
+    """`race_runs` as training jobs [(TrainConfig, folder)] (the training section's pool, resumable, in
+    seeds.csv)."""
+    return [(config, folder) for _, config, folder in race_runs(out, budget)]
 
 
 def race_finetune_jobs(out, budget, require_source=True):

@@ -21,12 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from pgmj.study import race_policies
-from pgmj.study.plan import RACE_WORLD_LABELS, RACE_WORLDS, race_finetune_jobs, race_folder, race_jobs
+from pgmj.study.plan import RACE_WORLD_LABELS, RACE_WORLDS, race_finetune_jobs, race_runs
 from pgmj.tasks.race import RACE_LAPS
 
 SELECTION_START = 0  # the centre start of `EVALUATION_STARTS`: the train tracks' drives of `select`
 TITLE = "Does replacing the equations change what PPO learns on the race? (the race's cross matrix)"
 FINETUNE_TITLE = "Fine-tuning on the race"
+TRAINING_WINDOW = 50  # the fine-tuning runs' first and last this many training races, finished counted: the head start
 
 
 def world_of(name: str) -> dict:
@@ -35,43 +36,14 @@ def world_of(name: str) -> dict:
     return {"domain": task.split("/")[0], **kwargs}
 
 
-def _pool(calls, workers: int, description: str) -> list:
-    """[function(*arguments)] of `calls` [(function, arguments)], in `workers` spawned processes (in this one for
-    one worker), in order."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from pgmj.training.progress import progress_bar
-
-    bar = progress_bar(total=len(calls), desc=description, unit="drive")
-    results = []
-    if workers <= 1:
-        for function, arguments in calls:
-            results.append(function(*arguments))
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as executor:
-            futures = [executor.submit(function, *arguments) for function, arguments in calls]
-            for future in futures:
-                results.append(future.result())
-                bar.update(1)
-    bar.close()
-    return results
-
-
 def _rows(driver, track, starts) -> list:
     return race_policies.drive(driver, track, starts)["rows"]
 
 
 def finished_runs(out, budget) -> list[dict]:
     """The race runs of `budget` that finished: {world, seed, folder}."""
-    runs = []
-    for config, folder in race_jobs(out, budget):
-        world = next(name for name, (task, kwargs) in RACE_WORLDS.items()
-                     if task == config.task and all(config.task_kwargs.get(k) == v for k, v in kwargs.items()))
-        if (folder / "policy.pt").is_file() and (folder / "summary.json").is_file():
-            runs.append({"world": world, "seed": config.seed, "folder": folder})
-    return runs
+    return [{"world": world, "seed": config.seed, "folder": folder} for world, config, folder in race_runs(out, budget)
+            if (folder / "policy.pt").is_file() and (folder / "summary.json").is_file()]
 
 
 def selection_score(stats: dict) -> tuple:
@@ -83,6 +55,7 @@ def select(out, budget, workers: int = 1) -> dict:
     """Each finished race run's policy chosen among its kept ones (`pgmj.training.loop.kept_policies`) on the train
     tracks (module doc): {"runs": [{world, seed, run, policy, episode, candidates: [{episode, finished, attempted,
     iqm}]}], "tracks": the train tracks}."""
+    from pgmj.study.seeds import run_name
     from pgmj.tasks.race import TRAIN_TRACKS
     from pgmj.training.loop import kept_policies
 
@@ -95,7 +68,7 @@ def select(out, budget, workers: int = 1) -> dict:
         candidates.append(sorted(kept.items()))
     calls = [(_rows, ({"kind": "ppo", "run": str(path), "world": world_of(run["world"])}, track, [SELECTION_START]))
              for run, kept in zip(runs, candidates) for _, path in kept for track in TRAIN_TRACKS]
-    results = iter(_pool(calls, workers, "race selection"))
+    results = iter(race_policies.in_processes(calls, workers, "race selection"))
     chosen = []
     for run, kept in zip(runs, candidates):
         scored = []
@@ -105,14 +78,10 @@ def select(out, budget, workers: int = 1) -> dict:
             scored.append({"episode": episode, "policy": str(path), "finished": stats["finished"],
                            "attempted": stats["attempted"], "iqm": stats["iqm"]})
         best = max(scored, key=lambda s: (*selection_score(s), s["episode"]))
-        chosen.append({"world": run["world"], "seed": run["seed"], "run": _relative(run["folder"], out),
-                       "policy": _relative(Path(best["policy"]), out), "episode": best["episode"],
+        chosen.append({"world": run["world"], "seed": run["seed"], "run": run_name(run["folder"], out),
+                       "policy": run_name(best["policy"], out), "episode": best["episode"],
                        "candidates": [{k: v for k, v in s.items() if k != "policy"} for s in scored]})
     return {"runs": chosen, "tracks": list(TRAIN_TRACKS)}
-
-
-def _relative(path: Path, out: Path) -> str:
-    return path.relative_to(out).as_posix() if path.is_relative_to(out) else str(path)
 
 
 def section(out, budget, selection, workers: int = 1) -> dict:
@@ -126,7 +95,7 @@ def section(out, budget, selection, workers: int = 1) -> dict:
     runs = selection["runs"] if selection else []
     calls = [(_rows, ({"kind": "ppo", "run": race_policies.chosen_policy(out, run), "world": world_of(target)}, track, starts))
              for run in runs for target in worlds for track in tracks]
-    results = iter(_pool(calls, workers, "race cross"))
+    results = iter(race_policies.in_processes(calls, workers, "race cross"))
     rows = {}
     for run in runs:
         for target in worlds:
@@ -244,6 +213,7 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
     from pgmj.tasks.race import TRAIN_TRACKS
     from pgmj.training import pool
     from pgmj.training.loop import kept_policies
+    from pgmj.training.run_files import read_metrics
 
     out = Path(out)
     jobs = race_finetune_jobs(out, budget)
@@ -256,25 +226,30 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
     candidates = [sorted((kept_policies(result["folder"]) or {result["summary"]["episodes"]:
                                                                Path(result["folder"]) / "policy.pt"}).items())
                   for _, result in done]
-    scored = iter(_pool([(finetune_outcomes, (str(path), TRAIN_TRACKS)) for kept in candidates for _, path in kept],
-                        workers, "race fine-tuning selection"))
+    scored = iter(race_policies.in_processes([(finetune_outcomes, (str(path), TRAIN_TRACKS))
+                                              for kept in candidates for _, path in kept],
+                                             workers, "race fine-tuning selection"))
     chosen = []
     for kept in candidates:
         scores = [(view_score(next(scored)), episode, path) for episode, path in kept]
         chosen.append(max(scores, key=lambda item: (*item[0], item[1])))
     sources = sorted({config.init_from for config, _ in done if config.init_from is not None})
-    evaluated = _pool([(finetune_outcomes, (str(path), tracks)) for _, _, path in chosen]
-                      + [(finetune_outcomes, (source, tracks)) for source in sources], workers,
-                      "race fine-tuning evaluation")
+    evaluated = race_policies.in_processes([(finetune_outcomes, (str(path), tracks)) for _, _, path in chosen]
+                                           + [(finetune_outcomes, (source, tracks)) for source in sources], workers,
+                                           "race fine-tuning evaluation")
     floors = track_floors(tracks)
     rows = [drives_row("zero-shot", evaluated[len(chosen):], floors, cap=budget.race_finetune_episodes,
                        episodes_per_seed=[])]
     for kind in ("finetune", "scratch"):
         mine = [k for k, (config, _) in enumerate(done) if (config.init_from is not None) == (kind == "finetune")]
         summaries = [done[k][1]["summary"] for k in mine]
+        finished = [read_metrics(done[k][1]["folder"], "finished") for k in mine]
+        window = min(TRAINING_WINDOW, budget.race_finetune_episodes)
         rows.append(drives_row(kind, [evaluated[k] for k in mine], floors, cap=budget.race_finetune_episodes,
                                episodes_per_seed=[s["episodes_to_solve"] if s["solved"] else None for s in summaries],
-                               chosen_episodes=[chosen[k][1] for k in mine]))
+                               chosen_episodes=[chosen[k][1] for k in mine], window=window,
+                               first_races=[int(f[:window].sum()) for f in finished],
+                               last_races=[int(f[-window:].sum()) for f in finished]))
     failures = [{"folder": str(r["folder"]), "error": r["error"]} for r in results if not r["ok"]]
     return {"rows": rows, "tracks": tracks, "failures": failures, "view": "identity",
             "selection_tracks": list(TRAIN_TRACKS)}
@@ -294,17 +269,24 @@ def criterion_median(row):
 
 
 def finetune_verdict(part, test=None) -> str:
-    """The fine-tuning's verdict in a phrase: the laps criterion's episodes and the held-out laps, each start, and
+    """The fine-tuning's verdict in a phrase: the seeds that met the laps criterion, the training races finished
+    (first → last window) and the held-out laps, each start, and
     `test` ((z, p) of fine-tuned against scratch on the episodes to the criterion) where given."""
     rows = finetune_starts(part)
     if not rows:
         return ""
 
     def met(row):
-        hits = sum(e is not None for e in row["episodes_per_seed"])
-        return f"{hits}/{row['seeds']} met the laps criterion (median episode {criterion_median(row)})"
+        return f"{sum(e is not None for e in row['episodes_per_seed'])}/{row['seeds']} met the laps criterion"
 
-    text = "; ".join(f"{kind}: {met(r)}, {r['finished']}/{r['drives']} held-out laps" for kind, r in rows.items())
+    def races(row):  # the training races finished, first and last window (a section cached before them: none)
+        if "first_races" not in row:
+            return ""
+        total = row["seeds"] * row["window"]
+        return f", {sum(row['first_races'])}/{total} → {sum(row['last_races'])}/{total} training races finished"
+
+    text = "; ".join(f"{kind}: {met(r)}{races(r)}, {r['finished']}/{r['drives']} held-out laps"
+                     for kind, r in rows.items())
     zero = next((r for r in part["rows"] if r["start"] == "zero-shot" and r["seeds"]), None)
     if zero is not None:
         text += f"; the sources before fine-tuning {zero['finished']}/{zero['drives']}"
@@ -327,10 +309,11 @@ def finetune_finding(part, test=None) -> dict | None:
             " chosen among its kept checkpoints on the train tracks (one lap from rest on each through the view: the"
             " most laps finished, then the most progress). Each chosen policy, and each source as it is"
             f" (zero-shot), then drives one lap from rest on each of {len(part['tracks'])} held-out tracks through"
-            " the view.")
-    table = ["| start | seeds | met the laps criterion (median episode [95% CI]) | chosen episodes |"
-             " held-out laps finished [Wilson 95% CI] | median progress | median lap / floor |",
-             "|---|---|---|---|---|---|---|"]
+            " the view. The training races finished, of each seed's first and last ones, show the head start and"
+            " whether it is kept.")
+    table = ["| start | seeds | met the laps criterion (median episode [95% CI]) | training races finished, first"
+             " / last (a seed each) | chosen episodes | held-out laps finished [Wilson 95% CI] | median progress |"
+             " median lap / floor |", "|---|---|---|---|---|---|---|---|"]
     for row in part["rows"]:
         hits = sum(e is not None for e in row["episodes_per_seed"])
         low, high = wilson_ci(row["finished"], row["drives"]) if row["drives"] else (math.nan, math.nan)
@@ -339,7 +322,9 @@ def finetune_finding(part, test=None) -> dict | None:
         chosen = ", ".join(map(str, row.get("chosen_episodes", ()))) or "–"
         progress = "–" if row["progress"] is None else f"{row['progress']:.2f}"
         ratio = "–" if row["lap_ratio"] is None else f"{row['lap_ratio']:.2f}"
-        table.append(f"| {row['start']} | {row['seeds']} | {criterion} | {chosen} |"
+        races = ("–" if "first_races" not in row else f"{', '.join(map(str, row['first_races']))} / "
+                 f"{', '.join(map(str, row['last_races']))} of {row['window']}")
+        table.append(f"| {row['start']} | {row['seeds']} | {criterion} | {races} | {chosen} |"
                      f" {row['finished']}/{row['drives']} [{100 * low:.0f}%, {100 * high:.0f}%] | {progress} | {ratio} |")
     if part.get("failures"):
         table += ["", f"{len(part['failures'])} runs failed: "

@@ -182,7 +182,9 @@ def _training(folder, out) -> dict:
 
     summary = json.loads((folder / "summary.json").read_text())
     evaluation = summary.get("evaluation") or {}
-    return {"run": folder.relative_to(out).as_posix() if folder.is_relative_to(out) else str(folder),
+    from pgmj.study.seeds import run_name
+
+    return {"run": run_name(folder, out),
             "episodes": summary["episodes"], "steps": int(read_metrics(folder, "length").sum()),
             "wall_time": summary["wall_time"], "solved_at": summary["episodes_to_solve"] if summary["solved"] else None,
             "train_greedy": evaluation.get("mean")}
@@ -194,17 +196,36 @@ def chosen_policy(out, selected: dict) -> str:
     return str(path if path.is_absolute() else Path(out) / path)
 
 
+def in_processes(calls, workers: int, description: str, unit: str = "drive") -> list:
+    """[function(*arguments)] of `calls` [(function, arguments)], in order: in `workers` spawned processes, or in
+    this one for one worker (the same results: each drive has its own starts and seeds)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from pgmj.training.progress import progress_bar
+
+    bar = progress_bar(total=len(calls), desc=description, unit=unit)
+    results = []
+    if workers <= 1:
+        for function, arguments in calls:
+            results.append(function(*arguments))
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as executor:
+            for future in [executor.submit(function, *arguments) for function, arguments in calls]:
+                results.append(future.result())
+                bar.update(1)
+    bar.close()
+    return results
+
+
 def section(out: Path, budget, maps=(), workers: int = 1, selection=None) -> dict:
     """The race policies of `budget` (`plan.race_jobs`, trained by the training section) that finished, the
     baseline and (where `budget.race_controls`) the controls, each on the held-out tracks and `maps`
     (`map_tracks`' CSVs) from the budget's starts, in `workers` processes; each policy's figures (`policy_stats`)
     and the goal (`judge`)."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
     from pgmj.drivers import BASELINE
     from pgmj.study.plan import RACE_TASK, race_jobs
-    from pgmj.training.progress import progress_bar
 
     out = Path(out)
     tracks, maps, starts = held_out_tracks(budget), list(maps), evaluation_starts(budget)
@@ -226,20 +247,9 @@ def section(out: Path, budget, maps=(), workers: int = 1, selection=None) -> dic
         policies.append({"name": name, "kind": "driver", "source": {"kind": "driver", "name": name}})
     every = tracks + maps
     tasks = [(k, track) for k in range(len(policies)) for track in every]
-    bar = progress_bar(total=len(tasks), desc="race", unit="track")
-    results = {}
-    if workers <= 1:  # in this process (the same rows: each drive has its own starts)
-        for k, track in tasks:
-            results[(k, track)] = drive(policies[k]["source"], track, starts, track == every[0])
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as executor:
-            futures = {executor.submit(drive, policies[k]["source"], track, starts, track == every[0]): (k, track)
-                       for k, track in tasks}
-            for future, key in futures.items():
-                results[key] = future.result()
-                bar.update(1)
-    bar.close()
+    driven = in_processes([(drive, (policies[k]["source"], track, starts, track == every[0])) for k, track in tasks],
+                          workers, "race", "track")
+    results = dict(zip(tasks, driven))
     names = [track_name(t) for t in maps]
     for k, policy in enumerate(policies):
         policy.pop("source")

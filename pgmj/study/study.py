@@ -17,7 +17,7 @@ from pgmj.study import comparison, gifs, provenance, race_cross, race_policies, 
 from pgmj.study import seeds as seeds_file
 from pgmj.study.plan import (CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_AGENTS, TRANSFER_SOURCE, TRANSFER_SPEED,
                              TRANSFER_TARGET, TRANSFER_VIEW,
-                             run_folder, training_jobs, transfer_jobs)
+                             race_finetune_jobs, run_folder, training_jobs, transfer_jobs)
 from pgmj.training import pool, progress, stats
 from pgmj.training.files import atomic_write_text
 from pgmj.training.progress import progress_bar
@@ -465,17 +465,12 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
     section("race-finetune", lambda: sections.get("race-finetune", lambda: race_cross.finetune_section(
         out, budget, backend, workers, ray_address)))
     section("transfer", lambda: transfer_section(out, budget, seeds, backend, workers, ray_address, tensorboard))
+    # seeds.csv: every training run of the study, the transfers' and the cross matrix's beside the plan's
+    later = transfer_jobs(out, budget, seeds) + race_finetune_jobs(out, budget)
     if budget.cross is not None:  # the cross matrix (pgmj.study.cross): its own runs, seeds and caps
         from pgmj.study import cross
 
         section("cross", lambda: sections.get("cross", lambda: cross.section(out, budget, backend, workers, ray_address)))
-    # seeds.csv: every training run of the study, the transfers' and the cross matrix's beside the plan's
-    from pgmj.study.plan import race_finetune_jobs
-
-    later = transfer_jobs(out, budget, seeds) + race_finetune_jobs(out, budget)
-    if budget.cross is not None:
-        from pgmj.study import cross
-
         later += cross.jobs(out, budget)
     seeds_file.add_runs(out, later)
     wall = time.perf_counter() - start
