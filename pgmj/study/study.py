@@ -402,7 +402,8 @@ def race_videos_section(out: Path, race, videos: Path, quick: bool) -> dict:
     return {**part, "policies": policies}
 
 
-TRAINING_SECTIONS = ("training", "transfer")  # the sections that train runs uncached: a resume may train more
+# the sections that train runs: a resume may train more of them, or compute the section again on runs it reuses
+TRAINING_SECTIONS = ("training", "transfer", "race-finetune", "cross")
 
 
 def finished_runs(out: Path) -> set:
@@ -431,8 +432,10 @@ def run_study(out: Path, budget, seeds, backend, workers, ray_address, videos: P
         finished = finished_runs(out) if name in TRAINING_SECTIONS else None
         parts[name] = compute()
         seconds = time.perf_counter() - began
-        if finished is not None and finished_runs(out) - finished:
-            timings.add(name, seconds)  # runs were trained: this invocation's share of the section's work
+        if finished is not None and (finished_runs(out) - finished or name in sections.computed):
+            # a section that trains runs, which trained some or was computed again: this invocation's share of its
+            # work is added (its runs' training, done before, stays counted)
+            timings.add(name, seconds)
         else:  # a section computed again (its cache removed) is timed again: its figures are this invocation's
             timings.record(name, seconds, replace=name in sections.computed)
 
