@@ -115,3 +115,36 @@ def test_a_policy_builds_its_greedy_sampler_once(tmp_path, monkeypatch):
     for observation in np.random.default_rng(1).normal(0, 0.5, (20, policy.observation_size)).astype(np.float32):
         assert np.array_equal(policy.act(observation), policy.agent.act(observation, greedy=True)[0])
     assert len(built) == 1 + 20  # the policy's one, and one in each of the agent's own calls
+
+
+@pytest.mark.parametrize("task,agent,hyper", [("cartpole/balance", "reinforce:paper", {}),
+                                              ("cartpole/balance_continuous", "ppo", {"normalise_observations": True})])
+def test_runs_evaluated_as_one_batch_get_each_the_returns_it_gets_alone(tmp_path, task, agent, hyper):
+    from pgmj.training.loop import train_seeds
+
+    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=3 + seed, criterion="none",
+                         hyper_parameters=hyper), tmp_path / f"s{seed}") for seed in range(3)]
+    train_seeds(jobs, progress=False)
+    together = evaluation.evaluate_runs([(folder, config) for config, folder in jobs], episodes=5)
+    alone = [evaluation.evaluate_run(folder, config, episodes=5) for config, folder in jobs]
+    print("returns together:", [r["returns"] for r in together])
+    assert together == alone
+    assert len({tuple(result["returns"]) for result in together}) > 1  # three policies, not one
+    summaries = [json.loads((folder / "summary.json").read_text())["evaluation"] for _, folder in jobs]
+    assert summaries == [evaluation.evaluate_run(folder, config) for config, folder in jobs]  # the loop's batch
+
+
+def test_a_batch_of_seeds_on_a_pgmj_task_builds_one_env_to_learn_its_shape(tmp_path, monkeypatch):
+    from pgmj.training import adapters, run_files
+    from pgmj.training.loop import train_seeds
+
+    built = []
+    monkeypatch.setattr(run_files, "make_environment", lambda *args: built.append(args) or 1 / 0)
+    adapters._task_shape.cache_clear()
+    loads = []
+    real = adapters.DmEnvironment
+    monkeypatch.setattr(adapters, "DmEnvironment", lambda env: loads.append(env) or real(env))
+    jobs = [(TrainConfig(task="cartpole/balance", agent="reinforce:paper", seed=seed, episodes=2, criterion="none",
+                         task_kwargs={"force_mag": 9.0}), tmp_path / f"s{seed}") for seed in range(4)]
+    assert all(isinstance(result, dict) for result in train_seeds(jobs, progress=False))
+    assert built == [] and len(loads) == 1  # the seeds' and the evaluations' shape: one env, built once

@@ -17,8 +17,11 @@ The training loop steps its B seeds × N envs through `env_rows`: ``reset(row, s
 | ``gym:ID``, or an env_wrapper  | `AdapterRows`: B·N of the adapters above, stepped one by one             |
 """
 
+import functools
 import importlib
+import json
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -156,11 +159,42 @@ class AdapterRows:
         pass
 
 
+def steps_as_one_batch(config) -> bool:
+    """A run whose envs `env_rows` steps as one `TaskRows` batch (a pgmj task without an env_wrapper): it needs
+    no adapter of its own, only its task's `TaskShape`."""
+    return not config.task.startswith("gym:") and config.env_wrapper is None
+
+
+class TaskShape(NamedTuple):
+    """What the loop and a run's files need of a task that `TaskRows` steps: an adapter's three attributes."""
+    observation_size: int
+    action_spec: object
+    step_limit: int | None
+
+
+def task_shape(config) -> TaskShape:
+    """The `TaskShape` of `config`'s task (a pgmj task, `steps_as_one_batch`), from one environment built per task
+    and keyword arguments in this process (every seed of a batch shares it): B seeds build one, not B."""
+    return _task_shape(config.task, json.dumps(config.task_kwargs, sort_keys=True))
+
+
+@functools.lru_cache(maxsize=32)
+def _task_shape(task: str, task_kwargs: str) -> TaskShape:
+    from pgmj.tasks import load, parse_task
+
+    env = DmEnvironment(load(*parse_task(task), task_kwargs=json.loads(task_kwargs)))
+    try:
+        return TaskShape(env.observation_size, env.action_spec, env.step_limit)
+    finally:
+        env.env.close()
+
+
 def env_rows(configs, environments, envs: int, step_limit: int | None, threads: int | None = None):
     """The loop's B·N envs (row b·N + n: seed b's env n) of `configs` (B TrainConfigs of one group), whose
-    `environments` (their runs' adapters, `make_environment`) serve as each seed's env 0 where adapters step."""
+    `environments` (their runs' adapters, `make_environment`) serve as each seed's env 0 where adapters step
+    (a batch of `TaskRows` needs none: they may be `TaskShape`s)."""
     first = configs[0]
-    if not first.task.startswith("gym:") and first.env_wrapper is None:
+    if steps_as_one_batch(first):
         return TaskRows(first, len(configs) * envs, step_limit, threads)
     adapters = []
     for config, environment in zip(configs, environments):

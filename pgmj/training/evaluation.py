@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.training.adapters import GYM_SEED_MODULUS, env_rows, episode_seed, make_environment
+from pgmj.training.adapters import (GYM_SEED_MODULUS, env_rows, episode_seed, make_environment, steps_as_one_batch,
+                                    task_shape)
 from pgmj.training.files import atomic_write_text
 from pgmj.training.stats import mean_ci
 
@@ -33,6 +34,7 @@ EPISODES = 20
 EVALUATION_STREAM = 2**32 - 1  # the first entropy word of every evaluation start seed
 CSV_NAME = "evaluation.csv"
 CSV_COLUMNS = ("episode", "mean", "ci", "n")
+NORMALISER = {"obs_mean", "obs_var"}  # the buffers `ActionSampler` reads (PPO's normalise_observations)
 
 
 
@@ -63,11 +65,10 @@ def greedy_returns(policy, config, seeds) -> list[float]:
     Any object with ``act(observation, greedy=True)``; a `Policy`'s is its agent's numpy
     `pgmj.agents.stacked.ActionSampler`, built once (`Policy.act`: no torch dispatch a step). A `Policy` on a pgmj
     task (no env_wrapper) plays its episodes side by side, one batch (`batched_greedy_returns`)."""
-    env = make_environment(config, config.seed)
-    if getattr(policy, "agent", None) is not None and not config.task.startswith("gym:") \
-            and config.env_wrapper is None and seeds:
+    if getattr(policy, "agent", None) is not None and steps_as_one_batch(config) and seeds:
         with torch.no_grad(), torch.random.fork_rng(devices=[]):
-            return batched_greedy_returns(policy.agent, config, env, seeds)
+            return batched_greedy_returns([policy.agent], config, [seeds])[0]
+    env = make_environment(config, config.seed)
 
     def act(observation):
         return policy.act(observation, greedy=True)
@@ -75,17 +76,25 @@ def greedy_returns(policy, config, seeds) -> list[float]:
         return [episode_return(env, act, seed) for seed in seeds]
 
 
-def batched_greedy_returns(agent, config, env, seeds) -> list[float]:
-    """`greedy_returns` of `agent`, its episodes (one a seed) stepped as one batch of envs
-    (`pgmj.training.adapters.env_rows`) and acted on by one `ActionSampler` call a step: each episode's return
-    is the one it has alone (no op mixes the envs)."""
+def batched_greedy_returns(agents, config, seed_lists) -> list[list[float]]:
+    """`greedy_returns` of several `agents` of one architecture on `config`'s task (`steps_as_one_batch`), agent
+    k's episodes one a seed of ``seed_lists[k]``: every episode of every agent stepped as one batch of envs
+    (`pgmj.training.adapters.env_rows`) and acted on by one `ActionSampler` call a step, each env's row reading
+    its own agent's weights. No op mixes the envs, so each episode's return is the one it has alone
+    (tests/test_evaluation.py)."""
     from pgmj.agents.policies import PolicyDiverged
     from pgmj.agents.stacked import ActionSampler, own_arrays
 
+    counts = [len(seeds) for seeds in seed_lists]
+    seeds = [seed for own in seed_lists for seed in own]
+    owned = [own_arrays(agent) for agent in agents]
+    read = {name for name, _ in agents[0].named_parameters()} | NORMALISER  # what the sampler reads, not PPO's rollouts
+    arrays = {name: np.concatenate([np.repeat(own[name], count, axis=0) for own, count in zip(owned, counts)])
+              for name in owned[0] if name in read}
     # in the calling thread: a pool's hand-offs beside a busy training pool's workers cost more than they save
-    rows = env_rows([config], [env], len(seeds), env.step_limit, threads=1)
+    rows = env_rows([config], [None], len(seeds), task_shape(config).step_limit, threads=1)
     try:
-        sampler = ActionSampler(agent, own_arrays(agent))
+        sampler = ActionSampler(agents[0], arrays)
         observations = np.stack([rows.reset(i, seed) for i, seed in enumerate(seeds)])
         totals, active = [0.0] * len(seeds), np.arange(len(seeds))
         while len(active):
@@ -96,10 +105,13 @@ def batched_greedy_returns(agent, config, env, seeds) -> list[float]:
             for i, reward in zip(active.tolist(), rewards.tolist()):
                 totals[i] += reward
             observations[active] = stepped
-            active = active[~lasts]
+            if lasts.any():  # the envs still playing, and the sampler over their rows' weights
+                active = active[~lasts]
+                sampler = ActionSampler(agents[0], {name: array[active] for name, array in arrays.items()})
     finally:
         rows.close()
-    return totals
+    ends = np.cumsum(counts).tolist()
+    return [totals[end - count:end] for count, end in zip(counts, ends)]
 
 
 def episode_return(env, act, seed) -> float:
@@ -115,7 +127,10 @@ def episode_return(env, act, seed) -> float:
 def evaluate(policy, config, episodes: int = EPISODES) -> dict:
     """Greedy evaluation of `policy` on the run `config`: a JSON-ready dict for summary.json."""
     seeds = evaluation_seeds(config, episodes)
-    returns = greedy_returns(policy, config, seeds)
+    return _result(greedy_returns(policy, config, seeds), seeds, episodes)
+
+
+def _result(returns, seeds, episodes) -> dict:
     ci = mean_ci(returns)
     return {"episodes": episodes, "mean": ci.mean, "ci": ci.half_width if ci.n > 1 else None,
             "returns": returns, "seeds": seeds}
@@ -125,10 +140,27 @@ def evaluate_run(folder, config, episodes: int = EPISODES, source=None) -> dict:
     """`evaluate` on the policy saved in run `folder` (``policy.pt``, or the file `source`, e.g. its
     ``checkpoint.pt``), loaded with the torch RNG forked: building the network draws initial
     weights, which must not move the training run's RNG."""
+    return evaluate_runs([(folder, config)], episodes, [source])[0]
+
+
+def evaluate_runs(runs, episodes: int = EPISODES, sources=None) -> list[dict]:
+    """`evaluate_run` of runs [(folder, config)] of one agent and task (`pgmj.training.loop.group_key`), their
+    episodes played as one batch where the task allows (`batched_greedy_returns`): the training loop evaluates the
+    seeds that finish in the same round together. Each run's result is the one it has alone."""
     from pgmj.training.policy_io import load_policy  # lazy: torch is imported by the agents only when evaluating
 
+    sources = sources or [None] * len(runs)
     with torch.random.fork_rng(devices=[]):
-        return evaluate(load_policy(folder if source is None else source), config, episodes)
+        policies = [load_policy(folder if source is None else source) for (folder, _), source in zip(runs, sources)]
+    seed_lists = [evaluation_seeds(config, episodes) for _, config in runs]
+    first = runs[0][1]
+    if len(runs) > 1 and steps_as_one_batch(first) and all(seed_lists):
+        with torch.no_grad(), torch.random.fork_rng(devices=[]):
+            returns = batched_greedy_returns([policy.agent for policy in policies], first, seed_lists)
+    else:
+        returns = [greedy_returns(policy, config, seeds)
+                   for policy, (_, config), seeds in zip(policies, runs, seed_lists)]
+    return [_result(own, seeds, episodes) for own, seeds in zip(returns, seed_lists)]
 
 
 def record_checkpoint(folder, config, episode: int, episodes: int = EPISODES, source=None) -> dict:
@@ -158,5 +190,5 @@ def read_checkpoints(folder) -> list[dict]:
                 for row in csv.DictReader(file)]
 
 
-__all__ = ["EPISODES", "episode_return", "evaluate", "evaluate_run", "evaluation_seeds", "greedy_returns", "read_checkpoints",
-           "record_checkpoint"]
+__all__ = ["EPISODES", "episode_return", "evaluate", "evaluate_run", "evaluate_runs", "evaluation_seeds",
+           "greedy_returns", "read_checkpoints", "record_checkpoint"]

@@ -20,7 +20,10 @@ hyper-parameters that it uses and only those, and the package versions),
 ``checkpoint.pt`` (weights, optimiser, samplers, metrics; every
 `checkpoint_every` episodes, written atomically: `--resume` and `load_policy`
 need nothing else), and, when the run ends, ``metrics.csv`` (one row an
-episode), ``policy.pt`` (the weights) and ``summary.json``. With
+episode) and ``policy.pt`` (the weights); ``summary.json``, with the final
+policy's greedy evaluation, once every seed of the batch has ended (the batch's
+evaluations are played together, `finish_runs`; a run killed before that has its
+summary made from its checkpoint when it is resumed). With
 `TrainConfig.keep_policies` (``--keep-policies``) each checkpoint's policy is kept
 too, as ``policies/episode-N.pt`` (`kept_policies`), so that a run's policy can be
 chosen among them afterwards. `wall_time` is the batch's wall clock (the seeds
@@ -70,6 +73,8 @@ __all__ = ["train", "train_seeds", "group_key", "kept_policies"]
 SAMPLER_STREAM = 0x10C5  # seed s's sampler: PCG64(SeedSequence([seed, SAMPLER_STREAM]))
 
 
+# The most envs one batch of final evaluations steps (`finish_runs`): a car's env holds its own model, 1.5 MB
+EVALUATION_ENVS = 128
 KEPT_POLICIES = "policies"  # TrainConfig.keep_policies: OUT/policies/episode-N.pt, one a checkpoint
 
 
@@ -277,11 +282,13 @@ class SeedRun:
             if self.finished:  # the final policy's: `finish` reuses it rather than play the same episodes again
                 self.final_evaluation = result
 
-    def finish(self) -> dict:
+    def finish(self, final_evaluation: dict | None = None) -> dict:
+        """summary.json, with the greedy evaluation of the final policy: `final_evaluation` where the caller
+        played it (`finish_runs`, several runs' at once), else the checkpoint's or one played here."""
         rows = self.rows
         self.summary = run_summary(self.config, rows, self.solved_at,
                                            rows[-1][5] if rows else self.wall_before)
-        final = getattr(self, "final_evaluation", None)
+        final = final_evaluation or getattr(self, "final_evaluation", None)
         self.summary["evaluation"] = final if final is not None else evaluation.evaluate_run(self.out, self.config)
         atomic_write_text(self.out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
         self.release()
@@ -380,6 +387,24 @@ def train_seeds(jobs, progress: bool = True, position: int | None = None, evalua
             raise failed_writes[0]
 
 
+def finish_runs(runs, results):
+    """`SeedRun.finish` of the runs that finished training, into `results`: the final greedy evaluations of those
+    that need one are played `EVALUATION_ENVS` envs at a time (`pgmj.training.evaluation.evaluate_runs`)."""
+    playing = [run for run in runs if getattr(run, "final_evaluation", None) is None]
+    played = {}
+    size = max(1, EVALUATION_ENVS // evaluation.EPISODES)
+    for start in range(0, len(playing) if len(playing) > 1 else 0, size):
+        part = playing[start:start + size]
+        for run in part:
+            run.wait_for_writes()
+        try:
+            played |= dict(zip(map(id, part), evaluation.evaluate_runs([(run.out, run.config) for run in part])))
+        except PolicyDiverged:  # one policy's greedy outputs: each of these runs plays its own, the error its own
+            pass
+    for run in runs:
+        results[run.index] = run.finish(played.get(id(run)))
+
+
 def rounds(active, results, total_runs, progress, position, threads=None):
     """The rounds of the seeds `active` (SeedRuns) until every one has finished or failed, into `results`.
 
@@ -421,6 +446,8 @@ def rounds(active, results, total_runs, progress, position, threads=None):
                                f"s{min(numbers)}-{max(numbers)} ×{len(numbers)}")
                             + (f" ×{N} envs" if N > 1 else ""))
     clock = time.perf_counter()
+    finishing = []  # the runs that finished training: their summaries are written at the end, their evaluations
+    # played as one batch (`finish_runs`)
 
     def narrow(keep):
         nonlocal seeds, sampler, rows
@@ -504,7 +531,7 @@ def rounds(active, results, total_runs, progress, position, threads=None):
                 run.end_episode(episode, wall, lambda b=b: seeds.seed_state(b))
                 bar.update(1)
             if run.finished:
-                results[run.index] = run.finish()
+                finishing.append(run)
                 continue
             for n, row in enumerate(rows[b].tolist()):
                 if over[b * N + n]:
@@ -516,7 +543,9 @@ def rounds(active, results, total_runs, progress, position, threads=None):
             if active:
                 narrow(keep)
         if progress and ended:  # refresh=False: tqdm redraws at its own pace, not every round
-            solved = sum(isinstance(r, dict) and r["solved"] for r in results)
+            solved = sum(isinstance(r, dict) and r["solved"] for r in results) + sum(
+                run.solved_at is not None for run in finishing)
             bar.set_postfix(progress_postfix(active, solved, total_runs), refresh=False)
     bar.close()
     envs.close()
+    finish_runs(finishing, results)

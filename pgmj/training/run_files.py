@@ -15,7 +15,7 @@ from pgmj.agents.policies import spec_from_dict
 from pgmj.training.config import TrainConfig, race_task, read_config_json
 from pgmj.training.files import TEMP_SUFFIX, atomic_write_text, load_pgmj_file, remove_stale_temp_files
 from pgmj.training import tensorboard_scalars
-from pgmj.training.adapters import make_environment
+from pgmj.training.adapters import make_environment, steps_as_one_batch, task_shape
 from pgmj.training.policy_io import CHECKPOINT_KEYS, agent_from_file, check_checkpoint, load_agent_state, require_keys
 
 METRIC_COLUMNS = ("episode", "return", "length", "running_reward", "mean100", "wall_time")
@@ -175,8 +175,10 @@ def open_run(config: TrainConfig, out: Path, extra_keys=(), extend: bool = False
 def build_run(config: TrainConfig, tensorboard=None, resuming: bool = False):
     """(environment, agent) of run `config`, as the loop starts it: torch seeded with the seed before the
     agent draws its weights; `config.init_from`'s weights copied in unless `resuming` (the checkpoint's
-    replace them). Every bad input of a new run (a wrapper, an init_from file, TensorBoard) fails here."""
-    env = make_environment(config, config.seed)
+    replace them). Every bad input of a new run (a wrapper, an init_from file, TensorBoard) fails here. The
+    environment is the run's own adapter where the loop steps adapters, else its task's `TaskShape` (the batch
+    builds the envs)."""
+    env = task_shape(config) if steps_as_one_batch(config) else make_environment(config, config.seed)
     torch.manual_seed(config.seed)
     agent = make_agent(config.agent, config.agent_config, env.observation_size, env.action_spec)
     if config.init_from is not None and not resuming:
