@@ -2,14 +2,21 @@
 
     python scripts/bench_train.py [--seeds 10] [--workers 2] [--out runs/bench_train]
     python scripts/bench_train.py --issue [--seeds 10] [--workers 2] [--episodes 2000]
-    python scripts/bench_train.py --throughput   # issue 14's table (scripts/bench_throughput.py), also printed last
+    python scripts/bench_train.py --profile [--task cartpole/balance_v0] [--agent ppo] [--seeds 25] [--episodes 150]
 
 By default it runs `actor-critic:paper` (the seed's Keras example, the
 reference, in the same process pool) and `ppo` (pgmj's best) over the same
 seeds with `--workers` processes (torch on one thread each), prints the
 episodes-to-solve and wall-clock table with the ppo/paper ratios, then profiles
-one seed of ppo in this process: where the time goes (env step, acting
-forward, updates, the rest).
+25 seeds of ppo in this process.
+
+``--profile`` only profiles: `--seeds` seeds of `--agent` on `--task` trained as one batch in this process, the
+physics on this thread (as each worker of ``pgmj compare --workers 2`` trains its half of the seeds), and prints
+where the CPU time goes: the physics (`mujoco.mj_step`), the rest of the env step (the task's rules and the step's
+bookkeeping, `pgmj.tasks.vector.EnvBatch.step`), acting (`pgmj.agents.stacked.ActionSampler.act`), learning (the
+agents' updates), checkpoints (`SeedRun.save`), the final greedy evaluations (`finish_runs`) and the rest (the
+loop, start-up of the batch); and the env steps per CPU second beside the physics' own rate. Training throughput
+against `mujoco.rollout` and an older revision, whole commands: `scripts/bench_throughput.py`.
 
 ``--issue`` prints issue 10's table instead: every agent of `ISSUE_AGENTS` over
 the seeds on MuJoCo's ``cartpole/balance_v0`` and Gym's analytic
@@ -30,12 +37,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pgmj.training import adapters as environments
-from pgmj.agents import PPO
 from pgmj.training.compare import read_run, run_seeds, summarise
 from pgmj.training.stats import censored_median_ci
 from pgmj.training.config import TrainConfig
-from pgmj.training.loop import train
 from pgmj.training.run_files import read_metrics
 
 # Issue 10, section 3: (agent, what the paper or its sources report for it).
@@ -66,32 +70,76 @@ def sweep(agent, seeds, workers, out, episodes):
     return run_seeds(jobs, workers=workers, log=None)
 
 
-def profile(seed, episodes):
-    """Times env.step, agent.act and agent.update inside one in-process training run."""
-    totals = {"env step": 0.0, "act (no-grad forward)": 0.0, "update (batched)": 0.0}
-    counts = {key: 0 for key in totals}
+PARTS = ("physics (mj_step)", "env step: rules, bookkeeping", "acting", "learning", "checkpoints",
+         "final greedy evaluation")
 
-    def timed(function, key):
+
+def profile(task, agent, seeds, episodes):
+    """CPU seconds of each of `PARTS` while `seeds` seeds of `agent` train on `task` in this process as one batch
+    (the physics on this thread), the whole run's, and its env steps (the greedy evaluation's not counted)."""
+    import mujoco
+
+    from pgmj.agents.seeds import SeedAgent
+    from pgmj.agents.stacked import ActionSampler
+    from pgmj.tasks.vector import EnvBatch
+    from pgmj.training import loop
+    from pgmj.training.loop import train_seeds
+
+    totals = dict.fromkeys(PARTS, 0.0)
+    evaluating = [False]  # the steps and acts of the final evaluations count as the evaluations'
+    evaluation = "final greedy evaluation"
+
+    def timed(owner, name, key):
+        function = getattr(owner, name)
+
         def wrapper(*args, **kwargs):
-            start = time.perf_counter()
-            result = function(*args, **kwargs)
-            totals[key] += time.perf_counter() - start
-            counts[key] += 1
-            return result
-        return wrapper
+            if evaluating[0]:
+                return function(*args, **kwargs)
+            start, evaluating[0] = time.process_time(), key == evaluation
+            try:
+                return function(*args, **kwargs)
+            finally:
+                evaluating[0] = False
+                totals[key] += time.process_time() - start
+        setattr(owner, name, wrapper)
+        return owner, name, function
 
-    originals = (environments.DmEnvironment.step, PPO.act, PPO.update)
-    environments.DmEnvironment.step = timed(originals[0], "env step")
-    PPO.act = timed(originals[1], "act (no-grad forward)")
-    PPO.update = timed(originals[2], "update (batched)")
-    folder = Path(tempfile.mkdtemp(prefix="pgmj_bench_"))
+    def physics_step(model, data, nstep=1, _step=mujoco.mj_step):
+        if evaluating[0]:
+            return _step(model, data, nstep)
+        start = time.process_time()
+        _step(model, data, nstep)
+        totals["physics (mj_step)"] += time.process_time() - start
+
+    patched = [timed(EnvBatch, "step", "env step: rules, bookkeeping"), timed(ActionSampler, "act", "acting"),
+               timed(SeedAgent, "update", "learning"), timed(loop.SeedRun, "save", "checkpoints"),
+               timed(loop, "finish_runs", evaluation), (mujoco, "mj_step", mujoco.mj_step)]
+    mujoco.mj_step = physics_step
+    folder = Path(tempfile.mkdtemp(prefix="pgmj_profile_"))
+    jobs = [(TrainConfig(task=task, agent=agent, seed=seed, episodes=episodes, criterion="none"), folder / f"s{seed}")
+            for seed in range(seeds)]
+    start = time.process_time()
     try:
-        summary = train(TrainConfig(agent="ppo", seed=seed, episodes=episodes, until_solved=True), folder / "run",
-                        progress=False)
+        train_seeds(jobs, progress=False, threads=1)
+        cpu = time.process_time() - start
+        steps = int(sum(read_metrics(out, "length").sum() for _, out in jobs))
     finally:
-        environments.DmEnvironment.step, PPO.act, PPO.update = originals
+        for owner, name, function in patched:
+            setattr(owner, name, function)
         shutil.rmtree(folder, ignore_errors=True)
-    return summary, totals, counts
+    return totals, cpu, steps
+
+
+def print_profile(task, agent, seeds, episodes):
+    totals, cpu, steps = profile(task, agent, seeds, episodes)
+    totals["env step: rules, bookkeeping"] -= totals["physics (mj_step)"]  # what the step adds to its physics
+    physics = totals["physics (mj_step)"]
+    print(f"profile: {seeds} seeds of {agent} on {task}, {episodes} episodes, one process, the physics on its thread: "
+          f"{steps} env steps in {cpu:.2f} CPU s, {steps / cpu / 1e3:.1f}k steps per CPU s "
+          f"(the physics alone: {steps / physics / 1e3:.1f}k, ratio {physics / cpu:.2f})")
+    print(f"| {'part':30} | CPU s  | share  |\n|{'-' * 32}|--------|--------|")
+    for key, seconds in [*totals.items(), ("the rest: loop, batch start-up", cpu - sum(totals.values()))]:
+        print(f"| {key:30} | {seconds:6.2f} | {100 * seconds / cpu:5.1f}% |")
 
 
 def main(argv=None):
@@ -102,18 +150,16 @@ def main(argv=None):
                         help="the cap per run (default 1000; 2000 with --issue)")
     parser.add_argument("--out", default="runs/bench_train")
     parser.add_argument("--issue", action="store_true", help="issue 10's table (ISSUE_AGENTS on ISSUE_TASKS)")
-    parser.add_argument("--throughput", action="store_true",
-                        help="only issue 14's table: env steps/s, seeds alone beside seeds batched, every agent")
+    parser.add_argument("--profile", action="store_true", help="only the profile: where a batch's CPU time goes")
+    parser.add_argument("--task", default="cartpole/balance_v0", help="--profile's task")
+    parser.add_argument("--agent", default="ppo", help="--profile's agent")
     parser.add_argument("--table-only", action="store_true", help="with --issue: print the table of the runs "
                         "finished so far, run nothing")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(args.out)
-    if args.throughput:  # issue 14: seeds alone beside batched (scripts/bench_throughput.py)
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from bench_throughput import throughput_table
-
-        throughput_table()
+    if args.profile:
+        print_profile(args.task, args.agent, args.seeds, args.episodes or 150)
         return 0
     if args.issue:
         issue_table(args.seeds, args.workers, out / "issue10", args.episodes or 2000, only_table=args.table_only)
@@ -141,16 +187,9 @@ def main(argv=None):
         print(f"ratio ppo/paper: episodes {ppo[0].median.value / paper[0].median.value:.2f}, "
               f"wall to solve {ppo[1] / paper[1]:.2f}")
 
-    summary, totals, counts = profile(0, episodes)
-    wall = summary["wall_time"]
-    print(f"\nprofile, ppo, seed 0, one process: {summary['episodes_to_solve']} episodes, {wall:.2f} s")
-    for key, seconds in totals.items():
-        print(f"  {key:24} {seconds:7.2f} s {100 * seconds / wall:5.1f}%  {counts[key]:7d} calls "
-              f"{1e6 * seconds / max(counts[key], 1):8.1f} µs/call")
-    rest = wall - sum(totals.values())
-    print(f"  {'loop, metrics, files':24} {rest:7.2f} s {100 * rest / wall:5.1f}%")
     print()
-    return main(["--throughput"])  # issue 14: seeds alone beside batched
+    print_profile("cartpole/balance_v0", "ppo", 25, 150)
+    return 0
 
 
 def _cell(row):
