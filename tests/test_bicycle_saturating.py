@@ -8,6 +8,7 @@ import pytest
 from pgmj.reference import limit, single_track
 from pgmj.reference.bicycle import G
 from pgmj.tasks import bicycle, load
+from pgmj.tasks.base import PhysicsBlowupWarning
 
 CAR = bicycle.CAR
 MODEL = bicycle.MODELS["stl"]
@@ -109,5 +110,6 @@ def test_the_race_speed_follows_the_task_reference_and_a_blowup_ends_with_discou
     print(f"after 1 s at 2 m/s²: speed {env.physics.speed():.4f} m/s, s_ref {env.task.speed_reference:.4f} m/s")
     assert env.physics.speed() == pytest.approx(env.task.speed_reference, abs=0.02)
     env.physics.place(0.0, 0.0, math.nan, 1.0, 0.0)
-    timestep = env.step(np.array([0.0, 0.0]))
-    assert timestep.last() and timestep.discount == 0.0
+    with pytest.warns(PhysicsBlowupWarning, match="equations"):  # the MuJoCo car's rule: it warns
+        timestep = env.step(np.array([0.0, 0.0]))
+    assert timestep.last() and timestep.discount == 0.0 and timestep.reward == 0.0

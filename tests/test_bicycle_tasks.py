@@ -9,6 +9,7 @@ import pytest
 import pgmj  # noqa: F401  (registers the ids)
 from pgmj.drivers.centreline import CentrelinePurePursuit as PurePursuit
 from pgmj.tasks import bicycle, load
+from pgmj.tasks.base import PhysicsBlowupWarning
 
 
 @pytest.mark.parametrize("task", ["lane", "lane_continuous", "race"])
@@ -69,8 +70,9 @@ def test_pure_pursuit_laps_the_kinematic_race_and_the_state_blowup_ends_with_dis
     assert timestep.discount == 0.0 and env.task.step_info()["laps"] == 1 and env.task.step_info()["is_success"]
     env.reset()
     env.physics.place(0.0, 0.0, math.nan, 1.0, 0.0)
-    timestep = env.step(np.array([0.0, 0.0]))
-    assert timestep.last() and timestep.discount == 0.0
+    with pytest.warns(PhysicsBlowupWarning, match="equations"):  # the MuJoCo car's rule: it warns
+        timestep = env.step(np.array([0.0, 0.0]))
+    assert timestep.last() and timestep.discount == 0.0 and timestep.reward == 0.0
 
 
 @pytest.mark.parametrize("gym_id", ["pgmj/BicycleLane-v0", "pgmj/BicycleRace-v0"])

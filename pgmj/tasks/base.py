@@ -10,6 +10,15 @@ two places where dm_control's loop is wrong for pgmj's tasks:
 - A physics blow-up (a non-finite state, or a MuJoCo instability warning) ends
   the episode with discount 0, reward 0 and the last finite observation, and
   issues a `PhysicsBlowupWarning`. It never yields a NaN observation.
+
+The step's bookkeeping is written once here, for the single env and every env of the batch
+(`pgmj.tasks.vector`), and for the bicycle worlds (`pgmj.tasks.bicycle`) where it applies:
+
+| part             | its one home                                                                                  |
+|------------------|-----------------------------------------------------------------------------------------------|
+| physics step     | `MjStep.advance`: the slip tyre's update (`pgmj.tasks.tyre`), ``mj_step`` × the substeps, MuJoCo's instability counters read; `MjStep.begin` takes their baseline at an episode's start |
+| blow-up          | `blowup`: the `PhysicsBlowupWarning` (which env or envs, their time) and the outcome: reward 0, discount 0, the last finite observation |
+| time limit       | `at_time_limit`: steps ≥ the limit; a termination on that step wins (discount 0)                |
 """
 
 import math
@@ -45,6 +54,58 @@ class Physics(engine.Physics):
 
 class PhysicsBlowupWarning(RuntimeWarning):
     """The simulation produced a non-finite or unstable state; the episode was ended."""
+
+
+def blowup(last_observation, where: str, time, stacklevel: int = 1) -> tuple:
+    """The blow-up rule, for every engine: warns a `PhysicsBlowupWarning` naming `where` (the task and its env or
+    envs) and `time` (s: a number, or one an env), and returns the outcome (reward 0.0, discount 0.0,
+    `last_observation`): the episode ends (Gymnasium: ``terminated``) on the last finite observation. `stacklevel`
+    counts from the caller, as `warnings.warn`'s does."""
+    times = f"{time:.3f}" if isinstance(time, numbers.Real) else "[" + ", ".join(f"{t:.3f}" for t in time) + "]"
+    warnings.warn(f"physics blow-up of {where} at t={times} s: the state is not finite or MuJoCo reported an "
+                  "instability; the episode ends", PhysicsBlowupWarning, stacklevel=stacklevel + 1)
+    return 0.0, 0.0, last_observation
+
+
+def at_time_limit(steps, limit):
+    """The time limit's rule, for every engine: an episode of `steps` control steps (an int, or an array of one an
+    env) reaches its limit of `limit` steps (math.inf: none) when steps ≥ limit. A termination on that step wins:
+    discount 0 (`TransitionSteps._outcome`; the batch reports it ``terminated``, and ``truncated`` as Gymnasium's
+    TimeLimit does)."""
+    return steps >= limit
+
+
+class MjStep:
+    """One control step of a MuJoCo env's physics, for the single env and every env of the batch.
+
+    `model`, `data`: the raw mujoco structs; `sub_steps`: physics steps a control step; `tyre`: the slip car's
+    `pgmj.tasks.tyre.LoadFollowingTyre` of this model and data, or None. `begin` at an episode's start (after
+    the reset's forward), then `advance` once a control step, after the task has written the controls (the
+    tyre's update reads the last substep's loads and state, not the controls).
+    """
+
+    __slots__ = ("model", "data", "sub_steps", "tyre", "_counters", "_instabilities")
+
+    def __init__(self, model, data, sub_steps: int, tyre=None):
+        self.model, self.data, self.sub_steps, self.tyre = model, data, int(sub_steps), tyre
+        self._counters = data.warning.number[INSTABILITY_SLICE]  # a view of MuJoCo's counters
+        self.begin()
+
+    def begin(self):
+        """The counters' baseline: MuJoCo's instability counters only grow until the next reset, so one running
+        total is enough."""
+        self._instabilities = sum(self._counters.tolist())
+
+    def advance(self) -> bool:
+        """The tyre's update (if any), ``mj_step`` × `sub_steps`; True when MuJoCo's instability counters grew."""
+        if self.tyre is not None:
+            self.tyre.update()
+        mujoco.mj_step(self.model, self.data, self.sub_steps)
+        count = sum(self._counters.tolist())
+        if count > self._instabilities:
+            self._instabilities = count
+            return True
+        return False
 
 
 def check_discrete_action(action, spec: specs.DiscreteArray) -> int:
@@ -243,7 +304,7 @@ class TransitionSteps:
             observation = control.flatten_observation(observation)
         self._last_observation = observation
         discount = task.get_termination(physics)
-        if discount is None and self._step_count >= self._step_limit:
+        if discount is None and at_time_limit(self._step_count, self._step_limit):
             discount = 1.0
         return reward, discount, observation
 
@@ -270,13 +331,13 @@ class Environment(TransitionSteps, control.Environment):
         self._bind_raw()
 
     def _bind_raw(self):
-        data = self._physics.data.ptr
-        self._model_ptr, self._data_ptr = self._physics.model.ptr, data
+        physics = self._physics
+        data = physics.data.ptr
+        self._model_ptr, self._data_ptr = physics.model.ptr, data
         self._qpos, self._qvel = data.qpos, data.qvel
         self._warning_numbers = data.warning.number  # a view of MuJoCo's counters
-        self._instability_counters = self._warning_numbers[INSTABILITY_SLICE]
+        self._mj_step = MjStep(self._model_ptr, data, self._n_sub_steps, getattr(physics, "tyre", None))
         self._last_observation = None
-        self._instabilities = sum(self._instability_counters.tolist())
 
     def reset(self):
         """dm_control's reset, inline: mj_resetData, the task's ``initialize_episode``, mj_forward without
@@ -300,8 +361,7 @@ class Environment(TransitionSteps, control.Environment):
         if self._flat_observation:
             observation = control.flatten_observation(observation)
         self._last_observation = observation
-        # MuJoCo's warning counters only grow between resets, so one running total is enough.
-        self._instabilities = sum(self._instability_counters.tolist())
+        self._mj_step.begin()
         return dm_env.TimeStep(_FIRST, None, None, observation)
 
     def _forward_without_actuation(self):
@@ -311,14 +371,6 @@ class Environment(TransitionSteps, control.Environment):
         mujoco.mj_forward(self._model_ptr, self._data_ptr)
         opt.disableflags = flags
 
-    def _unstable(self) -> bool:
-        count = sum(self._instability_counters.tolist())
-        if count > self._instabilities:
-            self._instabilities = count
-            return True
-        # a sum is finite iff every term is
-        return not math.isfinite(sum(self._qpos.tolist()) + sum(self._qvel.tolist()))
-
     def transition(self, action):
         """One control step from the state `reset` or the last step left: (reward, discount, observation), where
         discount is None while the episode goes on, 0.0 when it terminates (a physics blow-up included, with reward
@@ -326,13 +378,11 @@ class Environment(TransitionSteps, control.Environment):
         the physics is touched. It does not start a new episode: `step` does that after a last step."""
         task, physics = self._task, self._physics
         task.before_step(action, physics)
-        mujoco.mj_step(self._model_ptr, self._data_ptr, self._n_sub_steps)
+        unstable = self._mj_step.advance()
         self._step_count += 1
-        if self._unstable():
-            warnings.warn(f"physics blow-up at t={self._data_ptr.time:.3f} s: the state is not finite "
-                          f"or MuJoCo reported an instability; the episode ends", PhysicsBlowupWarning,
-                          stacklevel=3)
-            return 0.0, 0.0, self._last_observation
+        # a sum is finite iff every term is
+        if unstable or not math.isfinite(sum(self._qpos.tolist()) + sum(self._qvel.tolist())):
+            return blowup(self._last_observation, type(task).__name__, self._data_ptr.time, stacklevel=3)
         return self._outcome(task, physics)
 
 

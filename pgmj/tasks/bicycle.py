@@ -24,8 +24,9 @@ over the rows of states (N, size), here handed the (size, N) states' transposed 
 RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
 per-call overhead: one env of each world steps 3-10× faster than when the equations were numpy over arrays), and
 `BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
-``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0 if the state stops
-being finite (`BicycleEnvironment`).
+``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0, reward 0 and a
+`PhysicsBlowupWarning` if the state stops being finite (`BicycleEnvironment`: the MuJoCo car's rule, one home in
+`pgmj.tasks.base.blowup`).
 """
 
 import contextlib
@@ -303,9 +304,9 @@ class BicycleEnvPhysics(control.Physics):
 class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
     """dm_control's Environment over the equations, with pgmj's order at the end of a step (termination before
     the time limit) and its blow-up rule: a state that stops being finite ends the episode with discount 0,
-    reward 0 and the last finite observation (`pgmj.tasks.base.Environment`). Its physics is one env of a
-    `BicyclePhysics`: `pgmj.tasks.vector.EnvBatch` steps N of them as one batch (`command`, then the batch's
-    step, then `outcome`)."""
+    reward 0 and the last finite observation, with a `PhysicsBlowupWarning` (`pgmj.tasks.base.blowup`, the MuJoCo
+    car's rule). Its physics is one env of a `BicyclePhysics`: `pgmj.tasks.vector.EnvBatch` steps N of them as one
+    batch (`command`, then the batch's step, then `outcome`)."""
 
     def reset(self):
         timestep = super().reset()
@@ -319,9 +320,11 @@ class BicycleEnvironment(pgmj_base.TransitionSteps, control.Environment):
     def outcome(self):
         """The second half of `transition`, once the physics stepped: (reward, discount, observation)."""
         self._step_count += 1
-        if not self._physics.finite():
-            return 0.0, 0.0, self._last_observation
-        return self._outcome(self._task, self._physics)
+        physics = self._physics
+        if not physics.finite():
+            return pgmj_base.blowup(self._last_observation, f"{type(self._task).__name__} on the {physics.model} "
+                                    f"equations (env {physics.i})", physics.time(), stacklevel=4)
+        return self._outcome(self._task, physics)
 
     def transition(self, action):
         """One control step: (reward, discount, observation), as `pgmj.tasks.base.Environment.transition`."""

@@ -21,8 +21,9 @@ How the bicycle inputs (a, φ) drive the car, each control step of dt:
   that close to 0 is 0, so a stopped car stays stopped), to the drive shaft's speed servo as
   s_ref·`vehicle.drive_shaft_ratio`(φ_ref) (its mid-step value, so the servo does not lead the feed-forward).
 - Tyre (slip car): each wheel's hinge spring is set from its own load, once a
-  control step, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
-  None on the rigid car).
+  control step before its substeps, by the model's `pgmj.tasks.tyre.LoadFollowingTyre` (``Physics.tyre``;
+  None on the rigid car), updated by the control step itself (`pgmj.tasks.base.MjStep.advance`, the single
+  env's and each env's of the batch), not by `Physics.command`.
 
 Lane action convention (one home: `LANE_STEER_BY_ACTION`): action 0 steers full
 left (φ = +0.4189 rad), action 1 full right. This mirrors cart-pole's 0 = push
@@ -178,6 +179,8 @@ class Physics(pgmj_base.Physics):
 
     # --- commands -------------------------------------------------------
     def command(self, steer_ref: float, accel: float, speed_ref: float):
+        """The actuators' controls for φ_ref, a and the drive servo's reference speed (the module doc); the tyre
+        is updated by the control step (`pgmj.tasks.base.MjStep`), not here."""
         dl, dr = vehicle.ackermann_angles(steer_ref, CAR)
         ctrl = self._ctrl
         ctrl[self._act_steer[0]], ctrl[self._act_steer[1]] = dl, dr
@@ -185,8 +188,6 @@ class Physics(pgmj_base.Physics):
         ctrl[self._act_speed] = speed_ref * vehicle.drive_shaft_ratio(steer_ref, CAR)  # the four wheels' mean speed
         if self._act_split is not None:  # the front axle's share χ of m·a: χ − ½ of it moved from the rear (a = 0: none)
             ctrl[self._act_split] = (vehicle.front_drive_share(accel, CAR) - (1 - CAR.drive_rear_share)) * accel
-        if self.tyre is not None:
-            self.tyre.update()
 
     def place(self, x, y, theta, speed, steer):
         """Puts the car at rear-axle pose (x, y, θ), rolling at `speed` with wheels at the

@@ -20,6 +20,10 @@ model's own ``jnt_stiffness`` (per model: nothing process-wide such as ``mjcb_pa
   ``tyre_load_lag``; F_max keeps the explicit spring stable) and m_w·g (the wheel's weight: the spring
   carries only the part of the contact's lateral force that does not accelerate the wheel itself),
   so the model carries its tyre and a model without them (the rigid car) gets no tyre object.
+
+`update` has one caller, the control step (`pgmj.tasks.base.MjStep.advance`, before the substeps), for the single
+env and each env of the batch (`pgmj.tasks.vector`, a model copy an env); `reset` puts the springs back at an
+episode's start (`pgmj.tasks.f1tenth.Physics.place`), undoing any update.
 """
 
 import math

@@ -28,7 +28,6 @@ would not step as the single env does; and per env, the Python call of mj_step c
 import copy
 import math
 import os
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium
@@ -37,7 +36,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pgmj.tasks.base import INSTABILITY_SLICE, Environment, PhysicsBlowupWarning, check_actions
+from pgmj.tasks.base import Environment, MjStep, at_time_limit, blowup, check_actions
 from pgmj.tasks.gym_env import space_of
 from pgmj.tasks.tyre import LoadFollowingTyre
 
@@ -66,15 +65,15 @@ class BatchedEngine:
         has_tyre = getattr(physics, "tyre", None) is not None
         self._models = [copy.copy(self._model) if has_tyre else self._model for _ in range(num_envs)]
         self._datas = [mujoco.MjData(model) for model in self._models]
-        self._tyres = [LoadFollowingTyre(m, d) for m, d in zip(self._models, self._datas)] if has_tyre else None
+        # each env's control step (`pgmj.tasks.base.MjStep`: its tyre's update, the substeps, the instability count)
+        self._steps = [MjStep(m, d, self._sub_steps, LoadFollowingTyre(m, d) if has_tyre else None)
+                       for m, d in zip(self._models, self._datas)]
         self._variables = [[] for _ in range(num_envs)]  # each env's task.episode_variables()
         model = self._model
         # qpos and qvel of every env, side by side: one mj_getState a step writes an env's row
         self._state = np.zeros((num_envs, model.nq + model.nv))
         self._qpos, self._qvel = self._state[:, :model.nq], self._state[:, model.nq:]
         self._ctrl = np.zeros((num_envs, model.nu))
-        self._counters = [data.warning.number[INSTABILITY_SLICE] for data in self._datas]
-        self._instabilities = [0] * num_envs
         self._unstable = np.zeros(num_envs, bool)
         use_pool = threads > 1 and num_envs >= POOL_MIN_ENVS
         self._threads = threads if use_pool else 1
@@ -85,27 +84,24 @@ class BatchedEngine:
         template.task.random = random
         observation = flat_observation(template.reset().observation)
         mujoco.mj_copyData(self._datas[i], self._model, self._template_data)
-        if self._tyres is not None:
-            self._tyres[i].reset()  # the springs at the static load, as the template's reset left its own
+        step = self._steps[i]
+        if step.tyre is not None:
+            step.tyre.reset()  # the springs at the static load, as the template's reset left its own
         self._variables[i] = template.task.episode_variables()
         mujoco.mj_getState(self._model, self._datas[i], self._state[i], _QPOS_QVEL)
-        self._instabilities[i] = sum(self._counters[i].tolist())
+        step.begin()
         return observation
 
     def _step_rows(self, rows):
-        models, sub_steps, datas, ctrl, state = self._models, self._sub_steps, self._datas, self._ctrl, self._state
-        counters, instabilities, unstable, tyres = self._counters, self._instabilities, self._unstable, self._tyres
-        set_state, get_state, step = mujoco.mj_setState, mujoco.mj_getState, mujoco.mj_step
+        models, datas, steps, ctrl, state, unstable = (self._models, self._datas, self._steps, self._ctrl,
+                                                       self._state, self._unstable)
+        set_state, get_state = mujoco.mj_setState, mujoco.mj_getState
         for i in rows:
             model, data = models[i], datas[i]
-            if tyres is not None:
-                tyres[i].update()
             set_state(model, data, ctrl[i], _CTRL)
-            step(model, data, sub_steps)
+            if steps[i].advance():
+                unstable[i] = True
             get_state(model, data, state[i], _QPOS_QVEL)
-            count = sum(counters[i].tolist())
-            if count > instabilities[i]:
-                instabilities[i], unstable[i] = count, True
 
     def step(self, rows: np.ndarray, actions):
         """(observations, rewards, terminated, ended by the task with discount 1: none) of the envs `rows` after one
@@ -129,11 +125,11 @@ class BatchedEngine:
         if unstable.any() or not finite:
             blown = unstable | ~np.isfinite(self._state[rows]).all(axis=1)
             self._unstable[rows] = False
-            # the single env's rule: discount 0, reward 0, the last finite observation
-            observations[blown] = self.last_observations[rows[blown]]
-            rewards[blown], terminated = 0.0, terminated | blown
-            warnings.warn(f"physics blow-up in envs {rows[blown].tolist()}: the state is not finite or MuJoCo "
-                          "reported an instability; those episodes end", PhysicsBlowupWarning, stacklevel=3)
+            envs = rows[blown].tolist()
+            reward, discount, observations[blown] = blowup(
+                self.last_observations[rows[blown]], f"{type(task).__name__} in envs {envs} of a batch",
+                [self._datas[i].time for i in envs], stacklevel=3)
+            rewards[blown], terminated = reward, terminated | blown  # discount 0: terminated
         return observations, rewards, terminated, np.zeros(len(rows), bool)
 
     def close(self):
@@ -238,6 +234,7 @@ class EnvBatch:
         if env_kwargs is not None and len(env_kwargs) != num_envs:
             raise ValueError(f"env_kwargs must give {num_envs} envs' keyword arguments, got {len(env_kwargs)}")
         self.num_envs, self.max_episode_steps = int(num_envs), max_episode_steps
+        self._step_limit = math.inf if max_episode_steps is None else int(max_episode_steps)
         task_kwargs = {**task_kwargs, "time_limit": math.inf}  # the limit is this batch's (`max_episode_steps`)
         template = load(domain, task, task_kwargs=task_kwargs)
         self.action_spec, self.observation_spec = template.action_spec(), template.observation_spec()
@@ -287,8 +284,7 @@ class EnvBatch:
         steps = self.steps[rows] + 1
         self.steps[rows] = steps
         self.steps_taken += len(rows)
-        limit = self.max_episode_steps
-        truncated = finished | (steps >= limit) if limit is not None else finished  # with a termination, as TimeLimit
+        truncated = finished | at_time_limit(steps, self._step_limit)  # with a termination too, as TimeLimit
         self.observations[rows] = observations
         return observations, rewards, terminated, truncated
 
