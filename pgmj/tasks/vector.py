@@ -126,10 +126,10 @@ class BatchedEngine:
             blown = unstable | ~np.isfinite(self._state[rows]).all(axis=1)
             self._unstable[rows] = False
             envs = rows[blown].tolist()
-            reward, discount, observations[blown] = blowup(
+            reward, _, observations[blown] = blowup(  # its discount 0: terminated
                 self.last_observations[rows[blown]], f"{type(task).__name__} in envs {envs} of a batch",
                 [self._datas[i].time for i in envs], stacklevel=3)
-            rewards[blown], terminated = reward, terminated | blown  # discount 0: terminated
+            rewards[blown], terminated = reward, terminated | blown
         return observations, rewards, terminated, np.zeros(len(rows), bool)
 
     def close(self):
