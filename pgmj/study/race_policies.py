@@ -197,10 +197,11 @@ def chosen_policy(out, selected: dict) -> str:
 
 
 def in_processes(calls, workers: int, description: str, unit: str = "drive") -> list:
-    """[function(*arguments)] of `calls` [(function, arguments)], in order: in `workers` spawned processes, or in
-    this one for one worker (the same results: each drive has its own starts and seeds)."""
+    """[function(*arguments)] of `calls` [(function, arguments)], in order: in `workers` processes
+    (`pgmj.training.pool.pool_context`), or in this one for one worker (the same results: each drive has its own
+    starts and seeds)."""
     from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from pgmj.training.pool import pool_context
 
     from pgmj.training.progress import progress_bar
 
@@ -211,7 +212,7 @@ def in_processes(calls, workers: int, description: str, unit: str = "drive") -> 
             results.append(function(*arguments))
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as executor:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as executor:
             for future in [executor.submit(function, *arguments) for function, arguments in calls]:
                 results.append(future.result())
                 bar.update(1)

@@ -190,7 +190,7 @@ def section(out, budget, seeds, workers=1) -> dict:
     in `workers` processes (each policy's drives have their own seeds, so the figures do not depend on them),
     and the references."""
     from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from pgmj.training.pool import pool_context
 
     from pgmj.study.plan import CONTINUOUS_AGENTS, DISCRETE_AGENTS, TRANSFER_SOURCE, run_folder
     from pgmj.drivers.racing_line import track_floors
@@ -202,7 +202,7 @@ def section(out, budget, seeds, workers=1) -> dict:
     pairs = [pair for pair in pairs if pair in planned]
     jobs = [(source, agent, seed) for source, agent in pairs for seed in range(seeds)
             if (run_folder(out, source, agent, seed) / "policy.pt").is_file()]
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as executor:
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=pool_context()) as executor:
         futures = {job: executor.submit(policy_outcomes, str(run_folder(out, *job)), TEST_TRACKS) for job in jobs}
         references_future = executor.submit(references, TRAIN_TRACKS, TEST_TRACKS)
         results = {job: future.result() for job, future in futures.items()}

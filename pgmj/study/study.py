@@ -165,10 +165,10 @@ def validation_section(out, budget, workers=1):
             _report_check(name, results[name])
         return results
     from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from pgmj.training.pool import pool_context
 
     progress.write(f"validate {', '.join(names)} ({min(workers, len(names))} processes) ...")
-    with ProcessPoolExecutor(max_workers=min(workers, len(names)), mp_context=get_context("spawn")) as executor:
+    with ProcessPoolExecutor(max_workers=min(workers, len(names)), mp_context=pool_context()) as executor:
         futures = {name: executor.submit(validate_one, name, budget.validation_args[name], str(out))
                    for name in sorted(names, key=lambda name: name != "video")}
         results = {name: futures[name].result() for name in names}  # the plan's order, for the report
@@ -278,7 +278,7 @@ def zero_shot_section(out, budget, seeds, workers=1):
     """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales; the
     policies evaluated in `workers` processes (the same figures as one: each evaluation has its own seeds)."""
     from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from pgmj.training.pool import pool_context
 
     from pgmj.study.transfer import ZERO_SHOT
 
@@ -290,7 +290,7 @@ def zero_shot_section(out, budget, seeds, workers=1):
     jobs = [job for job in jobs if (job[2] / "policy.pt").is_file()]
     bar = progress_bar(total=len(jobs), desc="zero-shot", unit="policy")
     results = {}
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as executor:
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=pool_context()) as executor:
         futures = {executor.submit(zero_shot_returns, str(folder), pair[1], budget.evaluation_episodes, seed):
                    (pair, seed) for pair, seed, folder in jobs}
         for future in futures:

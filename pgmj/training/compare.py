@@ -3,7 +3,7 @@
     pgmj compare --task cartpole/balance_v0 --agents actor-critic:paper,ppo,linear-reinforce:as-written --seeds 10 --out runs/cmp
 
 Each (agent, seed) is one `pgmj.training.loop` run in ``OUT/AGENT-PRESET/seedS``, run in
-parallel processes (spawn); running the same command again resumes unfinished
+parallel processes (`pgmj.training.pool`); running the same command again resumes unfinished
 runs and reuses finished ones. An agent may name its preset: ``actor-critic:paper``.
 It writes ``OUT/table.csv``, ``OUT/table.md`` and ``OUT/curves.png``.
 
@@ -45,7 +45,7 @@ def parse_agents(text: str) -> list[tuple[str, str]]:
 
 
 def run_seeds(configs_and_folders, workers: int = 2, log=print, tensorboard=None) -> list[dict]:
-    """Runs (TrainConfig, folder) jobs in `workers` spawned processes (`pgmj.training.pool`); returns their
+    """Runs (TrainConfig, folder) jobs in `workers` processes (`pgmj.training.pool`); returns their
     summaries in order, and raises the first failure's error.
 
     `tensorboard`: a folder for every run's TensorBoard scalars (`pgmj.training.tensorboard_scalars`)."""

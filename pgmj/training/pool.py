@@ -8,7 +8,7 @@ folder that holds the same run and returns at once for a finished one. A job tha
 
 | backend | how                                                                                  |
 |---------|--------------------------------------------------------------------------------------|
-| local   | a spawn-context process pool of ``workers`` processes on this machine               |
+| local   | a process pool of ``workers`` processes on this machine, each forked from one server process that imported the training modules once (`pool_context`: "forkserver"; "spawn" where the platform has none) |
 | ray     | one Ray task per job (1 CPU each); ``ray.init(address=...)`` from ``--ray-address`` or RAY_ADDRESS, else a local Ray instance of ``workers`` CPUs |
 
 Runs are deterministic per seed on CPU, so both backends give the same metrics.
@@ -131,6 +131,22 @@ def physics_threads(backend: str, workers: int) -> int | None:
     return max(1, len(os.sched_getaffinity(0)) // workers)
 
 
+# What a worker imports to train: the forkserver imports these once, and each worker is forked from it.
+WORKER_MODULES = ("pgmj.training.pool", "pgmj.training.loop", "pgmj.tasks.vector")
+
+
+def pool_context():
+    """The local pool's multiprocessing context: "forkserver", its server preloading `WORKER_MODULES`, so that a
+    worker starts in milliseconds where a spawned one imports torch, MuJoCo and dm_control again (about 2 s of CPU
+    each: a 4-seed ``pgmj compare --workers 2`` of reinforce:paper took 10.2 s spawned, 5.6 s forked); "spawn" where
+    the platform has no forkserver (Windows). The server forks before any torch op or thread of pgmj's has run."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(WORKER_MODULES))
+    return context
+
+
 def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
              evaluate_checkpoints=False, tensorboard=None, progress=True, report=None) -> list[dict]:
     """Runs [(TrainConfig, folder)]; returns their results in order (dicts: folder, ok, summary or error).
@@ -165,7 +181,7 @@ def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="ru
         for index, item in enumerate(items):
             done_chunk(index, task(item))
     else:
-        context = multiprocessing.get_context("spawn")
+        context = pool_context()
         lock = context.RLock()  # one lock for every worker's bar, so their lines do not tear
         tqdm.set_lock(lock)
         with context.Manager() as manager, concurrent.futures.ProcessPoolExecutor(
