@@ -31,6 +31,9 @@ COMMANDS = (
 )
 
 
+POOL_COMMANDS = ("compare", "study")  # the commands that train in `pgmj.training.pool`'s local workers
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.print_usage(sys.stderr)
@@ -54,6 +57,10 @@ def build_parser(argv=()) -> argparse.ArgumentParser:
     subparsers.required = True
     names = [name for name, _, _ in COMMANDS]
     chosen = next((arg for arg in argv if not arg.startswith("-")), None)
+    if chosen in POOL_COMMANDS:  # its workers' server imports while this process imports the command
+        from pgmj.training.pool import start_worker_server
+
+        start_worker_server(argv)
     for name, module_name, help_text in COMMANDS:
         sub = subparsers.add_parser(name, help=help_text, description=help_text)
         if name != chosen:

@@ -106,3 +106,32 @@ def test_compare_bad_input_writes_nothing(tmp_path, capsys, bad):
     assert cli.main(["compare", "--episodes", "3", "--out", str(out), *bad]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["compare", "--help"], ["study", "-h"], ["compare", "--workers", "1"],
+                                  ["compare", "--workers=1"], ["study", "--backend", "ray"]])
+def test_no_worker_server_is_started_for_a_command_that_will_not_use_local_workers(argv, monkeypatch):
+    from multiprocessing import forkserver
+
+    from pgmj.training import pool
+
+    started = []
+    monkeypatch.setattr(forkserver, "ensure_running", lambda: started.append(True))
+    assert not pool.start_worker_server(argv) and not started
+
+
+def test_the_pool_forks_its_workers_from_a_server_that_imported_the_training_modules(monkeypatch):
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    from pgmj.training import pool
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        assert pool.pool_context().get_start_method() == "spawn"
+        return
+    started = []
+    monkeypatch.setattr(forkserver, "ensure_running", lambda: started.append(True))
+    assert pool.start_worker_server(["compare", "--task", "cartpole/balance", "--workers", "2"]) and started
+    context = pool.pool_context()
+    assert context.get_start_method() == "forkserver"
+    assert set(pool.WORKER_MODULES) <= set(forkserver._forkserver._preload_modules)

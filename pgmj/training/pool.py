@@ -147,6 +147,23 @@ def pool_context():
     return context
 
 
+def start_worker_server(argv) -> bool:
+    """Starts the forkserver of `pool_context` now, for a command line (``pgmj compare``, ``pgmj study``) whose
+    `argv` asks for local workers (no ``--help``, ``--backend ray`` or ``--workers 1``), so that it imports
+    `WORKER_MODULES` while the command imports its own (about 0.8 s of a 4-seed compare's 5.6 s, measured); True
+    if it was started. The server is only a head start: a pool starts it anyway where this did not."""
+    words = " ".join(argv).replace("=", " ").split()
+    pairs = set(zip(words, words[1:]))
+    if {"-h", "--help"} & set(words) or ("--backend", "ray") in pairs or ("--workers", "1") in pairs \
+            or "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    from multiprocessing import forkserver
+
+    pool_context()
+    forkserver.ensure_running()
+    return True
+
+
 def run_jobs(jobs, backend="local", workers=2, ray_address=None, description="runs",
              evaluate_checkpoints=False, tensorboard=None, progress=True, report=None) -> list[dict]:
     """Runs [(TrainConfig, folder)]; returns their results in order (dicts: folder, ok, summary or error).
