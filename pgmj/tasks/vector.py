@@ -8,7 +8,7 @@ envs that step:
 
 | part                | how                                                                                  |
 |---------------------|--------------------------------------------------------------------------------------|
-| engine, batched     | a task with batched rules (``task.batched``) on MuJoCo: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each env's control step the single env's `pgmj.tasks.base.MjStep` (the tyre's update, `mujoco.mj_step` × the substeps released from the GIL, the instability count) over a persistent thread pool; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
+| engine, batched     | a task with batched rules (``task.batched``) on MuJoCo: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each env's control step the single env's `pgmj.tasks.base.MjStep` (the tyre's update, `mujoco.mj_step` × the substeps released from the GIL, the instability count), its envs shared between the calling thread and a persistent pool of `threads` − 1; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
 | engine, bicycle     | the ``bicycle`` worlds: N envs of the task whose physics are the N envs of one `pgmj.tasks.bicycle.BicyclePhysics`, the equations of all N stepped by one RK4 over arrays (N, ...); each env's task sets its commands and reads its outcome |
 | engine, per env     | any other task (the race, a per-env track): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`) |
 | blow-ups            | the single env's test (a MuJoCo instability warning since the episode began, `MjStep.advance`, or a non-finite state) and rule, `pgmj.tasks.base.blowup`: discount 0, reward 0, the last finite observation, one `PhysicsBlowupWarning` naming the envs; the other engines' envs apply it themselves |
@@ -77,7 +77,8 @@ class BatchedEngine:
         self._unstable = np.zeros(num_envs, bool)
         use_pool = threads > 1 and num_envs >= POOL_MIN_ENVS
         self._threads = threads if use_pool else 1
-        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="pgmj-vector") if use_pool else None
+        # the calling thread steps one share of the envs itself, the pool's threads the others
+        self._pool = ThreadPoolExecutor(threads - 1, thread_name_prefix="pgmj-vector") if use_pool else None
 
     def reset_env(self, i: int, random) -> np.ndarray:
         template = self.template
@@ -116,7 +117,9 @@ class BatchedEngine:
             self._step_rows(listed)
         else:
             chunks = [listed[k::self._threads] for k in range(self._threads)]
-            for future in [self._pool.submit(self._step_rows, chunk) for chunk in chunks]:
+            futures = [self._pool.submit(self._step_rows, chunk) for chunk in chunks[1:]]
+            self._step_rows(chunks[0])
+            for future in futures:
                 future.result()
         observations, rewards, terminated = task.batch_outcome(self._qpos[rows], self._qvel[rows], ctrl, variables)
         observations, rewards = observations.reshape(len(rows), -1), np.array(rewards, np.float64)
