@@ -24,7 +24,8 @@ Every goal gets a row: one not measured in this run (not in ``--goals``, or the 
 A command's rate is its env steps (its metrics.csv files) over its wall time. The limit is `mujoco.rollout` of the
 same batch (the command's seeds, each the task's start state, its first step's controls) for the task's substeps, with as
 many threads as this process may use: physics alone, no rules, no policy, no learning. Beside it, the same ratio per
-CPU second (the command's and its workers' user + system time; the rollout threads'): on a machine that others load,
+CPU second (the command's and its workers' user + system time, its forkserver's workers adopted and reaped by
+this process, `adopt_orphans`; the rollout threads'): on a machine that others load,
 the wall ratio follows their load (the limit, measured just before, can move by 2× from row to row at a load of 8 on
 2 cores), the CPU ratio much less; the goal is the wall ratio on an idle machine, which the CPU ratio bounds from above
 (a command's idle moments, its fsyncs and its single-process start, cost wall time but no CPU). ``--episodes-scale``
@@ -74,6 +75,28 @@ def steps_under(folder) -> int:
     return total
 
 
+def adopt_orphans():
+    """Makes this process the reaper of its descendants' orphans (Linux's PR_SET_CHILD_SUBREAPER): a command's
+    forkserver (`pgmj.training.pool.pool_context`) outlives it by the half second of its own exit, and its
+    workers are its children, not the command's; adopted and waited for (`reap_orphans`), their CPU time counts
+    in `children_cpu` as a spawned worker's did. Elsewhere, nothing (the CPU column then misses them)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        pass
+
+
+def reap_orphans():
+    """Waits for every child this process has left, the adopted ones included."""
+    while True:
+        try:
+            os.waitpid(-1, 0)
+        except ChildProcessError:
+            return
+
+
 def children_cpu() -> float:
     """CPU seconds (user + system) of this process's finished children, their children included."""
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -87,7 +110,9 @@ def timed(argv, tree, folder) -> tuple[float, int, float]:
     start, cpu = time.perf_counter(), children_cpu()
     subprocess.run([sys.executable, "-m", "pgmj.cli", *argv, "--out", str(folder)], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
-    return time.perf_counter() - start, steps_under(folder), children_cpu() - cpu
+    wall = time.perf_counter() - start
+    reap_orphans()  # the command's forkserver, exiting after it
+    return wall, steps_under(folder), children_cpu() - cpu
 
 
 def rollout_limit(task: str, batch: int, seconds: float = 2.0) -> tuple[float, float]:
@@ -172,6 +197,7 @@ def main(argv=None):
     unknown = [g for g in goals if g not in GOALS]
     if unknown or not 0 < args.episodes_scale <= 1:
         parser.error(f"unknown goals {unknown}" if unknown else "--episodes-scale must be in (0, 1]")
+    adopt_orphans()
     root = Path(tempfile.mkdtemp(prefix="pgmj_throughput_"))
     trees = {"this checkout": HERE, args.reference: checkout(args.reference, root)}
     if "compare-4" in goals and args.reference != "ababf19":
