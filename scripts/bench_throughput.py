@@ -304,7 +304,8 @@ def main(argv=None):
                     "if j[0].task in plan.COMPARISON_TASKS]; t = time.perf_counter(); "
                     "pool.run_jobs(jobs, 'local', 2, None, description=None, evaluate_checkpoints=True, "
                     "progress=False, report=lambda r: None); print(time.perf_counter() - t)")
-            out = subprocess.run([sys.executable, "-c", code, str(root / f"comparison-{name.replace(' ', '-')}")],
+            folder = root / f"comparison-{len(list(root.iterdir()))}"  # a fresh one each time: never a resumed run
+            out = subprocess.run([sys.executable, "-c", code, str(folder)],
                                  env=env, check=True, capture_output=True, text=True, cwd=tempfile.gettempdir())
             return float(out.stdout.split()[-1]) / 60
         row("the study's MuJoCo–Gym comparison, 7 × 2 × 50 runs, 2 workers (min)", best_of(comparison, min),
