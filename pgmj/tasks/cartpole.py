@@ -79,7 +79,9 @@ def gym_state(qpos, qvel) -> np.ndarray:
     if qpos.ndim == 1:  # one environment: four floats (numpy's scalar indexing costs more than the rest)
         (x, theta), (x_dot, theta_dot) = qpos.tolist(), qvel.tolist()
         return np.array((x, x_dot, theta, theta_dot))
-    return np.stack((qpos[:, 0], qvel[:, 0], qpos[:, 1], qvel[:, 1]), axis=-1)
+    state = np.empty((len(qpos), 4))  # x, θ from qpos into columns 0, 2; ẋ, θ̇ from qvel into 1, 3
+    state[:, 0::2], state[:, 1::2] = qpos, qvel
+    return state
 
 
 def push_force(push, force_mag):

@@ -121,12 +121,12 @@ class BatchedEngine:
             self._step_rows(chunks[0])
             for future in futures:
                 future.result()
-        observations, rewards, terminated = task.batch_outcome(self._qpos[rows], self._qvel[rows], ctrl, variables)
+        state, nq = self._state[rows], self._qpos.shape[1]  # the rows' qpos and qvel, one copy
+        observations, rewards, terminated = task.batch_outcome(state[:, :nq], state[:, nq:], ctrl, variables)
         observations, rewards = observations.reshape(len(rows), -1), np.array(rewards, np.float64)
-        unstable = self._unstable[rows]
-        finite = np.isfinite(self._state[rows]).all()  # the whole batch's at once: one reduction a step
-        if unstable.any() or not finite:
-            blown = unstable | ~np.isfinite(self._state[rows]).all(axis=1)
+        # only the rows that stepped can be unstable; the whole batch's finiteness at once: one reduction a step
+        if self._unstable.any() or not np.isfinite(state).all():
+            blown = self._unstable[rows] | ~np.isfinite(state).all(axis=1)
             self._unstable[rows] = False
             envs = rows[blown].tolist()
             reward, _, observations[blown] = blowup(  # its discount 0: terminated

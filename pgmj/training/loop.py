@@ -478,14 +478,14 @@ def rounds(active, results, total_runs, progress, position, threads=None):
                 stepping = np.array([k for k in stepping.tolist() if k // N not in failed], np.intp)
                 if not len(stepping):
                     break
-            segment_obs[stepping, t] = observations[flat[stepping]]
+            stepped_rows = flat[stepping]
+            segment_obs[stepping, t] = observations[stepped_rows]
             segment_actions[stepping, t] = actions[stepping]
             step_actions = (env_actions[stepping] if isinstance(env_actions, np.ndarray)
                             else [env_actions[k] for k in stepping.tolist()])
-            stepped, step_rewards, step_discounts, lasts = envs.step(flat[stepping], step_actions)
+            stepped, step_rewards, step_discounts, lasts = envs.step(stepped_rows, step_actions)
             rewards[stepping, t] = step_rewards
             ends = lasts | (t + 1 == T)
-            stepped_rows = flat[stepping]
             episode_returns[stepped_rows] += step_rewards
             episode_lengths[stepped_rows] += 1
             observations[stepped_rows] = stepped
