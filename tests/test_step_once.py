@@ -40,7 +40,7 @@ def test_the_single_env_blow_up_warns_with_reward_0_discount_0_and_the_last_fini
     assert env.step(0).first()
 
 
-@pytest.mark.parametrize("num_envs, threads", [(3, 1), (9, 2)])  # in this thread; over the pool
+@pytest.mark.parametrize("num_envs, threads", [(8, 1), (9, 2)])  # in this thread; over the pool
 @pytest.mark.parametrize("value", [np.inf, 1e12])
 def test_the_batched_engine_blow_up_warns_once_naming_its_envs_with_the_single_envs_outcome(num_envs, threads, value):
     batch = EnvBatch("f1tenth", "lane", num_envs, max_episode_steps=100, threads=threads)
@@ -225,7 +225,7 @@ def test_the_single_env_updates_its_tyre_once_a_control_step_and_not_at_reset(co
     assert rigid.physics.tyre is None and len(counted_updates) == 5
 
 
-@pytest.mark.parametrize("num_envs, threads", [(3, 1), (9, 2)])
+@pytest.mark.parametrize("num_envs, threads", [(8, 1), (9, 2)])
 def test_the_batch_updates_each_envs_tyre_once_a_control_step(counted_updates, num_envs, threads):
     batch = EnvBatch("f1tenth", "lane", num_envs, max_episode_steps=100, threads=threads)
     for i in range(num_envs):
@@ -246,15 +246,16 @@ def test_the_batch_updates_each_envs_tyre_once_a_control_step(counted_updates, n
 
 def test_the_batchs_tyre_follows_the_single_envs_loads_step_for_step():
     env = load("f1tenth", "lane", task_kwargs={"random": 5})
-    batch = EnvBatch("f1tenth", "lane", 2, max_episode_steps=100, threads=1)
+    batch = EnvBatch("f1tenth", "lane", 8, max_episode_steps=100, threads=1)
+    assert isinstance(batch.engine, BatchedEngine)
     env.reset()
-    batch.reset_env(0, seed=5)
-    batch.reset_env(1, seed=6)
+    for i in range(8):
+        batch.reset_env(i, seed=5 + i)
     tyre = batch.engine._steps[0].tyre  # noqa: SLF001
     np.testing.assert_array_equal(tyre.lagged_loads(), env.physics.tyre.lagged_loads())
     for action in (1, 1, 0, 1, 0, 0, 1):
         env.step(action)
-        batch.step(np.arange(2), np.array([action, 0]))
+        batch.step(np.arange(8), np.array([action] + [0] * 7))
         np.testing.assert_array_equal(tyre.lagged_loads(), env.physics.tyre.lagged_loads())
         np.testing.assert_array_equal(tyre.stiffness(), env.physics.tyre.stiffness())
     batch.close()

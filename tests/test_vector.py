@@ -117,26 +117,34 @@ def test_bad_actions_raise_value_error(actions):
 def test_an_env_that_blows_up_ends_with_discount_0_a_warning_and_its_last_finite_observation():
     from pgmj.tasks.base import PhysicsBlowupWarning
 
-    envs = TaskVectorEnv("cartpole", "balance", num_envs=3, max_episode_steps=500, threads=1)
+    envs = TaskVectorEnv("cartpole", "balance", num_envs=8, max_episode_steps=500, threads=1)  # the batched engine
     observations, _ = envs.reset(seed=0)
-    observations, *_ = envs.step(np.ones(3, np.int64))
+    observations, *_ = envs.step(np.ones(8, np.int64))
     envs._batch.engine._datas[1].qvel[1] = np.inf  # noqa: SLF001  (the physics of env 1, broken from outside)
     with pytest.warns(PhysicsBlowupWarning):
-        after, rewards, terminated, truncated, _ = envs.step(np.ones(3, np.int64))
-    assert terminated.tolist() == [False, True, False] and rewards[1] == 0.0
+        after, rewards, terminated, truncated, _ = envs.step(np.ones(8, np.int64))
+    assert terminated.tolist() == [False, True] + [False] * 6 and rewards[1] == 0.0
     np.testing.assert_array_equal(after[1], observations[1])
     envs.close()
 
 
 def test_the_batched_engine_steps_the_tasks_with_batched_rules_on_mujoco_and_the_others_env_by_env():
+    """From `BATCHED_MIN_ENVS` envs a task with batched rules on MuJoCo steps on the batched engine; below, and any
+    other task at any size, as its own single envs (one env: the single env itself)."""
     from pgmj.tasks import base, load
-    from pgmj.tasks.vector import BatchedEngine, EnvBatch
+    from pgmj.tasks.vector import BATCHED_MIN_ENVS, BatchedEngine, EnvBatch, EnvEngine
 
     for domain, task, *_ in GYM_IDS.values():
         env = load(domain, task)
-        batch = EnvBatch(domain, task, num_envs=2)
-        assert isinstance(batch.engine, BatchedEngine) == (isinstance(env, base.Environment) and env.task.batched)
-        batch.close()
+        batched_rules = isinstance(env, base.Environment) and env.task.batched
+        small = EnvBatch(domain, task, num_envs=BATCHED_MIN_ENVS - 1)
+        assert not isinstance(small.engine, BatchedEngine)
+        assert isinstance(small.engine, EnvEngine)
+        small.close()
+        if batched_rules:
+            batch = EnvBatch(domain, task, num_envs=BATCHED_MIN_ENVS)
+            assert isinstance(batch.engine, BatchedEngine)
+            batch.close()
 
 
 def test_cleanrl_ppo_script_learns_the_same_on_the_native_and_the_sync_vector_env():

@@ -8,9 +8,9 @@ envs that step:
 
 | part                | how                                                                                  |
 |---------------------|--------------------------------------------------------------------------------------|
-| engine, batched     | a task with batched rules (``task.batched``) on MuJoCo: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each env's control step the single env's `pgmj.tasks.base.MjStep` (the tyre's update, `mujoco.mj_step` × the substeps released from the GIL, the instability count), its envs shared between the calling thread and a persistent pool of `threads` − 1; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
+| engine, batched     | a task with batched rules (``task.batched``) on MuJoCo, `BATCHED_MIN_ENVS` envs or more: N MjData of one MjModel (of N copies where the model's parameters follow the state: the slip tyre's springs), each env's control step the single env's `pgmj.tasks.base.MjStep` (the tyre's update, `mujoco.mj_step` × the substeps released from the GIL, the instability count), its envs shared between the calling thread and a persistent pool of `threads` − 1; actions to controls by the task's `batch_controls`, observation, reward and termination by its `batch_outcome` over qpos (N, nq) and qvel (N, nv): the same rule functions as the single env's |
 | engine, bicycle     | the ``bicycle`` worlds: N envs of the task whose physics are the N envs of one `pgmj.tasks.bicycle.BicyclePhysics`, the equations of all N stepped by one RK4 over arrays (N, ...); each env's task sets its commands and reads its outcome |
-| engine, per env     | any other task (the race, a per-env track): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`) |
+| engine, per env     | any other task (the race, a per-env track), and any task below `BATCHED_MIN_ENVS` envs (8: there the single env's own step costs less than the batched engine's): N of the task's own environments, each stepped by its control step (`pgmj.tasks.base.Environment.transition`); one env is the single env itself |
 | blow-ups            | the single env's test (a MuJoCo instability warning since the episode began, `MjStep.advance`, or a non-finite state) and rule, `pgmj.tasks.base.blowup`: discount 0, reward 0, the last finite observation, one `PhysicsBlowupWarning` naming the envs; the other engines' envs apply it themselves |
 | time limit          | ``max_episode_steps``, by the single env's rule (`pgmj.tasks.base.at_time_limit`: steps ≥ the limit): ``truncated`` when an episode reaches it, as Gymnasium's TimeLimit (a termination on that step is ``terminated`` too: the training loop's discount 0, the single env's order) |
 | resets              | env i's start from its own RandomState: ``reset_env(i, seed)`` seeds it (the training loop: `episode_seed(seed, episode)`); the task's own reset, on a template environment copied into env i's MjData (`mj_copyData`) for the batched engine |
@@ -44,6 +44,11 @@ _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 _QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 # Below this many environments a step runs in the calling thread: a pool's hand-off costs more than it saves.
 POOL_MIN_ENVS = 8
+# Below this many environments a task with batched rules steps as N of its own single envs (the per-env engine):
+# each env's row costs the batched engine about as much Python as the single env's scalar rules do, and its
+# array calls a fixed 10-15 µs more a step (one thread, µs a batch step, batched / per env: cart-pole 27 / 18 at
+# N = 1, 64 / 59 at 4, 114 / 114 at 8; the lane 96 / 86 at 1, 329 / 338 at 4).
+BATCHED_MIN_ENVS = 8
 
 
 def flat_observation(observation) -> np.ndarray:
@@ -243,7 +248,8 @@ class EnvBatch:
         self.action_spec, self.observation_spec = template.action_spec(), template.observation_spec()
         self.control_timestep = template.control_timestep()
         kwargs = env_kwargs or [{}] * self.num_envs
-        if env_kwargs is None and template.task.batched and isinstance(template, Environment):
+        if (env_kwargs is None and template.task.batched and isinstance(template, Environment)
+                and self.num_envs >= BATCHED_MIN_ENVS):
             threads = len(os.sched_getaffinity(0)) if threads is None else int(threads)
             self.engine = BatchedEngine(template, self.num_envs, threads)
         elif domain == "bicycle":
@@ -388,8 +394,7 @@ class TaskVectorEnv(VectorEnv):
         rewards = np.zeros(self.num_envs)
         terminated, truncated = np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool)
         if len(stepping):
-            if isinstance(batch.engine, BatchedEngine):
-                check_actions(actions, batch.action_spec, self.num_envs)  # every env's, as before any steps
+            check_actions(actions, batch.action_spec, self.num_envs)  # every env's, before any env steps
             step_actions = np.asarray(actions)[stepping]
             stepped = batch.step(stepping, step_actions)
             observations[stepping], rewards[stepping], terminated[stepping], truncated[stepping] = stepped
