@@ -17,16 +17,12 @@ and gives the same named readings and commands (``planar_state``, ``speed``, ``s
 (tests/test_bicycle_saturating.py). ``ks`` and ``st`` integrate a, limited at the car's speed each substep; ``stl``
 takes a and the speed reference as the task gives them to the MuJoCo car's motors (`BicyclePhysics.command`).
 
-One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``substeps``,
-``planar`` and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs,
-one row a variable: (size, N), each row contiguous. Each model's equations are one numba-jitted function of
-`pgmj.reference` over the rows of states (N, size), here handed the (size, N) states' transposed view.
-Each model steps a control step's substeps in one jitted call (`kinematic_substeps`, `single_track_substeps`,
-`saturating_substeps`: `pgmj.reference.bicycle.rk4_step`'s sums in its order, the same numbers as its numpy form
-gave, bit for bit on this project's check trajectories), which made one env 2.3-6× faster than that form's numpy
-calls: on the lane ks 6.8k → 27.3k steps/s, st 4.2k → 19.9k, stl 7.0k → 20.4k; stl on the race 5.2k → 10.6k, against
-the MuJoCo car's 9.7-10.8k and 6.9k (`python scripts/bench_throughput.py --goals bicycle`, one core). One env is
-N = 1 of the same code, and
+One more model is one more entry of `MODELS`: a class with ``size``, ``speed_servo``, ``place``, ``step``, ``planar``
+and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs, one row a
+variable: (size, N), each row contiguous. Each model's equations are one numba-jitted function of `pgmj.reference`
+over the rows of states (N, size), here handed the (size, N) states' transposed view (`by_rows`), integrated by its one
+RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
+per-call overhead: one env of each world steps 3-10× faster than when the equations were numpy over arrays), and
 `BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
 ``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0, reward 0 and a
 `PhysicsBlowupWarning` if the state stops being finite (`BicycleEnvironment`: the MuJoCo car's rule, one home in
@@ -38,7 +34,6 @@ import math
 
 import mujoco
 import numpy as np
-from numba import njit
 from dm_control.rl import control
 from dm_control.utils import containers
 
@@ -51,22 +46,28 @@ CAR = f1tenth.CAR
 DEFAULT_MODEL = "st"
 
 
+def by_rows(rates, *parameters):
+    """A `pgmj.reference` model's jitted rates of states (N, size) as rates of states (size, N), each row contiguous
+    (so that the RK4's numpy sums see every variable as one contiguous array, whatever N is); inputs (N,)."""
+    def rates_by_rows(state, *inputs):
+        return np.ascontiguousarray(rates(state.T, *inputs, *parameters).T)
+    return rates_by_rows
+
+
 class Kinematic:
     """The seed's kinematic bicycle, rear-axle state (x, y, θ, s); the steering is the servo's reference φ."""
 
     size = 4
-    speed_servo = False  # the speed is the integral of a, limited at the car's speed each substep
-
-    @staticmethod
-    def substeps(state, steer, command, n_sub_steps, dt):
-        """`n_sub_steps` RK4 steps of the states (4, N) under φ and the commanded a (N,), a limited at the car's
-        speed each substep (`pgmj.reference.bicycle.limit_accel`): one jitted call (`kinematic_substeps`)."""
-        return kinematic_substeps(state, np.ascontiguousarray(steer), np.ascontiguousarray(command), n_sub_steps, dt,
-                                  CAR.wheelbase, CAR.accel_max, CAR.v_switch, CAR.speed_max, CAR.speed_min)
+    speed_servo = False  # the speed is the integral of a, limited at the car's speed (`BicyclePhysics.step`)
+    rates = staticmethod(by_rows(equations.kinematic_rates, CAR.wheelbase))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
         return np.array((x, y, theta, speed), dtype=float)
+
+    @classmethod
+    def step(cls, state, steer, accel, dt):
+        return equations.rk4_step(cls.rates, state, dt, accel, steer)
 
     @staticmethod
     def planar(state, steer):
@@ -83,21 +84,20 @@ class SingleTrack:
 
     size = 7
     speed_servo = False
-
-    @staticmethod
-    def substeps(state, steer, command, n_sub_steps, dt):
-        """`n_sub_steps` RK4 steps of the states (7, N) under φ and the commanded a (N,): δ's rate brings it to the
-        reference within the substep, at most steer_rate_max, held over it (`pgmj.reference.bicycle.simulate_single_track`'s
-        rule), a limited at the car's speed each substep: one jitted call (`single_track_substeps`)."""
-        return single_track_substeps(state, np.ascontiguousarray(steer), np.ascontiguousarray(command), n_sub_steps,
-                                     dt, CAR.steer_rate_max, CAR.wheelbase, CAR.accel_max, CAR.v_switch, CAR.speed_max,
-                                     CAR.speed_min, *equations.single_track_constants(CAR))
+    rates = staticmethod(by_rows(equations.single_track_rates, *equations.single_track_constants(CAR)))
 
     @staticmethod
     def place(x, y, theta, speed, steer):
         state = equations.single_track_from_rear_axle((x, y, theta, speed), steer)
         state[3] = speed / math.cos(state[6])  # rolling without slip, the CoG moves faster than the rear axle
         return state
+
+    @classmethod
+    def step(cls, state, steer, accel, dt):
+        """The rate that brings δ to the reference within the step, at most steer_rate_max, held over the step
+        (`pgmj.reference.bicycle.simulate_single_track`'s rule)."""
+        rate = np.clip((steer - state[2]) / dt, -CAR.steer_rate_max, CAR.steer_rate_max)
+        return equations.rk4_step(cls.rates, state, dt, rate, accel)
 
     @staticmethod
     def planar(state, steer):
@@ -128,6 +128,7 @@ class SaturatingSingleTrack:
     size = 9
     speed_servo = True  # the drive takes the task's speed reference (`BicyclePhysics.command`)
 
+    rates = staticmethod(by_rows(single_track.rates, False, *single_track.constants(CAR)))  # the linear law
 
     @staticmethod
     def place(x, y, theta, speed, steer):
@@ -139,12 +140,13 @@ class SaturatingSingleTrack:
     def with_speed_reference(state, speed_ref):
         state[6] = speed_ref
 
-    @staticmethod
-    def substeps(state, steer, command, n_sub_steps, dt):
-        """`n_sub_steps` substeps of the states (9, N) under the servo's reference φ and the drive's a (N,): one
-        jitted call (`saturating_substeps`)."""
-        return saturating_substeps(state, np.ascontiguousarray(steer), np.ascontiguousarray(command), n_sub_steps,
-                                   dt, CAR.steer_rate_max * dt, *single_track.constants(CAR))
+    @classmethod
+    def step(cls, state, steer, accel, dt):
+        delta = equations.steer_rate_step(state[7], steer, dt, CAR)
+        body = np.ascontiguousarray(state[:7])
+        start = cls.rates(body, accel, delta, state[8])
+        body = equations.rk4_step(cls.rates, body, dt, accel, delta, state[8], k1=start)
+        return np.concatenate((body, delta[None], (start[3] - state[4] * state[5])[None]))
 
     @staticmethod
     def planar(state, steer):
@@ -157,98 +159,6 @@ class SaturatingSingleTrack:
     @staticmethod
     def steer_angle(state, steer):
         return state[7]
-
-
-@njit(cache=True)
-def _kinematic_by_rows(state, accel, steer, wheelbase):
-    """`pgmj.reference.bicycle.kinematic_rates` of states (4, N), as (4, N): jitted."""
-    return np.ascontiguousarray(equations.kinematic_rates(state.T, accel, steer, wheelbase).T)
-
-
-@njit(cache=True)
-def kinematic_substeps(state, steer, command, n_sub_steps, dt, wheelbase, accel_max, v_switch, speed_max, speed_min):
-    """`Kinematic`'s substeps of states (4, N): each one a limited at the car's speed s·cos²θ + s·sin²θ (the rear
-    axle's velocity along its heading, `Kinematic.planar`'s; `pgmj.reference.bicycle.applied_accel`), then the RK4
-    (`pgmj.reference.bicycle.rk4_step`'s sums, in its order)."""
-    accel = np.empty(state.shape[1])
-    for _ in range(n_sub_steps):
-        for i in range(state.shape[1]):
-            c, s = math.cos(state[2, i]), math.sin(state[2, i])
-            speed = state[3, i] * c * c + state[3, i] * s * s
-            accel[i] = equations.ACCEL_OF_NUMBERS(speed, command[i], accel_max, v_switch, speed_max, speed_min)
-        k1 = _kinematic_by_rows(state, accel, steer, wheelbase)
-        k2 = _kinematic_by_rows(state + 0.5 * dt * k1, accel, steer, wheelbase)
-        k3 = _kinematic_by_rows(state + 0.5 * dt * k2, accel, steer, wheelbase)
-        k4 = _kinematic_by_rows(state + dt * k3, accel, steer, wheelbase)
-        state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return state
-
-
-@njit(cache=True)
-def _single_track_by_rows(state, steer_rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr):
-    """`pgmj.reference.bicycle.single_track_rates` of states (7, N), as (7, N): jitted."""
-    return np.ascontiguousarray(equations.single_track_rates(state.T, steer_rate, accel, lf, lr, h, m, I, mu, C_Sf,
-                                                             C_Sr).T)
-
-
-@njit(cache=True)
-def single_track_substeps(state, steer, command, n_sub_steps, dt, steer_rate_max, wheelbase, accel_max, v_switch,
-                          speed_max, speed_min, lf, lr, h, m, I, mu, C_Sf, C_Sr):
-    """`SingleTrack`'s substeps of states (7, N): each one a limited at the rear axle's speed along its heading
-    (`SingleTrack.planar`'s, its kinematic branch below `KINEMATIC_SWITCH` included) and δ's rate clipped, then the
-    RK4 (`pgmj.reference.bicycle.rk4_step`'s sums, in its order)."""
-    n = state.shape[1]
-    accel, rate = np.empty(n), np.empty(n)
-    for _ in range(n_sub_steps):
-        for i in range(n):
-            delta, v, psi, r, beta = state[2, i], state[3, i], state[4, i], state[5, i], state[6, i]
-            if abs(v) < equations.KINEMATIC_SWITCH:  # the kinematic branch: β = 0, ψ̇ = v tan δ / L
-                beta, r = 0.0, v * math.tan(delta) / wheelbase
-            c, s = math.cos(psi), math.sin(psi)
-            vx = v * math.cos(psi + beta) + r * lr * s
-            vy = v * math.sin(psi + beta) - r * lr * c
-            accel[i] = equations.ACCEL_OF_NUMBERS(vx * c + vy * s, command[i], accel_max, v_switch, speed_max,
-                                                  speed_min)
-            change = (steer[i] - delta) / dt
-            rate[i] = -steer_rate_max if change < -steer_rate_max else (steer_rate_max if change > steer_rate_max
-                                                                        else change)
-        k1 = _single_track_by_rows(state, rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr)
-        k2 = _single_track_by_rows(state + 0.5 * dt * k1, rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr)
-        k3 = _single_track_by_rows(state + 0.5 * dt * k2, rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr)
-        k4 = _single_track_by_rows(state + dt * k3, rate, accel, lf, lr, h, m, I, mu, C_Sf, C_Sr)
-        state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return state
-
-
-@njit(cache=True)
-def _saturating_by_rows(body, accel, delta, accel_x, m, I, lf, lr, h, mu, C_Sf, C_Sr, speed_kv):
-    """`pgmj.reference.single_track.rates` (the linear law) of states (7, N), as (7, N): jitted."""
-    return np.ascontiguousarray(single_track.rates(body.T, accel, delta, accel_x, False, m, I, lf, lr, h, mu, C_Sf,
-                                                   C_Sr, speed_kv).T)
-
-
-@njit(cache=True)
-def saturating_substeps(state, steer, accel, n_sub_steps, dt, steer_step, m, I, lf, lr, h, mu, C_Sf, C_Sr, speed_kv):
-    """`SaturatingSingleTrack`'s substeps of states (9, N): each one δ toward the reference by at most `steer_step`
-    (`pgmj.reference.bicycle.stepped_toward`), the body's RK4 (`pgmj.reference.bicycle.rk4_step`'s sums, in its
-    order) under a, δ and the last substep's a_x, then a_x = v̇_x − v_y·r at the substep's start. Jitted: at N = 1 a
-    step of the numpy form cost about as much as its numpy calls."""
-    constants = (m, I, lf, lr, h, mu, C_Sf, C_Sr, speed_kv)
-    for _ in range(n_sub_steps):
-        delta = np.empty(state.shape[1])
-        for i in range(state.shape[1]):
-            delta[i] = equations.STEER_OF_NUMBERS(state[7, i], steer[i], steer_step)
-        body, accel_x = np.ascontiguousarray(state[:7]), state[8].copy()
-        k1 = _saturating_by_rows(body, accel, delta, accel_x, *constants)
-        k2 = _saturating_by_rows(body + 0.5 * dt * k1, accel, delta, accel_x, *constants)
-        k3 = _saturating_by_rows(body + 0.5 * dt * k2, accel, delta, accel_x, *constants)
-        k4 = _saturating_by_rows(body + dt * k3, accel, delta, accel_x, *constants)
-        stepped = np.empty_like(state)
-        stepped[:7] = body + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        stepped[7] = delta
-        stepped[8] = k1[3] - state[4] * state[5]
-        state = stepped
-    return state
 
 
 MODELS = {"ks": Kinematic, "st": SingleTrack, "stl": SaturatingSingleTrack}
@@ -294,7 +204,13 @@ class BicyclePhysics:
                 new = ~np.isnan(pending)
                 eq.with_speed_reference(state, np.where(new, pending - 0.5 * command * n_sub_steps * dt, state[6]))
                 self.speed_ref[rows] = math.nan
-            state = eq.substeps(state, steer, command, n_sub_steps, dt)
+            for _ in range(n_sub_steps):
+                if eq.speed_servo:  # the car's drive: a as the task limited it, at its reference speed
+                    accel = command
+                else:
+                    _, _, theta, vx, vy, _ = eq.planar(state, steer)
+                    accel = equations.limit_accel(vx * np.cos(theta) + vy * np.sin(theta), command, CAR)
+                state = eq.step(state, steer, accel, dt)
         self.state[:, rows] = np.where(np.isfinite(state).all(axis=0), state, math.nan)
         self.time[rows] += n_sub_steps * dt  # the substeps' time, as dt added once a substep
         self.read(rows)
