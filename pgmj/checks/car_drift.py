@@ -33,7 +33,7 @@ from scipy import linalg, optimize
 from pgmj.checks.car_measure import CAR, DT, G, drive_env, print_table as _table, rear_sideslip as car_rear_sideslip
 from pgmj.checks.goals import Goal
 from pgmj.reference import drift, single_track
-from pgmj.reference.bicycle import rk4_step
+from pgmj.reference.rk4 import rk4_step
 from pgmj.tasks import base as pgmj_base
 from pgmj.tasks.f1tenth import servo_references
 

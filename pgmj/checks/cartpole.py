@@ -21,6 +21,7 @@ import numpy as np
 from pgmj.checks.goals import Goal, exit_status, format_verdicts, judge
 from pgmj.reference.gym_cartpole import (GYM, gym_euler_rollout, gym_linearisation,  # noqa: F401  (the reference)
                                          gym_state_derivative, zero_order_hold)
+from pgmj.reference.rk4 import rk4_step
 from pgmj.tasks import cartpole
 from pgmj.tasks.models import model_path
 FINE_DT = 1e-4  # s, the reference's RK4 step
@@ -48,11 +49,7 @@ def rk4_rollout(start, forces, dt=FINE_DT, tau=GYM.tau):
     for k in range(forces.shape[-1]):
         force = forces[..., k]
         for _ in range(substeps):
-            k1 = gym_state_derivative(state, force)
-            k2 = gym_state_derivative(state + 0.5 * dt * k1, force)
-            k3 = gym_state_derivative(state + 0.5 * dt * k2, force)
-            k4 = gym_state_derivative(state + dt * k3, force)
-            state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            state = rk4_step(gym_state_derivative, state, dt, force)
         states.append(state)
     return np.stack(states, axis=-2)
 

@@ -4,7 +4,7 @@ Each model's equations are one function, jitted by numba (`kinematic_rates`, `si
 the rows of states (N, size), compiled once and cached on disk, as f1tenth_gym's ``@njit(cache=True)``
 ``vehicle_dynamics_ks``/``_st``), so that one state (N = 1, the training worlds of `pgmj.tasks.bicycle`) costs about
 a microsecond rather than numpy's per-call overhead; `kinematic_derivative` and `single_track_derivative` call them on
-any batch shape (..., size). They are integrated with the one RK4 (`rk4_step`) at a chosen dt from a time series of
+any batch shape (..., size). They are integrated with the one RK4 (`pgmj.reference.rk4.rk4_step`) at a chosen dt from a time series of
 inputs (a, φ), and see the car's input limits (`limit_accel`, `limit_steer_rate`, |φ| ≤ steer_max) through the
 same functions the MJCF task uses.
 
@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit, vectorize
 from numpy.typing import ArrayLike
 
+from pgmj.reference.rk4 import rk4_step
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
 G = 9.81               # f1tenth_gym's g (MuJoCo's default gravity too)
@@ -208,18 +209,6 @@ def linear_single_track(speed: float, p: VehicleParameters = F1TENTH) -> tuple[n
                   [0.0, 0.0, *vy_dot],
                   [0.0, 0.0, *r_dot]])
     return a, np.array([[0.0], [0.0], [b_vy], [b_r]])
-
-
-def rk4_step(derivative: Callable[..., np.ndarray], state: np.ndarray, dt: float, *inputs: ArrayLike,
-             k1: np.ndarray | None = None) -> np.ndarray:
-    """One classical Runge-Kutta step with the inputs held over the step; `k1`: the rates at the step's start, if
-    the caller has them already (the saturating single track reads them for its load transfer)."""
-    if k1 is None:
-        k1 = derivative(state, *inputs)
-    k2 = derivative(state + 0.5 * dt * k1, *inputs)
-    k3 = derivative(state + 0.5 * dt * k2, *inputs)
-    k4 = derivative(state + dt * k3, *inputs)
-    return state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _series(values, batch_shape):

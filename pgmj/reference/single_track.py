@@ -27,7 +27,7 @@ F_y,max = √((μ·F_z)² − F_x²), and follows one of `TYRE_LAWS`:
   is there to show how much the tyre law matters.
 
 The model is one function jitted by numba (`rates`, over states (N, 7), as `pgmj.reference.bicycle`'s), called on any
-batch shape by `derivative`; RK4 at the given dt (`pgmj.reference.bicycle.rk4_step`). `rates` with the ``"linear"``
+batch shape by `derivative`; RK4 at the given dt (`pgmj.reference.rk4.rk4_step`). `rates` with the ``"linear"``
 law is also the ``stl`` training world's (`pgmj.tasks.bicycle`), over its envs.
 """
 
@@ -37,7 +37,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from pgmj.reference.bicycle import G, limit_steer_rate, over_rows, rk4_step
+from pgmj.reference.bicycle import G, limit_steer_rate, over_rows
+from pgmj.reference.rk4 import rk4_step
 from pgmj.reference.vehicle import F1TENTH, VehicleParameters
 
 TYRE_LAWS = ("linear", "fiala")

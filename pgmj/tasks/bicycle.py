@@ -21,7 +21,7 @@ One more model is one more entry of `MODELS`: a class with ``size``, ``speed_ser
 and ``steer_angle`` as below (and ``with_speed_reference`` where ``speed_servo``), on the states of N envs, one row a
 variable: (size, N), each row contiguous. Each model's equations are one numba-jitted function of `pgmj.reference`
 over the rows of states (N, size), here handed the (size, N) states' transposed view (`by_rows`), integrated by its one
-RK4 (`pgmj.reference.bicycle.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
+RK4 (`pgmj.reference.rk4.rk4_step`); one env is N = 1 of the same code (a microsecond a call, not numpy's
 per-call overhead: one env of each world steps 3-10× faster than when the equations were numpy over arrays), and
 `BicyclePhysics` steps the N envs of a batch (`pgmj.tasks.vector.EnvBatch`) in one call. Tasks: ``lane``,
 ``lane_continuous`` and ``race``, with their ``task_kwargs``. The episode ends with discount 0, reward 0 and a
@@ -38,6 +38,7 @@ from dm_control.rl import control
 from dm_control.utils import containers
 
 from pgmj.reference import bicycle as equations, single_track
+from pgmj.reference.rk4 import rk4_step
 from pgmj.tasks import base as pgmj_base, f1tenth
 from pgmj.tasks.race import Race
 
@@ -67,7 +68,7 @@ class Kinematic:
 
     @classmethod
     def step(cls, state, steer, accel, dt):
-        return equations.rk4_step(cls.rates, state, dt, accel, steer)
+        return rk4_step(cls.rates, state, dt, accel, steer)
 
     @staticmethod
     def planar(state, steer):
@@ -97,7 +98,7 @@ class SingleTrack:
         """The rate that brings δ to the reference within the step, at most steer_rate_max, held over the step
         (`pgmj.reference.bicycle.simulate_single_track`'s rule)."""
         rate = np.clip((steer - state[2]) / dt, -CAR.steer_rate_max, CAR.steer_rate_max)
-        return equations.rk4_step(cls.rates, state, dt, rate, accel)
+        return rk4_step(cls.rates, state, dt, rate, accel)
 
     @staticmethod
     def planar(state, steer):
@@ -145,7 +146,7 @@ class SaturatingSingleTrack:
         delta = equations.steer_rate_step(state[7], steer, dt, CAR)
         body = np.ascontiguousarray(state[:7])
         start = cls.rates(body, accel, delta, state[8])
-        body = equations.rk4_step(cls.rates, body, dt, accel, delta, state[8], k1=start)
+        body = rk4_step(cls.rates, body, dt, accel, delta, state[8], k1=start)
         return np.concatenate((body, delta[None], (start[3] - state[4] * state[5])[None]))
 
     @staticmethod
