@@ -13,7 +13,7 @@ import pgmj
 from pgmj.tasks import gym_env, gym_ids
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-REFERENCE_MODULES = ("bicycle", "gym_cartpole", "limit", "single_track", "vehicle")
+REFERENCE_MODULES = ("bicycle", "gym_cartpole", "limit", "rk4", "single_track", "vehicle")
 
 
 def _unannotated(function) -> list:
