@@ -3,6 +3,7 @@ the car (the car's size in pixels, both edges in view, no dark speckles, no blac
 bicycle worlds drawn as the MuJoCo car posed at their state."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -135,12 +136,15 @@ def test_a_reference_world_renders_the_mujoco_car_posed_at_its_state(gym_id):
     env = gymnasium.make(gym_id, render_mode="rgb_array")
     assert env.metadata["render_modes"] == ["rgb_array", "depth_array"]
     env.reset(seed=3)
+    env.action_space.seed(3)  # the same actions every run
     for _ in range(40):
         env.step(env.action_space.sample() if gym_id.endswith("Lane-v0") else np.full(env.action_space.shape, 0.1))
     frame = env.render()
     physics = env.unwrapped.physics
-    posed = physics.posed()
-    np.testing.assert_allclose(posed.rear_axle_pose(), physics.rear_axle_pose(), atol=1e-9)
+    posed, pose = physics.posed().rear_axle_pose(), physics.rear_axle_pose()
+    np.testing.assert_allclose(posed[:2], pose[:2], atol=1e-9)
+    # the headings as angles: the posed car's quaternion gives (−π, π], the model's state may have wound past it
+    assert abs(math.remainder(posed[2] - pose[2], 2 * math.pi)) < 1e-9, (posed[2], pose[2])
     segmentation, model = _segmentation(env)
     print(f"{gym_id}: the posed car's body {_geom_pixels(segmentation, model, 'body')} px")
     assert frame.shape == (240, 320, 3) and frame.std() > 5 and _geom_pixels(segmentation, model, "body") > 200
