@@ -132,6 +132,14 @@ def test_the_pool_forks_its_workers_from_a_server_that_imported_the_training_mod
     started = []
     monkeypatch.setattr(forkserver, "ensure_running", lambda: started.append(True))
     assert pool.start_worker_server(["compare", "--task", "cartpole/balance", "--workers", "2"]) and started
+    monkeypatch.undo()
     context = pool.pool_context()
     assert context.get_start_method() == "forkserver"
-    assert set(pool.WORKER_MODULES) <= set(forkserver._forkserver._preload_modules)
+    # a worker has torch and the training loop imported before its task runs: forked from the preloaded server
+    # (`eval` is a builtin: unpickling the task imports nothing of pgmj's)
+    import concurrent.futures
+    import functools
+
+    probe = functools.partial(eval, "[name in __import__('sys').modules for name in ('torch', 'pgmj.training.loop')]")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context) as executor:
+        assert executor.submit(probe).result() == [True, True]

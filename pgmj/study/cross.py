@@ -137,21 +137,8 @@ def greedy_on_worlds(run: str, targets: list, episodes: int) -> dict:
 
 def evaluate_runs(runs: list, workers: int, episodes: int) -> list:
     """`greedy_on_worlds` of each (folder, targets) in `workers` processes; the results in order."""
-    from concurrent.futures import ProcessPoolExecutor
-    from pgmj.training.pool import pool_context
-
-    from pgmj.training.progress import progress_bar
-
-    bar = progress_bar(total=len(runs), desc="cross evaluation", unit="policy")
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=pool_context()) as executor:
-        futures = [executor.submit(greedy_on_worlds, str(run), [dataclasses.asdict(t) for t in targets], episodes)
-                   for run, targets in runs]
-        results = []
-        for future in futures:
-            results.append(future.result())
-            bar.update(1)
-    bar.close()
-    return results
+    return pool.in_processes([(greedy_on_worlds, (str(run), [dataclasses.asdict(t) for t in targets], episodes))
+                              for run, targets in runs], workers, "cross evaluation", "policy")
 
 
 def cell(returns: list) -> dict:

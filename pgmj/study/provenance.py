@@ -36,6 +36,12 @@ def command() -> str:
     return " ".join(["pgmj" if ours else shlex.quote(sys.argv[0])] + [shlex.quote(a) for a in sys.argv[1:]])
 
 
+def _stamped(seconds: float) -> dict:
+    """A share of a section's time: its seconds, and the commit, command and date of the invocation that spent it."""
+    return {"seconds": float(seconds), "commit": commit(), "command": command(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+
 class Timings:
     """``OUT/sections/timings.json``: {section: {"seconds", "commit", "command", "date"}}: the invocation that did a
     section's work (a resume that reads its cache or its finished runs keeps that record; one that trains more of
@@ -50,12 +56,8 @@ class Timings:
         compute it again (`replace`)."""
         if section in self.records and not replace:
             return
-        self.records[section] = {"seconds": float(seconds), "commit": commit(),
-                                 "command": command(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
-        from pgmj.training.files import atomic_write_text
-
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")
+        self.records[section] = _stamped(seconds)
+        self._save()
 
     def add(self, section: str, seconds: float):
         """Adds `seconds` to `section`'s record (the first one made), for an invocation that did more of its work (a
@@ -64,10 +66,13 @@ class Timings:
             return self.record(section, seconds)
         entry = self.records[section]
         entry["seconds"] = float(entry["seconds"]) + float(seconds)
-        entry.setdefault("more", []).append({"seconds": float(seconds), "commit": commit(), "command": command(),
-                                             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")})
+        entry.setdefault("more", []).append(_stamped(seconds))
+        self._save()
+
+    def _save(self):
         from pgmj.training.files import atomic_write_text
 
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.path, json.dumps(self.records, indent=2) + "\n")
 
     def total_seconds(self) -> float:

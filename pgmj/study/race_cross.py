@@ -23,6 +23,7 @@ import numpy as np
 from pgmj.study import race_policies
 from pgmj.study.plan import RACE_WORLD_LABELS, RACE_WORLDS, race_finetune_jobs, race_runs
 from pgmj.tasks.race import RACE_LAPS
+from pgmj.training import pool
 
 SELECTION_START = 0  # the centre start of `EVALUATION_STARTS`: the train tracks' drives of `select`
 TITLE = "Does replacing the equations change what PPO learns on the race? (the race's cross matrix)"
@@ -68,7 +69,7 @@ def select(out, budget, workers: int = 1) -> dict:
         candidates.append(sorted(kept.items()))
     calls = [(_rows, ({"kind": "ppo", "run": str(path), "world": world_of(run["world"])}, track, [SELECTION_START]))
              for run, kept in zip(runs, candidates) for _, path in kept for track in TRAIN_TRACKS]
-    results = iter(race_policies.in_processes(calls, workers, "race selection"))
+    results = iter(pool.in_processes(calls, workers, "race selection"))
     chosen = []
     for run, kept in zip(runs, candidates):
         scored = []
@@ -95,7 +96,7 @@ def section(out, budget, selection, workers: int = 1) -> dict:
     runs = selection["runs"] if selection else []
     calls = [(_rows, ({"kind": "ppo", "run": race_policies.chosen_policy(out, run), "world": world_of(target)}, track, starts))
              for run in runs for target in worlds for track in tracks]
-    results = iter(race_policies.in_processes(calls, workers, "race cross"))
+    results = iter(pool.in_processes(calls, workers, "race cross"))
     rows = {}
     for run in runs:
         for target in worlds:
@@ -211,7 +212,6 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
     episodes."""
     from pgmj.drivers.racing_line import track_floors
     from pgmj.tasks.race import TRAIN_TRACKS
-    from pgmj.training import pool
     from pgmj.training.loop import kept_policies
     from pgmj.training.run_files import read_metrics
 
@@ -226,7 +226,7 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
     candidates = [sorted((kept_policies(result["folder"]) or {result["summary"]["episodes"]:
                                                                Path(result["folder"]) / "policy.pt"}).items())
                   for _, result in done]
-    scored = iter(race_policies.in_processes([(finetune_outcomes, (str(path), TRAIN_TRACKS))
+    scored = iter(pool.in_processes([(finetune_outcomes, (str(path), TRAIN_TRACKS))
                                               for kept in candidates for _, path in kept],
                                              workers, "race fine-tuning selection"))
     chosen = []
@@ -234,7 +234,7 @@ def finetune_section(out, budget, backend="local", workers=1, ray_address=None) 
         scores = [(view_score(next(scored)), episode, path) for episode, path in kept]
         chosen.append(max(scores, key=lambda item: (*item[0], item[1])))
     sources = sorted({config.init_from for config, _ in done if config.init_from is not None})
-    evaluated = race_policies.in_processes([(finetune_outcomes, (str(path), tracks)) for _, _, path in chosen]
+    evaluated = pool.in_processes([(finetune_outcomes, (str(path), tracks)) for _, _, path in chosen]
                                            + [(finetune_outcomes, (source, tracks)) for source in sources], workers,
                                            "race fine-tuning evaluation")
     floors = track_floors(tracks)

@@ -20,6 +20,7 @@ BASELINE = "scripted"  # ``pgmj video``'s scripted race driver: `pgmj.drivers.BA
 # published report's files small
 RACE_GIF = {"seconds": 2.0, "width": 213}
 
+
 def film_lap(path, policy: str, track, seed: int = 0, width: int = 640, height: int = 480, start=None,
              progress: bool = False) -> dict:
     """Films one lap of `policy` (``"scripted"``: the baseline; or a training run's folder, on its own task's car)

@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pgmj.training import pool
+
 from pgmj.tasks.race import RACE_LAPS
 
 GOAL_SHARE = 0.95  # of the held-out starts ...
@@ -196,30 +198,6 @@ def chosen_policy(out, selected: dict) -> str:
     return str(path if path.is_absolute() else Path(out) / path)
 
 
-def in_processes(calls, workers: int, description: str, unit: str = "drive") -> list:
-    """[function(*arguments)] of `calls` [(function, arguments)], in order: in `workers` processes
-    (`pgmj.training.pool.pool_context`), or in this one for one worker (the same results: each drive has its own
-    starts and seeds)."""
-    from concurrent.futures import ProcessPoolExecutor
-    from pgmj.training.pool import pool_context
-
-    from pgmj.training.progress import progress_bar
-
-    bar = progress_bar(total=len(calls), desc=description, unit=unit)
-    results = []
-    if workers <= 1:
-        for function, arguments in calls:
-            results.append(function(*arguments))
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as executor:
-            for future in [executor.submit(function, *arguments) for function, arguments in calls]:
-                results.append(future.result())
-                bar.update(1)
-    bar.close()
-    return results
-
-
 def section(out: Path, budget, maps=(), workers: int = 1, selection=None) -> dict:
     """The race policies of `budget` (`plan.race_jobs`, trained by the training section) that finished, the
     baseline and (where `budget.race_controls`) the controls, each on the held-out tracks and `maps`
@@ -248,7 +226,7 @@ def section(out: Path, budget, maps=(), workers: int = 1, selection=None) -> dic
         policies.append({"name": name, "kind": "driver", "source": {"kind": "driver", "name": name}})
     every = tracks + maps
     tasks = [(k, track) for k in range(len(policies)) for track in every]
-    driven = in_processes([(drive, (policies[k]["source"], track, starts, track == every[0])) for k, track in tasks],
+    driven = pool.in_processes([(drive, (policies[k]["source"], track, starts, track == every[0])) for k, track in tasks],
                           workers, "race", "track")
     results = dict(zip(tasks, driven))
     names = [track_name(t) for t in maps]

@@ -277,9 +277,6 @@ def zero_shot_returns(folder, target, episodes, seed) -> dict:
 def zero_shot_section(out, budget, seeds, workers=1):
     """Every cart-pole run's policy, greedy, on the car seen through `CartPoleView`, at both scales; the
     policies evaluated in `workers` processes (the same figures as one: each evaluation has its own seeds)."""
-    from concurrent.futures import ProcessPoolExecutor
-    from pgmj.training.pool import pool_context
-
     from pgmj.study.transfer import ZERO_SHOT
 
     planned = {(task, agent) for task, _, agents in budget.training_plan() for agent in agents}
@@ -288,15 +285,9 @@ def zero_shot_section(out, budget, seeds, workers=1):
     pairs = [pair for pair in pairs if (pair[0], pair[2]) in planned]  # a budget's plan may leave some out
     jobs = [(pair, seed, run_folder(out, pair[0], pair[2], seed)) for pair in pairs for seed in range(seeds)]
     jobs = [job for job in jobs if (job[2] / "policy.pt").is_file()]
-    bar = progress_bar(total=len(jobs), desc="zero-shot", unit="policy")
-    results = {}
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=pool_context()) as executor:
-        futures = {executor.submit(zero_shot_returns, str(folder), pair[1], budget.evaluation_episodes, seed):
-                   (pair, seed) for pair, seed, folder in jobs}
-        for future in futures:
-            results[futures[future]] = future.result()
-            bar.update(1)
-    bar.close()
+    returns = pool.in_processes([(zero_shot_returns, (str(folder), pair[1], budget.evaluation_episodes, seed))
+                                 for pair, seed, folder in jobs], workers, "zero-shot", "policy")
+    results = {(pair, seed): result for (pair, seed, _), result in zip(jobs, returns)}
     rows = []
     for pair in pairs:
         source, target, agent = pair

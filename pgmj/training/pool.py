@@ -147,6 +147,25 @@ def pool_context():
     return context
 
 
+def in_processes(calls, workers: int, description: str, unit: str = "drive") -> list:
+    """[function(*arguments)] of `calls` [(function, arguments)], in order, under a progress bar: in `workers`
+    processes of `pool_context`, or in this one for one worker (the same results where each call has its own seeds,
+    as the study's drives and evaluations do)."""
+    bar = progress_bar(total=len(calls), desc=description, unit=unit)
+    results = []
+    if workers <= 1:
+        for function, arguments in calls:
+            results.append(function(*arguments))
+            bar.update(1)
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=pool_context()) as executor:
+            for future in [executor.submit(function, *arguments) for function, arguments in calls]:
+                results.append(future.result())
+                bar.update(1)
+    bar.close()
+    return results
+
+
 def start_worker_server(argv) -> bool:
     """Starts the forkserver of `pool_context` now, for a command line (``pgmj compare``, ``pgmj study``) whose
     `argv` asks for local workers (no ``--help``, ``--backend ray`` or ``--workers 1``), so that it imports
